@@ -1,0 +1,149 @@
+"""Editing choreographies: every save appends a revision; history is never rewritten.
+
+A save names the revision it was edited from. If someone else saved in the
+meantime, the save is refused with :class:`~dataset.store.ConflictError` and
+nothing is written; the caller shows the other revision and merges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import pandas as pd
+
+from dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
+from dataset.schema import frame_from_records
+from dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from dataset.timebase import step_start_beats
+
+# Review workflow: which status may follow which.
+TRANSITIONS: dict[str, tuple[str, ...]] = {
+    "draft": ("draft", "submitted"),
+    "submitted": ("draft", "submitted", "approved"),  # back to draft = sent back by a reviewer
+    "approved": ("draft", "approved"),
+}
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """A step as an editor gives it: the CAU and its beats (start beats follow)."""
+
+    cau: str
+    n_beats: int
+
+
+def latest(choreographies: pd.DataFrame) -> pd.DataFrame:
+    """The current revision row of every choreography."""
+    if choreographies.empty:
+        return choreographies
+    idx = choreographies.groupby("choreography_id", sort=False)["revision"].idxmax()
+    return choreographies.loc[idx.to_numpy()].reset_index(drop=True)
+
+
+def steps_of(steps: pd.DataFrame, choreography_id: str, revision: int) -> pd.DataFrame:
+    sel = steps[(steps["choreography_id"] == choreography_id) & (steps["revision"] == revision)]
+    return sel.sort_values("position").reset_index(drop=True)
+
+
+def history(ds: Dataset, choreography_id: str) -> pd.DataFrame:
+    ch = ds.read("choreographies")
+    return ch[ch["choreography_id"] == choreography_id].sort_values("revision").reset_index(drop=True)
+
+
+def make_steps(choreography_id: str, revision: int, specs: Sequence[StepSpec]) -> list[Step]:
+    starts = step_start_beats([s.n_beats for s in specs])
+    return [Step(choreography_id, revision, i, s.cau, int(b), int(s.n_beats)) for i, (s, b) in enumerate(zip(specs, starts))]
+
+
+def save_revision(
+    ds: Dataset,
+    choreography_id: str,
+    base_revision: int,
+    specs: Sequence[StepSpec],
+    annotator: str,
+    *,
+    status: str | None = None,
+    comment: str | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+) -> int:
+    """Append a revision edited from ``base_revision``; returns the new revision number."""
+    if not annotator.strip():
+        raise DatasetError("a revision needs the annotator's name")
+    with ds.transaction(f"{choreography_id}: revision by {annotator}") as txn:
+        ch = txn.read("choreographies")
+        mine = ch[ch["choreography_id"] == choreography_id]
+        if mine.empty:
+            raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
+        current = mine.loc[mine["revision"].idxmax()]
+        if int(current["revision"]) != base_revision:
+            raise ConflictError(
+                f"{choreography_id}: revision {int(current['revision'])} was saved by {current['annotator']} at "
+                f"{current['created_at']} while you edited revision {base_revision}; your change was not saved. "
+                f"Open revision {int(current['revision'])}, merge your edits into it, and save again."
+            )
+        new_status = status or str(current["status"])
+        if new_status not in TRANSITIONS[str(current["status"])]:
+            raise DatasetError(f"{choreography_id}: status cannot go from '{current['status']}' to '{new_status}'; allowed: {TRANSITIONS[str(current['status'])]}")
+        rev = base_revision + 1
+        row = Choreography(
+            choreography_id=choreography_id,
+            revision=rev,
+            name=str(current["name"]),
+            track_id=str(current["track_id"]),
+            dance_type=str(current["dance_type"]),
+            annotator=annotator,
+            status=new_status,
+            start_s=float(current["start_s"]) if start_s is None else start_s,
+            end_s=(None if pd.isna(current["end_s"]) else float(current["end_s"])) if end_s is None else end_s,
+            grid_offset_beat=None if pd.isna(current["grid_offset_beat"]) else int(current["grid_offset_beat"]),
+            created_at=utc_now(),
+            comment=comment,
+            release_order=None if pd.isna(current["release_order"]) else int(current["release_order"]),
+        )
+        txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
+        st = txn.read("steps")
+        txn.write("steps", pd.concat([st, frame_from_records("steps", make_steps(choreography_id, rev, specs))], ignore_index=True))
+    return rev
+
+
+def create_choreography(
+    ds: Dataset,
+    choreography_id: str,
+    name: str,
+    track_id: str,
+    annotator: str,
+    specs: Sequence[StepSpec],
+    *,
+    start_s: float,
+    end_s: float | None = None,
+    status: str = "draft",
+    comment: str | None = None,
+) -> Choreography:
+    """Write revision 1 of a new choreography of ``track_id``."""
+    if status not in CHOREOGRAPHY_STATUSES:
+        raise DatasetError(f"unknown status '{status}'; use one of {CHOREOGRAPHY_STATUSES}")
+    with ds.transaction(f"{choreography_id}: created by {annotator}") as txn:
+        tracks = txn.read("tracks")
+        hit = tracks[tracks["track_id"] == track_id]
+        if hit.empty:
+            raise DatasetError(f"{ds.root}: track '{track_id}' does not exist")
+        ch = txn.read("choreographies")
+        if (ch["choreography_id"] == choreography_id).any():
+            raise ConflictError(f"{ds.root}: choreography '{choreography_id}' already exists; pick another id")
+        row = Choreography(choreography_id, 1, name, track_id, str(hit.iloc[0]["dance_type"]), annotator, status, start_s, end_s, None, utc_now(), comment, None)
+        txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
+        st = txn.read("steps")
+        txn.write("steps", pd.concat([st, frame_from_records("steps", make_steps(choreography_id, 1, specs))], ignore_index=True))
+    return row
+
+
+def restore_revision(ds: Dataset, choreography_id: str, base_revision: int, old_revision: int, annotator: str) -> int:
+    """Append a copy of ``old_revision``'s steps as a new revision (restoring never deletes)."""
+    st = steps_of(ds.read("steps"), choreography_id, old_revision)
+    if st.empty:
+        raise DatasetError(f"{choreography_id}: revision {old_revision} has no steps or does not exist")
+    specs = [StepSpec(str(r.cau), int(r.n_beats)) for r in st.itertuples()]
+    return save_revision(ds, choreography_id, base_revision, specs, annotator, status="draft", comment=f"restored revision {old_revision}")
+

@@ -1,0 +1,89 @@
+"""Probing audio and C3D files (I/O layer): what a file holds, or a clear error naming it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class MediaError(Exception):
+    """A file that is not usable audio or C3D; the message names the file."""
+
+
+@dataclass(frozen=True)
+class AudioInfo:
+    sample_rate_hz: int
+    n_channels: int
+    header_duration_s: float
+    duration_s: float  # length of the decoded samples
+
+
+def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
+    """Header facts of an audio file and, with ``decode``, the length it really decodes to.
+
+    Decoding counts samples block by block, so memory stays small on long files.
+    """
+    import soundfile as sf
+
+    try:
+        info = sf.info(str(path))
+    except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
+        raise MediaError(f"{path}: not a readable audio file ({exc})") from None
+    if info.samplerate <= 0 or info.channels <= 0:
+        raise MediaError(f"{path}: audio header reports {info.samplerate} Hz and {info.channels} channels")
+    header_s = float(info.frames) / info.samplerate if info.frames > 0 else float("nan")
+    decoded_s = header_s
+    if decode:
+        n = 0
+        try:
+            # Read until the decoder returns nothing: sf.blocks() trusts the header's
+            # frame count and pads a truncated MP3 up to it, hiding the truncation.
+            with sf.SoundFile(str(path)) as fh:
+                while (got := fh.read(1 << 16, dtype="float32", always_2d=True).shape[0]) > 0:
+                    n += got
+        except (sf.LibsndfileError, RuntimeError) as exc:
+            raise MediaError(f"{path}: audio stops decoding after {n / info.samplerate:.2f} s ({exc})") from None
+        decoded_s = n / info.samplerate
+    if decoded_s <= 0 or math.isnan(decoded_s):
+        raise MediaError(f"{path}: audio holds no samples")
+    return AudioInfo(info.samplerate, info.channels, header_s if header_s > 0 else decoded_s, decoded_s)
+
+
+@dataclass(frozen=True)
+class C3dInfo:
+    frame_rate_hz: float
+    n_frames: int
+    first_frame: int
+    n_markers: int
+    units: str
+    labels: tuple[str, ...]
+
+
+def probe_c3d(path: Path) -> C3dInfo:
+    """Point facts of a C3D file read with ezc3d."""
+    import ezc3d
+
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(2)
+        # Byte 2 of every C3D file is 0x50; checking it first turns a non-C3D file
+        # into a clear message instead of an ezc3d parser error.
+        if len(head) < 2 or head[1] != 0x50:
+            raise MediaError(f"{path}: not a C3D file (byte 2 is not 0x50)")
+        c = ezc3d.c3d(str(path), extract_forceplat_data=False)
+    except MediaError:
+        raise
+    except Exception as exc:  # ezc3d raises plain RuntimeError/ValueError for broken files
+        raise MediaError(f"{path}: not a readable C3D file ({exc})") from None
+    pts = c["header"]["points"]
+    params = c["parameters"]["POINT"]
+    rate = float(pts["frame_rate"])
+    if not rate > 0:
+        raise MediaError(f"{path}: C3D point frame rate is {rate} Hz")
+    units = params.get("UNITS", {}).get("value", ["mm"])
+    labels = tuple(params.get("LABELS", {}).get("value", []))
+    n_frames = int(np.asarray(c["data"]["points"]).shape[2])
+    return C3dInfo(rate, n_frames, int(pts["first_frame"]), int(pts["size"]), str(units[0]) if units else "mm", labels)

@@ -1,0 +1,264 @@
+"""JSON Schemas and Arrow schemas, both derived from the records in :mod:`dataset.records`.
+
+``python -m dataset.schema`` rewrites ``schemas/<table>.schema.json``; a test
+checks that the committed files equal what this module derives, so they cannot
+drift. Tables are checked against the JSON Schemas column-wise with pandas
+(:func:`check_table`), which gives the same verdict as validating every row
+with ``jsonschema`` (tested) at a speed that suits 300,000-row tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import types
+import typing
+import warnings
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from dataset.findings import Finding
+from dataset.records import PRIMARY_KEYS, TABLES
+
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"
+
+_JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean"}
+_ARROW_TYPES = {str: pa.string(), int: pa.int64(), float: pa.float64(), bool: pa.bool_()}
+_PANDAS_TYPES = {str: pd.StringDtype(), int: pd.Int64Dtype(), float: pd.Float64Dtype(), bool: pd.BooleanDtype()}
+MAX_EXAMPLES = 5  # rows listed per schema finding; the rest are counted
+
+
+def _field_type(record: type, name: str) -> tuple[type, bool]:
+    """(python base type, nullable) of a record field from its annotation."""
+    hint = typing.get_type_hints(record)[name]
+    args = typing.get_args(hint)
+    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
+        base = [a for a in args if a is not type(None)]
+        return base[0], True
+    return hint, False
+
+
+@cache
+def json_schema(table: str) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one row of ``table``."""
+    record = TABLES[table]
+    props: dict[str, Any] = {}
+    for f in dataclasses.fields(record):
+        base, nullable = _field_type(record, f.name)
+        prop: dict[str, Any] = {"type": [_JSON_TYPES[base], "null"] if nullable else _JSON_TYPES[base]}
+        prop.update(f.metadata)
+        if "enum" in prop and nullable:
+            prop["enum"] = [*prop["enum"], None]
+        props[f.name] = prop
+    return {
+        "$schema": JSON_SCHEMA_DIALECT,
+        "$id": f"{SCHEMA_ID_BASE}{table}.schema.json",
+        "title": table,
+        "description": (record.__doc__ or "").strip(),
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+        "additionalProperties": False,
+        "x-primary-key": list(PRIMARY_KEYS[table]),
+    }
+
+
+@cache
+def arrow_schema(table: str) -> pa.Schema:
+    """The Arrow schema of ``table``'s Parquet file, derived from the same record."""
+    record = TABLES[table]
+    fields = []
+    for f in dataclasses.fields(record):
+        base, nullable = _field_type(record, f.name)
+        fields.append(pa.field(f.name, _ARROW_TYPES[base], nullable=nullable, metadata={"description": f.metadata["description"]}))
+    return pa.schema(fields, metadata={"table": table})
+
+
+def pandas_dtypes(table: str) -> dict[str, Any]:
+    record = TABLES[table]
+    return {f.name: _PANDAS_TYPES[_field_type(record, f.name)[0]] for f in dataclasses.fields(record)}
+
+
+def empty_frame(table: str) -> pd.DataFrame:
+    return pd.DataFrame({c: pd.Series([], dtype=t) for c, t in pandas_dtypes(table).items()})
+
+
+def frame_from_records(table: str, rows: list[Any]) -> pd.DataFrame:
+    """A typed DataFrame from record instances or dicts."""
+    if not rows:
+        return empty_frame(table)
+    dicts = [dataclasses.asdict(r) if dataclasses.is_dataclass(r) else dict(r) for r in rows]
+    return coerce_frame(table, pd.DataFrame(dicts))
+
+
+def coerce_frame(table: str, df: pd.DataFrame) -> pd.DataFrame:
+    """Cast columns to the table's pandas dtypes (raises ValueError naming the column)."""
+    out = {}
+    for name, dtype in pandas_dtypes(table).items():
+        if name not in df.columns:
+            raise ValueError(f"table '{table}' lacks column '{name}'")
+        try:
+            out[name] = df[name].astype(dtype) if len(df) else pd.Series([], dtype=dtype)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"table '{table}' column '{name}' does not hold {dtype} values: {exc}") from None
+    return pd.DataFrame(out)
+
+
+def record_keys(table: str, df: pd.DataFrame, rows: np.ndarray | None = None) -> list[str]:
+    """Human-readable key of each row (or of the given row positions)."""
+    keys = [k for k in PRIMARY_KEYS[table] if k in df.columns]
+    sub = df.iloc[rows] if rows is not None else df
+    if not keys:
+        return [f"row {i}" for i in (rows if rows is not None else range(len(df)))]
+    parts = [sub[k].astype("string").fillna("<null>").to_numpy() for k in keys]
+    return ["/".join(p) for p in zip(*parts)]
+
+
+def _py_check(value: Any, base: type) -> bool:
+    if base is str:
+        return isinstance(value, str)
+    if base is bool:
+        return isinstance(value, (bool, np.bool_))
+    if base is int:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) or (
+            isinstance(value, (float, np.floating)) and float(value).is_integer()
+        )
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
+    """Check a table against its JSON Schema, column by column.
+
+    ``source`` names the file or operation for messages. Returns error findings
+    (code ``schema.*``); an empty list means every row is valid.
+    """
+    schema = json_schema(table)
+    props = schema["properties"]
+    findings: list[Finding] = []
+
+    def add(code: str, key: str, message: str, fix: str) -> None:
+        findings.append(Finding("error", code, table, key, f"{source}: {message}", fix))
+
+    missing = [c for c in props if c not in df.columns]
+    extra = [c for c in df.columns if c not in props]
+    if missing:
+        add("schema.column_missing", "*", f"columns {missing} are missing", f"write every column of schemas/{table}.schema.json")
+    if extra:
+        add("schema.column_unknown", "*", f"columns {extra} are not in the schema", f"drop them or add them to dataset/records.py")
+    if missing:
+        return findings
+
+    def report(code: str, column: str, mask: np.ndarray, what: str, fix: str) -> None:
+        rows = np.flatnonzero(mask)
+        if rows.size == 0:
+            return
+        keys = record_keys(table, df, rows[:MAX_EXAMPLES])
+        for r, k in zip(rows[:MAX_EXAMPLES], keys):
+            add(code, k, f"column '{column}' {what}, got {df[column].iloc[r]!r}", fix)
+        if rows.size > MAX_EXAMPLES:
+            add(code, "*", f"column '{column}' {what} in {rows.size - MAX_EXAMPLES} more rows", fix)
+
+    for name, prop in props.items():
+        s = df[name]
+        jtypes = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
+        nullable = "null" in jtypes
+        base = {v: k for k, v in _JSON_TYPES.items()}[jtypes[0]]
+        isna = s.isna().to_numpy(dtype=bool)
+        if not nullable:
+            report("schema.null", name, isna, "must not be empty", "fill in the value")
+        present = ~isna
+        if not present.any():
+            continue
+        if not _dtype_matches(s, base):
+            ok = np.array([_py_check(v, base) if p else True for v, p in zip(s.to_numpy(dtype=object), present)])
+            report("schema.type", name, ~ok, f"must be of type {jtypes[0]}", f"write {jtypes[0]} values")
+            if not ok.all():
+                continue
+        if "enum" in prop:
+            allowed = [v for v in prop["enum"] if v is not None]
+            report("schema.enum", name, present & ~s.isin(allowed).to_numpy(dtype=bool), f"must be one of {allowed}", "use one of the allowed values")
+        if base in (int, float):
+            num = pd.to_numeric(s, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+            if base is float:
+                report("schema.type", name, present & ~np.isfinite(num), "must be a finite number", "write a finite number")
+            if "minimum" in prop:
+                report("schema.minimum", name, present & (num < prop["minimum"]), f"must be >= {prop['minimum']}", "fix the value")
+            if "exclusiveMinimum" in prop:
+                report("schema.minimum", name, present & (num <= prop["exclusiveMinimum"]), f"must be > {prop['exclusiveMinimum']}", "fix the value")
+        if base is str:
+            st = s.astype("string")
+            if "minLength" in prop:
+                report("schema.min_length", name, present & (st.str.len().fillna(0).to_numpy() < prop["minLength"]), f"must have at least {prop['minLength']} characters", "fill in the value")
+            if "pattern" in prop:
+                with warnings.catch_warnings():  # pandas warns about groups in the pattern; we only test matches
+                    warnings.simplefilter("ignore", UserWarning)
+                    ok = st.str.contains(prop["pattern"], regex=True).fillna(True).to_numpy(dtype=bool)
+                report("schema.pattern", name, present & ~ok, f"must match {prop['pattern']}", _pattern_hint(name))
+    return findings
+
+
+def _pattern_hint(column: str) -> str:
+    if "path" in column:
+        return "use a path relative to the dataset directory, without '..', backslashes or a leading '/'"
+    if "sha256" in column:
+        return "write the lower-case hex SHA-256 of the file"
+    return "fix the value to match the pattern"
+
+
+def _dtype_matches(s: pd.Series, base: type) -> bool:
+    dt = s.dtype
+    if base is str:
+        return pd.api.types.is_string_dtype(dt) and not pd.api.types.is_object_dtype(dt)
+    if base is bool:
+        return pd.api.types.is_bool_dtype(dt)
+    if base is int:
+        return pd.api.types.is_integer_dtype(dt) and not pd.api.types.is_bool_dtype(dt)
+    return (pd.api.types.is_float_dtype(dt) or pd.api.types.is_integer_dtype(dt)) and not pd.api.types.is_bool_dtype(dt)
+
+
+def to_arrow(table: str, df: pd.DataFrame) -> pa.Table:
+    """Arrow table with the table's exact schema (column order, types, nullability)."""
+    schema = arrow_schema(table)
+    arrays = []
+    for f in schema:
+        s = df[f.name]
+        if f.type == pa.string():
+            values = s.astype("string")
+        elif f.type == pa.int64():
+            values = s.astype("Int64")
+        elif f.type == pa.float64():
+            values = s.astype("Float64")
+        else:
+            values = s.astype("boolean")
+        arrays.append(pa.array(values, type=f.type, from_pandas=True))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def from_arrow(table: str, tab: pa.Table) -> pd.DataFrame:
+    mapping = {pa.string(): pd.StringDtype(), pa.large_string(): pd.StringDtype(), pa.int64(): pd.Int64Dtype(), pa.float64(): pd.Float64Dtype(), pa.bool_(): pd.BooleanDtype()}
+    return tab.to_pandas(types_mapper=mapping.get)
+
+
+SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"
+
+
+def write_schema_files(directory: Path = SCHEMA_DIR) -> list[Path]:
+    """Write ``<table>.schema.json`` for every table; returns the paths written."""
+    written = []
+    for table in TABLES:
+        path = directory / f"{table}.schema.json"
+        path.write_text(json.dumps(json_schema(table), indent=2) + "\n", encoding="utf-8")
+        written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    for p in write_schema_files(Path(sys.argv[1]) if len(sys.argv) > 1 else SCHEMA_DIR):
+        print(p)

@@ -1,0 +1,398 @@
+"""The dataset directory on disk: the only module that reads and writes its files.
+
+Layout::
+
+    DS/dataset.json                  manifest: format version, revision, tables
+    DS/tables/<table>.<hash>.parquet one immutable file per table version
+    DS/audio/<sha256>.<ext>          music, content-addressed
+    DS/c3d/<sha256>.c3d              motion capture, content-addressed
+    DS/.dataset.lock                 the writers' lock
+
+Writes are transactions. Under the lock, a writer reads the manifest, writes
+each changed table to a temporary file, fsyncs it and renames it to its
+content-addressed name, then replaces ``dataset.json`` the same way. The rename
+of the manifest is the commit point: a process killed at any moment before it
+leaves the previous manifest, which still points at complete files. Table files
+no longer referenced are removed after the commit. A writer that started from
+an older dataset revision than the one on disk gets :class:`ConflictError`
+instead of overwriting the newer data.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterator
+
+import jsonschema
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from filelock import FileLock, Timeout
+
+import schemas
+from dataset.findings import Finding
+from dataset.records import TABLES
+from dataset.schema import check_table, coerce_frame, empty_frame, from_arrow, to_arrow
+
+FORMAT_VERSION = 1
+MANIFEST_NAME = "dataset.json"
+TABLE_DIR = "tables"
+LOCK_NAME = ".dataset.lock"
+LOCK_TIMEOUT_S = 30.0
+
+
+class DatasetError(Exception):
+    """Input the toolkit cannot use (exit code 2). The message names the file and the problem."""
+
+    exit_code = 2
+
+
+class ConflictError(DatasetError):
+    """Someone else committed first; nothing was written (exit code 3)."""
+
+    exit_code = 3
+
+
+class InvalidTableError(DatasetError):
+    """A write was refused because a table breaks its schema; nothing was written."""
+
+    def __init__(self, table: str, findings: list[Finding]):
+        self.table = table
+        self.findings = findings
+        shown = "\n  ".join(f.as_text() for f in findings[:10])
+        more = f"\n  ... and {len(findings) - 10} more" if len(findings) > 10 else ""
+        super().__init__(f"refused to write table '{table}': it breaks schemas/{table}.schema.json\n  {shown}{more}")
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temp file, fsync and rename (never half-written)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass(frozen=True)
+class TableEntry:
+    path: str
+    rows: int
+    sha256: str
+    bytes: int
+
+
+@dataclass
+class Manifest:
+    revision: int
+    updated_at: str
+    tables: dict[str, TableEntry]
+    message: str = ""
+    import_report: dict[str, Any] | None = None
+    format_version: int = FORMAT_VERSION
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "format_version": self.format_version,
+            "revision": self.revision,
+            "updated_at": self.updated_at,
+            "message": self.message,
+            "tables": {k: vars(v) for k, v in self.tables.items()},
+        }
+        if self.import_report is not None:
+            out["import_report"] = self.import_report
+        return out
+
+    @property
+    def checksum(self) -> str:
+        """One checksum of every table's content: the dataset version models record."""
+        h = hashlib.sha256()
+        for name in sorted(self.tables):
+            h.update(f"{name}:{self.tables[name].sha256}\n".encode())
+        return h.hexdigest()
+
+
+def parse_manifest(path: Path) -> Manifest:
+    """Read and check ``dataset.json``; raises DatasetError naming the problem."""
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: no dataset manifest here; is this a dataset directory? (create one with 'choreo demo' or 'choreo import-choreonet')") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"{path}: not valid JSON ({exc})") from None
+    errors = sorted(jsonschema.Draft202012Validator(schemas.load("manifest")).iter_errors(raw), key=lambda e: list(e.path))
+    if errors:
+        e = errors[0]
+        where = "/".join(str(p) for p in e.path) or "(top level)"
+        raise DatasetError(f"{path}: field '{where}' breaks schemas/manifest.schema.json: {e.message}")
+    tables = {k: TableEntry(**v) for k, v in raw["tables"].items()}
+    unknown = sorted(set(tables) - set(TABLES))
+    if unknown:
+        raise DatasetError(f"{path}: unknown tables {unknown}; this toolkit knows {list(TABLES)}")
+    return Manifest(
+        revision=raw["revision"],
+        updated_at=raw["updated_at"],
+        tables=tables,
+        message=raw.get("message", ""),
+        import_report=raw.get("import_report"),
+        format_version=raw["format_version"],
+    )
+
+
+def _parquet_bytes(table: str, df: pd.DataFrame) -> bytes:
+    buf = io.BytesIO()
+    pq.write_table(to_arrow(table, df), buf, compression="zstd")
+    return buf.getvalue()
+
+
+class Dataset:
+    """A dataset directory. Reads are snapshots of one manifest; writes go through :meth:`transaction`."""
+
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+        self.manifest_path = self.root / MANIFEST_NAME
+
+    # -- opening -------------------------------------------------------------------
+    @classmethod
+    def open(cls, root: Path | str) -> "Dataset":
+        ds = cls(root)
+        if not ds.root.is_dir():
+            raise DatasetError(f"{ds.root}: no such dataset directory")
+        parse_manifest(ds.manifest_path)
+        return ds
+
+    @classmethod
+    def create(cls, root: Path | str, message: str = "create dataset") -> "Dataset":
+        """Create an empty dataset (every table present with no rows)."""
+        ds = cls(root)
+        if ds.manifest_path.exists():
+            raise DatasetError(f"{ds.manifest_path}: a dataset already exists here")
+        ds.root.mkdir(parents=True, exist_ok=True)
+        with ds._lock():
+            manifest = Manifest(revision=0, updated_at=utc_now(), tables={}, message=message)
+            for table in TABLES:
+                manifest.tables[table] = ds._write_table_file(table, empty_frame(table))
+            atomic_write_bytes(ds.manifest_path, (json.dumps(manifest.to_json(), indent=2) + "\n").encode())
+        return ds
+
+    @classmethod
+    def open_or_create(cls, root: Path | str) -> "Dataset":
+        ds = cls(root)
+        return cls.open(root) if ds.manifest_path.exists() else cls.create(root)
+
+    # -- reading -------------------------------------------------------------------
+    def manifest(self) -> Manifest:
+        return parse_manifest(self.manifest_path)
+
+    def read(self, table: str, manifest: Manifest | None = None) -> pd.DataFrame:
+        return self.read_tables([table], manifest)[table]
+
+    def read_tables(self, tables: list[str] | None = None, manifest: Manifest | None = None) -> dict[str, pd.DataFrame]:
+        """Typed DataFrames of a consistent snapshot (one manifest) of the dataset."""
+        names = list(TABLES) if tables is None else tables
+        for attempt in range(3):
+            m = manifest or self.manifest()
+            try:
+                return {name: self._read_table_file(name, m) for name in names}
+            except FileNotFoundError:
+                # A writer removed files of an older revision between our manifest read
+                # and the file read; a fresh manifest points at files that exist.
+                if manifest is not None or attempt == 2:
+                    raise
+                time.sleep(0.05)
+        raise AssertionError("unreachable")
+
+    def _read_table_file(self, table: str, m: Manifest) -> pd.DataFrame:
+        entry = m.tables.get(table)
+        if entry is None:
+            return empty_frame(table)
+        path = self.resolve(entry.path)
+        if not path.exists():
+            raise FileNotFoundError(path)
+        try:
+            tab = pq.read_table(path)
+        except (pa.ArrowInvalid, OSError) as exc:
+            if isinstance(exc, FileNotFoundError):
+                raise
+            raise DatasetError(f"{path}: table '{table}' is not a readable Parquet file ({exc})") from None
+        df = from_arrow(table, tab)
+        try:
+            return coerce_frame(table, df) if list(df.columns) == list(empty_frame(table).columns) else df
+        except ValueError as exc:
+            raise DatasetError(f"{path}: {exc}") from None
+
+    def table_path(self, table: str, m: Manifest | None = None) -> Path:
+        return self.resolve((m or self.manifest()).tables[table].path)
+
+    # -- files ---------------------------------------------------------------------
+    def resolve(self, rel: str) -> Path:
+        """Absolute path of a dataset-relative path; refuses anything outside the dataset."""
+        if not rel or rel.startswith(("/", "\\")) or "\\" in rel or (len(rel) > 1 and rel[1] == ":"):
+            raise DatasetError(f"{self.root}: file reference {rel!r} is not a relative path inside the dataset")
+        root = self.root.resolve()
+        path = (root / rel).resolve()
+        if not path.is_relative_to(root):
+            raise DatasetError(f"{self.root}: file reference {rel!r} escapes the dataset directory")
+        return path
+
+    def store_file(self, src: Path, folder: str, suffix: str) -> tuple[str, str]:
+        """Copy ``src`` into ``folder/<sha256><suffix>`` (skipped when present). Returns (rel path, sha256)."""
+        digest = sha256_file(src)
+        rel = f"{folder}/{digest}{suffix.lower()}"
+        dst = self.resolve(rel)
+        if not (dst.exists() and dst.stat().st_size == src.stat().st_size):
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
+            os.close(fd)
+            try:
+                shutil.copyfile(src, tmp)
+                with open(tmp, "rb+") as fh:
+                    os.fsync(fh.fileno())
+                os.replace(tmp, dst)
+            except BaseException:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+                raise
+        return rel, digest
+
+    def store_bytes(self, data: bytes, folder: str, suffix: str) -> tuple[str, str]:
+        digest = hashlib.sha256(data).hexdigest()
+        rel = f"{folder}/{digest}{suffix.lower()}"
+        dst = self.resolve(rel)
+        if not dst.exists():
+            atomic_write_bytes(dst, data)
+        return rel, digest
+
+    # -- writing -------------------------------------------------------------------
+    def _lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
+        lock = FileLock(str(self.root / LOCK_NAME), timeout=timeout_s)
+
+        @contextlib.contextmanager
+        def held() -> Iterator[None]:
+            try:
+                lock.acquire()
+            except Timeout:
+                raise ConflictError(f"{self.root}: another writer has held the dataset lock for over {timeout_s:.0f} s; try again when it is done") from None
+            try:
+                yield
+            finally:
+                lock.release()
+
+        return held()
+
+    def _write_table_file(self, table: str, df: pd.DataFrame, checked: bool = False) -> TableEntry:
+        if not checked:
+            findings = check_table(table, df, f"table '{table}'")
+            if findings:
+                raise InvalidTableError(table, findings)
+        data = _parquet_bytes(table, df)
+        digest = hashlib.sha256(data).hexdigest()
+        rel = f"{TABLE_DIR}/{table}.{digest[:16]}.parquet"
+        path = self.resolve(rel)
+        if not path.exists():
+            atomic_write_bytes(path, data)
+        return TableEntry(path=rel, rows=len(df), sha256=digest, bytes=len(data))
+
+    @contextlib.contextmanager
+    def transaction(self, message: str, expected_revision: int | None = None, timeout_s: float = LOCK_TIMEOUT_S) -> Iterator["Transaction"]:
+        """Read-check-write under the lock; commits on normal exit, writes nothing on error."""
+        with self._lock(timeout_s):
+            base = self.manifest()
+            if expected_revision is not None and base.revision != expected_revision:
+                raise ConflictError(
+                    f"{self.manifest_path}: the dataset is at revision {base.revision} ({base.message!r}, {base.updated_at}) "
+                    f"but this change was made on revision {expected_revision}; nothing was saved. Reload and apply the change again."
+                )
+            txn = Transaction(self, base)
+            yield txn
+            if txn.staged or txn.import_report is not None:
+                self._commit(base, txn, message)
+
+    def _commit(self, base: Manifest, txn: "Transaction", message: str) -> None:
+        tables = dict(base.tables)
+        for table, df in txn.staged.items():
+            tables[table] = self._write_table_file(table, df, checked=True)
+        manifest = Manifest(
+            revision=base.revision + 1,
+            updated_at=utc_now(),
+            tables=tables,
+            message=message,
+            import_report=txn.import_report if txn.import_report is not None else base.import_report,
+        )
+        atomic_write_bytes(self.manifest_path, (json.dumps(manifest.to_json(), indent=2) + "\n").encode())
+        txn.committed = manifest
+        self._collect_garbage(manifest)
+
+    def _collect_garbage(self, manifest: Manifest) -> None:
+        keep = {Path(e.path).name for e in manifest.tables.values()}
+        for p in (self.root / TABLE_DIR).glob("*"):
+            if p.name not in keep and (p.suffix == ".parquet" or p.name.endswith(".tmp")):
+                with contextlib.suppress(FileNotFoundError):
+                    p.unlink()
+
+
+@dataclass
+class Transaction:
+    """Tables staged for one commit; reads see the base manifest plus what is staged."""
+
+    ds: Dataset
+    base: Manifest
+    staged: dict[str, pd.DataFrame] = field(default_factory=dict)
+    import_report: dict[str, Any] | None = None
+    committed: Manifest | None = None
+    _cache: dict[str, pd.DataFrame] = field(default_factory=dict)
+
+    def read(self, table: str) -> pd.DataFrame:
+        if table in self.staged:
+            return self.staged[table]
+        if table not in self._cache:
+            self._cache[table] = self.ds.read(table, self.base)
+        return self._cache[table]
+
+    def write(self, table: str, df: pd.DataFrame) -> None:
+        """Stage a whole table; it is schema-checked now so the error points at this call."""
+        try:
+            df = coerce_frame(table, df.reset_index(drop=True))
+        except ValueError as exc:
+            raise InvalidTableError(table, [Finding("error", "schema.type", table, "*", str(exc))]) from None
+        findings = check_table(table, df, f"table '{table}'")
+        if findings:
+            raise InvalidTableError(table, findings)
+        self.staged[table] = df

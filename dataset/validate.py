@@ -1,0 +1,506 @@
+"""The one validation entry point: :func:`validate` checks a dataset, schema first, then meaning.
+
+Stages, in order: the manifest (checksums, row counts), each table against its
+JSON Schema, keys and duplicates, references between tables, time (contiguous
+steps, spans inside the audio, tempo, beat grids), agreement (a step's beats
+against its clip's), coverage (CAUs with no usable motion), and the files
+themselves (present, checksum, audio decoding to its stated length).
+
+Meaning checks look at the *current* revision of each choreography; older
+revisions are history and only schema-checked. Every code is listed in
+:data:`CODES` with its severity and what it means.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+
+import numpy as np
+import pandas as pd
+
+from dataset.choreography import latest
+from dataset.findings import Finding, Severity, sort_findings
+from dataset.media import MediaError, probe_audio
+from dataset.records import PRIMARY_KEYS, TABLES
+from dataset.schema import check_table, record_keys
+from dataset.store import Dataset, DatasetError, sha256_file
+from dataset.timebase import implied_tempo_bpm
+
+CODES: dict[str, tuple[Severity, str]] = {
+    "manifest.checksum": ("error", "a table file's SHA-256 differs from the manifest's (edited or damaged outside the toolkit)"),
+    "manifest.rows": ("error", "a table's row count differs from the manifest's"),
+    "schema.column_missing": ("error", "a table lacks a column of its schema"),
+    "schema.column_unknown": ("error", "a table has a column its schema does not define"),
+    "schema.null": ("error", "a required cell is empty"),
+    "schema.type": ("error", "a cell has the wrong type"),
+    "schema.enum": ("error", "a cell is not one of the allowed values (e.g. an unknown dance type)"),
+    "schema.minimum": ("error", "a number is below its minimum (e.g. a negative frame)"),
+    "schema.min_length": ("error", "a text cell is empty"),
+    "schema.pattern": ("error", "a text cell has the wrong form (e.g. a path escaping the dataset)"),
+    "key.duplicate": ("error", "two rows share a primary key"),
+    "dup.cau_clips": ("warning", "a CAU has several clips that disagree or compete"),
+    "dup.clip_range": ("warning", "two clips cover the same frames of the same file"),
+    "dup.dance_sequence": ("warning", "two dances have the same CAU sequence"),
+    "dup.dance_same_track": ("warning", "one annotator has two dances of the same track"),
+    "empty.cell": ("error", "a cell the toolkit needs is empty (e.g. a clip without beats)"),
+    "ref.track": ("error", "a choreography names a track that does not exist"),
+    "ref.dance_type": ("error", "a choreography's dance type differs from its track's"),
+    "ref.no_steps": ("error", "a choreography revision has no steps"),
+    "ref.steps_orphan": ("error", "steps belong to no choreography revision"),
+    "ref.cau": ("error", "a step names a CAU the library does not have"),
+    "ref.cau_type": ("error", "a step's CAU belongs to another dance type"),
+    "ref.clip_cau": ("error", "a clip names a CAU the library does not have"),
+    "ref.clip_c3d": ("error", "a clip names a C3D file the dataset does not have"),
+    "ref.beats_track": ("error", "a beat grid belongs to no track"),
+    "clip.range": ("error", "a clip's frame range is reversed or beyond its C3D file"),
+    "clip.special": ("warning", "a special or no-motion token has a motion clip"),
+    "clip.overlap": ("warning", "two clips of one file overlap"),
+    "clip.half_rate": ("warning", "the release's half-rate frames disagree with the clip's frames"),
+    "clip.frame_rate": ("warning", "a clip's frame rate differs from its file's"),
+    "time.position": ("error", "step positions are not 0, 1, 2, ..."),
+    "time.first_beat": ("error", "the first step does not start at dance beat 0"),
+    "time.gap": ("error", "steps leave beats uncovered (waits must be NIL steps)"),
+    "time.overlap": ("error", "steps overlap in beats"),
+    "time.nil_beats": ("error", "a NIL step lasts other than one beat"),
+    "time.span": ("error", "a dance ends before it starts"),
+    "time.beyond_audio": ("error", "a dance starts or ends after the audio ends"),
+    "time.tempo": ("warning", "a dance's beats imply a tempo far from its dance type's (tempo octave suspected when about 2x or 0.5x)"),
+    "time.grid_order": ("error", "a beat grid is not numbered 0..n-1 in increasing time"),
+    "time.grid_beyond_audio": ("error", "a beat lies after the audio ends"),
+    "time.grid_budget": ("warning", "a dance's beat budget does not fit the beats of the grid in its span"),
+    "agree.step_beats": ("warning", "a step's beats differ from its CAU's clip"),
+    "agree.library_beats": ("warning", "the library's beats for a CAU differ from its clip's"),
+    "agree.clip_tempo": ("warning", "a clip's frames per beat imply a tempo far from its dance type's"),
+    "coverage.no_motion": ("warning", "a CAU used in dances has no usable motion clip"),
+    "coverage.declared_no_motion": ("info", "a declared no-motion token is used (no clip expected)"),
+    "coverage.unused": ("info", "a CAU of the library is used by no dance"),
+    "file.path": ("error", "a file reference is absolute or escapes the dataset directory"),
+    "file.missing": ("warning", "a referenced file is absent"),
+    "file.checksum": ("error", "a file's SHA-256 differs from the recorded one"),
+    "file.audio_unreadable": ("error", "an audio file does not decode"),
+    "file.audio_length": ("error", "audio decodes to a length other than the track's duration_s"),
+    "file.audio_truncated": ("error", "audio decodes to much less (or more) than its header claims"),
+}
+
+TEMPO_TOLERANCE = 1.4  # ratio to the type's median beyond which a tempo is flagged
+OCTAVE_BANDS = ((1.7, 2.3), (0.43, 0.59))
+AUDIO_LENGTH_TOLERANCE_S = 0.5
+TRUNCATION_TOLERANCE_S = 1.0
+END_TOLERANCE_S = 0.05
+MIN_DANCES_FOR_TEMPO = 3
+
+
+@dataclass
+class Report:
+    findings: list[Finding]
+    rows_checked: int
+    elapsed_s: float
+    dataset_revision: int
+    stages_s: dict[str, float] = field(default_factory=dict)
+
+    def count(self, severity: str) -> int:
+        return sum(f.severity == severity for f in self.findings)
+
+    def exit_code(self, strict: bool = False) -> int:
+        if self.count("error") or (strict and self.count("warning")):
+            return 1
+        return 0
+
+
+class _Collector:
+    def __init__(self) -> None:
+        self.findings: list[Finding] = []
+
+    def add(self, code: str, table: str, key: str, message: str, fix: str = "") -> None:
+        self.findings.append(Finding(CODES[code][0], code, table, key, message, fix))
+
+
+def _fmt_beats(x: float) -> str:
+    return f"{x:.1f}"
+
+
+def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True, workers: int = 2) -> Report:
+    """Validate ``ds``. Raises :class:`DatasetError` when it cannot be read at all (exit code 2)."""
+    t0 = time.perf_counter()
+    stages: dict[str, float] = {}
+    m = ds.manifest()
+    out = _Collector()
+    tables: dict[str, pd.DataFrame] = {}
+    for name in TABLES:
+        entry = m.tables.get(name)
+        if entry is None:
+            raise DatasetError(f"{ds.manifest_path}: table '{name}' is not in the manifest")
+        path = ds.resolve(entry.path)
+        if not path.exists():
+            raise DatasetError(f"{path}: table file of '{name}' named by the manifest is missing")
+        digest = sha256_file(path)
+        if digest != entry.sha256:
+            out.add("manifest.checksum", name, entry.path, f"file SHA-256 is {digest[:12]}..., the manifest says {entry.sha256[:12]}...", "restore the file from version control or re-run the command that wrote it")
+        tables[name] = ds.read(name, m)
+        if len(tables[name]) != entry.rows:
+            out.add("manifest.rows", name, entry.path, f"file has {len(tables[name])} rows, the manifest says {entry.rows}", "restore the file or re-run the command that wrote it")
+    stages["read"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    structural = False
+    for name, df in tables.items():
+        found = check_table(name, df, m.tables[name].path)
+        out.findings.extend(found)
+        structural |= any(f.code.startswith("schema.column") or f.code == "schema.type" for f in found)
+    stages["schema"] = time.perf_counter() - t
+    rows = sum(len(df) for df in tables.values())
+    if structural:  # meaning checks need every column with its type
+        return Report(sort_findings(out.findings), rows, time.perf_counter() - t0, m.revision, stages)
+
+    for stage, fn in (("keys", _check_keys), ("references", _check_references), ("time", _check_time), ("agreement", _check_agreement), ("coverage", _check_coverage)):
+        t = time.perf_counter()
+        fn(tables, out)
+        stages[stage] = time.perf_counter() - t
+    if check_files:
+        t = time.perf_counter()
+        _check_files(ds, tables, out, decode_audio, workers)
+        stages["files"] = time.perf_counter() - t
+    return Report(sort_findings(out.findings), rows, time.perf_counter() - t0, m.revision, stages)
+
+
+# -- helpers -----------------------------------------------------------------------
+
+
+def _current(tables: dict[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Current choreography rows and their steps (with the dance's name and type joined)."""
+    ch = latest(tables["choreographies"])
+    st = tables["steps"]
+    cur = ch[["choreography_id", "revision", "name", "dance_type", "track_id"]]
+    steps = st.merge(cur, on=["choreography_id", "revision"], how="inner")
+    steps = steps.sort_values(["choreography_id", "position"], kind="stable").reset_index(drop=True)
+    return ch, steps
+
+
+def _step_key(name: str, position: int, cau: str) -> str:
+    return f"{name} step {position} ({cau})"
+
+
+def _first_clip(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One clip per CAU: the first (by release row, then id) that states its beats."""
+    cl = tables["clips"]
+    cl = cl.assign(_o=cl["release_row"].fillna(10**9), _nb=cl["n_beats"].isna()).sort_values(["_nb", "_o", "clip_id"])
+    return cl.drop_duplicates("cau").set_index("cau")
+
+
+def _type_tempo(ch: pd.DataFrame, steps: pd.DataFrame) -> tuple[pd.Series, dict[str, float]]:
+    """Implied tempo of each current dance [bpm] and the median per dance type."""
+    budget = steps.groupby("choreography_id")["n_beats"].sum()
+    span = (ch.set_index("choreography_id")["end_s"] - ch.set_index("choreography_id")["start_s"]).astype("Float64")
+    bpm = (60.0 * budget.reindex(span.index) / span.where(span > 0)).astype("Float64")
+    by_type = ch.set_index("choreography_id")["dance_type"]
+    medians: dict[str, float] = {}
+    for dt, ids in by_type.groupby(by_type).groups.items():
+        vals = bpm.reindex(ids).dropna()
+        if len(vals) >= MIN_DANCES_FOR_TEMPO:
+            medians[str(dt)] = float(vals.median())
+    return bpm, medians
+
+
+def _tempo_verdict(ratio: float) -> str:
+    for lo, hi in OCTAVE_BANDS:
+        if lo <= ratio <= hi:
+            return "tempo octave suspected: " + ("beats counted at twice the tempo" if ratio > 1 else "beats counted at half the tempo")
+    return "tempo far from the type's"
+
+
+# -- stages ------------------------------------------------------------------------
+
+
+def _check_keys(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+    for name, df in tables.items():
+        pk = list(PRIMARY_KEYS[name])
+        dup = df.duplicated(pk, keep=False).to_numpy()
+        if dup.any():
+            rows = np.flatnonzero(dup)
+            counts = df.iloc[rows].groupby(pk, dropna=False).size()
+            for key, n in counts.items():
+                k = "/".join(str(x) for x in (key if isinstance(key, tuple) else (key,)))
+                out.add("key.duplicate", name, k, f"{n} rows share the key {dict(zip(pk, key if isinstance(key, tuple) else (key,)))}", "give each row its own key or delete the copies")
+
+    cl = tables["clips"]
+    for cau, g in cl.groupby("cau"):
+        if len(g) > 1:
+            desc = ", ".join(f"{r.clip_id}: {'no' if pd.isna(r.n_beats) else int(r.n_beats)} beats" for r in g.itertuples())
+            beats = set(g["n_beats"].dropna().astype(int))
+            if len(beats) > 1 or g["n_beats"].isna().any() or g["release_row"].notna().all():
+                out.add("dup.cau_clips", "clips", str(cau), f"CAU {cau} has {len(g)} clips ({desc}); the release keys clips by CAU name, so a lookup by name gets one of them arbitrarily", "keep one clip per CAU, or give the copies the same beats and mark which is preferred")
+    rng = cl[cl.duplicated(["c3d_id", "start_frame", "end_frame"], keep=False)]
+    for (c3d, s, e), g in rng.groupby(["c3d_id", "start_frame", "end_frame"]):
+        out.add("dup.clip_range", "clips", ",".join(g["clip_id"]), f"clips {list(g['clip_id'])} all cover frames [{s}, {e}) of {c3d}", "delete the copies or fix their frame ranges")
+
+    ch, steps = _current(tables)
+    if len(steps):
+        seq = steps.groupby("choreography_id", sort=False)["cau"].agg(" ".join)
+        names = ch.set_index("choreography_id")["name"]
+        for s, ids in seq.groupby(seq).groups.items():
+            if len(ids) > 1:
+                ns = sorted(names.reindex(ids).astype(str))
+                out.add("dup.dance_sequence", "choreographies", ns[0], f"dances {ns} have the same sequence of {len(s.split())} CAUs", "check whether one dance was copied from the other")
+    same = ch[ch.duplicated(["track_id", "annotator"], keep=False)]
+    for (tr, who), g in same.groupby(["track_id", "annotator"]):
+        out.add("dup.dance_same_track", "choreographies", ",".join(sorted(g["name"].astype(str))), f"annotator {who!r} has {len(g)} dances of track {tr}: {sorted(g['name'].astype(str))}", "keep one, or record them under different annotators")
+
+
+def _check_references(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+    tracks, caus, c3d, cl = tables["tracks"], tables["caus"], tables["c3d_files"], tables["clips"]
+    allch = tables["choreographies"]
+    ch, steps = _current(tables)
+    track_type = tracks.drop_duplicates("track_id").set_index("track_id")["dance_type"]
+    for r in ch.itertuples():
+        if r.track_id not in track_type.index:
+            out.add("ref.track", "choreographies", r.name, f"track {r.track_id!r} does not exist", "add the track or point the dance at an existing one")
+        elif track_type[r.track_id] != r.dance_type:
+            out.add("ref.dance_type", "choreographies", r.name, f"dance type is {r.dance_type!r} but track {r.track_id} is {track_type[r.track_id]!r}", "fix the dance type of the dance or of the track")
+    have = pd.MultiIndex.from_frame(tables["steps"][["choreography_id", "revision"]].drop_duplicates())
+    revs = pd.MultiIndex.from_frame(allch[["choreography_id", "revision"]])
+    for cid, rev in revs.difference(have):
+        out.add("ref.no_steps", "choreographies", f"{cid} rev {rev}", f"revision {rev} of {cid} has no steps", "save the revision again with its steps")
+    orphan = have.difference(revs)
+    for cid, rev in orphan:
+        out.add("ref.steps_orphan", "steps", f"{cid} rev {rev}", f"steps of {cid} revision {rev}, which does not exist in choreographies", "delete those steps or restore the revision")
+
+    lib = caus.drop_duplicates("cau").set_index("cau")
+    if len(steps):
+        known = steps["cau"].isin(lib.index).to_numpy()
+        for r in steps[~known].itertuples():
+            out.add("ref.cau", "steps", _step_key(r.name, r.position, r.cau), f"CAU {r.cau!r} is not in the CAU library", "add it to the library or fix the name")
+        ctype = steps["cau"].map(lib["dance_type"]).astype("string")
+        wrong = (known & ctype.notna().to_numpy() & (ctype != steps["dance_type"]).fillna(False).to_numpy())
+        for r, t in zip(steps[wrong].itertuples(), ctype[wrong]):
+            out.add("ref.cau_type", "steps", _step_key(r.name, r.position, r.cau), f"CAU {r.cau} belongs to dance type {t!r}, the dance is {r.dance_type!r}", f"replace it with a {r.dance_type} CAU")
+    for r in cl[~cl["cau"].isin(lib.index)].itertuples():
+        out.add("ref.clip_cau", "clips", r.clip_id, f"clip names CAU {r.cau!r}, which is not in the library", "add the CAU or fix the clip")
+    files = c3d.drop_duplicates("c3d_id").set_index("c3d_id")
+    for r in cl[~cl["c3d_id"].isin(files.index)].itertuples():
+        out.add("ref.clip_c3d", "clips", r.clip_id, f"clip names C3D file {r.c3d_id!r}, which is not in c3d_files", "add the file with 'choreo mocap add' or fix the clip")
+    for tid in sorted(set(tables["beats"]["track_id"]) - set(tracks["track_id"])):
+        out.add("ref.beats_track", "beats", str(tid), f"a beat grid belongs to track {tid!r}, which does not exist", "delete the grid or add the track")
+
+    # Clips inside their files.
+    joined = cl.join(files[["n_frames", "frame_rate_hz"]].rename(columns={"frame_rate_hz": "file_fps"}), on="c3d_id")
+    for r in joined.itertuples():
+        if r.end_frame <= r.start_frame:
+            out.add("clip.range", "clips", r.clip_id, f"frame range [{r.start_frame:g}, {r.end_frame:g}) is empty or reversed", "set end_frame after start_frame")
+        elif not pd.isna(r.n_frames) and r.end_frame > r.n_frames:
+            out.add("clip.range", "clips", r.clip_id, f"frame range [{r.start_frame:g}, {r.end_frame:g}) ends after the {int(r.n_frames)} frames of {r.c3d_id}.c3d", "fix the range against the file")
+        if not pd.isna(r.file_fps) and abs(r.frame_rate_hz - r.file_fps) > 1e-6:
+            out.add("clip.frame_rate", "clips", r.clip_id, f"clip counts frames at {r.frame_rate_hz:g} Hz, its file {r.c3d_id} is {r.file_fps:g} Hz", "use the file's frame rate")
+        if not pd.isna(r.release_half_start_frame):
+            hs, he = r.start_frame / 2 + 1, r.end_frame / 2
+            if abs(r.release_half_start_frame - hs) > 1e-6 or abs(r.release_half_end_frame - he) > 1e-6:
+                out.add("clip.half_rate", "clips", r.clip_id, f"half-rate frames [{r.release_half_start_frame:g}, {r.release_half_end_frame:g}] do not match [{r.start_frame:g}, {r.end_frame:g}) (expected [{hs:g}, {he:g}])", "check which of the two ranges is right")
+    kinds = lib["kind"]
+    for r in cl[cl["cau"].map(kinds).isin(["special", "no_motion"]).to_numpy()].itertuples():
+        out.add("clip.special", "clips", r.clip_id, f"{r.cau} is a {kinds[r.cau]} token but has a clip of {r.end_frame - r.start_frame:g} frames ({r.n_beats} beats) in {r.c3d_id}", "delete the clip, or rename it to the CAU it shows")
+    for c3d_id, g in cl.sort_values(["c3d_id", "start_frame"]).groupby("c3d_id"):
+        ends = g["end_frame"].cummax().shift()
+        for r, prev_end in zip(g.itertuples(), ends):
+            if not pd.isna(prev_end) and r.start_frame < prev_end:
+                out.add("clip.overlap", "clips", r.clip_id, f"starts at frame {r.start_frame:g}, before an earlier clip of {c3d_id} ends at {prev_end:g} ({prev_end - r.start_frame:g} frames shared)", "move the boundary so the clips only touch")
+
+
+def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+    ch, steps = _current(tables)
+    if len(steps):
+        g = steps.groupby("choreography_id", sort=False)
+        pos_ok = (g.cumcount().to_numpy() == steps["position"].to_numpy())
+        for cid in steps.loc[~pos_ok, "choreography_id"].unique():
+            name = steps.loc[steps["choreography_id"] == cid, "name"].iloc[0]
+            out.add("time.position", "steps", str(name), "step positions are not 0, 1, 2, ... in order", "renumber the steps")
+        expected = g["n_beats"].cumsum().to_numpy() - steps["n_beats"].to_numpy()
+        first = g.cumcount().to_numpy() == 0
+        sb = steps["start_beat"].to_numpy()
+        bad = sb != expected
+        for i in np.flatnonzero(bad):
+            r = steps.iloc[i]
+            key = _step_key(r["name"], int(r["position"]), r["cau"])
+            if first[i]:
+                out.add("time.first_beat", "steps", key, f"the first step starts at dance beat {r['start_beat']}, expected 0", "start the dance at beat 0 and move the dance's start_s instead")
+            elif sb[i] > expected[i]:
+                out.add("time.gap", "steps", key, f"starts at beat {r['start_beat']}, but the previous step ends at beat {expected[i]}: {sb[i] - expected[i]} beats uncovered", f"insert {sb[i] - expected[i]} NIL steps or move the step")
+            else:
+                out.add("time.overlap", "steps", key, f"starts at beat {r['start_beat']}, but the previous step ends at beat {expected[i]}: {expected[i] - sb[i]} beats overlap", "shorten the previous step or move this one")
+        nil = (steps["cau"] == "NIL").to_numpy() & (steps["n_beats"].to_numpy() != 1)
+        for r in steps[nil].itertuples():
+            out.add("time.nil_beats", "steps", _step_key(r.name, r.position, r.cau), f"NIL lasts {r.n_beats} beats; NIL means 'wait one beat'", f"replace it with {r.n_beats} NIL steps of 1 beat")
+
+    tracks = tables["tracks"].drop_duplicates("track_id").set_index("track_id")
+    dur = ch["track_id"].map(tracks["duration_s"]).astype("Float64")
+    for r, d in zip(ch.itertuples(), dur):
+        if not pd.isna(r.end_s) and r.end_s <= r.start_s:
+            out.add("time.span", "choreographies", r.name, f"ends at {r.end_s:.2f} s, not after its start at {r.start_s:.2f} s", "fix start_s or end_s")
+        if pd.isna(d):
+            continue
+        if r.start_s >= d:
+            out.add("time.beyond_audio", "choreographies", r.name, f"starts at {r.start_s:.2f} s but the audio of {r.track_id} ends at {d:.2f} s", "fix the start or the track's audio")
+        elif not pd.isna(r.end_s) and r.end_s > d + END_TOLERANCE_S:
+            out.add("time.beyond_audio", "choreographies", r.name, f"ends at {r.end_s:.2f} s but the audio of {r.track_id} decodes to {d:.2f} s ({r.end_s - d:.2f} s beyond)", "replace the audio with the complete file, or shorten the dance")
+
+    bpm, medians = _type_tempo(ch, steps)
+    for r in ch.itertuples():
+        b, med = bpm.get(r.choreography_id), medians.get(r.dance_type)
+        if b is None or pd.isna(b) or med is None:
+            continue
+        ratio = float(b) / med
+        if ratio > TEMPO_TOLERANCE or ratio < 1 / TEMPO_TOLERANCE:
+            n = int(steps.loc[steps["choreography_id"] == r.choreography_id, "n_beats"].sum())
+            out.add("time.tempo", "choreographies", r.name, f"{n} beats in {r.end_s - r.start_s:.1f} s imply {float(b):.1f} bpm, {ratio:.2f}x the {med:.1f} bpm median of dance type {r.dance_type}; {_tempo_verdict(ratio)}", "recount the beats of each step, or check start_s and end_s")
+
+    beats = tables["beats"]
+    if len(beats):
+        grids = beats.sort_values(["track_id", "grid", "beat_index"])
+        for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
+            idx, tm = gg["beat_index"].to_numpy(), gg["time_s"].to_numpy(dtype=float)
+            if not (np.array_equal(idx, np.arange(len(idx))) and np.all(np.diff(tm) > 0)):
+                out.add("time.grid_order", "beats", f"{tid}/{grid}", f"beat indices run {idx[:3].tolist()}... over {len(idx)} beats; times must increase strictly and indices be 0..{len(idx) - 1}", "renumber the grid or delete duplicate beats")
+            d = tracks["duration_s"].get(tid)
+            if d is not None and not pd.isna(d) and tm.size and tm[-1] > d + END_TOLERANCE_S:
+                out.add("time.grid_beyond_audio", "beats", f"{tid}/{grid}", f"last beat at {tm[-1]:.2f} s, the audio ends at {d:.2f} s", "delete the beats after the end")
+        _check_grid_budget(ch, steps, grids, out)
+
+
+def _check_grid_budget(ch: pd.DataFrame, steps: pd.DataFrame, grids: pd.DataFrame, out: _Collector) -> None:
+    """Once a grid exists: the dance's beat budget against the grid's beats in its span."""
+    budget = steps.groupby("choreography_id")["n_beats"].sum()
+    chosen = {}
+    for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
+        if grid == "corrected" or tid not in chosen:
+            chosen[tid] = (grid, gg["time_s"].to_numpy(dtype=float))
+    for r in ch.itertuples():
+        if r.track_id not in chosen or pd.isna(r.end_s) or r.choreography_id not in budget.index:
+            continue
+        grid, tm = chosen[r.track_id]
+        if tm.size < 2:
+            continue
+        half = float(np.median(np.diff(tm))) / 2
+        in_span = int(((tm >= r.start_s - half) & (tm < r.end_s - half)).sum())
+        need = int(budget[r.choreography_id])
+        if in_span == 0 or abs(need - in_span) > max(1, 0.05 * in_span):
+            ratio = need / in_span if in_span else float("inf")
+            verdict = f"; {_tempo_verdict(ratio)}" if in_span else ""
+            out.add("time.grid_budget", "choreographies", r.name, f"the steps need {need} beats but the {grid} grid has {in_span} beats in [{r.start_s:.2f}, {r.end_s:.2f}) s{verdict}", "correct the grid (halve/double/shift) or the steps' beats")
+
+
+def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+    ch, steps = _current(tables)
+    clip = _first_clip(tables)
+    lib = tables["caus"].drop_duplicates("cau").set_index("cau")
+    if len(steps):
+        cb = steps["cau"].map(clip["n_beats"]).astype("Float64")
+        differ = (cb.notna() & (cb != steps["n_beats"].astype("Float64"))).to_numpy(dtype=bool)
+        sub = steps[differ].assign(_cb=cb[differ])
+        for (cau, nb, cbv), g in sub.groupby(["cau", "n_beats", "_cb"]):
+            names = sorted(set(g["name"].astype(str)))
+            where = ", ".join(f"{r.name} step {r.position}" for r in g.head(5).itertuples()) + (f" and {len(g) - 5} more" if len(g) > 5 else "")
+            out.add("agree.step_beats", "steps", f"{names[0]} step {int(g['position'].iloc[0])} ({cau})", f"{cau} lasts {nb} beats in {len(g)} steps ({where}) but its clip {clip.loc[cau, 'clip_id']} lasts {int(cbv)} beats", "fix the step's beats or the clip's")
+    both = lib.join(clip[["n_beats", "clip_id"]].rename(columns={"n_beats": "clip_beats"}), how="inner")
+    for cau, r in both.iterrows():
+        if not pd.isna(r["n_beats"]) and not pd.isna(r["clip_beats"]) and r["n_beats"] != r["clip_beats"]:
+            out.add("agree.library_beats", "caus", str(cau), f"the library says {int(r['n_beats'])} beats, clip {r['clip_id']} {int(r['clip_beats'])}", "make the library's beats agree with the clip")
+    _, medians = _type_tempo(ch, steps)
+    cl = tables["clips"]
+    ctype = cl["cau"].map(lib["dance_type"])
+    for r, dt in zip(cl.itertuples(), ctype):
+        if pd.isna(dt) or dt not in medians or pd.isna(r.n_beats) or r.end_frame <= r.start_frame:
+            continue
+        bpm = implied_tempo_bpm(r.n_beats, (r.end_frame - r.start_frame) / r.frame_rate_hz)
+        ratio = bpm / medians[dt]
+        if ratio > TEMPO_TOLERANCE or ratio < 1 / TEMPO_TOLERANCE:
+            out.add("agree.clip_tempo", "clips", r.clip_id, f"{r.n_beats} beats in {r.end_frame - r.start_frame:g} frames at {r.frame_rate_hz:g} Hz imply {bpm:.1f} bpm, {ratio:.2f}x the {medians[dt]:.1f} bpm median of dance type {dt}; {_tempo_verdict(ratio)}", "check the clip's beats and frame range")
+    for r in cl[cl["n_beats"].isna()].itertuples():
+        out.add("empty.cell", "clips", r.clip_id, f"clip of {r.cau} in {r.c3d_id} has no beat count", "fill in the beats the clip lasts")
+
+
+def _check_coverage(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+    _, steps = _current(tables)
+    lib = tables["caus"].drop_duplicates("cau").set_index("cau")
+    files = tables["c3d_files"].drop_duplicates("c3d_id").set_index("c3d_id")
+    cl = tables["clips"]
+    usable_file = cl["c3d_id"].map(files["sha256"]).notna() & cl["n_beats"].notna() & (cl["end_frame"] > cl["start_frame"])
+    usable = set(cl.loc[usable_file.to_numpy(dtype=bool), "cau"])
+    uses = steps.groupby("cau").agg(n=("position", "size"), dances=("name", "nunique")) if len(steps) else pd.DataFrame(columns=["n", "dances"])
+    for cau, u in uses.iterrows():
+        if cau not in lib.index:
+            continue
+        kind = lib.loc[cau, "kind"]
+        if kind == "no_motion":
+            out.add("coverage.declared_no_motion", "caus", str(cau), f"{cau} is used {u['n']} times in {u['dances']} dances and is declared to have no motion", "nothing to do; motion models hold the previous pose")
+        elif kind == "motion" and cau not in usable:
+            have = cl[cl["cau"] == cau]
+            why = "no clip" if have.empty else "clips whose C3D files are absent: " + ", ".join(f"{r.clip_id}" for r in have.itertuples())
+            out.add("coverage.no_motion", "caus", str(cau), f"{cau} is used {u['n']} times in {u['dances']} dances but has {why}", "add the C3D file or record a clip")
+    used = set(uses.index)
+    for cau in lib.index:
+        if lib.loc[cau, "kind"] == "motion" and cau not in used:
+            out.add("coverage.unused", "caus", str(cau), f"{cau} is in the library but no current dance uses it", "nothing to do, or remove it from the library")
+
+
+def _check_files(ds: Dataset, tables: dict[str, pd.DataFrame], out: _Collector, decode_audio: bool, workers: int) -> None:
+    ch = latest(tables["choreographies"])
+    jobs: list[tuple[str, str, object]] = []
+    for r in tables["tracks"].itertuples():
+        jobs.append(("tracks", r.track_id, r))
+    for r in tables["c3d_files"].itertuples():
+        jobs.append(("c3d_files", r.c3d_id, r))
+    used_by = ch.groupby("track_id")["name"].agg(lambda s: ", ".join(sorted(s.astype(str))))
+
+    def check(job: tuple[str, str, object]) -> list[tuple]:
+        table, key, r = job
+        found: list[tuple] = []
+        rel = r.path
+        if rel is None or pd.isna(rel):
+            what = f"used by {used_by.get(key, 'no dance')}" if table == "tracks" else "C3D file"
+            found.append(("file.missing", table, key, f"the file was absent at import and has no stored copy ({what})", "add the file to the dataset and re-run the import"))
+            return found
+        try:
+            path = ds.resolve(rel)
+        except DatasetError as exc:
+            found.append(("file.path", table, key, str(exc), "store the file inside the dataset and use a relative path"))
+            return found
+        if not path.exists():
+            found.append(("file.missing", table, key, f"{rel} is absent" + (f" (used by {used_by[key]})" if table == "tracks" and key in used_by.index else ""), "add the file to the dataset and re-run the import"))
+            return found
+        if isinstance(r.sha256, str):
+            digest = sha256_file(path)
+            if digest != r.sha256:
+                found.append(("file.checksum", table, key, f"{rel} has SHA-256 {digest[:12]}..., the table records {r.sha256[:12]}...", "restore the original file, or re-import it to record the new one"))
+        if table == "tracks" and decode_audio:
+            try:
+                info = probe_audio(path, decode=True)
+            except MediaError as exc:
+                found.append(("file.audio_unreadable", table, key, str(exc), "replace the file with audio that decodes"))
+                return found
+            if not pd.isna(r.duration_s) and abs(info.duration_s - r.duration_s) > AUDIO_LENGTH_TOLERANCE_S:
+                found.append(("file.audio_length", table, key, f"{rel} decodes to {info.duration_s:.2f} s, the table says {r.duration_s:.2f} s", "re-import the track so its duration is measured again"))
+            if abs(info.header_duration_s - info.duration_s) > TRUNCATION_TOLERANCE_S:
+                found.append(("file.audio_truncated", table, key, f"{rel}: the header claims {info.header_duration_s:.2f} s but only {info.duration_s:.2f} s decode ({info.header_duration_s - info.duration_s:.2f} s lost)", "replace the file with a complete copy"))
+        return found
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        for found in pool.map(check, jobs):
+            for f in found:
+                out.add(*f)
+
+
+def summary_line(report: Report) -> str:
+    return (
+        f"{report.count('error')} errors, {report.count('warning')} warnings, {report.count('info')} infos "
+        f"in {report.rows_checked} rows (dataset revision {report.dataset_revision}, {report.elapsed_s:.2f} s)"
+    )
+
+
+def codes_table() -> str:
+    """The catalogue of finding codes as a Markdown table (for the docs)."""
+    lines = ["| code | severity | meaning |", "|---|---|---|"]
+    lines += [f"| `{c}` | {s} | {d} |" for c, (s, d) in CODES.items()]
+    return "\n".join(lines)
+
+
