@@ -1,0 +1,156 @@
+"""The ``choreo`` command: a thin layer over the library.
+
+Exit codes (the same for every subcommand):
+
+    0  success; for ``validate``: no errors (and, with --strict, no warnings)
+    1  ``validate`` found errors (or warnings with --strict)
+    2  unusable input: a missing or malformed file, a bad argument; nothing written
+    3  conflict: someone else wrote first, or holds the dataset lock; nothing written
+    4  internal error (a bug): set CHOREO_DEBUG=1 to see the traceback
+  130  interrupted
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FINDINGS, EXIT_INPUT, EXIT_CONFLICT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+
+
+def _err(msg: str) -> None:
+    print(f"choreo: {msg}", file=sys.stderr)
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    from dataset.demo import build_demo
+
+    ds = build_demo(Path(a.dst))
+    print(f"wrote the demo dataset to {ds.root}")
+    return EXIT_OK
+
+
+def cmd_import(a: argparse.Namespace) -> int:
+    from dataset.recipes.choreonet import import_release
+
+    summary = import_release(Path(a.src), Path(a.dst), progress=lambda m: print(f"  {m}", file=sys.stderr), decode_audio=not a.no_decode)
+    print(summary.as_text())
+    return EXIT_OK
+
+
+def cmd_export(a: argparse.Namespace) -> int:
+    from dataset.recipes.choreonet import export_release
+    from dataset.store import Dataset
+
+    n = export_release(Dataset.open(a.ds), Path(a.out), copy_media=not a.no_media)
+    print(f"wrote {n['dances']} dances, {n['clips']} clip rows and {n['media_files']} media files to {a.out}")
+    return EXIT_OK
+
+
+def cmd_validate(a: argparse.Namespace) -> int:
+    from dataset.store import Dataset
+    from dataset.validate import codes_table, summary_line, validate
+
+    if a.list_codes:
+        print(codes_table())
+        return EXIT_OK
+    if not a.ds:
+        raise _usage("validate needs a dataset directory")
+    report = validate(Dataset.open(a.ds), check_files=not a.no_files, decode_audio=not a.no_decode, workers=a.workers)
+    if a.format == "json":
+        print(json.dumps([f.as_dict() for f in report.findings], indent=2))
+    else:
+        for f in report.findings:
+            print(f.as_text())
+        print(summary_line(report))
+    return report.exit_code(strict=a.strict)
+
+
+def cmd_annotate(a: argparse.Namespace) -> int:
+    from annotator.launch import launch
+
+    return launch(Path(a.ds) if a.ds else None, port=a.port, address=a.address, headless=a.headless)
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _usage(msg: str) -> _UsageError:
+    return _UsageError(msg)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="choreo", description="Choreographic action unit (CAU) datasets: annotate, validate, import and export.",
+                                epilog="Exit codes: 0 ok, 1 validation errors, 2 unusable input, 3 conflict, 4 internal error.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("demo", help="write the built-in demo dataset")
+    s.add_argument("dst", help="new directory")
+    s.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("import-choreonet", help="import the ChoreoNet release into a dataset (safe to re-run)")
+    s.add_argument("src", help="the release directory (choreography/, movement_interval.csv, music/, raw_c3d/)")
+    s.add_argument("dst", help="dataset directory (created if absent)")
+    s.add_argument("--no-decode", action="store_true", help="read audio headers only (faster; lengths not verified)")
+    s.set_defaults(func=cmd_import)
+
+    s = sub.add_parser("export-choreonet", help="write a dataset in the ChoreoNet release layout")
+    s.add_argument("ds")
+    s.add_argument("out", help="new directory")
+    s.add_argument("--no-media", action="store_true", help="write JSON and CSV only, no music or C3D copies")
+    s.set_defaults(func=cmd_export)
+
+    s = sub.add_parser("validate", help="check a dataset: schema, references, time, agreement, coverage, files")
+    s.add_argument("ds", nargs="?")
+    s.add_argument("--format", choices=("text", "json"), default="text")
+    s.add_argument("--strict", action="store_true", help="exit 1 on warnings too")
+    s.add_argument("--no-files", action="store_true", help="skip the file checks (presence, checksums, decoding)")
+    s.add_argument("--no-decode", action="store_true", help="check files but do not decode audio")
+    s.add_argument("--workers", type=int, default=2, help="threads for file checks")
+    s.add_argument("--list-codes", action="store_true", help="print the finding codes and exit")
+    s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("annotate", help="start the annotator app (the demo dataset when DS is not given)")
+    s.add_argument("ds", nargs="?")
+    s.add_argument("--port", type=int, default=8501)
+    s.add_argument("--address", default="127.0.0.1", help="bind address (default: localhost only)")
+    s.add_argument("--headless", action="store_true", help="do not open a browser")
+    s.set_defaults(func=cmd_annotate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on bad usage, 0 on --help
+        return int(exc.code or 0)
+    from dataset.store import ConflictError, DatasetError
+
+    try:
+        return args.func(args)
+    except ConflictError as exc:
+        _err(f"conflict: {exc}")
+        return EXIT_CONFLICT
+    except DatasetError as exc:
+        _err(f"error: {exc}")
+        return EXIT_INPUT
+    except _UsageError as exc:
+        _err(f"error: {exc}")
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        _err("interrupted; nothing half-written was kept")
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if os.environ.get("CHOREO_DEBUG"):
+            raise
+        _err(f"internal error: {type(exc).__name__}: {exc} (set CHOREO_DEBUG=1 for the traceback)")
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

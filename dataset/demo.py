@@ -1,0 +1,186 @@
+"""The built-in demo dataset: everything synthesised here, nothing downloaded.
+
+Two tracks with a clear beat (a Waltz at 90 bpm in 3/4, a Cha-cha at 120 bpm in
+4/4; clicks with accented downbeats over a chord pad), their exact beat grids,
+a few CAUs per dance type with clips in synthetic C3D files (the release's 41
+Plug-in Gait marker labels, 80 fps, mm, written with ezc3d), and one approved
+choreography per track, with NIL waits. It validates without errors.
+"""
+
+from __future__ import annotations
+
+import io
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dataset.choreography import StepSpec, make_steps
+from dataset.media import probe_c3d
+from dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
+from dataset.schema import frame_from_records
+from dataset.store import Dataset, DatasetError, utc_now
+
+SAMPLE_RATE_HZ = 22050
+MOCAP_FPS = 80.0
+SUBJECT = "demo"
+PLUG_IN_GAIT_41 = (
+    "LFHD RFHD LBHD RBHD C7 T10 CLAV STRN RBAC LSHO LUPA LELB LFRM LWRA LWRB LFIN "
+    "RSHO RUPA RELB RFRM RWRA RWRB RFIN LFWT RFWT LBWT RBWT LTHI LKNE LSHN LANK LHEE LTOE LMT5 "
+    "RTHI RKNE RSHN RANK RHEE RTOE RMT5"
+).split()
+
+
+@dataclass(frozen=True)
+class DemoTrack:
+    track_id: str
+    dance_type: str
+    title: str
+    bpm: float
+    beats_per_bar: int
+    duration_s: float
+    lead_in_s: float  # silence-free intro before the first beat
+    caus: tuple[tuple[str, int], ...]  # (CAU, beats)
+    sequence: tuple[str, ...]  # the demo choreography
+
+
+DEMO_TRACKS = (
+    DemoTrack("demo-waltz", "W", "Demo Waltz (90 bpm, 3/4)", 90.0, 3, 40.0, 0.5,
+              (("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)),
+              ("NIL", "NIL", "NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1", "W-0-1")),
+    DemoTrack("demo-chacha", "C", "Demo Cha-cha (120 bpm, 4/4)", 120.0, 4, 30.0, 0.25,
+              (("C-0-1", 8), ("C-1-1", 4), ("C-2-1", 4), ("C-3-1", 8)),
+              ("NIL", "NIL", "NIL", "NIL", "C-0-1", "C-1-1", "C-2-1", "C-3-1", "C-1-1", "C-2-1", "C-0-1")),
+)
+
+
+def beat_times_s(t: DemoTrack) -> np.ndarray:
+    """Exact beat times of a demo track [s]."""
+    period = 60.0 / t.bpm
+    n = int(np.floor((t.duration_s - t.lead_in_s) / period - 1e-9)) + 1
+    return t.lead_in_s + period * np.arange(n)
+
+
+def synth_audio(t: DemoTrack, sr: int = SAMPLE_RATE_HZ) -> np.ndarray:
+    """Mono float32 audio: a soft chord pad plus a click on every beat, louder on downbeats."""
+    n = int(round(t.duration_s * sr))
+    time = np.arange(n) / sr
+    pad = 0.05 * sum(np.sin(2 * np.pi * f * time) for f in (220.0, 277.18, 329.63))
+    click_len = int(0.03 * sr)
+    env = np.exp(-np.arange(click_len) / (0.006 * sr))
+    y = pad.astype(np.float64)
+    for i, bt in enumerate(beat_times_s(t)):
+        s = int(round(bt * sr))
+        down = i % t.beats_per_bar == 0
+        tone = np.sin(2 * np.pi * (1760.0 if down else 880.0) * np.arange(click_len) / sr) * env * (0.9 if down else 0.5)
+        e = min(n, s + click_len)
+        y[s:e] += tone[: e - s]
+    return np.clip(y, -1, 1).astype(np.float32)
+
+
+def synth_markers(n_frames: int, bpm: float, fps: float = MOCAP_FPS, seed: int = 0) -> np.ndarray:
+    """(3, 41, n_frames) marker positions [mm]: a standing figure that sways and steps on the beat."""
+    rng = np.random.default_rng(seed)
+    # Rough standing pose: height of each marker and a lateral/forward offset [mm].
+    base = np.zeros((3, len(PLUG_IN_GAIT_41)))
+    for j, name in enumerate(PLUG_IN_GAIT_41):
+        side = -1.0 if name.startswith("L") else (1.0 if name.startswith("R") else 0.0)
+        height = {"HD": 1650, "C7": 1450, "T10": 1250, "CLAV": 1420, "STRN": 1250, "RBAC": 1300, "SHO": 1420, "UPA": 1300,
+                  "ELB": 1150, "FRM": 1050, "WRA": 950, "WRB": 950, "FIN": 880, "WT": 1000, "THI": 750, "KNE": 500,
+                  "SHN": 300, "ANK": 80, "HEE": 50, "TOE": 40, "MT5": 40}
+        h = next(v for k, v in height.items() if name.endswith(k))
+        width = 80 if name.endswith(("HD", "WT")) else (180 if name.endswith(("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN")) else 100)
+        base[:, j] = (side * width, 60.0 if name.startswith(("LF", "RF")) or name.endswith(("TOE", "MT5")) else 0.0, h)
+    t = np.arange(n_frames) / fps
+    phase = 2 * np.pi * bpm / 60.0 * t
+    out = np.repeat(base[:, :, None], n_frames, axis=2)
+    out[0] += (150 * np.sin(phase / 2))[None, :]  # sway across two beats
+    out[1] += (300 * np.sin(phase / 4))[None, :]  # travel forward and back
+    out[2] += (20 * np.abs(np.sin(phase / 2)))[None, :]  # rise and fall
+    out += rng.normal(0, 0.5, out.shape)  # marker noise
+    return out
+
+
+def write_c3d(path: Path, markers_mm: np.ndarray, fps: float = MOCAP_FPS, subject: str = SUBJECT) -> None:
+    """Write marker data (3, n_markers, n_frames) [mm] as a C3D file with subject-prefixed labels."""
+    import ezc3d
+
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [fps]
+    c["parameters"]["POINT"]["LABELS"]["value"] = [f"{subject}:{m}" for m in PLUG_IN_GAIT_41[: markers_mm.shape[1]]]
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    pts = np.ones((4, markers_mm.shape[1], markers_mm.shape[2]))
+    pts[:3] = markers_mm
+    c["data"]["points"] = pts
+    c.write(str(path))
+
+
+def build_demo(dst: Path) -> Dataset:
+    """Write the demo dataset to ``dst`` (a new or empty directory)."""
+    import soundfile as sf
+
+    dst = Path(dst)
+    if (dst / "dataset.json").exists() or (dst.exists() and any(dst.iterdir())):
+        raise DatasetError(f"{dst}: exists and is not empty; the demo is written to a new directory")
+    ds = Dataset.create(dst, message="demo dataset")
+    tracks, beats, caus, files, clips, chors, steps = [], [], [], [], [], [], []
+    now = utc_now()
+    for k, t in enumerate(DEMO_TRACKS):
+        buf = io.BytesIO()
+        audio = synth_audio(t)
+        sf.write(buf, audio, SAMPLE_RATE_HZ, format="WAV", subtype="PCM_16")
+        rel, digest = ds.store_bytes(buf.getvalue(), "audio", ".wav")
+        dur = len(audio) / SAMPLE_RATE_HZ
+        tracks.append(Track(t.track_id, t.dance_type, t.title, rel, digest, dur, dur, SAMPLE_RATE_HZ, 1, None))
+        bt = beat_times_s(t)
+        beats += [Beat(t.track_id, "corrected", i, float(x), i // t.beats_per_bar, i % t.beats_per_bar + 1) for i, x in enumerate(bt)]
+
+        # One C3D file per dance type holding its clips back to back, as a capture session would.
+        frames_per_beat = MOCAP_FPS * 60.0 / t.bpm
+        total = int(round(sum(b for _, b in t.caus) * frames_per_beat)) + 1
+        with tempfile.TemporaryDirectory() as tmp:
+            p = Path(tmp) / "demo.c3d"
+            write_c3d(p, synth_markers(total, t.bpm, seed=k))
+            info = probe_c3d(p)
+            c3d_rel, c3d_sha = ds.store_file(p, "c3d", ".c3d")
+        c3d_id = f"demo-{t.dance_type}"
+        files.append(C3dFile(c3d_id, c3d_sha, c3d_rel, info.frame_rate_hz, info.n_frames, info.first_frame, info.n_markers, info.units))
+        start = 0.0
+        for cau, nb in t.caus:
+            end = start + nb * frames_per_beat
+            clips.append(Clip(f"{cau}@{c3d_id}", cau, c3d_id, start, end, MOCAP_FPS, nb, None, None, None))
+            fig, var = (int(x) for x in cau.split("-")[1:])
+            caus.append(Cau(cau, t.dance_type, "motion", nb, fig, var))
+            start = end
+
+        beats_of = dict(t.caus) | {"NIL": 1}
+        specs = [StepSpec(c, beats_of[c]) for c in t.sequence]
+        budget = sum(s.n_beats for s in specs)
+        cid = f"DEMO_{t.dance_type}_1"
+        chors.append(Choreography(cid, 1, cid, t.track_id, t.dance_type, "demo", "approved", float(bt[0]), float(bt[0] + budget * 60.0 / t.bpm), 0, now, "built-in demo", None))
+        steps += make_steps(cid, 1, specs)
+    caus += [Cau(n, None, "special", 1 if n == "NIL" else None, None, None) for n in SPECIAL_TOKENS]
+    caus += [Cau(n, None, "no_motion", None, None, None) for n in NO_MOTION_TOKENS]
+    with ds.transaction("demo dataset") as txn:
+        for name, rows in (("tracks", tracks), ("beats", beats), ("caus", caus), ("c3d_files", files), ("clips", clips), ("choreographies", chors), ("steps", steps)):
+            txn.write(name, frame_from_records(name, rows))
+    return ds
+
+
+def default_demo_path() -> Path:
+    """Where ``choreo annotate`` keeps the demo dataset when none is given."""
+    import os
+
+    base = Path(os.environ.get("CHOREO_HOME", Path.home() / ".cache" / "choreo"))
+    return base / "demo-dataset"
+
+
+def ensure_demo(path: Path | None = None) -> Dataset:
+    path = path or default_demo_path()
+    if (path / "dataset.json").exists():
+        return Dataset.open(path)
+    return build_demo(path)
+
+
+__all__ = ["build_demo", "ensure_demo", "default_demo_path", "DEMO_TRACKS", "beat_times_s", "synth_audio", "write_c3d", "synth_markers"]
