@@ -42,7 +42,7 @@ from filelock import FileLock, Timeout
 import schemas
 from dataset.findings import Finding
 from dataset.records import TABLES
-from dataset.schema import check_table, coerce_frame, empty_frame, from_arrow, to_arrow
+from dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "dataset.json"
@@ -221,16 +221,17 @@ class Dataset:
     def manifest(self) -> Manifest:
         return parse_manifest(self.manifest_path)
 
-    def read(self, table: str, manifest: Manifest | None = None) -> pd.DataFrame:
-        return self.read_tables([table], manifest)[table]
+    def read(self, table: str, manifest: Manifest | None = None, raw: bool = False) -> pd.DataFrame:
+        """A table as typed DataFrame; ``raw`` returns it as stored, for the validator to judge."""
+        return self.read_tables([table], manifest, raw)[table]
 
-    def read_tables(self, tables: list[str] | None = None, manifest: Manifest | None = None) -> dict[str, pd.DataFrame]:
+    def read_tables(self, tables: list[str] | None = None, manifest: Manifest | None = None, raw: bool = False) -> dict[str, pd.DataFrame]:
         """Typed DataFrames of a consistent snapshot (one manifest) of the dataset."""
         names = list(TABLES) if tables is None else tables
         for attempt in range(3):
             m = manifest or self.manifest()
             try:
-                return {name: self._read_table_file(name, m) for name in names}
+                return {name: self._read_table_file(name, m, raw) for name in names}
             except FileNotFoundError:
                 # A writer removed files of an older revision between our manifest read
                 # and the file read; a fresh manifest points at files that exist.
@@ -239,7 +240,7 @@ class Dataset:
                 time.sleep(0.05)
         raise AssertionError("unreachable")
 
-    def _read_table_file(self, table: str, m: Manifest) -> pd.DataFrame:
+    def _read_table_file(self, table: str, m: Manifest, raw: bool = False) -> pd.DataFrame:
         entry = m.tables.get(table)
         if entry is None:
             return empty_frame(table)
@@ -253,10 +254,11 @@ class Dataset:
                 raise
             raise DatasetError(f"{path}: table '{table}' is not a readable Parquet file ({exc})") from None
         df = from_arrow(table, tab)
-        try:
-            return coerce_frame(table, df) if list(df.columns) == list(empty_frame(table).columns) else df
-        except ValueError as exc:
-            raise DatasetError(f"{path}: {exc}") from None
+        if raw:
+            return df
+        if tab.schema.remove_metadata() != arrow_schema(table).remove_metadata():
+            raise DatasetError(f"{path}: table '{table}' does not have the columns and types of schemas/{table}.schema.json; run 'choreo validate' for details")
+        return df
 
     def table_path(self, table: str, m: Manifest | None = None) -> Path:
         return self.resolve((m or self.manifest()).tables[table].path)

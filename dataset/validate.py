@@ -25,7 +25,7 @@ from dataset.choreography import latest
 from dataset.findings import Finding, Severity, sort_findings
 from dataset.media import MediaError, probe_audio
 from dataset.records import PRIMARY_KEYS, TABLES
-from dataset.schema import check_table, record_keys
+from dataset.schema import check_table, coerce_frame
 from dataset.store import Dataset, DatasetError, sha256_file
 from dataset.timebase import implied_tempo_bpm
 
@@ -139,7 +139,7 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
         digest = sha256_file(path)
         if digest != entry.sha256:
             out.add("manifest.checksum", name, entry.path, f"file SHA-256 is {digest[:12]}..., the manifest says {entry.sha256[:12]}...", "restore the file from version control or re-run the command that wrote it")
-        tables[name] = ds.read(name, m)
+        tables[name] = ds.read(name, m, raw=True)
         if len(tables[name]) != entry.rows:
             out.add("manifest.rows", name, entry.path, f"file has {len(tables[name])} rows, the manifest says {entry.rows}", "restore the file or re-run the command that wrote it")
     stages["read"] = time.perf_counter() - t0
@@ -154,6 +154,7 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     rows = sum(len(df) for df in tables.values())
     if structural:  # meaning checks need every column with its type
         return Report(sort_findings(out.findings), rows, time.perf_counter() - t0, m.revision, stages)
+    tables = {name: coerce_frame(name, df) for name, df in tables.items()}
 
     for stage, fn in (("keys", _check_keys), ("references", _check_references), ("time", _check_time), ("agreement", _check_agreement), ("coverage", _check_coverage)):
         t = time.perf_counter()
