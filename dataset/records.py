@@ -34,7 +34,7 @@ CHOREOGRAPHY_STATUSES = ("draft", "submitted", "approved")
 BEAT_GRIDS = ("detected", "corrected")
 CAU_KINDS = ("motion", "special", "no_motion")
 
-ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:@+-]*$"
+ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.:@#+-]*$"
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
 # A dataset-relative POSIX path: no leading '/', no drive letter, no backslash, no '..'.
 REL_PATH_PATTERN = r"^(?![A-Za-z]:)(?!/)(?!.*\\)(?!(.*/)?\.\.(/|$)).+$"
