@@ -58,7 +58,7 @@ def cmd_validate(a: argparse.Namespace) -> int:
         print(codes_table())
         return EXIT_OK
     if not a.ds:
-        raise _usage("validate needs a dataset directory")
+        raise _UsageError("validate needs a dataset directory")
     report = validate(Dataset.open(a.ds), check_files=not a.no_files, decode_audio=not a.no_decode, workers=a.workers)
     if a.format == "json":
         print(json.dumps([f.as_dict() for f in report.findings], indent=2))
@@ -76,11 +76,7 @@ def cmd_annotate(a: argparse.Namespace) -> int:
 
 
 class _UsageError(Exception):
-    pass
-
-
-def _usage(msg: str) -> _UsageError:
-    return _UsageError(msg)
+    """A missing or contradictory argument (exit code 2)."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -151,7 +151,7 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
     if missing:
         add("schema.column_missing", "*", f"columns {missing} are missing", f"write every column of schemas/{table}.schema.json")
     if extra:
-        add("schema.column_unknown", "*", f"columns {extra} are not in the schema", f"drop them or add them to dataset/records.py")
+        add("schema.column_unknown", "*", f"columns {extra} are not in the schema", "drop them or add them to dataset/records.py")
     if missing:
         return findings
 

@@ -42,7 +42,7 @@ from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFi
 from dataset.choreography import latest, make_steps, StepSpec
 from dataset.schema import frame_from_records
 from dataset.store import Dataset, DatasetError, atomic_write_bytes, utc_now
-from dataset.timebase import RELEASE_MOCAP_FPS, RELEASE_MUSIC_FPS, music_frame_to_s, s_to_music_frame
+from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
 CSV_COLUMNS = ["c3d_file", "movement_tag", "fake_start_frame", "fake_end_frame", "start_frame", "end_frame", "beats"]

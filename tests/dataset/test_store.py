@@ -1,13 +1,9 @@
-import json
 import multiprocessing as mp
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from dataset.choreography import StepSpec, create_choreography, history, latest, restore_revision, save_revision, steps_of
