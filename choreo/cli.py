@@ -36,7 +36,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
 def cmd_import(a: argparse.Namespace) -> int:
     from dataset.recipes.choreonet import import_release
 
-    summary = import_release(Path(a.src), Path(a.dst), progress=lambda m: print(f"  {m}", file=sys.stderr), decode_audio=not a.no_decode)
+    summary = import_release(Path(a.src), Path(a.dst), show_progress=sys.stderr.isatty(), decode_audio=not a.no_decode)
     print(summary.as_text())
     return EXIT_OK
 

@@ -31,10 +31,11 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jsonschema
 import pandas as pd
+from tqdm import tqdm
 
 import schemas
 from dataset.media import MediaError, probe_audio, probe_c3d
@@ -229,7 +230,7 @@ def _merge(old: pd.DataFrame, new: pd.DataFrame, key: str) -> pd.DataFrame:
 
 
 def import_release(
-    src: Path, dst: Path, progress: Callable[[str], None] | None = None, decode_audio: bool = True
+    src: Path, dst: Path, show_progress: bool = False, decode_audio: bool = True
 ) -> ImportSummary:
     """Import the release at ``src`` into the dataset ``dst`` (created if absent)."""
     src, dst = Path(src), Path(dst)
@@ -239,23 +240,31 @@ def import_release(
         raise DatasetError(f"{dst}: exists, is not empty and holds no dataset; choose an empty or new directory")
     try:
         ds = Dataset.create(dst, message=f"import {src}") if created else Dataset.open(dst)
-        return _import_into(ds, src, release, progress or (lambda _m: None), decode_audio)
+        with tqdm(desc="import files", unit="file", disable=not show_progress, leave=False) as bar:
+            return _import_into(ds, src, release, bar, decode_audio)
     except BaseException:
         if created:
             shutil.rmtree(dst, ignore_errors=True)  # a failed first import leaves nothing behind
         raise
 
 
-def _import_into(ds: Dataset, src: Path, release: Release, progress: Callable[[str], None], decode_audio: bool) -> ImportSummary:
+def _import_into(ds: Dataset, src: Path, release: Release, bar: tqdm, decode_audio: bool) -> ImportSummary:
     summary = ImportSummary(ds.root, missing=list(release.missing))
+    wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
+    stems = {c.c3d_file for c in release.clips}
+    if (src / "raw_c3d").is_dir():
+        stems |= {p.stem for p in (src / "raw_c3d").glob("*.c3d")}
+    bar.reset(total=len(wanted) + len(stems))
     known = ds.read_tables(["tracks", "c3d_files"])
     known_audio = {r.sha256: r for r in known["tracks"].itertuples() if isinstance(r.sha256, str)}
     known_c3d = {r.sha256: r for r in known["c3d_files"].itertuples() if isinstance(r.sha256, str)}
 
     # Tracks: one per (type, dance_id) the dances use.
     tracks: list[Track] = []
-    for t, did in sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1])):
+    for t, did in wanted:
         rel = f"music/{t}/{did}.mp3"
+        bar.set_postfix_str(rel)
+        bar.update()
         p = src / rel
         tid = f"{t}-{did}"
         title = f"{DANCE_TYPES[t]} {did}"
@@ -269,7 +278,6 @@ def _import_into(ds: Dataset, src: Path, release: Release, progress: Callable[[s
             summary.files_known += 1
             tracks.append(Track(tid, t, title, stored, digest, float(prev.duration_s), float(prev.header_duration_s), int(prev.sample_rate_hz), int(prev.n_channels), did))
             continue
-        progress(f"audio {rel}")
         try:
             info = probe_audio(p, decode=decode_audio)
         except MediaError as exc:
@@ -278,13 +286,12 @@ def _import_into(ds: Dataset, src: Path, release: Release, progress: Callable[[s
         tracks.append(Track(tid, t, title, stored, digest, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, did))
 
     # C3D files: those the clips name and any others in raw_c3d/.
-    stems = {c.c3d_file for c in release.clips}
-    if (src / "raw_c3d").is_dir():
-        stems |= {p.stem for p in (src / "raw_c3d").glob("*.c3d")}
     c3d_rows: list[C3dFile] = []
     rates: dict[str, float] = {}
     for stem in sorted(stems):
         p = src / "raw_c3d" / f"{stem}.c3d"
+        bar.set_postfix_str(f"raw_c3d/{stem}.c3d")
+        bar.update()
         if not p.exists():
             summary.missing.append(f"raw_c3d/{stem}.c3d")
             c3d_rows.append(C3dFile(stem, None, None, None, None, None, None, None))
@@ -295,7 +302,6 @@ def _import_into(ds: Dataset, src: Path, release: Release, progress: Callable[[s
             summary.files_known += 1
             c3d_rows.append(C3dFile(stem, digest, stored, prev.frame_rate_hz, prev.n_frames, prev.first_frame, prev.n_markers, prev.units))
         else:
-            progress(f"c3d {stem}.c3d")
             try:
                 info = probe_c3d(p)
             except MediaError as exc:
