@@ -1,0 +1,1 @@
+"""CAU prediction models (ChoreoNet and its baselines), one subpackage per model family."""
