@@ -52,6 +52,24 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
     return AudioInfo(info.samplerate, info.channels, header_s if header_s > 0 else decoded_s, decoded_s)
 
 
+def decode_audio(path: Path) -> tuple[np.ndarray, int]:
+    """All samples of an audio file, (n, channels) float32, and the sample rate [Hz]."""
+    import soundfile as sf
+
+    try:
+        with sf.SoundFile(str(path)) as fh:
+            rate = fh.samplerate
+            blocks = []
+            # Read until the decoder stops (see probe_audio): truncated files give what decodes.
+            while (block := fh.read(1 << 18, dtype="float32", always_2d=True)).shape[0] > 0:
+                blocks.append(block)
+    except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
+        raise MediaError(f"{path}: not a readable audio file ({exc})") from None
+    if not blocks:
+        raise MediaError(f"{path}: audio holds no samples")
+    return np.concatenate(blocks), int(rate)
+
+
 @dataclass(frozen=True)
 class C3dInfo:
     frame_rate_hz: float

@@ -193,6 +193,131 @@ PRIMARY_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
+# -- music features (issue 3) --
+
+FEATURE_KINDS = ("activations", "chroma", "tracking")
+
+
+@dataclass(frozen=True)
+class FeatureFile:
+    """A cached feature file of one audio file, keyed by the audio's SHA-256, its kind and its settings."""
+
+    audio_sha256: str = _f("SHA-256 of the audio the features were computed from.", pattern=SHA256_PATTERN)
+    kind: str = _f("'activations' (beat, onset, downbeat RNNs at 100 fps), 'chroma' (deep chroma at 10 fps) or 'tracking' (DBN beats and bar positions).", enum=FEATURE_KINDS)
+    settings_key: str = _f("Hash of the settings and versions that produced the file.", pattern=r"^[0-9a-f]{16}$")
+    settings_json: str = _f("Those settings, as JSON.", min_length=2)
+    path: str = _f("Parquet file relative to the dataset.", pattern=REL_PATH_PATTERN)
+    fps: float | None = _f("Frame rate of frame-wise features [fps]; null for tracking results.", exclusive_minimum=0)
+    n_rows: int = _f("Rows in the file (frames, or beats for tracking).", minimum=0)
+    duration_s: float = _f("Length of the decoded audio the features cover [s].", minimum=0)
+    compute_s: float = _f("Wall time spent computing the file [s].", minimum=0)
+    created_at: str = _f("When it was computed, UTC ISO 8601.", pattern=TIMESTAMP_PATTERN)
+
+
+TABLES.update({"features": FeatureFile})
+PRIMARY_KEYS.update({"features": ("audio_sha256", "kind", "settings_key")})
+
+
 def columns(table: str) -> list[str]:
     """Column names of a table, in order."""
     return [f.name for f in dataclasses.fields(TABLES[table])]
+
+
+# -- motion capture (issue 4) --
+# Derived motion-capture tables. Per-frame data (joint centres, rotations) lives in
+# content-addressed blobs under skeleton/ referenced from `skeletons` rows; the
+# tables hold what is queried: per-marker gaps, bone lengths, beats, summaries.
+SETTINGS_HASH_PATTERN = r"^[0-9a-f]{16}$"
+
+
+@dataclass(frozen=True)
+class C3dMarker:
+    """One marker (point) of a C3D file, with its gaps as stored in the file (before any filling)."""
+
+    c3d_id: str = _f("C3D file key.", pattern=ID_PATTERN)
+    marker_index: int = _f("Position of the point in the file's POINT:LABELS, from 0.", minimum=0)
+    label: str = _f("Marker label without the subject prefix, e.g. 'LFHD'.", min_length=1)
+    raw_label: str = _f("Label as stored, e.g. 'vskvsk2:LFHD'.", min_length=1)
+    subject: str | None = _f("Subject prefix of the label (text before ':'); null when unprefixed.")
+    n_missing_frames: int = _f("Frames where the marker is missing (NaN, negative residual or exactly (0, 0, 0)) [frames].", minimum=0)
+    missing_share: float = _f("n_missing_frames / the file's n_frames.", minimum=0)
+    n_gaps: int = _f("Runs of consecutive missing frames.", minimum=0)
+    longest_gap_frames: int = _f("Length of the longest run of missing frames [frames].", minimum=0)
+    longest_gap_start_frame: int | None = _f("First mocap frame of the longest gap; null without gaps [frames].", minimum=0)
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A skeleton solved from one C3D file's markers with given solver settings; frames in a blob."""
+
+    c3d_id: str = _f("C3D file key.", pattern=ID_PATTERN)
+    settings_hash: str = _f("First 16 hex digits of the SHA-256 of the solver version, settings and marker mapping.", pattern=SETTINGS_HASH_PATTERN)
+    c3d_sha256: str = _f("SHA-256 of the C3D file solved; a different file under the same key means the row is stale.", pattern=SHA256_PATTERN)
+    solver: str = _f("Solver name and version, e.g. 'plug-in-gait/1'.", min_length=1)
+    path: str = _f("NPZ blob with the per-frame data (skeleton/<sha256>.npz), relative to the dataset.", pattern=REL_PATH_PATTERN)
+    subject: str | None = _f("Subject prefix of the markers; null when unprefixed.")
+    frame_rate_hz: float = _f("Frame rate of the solved frames [Hz].", exclusive_minimum=0)
+    n_frames: int = _f("Frames solved (all stored frames of the file) [frames].", minimum=1)
+    n_joints: int = _f("Joints of the skeleton, end sites included.", minimum=1)
+    solved_share: float = _f("Share of (frame, joint) rotations solved.", minimum=0)
+    fk_mean_error_mm: float | None = _f("Mean distance between forward-kinematics and solved joint centres [mm]; null when none solved.", minimum=0)
+    fk_p95_error_mm: float | None = _f("95th percentile of that distance [mm].", minimum=0)
+    unsolved: str | None = _f("What could not be solved and why ('; '-separated); null when everything was.")
+    created_at: str = _f("When the skeleton was solved, UTC ISO 8601.", pattern=TIMESTAMP_PATTERN)
+
+
+@dataclass(frozen=True)
+class SkeletonBone:
+    """One joint of a solved skeleton: its parent and rest offset, i.e. the subject's bone."""
+
+    c3d_id: str = _f("C3D file key.", pattern=ID_PATTERN)
+    settings_hash: str = _f("Solver settings hash of the skeleton.", pattern=SETTINGS_HASH_PATTERN)
+    joint: str = _f("Joint name, e.g. 'LKnee'.", min_length=1)
+    parent: str | None = _f("Parent joint; null for the root ('Hips').")
+    offset_x_mm: float = _f("Rest offset from the parent joint, parent segment frame x (forward) [mm].")
+    offset_y_mm: float = _f("Rest offset, parent frame y (left) [mm].")
+    offset_z_mm: float = _f("Rest offset, parent frame z (up) [mm].")
+    length_mm: float = _f("Bone length: norm of the offset [mm].", minimum=0)
+    solved_share: float = _f("Share of frames where the joint's position and rotation were solved.", minimum=0)
+
+
+@dataclass(frozen=True)
+class KinematicBeat:
+    """A moment of sudden limb deceleration in a clip (a local minimum of end-effector speed)."""
+
+    clip_id: str = _f("Clip key.", pattern=ID_PATTERN)
+    beat_index: int = _f("Order of the kinematic beat in the clip, from 0.", minimum=0)
+    frame: float = _f("Mocap frame of the beat in the clip's C3D file (see dataset.timebase) [frames].", minimum=0)
+    time_s: float = _f("Time of the beat from the clip's start_frame [s].", minimum=0)
+    speed_mm_s: float = _f("Smoothed summed end-effector speed at the beat [mm/s].", minimum=0)
+    drop_mm_s: float = _f("How far the speed fell into this minimum (prominence) [mm/s].", minimum=0)
+
+
+@dataclass(frozen=True)
+class ClipKinematics:
+    """Kinematic-beat summary of a clip, against the beats the clip is said to last."""
+
+    clip_id: str = _f("Clip key.", pattern=ID_PATTERN)
+    c3d_sha256: str = _f("SHA-256 of the C3D file the beats were detected in.", pattern=SHA256_PATTERN)
+    method: str = _f("Detector and its settings, e.g. 'speed-minima/1 effectors=... sigma_s=0.05 ...'.", min_length=1)
+    n_kinematic_beats: int = _f("Kinematic beats detected in the clip.", minimum=0)
+    n_beats: int | None = _f("The clip's beats (musical); null when the clip has none.", minimum=1)
+    kinematic_per_musical_beat: float | None = _f("n_kinematic_beats / n_beats; null without n_beats.", minimum=0)
+    beat_hit_share: float | None = _f("Share of the clip's evenly spaced musical beats with a kinematic beat within tolerance_s.", minimum=0)
+    tolerance_s: float = _f("Tolerance of beat_hit_share [s].", exclusive_minimum=0)
+
+
+TABLES.update({
+    "c3d_markers": C3dMarker,
+    "skeletons": Skeleton,
+    "skeleton_bones": SkeletonBone,
+    "kinematic_beats": KinematicBeat,
+    "clip_kinematics": ClipKinematics,
+})
+PRIMARY_KEYS.update({
+    "c3d_markers": ("c3d_id", "marker_index"),
+    "skeletons": ("c3d_id", "settings_hash"),
+    "skeleton_bones": ("c3d_id", "settings_hash", "joint"),
+    "kinematic_beats": ("clip_id", "beat_index"),
+    "clip_kinematics": ("clip_id",),
+})

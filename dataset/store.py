@@ -302,6 +302,20 @@ class Dataset:
             atomic_write_bytes(dst, data)
         return rel, digest
 
+    def write_blob(self, rel: str, data: bytes) -> None:
+        """Write a file at a dataset-relative path atomically (caches keyed by name, e.g. features)."""
+        atomic_write_bytes(self.resolve(rel), data)
+
+    def read_parquet(self, rel: str) -> pd.DataFrame:
+        """A Parquet file of the dataset that is not a table (e.g. cached features)."""
+        path = self.resolve(rel)
+        try:
+            return pq.read_table(path).to_pandas()
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: file is missing; re-run the command that computes it") from None
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise DatasetError(f"{path}: not a readable Parquet file ({exc})") from None
+
     # -- writing -------------------------------------------------------------------
     def _lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
         lock = FileLock(str(self.root / LOCK_NAME), timeout=timeout_s)

@@ -24,7 +24,7 @@ from dataset.choreography import latest
 from dataset.findings import Finding, Severity, sort_findings
 from dataset.media import MediaError, probe_audio
 from dataset.records import PRIMARY_KEYS, TABLES
-from dataset.schema import check_table, coerce_frame
+from dataset.schema import check_table, coerce_frame, empty_frame
 from dataset.store import Dataset, DatasetError, sha256_file
 from dataset.timebase import implied_tempo_bpm
 
@@ -69,7 +69,9 @@ CODES: dict[str, tuple[Severity, str]] = {
     "time.tempo": ("warning", "a dance's beats imply a tempo far from its dance type's (tempo octave suspected when about 2x or 0.5x)"),
     "time.grid_order": ("error", "a beat grid is not numbered 0..n-1 in increasing time"),
     "time.grid_beyond_audio": ("error", "a beat lies after the audio ends"),
-    "time.grid_budget": ("warning", "a dance's beat budget does not fit the beats of the grid in its span"),
+    "time.grid_budget": ("warning", "a dance's beat budget does not fit the beats of the grid in its span (tempo octave suspected when about 2x or 0.5x)"),
+    "align.start_offset": ("warning", "a dance starts more than a quarter beat away from the nearest grid beat"),
+    "align.beyond_grid": ("warning", "placed beat by beat on the grid, a dance runs past the grid's last beat (annotation beyond the audio)"),
     "agree.step_beats": ("warning", "a step's beats differ from its CAU's clip"),
     "agree.library_beats": ("warning", "the library's beats for a CAU differ from its clip's"),
     "agree.clip_tempo": ("warning", "a clip's frames per beat imply a tempo far from its dance type's"),
@@ -82,6 +84,7 @@ CODES: dict[str, tuple[Severity, str]] = {
     "file.audio_unreadable": ("error", "an audio file does not decode"),
     "file.audio_length": ("error", "audio decodes to a length other than the track's duration_s"),
     "file.audio_truncated": ("error", "audio decodes to much less (or more) than its header claims"),
+    "file.audio_short": ("warning", "audio is shorter than the 10 s music window the CAU models encode"),
 }
 
 TEMPO_TOLERANCE = 1.4  # ratio to the type's median beyond which a tempo is flagged
@@ -89,6 +92,8 @@ OCTAVE_BANDS = ((1.7, 2.3), (0.43, 0.59))
 AUDIO_LENGTH_TOLERANCE_S = 0.5
 TRUNCATION_TOLERANCE_S = 1.0
 END_TOLERANCE_S = 0.05
+START_OFFSET_BEATS = 0.25
+MIN_AUDIO_S = 10.0  # ChoreoNet's music window
 MIN_DANCES_FOR_TEMPO = 3
 
 
@@ -130,8 +135,9 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     tables: dict[str, pd.DataFrame] = {}
     for name in TABLES:
         entry = m.tables.get(name)
-        if entry is None:
-            raise DatasetError(f"{ds.manifest_path}: table '{name}' is not in the manifest")
+        if entry is None:  # a table newer than the dataset: empty until something writes it
+            tables[name] = empty_frame(name)
+            continue
         path = ds.resolve(entry.path)
         if not path.exists():
             raise DatasetError(f"{path}: table file of '{name}' named by the manifest is missing")
@@ -146,7 +152,7 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     t = time.perf_counter()
     structural = False
     for name, df in tables.items():
-        found = check_table(name, df, m.tables[name].path)
+        found = check_table(name, df, m.tables[name].path if name in m.tables else name)
         out.findings.extend(found)
         structural |= any(f.code.startswith("schema.column") or f.code == "schema.type" for f in found)
     stages["schema"] = time.perf_counter() - t
@@ -333,6 +339,9 @@ def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
             out.add("time.nil_beats", "steps", _step_key(r.name, r.position, r.cau), f"NIL lasts {r.n_beats} beats; NIL means 'wait one beat'", f"replace it with {r.n_beats} NIL steps of 1 beat")
 
     tracks = tables["tracks"].drop_duplicates("track_id").set_index("track_id")
+    for tid, d in tracks["duration_s"].dropna().items():
+        if d < MIN_AUDIO_S:
+            out.add("file.audio_short", "tracks", str(tid), f"audio lasts {d:.2f} s, shorter than the {MIN_AUDIO_S:.0f} s music window", "use a longer recording")
     dur = ch["track_id"].map(tracks["duration_s"]).astype("Float64")
     for r, d in zip(ch.itertuples(), dur):
         if not pd.isna(r.end_s) and r.end_s <= r.start_s:
@@ -368,25 +377,29 @@ def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
 
 
 def _check_grid_budget(ch: pd.DataFrame, steps: pd.DataFrame, grids: pd.DataFrame, out: _Collector) -> None:
-    """Once a grid exists: the dance's beat budget against the grid's beats in its span."""
+    """Once a grid exists: place each dance on it (dataset.music.align) and report a poor fit."""
+    from dataset.music.align import align_dance
+
     budget = steps.groupby("choreography_id")["n_beats"].sum()
     chosen = {}
     for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
         if grid == "corrected" or tid not in chosen:
             chosen[tid] = (grid, gg["time_s"].to_numpy(dtype=float))
     for r in ch.itertuples():
-        if r.track_id not in chosen or pd.isna(r.end_s) or r.choreography_id not in budget.index:
+        if r.track_id not in chosen or r.choreography_id not in budget.index:
             continue
         grid, tm = chosen[r.track_id]
         if tm.size < 2:
             continue
-        half = float(np.median(np.diff(tm))) / 2
-        in_span = int(((tm >= r.start_s - half) & (tm < r.end_s - half)).sum())
-        need = int(budget[r.choreography_id])
-        if in_span == 0 or abs(need - in_span) > max(1, 0.05 * in_span):
-            ratio = need / in_span if in_span else float("inf")
-            verdict = f"; {_tempo_verdict(ratio)}" if in_span else ""
-            out.add("time.grid_budget", "choreographies", r.name, f"the steps need {need} beats but the {grid} grid has {in_span} beats in [{r.start_s:.2f}, {r.end_s:.2f}) s{verdict}", "correct the grid (halve/double/shift) or the steps' beats")
+        end_s = None if pd.isna(r.end_s) else float(r.end_s)
+        a = align_dance(float(r.start_s), end_s, int(budget[r.choreography_id]), tm)
+        if abs(a.start_offset_beats) > START_OFFSET_BEATS:
+            out.add("align.start_offset", "choreographies", r.name, f"starts at {r.start_s:.2f} s, {a.start_offset_s:+.3f} s ({a.start_offset_beats:+.2f} beats) from the nearest {grid} beat {a.nearest_beat} at {tm[a.nearest_beat]:.2f} s", "move the start onto the beat, or correct the grid's phase")
+        if end_s is not None and (a.grid_beats_in_span == 0 or abs(a.need_beats - a.grid_beats_in_span) > max(1, 0.05 * a.grid_beats_in_span)):
+            verdict = f"; {_tempo_verdict(a.budget_ratio)}" if a.grid_beats_in_span else ""
+            out.add("time.grid_budget", "choreographies", r.name, f"the steps need {a.need_beats} beats but the {grid} grid has {a.grid_beats_in_span} beats in [{r.start_s:.2f}, {end_s:.2f}) s ({a.budget_ratio:.2f}x){verdict}", "correct the grid (halve/double/shift) or the steps' beats")
+        if a.beats_beyond_grid > 0:
+            out.add("align.beyond_grid", "choreographies", r.name, f"placed beat by beat from {grid} beat {a.nearest_beat}, the {a.need_beats} beats of the steps end at grid beat {a.placed_end_beat}, {a.beats_beyond_grid} beats past the grid's last beat ({a.grid_length} beats, last at {tm[-1]:.2f} s)", "shorten the dance, or check the grid and the audio's end")
 
 
 def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:

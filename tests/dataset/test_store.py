@@ -16,7 +16,9 @@ SPECS = [StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3)]
 def test_create_then_open_empty(tmp_path):
     ds = Dataset.create(tmp_path / "ds")
     m = Dataset.open(tmp_path / "ds").manifest()
-    assert m.revision == 0 and set(m.tables) == {"tracks", "beats", "caus", "c3d_files", "clips", "choreographies", "steps"}
+    from dataset.records import TABLES
+
+    assert m.revision == 0 and set(m.tables) == set(TABLES)
     assert all(e.rows == 0 for e in m.tables.values())
     assert validate(ds).findings == []
 

@@ -158,6 +158,9 @@ CASES = {
     "file.checksum": lambda ds: overwrite_audio(audio_path(ds).read_bytes()[:-2] + b"\0\0")(ds),
     "file.audio_unreadable": overwrite_audio(b"this is not audio at all" * 100),
     "file.audio_length": set_cell("tracks", "duration_s", 10.0, track_id="demo-waltz"),
+    "file.audio_short": set_cell("tracks", "duration_s", 5.0, track_id="demo-waltz"),
+    "align.start_offset": lambda ds: edit(ds, "choreographies", lambda df: df.assign(start_s=df["start_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0), end_s=df["end_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0))),
+    "align.beyond_grid": lambda ds: edit(ds, "beats", lambda df: df[~((df["track_id"] == "demo-waltz") & (df["beat_index"] >= 30))]),
 }
 # Covered by the real release (a truncated MP3 is not easy to fake honestly): file.audio_truncated.
 REAL_ONLY = {"file.audio_truncated"}

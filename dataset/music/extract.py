@@ -1,0 +1,261 @@
+"""Music features with madmom: deep chroma, beat, onset and downbeat activations, beats and bars.
+
+Pure computation on in-memory samples; :mod:`dataset.music.pipeline` reads files
+and stores results. Two implementations give the same numbers:
+
+* :func:`extract_naive` runs each madmom processor on its own, as madmom's
+  examples do (each builds its own signal, STFT and filterbank);
+* :func:`extract` decodes and resamples once and shares the front end: the three
+  RNN processors (beats [1], onsets [2], downbeats [3]) frame the signal at
+  100 fps with the same frame sizes (1024, 2048, 4096) and window, so the STFT
+  magnitude of each frame size is computed once, and the 6-band filterbank is
+  shared by beats, onsets and the 2048-frame part of downbeats. Only the log
+  compression and differences, which differ between processors, are applied
+  per processor. A test checks both give the same activations.
+
+Settings that change results (tempo range, beats per bar) are part of
+:class:`TrackingSettings`; the activations do not depend on them, so changing
+a tempo range re-runs only the DBN trackers.
+
+[1] S. Böck, M. Schedl, "Enhanced Beat Tracking with Context-Aware Neural Networks", DAFx 2011.
+[2] J. Schlüter, S. Böck, "Improved Musical Onset Detection with Convolutional Neural Networks", ICASSP 2014
+    (madmom's offline RNN onset model: S. Böck et al., "Online Real-time Onset Detection with RNNs", DAFx 2012).
+[3] S. Böck, F. Krebs, G. Widmer, "Joint Beat and Downbeat Tracking with Recurrent Neural Networks", ISMIR 2016.
+Deep chroma: F. Korzeniowski, G. Widmer, "Feature Learning for Chord Recognition: The Deep Chroma Extractor", ISMIR 2016.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from math import gcd
+
+import numpy as np
+
+EXTRACTOR_VERSION = "1"
+SAMPLE_RATE_HZ = 44100  # what madmom's networks were trained on
+ACT_FPS = 100  # beat, onset and downbeat activations [fps]
+CHROMA_FPS = 10  # deep chroma [fps]
+FRAME_SIZES = (1024, 2048, 4096)
+DOWNBEAT_BANDS = {1024: 3, 2048: 6, 4096: 12}
+MIN_AUDIO_S = 10.0  # ChoreoNet's encoder window; shorter audio gets a warning
+
+
+def madmom_version() -> str:
+    import madmom
+
+    return str(madmom.__version__)
+
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    """What the DBN trackers are told: tempo range [bpm] and beats per bar."""
+
+    min_bpm: float
+    max_bpm: float
+    beats_per_bar: int
+    transition_lambda: float = 100.0  # madmom's default tempo-change penalty
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_bpm < self.max_bpm:
+            raise ValueError(f"tempo range must satisfy 0 < min < max, got {self.min_bpm}-{self.max_bpm} bpm")
+        if self.beats_per_bar < 2:
+            raise ValueError(f"beats per bar must be at least 2, got {self.beats_per_bar}")
+
+    def key(self) -> str:
+        return settings_key({"tracking": asdict(self)})
+
+
+def activation_settings() -> dict:
+    """Everything the activations depend on (for the cache key)."""
+    return {"extractor": EXTRACTOR_VERSION, "madmom": madmom_version(), "sample_rate_hz": SAMPLE_RATE_HZ,
+            "frame_sizes": FRAME_SIZES, "act_fps": ACT_FPS, "chroma_fps": CHROMA_FPS}
+
+
+def settings_key(settings: dict) -> str:
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass
+class Activations:
+    """Frame-wise features of one track."""
+
+    beat: np.ndarray  # (n_act,) beat activation at ACT_FPS
+    onset: np.ndarray  # (n_act,) onset activation at ACT_FPS
+    downbeat: np.ndarray  # (n_act, 2) [beat, downbeat] activations of the downbeat RNN at ACT_FPS
+    chroma: np.ndarray  # (n_chroma, 12) deep chroma at CHROMA_FPS, C..B
+    duration_s: float
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class Tracked:
+    """Beats and bars of one track."""
+
+    beat_times_s: np.ndarray  # (n_beats,) DBN beat tracker
+    beat_in_bar: np.ndarray  # (n_beats,) 1 = downbeat, from the downbeat tracker; 0 where it found no match
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def to_mono_44k(samples: np.ndarray, sample_rate_hz: int) -> np.ndarray:
+    """(n,) float32 mono at 44.1 kHz from (n,) or (n, channels) samples at any rate.
+
+    Channels are averaged; resampling is polyphase (scipy), so no ffmpeg is needed.
+    """
+    from scipy.signal import resample_poly
+
+    x = np.asarray(samples, dtype=np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1, dtype=np.float32)
+    if x.ndim != 1:
+        raise ValueError(f"samples must be (n,) or (n, channels), got shape {np.shape(samples)}")
+    if sample_rate_hz != SAMPLE_RATE_HZ:
+        g = gcd(int(sample_rate_hz), SAMPLE_RATE_HZ)
+        x = resample_poly(x, SAMPLE_RATE_HZ // g, int(sample_rate_hz) // g).astype(np.float32)
+    return x
+
+
+@cache
+def _networks(threads: int = 1):
+    """The four madmom network ensembles, loaded once per process."""
+    from madmom.audio.chroma import DeepChromaProcessor
+    from madmom.ml.nn import NeuralNetworkEnsemble, average_predictions
+    from madmom.models import BEATS_BLSTM, DOWNBEATS_BLSTM, ONSETS_BRNN
+
+    _quiet_onnxruntime()
+    beat = NeuralNetworkEnsemble.load(BEATS_BLSTM, ensemble_fn=average_predictions, intra_op_num_threads=threads)
+    onset = NeuralNetworkEnsemble.load(ONSETS_BRNN, intra_op_num_threads=threads)
+    down = NeuralNetworkEnsemble.load(DOWNBEATS_BLSTM, intra_op_num_threads=threads)
+    chroma = DeepChromaProcessor(intra_op_num_threads=threads)
+    return beat, onset, down, chroma
+
+
+def _quiet_onnxruntime() -> None:
+    # The ONNX models declare 1-d outputs and return 2-d ones; onnxruntime warns about it
+    # on every call, which would bury the progress bar. Errors still show.
+    try:
+        import onnxruntime
+
+        onnxruntime.set_default_logger_severity(3)
+    except ImportError:
+        pass
+
+
+def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
+    """All activations of one track, sharing the STFT front end between processors."""
+    from madmom.audio.signal import FramedSignal, Signal
+    from madmom.audio.spectrogram import FilteredSpectrogram, LogarithmicSpectrogram, Spectrogram, SpectrogramDifferenceProcessor
+    from madmom.audio.stft import ShortTimeFourierTransform
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    x = to_mono_44k(samples, sample_rate_hz)
+    sig = Signal(x, sample_rate=SAMPLE_RATE_HZ, num_channels=1)
+    timings["resample"] = time.perf_counter() - t
+    beat_nn, onset_nn, down_nn, chroma_proc = _networks(threads)
+
+    t = time.perf_counter()
+    beat_parts, onset_parts, down_parts = [], [], []
+    for fs in FRAME_SIZES:
+        # The processor (not the bare class) stacks the spectrogram beside its difference, as the
+        # networks expect. New ones per frame size: a processor caches diff_frames from its first input.
+        diff_beat = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
+        diff_onset = SpectrogramDifferenceProcessor(diff_ratio=0.25, positive_diffs=True, stack_diffs=np.hstack)
+        diff_down = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
+        stft = ShortTimeFourierTransform(FramedSignal(sig, frame_size=fs, fps=ACT_FPS))
+        spec = Spectrogram(stft)
+        del stft  # the complex STFT is the largest array; free it before filtering
+        six = FilteredSpectrogram(spec, num_bands=6, fmin=30, fmax=17000, norm_filters=True)
+        log1 = LogarithmicSpectrogram(six, mul=1, add=1)
+        beat_parts.append(diff_beat(log1))
+        log5 = LogarithmicSpectrogram(six, mul=5, add=1)
+        onset_parts.append(diff_onset(log5))
+        if DOWNBEAT_BANDS[fs] == 6:
+            dlog = log1
+        else:
+            dfilt = FilteredSpectrogram(spec, num_bands=DOWNBEAT_BANDS[fs], fmin=30, fmax=17000, norm_filters=True)
+            dlog = LogarithmicSpectrogram(dfilt, mul=1, add=1)
+        down_parts.append(diff_down(dlog))
+        del spec
+    timings["front_end"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    beat = np.asarray(beat_nn(np.hstack(beat_parts)), dtype=np.float32)
+    timings["beat_rnn"] = time.perf_counter() - t
+    t = time.perf_counter()
+    onset = np.asarray(onset_nn(np.hstack(onset_parts)), dtype=np.float32)
+    timings["onset_rnn"] = time.perf_counter() - t
+    t = time.perf_counter()
+    down = np.delete(np.asarray(down_nn(np.hstack(down_parts)), dtype=np.float32), 0, axis=1)  # drop 'no beat'
+    timings["downbeat_rnn"] = time.perf_counter() - t
+    t = time.perf_counter()
+    chroma = np.asarray(chroma_proc(sig), dtype=np.float32)
+    timings["chroma"] = time.perf_counter() - t
+    return Activations(beat, onset, down, chroma, len(x) / SAMPLE_RATE_HZ, timings)
+
+
+def extract_naive(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
+    """The same activations with each madmom processor run on its own (the baseline)."""
+    from madmom.audio.chroma import DeepChromaProcessor
+    from madmom.audio.signal import Signal
+    from madmom.features.beats import RNNBeatProcessor
+    from madmom.features.downbeats import RNNDownBeatProcessor
+    from madmom.features.onsets import RNNOnsetProcessor
+
+    _quiet_onnxruntime()
+    timings: dict[str, float] = {}
+    out = {}
+    for name, make in (("beat", RNNBeatProcessor), ("onset", RNNOnsetProcessor), ("downbeat", RNNDownBeatProcessor), ("chroma", DeepChromaProcessor)):
+        t = time.perf_counter()
+        sig = Signal(to_mono_44k(samples, sample_rate_hz), sample_rate=SAMPLE_RATE_HZ, num_channels=1)
+        out[name] = np.asarray(make(intra_op_num_threads=threads)(sig), dtype=np.float32)
+        timings[name] = time.perf_counter() - t
+    n = len(to_mono_44k(samples, sample_rate_hz)) / SAMPLE_RATE_HZ
+    return Activations(out["beat"], out["onset"], out["downbeat"], out["chroma"], n, timings)
+
+
+def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
+    """Beat times (DBN beat tracker) with bar positions (DBN downbeat tracker) in the tempo range."""
+    from madmom.features.beats import DBNBeatTrackingProcessor
+    from madmom.features.downbeats import DBNDownBeatTrackingProcessor
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    beats = DBNBeatTrackingProcessor(min_bpm=settings.min_bpm, max_bpm=settings.max_bpm, fps=ACT_FPS,
+                                     transition_lambda=settings.transition_lambda)(act.beat)
+    timings["beat_dbn"] = time.perf_counter() - t
+    t = time.perf_counter()
+    try:
+        bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=settings.min_bpm, max_bpm=settings.max_bpm,
+                                            fps=ACT_FPS, transition_lambda=settings.transition_lambda)(act.downbeat)
+    except (IndexError, ValueError):  # madmom fails on activations without any beat
+        bars = np.zeros((0, 2))
+    timings["downbeat_dbn"] = time.perf_counter() - t
+    return Tracked(np.asarray(beats, dtype=float), bar_positions(np.asarray(beats, dtype=float), np.asarray(bars, dtype=float), settings.beats_per_bar), timings)
+
+
+def bar_positions(beats_s: np.ndarray, bars: np.ndarray, beats_per_bar: int, tolerance_s: float = 0.07) -> np.ndarray:
+    """Beat-in-bar (1..beats_per_bar) for each beat, from the downbeat tracker's labelled beats.
+
+    The downbeat tracker's beats may differ slightly from the beat tracker's; each
+    beat takes the position of the nearest labelled beat within ``tolerance_s``, and
+    the meter is then made consistent by counting on from the most common phase.
+    Returns zeros when there is nothing to match.
+    """
+    if beats_s.size == 0 or bars.size == 0:
+        return np.zeros(beats_s.shape, dtype=np.int64)
+    t, pos = bars[:, 0], bars[:, 1].astype(np.int64)
+    j = np.clip(np.searchsorted(t, beats_s), 1, len(t) - 1) if len(t) > 1 else np.zeros(len(beats_s), dtype=np.int64)
+    if len(t) > 1:
+        j = np.where(np.abs(t[j - 1] - beats_s) <= np.abs(t[j] - beats_s), j - 1, j)
+    matched = np.abs(t[j] - beats_s) <= tolerance_s
+    if not matched.any():
+        return np.zeros(beats_s.shape, dtype=np.int64)
+    # phase = (index - (position - 1)) mod beats_per_bar; the most common phase wins
+    idx = np.arange(len(beats_s))
+    phases = (idx[matched] - (pos[j[matched]] - 1)) % beats_per_bar
+    phase = int(np.bincount(phases, minlength=beats_per_bar).argmax())
+    return ((idx - phase) % beats_per_bar + 1).astype(np.int64)

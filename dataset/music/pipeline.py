@@ -1,0 +1,376 @@
+"""Feature extraction over a dataset: parallel, cached, resumable; and the beat grids it stores.
+
+Features of an audio file are cached under ``features/`` as Parquet files keyed
+by the audio's SHA-256, the kind of feature and a hash of the settings and
+versions that produced it (table ``features``). A track whose files exist is not
+computed again; a changed tempo range re-runs only the trackers. Each finished
+track is committed at once, so an interrupted run resumes where it stopped, and
+a track that fails is reported without stopping the others.
+
+The tracker's beats become the track's ``detected`` grid in the ``beats`` table;
+corrections (see :mod:`dataset.music.grid`) are stored as its ``corrected`` grid.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import multiprocessing as mp
+import resource
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from tqdm import tqdm
+
+from dataset.choreography import latest
+from dataset.media import MediaError, decode_audio
+from dataset.music.extract import (
+    ACT_FPS, CHROMA_FPS, MIN_AUDIO_S, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
+)
+from dataset.music.grid import BeatGrid
+from dataset.records import DANCE_TYPES, Beat, FeatureFile
+from dataset.schema import frame_from_records
+from dataset.store import Dataset, DatasetError, utc_now
+
+DEFAULT_BEATS_PER_BAR = {"W": 3, "C": 4, "R": 4, "T": 4}
+# Used only when a dataset has fewer than MIN_DANCES annotated dances of a type [bpm].
+FALLBACK_TEMPO_BPM = {"W": (60.0, 115.0), "T": (95.0, 160.0), "C": (90.0, 160.0), "R": (55.0, 125.0)}
+TEMPO_SPREAD = (0.7, 1.3)  # around the annotations' median; excludes the octaves 0.5x and 2x
+MIN_DANCES = 3
+PITCH_CLASSES = ("C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B")
+
+
+@dataclass(frozen=True)
+class TempoRange:
+    min_bpm: float
+    max_bpm: float
+    source: str  # how it was chosen, for the report
+
+
+def tempo_ranges(ds: Dataset, overrides: dict[str, tuple[float, float]] | None = None) -> dict[str, TempoRange]:
+    """Tempo range per dance type: the median tempo the expert annotations imply, x0.7 to x1.3.
+
+    ``overrides`` (dance type -> (min, max) bpm) win; types with fewer than
+    MIN_DANCES annotated dances use FALLBACK_TEMPO_BPM.
+    """
+    t = ds.read_tables(["choreographies", "steps"])
+    ch = latest(t["choreographies"])
+    cur = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
+    budget = cur.groupby("choreography_id")["n_beats"].sum()
+    out: dict[str, TempoRange] = {}
+    for dt in DANCE_TYPES:
+        if overrides and dt in overrides:
+            lo, hi = overrides[dt]
+            out[dt] = TempoRange(float(lo), float(hi), "given")
+            continue
+        mine = ch[(ch["dance_type"] == dt) & ch["end_s"].notna()]
+        span = (mine["end_s"] - mine["start_s"]).astype(float).to_numpy()
+        beats = budget.reindex(mine["choreography_id"]).to_numpy(dtype=float)
+        ok = (span > 0) & np.isfinite(beats)
+        bpm = 60.0 * beats[ok] / span[ok]
+        if bpm.size >= MIN_DANCES:
+            med = float(np.median(bpm))
+            out[dt] = TempoRange(round(med * TEMPO_SPREAD[0], 1), round(med * TEMPO_SPREAD[1], 1), f"annotations: median {med:.1f} bpm over {bpm.size} dances")
+        else:
+            lo, hi = FALLBACK_TEMPO_BPM[dt]
+            out[dt] = TempoRange(lo, hi, "default (too few annotated dances)")
+    return out
+
+
+# -- feature files -----------------------------------------------------------------
+
+
+def _rel(audio_sha: str, kind: str, key: str) -> str:
+    return f"features/{audio_sha[:2]}/{audio_sha}.{kind}.{key}.parquet"
+
+
+def _parquet(df: pd.DataFrame) -> bytes:
+    buf = io.BytesIO()
+    pq.write_table(pa.Table.from_pandas(df, preserve_index=False), buf, compression="zstd")
+    return buf.getvalue()
+
+
+def _act_frame(a: Activations) -> pd.DataFrame:
+    return pd.DataFrame({"beat": a.beat, "onset": a.onset, "downbeat_beat": a.downbeat[:, 0], "downbeat_downbeat": a.downbeat[:, 1]})
+
+
+def _chroma_frame(a: Activations) -> pd.DataFrame:
+    return pd.DataFrame(a.chroma, columns=list(PITCH_CLASSES))
+
+
+def _tracking_frame(tr: Tracked) -> pd.DataFrame:
+    return pd.DataFrame({"time_s": tr.beat_times_s, "beat_in_bar": tr.beat_in_bar.astype(np.int64)})
+
+
+def load_activations(ds: Dataset, track_id: str) -> Activations:
+    """The cached activations and chroma of a track (raises DatasetError if not computed)."""
+    tr = _track(ds, track_id)
+    f = ds.read("features")
+    key = settings_key(activation_settings())
+    rows = {k: f[(f["audio_sha256"] == tr["sha256"]) & (f["kind"] == k) & (f["settings_key"] == key)] for k in ("activations", "chroma")}
+    if any(r.empty for r in rows.values()):
+        raise DatasetError(f"{ds.root}: track {track_id} has no features yet; run 'choreo features {ds.root} --tracks {track_id}'")
+    act = ds.read_parquet(rows["activations"].iloc[0]["path"])
+    chroma = ds.read_parquet(rows["chroma"].iloc[0]["path"])
+    return Activations(act["beat"].to_numpy(np.float32), act["onset"].to_numpy(np.float32),
+                       act[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32), chroma.to_numpy(np.float32),
+                       float(rows["activations"].iloc[0]["duration_s"]))
+
+
+def _track(ds: Dataset, track_id: str) -> pd.Series:
+    tracks = ds.read("tracks")
+    hit = tracks[tracks["track_id"] == track_id]
+    if hit.empty:
+        raise DatasetError(f"{ds.root}: no track '{track_id}'")
+    return hit.iloc[0]
+
+
+# -- the parallel run --------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Job:
+    track_id: str
+    dance_type: str
+    audio_path: str
+    audio_sha256: str
+    act_key: str
+    settings: TrackingSettings
+    act_path: str | None  # absolute path of cached activations, when they exist
+
+
+@dataclass
+class JobResult:
+    track_id: str
+    ok: bool
+    error: str = ""
+    warnings: list[str] = field(default_factory=list)
+    act: Activations | None = None
+    tracked: Tracked | None = None
+    computed_activations: bool = False
+    duration_s: float = 0.0
+    wall_s: float = 0.0
+    timings_s: dict[str, float] = field(default_factory=dict)
+    max_rss_mb: float = 0.0
+
+
+def _run_job(job: Job) -> JobResult:
+    """Worker: compute what is missing for one track. Never raises; errors come back in the result."""
+    t0 = time.perf_counter()
+    res = JobResult(job.track_id, ok=False)
+    try:
+        if job.act_path is None:
+            samples, rate = decode_audio(Path(job.audio_path))
+            res.timings_s["decode"] = time.perf_counter() - t0
+            act = extract(samples, rate)
+            del samples
+            res.act, res.computed_activations = act, True
+            res.timings_s.update(act.timings_s)
+        else:
+            a = pq.read_table(job.act_path).to_pandas()
+            act = Activations(a["beat"].to_numpy(np.float32), a["onset"].to_numpy(np.float32),
+                              a[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32), np.zeros((0, 12), np.float32), len(a) / ACT_FPS)
+        res.duration_s = act.duration_s
+        if act.duration_s < MIN_AUDIO_S:
+            res.warnings.append(f"audio lasts {act.duration_s:.1f} s, shorter than the {MIN_AUDIO_S:.0f} s music window ChoreoNet encodes")
+        tracked = track_beats(act, job.settings)
+        res.timings_s.update(tracked.timings_s)
+        if tracked.beat_times_s.size < 2:
+            raise MediaError(f"{job.audio_path}: no beats detected in {act.duration_s:.1f} s of audio (silent or without a beat?)")
+        res.tracked, res.ok = tracked, True
+    except MediaError as exc:
+        res.error = str(exc)
+    except Exception as exc:  # one bad track must not stop the others
+        res.error = f"{job.audio_path}: {type(exc).__name__}: {exc}"
+    res.wall_s = time.perf_counter() - t0
+    res.max_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return res
+
+
+@dataclass
+class FeaturesSummary:
+    results: list[JobResult]
+    cached: list[str]
+    skipped: list[str]  # tracks without audio
+    ranges: dict[str, TempoRange]
+    wall_s: float
+    audio_s: float = 0.0
+
+    @property
+    def failed(self) -> list[JobResult]:
+        return [r for r in self.results if not r.ok]
+
+    def as_text(self) -> str:
+        lines = [f"tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
+        for r in self.results:
+            if r.ok:
+                bpm = 60.0 / float(np.median(np.diff(r.tracked.beat_times_s))) if r.tracked is not None else float("nan")
+                what = "computed" if r.computed_activations else "re-tracked"
+                lines.append(f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
+                             f"({r.duration_s / max(r.wall_s, 1e-9):5.1f}x realtime), {len(r.tracked.beat_times_s)} beats, {bpm:.1f} bpm, peak {r.max_rss_mb:.0f} MB")
+            else:
+                lines.append(f"  {r.track_id:12} FAILED     {r.error}")
+            for w in r.warnings:
+                lines.append(f"  {r.track_id:12} warning    {w}")
+        lines.append(f"{sum(r.ok for r in self.results)} tracks computed, {len(self.failed)} failed, {len(self.cached)} cached, "
+                     f"{len(self.skipped)} without audio; {self.wall_s:.1f} s")
+        return "\n".join(lines)
+
+
+def run_features(
+    ds: Dataset,
+    track_ids: list[str] | None = None,
+    workers: int = 2,
+    tempo: dict[str, tuple[float, float]] | None = None,
+    beats_per_bar: dict[str, int] | None = None,
+    show_progress: bool = False,
+    on_result: Callable[[JobResult], None] | None = None,
+) -> FeaturesSummary:
+    """Compute the features of ``track_ids`` (default: every track with audio) that are not cached."""
+    t0 = time.perf_counter()
+    tables = ds.read_tables(["tracks", "features", "beats"])
+    tracks = tables["tracks"]
+    if track_ids:
+        unknown = sorted(set(track_ids) - set(tracks["track_id"]))
+        if unknown:
+            raise DatasetError(f"{ds.root}: no tracks {unknown}; known: {sorted(tracks['track_id'])[:10]}...")
+        tracks = tracks[tracks["track_id"].isin(track_ids)]
+    ranges = tempo_ranges(ds, tempo)
+    bpb = {**DEFAULT_BEATS_PER_BAR, **(beats_per_bar or {})}
+    act_key = settings_key(activation_settings())
+    have = {(r.audio_sha256, r.kind, r.settings_key): r.path for r in tables["features"].itertuples()}
+    jobs, cached, skipped = [], [], []
+    for r in tracks.itertuples():
+        if not isinstance(r.sha256, str) or not ds.resolve(r.path).exists():
+            skipped.append(r.track_id)
+            continue
+        rng = ranges[r.dance_type]
+        st = TrackingSettings(rng.min_bpm, rng.max_bpm, int(bpb[r.dance_type]))
+        trk_key = settings_key({"activations": act_key, "tracking": asdict(st)})
+        act_ok = all(have.get((r.sha256, k, act_key)) and ds.resolve(have[(r.sha256, k, act_key)]).exists() for k in ("activations", "chroma"))
+        trk_rel = have.get((r.sha256, "tracking", trk_key))
+        if act_ok and trk_rel and ds.resolve(trk_rel).exists():
+            cached.append(r.track_id)
+            _sync_detected_grid(ds, r.track_id, trk_rel, st.beats_per_bar, tables["beats"])
+            continue
+        act_path = str(ds.resolve(have[(r.sha256, "activations", act_key)])) if act_ok else None
+        jobs.append(Job(r.track_id, r.dance_type, str(ds.resolve(r.path)), r.sha256, act_key, st, act_path))
+
+    results: list[JobResult] = []
+    bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)
+    try:
+        for res in _execute(jobs, workers):
+            job = next(j for j in jobs if j.track_id == res.track_id)
+            if res.ok:
+                _commit_result(ds, job, res)
+            results.append(res)
+            if on_result:
+                on_result(res)
+            bar.set_postfix_str(f"{res.track_id} {res.wall_s:.1f}s" + ("" if res.ok else " FAILED"))
+            bar.update()
+    finally:
+        bar.close()
+    summary = FeaturesSummary(results, cached, skipped, ranges, time.perf_counter() - t0)
+    summary.audio_s = sum(r.duration_s for r in results)
+    return summary
+
+
+def _execute(jobs: list[Job], workers: int):
+    """Results as they finish; in-process for one worker (simpler to debug), else a process pool."""
+    if workers <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            yield _run_job(j)
+        return
+    # spawn: workers start clean (no inherited ONNX sessions or locks); longest tracks first balances the load
+    order = sorted(jobs, key=lambda j: -Path(j.audio_path).stat().st_size)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        pending: set[Future] = {pool.submit(_run_job, j) for j in order}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+
+
+def _commit_result(ds: Dataset, job: Job, res: JobResult) -> None:
+    """Write one track's files and rows; the commit makes them visible (resume point)."""
+    now = utc_now()
+    rows: list[FeatureFile] = []
+    if res.computed_activations and res.act is not None:
+        settings = json.dumps(activation_settings(), sort_keys=True)
+        for kind, frame, fps in (("activations", _act_frame(res.act), ACT_FPS), ("chroma", _chroma_frame(res.act), CHROMA_FPS)):
+            rel = _rel(job.audio_sha256, kind, job.act_key)
+            ds.write_blob(rel, _parquet(frame))
+            spent = sum(v for k, v in res.timings_s.items() if ("chroma" in k) == (kind == "chroma") and "dbn" not in k)
+            rows.append(FeatureFile(job.audio_sha256, kind, job.act_key, settings, rel, float(fps), len(frame), res.duration_s, spent, now))
+    trk_settings = {"activations": job.act_key, "tracking": asdict(job.settings)}
+    trk_key = settings_key(trk_settings)
+    rel = _rel(job.audio_sha256, "tracking", trk_key)
+    ds.write_blob(rel, _parquet(_tracking_frame(res.tracked)))
+    rows.append(FeatureFile(job.audio_sha256, "tracking", trk_key, json.dumps(trk_settings, sort_keys=True), rel, None,
+                            len(res.tracked.beat_times_s), res.duration_s, sum(v for k, v in res.timings_s.items() if "dbn" in k), now))
+    grid = BeatGrid(res.tracked.beat_times_s, res.tracked.beat_in_bar, job.settings.beats_per_bar)
+    with ds.transaction(f"features of {job.track_id}") as txn:
+        f = txn.read("features")
+        new = frame_from_records("features", rows)
+        keys = set(zip(new["audio_sha256"], new["kind"], new["settings_key"]))
+        f = f[[k not in keys for k in zip(f["audio_sha256"], f["kind"], f["settings_key"])]]
+        txn.write("features", pd.concat([f, new], ignore_index=True))
+        txn.write("beats", _replace_grid(txn.read("beats"), job.track_id, "detected", grid))
+
+
+def _replace_grid(beats: pd.DataFrame, track_id: str, which: str, grid: BeatGrid | None) -> pd.DataFrame:
+    keep = beats[~((beats["track_id"] == track_id) & (beats["grid"] == which))]
+    if grid is None or len(grid) == 0:
+        return keep
+    bars = grid.bar_index if grid.has_bars else None
+    rows = [Beat(track_id, which, i, float(t), None if bars is None else int(bars[i]), None if bars is None else int(grid.beat_in_bar[i]))
+            for i, t in enumerate(grid.times_s)]
+    return pd.concat([keep, frame_from_records("beats", rows)], ignore_index=True)
+
+
+def _sync_detected_grid(ds: Dataset, track_id: str, trk_rel: str, beats_per_bar: int, beats: pd.DataFrame) -> None:
+    """Make the stored detected grid the cached tracking result (after a settings change back, say)."""
+    cur = beats[(beats["track_id"] == track_id) & (beats["grid"] == "detected")].sort_values("beat_index")
+    cached = ds.read_parquet(trk_rel)
+    if len(cur) == len(cached) and np.allclose(cur["time_s"].to_numpy(float), cached["time_s"].to_numpy(float), atol=1e-9):
+        return
+    grid = BeatGrid(cached["time_s"].to_numpy(float), cached["beat_in_bar"].to_numpy(np.int64), beats_per_bar)
+    with ds.transaction(f"detected grid of {track_id} from cache") as txn:
+        txn.write("beats", _replace_grid(txn.read("beats"), track_id, "detected", grid))
+
+
+# -- grids for the annotator and the CLI -------------------------------------------
+
+
+def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
+    """A track's grid: ``corrected`` if it exists (for ``auto``), else ``detected``."""
+    tr = _track(ds, track_id)
+    beats = ds.read("beats")
+    mine = beats[beats["track_id"] == track_id]
+    order = ["corrected", "detected"] if which == "auto" else [which]
+    for g in order:
+        rows = mine[mine["grid"] == g].sort_values("beat_index")
+        if len(rows):
+            pos = rows["beat_in_bar"].fillna(0).to_numpy(np.int64)
+            bpb = int(pos.max()) if pos.max() > 0 else DEFAULT_BEATS_PER_BAR[str(tr["dance_type"])]
+            return g, BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
+    raise DatasetError(f"{ds.root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features {ds.root} --tracks {track_id}'")
+
+
+def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None) -> None:
+    """Store ``grid`` as the track's corrected grid (``None`` removes it, back to the detected one)."""
+    _track(ds, track_id)
+    with ds.transaction(f"corrected grid of {track_id}" if grid is not None else f"reset grid of {track_id}") as txn:
+        txn.write("beats", _replace_grid(txn.read("beats"), track_id, "corrected", grid))
