@@ -116,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--address", default="127.0.0.1", help="bind address (default: localhost only)")
     s.add_argument("--headless", action="store_true", help="do not open a browser")
     s.set_defaults(func=cmd_annotate)
+
+    from choreo import cli_music
+
+    cli_music.register(sub)
     return p
 
 

@@ -1,0 +1,159 @@
+"""``choreo features``, ``choreo grid`` and ``choreo plot``: music analysis from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dataset.store import DatasetError
+
+
+def _pairs(values: list[str] | None, what: str, parse) -> dict:
+    out = {}
+    for v in values or []:
+        if "=" not in v:
+            raise DatasetError(f"--{what} expects TYPE=VALUE (e.g. W=80:100), got {v!r}")
+        k, val = v.split("=", 1)
+        if k not in ("C", "R", "T", "W"):
+            raise DatasetError(f"--{what}: unknown dance type {k!r}; use C, R, T or W")
+        try:
+            out[k] = parse(val)
+        except ValueError:
+            raise DatasetError(f"--{what}: cannot read {val!r} for dance type {k}") from None
+    return out
+
+
+def _range(v: str) -> tuple[float, float]:
+    lo, hi = (float(x) for x in v.split(":"))
+    if not 0 < lo < hi:
+        raise ValueError(v)
+    return lo, hi
+
+
+def cmd_features(a: argparse.Namespace) -> int:
+    from dataset.music.pipeline import run_features
+    from dataset.store import Dataset
+
+    tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t]
+    summary = run_features(Dataset.open(a.ds), tracks or None, workers=a.workers, tempo=_pairs(a.tempo, "tempo", _range),
+                           beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int), show_progress=sys.stderr.isatty())
+    print(summary.as_text())
+    return 1 if summary.failed else 0
+
+
+GRID_OPS = ("show", "halve", "double", "shift-bars", "shift-phase", "insert", "delete", "retrack", "reset")
+
+
+def cmd_grid(a: argparse.Namespace) -> int:
+    from dataset.music import grid as g
+    from dataset.music.extract import ACT_FPS
+    from dataset.music.pipeline import load_activations, load_grid, save_corrected_grid
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    need = {"shift-bars": 1, "shift-phase": 1, "insert": 1, "delete": 1, "retrack": 4}.get(a.op, 0)
+    if len(a.args) != need:
+        raise DatasetError(f"grid {a.op} takes {need} argument(s), got {len(a.args)}: see 'choreo grid --help'")
+    if a.op == "reset":
+        save_corrected_grid(ds, a.track, None)
+        print(f"{a.track}: corrected grid removed; the detected grid applies")
+        return 0
+    which, cur = load_grid(ds, a.track)
+    try:
+        nums = [float(x) for x in a.args]
+    except ValueError:
+        raise DatasetError(f"grid {a.op}: arguments must be numbers, got {a.args}") from None
+    try:
+        if a.op == "show":
+            print(f"{a.track}: {which} grid, {len(cur)} beats, {cur.tempo_bpm():.1f} bpm, {cur.beats_per_bar} beats per bar")
+            for i in range(min(len(cur), a.limit)):
+                print(f"  {i:4d} {cur.times_s[i]:9.3f} s  beat {cur.beat_in_bar[i]}")
+            return 0
+        new = {
+            "halve": lambda: g.halve(cur, keep=a.keep),
+            "double": lambda: g.double(cur),
+            "shift-bars": lambda: g.shift_bars(cur, int(nums[0])),
+            "shift-phase": lambda: g.shift_phase(cur, nums[0]),
+            "insert": lambda: g.insert_beat(cur, nums[0]),
+            "delete": lambda: g.delete_beat(cur, int(nums[0])),
+            "retrack": lambda: g.retrack_region(cur, load_activations(ds, a.track).beat, ACT_FPS, *nums),
+        }[a.op]()
+    except ValueError as exc:
+        raise DatasetError(f"grid {a.op} on {a.track}: {exc}") from None
+    save_corrected_grid(ds, a.track, new)
+    print(f"{a.track}: {a.op} of the {which} grid -> corrected grid of {len(new)} beats ({len(cur)} before), {new.tempo_bpm():.1f} bpm")
+    return 0
+
+
+def cmd_plot(a: argparse.Namespace) -> int:
+    from dataset.choreography import latest, steps_of
+    from dataset.media import MediaError, decode_audio
+    from dataset.music.align import align_dance
+    from dataset.music.figure import envelope, track_figure
+    from dataset.music.pipeline import load_activations, load_grid
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    t = ds.read_tables(["tracks", "choreographies", "steps"])
+    hit = t["tracks"][t["tracks"]["track_id"] == a.track]
+    if hit.empty:
+        raise DatasetError(f"{ds.root}: no track '{a.track}'")
+    tr = hit.iloc[0]
+    try:
+        samples, rate = decode_audio(ds.resolve(tr["path"]))
+    except MediaError as exc:
+        raise DatasetError(str(exc)) from None
+    try:
+        act = load_activations(ds, a.track)
+    except DatasetError:
+        act = None
+    try:
+        which, grid = load_grid(ds, a.track)
+    except DatasetError:
+        which, grid = None, None
+    steps, offset = None, 0
+    if a.dance:
+        ch = latest(t["choreographies"])
+        row = ch[ch["name"] == a.dance]
+        if row.empty:
+            raise DatasetError(f"{ds.root}: no dance '{a.dance}'")
+        row = row.iloc[0]
+        steps = steps_of(t["steps"], row["choreography_id"], int(row["revision"]))
+        if grid is not None:
+            offset = align_dance(float(row["start_s"]), None, int(steps["n_beats"].sum()), grid.times_s).nearest_beat
+    fig = track_figure(f"{tr['title']} ({a.track})" + (f" - {a.dance}" if a.dance else "") + (f" - {which} grid" if which else ""),
+                       len(samples) / rate, envelope(samples, rate), act, grid, steps, offset)
+    out = Path(a.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.write_html(out, include_plotlyjs=True)
+    print(f"wrote {out}")
+    return 0
+
+
+def register(sub) -> None:
+    s = sub.add_parser("features", help="compute madmom features and beat grids of the dataset's tracks (cached, parallel)")
+    s.add_argument("ds")
+    s.add_argument("--tracks", action="append", help="track ids (comma-separated or repeated); default: all with audio")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100")
+    s.add_argument("--beats-per-bar", action="append", metavar="TYPE=N", help="beats per bar of a dance type (default W=3, others 4)")
+    s.set_defaults(func=cmd_features)
+
+    s = sub.add_parser("grid", help="show or correct a track's beat grid (the corrected grid is kept beside the detected one)",
+                       description="Operations: show; halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
+                                   "delete INDEX; retrack START_S END_S MIN_BPM MAX_BPM; reset (drop the corrected grid).")
+    s.add_argument("ds")
+    s.add_argument("track")
+    s.add_argument("op", choices=GRID_OPS)
+    s.add_argument("args", nargs="*")
+    s.add_argument("--keep", type=int, default=0, help="halve: keep beats 0, 2, 4... (0) or 1, 3, 5... (1)")
+    s.add_argument("--limit", type=int, default=20, help="show: beats to print")
+    s.set_defaults(func=cmd_grid)
+
+    s = sub.add_parser("plot", help="write a track's figure (waveform, activations, beats, chroma, CAU steps) as HTML")
+    s.add_argument("ds")
+    s.add_argument("track")
+    s.add_argument("--dance", help="draw this dance's steps over the beats")
+    s.add_argument("-o", "--output", required=True)
+    s.set_defaults(func=cmd_plot)
