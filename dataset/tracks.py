@@ -1,0 +1,45 @@
+"""Adding music to a dataset: the file is checked by its content, copied content-addressed, and recorded."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pandas as pd
+
+from dataset.media import MediaError, probe_audio
+from dataset.records import DANCE_TYPES, Track
+from dataset.schema import frame_from_records
+from dataset.store import Dataset, DatasetError
+
+AUDIO_SUFFIXES = (".mp3", ".wav", ".flac", ".ogg")
+
+
+def track_id_from_name(name: str) -> str:
+    """A track key from a file name: letters, digits, '_', '.', '-' only."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", Path(name).stem).strip("-.") or "track"
+    return stem if stem[0].isalnum() else f"t{stem}"
+
+
+def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None, track_id: str | None = None) -> Track:
+    """Add the audio file ``src`` as a track; refuses non-audio content whatever its extension."""
+    src = Path(src)
+    if dance_type not in DANCE_TYPES:
+        raise DatasetError(f"unknown dance type {dance_type!r}; use one of {list(DANCE_TYPES)} ({', '.join(DANCE_TYPES.values())})")
+    if src.suffix.lower() not in AUDIO_SUFFIXES:
+        raise DatasetError(f"{src}: unsupported file type {src.suffix!r}; use {', '.join(AUDIO_SUFFIXES)}")
+    if not src.is_file():
+        raise DatasetError(f"{src}: no such file")
+    try:
+        info = probe_audio(src, decode=True)
+    except MediaError as exc:
+        raise DatasetError(str(exc)) from None
+    tid = track_id or track_id_from_name(src.name)
+    with ds.transaction(f"add track {tid}") as txn:
+        tracks = txn.read("tracks")
+        if (tracks["track_id"] == tid).any():
+            raise DatasetError(f"{ds.root}: track '{tid}' exists already; pass another track id")
+        rel, digest = ds.store_file(src, "audio", src.suffix)
+        row = Track(tid, dance_type, title or Path(src.name).stem, rel, digest, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, None)
+        txn.write("tracks", pd.concat([tracks, frame_from_records("tracks", [row])], ignore_index=True))
+    return row
