@@ -120,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     from choreo import cli_music
 
     cli_music.register(sub)
+    from choreo import cli_mocap
+    cli_mocap.register(sub)
     return p
 
 

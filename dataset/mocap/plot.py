@@ -1,0 +1,59 @@
+"""Plotly 3D animations of markers or a skeleton, with a frame slider (pure: returns a figure)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def animation_figure(points_mm: np.ndarray, labels: tuple[str, ...] | list[str], frame_rate_hz: float, *,
+                     bones: list[tuple[int, int]] | None = None, first_frame: float = 0.0, max_frames: int = 200,
+                     title: str = "") -> "object":
+    """A plotly ``Figure`` animating ``points_mm`` (n_frames, n_points, 3) [mm] over a frame slider.
+
+    ``bones`` are (i, j) point pairs drawn as lines (a skeleton). Long takes are
+    subsampled to at most ``max_frames`` animation frames so the HTML stays small;
+    slider steps are labelled with the mocap frame (``first_frame`` + index) and time.
+    """
+    import plotly.graph_objects as go
+
+    p = np.asarray(points_mm, dtype=np.float64)
+    if p.ndim != 3 or p.shape[2] != 3 or p.shape[1] != len(labels):
+        raise ValueError(f"points must have shape (n_frames, {len(labels)}, 3), got {p.shape}")
+    if p.shape[0] == 0:
+        raise ValueError("nothing to draw: no frames")
+    if not frame_rate_hz > 0:
+        raise ValueError(f"frame rate must be positive, got {frame_rate_hz} Hz")
+    step = max(1, int(np.ceil(p.shape[0] / max_frames)))
+    shown = np.arange(0, p.shape[0], step)
+    finite = p[np.isfinite(p).all(axis=2)]
+    lo, hi = (finite.min(axis=0), finite.max(axis=0)) if finite.size else (np.zeros(3), np.ones(3))
+    pad = 0.05 * float(np.max(hi - lo) + 1.0)
+
+    def traces(k: int) -> list:
+        q = p[k]
+        out = [go.Scatter3d(x=q[:, 0], y=q[:, 1], z=q[:, 2], mode="markers", text=list(labels), hoverinfo="text",
+                            marker={"size": 3, "color": "#1f77b4"}, name="points")]
+        if bones:
+            xs, ys, zs = [], [], []
+            for i, j in bones:
+                xs += [q[i, 0], q[j, 0], None]
+                ys += [q[i, 1], q[j, 1], None]
+                zs += [q[i, 2], q[j, 2], None]
+            out.append(go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", line={"width": 4, "color": "#d62728"}, name="bones", hoverinfo="skip"))
+        return out
+
+    frames = [go.Frame(data=traces(int(k)), name=str(int(k))) for k in shown]
+    steps = [{"method": "animate", "label": f"{first_frame + k:g} ({k / frame_rate_hz:.2f} s)",
+              "args": [[str(int(k))], {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}]} for k in shown]
+    dt_ms = 1000.0 * step / frame_rate_hz
+    fig = go.Figure(data=traces(int(shown[0])), frames=frames)
+    fig.update_layout(
+        title=title,
+        scene={"xaxis": {"range": [lo[0] - pad, hi[0] + pad], "title": "x [mm]"}, "yaxis": {"range": [lo[1] - pad, hi[1] + pad], "title": "y [mm]"},
+               "zaxis": {"range": [lo[2] - pad, hi[2] + pad], "title": "z [mm]"}, "aspectmode": "data"},
+        updatemenus=[{"type": "buttons", "showactive": False, "buttons": [
+            {"label": "play", "method": "animate", "args": [None, {"frame": {"duration": dt_ms, "redraw": True}, "fromcurrent": True}]},
+            {"label": "pause", "method": "animate", "args": [[None], {"mode": "immediate", "frame": {"duration": 0}}]}]}],
+        sliders=[{"steps": steps, "currentvalue": {"prefix": "frame "}}],
+    )
+    return fig
