@@ -21,6 +21,9 @@ Segment frames
     hand       z FIN->WJC; y along WRB->WRA
     =========  ======================================================================
 
+    The hand has one marker (FIN) besides the wrist bar, so its axial rotation
+    follows the forearm: the wrist solves flexion and deviation, no twist.
+
     "y lateral" is +y on the left side and -y on the right (the right side's
     lateral direction is -y), so both sides share one convention.
 
@@ -32,11 +35,12 @@ Joint centres
       y = +-(0.33 PW + 7.3) mm in the pelvis frame. PW and PD are the subject's
       medians over the take, so the hip centres are fixed in the pelvis.
       (The release's older Plug-in Gait labels LFWT/RFWT/LBWT/RBWT are LASI/RASI/LPSI/RPSI.)
-    * Knee, ankle, elbow: Plug-in Gait's chord function: the centre lies at
-      (joint width / 2 + marker radius) from the lateral marker (KNE, ANK, ELB), in
-      the plane of the proximal centre, a wand point (THI, SHN; for the elbow a
-      point on the flexion axis, see :func:`_elbow_wand`) and the lateral marker,
-      with a right angle at the centre. Joint widths come from
+    * Knee, ankle: Plug-in Gait's chord function: the centre lies at
+      (joint width / 2 + marker radius) from the lateral marker (KNE, ANK), in
+      the plane of the proximal centre, the wand marker (THI, SHN) and the
+      lateral marker, with a right angle at the centre.
+    * Elbow: the same distance from ELB along the hinge axis, solved exactly from
+      SJC, WJC and ELB (:func:`elbow_centre`). Joint widths come from
       :class:`SolveSettings` (the release has no subject measurements).
     * Shoulder: the SHO marker moved (shoulder offset + marker radius) down the
       thorax z axis (a simplification of Plug-in Gait's clavicle-based offset).
@@ -249,26 +253,40 @@ def chord(proximal: np.ndarray, wand: np.ndarray, lateral: np.ndarray, distance_
     return lateral + distance_mm * (cos * u + np.sqrt(1.0 - cos**2) * v)
 
 
-def _elbow_wand(sjc: np.ndarray, elb: np.ndarray, wjc: np.ndarray, upa: np.ndarray, sign: float) -> np.ndarray:
-    """A point lateral of ELB on the elbow's flexion axis, for :func:`chord` (arrays (n, 3) [mm]).
+def elbow_centre(sjc: np.ndarray, elb: np.ndarray, wjc: np.ndarray, distance_mm: float, sign: float) -> np.ndarray:
+    """Elbow joint centre (n, 3) [mm] from the shoulder and wrist centres and the ELB marker.
 
-    The flexion axis is normal to the arm's plane (SJC, ELB, WJC), as pyCGM builds
-    it; that normal vanishes as the elbow straightens, so below 20 degrees of
-    flexion it is blended (smoothly, fully from 5 degrees down) into the UPA marker's
-    lateral direction, the thigh-wand construction applied to the arm.
+    The elbow is a hinge: SJC, EJC and WJC span the arm plane, and ELB (lateral
+    epicondyle) sits ``distance_mm`` from EJC along the plane's normal, the
+    flexion axis. So the axis n is the unit vector normal to SJC->WJC with
+    (ELB - SJC) . n = distance_mm: two solutions, mirror images about the plane
+    (SJC, WJC, ELB), which coincide when the arm is straight. The one taken
+    bends the elbow in flexion (forearm in front of the upper arm), because the
+    elbow hyperextends by a few degrees at most. ``sign`` is +1 on the left
+    (lateral = +y) and -1 on the right.
     """
-    a, b = sjc - elb, wjc - elb
-    normal = sign * np.cross(a, b) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))[:, None]  # |.| = sin(angle at ELB)
-    sin_flex = np.linalg.norm(normal, axis=-1, keepdims=True)
-    u = _unit(a)
-    w = upa - elb
-    lateral_upa = _unit(w - np.sum(w * u, axis=-1, keepdims=True) * u)
-    weight = np.clip((sin_flex - np.sin(np.radians(5))) / (np.sin(np.radians(20)) - np.sin(np.radians(5))), 0.0, 1.0)
-    weight = np.where(np.isfinite(weight), weight, 0.0)
-    with np.errstate(invalid="ignore"):
-        direction = weight * _unit(np.nan_to_num(normal)) + (1 - weight) * lateral_upa
-    direction = np.where(weight >= 1.0, _unit(normal), direction)
-    return elb + 100.0 * _unit(direction)
+    a = _unit(wjc - sjc)
+    e = elb - sjc
+    e_perp = e - np.sum(e * a, axis=-1, keepdims=True) * a
+    rho = np.linalg.norm(e_perp, axis=-1, keepdims=True)
+    eh = _unit(e_perp)
+    b = np.cross(a, eh)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.clip(distance_mm / rho, -1.0, 1.0)
+    sin = np.sqrt(1.0 - cos**2)
+    best, best_score = None, None
+    for s in (1.0, -1.0):
+        n = cos * eh + s * sin * b
+        ejc = elb - distance_mm * n
+        z = _unit(sjc - ejc)
+        x = np.cross(sign * n, z)  # the upper arm's forward axis for this candidate
+        score = np.sum(_unit(wjc - ejc) * x, axis=-1)
+        if best is None:
+            best, best_score = ejc, score
+        else:
+            take = score > best_score
+            best = np.where(take[:, None], ejc, best)
+    return best
 
 
 def harrington_hip_mm(pelvis_width_mm: float, pelvis_depth_mm: float) -> np.ndarray:
@@ -381,7 +399,7 @@ def solve(markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings 
         sign = 1.0 if s == "L" else -1.0
         sjc = M[f"{s}SHO"] - (settings.shoulder_offset_mm + r_mk) * z_thorax
         wjc = (M[f"{s}WRA"] + M[f"{s}WRB"]) / 2
-        ejc = chord(sjc, _elbow_wand(sjc, M[f"{s}ELB"], wjc, M[f"{s}UPA"], sign), M[f"{s}ELB"], settings.elbow_width_mm / 2 + r_mk)
+        ejc = elbow_centre(sjc, M[f"{s}ELB"], wjc, settings.elbow_width_mm / 2 + r_mk, sign)
         radial = sign * (M[f"{s}WRA"] - M[f"{s}WRB"])
         pos[f"{s}Shoulder"], pos[f"{s}Elbow"], pos[f"{s}Wrist"], pos[f"{s}Hand"] = sjc, ejc, wjc, M[f"{s}FIN"]
         seg[f"{s}upperarm"] = _frame(sjc - ejc, sign * (M[f"{s}ELB"] - ejc), "zy")
