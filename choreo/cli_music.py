@@ -131,7 +131,25 @@ def cmd_plot(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_track_add(a: argparse.Namespace) -> int:
+    from dataset.store import Dataset
+    from dataset.tracks import add_track
+
+    ds = Dataset.open(a.ds)
+    for f in a.files:
+        t = add_track(ds, Path(f), a.type, title=a.title if len(a.files) == 1 else None)
+        print(f"added track {t.track_id}: {t.title}, {t.duration_s:.1f} s, {t.sample_rate_hz} Hz, {t.n_channels} channels")
+    return 0
+
+
 def register(sub) -> None:
+    s = sub.add_parser("track-add", help="add music files (MP3, WAV, FLAC, OGG) to a dataset")
+    s.add_argument("ds")
+    s.add_argument("files", nargs="+")
+    s.add_argument("--type", required=True, choices=("C", "R", "T", "W"), help="dance type")
+    s.add_argument("--title")
+    s.set_defaults(func=cmd_track_add)
+
     s = sub.add_parser("features", help="compute madmom features and beat grids of the dataset's tracks (cached, parallel)")
     s.add_argument("ds")
     s.add_argument("--tracks", action="append", help="track ids (comma-separated or repeated); default: all with audio")

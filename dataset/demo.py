@@ -67,6 +67,9 @@ def synth_audio(t: DemoTrack, sr: int = SAMPLE_RATE_HZ) -> np.ndarray:
     n = int(round(t.duration_s * sr))
     time = np.arange(n) / sr
     pad = 0.05 * sum(np.sin(2 * np.pi * f * time) for f in (220.0, 277.18, 329.63))
+    # fade the pad in and out: an abrupt start or end reads as an onset, and a tracker puts a beat there
+    fade = np.minimum(1.0, np.minimum(time, t.duration_s - time) / 0.4)
+    pad *= np.clip(fade, 0.0, 1.0)
     click_len = int(0.03 * sr)
     env = np.exp(-np.arange(click_len) / (0.006 * sr))
     y = pad.astype(np.float64)
@@ -77,6 +80,12 @@ def synth_audio(t: DemoTrack, sr: int = SAMPLE_RATE_HZ) -> np.ndarray:
         e = min(n, s + click_len)
         y[s:e] += tone[: e - s]
     return np.clip(y, -1, 1).astype(np.float32)
+
+
+def click_track(duration_s: float = 12.0, bpm: float = 120.0, sr: int = SAMPLE_RATE_HZ, beats_per_bar: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """(samples (n,) float32, beat times (n_beats,) [s]) of a click track with a known beat (first beat at 0.5 s, accented downbeats)."""
+    t = DemoTrack("click", "C", "click", bpm, beats_per_bar, duration_s, 0.5, (), ())
+    return synth_audio(t, sr), beat_times_s(t)
 
 
 def synth_markers(n_frames: int, bpm: float, fps: float = MOCAP_FPS, seed: int = 0) -> np.ndarray:
@@ -183,4 +192,4 @@ def ensure_demo(path: Path | None = None) -> Dataset:
     return build_demo(path)
 
 
-__all__ = ["build_demo", "ensure_demo", "default_demo_path", "DEMO_TRACKS", "beat_times_s", "synth_audio", "write_c3d", "synth_markers"]
+__all__ = ["build_demo", "ensure_demo", "default_demo_path", "DEMO_TRACKS", "beat_times_s", "synth_audio", "click_track", "write_c3d", "synth_markers"]

@@ -58,6 +58,9 @@ class TrackingSettings:
     max_bpm: float
     beats_per_bar: int
     transition_lambda: float = 100.0  # madmom's default tempo-change penalty
+    # Activation below which the start and end of a track are left out of the DBN decoding:
+    # with madmom's default (0) the tracker puts beats into a silent intro and outro.
+    threshold: float = 0.1
 
     def __post_init__(self) -> None:
         if not 0 < self.min_bpm < self.max_bpm:
@@ -254,12 +257,12 @@ def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
     timings: dict[str, float] = {}
     t = time.perf_counter()
     beats = DBNBeatTrackingProcessor(min_bpm=settings.min_bpm, max_bpm=settings.max_bpm, fps=ACT_FPS,
-                                     transition_lambda=settings.transition_lambda)(act.beat)
+                                     transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.beat)
     timings["beat_dbn"] = time.perf_counter() - t
     t = time.perf_counter()
     try:
         bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=settings.min_bpm, max_bpm=settings.max_bpm,
-                                            fps=ACT_FPS, transition_lambda=settings.transition_lambda)(act.downbeat)
+                                            fps=ACT_FPS, transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.downbeat)
     except (IndexError, ValueError):  # madmom fails on activations without any beat
         bars = np.zeros((0, 2))
     timings["downbeat_dbn"] = time.perf_counter() - t
