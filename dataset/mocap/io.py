@@ -94,9 +94,9 @@ def _header_promise(path: Path) -> tuple[int, float] | None:
     # bit 15 of the second word (Intel), the first word (DEC) or the first byte's top bit (MIPS).
     w1, w2 = struct.unpack(endian + "2H", head[12:16])
     negative = bool((w2 if proc == 84 else w1) & 0x8000)
-    if last == 0xFFFF or last < first or data_start < 2:
+    if last == 0xFFFF or data_start < 2:
         return None  # frame counts above 65535 live in parameters; ezc3d reads those
-    n_frames = last - first + 1
+    n_frames = max(0, last - first + 1)
     bytes_per = 4 if negative else 2
     need = (data_start - 1) * 512 + n_frames * (n_points * 4 + n_analog) * bytes_per
     return need, n_frames
@@ -117,6 +117,8 @@ def read_c3d(path: Path | str) -> MarkerData:
         raise MocapError(f"{path}: not a C3D file (byte 2 is not 0x50)")
     promise = _header_promise(path)
     size = path.stat().st_size
+    if promise is not None and promise[1] == 0:
+        raise MocapError(f"{path}: holds no frames (its header's frame range is empty)")
     if promise is not None and size < promise[0]:
         raise MocapError(f"{path}: truncated: the header promises {promise[1]} frames ({promise[0]} bytes) but the file has {size} bytes")
     try:
