@@ -6,7 +6,6 @@ import json
 
 import ezc3d
 import numpy as np
-import pandas as pd
 import pytest
 
 from choreo.cli import main
