@@ -42,6 +42,7 @@ CHROMA_FPS = 10  # deep chroma [fps]
 FRAME_SIZES = (1024, 2048, 4096)
 DOWNBEAT_BANDS = {1024: 3, 2048: 6, 4096: 12}
 MIN_AUDIO_S = 10.0  # ChoreoNet's encoder window; shorter audio gets a warning
+DOWNBEAT_TEMPO_SLACK = 1.1  # the downbeat tracker searches the beat tracker's tempo / 1.1 .. x 1.1
 
 
 def madmom_version() -> str:
@@ -260,11 +261,18 @@ def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
                                      transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.beat)
     timings["beat_dbn"] = time.perf_counter() - t
     t = time.perf_counter()
-    try:
-        bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=settings.min_bpm, max_bpm=settings.max_bpm,
-                                            fps=ACT_FPS, transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.downbeat)
-    except (IndexError, ValueError):  # madmom fails on activations without any beat
-        bars = np.zeros((0, 2))
+    bars = np.zeros((0, 2))
+    if len(beats) > 2:
+        # The downbeat DBN's Viterbi keeps (frames x states) back-pointers: over the whole tempo
+        # range a 4-minute track needs about 1.6 GB. Its tempo is already known from the beat
+        # tracker, so it searches only +-DOWNBEAT_TEMPO_SLACK around it (a few hundred MB).
+        bpm = 60.0 / float(np.median(np.diff(beats)))
+        lo, hi = max(settings.min_bpm, bpm / DOWNBEAT_TEMPO_SLACK), min(settings.max_bpm, bpm * DOWNBEAT_TEMPO_SLACK)
+        try:
+            bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=min(lo, hi - 1), max_bpm=hi, fps=ACT_FPS,
+                                                transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.downbeat)
+        except (IndexError, ValueError):  # madmom fails on activations without any beat
+            pass
     timings["downbeat_dbn"] = time.perf_counter() - t
     return Tracked(np.asarray(beats, dtype=float), bar_positions(np.asarray(beats, dtype=float), np.asarray(bars, dtype=float), settings.beats_per_bar), timings)
 

@@ -100,6 +100,12 @@ def overwrite_audio(data: bytes):
     return apply
 
 
+def flip_byte(data: bytes) -> bytes:
+    """The same bytes with one sample byte in the middle changed (the length stays)."""
+    i = len(data) // 2
+    return data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:]
+
+
 def symlink_out(ds):
     (ds.root / "audio" / "link").symlink_to("/etc")
     set_cell("tracks", "path", "audio/link/hostname", track_id="demo-waltz")(ds)
@@ -155,7 +161,7 @@ CASES = {
     "coverage.unused": add_rows("caus", cau="W-9-9", figure=9, variant=9),
     "file.path": symlink_out,
     "file.missing": lambda ds: audio_path(ds).unlink(),
-    "file.checksum": lambda ds: overwrite_audio(audio_path(ds).read_bytes()[:-2] + b"\0\0")(ds),
+    "file.checksum": lambda ds: overwrite_audio(flip_byte(audio_path(ds).read_bytes()))(ds),
     "file.audio_unreadable": overwrite_audio(b"this is not audio at all" * 100),
     "file.audio_length": set_cell("tracks", "duration_s", 10.0, track_id="demo-waltz"),
     "file.audio_short": set_cell("tracks", "duration_s", 5.0, track_id="demo-waltz"),
