@@ -1,6 +1,11 @@
+"""Tracks: every track with its type, length, tempo, annotation status and findings; add music and extract its features."""
+
 import streamlit as st
 
 from annotator import state
+from dataset.records import DANCE_TYPES
+from dataset.store import DatasetError
+from dataset.uploads import MAX_AUDIO_BYTES, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()
@@ -8,10 +13,70 @@ st.title("Tracks")
 st.caption(f"Dataset {ds.root} - revision {m.revision} - {m.message}")
 overview = state.track_overview()
 if overview.empty:
-    st.info("This dataset has no tracks yet.")
+    st.info("This dataset has no tracks yet: add music below.")
 else:
-    c1, c2, c3 = st.columns(3)
+    c1, c2, c3, c4 = st.columns(4)
     c1.metric("Tracks", len(overview))
     c2.metric("Dances", int(overview["dances"].sum()))
-    c3.metric("Tracks with errors", int((overview["errors"] > 0).sum()))
-    st.dataframe(overview, hide_index=True, use_container_width=True)
+    c3.metric("Approved tracks", int((overview["status"] == "approved").sum()))
+    c4.metric("Tracks with errors", int((overview["errors"] > 0).sum()))
+    kinds = st.multiselect("Dance type", sorted(overview["type"].unique()), default=sorted(overview["type"].unique()),
+                           format_func=lambda k: f"{k} ({DANCE_TYPES.get(k, k)})", key="tracks_types")
+    shown = overview[overview["type"].isin(kinds)].copy()
+    badge = {"none": "⚪ none", "draft": "🟡 draft", "submitted": "🔵 submitted", "approved": "🟢 approved"}
+    shown["status"] = shown["status"].map(badge)
+    shown["checks"] = [("⛔ " + str(e) + " errors" if e else "") + (" ⚠️ " + str(w) + " warnings" if w else "") or "✅ clean"
+                       for e, w in zip(shown["errors"], shown["warnings"])]
+    shown["open"] = ["annotate?track=" + t for t in shown["track"]]
+    st.dataframe(
+        shown[["track", "type", "title", "length_s", "tempo_bpm", "grid", "dances", "status", "annotators", "checks", "audio", "open"]],
+        hide_index=True, width="stretch", key="tracks_table",
+        column_config={"length_s": st.column_config.NumberColumn("length [s]", format="%.1f"),
+                       "tempo_bpm": st.column_config.NumberColumn("tempo [bpm]", format="%.1f"),
+                       "open": st.column_config.LinkColumn("annotate", display_text="open")},
+    )
+
+st.subheader("Add music")
+with st.form("add_track", clear_on_submit=True):
+    up = st.file_uploader("Audio file (MP3, WAV, FLAC, OGG)", type=["mp3", "wav", "flac", "ogg"], max_upload_size=MAX_AUDIO_BYTES // 2**20)
+    c1, c2 = st.columns(2)
+    dtype = c1.selectbox("Dance type", list(DANCE_TYPES), format_func=lambda k: f"{k} ({DANCE_TYPES[k]})")
+    title = c2.text_input("Title (optional)")
+    go = st.form_submit_button("Add and extract features", type="primary")
+if go:
+    if up is None:
+        st.error("Choose an audio file first.")
+    else:
+        try:
+            tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None)
+        except DatasetError as exc:
+            st.error(f"Not added: {exc}")
+        else:
+            st.success(f"Added {tr.track_id} ({tr.duration_s:.1f} s); extracting features...")
+            st.session_state["extract"] = [tr.track_id]
+
+missing = [] if overview.empty else list(overview.loc[(overview["grid"] == "none") & (overview["audio"] == "present"), "track"])
+if missing:
+    st.caption(f"{len(missing)} tracks have audio but no beat grid yet.")
+    if st.button(f"Extract features of {len(missing)} tracks", key="extract_missing"):
+        st.session_state["extract"] = missing
+todo = st.session_state.pop("extract", None)
+if todo:
+    from dataset.music.pipeline import run_features
+
+    bar = st.progress(0.0, text=f"features: 0 of {len(todo)} tracks")
+    done: list[str] = []
+
+    def on_result(res) -> None:
+        done.append(res.track_id)
+        bar.progress(len(done) / len(todo), text=f"features: {len(done)} of {len(todo)} tracks ({res.track_id} {'ok' if res.ok else 'FAILED'})")
+
+    try:
+        summary = run_features(ds, todo, workers=1, on_result=on_result)
+    except DatasetError as exc:
+        st.error(str(exc))
+    else:
+        bar.progress(1.0, text="features done")
+        st.code(summary.as_text(), language=None)
+        if summary.failed:
+            st.error("Some tracks failed; see above.")

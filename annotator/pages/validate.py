@@ -1,7 +1,10 @@
+"""Validate: the validator's findings, each linked to the track, dance or clip it concerns."""
+
 import pandas as pd
 import streamlit as st
 
 from annotator import state
+from dataset.choreography import latest
 from dataset.validate import summary_line
 
 st.title("Validate")
@@ -11,9 +14,36 @@ c1, c2, c3 = st.columns(3)
 c1.metric("Errors", rep.count("error"))
 c2.metric("Warnings", rep.count("warning"))
 c3.metric("Infos", rep.count("info"))
-if rep.findings:
-    df = pd.DataFrame([f.as_dict() for f in rep.findings])
-    sev = st.multiselect("Severity", ["error", "warning", "info"], default=["error", "warning"])
-    st.dataframe(df[df["severity"].isin(sev)], hide_index=True, use_container_width=True)
-else:
+if not rep.findings:
     st.success("No findings.")
+    st.stop()
+t = state.tables()
+ch = latest(t["choreographies"])
+dance_track = dict(zip(ch["name"].astype(str), ch["track_id"].astype(str)))
+tracks = set(t["tracks"]["track_id"].astype(str))
+clips = set(t["clips"]["clip_id"].astype(str))
+c3d = set(t["c3d_files"]["c3d_id"].astype(str))
+
+
+def link(table: str, key: str) -> str | None:
+    """Where a finding is fixed: the dance on Annotate, the track, or the clip or file on Library."""
+    head = key.split(" ")[0]
+    if head in dance_track:
+        return f"annotate?track={dance_track[head]}&dance={head}"
+    if head in tracks:
+        return f"annotate?track={head}"
+    if head in clips:
+        return f"library?clip={head}"
+    if head in c3d:
+        return f"library?c3d={head}"
+    return None
+
+
+df = pd.DataFrame([f.as_dict() for f in rep.findings])
+df["open"] = [link(tb, k) for tb, k in zip(df["table"], df["key"])]
+c1, c2 = st.columns([1, 2])
+sev = c1.multiselect("Severity", ["error", "warning", "info"], default=["error", "warning"], key="val_sev")
+codes = c2.multiselect("Codes", sorted(df["code"].unique()), key="val_codes")
+shown = df[df["severity"].isin(sev) & (df["code"].isin(codes) if codes else True)]
+st.dataframe(shown[["severity", "code", "table", "key", "message", "fix", "open"]], hide_index=True, width="stretch", key="findings",
+             column_config={"open": st.column_config.LinkColumn("open", display_text="open")})

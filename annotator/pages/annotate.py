@@ -1,0 +1,113 @@
+"""Annotate: lay CAU steps on a track's beat grid, correct the grid, preview, submit and review, see history and agreement."""
+
+import numpy as np
+import pandas as pd
+import streamlit as st
+
+from annotator import session, state, views
+from dataset import annotation, editing
+from dataset.choreography import latest, restore_revision, steps_of
+from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
+from dataset.records import DANCE_TYPES
+from dataset.store import ConflictError, DatasetError
+
+who = state.annotator_box()
+autosave = st.sidebar.toggle("Autosave every edit", value=True, key="autosave",
+                             help="Each edit is saved at once as a draft revision, so closing the tab loses nothing")
+ds = state.dataset()
+t = state.tables()
+tracks = t["tracks"].sort_values("track_id")
+st.title("Annotate")
+if tracks.empty:
+    st.info("This dataset has no tracks yet: add music on the Tracks page.")
+    st.stop()
+
+track_ids = list(tracks["track_id"].astype(str))
+want = st.query_params.get("track")
+if "track" not in st.session_state and want in track_ids:
+    st.session_state["track"] = want
+c1, c2 = st.columns([1, 2])
+track_id = c1.selectbox("Track", track_ids, key="track",
+                        format_func=lambda k: f"{k} - {tracks.set_index('track_id').loc[k, 'title']}")
+st.query_params["track"] = track_id
+tr = tracks[tracks["track_id"] == track_id].iloc[0]
+dance_type = str(tr["dance_type"])
+duration_s = float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None
+ch_all = t["choreographies"]
+ch = latest(ch_all)
+mine = ch[ch["track_id"] == track_id].sort_values("name")
+NEW = "+ new dance"
+names = list(mine["name"].astype(str))
+want_dance = st.query_params.get("dance")
+if want_dance in names and st.session_state.get("_dance_from_url") != want_dance:
+    st.session_state["dance"] = want_dance
+    st.session_state["_dance_from_url"] = want_dance
+if "_dance_next" in st.session_state:
+    st.session_state["dance"] = st.session_state.pop("_dance_next")
+if st.session_state.get("dance") not in names + [NEW]:
+    st.session_state.pop("dance", None)
+labels = {str(r.name): f"{r.name} - {r.annotator}, {r.status}, rev {r.revision}" for r in mine.itertuples()}
+dance = c2.selectbox("Dance", names + [NEW], key="dance", format_func=lambda n: labels.get(n, n))
+
+tg = state.grid(track_id)
+grid = tg.grid if tg is not None else None
+grid_note = "" if tg is None else f"{tg.which} grid, {len(grid)} beats, {grid.tempo_bpm():.1f} bpm"
+
+if dance == NEW:
+    st.query_params.pop("dance", None)
+    st.subheader(f"New {DANCE_TYPES[dance_type]} dance on {track_id}")
+    if grid is None:
+        st.warning("This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat.")
+        st.stop()
+    start = st.number_input("Starts on grid beat", 0, len(grid) - 1, 0, key="new_start",
+                            help=f"Grid beat 0 is at {grid.times_s[0]:.2f} s; beat in bar 1 is a downbeat")
+    st.caption(f"Grid beat {start} sounds at {grid.times_s[start]:.2f} s (beat {grid.beat_in_bar[start]} of its bar). {grid_note}")
+    if st.button("Create the dance", type="primary", disabled=not who, key="create_dance"):
+        try:
+            row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start))
+        except DatasetError as exc:
+            st.error(str(exc))
+        else:
+            st.session_state["_dance_next"] = row.name
+            st.rerun()
+    st.stop()
+
+row = mine[mine["name"] == dance].iloc[0]
+cid, rev = str(row["choreography_id"]), int(row["revision"])
+st.query_params["dance"] = dance
+saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
+e = session.load(cid, rev, saved_specs)
+specs = e.history.present
+budget = sum(s.n_beats for s in specs)
+
+if grid is None:
+    bpb = DEFAULT_BEATS_PER_BAR.get(dance_type, 4)
+    grid = state.implied_grid(float(row["start_s"]), None if pd.isna(row["end_s"]) else float(row["end_s"]),
+                              sum(s.n_beats for s in saved_specs), duration_s or float(row["end_s"] or 0) + 10, bpb)
+    if grid is not None:
+        st.warning(f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
+                   f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid.")
+        grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
+place = annotation.placement(row, grid.times_s) if grid is not None else None
+beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
+ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat)
+
+st.caption(f"{cid} - revision {e.base_revision} by {row['annotator']} ({row['status']}) - {len(specs)} steps, {budget} beats"
+           + (f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})" if place else "")
+           + (f" - {grid_note}" if grid_note else ""))
+
+if e.conflict is not None:
+    views.conflict_box(ds, e, ctx)
+
+view = st.radio("View", ["Edit", "Grid", "Preview", "Review & history", "Agreement"], horizontal=True, key="view", label_visibility="collapsed")
+
+if view == "Edit":
+    views.edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave)
+elif view == "Grid":
+    views.grid_view(ds, tr, row, e, tg, place)
+elif view == "Preview":
+    views.preview_view(ds, t, tr, row, e, beat_times)
+elif view == "Review & history":
+    views.review_view(ds, t, row, e, ctx)
+else:
+    views.agreement_view(t, track_id)

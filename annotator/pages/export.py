@@ -1,0 +1,46 @@
+"""Export: download the dataset's tables, the ChoreoNet release layout, or one dance."""
+
+import streamlit as st
+
+from annotator import state
+from dataset import downloads
+from dataset.choreography import latest
+from dataset.records import TABLES
+from dataset.store import DatasetError
+
+ds = state.dataset()
+m = ds.manifest()
+st.title("Export")
+st.caption(f"Dataset {ds.root} at revision {m.revision}: downloads are a snapshot of this revision.")
+
+st.subheader("Tables")
+c1, c2 = st.columns(2)
+if c1.button("Prepare all tables (Parquet, zip)", key="prep_tables"):
+    st.session_state["dl_tables"] = (m.revision, downloads.tables_zip(ds))
+got = st.session_state.get("dl_tables")
+if got:
+    c1.download_button(f"Download tables (revision {got[0]})", got[1], file_name=f"tables-rev{got[0]}.zip", mime="application/zip", key="dl_tables_btn")
+table = c2.selectbox("One table as CSV", list(TABLES), key="csv_table")
+c2.download_button(f"Download {table}.csv", downloads.table_csv(ds, table), file_name=f"{table}.csv", mime="text/csv", key="dl_csv")
+
+st.subheader("ChoreoNet release format")
+media = st.toggle("Include music and C3D files", key="rel_media", help="Large: copies every audio and motion-capture file")
+if st.button("Prepare the release", key="prep_release"):
+    try:
+        with st.spinner("Writing the release layout..."):
+            st.session_state["dl_release"] = (m.revision, downloads.release_zip(ds, copy_media=media))
+    except DatasetError as exc:
+        st.error(str(exc))
+rel = st.session_state.get("dl_release")
+if rel:
+    st.download_button(f"Download the release (revision {rel[0]}, {len(rel[1]) / 2**20:.1f} MiB)", rel[1], file_name=f"choreonet-rev{rel[0]}.zip",
+                       mime="application/zip", key="dl_release_btn")
+
+st.subheader("One dance")
+ch = latest(state.tables()["choreographies"]).sort_values("name")
+if ch.empty:
+    st.info("No dances yet.")
+else:
+    name = st.selectbox("Dance", list(ch["name"]), key="export_dance")
+    cid = str(ch[ch["name"] == name].iloc[0]["choreography_id"])
+    st.download_button(f"Download {name}.json", downloads.dance_json(ds, cid), file_name=f"{name}.json", mime="application/json", key="dl_dance")

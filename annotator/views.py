@@ -1,0 +1,399 @@
+"""The Annotate page's views: render widgets and call the dataset layer (through :mod:`annotator.session` for edits)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import streamlit as st
+
+from annotator import session, state
+from dataset import annotation, editing
+from dataset.agreement import agreement
+from dataset.choreography import restore_revision, steps_of
+from dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
+from dataset.music.figure import track_figure
+from dataset.store import ConflictError, DatasetError
+
+TOKENS_IN_PALETTE = ("NIL", "HOLD")
+
+
+def _steps_frame(specs, beat_times, warnings) -> pd.DataFrame:
+    starts = editing.step_start_beats([s.n_beats for s in specs]) if specs else np.zeros(0, int)
+    by_pos: dict[int, list[str]] = {}
+    for w in warnings:
+        if w.position is not None:
+            by_pos.setdefault(w.position, []).append(w.code)
+    return pd.DataFrame({
+        "step": range(len(specs)), "cau": [s.cau for s in specs], "start_beat": starts, "n_beats": [s.n_beats for s in specs],
+        "start_s": [round(float(beat_times[b]), 2) for b in starts] if beat_times is not None else [None] * len(specs),
+        "warnings": [", ".join(by_pos.get(i, [])) for i in range(len(specs))],
+    })
+
+
+def palette(t: dict, dance_type: str) -> pd.DataFrame:
+    """The CAUs a dance of this type can use, with beats and clips."""
+    caus, clips = t["caus"], t["clips"]
+    stored = set(t["c3d_files"].loc[t["c3d_files"]["sha256"].notna(), "c3d_id"])
+    mine = caus[(caus["dance_type"] == dance_type) | caus["cau"].isin(TOKENS_IN_PALETTE)]
+    rows = []
+    for r in mine.itertuples():
+        cl = clips[clips["cau"] == r.cau]
+        usable = cl[cl["c3d_id"].isin(stored)]
+        clip_beats = sorted({int(b) for b in usable["n_beats"].dropna()})
+        beats = int(r.n_beats) if pd.notna(r.n_beats) else (clip_beats[0] if clip_beats else 1)
+        rows.append({"cau": str(r.cau), "kind": str(r.kind), "beats": beats, "clips": len(usable), "clip_beats": "/".join(map(str, clip_beats))})
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return df
+
+    def order(c: str) -> tuple:
+        parts = c.split("-")
+        return (0, int(parts[1]), int(parts[2])) if len(parts) == 3 and parts[1].isdigit() and parts[2].isdigit() else (1, 0, 0)
+
+    return df.iloc[sorted(range(len(df)), key=lambda i: (order(df.iloc[i]["cau"]), df.iloc[i]["cau"]))].reset_index(drop=True)
+
+
+def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None):
+    ds = state.dataset()
+    env = None
+    if isinstance(tr["sha256"], str) and ds.resolve(str(tr["path"])).exists():
+        try:
+            env = state.envelope(str(ds.root), str(tr["path"]), str(tr["sha256"]))
+        except Exception as exc:  # undecodable audio: the figure shows the rest, validation says why
+            st.caption(f"audio not shown: {exc}")
+    act = state.activations(str(ds.root), state.revision(), str(tr["track_id"])) if isinstance(tr["sha256"], str) else None
+    steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
+                          "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else []})
+    fig = track_figure(f"{tr['track_id']}: {row['name']}", duration_s or float(grid.times_s[-1] if grid is not None else 1.0),
+                       env, act, grid, steps if grid is not None and len(specs) else None, place.offset_beat if place else 0)
+    fig.update_layout(uirevision=str(row["choreography_id"]), height=height or 640)
+    if place is not None and grid is not None and specs:
+        bt = editing.dance_beat_times(grid.times_s, place.offset_beat, sum(s.n_beats for s in specs))
+        pad = 2 * grid.period_s()
+        fig.update_xaxes(range=[max(0.0, bt[0] - pad), bt[-1] + pad])
+    return fig
+
+
+def audio(tr: pd.Series, start_s: float, key: str) -> None:
+    ds = state.dataset()
+    if not isinstance(tr["sha256"], str) or not ds.resolve(str(tr["path"])).exists():
+        st.caption("no audio file for this track")
+        return
+    p = ds.resolve(str(tr["path"]))
+    fmt = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")
+    st.audio(str(p), format=fmt, start_time=float(max(0.0, start_s)))
+
+
+def clip_figure(ds, t: dict, cau: str):
+    from dataset.mocap.plot import animation_figure
+    from dataset.preview import clip_for, clip_joints
+
+    clip = clip_for(t["clips"], t["c3d_files"], cau)
+    if clip is None:
+        return None, "no clip with a stored C3D file"
+    pts, joints, bones, fps = clip_joints(ds, clip)
+    fig = animation_figure(pts, joints, fps, bones=bones, first_frame=float(clip["start_frame"]), max_frames=60, title=f"{cau}: {clip['clip_id']}")
+    fig.update_layout(height=380, margin=dict(l=0, r=0, t=40, b=0))
+    return fig, f"clip {clip['clip_id']}: frames {clip['start_frame']:g}-{clip['end_frame']:g} of {clip['c3d_id']}, {'' if pd.isna(clip['n_beats']) else int(clip['n_beats'])} beats"
+
+
+def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool) -> None:
+    cid = e.choreography_id
+    specs = e.history.present
+    lib = editing.Library.from_tables(t["caus"], t["clips"], t["c3d_files"])
+    warnings = editing.check_sequence(specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s)
+    st.plotly_chart(figure(tr, row, specs, grid, place, duration_s), width="stretch", key="track_figure",
+                    config={"scrollZoom": True, "displaylogo": False})
+
+    left, right = st.columns([2, 3])
+    with left:
+        st.markdown("**Palette**")
+        pal = palette(t, str(tr["dance_type"]))
+        q = st.text_input("Search CAUs", key="cau_search", placeholder="e.g. W-3 or 6 beats").strip().lower()
+        if q and not pal.empty:
+            pal = pal[[q in f"{r.cau} {r.beats} beats".lower() for r in pal.itertuples()]]
+        if pal.empty:
+            st.info("No CAU of this dance type matches.")
+            cau, n = None, 1
+        else:
+            info = {r.cau: f"{r.cau} - {r.beats} beats" + (f" - {r.clips} clip" + ("s" if r.clips != 1 else "") if r.kind == "motion" else f" - {r.kind}") for r in pal.itertuples()}
+            cau = st.selectbox("CAU", list(pal["cau"]), key="palette_cau", format_func=lambda c: info.get(c, c))
+            nominal = int(pal.set_index("cau").loc[cau, "beats"])
+            if st.session_state.get("_beats_for") != cau:
+                st.session_state["step_beats"] = nominal
+                st.session_state["_beats_for"] = cau
+            n = st.number_input("Beats", 1, 64, key="step_beats", disabled=cau == "NIL")
+            if cau == "NIL":
+                n = 1
+            if st.toggle("3D preview of its clip", key="clip_preview"):
+                try:
+                    fig, note = clip_figure(ds, t, cau)
+                except DatasetError as exc:
+                    fig, note = None, str(exc)
+                if fig is None:
+                    st.caption(note)
+                else:
+                    st.plotly_chart(fig, width="stretch", key="clip_fig")
+                    st.caption(note)
+    with right:
+        st.markdown("**Edit**")
+        can = bool(ctx.annotator) and e.conflict is None
+        a1, a2 = st.columns(2)
+        at = a1.number_input("At dance beat", 0, 100000, min(budget_of(specs), 100000), key="at_beat", help="Where the CAU goes; snaps to the step there")
+        a2.write("")
+        a2.button(f"Place {cau or ''} at beat {at}", key="btn_place", type="primary", disabled=not can or cau is None, width="stretch",
+                  on_click=session.do, args=(ds, cid, Place(cau or "", int(n), int(at)), ctx, autosave))
+        n_steps = len(specs)
+        b1, b2, b3 = st.columns(3)
+        lo = b1.number_input("Steps from", 0, max(n_steps - 1, 0), 0, key="run_from")
+        hi = b2.number_input("to (incl.)", 0, max(n_steps - 1, 0), 0, key="run_to")
+        to = b3.number_input("Move before step", 0, n_steps, n_steps, key="move_to")
+        lo, hi = int(min(lo, hi)), int(max(lo, hi)) + 1
+        has_run = can and n_steps > 0
+        r1 = st.columns(4)
+        r1[0].button("Insert before", key="btn_insert", disabled=not can or cau is None, width="stretch",
+                     on_click=session.do, args=(ds, cid, Insert(lo, cau or "", int(n)), ctx, autosave))
+        r1[1].button("Replace", key="btn_replace", disabled=not has_run or cau is None, width="stretch",
+                     on_click=session.do, args=(ds, cid, Replace(lo, hi, cau or "", int(n)), ctx, autosave))
+        r1[2].button("Delete", key="btn_delete", disabled=not has_run, width="stretch",
+                     on_click=session.do, args=(ds, cid, Delete(lo, hi), ctx, autosave))
+        r1[3].button("Duplicate", key="btn_duplicate", disabled=not has_run, width="stretch",
+                     on_click=session.do, args=(ds, cid, Duplicate(lo, hi), ctx, autosave))
+        r2 = st.columns(4)
+        r2[0].button("Move", key="btn_move", disabled=not has_run, width="stretch",
+                     on_click=session.do, args=(ds, cid, Move(lo, hi, int(to)), ctx, autosave))
+        r2[1].button("Insert NIL", key="btn_nil", disabled=not can, width="stretch", help="Wait one beat before the first selected step",
+                     on_click=session.do, args=(ds, cid, InsertNil(lo if n_steps else 0), ctx, autosave))
+        r2[2].button("Undo", key="btn_undo", disabled=not (can and e.history.can_undo), width="stretch", help=e.history.undo_label,
+                     on_click=session.undo, args=(ds, cid, ctx, autosave))
+        r2[3].button("Redo", key="btn_redo", disabled=not (can and e.history.can_redo), width="stretch", help=e.history.redo_label,
+                     on_click=session.undo, args=(ds, cid, ctx, autosave, True))
+        if not autosave:
+            st.button("Save draft" + (" (unsaved changes)" if e.history.dirty else ""), key="btn_save", disabled=not (can and e.history.dirty),
+                      on_click=lambda: session.save(ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)))
+        for msg in e.errors:
+            st.error(msg)
+        if e.last_message:
+            st.caption(("✅ " if not e.history.dirty else "✏️ ") + e.last_message + ("" if not e.history.dirty else " - not saved yet"))
+        if not ctx.annotator:
+            st.info("Enter your name in the sidebar to edit.")
+
+    st.markdown(f"**Steps** - {len(specs)} steps, {budget_of(specs)} beats")
+    if warnings:
+        for w in warnings[:12]:
+            st.warning(w.message, icon="⚠️")
+        if len(warnings) > 12:
+            st.caption(f"and {len(warnings) - 12} more warnings")
+    df = _steps_frame(specs, beat_times, warnings)
+    st.dataframe(df, hide_index=True, width="stretch", key="steps_table", height=min(400, 38 + 35 * max(1, len(df))))
+    if beat_times is not None:
+        opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat"]
+        p1, p2 = st.columns([2, 1])
+        pick = p1.selectbox("Play from", opts, key="play_from")
+        if pick == "a beat":
+            b = p2.number_input("dance beat", 0, budget_of(specs), 0, key="play_beat")
+            start = float(beat_times[int(b)])
+        elif pick == "dance start":
+            start = float(beat_times[0])
+        else:
+            k = int(pick.split(":")[0].split()[1])
+            start = float(beat_times[int(editing.step_start_beats([s.n_beats for s in specs])[k])])
+        audio(tr, start, "play")
+        st.caption(f"plays from {start:.2f} s")
+    if specs:
+        c1, c2 = st.columns([1, 3])
+        if c1.button("Submit for review", key="btn_submit", disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty):
+            try:
+                new = annotation.submit(ds, e.choreography_id, e.base_revision, specs, ctx.annotator, grid_times_s=ctx.grid_times_s, offset_beat=ctx.offset_beat)
+            except ConflictError as exc:
+                session._conflict(ds, e, exc)
+                st.rerun()
+            except DatasetError as exc:
+                st.error(str(exc))
+            else:
+                e.base_revision = new
+                e.history = e.history.mark_saved()
+                e.last_message = f"submitted revision {new} for review"
+                st.rerun()
+
+
+def budget_of(specs) -> int:
+    return int(sum(s.n_beats for s in specs))
+
+
+def conflict_box(ds, e: session.Edit, ctx: session.SaveContext) -> None:
+    c = e.conflict
+    st.error(f"Not saved: {c.message}")
+    mine, theirs = e.history.present, c.their_specs
+    m1, m2 = st.columns(2)
+    m1.markdown(f"**Yours** ({len(mine)} steps, unsaved)")
+    m1.code(" ".join(s.cau for s in mine) or "(empty)", language=None)
+    m2.markdown(f"**Revision {c.their_revision} by {c.their_annotator}** ({len(theirs)} steps)")
+    m2.code(" ".join(s.cau for s in theirs) or "(empty)", language=None)
+    st.caption("Theirs differs from yours: " + editing.diff_text(theirs, mine, limit=5))
+    b = st.columns(3)
+    b[0].button("Merge: replay my edits onto theirs", key="merge", type="primary", on_click=session.resolve, args=(ds, e.choreography_id, "merge", ctx))
+    b[1].button("Keep mine (theirs stays in the history)", key="keep_mine", on_click=session.resolve, args=(ds, e.choreography_id, "mine", ctx))
+    b[2].button("Take theirs (drop my unsaved edits)", key="take_theirs", on_click=session.resolve, args=(ds, e.choreography_id, "theirs", ctx))
+
+
+def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
+    from dataset.music import grid as g
+    from dataset.music.extract import ACT_FPS
+    from dataset.music.pipeline import save_corrected_grid
+
+    track_id = str(tr["track_id"])
+    if tg is None:
+        st.info("This track has no beat grid to correct yet: extract its features on the Tracks page.")
+        return
+    ck = f"grid_candidate:{track_id}"
+    cand = st.session_state.get(ck, tg.grid)
+    st.caption(f"Editing the {tg.which} grid: {len(tg.grid)} beats at {tg.grid.tempo_bpm():.1f} bpm. "
+               f"Candidate: {len(cand)} beats at {cand.tempo_bpm():.1f} bpm" + (" (unchanged)" if cand.equals(tg.grid) else " (not saved)"))
+    c = st.columns(4)
+    op = c[0].selectbox("Correction", ["halve", "double", "shift bars", "shift phase", "insert beat", "delete beat", "retrack region"], key="grid_op")
+    args: dict = {}
+    if op == "halve":
+        args["keep"] = c[1].selectbox("keep beat", [0, 1], key="g_keep")
+    elif op == "shift bars":
+        args["k"] = c[1].number_input("beats", -8, 8, 1, key="g_k")
+    elif op == "shift phase":
+        args["fraction"] = c[1].number_input("fraction of a beat", -0.95, 0.95, 0.5, 0.05, key="g_frac")
+    elif op == "insert beat":
+        args["time_s"] = c[1].number_input("at time [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[0]), 0.01, key="g_t")
+    elif op == "delete beat":
+        args["index"] = c[1].number_input("beat index", 0, len(cand) - 1, 0, key="g_i")
+    elif op == "retrack region":
+        args["start_s"] = c[1].number_input("from [s]", 0.0, float(cand.times_s[-1]), 0.0, key="g_a")
+        args["end_s"] = c[2].number_input("to [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[-1]), key="g_b")
+        bpm = cand.tempo_bpm()
+        args["min_bpm"], args["max_bpm"] = c[3].slider("tempo range [bpm]", 30.0, 260.0, (round(bpm * 0.8), round(bpm * 1.2)), key="g_bpm")
+    b = st.columns(4)
+    if b[0].button("Apply to candidate", key="grid_apply"):
+        try:
+            if op == "halve":
+                cand = g.halve(cand, int(args["keep"]))
+            elif op == "double":
+                cand = g.double(cand)
+            elif op == "shift bars":
+                cand = g.shift_bars(cand, int(args["k"]))
+            elif op == "shift phase":
+                cand = g.shift_phase(cand, float(args["fraction"]))
+            elif op == "insert beat":
+                cand = g.insert_beat(cand, float(args["time_s"]))
+            elif op == "delete beat":
+                cand = g.delete_beat(cand, int(args["index"]))
+            else:
+                act = state.activations(str(ds.root), state.revision(), track_id)
+                if act is None:
+                    raise ValueError("re-tracking needs the track's activations; extract features first")
+                cand = g.retrack_region(cand, act.beat, ACT_FPS, float(args["start_s"]), float(args["end_s"]), *map(float, (args["min_bpm"], args["max_bpm"])))
+            st.session_state[ck] = cand
+            st.rerun()
+        except ValueError as exc:
+            st.error(str(exc))
+    if b[1].button("Save as corrected grid", key="grid_save", type="primary", disabled=cand.equals(tg.grid) or not state.annotator()):
+        try:
+            save_corrected_grid(ds, track_id, cand)
+        except DatasetError as exc:
+            st.error(str(exc))
+        else:
+            st.session_state.pop(ck, None)
+            st.success("Saved the corrected grid; the detected grid is kept beside it.")
+            st.rerun()
+    if b[2].button("Discard candidate", key="grid_discard", disabled=cand.equals(tg.grid)):
+        st.session_state.pop(ck, None)
+        st.rerun()
+    if tg.which == "corrected" and b[3].button("Reset to detected grid", key="grid_reset"):
+        save_corrected_grid(ds, track_id, None)
+        st.rerun()
+    cplace = annotation.placement(row, cand.times_s)
+    st.plotly_chart(figure(tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None),
+                    width="stretch", key="grid_figure")
+
+
+def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
+    from dataset.mocap.plot import animation_figure
+    from dataset.preview import assemble, dance_segments
+
+    specs = e.history.present
+    if beat_times is None or not specs:
+        st.info("Nothing to preview: the dance needs steps and a beat grid.")
+        return
+    try:
+        segs, joints, bones = dance_segments(ds, specs, beat_times, t)
+        a = assemble(segs)
+    except (ValueError, DatasetError) as exc:
+        st.info(f"No preview: {exc}")
+        return
+    held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
+    fig = animation_figure(a.points, joints, a.frame_rate_hz, bones=bones, max_frames=400, title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s")
+    fig.update_layout(height=560)
+    st.caption(f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
+               "press play on the animation and the audio together (the music starts at the dance's first beat).")
+    audio(tr, float(beat_times[0]), "preview_audio")
+    st.plotly_chart(fig, width="stretch", key="preview_fig")
+    if held:
+        st.caption(f"holding the pose for steps without a clip: {', '.join(sorted(set(held)))}")
+
+
+def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
+    cid = e.choreography_id
+    hist = t["choreographies"][t["choreographies"]["choreography_id"] == cid].sort_values("revision")
+    cur = hist.iloc[-1]
+    st.markdown(f"**Status: {cur['status']}** (revision {int(cur['revision'])} by {cur['annotator']} at {cur['created_at']})")
+    if cur["status"] == "submitted":
+        if not ctx.annotator:
+            st.info("Enter your name in the sidebar to review.")
+        elif ctx.annotator == str(cur["annotator"]):
+            st.info(f"You submitted this revision; a reviewer other than {ctx.annotator} approves it or sends it back.")
+        else:
+            comment = st.text_input("Reviewer's comment", key="review_comment", placeholder="what to change (needed to send back)")
+            r1, r2 = st.columns(2)
+            for label, approve, col in (("Approve", True, r1), ("Send back to draft", False, r2)):
+                if col.button(label, key=f"review_{approve}", type="primary" if approve else "secondary"):
+                    try:
+                        new = annotation.review(ds, cid, int(cur["revision"]), ctx.annotator, approve, comment)
+                    except DatasetError as exc:
+                        st.error(str(exc))
+                    else:
+                        e.base_revision = new
+                        st.success(f"revision {new}: {'approved' if approve else 'sent back'}")
+                        st.rerun()
+    rows = []
+    prev: tuple = ()
+    for r in hist.itertuples():
+        specs = editing.specs_from_steps(steps_of(t["steps"], cid, int(r.revision)))
+        rows.append({"revision": int(r.revision), "who": r.annotator, "when": r.created_at, "status": r.status,
+                     "comment": r.comment if isinstance(r.comment, str) else "", "steps": len(specs),
+                     "what changed": "first revision" if r.revision == hist["revision"].min() else editing.diff_text(prev, specs)})
+        prev = specs
+    st.markdown("**Revision history**")
+    st.dataframe(pd.DataFrame(rows[::-1]), hide_index=True, width="stretch", key="history_table")
+    revs = [int(r["revision"]) for r in rows]
+    pick = st.selectbox("Look at revision", revs[::-1], key="history_pick")
+    old = editing.specs_from_steps(steps_of(t["steps"], cid, int(pick)))
+    st.code(" ".join(s.cau for s in old) or "(no steps)", language=None)
+    if pick != revs[-1]:
+        st.caption("Against the current revision: " + editing.diff_text(old, editing.specs_from_steps(steps_of(t["steps"], cid, revs[-1])), limit=6))
+        if st.button(f"Restore revision {pick}", key="restore", disabled=not ctx.annotator or e.history.dirty,
+                     help="Appends a copy of it as a new draft revision; nothing is deleted"):
+            try:
+                new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator)
+            except DatasetError as exc:
+                st.error(str(exc))
+            else:
+                st.session_state.pop(session.key(cid), None)
+                st.success(f"restored revision {pick} as revision {new}")
+                st.rerun()
+
+
+def agreement_view(t, track_id: str) -> None:
+    rep = agreement(t, [track_id])
+    if not rep.pairs:
+        st.info("Only one annotator has choreographed this track; agreement needs dances by two.")
+    else:
+        st.metric("BLEU (this track)", f"{rep.corpus_bleu:.1f}")
+        st.metric("Beats with the same CAU", f"{rep.beat_share:.0%}")
+        st.dataframe(pd.DataFrame([p.__dict__ for p in rep.pairs]), hide_index=True, width="stretch", key="agreement_pairs")
+    st.caption(rep.signature)

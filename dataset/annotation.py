@@ -1,0 +1,143 @@
+"""What the annotator app writes: new dances, drafts, submission, review, and where a dance sits on its grid.
+
+Every function goes through :mod:`dataset.choreography` or a store transaction,
+so each save is one atomic revision and a save edited from an older revision is
+refused with :class:`~dataset.store.ConflictError` (nothing is overwritten).
+Review follows :data:`dataset.choreography.TRANSITIONS`; a reviewer must be
+someone other than the annotator who submitted.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from dataset.choreography import StepSpec, latest, make_steps, save_revision, steps_of
+from dataset.editing import Specs, dance_beat_times, specs_from_steps
+from dataset.records import Choreography
+from dataset.schema import frame_from_records
+from dataset.store import ConflictError, Dataset, DatasetError, utc_now
+
+
+def annotator_slug(name: str) -> str:
+    """A name as it may appear in a key: letters, digits, '_', '-'."""
+    slug = re.sub(r"[^A-Za-z0-9]+", "-", name.strip()).strip("-")
+    if not slug:
+        raise DatasetError(f"annotator name {name!r} has no letters or digits")
+    return slug[:40]
+
+
+def check_annotator(name: str) -> str:
+    name = (name or "").strip()
+    if not name:
+        raise DatasetError("enter your name in the sidebar first: every revision records who wrote it")
+    if len(name) > 80:
+        raise DatasetError("an annotator name is at most 80 characters")
+    return name
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a dance sits on the track's grid: dance beat 0 is grid beat ``offset_beat``."""
+
+    offset_beat: int
+    start_s: float
+    how: str  # 'stored offset' or 'snapped to the nearest beat'
+
+
+def placement(row: pd.Series, grid_times_s: np.ndarray) -> Placement:
+    """The dance's offset on the grid: its stored ``grid_offset_beat`` if valid, else the beat nearest its start."""
+    t = np.asarray(grid_times_s, dtype=float)
+    g = row.get("grid_offset_beat")
+    if g is not None and not pd.isna(g) and 0 <= int(g) < t.size and abs(t[int(g)] - float(row["start_s"])) < 0.5 * float(np.median(np.diff(t))):
+        return Placement(int(g), float(row["start_s"]), "stored offset")
+    k = int(np.argmin(np.abs(t - float(row["start_s"]))))
+    return Placement(k, float(row["start_s"]), "snapped to the nearest beat")
+
+
+def new_dance(ds: Dataset, track_id: str, annotator: str, grid_times_s: np.ndarray, start_beat: int,
+              specs: Sequence[StepSpec] = (), comment: str | None = "new dance") -> Choreography:
+    """Revision 1 of a new draft dance of ``track_id`` starting on grid beat ``start_beat``."""
+    annotator = check_annotator(annotator)
+    t = np.asarray(grid_times_s, dtype=float)
+    if not 0 <= start_beat < t.size:
+        raise DatasetError(f"start beat {start_beat} is outside the grid's {t.size} beats")
+    specs = tuple(specs)
+    end_s = float(dance_beat_times(t, start_beat, sum(s.n_beats for s in specs))[-1]) if specs else None
+    with ds.transaction(f"new dance of {track_id} by {annotator}") as txn:
+        tracks = txn.read("tracks")
+        hit = tracks[tracks["track_id"] == track_id]
+        if hit.empty:
+            raise DatasetError(f"{ds.root}: track '{track_id}' does not exist")
+        dt = str(hit.iloc[0]["dance_type"])
+        ch = txn.read("choreographies")
+        taken = set(ch["choreography_id"].astype(str)) | set(ch["name"].astype(str))
+        base = f"DANCE_{dt}_{track_id}_{annotator_slug(annotator)}"
+        cid, n = base, 1
+        while cid in taken:
+            n += 1
+            cid = f"{base}_{n}"
+        row = Choreography(cid, 1, cid, track_id, dt, annotator, "draft", float(t[start_beat]), end_s, int(start_beat), utc_now(), comment, None)
+        txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
+        txn.write("steps", pd.concat([txn.read("steps"), frame_from_records("steps", make_steps(cid, 1, specs))], ignore_index=True))
+    return row
+
+
+def _end_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Specs) -> float | None:
+    if grid_times_s is None or offset_beat is None or not specs:
+        return None
+    return float(dance_beat_times(grid_times_s, offset_beat, sum(s.n_beats for s in specs))[-1])
+
+
+def save_draft(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str,
+               grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+    """Append the edited steps as a draft revision; its end time follows from the grid when one is given."""
+    return save_revision(ds, choreography_id, base_revision, specs, check_annotator(annotator), status="draft", comment=comment,
+                         end_s=_end_s(grid_times_s, offset_beat, specs))
+
+
+def submit(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str | None = None,
+           grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+    """Append the steps as a submitted revision, for a reviewer to approve or send back."""
+    if not specs:
+        raise DatasetError(f"{choreography_id}: a dance with no steps cannot be submitted")
+    return save_revision(ds, choreography_id, base_revision, specs, check_annotator(annotator), status="submitted",
+                         comment=comment or "submitted for review", end_s=_end_s(grid_times_s, offset_beat, specs))
+
+
+def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str, approve: bool, comment: str | None = None) -> int:
+    """Approve the submitted revision, or send it back to draft with a comment saying what to change."""
+    reviewer = check_annotator(reviewer)
+    t = ds.read_tables(["choreographies", "steps"])
+    mine = t["choreographies"][t["choreographies"]["choreography_id"] == choreography_id]
+    if mine.empty:
+        raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
+    cur = mine.loc[mine["revision"].idxmax()]
+    if int(cur["revision"]) != base_revision:
+        raise ConflictError(f"{choreography_id}: revision {int(cur['revision'])} was saved by {cur['annotator']} at {cur['created_at']} "
+                            f"while you reviewed revision {base_revision}; look at it and review again")
+    if str(cur["status"]) != "submitted":
+        raise DatasetError(f"{choreography_id}: revision {base_revision} is {cur['status']}, not submitted; only submitted dances are reviewed")
+    if str(cur["annotator"]) == reviewer:
+        raise DatasetError(f"{choreography_id}: {reviewer} submitted this revision; another person reviews it")
+    if not approve and not (comment or "").strip():
+        raise DatasetError(f"{choreography_id}: say what to change when sending a dance back")
+    specs = specs_from_steps(steps_of(t["steps"], choreography_id, base_revision))
+    text = (comment or "").strip()
+    return save_revision(ds, choreography_id, base_revision, specs, reviewer, status="approved" if approve else "draft",
+                         comment=("approved" + (f": {text}" if text else "")) if approve else f"sent back: {text}")
+
+
+def current(ds: Dataset, choreography_id: str) -> tuple[pd.Series, Specs]:
+    """The latest revision row of a dance and its steps (what a conflicting save is merged into)."""
+    t = ds.read_tables(["choreographies", "steps"])
+    ch = latest(t["choreographies"])
+    hit = ch[ch["choreography_id"] == choreography_id]
+    if hit.empty:
+        raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
+    row = hit.iloc[0]
+    return row, specs_from_steps(steps_of(t["steps"], choreography_id, int(row["revision"])))
