@@ -122,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_music.register(sub)
     from choreo import cli_mocap
     cli_mocap.register(sub)
+    from choreo import cli_annotate
+    cli_annotate.register(sub)
     return p
 
 
