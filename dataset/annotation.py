@@ -66,8 +66,9 @@ def new_dance(ds: Dataset, track_id: str, annotator: str, grid_times_s: np.ndarr
     t = np.asarray(grid_times_s, dtype=float)
     if not 0 <= start_beat < t.size:
         raise DatasetError(f"start beat {start_beat} is outside the grid's {t.size} beats")
-    specs = tuple(specs)
-    end_s = float(dance_beat_times(t, start_beat, sum(s.n_beats for s in specs))[-1]) if specs else None
+    # A dance always has a step (the validator requires one): a new one begins with a one-beat wait.
+    specs = tuple(specs) or (StepSpec("NIL", 1),)
+    end_s = float(dance_beat_times(t, start_beat, sum(s.n_beats for s in specs))[-1])
     with ds.transaction(f"new dance of {track_id} by {annotator}") as txn:
         tracks = txn.read("tracks")
         hit = tracks[tracks["track_id"] == track_id]
@@ -96,6 +97,8 @@ def _end_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Spec
 def save_draft(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str,
                grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
     """Append the edited steps as a draft revision; its end time follows from the grid when one is given."""
+    if not specs:
+        raise DatasetError(f"{choreography_id}: a dance keeps at least one step; insert a NIL wait before deleting the last one")
     return save_revision(ds, choreography_id, base_revision, specs, check_annotator(annotator), status="draft", comment=comment,
                          end_s=_end_s(grid_times_s, offset_beat, specs))
 

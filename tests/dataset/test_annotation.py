@@ -1,0 +1,75 @@
+"""Saving from the annotator: new dances, drafts, conflicts, submission and review rules."""
+
+from __future__ import annotations
+
+import pytest
+
+from dataset.annotation import annotator_slug, new_dance, placement, review, save_draft, submit
+from dataset.choreography import StepSpec, history, latest, steps_of
+from dataset.demo import DEMO_TRACKS, beat_times_s
+from dataset.editing import specs_from_steps
+from dataset.store import ConflictError, DatasetError
+from dataset.validate import validate
+
+W = DEMO_TRACKS[0]
+SPECS = (StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3))
+
+
+def test_new_dance_is_a_draft_on_the_grid_and_validates(demo):
+    grid = beat_times_s(W)
+    row = new_dance(demo, W.track_id, "Ana Ruiz", grid, 3, SPECS)
+    assert row.choreography_id == "DANCE_W_demo-waltz_Ana-Ruiz" and row.status == "draft" and row.grid_offset_beat == 3
+    assert row.start_s == pytest.approx(grid[3]) and row.end_s == pytest.approx(grid[3 + 10])
+    again = new_dance(demo, W.track_id, "Ana Ruiz", grid, 0)
+    assert again.choreography_id.endswith("_2")
+    errors = [f for f in validate(demo, decode_audio=False).findings if f.severity == "error"]
+    assert errors == []
+
+
+def test_second_of_two_saves_from_one_revision_is_refused_and_nothing_is_lost(demo):
+    grid = beat_times_s(W)
+    row = new_dance(demo, W.track_id, "Ana", grid, 0, SPECS)
+    cid = row.choreography_id
+    r2 = save_draft(demo, cid, 1, SPECS + (StepSpec("W-2-1", 3),), "Ana", "add W-2-1", grid, 0)
+    with pytest.raises(ConflictError, match=r"revision 2 was saved by Ana .* while you edited revision 1"):
+        save_draft(demo, cid, 1, SPECS[:1], "Bo", "mine", grid, 0)
+    h = history(demo, cid)
+    assert list(h["revision"]) == [1, 2] and r2 == 2
+    assert specs_from_steps(steps_of(demo.read("steps"), cid, 2))[-1] == StepSpec("W-2-1", 3)
+
+
+def test_review_workflow(demo):
+    grid = beat_times_s(W)
+    cid = new_dance(demo, W.track_id, "Ana", grid, 0, SPECS).choreography_id
+    with pytest.raises(DatasetError, match="only submitted dances are reviewed"):
+        review(demo, cid, 1, "Rita", True)
+    r2 = submit(demo, cid, 1, SPECS, "Ana", grid_times_s=grid, offset_beat=0)
+    with pytest.raises(DatasetError, match="another person reviews it"):
+        review(demo, cid, r2, "Ana", True)
+    with pytest.raises(DatasetError, match="say what to change"):
+        review(demo, cid, r2, "Rita", False, "  ")
+    r3 = review(demo, cid, r2, "Rita", False, "end on the downbeat")
+    cur = latest(demo.read("choreographies")).set_index("choreography_id").loc[cid]
+    assert (cur["status"], cur["annotator"], cur["comment"]) == ("draft", "Rita", "sent back: end on the downbeat")
+    r4 = submit(demo, cid, r3, SPECS, "Ana")
+    r5 = review(demo, cid, r4, "Rita", True)
+    assert latest(demo.read("choreographies")).set_index("choreography_id").loc[cid, "status"] == "approved" and r5 == 5
+    with pytest.raises(DatasetError, match="cannot be submitted"):
+        submit(demo, cid, r5, (), "Ana")
+
+
+def test_names_are_required_and_slugged(demo):
+    with pytest.raises(DatasetError, match="enter your name"):
+        new_dance(demo, W.track_id, "  ", beat_times_s(W), 0)
+    assert annotator_slug("Ana María / crew #2") == "Ana-Mar-a-crew-2"
+    with pytest.raises(DatasetError, match="no letters or digits"):
+        annotator_slug("///")
+
+
+def test_placement_snaps_without_a_valid_offset():
+    import pandas as pd
+
+    grid = beat_times_s(W)
+    assert placement(pd.Series({"start_s": float(grid[4]), "grid_offset_beat": 4}), grid).how == "stored offset"
+    p = placement(pd.Series({"start_s": float(grid[7]) + 0.05, "grid_offset_beat": None}), grid)
+    assert (p.offset_beat, p.how) == (7, "snapped to the nearest beat")

@@ -1,0 +1,59 @@
+"""Uploads: size limit, sanitised names, content (not the extension) checked, nothing written outside the dataset."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from dataset import uploads
+from dataset.demo import synth_markers, write_c3d
+from dataset.store import DatasetError
+
+
+def wav_bytes(seconds: float = 12.0, sr: int = 22050) -> bytes:
+    buf = io.BytesIO()
+    sf.write(buf, 0.1 * np.sin(np.linspace(0, 2 * np.pi * 440 * seconds, int(seconds * sr))).astype(np.float32), sr, format="WAV")
+    return buf.getvalue()
+
+
+def files_outside(root, before):
+    return {p for p in root.parent.rglob("*") if not p.is_relative_to(root)} - before
+
+
+def test_audio_upload_with_a_hostile_name_lands_content_addressed_inside(demo):
+    before = {p for p in demo.root.parent.rglob("*") if not p.is_relative_to(demo.root)}
+    tr = uploads.add_track_upload(demo, "../../etc/evil name;rm -rf.wav", wav_bytes(), "W")
+    assert tr.track_id == "evil-name-rm--rf" and tr.path.startswith("audio/") and tr.path.endswith(".wav")
+    assert demo.resolve(tr.path).exists()
+    assert files_outside(demo.root, before) == set()
+
+
+@pytest.mark.parametrize("name, data, match", [
+    ("song.wav", b"", "empty"),
+    ("song.wav", b"not audio at all" * 100, "not a readable audio file"),
+    ("song.exe", b"MZ" * 100, "unsupported file type"),
+    ("song", b"x" * 100, "unsupported file type"),
+])
+def test_bad_audio_uploads_are_refused(demo, name, data, match):
+    rev = demo.manifest().revision
+    with pytest.raises(DatasetError, match=match):
+        uploads.add_track_upload(demo, name, data, "W")
+    assert demo.manifest().revision == rev
+
+
+def test_size_limit(demo, monkeypatch):
+    monkeypatch.setattr(uploads, "MAX_AUDIO_BYTES", 1000)
+    with pytest.raises(DatasetError, match="over the upload limit"):
+        uploads.add_track_upload(demo, "big.wav", wav_bytes(), "W")
+
+
+def test_c3d_upload(demo, tmp_path):
+    p = tmp_path / "take.c3d"
+    write_c3d(p, synth_markers(200, 100.0))
+    res = uploads.add_c3d_upload(demo, "C:\\captures\\take 7.c3d", p.read_bytes())
+    assert (res.c3d_id, res.status, res.n_frames) == ("take-7", "added", 200)
+    with pytest.raises(DatasetError, match="not a C3D file"):
+        uploads.add_c3d_upload(demo, "fake.c3d", b"RIFF" * 100)
