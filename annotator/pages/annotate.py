@@ -23,9 +23,11 @@ if tracks.empty:
     st.stop()
 
 track_ids = list(tracks["track_id"].astype(str))
-want = st.query_params.get("track")
-if "track" not in st.session_state and want in track_ids:
-    st.session_state["track"] = want
+# A link (from Tracks or Validate) names the track and dance in the URL; it applies when the tab opens.
+first_run = not st.session_state.get("_annotate_opened")
+st.session_state["_annotate_opened"] = True
+if first_run and st.query_params.get("track") in track_ids:
+    st.session_state["track"] = st.query_params.get("track")
 c1, c2 = st.columns([1, 2])
 track_id = c1.selectbox("Track", track_ids, key="track",
                         format_func=lambda k: f"{k} - {tracks.set_index('track_id').loc[k, 'title']}")
@@ -38,10 +40,8 @@ ch = latest(ch_all)
 mine = ch[ch["track_id"] == track_id].sort_values("name")
 NEW = "+ new dance"
 names = list(mine["name"].astype(str))
-want_dance = st.query_params.get("dance")
-if want_dance in names and st.session_state.get("_dance_from_url") != want_dance:
-    st.session_state["dance"] = want_dance
-    st.session_state["_dance_from_url"] = want_dance
+if first_run and st.query_params.get("dance") in names:
+    st.session_state["dance"] = st.query_params.get("dance")
 if "_dance_next" in st.session_state:
     st.session_state["dance"] = st.session_state.pop("_dance_next")
 if st.session_state.get("dance") not in names + [NEW]:

@@ -168,7 +168,7 @@ else:
     cau = c1.selectbox("CAU", cau_list, index=cau_default, key=f"clip_cau:{k}")
     nominal = caus.set_index("cau")["n_beats"].get(cau)
     beats0 = int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
-    n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{k}")
+    n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{k}:{cau}")
     new_id = c3.text_input("Clip id", value=f"{cau}@{c3d_id}" if cl is None else clip_id, key=f"clip_id:{k}", disabled=cl is not None)
     st.caption(f"frames {a}-{b} = {(b - a) / fps:.2f} s; {n_beats} beats here means {60.0 * n_beats / max((b - a) / fps, 1e-9):.1f} bpm at capture")
     if b > a and st.toggle("Live preview", value=True, key="clip_live"):

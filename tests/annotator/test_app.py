@@ -1,4 +1,4 @@
-"""AppTest smoke tests: every page renders on the demo and on the real release."""
+"""AppTest: every page renders on the demo and the real release; the Annotate page's editing, saving, conflicts and review."""
 
 from __future__ import annotations
 
@@ -8,34 +8,162 @@ from pathlib import Path
 import pytest
 from streamlit.testing.v1 import AppTest
 
+from dataset.choreography import history, latest
+from dataset.editing import specs_from_steps
+from dataset.choreography import steps_of
+
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
+PAGES = ["pages/tracks.py", "pages/annotate.py", "pages/library.py", "pages/agreement.py", "pages/validate.py", "pages/export.py"]
 
 
-def open_app(ds_root: Path, monkeypatch) -> AppTest:
+def open_app(ds_root: Path, monkeypatch, page: str | None = None, who: str | None = None) -> AppTest:
     monkeypatch.setattr(sys, "argv", ["app.py", str(ds_root)])
     at = AppTest.from_file(APP, default_timeout=60)
-    return at.run()
+    at.run()
+    if page:
+        at.switch_page(page).run()
+    if who:
+        at.sidebar.text_input(key="annotator").input(who).run()
+    return at
 
 
-@pytest.mark.parametrize("page", ["pages/tracks.py", "pages/dance.py", "pages/validate.py"])
+def ok(at: AppTest) -> AppTest:
+    assert not at.exception, [e.message for e in at.exception]
+    return at
+
+
+@pytest.mark.parametrize("page", PAGES)
 def test_pages_render_on_demo(demo, monkeypatch, page):
-    at = open_app(demo.root, monkeypatch)
-    at.switch_page(page).run()
-    assert not at.exception
+    ok(open_app(demo.root, monkeypatch, page))
 
 
 def test_tracks_page_lists_the_demo_tracks(demo, monkeypatch):
-    at = open_app(demo.root, monkeypatch)
+    at = ok(open_app(demo.root, monkeypatch))
     df = at.dataframe[0].value
     assert sorted(df["track"]) == ["demo-chacha", "demo-waltz"]
+    assert set(df["status"]) == {"🟢 approved"} and set(df["grid"]) == {"corrected"}
+
+
+@pytest.mark.parametrize("view", ["Edit", "Grid", "Preview", "Review & history", "Agreement"])
+def test_annotate_views_render(demo, monkeypatch, view):
+    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    ok(at.radio(key="view").set_value(view).run())
+
+
+def cur(ds, cid):
+    ch = latest(ds.read("choreographies")).set_index("choreography_id").loc[cid]
+    return ch, specs_from_steps(steps_of(ds.read("steps"), cid, int(ch["revision"])))
+
+
+def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="palette_cau").select("W-4-1").run()
+    at.number_input(key="at_beat").set_value(0).run()
+    ok(at.button(key="btn_place").click().run())
+    row, specs = cur(demo, "DEMO_W_1")
+    assert row["revision"] == 2 and row["annotator"] == "Ana" and row["status"] == "draft"
+    assert [s.cau for s in specs[:2]] == ["W-4-1", "W-0-1"]  # the three-beat CAU took over the three NIL waits
+    assert row["comment"] == "autosave: place W-4-1 (3 beats) at beat 0"
+    ok(at.button(key="btn_undo").click().run())
+    assert [s.cau for s in cur(demo, "DEMO_W_1")[1][:4]] == ["NIL", "NIL", "NIL", "W-0-1"]
+    ok(at.button(key="btn_redo").click().run())
+    assert cur(demo, "DEMO_W_1")[0]["revision"] == 4
+    at.number_input(key="run_from").set_value(0).run()
+    ok(at.button(key="btn_nil").click().run())
+    assert [s.cau for s in cur(demo, "DEMO_W_1")[1][:2]] == ["NIL", "W-4-1"]
+    ok(at.button(key="btn_delete").click().run())
+    assert not any("beyond_audio" in w.value for w in at.warning)
+
+
+def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
+    a = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    b = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Bo")
+    for at in (a, b):
+        at.selectbox(key="track").select("demo-waltz").run()
+    b.selectbox(key="palette_cau").select("W-4-1").run()
+    b.number_input(key="run_from").set_value(0).run()  # Bo's page shows revision 1 ...
+    a.number_input(key="run_from").set_value(11).run()
+    a.number_input(key="run_to").set_value(11).run()
+    ok(a.button(key="btn_delete").click().run())  # ... when Ana deletes the last step: revision 2
+    ok(b.button(key="btn_insert").click().run())  # Bo's insert was made on revision 1: refused
+    assert any("revision 2 was saved by Ana" in e.value for e in b.error)
+    assert cur(demo, "DEMO_W_1")[0]["revision"] == 2
+    ok(b.button(key="merge").click().run())
+    row, specs = cur(demo, "DEMO_W_1")
+    assert row["revision"] == 3 and row["annotator"] == "Bo" and "merged 1 of your edits into revision 2 by Ana" in row["comment"]
+    assert specs[0].cau == "W-4-1" and len(specs) == 12  # Bo's insert on top of Ana's delete
+    assert list(history(demo, "DEMO_W_1")["annotator"]) == ["demo", "Ana", "Bo"]
+
+
+def test_new_dance_submit_review_restore(demo, monkeypatch):
+    a = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    a.selectbox(key="track").select("demo-waltz").run()
+    a.selectbox(key="dance").select("+ new dance").run()
+    a.number_input(key="new_start").set_value(3).run()
+    ok(a.button(key="create_dance").click().run())
+    cid = "DANCE_W_demo-waltz_Ana"
+    assert a.selectbox(key="dance").value == cid
+    a.selectbox(key="palette_cau").select("W-0-1").run()
+    a.number_input(key="at_beat").set_value(0).run()
+    ok(a.button(key="btn_place").click().run())
+    ok(a.button(key="btn_submit").click().run())
+    assert cur(demo, cid)[0]["status"] == "submitted"
+    r = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Rita")
+    r.selectbox(key="track").select("demo-waltz").run()
+    r.selectbox(key="dance").select(cid).run()
+    r.radio(key="view").set_value("Review & history").run()
+    r.text_input(key="review_comment").input("start on the downbeat").run()
+    ok(r.button(key="review_False").click().run())
+    row, _ = cur(demo, cid)
+    assert (row["status"], row["annotator"], row["comment"]) == ("draft", "Rita", "sent back: start on the downbeat")
+    r.selectbox(key="history_pick").select(1).run()
+    ok(r.button(key="restore").click().run())
+    row, specs = cur(demo, cid)
+    assert row["comment"] == "restored revision 1" and [s.cau for s in specs] == ["NIL"]
+
+
+def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    at.radio(key="view").set_value("Grid").run()
+    at.selectbox(key="grid_op").select("double").run()
+    ok(at.button(key="grid_apply").click().run())
+    assert any("Candidate: 119 beats" in c.value and "not saved" in c.value for c in at.caption)
+    ok(at.button(key="grid_save").click().run())
+    from dataset.music.pipeline import load_grid
+
+    assert len(load_grid(demo, "demo-chacha")[1]) == 119
+
+
+def test_library_defines_a_clip(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "pages/library.py", who="Ana")
+    at.selectbox(key="lib_c3d").select("demo-W").run()
+    at.selectbox(key="lib_clip").select("+ new clip").run()
+    at.slider(key="clip_range:+ new clip").set_value((10, 130)).run()
+    at.selectbox(key="clip_cau:+ new clip").select("W-2-1").run()
+    at.text_input(key="clip_id:+ new clip").input("W-2-1@take2").run()
+    ok(at.button(key="clip_save").click().run())
+    clip = demo.read("clips").set_index("clip_id").loc["W-2-1@take2"]
+    assert (clip["cau"], clip["start_frame"], clip["end_frame"], clip["n_beats"]) == ("W-2-1", 10.0, 130.0, 3)
+    for view in ["3D view", "Gap report", "Kinematic beats"]:
+        ok(at.radio(key="lib_view").set_value(view).run())
+    ok(at.button(key="kin_detect").click().run())
+    assert set(demo.read("clip_kinematics")["clip_id"]) == set(demo.read("clips").query("c3d_id == 'demo-W'")["clip_id"])
 
 
 @pytest.mark.realdata
-def test_real_release_tracks_and_dance(release_ds, monkeypatch):
-    at = open_app(release_ds.root, monkeypatch)
-    assert not at.exception
-    assert len(at.dataframe[0].value) == 57
-    at.switch_page("pages/dance.py").run()
-    at.selectbox(key="dance").select("DANCE_T_7").run()
-    assert not at.exception
-    assert any("time.beyond_audio" in str(v) for v in at.dataframe[1].value["code"])
+def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
+    at = ok(open_app(release_ds.root, monkeypatch))
+    df = at.dataframe[0].value
+    assert len(df) == 57 and (df["status"] == "🟢 approved").sum() > 0
+    at.switch_page("pages/annotate.py").run()
+    at.selectbox(key="track").select("T-7").run()
+    ok(at)
+    assert at.selectbox(key="dance").value == "DANCE_T_7"
+    assert any("beyond_audio" in w.value or "after the audio" in w.value for w in at.warning)
+    assert any("no beat grid yet" in w.value for w in at.warning)
+    steps = at.dataframe[0].value
+    assert len(steps) > 10 and steps["cau"].str.startswith("T-").any()
+    at.switch_page("pages/validate.py").run()
+    ok(at)
+    assert "annotate?track=T-7&dance=DANCE_T_7" in set(at.dataframe[0].value["open"])
