@@ -120,6 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
     from choreo import cli_music
 
     cli_music.register(sub)
+
+    from choreo import cli_models
+
+    cli_models.register(sub)
     from choreo import cli_mocap
     cli_mocap.register(sub)
     from choreo import cli_annotate

@@ -1,0 +1,90 @@
+"""``choreo train cau``, ``choreo evaluate cau`` and ``choreo predict``: the CAU prediction models."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from dataset.store import DatasetError
+
+
+def cmd_train(a: argparse.Namespace) -> int:
+    from baselines.cau.train import TrainConfig, save_run, train
+    from dataset.store import Dataset
+
+    cfg = TrainConfig(model=a.model, epochs=a.epochs, patience=a.patience, seed=a.seed, n_test=a.heldout, n_folds=a.folds, fold=a.fold)
+    run, test = train(Dataset.open(a.ds), cfg, show_progress=sys.stderr.isatty())
+    save_run(run, Path(a.output))
+    last = run.history[run.best_epoch - 1]
+    vl = f"{last['valid_loss']:.3f}" if last["valid_loss"] is not None else "n/a"
+    print(f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
+          f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: {', '.join(run.split.test)})")
+    print(f"run written to {a.output} (model.pt, history.json, loss.html)")
+    return 0
+
+
+def cmd_evaluate(a: argparse.Namespace) -> int:
+    from baselines.cau.score import evaluate_predictions, evaluate_runs, format_table
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    if a.predictions:
+        rows, sig = evaluate_predictions(ds, Path(a.predictions))
+    else:
+        if not a.runs:
+            raise DatasetError("give one or more RUN directories, or --predictions DIR")
+        rows, sig = evaluate_runs(ds, [Path(r) for r in a.runs], method=a.method, seed=a.seed)
+    print(format_table(rows))
+    print(f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded, NIL waits kept; generation: {a.method if not a.predictions else 'given'}")
+    return 0
+
+
+def cmd_predict(a: argparse.Namespace) -> int:
+    from baselines.cau.predict import predict_file
+
+    t = time.perf_counter()
+    res = predict_file(Path(a.run), Path(a.music), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature, into=Path(a.into) if a.into else None)
+    for tok, b, n, ts in res.steps:
+        print(f"{b:5d}  {ts:8.2f} s  {n:3d} beats  {tok}")
+    print(f"{len(res.steps)} steps ({res.ended_by}); features {res.features_s:.1f} s, generation {res.generate_s * 1000:.0f} ms; total {time.perf_counter() - t:.1f} s")
+    if res.choreography_id:
+        print(f"written to {a.into} as draft {res.choreography_id} of track {res.track_id}; open it in the annotator to correct it")
+    return 0
+
+
+def register(sub) -> None:
+    s = sub.add_parser("train", help="train a model on a dataset")
+    tsub = s.add_subparsers(dest="what", required=True)
+    s = tsub.add_parser("cau", help="train a CAU prediction model")
+    s.add_argument("ds")
+    s.add_argument("--model", required=True, choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
+    s.add_argument("-o", "--output", required=True, help="run directory")
+    s.add_argument("--epochs", type=int, default=300)
+    s.add_argument("--patience", type=int, default=30, help="stop after this many epochs without a better validation loss")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--heldout", type=int, default=5, help="held-out test tracks (chosen by the seed)")
+    s.add_argument("--folds", type=int, help="k-fold over tracks instead of --heldout")
+    s.add_argument("--fold", type=int, default=0)
+    s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("evaluate", help="score models")
+    esub = s.add_subparsers(dest="what", required=True)
+    s = esub.add_parser("cau", help="BLEU-1..4 of CAU sequences on the runs' held-out tracks")
+    s.add_argument("items", nargs="+", metavar="RUN... DS", help="run directories, then the dataset")
+    s.add_argument("--predictions", help="score ChoreoNet-format JSON predictions in this directory instead of runs")
+    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]})))
+
+    s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
+    s.add_argument("run")
+    s.add_argument("music")
+    s.add_argument("--dance-type", required=True, choices=("C", "R", "T", "W"))
+    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--temperature", type=float, default=1.0)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--into", help="also write it as a draft choreography into this dataset")
+    s.set_defaults(func=cmd_predict)
+
