@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from dataset import annotation
-from dataset.editing import EditError, History, Op, Specs, describe, rebase
+from dataset import annotation, editing
+from dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
 from dataset.store import ConflictError, DatasetError
 
 
@@ -88,12 +88,16 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool) -> None:
     """Apply an edit (button callback); autosave writes it as a draft revision at once."""
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
+    before = e.history.present
     try:
         e.history = e.history.do(op)
     except EditError as exc:
         e.errors.append(str(exc))
         return
     e.last_message = describe(op)
+    if isinstance(op, Place):
+        # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
+        st.session_state["at_beat"] = editing.placed_start(before, op) + op.n_beats
     if autosave and e.conflict is None and ctx.annotator:
         save(ds, e, ctx, f"autosave: {describe(op)}")
 

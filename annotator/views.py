@@ -139,7 +139,10 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         st.markdown("**Edit**")
         can = bool(ctx.annotator) and e.conflict is None
         a1, a2 = st.columns(2)
-        at = a1.number_input("At dance beat", 0, 100000, min(budget_of(specs), 100000), key="at_beat", help="Where the CAU goes; snaps to the step there")
+        if st.session_state.get("_at_beat_for") != cid:  # a dance opens with the cursor at its end
+            st.session_state["at_beat"] = budget_of(specs)
+            st.session_state["_at_beat_for"] = cid
+        at = a1.number_input("At dance beat", 0, 100000, key="at_beat", help="Where the CAU goes; snaps to the step there. Moves on after each placement.")
         a2.write("")
         a2.button(f"Place {cau or ''} at beat {at}", key="btn_place", type="primary", disabled=not can or cau is None, width="stretch",
                   on_click=session.do, args=(ds, cid, Place(cau or "", int(n), int(at)), ctx, autosave))

@@ -171,6 +171,15 @@ def apply(specs: Sequence[StepSpec], op: Op) -> Specs:
     raise EditError(f"unknown edit {op!r}")
 
 
+def placed_start(specs: Sequence[StepSpec], op: Place) -> int:
+    """The dance beat where :class:`Place` puts its CAU: the start of the step at ``op.beat``, or ``op.beat`` past the end."""
+    counts = [x.n_beats for x in specs]
+    if op.beat >= sum(counts):
+        return op.beat
+    k = step_at_beat(step_start_beats(counts), counts, op.beat)
+    return int(step_start_beats(counts)[k]) if k is not None else op.beat
+
+
 def describe(op: Op) -> str:
     """The edit in words, for history comments and the undo button."""
     if isinstance(op, Place):

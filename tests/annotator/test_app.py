@@ -13,7 +13,7 @@ from dataset.editing import specs_from_steps
 from dataset.choreography import steps_of
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
-PAGES = ["pages/tracks.py", "pages/annotate.py", "pages/library.py", "pages/agreement.py", "pages/validate.py", "pages/export.py"]
+PAGES = ["screens/tracks.py", "screens/annotate.py", "screens/library.py", "screens/agreement.py", "screens/validate.py", "screens/export.py"]
 
 
 def open_app(ds_root: Path, monkeypatch, page: str | None = None, who: str | None = None) -> AppTest:
@@ -46,7 +46,7 @@ def test_tracks_page_lists_the_demo_tracks(demo, monkeypatch):
 
 @pytest.mark.parametrize("view", ["Edit", "Grid", "Preview", "Review & history", "Agreement"])
 def test_annotate_views_render(demo, monkeypatch, view):
-    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     ok(at.radio(key="view").set_value(view).run())
 
 
@@ -56,7 +56,7 @@ def cur(ds, cid):
 
 
 def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
-    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     at.selectbox(key="track").select("demo-waltz").run()
     at.selectbox(key="palette_cau").select("W-4-1").run()
     at.number_input(key="at_beat").set_value(0).run()
@@ -77,8 +77,8 @@ def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
 
 
 def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
-    a = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
-    b = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Bo")
+    a = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
+    b = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bo")
     for at in (a, b):
         at.selectbox(key="track").select("demo-waltz").run()
     b.selectbox(key="palette_cau").select("W-4-1").run()
@@ -97,7 +97,7 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
 
 
 def test_new_dance_submit_review_restore(demo, monkeypatch):
-    a = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    a = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     a.selectbox(key="track").select("demo-waltz").run()
     a.selectbox(key="dance").select("+ new dance").run()
     a.number_input(key="new_start").set_value(3).run()
@@ -109,7 +109,7 @@ def test_new_dance_submit_review_restore(demo, monkeypatch):
     ok(a.button(key="btn_place").click().run())
     ok(a.button(key="btn_submit").click().run())
     assert cur(demo, cid)[0]["status"] == "submitted"
-    r = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Rita")
+    r = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Rita")
     r.selectbox(key="track").select("demo-waltz").run()
     r.selectbox(key="dance").select(cid).run()
     r.radio(key="view").set_value("Review & history").run()
@@ -124,7 +124,7 @@ def test_new_dance_submit_review_restore(demo, monkeypatch):
 
 
 def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):
-    at = open_app(demo.root, monkeypatch, "pages/annotate.py", who="Ana")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     at.radio(key="view").set_value("Grid").run()
     at.selectbox(key="grid_op").select("double").run()
     ok(at.button(key="grid_apply").click().run())
@@ -136,12 +136,12 @@ def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):
 
 
 def test_library_defines_a_clip(demo, monkeypatch):
-    at = open_app(demo.root, monkeypatch, "pages/library.py", who="Ana")
+    at = open_app(demo.root, monkeypatch, "screens/library.py", who="Ana")
     at.selectbox(key="lib_c3d").select("demo-W").run()
     at.selectbox(key="lib_clip").select("+ new clip").run()
-    at.slider(key="clip_range:+ new clip").set_value((10, 130)).run()
-    at.selectbox(key="clip_cau:+ new clip").select("W-2-1").run()
-    at.text_input(key="clip_id:+ new clip").input("W-2-1@take2").run()
+    at.slider(key="clip_range:demo-W:+ new clip").set_value((10, 130)).run()
+    at.selectbox(key="clip_cau:demo-W:+ new clip").select("W-2-1").run()
+    at.text_input(key="clip_id:demo-W:+ new clip:W-2-1").input("W-2-1@take2").run()
     ok(at.button(key="clip_save").click().run())
     clip = demo.read("clips").set_index("clip_id").loc["W-2-1@take2"]
     assert (clip["cau"], clip["start_frame"], clip["end_frame"], clip["n_beats"]) == ("W-2-1", 10.0, 130.0, 3)
@@ -156,7 +156,7 @@ def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     at = ok(open_app(release_ds.root, monkeypatch))
     df = at.dataframe[0].value
     assert len(df) == 57 and (df["status"] == "🟢 approved").sum() > 0
-    at.switch_page("pages/annotate.py").run()
+    at.switch_page("screens/annotate.py").run()
     at.selectbox(key="track").select("T-7").run()
     ok(at)
     assert at.selectbox(key="dance").value == "DANCE_T_7"
@@ -164,6 +164,6 @@ def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     assert any("no beat grid yet" in w.value for w in at.warning)
     steps = at.dataframe[0].value
     assert len(steps) > 10 and steps["cau"].str.startswith("T-").any()
-    at.switch_page("pages/validate.py").run()
+    at.switch_page("screens/validate.py").run()
     ok(at)
     assert "annotate?track=T-7&dance=DANCE_T_7" in set(at.dataframe[0].value["open"])

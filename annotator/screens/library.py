@@ -161,15 +161,15 @@ else:
         a0, b0 = int(np.floor(float(cl["start_frame"]))), int(np.ceil(float(cl["end_frame"])))
     # Widgets keyed per clip so switching clips shows that clip's values.
     k = clip_id
-    a, b = st.slider("Frame range [start, end)", 0, n_frames, (a0, min(b0, n_frames)), key=f"clip_range:{k}")
+    a, b = st.slider("Frame range [start, end)", 0, n_frames, (a0, min(b0, n_frames)), key=f"clip_range:{c3d_id}:{k}")
     c1, c2, c3 = st.columns(3)
     cau_list = list(caus["cau"])
     cau_default = cau_list.index(str(cl["cau"])) if cl is not None and str(cl["cau"]) in cau_list else 0
-    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=f"clip_cau:{k}")
+    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=f"clip_cau:{c3d_id}:{k}")
     nominal = caus.set_index("cau")["n_beats"].get(cau)
     beats0 = int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
-    n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{k}:{cau}")
-    new_id = c3.text_input("Clip id", value=f"{cau}@{c3d_id}" if cl is None else clip_id, key=f"clip_id:{k}", disabled=cl is not None)
+    n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{c3d_id}:{k}:{cau}")
+    new_id = c3.text_input("Clip id", value=f"{cau}@{c3d_id}" if cl is None else clip_id, key=f"clip_id:{c3d_id}:{k}:{cau}", disabled=cl is not None)
     st.caption(f"frames {a}-{b} = {(b - a) / fps:.2f} s; {n_beats} beats here means {60.0 * n_beats / max((b - a) / fps, 1e-9):.1f} bpm at capture")
     if b > a and st.toggle("Live preview", value=True, key="clip_live"):
         try:

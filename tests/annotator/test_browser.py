@@ -1,0 +1,254 @@
+"""End to end in a real Chromium (Debian's, driven by Playwright): annotate, save, reload, undo, two annotators, upload a C3D.
+
+Screenshots of every page go to ``artifacts/screenshots/``. Without Chromium or
+Playwright these tests skip, except under ``CI=true`` where they fail.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from dataset.choreography import history, latest, steps_of
+from dataset.demo import synth_markers, write_c3d
+from dataset.store import Dataset
+
+REPO = Path(__file__).resolve().parents[2]
+SHOTS = REPO / "artifacts" / "screenshots"
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
+TIMEOUT_MS = 30_000
+
+
+def _need_browser():
+    try:
+        from playwright.sync_api import sync_playwright  # noqa: F401
+    except ImportError:
+        reason = "playwright is not installed (pip install -e '.[test]')"
+    else:
+        if Path(CHROMIUM).exists():
+            return
+        reason = f"Chromium not found at {CHROMIUM} (apt-get install chromium)"
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server(demo_template, tmp_path_factory):
+    """The app on a fresh copy of the demo, on localhost."""
+    _need_browser()
+    root = tmp_path_factory.mktemp("e2e") / "demo"
+    shutil.copytree(demo_template, root)
+    port = _free_port()
+    p = subprocess.Popen([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
+                          "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
+                          "--server.fileWatcherType", "none", "--", str(root)],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            with urllib.request.urlopen(f"{url}/_stcore/health", timeout=2) as r:
+                if r.read().decode().strip() == "ok":
+                    break
+        except OSError:
+            time.sleep(0.3)
+    else:
+        p.terminate()
+        raise AssertionError("the app did not start within 60 s")
+    yield url, Dataset.open(root)
+    p.terminate()
+    p.wait(10)
+
+
+@pytest.fixture(scope="module")
+def browser(server):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        yield b
+        b.close()
+
+
+def page_of(browser, url: str):
+    ctx = browser.new_context(viewport={"width": 1500, "height": 1100})
+    page = ctx.new_page()
+    page.set_default_timeout(TIMEOUT_MS)
+    page.goto(url)
+    settle(page)
+    return page
+
+
+def settle(page) -> None:
+    """Wait until the script run the last interaction started has finished."""
+    # The browser learns that a run started only after the server says so: give it a moment, then wait for the end.
+    page.wait_for_timeout(300)
+    page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]', timeout=TIMEOUT_MS)
+    page.wait_for_timeout(100)
+
+
+def shot(page, name: str) -> None:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+
+
+def choose(page, label: str, text: str) -> None:
+    box = page.locator('[data-testid="stSelectbox"]').filter(has=page.get_by_text(label, exact=True)).first
+    box.locator("input").click()
+    page.keyboard.type(text)
+    page.get_by_role("option").filter(has_text=text).first.click()
+    settle(page)
+
+
+def number(page, label: str, value: int, until=None) -> None:
+    """Type a number and commit it; ``until`` (a locator) shows the app took it (typing during a rerun can be lost)."""
+    field = page.get_by_label(label, exact=True)
+    for _ in range(3):
+        field.fill(str(value))
+        field.press("Enter")
+        settle(page)
+        if until is None:
+            return
+        try:
+            until.first.wait_for(timeout=5000)
+            return
+        except Exception:
+            continue
+    shot(page, "failure")
+    raise AssertionError(f"the app did not take {label} = {value}")
+
+
+def click(page, name) -> None:
+    try:
+        page.get_by_role("button", name=name).first.click()
+    except Exception:
+        shot(page, "failure")  # what the page showed instead, for the test's reader
+        raise
+    settle(page)
+
+
+def current(ds: Dataset, cid: str):
+    ch = latest(ds.read("choreographies")).set_index("choreography_id").loc[cid]
+    return ch, [str(c) for c in steps_of(ds.read("steps"), cid, int(ch["revision"]))["cau"]]
+
+
+def test_annotate_a_dance_save_reload_undo(server, browser):
+    url, ds = server
+    page = page_of(browser, f"{url}/annotate?annotator=Ana&track=demo-waltz")
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    cid = "DANCE_W_demo-waltz_Ana"
+    page.get_by_text(f"{cid} - revision 1").wait_for()
+    beat = 1  # a new dance starts with one NIL wait
+    for cau, n in [("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6)]:
+        choose(page, "CAU", cau)
+        place = re.compile(f"^Place {cau} at beat {beat}$")
+        if beat == 1:  # later the beat moves on to the end of the step just placed
+            number(page, "At dance beat", beat, until=page.get_by_role("button", name=place))
+        click(page, place)
+        page.get_by_text(f"place {cau} ({n} beats) at beat {beat}").first.wait_for()
+        beat += n
+    row, caus = current(ds, cid)
+    assert caus == ["NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1"]
+    assert row["annotator"] == "Ana" and row["status"] == "draft"
+    shot(page, "annotate-edit")
+
+    click(page, "Undo")
+    page.get_by_text("undo: place W-3-1 (6 beats) at beat 28").first.wait_for()
+    assert current(ds, cid)[1][-1] == "W-2-1"
+    click(page, "Redo")
+    page.get_by_text("redo: place W-3-1 (6 beats) at beat 28").first.wait_for()
+    row, caus = current(ds, cid)
+    assert caus[-1] == "W-3-1"
+
+    page.reload()  # a new session: everything shown comes from the dataset
+    settle(page)
+    page.get_by_text(f"{cid} - revision {int(row['revision'])} by Ana (draft) - 9 steps, 34 beats").wait_for()
+    page.locator(".js-plotly-plot").first.wait_for()  # the figure with the steps as blocks
+
+    page.get_by_text("Preview", exact=True).click()
+    settle(page)
+    page.locator(".js-plotly-plot").first.wait_for()
+    shot(page, "annotate-preview")
+    page.get_by_text("Review & history", exact=True).click()
+    settle(page)
+    shot(page, "annotate-history")
+    page.get_by_text("Grid", exact=True).click()
+    settle(page)
+    shot(page, "annotate-grid")
+    page.context.close()
+
+
+def test_two_annotators_conflict_in_two_browsers(server, browser):
+    url, ds = server
+    a = page_of(browser, f"{url}/annotate?annotator=Ana&track=demo-chacha&dance=DEMO_C_1")
+    b = page_of(browser, f"{url}/annotate?annotator=Bo&track=demo-chacha&dance=DEMO_C_1")
+    base = int(current(ds, "DEMO_C_1")[0]["revision"])
+    click(a, "Insert NIL")
+    a.get_by_text(f"saved revision {base + 1}").first.wait_for()
+    click(b, "Duplicate")  # Bo's page still shows the revision Ana edited
+    b.get_by_text(f"revision {base + 1} was saved by Ana").first.wait_for()
+    assert current(ds, "DEMO_C_1")[0]["revision"] == base + 1  # Bo's save was refused, Ana's is intact
+    shot(b, "annotate-conflict")
+    click(b, "Merge: replay my edits onto theirs")
+    b.get_by_text("merged 1 of your edits").first.wait_for()
+    row, caus = current(ds, "DEMO_C_1")
+    assert row["annotator"] == "Bo" and caus[:2] == ["NIL", "NIL"] and len(caus) == 11 + 2
+    assert list(history(ds, "DEMO_C_1")["annotator"])[-2:] == ["Ana", "Bo"]
+    a.context.close()
+    b.context.close()
+
+
+def test_upload_c3d_and_define_a_clip(server, browser, tmp_path):
+    url, ds = server
+    src = tmp_path / "session 3.c3d"
+    write_c3d(src, synth_markers(240, 90.0, seed=3))
+    page = page_of(browser, f"{url}/library?annotator=Ana")
+    page.get_by_text("Upload C3D files").click()
+    page.locator('input[type="file"]').set_input_files(str(src))
+    settle(page)
+    click(page, "Add to the library")
+    page.get_by_text("added as session-3").wait_for()
+    choose(page, "Clip", "+ new clip")
+    choose(page, "CAU", "W-4-1")
+    click(page, "Define clip")
+    try:
+        page.get_by_text("saved clip W-4-1@session-3").wait_for()
+    except Exception:
+        shot(page, "failure")
+        raise
+    clip = ds.read("clips").set_index("clip_id").loc["W-4-1@session-3"]
+    assert (clip["c3d_id"], clip["cau"], clip["start_frame"], clip["n_beats"]) == ("session-3", "W-4-1", 0.0, 3)
+    page.locator(".js-plotly-plot").first.wait_for()
+    shot(page, "library-clip")
+    page.get_by_text("Gap report", exact=True).click()
+    settle(page)
+    shot(page, "library-gaps")
+    page.context.close()
+
+
+@pytest.mark.parametrize("path", ["tracks", "agreement", "validate", "export"])
+def test_screenshots_of_the_other_pages(server, browser, path):
+    url, _ = server
+    page = page_of(browser, f"{url}/{path}?annotator=Ana")
+    page.get_by_role("heading", name=path.capitalize()).first.wait_for()
+    assert not page.locator('[data-testid="stException"]').count()
+    shot(page, path)
+    page.context.close()
