@@ -127,12 +127,29 @@ def implied_grid(start_s: float, end_s: float | None, n_beats: int, duration_s: 
 
 @st.cache_data(show_spinner="Reading the audio...", max_entries=8)
 def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
-    """(n,) RMS envelope at 100 fps of a track's audio (cached by content)."""
-    from dataset.media import decode_audio
-    from dataset.music.figure import envelope as env
+    """(n,) RMS envelope at 100 fps of a track's audio (cached by content).
 
-    samples, sr = decode_audio(Dataset.open(root).resolve(rel_path))
-    return env(samples, sr)
+    Decoded block by block, so a long MP3 never sits in memory whole (a 5-minute
+    stereo track would be over 100 MB as float32).
+    """
+    import soundfile as sf
+
+    from dataset.media import MediaError
+    from dataset.music.figure import ENVELOPE_FPS
+
+    path = Dataset.open(root).resolve(rel_path)
+    out: list[np.ndarray] = []
+    try:
+        with sf.SoundFile(str(path)) as fh:
+            hop = max(1, int(fh.samplerate // ENVELOPE_FPS))
+            while (block := fh.read(hop * 4096, dtype="float32", always_2d=True)).shape[0] > 0:
+                x = block.mean(axis=1)
+                n = len(x) // hop
+                if n:
+                    out.append(np.sqrt(np.mean(x[: n * hop].reshape(n, hop) ** 2, axis=1)))
+    except (sf.LibsndfileError, RuntimeError) as exc:
+        raise MediaError(f"{path}: not a readable audio file ({exc})") from None
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
 
 
 @st.cache_data(show_spinner=False, max_entries=8)

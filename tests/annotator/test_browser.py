@@ -88,7 +88,7 @@ def browser(server):
 
 
 def page_of(browser, url: str):
-    ctx = browser.new_context(viewport={"width": 1500, "height": 1100})
+    ctx = browser.new_context(viewport={"width": 1500, "height": 2400})
     page = ctx.new_page()
     page.set_default_timeout(TIMEOUT_MS)
     page.goto(url)
