@@ -20,7 +20,6 @@ import argparse
 import io
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -106,7 +105,9 @@ def memory_child(release_ds: str) -> None:
         at.selectbox(key="track").select(track).run()
     if at.exception:
         raise SystemExit(f"the app failed: {[e.message for e in at.exception]}")
-    print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    # VmHWM, not getrusage: ru_maxrss of an exec'd child keeps the parent's peak from before the fork.
+    hwm_kb = next(int(line.split()[1]) for line in Path("/proc/self/status").read_text().splitlines() if line.startswith("VmHWM:"))
+    print(json.dumps({"peak_rss_mb": hwm_kb / 1024}))
 
 
 def main() -> int:
