@@ -42,16 +42,18 @@ class ModelConfig:
 
 
 class MusicEncoder(nn.Module):
-    """(N, 14, 1000) music window -> (N, music_dim): 5 strided Conv1d + ReLU, then an MLP."""
+    """(N, 14, 1000) music window -> (N, music_dim): 5 strided Conv1d (+ BatchNorm) + ReLU, then an MLP."""
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         layers, c, n = [], cfg.in_channels, cfg.n_frames
         for out in cfg.conv_channels:
-            layers += [nn.Conv1d(c, out, cfg.conv_kernel, stride=2, padding=cfg.conv_kernel // 2), nn.ReLU()]
+            # BatchNorm keeps the ReLUs alive: without it some seeds start with a music feature so
+            # large and constant that training stalls at the marginal distribution (seen on the release).
+            layers += [nn.Conv1d(c, out, cfg.conv_kernel, stride=2, padding=cfg.conv_kernel // 2), nn.BatchNorm1d(out), nn.ReLU()]
             c, n = out, (n + 1) // 2
         self.conv = nn.Sequential(*layers)
-        self.mlp = nn.Sequential(nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c * n, 128), nn.ReLU(), nn.Linear(128, cfg.music_dim))
+        self.mlp = nn.Sequential(nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c * n, 128), nn.ReLU(), nn.Linear(128, cfg.music_dim), nn.LayerNorm(cfg.music_dim))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(self.conv(x))  # (N, 14, 1000) -> (N, 64, 32) -> (N, music_dim)
