@@ -233,7 +233,8 @@ def conflict_box(ds, e: session.Edit, ctx: session.SaveContext) -> None:
     m1.code(" ".join(s.cau for s in mine) or "(empty)", language=None)
     m2.markdown(f"**Revision {c.their_revision} by {c.their_annotator}** ({len(theirs)} steps)")
     m2.code(" ".join(s.cau for s in theirs) or "(empty)", language=None)
-    st.caption("Theirs differs from yours: " + editing.diff_text(theirs, mine, limit=5))
+    st.caption("From theirs to yours: " + editing.diff_text(theirs, mine, limit=5) if theirs != mine
+               else "Your steps and theirs are the same; any way out keeps them once.")
     b = st.columns(3)
     b[0].button("Merge: replay my edits onto theirs", key="merge", type="primary", on_click=session.resolve, args=(ds, e.choreography_id, "merge", ctx))
     b[1].button("Keep mine (theirs stays in the history)", key="keep_mine", on_click=session.resolve, args=(ds, e.choreography_id, "mine", ctx))

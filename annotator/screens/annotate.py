@@ -92,7 +92,8 @@ place = annotation.placement(row, grid.times_s) if grid is not None else None
 beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
 ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat)
 
-st.caption(f"{cid} - revision {e.base_revision} by {row['annotator']} ({row['status']}) - {len(specs)} steps, {budget} beats"
+st.caption(f"{cid} - revision {rev} by {row['annotator']} ({row['status']})" + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
+           + f" - {len(specs)} steps, {budget} beats"
            + (f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})" if place else "")
            + (f" - {grid_note}" if grid_note else ""))
 

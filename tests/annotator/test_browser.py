@@ -244,11 +244,14 @@ def test_upload_c3d_and_define_a_clip(server, browser, tmp_path):
     page.context.close()
 
 
-@pytest.mark.parametrize("path", ["tracks", "agreement", "validate", "export"])
-def test_screenshots_of_the_other_pages(server, browser, path):
+@pytest.mark.parametrize("path, title", [("", "Tracks"), ("agreement", "Agreement"), ("validate", "Validate"), ("export", "Export")])
+def test_screenshots_of_the_other_pages(server, browser, path, title):
     url, _ = server
     page = page_of(browser, f"{url}/{path}?annotator=Ana")
-    page.get_by_role("heading", name=path.capitalize()).first.wait_for()
+    page.get_by_role("heading", name=title).first.wait_for()
+    if path == "":
+        page.locator('[data-testid="stDataFrame"] canvas').first.wait_for()
+        page.wait_for_timeout(500)
     assert not page.locator('[data-testid="stException"]').count()
-    shot(page, path)
+    shot(page, title.lower())
     page.context.close()
