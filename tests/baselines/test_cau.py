@@ -180,3 +180,16 @@ def test_real_release_few_epochs(release_ds, tmp_path):
     run, test = train(ds, TrainConfig(model="choreonet", epochs=4, n_test=1, seed=0))
     assert len(run.history) == 4 and run.history[-1]["train_loss"] < run.history[0]["train_loss"]
     assert run.split.dance_types and len(test) == 1
+
+
+def test_evaluate_release_format_predictions(featured, tmp_path, capsys):
+    """The dataset's own dances, exported in the release format, score BLEU 1 against themselves."""
+    from dataset.recipes.choreonet import export_release
+
+    export_release(featured, tmp_path / "pred", copy_media=False)
+    assert main(["evaluate", "cau", "--predictions", str(tmp_path / "pred" / "choreography"), str(featured.root)]) == 0
+    out = capsys.readouterr().out
+    assert "| 1.000 | 1.000 | 1.000 | 1.000 |" in out and "| 1 | 2 |" in out
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "x.json").write_text("[{")
+    assert main(["evaluate", "cau", "--predictions", str(tmp_path / "bad"), str(featured.root)]) == 2
