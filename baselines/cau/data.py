@@ -2,7 +2,8 @@
 
 A dance becomes the token sequence the paper generates (ChoreoNet, Sec. 5):
 ``NIL`` once per grid beat before the dance starts (waiting for the start),
-then the dance's CAUs, then ``EOD``. The decoder reads ``SOD`` followed by the
+then the dance's CAUs, then ``EOD``. The decoder reads the start-of-dance token
+of the dance's type (``SOD-W`` for a Waltz; see :func:`sod`) followed by the
 sequence shifted by one. Token ``k`` sits at a grid beat ``b_k`` (NILs at 0, 1,
 2, ...; a step at its start beat; ``EOD`` where the last step ends) and sees the
 music in ``[t(b_k) - 5 s, t(b_k) + 5 s)``: deep chroma (10 fps, repeated to 100
@@ -27,6 +28,16 @@ from dataset.music.pipeline import load_activations, load_grid
 from dataset.store import Dataset, DatasetError
 
 PAD, SOD, EOD, NIL = "<pad>", "SOD", "EOD", "NIL"
+
+
+def sod(dance_type: str) -> str:
+    """The start-of-dance token of a dance type.
+
+    One SOD per type, so that the first decision knows the type: with a single SOD,
+    Waltzes (which mostly start on the first beat) inherit the NIL waits that open
+    most Cha-cha and Rumba dances, and a greedy decoder never leaves NIL.
+    """
+    return f"{SOD}-{dance_type}"
 WINDOW_S = 5.0  # half-width of the music window (the paper's 10 s window)
 N_FRAMES = int(2 * WINDOW_S * ACT_FPS)  # 1000 frames at 100 fps
 N_CHANNELS = 14  # 12 chroma + beat + onset
@@ -49,7 +60,7 @@ class Vocabulary:
 
     def allowed(self, dance_type: str) -> np.ndarray:
         """(V,) bool: tokens a dance of this type may generate (its CAUs, shared tokens, EOD)."""
-        return np.array([t not in (PAD, SOD) and self.dance_type.get(t) in (None, dance_type) for t in self.tokens])
+        return np.array([t != PAD and not t.startswith(SOD) and self.dance_type.get(t) in (None, dance_type) for t in self.tokens])
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -71,9 +82,11 @@ def build_vocabulary(ds: Dataset) -> Vocabulary:
     ch = latest(t["choreographies"])
     st = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
     used = st.groupby("cau")["n_beats"].agg(lambda s: Counter(s.astype(int)).most_common(1)[0][0]).to_dict()
-    tokens = [PAD, SOD, EOD, NIL]
-    types: dict[str, str | None] = {PAD: None, SOD: None, EOD: None, NIL: None}
-    beats = {PAD: 0, SOD: 0, EOD: 0, NIL: 1}
+    from dataset.records import DANCE_TYPES
+
+    tokens = [PAD, SOD, EOD, NIL] + [sod(t) for t in DANCE_TYPES]
+    types: dict[str, str | None] = {PAD: None, SOD: None, EOD: None, NIL: None} | {sod(t): t for t in DANCE_TYPES}
+    beats = {PAD: 0, SOD: 0, EOD: 0, NIL: 1} | {sod(t): 0 for t in DANCE_TYPES}
     for r in lib.sort_values(["kind", "cau"]).itertuples():
         if r.cau in tokens:
             continue

@@ -1,6 +1,6 @@
 """Algorithm 1 of the paper: generate a CAU sequence for a piece of music.
 
-Start at grid beat 0 with ``SOD``; encode the music window at the current beat,
+Start at grid beat 0 with the dance type's ``SOD``; encode the music window at the current beat,
 decode the next token among the dance type's, advance by its beats (NIL: one),
 stop at ``EOD`` or when the music's beats run out. Greedy, sampling (temperature,
 seed) or beam search.
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from baselines.cau.data import EOD, SOD, TrackMusic, Vocabulary
+from baselines.cau.data import EOD, TrackMusic, Vocabulary, sod
 from baselines.cau.ngram import NgramModel
 
 
@@ -46,7 +46,7 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
         return _beam(model, vocab, music, dance_type, allowed, beam, max_tokens)
     rng = np.random.default_rng(seed)
     idx = vocab.index
-    b, state, prev = 0, None, SOD
+    b, state, prev = 0, None, sod(dance_type)
     out, starts, lens = [], [], []
     while b < _limit(music) and len(out) < max_tokens:
         logp = _next_logp(model, vocab, music, dance_type, allowed, b, prev, state, out)
@@ -95,7 +95,7 @@ def _beam(model, vocab, music, dance_type, allowed, width, max_tokens) -> Genera
             if b >= _limit(music) or len(toks) >= max_tokens:
                 done.append((score, toks, st, ln, b, state, "music end"))
                 continue
-            logp, new_state = _next_logp(model, vocab, music, dance_type, allowed, b, toks[-1] if toks else SOD, state, toks)
+            logp, new_state = _next_logp(model, vocab, music, dance_type, allowed, b, toks[-1] if toks else sod(dance_type), state, toks)
             for k in np.argsort(logp)[::-1][:width]:
                 if not np.isfinite(logp[k]):
                     continue

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from baselines.cau.data import SOD
+from baselines.cau.data import sod
 
 
 @dataclass
@@ -38,7 +38,7 @@ class NgramModel:
     def fit(self, sequences: list[tuple[str, list[str]]]) -> "NgramModel":
         """``sequences``: (dance type, tokens ending in EOD)."""
         for dt, toks in sequences:
-            hist = [SOD] * (self.cfg.order - 1) + list(toks)
+            hist = [sod(dt)] * (self.cfg.order - 1) + list(toks)
             for i in range(self.cfg.order - 1, len(hist)):
                 for n in range(self.cfg.order):
                     ctx = tuple(hist[i - n:i]) if n else ()
@@ -47,7 +47,7 @@ class NgramModel:
 
     def probs(self, dance_type: str, history: list[str], allowed: np.ndarray) -> np.ndarray:
         """(V,) next-token distribution given the history (most recent last)."""
-        hist = [SOD] * (self.cfg.order - 1) + list(history)
+        hist = [sod(dance_type)] * (self.cfg.order - 1) + list(history)
         table = self.counts.get(dance_type, {})
         p = np.zeros(len(self.tokens))
         for w, n in zip(self.cfg.weights, range(self.cfg.order - 1, -1, -1)):

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from baselines.cau.choreonet import ModelConfig, build
-from baselines.cau.data import DanceExample, Split, Vocabulary, build_vocabulary, dance_examples, split_tracks
+from baselines.cau.data import DanceExample, Split, Vocabulary, build_vocabulary, dance_examples, sod, split_tracks
 from baselines.cau.ngram import NgramConfig, NgramModel
 from dataset.music.pipeline import tempo_ranges
 from dataset.store import Dataset, DatasetError
@@ -75,7 +75,7 @@ def _batches(examples: list[DanceExample], vocab: Vocabulary, size: int, rng: np
             w[b, :n] = e.windows
             ids = [idx[t] for t in e.tokens]
             tgt[b, :n] = ids
-            prev[b, :n] = [idx["SOD"]] + ids[:-1]
+            prev[b, :n] = [idx[sod(e.dance_type)]] + ids[:-1]
         yield torch.from_numpy(w), torch.from_numpy(prev), torch.from_numpy(tgt)
 
 
