@@ -334,9 +334,19 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     fig = animation_figure(a.points, joints, a.frame_rate_hz, bones=bones, max_frames=400, title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s")
     fig.update_layout(height=560)
     st.caption(f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
-               "press play on the animation and the audio together (the music starts at the dance's first beat).")
-    audio(tr, float(beat_times[0]), "preview_audio")
-    st.plotly_chart(fig, width="stretch", key="preview_fig")
+               "the music's player drives the dance: play, pause or seek it and the skeleton follows.")
+    ds_audio = state.dataset()
+    if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
+        from streamlit.components.v1 import html as component
+
+        from annotator.synced import synced_player_html
+
+        p = ds_audio.resolve(str(tr["path"]))
+        mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")
+        component(synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz), height=640)
+    else:
+        st.caption("no audio file for this track: the animation plays on its own")
+        st.plotly_chart(fig, width="stretch", key="preview_fig")
     if held:
         st.caption(f"holding the pose for steps without a clip: {', '.join(sorted(set(held)))}")
 

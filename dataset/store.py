@@ -306,6 +306,14 @@ class Dataset:
         """Write a file at a dataset-relative path atomically (caches keyed by name, e.g. features)."""
         atomic_write_bytes(self.resolve(rel), data)
 
+    def read_bytes(self, rel: str) -> bytes:
+        """A stored file's content (e.g. audio for a player)."""
+        path = self.resolve(rel)
+        try:
+            return path.read_bytes()
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: file is missing") from None
+
     def read_parquet(self, rel: str) -> pd.DataFrame:
         """A Parquet file of the dataset that is not a table (e.g. cached features)."""
         path = self.resolve(rel)
