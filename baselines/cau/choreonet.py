@@ -8,7 +8,8 @@
 * :class:`OneToOne`: no CAU context at all: an MLP from m_t to the vocabulary.
 
 All take windows (B, T, 14, 1000) and previous tokens (B, T) and return logits
-(B, T, V); :meth:`step` advances generation one token at a time.
+(B, T, V); :meth:`step` advances generation one token at a time from the
+encoded music m_t (generation encodes every beat's window once, in one batch).
 """
 
 from __future__ import annotations
@@ -84,9 +85,9 @@ class ChoreoNet(_Base):
         h, _ = self.gru(x)  # (B, T, 64)
         return self.head(h)  # (B, T, V)
 
-    def step(self, window: torch.Tensor, prev: torch.Tensor, state):
-        """One generation step: window (B, 14, 1000), prev (B,) -> logits (B, V), new state."""
-        x = self.fuse(torch.cat([self.encoder(window), self.embed(prev)], dim=-1)).unsqueeze(1)  # (B, 1, 128)
+    def step(self, m: torch.Tensor, prev: torch.Tensor, state):
+        """One generation step: encoded music m (B, music_dim), prev (B,) -> logits (B, V), new state."""
+        x = self.fuse(torch.cat([m, self.embed(prev)], dim=-1)).unsqueeze(1)  # (B, 1, 128)
         h, state = self.gru(x, state)
         return self.head(h[:, 0]), state
 
@@ -112,9 +113,9 @@ class NonRecurrent(_Base):
         x = self.fuse(torch.cat([self.encode(windows), self.embed(prev)], dim=-1))  # (B, T, 128)
         return self.head(self._cnn(x))  # (B, T, V)
 
-    def step(self, window: torch.Tensor, prev: torch.Tensor, state):
+    def step(self, m: torch.Tensor, prev: torch.Tensor, state):
         """state: the fused inputs of the last steps (B, <=2k-1, 128), the CNN's whole view."""
-        x = self.fuse(torch.cat([self.encoder(window), self.embed(prev)], dim=-1)).unsqueeze(1)
+        x = self.fuse(torch.cat([m, self.embed(prev)], dim=-1)).unsqueeze(1)
         state = x if state is None else torch.cat([state, x], dim=1)[:, -(2 * self.k - 1):]
         return self.head(self._cnn(state)[:, -1]), state
 
@@ -127,8 +128,8 @@ class OneToOne(_Base):
     def forward(self, windows: torch.Tensor, prev: torch.Tensor) -> torch.Tensor:
         return self.head(self.encode(windows))  # (B, T, V); prev is ignored by design
 
-    def step(self, window: torch.Tensor, prev: torch.Tensor, state):
-        return self.head(self.encoder(window)), None
+    def step(self, m: torch.Tensor, prev: torch.Tensor, state):
+        return self.head(m), None
 
 
 MODELS = {"choreonet": ChoreoNet, "nonrecurrent": NonRecurrent, "onetoone": OneToOne}

@@ -43,14 +43,13 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
     if dance_type not in trained:
         raise ValueError(f"the model was trained on dance types {trained}, not {dance_type!r}")
     if method == "beam":
-        return _beam(model, vocab, music, dance_type, allowed, beam, max_tokens)
+        return _beam(model, vocab, music, _MusicCache(model, music), dance_type, allowed, beam, max_tokens)
+    cache = _MusicCache(model, music)
     rng = np.random.default_rng(seed)
-    idx = vocab.index
     b, state, prev = 0, None, sod(dance_type)
     out, starts, lens = [], [], []
     while b < _limit(music) and len(out) < max_tokens:
-        logp = _next_logp(model, vocab, music, dance_type, allowed, b, prev, state, out)
-        logp, state = logp
+        logp, state = _next_logp(model, vocab, cache, dance_type, allowed, b, prev, state, out)
         if method == "greedy":
             k = int(np.argmax(logp))
         elif method == "sample":
@@ -71,21 +70,33 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
     return Generated(out, starts, lens, "music end")
 
 
-def _next_logp(model, vocab, music, dance_type, allowed, b, prev, state, history):
+class _MusicCache:
+    """Encoded music m_t of every grid beat, computed once in batches (None for the n-gram)."""
+
+    def __init__(self, model, music: TrackMusic, batch: int = 256):
+        self.m = None
+        if not isinstance(model, NgramModel):
+            feats = []
+            for i in range(0, len(music.grid_s), batch):
+                w = np.stack([music.window(music.beat_time(b)) for b in range(i, min(i + batch, len(music.grid_s)))])
+                feats.append(model.encoder(torch.from_numpy(w)))  # (n, 14, 1000) -> (n, music_dim)
+            self.m = torch.cat(feats)  # (n_beats, music_dim)
+
+
+def _next_logp(model, vocab, cache, dance_type, allowed, b, prev, state, history):
     """(log-probabilities (V,) over allowed tokens, new decoder state)."""
     if isinstance(model, NgramModel):
         p = model.probs(dance_type, history, allowed)
         return np.log(np.maximum(p, 1e-30)), None
-    w = torch.from_numpy(music.window(music.beat_time(b))).unsqueeze(0)  # (1, 14, 1000)
     prev_t = torch.tensor([vocab.index[prev]])
-    logits, state = model.step(w, prev_t, state)
+    logits, state = model.step(cache.m[b:b + 1], prev_t, state)
     logits = logits[0].numpy().astype(np.float64)
     logits[~allowed] = -np.inf
     m = logits.max()
     return logits - (m + math.log(np.exp(logits - m).sum())), state
 
 
-def _beam(model, vocab, music, dance_type, allowed, width, max_tokens) -> Generated:
+def _beam(model, vocab, music, cache, dance_type, allowed, width, max_tokens) -> Generated:
     # each hypothesis: (score, tokens, starts, lens, beat, state, finished_by)
     beams = [(0.0, [], [], [], 0, None, None)]
     done = []
@@ -95,7 +106,7 @@ def _beam(model, vocab, music, dance_type, allowed, width, max_tokens) -> Genera
             if b >= _limit(music) or len(toks) >= max_tokens:
                 done.append((score, toks, st, ln, b, state, "music end"))
                 continue
-            logp, new_state = _next_logp(model, vocab, music, dance_type, allowed, b, toks[-1] if toks else sod(dance_type), state, toks)
+            logp, new_state = _next_logp(model, vocab, cache, dance_type, allowed, b, toks[-1] if toks else sod(dance_type), state, toks)
             for k in np.argsort(logp)[::-1][:width]:
                 if not np.isfinite(logp[k]):
                     continue
