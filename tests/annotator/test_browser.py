@@ -185,7 +185,11 @@ def test_annotate_a_dance_save_reload_undo(server, browser):
 
     page.get_by_text("Preview", exact=True).click()
     settle(page)
-    page.locator(".js-plotly-plot").first.wait_for()
+    player = page.frame_locator("iframe").first  # the one player of music and motion
+    player.locator("#motion .js-plotly-plot").wait_for()
+    player.locator("#music").evaluate("a => { a.muted = true; return a.play(); }")
+    page.wait_for_timeout(1500)
+    assert "s into the dance" in player.locator("#clock").inner_text()  # the audio's clock moved the animation
     shot(page, "annotate-preview")
     page.get_by_text("Review & history", exact=True).click()
     settle(page)
