@@ -186,7 +186,7 @@ def test_annotate_a_dance_save_reload_undo(server, browser):
     page.get_by_text("Preview", exact=True).click()
     settle(page)
     player = page.frame_locator("iframe").first  # the one player of music and motion
-    player.locator("#motion .js-plotly-plot").wait_for()
+    player.locator("#motion.js-plotly-plot").wait_for()  # plotly marks the div it drew into
     player.locator("#music").evaluate("a => { a.muted = true; return a.play(); }")
     page.wait_for_timeout(1500)
     assert "s into the dance" in player.locator("#clock").inner_text()  # the audio's clock moved the animation
