@@ -343,7 +343,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
 
         p = ds_audio.resolve(str(tr["path"]))
         mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")
-        component(synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz), height=640)
+        component(synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz), height=720)
     else:
         st.caption("no audio file for this track: the animation plays on its own")
         st.plotly_chart(fig, width="stretch", key="preview_fig")
