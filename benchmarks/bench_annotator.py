@@ -17,7 +17,6 @@ Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--rep
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import statistics

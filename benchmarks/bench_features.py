@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import resource
-import shutil
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -26,7 +25,6 @@ SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 
 def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
     """One track the naive way; returns (audio s, wall s, per-step s, peak RSS MB)."""
-    import numpy as np
     import soundfile as sf
     from madmom.audio.chroma import DeepChromaProcessor
     from madmom.audio.signal import Signal

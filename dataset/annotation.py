@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import StepSpec, latest, make_steps, save_revision, steps_of
+from dataset.choreography import StepSpec, current_revision, make_steps, save_revision, steps_of
 from dataset.editing import Specs, dance_beat_times, specs_from_steps
 from dataset.records import Choreography
 from dataset.schema import frame_from_records
@@ -137,10 +137,5 @@ def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str,
 
 def current(ds: Dataset, choreography_id: str) -> tuple[pd.Series, Specs]:
     """The latest revision row of a dance and its steps (what a conflicting save is merged into)."""
-    t = ds.read_tables(["choreographies", "steps"])
-    ch = latest(t["choreographies"])
-    hit = ch[ch["choreography_id"] == choreography_id]
-    if hit.empty:
-        raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
-    row = hit.iloc[0]
-    return row, specs_from_steps(steps_of(t["steps"], choreography_id, int(row["revision"])))
+    row, steps = current_revision(ds, choreography_id)
+    return row, specs_from_steps(steps)

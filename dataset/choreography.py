@@ -46,6 +46,17 @@ def steps_of(steps: pd.DataFrame, choreography_id: str, revision: int) -> pd.Dat
     return sel.sort_values("position").reset_index(drop=True)
 
 
+def current_revision(ds: Dataset, choreography_id: str) -> tuple[pd.Series, pd.DataFrame]:
+    """The latest revision row of a choreography and its steps; DatasetError if it does not exist."""
+    t = ds.read_tables(["choreographies", "steps"])
+    ch = latest(t["choreographies"])
+    hit = ch[ch["choreography_id"] == choreography_id]
+    if hit.empty:
+        raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
+    row = hit.iloc[0]
+    return row, steps_of(t["steps"], choreography_id, int(row["revision"]))
+
+
 def history(ds: Dataset, choreography_id: str) -> pd.DataFrame:
     ch = ds.read("choreographies")
     return ch[ch["choreography_id"] == choreography_id].sort_values("revision").reset_index(drop=True)

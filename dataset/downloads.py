@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from dataset.choreography import latest, steps_of
-from dataset.store import Dataset, DatasetError
+from dataset.choreography import current_revision
+from dataset.store import Dataset
 
 
 def tables_zip(ds: Dataset) -> bytes:
@@ -52,13 +52,7 @@ def release_zip(ds: Dataset, copy_media: bool = False) -> bytes:
 
 def dance_json(ds: Dataset, choreography_id: str) -> bytes:
     """One dance's current revision: its record, and its steps with their beats."""
-    t = ds.read_tables(["choreographies", "steps"])
-    ch = latest(t["choreographies"])
-    hit = ch[ch["choreography_id"] == choreography_id]
-    if hit.empty:
-        raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
-    row = hit.iloc[0]
-    steps = steps_of(t["steps"], choreography_id, int(row["revision"]))
+    row, steps = current_revision(ds, choreography_id)
 
     def plain(v):
         return None if v is None or (not isinstance(v, str) and pd.isna(v)) else (v.item() if hasattr(v, "item") else v)

@@ -1,15 +1,14 @@
 """Annotate: lay CAU steps on a track's beat grid, correct the grid, preview, submit and review, see history and agreement."""
 
-import numpy as np
 import pandas as pd
 import streamlit as st
 
 from annotator import session, state, views
 from dataset import annotation, editing
-from dataset.choreography import latest, restore_revision, steps_of
+from dataset.choreography import latest, steps_of
 from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
 from dataset.records import DANCE_TYPES
-from dataset.store import ConflictError, DatasetError
+from dataset.store import DatasetError
 
 who = state.annotator_box()
 autosave = st.sidebar.toggle("Autosave every edit", value=True, key="autosave",

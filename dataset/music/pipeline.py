@@ -223,7 +223,7 @@ class FeaturesSummary:
         return [r for r in self.results if not r.ok]
 
     def as_text(self) -> str:
-        lines = [f"tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
+        lines = ["tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
         for r in self.results:
             if r.ok:
                 bpm = 60.0 / float(np.median(np.diff(r.tracked.beat_times_s))) if r.tracked is not None else float("nan")

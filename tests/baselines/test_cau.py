@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 
 import numpy as np
 import pytest
-import torch
 from sacrebleu.metrics import BLEU
 
 from baselines.cau.data import EOD, NIL, build_vocabulary, dance_examples, split_tracks
