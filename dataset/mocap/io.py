@@ -17,17 +17,14 @@ C3D conventions handled on reading (:func:`read_c3d`):
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from dataset.store import DatasetError, atomic_write_bytes
+from dataset.store import DatasetError, atomic_output, atomic_write_bytes
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
@@ -181,17 +178,8 @@ def write_c3d(path: Path | str, labels: list[str] | tuple[str, ...], positions_m
     data[:3] = np.where(missing[:, :, None], 0.0, pos).transpose(2, 1, 0)
     c["data"]["points"] = data
     c["data"]["meta_points"]["residuals"] = np.where(missing.T, -1.0, 0.0)[None]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.c3d", dir=path.parent)
-    os.close(fd)
-    try:
-        c.write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with atomic_output(Path(path), suffix=".tmp.c3d") as tmp:
+        c.write(str(tmp))
 
 
 # -- BVH -------------------------------------------------------------------------------
