@@ -21,7 +21,7 @@ def cmd_train(a: argparse.Namespace) -> int:
     vl = f"{last['valid_loss']:.3f}" if last["valid_loss"] is not None else "n/a"
     print(f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
           f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: {', '.join(run.split.test)})")
-    print(f"run written to {a.output} (model.pt, history.json, loss.html)")
+    print(f"run written to {a.output} (run.json, weights.safetensors, history.json, loss.html)")
     return 0
 
 

@@ -1,8 +1,9 @@
 """Training CAU prediction models on a dataset, and the runs they leave behind.
 
-A run directory holds ``model.pt`` (config, vocabulary, split, tempo ranges,
-the dataset's manifest checksum, weights), ``history.json`` and
-``loss.html`` (the loss curve). Neural models train on the negative
+A run directory holds ``run.json`` (config, vocabulary, split, tempo ranges,
+the dataset's manifest checksum; the n-gram's counts), ``weights.safetensors``
+(neural models), ``history.json`` and ``loss.html`` (the loss curve): data only,
+never a pickle. Neural models train on the negative
 log-likelihood of the expert sequences with teacher forcing, RMSprop at 1e-3
 and ReduceLROnPlateau (patience 8, factor 0.9) on the validation loss, as the
 paper says; the weights of the best validation epoch are kept, and training
@@ -19,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from baselines.cau.choreonet import ModelConfig, build
@@ -151,14 +154,26 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False) -> tuple[R
     return Run(model, mcfg, history=history, best_epoch=best_epoch, train_s=time.perf_counter() - t0, **run_args), part["test"]
 
 
+RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
+RUN_FORMAT = 2
+
+
 def save_run(run: Run, out: Path) -> None:
+    """Write the run as data only: ``run.json`` (config, vocabulary, split, n-gram counts) and ``weights.safetensors``.
+
+    Runs are shared between people, so nothing in them may execute on loading: no pickle anywhere.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    state = run.model.state() if isinstance(run.model, NgramModel) else run.model.state_dict()
-    torch.save({
-        "format": 1, "model_config": asdict(run.model_config), "kind": "ngram" if isinstance(run.model, NgramModel) else run.model_config.model,
+    is_ngram = isinstance(run.model, NgramModel)
+    meta = {
+        "format": RUN_FORMAT, "kind": "ngram" if is_ngram else run.model_config.model, "model_config": asdict(run.model_config),
         "train_config": asdict(run.train_config), "vocab": run.vocab.to_json(), "split": asdict(run.split), "tempo": run.tempo,
-        "manifest_checksum": run.manifest_checksum, "best_epoch": run.best_epoch, "train_s": run.train_s, "state": state,
-    }, out / "model.pt")
+        "manifest_checksum": run.manifest_checksum, "best_epoch": run.best_epoch, "train_s": run.train_s,
+        "ngram_counts": run.model.state() if is_ngram else None,
+    }
+    if not is_ngram:
+        save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
+    (out / RUN_FILE).write_text(json.dumps(meta, indent=1))
     (out / "history.json").write_text(json.dumps(run.history, indent=1))
     _loss_curve(run).write_html(out / "loss.html", include_plotlyjs=True)
 
@@ -176,25 +191,37 @@ def _loss_curve(run: Run):
 
 
 def load_run(path: Path) -> Run:
-    p = Path(path) / "model.pt" if Path(path).is_dir() else Path(path)
+    """Read a run written by :func:`save_run`; only JSON and safetensors are read, so a shared run cannot run code."""
+    d = Path(path)
+    if d.is_file():
+        d = d.parent
+    meta_p = d / RUN_FILE
+    if not meta_p.is_file():
+        if (d / "model.pt").exists():
+            raise DatasetError(f"{d / 'model.pt'}: pickle checkpoints are not loaded (a pickle can run code); "
+                               f"retrain with 'choreo train cau' to get {RUN_FILE} and {WEIGHTS_FILE}")
+        raise DatasetError(f"{d}: no {RUN_FILE}; train a run with 'choreo train cau'")
     try:
-        ck = torch.load(p, map_location="cpu", weights_only=False)
+        ck = json.loads(meta_p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{meta_p}: not a readable run file ({exc})") from None
+    if not isinstance(ck, dict) or ck.get("format") != RUN_FORMAT:
+        raise DatasetError(f"{meta_p}: not a run of this toolkit (format {ck.get('format') if isinstance(ck, dict) else None!r}, expected {RUN_FORMAT})")
+    try:
+        vocab = Vocabulary.from_json(ck["vocab"])
+        tc = TrainConfig(**ck["train_config"])
+        split = Split(**ck["split"])
+        if ck["kind"] == "ngram":
+            cfg = NgramConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
+            model = NgramModel.from_state(cfg, vocab.tokens, ck["ngram_counts"])
+        else:
+            cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
+            model = build(cfg)
+            model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
+            model.eval()
+        tempo = {k: tuple(v) for k, v in ck["tempo"].items()}
     except FileNotFoundError:
-        raise DatasetError(f"{p}: no such checkpoint; train one with 'choreo train cau'") from None
-    except Exception as exc:
-        raise DatasetError(f"{p}: not a readable checkpoint ({exc})") from None
-    if not isinstance(ck, dict) or ck.get("format") != 1:
-        raise DatasetError(f"{p}: not a checkpoint of this toolkit")
-    vocab = Vocabulary.from_json(ck["vocab"])
-    tc = TrainConfig(**ck["train_config"])
-    split = Split(**ck["split"])
-    if ck["kind"] == "ngram":
-        ncfg = NgramConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
-        model = NgramModel.from_state(ncfg, vocab.tokens, ck["state"])
-        cfg = ncfg
-    else:
-        cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
-        model = build(cfg)
-        model.load_state_dict(ck["state"])
-        model.eval()
-    return Run(model, cfg, tc, vocab, split, {k: tuple(v) for k, v in ck["tempo"].items()}, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"])
+        raise DatasetError(f"{d / WEIGHTS_FILE}: missing; the run is incomplete") from None
+    except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
+        raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
+    return Run(model, cfg, tc, vocab, split, tempo, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 
 import numpy as np
@@ -77,7 +78,8 @@ def test_generation_obeys_beats_and_dance_type(featured, tmp_path):
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=5, n_test=0, seed=0))
     save_run(run, tmp_path / "run")
     run = load_run(tmp_path / "run")
-    assert {"model.pt", "history.json", "loss.html"} <= {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"run.json", "weights.safetensors", "history.json", "loss.html"} <= {p.name for p in (tmp_path / "run").iterdir()}
+    assert not list((tmp_path / "run").glob("*.pt"))  # no pickle is written
     _, music, _ = dance_examples(featured, run.vocab, with_windows=False)
     m = music["demo-waltz"]
     for method in ("greedy", "sample", "beam"):
@@ -160,9 +162,14 @@ def test_bad_inputs(featured, tmp_path):
     empty = Dataset.create(tmp_path / "empty")
     with pytest.raises(DatasetError, match="no dance has music features"):
         train(empty, TrainConfig(epochs=1))
-    with pytest.raises(DatasetError, match="not a checkpoint|not a readable checkpoint"):
-        (tmp_path / "bad").mkdir()
-        (tmp_path / "bad" / "model.pt").write_bytes(b"junk")
+    (tmp_path / "bad").mkdir()
+    with pytest.raises(DatasetError, match="no run.json"):
+        load_run(tmp_path / "bad")
+    (tmp_path / "bad" / "run.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="not a readable run file"):
+        load_run(tmp_path / "bad")
+    (tmp_path / "bad" / "run.json").write_text('{"format": 1}')
+    with pytest.raises(DatasetError, match="not a run of this toolkit"):
         load_run(tmp_path / "bad")
     assert main(["predict", str(tmp_path / "nothing"), "x.wav", "--dance-type", "W"]) == 2
 
@@ -191,3 +198,39 @@ def test_evaluate_release_format_predictions(featured, tmp_path, capsys):
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "x.json").write_text("[{")
     assert main(["evaluate", "cau", "--predictions", str(tmp_path / "bad"), str(featured.root)]) == 2
+
+
+class _Payload:
+    """A pickle that runs a shell command when it is loaded."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_shared_model_file_cannot_run_code(featured, tmp_path, capsys):
+    """A run directory with a malicious pickle: neither loading, predicting nor evaluating executes it."""
+    import pickle
+
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    (evil / "model.pt").write_bytes(pickle.dumps(_Payload(marker)))
+    with pytest.raises(DatasetError, match="pickle checkpoints are not loaded"):
+        load_run(evil)
+    audio = next((featured.root / "audio").iterdir())
+    assert main(["predict", str(evil), str(audio), "--dance-type", "W"]) == 2
+    assert main(["evaluate", "cau", str(evil), str(featured.root)]) == 2
+    assert "pickle checkpoints are not loaded" in capsys.readouterr().err
+    # beside a real run, the pickle is ignored: only run.json and weights.safetensors are read
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=1, n_test=0))
+    save_run(run, tmp_path / "good")
+    (tmp_path / "good" / "model.pt").write_bytes(pickle.dumps(_Payload(marker)))
+    load_run(tmp_path / "good")
+    assert main(["predict", str(tmp_path / "good"), str(audio), "--dance-type", "W"]) == 0
+    assert not marker.exists()
+    # the pickle really is live: unpickling it (what torch.load(weights_only=False) did) runs the command
+    pickle.loads((evil / "model.pt").read_bytes())
+    assert marker.exists()
