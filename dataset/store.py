@@ -25,7 +25,8 @@ import hashlib
 import io
 import json
 import os
-import shutil
+import re
+import stat
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -49,6 +50,10 @@ MANIFEST_NAME = "dataset.json"
 TABLE_DIR = "tables"
 LOCK_NAME = ".dataset.lock"
 LOCK_TIMEOUT_S = 30.0
+MAX_MANIFEST_BYTES = 16 << 20  # a manifest lists a few dozen tables: anything larger is not one
+MAX_TABLE_ROWS = 20_000_000  # per table; the release has a few thousand rows
+MAX_TABLE_BYTES = 4 << 30  # uncompressed size of one table as its Parquet metadata states it
+STALE_TMP_S = 3600.0  # a temporary file of a writer whose process cannot be checked is stale after this
 
 
 class DatasetError(Exception):
@@ -78,12 +83,91 @@ def utc_now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters (ESC, NUL, ...) escaped, so data cannot drive a terminal."""
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+@contextlib.contextmanager
+def open_regular(path: Path, max_bytes: int | None = None, what: str = "file") -> Iterator[io.BufferedReader]:
+    """Open ``path`` for reading only if it is a regular file (at most ``max_bytes``).
+
+    The file is opened non-blocking and checked on the open descriptor, so a FIFO or
+    a device (``/dev/zero``) is refused at once instead of blocking or filling memory,
+    even if it replaced the file after an earlier check.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise
+    except IsADirectoryError:
+        raise DatasetError(f"{path}: is a directory, expected a {what}") from None
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot open the {what} ({exc.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise DatasetError(f"{path}: is {_kind(st.st_mode)}, expected a {what}; only regular files are read")
+        if max_bytes is not None and st.st_size > max_bytes:
+            raise DatasetError(f"{path}: {st.st_size} bytes is over the limit of {max_bytes} bytes for a {what}")
+        os.set_blocking(fd, True)
+        fh = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with fh:
+        yield fh
+
+
+def read_regular(path: Path, max_bytes: int, what: str = "file") -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (see :func:`open_regular`)."""
+    with open_regular(path, max_bytes, what) as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:  # it grew after the size check
+        raise DatasetError(f"{path}: over the limit of {max_bytes} bytes for a {what}")
+    return data
+
+
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with open_regular(path) as fh:
         while block := fh.read(chunk):
             h.update(block)
     return h.hexdigest()
+
+
+def check_file_name(name: str, what: str) -> str:
+    """``name`` if it is one plain file name (no separator, no '..', no control character), else DatasetError.
+
+    Names built from table values (a C3D key, a dance type, a track id) go
+    through this before any file is written under them.
+    """
+    if (not isinstance(name, str) or not name or name in (".", "..") or name.startswith(".") or len(name.encode("utf-8", "surrogatepass")) > 255
+            or "/" in name or "\\" in name or _CONTROL.search(name) or ":" in name):
+        raise DatasetError(f"{what} {printable(repr(name))} cannot be used as a file name (it must be one plain name, without '/', '\\', ':', a leading '.' or control characters)")
+    return name
+
+
+def inside(root: Path, *parts: str, what: str = "name") -> Path:
+    """``root/parts...``, refused unless every part is a plain name and the result stays inside ``root``."""
+    for part in parts:
+        check_file_name(part, what)
+    path = Path(root).joinpath(*parts)
+    base = Path(root).resolve()
+    if not path.resolve().is_relative_to(base):
+        raise DatasetError(f"{what} {printable(repr('/'.join(parts)))} would write outside {root}")
+    return path
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -94,10 +178,57 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def _tmp_prefix(path: Path) -> str:
+    # The writer's pid in the name lets the next writer tell a killed writer's
+    # leftovers from a live writer's file in flight (see clean_stale_tmp).
+    return f".{path.name}.{os.getpid()}."
+
+
+_TMP_NAME = re.compile(r"^\..+\.(\d+)\.[^.]+\.tmp(\.c3d)?$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_tmp(directory: Path) -> int:
+    """Remove temporary files that killed writers left in ``directory``; returns how many.
+
+    A file is stale when the process named in it is gone (or, where that cannot
+    be told, when it is older than STALE_TMP_S).
+    """
+    n = 0
+    try:
+        entries = list(os.scandir(directory))
+    except (FileNotFoundError, NotADirectoryError):
+        return 0
+    now = time.time()
+    for e in entries:
+        m = _TMP_NAME.match(e.name)
+        if not m or not e.is_file(follow_symlinks=False):
+            continue
+        pid = int(m.group(1))
+        try:
+            old = now - e.stat(follow_symlinks=False).st_mtime > STALE_TMP_S
+        except FileNotFoundError:
+            continue
+        if (pid != os.getpid() and not _pid_alive(pid)) or old:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(e.path)
+                n += 1
+    return n
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file, fsync and rename (never half-written)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -116,7 +247,7 @@ def atomic_output(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary path beside ``path`` for a writer that needs a file name (ezc3d, copies);
     on success it is fsynced and renamed to ``path``, on error removed."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -171,17 +302,22 @@ class Manifest:
 def parse_manifest(path: Path) -> Manifest:
     """Read and check ``dataset.json``; raises DatasetError naming the problem."""
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
+        raw = json.loads(read_regular(path, MAX_MANIFEST_BYTES, "dataset manifest").decode("utf-8"))
     except FileNotFoundError:
         raise DatasetError(f"{path}: no dataset manifest here; is this a dataset directory? (create one with 'choreo demo' or 'choreo import-choreonet')") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from None
+    except (RecursionError, ValueError) as exc:  # nesting too deep, an integer of thousands of digits
+        raise DatasetError(f"{path}: not a usable manifest ({str(exc)[:200]})") from None
     errors = sorted(jsonschema.Draft202012Validator(schemas.load("manifest")).iter_errors(raw), key=lambda e: list(e.path))
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.path) or "(top level)"
         raise DatasetError(f"{path}: field '{where}' breaks schemas/manifest.schema.json: {e.message}")
     tables = {k: TableEntry(**v) for k, v in raw["tables"].items()}
+    for k, e in tables.items():
+        if e.rows > MAX_TABLE_ROWS:
+            raise DatasetError(f"{path}: table '{k}' claims {e.rows} rows, over the limit of {MAX_TABLE_ROWS}")
     unknown = sorted(set(tables) - set(TABLES))
     if unknown:
         raise DatasetError(f"{path}: unknown tables {unknown}; this toolkit knows {list(TABLES)}")
@@ -266,8 +402,14 @@ class Dataset:
         path = self.resolve(entry.path)
         if not path.exists():
             raise FileNotFoundError(path)
+        rows = self.table_rows(table, m)
+        if rows != entry.rows:
+            # Checked from the footer before decoding: a small file can expand to
+            # millions of rows, and the manifest's count bounds what is read.
+            raise DatasetError(f"{path}: table '{table}' holds {rows} rows but the manifest says {entry.rows}; run 'choreo validate' for details")
         try:
-            tab = pq.read_table(path)
+            with open_regular(path, what=f"Parquet file of table '{table}'") as fh:
+                tab = pq.read_table(fh)
         except (pa.ArrowInvalid, OSError) as exc:
             if isinstance(exc, FileNotFoundError):
                 raise
@@ -278,6 +420,25 @@ class Dataset:
         if tab.schema.remove_metadata() != arrow_schema(table).remove_metadata():
             raise DatasetError(f"{path}: table '{table}' does not have the columns and types of schemas/{table}.schema.json; run 'choreo validate' for details")
         return df
+
+    def table_rows(self, table: str, m: Manifest) -> int:
+        """Rows of a table file as its Parquet footer states them, read without decoding the data.
+
+        Refuses (DatasetError) a file whose stated uncompressed size is over MAX_TABLE_BYTES.
+        """
+        path = self.resolve(m.tables[table].path)
+        try:
+            with open_regular(path, what=f"Parquet file of table '{table}'") as fh:
+                meta = pq.ParquetFile(fh).metadata
+        except FileNotFoundError:
+            raise
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise DatasetError(f"{path}: table '{table}' is not a readable Parquet file ({exc})") from None
+        size = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
+        if size > MAX_TABLE_BYTES or meta.num_rows > MAX_TABLE_ROWS:
+            raise DatasetError(f"{path}: table '{table}' expands to {meta.num_rows} rows and {size} bytes, over the limits "
+                               f"({MAX_TABLE_ROWS} rows, {MAX_TABLE_BYTES} bytes)")
+        return int(meta.num_rows)
 
     def table_path(self, table: str, m: Manifest | None = None) -> Path:
         return self.resolve((m or self.manifest()).tables[table].path)
@@ -293,14 +454,40 @@ class Dataset:
             raise DatasetError(f"{self.root}: file reference {rel!r} escapes the dataset directory")
         return path
 
-    def store_file(self, src: Path, folder: str, suffix: str) -> tuple[str, str]:
-        """Copy ``src`` into ``folder/<sha256><suffix>`` (skipped when present). Returns (rel path, sha256)."""
-        digest = sha256_file(src)
-        rel = f"{folder}/{digest}{suffix.lower()}"
-        dst = self.resolve(rel)
-        if not (dst.exists() and dst.stat().st_size == src.stat().st_size):
-            with atomic_output(dst) as tmp:
-                shutil.copyfile(src, tmp)
+    def store_file(self, src: Path, folder: str, suffix: str, created: list[Path] | None = None) -> tuple[str, str]:
+        """Copy ``src`` into ``folder/<sha256><suffix>`` (skipped when present). Returns (rel path, sha256).
+
+        ``src`` must be a regular file; it is hashed from the bytes copied, so the
+        stored file is the one hashed. Paths this call creates are appended to
+        ``created`` (for a caller that must remove what it made on failure).
+        """
+        dst_dir = self.resolve(folder)
+        dst_dir.mkdir(parents=True, exist_ok=True)
+        check_file_name(f"x{suffix}", "file suffix")
+        h = hashlib.sha256()
+        with open_regular(Path(src)) as fh:
+            fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(dst_dir / "incoming"), suffix=".tmp", dir=dst_dir)
+            try:
+                with os.fdopen(fd, "wb") as out:
+                    while block := fh.read(1 << 20):
+                        h.update(block)
+                        out.write(block)
+                    out.flush()
+                    os.fsync(out.fileno())
+                digest = h.hexdigest()
+                rel = f"{folder}/{digest}{suffix.lower()}"
+                dst = self.resolve(rel)
+                if dst.exists() and dst.stat().st_size == os.stat(tmp).st_size:
+                    os.unlink(tmp)  # already stored
+                    return rel, digest
+                os.replace(tmp, dst)
+            except BaseException:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+                raise
+        _fsync_dir(dst.parent)
+        if created is not None:
+            created.append(dst)
         return rel, digest
 
     def store_bytes(self, data: bytes, folder: str, suffix: str) -> tuple[str, str]:
@@ -319,7 +506,8 @@ class Dataset:
         """A stored file's content (e.g. audio for a player)."""
         path = self.resolve(rel)
         try:
-            return path.read_bytes()
+            with open_regular(path) as fh:
+                return fh.read()
         except FileNotFoundError:
             raise DatasetError(f"{path}: file is missing") from None
 
@@ -327,7 +515,8 @@ class Dataset:
         """A Parquet file of the dataset that is not a table (e.g. cached features)."""
         path = self.resolve(rel)
         try:
-            return pq.read_table(path).to_pandas()
+            with open_regular(path, what="Parquet file") as fh:
+                return pq.read_table(fh).to_pandas()
         except FileNotFoundError:
             raise DatasetError(f"{path}: file is missing; re-run the command that computes it") from None
         except (pa.ArrowInvalid, OSError) as exc:
@@ -335,20 +524,39 @@ class Dataset:
 
     # -- writing -------------------------------------------------------------------
     def _lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
-        lock = FileLock(str(self.root / LOCK_NAME), timeout=timeout_s)
+        """The writers' lock. Re-entrant within a process (one lock object per path), so a
+        writer holding it (a first import) can run transactions inside it."""
+        path = self.root / LOCK_NAME
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise DatasetError(f"{path}: the lock file is {'a link' if path.is_symlink() else _kind(path.stat().st_mode)}; "
+                               "remove it (no writer holds a lock that is not a regular file) and try again")
+        lock = FileLock(str(path), is_singleton=True)
 
         @contextlib.contextmanager
         def held() -> Iterator[None]:
             try:
-                lock.acquire()
+                lock.acquire(timeout=timeout_s)
             except Timeout:
                 raise ConflictError(f"{self.root}: another writer has held the dataset lock for over {timeout_s:.0f} s; try again when it is done") from None
+            except OSError as exc:
+                raise DatasetError(f"{path}: cannot take the dataset lock ({exc.strerror or exc})") from None
             try:
                 yield
             finally:
                 lock.release()
 
         return held()
+
+    def clean_leftovers(self) -> int:
+        """Remove temporary files of killed writers (under the lock, by the next writer)."""
+        n = clean_stale_tmp(self.root)
+        for folder in (TABLE_DIR, "audio", "c3d", "skeleton", "features"):
+            n += clean_stale_tmp(self.root / folder)
+        with contextlib.suppress(FileNotFoundError, NotADirectoryError):
+            for sub in (self.root / "features").iterdir():  # features/<xx>/
+                if sub.is_dir() and not sub.is_symlink():
+                    n += clean_stale_tmp(sub)
+        return n
 
     def _write_table_file(self, table: str, df: pd.DataFrame, checked: bool = False) -> TableEntry:
         if not checked:
@@ -368,6 +576,7 @@ class Dataset:
         """Read-check-write under the lock; commits on normal exit, writes nothing on error."""
         with self._lock(timeout_s):
             base = self.manifest()
+            self.clean_leftovers()
             if expected_revision is not None and base.revision != expected_revision:
                 raise ConflictError(
                     f"{self.manifest_path}: the dataset is at revision {base.revision} ({base.message!r}, {base.updated_at}) "

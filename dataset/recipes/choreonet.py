@@ -42,7 +42,7 @@ from dataset.media import MediaError, probe_audio, probe_c3d
 from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
 from dataset.choreography import latest, make_steps, StepSpec
 from dataset.schema import frame_from_records
-from dataset.store import Dataset, DatasetError, atomic_write_bytes, utc_now
+from dataset.store import Dataset, DatasetError, atomic_write_bytes, check_file_name, inside, open_regular, printable, utc_now
 from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
@@ -404,6 +404,8 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
     order = cur.assign(_o=cur["release_order"].fillna(10**9)).sort_values(["dance_type", "_o", "name"], kind="stable")
     grouped = {k: g for k, g in steps.groupby(["choreography_id", "revision"], sort=False)}
     for r in order.itertuples():
+        if r.dance_type not in DANCE_TYPES:
+            raise DatasetError(f"{ds.root}: choreography {printable(repr(r.name))} has dance type {printable(repr(r.dance_type))}, not one of {list(DANCE_TYPES)}; nothing was written")
         tr = tracks.loc[r.track_id] if r.track_id in tracks.index else None
         if tr is not None and not pd.isna(tr["release_dance_id"]):
             did = int(tr["release_dance_id"])
@@ -424,34 +426,57 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
     clips = t["clips"].assign(_o=t["clips"]["release_row"].fillna(10**9)).sort_values(["_o", "clip_id"], kind="stable")
     lines = [",".join(CSV_COLUMNS)]
     for c in clips.itertuples():
+        check_file_name(str(c.c3d_id), f"clip {printable(repr(c.clip_id))}: c3d_id")  # the CSV names the file raw_c3d/<c3d_id>.c3d
+        if re.search(r'[,"\r\n]', str(c.cau)):
+            raise DatasetError(f"{ds.root}: clip {printable(repr(c.clip_id))}: CAU {printable(repr(c.cau))} cannot be written as a CSV cell; nothing was written")
         hs = c.release_half_start_frame if not pd.isna(c.release_half_start_frame) else c.start_frame / 2 + 1
         he = c.release_half_end_frame if not pd.isna(c.release_half_end_frame) else c.end_frame / 2
         lines.append(",".join([c.c3d_id, c.cau, _fmt(hs), _fmt(he), _fmt(c.start_frame), _fmt(c.end_frame), "" if pd.isna(c.n_beats) else str(int(c.n_beats))]))
+
+    # Every name that comes from the tables is checked before anything is written:
+    # a key like '../../x' must not place a file outside the export.
+    files: list[tuple[tuple[str, ...], bytes | Path]] = []
+    for dt, dances in by_type.items():
+        if dt not in DANCE_TYPES:
+            raise DatasetError(f"{ds.root}: choreography {printable(repr(dances[0]['name']))} has dance type {printable(repr(dt))}, not one of {list(DANCE_TYPES)}; nothing was written")
+        files.append((("choreography", f"{dt}.json"), json.dumps(dances).encode()))
+    files.append((("movement_interval.csv",), "\r\n".join(lines).encode()))
+    if copy_media:
+        for tid, tr in tracks.iterrows():
+            if isinstance(tr["sha256"], str) and not pd.isna(tr["release_dance_id"]):
+                srcp = ds.resolve(tr["path"])
+                if srcp.exists():
+                    dt = str(tr["dance_type"])
+                    if dt not in DANCE_TYPES:
+                        raise DatasetError(f"{ds.root}: track {printable(repr(tid))} has dance type {printable(repr(dt))}, not one of {list(DANCE_TYPES)}; nothing was written")
+                    files.append((("music", dt, f"{int(tr['release_dance_id'])}{srcp.suffix}"), srcp))
+        for f in t["c3d_files"].itertuples():
+            if isinstance(f.path, str):
+                srcp = ds.resolve(f.path)
+                if srcp.exists():
+                    files.append((("raw_c3d", f"{f.c3d_id}.c3d"), srcp))
+    for parts, _ in files:
+        for part in parts:
+            check_file_name(part, "export file name")
+    names = [parts for parts, _ in files]
+    dup = sorted({"/".join(n) for n in names if names.count(n) > 1})
+    if dup:
+        raise DatasetError(f"{ds.root}: two records would be exported to the same file {dup}; nothing was written")
 
     parent = out.parent if str(out.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
     try:
-        for dt, dances in by_type.items():
-            atomic_write_bytes(tmp / "choreography" / f"{dt}.json", json.dumps(dances).encode())
-        atomic_write_bytes(tmp / "movement_interval.csv", "\r\n".join(lines).encode())
         n_media = 0
-        if copy_media:
-            for tid, tr in tracks.iterrows():
-                if isinstance(tr["sha256"], str) and not pd.isna(tr["release_dance_id"]):
-                    srcp = ds.resolve(tr["path"])
-                    if srcp.exists():
-                        dstp = tmp / "music" / str(tr["dance_type"]) / f"{int(tr['release_dance_id'])}{srcp.suffix}"
-                        dstp.parent.mkdir(parents=True, exist_ok=True)
-                        shutil.copyfile(srcp, dstp)
-                        n_media += 1
-            for f in t["c3d_files"].itertuples():
-                if isinstance(f.path, str):
-                    srcp = ds.resolve(f.path)
-                    if srcp.exists():
-                        (tmp / "raw_c3d").mkdir(exist_ok=True)
-                        shutil.copyfile(srcp, tmp / "raw_c3d" / f"{f.c3d_id}.c3d")
-                        n_media += 1
+        for parts, content in files:
+            dstp = inside(tmp, *parts, what="export file name")
+            if isinstance(content, bytes):
+                atomic_write_bytes(dstp, content)
+                continue
+            dstp.parent.mkdir(parents=True, exist_ok=True)
+            with open_regular(content, what="stored media file") as fh, open(dstp, "xb") as dst_fh:
+                shutil.copyfileobj(fh, dst_fh, 1 << 20)
+            n_media += 1
         if out.exists():
             out.rmdir()
         os.replace(tmp, out)
