@@ -1,19 +1,91 @@
-"""Start the Streamlit app on a dataset (the built-in demo dataset when none is given)."""
+"""Start the Streamlit app on a dataset (the built-in demo dataset when none is given).
+
+The command owns its server: SIGTERM, SIGINT and SIGHUP sent to ``choreo annotate``
+(by a service manager, a script, a test fixture or Ctrl-C) are passed on to the
+Streamlit child, the command waits for it to exit and then exits 130 (interrupted).
+On Linux the child is also asked to stop when the command itself dies without a
+chance to forward anything (SIGKILL), so no server outlives its command.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import errno
+import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 from dataset.demo import ensure_demo
-from dataset.store import Dataset
+from dataset.store import Dataset, DatasetError
 
 APP = Path(__file__).resolve().parent / "app.py"
 
+FORWARDED = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+STOP_GRACE_S = 10.0  # Streamlit stops in well under a second; past this it is killed
+EXIT_INTERNAL, EXIT_INTERRUPTED = 4, 130
+_PR_SET_PDEATHSIG = 1
+
+
+def _port_free(address: str, port: int) -> bool:
+    family = socket.AF_INET6 if ":" in address else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Tornado binds: TIME_WAIT is no obstacle
+        try:
+            s.bind((address, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                return False
+            raise DatasetError(f"cannot listen on {address}:{port}: {exc.strerror}") from exc
+    return True
+
+
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def _stop_with_parent() -> None:  # runs in the child between fork and exec: nothing that allocates much
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def run_server(cmd: list[str]) -> tuple[int, int | None]:
+    """Run ``cmd`` until it exits, passing on SIGTERM, SIGINT and SIGHUP.
+
+    Returns the child's exit status and the first signal received (None if none).
+    A child still running :data:`STOP_GRACE_S` after a forwarded signal is killed.
+    """
+    received: list[int] = []
+    proc = subprocess.Popen(cmd, preexec_fn=_stop_with_parent if _LIBC is not None else None)
+
+    def forward(signum: int, _frame) -> None:
+        received.append(signum)
+        # Streamlit stops cleanly on SIGTERM or SIGINT but dies outright on SIGHUP.
+        try:
+            proc.send_signal(signal.SIGINT if signum == signal.SIGINT else signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+
+    previous = {s: signal.signal(s, forward) for s in FORWARDED}
+    try:
+        while True:
+            try:
+                rc = proc.wait(STOP_GRACE_S if received else None)
+                break
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return rc, (received[0] if received else None)
+
 
 def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", headless: bool = False) -> int:
+    """Serve the app until it stops: 0 when it exits cleanly by itself, 130 when stopped by a
+    signal, 4 when the server failed (its own message is above)."""
     ds = Dataset.open(ds_path) if ds_path else ensure_demo()
+    if not _port_free(address, port):
+        raise DatasetError(f"port {port} on {address} is in use (another annotator or server?); stop it or pass --port")
     print(f"annotator on http://{address}:{port} for dataset {ds.root}", file=sys.stderr)
     cmd = [
         sys.executable, "-m", "streamlit", "run", str(APP),
@@ -22,7 +94,11 @@ def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", h
         "--browser.gatherUsageStats", "false", "--client.toolbarMode", "minimal",
         "--", str(ds.root),
     ]
-    try:
-        return subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return 130
+    rc, signum = run_server(cmd)
+    if signum is not None:
+        print(f"annotator: stopped on {signal.Signals(signum).name}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if rc != 0:
+        print(f"annotator: the app server exited with status {rc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    return 0
