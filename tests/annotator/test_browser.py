@@ -9,14 +9,12 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
+from servers import free_port
 
 from dataset.choreography import history, latest, steps_of
 from dataset.demo import synth_markers, write_c3d
@@ -43,38 +41,19 @@ def _need_browser():
     pytest.skip(reason)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
-def server(demo_template, tmp_path_factory):
-    """The app on a fresh copy of the demo, on localhost."""
+def server(demo_template, tmp_path_factory, module_servers):
+    """The app on a fresh copy of the demo, on localhost; stopped (and checked gone) after the module."""
     _need_browser()
     root = tmp_path_factory.mktemp("e2e") / "demo"
     shutil.copytree(demo_template, root)
-    port = _free_port()
-    p = subprocess.Popen([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
-                          "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
-                          "--server.fileWatcherType", "none", "--", str(root)],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 60
-    while time.time() < deadline:
-        try:
-            with urllib.request.urlopen(f"{url}/_stcore/health", timeout=2) as r:
-                if r.read().decode().strip() == "ok":
-                    break
-        except OSError:
-            time.sleep(0.3)
-    else:
-        p.terminate()
-        raise AssertionError("the app did not start within 60 s")
-    yield url, Dataset.open(root)
-    p.terminate()
-    p.wait(10)
+    port = free_port()
+    p = module_servers.start([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
+                              "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
+                              "--server.fileWatcherType", "none", "--", str(root)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    module_servers.wait_healthy(p, port, timeout_s=60)
+    yield f"http://127.0.0.1:{port}", Dataset.open(root)
 
 
 @pytest.fixture(scope="module")
