@@ -37,6 +37,8 @@ class Edit:
     conflict: Conflict | None = None
     last_message: str = ""
     errors: list[str] = field(default_factory=list)
+    consent: bool = False  # the editor agreed to edit a dance that is not their own draft (asked once per tab)
+    pending: tuple | None = None  # ('do', op) or ('undo', redo): the edit waiting for that agreement
 
 
 def key(cid: str) -> str:
@@ -46,8 +48,9 @@ def key(cid: str) -> str:
 def load(cid: str, revision: int, specs: Specs) -> Edit:
     """This tab's edit of the dance, (re)started from the dataset when there is nothing unsaved."""
     e: Edit | None = st.session_state.get(key(cid))
-    if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None):
+    if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None and e.pending is None):
         # Nothing unsaved here: follow the dataset (another tab or annotator saved) and keep undo only when it is ours.
+        # An edit waiting for the editor's agreement was made on the revision shown: it stays on it (a conflict if it moved).
         e = Edit(cid, revision, History.start(specs) if e is None or e.history.present != specs else e.history)
         st.session_state[key(cid)] = e
     return e
@@ -60,6 +63,7 @@ class SaveContext:
     annotator: str
     grid_times_s: np.ndarray | None
     offset_beat: int | None
+    ask: str | None = None  # what editing this dance does that the editor agrees to first (see annotation.edit_warning)
 
 
 def _conflict(ds, e: Edit, exc: ConflictError) -> None:
@@ -84,10 +88,34 @@ def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     return True
 
 
+def _held(e: Edit, ctx: SaveContext, pending: tuple) -> bool:
+    """Hold the edit until the editor agrees, when editing this dance needs agreement and none was given yet."""
+    if ctx.ask is None or e.consent:
+        return False
+    e.pending = pending
+    return True
+
+
+def consent(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
+    """The editor's answer to :attr:`SaveContext.ask`: apply the held edit (and the next ones), or drop it."""
+    e: Edit = st.session_state[key(cid)]
+    pending, e.pending = e.pending, None
+    if not yes or pending is None:
+        e.last_message = "nothing changed" if pending is not None else e.last_message
+        return
+    e.consent = True
+    if pending[0] == "do":
+        do(ds, cid, pending[1], ctx, autosave)
+    else:
+        undo(ds, cid, ctx, autosave, redo=pending[1])
+
+
 def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool) -> None:
     """Apply an edit (button callback); autosave writes it as a draft revision at once."""
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
+    if _held(e, ctx, ("do", op)):
+        return
     before = e.history.present
     try:
         e.history = e.history.do(op)
@@ -105,6 +133,8 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool) -> None:
 def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> None:
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
+    if _held(e, ctx, ("undo", redo)):
+        return
     label = e.history.redo_label if redo else e.history.undo_label
     try:
         e.history = e.history.redo() if redo else e.history.undo()

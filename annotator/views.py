@@ -174,6 +174,15 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         if not autosave:
             st.button("Save draft" + (" (unsaved changes)" if e.history.dirty else ""), key="btn_save", disabled=not (can and e.history.dirty),
                       on_click=lambda: session.save(ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)))
+        if e.pending is not None and ctx.ask:
+            what = editing.describe(e.pending[1]) if e.pending[0] == "do" else ("redo" if e.pending[1] else "undo")
+            st.warning(f"{ctx.ask} Go ahead with \"{what}\"?", icon="✋")
+            y, n_ = st.columns(2)
+            y.button("Yes, edit this dance", key="consent_yes", type="primary", width="stretch",
+                     on_click=session.consent, args=(ds, cid, ctx, autosave, True))
+            n_.button("Cancel", key="consent_no", width="stretch", on_click=session.consent, args=(ds, cid, ctx, autosave, False))
+        elif ctx.ask and not e.consent:
+            st.caption(f"✋ {ctx.ask} You will be asked before the first edit.")
         for msg in e.errors:
             st.error(msg)
         if e.last_message:
@@ -359,7 +368,7 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     if cur["status"] == "submitted":
         if not ctx.annotator:
             st.info("Enter your name in the sidebar to review.")
-        elif ctx.annotator == str(cur["annotator"]):
+        elif annotation.same_person(ctx.annotator, str(cur["annotator"])):
             st.info(f"You submitted this revision; a reviewer other than {ctx.annotator} approves it or sends it back.")
         else:
             comment = st.text_input("Reviewer's comment", key="review_comment", placeholder="what to change (needed to send back)")

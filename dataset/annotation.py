@@ -40,6 +40,38 @@ def check_annotator(name: str) -> str:
     return name
 
 
+def person_key(name: str) -> str:
+    """A name as compared between people: case and runs of spaces do not tell two people apart ("ana  ruiz" is "Ana Ruiz")."""
+    return " ".join(str(name or "").split()).casefold()
+
+
+def same_person(a: str, b: str) -> bool:
+    return person_key(a) == person_key(b)
+
+
+def creators(choreographies: pd.DataFrame) -> dict[str, str]:
+    """Who created each dance (the annotator of its first revision), by choreography_id."""
+    if choreographies.empty:
+        return {}
+    first = choreographies.loc[choreographies.groupby("choreography_id", sort=False)["revision"].idxmin().to_numpy()]
+    return dict(zip(first["choreography_id"].astype(str), first["annotator"].astype(str)))
+
+
+def edit_warning(status: str, creator: str, editor: str) -> str | None:
+    """What editing this dance does that its editor should agree to first, or None when it is the editor's own draft.
+
+    An edit saves a draft revision, so a submitted or approved dance goes back to draft;
+    a dance someone else created gets revisions under the editor's name.
+    """
+    other = not same_person(creator, editor)
+    whose = f"{creator}'s" if other else "your"
+    if status in ("submitted", "approved"):
+        return f"This sends {whose} {status} dance back to draft" + (" (its review starts again)" if status == "approved" else "") + "."
+    if other:
+        return f"This is {creator}'s dance: your edits become revisions of it under your name."
+    return None
+
+
 @dataclass(frozen=True)
 class Placement:
     """Where a dance sits on the track's grid: dance beat 0 is grid beat ``offset_beat``."""
@@ -125,7 +157,7 @@ def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str,
                             f"while you reviewed revision {base_revision}; look at it and review again")
     if str(cur["status"]) != "submitted":
         raise DatasetError(f"{choreography_id}: revision {base_revision} is {cur['status']}, not submitted; only submitted dances are reviewed")
-    if str(cur["annotator"]) == reviewer:
+    if same_person(str(cur["annotator"]), reviewer):
         raise DatasetError(f"{choreography_id}: {reviewer} submitted this revision; another person reviews it")
     if not approve and not (comment or "").strip():
         raise DatasetError(f"{choreography_id}: say what to change when sending a dance back")

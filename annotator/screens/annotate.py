@@ -38,15 +38,22 @@ ch_all = t["choreographies"]
 ch = latest(ch_all)
 mine = ch[ch["track_id"] == track_id].sort_values("name")
 NEW = "+ new dance"
-names = list(mine["name"].astype(str))
-if first_run and st.query_params.get("dance") in names:
-    st.session_state["dance"] = st.query_params.get("dance")
+# The dance is held by its choreography_id. A selectbox sends back the label it showed, so a label
+# must never change while the dance is open: no revision number or status in it (a save would
+# change it and the selector would fall back to another dance), only the id and who created it.
+cids = list(mine["choreography_id"].astype(str))
+creators = annotation.creators(ch_all)
+labels = {str(r.choreography_id): (str(r.name) if str(r.name) == str(r.choreography_id) else f"{r.name} ({r.choreography_id})")
+          + f" - by {creators.get(str(r.choreography_id), r.annotator)}" for r in mine.itertuples()}
+by_name = {str(n): str(c) for n, c in zip(mine["name"], mine["choreography_id"])}
+wanted = st.query_params.get("dance")
+if first_run and wanted is not None and (wanted in cids or wanted in by_name):
+    st.session_state["dance"] = wanted if wanted in cids else by_name[wanted]
 if "_dance_next" in st.session_state:
     st.session_state["dance"] = st.session_state.pop("_dance_next")
-if st.session_state.get("dance") not in names + [NEW]:
+if st.session_state.get("dance") not in cids + [NEW]:
     st.session_state.pop("dance", None)
-labels = {str(r.name): f"{r.name} - {r.annotator}, {r.status}, rev {r.revision}" for r in mine.itertuples()}
-dance = c2.selectbox("Dance", names + [NEW], key="dance", format_func=lambda n: labels.get(n, n))
+dance = c2.selectbox("Dance", cids + [NEW], key="dance", format_func=lambda c: labels.get(c, c))
 
 tg = state.grid(track_id)
 grid = tg.grid if tg is not None else None
@@ -67,13 +74,13 @@ if dance == NEW:
         except DatasetError as exc:
             st.error(str(exc))
         else:
-            st.session_state["_dance_next"] = row.name
+            st.session_state["_dance_next"] = row.choreography_id
             st.rerun()
     st.stop()
 
-row = mine[mine["name"] == dance].iloc[0]
+row = mine[mine["choreography_id"] == dance].iloc[0]
 cid, rev = str(row["choreography_id"]), int(row["revision"])
-st.query_params["dance"] = dance
+st.query_params["dance"] = cid
 saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
 e = session.load(cid, rev, saved_specs)
 specs = e.history.present
@@ -89,7 +96,9 @@ if grid is None:
         grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
 place = annotation.placement(row, grid.times_s) if grid is not None else None
 beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
-ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat)
+creator = creators.get(cid, str(row["annotator"]))
+ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat,
+                          ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None)
 
 st.caption(f"{cid} - revision {rev} by {row['annotator']} ({row['status']})" + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
            + f" - {len(specs)} steps, {budget} beats"

@@ -61,6 +61,9 @@ def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     at.selectbox(key="palette_cau").select("W-4-1").run()
     at.number_input(key="at_beat").set_value(0).run()
     ok(at.button(key="btn_place").click().run())
+    assert cur(demo, "DEMO_W_1")[0]["revision"] == 1  # demo's approved dance: asked first, nothing saved yet
+    assert any("This sends demo's approved dance back to draft" in w.value for w in at.warning)
+    ok(at.button(key="consent_yes").click().run())
     row, specs = cur(demo, "DEMO_W_1")
     assert row["revision"] == 2 and row["annotator"] == "Ana" and row["status"] == "draft"
     assert [s.cau for s in specs[:2]] == ["W-4-1", "W-0-1"]  # the three-beat CAU took over the three NIL waits
@@ -86,7 +89,9 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     a.number_input(key="run_from").set_value(11).run()
     a.number_input(key="run_to").set_value(11).run()
     ok(a.button(key="btn_delete").click().run())  # ... when Ana deletes the last step: revision 2
+    ok(a.button(key="consent_yes").click().run())
     ok(b.button(key="btn_insert").click().run())  # Bo's insert was made on revision 1: refused
+    ok(b.button(key="consent_yes").click().run())
     assert any("revision 2 was saved by Ana" in e.value for e in b.error)
     assert cur(demo, "DEMO_W_1")[0]["revision"] == 2
     ok(b.button(key="merge").click().run())
@@ -94,6 +99,54 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     assert row["revision"] == 3 and row["annotator"] == "Bo" and "merged 1 of your edits into revision 2 by Ana" in row["comment"]
     assert specs[0].cau == "W-4-1" and len(specs) == 12  # Bo's insert on top of Ana's delete
     assert list(history(demo, "DEMO_W_1")["annotator"]) == ["demo", "Ana", "Bo"]
+
+
+def _approved(demo, who: str, reviewer: str) -> str:
+    from dataset import annotation
+    from dataset.choreography import StepSpec
+    from dataset.music.pipeline import load_grid
+
+    row = annotation.new_dance(demo, "demo-waltz", who, load_grid(demo, "demo-waltz")[1].times_s, 0, (StepSpec("W-1-1", 3),))
+    annotation.review(demo, row.choreography_id, annotation.submit(demo, row.choreography_id, 1, (StepSpec("W-1-1", 3),), who), reviewer, True)
+    return row.choreography_id
+
+
+def test_dance_is_held_by_id_and_labels_do_not_change_with_saves(demo, monkeypatch):
+    a_cid = _approved(demo, "Ari", "Rita")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    b_cid = "DANCE_W_demo-waltz_Bea"
+    box = at.selectbox(key="dance")
+    assert box.value == b_cid and box.options == [f"{a_cid} - by Ari", f"{b_cid} - by Bea", "DEMO_W_1 - by demo", "+ new dance"]
+    for _ in range(3):
+        ok(at.button(key="btn_place").click().run())
+        assert at.selectbox(key="dance").options == box.options  # a save never changes what the selector shows
+        assert at.selectbox(key="dance").value == b_cid
+    assert len(history(demo, a_cid)) == 3 and not any("Go ahead" in w.value for w in at.warning)
+    assert list(history(demo, a_cid)["status"])[-1] == "approved"
+
+
+def test_editing_someone_elses_dance_asks_first(demo, monkeypatch):
+    a_cid = _approved(demo, "Ari", "Rita")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="ari ")  # the same person, typed differently
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select(a_cid).run()
+    ok(at.button(key="btn_nil").click().run())
+    assert any("This sends your approved dance back to draft" in w.value for w in at.warning)
+    ok(at.button(key="consent_no").click().run())
+    assert len(history(demo, a_cid)) == 3
+    ok(at.button(key="btn_nil").click().run())
+    ok(at.button(key="consent_yes").click().run())
+    ok(at.button(key="btn_nil").click().run())  # asked once per tab and dance
+    h = history(demo, a_cid)
+    assert list(h["status"])[-1] == "draft" and not any("Go ahead" in w.value for w in at.warning)
+    other = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    other.selectbox(key="track").select("demo-waltz").run()
+    other.selectbox(key="dance").select(a_cid).run()
+    ok(other.button(key="btn_nil").click().run())
+    assert any("This is ari's dance" in w.value or "This is Ari's dance" in w.value for w in other.warning)
 
 
 def test_new_dance_submit_review_restore(demo, monkeypatch):

@@ -96,6 +96,12 @@ def choose(page, label: str, text: str) -> None:
     settle(page)
 
 
+def selected(page, label: str) -> str:
+    """What a selectbox shows as chosen."""
+    box = page.locator('[data-testid="stSelectbox"]').filter(has=page.get_by_text(label, exact=True)).first
+    return box.locator("input").input_value() or box.inner_text()
+
+
 def number(page, label: str, value: int, until=None) -> None:
     """Type a number and commit it; ``until`` (a locator) shows the app took it (typing during a rerun can be lost)."""
     field = page.get_by_label(label, exact=True)
@@ -126,6 +132,68 @@ def click(page, name) -> None:
 def current(ds: Dataset, cid: str):
     ch = latest(ds.read("choreographies")).set_index("choreography_id").loc[cid]
     return ch, [str(c) for c in steps_of(ds.read("steps"), cid, int(ch["revision"]))["cau"]]
+
+
+def _approved_dance(ds: Dataset, track_id: str, annotator: str, reviewer: str) -> str:
+    """A dance by ``annotator`` on ``track_id``, submitted and approved by ``reviewer``: someone else's finished work."""
+    from dataset import annotation
+    from dataset.choreography import StepSpec
+    from dataset.music.pipeline import load_grid
+
+    grid = load_grid(ds, track_id)[1]
+    row = annotation.new_dance(ds, track_id, annotator, grid.times_s, 0, (StepSpec("C-1-1", 4), StepSpec("C-2-1", 4)))
+    rev = annotation.submit(ds, row.choreography_id, 1, (StepSpec("C-1-1", 4), StepSpec("C-2-1", 4)), annotator)
+    annotation.review(ds, row.choreography_id, rev, reviewer, True)
+    return row.choreography_id
+
+
+def test_every_edit_lands_in_the_chosen_dance(server, browser):
+    """Two dances on one track, A's approved and B's new one: B saves and keeps editing; every revision is B's."""
+    url, ds = server
+    a_cid = _approved_dance(ds, "demo-chacha", "Ari", "Rita")
+    a_before = len(history(ds, a_cid))
+    page = page_of(browser, f"{url}/annotate?annotator=Bea&track=demo-chacha")
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    b_cid = "DANCE_C_demo-chacha_Bea"
+    page.get_by_text(f"{b_cid} - revision 1").wait_for()
+    beat, revs = 1, [1]
+    ops = [("C-1-1", 4), ("C-2-1", 4), ("C-1-1", 4), ("C-3-1", 8), ("C-2-1", 4), ("C-1-1", 4)]
+    for i, (cau, n) in enumerate(ops):
+        choose(page, "CAU", cau)
+        place = re.compile(f"^Place {cau} at beat {beat}$")
+        if i == 0:
+            number(page, "At dance beat", beat, until=page.get_by_role("button", name=place))
+        click(page, place)
+        page.get_by_text(f"place {cau} ({n} beats) at beat {beat}").first.wait_for()
+        beat += n
+        rev = int(current(ds, b_cid)[0]["revision"])
+        revs.append(rev)
+        # The page still shows B's dance: its caption, and the dance selector.
+        page.get_by_text(re.compile(f"^{b_cid} - revision {rev} by Bea")).first.wait_for(timeout=5000)
+        assert b_cid in selected(page, "Dance")
+    click(page, "Insert NIL")
+    click(page, "Undo")
+    row, caus = current(ds, b_cid)
+    assert caus == ["NIL"] + [c for c, _ in ops]
+    assert row["annotator"] == "Bea" and row["status"] == "draft"
+    assert revs == sorted(set(revs)) and revs[-1] > revs[0]  # each placement saved a newer revision of B's dance
+    a_hist = history(ds, a_cid)
+    assert len(a_hist) == a_before and a_hist.iloc[-1]["status"] == "approved"  # A's dance was never touched
+    shot(page, "annotate-two-dances")
+
+    choose(page, "Dance", a_cid)  # A's approved dance: an edit asks first, and Cancel leaves it alone
+    page.get_by_text(re.compile(f"^{a_cid} - revision {a_before} by Rita")).first.wait_for()
+    click(page, "Insert NIL")
+    page.get_by_text("This sends Ari's approved dance back to draft").first.wait_for()
+    shot(page, "annotate-asks-first")
+    click(page, "Cancel")
+    assert len(history(ds, a_cid)) == a_before
+    click(page, "Insert NIL")
+    click(page, "Yes, edit this dance")
+    page.get_by_text(f"saved revision {a_before + 1}").first.wait_for()
+    assert history(ds, a_cid).iloc[-1][["annotator", "status"]].tolist() == ["Bea", "draft"]
+    page.context.close()
 
 
 def test_annotate_a_dance_save_reload_undo(server, browser):
@@ -185,8 +253,10 @@ def test_two_annotators_conflict_in_two_browsers(server, browser):
     b = page_of(browser, f"{url}/annotate?annotator=Bo&track=demo-chacha&dance=DEMO_C_1")
     base = int(current(ds, "DEMO_C_1")[0]["revision"])
     click(a, "Insert NIL")
+    click(a, "Yes, edit this dance")  # demo's approved dance: asked first
     a.get_by_text(f"saved revision {base + 1}").first.wait_for()
     click(b, "Duplicate")  # Bo's page still shows the revision Ana edited
+    click(b, "Yes, edit this dance")
     b.get_by_text(f"revision {base + 1} was saved by Ana").first.wait_for()
     assert current(ds, "DEMO_C_1")[0]["revision"] == base + 1  # Bo's save was refused, Ana's is intact
     shot(b, "annotate-conflict")
