@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -27,6 +28,9 @@ from dataset.records import PRIMARY_KEYS, TABLES
 from dataset.schema import check_table, coerce_frame, empty_frame
 from dataset.store import Dataset, DatasetError, sha256_file
 from dataset.timebase import implied_tempo_bpm
+
+if TYPE_CHECKING:
+    from dataset.music.align import Alignment
 
 CODES: dict[str, tuple[Severity, str]] = {
     "manifest.checksum": ("error", "a table file's SHA-256 differs from the manifest's (edited or damaged outside the toolkit)"),
@@ -70,7 +74,8 @@ CODES: dict[str, tuple[Severity, str]] = {
     "time.grid_order": ("error", "a beat grid is not numbered 0..n-1 in increasing time"),
     "time.grid_beyond_audio": ("error", "a beat lies after the audio ends"),
     "time.grid_budget": ("warning", "a dance's beat budget does not fit the beats of the grid in its span (tempo octave suspected when about 2x or 0.5x)"),
-    "align.start_offset": ("warning", "a dance starts more than a quarter beat away from the nearest grid beat"),
+    "align.start_offset": ("info", "a dance starts off the grid's beats but is placed without doubt: more than a quarter beat from the nearest beat, or before the music's first beat with its steps fitting the grid from there"),
+    "align.start_off_grid": ("warning", "a dance starts more than half a beat before the grid's first beat (or after its last) and its steps do not fit the grid from there"),
     "align.beyond_grid": ("warning", "placed beat by beat on the grid, a dance runs past the grid's last beat (annotation beyond the audio)"),
     "agree.step_beats": ("warning", "a step's beats differ from its CAU's clip"),
     "agree.library_beats": ("warning", "the library's beats for a CAU differ from its clip's"),
@@ -92,7 +97,6 @@ OCTAVE_BANDS = ((1.7, 2.3), (0.43, 0.59))
 AUDIO_LENGTH_TOLERANCE_S = 0.5
 TRUNCATION_TOLERANCE_S = 1.0
 END_TOLERANCE_S = 0.05
-START_OFFSET_BEATS = 0.25
 MIN_AUDIO_S = 10.0  # ChoreoNet's music window
 MIN_DANCES_FOR_TEMPO = 3
 
@@ -393,13 +397,34 @@ def _check_grid_budget(ch: pd.DataFrame, steps: pd.DataFrame, grids: pd.DataFram
             continue
         end_s = None if pd.isna(r.end_s) else float(r.end_s)
         a = align_dance(float(r.start_s), end_s, int(budget[r.choreography_id]), tm)
-        if abs(a.start_offset_beats) > START_OFFSET_BEATS:
-            out.add("align.start_offset", "choreographies", r.name, f"starts at {r.start_s:.2f} s, {a.start_offset_s:+.3f} s ({a.start_offset_beats:+.2f} beats) from the nearest {grid} beat {a.nearest_beat} at {tm[a.nearest_beat]:.2f} s", "move the start onto the beat, or correct the grid's phase")
-        if end_s is not None and (a.grid_beats_in_span == 0 or abs(a.need_beats - a.grid_beats_in_span) > max(1, 0.05 * a.grid_beats_in_span)):
+        _report_start(r, a, grid, tm, out)
+        if a.budget_fits is False:
             verdict = f"; {_tempo_verdict(a.budget_ratio)}" if a.grid_beats_in_span else ""
             out.add("time.grid_budget", "choreographies", r.name, f"the steps need {a.need_beats} beats but the {grid} grid has {a.grid_beats_in_span} beats in [{r.start_s:.2f}, {end_s:.2f}) s ({a.budget_ratio:.2f}x){verdict}", "correct the grid (halve/double/shift) or the steps' beats")
         if a.beats_beyond_grid > 0:
             out.add("align.beyond_grid", "choreographies", r.name, f"placed beat by beat from {grid} beat {a.nearest_beat}, the {a.need_beats} beats of the steps end at grid beat {a.placed_end_beat}, {a.beats_beyond_grid} beats past the grid's last beat ({a.grid_length} beats, last at {tm[-1]:.2f} s)", "shorten the dance, or check the grid and the audio's end")
+
+
+def _report_start(r, a: "Alignment", grid: str, tm: np.ndarray, out: _Collector) -> None:
+    """The start's place on the grid; which cases are information and which a warning is
+    decided in dataset.music.align (measured on the release: its start times are not beat-precise)."""
+    fit = a.start_fit
+    if fit == "on_beat":
+        return
+    beat_s = tm[a.nearest_beat]
+    if fit == "between_beats":
+        out.add("align.start_offset", "choreographies", r.name, f"starts at {r.start_s:.2f} s, {a.start_offset_s:+.3f} s ({a.start_offset_beats:+.2f} beats) from the nearest {grid} beat {a.nearest_beat} at {beat_s:.2f} s, where it is placed", "nothing to do; for a beat-precise start, move it onto the beat")
+        return
+    where = "before the first" if a.start_offset_s < 0 else "after the last"
+    lead = f"starts at {r.start_s:.2f} s, {a.beats_outside_grid:.2f} beats ({abs(a.start_offset_s):.2f} s) {where} {grid} beat (beat {a.nearest_beat}, at {beat_s:.2f} s)"
+    if a.end_s is not None:
+        fit_text = f"the {a.need_beats} beats of its steps against {a.grid_beats_in_span} grid beats up to its end at {a.end_s:.2f} s"
+    else:
+        fit_text = f"the {a.need_beats} beats of its steps placed from there end at grid beat {a.placed_end_beat} of {a.grid_length}"
+    if fit == "outside_fits":
+        out.add("align.start_offset", "choreographies", r.name, f"{lead}; it fits the grid from that beat ({fit_text}), so it is placed there", "nothing to do; or move the start onto that beat")
+    else:
+        out.add("align.start_off_grid", "choreographies", r.name, f"{lead}, and does not fit the grid from there ({fit_text}): its first beat cannot be placed", "check the start time, the steps' beats and the grid (see time.grid_budget)")
 
 
 def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections import Counter
 
 import pytest
 
+from dataset.music.pipeline import run_features
 from dataset.recipes.choreonet import export_release, import_release
-from dataset.store import Dataset
+from dataset.store import Dataset, DatasetError
 from dataset.validate import validate
 
 pytestmark = pytest.mark.realdata
@@ -102,3 +104,38 @@ def test_changed_release_appends_a_revision(release, tmp_path):
     assert (s.dances_revised, s.dances_unchanged) == (1, 56)
     ch = Dataset.open(dst).read("choreographies")
     assert ch[ch["name"] == dances[0]["name"]]["revision"].tolist() == [1, 2]
+
+
+@pytest.fixture(scope="module")
+def release_grids(release, request, tmp_path_factory) -> Dataset:
+    """The release with the detected grid of every track that has audio.
+
+    Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
+    in pytest's cache between runs; the import and the feature run both skip what is done.
+    """
+    cache = getattr(request.config, "cache", None)
+    root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
+    try:
+        import_release(release, root)
+    except DatasetError:  # a copy left by an older toolkit: start again
+        shutil.rmtree(root)
+        import_release(release, root)
+    ds = Dataset.open(root)
+    s = run_features(ds, workers=2)
+    assert not s.failed and len(s.results) + len(s.cached) == 47
+    return ds
+
+
+def test_start_offsets_on_the_detected_grids(release_grids):
+    """Placed on their detected grids, 33 dances start more than a quarter beat off a beat; only the
+    two whose steps cannot fit the grid from its first beat (a tempo octave, a truncated file) warn."""
+    rep = validate(release_grids, check_files=False)
+    starts = Counter(f.severity for f in rep.findings if f.code.startswith("align.start"))
+    assert starts == {"info": 31, "warning": 2}
+    assert {f.key for f in rep.findings if f.code == "align.start_off_grid"} == {"DANCE_T_5", "DANCE_T_7"}
+    infos = {f.key: f for f in rep.findings if f.code == "align.start_offset"}
+    assert "4.57 beats (3.06 s) before the first detected beat" in infos["DANCE_W_16"].message
+    assert "fits the grid from that beat" in infos["DANCE_W_16"].message
+    assert "+0.50 beats" in infos["DANCE_R_3"].message  # halfway between beats, still information
+    # the grid's other findings do not depend on the start rule
+    assert Counter(f.code for f in rep.findings if f.code in ("time.grid_budget", "align.beyond_grid")) == {"time.grid_budget": 7, "align.beyond_grid": 4}

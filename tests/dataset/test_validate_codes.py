@@ -166,6 +166,7 @@ CASES = {
     "file.audio_length": set_cell("tracks", "duration_s", 10.0, track_id="demo-waltz"),
     "file.audio_short": set_cell("tracks", "duration_s", 5.0, track_id="demo-waltz"),
     "align.start_offset": lambda ds: edit(ds, "choreographies", lambda df: df.assign(start_s=df["start_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0), end_s=df["end_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0))),
+    "align.start_off_grid": lambda ds: edit(ds, "choreographies", lambda df: df.assign(start_s=np.where(df["choreography_id"] == "DEMO_W_1", 0.0, df["start_s"]), end_s=np.where(df["choreography_id"] == "DEMO_W_1", 14.0, df["end_s"]))),
     "align.beyond_grid": lambda ds: edit(ds, "beats", lambda df: df[~((df["track_id"] == "demo-waltz") & (df["beat_index"] >= 30))]),
 }
 # Covered by the real release (a truncated MP3 is not easy to fake honestly): file.audio_truncated.

@@ -146,6 +146,9 @@ def test_real_alignment_findings(real_features):
     """Pinned: what placing DANCE_T_5 and DANCE_W_15 on their detected grids finds."""
     ds, _ = real_features
     found = {(f.code, f.key): f for f in validate(ds, check_files=False).findings if f.code.startswith(("align.", "time.grid"))}
-    assert set(found) == {("time.grid_budget", "DANCE_T_5"), ("align.beyond_grid", "DANCE_T_5"), ("align.start_offset", "DANCE_T_5"), ("align.start_offset", "DANCE_W_15")}
+    assert set(found) == {("time.grid_budget", "DANCE_T_5"), ("align.beyond_grid", "DANCE_T_5"), ("align.start_off_grid", "DANCE_T_5"), ("align.start_offset", "DANCE_W_15")}
+    # DANCE_W_15 starts at 0.0 s, 0.8 beats before the first beat, and its 84 beats fit the grid from there: information
+    assert found[("align.start_offset", "DANCE_W_15")].severity == "info" and "0.79 beats" in found[("align.start_offset", "DANCE_W_15")].message
+    assert found[("align.start_off_grid", "DANCE_T_5")].severity == "warning"
     assert "tempo octave suspected" in found[("time.grid_budget", "DANCE_T_5")].message
     assert "480 beats" in found[("align.beyond_grid", "DANCE_T_5")].message
