@@ -36,7 +36,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
 def cmd_import(a: argparse.Namespace) -> int:
     from dataset.recipes.choreonet import import_release
 
-    summary = import_release(Path(a.src), Path(a.dst), show_progress=sys.stderr.isatty(), decode_audio=not a.no_decode)
+    summary = import_release(Path(a.src), Path(a.dst), show_progress=sys.stderr.isatty(), decode_audio=not a.no_decode, follow_links=a.follow_links)
     print(summary.as_text())
     return EXIT_OK
 
@@ -92,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("src", help="the release directory (choreography/, movement_interval.csv, music/, raw_c3d/)")
     s.add_argument("dst", help="dataset directory (created if absent)")
     s.add_argument("--no-decode", action="store_true", help="read audio headers only (faster; lengths not verified)")
+    s.add_argument("--follow-links", action="store_true", help="also read files that symbolic links in the release point at outside it")
     s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("export-choreonet", help="write a dataset in the ChoreoNet release layout")

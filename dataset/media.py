@@ -81,27 +81,11 @@ class C3dInfo:
 
 
 def probe_c3d(path: Path) -> C3dInfo:
-    """Point facts of a C3D file read with ezc3d."""
-    import ezc3d
+    """Point facts of a C3D file, read by the toolkit's one C3D reader (:func:`dataset.mocap.io.read_c3d`)."""
+    from dataset.mocap.io import MocapError, read_c3d
 
     try:
-        with open(path, "rb") as fh:
-            head = fh.read(2)
-        # Byte 2 of every C3D file is 0x50; checking it first turns a non-C3D file
-        # into a clear message instead of an ezc3d parser error.
-        if len(head) < 2 or head[1] != 0x50:
-            raise MediaError(f"{path}: not a C3D file (byte 2 is not 0x50)")
-        c = ezc3d.c3d(str(path), extract_forceplat_data=False)
-    except MediaError:
-        raise
-    except Exception as exc:  # ezc3d raises plain RuntimeError/ValueError for broken files
-        raise MediaError(f"{path}: not a readable C3D file ({exc})") from None
-    pts = c["header"]["points"]
-    params = c["parameters"]["POINT"]
-    rate = float(pts["frame_rate"])
-    if not rate > 0:
-        raise MediaError(f"{path}: C3D point frame rate is {rate} Hz")
-    units = params.get("UNITS", {}).get("value", ["mm"])
-    labels = tuple(params.get("LABELS", {}).get("value", []))
-    n_frames = int(np.asarray(c["data"]["points"]).shape[2])
-    return C3dInfo(rate, n_frames, int(pts["first_frame"]), int(pts["size"]), str(units[0]) if units else "mm", labels)
+        d = read_c3d(path)
+    except MocapError as exc:
+        raise MediaError(str(exc)) from None
+    return C3dInfo(d.frame_rate_hz, d.n_frames, d.first_frame, d.n_markers, d.units, d.raw_labels)

@@ -13,6 +13,7 @@ revisions are history and only schema-checked. Every code is listed in
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -84,12 +85,16 @@ CODES: dict[str, tuple[Severity, str]] = {
     "coverage.declared_no_motion": ("info", "a declared no-motion token is used (no clip expected)"),
     "coverage.unused": ("info", "a CAU of the library is used by no dance"),
     "file.path": ("error", "a file reference is absolute or escapes the dataset directory"),
-    "file.missing": ("warning", "a referenced file is absent"),
+    "file.missing": ("warning", "a file was absent at import and has no stored copy"),
+    "file.deleted": ("error", "a file the dataset stored is gone from disk"),
+    "file.not_regular": ("error", "a stored file is a FIFO, device or directory instead of a regular file"),
     "file.checksum": ("error", "a file's SHA-256 differs from the recorded one"),
     "file.audio_unreadable": ("error", "an audio file does not decode"),
     "file.audio_length": ("error", "audio decodes to a length other than the track's duration_s"),
     "file.audio_truncated": ("error", "audio decodes to much less (or more) than its header claims"),
     "file.audio_short": ("warning", "audio is shorter than the 10 s music window the CAU models encode"),
+    "file.c3d_unreadable": ("error", "a stored C3D file no longer reads (truncated, damaged)"),
+    "file.c3d_mismatch": ("error", "a stored C3D file's frames, markers or frame rate differ from its c3d_files row"),
 }
 
 TEMPO_TOLERANCE = 1.4  # ratio to the type's median beyond which a tempo is flagged
@@ -137,6 +142,7 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     m = ds.manifest()
     out = _Collector()
     tables: dict[str, pd.DataFrame] = {}
+    unread: list[str] = []
     for name in TABLES:
         entry = m.tables.get(name)
         if entry is None:  # a table newer than the dataset: empty until something writes it
@@ -148,10 +154,17 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
         digest = sha256_file(path)
         if digest != entry.sha256:
             out.add("manifest.checksum", name, entry.path, f"file SHA-256 is {digest[:12]}..., the manifest says {entry.sha256[:12]}...", "restore the file from version control or re-run the command that wrote it")
+        # Rows from the Parquet footer before decoding: a small file can expand to
+        # millions of rows; one that disagrees with the manifest is not read at all.
+        stored_rows = ds.table_rows(name, m)
+        if stored_rows != entry.rows:
+            out.add("manifest.rows", name, entry.path, f"file has {stored_rows} rows, the manifest says {entry.rows}; the table was not read", "restore the file or re-run the command that wrote it")
+            unread.append(name)
+            continue
         tables[name] = ds.read(name, m, raw=True)
-        if len(tables[name]) != entry.rows:
-            out.add("manifest.rows", name, entry.path, f"file has {len(tables[name])} rows, the manifest says {entry.rows}", "restore the file or re-run the command that wrote it")
     stages["read"] = time.perf_counter() - t0
+    if unread:  # meaning checks need every table
+        return Report(sort_findings(out.findings), sum(len(df) for df in tables.values()), time.perf_counter() - t0, m.revision, stages)
 
     t = time.perf_counter()
     structural = False
@@ -503,13 +516,27 @@ def _check_files(ds: Dataset, tables: dict[str, pd.DataFrame], out: _Collector, 
         except DatasetError as exc:
             found.append(("file.path", table, key, str(exc), "store the file inside the dataset and use a relative path"))
             return found
-        if not path.exists():
-            found.append(("file.missing", table, key, f"{rel} is absent" + (f" (used by {used_by[key]})" if table == "tracks" and key in used_by.index else ""), "add the file to the dataset and re-run the import"))
+        if not os.path.lexists(path):
+            used = f" (used by {used_by[key]})" if table == "tracks" and key in used_by.index else ""
+            if isinstance(r.sha256, str):  # it was stored: someone deleted it
+                found.append(("file.deleted", table, key, f"{rel} was stored but is gone from disk{used}", "restore the file from a copy, or add it again ('choreo track-add', 'choreo mocap add')"))
+            else:
+                found.append(("file.missing", table, key, f"{rel} is absent{used}", "add the file to the dataset and re-run the import"))
+            return found
+        if not path.is_file():  # a FIFO would block the reads below
+            kind = "a directory" if path.is_dir() else "a FIFO" if path.is_fifo() else "not a regular file"
+            found.append(("file.not_regular", table, key, f"{rel} is {kind}, not the stored file", "remove it and restore the file"))
             return found
         if isinstance(r.sha256, str):
-            digest = sha256_file(path)
+            try:
+                digest = sha256_file(path)
+            except DatasetError as exc:
+                found.append(("file.not_regular", table, key, str(exc), "remove it and restore the file"))
+                return found
             if digest != r.sha256:
                 found.append(("file.checksum", table, key, f"{rel} has SHA-256 {digest[:12]}..., the table records {r.sha256[:12]}...", "restore the original file, or re-import it to record the new one"))
+        if table == "c3d_files" and decode_audio:
+            found += _check_c3d(path, rel, key, r)
         if table == "tracks" and decode_audio:
             try:
                 info = probe_audio(path, decode=True)
@@ -526,6 +553,22 @@ def _check_files(ds: Dataset, tables: dict[str, pd.DataFrame], out: _Collector, 
         for found in pool.map(check, jobs):
             for f in found:
                 out.add(*f)
+
+
+def _check_c3d(path, rel: str, key: str, r) -> list[tuple]:
+    """Re-read a stored C3D file with the toolkit's one reader, as audio is re-decoded."""
+    from dataset.mocap.io import MocapError, read_c3d
+
+    try:
+        d = read_c3d(path)
+    except MocapError as exc:
+        return [("file.c3d_unreadable", "c3d_files", key, f"{rel}: {str(exc).split(': ', 1)[-1]}", "restore the file from a copy, or add it again with 'choreo mocap add'")]
+    diffs = [f"{what} {got} (the table says {want})" for what, got, want in (
+        ("frames", d.n_frames, r.n_frames), ("markers", d.n_markers, r.n_markers), ("frame rate [Hz]", d.frame_rate_hz, r.frame_rate_hz))
+        if not pd.isna(want) and abs(float(got) - float(want)) > 1e-6]
+    if diffs:
+        return [("file.c3d_mismatch", "c3d_files", key, f"{rel} reads as " + ", ".join(diffs), "add the file again with 'choreo mocap add' so its facts are measured again")]
+    return []
 
 
 def summary_line(report: Report) -> str:

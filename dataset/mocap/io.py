@@ -11,8 +11,11 @@ C3D conventions handled on reading (:func:`read_c3d`):
   standard's "invalid" flag, which ezc3d turns into NaN) or as exactly (0, 0, 0)
   (Vicon and Motion Analysis exports); all three become NaN;
 * integer and float storage (``POINT:SCALE`` > 0 or < 0) are decoded by ezc3d;
-* a file shorter than its header promises (truncated) is refused, because ezc3d
-  silently returns only the frames it could read.
+* a file with fewer frames than its ``POINT:FRAMES`` parameter (truncated) is
+  refused, because ezc3d silently returns only the frames it could read; where
+  the header's frame range disagrees with the parameter, the parameter is used
+  and the disagreement reported;
+* labels that are not UTF-8 are read as Latin-1 (the standard says ASCII).
 """
 
 from __future__ import annotations
@@ -24,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.store import DatasetError, atomic_output, atomic_write_bytes
+from dataset.store import DatasetError, atomic_output, atomic_write_bytes, open_regular, printable
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+MAX_C3D_BYTES = 2 << 30  # the release's largest is about 30 MB
 
 
 class MocapError(DatasetError):
@@ -45,6 +49,7 @@ class MarkerData:
     frame_rate_hz: float = 0.0  # [Hz]
     first_frame: int = 0  # header's first frame number (informative; frames count from 0)
     units: str = "mm"  # units as stored in the file
+    notes: tuple[str, ...] = ()  # what the reader noticed and how it decided (e.g. header vs parameters)
 
     @property
     def n_frames(self) -> int:
@@ -69,72 +74,139 @@ def split_label(raw: str) -> tuple[str | None, str]:
     return None, raw
 
 
-def _header_promise(path: Path) -> tuple[int, float] | None:
-    """(bytes the header's frame range needs, frames it promises), or None when it cannot say.
+def _raw_frame_counts(path: Path) -> tuple[tuple[int, int] | None, int | None]:
+    """The frame range of the 512-byte header and the ``POINT:FRAMES`` parameter, as stored.
 
-    Reads the 512-byte C3D header directly (words: 1 parameter block, 2 points,
-    3 analog samples per frame, 4/5 first/last frame, 7-8 scale, 9 data start).
+    Read from the bytes because ezc3d rewrites both to the frames it could read,
+    which hides a truncation. Either is None when the file does not say (or says
+    it in a way this parser does not know). Byte order follows the processor type
+    in the first parameter block: 84 Intel, 85 DEC (little-endian, DEC floats), 86 MIPS (big-endian).
     """
-    with open(path, "rb") as fh:
+    with open_regular(path, what="C3D file") as fh:
         head = fh.read(512)
-        if len(head) < 512:
-            return None
+        if len(head) < 512 or head[0] < 2:
+            return None, None
         fh.seek((head[0] - 1) * 512)
-        pblock = fh.read(4)
-    if len(pblock) < 4:
-        return None
-    proc = pblock[3]  # 84 Intel, 85 DEC (little-endian words), 86 MIPS (big-endian)
-    endian = ">" if proc == 86 else "<"
-    n_points, n_analog, first, last = struct.unpack(endian + "4H", head[2:10])
-    data_start = struct.unpack(endian + "H", head[16:18])[0]
-    # Only the sign of the scale matters (negative = float storage). Its sign bit is
-    # bit 15 of the second word (Intel), the first word (DEC) or the first byte's top bit (MIPS).
-    w1, w2 = struct.unpack(endian + "2H", head[12:16])
-    negative = bool((w2 if proc == 84 else w1) & 0x8000)
-    if last == 0xFFFF or data_start < 2:
-        return None  # frame counts above 65535 live in parameters; ezc3d reads those
-    n_frames = max(0, last - first + 1)
-    bytes_per = 4 if negative else 2
-    need = (data_start - 1) * 512 + n_frames * (n_points * 4 + n_analog) * bytes_per
-    return need, n_frames
+        block = fh.read(4)
+        if len(block) < 4 or block[3] not in (84, 85, 86):
+            return None, None
+        params = fh.read(max(0, block[2]) * 512 - 4)
+    proc = block[3]
+    e = ">" if proc == 86 else "<"
+    first, last = struct.unpack(e + "2H", head[6:10])
+    header = None if last == 0xFFFF else (first, last)
+    groups: dict[int, str] = {}
+    frames: int | None = None
+    pos = 0
+    for _ in range(10_000):  # records; a parameter section has a few hundred
+        if pos + 2 > len(params):
+            break
+        n, gid = struct.unpack("bb", params[pos : pos + 2])
+        n = abs(n)
+        if n == 0:
+            break
+        name = params[pos + 2 : pos + 2 + n].decode("latin-1").upper()
+        off_at = pos + 2 + n
+        if off_at + 2 > len(params):
+            break
+        nxt = struct.unpack(e + "h", params[off_at : off_at + 2])[0]
+        body = off_at + 2
+        if gid < 0:
+            groups[-gid] = name
+        elif groups.get(gid) == "POINT" and name == "FRAMES" and body + 2 <= len(params):
+            dtype, ndims = struct.unpack("bB", params[body : body + 2])
+            data = params[body + 2 + ndims : body + 2 + ndims + 4]
+            if dtype == 2 and len(data) >= 2:
+                frames = struct.unpack(e + "H", data[:2])[0]  # written unsigned by writers that pass 32767
+            elif dtype == 4 and len(data) == 4:
+                if proc == 85:  # DEC F-float: swap the 16-bit halves, then IEEE single divided by 4
+                    value = struct.unpack("<f", data[2:4] + data[0:2])[0] / 4.0
+                else:
+                    value = struct.unpack(e + "f", data)[0]
+                frames = int(value) if math.isfinite(value) and 0 <= value < 2**31 else None
+        if nxt <= 0:
+            break
+        pos = off_at + nxt
+    return header, frames
+
+
+def _param(group: dict, name: str, default=None):
+    v = group.get(name, {}).get("value", [])
+    return v[0] if len(v) else default
+
+
+def _text(label: str) -> str:
+    # C3D labels are ASCII by the standard; ezc3d hands over other bytes as
+    # surrogates, which no table or terminal accepts. Legacy files use Latin-1.
+    return label.encode("utf-8", "surrogateescape").decode("utf-8", "replace") if _is_utf8(label) else label.encode("utf-8", "surrogateescape").decode("latin-1")
+
+
+def _is_utf8(label: str) -> bool:
+    try:
+        label.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def read_c3d(path: Path | str) -> MarkerData:
-    """Read the point data of a C3D file, or raise :class:`MocapError` naming the file."""
+    """Read the point data of a C3D file, or raise :class:`MocapError` naming the file.
+
+    The one C3D reader of the toolkit: ``choreo mocap add``, the release import,
+    uploads and ``choreo validate`` all read files through it, so they agree on
+    what a file holds. Where the header's frame range and the parameter section's
+    ``POINT:FRAMES`` disagree, the parameter is trusted (as ezc3d and the C3D
+    standard do) and the disagreement is reported in ``notes``; a file with fewer
+    frames than ``POINT:FRAMES`` is truncated and refused.
+    """
     import ezc3d
 
     path = Path(path)
-    if not path.is_file():
-        raise MocapError(f"{path}: no such file")
-    with open(path, "rb") as fh:
-        head = fh.read(2)
+    try:
+        head = _head(path)
+    except FileNotFoundError:
+        raise MocapError(f"{path}: no such file") from None
+    except DatasetError as exc:
+        raise MocapError(str(exc)) from None
     # Byte 2 of every C3D file is 0x50; checking it first turns a non-C3D file into
     # a clear message instead of an ezc3d parser error.
     if len(head) < 2 or head[1] != 0x50:
         raise MocapError(f"{path}: not a C3D file (byte 2 is not 0x50)")
-    promise = _header_promise(path)
-    size = path.stat().st_size
-    if promise is not None and promise[1] == 0:
+    if head[0] < 2:
+        raise MocapError(f"{path}: not a readable C3D file (its header points the parameter section at block {head[0]})")
+    header, declared = _raw_frame_counts(path)
+    header_n = None if header is None else max(0, header[1] - header[0] + 1)
+    if declared == 0 or header_n == 0:
         raise MocapError(f"{path}: holds no frames (its header's frame range is empty)")
-    if promise is not None and size < promise[0]:
-        raise MocapError(f"{path}: truncated: the header promises {promise[1]} frames ({promise[0]} bytes) but the file has {size} bytes")
     try:
         c = ezc3d.c3d(str(path), extract_forceplat_data=False)
-    except Exception as exc:  # ezc3d raises plain RuntimeError/ValueError for broken files
-        raise MocapError(f"{path}: not a readable C3D file ({exc})") from None
+    except Exception as exc:  # ezc3d raises plain RuntimeError/ValueError/OSError for broken files
+        raise MocapError(f"{path}: not a readable C3D file ({str(exc)[:200]})") from None
     params = c["parameters"]["POINT"]
-    rate = float(params["RATE"]["value"][0]) if "RATE" in params and len(params["RATE"]["value"]) else float(c["header"]["points"]["frame_rate"])
+    notes: list[str] = []
+    try:
+        rate = float(_param(params, "RATE", c["header"]["points"]["frame_rate"]))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise MocapError(f"{path}: unreadable POINT:RATE ({exc})") from None
     if not (math.isfinite(rate) and rate > 0):
         raise MocapError(f"{path}: point frame rate is {rate:g} Hz; a C3D file needs a positive POINT:RATE")
     pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n_markers, n_frames)
     if pts.ndim != 3 or pts.shape[1] == 0:
         raise MocapError(f"{path}: holds no markers (POINT:USED is 0)")
+    expected = declared if declared else header_n
+    if expected is not None and pts.shape[2] < expected:
+        raise MocapError(f"{path}: truncated: it declares {expected} frames but holds {pts.shape[2]}")
+    if declared and pts.shape[2] > declared:
+        pts = pts[:, :, :declared]
     if pts.shape[2] == 0:
         raise MocapError(f"{path}: holds no frames")
+    if declared and header_n is not None and header_n != declared:
+        notes.append(f"{path.name}: the header's frame range {header[0]}-{header[1]} ({header_n} frames) disagrees with "
+                     f"POINT:FRAMES ({declared}); the parameter section is used")
     units_raw = params.get("UNITS", {}).get("value", ["mm"])
-    units = (str(units_raw[0]).strip() if len(units_raw) else "mm") or "mm"
+    units = (_text(str(units_raw[0])).strip() if len(units_raw) else "mm") or "mm"
     if units.lower() not in UNIT_TO_MM:
-        raise MocapError(f"{path}: point units {units!r} are not one of {sorted(UNIT_TO_MM)}")
+        raise MocapError(f"{path}: point units {printable(repr(units))} are not one of {sorted(UNIT_TO_MM)}")
     xyz = np.ascontiguousarray(pts[:3].transpose(2, 1, 0)) * UNIT_TO_MM[units.lower()]  # (n_frames, n_markers, 3) [mm]
     res = c["data"]["meta_points"]["residuals"]
     missing = ~np.isfinite(xyz).all(axis=2) | np.all(xyz == 0.0, axis=2)
@@ -143,7 +215,7 @@ def read_c3d(path: Path | str) -> MarkerData:
     xyz[missing] = np.nan
     if missing.all():
         raise MocapError(f"{path}: every marker is missing in every one of its {xyz.shape[0]} frames")
-    raw = tuple(str(s) for s in params.get("LABELS", {}).get("value", []))
+    raw = tuple(_text(str(s)) for s in params.get("LABELS", {}).get("value", []))
     raw = raw + tuple(f"point{i}" for i in range(len(raw), xyz.shape[1]))
     raw = raw[: xyz.shape[1]]
     split = [split_label(r) for r in raw]
@@ -153,7 +225,12 @@ def read_c3d(path: Path | str) -> MarkerData:
     subjects = {s for s, _ in split if s}
     subject = subjects.pop() if len(subjects) == 1 else None
     first = int(c["header"]["points"]["first_frame"])
-    return MarkerData(path.name, labels, raw, subject, xyz, rate, max(first, 0), units)
+    return MarkerData(path.name, labels, raw, subject, xyz, rate, max(first, 0), units, tuple(notes))
+
+
+def _head(path: Path) -> bytes:
+    with open_regular(path, MAX_C3D_BYTES, "C3D file") as fh:
+        return fh.read(2)
 
 
 def write_c3d(path: Path | str, labels: list[str] | tuple[str, ...], positions_mm: np.ndarray, frame_rate_hz: float) -> None:

@@ -21,6 +21,7 @@ CRLF CSV).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -28,6 +29,7 @@ import math
 import os
 import re
 import shutil
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,11 +40,11 @@ import pandas as pd
 from tqdm import tqdm
 
 import schemas
-from dataset.media import MediaError, probe_audio, probe_c3d
+from dataset.media import AudioInfo, MediaError, probe_audio
 from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
 from dataset.choreography import latest, make_steps, StepSpec
 from dataset.schema import frame_from_records
-from dataset.store import Dataset, DatasetError, atomic_write_bytes, check_file_name, inside, open_regular, printable, utc_now
+from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, utc_now
 from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
@@ -83,25 +85,77 @@ class Release:
 
 # -- reading the release -----------------------------------------------------------
 
+MAX_JSON_BYTES = 64 << 20  # the release's JSON files are about 100 kB each
+MAX_CSV_BYTES = 64 << 20  # movement_interval.csv is about 30 kB
+MAX_MEDIA_BYTES = 2 << 30  # one MP3 or C3D file
 
-def read_dances(path: Path, dance_type: str) -> list[ReleaseDance]:
+
+class Source:
+    """The release directory as the importer may read it: regular files inside it only.
+
+    A link that leads out of the release is refused unless ``follow_links`` (the
+    command's ``--follow-links``); FIFOs, devices and directories are refused
+    without being opened for reading, so nothing blocks and nothing outside is copied.
+    """
+
+    def __init__(self, root: Path, follow_links: bool = False):
+        self.root = Path(root)
+        self.real_root = self.root.resolve()
+        self.follow_links = follow_links
+
+    def file(self, rel: str) -> Path | None:
+        """The path of ``rel`` if it is a readable regular file; None when absent."""
+        p = self.root / rel
+        if not os.path.lexists(p):
+            return None
+        real = p.resolve()
+        if not real.is_relative_to(self.real_root) and not self.follow_links:
+            raise DatasetError(f"{p}: is a link to {printable(str(real))}, outside the release {self.root}; "
+                               "only files inside the release are read (pass --follow-links to read it anyway)")
+        try:
+            st = os.stat(real)
+        except FileNotFoundError:
+            raise DatasetError(f"{p}: is a broken link (to {printable(str(real))})") from None
+        if not stat.S_ISREG(st.st_mode):
+            raise DatasetError(f"{p}: is {'a directory' if stat.S_ISDIR(st.st_mode) else 'a FIFO (named pipe)' if stat.S_ISFIFO(st.st_mode) else 'a device or socket'}, "
+                               "expected a regular file; only regular files are read")
+        if st.st_size > MAX_MEDIA_BYTES:
+            raise DatasetError(f"{p}: {st.st_size} bytes is over the limit of {MAX_MEDIA_BYTES} bytes for one file of the release")
+        return p
+
+    def read(self, rel: str, max_bytes: int, what: str) -> bytes | None:
+        p = self.file(rel)
+        return None if p is None else read_regular(p, max_bytes, what)
+
+
+def _loads(path: Path, data: bytes):
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(data.decode("utf-8"))
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except UnicodeDecodeError as exc:
         raise DatasetError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise DatasetError(f"{path}: JSON nested too deeply to be a list of dances") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise DatasetError(f"{path}: not usable JSON ({str(exc)[:120]})") from None
+
+
+def read_dances(path: Path, dance_type: str, data: bytes | None = None) -> list[ReleaseDance]:
+    raw = _loads(path, read_regular(path, MAX_JSON_BYTES, "JSON file") if data is None else data)
     if not isinstance(raw, list):
         raise DatasetError(f"{path}: expected a JSON array of dances, got {type(raw).__name__}")
     validator = jsonschema.Draft202012Validator(schemas.load("choreonet_dance"))
     out = []
     for i, rec in enumerate(raw):
-        label = f"record {i}" + (f" ({rec.get('name')})" if isinstance(rec, dict) and isinstance(rec.get("name"), str) else "")
+        label = f"record {i}" + (f" ({printable(rec.get('name'))[:80]})" if isinstance(rec, dict) and isinstance(rec.get("name"), str) else "")
         errors = sorted(validator.iter_errors(rec), key=lambda e: list(e.absolute_path))
         if errors:
             e = errors[0]
             where = "/".join(str(p) for p in e.absolute_path) or "(record)"
-            raise DatasetError(f"{path}: {label}: field '{where}': {e.message} (schemas/choreonet_dance.schema.json)")
+            raise DatasetError(f"{path}: {label}: field '{printable(where)[:80]}': {printable(e.message)[:300]} (schemas/choreonet_dance.schema.json)")
+        # JSON Schema counts 7.0 as an integer; the dataset stores them as integers.
+        rec = {**rec, **{k: int(rec[k]) for k in ("dance_id", "start_pos", "end_pos")}, "durations": [int(b) for b in rec["durations"]]}
         if rec["dance_type"] != dance_type:
             raise DatasetError(f"{path}: {label}: dance_type is '{rec['dance_type']}' but the file holds type '{dance_type}' dances")
         if len(rec["movements"]) != len(rec["durations"]):
@@ -120,15 +174,18 @@ def _number(path: Path, row: int, column: str, text: str, allow_empty: bool = Fa
     try:
         value = float(text)
     except ValueError:
-        raise DatasetError(f"{path}: row {row}: column '{column}' is {text!r}, not a number") from None
+        raise DatasetError(f"{path}: row {row}: column '{column}' is {printable(repr(text))[:80]}, not a number") from None
     if not math.isfinite(value):
-        raise DatasetError(f"{path}: row {row}: column '{column}' is {text!r}, not a finite number")
+        raise DatasetError(f"{path}: row {row}: column '{column}' is {printable(repr(text))[:80]}, not a finite number")
     return value
 
 
-def read_intervals(path: Path) -> list[ReleaseClip]:
+MAX_CLIP_BEATS = 10_000
+
+
+def read_intervals(path: Path, data: bytes | None = None) -> list[ReleaseClip]:
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        text = (read_regular(path, MAX_CSV_BYTES, "CSV file") if data is None else data).decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DatasetError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
@@ -137,7 +194,7 @@ def read_intervals(path: Path) -> list[ReleaseClip]:
         raise DatasetError(f"{path}: not valid CSV ({exc})") from None
     if not rows or rows[0] != CSV_COLUMNS:
         got = rows[0] if rows else []
-        raise DatasetError(f"{path}: header is {got}, expected {CSV_COLUMNS}")
+        raise DatasetError(f"{path}: header is {printable(str(got))[:300]}, expected {CSV_COLUMNS}")
     out = []
     for i, cells in enumerate(rows[1:], start=1):
         if not cells:
@@ -149,43 +206,46 @@ def read_intervals(path: Path) -> list[ReleaseClip]:
             raise DatasetError(f"{path}: row {i}: c3d_file and movement_tag must not be empty")
         fs, fe, s, e = (_number(path, i, CSV_COLUMNS[k], cells[k]) for k in (2, 3, 4, 5))
         beats = _number(path, i, "beats", cells[6], allow_empty=True)
-        if beats is not None and (beats < 1 or not float(beats).is_integer()):
-            raise DatasetError(f"{path}: row {i} ({tag}): beats is {cells[6]!r}; it must be a whole number of at least 1")
+        if beats is not None and (beats < 1 or beats > MAX_CLIP_BEATS or not float(beats).is_integer()):
+            raise DatasetError(f"{path}: row {i} ({printable(tag)}): beats is {printable(repr(cells[6]))}; it must be a whole number from 1 to {MAX_CLIP_BEATS}")
         if s < 0 or e < 0:
-            raise DatasetError(f"{path}: row {i} ({tag}): frame range [{cells[4]}, {cells[5]}) is negative")
+            raise DatasetError(f"{path}: row {i} ({printable(tag)}): frame range [{cells[4]}, {cells[5]}) is negative")
         if e <= s:
-            raise DatasetError(f"{path}: row {i} ({tag}): frame range [{cells[4]}, {cells[5]}) is empty or reversed; end_frame must be after start_frame")
+            raise DatasetError(f"{path}: row {i} ({printable(tag)}): frame range [{cells[4]}, {cells[5]}) is empty or reversed; end_frame must be after start_frame")
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", c3d):
-            raise DatasetError(f"{path}: row {i} ({tag}): c3d_file {c3d!r} is not a plain file name")
+            raise DatasetError(f"{path}: row {i} ({printable(tag)}): c3d_file {printable(repr(c3d))} is not a plain file name")
         out.append(ReleaseClip(i, c3d, tag, fs, fe, s, e, None if beats is None else int(beats)))
     return out
 
 
-def read_release(src: Path) -> Release:
+def read_release(src: Path | Source) -> Release:
     """Parse and check the release's metadata; nothing is written."""
+    source = src if isinstance(src, Source) else Source(Path(src))
+    src = source.root
     if not src.is_dir():
         raise DatasetError(f"{src}: no such directory")
     missing: list[str] = []
     dances: list[ReleaseDance] = []
     for t in DANCE_TYPES:
-        p = src / "choreography" / f"{t}.json"
-        if p.exists():
-            dances.extend(read_dances(p, t))
+        rel = f"choreography/{t}.json"
+        data = source.read(rel, MAX_JSON_BYTES, "JSON file")
+        if data is not None:
+            dances.extend(read_dances(src / rel, t, data))
         else:
-            missing.append(f"choreography/{t}.json")
+            missing.append(rel)
     extra = sorted(p.name for p in (src / "choreography").glob("*.json") if p.stem not in DANCE_TYPES) if (src / "choreography").is_dir() else []
     if extra:
-        raise DatasetError(f"{src / 'choreography'}: files {extra} name unknown dance types; known: {list(DANCE_TYPES)}")
+        raise DatasetError(f"{src / 'choreography'}: files {printable(str(extra))} name unknown dance types; known: {list(DANCE_TYPES)}")
     if not dances:
         raise DatasetError(f"{src}: no choreography/<type>.json files; is this the ChoreoNet release?")
-    p = src / "movement_interval.csv"
-    clips = read_intervals(p) if p.exists() else []
-    if not p.exists():
+    data = source.read("movement_interval.csv", MAX_CSV_BYTES, "CSV file")
+    clips = read_intervals(src / "movement_interval.csv", data) if data is not None else []
+    if data is None:
         missing.append("movement_interval.csv")
     names = [d.name for d in dances]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise DatasetError(f"{src / 'choreography'}: dance names {dup} occur more than once; names are the dances' keys")
+        raise DatasetError(f"{src / 'choreography'}: dance names {printable(str(dup))} occur more than once; names are the dances' keys")
     return Release(dances, clips, missing)
 
 
@@ -229,85 +289,221 @@ def _merge(old: pd.DataFrame, new: pd.DataFrame, key: str) -> pd.DataFrame:
     return pd.concat([kept, new], ignore_index=True) if len(kept) else new
 
 
+IMPORT_MARKER = ".import-in-progress"  # a first import that has not committed yet; a re-run resumes it
+FIRST_IMPORT_LOCK_TIMEOUT_S = 2.0
+
+
+@dataclass
+class _Probed:
+    """What phase 1 learnt about a source file, before anything is stored."""
+
+    rel: str  # in the release
+    path: Path
+    sha256: str
+    facts: Any = None  # AudioInfo, MarkerData facts (C3dFile, marker rows, notes), or the known row
+
+
 def import_release(
-    src: Path, dst: Path, show_progress: bool = False, decode_audio: bool = True
+    src: Path, dst: Path, show_progress: bool = False, decode_audio: bool = True, follow_links: bool = False
 ) -> ImportSummary:
-    """Import the release at ``src`` into the dataset ``dst`` (created if absent)."""
-    src, dst = Path(src), Path(dst)
-    release = read_release(src)  # fails before anything is written
-    created = not (dst / "dataset.json").exists()
-    if created and dst.exists() and any(dst.iterdir()):
-        raise DatasetError(f"{dst}: exists, is not empty and holds no dataset; choose an empty or new directory")
+    """Import the release at ``src`` into the dataset ``dst`` (created if absent).
+
+    Three phases: read and check the metadata and probe every file (nothing is
+    written), store the files, commit the tables. A first import holds the dataset
+    lock from creating the directory to its commit, so no other writer can commit
+    into a dataset that a failed import then removes; a killed first import leaves
+    a marker, and a re-run finishes the job.
+    """
+    source = Source(Path(src), follow_links)
+    dst = Path(dst)
+    release = read_release(source)  # fails before anything is written
+    with tqdm(desc="import files", unit="file", disable=not show_progress, leave=False) as bar:
+        if (dst / MANIFEST_NAME).exists():
+            return _import_into(Dataset.open(dst), source, release, bar, decode_audio)
+        return _first_import(dst, source, release, bar, decode_audio)
+
+
+def _first_import(dst: Path, source: Source, release: Release, bar: tqdm, decode_audio: bool) -> ImportSummary:
+    made_dir = not os.path.lexists(dst)
+    if not made_dir:
+        if not dst.is_dir() or dst.is_symlink():
+            raise DatasetError(f"{dst}: exists and is not a directory; choose an empty or new directory")
+        entries = set(os.listdir(dst))
+        if entries and IMPORT_MARKER not in entries:
+            raise DatasetError(f"{dst}: exists, is not empty and holds no dataset; choose an empty or new directory")
+    summary = ImportSummary(dst, missing=list(release.missing))
+    probed = _probe(None, source, release, bar, decode_audio, summary)  # still nothing written
+    dst.mkdir(parents=True, exist_ok=True)
+    marker = dst / IMPORT_MARKER
+    if not marker.exists():
+        atomic_write_bytes(marker, (json.dumps({"source": str(source.root), "started_at": utc_now()}) + "\n").encode())
+    ds = Dataset(dst)
     try:
-        ds = Dataset.create(dst, message=f"import {src}") if created else Dataset.open(dst)
-        with tqdm(desc="import files", unit="file", disable=not show_progress, leave=False) as bar:
-            return _import_into(ds, src, release, bar, decode_audio)
+        with ds._lock(FIRST_IMPORT_LOCK_TIMEOUT_S):
+            if ds.manifest_path.exists():
+                raise ConflictError(f"{dst}: another writer created a dataset here while this import started; nothing was imported, run it again")
+            ds.clean_leftovers()
+            Dataset.create(dst, message=f"import {source.root}")
+            _store_and_commit(ds, source, release, probed, summary)
+            marker.unlink()
+    except ConflictError:
+        raise  # the directory is another writer's: touch nothing
     except BaseException:
-        if created:
-            shutil.rmtree(dst, ignore_errors=True)  # a failed first import leaves nothing behind
+        # The lock was held from before the dataset existed: everything in it is this
+        # import's (or a killed earlier attempt's, by the marker). Remove it all.
+        for p in list(dst.iterdir()) if dst.is_dir() else []:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    p.unlink()
+        if made_dir:
+            with contextlib.suppress(OSError):
+                dst.rmdir()
         raise
+    return summary
 
 
-def _import_into(ds: Dataset, src: Path, release: Release, bar: tqdm, decode_audio: bool) -> ImportSummary:
+def _import_into(ds: Dataset, source: Source, release: Release, bar: tqdm, decode_audio: bool) -> ImportSummary:
     summary = ImportSummary(ds.root, missing=list(release.missing))
+    probed = _probe(ds, source, release, bar, decode_audio, summary)
+    _store_and_commit(ds, source, release, probed, summary)
+    with contextlib.suppress(FileNotFoundError):
+        (ds.root / IMPORT_MARKER).unlink()  # a first import killed after its first commit: now finished
+    return summary
+
+
+def _probe(ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary) -> dict[str, Any]:
+    """Phase 1: every source file the release names, checked, hashed and probed; nothing is written."""
+    from dataset.mocap.io import MocapError, read_c3d
+    from dataset.mocap.library import _marker_rows
+
     wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
     stems = {c.c3d_file for c in release.clips}
-    if (src / "raw_c3d").is_dir():
-        stems |= {p.stem for p in (src / "raw_c3d").glob("*.c3d")}
+    if (source.root / "raw_c3d").is_dir():
+        stems |= {p.stem for p in (source.root / "raw_c3d").glob("*.c3d")}
     bar.reset(total=len(wanted) + len(stems))
-    known = ds.read_tables(["tracks", "c3d_files"])
-    known_audio = {r.sha256: r for r in known["tracks"].itertuples() if isinstance(r.sha256, str)}
-    known_c3d = {r.sha256: r for r in known["c3d_files"].itertuples() if isinstance(r.sha256, str)}
+    known = ds.read_tables(["tracks", "c3d_files", "c3d_markers"]) if ds is not None else None
+    known_audio = {r.sha256: r for r in known["tracks"].itertuples() if isinstance(r.sha256, str)} if known else {}
+    known_c3d = {r.sha256: r for r in known["c3d_files"].itertuples() if isinstance(r.sha256, str)} if known else {}
+    with_markers = set(known["c3d_markers"]["c3d_id"]) if known else set()
 
-    # Tracks: one per (type, dance_id) the dances use.
-    tracks: list[Track] = []
+    audio: dict[tuple[str, int], _Probed | None] = {}
     for t, did in wanted:
         rel = f"music/{t}/{did}.mp3"
         bar.set_postfix_str(rel)
         bar.update()
-        p = src / rel
-        tid = f"{t}-{did}"
-        title = f"{DANCE_TYPES[t]} {did}"
-        if not p.exists():
-            summary.missing.append(rel)
-            tracks.append(Track(tid, t, title, rel, None, None, None, None, None, did))
+        p = source.file(rel)
+        if p is None:
+            audio[(t, did)] = None
             continue
-        stored, digest = ds.store_file(p, "audio", p.suffix)
+        digest = sha256_file(p)
         prev = known_audio.get(digest)
         if prev is not None and not pd.isna(prev.duration_s):
-            summary.files_known += 1
-            tracks.append(Track(tid, t, title, stored, digest, float(prev.duration_s), float(prev.header_duration_s), int(prev.sample_rate_hz), int(prev.n_channels), did))
+            audio[(t, did)] = _Probed(rel, p, digest, prev)
             continue
         try:
             info = probe_audio(p, decode=decode_audio)
         except MediaError as exc:
-            raise DatasetError(str(exc)) from None
-        summary.files_copied += 1
-        tracks.append(Track(tid, t, title, stored, digest, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, did))
+            raise DatasetError(printable(str(exc))) from None
+        audio[(t, did)] = _Probed(rel, p, digest, info)
 
-    # C3D files: those the clips name and any others in raw_c3d/.
-    c3d_rows: list[C3dFile] = []
-    rates: dict[str, float] = {}
+    c3d: dict[str, _Probed | None] = {}
     for stem in sorted(stems):
-        p = src / "raw_c3d" / f"{stem}.c3d"
-        bar.set_postfix_str(f"raw_c3d/{stem}.c3d")
+        rel = f"raw_c3d/{stem}.c3d"
+        bar.set_postfix_str(rel)
         bar.update()
-        if not p.exists():
+        p = source.file(rel)
+        if p is None:
+            c3d[stem] = None
+            continue
+        digest = sha256_file(p)
+        prev = known_c3d.get(digest)
+        if prev is not None and prev.c3d_id == stem and stem in with_markers:
+            c3d[stem] = _Probed(rel, p, digest, prev)
+            continue
+        try:
+            d = read_c3d(p)  # the toolkit's one C3D reader, as 'choreo mocap add' uses
+        except MocapError as exc:
+            raise DatasetError(printable(str(exc))) from None
+        row = C3dFile(stem, digest, None, d.frame_rate_hz, d.n_frames, d.first_frame, d.n_markers, d.units.lower())
+        c3d[stem] = _Probed(rel, p, digest, {"row": row, "markers": _marker_rows(stem, d), "notes": d.notes})
+    return {"audio": audio, "c3d": c3d, "wanted": wanted}
+
+
+def _store_and_commit(ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary) -> None:
+    """Phases 2 and 3: store the probed files, then commit every table at once.
+
+    On failure the files this call stored are removed again (those no table
+    references), so an import that exits 2 leaves nothing behind.
+    """
+    created: list[Path] = []
+    try:
+        _store_and_commit_inner(ds, source, release, probed, summary, created)
+    except BaseException:
+        if created:
+            with ds._lock():
+                m = ds.manifest()
+                t = ds.read_tables(["tracks", "c3d_files"], m)
+                used = {str(x) for x in pd.concat([t["tracks"]["path"], t["c3d_files"]["path"]]).dropna()}
+                for path in created:
+                    if path.relative_to(ds.root.resolve()).as_posix() not in used:
+                        with contextlib.suppress(FileNotFoundError):
+                            path.unlink()
+        raise
+
+
+def _stored(ds: Dataset, pr: _Probed, folder: str, suffix: str, created: list[Path]) -> str:
+    rel, digest = ds.store_file(pr.path, folder, suffix, created)
+    if digest != pr.sha256:
+        raise DatasetError(f"{pr.path}: changed while it was imported (SHA-256 {digest[:12]}... now, {pr.sha256[:12]}... when probed); run the import again")
+    return rel
+
+
+def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary,
+                            created: list[Path]) -> None:
+    tracks: list[Track] = []
+    for t, did in probed["wanted"]:
+        rel = f"music/{t}/{did}.mp3"
+        tid = f"{t}-{did}"
+        title = f"{DANCE_TYPES[t]} {did}"
+        pr = probed["audio"][(t, did)]
+        if pr is None:
+            summary.missing.append(rel)
+            tracks.append(Track(tid, t, title, rel, None, None, None, None, None, did))
+            continue
+        stored = _stored(ds, pr, "audio", pr.path.suffix, created)
+        if not isinstance(pr.facts, AudioInfo):  # a known row: reuse what was measured
+            prev = pr.facts
+            summary.files_known += 1
+            tracks.append(Track(tid, t, title, stored, pr.sha256, float(prev.duration_s), float(prev.header_duration_s), int(prev.sample_rate_hz), int(prev.n_channels), did))
+            continue
+        info = pr.facts
+        summary.files_copied += 1
+        tracks.append(Track(tid, t, title, stored, pr.sha256, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, did))
+
+    c3d_rows: list[C3dFile] = []
+    marker_rows: list = []
+    fresh_markers: set[str] = set()
+    notes: list[str] = []
+    rates: dict[str, float] = {}
+    for stem, pr in sorted(probed["c3d"].items()):
+        if pr is None:
             summary.missing.append(f"raw_c3d/{stem}.c3d")
             c3d_rows.append(C3dFile(stem, None, None, None, None, None, None, None))
             continue
-        stored, digest = ds.store_file(p, "c3d", ".c3d")
-        prev = known_c3d.get(digest)
-        if prev is not None:
-            summary.files_known += 1
-            c3d_rows.append(C3dFile(stem, digest, stored, prev.frame_rate_hz, prev.n_frames, prev.first_frame, prev.n_markers, prev.units))
-        else:
-            try:
-                info = probe_c3d(p)
-            except MediaError as exc:
-                raise DatasetError(str(exc)) from None
+        stored = _stored(ds, pr, "c3d", ".c3d", created)
+        if isinstance(pr.facts, dict):  # read now (a known file carries its stored row)
+            row, markers, file_notes = pr.facts["row"], pr.facts["markers"], pr.facts["notes"]
             summary.files_copied += 1
-            c3d_rows.append(C3dFile(stem, digest, stored, info.frame_rate_hz, info.n_frames, info.first_frame, info.n_markers, info.units))
+            c3d_rows.append(C3dFile(stem, pr.sha256, stored, row.frame_rate_hz, row.n_frames, row.first_frame, row.n_markers, row.units))
+            marker_rows += markers
+            fresh_markers.add(stem)
+            notes += list(file_notes)
+        else:
+            prev = pr.facts
+            summary.files_known += 1
+            c3d_rows.append(C3dFile(stem, pr.sha256, stored, prev.frame_rate_hz, prev.n_frames, prev.first_frame, prev.n_markers, prev.units))
         rates[stem] = float(c3d_rows[-1].frame_rate_hz)
 
     # Clips, keyed '<CAU>@<c3d>' ('#2', '#3' for repeats in one file).
@@ -333,9 +529,12 @@ def _import_into(ds: Dataset, src: Path, release: Release, bar: tqdm, decode_aud
             dance_beats.setdefault(m, set()).add(b)
     caus = [c if c.n_beats is not None or c.kind != "motion" or len(dance_beats.get(c.cau, ())) != 1 else Cau(c.cau, c.dance_type, c.kind, next(iter(dance_beats[c.cau])), c.figure, c.variant) for c in caus]
 
-    with ds.transaction(f"import-choreonet {src}") as txn:
+    with ds.transaction(f"import-choreonet {source.root}") as txn:
         txn.write("tracks", _merge(txn.read("tracks"), frame_from_records("tracks", tracks), "track_id"))
         txn.write("c3d_files", _merge(txn.read("c3d_files"), frame_from_records("c3d_files", c3d_rows), "c3d_id"))
+        if fresh_markers:  # per-marker gaps, as 'choreo mocap add' records them
+            mk = txn.read("c3d_markers")
+            txn.write("c3d_markers", pd.concat([mk[~mk["c3d_id"].isin(fresh_markers)], frame_from_records("c3d_markers", marker_rows)], ignore_index=True))
         txn.write("clips", _merge(txn.read("clips"), frame_from_records("clips", clips), "clip_id"))
         txn.write("caus", _merge(txn.read("caus"), frame_from_records("caus", caus), "cau"))
 
@@ -371,8 +570,7 @@ def _import_into(ds: Dataset, src: Path, release: Release, bar: tqdm, decode_aud
         if new_ch:
             txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True))
             txn.write("steps", pd.concat([st, frame_from_records("steps", new_st)], ignore_index=True))
-        txn.import_report = {"source": str(src), "imported_at": now, "missing_files": sorted(summary.missing), "notes": []}
-    return summary
+        txn.import_report = {"source": str(source.root), "imported_at": now, "missing_files": sorted(summary.missing), "notes": notes}
 
 
 # -- export ------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -106,6 +107,13 @@ def flip_byte(data: bytes) -> bytes:
     return data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:]
 
 
+def _cut_c3d(ds):
+    p = ds.resolve(ds.read("c3d_files")["path"].iloc[0])
+    data = p.read_bytes()
+    p.chmod(0o644)
+    p.write_bytes(data[: len(data) // 2])
+
+
 def symlink_out(ds):
     (ds.root / "audio" / "link").symlink_to("/etc")
     set_cell("tracks", "path", "audio/link/hostname", track_id="demo-waltz")(ds)
@@ -160,7 +168,12 @@ CASES = {
     "coverage.declared_no_motion": set_cell("steps", "cau", "HOLD", choreography_id="DEMO_W_1", position=0),
     "coverage.unused": add_rows("caus", cau="W-9-9", figure=9, variant=9),
     "file.path": symlink_out,
-    "file.missing": lambda ds: audio_path(ds).unlink(),
+    "file.missing": lambda ds: edit(ds, "c3d_files", lambda df: df.assign(path=np.where(df["c3d_id"] == "demo-W", None, df["path"]),
+                                                                         sha256=np.where(df["c3d_id"] == "demo-W", None, df["sha256"]))),
+    "file.deleted": lambda ds: ds.resolve(ds.read("c3d_files")["path"].iloc[0]).unlink(),
+    "file.not_regular": lambda ds: (audio_path(ds).unlink(), os.mkfifo(audio_path(ds))),
+    "file.c3d_unreadable": lambda ds: _cut_c3d(ds),
+    "file.c3d_mismatch": set_cell("c3d_files", "n_frames", 7, c3d_id="demo-W"),
     "file.checksum": lambda ds: overwrite_audio(flip_byte(audio_path(ds).read_bytes()))(ds),
     "file.audio_unreadable": overwrite_audio(b"this is not audio at all" * 100),
     "file.audio_length": set_cell("tracks", "duration_s", 10.0, track_id="demo-waltz"),

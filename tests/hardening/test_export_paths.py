@@ -57,10 +57,10 @@ def test_export_of_a_clean_dataset_still_works(demo, tmp_path):
     assert sorted(p.name for p in (tmp_path / "rel" / "raw_c3d").iterdir()) == ["demo-C.c3d", "demo-W.c3d"]
 
 
-def test_export_does_not_read_a_fifo_stored_in_place_of_audio(demo, tmp_path):
+def test_export_does_not_read_a_fifo_stored_in_place_of_a_c3d_file(demo, tmp_path):
     import os
 
-    rel = demo.read("tracks")["path"][0]
+    rel = demo.read("c3d_files")["path"][0]
     p = demo.root / rel
     p.unlink()
     os.mkfifo(p)

@@ -67,7 +67,7 @@ def test_bad_files_are_refused_naming_the_file(tmp_path, release):
         read_c3d(text)
     cut = tmp_path / "cut.c3d"
     cut.write_bytes((release / "raw_c3d" / "ll_qq_03_3.c3d").read_bytes()[:100_000])
-    with pytest.raises(MocapError, match="cut.c3d: truncated: the header promises 379 frames"):
+    with pytest.raises(MocapError, match="cut.c3d: truncated: it declares 379 frames"):
         read_c3d(cut)
     with pytest.raises(MocapError, match="no such file"):
         read_c3d(tmp_path / "absent.c3d")
