@@ -301,21 +301,24 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
                 if act is None:
                     raise ValueError("re-tracking needs the track's activations; extract features first")
                 cand = g.retrack_region(cand, act.beat, ACT_FPS, float(args["start_s"]), float(args["end_s"]), *map(float, (args["min_bpm"], args["max_bpm"])))
+            st.session_state.setdefault(f"{ck}:base", tg.grid)  # what the candidate was built on, for the save's conflict check
             st.session_state[ck] = cand
             st.rerun()
         except ValueError as exc:
             st.error(str(exc))
     if b[1].button("Save as corrected grid", key="grid_save", type="primary", disabled=cand.equals(tg.grid) or not state.annotator()):
         try:
-            save_corrected_grid(ds, track_id, cand)
+            save_corrected_grid(ds, track_id, cand, expected=st.session_state.get(f"{ck}:base", tg.grid))
         except DatasetError as exc:
             st.error(str(exc))
         else:
             st.session_state.pop(ck, None)
+            st.session_state.pop(f"{ck}:base", None)
             st.success("Saved the corrected grid; the detected grid is kept beside it.")
             st.rerun()
     if b[2].button("Discard candidate", key="grid_discard", disabled=cand.equals(tg.grid)):
         st.session_state.pop(ck, None)
+        st.session_state.pop(f"{ck}:base", None)
         st.rerun()
     if tg.which == "corrected" and b[3].button("Reset to detected grid", key="grid_reset"):
         save_corrected_grid(ds, track_id, None)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -45,10 +46,14 @@ def cmd_features(a: argparse.Namespace) -> int:
 GRID_OPS = ("show", "halve", "double", "shift-bars", "shift-phase", "insert", "delete", "retrack", "reset")
 
 
+def _tempo(grid) -> str:
+    return f"{grid.tempo_bpm():.1f} bpm" if len(grid) > 1 else "no tempo (fewer than two beats)"
+
+
 def cmd_grid(a: argparse.Namespace) -> int:
     from dataset.music import grid as g
     from dataset.music.extract import ACT_FPS
-    from dataset.music.pipeline import load_activations, load_grid, save_corrected_grid
+    from dataset.music.pipeline import correct_grid, load_activations, load_grid, save_corrected_grid
     from dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
@@ -59,30 +64,40 @@ def cmd_grid(a: argparse.Namespace) -> int:
         save_corrected_grid(ds, a.track, None)
         print(f"{a.track}: corrected grid removed; the detected grid applies")
         return 0
-    which, cur = load_grid(ds, a.track)
     try:
         nums = [float(x) for x in a.args]
     except ValueError:
         raise DatasetError(f"grid {a.op}: arguments must be numbers, got {a.args}") from None
-    try:
-        if a.op == "show":
-            print(f"{a.track}: {which} grid, {len(cur)} beats, {cur.tempo_bpm():.1f} bpm, {cur.beats_per_bar} beats per bar")
-            for i in range(min(len(cur), a.limit)):
-                print(f"  {i:4d} {cur.times_s[i]:9.3f} s  beat {cur.beat_in_bar[i]}")
-            return 0
-        new = {
-            "halve": lambda: g.halve(cur, keep=a.keep),
-            "double": lambda: g.double(cur),
-            "shift-bars": lambda: g.shift_bars(cur, int(nums[0])),
-            "shift-phase": lambda: g.shift_phase(cur, nums[0]),
-            "insert": lambda: g.insert_beat(cur, nums[0]),
-            "delete": lambda: g.delete_beat(cur, int(nums[0])),
-            "retrack": lambda: g.retrack_region(cur, load_activations(ds, a.track).beat, ACT_FPS, *nums),
-        }[a.op]()
-    except ValueError as exc:
-        raise DatasetError(f"grid {a.op} on {a.track}: {exc}") from None
-    save_corrected_grid(ds, a.track, new)
-    print(f"{a.track}: {a.op} of the {which} grid -> corrected grid of {len(new)} beats ({len(cur)} before), {new.tempo_bpm():.1f} bpm")
+    if not all(math.isfinite(x) for x in nums):
+        raise DatasetError(f"grid {a.op}: arguments must be finite numbers, got {a.args}")
+    if a.op in ("shift-bars", "delete") and not all(x.is_integer() and abs(x) < 2**31 for x in nums):
+        raise DatasetError(f"grid {a.op}: the argument must be a whole number, got {a.args[0]}")
+    if a.op == "show":
+        which, cur = load_grid(ds, a.track)
+        print(f"{a.track}: {which} grid, {len(cur)} beats, {_tempo(cur)}, {cur.beats_per_bar} beats per bar")
+        for i in range(min(len(cur), a.limit)):
+            print(f"  {i:4d} {cur.times_s[i]:9.3f} s  beat {cur.beat_in_bar[i]}")
+        return 0
+    act = load_activations(ds, a.track).beat if a.op == "retrack" else None
+    op = {
+        "halve": lambda cur: g.halve(cur, keep=a.keep),
+        "double": lambda cur: g.double(cur),
+        "shift-bars": lambda cur: g.shift_bars(cur, int(nums[0])),
+        "shift-phase": lambda cur: g.shift_phase(cur, nums[0]),
+        "insert": lambda cur: g.insert_beat(cur, nums[0]),
+        "delete": lambda cur: g.delete_beat(cur, int(nums[0])),
+        "retrack": lambda cur: g.retrack_region(cur, act, ACT_FPS, *nums),
+    }[a.op]
+
+    def correction(cur):
+        try:
+            return op(cur)
+        except ValueError as exc:
+            raise DatasetError(f"grid {a.op} on {a.track}: {exc}") from None
+
+    # Read, correct and write under the dataset lock: two corrections at once both apply.
+    which, cur, new = correct_grid(ds, a.track, correction, f"grid {a.op} {' '.join(a.args)}".strip())
+    print(f"{a.track}: {a.op} of the {which} grid -> corrected grid of {len(new)} beats ({len(cur)} before), {_tempo(new)}")
     return 0
 
 

@@ -37,7 +37,7 @@ from dataset.music.extract import (
 from dataset.music.grid import BeatGrid
 from dataset.records import DANCE_TYPES, Beat, FeatureFile
 from dataset.schema import frame_from_records
-from dataset.store import Dataset, DatasetError, utc_now
+from dataset.store import ConflictError, Dataset, DatasetError, utc_now
 
 DEFAULT_BEATS_PER_BAR = {"W": 3, "C": 4, "R": 4, "T": 4}
 # Used only when a dataset has fewer than MIN_DANCES annotated dances of a type [bpm].
@@ -369,10 +369,11 @@ def _sync_detected_grid(ds: Dataset, track_id: str, trk_rel: str, beats_per_bar:
 # -- grids for the annotator and the CLI -------------------------------------------
 
 
-def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
-    """A track's grid: ``corrected`` if it exists (for ``auto``), else ``detected``."""
-    tr = _track(ds, track_id)
-    beats = ds.read("beats")
+def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: str, root) -> tuple[str, BeatGrid]:
+    hit = tracks[tracks["track_id"] == track_id]
+    if hit.empty:
+        raise DatasetError(f"{root}: no track '{track_id}'")
+    tr = hit.iloc[0]
     mine = beats[beats["track_id"] == track_id]
     order = ["corrected", "detected"] if which == "auto" else [which]
     for g in order:
@@ -380,12 +381,52 @@ def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, Bea
         if len(rows):
             pos = rows["beat_in_bar"].fillna(0).to_numpy(np.int64)
             bpb = int(pos.max()) if pos.max() > 0 else DEFAULT_BEATS_PER_BAR[str(tr["dance_type"])]
-            return g, BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
-    raise DatasetError(f"{ds.root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features {ds.root} --tracks {track_id}'")
+            try:
+                return g, BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
+            except ValueError as exc:
+                raise DatasetError(f"{root}: the {g} grid of {track_id} is not usable ({exc}); run 'choreo validate'") from None
+    raise DatasetError(f"{root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features {root} --tracks {track_id}'")
 
 
-def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None) -> None:
-    """Store ``grid`` as the track's corrected grid (``None`` removes it, back to the detected one)."""
-    _track(ds, track_id)
+def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
+    """A track's grid: ``corrected`` if it exists (for ``auto``), else ``detected``."""
+    t = ds.read_tables(["tracks", "beats"])
+    return _grid_of(t["tracks"], t["beats"], track_id, which, ds.root)
+
+
+def correct_grid(ds: Dataset, track_id: str, correction: Callable[[BeatGrid], BeatGrid], what: str) -> tuple[str, BeatGrid, BeatGrid]:
+    """Apply ``correction`` to the track's grid and store the result as its corrected grid.
+
+    Read, correct and write happen in one transaction under the dataset lock, so
+    two corrections run at once both apply, one after the other (no lost update).
+    Returns (which grid was corrected, the grid before, the grid after).
+    """
+    with ds.transaction(f"{what} on the grid of {track_id}") as txn:
+        which, cur = _grid_of(txn.read("tracks"), txn.read("beats"), track_id, "auto", ds.root)
+        new = correction(cur)
+        txn.write("beats", _replace_grid(txn.read("beats"), track_id, "corrected", new))
+    return which, cur, new
+
+
+def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None, expected: BeatGrid | None = None) -> None:
+    """Store ``grid`` as the track's corrected grid (``None`` removes it, back to the detected one).
+
+    ``expected`` is the grid the caller's edit started from (the app's candidate
+    was built on it). If the track's grid is no longer that one, someone saved a
+    correction in between, and :class:`ConflictError` (exit 3) is raised instead
+    of overwriting it.
+    """
     with ds.transaction(f"corrected grid of {track_id}" if grid is not None else f"reset grid of {track_id}") as txn:
-        txn.write("beats", _replace_grid(txn.read("beats"), track_id, "corrected", grid))
+        tracks, beats = txn.read("tracks"), txn.read("beats")
+        if not (tracks["track_id"] == track_id).any():
+            raise DatasetError(f"{ds.root}: no track '{track_id}'")
+        if expected is not None:
+            try:
+                which, now = _grid_of(tracks, beats, track_id, "auto", ds.root)
+            except DatasetError:
+                which, now = "no", None
+            if now is None or not now.equals(expected):
+                raise ConflictError(f"{ds.root}: the grid of {track_id} changed since it was loaded (now the {which} grid, "
+                                    f"{0 if now is None else len(now)} beats; the edit started from {len(expected)} beats); "
+                                    "nothing was saved. Reload and apply the correction again.")
+        txn.write("beats", _replace_grid(beats, track_id, "corrected", grid))
