@@ -22,7 +22,25 @@ EXIT_OK, EXIT_FINDINGS, EXIT_INPUT, EXIT_CONFLICT, EXIT_INTERNAL, EXIT_INTERRUPT
 
 
 def _err(msg: str) -> None:
-    print(f"choreo: {msg}", file=sys.stderr)
+    from dataset.store import printable
+
+    print(printable(f"choreo: {msg}"), file=sys.stderr)
+
+
+class _Escaping:
+    """A text stream that escapes control characters (ESC, NUL, ...) before they reach the
+    terminal: names and labels come from data, and data must not drive the terminal."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def write(self, text: str) -> int:
+        from dataset.store import printable
+
+        return self._inner.write(printable(text))
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
 
 
 def cmd_demo(a: argparse.Namespace) -> int:
@@ -140,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     from dataset.store import ConflictError, DatasetError
 
+    stdout = sys.stdout
+    sys.stdout = _Escaping(stdout)
     try:
         return args.func(args)
     except ConflictError as exc:
@@ -159,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _err(f"internal error: {type(exc).__name__}: {exc} (set CHOREO_DEBUG=1 for the traceback)")
         return EXIT_INTERNAL
+    finally:
+        sys.stdout = stdout
 
 
 if __name__ == "__main__":

@@ -41,6 +41,8 @@ def cmd_add(a: argparse.Namespace) -> int:
         raise MocapError("--id names one file; give exactly one FILE with it")
     for r in add_c3d_files(_open(a), [Path(f) for f in a.files], ids):
         print(f"{r.status:9} {r.c3d_id}: {r.n_frames} frames at {r.frame_rate_hz:g} Hz, {r.n_markers} markers, {r.markers_with_gaps} with gaps")
+        for note in r.notes:
+            print(f"          note: {note}")
     return EXIT_OK
 
 

@@ -215,7 +215,11 @@ def read_c3d(path: Path | str) -> MarkerData:
     xyz[missing] = np.nan
     if missing.all():
         raise MocapError(f"{path}: every marker is missing in every one of its {xyz.shape[0]} frames")
-    raw = tuple(_text(str(s)) for s in params.get("LABELS", {}).get("value", []))
+    stored = [str(s) for s in params.get("LABELS", {}).get("value", [])]
+    bad = [i for i, lab in enumerate(stored) if not _is_utf8(lab)]
+    if bad:
+        notes.append(f"{path.name}: marker labels {bad[:10]} are not UTF-8 text (damaged, or a legacy encoding); read as Latin-1")
+    raw = tuple(_text(lab) for lab in stored)
     raw = raw + tuple(f"point{i}" for i in range(len(raw), xyz.shape[1]))
     raw = raw[: xyz.shape[1]]
     split = [split_label(r) for r in raw]

@@ -45,6 +45,7 @@ class Ingested:
     n_markers: int
     frame_rate_hz: float
     markers_with_gaps: int
+    notes: tuple[str, ...] = ()  # what the reader noticed (e.g. the header's frame range against POINT:FRAMES)
 
 
 def _marker_rows(c3d_id: str, d: MarkerData) -> list[C3dMarker]:
@@ -88,12 +89,12 @@ def add_c3d_files(ds: Dataset, paths: list[Path], ids: list[str] | None = None) 
         prev = files["sha256"].get(c3d_id) if c3d_id in files.index else None
         gaps = sum(1 for g in gap_report(d.positions_mm, d.labels) if g.n_gaps)
         if isinstance(prev, str) and prev == digest and c3d_id in have_markers:
-            out.append(Ingested(c3d_id, "unchanged", d.n_frames, d.n_markers, d.frame_rate_hz, gaps))
+            out.append(Ingested(c3d_id, "unchanged", d.n_frames, d.n_markers, d.frame_rate_hz, gaps, d.notes))
             continue
         rel, sha = ds.store_file(p, "c3d", ".c3d")
         new_files.append(C3dFile(c3d_id, sha, rel, d.frame_rate_hz, d.n_frames, d.first_frame, d.n_markers, "mm" if d.units.lower() == "mm" else d.units.lower()))
         new_markers += _marker_rows(c3d_id, d)
-        out.append(Ingested(c3d_id, "replaced" if isinstance(prev, str) and prev != digest else "added", d.n_frames, d.n_markers, d.frame_rate_hz, gaps))
+        out.append(Ingested(c3d_id, "replaced" if isinstance(prev, str) and prev != digest else "added", d.n_frames, d.n_markers, d.frame_rate_hz, gaps, d.notes))
     if new_files:
         changed = {f.c3d_id for f in new_files}
         with ds.transaction(f"mocap add: {', '.join(sorted(changed))}") as txn:

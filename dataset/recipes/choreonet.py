@@ -261,6 +261,7 @@ class ImportSummary:
     files_copied: int = 0
     files_known: int = 0
     missing: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what the readers noticed, also in the manifest's import_report
 
     def as_text(self) -> str:
         lines = [
@@ -269,6 +270,7 @@ class ImportSummary:
         ]
         if self.missing:
             lines.append(f"absent in the source ({len(self.missing)}), recorded and skipped: " + ", ".join(self.missing))
+        lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
@@ -571,6 +573,7 @@ def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probe
             txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True))
             txn.write("steps", pd.concat([st, frame_from_records("steps", new_st)], ignore_index=True))
         txn.import_report = {"source": str(source.root), "imported_at": now, "missing_files": sorted(summary.missing), "notes": notes}
+    summary.notes = notes
 
 
 # -- export ------------------------------------------------------------------------

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-C3D_STEMS = ("mm_tg_02_1", "ll_qq_03_3")
+C3D_STEMS = ("mm_tg_02_1", "mm_tg_03_1")  # the second has marker gaps
 DANCES = ("DANCE_C_1", "DANCE_C_6")
 MP3_BYTES = 400_000  # the first ~25 s of each song: enough to probe, quick to decode
 
