@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import ipaddress
+import os
 import signal
 import socket
 import subprocess
@@ -21,6 +23,7 @@ from dataset.demo import ensure_demo
 from dataset.store import Dataset, DatasetError
 
 APP = Path(__file__).resolve().parent / "app.py"
+TOKEN_ENV = "CHOREO_ANNOTATOR_TOKEN"  # the access token when the address is not loopback (see annotator/gate.py)
 
 FORWARDED = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
 STOP_GRACE_S = 10.0  # Streamlit stops in well under a second; past this it is killed
@@ -80,15 +83,34 @@ def run_server(cmd: list[str]) -> tuple[int, int | None]:
     return rc, (received[0] if received else None)
 
 
+def _loopback(address: str) -> bool:
+    if address == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:  # a host name: it may resolve to any interface
+        return False
+
+
 def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", headless: bool = False) -> int:
     """Serve the app until it stops: 0 when it exits cleanly by itself, 130 when stopped by a
     signal, 4 when the server failed (its own message is above)."""
     ds = Dataset.open(ds_path) if ds_path else ensure_demo()
     if not _port_free(address, port):
         raise DatasetError(f"port {port} on {address} is in use (another annotator or server?); stop it or pass --port")
-    print(f"annotator on http://{address}:{port} for dataset {ds.root}", file=sys.stderr)
+    app, url = APP, f"http://{address}:{port}"
+    if not _loopback(address):  # reachable from the network: a token guards the app
+        import secrets
+
+        chosen = os.environ.get(TOKEN_ENV, "")
+        token = chosen or secrets.token_urlsafe(16)
+        os.environ[TOKEN_ENV] = token  # the server inherits it
+        app, url = APP.parent / "gate.py", f"{url}/?token={token}"
+        print(f"annotator: WARNING: {address} is reachable from the network: anyone who can reach it and has the token can edit "
+              f"this dataset. The token is {'the one set in ' + TOKEN_ENV if chosen else 'new, set ' + TOKEN_ENV + ' to choose it'}.", file=sys.stderr)
+    print(f"annotator on {url} for dataset {ds.root}", file=sys.stderr)
     cmd = [
-        sys.executable, "-m", "streamlit", "run", str(APP),
+        sys.executable, "-m", "streamlit", "run", str(app),
         "--server.address", address, "--server.port", str(port),
         "--server.headless", "true" if headless else "false",
         "--browser.gatherUsageStats", "false", "--client.toolbarMode", "minimal",
