@@ -171,7 +171,8 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     for name, df in tables.items():
         found = check_table(name, df, m.tables[name].path if name in m.tables else name)
         out.findings.extend(found)
-        structural |= any(f.code.startswith("schema.column") or f.code == "schema.type" for f in found)
+        # meaning checks need every column with its type, and every required cell
+        structural |= any(f.code.startswith("schema.column") or f.code in ("schema.type", "schema.null") for f in found)
     stages["schema"] = time.perf_counter() - t
     rows = sum(len(df) for df in tables.values())
     if structural:  # meaning checks need every column with its type
