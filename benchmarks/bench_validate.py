@@ -1,12 +1,15 @@
-"""Validate a synthetic dataset of 10,000 dances (about 300,000 steps), without audio decoding.
+"""Validate synthetic datasets of 10,000 and 100,000 dances (about 30 steps each), without audio decoding.
 
-Target: < 10 s. Prints rows/s and the time of each stage.
-Run: python benchmarks/bench_validate.py [--dances 10000]
+Target: < 10 s at 100,000 dances (3 M steps), growing linearly. Prints the time of
+each stage for each size side by side, the time per 1,000 dances, and the growth
+from the smallest size to each larger one (10x the dances at linear cost is 10x).
+Run: python benchmarks/bench_validate.py [--dances 100000] (10,000 is always run beside it)
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -59,22 +62,43 @@ def synthetic(root: Path, n_dances: int, seed: int = 0) -> Dataset:
     return ds
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--dances", type=int, default=10_000)
-    a = ap.parse_args()
+def run(n_dances: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
-        ds = synthetic(Path(tmp) / "ds", a.dances)
+        ds = synthetic(Path(tmp) / "ds", n_dances)
         build_s = time.perf_counter() - t
         m = ds.manifest()
-        print(f"synthetic dataset: {m.tables['choreographies'].rows} dances, {m.tables['steps'].rows} steps (built and written in {build_s:.1f} s)")
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         rep = validate(ds, check_files=False)
-        wall = time.perf_counter() - t
-        print(summary_line(rep))
-        print("stages [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in rep.stages_s.items()))
-        print(f"validate: {wall:.2f} s for {rep.rows_checked} rows = {rep.rows_checked / wall:,.0f} rows/s (target < 10 s: {'met' if wall < 10 else 'MISSED'})")
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    return {"dances": m.tables["choreographies"].rows, "steps": m.tables["steps"].rows, "build_s": build_s, "wall_s": wall, "cpu_s": cpu,
+            "rows": rep.rows_checked, "stages": rep.stages_s, "summary": summary_line(rep)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dances", type=int, nargs="+", default=[100_000], help="sizes to run beside 10,000")
+    a = ap.parse_args()
+    sizes = sorted({10_000, *a.dances})
+    results = []
+    for n in sizes:
+        r = run(n)
+        print(f"{r['dances']:>7} dances, {r['steps']:>9} steps (built and written in {r['build_s']:.1f} s): {r['summary']}", flush=True)
+        results.append(r)
+    stages = list(results[-1]["stages"])
+    w = 12
+    print()
+    print(f"{'[s]':<14}" + "".join(f"{r['dances']:>{w},}" for r in results) + "".join(f"{'x' + format(r['dances'] // results[0]['dances'], ','):>{w}}" for r in results[1:]))
+    for st in stages + ["total"]:
+        vals = [r["wall_s"] if st == "total" else r["stages"].get(st, 0.0) for r in results]
+        growth = "".join(f"{v / vals[0]:>{w}.1f}" if vals[0] > 0 else f"{'-':>{w}}" for v in vals[1:])
+        print(f"{st:<14}" + "".join(f"{v:>{w}.2f}" for v in vals) + growth)
+    print(f"{'cpu [s]':<14}" + "".join(f"{r['cpu_s']:>{w}.2f}" for r in results) + "".join(f"{r['cpu_s'] / results[0]['cpu_s']:>{w}.1f}" for r in results[1:]))
+    print(f"{'ms/1k dances':<14}" + "".join(f"{1e6 * r['wall_s'] / r['dances']:>{w}.0f}" for r in results))
+    print(f"{'rows/s':<14}" + "".join(f"{r['rows'] / r['wall_s']:>{w},.0f}" for r in results))
+    big = results[-1]
+    print(f"\nvalidate: {big['wall_s']:.2f} s wall, {big['cpu_s']:.2f} s CPU at {big['dances']:,} dances (target < 10 s: {'met' if big['wall_s'] < 10 else 'MISSED'}; "
+          f"{os.getloadavg()[0]:.1f} load average over {os.cpu_count()} CPUs)")
 
 
 if __name__ == "__main__":

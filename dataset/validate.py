@@ -17,6 +17,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -177,7 +178,7 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
     rows = sum(len(df) for df in tables.values())
     if structural:  # meaning checks need every column with its type
         return Report(sort_findings(out.findings), rows, time.perf_counter() - t0, m.revision, stages)
-    tables = {name: coerce_frame(name, df) for name, df in tables.items()}
+    tables = _Tables({name: coerce_frame(name, df) for name, df in tables.items()})
 
     for stage, fn in (("keys", _check_keys), ("references", _check_references), ("time", _check_time), ("agreement", _check_agreement), ("coverage", _check_coverage)):
         t = time.perf_counter()
@@ -193,39 +194,92 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
 # -- helpers -----------------------------------------------------------------------
 
 
-def _current(tables: dict[str, pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Current choreography rows and their steps (with the dance's name and type joined)."""
-    ch = latest(tables["choreographies"])
-    st = tables["steps"]
-    cur = ch[["choreography_id", "revision", "name", "dance_type", "track_id"]]
-    steps = st.merge(cur, on=["choreography_id", "revision"], how="inner")
-    steps = steps.sort_values(["choreography_id", "position"], kind="stable").reset_index(drop=True)
-    return ch, steps
+class _Tables(dict):
+    """The coerced tables by name, plus what several stages derive from them, computed once.
+
+    At 100,000 dances the current steps are 3 M rows: joining them, ordering them and
+    encoding their CAU names is done here once, not in every stage.
+    """
+
+    @cached_property
+    def step_dances(self) -> tuple[np.ndarray, pd.Index]:
+        """All steps' choreography ids encoded once: codes (n_rows,), -1 for an empty cell, and the ids."""
+        codes, ids = pd.factorize(self["steps"]["choreography_id"])
+        return codes, pd.Index(ids)
+
+    @cached_property
+    def current(self) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Current choreography rows and their steps (with the dance's name, type and track joined),
+        in dance order: by choreography_id, then position (as a merge and a stable sort would give)."""
+        ch = latest(self["choreographies"])
+        st = self["steps"]
+        codes, ids = self.step_dances
+        ch_row = pd.Index(ch["choreography_id"]).get_indexer(ids)  # (n_ids,) row in ch, -1 if none
+        at = np.where(codes >= 0, ch_row[codes], -1)
+        rev = st["revision"].to_numpy(dtype=float, na_value=np.nan)
+        ch_rev = ch["revision"].to_numpy(dtype=float, na_value=np.nan)
+        keep = np.flatnonzero((at >= 0) & (rev == ch_rev[at]))
+        id_rank = np.empty(len(ids), np.int64)
+        id_rank[np.argsort(ids.to_numpy(dtype=object), kind="stable")] = np.arange(len(ids))
+        pos = st["position"].to_numpy(dtype=np.int64, na_value=np.iinfo(np.int64).max)  # empty cells last
+        order = keep[np.lexsort((pos[keep], id_rank[codes[keep]]))]
+        steps = st.iloc[order].reset_index(drop=True)
+        joined = ch[["name", "dance_type", "track_id"]].iloc[at[order]].reset_index(drop=True)
+        return ch, pd.concat([steps, joined], axis=1)
+
+    @cached_property
+    def dance_groups(self) -> tuple[np.ndarray, np.ndarray]:
+        """For the current steps (sorted, so each dance is one run of rows): the first row of
+        each dance (n_dances,) and each row's dance number (n_steps,)."""
+        _, steps = self.current
+        codes, _ = pd.factorize(steps["choreography_id"])
+        if not len(codes):
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        new_dance = np.r_[True, codes[1:] != codes[:-1]]
+        return np.flatnonzero(new_dance), np.cumsum(new_dance) - 1
+
+    @cached_property
+    def step_caus(self) -> tuple[np.ndarray, pd.Index]:
+        """The current steps' CAU names encoded once: codes (n_steps,), -1 for an empty cell, and the names."""
+        codes, names = pd.factorize(self.current[1]["cau"])
+        return codes, pd.Index(names)
+
+    def map_step_cau(self, values: pd.Series) -> pd.Series:
+        """``steps["cau"].map(values)`` through the codes: a lookup per distinct CAU, not per step."""
+        codes, names = self.step_caus
+        per_name = pd.Series(names, dtype=object).map(values)
+        out = per_name.take(np.where(codes >= 0, codes, 0)).reset_index(drop=True)
+        return out.where(codes >= 0) if (codes < 0).any() else out
+
+    @cached_property
+    def first_clip(self) -> pd.DataFrame:
+        """One clip per CAU: the first (by release row, then id) that states its beats."""
+        cl = self["clips"]
+        cl = cl.assign(_o=cl["release_row"].fillna(10**9), _nb=cl["n_beats"].isna()).sort_values(["_nb", "_o", "clip_id"])
+        return cl.drop_duplicates("cau").set_index("cau")
+
+    @cached_property
+    def budget(self) -> pd.Series:
+        """Beat budget of each current dance, by choreography_id."""
+        return self.current[1].groupby("choreography_id")["n_beats"].sum()
+
+    @cached_property
+    def type_tempo(self) -> tuple[pd.Series, dict[str, float]]:
+        """Implied tempo of each current dance [bpm] and the median per dance type."""
+        ch, _ = self.current
+        span = (ch.set_index("choreography_id")["end_s"] - ch.set_index("choreography_id")["start_s"]).astype("Float64")
+        bpm = (60.0 * self.budget.reindex(span.index) / span.where(span > 0)).astype("Float64")
+        by_type = ch.set_index("choreography_id")["dance_type"]
+        medians: dict[str, float] = {}
+        for dt, vals in bpm.groupby(by_type):  # a handful of dance types
+            vals = vals.dropna()
+            if len(vals) >= MIN_DANCES_FOR_TEMPO:
+                medians[str(dt)] = float(vals.median())
+        return bpm, medians
 
 
 def _step_key(name: str, position: int, cau: str) -> str:
     return f"{name} step {position} ({cau})"
-
-
-def _first_clip(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """One clip per CAU: the first (by release row, then id) that states its beats."""
-    cl = tables["clips"]
-    cl = cl.assign(_o=cl["release_row"].fillna(10**9), _nb=cl["n_beats"].isna()).sort_values(["_nb", "_o", "clip_id"])
-    return cl.drop_duplicates("cau").set_index("cau")
-
-
-def _type_tempo(ch: pd.DataFrame, steps: pd.DataFrame) -> tuple[pd.Series, dict[str, float]]:
-    """Implied tempo of each current dance [bpm] and the median per dance type."""
-    budget = steps.groupby("choreography_id")["n_beats"].sum()
-    span = (ch.set_index("choreography_id")["end_s"] - ch.set_index("choreography_id")["start_s"]).astype("Float64")
-    bpm = (60.0 * budget.reindex(span.index) / span.where(span > 0)).astype("Float64")
-    by_type = ch.set_index("choreography_id")["dance_type"]
-    medians: dict[str, float] = {}
-    for dt, ids in by_type.groupby(by_type).groups.items():
-        vals = bpm.reindex(ids).dropna()
-        if len(vals) >= MIN_DANCES_FOR_TEMPO:
-            medians[str(dt)] = float(vals.median())
-    return bpm, medians
 
 
 def _tempo_verdict(ratio: float) -> str:
@@ -235,10 +289,45 @@ def _tempo_verdict(ratio: float) -> str:
     return "tempo far from the type's"
 
 
+def _dup_sequences(steps: pd.DataFrame, tables: _Tables) -> list[tuple[str, pd.Index]]:
+    """The CAU sequences (as text) that several current dances share, with their choreography
+    ids, ordered by the text. Dances are bucketed by length and two polynomial hashes of their CAU
+    codes (numpy, wrapping uint64); only dances sharing a bucket have their sequences compared."""
+    starts, dance = tables.dance_groups
+    codes, _ = tables.step_caus
+    lengths = np.diff(np.r_[starts, len(steps)])
+    pos = np.arange(len(steps)) - starts[dance]
+    sym = (codes + 2).astype(np.uint64)  # an empty cell is a symbol too
+    hashes = []
+    for base in (np.uint64(1_000_003), np.uint64(0x9E3779B97F4A7C15)):
+        powers = np.cumprod(np.r_[np.uint64(1), np.full(int(lengths.max()) - 1, base, np.uint64)])
+        hashes.append(np.add.reduceat(sym * powers[pos], starts))
+    buckets = pd.DataFrame({"n": lengths, "h1": hashes[0], "h2": hashes[1]})
+    maybe = buckets.duplicated(keep=False).to_numpy()
+    if not maybe.any():
+        return []
+    rows = np.isin(dance, np.flatnonzero(maybe))
+    seq = steps.loc[rows].groupby("choreography_id", sort=False)["cau"].agg(" ".join)
+    return [(text, ids) for text, ids in seq.groupby(seq).groups.items() if len(ids) > 1]
+
+
+def _revisions_with_steps(tables: _Tables) -> pd.MultiIndex:
+    """The distinct (choreography_id, revision) pairs of the steps, in the order they first occur."""
+    st = tables["steps"]
+    codes, ids = tables.step_dances
+    rev = st["revision"]
+    if (codes < 0).any() or rev.isna().any():  # empty key cells: let pandas handle them
+        return pd.MultiIndex.from_frame(st[["choreography_id", "revision"]].drop_duplicates())
+    r = rev.to_numpy(dtype=np.int64)
+    radix = int(r.max()) - int(r.min()) + 1
+    pairs = pd.unique(codes.astype(np.int64) * radix + (r - r.min()))
+    return pd.MultiIndex.from_arrays([ids.take(pairs // radix), pd.array(pairs % radix + r.min(), dtype=rev.dtype)], names=["choreography_id", "revision"])
+
+
 # -- stages ------------------------------------------------------------------------
 
 
-def _check_keys(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+def _check_keys(tables: _Tables, out: _Collector) -> None:
     for name, df in tables.items():
         pk = list(PRIMARY_KEYS[name])
         dup = df.duplicated(pk, keep=False).to_numpy()
@@ -250,40 +339,41 @@ def _check_keys(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
                 out.add("key.duplicate", name, k, f"{n} rows share the key {dict(zip(pk, key if isinstance(key, tuple) else (key,)))}", "give each row its own key or delete the copies")
 
     cl = tables["clips"]
-    for cau, g in cl.groupby("cau"):
-        if len(g) > 1:
-            desc = ", ".join(f"{r.clip_id}: {'no' if pd.isna(r.n_beats) else int(r.n_beats)} beats" for r in g.itertuples())
-            beats = set(g["n_beats"].dropna().astype(int))
-            if len(beats) > 1 or g["n_beats"].isna().any() or g["release_row"].notna().all():
-                out.add("dup.cau_clips", "clips", str(cau), f"CAU {cau} has {len(g)} clips ({desc}); the release keys clips by CAU name, so a lookup by name gets one of them arbitrarily", "keep one clip per CAU, or give the copies the same beats and mark which is preferred")
+    for cau, g in cl[cl.duplicated("cau", keep=False)].groupby("cau"):
+        desc = ", ".join(f"{r.clip_id}: {'no' if pd.isna(r.n_beats) else int(r.n_beats)} beats" for r in g.itertuples())
+        beats = set(g["n_beats"].dropna().astype(int))
+        if len(beats) > 1 or g["n_beats"].isna().any() or g["release_row"].notna().all():
+            out.add("dup.cau_clips", "clips", str(cau), f"CAU {cau} has {len(g)} clips ({desc}); the release keys clips by CAU name, so a lookup by name gets one of them arbitrarily", "keep one clip per CAU, or give the copies the same beats and mark which is preferred")
     rng = cl[cl.duplicated(["c3d_id", "start_frame", "end_frame"], keep=False)]
     for (c3d, s, e), g in rng.groupby(["c3d_id", "start_frame", "end_frame"]):
         out.add("dup.clip_range", "clips", ",".join(g["clip_id"]), f"clips {list(g['clip_id'])} all cover frames [{s}, {e}) of {c3d}", "delete the copies or fix their frame ranges")
 
-    ch, steps = _current(tables)
+    ch, steps = tables.current
     if len(steps):
-        seq = steps.groupby("choreography_id", sort=False)["cau"].agg(" ".join)
         names = ch.set_index("choreography_id")["name"]
-        for s, ids in seq.groupby(seq).groups.items():
-            if len(ids) > 1:
-                ns = sorted(names.reindex(ids).astype(str))
-                out.add("dup.dance_sequence", "choreographies", ns[0], f"dances {ns} have the same sequence of {len(s.split())} CAUs", "check whether one dance was copied from the other")
+        for text, ids in _dup_sequences(steps, tables):
+            ns = sorted(names.reindex(ids).astype(str))
+            out.add("dup.dance_sequence", "choreographies", ns[0], f"dances {ns} have the same sequence of {len(text.split())} CAUs", "check whether one dance was copied from the other")
     same = ch[ch.duplicated(["track_id", "annotator"], keep=False)]
     for (tr, who), g in same.groupby(["track_id", "annotator"]):
         out.add("dup.dance_same_track", "choreographies", ",".join(sorted(g["name"].astype(str))), f"annotator {who!r} has {len(g)} dances of track {tr}: {sorted(g['name'].astype(str))}", "keep one, or record them under different annotators")
 
 
-def _check_references(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
+def _check_references(tables: _Tables, out: _Collector) -> None:
     tracks, caus, c3d, cl = tables["tracks"], tables["caus"], tables["c3d_files"], tables["clips"]
     allch = tables["choreographies"]
-    ch, steps = _current(tables)
+    ch, steps = tables.current
     track_type = tracks.drop_duplicates("track_id").set_index("track_id")["dance_type"]
-    for r in ch.itertuples():
-        if r.track_id not in track_type.index:
+    exists = ch["track_id"].isin(track_type.index).to_numpy()
+    their = ch["track_id"].map(track_type).astype("string")
+    other = exists & (their != ch["dance_type"]).fillna(False).to_numpy(dtype=bool)
+    flagged = ~exists | other
+    for r, known_track in zip(ch[flagged].itertuples(), exists[flagged]):
+        if not known_track:
             out.add("ref.track", "choreographies", r.name, f"track {r.track_id!r} does not exist", "add the track or point the dance at an existing one")
-        elif track_type[r.track_id] != r.dance_type:
+        else:
             out.add("ref.dance_type", "choreographies", r.name, f"dance type is {r.dance_type!r} but track {r.track_id} is {track_type[r.track_id]!r}", "fix the dance type of the dance or of the track")
-    have = pd.MultiIndex.from_frame(tables["steps"][["choreography_id", "revision"]].drop_duplicates())
+    have = _revisions_with_steps(tables)
     revs = pd.MultiIndex.from_frame(allch[["choreography_id", "revision"]])
     for cid, rev in revs.difference(have):
         out.add("ref.no_steps", "choreographies", f"{cid} rev {rev}", f"revision {rev} of {cid} has no steps", "save the revision again with its steps")
@@ -293,10 +383,11 @@ def _check_references(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
 
     lib = caus.drop_duplicates("cau").set_index("cau")
     if len(steps):
-        known = steps["cau"].isin(lib.index).to_numpy()
+        codes, names = tables.step_caus
+        known = np.asarray(names.isin(lib.index), dtype=bool)[codes] & (codes >= 0)
         for r in steps[~known].itertuples():
             out.add("ref.cau", "steps", _step_key(r.name, r.position, r.cau), f"CAU {r.cau!r} is not in the CAU library", "add it to the library or fix the name")
-        ctype = steps["cau"].map(lib["dance_type"]).astype("string")
+        ctype = tables.map_step_cau(lib["dance_type"]).astype("string")
         wrong = (known & ctype.notna().to_numpy() & (ctype != steps["dance_type"]).fillna(False).to_numpy())
         for r, t in zip(steps[wrong].itertuples(), ctype[wrong]):
             out.add("ref.cau_type", "steps", _step_key(r.name, r.position, r.cau), f"CAU {r.cau} belongs to dance type {t!r}, the dance is {r.dance_type!r}", f"replace it with a {r.dance_type} CAU")
@@ -331,19 +422,20 @@ def _check_references(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
                 out.add("clip.overlap", "clips", r.clip_id, f"starts at frame {r.start_frame:g}, before an earlier clip of {c3d_id} ends at {prev_end:g} ({prev_end - r.start_frame:g} frames shared)", "move the boundary so the clips only touch")
 
 
-def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
-    ch, steps = _current(tables)
+def _check_time(tables: _Tables, out: _Collector) -> None:
+    ch, steps = tables.current
     if len(steps):
-        g = steps.groupby("choreography_id", sort=False)
-        pos_ok = (g.cumcount().to_numpy() == steps["position"].to_numpy())
-        for cid in steps.loc[~pos_ok, "choreography_id"].unique():
-            name = steps.loc[steps["choreography_id"] == cid, "name"].iloc[0]
+        starts, dance = tables.dance_groups
+        rank = np.arange(len(steps)) - starts[dance]  # the step's place in its dance
+        pos_ok = rank == steps["position"].to_numpy(dtype=np.int64, na_value=-1)
+        for name in steps.loc[~pos_ok].drop_duplicates("choreography_id")["name"]:
             out.add("time.position", "steps", str(name), "step positions are not 0, 1, 2, ... in order", "renumber the steps")
-        expected = g["n_beats"].cumsum().to_numpy() - steps["n_beats"].to_numpy()
-        first = g.cumcount().to_numpy() == 0
-        sb = steps["start_beat"].to_numpy()
-        bad = sb != expected
-        for i in np.flatnonzero(bad):
+        nb = steps["n_beats"].to_numpy(dtype=np.int64, na_value=0)
+        ends = np.cumsum(nb)
+        expected = ends - (ends - nb)[starts][dance] - nb  # beats of the earlier steps of the same dance
+        first = rank == 0
+        sb = steps["start_beat"].to_numpy(dtype=np.int64, na_value=-1)
+        for i in np.flatnonzero(sb != expected):
             r = steps.iloc[i]
             key = _step_key(r["name"], int(r["position"]), r["cau"])
             if first[i]:
@@ -352,34 +444,38 @@ def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
                 out.add("time.gap", "steps", key, f"starts at beat {r['start_beat']}, but the previous step ends at beat {expected[i]}: {sb[i] - expected[i]} beats uncovered", f"insert {sb[i] - expected[i]} NIL steps or move the step")
             else:
                 out.add("time.overlap", "steps", key, f"starts at beat {r['start_beat']}, but the previous step ends at beat {expected[i]}: {expected[i] - sb[i]} beats overlap", "shorten the previous step or move this one")
-        nil = (steps["cau"] == "NIL").to_numpy() & (steps["n_beats"].to_numpy() != 1)
+        codes, names = tables.step_caus
+        nil_code = names.get_indexer(["NIL"])[0]
+        nil = (codes == nil_code) & (nil_code >= 0) & (steps["n_beats"].to_numpy(dtype=np.int64, na_value=1) != 1)
         for r in steps[nil].itertuples():
             out.add("time.nil_beats", "steps", _step_key(r.name, r.position, r.cau), f"NIL lasts {r.n_beats} beats; NIL means 'wait one beat'", f"replace it with {r.n_beats} NIL steps of 1 beat")
 
     tracks = tables["tracks"].drop_duplicates("track_id").set_index("track_id")
-    for tid, d in tracks["duration_s"].dropna().items():
-        if d < MIN_AUDIO_S:
-            out.add("file.audio_short", "tracks", str(tid), f"audio lasts {d:.2f} s, shorter than the {MIN_AUDIO_S:.0f} s music window", "use a longer recording")
-    dur = ch["track_id"].map(tracks["duration_s"]).astype("Float64")
-    for r, d in zip(ch.itertuples(), dur):
-        if not pd.isna(r.end_s) and r.end_s <= r.start_s:
-            out.add("time.span", "choreographies", r.name, f"ends at {r.end_s:.2f} s, not after its start at {r.start_s:.2f} s", "fix start_s or end_s")
-        if pd.isna(d):
-            continue
-        if r.start_s >= d:
+    known = tracks["duration_s"].dropna()
+    for tid, d in known[known < MIN_AUDIO_S].items():
+        out.add("file.audio_short", "tracks", str(tid), f"audio lasts {d:.2f} s, shorter than the {MIN_AUDIO_S:.0f} s music window", "use a longer recording")
+    dur = ch["track_id"].map(tracks["duration_s"]).astype("Float64").to_numpy(dtype=float, na_value=np.nan)
+    start = ch["start_s"].to_numpy(dtype=float, na_value=np.nan)
+    end = ch["end_s"].to_numpy(dtype=float, na_value=np.nan)
+    for r in ch[end <= start].itertuples():  # NaN compares False: no end, no finding
+        out.add("time.span", "choreographies", r.name, f"ends at {r.end_s:.2f} s, not after its start at {r.start_s:.2f} s", "fix start_s or end_s")
+    starts_after = start >= dur
+    ends_after = ~starts_after & (end > dur + END_TOLERANCE_S)
+    for r, d, late_start in zip(ch[starts_after | ends_after].itertuples(), dur[starts_after | ends_after], starts_after[starts_after | ends_after]):
+        if late_start:
             out.add("time.beyond_audio", "choreographies", r.name, f"starts at {r.start_s:.2f} s but the audio of {r.track_id} ends at {d:.2f} s", "fix the start or the track's audio")
-        elif not pd.isna(r.end_s) and r.end_s > d + END_TOLERANCE_S:
+        else:
             out.add("time.beyond_audio", "choreographies", r.name, f"ends at {r.end_s:.2f} s but the audio of {r.track_id} decodes to {d:.2f} s ({r.end_s - d:.2f} s beyond)", "replace the audio with the complete file, or shorten the dance")
 
-    bpm, medians = _type_tempo(ch, steps)
-    for r in ch.itertuples():
-        b, med = bpm.get(r.choreography_id), medians.get(r.dance_type)
-        if b is None or pd.isna(b) or med is None:
-            continue
-        ratio = float(b) / med
-        if ratio > TEMPO_TOLERANCE or ratio < 1 / TEMPO_TOLERANCE:
-            n = int(steps.loc[steps["choreography_id"] == r.choreography_id, "n_beats"].sum())
-            out.add("time.tempo", "choreographies", r.name, f"{n} beats in {r.end_s - r.start_s:.1f} s imply {float(b):.1f} bpm, {ratio:.2f}x the {med:.1f} bpm median of dance type {r.dance_type}; {_tempo_verdict(ratio)}", "recount the beats of each step, or check start_s and end_s")
+    bpm, medians = tables.type_tempo
+    b = bpm.reindex(ch["choreography_id"]).to_numpy(dtype=float, na_value=np.nan)
+    med = ch["dance_type"].map(medians).to_numpy(dtype=float, na_value=np.nan)
+    ratio = b / med
+    off = (ratio > TEMPO_TOLERANCE) | (ratio < 1 / TEMPO_TOLERANCE)
+    budget = tables.budget
+    for r, bv, mv, q in zip(ch[off].itertuples(), b[off], med[off], ratio[off]):
+        n = int(budget[r.choreography_id])
+        out.add("time.tempo", "choreographies", r.name, f"{n} beats in {r.end_s - r.start_s:.1f} s imply {bv:.1f} bpm, {q:.2f}x the {mv:.1f} bpm median of dance type {r.dance_type}; {_tempo_verdict(q)}", "recount the beats of each step, or check start_s and end_s")
 
     beats = tables["beats"]
     if len(beats):
@@ -391,14 +487,13 @@ def _check_time(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
             d = tracks["duration_s"].get(tid)
             if d is not None and not pd.isna(d) and tm.size and tm[-1] > d + END_TOLERANCE_S:
                 out.add("time.grid_beyond_audio", "beats", f"{tid}/{grid}", f"last beat at {tm[-1]:.2f} s, the audio ends at {d:.2f} s", "delete the beats after the end")
-        _check_grid_budget(ch, steps, grids, out)
+        _check_grid_budget(ch, tables.budget, grids, out)
 
 
-def _check_grid_budget(ch: pd.DataFrame, steps: pd.DataFrame, grids: pd.DataFrame, out: _Collector) -> None:
+def _check_grid_budget(ch: pd.DataFrame, budget: pd.Series, grids: pd.DataFrame, out: _Collector) -> None:
     """Once a grid exists: place each dance on it (dataset.music.align) and report a poor fit."""
     from dataset.music.align import align_dance
 
-    budget = steps.groupby("choreography_id")["n_beats"].sum()
     chosen = {}
     for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
         if grid == "corrected" or tid not in chosen:
@@ -441,12 +536,12 @@ def _report_start(r, a: "Alignment", grid: str, tm: np.ndarray, out: _Collector)
         out.add("align.start_off_grid", "choreographies", r.name, f"{lead}, and does not fit the grid from there ({fit_text}): its first beat cannot be placed", "check the start time, the steps' beats and the grid (see time.grid_budget)")
 
 
-def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
-    ch, steps = _current(tables)
-    clip = _first_clip(tables)
+def _check_agreement(tables: _Tables, out: _Collector) -> None:
+    ch, steps = tables.current
+    clip = tables.first_clip
     lib = tables["caus"].drop_duplicates("cau").set_index("cau")
     if len(steps):
-        cb = steps["cau"].map(clip["n_beats"]).astype("Float64")
+        cb = tables.map_step_cau(clip["n_beats"]).astype("Float64")
         differ = (cb.notna() & (cb != steps["n_beats"].astype("Float64"))).to_numpy(dtype=bool)
         sub = steps[differ].assign(_cb=cb[differ])
         for (cau, nb, cbv), g in sub.groupby(["cau", "n_beats", "_cb"]):
@@ -457,7 +552,7 @@ def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
     for cau, r in both.iterrows():
         if not pd.isna(r["n_beats"]) and not pd.isna(r["clip_beats"]) and r["n_beats"] != r["clip_beats"]:
             out.add("agree.library_beats", "caus", str(cau), f"the library says {int(r['n_beats'])} beats, clip {r['clip_id']} {int(r['clip_beats'])}", "make the library's beats agree with the clip")
-    _, medians = _type_tempo(ch, steps)
+    _, medians = tables.type_tempo
     cl = tables["clips"]
     ctype = cl["cau"].map(lib["dance_type"])
     for r, dt in zip(cl.itertuples(), ctype):
@@ -471,14 +566,23 @@ def _check_agreement(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
         out.add("empty.cell", "clips", r.clip_id, f"clip of {r.cau} in {r.c3d_id} has no beat count", "fill in the beats the clip lasts")
 
 
-def _check_coverage(tables: dict[str, pd.DataFrame], out: _Collector) -> None:
-    _, steps = _current(tables)
+def _check_coverage(tables: _Tables, out: _Collector) -> None:
+    _, steps = tables.current
     lib = tables["caus"].drop_duplicates("cau").set_index("cau")
     files = tables["c3d_files"].drop_duplicates("c3d_id").set_index("c3d_id")
     cl = tables["clips"]
     usable_file = cl["c3d_id"].map(files["sha256"]).notna() & cl["n_beats"].notna() & (cl["end_frame"] > cl["start_frame"])
     usable = set(cl.loc[usable_file.to_numpy(dtype=bool), "cau"])
-    uses = steps.groupby("cau").agg(n=("position", "size"), dances=("name", "nunique")) if len(steps) else pd.DataFrame(columns=["n", "dances"])
+    codes, names = tables.step_caus
+    starts, dance = tables.dance_groups
+    dance_names = pd.factorize(steps["name"].iloc[starts])[0][dance]  # a dance's name is on each of its steps
+    n = np.bincount(codes[codes >= 0], minlength=len(names))
+    both = (codes >= 0) & (dance_names >= 0)
+    radix = int(dance_names.max(initial=0)) + 1
+    pairs = pd.unique(codes[both].astype(np.int64) * radix + dance_names[both])  # distinct (CAU, dance name)
+    dances = np.bincount(pairs // radix, minlength=len(names))
+    uses = pd.DataFrame({"n": n, "dances": dances}, index=names).sort_index()  # as steps.groupby("cau"): by name
+    uses = uses[uses["n"] > 0]
     for cau, u in uses.iterrows():
         if cau not in lib.index:
             continue
