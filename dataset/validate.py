@@ -215,9 +215,9 @@ class _Tables(dict):
         st = self["steps"]
         codes, ids = self.step_dances
         ch_row = pd.Index(ch["choreography_id"]).get_indexer(ids)  # (n_ids,) row in ch, -1 if none
-        at = np.where(codes >= 0, ch_row[codes], -1)
+        at = np.where(codes >= 0, np.r_[ch_row, -1][codes], -1)
         rev = st["revision"].to_numpy(dtype=float, na_value=np.nan)
-        ch_rev = ch["revision"].to_numpy(dtype=float, na_value=np.nan)
+        ch_rev = np.r_[ch["revision"].to_numpy(dtype=float, na_value=np.nan), np.nan]  # at == -1 reads the NaN
         keep = np.flatnonzero((at >= 0) & (rev == ch_rev[at]))
         id_rank = np.empty(len(ids), np.int64)
         id_rank[np.argsort(ids.to_numpy(dtype=object), kind="stable")] = np.arange(len(ids))

@@ -55,6 +55,15 @@ def test_current_steps_are_the_merge_in_dance_order(t):
     pd.testing.assert_frame_equal(got, want)
 
 
+def test_steps_without_any_choreography_have_no_current_steps():
+    ch = pd.DataFrame({"choreography_id": [], "revision": [], "name": [], "track_id": [], "dance_type": []}).astype(
+        {"choreography_id": "string", "name": "string", "track_id": "string", "dance_type": "string", "revision": "Int64"})
+    steps = pd.DataFrame({"choreography_id": ["GHOST"], "revision": [1], "position": [0], "cau": ["NIL"]}).astype(
+        {"choreography_id": "string", "cau": "string", "revision": "Int64", "position": "Int64"})
+    _, cur = _Tables({"choreographies": ch, "steps": steps}).current
+    assert cur.empty and list(cur.columns) == ["choreography_id", "revision", "position", "cau", "name", "dance_type", "track_id"]
+
+
 @settings(max_examples=200, deadline=None)
 @given(tables())
 def test_shared_sequences_are_those_of_the_joined_names(t):
