@@ -8,6 +8,7 @@ kept here, with the other revision, until the user merges, keeps theirs or keeps
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -28,6 +29,26 @@ class Conflict:
 
 
 @dataclass
+class Pending:
+    """An edit held until the editor answers a question about it."""
+
+    action: str  # 'do' or 'undo'
+    arg: object  # the Op for 'do'; redo (bool) for 'undo'
+    question: str
+    for_dance: bool  # the question is about editing this dance at all (asked once per tab), not about this edit
+
+
+@dataclass
+class Burst:
+    """Consecutive autosaves by one person on one dance: they fold into the newest revision (see annotation.fold_burst)."""
+
+    revision: int  # the burst's revision so far
+    annotator: str
+    last_at: float  # time.monotonic() of its last save
+    edits: list[str] = field(default_factory=list)
+
+
+@dataclass
 class Edit:
     """The state of one dance in this tab."""
 
@@ -38,7 +59,8 @@ class Edit:
     last_message: str = ""
     errors: list[str] = field(default_factory=list)
     consent: bool = False  # the editor agreed to edit a dance that is not their own draft (asked once per tab)
-    pending: tuple | None = None  # ('do', op) or ('undo', redo): the edit waiting for that agreement
+    pending: Pending | None = None
+    burst: Burst | None = None
 
 
 def key(cid: str) -> str:
@@ -50,10 +72,22 @@ def load(cid: str, revision: int, specs: Specs) -> Edit:
     e: Edit | None = st.session_state.get(key(cid))
     if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None and e.pending is None):
         # Nothing unsaved here: follow the dataset (another tab or annotator saved) and keep undo only when it is ours.
-        # An edit waiting for the editor's agreement was made on the revision shown: it stays on it (a conflict if it moved).
+        # An edit waiting for the editor's answer was made on the revision shown: it stays on it (a conflict if it moved).
         e = Edit(cid, revision, History.start(specs) if e is None or e.history.present != specs else e.history)
         st.session_state[key(cid)] = e
     return e
+
+
+def end_burst(cid: str) -> None:
+    """The editor moved on (another dance, a manual save, a submission): the next edit starts a new revision."""
+    e: Edit | None = st.session_state.get(key(cid))
+    if e is not None:
+        e.burst = None
+
+
+def unsaved() -> list[str]:
+    """The dances with edits in this tab that are not in the dataset."""
+    return [v.choreography_id for k, v in st.session_state.items() if str(k).startswith("edit:") and isinstance(v, Edit) and v.history.dirty]
 
 
 @dataclass(frozen=True)
@@ -73,6 +107,11 @@ def _conflict(ds, e: Edit, exc: ConflictError) -> None:
 
 def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     """Write the present steps as a draft revision; on a conflict keep them and record the other revision."""
+    e.burst = None
+    return _write(ds, e, ctx, comment)
+
+
+def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     try:
         rev = annotation.save_draft(ds, e.choreography_id, e.base_revision, e.history.present, ctx.annotator, comment,
                                     ctx.grid_times_s, ctx.offset_beat)
@@ -88,35 +127,72 @@ def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     return True
 
 
-def _held(e: Edit, ctx: SaveContext, pending: tuple) -> bool:
-    """Hold the edit until the editor agrees, when editing this dance needs agreement and none was given yet."""
-    if ctx.ask is None or e.consent:
+def autosave_edit(ds, e: Edit, ctx: SaveContext, what: str, now_s: float | None = None) -> bool:
+    """Save one edit at once; within a burst (same person, under BURST_S since the last) it replaces the burst's revision.
+
+    Every edit is written when it is made, so closing the tab loses nothing, and
+    the history holds one revision per burst rather than one per click.
+    """
+    now = time.monotonic() if now_s is None else now_s
+    b = e.burst
+    folding = (b is not None and b.revision == e.base_revision and annotation.same_person(b.annotator, ctx.annotator)
+               and now - b.last_at < annotation.BURST_S)
+    edits = (b.edits if folding else []) + [what]
+    shown = edits if len(edits) <= 4 else edits[:1] + [f"... {len(edits) - 3} more ..."] + edits[-2:]
+    comment = "autosave: " + ("; ".join(shown) if len(edits) == 1 else f"{len(edits)} edits: " + "; ".join(shown))
+    previous = e.base_revision
+    if not _write(ds, e, ctx, comment):
+        e.burst = None
         return False
-    e.pending = pending
+    if folding:
+        try:
+            annotation.fold_burst(ds, e.choreography_id, previous, e.base_revision, ctx.annotator)
+        except DatasetError:  # the lock was busy: the burst's revisions simply both stay
+            pass
+    e.burst = Burst(e.base_revision, ctx.annotator, now, edits)
+    e.last_message = f"saved revision {e.base_revision}: autosave: {what}" + (f" ({len(edits)} edits in this revision)" if len(edits) > 1 else "")
     return True
 
 
-def consent(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
-    """The editor's answer to :attr:`SaveContext.ask`: apply the held edit (and the next ones), or drop it."""
+def _held(e: Edit, ctx: SaveContext, action: str, arg, before: Specs) -> bool:
+    """Hold the edit and ask first: editing a dance that is not the editor's own draft, or padding a dance with waits."""
+    if ctx.ask is not None and not e.consent:
+        e.pending = Pending(action, arg, ctx.ask, True)
+        return True
+    if action == "do" and isinstance(arg, Place):
+        total = sum(x.n_beats for x in before)
+        if arg.beat > total:
+            n = arg.beat - total
+            e.pending = Pending(action, arg, f"Beat {arg.beat} is past the end of the dance (beat {total}): placing {arg.cau} there "
+                                             f"adds {n} NIL wait{'s' if n != 1 else ''} before it.", False)
+            return True
+    return False
+
+
+def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
+    """The editor's answer to the held edit's question: apply it (and, for a dance question, the next edits too), or drop it."""
     e: Edit = st.session_state[key(cid)]
-    pending, e.pending = e.pending, None
-    if not yes or pending is None:
-        e.last_message = "nothing changed" if pending is not None else e.last_message
+    p, e.pending = e.pending, None
+    if p is None:
         return
-    e.consent = True
-    if pending[0] == "do":
-        do(ds, cid, pending[1], ctx, autosave)
+    if not yes:
+        e.last_message = f"not done: {describe(p.arg) if p.action == 'do' else ('redo' if p.arg else 'undo')}"
+        return
+    if p.for_dance:
+        e.consent = True
+    if p.action == "do":
+        do(ds, cid, p.arg, ctx, autosave, asked=not p.for_dance)
     else:
-        undo(ds, cid, ctx, autosave, redo=pending[1])
+        undo(ds, cid, ctx, autosave, redo=bool(p.arg))
 
 
-def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool) -> None:
+def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = False) -> None:
     """Apply an edit (button callback); autosave writes it as a draft revision at once."""
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
-    if _held(e, ctx, ("do", op)):
-        return
     before = e.history.present
+    if not asked and _held(e, ctx, "do", op, before):
+        return
     try:
         e.history = e.history.do(op)
     except EditError as exc:
@@ -127,13 +203,13 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool) -> None:
         # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
         st.session_state["at_beat"] = editing.placed_start(before, op) + op.n_beats
     if autosave and e.conflict is None and ctx.annotator:
-        save(ds, e, ctx, f"autosave: {describe(op)}")
+        autosave_edit(ds, e, ctx, describe(op))
 
 
 def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> None:
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
-    if _held(e, ctx, ("undo", redo)):
+    if _held(e, ctx, "undo", redo, e.history.present):
         return
     label = e.history.redo_label if redo else e.history.undo_label
     try:
@@ -141,9 +217,13 @@ def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> 
     except EditError as exc:
         e.errors.append(str(exc))
         return
+    # The beat cursor goes back to where the undone (or redone) step was, as a text editor's caret does.
+    h = e.history
+    op = h.ops[h.cursor - 1] if redo else h.ops[h.cursor]
+    st.session_state["at_beat"] = editing.op_beat(h.states[h.cursor - 1] if redo else h.present, op, after=redo)
     e.last_message = f"{'redo' if redo else 'undo'}: {label}"
     if autosave and e.conflict is None and ctx.annotator and e.history.dirty:
-        save(ds, e, ctx, f"autosave: {e.last_message}")
+        autosave_edit(ds, e, ctx, f"{'redo' if redo else 'undo'}: {label}")
 
 
 def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:

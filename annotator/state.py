@@ -61,22 +61,95 @@ def report() -> Report:
 # -- who is working ------------------------------------------------------------------------
 
 
-def annotator_box() -> str:
-    """The sidebar's name field: asked once per browser tab and kept in the URL, so a reload keeps it."""
-    if "annotator" not in st.session_state:
-        st.session_state["annotator"] = st.query_params.get("annotator", "")
+def person_box() -> tuple[str, bool]:
+    """The sidebar's name and autosave choice, drawn by the app on every page.
+
+    Both live in this tab's session (so Annotate -> Library -> Annotate keeps them) and
+    in the URL (so a reload or a shared link keeps them): ``?annotator=Ana+Ruiz&autosave=off``.
+    """
+    ss, qp = st.session_state, st.query_params
+    if "_who" not in ss:
+        ss["_who"] = qp.get("annotator", "").strip()
+        ss["_autosave"] = qp.get("autosave", "on") != "off"
+    # Seeded from the tab's copy whenever Streamlit has dropped the widgets' own state.
+    ss.setdefault("annotator", ss["_who"])
+    ss.setdefault("autosave", ss["_autosave"])
     name = st.sidebar.text_input("Your name", key="annotator", help="Recorded on every revision you save",
                                  placeholder="e.g. Ana Ruiz").strip()
+    auto = st.sidebar.toggle("Autosave every edit", key="autosave",
+                             help="Each edit is saved at once as a draft revision (a burst of edits within a minute is one "
+                                  "revision), so closing the tab loses nothing")
+    ss["_who"], ss["_autosave"] = name, bool(auto)
     if name:
-        st.query_params["annotator"] = name
+        qp["annotator"] = name
         st.sidebar.caption(f"Saving as **{name}**")
     else:
+        qp.pop("annotator", None)
         st.sidebar.warning("Enter your name to edit: every revision records who wrote it.")
-    return name
+    if auto:
+        qp.pop("autosave", None)
+    else:
+        qp["autosave"] = "off"
+    return name, bool(auto)
 
 
 def annotator() -> str:
-    return str(st.session_state.get("annotator", "")).strip()
+    return str(st.session_state.get("_who", st.session_state.get("annotator", ""))).strip()
+
+
+def autosave() -> bool:
+    return bool(st.session_state.get("_autosave", True))
+
+
+def person_params() -> dict[str, str]:
+    """The URL parameters that carry the person's context to another page."""
+    ss = st.session_state
+    name = str(ss.get("annotator", ss.get("_who", st.query_params.get("annotator", "")))).strip()
+    auto = ss.get("autosave", ss.get("_autosave", st.query_params.get("autosave", "on") != "off"))
+    out = {"annotator": name} if name else {}
+    if not auto:
+        out["autosave"] = "off"
+    return out
+
+
+PAGE_FILES = {"annotate": "screens/annotate.py", "library": "screens/library.py", "tracks": "screens/tracks.py"}
+
+
+def open_link(link: str, table_key: str) -> None:
+    """Go to ``link`` ("annotate?track=W-3&dance=D") in this tab, keeping the name and autosave choice.
+
+    ``table_key`` is the session key of the counter naming the table the row was
+    chosen in; bumping it gives the table a fresh key, so its selection does not
+    send the user away again when they come back.
+    """
+    from urllib.parse import parse_qsl
+
+    page, _, query = link.partition("?")
+    params = dict(parse_qsl(query))
+    st.session_state[table_key] = st.session_state.get(table_key, 0) + 1
+    if page == "annotate":
+        st.session_state["_open"] = params
+    st.switch_page(PAGE_FILES[page], query_params={**params, **person_params()})
+
+
+UNLOAD_GUARD_JS = """
+<script>
+// Installed once per tab; asks before unload while the page shows the unsaved-edits marker.
+if (!window.__choreoGuard) {
+  window.__choreoGuard = true;
+  window.addEventListener('beforeunload', (ev) => {
+    if (document.querySelector('.choreo-unsaved')) { ev.preventDefault(); ev.returnValue = ''; }
+  });
+}
+</script>
+"""
+
+
+def unload_guard(unsaved: list[str]) -> None:
+    """Make the browser ask before a reload or close drops edits that are not saved (page changes inside the app keep them)."""
+    st.sidebar.html(UNLOAD_GUARD_JS, unsafe_allow_javascript=True)
+    if unsaved:
+        st.sidebar.html(f'<div class="choreo-unsaved" style="font-size:0.8em;color:#b26b00">unsaved edits: {", ".join(unsaved)}</div>')
 
 
 # -- grids and features, cached per revision -----------------------------------------------

@@ -174,13 +174,14 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         if not autosave:
             st.button("Save draft" + (" (unsaved changes)" if e.history.dirty else ""), key="btn_save", disabled=not (can and e.history.dirty),
                       on_click=lambda: session.save(ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)))
-        if e.pending is not None and ctx.ask:
-            what = editing.describe(e.pending[1]) if e.pending[0] == "do" else ("redo" if e.pending[1] else "undo")
-            st.warning(f"{ctx.ask} Go ahead with \"{what}\"?", icon="✋")
+        if e.pending is not None:
+            p = e.pending
+            what = editing.describe(p.arg) if p.action == "do" else ("redo" if p.arg else "undo")
+            st.warning(f"{p.question} Go ahead with \"{what}\"?", icon="✋")
             y, n_ = st.columns(2)
-            y.button("Yes, edit this dance", key="consent_yes", type="primary", width="stretch",
-                     on_click=session.consent, args=(ds, cid, ctx, autosave, True))
-            n_.button("Cancel", key="consent_no", width="stretch", on_click=session.consent, args=(ds, cid, ctx, autosave, False))
+            y.button("Yes, edit this dance" if p.for_dance else "Yes, add the waits", key="consent_yes", type="primary", width="stretch",
+                     on_click=session.answer, args=(ds, cid, ctx, autosave, True))
+            n_.button("Cancel", key="consent_no", width="stretch", on_click=session.answer, args=(ds, cid, ctx, autosave, False))
         elif ctx.ask and not e.consent:
             st.caption(f"✋ {ctx.ask} You will be asked before the first edit.")
         for msg in e.errors:

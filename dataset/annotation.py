@@ -135,6 +135,38 @@ def save_draft(ds: Dataset, choreography_id: str, base_revision: int, specs: Spe
                          end_s=_end_s(grid_times_s, offset_beat, specs))
 
 
+BURST_S = 60.0  # consecutive autosaves by one person closer than this fold into one revision
+
+
+def fold_burst(ds: Dataset, choreography_id: str, previous: int, latest_revision: int, annotator: str) -> bool:
+    """Drop ``previous``, the earlier revision of one person's burst of autosaves, now that ``latest_revision`` holds its steps.
+
+    A burst of edits (one person, one dance, seconds apart) becomes one revision in
+    the history, while every edit is still written at once. Only a draft written by
+    the same person and followed directly by their newer revision is dropped, so
+    nothing anyone else saved, submitted or reviewed is touched; if anything else
+    happened in between, both stay and False is returned.
+    """
+    with ds.transaction(f"{choreography_id}: revision {latest_revision} by {annotator} folds revision {previous}") as txn:
+        ch = txn.read("choreographies")
+        mine = ch[ch["choreography_id"] == choreography_id].set_index("revision")
+        if previous not in mine.index or latest_revision not in mine.index or int(mine.index.max()) != latest_revision:
+            return False
+        earlier = mine.loc[mine.index[mine.index < latest_revision]]
+        prev, new = mine.loc[previous], mine.loc[latest_revision]
+        if int(earlier.index.max()) != previous or earlier.index.min() == previous:
+            return False  # another revision in between, or the dance's first revision: keep it
+        if not (same_person(str(prev["annotator"]), annotator) and same_person(str(new["annotator"]), annotator)):
+            return False
+        if str(prev["status"]) != "draft" or not str(prev["comment"] or "").startswith("autosave"):
+            return False
+        drop = (ch["choreography_id"] == choreography_id) & (ch["revision"] == previous)
+        txn.write("choreographies", ch[~drop].reset_index(drop=True))
+        st = txn.read("steps")
+        txn.write("steps", st[~((st["choreography_id"] == choreography_id) & (st["revision"] == previous))].reset_index(drop=True))
+    return True
+
+
 def submit(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str | None = None,
            grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
     """Append the steps as a submitted revision, for a reviewer to approve or send back."""

@@ -180,6 +180,22 @@ def placed_start(specs: Sequence[StepSpec], op: Place) -> int:
     return int(step_start_beats(counts)[k]) if k is not None else op.beat
 
 
+def op_beat(specs: Sequence[StepSpec], op: Op, after: bool = False) -> int:
+    """The dance beat an edit acts at in ``specs`` (the step list it applies to): where a beat cursor goes back to on undo.
+
+    ``after``: for :class:`Place`, the beat just past the placed step (where the next
+    placement usually goes), as after doing or redoing it.
+    """
+    counts = [x.n_beats for x in specs]
+    starts = step_start_beats(counts)
+    total = int(sum(counts))
+    if isinstance(op, Place):
+        b = placed_start(specs, op)
+        return b + op.n_beats if after else b
+    k = op.index if isinstance(op, (Insert, InsertNil)) else op.start
+    return int(starts[k]) if 0 <= k < len(counts) else total
+
+
 def describe(op: Op) -> str:
     """The edit in words, for history comments and the undo button."""
     if isinstance(op, Place):

@@ -10,9 +10,7 @@ from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
 from dataset.records import DANCE_TYPES
 from dataset.store import DatasetError
 
-who = state.annotator_box()
-autosave = st.sidebar.toggle("Autosave every edit", value=True, key="autosave",
-                             help="Each edit is saved at once as a draft revision, so closing the tab loses nothing")
+who, autosave = state.annotator(), state.autosave()
 ds = state.dataset()
 t = state.tables()
 tracks = t["tracks"].sort_values("track_id")
@@ -27,6 +25,11 @@ first_run = not st.session_state.get("_annotate_opened")
 st.session_state["_annotate_opened"] = True
 if first_run and st.query_params.get("track") in track_ids:
     st.session_state["track"] = st.query_params.get("track")
+opened = st.session_state.pop("_open", None)  # a row chosen on Tracks or Validate, in this tab
+if opened and opened.get("track") in track_ids:
+    st.session_state["track"] = opened["track"]
+    if opened.get("dance"):
+        st.session_state["_dance_next"] = opened["dance"]
 c1, c2 = st.columns([1, 2])
 track_id = c1.selectbox("Track", track_ids, key="track",
                         format_func=lambda k: f"{k} - {tracks.set_index('track_id').loc[k, 'title']}")
@@ -46,11 +49,10 @@ creators = annotation.creators(ch_all)
 labels = {str(r.choreography_id): (str(r.name) if str(r.name) == str(r.choreography_id) else f"{r.name} ({r.choreography_id})")
           + f" - by {creators.get(str(r.choreography_id), r.annotator)}" for r in mine.itertuples()}
 by_name = {str(n): str(c) for n, c in zip(mine["name"], mine["choreography_id"])}
-wanted = st.query_params.get("dance")
-if first_run and wanted is not None and (wanted in cids or wanted in by_name):
-    st.session_state["dance"] = wanted if wanted in cids else by_name[wanted]
-if "_dance_next" in st.session_state:
-    st.session_state["dance"] = st.session_state.pop("_dance_next")
+wanted = st.query_params.get("dance") if first_run else None
+nxt = st.session_state.pop("_dance_next", None) or wanted  # just created, or asked for by a link
+if nxt is not None and (nxt in cids or nxt in by_name):
+    st.session_state["dance"] = nxt if nxt in cids else by_name[nxt]
 if st.session_state.get("dance") not in cids + [NEW]:
     st.session_state.pop("dance", None)
 dance = c2.selectbox("Dance", cids + [NEW], key="dance", format_func=lambda c: labels.get(c, c))
@@ -81,6 +83,9 @@ if dance == NEW:
 row = mine[mine["choreography_id"] == dance].iloc[0]
 cid, rev = str(row["choreography_id"]), int(row["revision"])
 st.query_params["dance"] = cid
+if st.session_state.get("_editing") not in (None, cid):
+    session.end_burst(st.session_state["_editing"])  # switching dance ends a burst of edits: the next edit is a new revision
+st.session_state["_editing"] = cid
 saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
 e = session.load(cid, rev, saved_specs)
 specs = e.history.present

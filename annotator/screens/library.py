@@ -11,7 +11,7 @@ from dataset.mocap.plot import animation_figure
 from dataset.store import DatasetError
 from dataset.uploads import MAX_C3D_BYTES, add_c3d_upload
 
-who = state.annotator_box()
+who = state.annotator()
 ds = state.dataset()
 t = state.tables()
 st.title("Library")

@@ -27,14 +27,16 @@ else:
     shown["status"] = shown["status"].map(badge)
     shown["checks"] = [("⛔ " + str(e) + " errors" if e else "") + (" ⚠️ " + str(w) + " warnings" if w else "") or "✅ clean"
                        for e, w in zip(shown["errors"], shown["warnings"])]
-    shown["open"] = ["annotate?track=" + t for t in shown["track"]]
-    st.dataframe(
-        shown[["track", "type", "title", "length_s", "tempo_bpm", "grid", "dances", "status", "annotators", "checks", "audio", "open"]],
-        hide_index=True, width="stretch", key="tracks_table",
+    n = st.session_state.get("_tracks_table_n", 0)
+    ev = st.dataframe(
+        shown[["track", "type", "title", "length_s", "tempo_bpm", "grid", "dances", "status", "annotators", "checks", "audio"]],
+        hide_index=True, width="stretch", key=f"tracks_table_{n}", on_select="rerun", selection_mode="single-row",
         column_config={"length_s": st.column_config.NumberColumn("length [s]", format="%.1f"),
-                       "tempo_bpm": st.column_config.NumberColumn("tempo [bpm]", format="%.1f"),
-                       "open": st.column_config.LinkColumn("annotate", display_text="open")},
+                       "tempo_bpm": st.column_config.NumberColumn("tempo [bpm]", format="%.1f")},
     )
+    st.caption("Choose a track's row to annotate it.")
+    if ev.selection.rows:
+        state.open_link("annotate?track=" + str(shown.iloc[ev.selection.rows[0]]["track"]), "_tracks_table_n")
 
 st.subheader("Add music")
 with st.form("add_track", clear_on_submit=True):

@@ -220,3 +220,70 @@ def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     at.switch_page("screens/validate.py").run()
     ok(at)
     assert "annotate?track=T-7&dance=DANCE_T_7" in set(at.dataframe[0].value["open"])
+
+
+def test_name_and_autosave_survive_page_changes(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana Ruiz")
+    at.sidebar.toggle(key="autosave").set_value(False).run()
+    for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+        assert at.sidebar.text_input(key="annotator").value == "Ana Ruiz" and at.sidebar.toggle(key="autosave").value is False
+    assert at.query_params["annotator"] in ("Ana Ruiz", ["Ana Ruiz"]) and at.query_params["autosave"] in ("off", ["off"])
+    assert at.button(key="btn_save")  # autosave off: the Save draft button is there
+
+
+def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params.update({"annotator": "Bo", "autosave": "off"})
+    ok(at.run())
+    assert at.sidebar.text_input(key="annotator").value == "Bo" and at.sidebar.toggle(key="autosave").value is False
+
+
+def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    cid = "DANCE_W_demo-waltz_Bea"
+    for cau in ("W-1-1", "W-2-1", "W-1-1", "W-4-1"):
+        at.selectbox(key="palette_cau").select(cau).run()
+        ok(at.button(key="btn_place").click().run())
+    ok(at.button(key="btn_undo").click().run())
+    h = history(demo, cid)
+    assert len(h) == 2 and h.iloc[-1]["comment"].startswith("autosave: 5 edits: place W-1-1 (3 beats) at beat 1;")
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
+    at.session_state[session_key(cid)].burst.last_at -= 3600  # an hour later: a new burst, a new revision
+    ok(at.button(key="btn_nil").click().run())
+    assert len(history(demo, cid)) == 3
+    at.selectbox(key="dance").select("DEMO_W_1").run()  # switching dance ends the burst too
+    at.selectbox(key="dance").select(cid).run()
+    ok(at.button(key="btn_nil").click().run())
+    assert len(history(demo, cid)) == 4
+
+
+def session_key(cid: str) -> str:
+    from annotator.session import key
+
+    return key(cid)
+
+
+def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    cid = "DANCE_W_demo-waltz_Bea"
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    ok(at.button(key="btn_place").click().run())  # at beat 1, the end of the new dance's one NIL
+    assert at.number_input(key="at_beat").value == 4
+    ok(at.button(key="btn_undo").click().run())
+    assert at.number_input(key="at_beat").value == 1
+    ok(at.button(key="btn_redo").click().run())
+    assert at.number_input(key="at_beat").value == 4
+    at.number_input(key="at_beat").set_value(9).run()
+    ok(at.button(key="btn_place").click().run())
+    assert any("Beat 9 is past the end of the dance (beat 4): placing W-1-1 there adds 5 NIL waits" in w.value for w in at.warning)
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"]
+    ok(at.button(key="consent_yes").click().run())
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]

@@ -11,6 +11,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -307,4 +308,52 @@ def test_screenshots_of_the_other_pages(server, browser, path, title):
         page.wait_for_timeout(500)
     assert not page.locator('[data-testid="stException"]').count()
     shot(page, title.lower())
+    page.context.close()
+
+
+def test_the_persons_context_stays_across_pages_links_and_reloads(server, browser):
+    url, ds = server
+    page = page_of(browser, f"{url}/tracks?annotator=Cleo")
+    table = page.locator('[data-testid="stDataFrame"]').first
+    table.locator("canvas").first.wait_for()
+    page.wait_for_timeout(500)
+    box = table.locator("canvas").first.bounding_box()
+    page.mouse.click(box["x"] + 16, box["y"] + 35 + 17)  # the selection box of the first row (demo-waltz)
+    try:
+        page.get_by_role("heading", name="Annotate").first.wait_for()
+    except Exception:
+        shot(page, "failure")
+        raise
+    settle(page)
+    assert "/annotate" in page.url and "annotator=Cleo" in page.url and "track=demo-waltz" in page.url  # same tab, name kept
+    assert "demo-waltz" in selected(page, "Track")
+    page.get_by_text("Autosave every edit").click()  # off
+    settle(page)
+    for name in ("Library", "Annotate"):
+        page.locator('[data-testid="stSidebar"]').get_by_role("link", name=name, exact=True).click()
+        settle(page)
+    assert page.get_by_label("Your name", exact=True).input_value() == "Cleo"
+    assert page.get_by_label("Autosave every edit", exact=True).is_checked() is False
+    page.wait_for_url(re.compile("annotator=Cleo.*autosave=off|autosave=off.*annotator=Cleo"))
+    page.reload()
+    settle(page)
+    page.get_by_text("Saving as Cleo").wait_for()
+    from playwright.sync_api import expect
+
+    expect(page.get_by_label("Your name", exact=True)).to_have_value("Cleo", timeout=5000)
+    assert page.get_by_label("Autosave every edit", exact=True).is_checked() is False
+    # An unsaved edit: closing or reloading the tab asks first.
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    click(page, "Insert NIL")
+    page.get_by_role("button", name=re.compile("Save draft \\(unsaved changes\\)")).wait_for()
+    shot(page, "annotate-unsaved")
+    dialogs: list[str] = []
+    page.on("dialog", lambda d: (dialogs.append(d.type), d.dismiss()))
+    try:
+        page.reload(timeout=3000)  # dismissing the question keeps the page: the reload does not happen
+    except Exception:
+        pass
+    assert dialogs == ["beforeunload"]
+    assert page.get_by_role("button", name=re.compile("Save draft \\(unsaved changes\\)")).count() == 1
     page.context.close()

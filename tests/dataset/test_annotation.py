@@ -73,3 +73,49 @@ def test_placement_snaps_without_a_valid_offset():
     assert placement(pd.Series({"start_s": float(grid[4]), "grid_offset_beat": 4}), grid).how == "stored offset"
     p = placement(pd.Series({"start_s": float(grid[7]) + 0.05, "grid_offset_beat": None}), grid)
     assert (p.offset_beat, p.how) == (7, "snapped to the nearest beat")
+
+
+@pytest.mark.parametrize("a, b, same", [
+    ("Ana Ruiz", "ana ruiz", True), ("Ana Ruiz", "  ANA   RUIZ ", True), ("Ana Ruiz", "Ana Ruíz", False), ("Ana", "Ana Ruiz", False),
+])
+def test_people_are_compared_ignoring_case_and_spacing(a, b, same):
+    from dataset.annotation import same_person
+
+    assert same_person(a, b) is same
+
+
+def test_the_submitter_typed_differently_cannot_approve(demo):
+    row = new_dance(demo, W.track_id, "Ana Ruiz", beat_times_s(W), 0, SPECS)
+    rev = submit(demo, row.choreography_id, 1, SPECS, "Ana Ruiz")
+    with pytest.raises(DatasetError, match="ana ruiz submitted this revision; another person reviews it"):
+        review(demo, row.choreography_id, rev, "ana ruiz", True)
+
+
+@pytest.mark.parametrize("status, creator, editor, expected", [
+    ("draft", "Ana", "ana", None),
+    ("draft", "Ana", "Bo", "This is Ana's dance: your edits become revisions of it under your name."),
+    ("approved", "Ana", "Bo", "This sends Ana's approved dance back to draft (its review starts again)."),
+    ("submitted", "Ana", "ANA", "This sends your submitted dance back to draft."),
+])
+def test_what_an_edit_asks_first(status, creator, editor, expected):
+    from dataset.annotation import edit_warning
+
+    assert edit_warning(status, creator, editor) == expected
+
+
+def test_a_burst_of_autosaves_folds_into_its_newest_revision(demo):
+    from dataset.annotation import fold_burst
+
+    grid = beat_times_s(W)
+    cid = new_dance(demo, W.track_id, "Ana", grid, 0, SPECS).choreography_id
+    r2 = save_draft(demo, cid, 1, SPECS + (StepSpec("W-2-1", 3),), "Ana", "autosave: place W-2-1", grid, 0)
+    r3 = save_draft(demo, cid, r2, SPECS + (StepSpec("W-2-1", 3), StepSpec("NIL", 1)), "Ana", "autosave: 2 edits", grid, 0)
+    assert not fold_burst(demo, cid, 1, r2, "Ana")  # not the newest: nothing dropped
+    assert fold_burst(demo, cid, r2, r3, "ana")
+    assert list(history(demo, cid)["revision"]) == [1, 3]
+    assert [s.cau for s in specs_from_steps(steps_of(demo.read("steps"), cid, 3))][-1] == "NIL"
+    assert not fold_burst(demo, cid, 1, 3, "Ana")  # the dance's first revision always stays
+    r4 = save_draft(demo, cid, 3, SPECS, "Bo", "autosave: delete", grid, 0)
+    assert not fold_burst(demo, cid, 3, r4, "Bo")  # Ana's revision is not Bo's to fold
+    assert list(history(demo, cid)["revision"]) == [1, 3, 4]
+    assert [f for f in validate(demo, decode_audio=False).findings if f.severity == "error"] == []

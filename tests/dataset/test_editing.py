@@ -150,3 +150,19 @@ def test_inline_warnings():
     assert got == {(1, "wrong_type"), (2, "no_mocap"), (3, "clip_beats"), (4, "unknown_cau"), (3, "beyond_audio")}
     assert "lasts 6 beats here but its clip lasts 12" in next(x.message for x in w if x.code == "clip_beats")
     assert check_sequence(specs[:1], "W", lib, beat_times_s=times, audio_duration_s=100.0) == []
+
+
+@pytest.mark.parametrize("op, after, beat", [
+    (Place("W-1-1", 3, 4), False, 3),  # beat 4 is inside the 3-beat step that starts at beat 3: that step's start
+    (Place("W-1-1", 3, 4), True, 6),  # just past the placed step
+    (Place("W-1-1", 3, 20), False, 20),  # past the end: where it was asked for
+    (Insert(2, "W-1-1", 3), False, 3),
+    (Delete(1, 3), False, 1),
+    (InsertNil(3), False, 6),  # at the end of the 6-beat dance
+    (Move(2, 3, 0), False, 3),
+])
+def test_op_beat_is_where_the_edit_acts(op, after, beat):
+    from dataset.editing import op_beat
+
+    specs = (S("NIL", 1), S("W-0-1", 2), S("W-1-1", 3))  # steps start at beats 0, 1 and 3
+    assert op_beat(specs, op, after=after) == beat
