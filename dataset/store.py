@@ -387,11 +387,12 @@ class Dataset:
             m = manifest or self.manifest()
             try:
                 return {name: self._read_table_file(name, m, raw) for name in names}
-            except FileNotFoundError:
+            except FileNotFoundError as exc:
                 # A writer removed files of an older revision between our manifest read
                 # and the file read; a fresh manifest points at files that exist.
                 if manifest is not None or attempt == 2:
-                    raise
+                    raise DatasetError(f"{exc.filename or exc}: a table file named by the manifest is missing; "
+                                       "restore it, or run 'choreo validate' for details") from None
                 time.sleep(0.05)
         raise AssertionError("unreachable")
 
