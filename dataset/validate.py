@@ -364,7 +364,7 @@ def _check_references(tables: _Tables, out: _Collector) -> None:
     allch = tables["choreographies"]
     ch, steps = tables.current
     track_type = tracks.drop_duplicates("track_id").set_index("track_id")["dance_type"]
-    exists = ch["track_id"].isin(track_type.index).to_numpy()
+    exists = track_type.index.get_indexer(ch["track_id"]) >= 0  # a hash lookup; isin on strings walks the index in Python
     their = ch["track_id"].map(track_type).astype("string")
     other = exists & (their != ch["dance_type"]).fillna(False).to_numpy(dtype=bool)
     flagged = ~exists | other
