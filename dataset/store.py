@@ -51,7 +51,7 @@ TABLE_DIR = "tables"
 LOCK_NAME = ".dataset.lock"
 LOCK_TIMEOUT_S = 30.0
 MAX_MANIFEST_BYTES = 16 << 20  # a manifest lists a few dozen tables: anything larger is not one
-MAX_TABLE_ROWS = 20_000_000  # per table; the release has a few thousand rows
+MAX_TABLE_ROWS = 5_000_000  # per table: about 1000 times the release (a few thousand rows per table)
 MAX_TABLE_BYTES = 4 << 30  # uncompressed size of one table as its Parquet metadata states it
 STALE_TMP_S = 3600.0  # a temporary file of a writer whose process cannot be checked is stale after this
 

@@ -9,13 +9,10 @@ import resource
 
 import numpy as np
 import pyarrow.parquet as pq
-import pytest
-
 import dataset.store as store
 from choreo.cli import main
-from dataset.store import DatasetError
 
-N_ROWS = 5_000_000
+N_ROWS = 4_000_000  # under MAX_TABLE_ROWS: refused for disagreeing with the manifest, not for its size
 
 
 def _write_bomb(root: str, n_rows: int, claim_rows: bool) -> None:
@@ -65,8 +62,10 @@ def test_rows_beyond_the_manifest_are_reported_without_decoding(demo, capsys):
     assert f"holds {N_ROWS} rows but the manifest says" in capsys.readouterr().err
 
 
-def test_a_table_over_the_row_limit_is_refused_even_when_the_manifest_agrees(demo, capsys, monkeypatch):
-    _bomb(demo.root, 300_000, claim_rows=True)
-    monkeypatch.setattr(store, "MAX_TABLE_ROWS", 100_000)
+def test_a_table_over_the_row_limit_is_refused_even_when_the_manifest_agrees(demo, capsys):
+    n = store.MAX_TABLE_ROWS + 1
+    _bomb(demo.root, n, claim_rows=True)
+    before = _peak_mb()
     assert main(["validate", str(demo.root)]) == 2
-    assert "claims 300000 rows, over the limit of 100000" in capsys.readouterr().err
+    assert _peak_mb() - before < 150
+    assert f"claims {n} rows, over the limit of {store.MAX_TABLE_ROWS}" in capsys.readouterr().err
