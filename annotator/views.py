@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import plotly.graph_objects as go
 import streamlit as st
 
 from annotator import session, state
@@ -53,7 +54,20 @@ def palette(t: dict, dance_type: str) -> pd.DataFrame:
     return df.iloc[sorted(range(len(df)), key=lambda i: (order(df.iloc[i]["cau"]), df.iloc[i]["cau"]))].reset_index(drop=True)
 
 
-def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None):
+BEATS_TRACE = "dance beats"  # the clickable beat marks on the steps row
+STEPS_TRACE = "CAU steps"
+AXES = ("seconds", "dance beats", "bars")
+
+
+def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
+           cursor_beat: int | None = None, start_beat: int | None = None):
+    """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
+
+    ``start_beat``: for a dance not created yet, the grid beat it would start on (marks
+    then count grid beats from 0). The x range is set once per dance, so a zoom or
+    scroll the user made stays across edits (plotly keeps UI state while ``uirevision``
+    and the figure's own range are unchanged).
+    """
     ds = state.dataset()
     env = None
     if isinstance(tr["sha256"], str) and ds.resolve(str(tr["path"])).exists():
@@ -64,14 +78,111 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     act = state.activations(str(ds.root), state.revision(), str(tr["track_id"])) if isinstance(tr["sha256"], str) else None
     steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
                           "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else []})
-    fig = track_figure(f"{tr['track_id']}: {row['name']}", duration_s or float(grid.times_s[-1] if grid is not None else 1.0),
-                       env, act, grid, steps if grid is not None and len(specs) else None, place.offset_beat if place else 0)
-    fig.update_layout(uirevision=str(row["choreography_id"]), height=height or 640)
-    if place is not None and grid is not None and specs:
-        bt = editing.dance_beat_times(grid.times_s, place.offset_beat, sum(s.n_beats for s in specs))
-        pad = 2 * grid.period_s()
-        fig.update_xaxes(range=[max(0.0, bt[0] - pad), bt[-1] + pad])
+    offset = place.offset_beat if place else 0
+    show_steps = grid is not None and (len(specs) > 0 or start_beat is not None)
+    fig = track_figure(f"{tr['track_id']}: {row['name'] if row is not None else 'new dance'}",
+                       duration_s or float(grid.times_s[-1] if grid is not None else 1.0),
+                       env, act, grid, steps if show_steps else None, offset)
+    fig.update_layout(uirevision=str(row["choreography_id"]) if row is not None else "new", height=height or 640)
+    if grid is None:
+        return fig
+    n_rows = len(fig._grid_ref)
+    t = grid.times_s
+    first = offset if start_beat is None else 0
+    beats = np.arange(first, len(t))
+    dance_beats = beats - first
+    bars = np.cumsum(grid.beat_in_bar == 1)[beats]
+    if show_steps:
+        fig.add_trace(go.Scatter(
+            x=t[beats], y=["steps"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
+            marker=dict(symbol="line-ns-open", size=26, color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"), line=dict(width=2)),
+            customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1),
+            hovertemplate=("grid beat %{customdata[0]}" if start_beat is not None else "dance beat %{customdata[0]}")
+            + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
+            unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(color="#2ca02c")),
+        ), row=n_rows, col=1)
+        for tr_ in fig.data:
+            if tr_.name == STEPS_TRACE:
+                tr_.update(unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(opacity=1)))
+    mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
+    if mark is not None:
+        x = float(t[mark]) if mark < len(t) else float(t[-1] + (mark - len(t) + 1) * grid.period_s())
+        fig.add_vline(x=x, line=dict(color="#2ca02c", width=2, dash="dot"))
+    if axis != "seconds":
+        every = max(1, int(np.ceil(len(beats) / 60)))
+        if axis == "bars":
+            keep = grid.beat_in_bar[beats] == 1
+            vals, text = t[beats][keep], [str(b) for b in bars[keep]]
+            title = "bar"
+        else:
+            keep = dance_beats % (every * (4 if every > 1 else 1)) == 0
+            vals, text = t[beats][keep], [str(b) for b in dance_beats[keep]]
+            title = "grid beat" if start_beat is not None else "dance beat"
+        fig.update_xaxes(tickmode="array", tickvals=vals, ticktext=text, title_text=title, row=n_rows, col=1)
+    # One range per dance (not per revision): a later edit leaves the user's zoom and scroll alone.
+    pad = 2 * grid.period_s()
+    x0 = float(t[min(offset if start_beat is None else 0, len(t) - 1)])
+    fig.update_xaxes(range=[max(0.0, x0 - pad), x0 + max(24 * grid.period_s(), 12.0)])
+    fig.update_layout(selectdirection="h")  # a box selects along time: a run of steps
     return fig
+
+
+def figure_pick(event, names: list[str]) -> tuple[list[int], list[int], tuple[float, float] | None]:
+    """(dance beats clicked, steps clicked, the box's time range [s] or None) from a plotly selection event; ``names``: the traces'."""
+    sel = event.get("selection") if isinstance(event, dict) else getattr(event, "selection", None)
+    if not sel:
+        return [], [], False
+    beats, steps = [], []
+    for p in sel.get("points", []):
+        name = names[p["curve_number"]] if p.get("curve_number") is not None and p["curve_number"] < len(names) else None
+        cd = p.get("customdata")
+        if isinstance(cd, dict):  # a numpy array arrives as a typed array: {"0": ..., "1": ...}
+            cd = [cd[k] for k in sorted(cd, key=int)]
+        if name == BEATS_TRACE and cd is not None:
+            beats.append(int(cd[0]))
+        elif name == STEPS_TRACE:
+            steps.append(int(p["point_index"]))
+    boxes = [b for b in sel.get("box", []) if len(b.get("x", [])) == 2]
+    span = (min(boxes[-1]["x"]), max(boxes[-1]["x"])) if boxes else None
+    return sorted(set(beats)), sorted(set(steps)), span
+
+
+def on_figure(ds, cid: str, ctx: session.SaveContext, autosave: bool, beat_times) -> None:
+    """A click or box select on the Edit figure (runs before the page, so the page shows the result at once).
+
+    A click on a beat moves the beat cursor there, or places the chosen CAU there when
+    *click places* is on; a click on a step selects it; a box selects the run of steps in it.
+    """
+    ss = st.session_state
+    beats, steps, box = figure_pick(ss.get("track_figure"), ss.get("_figure_traces", []))
+    e: session.Edit = ss[session.key(cid)]
+    specs = e.history.present
+    starts = editing.step_start_beats([x.n_beats for x in specs]) if specs else np.zeros(0, int)
+    if box is not None and beat_times is not None and specs:
+        # A box takes the steps whose middle is inside it (plotly itself goes by a bar's end).
+        ends = starts + np.array([x.n_beats for x in specs])
+        t = editing.dance_beat_times_from(beat_times, int(ends[-1]))
+        mid = (t[starts] + t[ends]) / 2
+        steps = [int(i) for i in np.flatnonzero((mid >= box[0]) & (mid <= box[1]))]
+        beats = []
+        if not steps:
+            return
+    if steps and (box is not None or not beats):
+        lo, hi = steps[0], steps[-1]
+        ss["run_from"], ss["run_to"] = lo, hi
+        ss["move_to"] = min(len(specs), hi + 1) if lo > 0 else len(specs)
+        ss["at_beat"] = int(starts[lo])
+        ss["_figure_note"] = f"selected step {lo}" if lo == hi else f"selected steps {lo}-{hi}"
+    elif beats:
+        b = beats[0]
+        cau = ss.get("palette_cau")
+        if ss.get("click_places") and cau:
+            n = 1 if cau == "NIL" else int(ss.get("step_beats", 1))
+            ss["_figure_note"] = f"clicked dance beat {b}"
+            session.do(ds, cid, Place(str(cau), n, b), ctx, autosave)
+        else:
+            ss["at_beat"] = b
+            ss["_figure_note"] = f"beat cursor at dance beat {b}"
 
 
 def audio(tr: pd.Series, start_s: float, key: str) -> None:
@@ -102,8 +213,16 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
     specs = e.history.present
     lib = editing.Library.from_tables(t["caus"], t["clips"], t["c3d_files"])
     warnings = editing.check_sequence(specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s)
-    st.plotly_chart(figure(tr, row, specs, grid, place, duration_s), width="stretch", key="track_figure",
-                    config={"scrollZoom": True, "displaylogo": False})
+    axis = st.session_state.get("x_axis", "seconds")
+    fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"))
+    st.session_state["_figure_traces"] = [d.name for d in fig.data]
+    st.plotly_chart(fig, width="stretch", key="track_figure", config={"scrollZoom": True, "displaylogo": False},
+                    on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
+    f1, f2 = st.columns([2, 3])
+    f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed")
+    f2.caption("Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
+               "select it; drag a box over steps to select a run; scroll to zoom."
+               + (f" Last: {st.session_state['_figure_note']}." if st.session_state.get("_figure_note") else ""))
 
     left, right = st.columns([2, 3])
     with left:
@@ -125,6 +244,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             n = st.number_input("Beats", 1, 64, key="step_beats", disabled=cau == "NIL")
             if cau == "NIL":
                 n = 1
+            st.toggle("Click places it", key="click_places", help="A click on a beat of the figure places this CAU there")
             if st.toggle("3D preview of its clip", key="clip_preview"):
                 try:
                     fig, note = clip_figure(ds, t, cau)

@@ -408,6 +408,15 @@ def dance_beat_times(grid_times_s: np.ndarray, grid_offset_beat: int, n: int) ->
     return out
 
 
+def dance_beat_times_from(beat_times_s: np.ndarray, n: int) -> np.ndarray:
+    """(n + 1,) times of dance beats 0..n [s] from those of a shorter or longer dance, extended at its last period."""
+    t = np.asarray(beat_times_s, dtype=float)
+    if t.size > n:
+        return t[: n + 1]
+    period = float(t[-1] - t[-2]) if t.size >= 2 else 1.0
+    return np.concatenate([t, t[-1] + period * np.arange(1, n + 2 - t.size)])
+
+
 def check_sequence(specs: Sequence[StepSpec], dance_type: str, lib: Library, *, beat_times_s: np.ndarray | None = None,
                    audio_duration_s: float | None = None) -> list[EditWarning]:
     """What a reviewer would flag in this step list, as you edit.

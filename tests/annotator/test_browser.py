@@ -357,3 +357,67 @@ def test_the_persons_context_stays_across_pages_links_and_reloads(server, browse
     assert dialogs == ["beforeunload"]
     assert page.get_by_role("button", name=re.compile("Save draft \\(unsaved changes\\)")).count() == 1
     page.context.close()
+
+
+BEAT_XY_JS = """([name, beat]) => {
+  // page coordinates of a trace's point: the beat mark of a dance beat, or the middle of a step block
+  const gd = [...document.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === name));
+  const k = gd.data.findIndex(d => d.name === name);
+  const tr = gd._fullData[k];
+  const xa = gd._fullLayout[tr.xaxis.replace('x', 'xaxis')], ya = gd._fullLayout[tr.yaxis.replace('y', 'yaxis')];
+  let x;
+  if (name === 'dance beats') { const i = tr.customdata.findIndex(c => c[0] === beat); x = tr.x[i]; }
+  else { x = tr.base[beat] + tr.x[beat] / 2; }
+  const r = gd.getBoundingClientRect();
+  return [r.left + xa._offset + xa.l2p(x), r.top + ya._offset + ya.l2p(0)];
+}"""
+
+
+def point_xy(page, trace: str, i: int) -> tuple[float, float]:
+    return tuple(page.evaluate(BEAT_XY_JS, [trace, i]))
+
+
+def test_the_figure_is_where_you_edit(server, browser):
+    url, ds = server
+    page = page_of(browser, f"{url}/annotate?annotator=Dora&track=demo-waltz")
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    cid = "DANCE_W_demo-waltz_Dora"
+    page.get_by_text(f"{cid} - revision 1").wait_for()
+    page.get_by_text("Click places it").click()
+    settle(page)
+    for cau, beat in (("W-1-1", 1), ("W-2-1", 4), ("W-4-1", 7)):
+        choose(page, "CAU", cau)
+        xy = point_xy(page, "dance beats", beat)
+        print("XY", xy)
+        page.mouse.click(*xy)
+        settle(page)
+        try:
+            page.get_by_text(f"place {cau} (3 beats) at beat {beat}").first.wait_for(timeout=5000)
+        except Exception:
+            shot(page, "failure")
+            raise
+    assert current(ds, cid)[1] == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
+    shot(page, "annotate-figure-placed")
+    # A box over steps 1 and 2 selects them; Duplicate repeats them.
+    page.locator('.modebar-btn[data-title="Box Select"]').first.click()
+    (x1, y), (x2, _) = point_xy(page, "CAU steps", 1), point_xy(page, "CAU steps", 2)
+    page.mouse.move(x1 - 30, y - 12)
+    page.mouse.down()
+    page.mouse.move((x1 + x2) / 2, y, steps=5)
+    page.mouse.move(x2 + 30, y + 12, steps=5)
+    page.mouse.up()
+    settle(page)
+    page.get_by_text("selected steps 1-2").first.wait_for()
+    click(page, "Duplicate")
+    page.get_by_text("duplicate steps 1-2").first.wait_for()
+    assert current(ds, cid)[1] == ["NIL", "W-1-1", "W-2-1", "W-1-1", "W-2-1", "W-4-1"]
+    # With click places off, a click on a beat moves the cursor only.
+    page.get_by_text("Click places it").click()
+    settle(page)
+    page.locator('.modebar-btn[data-title="Pan"]').first.click()
+    page.mouse.click(*point_xy(page, "dance beats", 4))
+    settle(page)
+    page.get_by_role("button", name=re.compile(r"^Place W-4-1 at beat 4$")).wait_for()
+    assert len(current(ds, cid)[1]) == 6
+    page.context.close()
