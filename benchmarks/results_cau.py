@@ -1,88 +1,256 @@
-"""Train and score every CAU model on the real release; writes RESULTS.md (never edit it by hand).
+"""Train and score every CAU model on the real release with the k-fold protocol; writes RESULTS.md (never edit it by hand).
 
-Also the training benchmark: time to the best validation loss (target < 10 min on
-2 cores for ChoreoNet) and generation time for a 4-minute song once its features
-exist (target < 1 s).
-Run: python benchmarks/results_cau.py [--epochs 300] [--seed 0] [--out RESULTS.md]
+The protocol is :mod:`baselines.cau.protocol` (the same as ``choreo crossval cau``):
+5 folds over the tracks with music, stratified by dance type, every model, the
+fold assignment saved; plus the single seeded split for comparison, the
+ablations, timings (one fold, the whole k-fold, generation for a 4-minute song
+once features exist) and the issue's targets stated as met or not.
+RESULTS.md is rewritten after each model, so an interrupted run leaves what it finished.
+
+Run: python benchmarks/results_cau.py [--dataset DS] [--work DIR] [--folds 5] [--seed 0] [--out RESULTS.md]
+(without --dataset the release in ../shared/choreonet is imported and its features computed first).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import tempfile
 import time
+from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import torch
 
-from baselines.cau.data import dance_examples
-from baselines.cau.evaluate import bleu_scores
+from baselines.cau.choreonet import ModelConfig
+from baselines.cau.data import build_vocabulary, load_corpus
+from baselines.cau.evaluate import dance_metrics
 from baselines.cau.generate import generate
-from baselines.cau.train import MODEL_NAMES, TrainConfig, train
-from dataset.music.pipeline import run_features
-from dataset.recipes.choreonet import import_release
+from baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
+from baselines.cau.report import crossval_table, per_type_table
+from baselines.cau.train import TrainConfig, train
 from dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO.parent / "shared" / "choreonet"
 PAPER = {"choreonet": 0.704, "nonrecurrent": 0.539, "onetoone": 0.0823}
+ALONE = "choreonet, network alone"
+NO_MUSIC = "choreonet without music"
+
+
+def variants(epochs: int, patience: int) -> list[Variant]:
+    tc = lambda m: TrainConfig(model=m, epochs=epochs, patience=patience)  # noqa: E731
+    return [
+        Variant("ngram", tc("ngram")),
+        Variant("choreonet", tc("choreonet"), alternatives={ALONE: {"lm_weight": 0.0}}),
+        Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False)),
+        Variant("nonrecurrent", tc("nonrecurrent")),
+        Variant("onetoone", tc("onetoone")),
+    ]
+
+
+def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int) -> list[tuple[str, str, dict, list[str]]]:
+    """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode."""
+    corpus = load_corpus(ds, build_vocabulary(ds))
+    rows = []
+    for m in ("ngram", "choreonet"):
+        run, test = train(ds, TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience, n_test=5), corpus=corpus)
+        for mode in MODES:
+            met, _ = dance_metrics([outcome(run, d, corpus[1][d.track_id], mode)[0] for d in test])
+            rows.append((m, mode, met.row(), run.split.test))
+    return rows
+
+
+def generation_time(ds: Dataset, res_dir: Path) -> tuple[float, float, str]:
+    """ms to generate a dance for the longest track once its features exist (free mode), and that track's length [s]."""
+    from baselines.cau.train import load_run
+
+    run = load_run(res_dir / "choreonet" / "fold0")
+    _, music, _ = load_corpus(ds, run.vocab)
+    tid = max(music, key=lambda t: music[t].duration_s)
+    m = music[tid]
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        generate(run.model, run.vocab, m, tid.split("-")[0], **run.decoding())
+        best = min(best, time.perf_counter() - t)
+    return best * 1000, m.duration_s, tid
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3f}"
+
+
+def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[str], timings: dict, split_rows, gen, example: str) -> None:
+    names = [n for n in done]
+    lines = [
+        "# CAU prediction on the ChoreoNet release",
+        "",
+        f"Produced by `python benchmarks/results_cau.py --folds {a.folds} --seed {a.seed} --epochs {a.epochs} --patience {a.patience}`; do not edit by hand."
+        + (f" Still to run when this was written: {', '.join(pending)}." if pending else ""),
+        f"Machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}, CPU only (2 cores shared with other jobs while this ran).",
+        "",
+        "## Protocol",
+        "",
+        f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, seed {a.seed} "
+        f"(assignment in `{a.work}/folds.json`). Each fold trains on the other folds (validation tracks for early stopping and the "
+        "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and the n-gram). "
+        "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding.",
+        "",
+        "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = the expert's start and "
+        "end beat are given (the annotator's \"dance from here to here\"); **steps** = the expert's start and number of steps "
+        "(the music-blind floor's setting: equal length, grammar against grammar).",
+        "",
+        f"BLEU: sacrebleu corpus BLEU-n on 0..1, `{res.signature}` (BLEU-n = `max_ngram_order=n`), one reference per dance; "
+        "*steps only* = NILs removed on both sides, *with waits* = a NIL per grid beat before the start (the paper's sequences). "
+        "Per fold a corpus score over its held-out dances; mean ± std over folds. Start error: median |start beat - expert's|; "
+        "length ratio: median generated beats / expert beats.",
+        "",
+        "## Models, k-fold",
+        "",
+        crossval_table(res, names),
+        "",
+        "## BLEU-4 steps only per dance type (all folds' held-out dances pooled; dances in brackets)",
+        "",
+        "Expert's number of steps (*steps*):",
+        "",
+        per_type_table(res, names, "steps"),
+        "",
+        "Expert's span (*span*):",
+        "",
+        per_type_table(res, names, "span"),
+        "",
+        "Free:",
+        "",
+        per_type_table(res, names, "free"),
+        "",
+    ]
+    if "choreonet" in done and "ngram" in done:
+        lines += ["## Ablations (k-fold, BLEU-4 steps only, mean ± std)", "",
+                  "| variant | steps | span | free | free: start error [beats] | free: length ratio |", "|---|---|---|---|---|---|"]
+        for n in ["choreonet", ALONE, NO_MUSIC, "ngram"]:
+            if n in names:
+                c = [f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}" for m in ("steps", "span", "free")]
+                lines.append(f"| {n} | " + " | ".join(c) + f" | {res.summary(n, 'free', 'start_error_beats')[0]:.1f} | {res.summary(n, 'free', 'length_ratio')[0]:.2f} |")
+        lines += ["", f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and decoded with m_t = 0 "
+                  "(start and end heads then see only bar positions, the beat count and the type).", ""]
+    if split_rows:
+        lines += ["## The single seeded split (for comparison)", "",
+                  f"Seed {a.seed}, 5 held-out tracks: {', '.join(split_rows[0][3])}.", "",
+                  "| model | bounds | BLEU-4 steps only | BLEU-4 with waits | start error | length ratio |", "|---|---|---|---|---|---|"]
+        for m, mode, r, _ in split_rows:
+            lines.append(f"| {m} | {mode} | {_fmt(r['bleu4_steps'])} | {_fmt(r['bleu4_waits'])} | {r['start_error_beats']:.1f} | {r['length_ratio']:.2f} |")
+        lines.append("")
+    if timings:
+        lines += ["## Timings", "", "| model | one fold (mean) [s] | whole k-fold [s] | best epoch (mean) |", "|---|---|---|---|"]
+        for n, t in timings.items():
+            lines.append(f"| {n} | {t['fold_s']:.0f} | {t['total_s']:.0f} | {t['best_epoch']:.0f} |")
+        lines.append("")
+        if gen:
+            lines += [f"Generation once features exist (ChoreoNet fold 0, free mode, best of 3): {gen[0]:.0f} ms for {gen[2]} ({gen[1]:.0f} s of music).", ""]
+    lines += targets(res, names, timings, gen)
+    if example:
+        lines += ["## What a choreographer gets", "", example, ""]
+    lines += ["The paper's figures (BLEU-4 0.704, 0.539, 0.0823) are on its own 5 held-out pieces of a 62-piece set, with waits; "
+              "this copy of the release lacks those pieces, so the numbers here are on k-fold held-out tracks instead."]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
+    out = ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
+
+    def row(what: str, measured: str, ok: bool | None) -> None:
+        out.append(f"| {what} | {measured} | {'yes' if ok else 'no' if ok is not None else 'not measured'} |")
+
+    if "choreonet" in names:
+        ne = min(r.metrics["nonempty_share"] for r in res.results if r.variant == "choreonet" and r.mode == "free")
+        row("no empty dances (free, every held-out dance gets CAUs)", f"lowest fold share with a CAU: {ne:.2f}", ne == 1.0)
+        st = float(np.median([abs(o.hyp_start_beat - o.ref_start_beat) for o in res.outcomes["choreonet"]["free"]]))
+        row("start within 2 beats of the expert's, median (free)", f"{st:.1f} beats", st <= 2)
+        lr = float(np.median([o.hyp_beats / max(o.ref_beats, 1) for o in res.outcomes["choreonet"]["free"]]))
+        row("length ratio within 0.8-1.25, median (free)", f"{lr:.2f}", 0.8 <= lr <= 1.25)
+    if "choreonet" in names and "ngram" in names:
+        c, cs = res.summary("choreonet", "steps", "bleu4_steps")
+        n, ns = res.summary("ngram", "steps", "bleu4_steps")
+        row("ChoreoNet beats the n-gram floor on BLEU-4 steps only by more than the fold std (expert's number of steps)",
+            f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})", c - n > max(cs, ns))
+        types = sorted(res.per_type["ngram"]["steps"])
+        wins = [dt for dt in types if res.per_type["choreonet"]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]]
+        row("... and on every dance type", f"better on {', '.join(wins) or 'none'} of {', '.join(types)}", len(wins) == len(types))
+        best = max(res.summary("choreonet", m, "bleu4_steps")[0] for m in MODES)
+        row("BLEU-4 steps only >= 0.5 (first bar; the paper's 0.704 the goal)", f"best mode {best:.3f}", best >= 0.5)
+    if {"choreonet", "nonrecurrent", "onetoone"} <= set(names):
+        v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in ("choreonet", "nonrecurrent", "onetoone")}
+        row("ChoreoNet > non-recurrent > one-to-one (steps)", ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
+            v["choreonet"] > v["nonrecurrent"] > v["onetoone"])
+    if "choreonet" in timings:
+        row("k-fold training of ChoreoNet < 30 min on 2 cores; one fold < 6 min",
+            f"{timings['choreonet']['total_s'] / 60:.1f} min; one fold {timings['choreonet']['fold_s'] / 60:.1f} min",
+            timings["choreonet"]["total_s"] < 1800 and timings["choreonet"]["fold_s"] < 360)
+    if gen:
+        row("prediction for a 4-minute song < 1 s once features exist", f"{gen[0]:.0f} ms ({gen[1]:.0f} s of music)", gen[0] < 1000)
+    return out + [""]
+
+
+def example_dance(res_dir: Path, res: Crossval) -> str:
+    """One held-out Waltz as ChoreoNet generated it (free) beside the expert's."""
+    for k in range(10):
+        p = res_dir / "choreonet" / f"fold{k}" / "generated.json"
+        if not p.exists():
+            break
+        for g in json.loads(p.read_text()):
+            if g["variant"] == "choreonet" and g["mode"] == "free" and g["track"].startswith("W-"):
+                o = next(o for o in res.outcomes["choreonet"]["free"] if o.hyp_with_waits[o.hyp_start_beat:] == g["steps"])
+                return (f"Held-out {g['dance']} (fold {k}), free: starts on beat {g['start_beat']} (expert {o.ref_start_beat}), "
+                        f"{sum(g['n_beats'])} beats (expert {o.ref_beats}).\n\n    generated: {' '.join(g['steps'])}\n"
+                        f"    expert:    {' '.join(t for t in o.ref_with_waits if t != 'NIL')}")
+    return ""
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--epochs", type=int, default=300)
-    ap.add_argument("--patience", type=int, default=30)
+    ap.add_argument("--dataset", help="a dataset with features (default: import the release and compute them)")
+    ap.add_argument("--work", help="where runs, folds and generated dances go (default: a temporary folder)")
+    ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--patience", type=int, default=12)
+    ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
     a = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
+    tmp = tempfile.TemporaryDirectory()
+    a.work = a.work or tmp.name
+    work = Path(a.work)
+    if a.dataset:
+        ds = Dataset.open(a.dataset)
+    else:
+        from dataset.music.pipeline import run_features
+        from dataset.recipes.choreonet import import_release
+
         t = time.perf_counter()
-        ds = Dataset.open(import_release(SRC, Path(tmp) / "ds").dataset)
-        fs = run_features(ds, workers=2)
-        print(f"release imported and features computed in {time.perf_counter() - t:.0f} s ({len(fs.results)} tracks)", flush=True)
-        rows, split = [], None
-        for model in MODEL_NAMES:
-            cfg = TrainConfig(model=model, epochs=a.epochs, patience=a.patience, seed=a.seed)
-            run, test = train(ds, cfg)
-            split = run.split
-            best = run.history[run.best_epoch - 1]
-            per_epoch = run.train_s / max(len(run.history), 1)
-            t = time.perf_counter()
-            _, music, _ = dance_examples(ds, run.vocab, with_windows=False)
-            hyps = [generate(run.model, run.vocab, music[e.track_id], e.dance_type).tokens for e in test]
-            gen_s = (time.perf_counter() - t) / max(len(test), 1)
-            scores, sig = bleu_scores(hyps, [e.references() for e in test])
-            to_best = per_epoch * run.best_epoch
-            rows.append((model, scores, run.best_epoch, len(run.history), run.train_s, to_best, best["valid_loss"], len(test), gen_s))
-            print(f"{model}: BLEU-4 {scores[4]:.3f}, best epoch {run.best_epoch}/{len(run.history)}, {run.train_s:.0f} s "
-                  f"(to best validation loss {to_best:.0f} s), generation {gen_s * 1000:.0f} ms per held-out song", flush=True)
-        lengths = {e.track_id: len(music[e.track_id].grid_s) for e in test}
-    lines = [
-        "# CAU prediction on the ChoreoNet release",
-        "",
-        f"Produced by `python benchmarks/results_cau.py --epochs {a.epochs} --patience {a.patience} --seed {a.seed}`; do not edit by hand.",
-        f"Machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}, CPU only.",
-        "",
-        f"Data: the release in `../shared/choreonet` ({len(split.train) + len(split.valid) + len(split.test)} tracks with audio and features; "
-        f"dances without audio are left out). Split by track with seed {a.seed}: "
-        f"{len(split.train)} training, {len(split.valid)} validation (early stopping and learning-rate schedule), "
-        f"{len(split.test)} held-out test tracks: {', '.join(split.test)}. Nothing was tuned on the test tracks.",
-        "",
-        "Generation: Algorithm 1, greedy, restricted to the dance type's tokens, from grid beat 0 until EOD or the end of the music.",
-        f"BLEU: sacrebleu corpus BLEU-n on 0..1, `{sig}` (BLEU-n = `max_ngram_order=n`), one reference per dance, SOD/EOD left out, NIL waits kept.",
-        "",
-        "| model | BLEU-1 | BLEU-2 | BLEU-3 | BLEU-4 | paper BLEU-4 | best epoch / epochs | training [s] | to best val. loss [s] | best val. NLL | test dances |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for model, sc, be, ne, ts, tb, vl, nt, _ in rows:
-        vl_s = f"{vl:.3f}" if vl is not None else "-"
-        lines.append(f"| {model} | {sc[1]:.3f} | {sc[2]:.3f} | {sc[3]:.3f} | {sc[4]:.3f} | {PAPER.get(model, '-')} | {be} / {ne} | {ts:.0f} | {tb:.0f} | {vl_s} | {nt} |")
-    lines += ["", "Generation time per held-out song once features exist (ms): " + ", ".join(f"{r[0]} {r[8] * 1000:.0f}" for r in rows)
-              + f" (songs of {min(lengths.values())}-{max(lengths.values())} beats).",
-              "", "The paper's figures (BLEU-4 0.704, 0.539, 0.0823) are on its own 5 held-out pieces of a 62-piece set, which this copy of the release does not include; "
-              "the numbers here are on the tracks listed above."]
-    Path(a.out).write_text("\n".join(lines) + "\n")
+        ds = Dataset.open(import_release(SRC, work / "ds").dataset)
+        run_features(ds, workers=2)
+        print(f"release imported and features computed in {time.perf_counter() - t:.0f} s", flush=True)
+    vs = [v for v in variants(a.epochs, a.patience) if not a.models or v.name in a.models]
+    res, done, timings, gen, split_rows = None, [], {}, None, []
+    for i, v in enumerate(vs):
+        t = time.perf_counter()
+        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True))
+        total = time.perf_counter() - t
+        fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
+        timings[v.name] = {"fold_s": float(np.mean([x.train_s for x in fr])), "total_s": total, "best_epoch": float(np.mean([x.best_epoch for x in fr]))}
+        res = r if res is None else res.merge(r)
+        done += [v.name] + list(v.alternatives)
+        if v.name == "choreonet":
+            gen = generation_time(ds, work / "crossval")
+        write_results(Path(a.out), a, res, done, [x.name for x in vs[i + 1:]] + ["the seeded split"], timings, split_rows, gen,
+                      example_dance(work / "crossval", res) if "choreonet" in done else "")
+        print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
+    split_rows = seeded_split(ds, a.seed, a.epochs, a.patience)
+    write_results(Path(a.out), a, res, done, [], timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "")
+    (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
     print(f"wrote {a.out}")
 
 

@@ -25,6 +25,20 @@ def cmd_train(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_crossval(a: argparse.Namespace) -> int:
+    from baselines.cau.protocol import crossval, default_variants
+    from baselines.cau.report import crossval_table
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    variants = default_variants(a.models, a.seed, a.epochs, a.patience)
+    res = crossval(ds, variants, n_folds=a.folds, seed=a.seed, out=Path(a.output), method=a.method,
+                   log=lambda m: print(m, file=sys.stderr, flush=True))
+    print(crossval_table(res, [v.name for v in variants]))
+    print(f"folds, runs, generated dances and results.json written to {a.output}")
+    return 0
+
+
 def cmd_evaluate(a: argparse.Namespace) -> int:
     from baselines.cau.score import evaluate_predictions, evaluate_runs, format_table
     from dataset.store import Dataset
@@ -35,9 +49,10 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
     else:
         if not a.runs:
             raise DatasetError("give one or more RUN directories, or --predictions DIR")
-        rows, sig = evaluate_runs(ds, [Path(r) for r in a.runs], method=a.method, seed=a.seed)
+        rows, sig = evaluate_runs(ds, [Path(r) for r in a.runs], method=a.method, seed=a.seed, mode=a.mode)
     print(format_table(rows))
-    print(f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded, NIL waits kept; generation: {a.method if not a.predictions else 'given'}")
+    print(f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded; with waits: a NIL per grid beat before the start, steps only: NILs removed; "
+          f"generation: {a.method + ', ' + a.mode if not a.predictions else 'given'}")
     return 0
 
 
@@ -45,10 +60,13 @@ def cmd_predict(a: argparse.Namespace) -> int:
     from baselines.cau.predict import predict_file
 
     t = time.perf_counter()
-    res = predict_file(Path(a.run), Path(a.music), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature, into=Path(a.into) if a.into else None)
+    res = predict_file(Path(a.run), Path(a.music), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature,
+                       into=Path(a.into) if a.into else None, start_s=a.start_s, end_s=a.end_s)
+    print(f"starts on grid beat {res.start_beat} at {res.music.beat_time(res.start_beat):.2f} s")
     for tok, b, n, ts in res.steps:
         print(f"{b:5d}  {ts:8.2f} s  {n:3d} beats  {tok}")
     print(f"{len(res.steps)} steps ({res.ended_by}); features {res.features_s:.1f} s, generation {res.generate_s * 1000:.0f} ms; total {time.perf_counter() - t:.1f} s")
+    print(f"settings: {res.settings}")
     if res.choreography_id:
         print(f"written to {a.into} as draft {res.choreography_id} of track {res.track_id}; open it in the annotator to correct it")
     return 0
@@ -61,8 +79,8 @@ def register(sub) -> None:
     s.add_argument("ds")
     s.add_argument("--model", required=True, choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
     s.add_argument("-o", "--output", required=True, help="run directory")
-    s.add_argument("--epochs", type=int, default=300)
-    s.add_argument("--patience", type=int, default=30, help="stop after this many epochs without a better validation loss")
+    s.add_argument("--epochs", type=int, default=100)
+    s.add_argument("--patience", type=int, default=12, help="stop after this many epochs without a better validation loss")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--heldout", type=int, default=5, help="held-out test tracks (chosen by the seed)")
     s.add_argument("--folds", type=int, help="k-fold over tracks instead of --heldout")
@@ -75,6 +93,8 @@ def register(sub) -> None:
     s.add_argument("items", nargs="+", metavar="RUN... DS", help="run directories, then the dataset")
     s.add_argument("--predictions", help="score ChoreoNet-format JSON predictions in this directory instead of runs")
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--mode", choices=("free", "span", "steps"), default="free",
+                   help="free: the model chooses start and end; span: the expert's span is given; steps: the expert's number of steps")
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]})))
 
@@ -85,6 +105,22 @@ def register(sub) -> None:
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
     s.add_argument("--temperature", type=float, default=1.0)
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--start-s", type=float, help="the dance starts here [s] (snapped to the nearest beat); default: the model chooses")
+    s.add_argument("--end-s", type=float, help="the dance fills the music up to here [s]; default: the model ends it")
     s.add_argument("--into", help="also write it as a draft choreography into this dataset")
     s.set_defaults(func=cmd_predict)
+
+    s = sub.add_parser("crossval", help="the evaluation protocol: k-fold over tracks, every model")
+    csub = s.add_subparsers(dest="what", required=True)
+    s = csub.add_parser("cau", help="k-fold cross-validation of CAU prediction models (BLEU with waits and steps only, start, length)")
+    s.add_argument("ds")
+    s.add_argument("-o", "--output", required=True, help="directory for the fold assignment, runs, generated dances and results.json")
+    s.add_argument("--models", nargs="+", default=["choreonet", "nonrecurrent", "onetoone", "ngram"],
+                   choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
+    s.add_argument("--folds", type=int, default=5)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--epochs", type=int, default=100)
+    s.add_argument("--patience", type=int, default=12)
+    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.set_defaults(func=cmd_crossval)
 

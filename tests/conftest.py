@@ -46,3 +46,27 @@ def release_ds(release, tmp_path_factory) -> Dataset:
     dst = tmp_path_factory.mktemp("release") / "ds"
     import_release(release, dst)
     return Dataset.open(dst)
+
+
+@pytest.fixture(scope="session")
+def release_grids(release, request, tmp_path_factory) -> Dataset:
+    """The release with the detected grid of every track that has audio.
+
+    Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
+    in pytest's cache between runs; the import and the feature run both skip what is done.
+    """
+    from dataset.music.pipeline import run_features
+    from dataset.recipes.choreonet import import_release
+    from dataset.store import DatasetError
+
+    cache = getattr(request.config, "cache", None)
+    root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
+    try:
+        import_release(release, root)
+    except DatasetError:  # a copy left by an older toolkit: start again
+        shutil.rmtree(root)
+        import_release(release, root)
+    ds = Dataset.open(root)
+    s = run_features(ds, workers=2)
+    assert not s.failed and len(s.results) + len(s.cached) == 47
+    return ds

@@ -1,15 +1,21 @@
-"""Training data for CAU prediction: token sequences on the beat grid, with the music around each step.
+"""What CAU prediction learns from: the dances of a dataset, and the music of their tracks.
 
-A dance becomes the token sequence the paper generates (ChoreoNet, Sec. 5):
-``NIL`` once per grid beat before the dance starts (waiting for the start),
-then the dance's CAUs, then ``EOD``. The decoder reads the start-of-dance token
-of the dance's type (``SOD-W`` for a Waltz; see :func:`sod`) followed by the
-sequence shifted by one. Token ``k`` sits at a grid beat ``b_k`` (NILs at 0, 1,
-2, ...; a step at its start beat; ``EOD`` where the last step ends) and sees the
-music in ``[t(b_k) - 5 s, t(b_k) + 5 s)``: deep chroma (10 fps, repeated to 100
-fps) and the beat and onset activations (100 fps), as a (14, 1000) window.
+A dance is its CAU steps (each with its beats) and the grid beat it starts on.
+The paper's token sequence (ChoreoNet, Sec. 5) is ``NIL`` once per grid beat
+before the start, then the CAUs, then ``EOD``; here the start is a decision of
+its own (a start head scores every grid beat), so the decoder reads only the
+dance: the start-of-dance token of its type (``SOD-W``; see :func:`sod`), then
+each CAU. Step ``k`` sits at grid beat ``b_k`` (the dance's start plus the beats
+of the steps before it; ``EOD`` where the last step ends).
 
-Splits are by track, never a track on both sides.
+The music of a track is one array of frame features at :data:`FEATURE_FPS`
+(deep chroma repeated from 10 fps, the beat, onset and both downbeat-RNN
+activations from 100 fps, averaged in fours), with the track's beat grid and bar
+positions. The encoder reads a 10 s window around each step's beat from it.
+
+Every current dance takes part, also those whose music is absent: their steps
+train the decoder (with the music marked absent), which is most of what a
+dance type's grammar is learnt from. Splits are by track, never a track on both sides.
 """
 
 from __future__ import annotations
@@ -24,23 +30,23 @@ import pandas as pd
 from dataset.choreography import latest
 from dataset.music.align import align_dance
 from dataset.music.extract import ACT_FPS, CHROMA_FPS
-from dataset.music.pipeline import load_activations, load_grid
+from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_activations, load_grid
+from dataset.records import DANCE_TYPES
 from dataset.store import Dataset, DatasetError
 
 PAD, SOD, EOD, NIL = "<pad>", "SOD", "EOD", "NIL"
+FEATURE_FPS = 25  # frame rate of the encoder's input: 40 ms, finer than the beat-level events steps follow
+N_CHANNELS = 16  # 12 chroma + beat + onset + downbeat RNN (beat, downbeat)
+WINDOW_S = 10.0  # the paper's music window around each step
 
 
 def sod(dance_type: str) -> str:
     """The start-of-dance token of a dance type.
 
     One SOD per type, so that the first decision knows the type: with a single SOD,
-    Waltzes (which mostly start on the first beat) inherit the NIL waits that open
-    most Cha-cha and Rumba dances, and a greedy decoder never leaves NIL.
+    Waltzes inherit how Cha-cha and Rumba dances open.
     """
     return f"{SOD}-{dance_type}"
-WINDOW_S = 5.0  # half-width of the music window (the paper's 10 s window)
-N_FRAMES = int(2 * WINDOW_S * ACT_FPS)  # 1000 frames at 100 fps
-N_CHANNELS = 14  # 12 chroma + beat + onset
 
 
 @dataclass
@@ -59,7 +65,8 @@ class Vocabulary:
         return len(self.tokens)
 
     def allowed(self, dance_type: str) -> np.ndarray:
-        """(V,) bool: tokens a dance of this type may generate (its CAUs, shared tokens, EOD)."""
+        """(V,) bool: tokens a dance of this type may generate: its CAUs, shared tokens (NIL waits, no-motion
+        tokens) and EOD; never PAD or a SOD."""
         return np.array([t != PAD and not t.startswith(SOD) and self.dance_type.get(t) in (None, dance_type) for t in self.tokens])
 
     def to_json(self) -> dict:
@@ -82,8 +89,6 @@ def build_vocabulary(ds: Dataset) -> Vocabulary:
     ch = latest(t["choreographies"])
     st = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
     used = st.groupby("cau")["n_beats"].agg(lambda s: Counter(s.astype(int)).most_common(1)[0][0]).to_dict()
-    from dataset.records import DANCE_TYPES
-
     tokens = [PAD, SOD, EOD, NIL] + [sod(t) for t in DANCE_TYPES]
     types: dict[str, str | None] = {PAD: None, SOD: None, EOD: None, NIL: None} | {sod(t): t for t in DANCE_TYPES}
     beats = {PAD: 0, SOD: 0, EOD: 0, NIL: 1} | {sod(t): 0 for t in DANCE_TYPES}
@@ -100,97 +105,147 @@ def build_vocabulary(ds: Dataset) -> Vocabulary:
 
 
 @dataclass
-class DanceExample:
-    """One dance as model input."""
+class Dance:
+    """One current dance as the models see it."""
 
     name: str
+    choreography_id: str
+    revision: int
     track_id: str
     dance_type: str
-    tokens: list[str]  # NIL..., CAUs, EOD
-    beat_of_token: np.ndarray  # (T,) grid beat of each token
-    time_of_token: np.ndarray  # (T,) [s]
-    windows: np.ndarray | None = None  # (T, 14, 1000) float32
+    caus: list[str]  # the steps' CAUs, in order
+    n_beats: list[int]  # (n_steps,) beats of each step
+    start_beat: int | None  # grid beat of the first step; None when the track has no grid (no music)
+    start_s: float
 
-    def references(self) -> list[str]:
-        """The expert sequence as scored by BLEU (without SOD/EOD)."""
-        return [t for t in self.tokens if t != EOD]
+    @property
+    def has_music(self) -> bool:
+        return self.start_beat is not None
+
+    @property
+    def total_beats(self) -> int:
+        return int(sum(self.n_beats))
+
+    def step_beats(self) -> np.ndarray:
+        """(n_steps + 1,) grid beat of each step and of the EOD after the last (dance beats when there is no grid)."""
+        return (self.start_beat or 0) + np.concatenate([[0], np.cumsum(self.n_beats)]).astype(np.int64)
+
+    def with_waits(self) -> list[str]:
+        """The paper's sequence as scored by BLEU: a NIL per grid beat before the start, then the CAUs."""
+        return [NIL] * (self.start_beat or 0) + list(self.caus)
+
+    def steps_only(self) -> list[str]:
+        return [c for c in self.caus if c != NIL]
+
+
+def current_dances(ds: Dataset, music_tracks: set[str] | None = None) -> list[Dance]:
+    """Every current dance with at least one step; ``start_beat`` is set where the track is in ``music_tracks``."""
+    t = ds.read_tables(["choreographies", "steps"])
+    ch = latest(t["choreographies"])
+    steps = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"]).sort_values(["choreography_id", "position"])
+    by_cid = {cid: g for cid, g in steps.groupby("choreography_id", sort=False)}
+    grids: dict[str, np.ndarray] = {}
+    out = []
+    for r in ch.sort_values("name").itertuples():
+        g = by_cid.get(r.choreography_id)
+        if g is None or g.empty:
+            continue
+        caus, beats = [str(c) for c in g["cau"]], [int(n) for n in g["n_beats"]]
+        lead = 0
+        while lead < len(caus) - 1 and caus[lead] == NIL:  # waits that open a dance are its start, as the release writes it
+            lead += 1
+        start = None
+        if music_tracks is not None and r.track_id in music_tracks:
+            if r.track_id not in grids:
+                grids[r.track_id] = load_grid(ds, str(r.track_id))[1].times_s
+            start = align_dance(float(r.start_s), None, int(g["n_beats"].sum()), grids[r.track_id]).nearest_beat + sum(beats[:lead])
+        out.append(Dance(str(r.name), str(r.choreography_id), int(r.revision), str(r.track_id), str(r.dance_type),
+                         caus[lead:], beats[lead:], start, float(r.start_s)))
+    return out
 
 
 @dataclass
 class TrackMusic:
-    """What generation needs of a track: its grid and features."""
+    """What the models need of a track: its beat grid with bar positions, and frame features."""
 
     track_id: str
     grid_s: np.ndarray  # (n_beats,) [s]
-    act: np.ndarray  # (n_act, 2) beat, onset at 100 fps
-    chroma: np.ndarray  # (n_chroma, 12) at 10 fps
+    beat_in_bar: np.ndarray  # (n_beats,) 1..beats_per_bar, 0 where unknown
+    beats_per_bar: int
+    features: np.ndarray  # (N_CHANNELS, n_frames) float32 at FEATURE_FPS
 
     def beat_time(self, b: int) -> float:
+        """Time of grid beat ``b`` [s]; beyond the grid, at the median period."""
         g = self.grid_s
-        if b < len(g):
+        if 0 <= b < len(g):
             return float(g[b])
         period = float(np.median(np.diff(g)))
-        return float(g[-1] + (b - len(g) + 1) * period)
+        return float(g[-1] + (b - len(g) + 1) * period) if b >= len(g) else float(g[0] + b * period)
 
-    def window(self, t_s: float) -> np.ndarray:
-        """(14, 1000) music window centred on ``t_s``; zeros outside the audio."""
-        out = np.zeros((N_CHANNELS, N_FRAMES), dtype=np.float32)
-        a0 = int(round((t_s - WINDOW_S) * ACT_FPS))
-        idx = np.arange(a0, a0 + N_FRAMES)
-        ok = (idx >= 0) & (idx < len(self.act))
-        out[12:, ok] = self.act[idx[ok]].T
-        cidx = np.floor(idx * CHROMA_FPS / ACT_FPS).astype(int)
-        cok = (cidx >= 0) & (cidx < len(self.chroma))
-        out[:12, cok] = self.chroma[cidx[cok]].T
-        return out
+    def beat_times(self, beats: np.ndarray) -> np.ndarray:
+        return np.array([self.beat_time(int(b)) for b in beats], dtype=np.float64)
+
+    def bar_position(self, b: int) -> int:
+        """0..beats_per_bar-1 for grid beat ``b`` (0 = downbeat); extrapolated past the grid's end."""
+        n = len(self.beat_in_bar)
+        if n == 0 or self.beat_in_bar.min() < 1:
+            return int(b) % self.beats_per_bar
+        if b < n:
+            return int(self.beat_in_bar[b] - 1) % self.beats_per_bar
+        return int(self.beat_in_bar[-1] - 1 + b - n + 1) % self.beats_per_bar
+
+    @property
+    def duration_s(self) -> float:
+        return self.features.shape[1] / FEATURE_FPS
+
+
+def frame_features(beat: np.ndarray, onset: np.ndarray, downbeat: np.ndarray, chroma: np.ndarray) -> np.ndarray:
+    """(N_CHANNELS, n) at FEATURE_FPS from activations at ACT_FPS (n_act,), (n_act, 2) and chroma (n_chroma, 12) at CHROMA_FPS."""
+    step = ACT_FPS // FEATURE_FPS
+    n = len(beat) // step
+    act = np.concatenate([beat[:, None], onset[:, None], downbeat], axis=1)[: n * step]  # (n*step, 4)
+    act = act.reshape(n, step, 4).mean(axis=1)  # (n, 4)
+    ci = np.minimum((np.arange(n) * CHROMA_FPS / FEATURE_FPS).astype(int), max(len(chroma) - 1, 0))
+    ch = chroma[ci] if len(chroma) else np.zeros((n, 12), np.float32)  # (n, 12)
+    return np.concatenate([ch, act], axis=1).T.astype(np.float32)  # (16, n)
 
 
 def track_music(ds: Dataset, track_id: str) -> TrackMusic:
     act = load_activations(ds, track_id)  # raises a clear DatasetError when features are missing
     _, grid = load_grid(ds, track_id)
-    return TrackMusic(track_id, grid.times_s, np.stack([act.beat, act.onset], axis=1), act.chroma)
+    bpb = grid.beats_per_bar or DEFAULT_BEATS_PER_BAR.get(track_id.split("-")[0], 4)
+    return TrackMusic(track_id, grid.times_s, grid.beat_in_bar, bpb, frame_features(act.beat, act.onset, act.downbeat, act.chroma))
 
 
-def dance_examples(ds: Dataset, vocab: Vocabulary | None = None, with_windows: bool = True) -> tuple[list[DanceExample], dict[str, TrackMusic], list[str]]:
-    """Every current dance whose track has features, as examples; and the names skipped with why."""
-    t = ds.read_tables(["tracks", "features", "choreographies", "steps"])
-    ch = latest(t["choreographies"])
+def tracks_with_features(ds: Dataset) -> set[str]:
+    t = ds.read_tables(["tracks", "features"])
     have = set(t["features"]["audio_sha256"])
-    tracks = t["tracks"].set_index("track_id")
-    music: dict[str, TrackMusic] = {}
-    out, skipped = [], []
-    for r in ch.sort_values("name").itertuples():
-        sha = tracks["sha256"].get(r.track_id)
-        if not isinstance(sha, str) or sha not in have:
-            skipped.append(f"{r.name}: track {r.track_id} has no features")
-            continue
-        if r.track_id not in music:
-            music[r.track_id] = track_music(ds, r.track_id)
-        m = music[r.track_id]
-        steps = t["steps"][(t["steps"]["choreography_id"] == r.choreography_id) & (t["steps"]["revision"] == r.revision)].sort_values("position")
-        if steps.empty:
-            continue
-        g = align_dance(float(r.start_s), None, int(steps["n_beats"].sum()), m.grid_s).nearest_beat
-        tokens = [NIL] * g + [str(c) for c in steps["cau"]] + [EOD]
-        beats = np.concatenate([np.arange(g), g + steps["start_beat"].to_numpy(int), [g + int(steps["n_beats"].sum())]])
+    return {str(r.track_id) for r in t["tracks"].itertuples() if isinstance(r.sha256, str) and r.sha256 in have}
+
+
+def load_corpus(ds: Dataset, vocab: Vocabulary | None = None) -> tuple[list[Dance], dict[str, TrackMusic], list[str]]:
+    """Every current dance, the music of the tracks that have features, and the dances left out with why."""
+    have = tracks_with_features(ds)
+    dances = current_dances(ds, have)
+    music = {tid: track_music(ds, tid) for tid in sorted({d.track_id for d in dances if d.has_music})}
+    skipped, out = [], []
+    for d in dances:
         if vocab is not None:
-            unknown = sorted(set(tokens) - set(vocab.tokens))
+            unknown = sorted(set(d.caus) - set(vocab.tokens))
             if unknown:
-                skipped.append(f"{r.name}: tokens {unknown} are not in the model's vocabulary")
+                skipped.append(f"{d.name}: tokens {unknown} are not in the model's vocabulary")
                 continue
-        times = np.array([m.beat_time(int(b)) for b in beats])
-        ex = DanceExample(str(r.name), str(r.track_id), str(r.dance_type), tokens, beats, times)
-        if with_windows:
-            ex.windows = np.stack([m.window(x) for x in times])
-        out.append(ex)
+        if not d.has_music:
+            skipped.append(f"{d.name}: track {d.track_id} has no features (its steps still train the decoder)")
+        out.append(d)
     if not out:
-        raise DatasetError(f"{ds.root}: no dance has music features; run 'choreo features {ds.root}' first" + (f" ({'; '.join(skipped[:3])})" if skipped else ""))
+        raise DatasetError(f"{ds.root}: no dance with steps to learn from")
     return out, music, skipped
 
 
 @dataclass
 class Split:
-    """Tracks of each side; saved with every run."""
+    """Tracks of each side; saved with every run. Dances without music always train."""
 
     train: list[str]
     valid: list[str]
@@ -205,20 +260,42 @@ class Split:
         return json.dumps(asdict(self))
 
 
-def split_tracks(track_ids: list[str], seed: int, n_test: int = 5, n_folds: int | None = None, fold: int | None = None, valid_share: float = 0.15) -> Split:
-    """Held-out tracks by seed (``n_test`` of them, or fold ``fold`` of ``n_folds``), the rest train/valid."""
-    ids = sorted(set(track_ids))
+def fold_assignment(track_types: dict[str, str], n_folds: int, seed: int) -> dict[str, int]:
+    """Track -> fold, stratified by dance type (each type's tracks dealt round the folds in a seeded order).
+
+    Stratifying keeps every dance type in every fold's test and training sides, so a
+    per-type score exists for each fold.
+    """
     rng = np.random.default_rng(seed)
-    order = list(rng.permutation(ids))
+    out: dict[str, int] = {}
+    offset = 0
+    for dt in sorted(set(track_types.values())):
+        ids = sorted(t for t, d in track_types.items() if d == dt)
+        for i, t in enumerate(rng.permutation(ids)):
+            out[str(t)] = (offset + i) % n_folds
+        offset += len(ids)
+    return out
+
+
+def split_tracks(track_types: dict[str, str], seed: int, n_test: int = 5, n_folds: int | None = None, fold: int | None = None,
+                 valid_share: float = 0.15) -> Split:
+    """Held-out tracks by seed (``n_test`` of them, or fold ``fold`` of ``n_folds``), the rest train/valid.
+
+    ``track_types`` maps each track with music to its dance type. The validation
+    tracks (early stopping, the learning-rate schedule) come from the training side only.
+    """
+    ids = sorted(track_types)
+    rng = np.random.default_rng(seed)
     if n_folds:
         if not 0 <= (fold or 0) < n_folds:
             raise ValueError(f"fold {fold} is outside 0..{n_folds - 1}")
-        test = [x for i, x in enumerate(order) if i % n_folds == (fold or 0)]
+        folds = fold_assignment(track_types, n_folds, seed)
+        test = sorted(t for t in ids if folds[t] == (fold or 0))
     else:
-        test = order[:n_test]
-    rest = [x for x in order if x not in test]
+        test = sorted(rng.permutation(ids)[:n_test].tolist()) if n_test else []
+    rest = [x for x in rng.permutation(ids).tolist() if x not in test]
     n_valid = max(1, int(round(valid_share * len(rest)))) if len(rest) > 2 else 0
-    valid, train = rest[:n_valid], rest[n_valid:]
+    valid, train = sorted(rest[:n_valid]), sorted(rest[n_valid:])
     if not train:
         raise ValueError(f"{len(ids)} tracks are too few to split into train, validation and test")
-    return Split(sorted(train), sorted(valid), sorted(test), seed, fold, n_folds)
+    return Split(train, valid, test, seed, fold, n_folds)

@@ -1,86 +1,104 @@
 """A music-blind n-gram model of CAU sequences per dance type: the floor that shows what the music adds.
 
-Interpolated (Jelinek-Mercer style) estimates over orders 1..n with add-k
-smoothing at the unigram level, trained on the same token sequences as the
-neural models (NIL waits, CAUs, EOD). It sees the beat grid only to stop at the
-end of the music.
+One interpolated Kneser-Ney language model per dance type (``nltk.lm``, order 4 by
+default: lower orders take over where a longer context was never seen), over the
+steps of a dance followed by ``EOD``. Its start is the type's most common start
+beat in training: it never looks at the music. Trained on every annotated dance
+of the training side, those without audio too.
 """
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import Counter
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from nltk.lm import KneserNeyInterpolated
+from nltk.lm.preprocessing import padded_everygram_pipeline
 
-from baselines.cau.data import sod
+from baselines.cau.data import EOD, Dance
 
 
 @dataclass
 class NgramConfig:
-    order: int = 3
-    add_k: float = 0.1
-    weights: tuple[float, ...] = (0.6, 0.3, 0.1)  # highest order first
+    order: int = 4
+    discount: float = 0.1  # Kneser-Ney's absolute discount (nltk's default)
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 class NgramModel:
+    """Per-type language models; :meth:`logp` gives the next-token distribution over the vocabulary."""
+
     def __init__(self, cfg: NgramConfig, vocab_tokens: list[str]):
-        if len(cfg.weights) != cfg.order:
-            raise ValueError(f"{cfg.order}-gram needs {cfg.order} weights, got {len(cfg.weights)}")
         self.cfg = cfg
         self.tokens = vocab_tokens
-        self.index = {t: i for i, t in enumerate(vocab_tokens)}
-        self.counts: dict[str, dict[tuple[str, ...], Counter]] = defaultdict(lambda: defaultdict(Counter))
+        self.lms: dict[str, KneserNeyInterpolated] = {}
+        self.sequences: dict[str, list[list[str]]] = {}
+        self.start_beat: dict[str, int] = {}
+        self._cache: dict[tuple[str, tuple[str, ...]], np.ndarray] = {}
 
-    def fit(self, sequences: list[tuple[str, list[str]]]) -> "NgramModel":
-        """``sequences``: (dance type, tokens ending in EOD)."""
-        for dt, toks in sequences:
-            hist = [sod(dt)] * (self.cfg.order - 1) + list(toks)
-            for i in range(self.cfg.order - 1, len(hist)):
-                for n in range(self.cfg.order):
-                    ctx = tuple(hist[i - n:i]) if n else ()
-                    self.counts[dt][ctx][hist[i]] += 1
+    def fit(self, dances: list[Dance]) -> "NgramModel":
+        by_type: dict[str, list[list[str]]] = {}
+        starts: dict[str, list[int]] = {}
+        for d in dances:
+            by_type.setdefault(d.dance_type, []).append(list(d.caus) + [EOD])
+            if d.start_beat is not None:
+                starts.setdefault(d.dance_type, []).append(int(d.start_beat))
+        self.sequences = by_type
+        self._cache.clear()
+        self.start_beat = {dt: Counter(v).most_common(1)[0][0] for dt, v in starts.items()}
+        for dt, seqs in by_type.items():
+            train, vocab = padded_everygram_pipeline(self.cfg.order, seqs)
+            lm = KneserNeyInterpolated(self.cfg.order, discount=self.cfg.discount)
+            lm.fit(train, vocab)
+            self.lms[dt] = lm
         return self
 
-    def probs(self, dance_type: str, history: list[str], allowed: np.ndarray) -> np.ndarray:
-        """(V,) next-token distribution given the history (most recent last)."""
-        hist = [sod(dance_type)] * (self.cfg.order - 1) + list(history)
-        table = self.counts.get(dance_type, {})
-        p = np.zeros(len(self.tokens))
-        for w, n in zip(self.cfg.weights, range(self.cfg.order - 1, -1, -1)):
-            ctx = tuple(hist[len(hist) - n:]) if n else ()
-            c = table.get(ctx)
-            q = np.full(len(self.tokens), self.cfg.add_k if n == 0 else 0.0)
-            if c:
-                for tok, k in c.items():
-                    if tok in self.index:
-                        q[self.index[tok]] += k
-            q = q * allowed
-            if q.sum() > 0:
-                p += w * q / q.sum()
-        p = p * allowed
-        return p / p.sum() if p.sum() > 0 else allowed / allowed.sum()
+    def logp(self, dance_type: str, history: list[str], allowed: np.ndarray) -> np.ndarray:
+        """(V,) log-probabilities of the next token given the dance's steps so far (most recent last)."""
+        ctx = tuple((["<s>"] * (self.cfg.order - 1) + list(history))[-(self.cfg.order - 1):])
+        p = np.where(allowed, self._probs(dance_type, ctx), 0.0)
+        if p.sum() <= 0:
+            p = allowed.astype(float)
+        return np.log(np.maximum(p / p.sum(), 1e-30))
 
-    def nll(self, sequences: list[tuple[str, list[str]]], allowed_of) -> float:
-        """Mean negative log-likelihood per token [nats]."""
+    def _probs(self, dance_type: str, ctx: tuple[str, ...]) -> np.ndarray:
+        """(V,) the LM's probability of every token after ``ctx``, cached: generation asks for the same contexts often."""
+        key = (dance_type, ctx)
+        if key not in self._cache:
+            lm = self.lms.get(dance_type)
+            p = np.zeros(len(self.tokens))
+            if lm is not None:
+                # tokens the type never used share the LM's unknown-word probability: score it once
+                p[:] = lm.score("<UNK>", list(ctx))
+                for i, t in enumerate(self.tokens):
+                    if t in lm.vocab:
+                        p[i] = lm.score(t, list(ctx))
+            self._cache[key] = p
+        return self._cache[key]
+
+    def nll(self, dances: list[Dance], allowed_of) -> float:
+        """Mean negative log-likelihood per token [nats] (steps and EOD)."""
         total, n = 0.0, 0
-        for dt, toks in sequences:
-            for i, tok in enumerate(toks):
-                p = self.probs(dt, toks[:i], allowed_of(dt))[self.index[tok]]
-                total -= float(np.log(max(p, 1e-12)))
+        idx = {t: i for i, t in enumerate(self.tokens)}
+        for d in dances:
+            seq = list(d.caus) + [EOD]
+            for i, tok in enumerate(seq):
+                total -= float(self.logp(d.dance_type, seq[:i], allowed_of(d.dance_type))[idx[tok]])
                 n += 1
         return total / max(n, 1)
 
     def state(self) -> dict:
-        return {dt: {"\t".join(ctx): dict(c) for ctx, c in table.items()} for dt, table in self.counts.items()}
+        """JSON-able: the training sequences and start beats (the models are refitted from them on loading)."""
+        return {"sequences": self.sequences, "start_beat": self.start_beat}
 
     @classmethod
     def from_state(cls, cfg: NgramConfig, vocab_tokens: list[str], state: dict) -> "NgramModel":
         m = cls(cfg, vocab_tokens)
-        for dt, table in state.items():
-            for ctx, c in table.items():
-                m.counts[dt][tuple(ctx.split("\t")) if ctx else ()] = Counter(c)
+        seqs = {dt: [list(s) for s in v] for dt, v in state["sequences"].items()}
+        fake = [Dance("", "", 0, "", dt, s[:-1], [1] * (len(s) - 1), None, 0.0) for dt, v in seqs.items() for s in v]
+        m.fit(fake)
+        m.start_beat = {k: int(v) for k, v in state["start_beat"].items()}
         return m

@@ -1,4 +1,9 @@
-"""Predicting a CAU sequence for a music file, and writing it as a draft for annotators to correct."""
+"""Predicting a CAU sequence for a music file, and writing it as a draft for annotators to correct.
+
+Free (the model chooses where the dance starts and ends) or over a span the user
+chooses (``start_s``, ``end_s``, each snapped to the nearest beat of the track's
+grid): the practical case, "dance from here to here".
+"""
 
 from __future__ import annotations
 
@@ -8,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.cau.data import NIL, TrackMusic
-from baselines.cau.generate import generate
-from baselines.cau.train import load_run
+from baselines.cau.data import TrackMusic, frame_features
+from baselines.cau.generate import Bounds, Generated, generate
+from baselines.cau.train import Run, load_run
 from dataset.media import MediaError, decode_audio
 from dataset.music.extract import MIN_AUDIO_S, TrackingSettings, extract, track_beats
 from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
@@ -20,20 +25,59 @@ from dataset.store import DatasetError
 @dataclass
 class Prediction:
     steps: list[tuple[str, int, int, float]]  # (token, grid beat, beats, time s)
+    start_beat: int
     ended_by: str
     features_s: float
     generate_s: float
+    settings: str  # the run and generation settings, as recorded in a draft's comment
     track_id: str | None = None
     choreography_id: str | None = None
     music: TrackMusic | None = field(default=None, repr=False)
 
 
-def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "greedy", seed: int = 0, temperature: float = 1.0, into: Path | None = None) -> Prediction:
+def _nearest_beat(music: TrackMusic, t_s: float, what: str) -> int:
+    g = music.grid_s
+    if not g[0] - 1.0 <= t_s <= g[-1] + 1.0:
+        raise DatasetError(f"{what} {t_s:.2f} s is outside the music's beats ({g[0]:.2f}-{g[-1]:.2f} s)")
+    return int(np.argmin(np.abs(g - t_s)))
+
+
+def span_bounds(music: TrackMusic, start_s: float | None, end_s: float | None) -> Bounds:
+    """The generation bounds for a span given in seconds (either end may be left to the model)."""
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise DatasetError(f"the span's end {end_s:.2f} s is not after its start {start_s:.2f} s")
+    sb = _nearest_beat(music, start_s, "start") if start_s is not None else None
+    eb = _nearest_beat(music, end_s, "end") if end_s is not None else None
+    if sb is not None and eb is not None and eb <= sb:
+        raise DatasetError(f"the span {start_s:.2f}-{end_s:.2f} s holds no whole beat of the music")
+    return Bounds(start_beat=sb, end_beat=eb)
+
+
+def predict_music(run: Run, tm: TrackMusic, dance_type: str, method: str = "greedy", seed: int = 0, temperature: float = 1.0,
+                  start_s: float | None = None, end_s: float | None = None, run_name: str = "") -> tuple[Generated, str]:
+    """Generate for a track's music; returns the dance and the settings line recorded with it."""
+    if run.split.dance_types and dance_type not in run.split.dance_types:
+        raise DatasetError(f"{run_name or 'the run'}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}")
+    bounds = span_bounds(tm, start_s, end_s)
+    try:
+        gen = generate(run.model, run.vocab, tm, dance_type, method=method, bounds=bounds, seed=seed, temperature=temperature, **run.decoding())
+    except ValueError as exc:
+        raise DatasetError(f"{run_name}: {exc}") from None
+    span = "free" if start_s is None and end_s is None else f"span {'model' if start_s is None else f'{start_s:.2f}'}-{'model' if end_s is None else f'{end_s:.2f}'} s"
+    settings = (f"run {run_name} ({run.train_config.model}, trained on dataset {run.manifest_checksum[:12]}"
+                + (f", n-gram weight {run.lm_weight:g}" if run.lm is not None else "") + f"), {method}"
+                + (f" seed {seed} temperature {temperature}" if method == "sample" else "") + f", {span}")
+    return gen, settings
+
+
+def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "greedy", seed: int = 0, temperature: float = 1.0,
+                 into: Path | None = None, start_s: float | None = None, end_s: float | None = None) -> Prediction:
     run = load_run(run_dir)
     if run.split.dance_types and dance_type not in run.split.dance_types:
         raise DatasetError(f"{run_dir}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}")
     t0 = time.perf_counter()
     if into is not None:
+        from baselines.cau.data import track_music
         from dataset.music.pipeline import run_features
         from dataset.store import Dataset
         from dataset.tracks import add_track
@@ -43,8 +87,6 @@ def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "gre
         s = run_features(ds, [track.track_id], workers=1)
         if s.failed:
             raise DatasetError(s.failed[0].error)
-        from baselines.cau.data import track_music
-
         tm = track_music(ds, track.track_id)
     else:
         try:
@@ -55,36 +97,31 @@ def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "gre
             raise DatasetError(f"{music}: {len(samples) / rate:.1f} s of music is shorter than the model's {MIN_AUDIO_S:.0f} s window")
         act = extract(samples, rate)
         lo, hi = run.tempo.get(dance_type, (60.0, 180.0))
-        tr = track_beats(act, TrackingSettings(lo, hi, DEFAULT_BEATS_PER_BAR[dance_type]))
+        bpb = DEFAULT_BEATS_PER_BAR[dance_type]
+        tr = track_beats(act, TrackingSettings(lo, hi, bpb))
         if len(tr.beat_times_s) < 2:
             raise DatasetError(f"{music}: no beats detected")
-        tm = TrackMusic("music", tr.beat_times_s, np.stack([act.beat, act.onset], axis=1), act.chroma)
+        tm = TrackMusic("music", tr.beat_times_s, tr.beat_in_bar.astype(np.int64), bpb, frame_features(act.beat, act.onset, act.downbeat, act.chroma))
     features_s = time.perf_counter() - t0
     t = time.perf_counter()
-    try:
-        gen = generate(run.model, run.vocab, tm, dance_type, method=method, seed=seed, temperature=temperature)
-    except ValueError as exc:
-        raise DatasetError(f"{run_dir}: {exc}") from None
+    gen, settings = predict_music(run, tm, dance_type, method, seed, temperature, start_s, end_s, run_name=str(run_dir))
     gen_s = time.perf_counter() - t
-    pred = Prediction(gen.steps(tm), gen.ended_by, features_s, gen_s, music=tm)
+    pred = Prediction(gen.steps(tm), gen.start_beat, gen.ended_by, features_s, gen_s, settings, music=tm)
     if into is not None:
-        pred.track_id, pred.choreography_id = track.track_id, _write_draft(ds, track.track_id, run.train_config.model, pred)
+        pred.track_id, pred.choreography_id = track.track_id, write_draft(ds, track.track_id, run.train_config.model, pred)
     return pred
 
 
-def _write_draft(ds, track_id: str, model: str, pred: Prediction) -> str:
+def write_draft(ds, track_id: str, model: str, pred: Prediction) -> str:
+    """The prediction as a draft dance by ``model:<name>``, its comment naming the run and settings."""
     from dataset.choreography import StepSpec, create_choreography
 
-    steps = pred.steps
-    lead = 0
-    while lead < len(steps) and steps[lead][0] == NIL:  # leading waits become the dance's start time
-        lead += 1
-    body = steps[lead:]
-    if not body:
+    if not pred.steps:
         raise DatasetError("the model generated no CAU to write")
-    start_s = body[0][3]
-    end_s = pred.music.beat_time(body[-1][1] + body[-1][2])
+    start_s = pred.music.beat_time(pred.start_beat)
+    last = pred.steps[-1]
+    end_s = pred.music.beat_time(last[1] + last[2])
     cid = f"PRED_{track_id}_{model}_{int(time.time())}"
-    create_choreography(ds, cid, cid, track_id, f"model:{model}", [StepSpec(t, n) for t, _, n, _ in body], start_s=start_s, end_s=end_s,
-                        status="draft", comment=f"predicted by {model}; correct it")
+    create_choreography(ds, cid, cid, track_id, f"model:{model}", [StepSpec(t, n) for t, _, n, _ in pred.steps], start_s=start_s, end_s=end_s,
+                        status="draft", comment=f"predicted ({pred.settings}); correct it")
     return cid

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from baselines.cau.data import NIL, dance_examples
-from baselines.cau.evaluate import bleu_scores
-from baselines.cau.generate import generate
+from baselines.cau.data import NIL, load_corpus
+from baselines.cau.evaluate import Metrics, bleu_scores, dance_metrics, without_waits
+from baselines.cau.protocol import outcome
 from baselines.cau.train import load_run
 from dataset.choreography import latest
 from dataset.music.align import align_dance
@@ -23,13 +23,19 @@ class ScoreRow:
     model: str
     runs: int
     dances: int
-    bleu: dict[int, tuple[float, float]]  # n -> (mean, std over runs)
+    bleu: dict[int, tuple[float, float]]  # n -> (mean, std over runs), with waits
+    bleu_steps: dict[int, tuple[float, float]] = field(default_factory=dict)  # n -> (mean, std), steps only
+    other: dict[str, tuple[float, float]] = field(default_factory=dict)  # choreographer metrics, (mean, std)
     notes: str = ""
 
 
-def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: int = 0) -> tuple[list[ScoreRow], str]:
-    """BLEU of every run on its own held-out tracks; runs of one model (folds) are averaged."""
-    per_model: dict[str, list[tuple[dict[int, float], int]]] = {}
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    return float(np.mean(values)), float(np.std(values))
+
+
+def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: int = 0, mode: str = "free") -> tuple[list[ScoreRow], str]:
+    """Scores of every run on its own held-out tracks; runs of one model (folds) are averaged."""
+    per_model: dict[str, list[tuple[Metrics, int]]] = {}
     sig = ""
     notes: dict[str, set[str]] = {}
     for path in runs:
@@ -37,17 +43,23 @@ def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: i
         name = run.train_config.model
         if run.manifest_checksum != ds.manifest().checksum:
             notes.setdefault(name, set()).add("dataset changed since training")
-        examples, music, skipped = dance_examples(ds, run.vocab, with_windows=False)
-        test = [e for e in examples if e.track_id in set(run.split.test)]
+        dances, music, skipped = load_corpus(ds, run.vocab)
+        test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
         if not test:
             raise DatasetError(f"{path}: none of its held-out tracks {run.split.test} has a scorable dance in {ds.root}" + (f" ({skipped[0]})" if skipped else ""))
-        hyps = [generate(run.model, run.vocab, music[e.track_id], e.dance_type, method=method, seed=seed).tokens for e in test]
-        scores, sig = bleu_scores(hyps, [e.references() for e in test])
-        per_model.setdefault(name, []).append((scores, len(test)))
+        try:
+            met, sig = dance_metrics([outcome(run, d, music[d.track_id], mode, method, seed)[0] for d in test])
+        except ValueError as exc:
+            raise DatasetError(f"{path}: {exc}") from None
+        per_model.setdefault(name, []).append((met, len(test)))
     rows = []
     for name, res in per_model.items():
-        bleu = {n: (float(np.mean([r[0][n] for r in res])), float(np.std([r[0][n] for r in res]))) for n in range(1, 5)}
-        rows.append(ScoreRow(name, len(res), sum(r[1] for r in res), bleu, "; ".join(sorted(notes.get(name, ())))))
+        rows.append(ScoreRow(
+            name, len(res), sum(r[1] for r in res),
+            {n: _mean_std([r[0].bleu_waits[n] for r in res]) for n in range(1, 5)},
+            {n: _mean_std([r[0].bleu_steps[n] for r in res]) for n in range(1, 5)},
+            {k: _mean_std([getattr(r[0], k) for r in res]) for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")},
+            "; ".join(sorted(notes.get(name, ())))))
     return rows, sig
 
 
@@ -89,12 +101,20 @@ def evaluate_predictions(ds: Dataset, directory: Path) -> tuple[list[ScoreRow], 
         raise DatasetError(f"{directory}: no prediction names a dance of {ds.root} (e.g. {missing[:3]})")
     scores, sig = bleu_scores(hyps, refs)
     note = f"{len(missing)} predictions name no dance of the dataset" if missing else ""
-    return [ScoreRow(str(directory), 1, len(hyps), {n: (v, 0.0) for n, v in scores.items()}, note)], sig
+    steps, _ = bleu_scores([without_waits(h) for h in hyps], [without_waits(r) for r in refs])
+    return [ScoreRow(str(directory), 1, len(hyps), {n: (v, 0.0) for n, v in scores.items()}, {n: (v, 0.0) for n, v in steps.items()},
+                     notes=note)], sig
 
 
 def format_table(rows: list[ScoreRow]) -> str:
-    lines = ["| model | runs | dances | BLEU-1 | BLEU-2 | BLEU-3 | BLEU-4 | notes |", "|---|---|---|---|---|---|---|---|"]
+    def cell(ms: tuple[float, float], runs: int) -> str:
+        return f"{ms[0]:.3f}" + (f" ± {ms[1]:.3f}" if runs > 1 else "")
+
+    lines = ["| model | runs | dances | BLEU-1..4 with waits | BLEU-1..4 steps only | start error [beats] | length ratio | with a CAU | CAUs of the type | notes |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        cells = [f"{m:.3f}" + (f" ± {s:.3f}" if r.runs > 1 else "") for m, s in (r.bleu[n] for n in range(1, 5))]
-        lines.append(f"| {r.model} | {r.runs} | {r.dances} | " + " | ".join(cells) + f" | {r.notes} |")
+        waits = " / ".join(cell(r.bleu[n], r.runs) for n in range(1, 5))
+        steps = " / ".join(cell(r.bleu_steps[n], r.runs) for n in range(1, 5)) if r.bleu_steps else "-"
+        other = [cell(r.other[k], r.runs) if k in r.other else "-" for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")]
+        lines.append(f"| {r.model} | {r.runs} | {r.dances} | {waits} | {steps} | " + " | ".join(other) + f" | {r.notes} |")
     return "\n".join(lines)

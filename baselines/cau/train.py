@@ -1,13 +1,26 @@
 """Training CAU prediction models on a dataset, and the runs they leave behind.
 
 A run directory holds ``run.json`` (config, vocabulary, split, tempo ranges,
-the dataset's manifest checksum; the n-gram's counts), ``weights.safetensors``
-(neural models), ``history.json`` and ``loss.html`` (the loss curve): data only,
-never a pickle. Neural models train on the negative
-log-likelihood of the expert sequences with teacher forcing, RMSprop at 1e-3
-and ReduceLROnPlateau (patience 8, factor 0.9) on the validation loss, as the
-paper says; the weights of the best validation epoch are kept, and training
-stops after ``patience`` epochs without improvement.
+the dataset's manifest checksum; the n-gram's training sequences),
+``weights.safetensors`` (neural models), ``history.json`` and ``loss.html`` (the
+loss curve): data only, never a pickle.
+
+Neural models train on the negative log-likelihood of the expert steps with
+teacher forcing (plus that of the expert's start beat under the start head),
+RMSprop at 1e-3 and ReduceLROnPlateau (patience 8, factor 0.9) on the
+validation loss, as the paper says; the weights of the best validation epoch
+are kept, and training stops after ``patience`` epochs without improvement.
+What the paper leaves open, chosen on validation tracks only:
+
+* every current dance trains the decoder, also those whose music is absent
+  (with m_t zero and the music-present flag off); a share of the others is
+  shown without music too (``music_dropout``), so the decoder is also a good
+  model of the type's grammar alone;
+* the music is augmented per dance and epoch: chroma rolled by a random number
+  of semitones (a transposed song keeps its choreography) and time stretched
+  by a random factor in ``1 ± tempo_jitter`` (the beats move with it);
+* half of the sequences are shown with the beats left to the end of their span
+  (what a user gives when asking for "a dance from here to here"), half without.
 """
 
 from __future__ import annotations
@@ -24,21 +37,23 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
-from baselines.cau.choreonet import ModelConfig, build
-from baselines.cau.data import DanceExample, Split, Vocabulary, build_vocabulary, dance_examples, sod, split_tracks
+from baselines.cau.choreonet import MAX_BAR, ModelConfig, build, position_features
+from baselines.cau.data import EOD, Dance, Split, TrackMusic, Vocabulary, build_vocabulary, load_corpus, sod, split_tracks
 from baselines.cau.ngram import NgramConfig, NgramModel
 from dataset.music.pipeline import tempo_ranges
+from dataset.records import DANCE_TYPES
 from dataset.store import Dataset, DatasetError
 
 NEURAL = ("choreonet", "nonrecurrent", "onetoone")
 MODEL_NAMES = NEURAL + ("ngram",)
+TYPE_INDEX = {t: i for i, t in enumerate(DANCE_TYPES)}
 
 
 @dataclass
 class TrainConfig:
     model: str = "choreonet"
-    epochs: int = 300
-    patience: int = 30  # epochs without a better validation loss before stopping
+    epochs: int = 100
+    patience: int = 12  # epochs without a better validation loss before stopping
     batch_dances: int = 8
     lr: float = 1e-3
     lr_patience: int = 8
@@ -48,6 +63,13 @@ class TrainConfig:
     n_folds: int | None = None
     fold: int | None = None
     threads: int = 2
+    music_dropout: float = 0.1  # share of dances with music shown without it
+    chroma_roll: bool = True
+    tempo_jitter: float = 0.1
+    span_share: float = 0.5  # share of sequences shown with the beats left to their end
+    no_music_dances: bool = True  # dances whose music is absent train the decoder
+    start_weight: float = 1.0  # weight of the start and end heads' losses (one decision each per dance)
+    lm_weights: tuple[float, ...] = (0.0, 0.5, 1.0)  # fusion weights tried on the validation tracks (0: the network alone)
 
 
 @dataclass
@@ -62,85 +84,202 @@ class Run:
     history: list[dict] = field(default_factory=list)
     best_epoch: int = 0
     train_s: float = 0.0
+    lm: NgramModel | None = None  # neural runs: the type's n-gram, fitted on the same training dances
+    lm_weight: float = 0.0  # its weight in shallow fusion, chosen on the validation tracks
+    selection: list[dict] = field(default_factory=list)  # what the choice of lm_weight saw
+
+    def decoding(self) -> dict:
+        """The keyword arguments of :func:`baselines.cau.generate.generate` this run decodes with."""
+        return {"lm": self.lm, "lm_weight": self.lm_weight} if self.lm is not None else {}
 
 
-def _batches(examples: list[DanceExample], vocab: Vocabulary, size: int, rng: np.random.Generator | None):
-    order = np.arange(len(examples)) if rng is None else rng.permutation(len(examples))
+@dataclass
+class Batch:
+    feats: torch.Tensor  # (B, 16, N) frame features, zero where absent
+    present: torch.Tensor  # (B,) bool: the dance has music (and it is shown)
+    times_s: torch.Tensor  # (B, T) time of each step's beat in the (stretched) music [s]
+    prev: torch.Tensor  # (B, T, C) ids of the C previous tokens, most recent first (SOD of the type before the first step)
+    tgt: torch.Tensor  # (B, T) next token ids (steps, then EOD); 0 = PAD, ignored
+    pos: torch.Tensor  # (B, T, N_POS)
+    start_times_s: torch.Tensor  # (B, S) times of the first S grid beats [s]
+    start_bar: torch.Tensor  # (B, S, MAX_BAR)
+    start_valid: torch.Tensor  # (B, S) bool
+    start_tgt: torch.Tensor  # (B,) the expert's start beat; -100 = no music or beyond S (ignored)
+    types: torch.Tensor  # (B,)
+    end_times_s: torch.Tensor  # (B, E) times of the beats 0..E-1 after the start [s]
+    end_bar: torch.Tensor  # (B, E, MAX_BAR)
+    end_valid: torch.Tensor  # (B, E) bool: a beat of the track, after the start
+    end_tgt: torch.Tensor  # (B,) the expert's length in beats; -100 = no music or beyond the candidates (ignored)
+
+
+def make_batch(dances: list[Dance], music: dict[str, TrackMusic], vocab: Vocabulary, cfg: ModelConfig, tc: TrainConfig,
+               rng: np.random.Generator | None, span_known: bool | None = None) -> Batch:
+    """Tensors for a batch of dances; ``rng`` given = training (augmentation, music dropout, random span knowledge)."""
     idx = vocab.index
-    for i in range(0, len(order), size):
-        chunk = [examples[j] for j in order[i:i + size]]
-        T = max(len(e.tokens) for e in chunk)
-        w = np.zeros((len(chunk), T, *chunk[0].windows.shape[1:]), dtype=np.float32)
-        prev = np.zeros((len(chunk), T), dtype=np.int64)
-        tgt = np.zeros((len(chunk), T), dtype=np.int64)  # 0 = PAD, ignored by the loss
-        for b, e in enumerate(chunk):
-            n = len(e.tokens)
-            w[b, :n] = e.windows
-            ids = [idx[t] for t in e.tokens]
-            tgt[b, :n] = ids
-            prev[b, :n] = [idx[sod(e.dance_type)]] + ids[:-1]
-        yield torch.from_numpy(w), torch.from_numpy(prev), torch.from_numpy(tgt)
+    B, T, S, E, C = len(dances), max(len(d.caus) + 1 for d in dances), cfg.start_beats, cfg.end_beats, cfg.context_tokens
+    feats_l, present = [], np.zeros(B, bool)
+    times = np.zeros((B, T), np.float32)
+    prev = np.zeros((B, T, C), np.int64)
+    tgt = np.zeros((B, T), np.int64)
+    pos = np.zeros((B, T, position_features(np.zeros(1, int), np.zeros(1, int), None, False).shape[1]), np.float32)
+    st_t, st_bar, st_valid = np.zeros((B, S), np.float32), np.zeros((B, S, MAX_BAR), np.float32), np.zeros((B, S), bool)
+    st_tgt = np.full(B, -100, np.int64)
+    en_t, en_bar, en_valid = np.zeros((B, E), np.float32), np.zeros((B, E, MAX_BAR), np.float32), np.zeros((B, E), bool)
+    en_tgt = np.full(B, -100, np.int64)
+    for i, d in enumerate(dances):
+        n = len(d.caus) + 1
+        ids = [idx[c] for c in d.caus] + [idx[EOD]]
+        tgt[i, :n] = ids
+        hist = [idx[sod(d.dance_type)]] * C + ids[:-1]  # the SOD pads the context before the first step
+        for j in range(C):
+            prev[i, :n, j] = hist[C - 1 - j: C - 1 - j + n]
+        beats = d.step_beats()  # (n,) grid beats of the steps and EOD
+        elapsed = beats - beats[0]
+        known = span_known if span_known is not None else (rng is not None and rng.random() < tc.span_share)
+        remaining = (d.total_beats - elapsed) if known else None
+        m = music.get(d.track_id) if d.has_music else None
+        shown = m is not None and not (rng is not None and rng.random() < tc.music_dropout)
+        if m is not None:
+            f, stretch = m.features, 1.0
+            if rng is not None:
+                if tc.chroma_roll:
+                    f = f.copy()
+                    f[:12] = np.roll(f[:12], int(rng.integers(12)), axis=0)
+                stretch = float(rng.uniform(1 - tc.tempo_jitter, 1 + tc.tempo_jitter)) if tc.tempo_jitter else 1.0
+            feats_l.append((f, stretch))
+            times[i, :n] = m.beat_times(beats) * stretch
+            bar = np.array([m.bar_position(int(b)) for b in beats])
+            s_n = min(S, len(m.grid_s))
+            st_t[i, :s_n] = m.grid_s[:s_n] * stretch
+            st_valid[i, :s_n] = True
+            st_bar[i, np.arange(s_n), [min(m.bar_position(b), MAX_BAR - 1) for b in range(s_n)]] = 1.0
+            if d.start_beat is not None and d.start_beat < s_n:
+                st_tgt[i] = d.start_beat
+            e_n = max(0, min(E, len(m.grid_s) - beats[0]))  # candidate ends: beats of the track from the start on
+            if e_n > 1:
+                eb = beats[0] + np.arange(e_n)
+                en_t[i, :e_n] = m.grid_s[eb] * stretch
+                en_bar[i, np.arange(e_n), [min(m.bar_position(int(b)), MAX_BAR - 1) for b in eb]] = 1.0
+                en_valid[i, 1:e_n] = True
+                if d.total_beats < e_n:
+                    en_tgt[i] = d.total_beats
+        else:
+            feats_l.append((None, 1.0))
+            bar = elapsed % 4
+        present[i] = shown
+        pos[i, :n] = position_features(bar, elapsed, remaining, shown)
+    N = max([int(np.ceil(f.shape[1] * s)) for f, s in feats_l if f is not None] or [1])
+    feats = torch.zeros(B, cfg.in_channels, N)
+    for i, (f, s) in enumerate(feats_l):
+        if f is None:
+            continue
+        x = torch.from_numpy(f)
+        if s != 1.0:
+            x = F.interpolate(x[None], size=int(np.ceil(f.shape[1] * s)), mode="linear", align_corners=False)[0]
+        feats[i, :, : x.shape[1]] = x
+    return Batch(feats, torch.from_numpy(present), torch.from_numpy(times), torch.from_numpy(prev), torch.from_numpy(tgt),
+                 torch.from_numpy(pos), torch.from_numpy(st_t), torch.from_numpy(st_bar), torch.from_numpy(st_valid),
+                 torch.from_numpy(st_tgt), torch.tensor([TYPE_INDEX.get(d.dance_type, 0) for d in dances]),
+                 torch.from_numpy(en_t), torch.from_numpy(en_bar), torch.from_numpy(en_valid), torch.from_numpy(en_tgt))
 
 
-def _loss(model, examples, vocab, size) -> float:
+def batch_loss(model, b: Batch, start_weight: float) -> tuple[torch.Tensor, float, int, float, int]:
+    """(loss to minimise, summed token NLL, tokens, summed start + end NLL, dances with a start)."""
+    enc = model.encoder(b.feats) if model.cfg.use_music and bool(b.present.any()) else None  # (B, D, L)
+    m = model.music(enc, b.times_s, b.present)  # (B, T, D)
+    logits = model(m, b.prev, b.pos)  # (B, T, V)
+    tok = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), b.tgt.reshape(-1), ignore_index=0, reduction="sum")
+    n_tok = int((b.tgt > 0).sum())
+    has_start, has_end = b.start_tgt >= 0, b.end_tgt >= 0
+    st_sum, n_st = torch.zeros(()), int(has_start.sum())
+    if n_st and enc is not None:
+        sl = model.start_logits(enc[has_start], b.start_times_s[has_start], b.start_bar[has_start], b.types[has_start], b.start_valid[has_start])
+        st_sum = st_sum + F.cross_entropy(sl, b.start_tgt[has_start], reduction="sum")
+    if int(has_end.sum()) and enc is not None:
+        E = b.end_times_s.shape[1]
+        el = model.end_logits(enc[has_end], b.end_times_s[has_end], b.end_bar[has_end], torch.arange(E).expand(int(has_end.sum()), E),
+                              b.types[has_end], b.end_valid[has_end])
+        st_sum = st_sum + F.cross_entropy(el, b.end_tgt[has_end], reduction="sum")
+    loss = tok / max(n_tok, 1) + start_weight * st_sum / max(n_st, 1)
+    return loss, float(tok.detach()), n_tok, float(st_sum.detach()), n_st
+
+
+def _valid_loss(model, dances, music, vocab, mcfg, tc) -> float:
+    """Token NLL per token (the span known, as generation runs) plus start and end NLL per dance."""
     model.eval()
-    total, n = 0.0, 0
+    tok, nt, st, ns = 0.0, 0, 0.0, 0
     with torch.no_grad():
-        for w, prev, tgt in _batches(examples, vocab, size, None):
-            logits = model(w, prev)
-            total += float(F.cross_entropy(logits.reshape(-1, logits.shape[-1]), tgt.reshape(-1), ignore_index=0, reduction="sum"))
-            n += int((tgt > 0).sum())
-    return total / max(n, 1)
+        for i in range(0, len(dances), tc.batch_dances):
+            b = make_batch(dances[i:i + tc.batch_dances], music, vocab, mcfg, tc, None, span_known=True)
+            _, a, n1, c, n2 = batch_loss(model, b, tc.start_weight)
+            tok, nt, st, ns = tok + a, nt + n1, st + c, ns + n2
+    return tok / max(nt, 1) + tc.start_weight * st / max(ns, 1)
 
 
-def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False) -> tuple[Run, list[DanceExample]]:
-    """Train one model on the dataset's current dances; returns the run and the held-out examples."""
+def split_corpus(dances: list[Dance], split: Split) -> dict[str, list[Dance]]:
+    """Dances of each side; dances without music (tracks in no side) always train."""
+    sides = {k: set(getattr(split, k)) for k in ("train", "valid", "test")}
+    out = {k: [d for d in dances if d.has_music and d.track_id in v] for k, v in sides.items()}
+    out["train"] += [d for d in dances if not d.has_music and d.track_id not in sides["valid"] | sides["test"]]
+    return out
+
+
+def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
+          corpus: tuple[list[Dance], dict[str, TrackMusic], list[str]] | None = None,
+          model_config: ModelConfig | None = None) -> tuple[Run, list[Dance]]:
+    """Train one model on the dataset's current dances; returns the run and the held-out dances."""
     if cfg.model not in MODEL_NAMES:
         raise DatasetError(f"unknown model {cfg.model!r}; choose one of {', '.join(MODEL_NAMES)}")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t0 = time.perf_counter()
     vocab = build_vocabulary(ds)
-    examples, _, skipped = dance_examples(ds, vocab, with_windows=cfg.model in NEURAL)
+    dances, music, skipped = corpus if corpus is not None else load_corpus(ds, vocab)
+    with_music = {d.track_id: d.dance_type for d in dances if d.has_music}
+    if not with_music:
+        raise DatasetError(f"{ds.root}: no dance has music features; run 'choreo features {ds.root}' first")
     try:
-        split = split_tracks([e.track_id for e in examples], cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold)
+        split = split_tracks(with_music, cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold)
     except ValueError as exc:
         raise DatasetError(f"{ds.root}: {exc}") from None
     split.notes = skipped
-    part = {k: [e for e in examples if e.track_id in set(getattr(split, k))] for k in ("train", "valid", "test")}
-    split.dance_types = sorted({e.dance_type for e in part["train"]})
+    part = split_corpus(dances, split)
+    if not cfg.no_music_dances:
+        part["train"] = [d for d in part["train"] if d.has_music]
+    split.dance_types = sorted({d.dance_type for d in part["train"]})
     ranges = {k: (v.min_bpm, v.max_bpm) for k, v in tempo_ranges(ds).items()}
     run_args = dict(vocab=vocab, split=split, tempo=ranges, manifest_checksum=ds.manifest().checksum, train_config=cfg)
 
     if cfg.model == "ngram":
         ncfg = NgramConfig()
-        model = NgramModel(ncfg, vocab.tokens).fit([(e.dance_type, e.tokens) for e in part["train"]])
-        allowed = vocab.allowed
-        hist = [{"epoch": 1, "train_loss": model.nll([(e.dance_type, e.tokens) for e in part["train"]], allowed),
-                 "valid_loss": model.nll([(e.dance_type, e.tokens) for e in part["valid"]], allowed) if part["valid"] else None, "lr": None}]
+        model = NgramModel(ncfg, vocab.tokens).fit(part["train"])
+        hist = [{"epoch": 1, "train_loss": None,
+                 "valid_loss": model.nll(part["valid"], vocab.allowed) if part["valid"] else None, "lr": None}]
         return Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args), part["test"]
 
-    mcfg = ModelConfig(model=cfg.model, vocab_size=len(vocab))
+    mcfg = model_config or ModelConfig(model=cfg.model)
+    mcfg = ModelConfig(**{**asdict(mcfg), "model": cfg.model, "vocab_size": len(vocab)})
     model = build(mcfg)
     opt = torch.optim.RMSprop(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", patience=cfg.lr_patience, factor=cfg.lr_factor)
     rng = np.random.default_rng(cfg.seed)
-    valid = part["valid"] or part["train"]  # tiny datasets: no separate validation tracks
+    valid = part["valid"] or [d for d in part["train"] if d.has_music]  # tiny datasets: no separate validation tracks
     best, best_state, best_epoch, history = float("inf"), None, 0, []
     bar = tqdm(range(1, cfg.epochs + 1), desc=f"train {cfg.model}", unit="epoch", disable=not show_progress)
+    train_set = part["train"]
     for epoch in bar:
         model.train()
         total, n = 0.0, 0
-        for w, prev, tgt in _batches(part["train"], vocab, cfg.batch_dances, rng):
-            logits = model(w, prev)  # (B, T, V)
-            loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), tgt.reshape(-1), ignore_index=0)
+        order = rng.permutation(len(train_set))
+        for i in range(0, len(order), cfg.batch_dances):
+            b = make_batch([train_set[j] for j in order[i:i + cfg.batch_dances]], music, vocab, mcfg, cfg, rng)
+            loss, tok, nt, _, _ = batch_loss(model, b, cfg.start_weight)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
             opt.step()
-            k = int((tgt > 0).sum())
-            total, n = total + loss.item() * k, n + k
-        vloss = _loss(model, valid, vocab, cfg.batch_dances)
+            total, n = total + tok, n + nt
+        vloss = _valid_loss(model, valid, music, vocab, mcfg, cfg)
         sched.step(vloss)
         history.append({"epoch": epoch, "train_loss": total / max(n, 1), "valid_loss": vloss, "lr": opt.param_groups[0]["lr"]})
         if vloss < best - 1e-6:
@@ -151,7 +290,27 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False) -> tuple[R
             break
     model.load_state_dict(best_state)
     model.eval()
-    return Run(model, mcfg, history=history, best_epoch=best_epoch, train_s=time.perf_counter() - t0, **run_args), part["test"]
+    run = Run(model, mcfg, history=history, best_epoch=best_epoch, **run_args)
+    run.lm = NgramModel(NgramConfig(), vocab.tokens).fit(part["train"])
+    if part["valid"]:
+        run.lm_weight, run.selection = choose_lm_weight(run, part["valid"], music, cfg.lm_weights)
+    run.train_s = time.perf_counter() - t0
+    return run, part["test"]
+
+
+def choose_lm_weight(run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]) -> tuple[float, list[dict]]:
+    """The fusion weight with the best steps-only BLEU-4 on the validation dances, each generated over its expert span."""
+    from baselines.cau.evaluate import bleu_scores
+    from baselines.cau.generate import Bounds, generate
+
+    seen = []
+    for w in weights:
+        hyps = [generate(run.model, run.vocab, music[d.track_id], d.dance_type, lm=run.lm, lm_weight=w,
+                         bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats)).tokens for d in valid]
+        score = bleu_scores([[t for t in h if t != "NIL"] or ["-"] for h in hyps], [d.steps_only() for d in valid])[0][4]
+        seen.append({"lm_weight": w, "valid_bleu4_steps": score})
+    best = max(seen, key=lambda r: (r["valid_bleu4_steps"], -r["lm_weight"]))
+    return float(best["lm_weight"]), seen
 
 
 RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
@@ -159,7 +318,7 @@ RUN_FORMAT = 2
 
 
 def save_run(run: Run, out: Path) -> None:
-    """Write the run as data only: ``run.json`` (config, vocabulary, split, n-gram counts) and ``weights.safetensors``.
+    """Write the run as data only: ``run.json`` (config, vocabulary, split, the n-gram's sequences) and ``weights.safetensors``.
 
     Runs are shared between people, so nothing in them may execute on loading: no pickle anywhere.
     """
@@ -169,7 +328,8 @@ def save_run(run: Run, out: Path) -> None:
         "format": RUN_FORMAT, "kind": "ngram" if is_ngram else run.model_config.model, "model_config": asdict(run.model_config),
         "train_config": asdict(run.train_config), "vocab": run.vocab.to_json(), "split": asdict(run.split), "tempo": run.tempo,
         "manifest_checksum": run.manifest_checksum, "best_epoch": run.best_epoch, "train_s": run.train_s,
-        "ngram_counts": run.model.state() if is_ngram else None,
+        "ngram_state": run.model.state() if is_ngram else None,
+        "lm_state": run.lm.state() if run.lm is not None else None, "lm_weight": run.lm_weight, "selection": run.selection,
     }
     if not is_ngram:
         save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
@@ -209,19 +369,21 @@ def load_run(path: Path) -> Run:
         raise DatasetError(f"{meta_p}: not a run of this toolkit (format {ck.get('format') if isinstance(ck, dict) else None!r}, expected {RUN_FORMAT})")
     try:
         vocab = Vocabulary.from_json(ck["vocab"])
-        tc = TrainConfig(**ck["train_config"])
+        tc = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["train_config"].items()})
         split = Split(**ck["split"])
         if ck["kind"] == "ngram":
             cfg = NgramConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
-            model = NgramModel.from_state(cfg, vocab.tokens, ck["ngram_counts"])
+            model = NgramModel.from_state(cfg, vocab.tokens, ck["ngram_state"])
         else:
             cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
             model = build(cfg)
             model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
             model.eval()
         tempo = {k: tuple(v) for k, v in ck["tempo"].items()}
+        lm = NgramModel.from_state(NgramConfig(), vocab.tokens, ck["lm_state"]) if ck.get("lm_state") else None
     except FileNotFoundError:
         raise DatasetError(f"{d / WEIGHTS_FILE}: missing; the run is incomplete") from None
     except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
-    return Run(model, cfg, tc, vocab, split, tempo, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"])
+    return Run(model, cfg, tc, vocab, split, tempo, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"], lm,
+               float(ck.get("lm_weight") or 0.0), list(ck.get("selection") or []))

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
+from collections import Counter
 
 import numpy as np
 import pytest
 from sacrebleu.metrics import BLEU
 
-from baselines.cau.data import EOD, NIL, build_vocabulary, dance_examples, split_tracks
-from baselines.cau.evaluate import bleu_scores
-from baselines.cau.generate import generate
+from baselines.cau.data import FEATURE_FPS, N_CHANNELS, NIL, build_vocabulary, fold_assignment, load_corpus, split_tracks
+from baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
+from baselines.cau.generate import Bounds, generate
 from baselines.cau.ngram import NgramConfig, NgramModel
 from baselines.cau.train import TrainConfig, load_run, save_run, train
 from choreo.cli import main
@@ -31,37 +33,48 @@ def featured(tmp_path_factory):
     return Dataset.open(root)
 
 
-def test_vocabulary_and_examples(featured):
+def test_vocabulary_and_corpus(featured):
     v = build_vocabulary(featured)
     assert v.tokens[:4] == ["<pad>", "SOD", "EOD", "NIL"] and {"W-0-1", "C-3-1"} <= set(v.tokens)
     assert "HOLD" not in v.tokens  # declared but used by no demo dance, so it has no beats to advance by
     assert v.beats["NIL"] == 1 and v.beats["W-0-1"] == 6 and v.beats["C-0-1"] == 8
-    ex, music, skipped = dance_examples(featured, v)
-    w = next(e for e in ex if e.name == "DEMO_W_1")
-    assert w.tokens[:3] == [NIL] * 3 and w.tokens[-1] == EOD  # the dance's own NIL waits, then EOD
-    assert w.windows.shape == (len(w.tokens), 14, 1000)
-    np.testing.assert_allclose(np.diff(w.time_of_token[:4]), 60 / 90, atol=0.02)  # tokens sit on the detected beats
+    dances, music, skipped = load_corpus(featured, v)
+    w = next(d for d in dances if d.name == "DEMO_W_1")
+    # the dance's three opening NIL waits become its start: grid beat 3, then the CAUs
+    assert w.start_beat == 3 and w.caus[0] == "W-0-1" and NIL not in w.caus
+    assert w.with_waits()[:4] == [NIL, NIL, NIL, "W-0-1"] and w.steps_only() == w.caus
+    assert list(w.step_beats()[:3]) == [3, 9, 12] and w.step_beats()[-1] == 3 + w.total_beats
+    m = music["demo-waltz"]
+    assert m.features.shape == (N_CHANNELS, pytest.approx(40.0 * FEATURE_FPS, abs=FEATURE_FPS))
+    np.testing.assert_allclose(np.diff(m.grid_s[:4]), 60 / 90, atol=0.02)  # steps sit on the detected beats
+    assert {m.bar_position(b) for b in range(12)} == {0, 1, 2}  # 3/4 from the downbeat tracker
 
 
 def test_allowed_tokens_follow_the_dance_type(featured):
     v = build_vocabulary(featured)
     allowed = {t for t, ok in zip(v.tokens, v.allowed("W")) if ok}
     assert "W-1-1" in allowed and "NIL" in allowed and "EOD" in allowed and "C-1-1" not in allowed and "SOD" not in allowed
+    assert not any(t.startswith("SOD") for t in allowed)
 
 
 @pytest.mark.parametrize("n, folds, fold", [(47, None, None), (47, 5, 0), (47, 5, 4), (6, None, None)])
 def test_splits_never_share_a_track(n, folds, fold):
-    ids = [f"t{i}" for i in range(n)]
+    ids = {f"t{i}": "CRTW"[i % 4] for i in range(n)}
     s = split_tracks(ids, seed=3, n_test=2 if n < 10 else 5, n_folds=folds, fold=fold)
     assert not (set(s.train) & set(s.test)) and not (set(s.valid) & set(s.test)) and not (set(s.train) & set(s.valid))
     assert sorted(s.train + s.valid + s.test) == sorted(ids)
     assert split_tracks(ids, seed=3, n_test=2 if n < 10 else 5, n_folds=folds, fold=fold) == s
 
 
-def test_folds_cover_every_track_once():
-    ids = [f"t{i}" for i in range(23)]
-    tests = [t for k in range(4) for t in split_tracks(ids, 1, n_folds=4, fold=k).test]
+def test_folds_cover_every_track_once_and_every_type():
+    ids = {f"t{i}": "CRTW"[i % 4] for i in range(47)}
+    tests = [t for k in range(5) for t in split_tracks(ids, 1, n_folds=5, fold=k).test]
     assert sorted(tests) == sorted(ids)
+    folds = fold_assignment(ids, 5, 1)
+    for k in range(5):  # stratified: 11-12 tracks of a type spread 2-3 per fold
+        per_type = Counter(ids[t] for t, f in folds.items() if f == k)
+        assert set(per_type) == set("CRTW") and all(2 <= c <= 3 for c in per_type.values())
+    assert fold_assignment(ids, 5, 2) != folds and fold_assignment(ids, 5, 1) == folds
 
 
 @pytest.mark.parametrize("model", ["choreonet", "nonrecurrent", "onetoone"])
@@ -74,32 +87,61 @@ def test_tiny_training_lowers_the_loss_and_reproduces(featured, model):
     assert [h["train_loss"] for h in again.history] == pytest.approx(losses, rel=1e-5)
 
 
-def test_generation_obeys_beats_and_dance_type(featured, tmp_path):
+def test_a_tiny_run_makes_a_dance_on_the_demo(featured):
+    """Trained on the two demo dances, ChoreoNet writes a dance of CAUs, not a run of waits."""
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=60, patience=100, n_test=0, seed=0))
+    dances, music, _ = load_corpus(featured, run.vocab)
+    for d in dances:
+        g = generate(run.model, run.vocab, music[d.track_id], d.dance_type)
+        assert g.tokens and all(t != NIL for t in g.tokens), g
+        assert abs(g.start_beat - d.start_beat) <= 2
+        assert sum(t == c for t, c in zip(g.tokens, d.caus)) >= len(d.caus) // 2  # it learnt the demo's sequence
+
+
+def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=5, n_test=0, seed=0))
     save_run(run, tmp_path / "run")
     run = load_run(tmp_path / "run")
     assert {"run.json", "weights.safetensors", "history.json", "loss.html"} <= {p.name for p in (tmp_path / "run").iterdir()}
     assert not list((tmp_path / "run").glob("*.pt"))  # no pickle is written
-    _, music, _ = dance_examples(featured, run.vocab, with_windows=False)
+    _, music, _ = load_corpus(featured, run.vocab)
     m = music["demo-waltz"]
     for method in ("greedy", "sample", "beam"):
         g = generate(run.model, run.vocab, m, "W", method=method, seed=1, beam=3)
         assert all(run.vocab.dance_type[t] in (None, "W") for t in g.tokens)
         assert all(b2 == b1 + n for b1, n, b2 in zip(g.start_beats, g.n_beats, g.start_beats[1:]))
-        assert g.start_beats[0] == 0 and g.start_beats[-1] < len(m.grid_s)
+        assert not g.tokens or (g.start_beats[0] == g.start_beat and g.start_beats[-1] < len(m.grid_s))
         assert all(n == run.vocab.beats[t] for t, n in zip(g.tokens, g.n_beats))
+        # a span: the dance starts on its first beat and never runs past its end
+        s = generate(run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=4, end_beat=40), seed=1, beam=3)
+        assert s.start_beat == 4 and s.start_beats[0] == 4 and 4 + s.total_beats <= 40 and s.ended_by in ("span full", "EOD")
+        assert 40 - (4 + s.total_beats) < max(run.vocab.beats[t] for t in run.vocab.tokens if run.vocab.dance_type[t] == "W")
+        # a number of steps: exactly that many, also past the grid's end
+        n = generate(run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=0, n_steps=25), seed=1, beam=3)
+        assert len(n.tokens) == 25 and n.ended_by == "steps"
     a = generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     assert a == generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
+    with pytest.raises(ValueError, match="not after its start"):
+        generate(run.model, run.vocab, m, "W", bounds=Bounds(start_beat=9, end_beat=9))
 
 
-def test_ngram_generation_is_music_blind(featured):
+def test_ngram_is_music_blind_and_backs_off(featured):
     v = build_vocabulary(featured)
-    ex, music, _ = dance_examples(featured, v, with_windows=False)
-    model = NgramModel(NgramConfig(), v.tokens).fit([(e.dance_type, e.tokens) for e in ex])
+    dances, music, _ = load_corpus(featured, v)
+    model = NgramModel(NgramConfig(), v.tokens).fit(dances)
     g = generate(model, v, music["demo-chacha"], "C")
     assert g.tokens and all(v.dance_type[t] in (None, "C") for t in g.tokens)
-    p = model.probs("C", [NIL, NIL, NIL, NIL], v.allowed("C"))
-    assert p.sum() == pytest.approx(1.0) and p[v.index["C-0-1"]] > p[v.index["C-3-1"]]
+    assert g.start_beat == 4  # the type's most common start in training, whatever the music
+    # the same dance on other music: a music-blind model writes the same steps
+    assert generate(model, v, music["demo-waltz"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens == \
+        generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens
+    allowed = v.allowed("C")
+    seen = np.exp(model.logp("C", ["C-0-1", "C-1-1", "C-2-1"], allowed))
+    assert seen.sum() == pytest.approx(1.0) and v.tokens[int(np.argmax(seen))] == "C-3-1"
+    # a context never seen backs off to shorter ones: in training C-3-1 is always followed by C-1-1
+    unseen = np.exp(model.logp("C", ["C-0-1", "C-0-1", "C-3-1"], allowed))
+    assert unseen.sum() == pytest.approx(1.0) and v.tokens[int(np.argmax(unseen))] == "C-1-1"
+    assert not np.exp(model.logp("C", [], allowed))[~allowed].any()
 
 
 @pytest.mark.parametrize(
@@ -110,14 +152,40 @@ def test_ngram_generation_is_music_blind(featured):
         (["C-1-3", "C-18-1"], ["C-1-3", "C-18-1", "C-1-3"]),
     ],
 )
-def test_bleu_matches_sacrebleu_and_keeps_cau_names_whole(hyp, ref):
+def test_bleu_keeps_cau_names_whole(hyp, ref):
     scores, sig = bleu_scores([hyp], [ref])
-    expect = BLEU(tokenize="none", max_ngram_order=4, smooth_method="exp").corpus_score([" ".join(hyp)], [[" ".join(ref)]]).score / 100
-    assert scores[4] == pytest.approx(expect) and "tok:none" in sig
+    assert "tok:none" in sig and "smooth:exp" in sig
     if hyp == ref:
         assert scores == {n: pytest.approx(1.0) for n in range(1, 5)}
     # 'C-1-3' must count as one token: a default-tokenized BLEU would split it and score differently
     assert BLEU(tokenize="none").corpus_score([" ".join(hyp)], [[" ".join(ref)]]).sys_len == len(hyp)
+
+
+def test_bleu_golden_figures_by_hand():
+    """Two cases worked out on paper (sacrebleu's 'exp' smoothing: the k-th zero precision counts 1 / 2^k matches)."""
+    # 1) a prefix of the reference: every precision is 1, brevity penalty exp(1 - 5/4)
+    s, _ = bleu_scores([["a", "b", "c", "d"]], [["a", "b", "c", "d", "e"]])
+    assert s[4] == pytest.approx(math.exp(-0.25), abs=1e-9) and s[1] == pytest.approx(math.exp(-0.25), abs=1e-9)
+    # 2) 'a b a b' against 'a b c d': p1 = 2/4 (clipped), p2 = 1/3, p3 = 0/2 -> (1/2)/2, p4 = 0/1 -> (1/4)/1; equal lengths
+    s, _ = bleu_scores([["a", "b", "a", "b"]], [["a", "b", "c", "d"]])
+    assert s[2] == pytest.approx(math.sqrt(0.5 * 1 / 3), abs=1e-9)
+    assert s[4] == pytest.approx((0.5 * (1 / 3) * 0.25 * 0.25) ** 0.25, abs=1e-9)  # 0.3195
+    # steps only: the waits go on both sides before counting
+    o = DanceOutcome("W", [NIL, NIL, "a", "b", "c", "d"], [NIL, "a", "b", "c", "d", "e"], 2, 1, 4, 5, [None] * 4)
+    met, _ = dance_metrics([o])
+    assert met.bleu_steps[4] == pytest.approx(math.exp(-0.25), abs=1e-9)
+    assert met.bleu_waits[4] < met.bleu_steps[4]  # NIL NIL against NIL: one wait unmatched
+
+
+def test_choreographer_metrics_on_known_cases():
+    assert start_error_beats([0, 4, 10], [0, 2, 3]) == 2  # errors 0, 2, 7 -> median 2
+    assert length_ratio([30, 60, 120], [60, 60, 60]) == 1.0  # ratios 0.5, 1, 2 -> median 1
+    assert length_ratio([45], [60]) == 0.75
+    assert nonempty_share([[NIL, NIL], [NIL, "W-1-1"], [], ["W-2-1"]]) == 0.5
+    assert type_share(["W", "C"], [["W", "W", None, "C"], ["C"]]) == 0.8  # 4 of 5 steps fit their dance
+    outs = [DanceOutcome("W", [NIL] * 3, ["W-1-1"], 3, 0, 0, 3, []), DanceOutcome("C", ["C-1-1"], ["C-1-1"], 0, 0, 4, 4, ["C"])]
+    met, _ = dance_metrics(outs)
+    assert met.nonempty_share == 0.5 and met.type_share == 1.0 and met.start_error_beats == 1.5 and met.n_dances == 2
 
 
 def test_bleu_rejects_unpaired_input():
@@ -130,12 +198,21 @@ def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
     assert main(["train", "cau", ds, "--model", "choreonet", "-o", str(tmp_path / "r"), "--epochs", "3", "--heldout", "1"]) == 0
     assert main(["train", "cau", ds, "--model", "ngram", "-o", str(tmp_path / "n"), "--heldout", "1"]) == 0
     capsys.readouterr()
-    assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds]) == 0
-    out = capsys.readouterr().out
-    assert "| choreonet | 1 | 1 |" in out and "| ngram | 1 | 1 |" in out and "tok:none" in out
+    for mode in ("free", "span", "steps"):
+        assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds, "--mode", mode]) == 0
+        out = capsys.readouterr().out
+        assert "| choreonet | 1 | 1 |" in out and "| ngram | 1 | 1 |" in out and "tok:none" in out and "steps only" in out
     audio = next((featured.root / "audio").iterdir())
     assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "T"]) == 2
     assert "trained on dance types" in capsys.readouterr().err
+    # a span the user chooses: the dance starts on the beat nearest 3 s and fills the music up to 20 s
+    assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "3", "--end-s", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "span 3.00-20.00 s" in out and "starts on grid beat" in out
+    assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "20", "--end-s", "3"]) == 2
+    assert "not after its start" in capsys.readouterr().err
+    assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "900"]) == 2
+    assert "outside the music's beats" in capsys.readouterr().err
 
 
 def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
@@ -150,10 +227,15 @@ def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
     save_run(run, tmp_path / "r")
     x, _ = click_track(duration_s=20.0, bpm=90.0, beats_per_bar=3)
     sf.write(tmp_path / "song.wav", x, 22050)
-    assert main(["predict", str(tmp_path / "r"), str(tmp_path / "song.wav"), "--dance-type", "W", "--into", str(dst), "--method", "sample", "--seed", "3"]) == 0
+    assert main(["predict", str(tmp_path / "r"), str(tmp_path / "song.wav"), "--dance-type", "W", "--into", str(dst), "--method", "sample",
+                 "--seed", "3", "--start-s", "2", "--end-s", "15"]) == 0
     ch = latest(Dataset.open(dst).read("choreographies"))
     draft = ch[ch["annotator"] == "model:choreonet"]
     assert len(draft) == 1 and draft.iloc[0]["status"] == "draft"
+    comment = draft.iloc[0]["comment"]
+    # the draft says which run made it and how: a reviewer can reproduce it
+    assert str(tmp_path / "r") in comment and "sample seed 3" in comment and "span 2.00-15.00 s" in comment
+    assert abs(float(draft.iloc[0]["start_s"]) - 2.0) < 0.4 and float(draft.iloc[0]["end_s"]) <= 15.4
 
 
 def test_bad_inputs(featured, tmp_path):
@@ -185,6 +267,9 @@ def test_real_release_few_epochs(release_ds, tmp_path):
     run, test = train(ds, TrainConfig(model="choreonet", epochs=4, n_test=1, seed=0))
     assert len(run.history) == 4 and run.history[-1]["train_loss"] < run.history[0]["train_loss"]
     assert run.split.dance_types and len(test) == 1
+    # the dances whose music is absent (and those of tracks without features here) train the decoder too
+    dances, _, _ = load_corpus(ds, run.vocab)
+    assert len(dances) == 57 and sum(d.has_music for d in dances) == 4
 
 
 def test_evaluate_release_format_predictions(featured, tmp_path, capsys):
@@ -194,7 +279,7 @@ def test_evaluate_release_format_predictions(featured, tmp_path, capsys):
     export_release(featured, tmp_path / "pred", copy_media=False)
     assert main(["evaluate", "cau", "--predictions", str(tmp_path / "pred" / "choreography"), str(featured.root)]) == 0
     out = capsys.readouterr().out
-    assert "| 1.000 | 1.000 | 1.000 | 1.000 |" in out and "| 1 | 2 |" in out
+    assert "| 1.000 / 1.000 / 1.000 / 1.000 | 1.000 / 1.000 / 1.000 / 1.000 |" in out and "| 1 | 2 |" in out
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "x.json").write_text("[{")
     assert main(["evaluate", "cau", "--predictions", str(tmp_path / "bad"), str(featured.root)]) == 2
@@ -227,6 +312,7 @@ def test_a_shared_model_file_cannot_run_code(featured, tmp_path, capsys):
     # beside a real run, the pickle is ignored: only run.json and weights.safetensors are read
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=1, n_test=0))
     save_run(run, tmp_path / "good")
+    assert run.lm is not None and load_run(tmp_path / "good").lm is not None  # the fused n-gram travels as JSON too
     (tmp_path / "good" / "model.pt").write_bytes(pickle.dumps(_Payload(marker)))
     load_run(tmp_path / "good")
     assert main(["predict", str(tmp_path / "good"), str(audio), "--dance-type", "W"]) == 0

@@ -8,9 +8,8 @@ from collections import Counter
 
 import pytest
 
-from dataset.music.pipeline import run_features
 from dataset.recipes.choreonet import export_release, import_release
-from dataset.store import Dataset, DatasetError
+from dataset.store import Dataset
 from dataset.validate import validate
 
 pytestmark = pytest.mark.realdata
@@ -104,26 +103,6 @@ def test_changed_release_appends_a_revision(release, tmp_path):
     assert (s.dances_revised, s.dances_unchanged) == (1, 56)
     ch = Dataset.open(dst).read("choreographies")
     assert ch[ch["name"] == dances[0]["name"]]["revision"].tolist() == [1, 2]
-
-
-@pytest.fixture(scope="module")
-def release_grids(release, request, tmp_path_factory) -> Dataset:
-    """The release with the detected grid of every track that has audio.
-
-    Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
-    in pytest's cache between runs; the import and the feature run both skip what is done.
-    """
-    cache = getattr(request.config, "cache", None)
-    root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
-    try:
-        import_release(release, root)
-    except DatasetError:  # a copy left by an older toolkit: start again
-        shutil.rmtree(root)
-        import_release(release, root)
-    ds = Dataset.open(root)
-    s = run_features(ds, workers=2)
-    assert not s.failed and len(s.results) + len(s.cached) == 47
-    return ds
 
 
 def test_start_offsets_on_the_detected_grids(release_grids):

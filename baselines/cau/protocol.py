@@ -1,0 +1,167 @@
+"""The evaluation protocol of CAU prediction: k-fold over tracks, every model, every way to bound a dance.
+
+Folds are over the tracks with music, stratified by dance type and seeded
+(:func:`baselines.cau.data.fold_assignment`); the assignment is saved. For each
+fold every model trains on the other folds' dances (validation tracks for early
+stopping come from those too; dances without music always train) and generates
+each held-out dance three ways (see :class:`baselines.cau.generate.Bounds`):
+
+* ``free``: the model chooses start and end, the paper's setting;
+* ``span``: the expert's span is given (start and end beat), the annotator's case;
+* ``steps``: the expert's number of steps, from the expert's start: the music-blind
+  floor's setting, which compares grammars at equal length.
+
+Scores per fold are corpus scores over the fold's held-out dances; the table
+gives their mean and standard deviation over folds. Per dance type, the
+held-out dances of all folds are pooled into one corpus (a type has too few
+tracks for a score per fold). Nothing held out is used for training, early
+stopping or any choice.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from baselines.cau.choreonet import ModelConfig
+from baselines.cau.data import Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus
+from baselines.cau.evaluate import DanceOutcome, Metrics, dance_metrics
+from baselines.cau.generate import Bounds, Generated, generate
+from baselines.cau.train import MODEL_NAMES, Run, TrainConfig, save_run, train
+from dataset.store import Dataset
+
+MODES = ("free", "span", "steps")
+
+
+def bounds_for(dance: Dance, mode: str) -> Bounds:
+    if mode == "free":
+        return Bounds()
+    if mode == "span":
+        return Bounds(start_beat=dance.start_beat, end_beat=int(dance.start_beat) + dance.total_beats)
+    if mode == "steps":
+        return Bounds(start_beat=dance.start_beat, n_steps=len(dance.caus))
+    raise ValueError(f"unknown mode {mode!r}; use one of {MODES}")
+
+
+def outcome(run: Run, dance: Dance, music: TrackMusic, mode: str, method: str = "greedy", seed: int = 0, no_repeat: int = 0) -> tuple[DanceOutcome, Generated]:
+    g = generate(run.model, run.vocab, music, dance.dance_type, method=method, bounds=bounds_for(dance, mode), seed=seed, no_repeat=no_repeat,
+                 **run.decoding())
+    return DanceOutcome(dance.dance_type, g.with_waits(), dance.with_waits(), g.start_beat, int(dance.start_beat), g.total_beats,
+                        dance.total_beats, [run.vocab.dance_type.get(t) for t in g.tokens]), g
+
+
+@dataclass
+class Variant:
+    """One model setting in the protocol: a name, the model and its configs."""
+
+    name: str
+    train: TrainConfig
+    model: ModelConfig | None = None
+    # decoding alternatives scored on the same trained runs: name -> Run attributes to override (e.g. lm_weight 0)
+    alternatives: dict[str, dict] = field(default_factory=dict)
+
+
+@dataclass
+class FoldResult:
+    variant: str
+    fold: int
+    mode: str
+    metrics: dict[str, float]
+    train_s: float
+    best_epoch: int
+    epochs: int
+
+
+@dataclass
+class Crossval:
+    folds: dict[str, int]  # track -> fold
+    results: list[FoldResult] = field(default_factory=list)
+    per_type: dict[str, dict[str, dict[str, dict[str, float]]]] = field(default_factory=dict)  # variant -> mode -> type -> metrics
+    outcomes: dict[str, dict[str, list[DanceOutcome]]] = field(default_factory=dict)  # variant -> mode -> all held-out dances
+    signature: str = ""
+    generate_s: dict[str, float] = field(default_factory=dict)  # variant -> mean generation time per dance (free mode) [s]
+
+    def merge(self, other: "Crossval") -> "Crossval":
+        self.results += other.results
+        self.per_type.update(other.per_type)
+        self.outcomes.update(other.outcomes)
+        self.generate_s.update(other.generate_s)
+        self.signature = other.signature or self.signature
+        return self
+
+    def summary(self, variant: str, mode: str, key: str) -> tuple[float, float]:
+        v = [r.metrics[key] for r in self.results if r.variant == variant and r.mode == mode]
+        return float(np.mean(v)), float(np.std(v))
+
+
+def default_variants(models=MODEL_NAMES, seed: int = 0, epochs: int = 100, patience: int = 12) -> list[Variant]:
+    return [Variant(m, TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience)) for m in models]
+
+
+def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int = 0, out: Path | None = None, method: str = "greedy",
+             modes=MODES, log=print) -> Crossval:
+    """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there."""
+    vocab = build_vocabulary(ds)
+    corpus = load_corpus(ds, vocab)
+    dances, music, _ = corpus
+    folds = fold_assignment({d.track_id: d.dance_type for d in dances if d.has_music}, n_folds, seed)
+    res = Crossval(folds)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "folds.json").write_text(json.dumps({"n_folds": n_folds, "seed": seed, "track_fold": folds}, indent=1, sort_keys=True))
+    gen_time: dict[str, list[float]] = {}
+    for v in variants:
+        names = [v.name] + list(v.alternatives)
+        for name in names:
+            res.outcomes[name] = {m: [] for m in modes}
+        for k in range(n_folds):
+            tc = TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed})
+            run, test = train(ds, tc, corpus=corpus, model_config=v.model)
+            assert not set(run.split.train + run.split.valid) & set(run.split.test)
+            generated = []
+            for name in names:
+                saved = {a: getattr(run, a) for a in v.alternatives.get(name, {})}
+                for a, val in v.alternatives.get(name, {}).items():
+                    setattr(run, a, val)
+                for mode in modes:
+                    outs = []
+                    for d in test:
+                        t0 = time.perf_counter()
+                        o, g = outcome(run, d, music[d.track_id], mode, method)
+                        if mode == "free":
+                            gen_time.setdefault(name, []).append(time.perf_counter() - t0)
+                        outs.append(o)
+                        generated.append({"variant": name, "dance": d.name, "track": d.track_id, "mode": mode, "start_beat": g.start_beat,
+                                          "steps": g.tokens, "n_beats": g.n_beats, "ended_by": g.ended_by})
+                    met, res.signature = dance_metrics(outs)
+                    res.results.append(FoldResult(name, k, mode, met.row(), run.train_s, run.best_epoch, len(run.history)))
+                    res.outcomes[name][mode] += outs
+                for a, val in saved.items():
+                    setattr(run, a, val)
+            if out is not None:
+                save_run(run, out / v.name / f"fold{k}")
+                (out / v.name / f"fold{k}" / "generated.json").write_text(json.dumps(generated, indent=1))
+            r = [x for x in res.results if x.variant == v.name and x.fold == k]
+            log(f"{v.name} fold {k} (lm weight {run.lm_weight:g}): "
+                + ", ".join(f"{x.mode} BLEU-4 steps {x.metrics['bleu4_steps']:.3f} waits {x.metrics['bleu4_waits']:.3f}" for x in r)
+                + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{len(run.history)}")
+        for name in names:
+            res.per_type[name] = {}
+            for mode in modes:
+                res.per_type[name][mode] = {}
+                for dt in sorted({o.dance_type for o in res.outcomes[name][mode]}):
+                    met, _ = dance_metrics([o for o in res.outcomes[name][mode] if o.dance_type == dt])
+                    res.per_type[name][mode][dt] = met.row()
+    res.generate_s = {k: float(np.mean(x)) for k, x in gen_time.items()}
+    if out is not None:
+        (out / "results.json").write_text(json.dumps({"folds": folds, "results": [asdict(r) for r in res.results], "per_type": res.per_type,
+                                                      "signature": res.signature, "generate_s": res.generate_s}, indent=1))
+    return res
+
+
+def pooled(outcomes: list[DanceOutcome]) -> Metrics:
+    return dance_metrics(outcomes)[0]

@@ -1,0 +1,45 @@
+"""The evaluation protocol on the real release: k-fold assignment, held-out tracks, the music-blind floor."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+from baselines.cau.protocol import Variant, crossval
+from baselines.cau.report import crossval_table, per_type_table
+from baselines.cau.train import TrainConfig
+from choreo.cli import main
+
+
+def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, capsys):
+    """Five stratified folds over the 47 tracks with music; every track is held out exactly once and never trains then."""
+    res = crossval(release_grids, [Variant("ngram", TrainConfig(model="ngram"))], n_folds=5, seed=0, out=tmp_path / "cv", log=lambda m: None)
+    saved = json.loads((tmp_path / "cv" / "folds.json").read_text())
+    assert saved["n_folds"] == 5 and len(saved["track_fold"]) == 47 and saved["track_fold"] == res.folds
+    assert sorted(Counter(res.folds.values()).values()) == [9, 9, 9, 10, 10]
+    for k in range(5):
+        run = json.loads((tmp_path / "cv" / "ngram" / f"fold{k}" / "run.json").read_text())
+        held = {t for t, f in res.folds.items() if f == k}
+        assert set(run["split"]["test"]) == held
+        assert not held & (set(run["split"]["train"]) | set(run["split"]["valid"]))
+        # the floor learns from every dance of the training side, the 10 without audio too
+        trained = sum(len(v) for v in run["ngram_state"]["sequences"].values())
+        n_valid_dances = len(run["split"]["valid"])
+        assert trained == 57 - len(held) - n_valid_dances
+        gen = json.loads((tmp_path / "cv" / "ngram" / f"fold{k}" / "generated.json").read_text())
+        assert {g["track"] for g in gen} == held and {g["mode"] for g in gen} == {"free", "span", "steps"}
+        # the expert's number of steps, exactly
+        assert all(g["ended_by"] == "steps" for g in gen if g["mode"] == "steps")
+    for mode in ("free", "span", "steps"):
+        rows = [r for r in res.results if r.mode == mode]
+        assert len(rows) == 5 and all(r.metrics["nonempty_share"] == 1.0 and r.metrics["type_share"] == 1.0 for r in rows)
+    mean, std = res.summary("ngram", "steps", "bleu4_steps")
+    assert 0.15 < mean < 0.5 and std > 0  # the floor is a real one, and folds differ
+    assert res.summary("ngram", "span", "length_ratio")[0] == 1.0  # a span is filled exactly
+    assert res.per_type["ngram"]["steps"]["T"]["bleu4_steps"] > res.per_type["ngram"]["steps"]["W"]["bleu4_steps"]  # Tango repeats its chains
+    table = crossval_table(res, ["ngram"])
+    assert table.count("| ngram |") == 3 and " ± " in table
+    assert "| ngram | " in per_type_table(res, ["ngram"], "steps")
+    assert main(["crossval", "cau", str(release_grids.root), "-o", str(tmp_path / "cli"), "--models", "ngram", "--folds", "3"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("| ngram |") == 3 and (tmp_path / "cli" / "results.json").exists()
