@@ -316,7 +316,7 @@ def _revisions_with_steps(tables: _Tables) -> pd.MultiIndex:
     st = tables["steps"]
     codes, ids = tables.step_dances
     rev = st["revision"]
-    if (codes < 0).any() or rev.isna().any():  # empty key cells: let pandas handle them
+    if st.empty or (codes < 0).any() or rev.isna().any():  # no steps, or empty key cells: let pandas handle them
         return pd.MultiIndex.from_frame(st[["choreography_id", "revision"]].drop_duplicates())
     r = rev.to_numpy(dtype=np.int64)
     radix = int(r.max()) - int(r.min()) + 1
