@@ -199,6 +199,9 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = Fal
         e.errors.append(str(exc))
         return
     e.last_message = describe(op)
+    cau = getattr(op, "cau", None)
+    if cau and cau != editing.NIL:  # the last CAUs used, for the palette's quick picks (keys 1-5)
+        st.session_state["_recent_caus"] = [cau] + [c for c in st.session_state.get("_recent_caus", []) if c != cau][:7]
     if isinstance(op, Place):
         # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
         st.session_state["at_beat"] = editing.placed_start(before, op) + op.n_beats

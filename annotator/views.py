@@ -147,6 +147,13 @@ def figure_pick(event, names: list[str]) -> tuple[list[int], list[int], tuple[fl
     return sorted(set(beats)), sorted(set(steps)), span
 
 
+def on_new_start() -> None:
+    """A click on the new dance's figure picks the grid beat it starts on."""
+    beats = figure_pick(st.session_state.get("new_figure"), st.session_state.get("_new_traces", []))[0]
+    if beats:
+        st.session_state["new_start"] = beats[0]
+
+
 def on_figure(ds, cid: str, ctx: session.SaveContext, autosave: bool, beat_times) -> None:
     """A click or box select on the Edit figure (runs before the page, so the page shows the result at once).
 
@@ -245,6 +252,12 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             if cau == "NIL":
                 n = 1
             st.toggle("Click places it", key="click_places", help="A click on a beat of the figure places this CAU there")
+            recent = [c for c in st.session_state.get("_recent_caus", []) if c in set(pal["cau"])][:5]
+            if recent:
+                rc = st.columns(len(recent))
+                for i, c in enumerate(recent):
+                    rc[i].button(c, key=f"recent_{i}", help=f"key {i + 1}", width="stretch",
+                                 on_click=lambda c=c: st.session_state.__setitem__("palette_cau", c))
             if st.toggle("3D preview of its clip", key="clip_preview"):
                 try:
                     fig, note = clip_figure(ds, t, cau)
@@ -256,7 +269,13 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
                     st.plotly_chart(fig, width="stretch", key="clip_fig")
                     st.caption(note)
     with right:
-        st.markdown("**Edit**")
+        from annotator.player import KEYS_JS, SHORTCUTS
+
+        h1, h2 = st.columns([3, 1])
+        h1.markdown("**Edit**")
+        with h2.popover("Keys", width="stretch"):
+            st.markdown("\n".join(f"- **{k}**: {what}" for k, what in SHORTCUTS))
+        st.html(KEYS_JS, unsafe_allow_javascript=True)
         can = bool(ctx.annotator) and e.conflict is None
         a1, a2 = st.columns(2)
         if st.session_state.get("_at_beat_for") != cid:  # a dance opens with the cursor at its end
@@ -313,26 +332,41 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
 
     st.markdown(f"**Steps** - {len(specs)} steps, {budget_of(specs)} beats")
     if warnings:
-        for w in warnings[:12]:
-            st.warning(w.message, icon="⚠️")
-        if len(warnings) > 12:
-            st.caption(f"and {len(warnings) - 12} more warnings")
+        # One line, the list behind it: a dance full of CAUs without mocap must not push the steps off the screen.
+        counts: dict[str, int] = {}
+        for w in warnings:
+            counts[w.code] = counts.get(w.code, 0) + 1
+        words = {"no_mocap": "without motion capture", "beyond_audio": "beyond the audio", "wrong_type": "of another dance type",
+                 "unknown_cau": "not in the library", "clip_beats": "with beats unlike their clip's", "cau_beats": "with beats unlike the library's"}
+        line = "; ".join(f"{n} step{'s' if n != 1 else ''} {words.get(c, c)}" if c != "beyond_audio" else words[c] for c, n in counts.items())
+        with st.expander(f"⚠️ {len(warnings)} warning{'s' if len(warnings) != 1 else ''}: {line}", expanded=False):
+            for w in warnings:
+                st.markdown(f"- {w.message}")
     df = _steps_frame(specs, beat_times, warnings)
     st.dataframe(df, hide_index=True, width="stretch", key="steps_table", height=min(400, 38 + 35 * max(1, len(df))))
     if beat_times is not None:
-        opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat"]
-        p1, p2 = st.columns([2, 1])
+        opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat", "the beat cursor"]
+        p1, p2, p3 = st.columns([2, 1, 1])
         pick = p1.selectbox("Play from", opts, key="play_from")
+        bt = editing.dance_beat_times_from(beat_times, max(budget_of(specs), int(st.session_state.get("at_beat", 0))))
         if pick == "a beat":
             b = p2.number_input("dance beat", 0, budget_of(specs), 0, key="play_beat")
-            start = float(beat_times[int(b)])
+            start = float(bt[int(b)])
+        elif pick == "the beat cursor":
+            start = float(bt[int(st.session_state.get("at_beat", 0))])
         elif pick == "dance start":
             start = float(beat_times[0])
         else:
             k = int(pick.split(":")[0].split()[1])
             start = float(beat_times[int(editing.step_start_beats([s.n_beats for s in specs])[k])])
+        click = p3.toggle("Click on the beats", key="metronome", help="A click on every grid beat while it plays, higher on downbeats")
         audio(tr, start, "play")
-        st.caption(f"plays from {start:.2f} s")
+        if grid is not None:
+            from streamlit.components.v1 import html as component
+
+            from annotator.player import player_html
+
+            component(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
     if specs:
         c1, c2 = st.columns([1, 3])
         if c1.button("Submit for review", key="btn_submit", disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty):

@@ -67,9 +67,17 @@ if dance == NEW:
     if grid is None:
         st.warning("This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat.")
         st.stop()
-    start = st.number_input("Starts on grid beat", 0, len(grid) - 1, 0, key="new_start",
+    st.session_state.setdefault("new_start", 0)
+    fig = views.figure(tr, None, (), grid, None, duration_s, height=460, axis=st.session_state.get("x_axis", "seconds"),
+                       start_beat=int(st.session_state["new_start"]))
+    st.session_state["_new_traces"] = [d.name for d in fig.data]
+    st.plotly_chart(fig, width="stretch", key="new_figure", config={"scrollZoom": True, "displaylogo": False},
+                    on_select=views.on_new_start, selection_mode="points")
+    st.caption("Click the beat mark where the dance starts (listen below), or type it.")
+    start = st.number_input("Starts on grid beat", 0, len(grid) - 1, key="new_start",
                             help=f"Grid beat 0 is at {grid.times_s[0]:.2f} s; beat in bar 1 is a downbeat")
     st.caption(f"Grid beat {start} sounds at {grid.times_s[start]:.2f} s (beat {grid.beat_in_bar[start]} of its bar). {grid_note}")
+    views.audio(tr, float(grid.times_s[start]), "new_audio")
     if st.button("Create the dance", type="primary", disabled=not who, key="create_dance"):
         try:
             row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start))

@@ -213,7 +213,7 @@ def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     at.selectbox(key="track").select("T-7").run()
     ok(at)
     assert at.selectbox(key="dance").value == "DANCE_T_7"
-    assert any("beyond_audio" in w.value or "after the audio" in w.value for w in at.warning)
+    assert any("beyond the audio" in x.label for x in at.expander)  # the warnings, summed up in one line
     assert any("no beat grid yet" in w.value for w in at.warning)
     steps = at.dataframe[0].value
     assert len(steps) > 10 and steps["cau"].str.startswith("T-").any()

@@ -421,3 +421,62 @@ def test_the_figure_is_where_you_edit(server, browser):
     page.get_by_role("button", name=re.compile(r"^Place W-4-1 at beat 4$")).wait_for()
     assert len(current(ds, cid)[1]) == 6
     page.context.close()
+
+
+def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
+    url, ds = server
+    from dataset.music.pipeline import load_grid
+
+    grid = load_grid(ds, "demo-waltz")[1]
+    page = page_of(browser, f"{url}/annotate?annotator=Eli&track=demo-waltz")
+    choose(page, "Dance", "+ new dance")
+    page.mouse.click(*point_xy(page, "dance beats", 5))  # on the new dance's figure the marks count grid beats
+    settle(page)
+    page.get_by_text(f"Grid beat 5 sounds at {grid.times_s[5]:.2f} s").wait_for()
+    click(page, "Create the dance")
+    cid = "DANCE_W_demo-waltz_Eli"
+    page.get_by_text(f"{cid} - revision 1").wait_for()
+    row = current(ds, cid)[0]
+    assert int(row["grid_offset_beat"]) == 5 and abs(float(row["start_s"]) - grid.times_s[5]) < 1e-6
+
+    # Keys press the buttons: N waits a beat, Ctrl+Z undoes it, → moves the cursor, P places.
+    page.get_by_role("heading", name="Annotate").first.click()
+    page.keyboard.press("n")
+    settle(page)
+    page.get_by_text("insert 1 NIL at step 0").first.wait_for()
+    assert current(ds, cid)[1] == ["NIL", "NIL"]
+    page.keyboard.press("Control+z")
+    settle(page)
+    assert current(ds, cid)[1] == ["NIL"]
+    choose(page, "CAU", "W-1-1")
+    page.get_by_role("heading", name="Annotate").first.click()
+    page.keyboard.press("ArrowRight")  # the undo put the cursor back on beat 0, where the NIL went in
+    settle(page)
+    page.get_by_role("button", name=re.compile(r"^Place W-1-1 at beat 1$")).wait_for()
+    page.keyboard.press("p")
+    settle(page)
+    page.get_by_text("place W-1-1 (3 beats) at beat 1").first.wait_for()
+    assert current(ds, cid)[1] == ["NIL", "W-1-1"]
+    page.get_by_role("button", name="Keys").click()
+    page.get_by_text("previous / next beat").wait_for()
+    shot(page, "annotate-keys")
+    page.keyboard.press("Escape")
+
+    # Play from step 1 starts exactly on its beat (grid beat 5 + 1), not on a whole second.
+    choose(page, "Play from", "step 1: W-1-1")
+    want = float(grid.times_s[6])
+    player = page.frame_locator('iframe[title="st.iframe"], iframe').last
+    player.get_by_text(f"plays from {want:.3f} s").wait_for()
+    got = page.evaluate("document.querySelector('audio').currentTime")
+    assert abs(got - want) < 0.02, (got, want)
+    page.get_by_text("Click on the beats").click()
+    settle(page)
+    page.evaluate("(() => { const a = document.querySelector('audio'); a.muted = true; return a.play(); })()")
+    page.wait_for_timeout(1200)
+    playhead = page.locator("#choreo-playhead")
+    assert playhead.is_visible()
+    x1 = playhead.bounding_box()["x"]
+    page.wait_for_timeout(600)
+    assert playhead.bounding_box()["x"] > x1  # it moves with the music
+    shot(page, "annotate-playhead")
+    page.context.close()
