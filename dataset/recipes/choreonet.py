@@ -44,7 +44,7 @@ from dataset.media import AudioInfo, MediaError, probe_audio
 from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
 from dataset.choreography import latest, make_steps, StepSpec
 from dataset.schema import frame_from_records
-from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, utc_now
+from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, share_like_open, utc_now
 from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
@@ -601,18 +601,23 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
     for dt in DANCE_TYPES:
         ids = tracks[tracks["dance_type"] == dt]["release_dance_id"].dropna()
         next_id[dt] = int(ids.max()) + 1 if len(ids) else 1
-    track_ids: dict[str, int] = {}
+    used: set[tuple[str, int]] = set()
+    extra_music: list[tuple[str, int, str]] = []  # (dance type, dance_id, track_id): ids beside a track's own release id
     order = cur.assign(_o=cur["release_order"].fillna(10**9)).sort_values(["dance_type", "_o", "name"], kind="stable")
     grouped = {k: g for k, g in steps.groupby(["choreography_id", "revision"], sort=False)}
     for r in order.itertuples():
         if r.dance_type not in DANCE_TYPES:
             raise DatasetError(f"{ds.root}: choreography {printable(repr(r.name))} has dance type {printable(repr(r.dance_type))}, not one of {list(DANCE_TYPES)}; nothing was written")
         tr = tracks.loc[r.track_id] if r.track_id in tracks.index else None
-        if tr is not None and not pd.isna(tr["release_dance_id"]):
+        # Each dance has its own dance_id (the release names music files by it): the first dance of a release
+        # track keeps the track's id, any other dance gets a new one and its own copy of the music.
+        if tr is not None and not pd.isna(tr["release_dance_id"]) and (r.dance_type, int(tr["release_dance_id"])) not in used:
             did = int(tr["release_dance_id"])
         else:
-            did = track_ids.setdefault(r.track_id, next_id[r.dance_type])
-            next_id[r.dance_type] = max(next_id[r.dance_type], did + 1)
+            did = next_id[r.dance_type]
+            next_id[r.dance_type] += 1
+            extra_music.append((r.dance_type, did, r.track_id))
+        used.add((r.dance_type, did))
         g = grouped.get((r.choreography_id, r.revision))
         g = g.sort_values("position") if g is not None else steps.iloc[0:0]
         end_s = r.end_s if not pd.isna(r.end_s) else None
@@ -651,6 +656,11 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
                     if dt not in DANCE_TYPES:
                         raise DatasetError(f"{ds.root}: track {printable(repr(tid))} has dance type {printable(repr(dt))}, not one of {list(DANCE_TYPES)}; nothing was written")
                     files.append((("music", dt, f"{int(tr['release_dance_id'])}{srcp.suffix}"), srcp))
+        for dt, did, tid in extra_music:
+            tr = tracks.loc[tid] if tid in tracks.index else None
+            if tr is not None and isinstance(tr["sha256"], str) and ds.resolve(tr["path"]).exists():
+                srcp = ds.resolve(tr["path"])
+                files.append((("music", dt, f"{did}{srcp.suffix}"), srcp))
         for f in t["c3d_files"].itertuples():
             if isinstance(f.path, str):
                 srcp = ds.resolve(f.path)
@@ -668,6 +678,7 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
     try:
+        share_like_open(tmp, directory=True)
         n_media = 0
         for parts, content in files:
             dstp = inside(tmp, *parts, what="export file name")
