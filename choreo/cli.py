@@ -77,7 +77,11 @@ def cmd_validate(a: argparse.Namespace) -> int:
         return EXIT_OK
     if not a.ds:
         raise _UsageError("validate needs a dataset directory")
-    report = validate(Dataset.open(a.ds), check_files=not a.no_files, decode_audio=not a.no_decode, workers=a.workers)
+    ds = Dataset.open(a.ds)
+    report = validate(ds, check_files=not a.no_files, decode_audio=not a.no_decode, workers=a.workers)
+    why = ds.refresh_card()  # a dataset received from elsewhere gets its card (README.md)
+    if why:
+        _err(f"note: the dataset card was not updated: {why}")
     if a.format == "json":
         print(json.dumps([f.as_dict() for f in report.findings], indent=2))
     else:
@@ -85,6 +89,18 @@ def cmd_validate(a: argparse.Namespace) -> int:
             print(f.as_text())
         print(summary_line(report))
     return report.exit_code(strict=a.strict)
+
+
+def cmd_card(a: argparse.Namespace) -> int:
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    if a.title is not None or a.license is not None:
+        ds.set_card(title=a.title, license=a.license)
+    else:
+        ds.write_card()
+    print(ds.card_path)
+    return EXIT_OK
 
 
 def cmd_annotate(a: argparse.Namespace) -> int:
@@ -128,6 +144,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2, help="threads for file checks")
     s.add_argument("--list-codes", action="store_true", help="print the finding codes and exit")
     s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("card", help="write the dataset card README.md (Hugging Face layout); set its title or licence")
+    s.add_argument("ds")
+    s.add_argument("--title", help="the dataset's title")
+    s.add_argument("--license", help="SPDX licence identifier of the data, e.g. CC-BY-4.0")
+    s.set_defaults(func=cmd_card)
 
     s = sub.add_parser("annotate", help="start the annotator app (the demo dataset when DS is not given)")
     s.add_argument("ds", nargs="?")

@@ -17,6 +17,26 @@ from typing import Any
 DANCE_TYPES: dict[str, str] = {"C": "Cha-cha", "R": "Rumba", "T": "Tango", "W": "Waltz"}
 """Dance type codes of the ChoreoNet release and their names."""
 
+DANCE_TYPE_PATTERN = r"^[A-Za-z][A-Za-z0-9]{0,15}$"
+
+
+@dataclass(frozen=True)
+class DanceType:
+    """A dance type a dataset declares in its manifest beyond the release's (e.g. an AIST++ genre).
+
+    ``beats_per_bar`` sets the downbeat tracker's bar length; ``min_bpm`` to ``max_bpm`` is
+    the tempo range the beat tracker searches and the validator compares dances against.
+    """
+
+    code: str  # e.g. 'gBR'; letters and digits, starts with a letter
+    name: str  # e.g. 'Break'
+    beats_per_bar: int  # [beats]
+    min_bpm: float  # [bpm]
+    max_bpm: float  # [bpm]
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
 SPECIAL_TOKENS: dict[str, str] = {
     "SOD": "start of dance (sequence start token)",
     "EOD": "end of dance (sequence end token)",

@@ -21,6 +21,7 @@ instead of overwriting the newer data.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -41,8 +42,9 @@ import pyarrow.parquet as pq
 from filelock import FileLock, Timeout
 
 import schemas
+from dataset.card import CARD_NAME, build_card
 from dataset.findings import Finding
-from dataset.records import TABLES
+from dataset.records import DANCE_TYPES, TABLES, DanceType
 from dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow
 
 FORMAT_VERSION = 1
@@ -225,11 +227,34 @@ def clean_stale_tmp(directory: Path) -> int:
     return n
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows (Linux /proc)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)  # elsewhere the only way to read it is to set it; put it straight back
+    os.umask(mask)
+    return mask
+
+
+def share_like_open(fd_or_path: int | str | Path, directory: bool = False) -> None:
+    """Give a file made by ``tempfile`` (always 0600, or 0700 for a directory) the mode that
+    ``open``/``mkdir`` would have given it: 0666 (0777) less the umask. Colleagues on a shared
+    server then read a dataset as they read any other file of its owner."""
+    mode = (0o777 if directory else 0o666) & ~current_umask()
+    if isinstance(fd_or_path, int):
+        os.fchmod(fd_or_path, mode)
+    else:
+        os.chmod(fd_or_path, mode)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temp file, fsync and rename (never half-written)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
+        share_like_open(fd)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -248,7 +273,10 @@ def atomic_output(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
     on success it is fsynced and renamed to ``path``, on error removed."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=suffix, dir=path.parent)
-    os.close(fd)
+    try:
+        share_like_open(fd)
+    finally:
+        os.close(fd)
     try:
         yield Path(tmp)
         with open(tmp, "rb+") as fh:
@@ -277,6 +305,9 @@ class Manifest:
     message: str = ""
     import_report: dict[str, Any] | None = None
     format_version: int = FORMAT_VERSION
+    title: str | None = None  # for the dataset card
+    license: str | None = None  # SPDX identifier, for the dataset card
+    dance_types: tuple[DanceType, ...] = ()  # declared beyond the release's C, R, T, W
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -288,6 +319,12 @@ class Manifest:
         }
         if self.import_report is not None:
             out["import_report"] = self.import_report
+        if self.title is not None:
+            out["title"] = self.title
+        if self.license is not None:
+            out["license"] = self.license
+        if self.dance_types:
+            out["dance_types"] = [d.to_json() for d in self.dance_types]
         return out
 
     @property
@@ -328,7 +365,25 @@ def parse_manifest(path: Path) -> Manifest:
         message=raw.get("message", ""),
         import_report=raw.get("import_report"),
         format_version=raw["format_version"],
+        title=raw.get("title"),
+        license=raw.get("license"),
+        dance_types=_parse_dance_types(path, raw.get("dance_types", [])),
     )
+
+
+def _parse_dance_types(path: Path, raw: list[dict[str, Any]]) -> tuple[DanceType, ...]:
+    """The manifest's declared dance types (already schema-checked), with their meaning checked."""
+    out = []
+    for i, d in enumerate(raw):
+        t = DanceType(code=d["code"], name=d["name"], beats_per_bar=int(d["beats_per_bar"]), min_bpm=float(d["min_bpm"]), max_bpm=float(d["max_bpm"]))
+        if t.code in DANCE_TYPES:
+            raise DatasetError(f"{path}: dance_types[{i}] declares {t.code!r}, a dance type of the release ({DANCE_TYPES[t.code]}); declare only new codes")
+        if t.min_bpm >= t.max_bpm:
+            raise DatasetError(f"{path}: dance_types[{i}] ({t.code}): min_bpm {t.min_bpm:g} is not below max_bpm {t.max_bpm:g}")
+        if any(o.code == t.code for o in out):
+            raise DatasetError(f"{path}: dance_types[{i}] declares {t.code!r} a second time")
+        out.append(t)
+    return tuple(out)
 
 
 def _parquet_bytes(table: str, df: pd.DataFrame) -> bytes:
@@ -365,6 +420,7 @@ class Dataset:
             for table in TABLES:
                 manifest.tables[table] = ds._write_table_file(table, empty_frame(table))
             atomic_write_bytes(ds.manifest_path, (json.dumps(manifest.to_json(), indent=2) + "\n").encode())
+            ds.write_card(manifest)
         return ds
 
     @classmethod
@@ -469,6 +525,7 @@ class Dataset:
         with open_regular(Path(src)) as fh:
             fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(dst_dir / "incoming"), suffix=".tmp", dir=dst_dir)
             try:
+                share_like_open(fd)
                 with os.fdopen(fd, "wb") as out:
                     while block := fh.read(1 << 20):
                         h.update(block)
@@ -585,23 +642,72 @@ class Dataset:
                 )
             txn = Transaction(self, base)
             yield txn
-            if txn.staged or txn.import_report is not None:
+            if txn.staged or txn.import_report is not None or txn.metadata:
                 self._commit(base, txn, message)
 
     def _commit(self, base: Manifest, txn: "Transaction", message: str) -> None:
         tables = dict(base.tables)
         for table, df in txn.staged.items():
             tables[table] = self._write_table_file(table, df, checked=True)
-        manifest = Manifest(
+        manifest = dataclasses.replace(
+            base,
             revision=base.revision + 1,
             updated_at=utc_now(),
             tables=tables,
             message=message,
             import_report=txn.import_report if txn.import_report is not None else base.import_report,
+            **txn.metadata,
         )
         atomic_write_bytes(self.manifest_path, (json.dumps(manifest.to_json(), indent=2) + "\n").encode())
         txn.committed = manifest
         self._collect_garbage(manifest)
+        # After the commit point: the card is derived from the manifest, and a writer killed
+        # here leaves a card one revision old, which the next commit or 'choreo validate' rewrites.
+        self.write_card(manifest)
+
+    # -- the dataset card ------------------------------------------------------------
+    @property
+    def card_path(self) -> Path:
+        return self.root / CARD_NAME
+
+    def card_text(self, manifest: Manifest | None = None) -> str:
+        """The card for ``manifest`` (default: the current one), keeping text a person added below its end mark."""
+        existing = None
+        with contextlib.suppress(FileNotFoundError, DatasetError, UnicodeDecodeError):
+            existing = read_regular(self.card_path, MAX_MANIFEST_BYTES, "dataset card").decode("utf-8")
+        return build_card(manifest or self.manifest(), existing)
+
+    def write_card(self, manifest: Manifest | None = None) -> bool:
+        """Write README.md if it differs from what ``manifest`` gives; returns whether it was written."""
+        text = self.card_text(manifest)
+        with contextlib.suppress(FileNotFoundError, DatasetError, UnicodeDecodeError):
+            if read_regular(self.card_path, MAX_MANIFEST_BYTES, "dataset card").decode("utf-8") == text:
+                return False
+        atomic_write_bytes(self.card_path, text.encode("utf-8"))
+        return True
+
+    def refresh_card(self) -> str | None:
+        """Bring the card up to date under the lock (``choreo validate``); returns why it could not, or None.
+
+        A read-only checkout or a lock held by another writer is not an error of the dataset:
+        the caller reports the reason as a note."""
+        try:
+            with self._lock(timeout_s=2.0):
+                self.write_card()
+        except (ConflictError, DatasetError) as exc:
+            return str(exc)
+        except OSError as exc:
+            return f"{self.card_path}: cannot write the dataset card ({exc.strerror or exc})"
+        return None
+
+    def set_card(self, title: str | None = None, license: str | None = None) -> Manifest:
+        """Record the card's title and licence in the manifest (a commit); returns the new manifest."""
+        with self.transaction("dataset card: " + ", ".join(k for k, v in (("title", title), ("license", license)) if v is not None)) as txn:
+            if title is not None:
+                txn.metadata["title"] = title
+            if license is not None:
+                txn.metadata["license"] = license
+        return txn.committed or self.manifest()
 
     def _collect_garbage(self, manifest: Manifest) -> None:
         keep = {Path(e.path).name for e in manifest.tables.values()}
@@ -619,6 +725,7 @@ class Transaction:
     base: Manifest
     staged: dict[str, pd.DataFrame] = field(default_factory=dict)
     import_report: dict[str, Any] | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)  # manifest fields to change (title, license, dance_types)
     committed: Manifest | None = None
     _cache: dict[str, pd.DataFrame] = field(default_factory=dict)
 

@@ -44,7 +44,7 @@ from dataset.media import AudioInfo, MediaError, probe_audio
 from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
 from dataset.choreography import latest, make_steps, StepSpec
 from dataset.schema import frame_from_records
-from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, utc_now
+from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, share_like_open, utc_now
 from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
@@ -678,6 +678,7 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
     try:
+        share_like_open(tmp, directory=True)
         n_media = 0
         for parts, content in files:
             dstp = inside(tmp, *parts, what="export file name")
