@@ -10,18 +10,75 @@ from pathlib import Path
 from dataset.store import DatasetError
 
 
+def _warn_include(include: list[str]) -> None:
+    for what, why in (("drafts", "unreviewed drafts"), ("model", "dances a model wrote")):
+        if what in include:
+            print(f"warning: --include {what}: {why} become training targets", file=sys.stderr)
+
+
 def cmd_train(a: argparse.Namespace) -> int:
     from baselines.cau.train import TrainConfig, save_run, train
     from dataset.store import Dataset
 
-    cfg = TrainConfig(model=a.model, epochs=a.epochs, patience=a.patience, seed=a.seed, n_test=a.heldout, n_folds=a.folds, fold=a.fold)
+    _warn_include(a.include)
+    cfg = TrainConfig(model=a.model, epochs=a.epochs, patience=a.patience, seed=a.seed, n_test=a.heldout, n_folds=a.folds, fold=a.fold,
+                      include=tuple(a.include))
     run, test = train(Dataset.open(a.ds), cfg, show_progress=sys.stderr.isatty())
     save_run(run, Path(a.output))
     last = run.history[run.best_epoch - 1]
     vl = f"{last['valid_loss']:.3f}" if last["valid_loss"] is not None else "n/a"
     print(f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
           f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: {', '.join(run.split.test)})")
+    print(f"trained on {len(run.trained_on)} dances of dataset revision {run.dataset_revision} (approved by people"
+          + (f", plus {', '.join(a.include)}" if a.include else "") + "); the list is in run.json")
     print(f"run written to {a.output} (run.json, weights.safetensors, history.json, loss.html)")
+    return 0
+
+
+def cmd_retrain(a: argparse.Namespace) -> int:
+    from baselines.cau.retrain import compare, gate, retrain
+    from baselines.cau.train import load_run, save_run
+    from dataset.store import Dataset
+
+    if a.include is not None:
+        _warn_include(a.include)
+    ds = Dataset.open(a.ds)
+    old, new, change = retrain(Path(a.run), ds, tuple(a.include) if a.include is not None else None, show_progress=sys.stderr.isatty())
+    save_run(new, Path(a.output))
+    print(f"retrained {new.train_config.model} on dataset revision {new.dataset_revision} (the old run: revision {old.dataset_revision}); "
+          f"held out: {', '.join(new.split.test)}")
+    print("\n".join(change.lines()))
+    cmp = compare(ds, old, new, new.split.test)
+    print("\n".join(cmp.lines(str(a.run), str(a.output))))
+    print(f"new run written to {a.output}")
+    if a.fail_below:
+        ref = old if Path(a.fail_below).resolve() == Path(a.run).resolve() else load_run(Path(a.fail_below))
+        gcmp = cmp if ref is old else compare(ds, ref, new, new.split.test)
+        ok, why = gate(gcmp, a.margin)
+        print(f"regression gate: {'passed' if ok else 'FAILED'}: {why}")
+        if not ok:
+            return 1
+    return 0
+
+
+def cmd_runs(a: argparse.Namespace) -> int:
+    from baselines.cau.retrain import find_runs
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    runs = find_runs(ds, [Path(p) for p in a.search])
+    man = ds.manifest()
+    if not runs:
+        print(f"no run under {', '.join(a.search)} was trained on {ds.root}")
+        return 0
+    print("| run | model | dataset revision | dances | held-out tracks | BLEU-4 steps (span) | BLEU-4 waits (span) |")
+    print("|---|---|---|---|---|---|---|")
+    for path, run in runs:
+        rev = f"{run.dataset_revision}" + (" (current)" if run.manifest_checksum == man.checksum else "")
+        sc = run.scores
+        cells = [f"{sc['bleu4_steps']:.3f}", f"{sc['bleu4_waits']:.3f}"] if sc else ["-", "-"]
+        print(f"| {path} | {run.train_config.model} | {rev} | {len(run.trained_on)} | {', '.join(run.split.test)} | " + " | ".join(cells) + " |")
+    print(f"dataset {ds.root} is at revision {man.revision}")
     return 0
 
 
@@ -85,7 +142,23 @@ def register(sub) -> None:
     s.add_argument("--heldout", type=int, default=5, help="held-out test tracks (chosen by the seed)")
     s.add_argument("--folds", type=int, help="k-fold over tracks instead of --heldout")
     s.add_argument("--fold", type=int, default=0)
+    s.add_argument("--include", nargs="+", default=[], choices=("submitted", "drafts", "model"),
+                   help="train also on these besides dances approved by people (drafts and model output are warned about)")
     s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("retrain", help="retrain a run on the dataset as it is now, compare with it, and gate regressions")
+    s.add_argument("run", help="the run to retrain: its model, configs and held-out tracks are reused")
+    s.add_argument("ds")
+    s.add_argument("-o", "--output", required=True, help="the new run directory")
+    s.add_argument("--include", nargs="+", choices=("submitted", "drafts", "model"), help="default: what the old run included")
+    s.add_argument("--fail-below", metavar="RUN", help="exit 1 when the new run scores below RUN by more than --margin (BLEU-4 steps only, span)")
+    s.add_argument("--margin", type=float, default=0.02)
+    s.set_defaults(func=cmd_retrain)
+
+    s = sub.add_parser("runs", help="list the runs trained on a dataset, with their held-out scores")
+    s.add_argument("ds")
+    s.add_argument("--search", nargs="+", default=["."], help="directories searched for runs (default: the current one)")
+    s.set_defaults(func=cmd_runs)
 
     s = sub.add_parser("evaluate", help="score models")
     esub = s.add_subparsers(dest="what", required=True)

@@ -117,6 +117,13 @@ class Dance:
     n_beats: list[int]  # (n_steps,) beats of each step
     start_beat: int | None  # grid beat of the first step; None when the track has no grid (no music)
     start_s: float
+    status: str = "approved"
+    annotator: str = ""
+
+    def lineage(self) -> dict:
+        """What a run records of a dance it trained on."""
+        return {"name": self.name, "choreography_id": self.choreography_id, "revision": self.revision, "track_id": self.track_id,
+                "status": self.status, "annotator": self.annotator}
 
     @property
     def has_music(self) -> bool:
@@ -138,10 +145,50 @@ class Dance:
         return [c for c in self.caus if c != NIL]
 
 
-def current_dances(ds: Dataset, music_tracks: set[str] | None = None) -> list[Dance]:
-    """Every current dance with at least one step; ``start_beat`` is set where the track is in ``music_tracks``."""
+INCLUDE_CHOICES = ("submitted", "drafts", "model")
+MODEL_ANNOTATOR_PREFIX = "model:"  # drafts written by `choreo predict --into` carry this annotator
+
+
+def is_model_annotator(name: str) -> bool:
+    return str(name).strip().lower().startswith(MODEL_ANNOTATOR_PREFIX)
+
+
+def training_revisions(choreographies: pd.DataFrame, include: tuple[str, ...] = ()) -> pd.DataFrame:
+    """Which revision of each dance trains: the one place that decides it.
+
+    By default a dance trains with its latest *approved* revision written by a
+    person: an unfinished draft, a dance sent back by a reviewer and a model's own
+    draft (annotator ``model:...``) do not become targets, and where a dance has an
+    approved revision and newer drafts, the approved one trains. ``include`` widens
+    it, always for the dance's current revision: ``submitted`` (awaiting review),
+    ``drafts`` (the current draft, e.g. the rework of an approved dance), ``model``
+    (revisions by a model). A dance sent back after submission is a draft again.
+    Returns the chosen rows of ``choreographies``.
+    """
+    bad = sorted(set(include) - set(INCLUDE_CHOICES))
+    if bad:
+        raise DatasetError(f"--include {', '.join(bad)}: choose from {', '.join(INCLUDE_CHOICES)}")
+    if choreographies.empty:
+        return choreographies
+    statuses = {"approved"} | ({"submitted"} if "submitted" in include else set()) | ({"draft"} if "drafts" in include else set())
+    ch = choreographies
+    by_ok = ("model" in include) | ~ch["annotator"].astype(str).map(is_model_annotator).to_numpy(bool)
+    current = ch.index.isin(ch.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy())
+    takes_current = current & ch["status"].astype(str).isin(statuses).to_numpy(bool) & by_ok
+    approved = ch[(ch["status"].astype(str) == "approved").to_numpy(bool) & by_ok]
+    fallback = approved.loc[approved.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy()] if len(approved) else approved
+    chosen = pd.concat([ch[takes_current], fallback[~fallback["choreography_id"].isin(ch.loc[takes_current, "choreography_id"])]])
+    return chosen.sort_values(["choreography_id"]).reset_index(drop=True)
+
+
+def current_dances(ds: Dataset, music_tracks: set[str] | None = None, include: tuple[str, ...] | None = None) -> list[Dance]:
+    """Dances with at least one step; ``start_beat`` is set where the track is in ``music_tracks``.
+
+    ``include`` None: the current revision of every dance (what is scored and shown);
+    otherwise the revisions :func:`training_revisions` chooses with those extras.
+    """
     t = ds.read_tables(["choreographies", "steps"])
-    ch = latest(t["choreographies"])
+    ch = latest(t["choreographies"]) if include is None else training_revisions(t["choreographies"], include)
     steps = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"]).sort_values(["choreography_id", "position"])
     by_cid = {cid: g for cid, g in steps.groupby("choreography_id", sort=False)}
     grids: dict[str, np.ndarray] = {}
@@ -160,7 +207,7 @@ def current_dances(ds: Dataset, music_tracks: set[str] | None = None) -> list[Da
                 grids[r.track_id] = load_grid(ds, str(r.track_id))[1].times_s
             start = align_dance(float(r.start_s), None, int(g["n_beats"].sum()), grids[r.track_id]).nearest_beat + sum(beats[:lead])
         out.append(Dance(str(r.name), str(r.choreography_id), int(r.revision), str(r.track_id), str(r.dance_type),
-                         caus[lead:], beats[lead:], start, float(r.start_s)))
+                         caus[lead:], beats[lead:], start, float(r.start_s), str(r.status), str(r.annotator)))
     return out
 
 
@@ -223,10 +270,11 @@ def tracks_with_features(ds: Dataset) -> set[str]:
     return {str(r.track_id) for r in t["tracks"].itertuples() if isinstance(r.sha256, str) and r.sha256 in have}
 
 
-def load_corpus(ds: Dataset, vocab: Vocabulary | None = None) -> tuple[list[Dance], dict[str, TrackMusic], list[str]]:
-    """Every current dance, the music of the tracks that have features, and the dances left out with why."""
+def load_corpus(ds: Dataset, vocab: Vocabulary | None = None, include: tuple[str, ...] | None = None) -> tuple[list[Dance], dict[str, TrackMusic], list[str]]:
+    """The dances (see :func:`current_dances` for ``include``), the music of the tracks that have features,
+    and the dances left out with why."""
     have = tracks_with_features(ds)
-    dances = current_dances(ds, have)
+    dances = current_dances(ds, have, include)
     music = {tid: track_music(ds, tid) for tid in sorted({d.track_id for d in dances if d.has_music})}
     skipped, out = [], []
     for d in dances:
@@ -239,7 +287,8 @@ def load_corpus(ds: Dataset, vocab: Vocabulary | None = None) -> tuple[list[Danc
             skipped.append(f"{d.name}: track {d.track_id} has no features (its steps still train the decoder)")
         out.append(d)
     if not out:
-        raise DatasetError(f"{ds.root}: no dance with steps to learn from")
+        what = "" if include is None else " (approved by a person" + (f", or {', '.join(include)}" if include else "") + ")"
+        raise DatasetError(f"{ds.root}: no dance{what} with steps to learn from")
     return out, music, skipped
 
 

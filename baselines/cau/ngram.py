@@ -62,7 +62,7 @@ class NgramModel:
         p = np.where(allowed, self._probs(dance_type, ctx), 0.0)
         if p.sum() <= 0:
             p = allowed.astype(float)
-        return np.log(np.maximum(p / p.sum(), 1e-30))
+        return np.where(allowed, np.log(np.maximum(p / p.sum(), 1e-300)), -np.inf)
 
     def _probs(self, dance_type: str, ctx: tuple[str, ...]) -> np.ndarray:
         """(V,) the LM's probability of every token after ``ctx``, cached: generation asks for the same contexts often."""

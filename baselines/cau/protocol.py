@@ -106,7 +106,7 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
              modes=MODES, log=print) -> Crossval:
     """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there."""
     vocab = build_vocabulary(ds)
-    corpus = load_corpus(ds, vocab)
+    corpus = load_corpus(ds, vocab, include=())
     dances, music, _ = corpus
     folds = fold_assignment({d.track_id: d.dance_type for d in dances if d.has_music}, n_folds, seed)
     res = Crossval(folds)

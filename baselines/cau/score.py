@@ -43,7 +43,7 @@ def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: i
         name = run.train_config.model
         if run.manifest_checksum != ds.manifest().checksum:
             notes.setdefault(name, set()).add("dataset changed since training")
-        dances, music, skipped = load_corpus(ds, run.vocab)
+        dances, music, skipped = load_corpus(ds, run.vocab, include=())  # references: approved dances by people
         test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
         if not test:
             raise DatasetError(f"{path}: none of its held-out tracks {run.split.test} has a scorable dance in {ds.root}" + (f" ({skipped[0]})" if skipped else ""))

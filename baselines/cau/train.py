@@ -70,6 +70,7 @@ class TrainConfig:
     no_music_dances: bool = True  # dances whose music is absent train the decoder
     start_weight: float = 1.0  # weight of the start and end heads' losses (one decision each per dance)
     lm_weights: tuple[float, ...] = (0.0, 0.5, 1.0)  # fusion weights tried on the validation tracks (0: the network alone)
+    include: tuple[str, ...] = ()  # besides approved dances by people: "submitted", "drafts", "model" (see data.training_revisions)
 
 
 @dataclass
@@ -87,6 +88,10 @@ class Run:
     lm: NgramModel | None = None  # neural runs: the type's n-gram, fitted on the same training dances
     lm_weight: float = 0.0  # its weight in shallow fusion, chosen on the validation tracks
     selection: list[dict] = field(default_factory=list)  # what the choice of lm_weight saw
+    trained_on: list[dict] = field(default_factory=list)  # every dance and revision of the training and validation sides
+    dataset_revision: int | None = None
+    dataset_path: str = ""
+    scores: dict = field(default_factory=dict)  # held-out scores at training time (span mode), for `choreo runs`
 
     def decoding(self) -> dict:
         """The keyword arguments of :func:`baselines.cau.generate.generate` this run decodes with."""
@@ -216,6 +221,16 @@ def _valid_loss(model, dances, music, vocab, mcfg, tc) -> float:
     return tok / max(nt, 1) + tc.start_weight * st / max(ns, 1)
 
 
+def kept_split(old: Split, with_music: dict[str, str]) -> Split:
+    """``old``'s test and validation tracks that still have dances; every other track trains."""
+    test = sorted(set(old.test) & set(with_music))
+    valid = sorted(set(old.valid) & set(with_music))
+    train = sorted(set(with_music) - set(test) - set(valid))
+    if not train:
+        raise ValueError(f"no track left to train on besides the held-out {test} and validation {valid} tracks")
+    return Split(train, valid, test, old.seed, old.fold, old.n_folds)
+
+
 def split_corpus(dances: list[Dance], split: Split) -> dict[str, list[Dance]]:
     """Dances of each side; dances without music (tracks in no side) always train."""
     sides = {k: set(getattr(split, k)) for k in ("train", "valid", "test")}
@@ -226,20 +241,24 @@ def split_corpus(dances: list[Dance], split: Split) -> dict[str, list[Dance]]:
 
 def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
           corpus: tuple[list[Dance], dict[str, TrackMusic], list[str]] | None = None,
-          model_config: ModelConfig | None = None) -> tuple[Run, list[Dance]]:
-    """Train one model on the dataset's current dances; returns the run and the held-out dances."""
+          model_config: ModelConfig | None = None, keep_split: Split | None = None) -> tuple[Run, list[Dance]]:
+    """Train one model on the dataset's dances (see ``TrainConfig.include``); returns the run and the held-out dances.
+
+    ``keep_split``: hold out that split's test tracks (and validate on its validation tracks) instead of
+    drawing a new split, so a retrained run is scored on the same tracks; new tracks train.
+    """
     if cfg.model not in MODEL_NAMES:
         raise DatasetError(f"unknown model {cfg.model!r}; choose one of {', '.join(MODEL_NAMES)}")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t0 = time.perf_counter()
     vocab = build_vocabulary(ds)
-    dances, music, skipped = corpus if corpus is not None else load_corpus(ds, vocab)
+    dances, music, skipped = corpus if corpus is not None else load_corpus(ds, vocab, include=tuple(cfg.include))
     with_music = {d.track_id: d.dance_type for d in dances if d.has_music}
     if not with_music:
         raise DatasetError(f"{ds.root}: no dance has music features; run 'choreo features {ds.root}' first")
     try:
-        split = split_tracks(with_music, cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold)
+        split = split_tracks(with_music, cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold) if keep_split is None else kept_split(keep_split, with_music)
     except ValueError as exc:
         raise DatasetError(f"{ds.root}: {exc}") from None
     split.notes = skipped
@@ -248,14 +267,19 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
         part["train"] = [d for d in part["train"] if d.has_music]
     split.dance_types = sorted({d.dance_type for d in part["train"]})
     ranges = {k: (v.min_bpm, v.max_bpm) for k, v in tempo_ranges(ds).items()}
-    run_args = dict(vocab=vocab, split=split, tempo=ranges, manifest_checksum=ds.manifest().checksum, train_config=cfg)
+    man = ds.manifest()
+    run_args = dict(vocab=vocab, split=split, tempo=ranges, manifest_checksum=man.checksum, train_config=cfg,
+                    trained_on=[d.lineage() for d in part["train"] + part["valid"]], dataset_revision=int(man.revision),
+                    dataset_path=str(Path(ds.root).resolve()))
 
     if cfg.model == "ngram":
         ncfg = NgramConfig()
         model = NgramModel(ncfg, vocab.tokens).fit(part["train"])
         hist = [{"epoch": 1, "train_loss": None,
                  "valid_loss": model.nll(part["valid"], vocab.allowed) if part["valid"] else None, "lr": None}]
-        return Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args), part["test"]
+        run = Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args)
+        run.scores = heldout_scores(run, part["test"], music)
+        return run, part["test"]
 
     mcfg = model_config or ModelConfig(model=cfg.model)
     mcfg = ModelConfig(**{**asdict(mcfg), "model": cfg.model, "vocab_size": len(vocab)})
@@ -295,7 +319,24 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
     if part["valid"]:
         run.lm_weight, run.selection = choose_lm_weight(run, part["valid"], music, cfg.lm_weights)
     run.train_s = time.perf_counter() - t0
+    run.scores = heldout_scores(run, part["test"], music)
     return run, part["test"]
+
+
+def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) -> dict:
+    """BLEU (both forms) and the choreographer metrics on the held-out dances, each generated over its expert span."""
+    if not test:
+        return {}
+    from baselines.cau.evaluate import DanceOutcome, dance_metrics
+    from baselines.cau.generate import Bounds, generate
+
+    outs = []
+    for d in test:
+        g = generate(run.model, run.vocab, music[d.track_id], d.dance_type, bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats),
+                     **run.decoding())
+        outs.append(DanceOutcome(d.dance_type, g.with_waits(), d.with_waits(), g.start_beat, int(d.start_beat), g.total_beats, d.total_beats,
+                                 [run.vocab.dance_type.get(t) for t in g.tokens]))
+    return {"mode": "span", **dance_metrics(outs)[0].row()}
 
 
 def choose_lm_weight(run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]) -> tuple[float, list[dict]]:
@@ -330,6 +371,7 @@ def save_run(run: Run, out: Path) -> None:
         "manifest_checksum": run.manifest_checksum, "best_epoch": run.best_epoch, "train_s": run.train_s,
         "ngram_state": run.model.state() if is_ngram else None,
         "lm_state": run.lm.state() if run.lm is not None else None, "lm_weight": run.lm_weight, "selection": run.selection,
+        "trained_on": run.trained_on, "dataset_revision": run.dataset_revision, "dataset_path": run.dataset_path, "scores": run.scores,
     }
     if not is_ngram:
         save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
@@ -386,4 +428,5 @@ def load_run(path: Path) -> Run:
     except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
     return Run(model, cfg, tc, vocab, split, tempo, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"], lm,
-               float(ck.get("lm_weight") or 0.0), list(ck.get("selection") or []))
+               float(ck.get("lm_weight") or 0.0), list(ck.get("selection") or []), list(ck.get("trained_on") or []),
+               ck.get("dataset_revision"), str(ck.get("dataset_path") or ""), dict(ck.get("scores") or {}))

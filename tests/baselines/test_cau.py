@@ -242,7 +242,7 @@ def test_bad_inputs(featured, tmp_path):
     from dataset.store import Dataset
 
     empty = Dataset.create(tmp_path / "empty")
-    with pytest.raises(DatasetError, match="no dance has music features"):
+    with pytest.raises(DatasetError, match="no dance \\(approved by a person\\) with steps to learn from"):
         train(empty, TrainConfig(epochs=1))
     (tmp_path / "bad").mkdir()
     with pytest.raises(DatasetError, match="no run.json"):
