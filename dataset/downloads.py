@@ -6,6 +6,7 @@ a private temporary directory outside the dataset, which is zipped and removed.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import tempfile
@@ -15,19 +16,43 @@ from pathlib import Path
 import pandas as pd
 
 from dataset.choreography import current_revision
-from dataset.store import Dataset
+from dataset.card import CARD_NAME
+from dataset.store import MANIFEST_NAME, Dataset, DatasetError
 
 
-def tables_zip(ds: Dataset) -> bytes:
-    """Every table as Parquet plus the manifest, one consistent snapshot."""
-    m = ds.manifest()
+def tables_zip(ds: Dataset, with_media: bool = False) -> bytes:
+    """The dataset as a zip that unpacks to a dataset: ``dataset.json``, the card and each table's
+    Parquet file byte for byte under the name the manifest gives it (so checksums, column
+    descriptions and not-null flags are the stored ones), from one manifest.
+
+    ``with_media`` adds every file the tables reference (audio, C3D, features, skeletons), so that
+    ``choreo validate`` with its file checks gives the dataset's own findings; without it the
+    unpacked folder validates with ``--no-files``.
+    """
+    for attempt in range(3):
+        m = ds.manifest()
+        try:
+            files = {e.path: ds.read_bytes(e.path) for e in m.tables.values()}
+        except DatasetError:
+            if attempt == 2:
+                raise
+            continue  # a writer committed and removed an old table file meanwhile: take the new manifest
+        bad = [p for p, e in ((e.path, e) for e in m.tables.values()) if hashlib.sha256(files[p]).hexdigest() != e.sha256]
+        if bad:
+            raise DatasetError(f"{ds.root}: table files {bad} differ from their checksums in the manifest; run 'choreo validate'")
+        break
+    media: list[str] = []
+    if with_media:
+        tabs = ds.read_tables(["tracks", "c3d_files", "features", "skeletons"], manifest=m)
+        media = sorted({str(p) for df in tabs.values() for p in df["path"].dropna() if ds.resolve(str(p)).is_file()})
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("dataset.json", json.dumps(m.to_json(), indent=2) + "\n")
-        for name, df in ds.read_tables(manifest=m).items():
-            out = io.BytesIO()
-            df.to_parquet(out, index=False)
-            z.writestr(f"tables/{name}.parquet", out.getvalue())
+        z.writestr(MANIFEST_NAME, json.dumps(m.to_json(), indent=2) + "\n")
+        z.writestr(CARD_NAME, ds.card_text(m))
+        for rel, data in files.items():
+            z.writestr(rel, data, compress_type=zipfile.ZIP_STORED)  # Parquet is compressed already
+        for rel in media:
+            z.write(ds.resolve(rel), rel, compress_type=zipfile.ZIP_STORED)
     return buf.getvalue()
 
 

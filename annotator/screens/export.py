@@ -15,8 +15,10 @@ st.caption(f"Dataset {ds.root} at revision {m.revision}: downloads are a snapsho
 
 st.subheader("Tables")
 c1, c2 = st.columns(2)
+tables_media = c1.toggle("With music, C3D and feature files", key="tables_media",
+                         help="The zip unpacks to a dataset folder; with the files, 'choreo validate' checks them too")
 if c1.button("Prepare all tables (Parquet, zip)", key="prep_tables"):
-    st.session_state["dl_tables"] = (m.revision, downloads.tables_zip(ds))
+    st.session_state["dl_tables"] = (m.revision, downloads.tables_zip(ds, with_media=tables_media))
 got = st.session_state.get("dl_tables")
 if got:
     c1.download_button(f"Download tables (revision {got[0]})", got[1], file_name=f"tables-rev{got[0]}.zip", mime="application/zip", key="dl_tables_btn")
