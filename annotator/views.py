@@ -202,6 +202,25 @@ def audio(tr: pd.Series, start_s: float, key: str) -> None:
     st.audio(str(p), format=fmt, start_time=float(max(0.0, start_s)))
 
 
+def fit_3d(fig):
+    """Frame a 3D skeleton figure so the whole body shows, head and feet included.
+
+    With ``aspectmode="data"`` a standing body's scene is a tall box, and plotly's default
+    camera (eye at 1.25, 1.25, 1.25) sits so close that the top and bottom of it leave the
+    view. The camera goes back and down to the body's middle height, at the box's proportions.
+    """
+    sc = fig.layout.scene
+    try:
+        spans = [float(ax.range[1] - ax.range[0]) for ax in (sc.xaxis, sc.yaxis, sc.zaxis)]
+    except (TypeError, IndexError):
+        return fig
+    top = max(spans)
+    ratio = dict(x=spans[0] / top, y=spans[1] / top, z=spans[2] / top)
+    fig.update_layout(scene=dict(aspectmode="manual", aspectratio=ratio,
+                                 camera=dict(eye=dict(x=1.2, y=1.2, z=0.3), center=dict(x=0, y=0, z=0), up=dict(x=0, y=0, z=1))))
+    return fig
+
+
 def clip_figure(ds, t: dict, cau: str):
     from dataset.mocap.plot import animation_figure
     from dataset.preview import clip_for, clip_joints
@@ -212,6 +231,7 @@ def clip_figure(ds, t: dict, cau: str):
     pts, joints, bones, fps = clip_joints(ds, clip)
     fig = animation_figure(pts, joints, fps, bones=bones, first_frame=float(clip["start_frame"]), max_frames=60, title=f"{cau}: {clip['clip_id']}")
     fig.update_layout(height=380, margin=dict(l=0, r=0, t=40, b=0))
+    fit_3d(fig)
     return fig, f"clip {clip['clip_id']}: frames {clip['start_frame']:g}-{clip['end_frame']:g} of {clip['c3d_id']}, {'' if pd.isna(clip['n_beats']) else int(clip['n_beats'])} beats"
 
 
@@ -500,6 +520,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
     fig = animation_figure(a.points, joints, a.frame_rate_hz, bones=bones, max_frames=400, title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s")
     fig.update_layout(height=560)
+    fit_3d(fig)
     st.caption(f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
                "the music's player drives the dance: play, pause or seek it and the skeleton follows.")
     ds_audio = state.dataset()

@@ -10,10 +10,14 @@ C3D file must parse), and removed afterwards whatever happens.
 
 from __future__ import annotations
 
+import hashlib
 import re
 import tempfile
 from pathlib import Path
 
+import pandas as pd
+
+from dataset.media import MediaError, probe_audio
 from dataset.records import Track
 from dataset.store import Dataset, DatasetError
 from dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
@@ -43,15 +47,67 @@ def _check_size(name: str, data: bytes, limit: int) -> None:
         raise DatasetError(f"{name!r}: {len(data) / 2**20:.1f} MiB is over the upload limit of {limit / 2**20:.0f} MiB")
 
 
+class DuplicateUpload(DatasetError):
+    """The uploaded file's content is already in the dataset (same SHA-256), under ``existing``."""
+
+    def __init__(self, message: str, existing: str):
+        super().__init__(message)
+        self.existing = existing
+
+
+# How each accepted audio format begins; anything else is refused before decoding is tried.
+AUDIO_MAGIC = ((b"ID3", "MP3"), (b"\xff\xfb", "MP3"), (b"\xff\xf3", "MP3"), (b"\xff\xf2", "MP3"), (b"\xff\xe3", "MP3"),
+               (b"RIFF", "WAV"), (b"fLaC", "FLAC"), (b"OggS", "OGG"))
+
+
+def next_track_id(tracks: pd.DataFrame, dance_type: str) -> str:
+    """The release's style of track id: the dance type and the next free number ("W-23" after W-22)."""
+    pat = re.compile(rf"^{re.escape(dance_type)}-(\d+)$")
+    taken = [int(m.group(1)) for t in tracks["track_id"].astype(str) if (m := pat.match(t))]
+    return f"{dance_type}-{max(taken, default=0) + 1}"
+
+
+def _same_content(table: pd.DataFrame, key: str, digest: str) -> str | None:
+    hit = table[table["sha256"] == digest]
+    return None if hit.empty else str(hit.iloc[0][key])
+
+
+def _not_audio(name: str, data: bytes) -> str | None:
+    """Why ``data`` cannot be audio, judged by how it begins; None when it might be."""
+    if any(data.startswith(magic) for magic, _ in AUDIO_MAGIC):
+        return None
+    head = data[:12]
+    looks = "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "binary data"
+    return f"{name!r}: not an audio file (it begins with {looks} {head!r}, not an MP3, WAV, FLAC or OGG header)"
+
+
 def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title: str | None = None) -> Track:
-    """Add uploaded music as a track (refused unless it decodes as audio)."""
+    """Add uploaded music as a track with the next id of its dance type (refused unless it decodes as audio).
+
+    The same audio already in the dataset (same SHA-256) is refused with
+    :class:`DuplicateUpload` naming the track that has it.
+    """
     _check_size(name, data, MAX_AUDIO_BYTES)
     suffix = _suffix(name, AUDIO_SUFFIXES)
+    digest = hashlib.sha256(data).hexdigest()
+    tracks = ds.read("tracks")
+    existing = _same_content(tracks, "track_id", digest)
+    if existing is not None:
+        raise DuplicateUpload(f"{name!r}: the same audio (SHA-256 {digest[:12]}...) is already track {existing}; nothing was added", existing)
+    why = _not_audio(name, data)
+    if why:
+        raise DatasetError(why)
     stem = safe_stem(name)
     with tempfile.TemporaryDirectory(prefix="choreo-upload-") as tmp:
         p = Path(tmp) / f"upload{suffix}"
         p.write_bytes(data)
-        return add_track(ds, p, dance_type, title=title or Path(stem).stem, track_id=stem)
+        try:
+            probe_audio(p, decode=True)
+        except MediaError:
+            # libsndfile's reason names the temporary file and, for a damaged MP3, claims it does not exist.
+            fmt = next(f for magic, f in AUDIO_MAGIC if data.startswith(magic))
+            raise DatasetError(f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)") from None
+        return add_track(ds, p, dance_type, title=title or Path(stem).stem, track_id=next_track_id(tracks, dance_type))
 
 
 def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):
@@ -60,6 +116,10 @@ def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = Non
 
     _check_size(name, data, MAX_C3D_BYTES)
     suffix = _suffix(name, C3D_SUFFIXES)
+    digest = hashlib.sha256(data).hexdigest()
+    existing = _same_content(ds.read("c3d_files"), "c3d_id", digest)
+    if existing is not None:
+        raise DuplicateUpload(f"{name!r}: the same C3D file (SHA-256 {digest[:12]}...) is already {existing}; nothing was added", existing)
     key = c3d_id or safe_stem(name)
     with tempfile.TemporaryDirectory(prefix="choreo-upload-") as tmp:
         p = Path(tmp) / f"upload{suffix}"

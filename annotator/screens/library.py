@@ -5,11 +5,12 @@ import pandas as pd
 import streamlit as st
 
 from annotator import state
+from annotator.views import fit_3d
 from dataset.mocap import library as mocap
 from dataset.mocap.gaps import gap_report
 from dataset.mocap.plot import animation_figure
 from dataset.store import DatasetError
-from dataset.uploads import MAX_C3D_BYTES, add_c3d_upload
+from dataset.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 
 who = state.annotator()
 ds = state.dataset()
@@ -24,6 +25,9 @@ with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
         for up in ups or []:
             try:
                 res = add_c3d_upload(ds, up.name, up.getvalue())
+            except DuplicateUpload as exc:
+                st.warning(f"{exc}: it is shown below.")
+                st.session_state["lib_c3d"] = exc.existing
             except DatasetError as exc:
                 st.error(f"{up.name}: not added: {exc}")
             else:
@@ -45,7 +49,8 @@ if want_clip in set(clips["clip_id"]) and st.session_state.get("_clip_from_url")
     st.session_state["_clip_from_url"] = want_clip
     st.session_state["lib_c3d"] = str(clips.set_index("clip_id").loc[want_clip, "c3d_id"])
     st.session_state["lib_clip"] = want_clip
-elif want_c3d in ids and "lib_c3d" not in st.session_state:
+elif want_c3d in ids and st.session_state.get("_c3d_from_url") != want_c3d:
+    st.session_state["_c3d_from_url"] = want_c3d
     st.session_state["lib_c3d"] = want_c3d
 if st.session_state.get("lib_c3d") not in ids:
     st.session_state.pop("lib_c3d", None)
@@ -117,7 +122,7 @@ elif tab == "3D view":
             fig = animation_figure(d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=120, title=f"{c3d_id}: markers")
         if fig is not None:
             fig.update_layout(height=600)
-            st.plotly_chart(fig, width="stretch", key="lib_fig")
+            st.plotly_chart(fit_3d(fig), width="stretch", key="lib_fig")
 
 elif tab == "Kinematic beats":
     mine = clips[clips["c3d_id"] == c3d_id].sort_values("clip_id")
@@ -161,7 +166,24 @@ else:
         a0, b0 = int(np.floor(float(cl["start_frame"]))), int(np.ceil(float(cl["end_frame"])))
     # Widgets keyed per clip so switching clips shows that clip's values.
     k = clip_id
-    a, b = st.slider("Frame range [start, end)", 0, n_frames, (a0, min(b0, n_frames)), key=f"clip_range:{c3d_id}:{k}")
+    # The slider drags; the two fields take typed frames and their +/- (or arrow keys) move one frame at a time.
+    sk = f"clip_range:{c3d_id}:{k}"
+    ss = st.session_state
+    ss.setdefault(sk, (a0, min(b0, n_frames)))
+    ss.setdefault(sk + ":a", ss[sk][0])
+    ss.setdefault(sk + ":b", ss[sk][1])
+
+    def _from_slider() -> None:
+        ss[sk + ":a"], ss[sk + ":b"] = ss[sk]
+
+    def _from_fields() -> None:
+        lo, hi = sorted((int(ss[sk + ":a"]), int(ss[sk + ":b"])))
+        ss[sk] = (lo, hi)
+
+    a, b = st.slider("Frame range [start, end)", 0, n_frames, key=sk, on_change=_from_slider)
+    f1, f2, _ = st.columns([1, 1, 2])
+    f1.number_input("start frame", 0, n_frames, step=1, key=sk + ":a", on_change=_from_fields)
+    f2.number_input("end frame (excluded)", 0, n_frames, step=1, key=sk + ":b", on_change=_from_fields)
     c1, c2, c3 = st.columns(3)
     cau_list = list(caus["cau"])
     cau_default = cau_list.index(str(cl["cau"])) if cl is not None and str(cl["cau"]) in cau_list else 0
@@ -178,7 +200,7 @@ else:
         except DatasetError:
             fig = animation_figure(d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=60, title=f"{cau}: markers {a}-{b}")
         fig.update_layout(height=420, margin=dict(l=0, r=0, t=40, b=0))
-        st.plotly_chart(fig, width="stretch", key="clip_live_fig")
+        st.plotly_chart(fit_3d(fig), width="stretch", key="clip_live_fig")
     s1, s2 = st.columns(2)
     if s1.button("Save clip" if cl is not None else "Define clip", type="primary", key="clip_save", disabled=not who or b <= a):
         try:

@@ -5,7 +5,7 @@ import streamlit as st
 from annotator import state
 from dataset.records import DANCE_TYPES
 from dataset.store import DatasetError
-from dataset.uploads import MAX_AUDIO_BYTES, add_track_upload
+from dataset.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()
@@ -51,11 +51,20 @@ if go:
     else:
         try:
             tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None)
+        except DuplicateUpload as exc:
+            st.session_state["_duplicate_track"] = (str(exc), exc.existing)
         except DatasetError as exc:
             st.error(f"Not added: {exc}")
         else:
             st.success(f"Added {tr.track_id} ({tr.duration_s:.1f} s); extracting features...")
             st.session_state["extract"] = [tr.track_id]
+
+if "_duplicate_track" in st.session_state:
+    msg, existing = st.session_state["_duplicate_track"]
+    st.warning(f"Not added: {msg}")
+    if st.button(f"Open {existing} on Annotate", key="open_duplicate"):
+        st.session_state.pop("_duplicate_track")
+        state.open_link(f"annotate?track={existing}", "_tracks_table_n")
 
 missing = [] if overview.empty else list(overview.loc[(overview["grid"] == "none") & (overview["audio"] == "present"), "track"])
 if missing:

@@ -287,3 +287,29 @@ def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monk
     assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"]
     ok(at.button(key="consent_yes").click().run())
     assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]
+
+
+def test_clip_frame_range_takes_typed_frames_one_at_a_time(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "screens/library.py", who="Ana")
+    at.selectbox(key="lib_c3d").select("demo-W").run()
+    at.selectbox(key="lib_clip").select("+ new clip").run()
+    k = "clip_range:demo-W:+ new clip"
+    at.number_input(key=k + ":a").set_value(17).run()
+    at.number_input(key=k + ":b").increment().run()  # one frame further
+    lo, hi = at.slider(key=k).value
+    assert lo == 17 and hi == at.number_input(key=k + ":b").value
+    at.slider(key=k).set_value((30, 95)).run()
+    assert (at.number_input(key=k + ":a").value, at.number_input(key=k + ":b").value) == (30, 95)
+    at.selectbox(key="clip_cau:demo-W:+ new clip").select("W-2-1").run()
+    at.text_input(key="clip_id:demo-W:+ new clip:W-2-1").input("W-2-1@typed").run()
+    ok(at.button(key="clip_save").click().run())
+    clip = demo.read("clips").set_index("clip_id").loc["W-2-1@typed"]
+    assert (clip["start_frame"], clip["end_frame"]) == (30.0, 95.0)
+
+
+def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
+    from dataset.uploads import DuplicateUpload, add_track_upload
+
+    data = demo.resolve(str(demo.read("tracks").set_index("track_id").loc["demo-waltz", "path"])).read_bytes()
+    with pytest.raises(DuplicateUpload, match="is already track demo-waltz"):
+        add_track_upload(demo, "waltz again.wav", data, "W")
