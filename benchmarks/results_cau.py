@@ -218,6 +218,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=100)
     ap.add_argument("--patience", type=int, default=12)
     ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
+    ap.add_argument("--reuse", action="store_true", help="load the runs an earlier run left in --work instead of training them again")
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
     a = ap.parse_args()
     tmp = tempfile.TemporaryDirectory()
@@ -237,9 +238,11 @@ def main() -> None:
     res, done, timings, gen, split_rows = None, [], {}, None, []
     for i, v in enumerate(vs):
         t = time.perf_counter()
-        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True))
+        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse)
         total = time.perf_counter() - t
         fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
+        if a.reuse:  # the runs were loaded: the k-fold's time is its training plus this scoring
+            total += sum(x.train_s for x in fr)
         timings[v.name] = {"fold_s": float(np.mean([x.train_s for x in fr])), "total_s": total, "best_epoch": float(np.mean([x.best_epoch for x in fr]))}
         res = r if res is None else res.merge(r)
         done += [v.name] + list(v.alternatives)

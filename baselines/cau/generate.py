@@ -186,6 +186,17 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
         raise ValueError(f"the span's end beat {bounds.end_beat} is not after its start beat {bounds.start_beat}")
     if hasattr(model, "eval"):
         model.eval()
+    threads = torch.get_num_threads()
+    # a decoding step is a few tiny matrix products: a thread pool only adds wake-up latency
+    # (measured on a loaded 2-core machine: 56 ms per step with 2 threads, about 1 ms with one)
+    torch.set_num_threads(1)
+    try:
+        return _generate(model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _generate(model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight) -> Generated:
     ctx = _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight)
     rng = np.random.default_rng(seed)
     start = ctx.start(method, rng)

@@ -10,6 +10,7 @@ of the training side, those without audio too.
 from __future__ import annotations
 
 from collections import Counter
+from functools import lru_cache
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -53,6 +54,9 @@ class NgramModel:
             train, vocab = padded_everygram_pipeline(self.cfg.order, seqs)
             lm = KneserNeyInterpolated(self.cfg.order, discount=self.cfg.discount)
             lm.fit(train, vocab)
+            # nltk recounts continuations over every n-gram on each call; the counts are fixed once fitted,
+            # so remember each answer (this makes a 4-minute dance's generation ~100x cheaper)
+            lm.estimator._continuation_counts = lru_cache(maxsize=None)(lm.estimator._continuation_counts)
             self.lms[dt] = lm
         return self
 

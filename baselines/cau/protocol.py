@@ -31,7 +31,7 @@ from baselines.cau.choreonet import ModelConfig
 from baselines.cau.data import Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus
 from baselines.cau.evaluate import DanceOutcome, Metrics, dance_metrics
 from baselines.cau.generate import Bounds, Generated, generate
-from baselines.cau.train import MODEL_NAMES, Run, TrainConfig, save_run, train
+from baselines.cau.train import MODEL_NAMES, Run, TrainConfig, load_run, save_run, train
 from dataset.store import Dataset
 
 MODES = ("free", "span", "steps")
@@ -102,9 +102,21 @@ def default_variants(models=MODEL_NAMES, seed: int = 0, epochs: int = 100, patie
     return [Variant(m, TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience)) for m in models]
 
 
+def _reusable(path: Path, tc: TrainConfig) -> Run | None:
+    """A run saved by an earlier protocol run with the same training settings, or None."""
+    if not (path / "run.json").is_file():
+        return None
+    run = load_run(path)
+    return run if asdict(run.train_config) == asdict(tc) else None
+
+
 def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int = 0, out: Path | None = None, method: str = "greedy",
-             modes=MODES, log=print) -> Crossval:
-    """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there."""
+             modes=MODES, log=print, reuse: bool = False) -> Crossval:
+    """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there.
+
+    ``reuse``: a fold whose run ``out`` already holds (same training settings) is loaded instead of
+    trained again, and only generated and scored (e.g. after a change to decoding or scoring).
+    """
     vocab = build_vocabulary(ds)
     corpus = load_corpus(ds, vocab, include=())
     dances, music, _ = corpus
@@ -120,7 +132,11 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
             res.outcomes[name] = {m: [] for m in modes}
         for k in range(n_folds):
             tc = TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed})
-            run, test = train(ds, tc, corpus=corpus, model_config=v.model)
+            run = _reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None
+            if run is not None:
+                test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
+            else:
+                run, test = train(ds, tc, corpus=corpus, model_config=v.model)
             assert not set(run.split.train + run.split.valid) & set(run.split.test)
             generated = []
             for name in names:
