@@ -162,7 +162,7 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
     out = ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
 
     def row(what: str, measured: str, ok: bool | None) -> None:
-        out.append(f"| {what} | {measured} | {'yes' if ok else 'no' if ok is not None else 'not measured'} |")
+        out.append(f"| {what} | {measured} | {'yes' if ok else 'no' if ok is not None else '-'} |")
 
     if "choreonet" in names:
         ne = min(r.metrics["nonempty_share"] for r in res.results if r.variant == "choreonet" and r.mode == "free")
@@ -176,6 +176,9 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
         n, ns = res.summary("ngram", "steps", "bleu4_steps")
         row("ChoreoNet beats the n-gram floor on BLEU-4 steps only by more than the fold std (expert's number of steps)",
             f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})", c - n > max(cs, ns))
+        d = paired(res, "choreonet", "ngram", "steps")
+        row("(paired view: ChoreoNet - n-gram per fold, same held-out dances)",
+            f"{np.mean(d):+.3f} ± {np.std(d):.3f}; ChoreoNet ahead on {sum(x > 0 for x in d)} of {len(d)} folds", None if not d else bool(min(d) > 0))
         types = sorted(res.per_type["ngram"]["steps"])
         wins = [dt for dt in types if res.per_type["choreonet"]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]]
         row("... and on every dance type", f"better on {', '.join(wins) or 'none'} of {', '.join(types)}", len(wins) == len(types))
@@ -192,6 +195,13 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
     if gen:
         row("prediction for a 4-minute song < 1 s once features exist", f"{gen[0]:.0f} ms ({gen[1]:.0f} s of music)", gen[0] < 1000)
     return out + [""]
+
+
+def paired(res: Crossval, a: str, b: str, mode: str, key: str = "bleu4_steps") -> list[float]:
+    """Per-fold differences a - b (both scored on the same held-out dances of each fold)."""
+    fa = {r.fold: r.metrics[key] for r in res.results if r.variant == a and r.mode == mode}
+    fb = {r.fold: r.metrics[key] for r in res.results if r.variant == b and r.mode == mode}
+    return [fa[k] - fb[k] for k in sorted(fa) if k in fb]
 
 
 def example_dance(res_dir: Path, res: Crossval) -> str:
