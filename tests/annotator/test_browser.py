@@ -480,3 +480,27 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     assert playhead.bounding_box()["x"] > x1  # it moves with the music
     shot(page, "annotate-playhead")
     page.context.close()
+
+
+def test_uploads_refuse_non_audio_and_name_duplicates(server, browser, tmp_path):
+    url, ds = server
+    page = page_of(browser, f"{url}/tracks?annotator=Ana")
+    fake = tmp_path / "not a song.mp3"
+    fake.write_text("these are lyrics, not audio\n" * 20)
+    page.locator('input[type="file"]').set_input_files(str(fake))
+    settle(page)
+    click(page, "Add and extract features")
+    page.get_by_text("'not a song.mp3': not an audio file (it begins with text").wait_for()
+    assert not page.get_by_text("choreo-upload-").count()  # no temporary path in what the user reads
+    waltz = tmp_path / "waltz copy.wav"
+    waltz.write_bytes(ds.resolve(str(ds.read("tracks").set_index("track_id").loc["demo-waltz", "path"])).read_bytes())
+    page.locator('input[type="file"]').set_input_files(str(waltz))
+    settle(page)
+    click(page, "Add and extract features")
+    page.get_by_text("is already track demo-waltz; nothing was added").wait_for()
+    shot(page, "tracks-duplicate")
+    n_tracks = len(ds.read("tracks"))
+    click(page, "Open demo-waltz on Annotate")
+    page.get_by_role("heading", name="Annotate").first.wait_for()
+    assert "demo-waltz" in selected(page, "Track") and len(ds.read("tracks")) == n_tracks
+    page.context.close()
