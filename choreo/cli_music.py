@@ -37,8 +37,19 @@ def cmd_features(a: argparse.Namespace) -> int:
     from dataset.store import Dataset
 
     tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t]
-    summary = run_features(Dataset.open(a.ds), tracks or None, workers=a.workers, tempo=_pairs(a.tempo, "tempo", _range),
-                           beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int), show_progress=sys.stderr.isatty())
+    ds = Dataset.open(a.ds)
+    opts = dict(workers=a.workers, tempo=_pairs(a.tempo, "tempo", _range), beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int),
+                show_progress=sys.stderr.isatty())
+    if a.data_url and not a.cluster:
+        raise DatasetError("--data-url is where cluster workers read the dataset's files; it needs --cluster")
+    if a.cluster:
+        from dataset.cluster import Cluster
+
+        with Cluster(a.cluster) as cluster:
+            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers", file=sys.stderr)
+            summary = run_features(ds, tracks or None, cluster=cluster, data_url=a.data_url, **opts)
+    else:
+        summary = run_features(ds, tracks or None, **opts)
     print(summary.as_text())
     return 1 if summary.failed else 0
 
@@ -169,6 +180,10 @@ def register(sub) -> None:
     s.add_argument("ds")
     s.add_argument("--tracks", action="append", help="track ids (comma-separated or repeated); default: all with audio")
     s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--cluster", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N "
+                   "(a local cluster of N workers); default: --workers local processes")
+    s.add_argument("--data-url", metavar="URL", help="with --cluster: where the workers read the dataset folder (an fsspec URL such as "
+                   "s3://bucket/my-dataset, or a path); default: the dataset's own path, on a filesystem they share")
     s.add_argument("--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100")
     s.add_argument("--beats-per-bar", action="append", metavar="TYPE=N", help="beats per bar of a dance type (default W=3, others 4)")
     s.set_defaults(func=cmd_features)

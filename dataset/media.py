@@ -54,10 +54,21 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
 
 def decode_audio(path: Path) -> tuple[np.ndarray, int]:
     """All samples of an audio file, (n, channels) float32, and the sample rate [Hz]."""
+    return _decode(str(path), path)
+
+
+def decode_audio_bytes(data: bytes, name: str) -> tuple[np.ndarray, int]:
+    """As :func:`decode_audio`, from the file's bytes (read from a URL, say); ``name`` names it in errors."""
+    import io
+
+    return _decode(io.BytesIO(data), name)
+
+
+def _decode(source, path) -> tuple[np.ndarray, int]:
     import soundfile as sf
 
     try:
-        with sf.SoundFile(str(path)) as fh:
+        with sf.SoundFile(source) as fh:
             rate = fh.samplerate
             blocks = []
             # Read until the decoder stops (see probe_audio): truncated files give what decodes.

@@ -7,21 +7,28 @@ computed again; a changed tempo range re-runs only the trackers. Each finished
 track is committed at once, so an interrupted run resumes where it stopped, and
 a track that fails is reported without stopping the others.
 
+With a cluster (:mod:`dataset.cluster`) the same jobs run on its workers: each
+reads the track's audio from the dataset folder (a shared filesystem) or from an
+fsspec URL of a copy of it (``data_url``), checks it against the track's SHA-256,
+computes and sends the result back; this process alone commits, one transaction
+per track as in a local run, so the cache keys and numbers are the same.
+
 The tracker's beats become the track's ``detected`` grid in the ``beats`` table;
 corrections (see :mod:`dataset.music.grid`) are stored as its ``corrected`` grid.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import multiprocessing as mp
 import resource
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import pandas as pd
@@ -30,7 +37,7 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from dataset.choreography import latest
-from dataset.media import MediaError, decode_audio
+from dataset.media import MediaError, decode_audio, decode_audio_bytes
 from dataset.music.extract import (
     ACT_FPS, CHROMA_FPS, MIN_AUDIO_S, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
 )
@@ -38,6 +45,9 @@ from dataset.music.grid import BeatGrid
 from dataset.records import DANCE_TYPES, Beat, FeatureFile
 from dataset.schema import frame_from_records
 from dataset.store import ConflictError, Dataset, DatasetError, utc_now
+
+if TYPE_CHECKING:
+    from dataset.cluster import Cluster
 
 DEFAULT_BEATS_PER_BAR = {"W": 3, "C": 4, "R": 4, "T": 4}
 # Used only when a dataset has fewer than MIN_DANCES annotated dances of a type [bpm].
@@ -144,6 +154,8 @@ class Job:
     act_key: str
     settings: TrackingSettings
     act_path: str | None  # absolute path of cached activations, when they exist
+    # On a cluster: audio_path and act_path may be fsspec URLs, and the audio read is checked against audio_sha256.
+    fetched: bool = False
 
 
 @dataclass
@@ -159,6 +171,33 @@ class JobResult:
     wall_s: float = 0.0
     timings_s: dict[str, float] = field(default_factory=dict)
     max_rss_mb: float = 0.0
+    worker: str = ""  # the cluster worker that computed it (empty for local processes)
+
+
+def _fetch_audio(job: Job) -> tuple[np.ndarray, int]:
+    """A cluster worker's read: the bytes at the path or URL, checked against the track's SHA-256, decoded."""
+    import fsspec
+
+    try:
+        with fsspec.open(job.audio_path, "rb") as fh:
+            data = fh.read()
+    except (OSError, ValueError, ImportError) as exc:  # ImportError: the URL's filesystem (s3fs, ...) is not installed
+        raise MediaError(f"{job.audio_path}: cannot be read on this worker ({type(exc).__name__}: {exc})") from None
+    # A stale or partial copy would store features under the wrong track's cache key.
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != job.audio_sha256:
+        raise MediaError(f"{job.audio_path}: the file read has SHA-256 {digest[:12]}..., the dataset records {job.audio_sha256[:12]}... "
+                         "for this track; the copy the workers read is not the dataset's")
+    return decode_audio_bytes(data, job.audio_path)
+
+
+def _read_activations(job: Job) -> pd.DataFrame:
+    if not job.fetched:
+        return pq.read_table(job.act_path).to_pandas()
+    import fsspec
+
+    with fsspec.open(job.act_path, "rb") as fh:
+        return pq.read_table(fh).to_pandas()
 
 
 def _run_job(job: Job) -> JobResult:
@@ -167,14 +206,14 @@ def _run_job(job: Job) -> JobResult:
     res = JobResult(job.track_id, ok=False)
     try:
         if job.act_path is None:
-            samples, rate = decode_audio(Path(job.audio_path))
+            samples, rate = _fetch_audio(job) if job.fetched else decode_audio(Path(job.audio_path))
             res.timings_s["decode"] = time.perf_counter() - t0
             act = extract(samples, rate)
             del samples
             res.act, res.computed_activations = act, True
             res.timings_s.update(act.timings_s)
         else:
-            a = pq.read_table(job.act_path).to_pandas()
+            a = _read_activations(job)
             act = Activations(a["beat"].to_numpy(np.float32), a["onset"].to_numpy(np.float32),
                               a[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32), np.zeros((0, 12), np.float32), len(a) / ACT_FPS)
         res.duration_s = act.duration_s
@@ -231,7 +270,7 @@ class FeaturesSummary:
                 lines.append(f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
                              f"({r.duration_s / max(r.wall_s, 1e-9):5.1f}x realtime), {len(r.tracked.beat_times_s)} beats, {bpm:.1f} bpm, peak {r.max_rss_mb:.0f} MB")
             else:
-                lines.append(f"  {r.track_id:12} FAILED     {r.error}")
+                lines.append(f"  {r.track_id:12} FAILED     " + (f"on worker {r.worker}: " if r.worker else "") + r.error)
             for w in r.warnings:
                 lines.append(f"  {r.track_id:12} warning    {w}")
         lines.append(f"{sum(r.ok for r in self.results)} tracks computed, {len(self.failed)} failed, {len(self.cached)} cached, "
@@ -247,8 +286,15 @@ def run_features(
     beats_per_bar: dict[str, int] | None = None,
     show_progress: bool = False,
     on_result: Callable[[JobResult], None] | None = None,
+    cluster: "Cluster | None" = None,
+    data_url: str | None = None,
 ) -> FeaturesSummary:
-    """Compute the features of ``track_ids`` (default: every track with audio) that are not cached."""
+    """Compute the features of ``track_ids`` (default: every track with audio) that are not cached.
+
+    ``cluster``: run the tracks on its workers instead of ``workers`` local processes. They read the
+    dataset's files at ``data_url`` (an fsspec URL or path of a copy of the dataset folder) when given,
+    else at the dataset's own path, which must then be on a filesystem every worker mounts there.
+    """
     t0 = time.perf_counter()
     tables = ds.read_tables(["tracks", "features", "beats"])
     tracks = tables["tracks"]
@@ -281,14 +327,14 @@ def run_features(
     results: list[JobResult] = []
     bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)
     try:
-        for res in _execute(jobs, workers):
+        for res in (_execute(jobs, workers) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url)):
             job = next(j for j in jobs if j.track_id == res.track_id)
             if res.ok:
                 _commit_result(ds, job, res)
             results.append(res)
             if on_result:
                 on_result(res)
-            bar.set_postfix_str(f"{res.track_id} {res.wall_s:.1f}s" + ("" if res.ok else " FAILED"))
+            bar.set_postfix_str(f"{res.track_id} {res.wall_s:.1f}s" + (f" on {res.worker}" if res.worker else "") + ("" if res.ok else " FAILED"))
             bar.update()
     finally:
         bar.close()
@@ -316,6 +362,23 @@ def _execute(jobs: list[Job], workers: int):
             for f in pending:
                 f.cancel()
             raise
+
+
+def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_url: str | None):
+    """Results as the cluster's workers finish them; a track whose workers died is a failed result naming the last one."""
+    root = ds.root.resolve()
+
+    def where(path: str | None) -> str | None:
+        if path is None or data_url is None:
+            return path
+        return data_url.rstrip("/") + "/" + Path(path).relative_to(root).as_posix()
+
+    order = sorted(jobs, key=lambda j: -Path(j.audio_path).stat().st_size)  # longest tracks first, as locally
+    remote = [replace(j, audio_path=where(j.audio_path), act_path=where(j.act_path), fetched=True) for j in order]
+    for out in cluster.map_unordered(_run_job, remote, labels=[f"features-{j.track_id}" for j in order]):
+        res = out.value if out.value is not None else JobResult(order[out.index].track_id, ok=False, error=f"{remote[out.index].audio_path}: {out.error}")
+        res.worker = out.worker
+        yield res
 
 
 def _commit_result(ds: Dataset, job: Job, res: JobResult) -> None:

@@ -1,0 +1,194 @@
+"""Independent jobs on a Dask cluster: what ``--cluster ADDRESS`` and ``--cluster local:N`` run on.
+
+The engine is Dask distributed. A cluster is either an existing scheduler
+(``tcp://HOST:8786``, started with ``dask scheduler`` and ``dask worker``) or,
+for ``local:N``, Dask's own local cluster of N single-threaded worker processes
+on this machine.
+
+The contract every caller keeps: a task reads its inputs from a path or an
+fsspec URL that every worker can reach, computes, and returns its result to
+this process; only this process writes to a dataset. A worker that dies while
+running a task loses only that task: the scheduler gives it to another worker
+(a lost worker is restarted by its nanny), up to ``ALLOWED_FAILURES`` deaths
+per task, after which the task is reported as failed and the others go on.
+
+Inputs of a task are pickled with cloudpickle and sent to the worker; functions
+are sent by reference, so the workers need the same choreo-toolkit installed.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import uuid
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+from dataset.store import DatasetError
+
+LOCAL = "local:"
+CONNECT_TIMEOUT_S = 10.0
+# Deaths of workers a task may cause before it counts as failed (Dask's own default is 3).
+ALLOWED_FAILURES = 3
+_ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss)://)?([A-Za-z0-9.\-_]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
+
+
+class ClusterError(DatasetError):
+    """The cluster cannot be used: a malformed address, or no scheduler answers there (exit code 2)."""
+
+
+@dataclass(frozen=True)
+class ClusterSpec:
+    """Where to run: a scheduler's address, or a local cluster of ``local_workers`` processes."""
+
+    address: str | None = None
+    local_workers: int | None = None
+
+    def __str__(self) -> str:
+        return f"{LOCAL}{self.local_workers}" if self.address is None else self.address
+
+
+def parse_cluster(spec: str) -> ClusterSpec:
+    """``local:N`` or a scheduler address (``tcp://HOST:PORT``, ``HOST:PORT``); raises ClusterError otherwise."""
+    spec = spec.strip()
+    if spec.startswith(LOCAL):
+        n = spec[len(LOCAL):]
+        if not n.isdigit() or not 1 <= int(n) <= 512:
+            raise ClusterError(f"--cluster {spec!r}: local:N needs a number of workers from 1 to 512, e.g. local:2")
+        return ClusterSpec(local_workers=int(n))
+    m = _ADDRESS.match(spec)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise ClusterError(f"--cluster {spec!r}: expected a Dask scheduler address such as tcp://10.0.0.5:8786 (or local:N)")
+    return ClusterSpec(address=spec if m.group(1) else f"tcp://{spec}")
+
+
+@dataclass
+class TaskOutcome:
+    """One finished task: its index in the submitted items, the value or the error, and the worker that ran it."""
+
+    index: int
+    value: Any
+    error: str  # empty when the task returned
+    worker: str  # address of the worker that returned it, or the last one that died running it
+
+
+def _on_worker(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any, BaseException | None]:
+    """Runs on the worker: the worker's address with the value, or with the exception (so a failure names its worker)."""
+    from distributed import get_worker
+
+    worker = get_worker().address
+    try:
+        return worker, fn(item), None
+    except Exception as exc:
+        return worker, None, exc
+
+
+class Cluster:
+    """A connection to a Dask cluster (a context manager); a local cluster lives as long as it does."""
+
+    def __init__(self, spec: ClusterSpec | str, connect_timeout_s: float | None = None):
+        self.spec = parse_cluster(spec) if isinstance(spec, str) else spec
+        self.connect_timeout_s = CONNECT_TIMEOUT_S if connect_timeout_s is None else connect_timeout_s
+        self.client = None
+        self._local = None
+
+    def __enter__(self) -> "Cluster":
+        import dask
+        from distributed import Client, LocalCluster
+
+        dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
+        if self.spec.address is None:
+            # One thread per worker: the feature extractors and trainers set their own thread counts,
+            # and N workers on N cores is the comparison with N local processes.
+            self._local = LocalCluster(n_workers=self.spec.local_workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self._local)
+            return self
+        try:
+            self.client = Client(self.spec.address, timeout=self.connect_timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise ClusterError(f"--cluster {self.spec}: no Dask scheduler answered within {self.connect_timeout_s:g} s ({exc}). "
+                               "Start one with 'dask scheduler' and workers with 'dask worker ADDRESS', "
+                               "or use --cluster local:N for a cluster on this machine") from None
+        if not self.workers:
+            try:
+                self.client.wait_for_workers(1, timeout=self.connect_timeout_s)
+            except (OSError, TimeoutError):
+                self.close()
+                raise ClusterError(f"--cluster {self.spec}: the scheduler has no workers; start some with 'dask worker {self.spec}'") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self._local is not None:
+            self._local.close()
+            self._local = None
+
+    @property
+    def workers(self) -> list[str]:
+        """Addresses of the workers the scheduler knows now."""
+        return sorted(self.client.scheduler_info(n_workers=-1)["workers"]) if self.client is not None else []
+
+    def _submit(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None):
+        if self.client is None:
+            raise RuntimeError("the cluster is not connected; use it as a context manager")
+        run = uuid.uuid4().hex[:8]
+        futures = []
+        for i, item in enumerate(items):
+            label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else str(i)
+            # earlier items first: callers order their work (longest tracks first balances the load)
+            futures.append(self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
+        return futures
+
+    def map_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None) -> Iterator[TaskOutcome]:
+        """Run ``fn`` on every item; outcomes as tasks finish. A task that raises, or whose workers all died, is a failed outcome."""
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        futures = self._submit(fn, items, labels)
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures):
+                i = index[f.key]
+                try:
+                    worker, value, exc = f.result()
+                except KilledWorker as killed:
+                    yield TaskOutcome(i, None, f"{ALLOWED_FAILURES + 1} workers died while running it", _address(killed.last_worker))
+                else:  # an exception inside the task fails that item only; the others go on
+                    yield TaskOutcome(i, value, "" if exc is None else f"{type(exc).__name__}: {exc}", worker)
+                f.release()
+        finally:
+            for f in futures:
+                if not f.done():
+                    f.cancel()
+
+    def map_ordered(self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None) -> Iterator[Any]:
+        """Run ``fn`` on every item; values in the items' order. An exception inside a task is raised here."""
+        from distributed.scheduler import KilledWorker
+
+        items = list(items)
+        futures = self._submit(fn, items, labels)
+        try:
+            for f in futures:
+                try:
+                    worker, value, exc = f.result()
+                except KilledWorker as killed:
+                    raise ClusterError(f"{f.key}: {ALLOWED_FAILURES + 1} workers died while running it, the last "
+                                       f"{_address(killed.last_worker)}; see the workers' logs") from None
+                if exc is not None:
+                    raise exc
+                f.release()
+                yield value
+        finally:
+            for f in futures:
+                if not f.done():
+                    f.cancel()
+
+
+def _address(worker) -> str:
+    return str(getattr(worker, "address", worker))

@@ -1,0 +1,151 @@
+"""Features on a Dask cluster: equal to a local run, a worker killed mid-job, copies read by URL, bad addresses."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import threading
+import time
+
+import pandas as pd
+import pytest
+
+from choreo.cli import main
+from dataset import cluster as cl
+from dataset.cluster import Cluster, ClusterError, parse_cluster
+from dataset.music.pipeline import run_features
+from dataset.store import Dataset
+from dataset.tracks import add_track
+
+# Two short real tracks of the release (78 s of Waltz, 145 s of Tango) beside the demo's two.
+REAL = (("W", "W/30.mp3"), ("T", "T/7.mp3"))
+# What differs between two runs by construction: when a file was computed and how long it took.
+RUN_COLUMNS = ["created_at", "compute_s"]
+
+
+@pytest.fixture(scope="module")
+def four_tracks(demo_template, release, tmp_path_factory):
+    """The demo with two real tracks added, and the same after a local run (the reference)."""
+    base = tmp_path_factory.mktemp("cluster") / "base"
+    shutil.copytree(demo_template, base)
+    ds = Dataset.open(base)
+    for dance_type, rel in REAL:
+        add_track(ds, release / "music" / rel, dance_type)
+    ref = base.parent / "local"
+    shutil.copytree(base, ref)
+    s = run_features(Dataset.open(ref), workers=1)
+    assert not s.failed and len(s.results) == 4
+    return base, Dataset.open(ref)
+
+
+def _copy(src, tmp_path, name="ds") -> Dataset:
+    shutil.copytree(src, tmp_path / name)
+    return Dataset.open(tmp_path / name)
+
+
+def assert_same_features(ds: Dataset, ref: Dataset) -> None:
+    """Same feature rows (cache keys, paths, sizes), byte-equal feature files, same detected grids."""
+    got, want = ds.read("features"), ref.read("features")
+    key = ["audio_sha256", "kind", "settings_key"]
+    got, want = (f.drop(columns=RUN_COLUMNS).sort_values(key).reset_index(drop=True) for f in (got, want))
+    pd.testing.assert_frame_equal(got, want)
+    for rel in want["path"]:
+        assert ds.resolve(rel).read_bytes() == ref.resolve(rel).read_bytes(), rel
+    order = ["track_id", "grid", "beat_index"]
+    pd.testing.assert_frame_equal(ds.read("beats").sort_values(order).reset_index(drop=True),
+                                  ref.read("beats").sort_values(order).reset_index(drop=True))
+
+
+@pytest.mark.realdata
+def test_two_worker_cluster_equals_local_run(four_tracks, tmp_path):
+    base, ref = four_tracks
+    ds = _copy(base, tmp_path)
+    with Cluster("local:2") as cluster:
+        assert len(cluster.workers) == 2
+        s = run_features(ds, cluster=cluster)
+    assert not s.failed and len(s.results) == 4
+    assert len({r.worker for r in s.results}) == 2  # both workers took tracks
+    assert_same_features(ds, ref)
+    again = run_features(ds, workers=1)  # the cluster's results are the local cache
+    assert again.results == [] and len(again.cached) == 4
+
+
+def _executing(dask_worker) -> list[str]:
+    return [str(ts.key) for ts in dask_worker.state.executing]
+
+
+@pytest.mark.realdata
+def test_worker_killed_mid_job_the_job_finishes_and_its_track_is_redone(four_tracks, tmp_path):
+    base, ref = four_tracks
+    ds = _copy(base, tmp_path)
+    mirror = _copy(base, tmp_path, "mirror")  # the copy the workers read, by file:// URL
+    out: dict = {}
+    with Cluster("local:2") as cluster:
+        client = cluster.client
+        job = threading.Thread(target=lambda: out.update(s=run_features(ds, cluster=cluster, data_url=f"file://{mirror.root.resolve()}")))
+        job.start()
+        victim, lost = None, []
+        deadline = time.monotonic() + 120
+        while victim is None and time.monotonic() < deadline:
+            for addr, keys in client.run(_executing).items():
+                if keys:
+                    victim, lost = addr, keys
+                    break
+            time.sleep(0.2)
+        assert victim, "no task started on the cluster"
+        time.sleep(1.0)  # well inside the track: extraction takes several seconds
+        lost = sorted(set(lost) | {str(k) for k in client.processing(workers=[victim]).get(victim, [])})
+        os.kill(client.run(os.getpid, workers=[victim])[victim], signal.SIGKILL)
+        job.join(timeout=300)
+        assert not job.is_alive()
+    s = out["s"]
+    assert not s.failed and len(s.results) == 4
+    redone = {r.track_id: r.worker for r in s.results if any(k.startswith(f"features-{r.track_id}-") for k in lost)}
+    assert redone and all(w and w != victim for w in redone.values())  # finished by another (or the restarted) worker
+    assert_same_features(ds, ref)
+
+
+def test_a_copy_that_is_not_the_datasets_fails_that_track_only(demo, tmp_path):
+    mirror = tmp_path / "mirror"
+    shutil.copytree(demo.root, mirror)
+    waltz = demo.read("tracks").set_index("track_id").loc["demo-waltz", "path"]
+    (mirror / waltz).write_bytes((mirror / waltz).read_bytes()[:-1000])  # a partial upload
+    with Cluster("local:1") as cluster:
+        s = run_features(demo, ["demo-waltz"], cluster=cluster, data_url=f"file://{mirror}")
+    (r,) = s.failed
+    assert r.worker.startswith("tcp://") and "the copy the workers read is not the dataset's" in r.error
+    assert f"FAILED     on worker {r.worker}: " in s.as_text()
+    assert demo.read("features").empty  # nothing was stored under the track's key
+
+
+def test_unreachable_scheduler_is_a_clear_refusal(demo, monkeypatch, capsys):
+    monkeypatch.setattr(cl, "CONNECT_TIMEOUT_S", 2.0)
+    before = demo.manifest().revision
+    t0 = time.monotonic()
+    assert main(["features", str(demo.root), "--cluster", "tcp://127.0.0.1:9"]) == 2
+    assert time.monotonic() - t0 < 30
+    err = capsys.readouterr().err
+    assert "--cluster tcp://127.0.0.1:9: no Dask scheduler answered within 2 s" in err and "dask scheduler" in err
+    assert "Traceback" not in err and demo.manifest().revision == before
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--cluster", "local:0"], "local:N needs a number of workers from 1 to 512"),
+    (["--cluster", "my-laptop"], "expected a Dask scheduler address such as tcp://"),
+    (["--cluster", "tcp://host:99999"], "expected a Dask scheduler address"),
+    (["--data-url", "s3://bucket/ds"], "--data-url is where cluster workers read the dataset's files; it needs --cluster"),
+])
+def test_bad_cluster_arguments_exit_2(demo, capsys, argv, match):
+    assert main(["features", str(demo.root), *argv]) == 2
+    assert match in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("spec, address, n", [
+    ("local:3", None, 3), ("10.0.0.5:8786", "tcp://10.0.0.5:8786", None), ("tls://head.lab:8786", "tls://head.lab:8786", None),
+])
+def test_parse_cluster(spec, address, n):
+    got = parse_cluster(spec)
+    assert (got.address, got.local_workers) == (address, n)
+    with pytest.raises(ClusterError, match="local:N"):
+        parse_cluster("local:x")
