@@ -18,7 +18,6 @@ import json
 import platform
 import tempfile
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
