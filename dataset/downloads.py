@@ -80,6 +80,8 @@ def dance_json(ds: Dataset, choreography_id: str) -> bytes:
     row, steps = current_revision(ds, choreography_id)
 
     def plain(v):
+        if isinstance(v, pd.Timestamp):
+            return v.strftime("%Y-%m-%dT%H:%M:%S.%fZ")  # JSON's timestamps: ISO 8601, UTC
         return None if v is None or (not isinstance(v, str) and pd.isna(v)) else (v.item() if hasattr(v, "item") else v)
 
     doc = {k: plain(v) for k, v in row.items()}

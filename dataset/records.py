@@ -1,7 +1,8 @@
 """One typed record per table row: the single source of truth of the dataset's tables.
 
 Each dataclass below is one table. Field annotations give the column's type
-(``X | None`` means the column may be null); ``col(...)`` gives its description,
+(``X | None`` means the column may be null; ``datetime`` is a UTC timestamp with
+microseconds, ``list[str]`` a list of strings); ``col(...)`` gives its description,
 units and constraints. :mod:`dataset.schema` derives both the JSON Schemas in
 ``schemas/`` and the Arrow schemas of the Parquet files from these classes, so
 columns are written down once. Time bases and beat conventions are defined in
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Any
 
 DANCE_TYPES: dict[str, str] = {"C": "Cha-cha", "R": "Rumba", "T": "Tango", "W": "Waltz"}
@@ -174,7 +176,7 @@ class Choreography:
     start_s: float = _f("Time of dance beat 0, where the first step starts [s].", minimum=0)
     end_s: float | None = _f("Time where the last step ends [s]; null until known.", minimum=0)
     grid_offset_beat: int | None = _f("Grid beat of dance beat 0; null until aligned to a grid.", minimum=0)
-    created_at: str = _f("When the revision was written, UTC ISO 8601 ('2026-01-31T12:00:00Z').", pattern=TIMESTAMP_PATTERN)
+    created_at: datetime = _f("When the revision was written (UTC, microseconds; ISO 8601 '2026-01-31T12:00:00Z' in JSON).")
     comment: str | None = _f("What changed, or a reviewer's comment.")
     release_order: int | None = _f("Position in the release's choreography/<type>.json, from 0.", minimum=0)
 
@@ -231,7 +233,7 @@ class FeatureFile:
     n_rows: int = _f("Rows in the file (frames, or beats for tracking).", minimum=0)
     duration_s: float = _f("Length of the decoded audio the features cover [s].", minimum=0)
     compute_s: float = _f("Wall time spent computing the file [s].", minimum=0)
-    created_at: str = _f("When it was computed, UTC ISO 8601.", pattern=TIMESTAMP_PATTERN)
+    created_at: datetime = _f("When it was computed (UTC).")
 
 
 TABLES.update({"features": FeatureFile})
@@ -282,8 +284,8 @@ class Skeleton:
     solved_share: float = _f("Share of (frame, joint) rotations solved.", minimum=0)
     fk_mean_error_mm: float | None = _f("Mean distance between forward-kinematics and solved joint centres [mm]; null when none solved.", minimum=0)
     fk_p95_error_mm: float | None = _f("95th percentile of that distance [mm].", minimum=0)
-    unsolved: str | None = _f("What could not be solved and why ('; '-separated); null when everything was.")
-    created_at: str = _f("When the skeleton was solved, UTC ISO 8601.", pattern=TIMESTAMP_PATTERN)
+    unsolved: list[str] | None = _f("What could not be solved and why, one entry per joint or segment; null when everything was.")
+    created_at: datetime = _f("When the skeleton was solved (UTC).")
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import sys
 import types
 import typing
 import warnings
+from datetime import datetime
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -22,27 +24,33 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from dataset.findings import Finding
-from dataset.records import PRIMARY_KEYS, TABLES
+from dataset.records import PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"
 
-_JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean"}
-_ARROW_TYPES = {str: pa.string(), int: pa.int64(), float: pa.float64(), bool: pa.bool_()}
-_PANDAS_TYPES = {str: pd.StringDtype(), int: pd.Int64Dtype(), float: pd.Float64Dtype(), bool: pd.BooleanDtype()}
+# Column kinds: str, int, float, bool, datetime (a UTC timestamp, microseconds) and list (of strings).
+_JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean", datetime: "string", list: "array"}
+_JSON_EXTRA: dict[type, dict[str, Any]] = {datetime: {"format": "date-time"}, list: {"items": {"type": "string"}}}
+TIMESTAMP_TYPE = pa.timestamp("us", tz="UTC")
+_ARROW_TYPES = {str: pa.string(), int: pa.int64(), float: pa.float64(), bool: pa.bool_(), datetime: TIMESTAMP_TYPE,
+                list: pa.list_(pa.field("element", pa.string(), nullable=False))}  # Parquet names list items "element"
+_PANDAS_TYPES = {str: pd.StringDtype(), int: pd.Int64Dtype(), float: pd.Float64Dtype(), bool: pd.BooleanDtype(),
+                 datetime: pd.DatetimeTZDtype(unit="us", tz="UTC"), list: np.dtype(object)}
 MAX_EXAMPLES = 5  # rows listed per schema finding; the rest are counted
 
 
 def _field_type(record: type, name: str) -> tuple[type, bool]:
-    """(python base type, nullable) of a record field from its annotation."""
+    """(column kind, nullable) of a record field from its annotation; ``list[str]`` is kind ``list``."""
     hint = typing.get_type_hints(record)[name]
-    args = typing.get_args(hint)
+    nullable = False
     if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
-        base = [a for a in args if a is not type(None)]
-        return base[0], True
-    return hint, False
+        hint = [a for a in typing.get_args(hint) if a is not type(None)][0]
+        nullable = True
+    return (typing.get_origin(hint) or hint), nullable
 
 
 @cache
@@ -53,6 +61,7 @@ def json_schema(table: str) -> dict[str, Any]:
     for f in dataclasses.fields(record):
         base, nullable = _field_type(record, f.name)
         prop: dict[str, Any] = {"type": [_JSON_TYPES[base], "null"] if nullable else _JSON_TYPES[base]}
+        prop.update(_JSON_EXTRA.get(base, {}))
         prop.update(f.metadata)
         if "enum" in prop and nullable:
             prop["enum"] = [*prop["enum"], None]
@@ -105,10 +114,21 @@ def coerce_frame(table: str, df: pd.DataFrame) -> pd.DataFrame:
         if name not in df.columns:
             raise ValueError(f"table '{table}' lacks column '{name}'")
         try:
-            out[name] = df[name].astype(dtype) if len(df) else pd.Series([], dtype=dtype)
+            if dtype == np.dtype(object):  # a list column: each cell a list of strings, or None
+                out[name] = pd.Series([_as_list(v) for v in df[name]], dtype=object, index=df.index) if len(df) else pd.Series([], dtype=dtype)
+            else:
+                out[name] = df[name].astype(dtype) if len(df) else pd.Series([], dtype=dtype)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"table '{table}' column '{name}' does not hold {dtype} values: {exc}") from None
     return pd.DataFrame(out)
+
+
+def _as_list(v: Any) -> list[str] | None:
+    if v is None or (isinstance(v, float) and np.isnan(v)) or v is pd.NA:
+        return None
+    if isinstance(v, str) or not isinstance(v, (list, tuple, np.ndarray)):
+        raise TypeError(f"expected a list of strings, got {v!r}")
+    return [str(x) for x in v]
 
 
 def record_keys(table: str, df: pd.DataFrame, rows: np.ndarray | None = None) -> list[str]:
@@ -121,7 +141,14 @@ def record_keys(table: str, df: pd.DataFrame, rows: np.ndarray | None = None) ->
     return ["/".join(p) for p in zip(*parts)]
 
 
+_KIND_NAMES = {datetime: "timestamp (UTC)", list: "list of strings"}
+
+
 def _py_check(value: Any, base: type) -> bool:
+    if base is datetime:  # text in the ISO form of files from earlier versions is a timestamp too
+        return (isinstance(value, datetime) and value.tzinfo is not None) or (isinstance(value, str) and re.match(TIMESTAMP_PATTERN, value) is not None)
+    if base is list:
+        return isinstance(value, (list, tuple, np.ndarray)) and all(isinstance(x, str) for x in value)
     if base is str:
         return isinstance(value, str)
     if base is bool:
@@ -165,11 +192,11 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
         if rows.size > MAX_EXAMPLES:
             add(code, "*", f"column '{column}' {what} in {rows.size - MAX_EXAMPLES} more rows", fix)
 
+    record = TABLES[table]
     for name, prop in props.items():
         s = df[name]
         jtypes = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
-        nullable = "null" in jtypes
-        base = {v: k for k, v in _JSON_TYPES.items()}[jtypes[0]]
+        base, nullable = _field_type(record, name)
         isna = s.isna().to_numpy(dtype=bool)
         if not nullable:
             report("schema.null", name, isna, "must not be empty", "fill in the value")
@@ -178,7 +205,8 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
             continue
         if not _dtype_matches(s, base):
             ok = np.array([_py_check(v, base) if p else True for v, p in zip(s.to_numpy(dtype=object), present)])
-            report("schema.type", name, ~ok, f"must be of type {jtypes[0]}", f"write {jtypes[0]} values")
+            what = _KIND_NAMES.get(base, jtypes[0])
+            report("schema.type", name, ~ok, f"must be of type {what}", f"write {what} values")
             if not ok.all():
                 continue
         if "enum" in prop:
@@ -214,6 +242,10 @@ def _pattern_hint(column: str) -> str:
 
 def _dtype_matches(s: pd.Series, base: type) -> bool:
     dt = s.dtype
+    if base is datetime:
+        return isinstance(dt, pd.DatetimeTZDtype)
+    if base is list:
+        return False  # object columns: checked cell by cell
     if base is str:
         return pd.api.types.is_string_dtype(dt) and not pd.api.types.is_object_dtype(dt)
     if base is bool:
@@ -235,15 +267,50 @@ def to_arrow(table: str, df: pd.DataFrame) -> pa.Table:
             values = s.astype("Int64")
         elif f.type == pa.float64():
             values = s.astype("Float64")
+        elif f.type == TIMESTAMP_TYPE:
+            values = s.astype(_PANDAS_TYPES[datetime])
+        elif pa.types.is_list(f.type):
+            values = [_as_list(v) for v in s]
         else:
             values = s.astype("boolean")
         arrays.append(pa.array(values, type=f.type, from_pandas=True))
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
+def upgrade_arrow(table: str, tab: pa.Table) -> pa.Table:
+    """A table file written before timestamps and lists were column types, in today's types.
+
+    Earlier files hold ``created_at`` as ISO 8601 text and ``unsolved`` as '; '-joined text.
+    A column whose text does not convert is left as it is, for the validator to report.
+    """
+    want = arrow_schema(table)
+    cols, changed = [], False
+    for name in tab.column_names:
+        c = tab.column(name)
+        target = want.field(name).type if name in want.names else None
+        if target is not None and c.type in (pa.string(), pa.large_string()) and target != c.type:
+            try:
+                if target == TIMESTAMP_TYPE:
+                    c = pc.cast(c, TIMESTAMP_TYPE)
+                elif pa.types.is_list(target):
+                    c = pc.split_pattern(c, "; ").cast(target)
+                changed = True
+            except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+                pass
+        cols.append(c)
+    if not changed:
+        return tab
+    fields = [want.field(n) if n in want.names and want.field(n).type == c.type else pa.field(n, c.type) for n, c in zip(tab.column_names, cols)]
+    return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=want.metadata if tab.schema.metadata else None))
+
+
 def from_arrow(table: str, tab: pa.Table) -> pd.DataFrame:
     mapping = {pa.string(): pd.StringDtype(), pa.large_string(): pd.StringDtype(), pa.int64(): pd.Int64Dtype(), pa.float64(): pd.Float64Dtype(), pa.bool_(): pd.BooleanDtype()}
-    return tab.to_pandas(types_mapper=mapping.get)
+    df = tab.to_pandas(types_mapper=mapping.get)
+    for f in tab.schema:
+        if pa.types.is_list(f.type):  # numpy arrays from Arrow; lists are what records hold
+            df[f.name] = pd.Series([None if v is None else [str(x) for x in v] for v in df[f.name]], dtype=object, index=df.index)
+    return df
 
 
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "schemas"

@@ -45,7 +45,7 @@ import schemas
 from dataset.card import CARD_NAME, build_card
 from dataset.findings import Finding
 from dataset.records import DANCE_TYPES, TABLES, DanceType
-from dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow
+from dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow, upgrade_arrow
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "dataset.json"
@@ -471,6 +471,7 @@ class Dataset:
             if isinstance(exc, FileNotFoundError):
                 raise
             raise DatasetError(f"{path}: table '{table}' is not a readable Parquet file ({exc})") from None
+        tab = upgrade_arrow(table, tab)  # files of earlier toolkit versions read in today's types
         df = from_arrow(table, tab)
         if raw:
             return df

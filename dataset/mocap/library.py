@@ -308,7 +308,7 @@ def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.
         prev = rows.get((c3d_id, h))
         if not force and prev is not None and prev.c3d_sha256 == fr["sha256"] and ds.resolve(prev.path).exists():
             results.append(Solved(c3d_id, "up to date", h, int(prev.n_frames), _opt(prev.fk_mean_error_mm), _opt(prev.fk_p95_error_mm),
-                                  tuple(str(prev.unsolved).split("; ")) if isinstance(prev.unsolved, str) else ()))
+                                  tuple(prev.unsolved) if isinstance(prev.unsolved, list) else ()))
             continue
         t0 = time.perf_counter()
         d = _read_stored(ds, c3d_id, fr)
@@ -320,7 +320,7 @@ def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.
         p95 = float(np.percentile(err, 95)) if err.size else None
         subject = d.subject
         new_rows.append(Skeleton(c3d_id, h, str(fr["sha256"]), sk.SOLVER, rel, subject, d.frame_rate_hz, motion.n_frames, len(motion.joints),
-                                 float(done.mean()), mean, p95, "; ".join(motion.unsolved) or None, utc_now()))
+                                 float(done.mean()), mean, p95, list(motion.unsolved) or None, utc_now()))
         for k, name in enumerate(motion.joints):
             p = motion.parents[k]
             o = motion.offsets_mm[k]

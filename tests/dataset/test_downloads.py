@@ -60,3 +60,11 @@ def test_tables_only_zip_reports_the_media_as_deleted_not_as_a_broken_dataset(de
     got = _unzip(tables_zip(demo), tmp_path / "unzipped")
     codes = {f.code for f in validate(got).findings if f.severity == "error"}
     assert codes == {"file.deleted"}
+
+
+def test_dance_json_writes_created_at_as_iso_utc(demo):
+    from dataset.downloads import dance_json
+
+    doc = json.loads(dance_json(demo, "DEMO_W_1"))
+    assert re.fullmatch(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}\.\d{6}Z", doc["created_at"])
+    assert doc["revision"] == 1 and doc["movements"][0] == doc["steps"][0]["cau"]
