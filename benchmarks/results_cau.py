@@ -18,6 +18,7 @@ import json
 import platform
 import tempfile
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +51,21 @@ def variants(epochs: int, patience: int) -> list[Variant]:
     ]
 
 
-def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int) -> list[tuple[str, str, dict, list[str]]]:
-    """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode."""
-    corpus = load_corpus(ds, build_vocabulary(ds))
+def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int, work: Path, reuse: bool) -> list[tuple[str, str, dict, list[str]]]:
+    """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode (runs kept in ``work``/split)."""
+    from baselines.cau.train import load_run, save_run
+
+    corpus = load_corpus(ds, build_vocabulary(ds), include=())
     rows = []
     for m in ("ngram", "choreonet"):
-        run, test = train(ds, TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience, n_test=5), corpus=corpus)
+        tc = TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience, n_test=5)
+        where = work / "split" / m
+        if reuse and (where / "run.json").is_file() and asdict(load_run(where).train_config) == asdict(tc):
+            run = load_run(where)
+            test = [d for d in corpus[0] if d.has_music and d.track_id in set(run.split.test)]
+        else:
+            run, test = train(ds, tc, corpus=corpus)
+            save_run(run, where)
         for mode in MODES:
             met, _ = dance_metrics([outcome(run, d, corpus[1][d.track_id], mode)[0] for d in test])
             rows.append((m, mode, met.row(), run.split.test))
@@ -229,7 +239,21 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
     ap.add_argument("--reuse", action="store_true", help="load the runs an earlier run left in --work instead of training them again")
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
+    ap.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)")
     a = ap.parse_args()
+    map_folds = map
+    if a.cluster:
+        import atexit
+
+        from baselines.cau.remote import fold_mapper
+        from dataset.cluster import Cluster, ClusterError
+
+        try:
+            cluster = Cluster(a.cluster).connect()
+        except ClusterError as exc:
+            ap.error(str(exc))
+        atexit.register(cluster.close)
+        map_folds = fold_mapper(cluster)
     tmp = tempfile.TemporaryDirectory()
     a.work = a.work or tmp.name
     work = Path(a.work)
@@ -247,7 +271,8 @@ def main() -> None:
     res, done, timings, gen, split_rows = None, [], {}, None, []
     for i, v in enumerate(vs):
         t = time.perf_counter()
-        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse)
+        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse,
+                     map_folds=map_folds)
         total = time.perf_counter() - t
         fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
         if a.reuse:  # the runs were loaded: the k-fold's time is its training plus this scoring
@@ -260,7 +285,7 @@ def main() -> None:
         write_results(Path(a.out), a, res, done, [x.name for x in vs[i + 1:]] + ["the seeded split"], timings, split_rows, gen,
                       example_dance(work / "crossval", res) if "choreonet" in done else "")
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
-    split_rows = seeded_split(ds, a.seed, a.epochs, a.patience)
+    split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
     write_results(Path(a.out), a, res, done, [], timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "")
     (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
     print(f"wrote {a.out}")
