@@ -169,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_mocap.register(sub)
     from choreo import cli_annotate
     cli_annotate.register(sub)
+    from choreo import cli_exchange
+    cli_exchange.register(sub)
     return p
 
 

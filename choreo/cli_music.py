@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -54,7 +55,7 @@ def cmd_features(a: argparse.Namespace) -> int:
     return 1 if summary.failed else 0
 
 
-GRID_OPS = ("show", "halve", "double", "shift-bars", "shift-phase", "insert", "delete", "retrack", "reset")
+GRID_OPS = ("show", "score", "halve", "double", "shift-bars", "shift-phase", "insert", "delete", "retrack", "reset")
 
 
 def _tempo(grid) -> str:
@@ -83,6 +84,14 @@ def cmd_grid(a: argparse.Namespace) -> int:
         raise DatasetError(f"grid {a.op}: arguments must be finite numbers, got {a.args}")
     if a.op in ("shift-bars", "delete") and not all(x.is_integer() and abs(x) < 2**31 for x in nums):
         raise DatasetError(f"grid {a.op}: the argument must be a whole number, got {a.args[0]}")
+    if a.op == "score":
+        from dataset.exchange.score import score_beats
+
+        _, ref = load_grid(ds, a.track, "corrected")
+        _, est = load_grid(ds, a.track, "detected")
+        sc = score_beats(ref.times_s, est.times_s, f"{ds.root}: {a.track}")
+        print(json.dumps({"track_id": a.track, **sc.as_dict()}, indent=2) if a.format == "json" else f"{a.track}: {sc.as_text()}")
+        return 0
     if a.op == "show":
         which, cur = load_grid(ds, a.track)
         print(f"{a.track}: {which} grid, {len(cur)} beats, {_tempo(cur)}, {cur.beats_per_bar} beats per bar")
@@ -189,7 +198,7 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_features)
 
     s = sub.add_parser("grid", help="show or correct a track's beat grid (the corrected grid is kept beside the detected one)",
-                       description="Operations: show; halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
+                       description="Operations: show; score (mir_eval F-measure, CMLt, AMLt of the detected grid against the corrected one); halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
                                    "delete INDEX; retrack START_S END_S MIN_BPM MAX_BPM; reset (drop the corrected grid).")
     s.add_argument("ds")
     s.add_argument("track")
@@ -197,6 +206,7 @@ def register(sub) -> None:
     s.add_argument("args", nargs="*")
     s.add_argument("--keep", type=int, default=0, help="halve: keep beats 0, 2, 4... (0) or 1, 3, 5... (1)")
     s.add_argument("--limit", type=int, default=20, help="show: beats to print")
+    s.add_argument("--format", choices=("text", "json"), default="text", help="show, score: how to print")
     s.set_defaults(func=cmd_grid)
 
     s = sub.add_parser("plot", help="write a track's figure (waveform, activations, beats, chroma, CAU steps) as HTML")
