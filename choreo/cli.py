@@ -73,7 +73,12 @@ def cmd_validate(a: argparse.Namespace) -> int:
     from dataset.validate import codes_table, summary_line, validate
 
     if a.list_codes:
-        print(codes_table())
+        if a.format == "json":
+            from dataset.validate import CODES
+
+            print(json.dumps([{"code": c, "severity": sev, "meaning": m} for c, (sev, m) in CODES.items()], indent=2))
+        else:
+            print(codes_table())
         return EXIT_OK
     if not a.ds:
         raise _UsageError("validate needs a dataset directory")
@@ -109,6 +114,20 @@ def cmd_annotate(a: argparse.Namespace) -> int:
     return launch(Path(a.ds) if a.ds else None, port=a.port, address=a.address, headless=a.headless)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("choreo-toolkit")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+# Parts installed by extras: a command that needs one names the extra instead of failing inside.
+OPTIONAL_MODULES = {"torch": "models", "safetensors": "models", "nltk": "models", "madmom": "models", "distributed": "models",
+                    "streamlit": "app"}
+
+
 class _UsageError(Exception):
     """A missing or contradictory argument (exit code 2)."""
 
@@ -116,6 +135,7 @@ class _UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="choreo", description="Choreographic action unit (CAU) datasets: annotate, validate, import and export.",
                                 epilog="Exit codes: 0 ok, 1 validation errors, 2 unusable input, 3 conflict, 4 internal error.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("demo", help="write the built-in demo dataset")
@@ -198,6 +218,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted; nothing half-written was kept")
         return EXIT_INTERRUPTED
+    except ModuleNotFoundError as exc:
+        extra = OPTIONAL_MODULES.get((exc.name or "").split(".")[0])
+        if extra is None:
+            if os.environ.get("CHOREO_DEBUG"):
+                raise
+            _err(f"internal error: {exc} (set CHOREO_DEBUG=1 for the traceback)")
+            return EXIT_INTERNAL
+        _err(f"error: 'choreo {args.command}' needs {exc.name}, which the [{extra}] extra installs: pip install 'choreo-toolkit[{extra}]'")
+        return EXIT_INPUT
     except Exception as exc:
         if os.environ.get("CHOREO_DEBUG"):
             raise

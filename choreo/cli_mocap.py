@@ -7,9 +7,31 @@ Exit codes are the toolkit's (see :mod:`choreo.cli`): 0 ok, 2 unusable input
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import sys
 from pathlib import Path
 
 EXIT_OK = 0
+
+
+def _plain(v):
+    """JSON-ready values: records as objects, numpy and pandas scalars as numbers, missing as null."""
+    if dataclasses.is_dataclass(v):
+        return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):
+        v = v.item()
+    if v is None or (isinstance(v, float) and v != v) or str(v) == "<NA>":
+        return None
+    return v if isinstance(v, (str, int, float, bool)) else str(v)
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(_plain(obj), indent=2))
 
 
 def _open(a: argparse.Namespace):
@@ -39,10 +61,14 @@ def cmd_add(a: argparse.Namespace) -> int:
         from dataset.mocap.io import MocapError
 
         raise MocapError("--id names one file; give exactly one FILE with it")
-    for r in add_c3d_files(_open(a), [Path(f) for f in a.files], ids):
+    res = add_c3d_files(_open(a), [Path(f) for f in a.files], ids)
+    if a.format == "json":
+        _print_json(res)
+        return EXIT_OK
+    for r in res:
         print(f"{r.status:9} {r.c3d_id}: {r.n_frames} frames at {r.frame_rate_hz:g} Hz, {r.n_markers} markers, {r.markers_with_gaps} with gaps")
         for note in r.notes:
-            print(f"          note: {note}")
+            print(f"choreo: note: {note}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -51,6 +77,13 @@ def cmd_gaps(a: argparse.Namespace) -> int:
 
     ds = _open(a)
     df = gaps_table(ds, a.c3d or None, only_gaps=not a.all)
+    if a.format == "json":
+        out = {"markers": df.to_dict("records")}
+        if a.fill:
+            settings = _settings(a).fill
+            out["filled"] = [{"c3d_id": c, **_plain(g)} for c in (a.c3d or sorted(set(df["c3d_id"]))) for g in fill_file(load_markers(ds, c)[0], settings).gaps]
+        _print_json(out)
+        return EXIT_OK
     if df.empty:
         print("no marker has gaps")
     for r in df.itertuples():
@@ -86,11 +119,14 @@ def cmd_skeleton(a: argparse.Namespace) -> int:
     from dataset.mocap.library import read_mapping, solve_skeletons
 
     res = solve_skeletons(_open(a), a.c3d or None, _settings(a), read_mapping(a.mapping), force=a.force)
+    if a.format == "json":
+        _print_json(res)
+        return EXIT_OK
     for r in res:
         fk = "no joint solved" if r.fk_mean_error_mm is None else f"FK joint-centre error mean {r.fk_mean_error_mm:.1f} mm, p95 {r.fk_p95_error_mm:.1f} mm"
         print(f"{r.status:10} {r.c3d_id}: {r.n_frames} frames, {fk} (settings {r.settings_hash})")
         for u in r.unsolved:
-            print(f"           not solved: {u}")
+            print(f"choreo: warning: {r.c3d_id} not solved: {u}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -100,12 +136,15 @@ def cmd_beats(a: argparse.Namespace) -> int:
 
     settings = BeatSettings()
     res, skipped = detect_kinematic_beats(_open(a), a.clip or None, settings, read_mapping(a.mapping))
+    if a.format == "json":
+        _print_json({"method": settings.signature(), "clips": res, "skipped": list(skipped)})
+        return EXIT_OK
     print(f"method: {settings.signature()}")
     for r in res:
         hit = "" if r.beat_hit_share is None else f", {r.beat_hit_share:.0%} of its beats within {settings.tolerance_s:g} s of one"
         print(f"{r.clip_id:20} {r.n_kinematic_beats:3} kinematic beats, {r.n_beats if r.n_beats else '?'} musical{hit}")
     for s in skipped:
-        print(f"skipped {s}")
+        print(f"choreo: warning: skipped {s}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -115,7 +154,7 @@ def cmd_export_bvh(a: argparse.Namespace) -> int:
     n, unsolved = export_bvh(_open(a), a.target, Path(a.out), a.unit, _settings(a), read_mapping(a.mapping))
     print(f"wrote {n} frames of {a.target} to {a.out}")
     for u in unsolved:
-        print(f"  not solved (rest pose or nearest solved frame held): {u}")
+        print(f"choreo: warning: not solved (rest pose or nearest solved frame held): {u}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -150,6 +189,7 @@ def register(sub) -> None:
     s.add_argument("ds")
     s.add_argument("files", nargs="+")
     s.add_argument("--id", help="key of the file (default: its stem); with one FILE only")
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_add)
 
     s = ms.add_parser("gaps", help="per-marker gap report (share missing, longest gap, where); --fill shows what filling does")
@@ -158,6 +198,7 @@ def register(sub) -> None:
     s.add_argument("--all", action="store_true", help="list markers without gaps too")
     s.add_argument("--fill", action="store_true", help="show each gap's fill: spline, rigid body, or left and why")
     _solver_options(s)
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_gaps)
 
     s = ms.add_parser("clip", help="define, edit or delete CAU clips (frame ranges of a C3D file, fractional frames kept)")
@@ -189,12 +230,14 @@ def register(sub) -> None:
     s.add_argument("c3d", nargs="*")
     s.add_argument("--force", action="store_true", help="solve again even when a current skeleton is stored")
     _solver_options(s)
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_skeleton)
 
     s = ms.add_parser("beats", help="detect and store kinematic beats of clips, compared with their beat counts")
     s.add_argument("ds")
     s.add_argument("clip", nargs="*", help="clip ids (default: all with a stored file)")
     s.add_argument("--mapping")
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_beats)
 
     s = ms.add_parser("export-bvh", help="write a clip's (or C3D file's) skeleton motion as BVH")

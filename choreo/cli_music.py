@@ -51,7 +51,10 @@ def cmd_features(a: argparse.Namespace) -> int:
             summary = run_features(ds, tracks or None, cluster=cluster, data_url=a.data_url, **opts)
     else:
         summary = run_features(ds, tracks or None, **opts)
-    print(summary.as_text())
+    if a.format == "json":
+        print(json.dumps(summary.as_dict(), indent=2))
+    else:
+        print(summary.as_text())
     return 1 if summary.failed else 0
 
 
@@ -94,6 +97,11 @@ def cmd_grid(a: argparse.Namespace) -> int:
         return 0
     if a.op == "show":
         which, cur = load_grid(ds, a.track)
+        if a.format == "json":
+            print(json.dumps({"track_id": a.track, "grid": which, "tempo_bpm": cur.tempo_bpm() if len(cur) > 1 else None,
+                              "beats_per_bar": cur.beats_per_bar, "beats": [{"beat_index": i, "time_s": float(cur.times_s[i]),
+                              "beat_in_bar": int(cur.beat_in_bar[i]) or None} for i in range(min(len(cur), a.limit))]}, indent=2))
+            return 0
         print(f"{a.track}: {which} grid, {len(cur)} beats, {_tempo(cur)}, {cur.beats_per_bar} beats per bar")
         for i in range(min(len(cur), a.limit)):
             print(f"  {i:4d} {cur.times_s[i]:9.3f} s  beat {cur.beat_in_bar[i]}")
@@ -195,6 +203,7 @@ def register(sub) -> None:
                    "s3://bucket/my-dataset, or a path); default: the dataset's own path, on a filesystem they share")
     s.add_argument("--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100")
     s.add_argument("--beats-per-bar", action="append", metavar="TYPE=N", help="beats per bar of a dance type (default W=3, others 4)")
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_features)
 
     s = sub.add_parser("grid", help="show or correct a track's beat grid (the corrected grid is kept beside the detected one)",

@@ -261,6 +261,19 @@ class FeaturesSummary:
     def failed(self) -> list[JobResult]:
         return [r for r in self.results if not r.ok]
 
+    def as_dict(self) -> dict:
+        """The summary as JSON-ready data: per track its outcome, beats and tempo; the tempo ranges used."""
+        tracks = []
+        for r in self.results:
+            beats = r.tracked.beat_times_s if r.ok and r.tracked is not None else None
+            tracks.append({"track_id": r.track_id, "ok": bool(r.ok), "computed": bool(r.ok and r.computed_activations),
+                           "duration_s": float(r.duration_s) if r.ok else None, "wall_s": float(r.wall_s),
+                           "n_beats": None if beats is None else int(len(beats)),
+                           "tempo_bpm": None if beats is None or len(beats) < 2 else 60.0 / float(np.median(np.diff(beats))),
+                           "error": None if r.ok else r.error, "warnings": list(r.warnings)})
+        return {"tempo_ranges": {k: {"min_bpm": v.min_bpm, "max_bpm": v.max_bpm, "source": v.source} for k, v in self.ranges.items()},
+                "tracks": tracks, "cached": list(self.cached), "without_audio": list(self.skipped), "wall_s": self.wall_s}
+
     def as_text(self) -> str:
         lines = ["tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
         for r in self.results:
