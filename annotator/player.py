@@ -91,8 +91,10 @@ KEYS_JS = """
 // Installed once per tab: keys press the Edit view's buttons (ignored while typing in a field).
 if (!window.__choreoKeys) {
   window.__choreoKeys = true;
-  const press = (key) => { const b = document.querySelector('.st-key-' + key + ' button'); if (b && !b.disabled) { b.click(); return true; } return false; };
-  const step = (up) => { const b = document.querySelector('.st-key-at_beat [data-testid="stNumberInputStep' + (up ? 'Up' : 'Down') + '"]'); if (b && !b.disabled) { b.click(); return true; } return false; };
+  // While a run redraws the page an old copy of a button can linger beside the new one: press the live one.
+  const live = (sel) => [...document.querySelectorAll(sel)].filter(b => !b.disabled && b.isConnected && b.offsetParent !== null).pop();
+  const press = (key) => { const b = live('.st-key-' + key + ' button'); if (b) { b.click(); return true; } return false; };
+  const step = (up) => { const b = live('.st-key-at_beat [data-testid="stNumberInputStep' + (up ? 'Up' : 'Down') + '"]'); if (b) { b.click(); return true; } return false; };
   document.addEventListener('keydown', (ev) => {
     const t = ev.target;
     if (t && (t.tagName === 'INPUT' || t.tagName === 'TEXTAREA' || t.isContentEditable)) return;

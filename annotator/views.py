@@ -84,6 +84,7 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
                        duration_s or float(grid.times_s[-1] if grid is not None else 1.0),
                        env, act, grid, steps if show_steps else None, offset)
     fig.update_layout(uirevision=str(row["choreography_id"]) if row is not None else "new", height=height or 640)
+    thin_lines(fig)
     if grid is None:
         return fig
     n_rows = len(fig._grid_ref)
@@ -94,13 +95,15 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     bars = np.cumsum(grid.beat_in_bar == 1)[beats]
     if show_steps:
         fig.add_trace(go.Scatter(
-            x=t[beats], y=["steps"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
-            marker=dict(symbol="line-ns-open", size=26, color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"), line=dict(width=2)),
+            # A lane of their own above the steps, so a click on a step picks the step, not the beat under it.
+            x=t[beats], y=["beats"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
+            marker=dict(symbol="line-ns-open", size=16, color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"), line=dict(width=2)),
             customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1),
             hovertemplate=("grid beat %{customdata[0]}" if start_beat is not None else "dance beat %{customdata[0]}")
             + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
             unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(color="#2ca02c")),
         ), row=n_rows, col=1)
+        fig.update_yaxes(categoryorder="array", categoryarray=["steps", "beats"], row=n_rows, col=1)
         for tr_ in fig.data:
             if tr_.name == STEPS_TRACE:
                 tr_.update(unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(opacity=1)))
@@ -125,6 +128,29 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     fig.update_xaxes(range=[max(0.0, x0 - pad), x0 + max(24 * grid.period_s(), 12.0)])
     fig.update_layout(selectdirection="h")  # a box selects along time: a run of steps
     return fig
+
+
+def thin_lines(fig, max_points: int = 4000) -> None:
+    """Keep each long line trace (a 5-minute envelope or activation is 30 000 points) to about ``max_points``.
+
+    Each bucket of samples keeps its minimum and its maximum, in time order, so peaks
+    (onsets, beats) stay visible at any zoom that shows the whole bucket; the figure
+    the browser redraws after every edit shrinks from about 1.8 MB to 0.7 MB.
+    """
+    for tr in fig.data:
+        if tr.type != "scatter" or tr.mode != "lines" or tr.x is None or len(tr.x) <= 2 * max_points:
+            continue
+        x, y = np.asarray(tr.x, dtype=float), np.asarray(tr.y, dtype=float)
+        if np.isnan(y).any() or np.isnan(x).any():  # line breaks (the grid's beat lines) must stay
+            continue
+        k = int(np.ceil(len(x) / (max_points / 2)))
+        m = len(x) // k * k
+        xb, yb = x[:m].reshape(-1, k), y[:m].reshape(-1, k)
+        i1, i2 = yb.argmin(axis=1), yb.argmax(axis=1)
+        lo, hi = np.minimum(i1, i2), np.maximum(i1, i2)
+        r = np.arange(xb.shape[0])
+        tr.x = np.concatenate([np.stack([xb[r, lo], xb[r, hi]], axis=1).ravel(), x[m:]])
+        tr.y = np.concatenate([np.stack([yb[r, lo], yb[r, hi]], axis=1).ravel(), y[m:]])
 
 
 def figure_pick(event, names: list[str]) -> tuple[list[int], list[int], tuple[float, float] | None]:

@@ -1,8 +1,14 @@
-"""Annotator server time per interaction, first load of a 5-minute track, and memory with the real release.
+"""Annotator: click to updated figure in Chromium, server time per interaction, first load of a 5-minute track, memory.
 
-Targets: place a CAU, undo and save < 300 ms each; first load of the Annotate page
-for a 5-minute track whose features are cached < 2 s; app memory with the real
-release loaded < 1 GB.
+Targets: in Chromium, from a click to the figure showing its result (place a CAU,
+undo, select a step on the figure) p95 < 500 ms, and the first load of the
+Annotate page for a 5-minute track whose features are cached < 2 s; server time of
+place, undo and save < 300 ms each; app memory with the real release < 1 GB.
+
+Browser figures: the app runs as a server (``streamlit run``) and Debian's
+Chromium, driven by Playwright, clicks the page's own buttons and figure; the
+clock stops when the figure in the page holds the new state (the steps' bars,
+or the beat cursor's line), so the figure's drawing is included.
 
 Times are the Streamlit script runs measured in-process with ``streamlit.testing``
 (AppTest): the server's share of an interaction, without the browser's drawing.
@@ -11,7 +17,7 @@ features are computed once before timing (cached afterwards, as in use).
 Memory is the peak RSS of a fresh process that opens the release's Tracks and
 Annotate pages.
 
-Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5]
+Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser]
 """
 
 from __future__ import annotations
@@ -92,6 +98,89 @@ def interactions(ds_root: Path, repeat: int) -> dict[str, float]:
     return out
 
 
+FIGURE_JS = """() => [...document.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === 'CAU steps'))"""
+BARS_JS = "(n) => { const g = (" + FIGURE_JS + ")(); return !!g && !!g._fullData && g._fullData.find(d => d.name === 'CAU steps').x.length === n; }"
+CURSOR_JS = "(x) => { const g = (" + FIGURE_JS + ")(); return !!g && (g.layout.shapes || []).some(s => Math.abs(s.x0 - x) < 1e-6); }"
+STEP_XY_JS = """(i) => {
+  const g = (""" + FIGURE_JS + """)(), k = g.data.findIndex(d => d.name === 'CAU steps'), tr = g._fullData[k];
+  const xa = g._fullLayout[tr.xaxis.replace('x', 'xaxis')], ya = g._fullLayout[tr.yaxis.replace('y', 'yaxis')], r = g.getBoundingClientRect();
+  // a quarter into the block: its middle can be a beat mark, which a click would pick instead
+  return [r.left + xa._offset + xa.l2p(tr.base[i] + tr.x[i] / 4), r.top + ya._offset + ya.d2p('steps'), tr.base[i]];
+}"""
+
+
+def percentile(xs: list[float], q: float) -> float:
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
+
+
+def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[str, float]:
+    """Click to updated figure in Chromium [ms]: first load, place, undo, select a step on the figure."""
+    import shutil
+    import socket
+    import urllib.request
+
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-m", "streamlit", "run", APP, "--server.address", "127.0.0.1", "--server.port", str(port),
+                               "--server.headless", "true", "--browser.gatherUsageStats", "false", "--server.fileWatcherType", "none",
+                               "--", str(ds_root)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out: dict[str, float] = {}
+    try:
+        url = f"http://127.0.0.1:{port}"
+        for _ in range(200):
+            try:
+                with urllib.request.urlopen(f"{url}/_stcore/health", timeout=2):
+                    break
+            except OSError:
+                time.sleep(0.3)
+        with sync_playwright() as pw:
+            b = pw.chromium.launch(executable_path=chromium, headless=True, args=["--no-sandbox", "--disable-gpu"])
+            page = b.new_page(viewport={"width": 1500, "height": 1600})
+            page.set_default_timeout(60_000)
+            page.goto(f"{url}/annotate?annotator=warmup&track=long-waltz&dance={cid}")  # the server's caches warm, as in use
+            page.wait_for_function(BARS_JS, arg=n_steps)
+            page.close()
+            page = b.new_page(viewport={"width": 1500, "height": 1600})
+            page.set_default_timeout(60_000)
+            t0 = time.perf_counter()
+            page.goto(f"{url}/annotate?annotator=bench&track=long-waltz&dance={cid}")
+            page.wait_for_function(BARS_JS, arg=n_steps)
+            out["browser: first load of a 5-minute track [ms]"] = 1000.0 * (time.perf_counter() - t0)
+            page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
+            place, undo, select = [], [], []
+            n = n_steps
+            for i in range(clicks):
+                t0 = time.perf_counter()
+                page.locator(".st-key-btn_place button").first.click()
+                page.wait_for_function(BARS_JS, arg=n + 1)
+                place.append(1000.0 * (time.perf_counter() - t0))
+                page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
+                t0 = time.perf_counter()
+                page.locator(".st-key-btn_undo button").first.click()
+                page.wait_for_function(BARS_JS, arg=n)
+                undo.append(1000.0 * (time.perf_counter() - t0))
+                page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
+                x, y, start_s = page.evaluate(STEP_XY_JS, 1 + (i % 3))
+                t0 = time.perf_counter()
+                page.mouse.click(x, y)
+                page.wait_for_function(CURSOR_JS, arg=start_s)
+                select.append(1000.0 * (time.perf_counter() - t0))
+                page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
+            b.close()
+        for name, xs in (("place a CAU", place), ("undo", undo), ("select a step on the figure", select)):
+            out[f"browser: {name}, click to updated figure, p50 [ms]"] = statistics.median(xs)
+            out[f"browser: {name}, click to updated figure, p95 [ms]"] = percentile(xs, 95)
+    finally:
+        server.terminate()
+        server.wait(10)
+    return out
+
+
 def memory_child(release_ds: str) -> None:
     """In a fresh process: open the release's Tracks and Annotate pages, print the peak RSS."""
     from streamlit.testing.v1 import AppTest
@@ -113,6 +202,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--release", default=os.environ.get("CHOREONET_RELEASE", str(REPO.parent / "shared" / "choreonet")))
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--clicks", type=int, default=20, help="browser clicks per interaction")
+    ap.add_argument("--no-browser", action="store_true", help="skip the Chromium figures")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.memory_child:
@@ -120,7 +211,15 @@ def main() -> int:
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         ds = five_minute_dataset(Path(tmp) / "ds")
-        figures = interactions(ds.root, a.repeat)
+        figures: dict[str, float] = {}
+        if not a.no_browser:
+            from dataset.choreography import latest, steps_of
+
+            ch = latest(ds.read("choreographies"))
+            cid = str(ch[ch["track_id"] == "long-waltz"].iloc[0]["choreography_id"])
+            n_steps = len(steps_of(ds.read("steps"), cid, 1))
+            figures.update(browser_figures(ds.root, cid, n_steps, a.clicks))
+        figures.update(interactions(ds.root, a.repeat))
         if Path(a.release, "choreography").is_dir():
             from dataset.recipes.choreonet import import_release
 
@@ -130,11 +229,13 @@ def main() -> int:
             figures["app peak memory with the real release [MB]"] = json.loads(got.stdout.strip().splitlines()[-1])["peak_rss_mb"]
         else:
             print(f"real release not found at {a.release}: memory not measured")
-    targets = {"first load": 2000.0, "place": 300.0, "undo": 300.0, "save": 300.0, "memory": 1024.0}
+    load = os.getloadavg()[0]
+    print(f"load average while measuring: {load:.1f} on {os.cpu_count()} CPUs" + ("  (not a quiet machine: figures are inflated)" if load > 1.0 else ""))
+    targets = {"first load": 2000.0, "p95": 500.0, "p50": None, "place": 300.0, "undo": 300.0, "save": 300.0, "memory": 1024.0}
     for k, v in figures.items():
         target = next((t for name, t in targets.items() if name in k), None)
         verdict = "" if target is None else ("  ok" if v < target else f"  OVER the target of {target:g}")
-        print(f"{k:55} {v:8.0f}{verdict}")
+        print(f"{k:72} {v:8.0f}{verdict}")
     return 0
 
 

@@ -369,7 +369,7 @@ BEAT_XY_JS = """([name, beat]) => {
   if (name === 'dance beats') { const i = tr.customdata.findIndex(c => c[0] === beat); x = tr.x[i]; }
   else { x = tr.base[beat] + tr.x[beat] / 2; }
   const r = gd.getBoundingClientRect();
-  return [r.left + xa._offset + xa.l2p(x), r.top + ya._offset + ya.l2p(0)];
+  return [r.left + xa._offset + xa.l2p(x), r.top + ya._offset + ya.d2p(name === 'dance beats' ? 'beats' : 'steps')];
 }"""
 
 
