@@ -89,8 +89,16 @@ def cmd_crossval(a: argparse.Namespace) -> int:
 
     ds = Dataset.open(a.ds)
     variants = default_variants(a.models, a.seed, a.epochs, a.patience)
-    res = crossval(ds, variants, n_folds=a.folds, seed=a.seed, out=Path(a.output), method=a.method,
-                   log=lambda m: print(m, file=sys.stderr, flush=True))
+    opts = dict(n_folds=a.folds, seed=a.seed, out=Path(a.output), method=a.method, log=lambda m: print(m, file=sys.stderr, flush=True))
+    if a.cluster:
+        from baselines.cau.remote import fold_mapper
+        from dataset.cluster import Cluster
+
+        with Cluster(a.cluster) as cluster:  # the folds train on the workers; generation, scores and files stay here
+            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers train the folds", file=sys.stderr)
+            res = crossval(ds, variants, map_folds=fold_mapper(cluster), **opts)
+    else:
+        res = crossval(ds, variants, **opts)
     print(crossval_table(res, [v.name for v in variants]))
     print(f"folds, runs, generated dances and results.json written to {a.output}")
     return 0
@@ -116,8 +124,10 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 def cmd_predict(a: argparse.Namespace) -> int:
     from baselines.cau.predict import predict_file
 
+    if len(a.music) > 1 or a.cluster or Path(a.music[0]).is_dir():
+        return _predict_batch(a)
     t = time.perf_counter()
-    res = predict_file(Path(a.run), Path(a.music), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature,
+    res = predict_file(Path(a.run), Path(a.music[0]), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature,
                        into=Path(a.into) if a.into else None, start_s=a.start_s, end_s=a.end_s)
     print(f"starts on grid beat {res.start_beat} at {res.music.beat_time(res.start_beat):.2f} s")
     for tok, b, n, ts in res.steps:
@@ -127,6 +137,48 @@ def cmd_predict(a: argparse.Namespace) -> int:
     if res.choreography_id:
         print(f"written to {a.into} as draft {res.choreography_id} of track {res.track_id}; open it in the annotator to correct it")
     return 0
+
+
+def _predict_batch(a: argparse.Namespace) -> int:
+    """Many files (a folder, a list, or any with --cluster): a line per file, failures with their worker, exit 1 if any failed."""
+    import json
+
+    from baselines.cau.batch import music_files, predict_many
+
+    if a.cluster and a.into:  # refused before a cluster starts
+        raise DatasetError("--into writes to a dataset, which only this process does, not the cluster's workers: add the music with "
+                           "'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster")
+    files = music_files(a.music)
+    opts = dict(method=a.method, seed=a.seed, temperature=a.temperature, into=Path(a.into) if a.into else None, start_s=a.start_s, end_s=a.end_s,
+                show_progress=sys.stderr.isatty())
+    t = time.perf_counter()
+    if a.cluster:
+        from dataset.cluster import Cluster
+
+        with Cluster(a.cluster) as cluster:
+            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers predict {len(files)} files", file=sys.stderr)
+            outcomes = predict_many(Path(a.run), files, a.dance_type, cluster=cluster, **opts)
+    else:
+        outcomes = predict_many(Path(a.run), files, a.dance_type, **opts)
+    for o in outcomes:
+        p = o.prediction
+        if o.ok:
+            print(f"{o.music}: {len(p.steps)} steps ({p.ended_by}) from grid beat {p.start_beat} at {p.music.beat_time(p.start_beat):.2f} s: "
+                  + " ".join(tok for tok, _, _, _ in p.steps) + (f"; draft {p.choreography_id} of track {p.track_id}" if p.choreography_id else ""))
+        else:
+            print(f"{o.music}: FAILED " + (f"on worker {o.worker}: " if o.worker else "") + o.error)
+    failed = [o for o in outcomes if not o.ok]
+    if any(o.ok for o in outcomes):
+        print(f"settings: {next(o.prediction.settings for o in outcomes if o.ok)}")
+    print(f"{len(outcomes) - len(failed)} files predicted, {len(failed)} failed; {time.perf_counter() - t:.1f} s")
+    if a.output:
+        rows = [{"music": o.music, "worker": o.worker, "error": o.error} | ({
+            "start_beat": o.prediction.start_beat, "ended_by": o.prediction.ended_by, "settings": o.prediction.settings,
+            "steps": [{"cau": tok, "beat": b, "n_beats": n, "time_s": ts} for tok, b, n, ts in o.prediction.steps]} if o.ok else {})
+            for o in outcomes]
+        Path(a.output).write_text(json.dumps(rows, indent=1))
+        print(f"predictions written to {a.output}")
+    return 1 if failed else 0
 
 
 def register(sub) -> None:
@@ -173,7 +225,7 @@ def register(sub) -> None:
 
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
     s.add_argument("run")
-    s.add_argument("music")
+    s.add_argument("music", nargs="+", help="a music file; or several, folders of them, fsspec URLs (with --cluster): one line each")
     s.add_argument("--dance-type", required=True, choices=("C", "R", "T", "W"))
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
     s.add_argument("--temperature", type=float, default=1.0)
@@ -181,6 +233,9 @@ def register(sub) -> None:
     s.add_argument("--start-s", type=float, help="the dance starts here [s] (snapped to the nearest beat); default: the model chooses")
     s.add_argument("--end-s", type=float, help="the dance fills the music up to here [s]; default: the model ends it")
     s.add_argument("--into", help="also write it as a draft choreography into this dataset")
+    s.add_argument("--cluster", metavar="ADDRESS", help="predict the files on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
+                   "the workers read RUN at its path and the music by path or URL")
+    s.add_argument("-o", "--output", help="many files: also write the predictions to this JSON file")
     s.set_defaults(func=cmd_predict)
 
     s = sub.add_parser("crossval", help="the evaluation protocol: k-fold over tracks, every model")
@@ -195,5 +250,7 @@ def register(sub) -> None:
     s.add_argument("--epochs", type=int, default=100)
     s.add_argument("--patience", type=int, default=12)
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
+                   "the workers read the dataset at its path (a shared filesystem)")
     s.set_defaults(func=cmd_crossval)
 

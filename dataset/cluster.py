@@ -93,6 +93,10 @@ class Cluster:
         self._local = None
 
     def __enter__(self) -> "Cluster":
+        return self.connect()
+
+    def connect(self) -> "Cluster":
+        """Start the local cluster or connect to the scheduler (raises ClusterError when none answers)."""
         import dask
         from distributed import Client, LocalCluster
 
@@ -138,11 +142,14 @@ class Cluster:
         if self.client is None:
             raise RuntimeError("the cluster is not connected; use it as a context manager")
         run = uuid.uuid4().hex[:8]
+        # Sent once to every worker and shared by the tasks (a partial can carry a whole corpus, tens of MB);
+        # on every worker, so that where it lies does not decide where the tasks run.
+        shared_fn = self.client.scatter(fn, hash=False, broadcast=True)
         futures = []
         for i, item in enumerate(items):
             label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else str(i)
             # earlier items first: callers order their work (longest tracks first balances the load)
-            futures.append(self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
+            futures.append(self.client.submit(_on_worker, shared_fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
         return futures
 
     def map_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None) -> Iterator[TaskOutcome]:
@@ -160,7 +167,7 @@ class Cluster:
                 except KilledWorker as killed:
                     yield TaskOutcome(i, None, f"{ALLOWED_FAILURES + 1} workers died while running it", _address(killed.last_worker))
                 else:  # an exception inside the task fails that item only; the others go on
-                    yield TaskOutcome(i, value, "" if exc is None else f"{type(exc).__name__}: {exc}", worker)
+                    yield TaskOutcome(i, value, _message(exc), worker)
                 f.release()
         finally:
             for f in futures:
@@ -192,3 +199,10 @@ class Cluster:
 
 def _address(worker) -> str:
     return str(getattr(worker, "address", worker))
+
+
+def _message(exc: BaseException | None) -> str:
+    if exc is None:
+        return ""
+    # the toolkit's own errors already name the file and the problem; anything else is shown with its type
+    return str(exc) if isinstance(exc, DatasetError) else f"{type(exc).__name__}: {exc}"

@@ -23,7 +23,9 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -110,12 +112,22 @@ def _reusable(path: Path, tc: TrainConfig) -> Run | None:
     return run if asdict(run.train_config) == asdict(tc) else None
 
 
+def _train_fold(ds: Dataset, corpus, model_config: ModelConfig | None, tc: TrainConfig) -> tuple[Run, list[Dance]]:
+    return train(ds, tc, corpus=corpus, model_config=model_config)
+
+
+# map_folds(fn, train_configs) -> (run, test dances) per config, in their order. The default trains each fold when the
+# loop reaches it; baselines.cau.remote.fold_mapper trains them all at once on a cluster's workers.
+MapFolds = Callable[[Callable[[TrainConfig], tuple[Run, list[Dance]]], list[TrainConfig]], Iterable[tuple[Run, list[Dance]]]]
+
+
 def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int = 0, out: Path | None = None, method: str = "greedy",
-             modes=MODES, log=print, reuse: bool = False) -> Crossval:
+             modes=MODES, log=print, reuse: bool = False, map_folds: MapFolds = map) -> Crossval:
     """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there.
 
     ``reuse``: a fold whose run ``out`` already holds (same training settings) is loaded instead of
     trained again, and only generated and scored (e.g. after a change to decoding or scoring).
+    ``map_folds``: how the folds' training runs (see MapFolds); generation, scoring and writing stay here.
     """
     vocab = build_vocabulary(ds)
     corpus = load_corpus(ds, vocab, include=())
@@ -130,13 +142,15 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
         names = [v.name] + list(v.alternatives)
         for name in names:
             res.outcomes[name] = {m: [] for m in modes}
+        configs = [TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed}) for k in range(n_folds)]
+        reused = [_reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None for k, tc in enumerate(configs)]
+        trained = iter(map_folds(partial(_train_fold, ds, corpus, v.model), [tc for tc, r in zip(configs, reused) if r is None]))
         for k in range(n_folds):
-            tc = TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed})
-            run = _reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None
+            run = reused[k]
             if run is not None:
                 test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
             else:
-                run, test = train(ds, tc, corpus=corpus, model_config=v.model)
+                run, test = next(trained)
             assert not set(run.split.train + run.split.valid) & set(run.split.test)
             generated = []
             for name in names:
