@@ -180,10 +180,35 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
         return
     if p.for_dance:
         e.consent = True
-    if p.action == "do":
+    if p.action == "draft":
+        accept_draft(ds, cid, ctx, autosave, *p.arg)
+    elif p.action == "do":
         do(ds, cid, p.arg, ctx, autosave, asked=not p.for_dance)
     else:
         undo(ds, cid, ctx, autosave, redo=bool(p.arg))
+
+
+def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
+    """Take a model's draft steps (``Place`` edits) into the dance as one edit, saved with the run named in ``comment``."""
+    e: Edit = st.session_state[key(cid)]
+    e.errors.clear()
+    if ctx.ask is not None and not e.consent:
+        e.pending = Pending("draft", (ops, comment), ctx.ask, True)
+        return
+    h = e.history
+    for op in ops:
+        try:
+            h = h.do(op)
+        except EditError as exc:
+            e.errors.append(f"draft step not taken: {describe(op)} ({exc})")
+    if h is e.history:
+        return
+    e.history = h
+    e.last_message = comment
+    if ops and isinstance(ops[-1], Place):
+        st.session_state["at_beat"] = editing.op_beat(h.states[h.cursor - 1], ops[-1], after=True)
+    if autosave and e.conflict is None and ctx.annotator:
+        save(ds, e, ctx, comment)
 
 
 def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = False) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
@@ -56,11 +59,12 @@ def palette(t: dict, dance_type: str) -> pd.DataFrame:
 
 BEATS_TRACE = "dance beats"  # the clickable beat marks on the steps row
 STEPS_TRACE = "CAU steps"
+DRAFT_TRACE = "model draft"
 AXES = ("seconds", "dance beats", "bars")
 
 
 def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
-           cursor_beat: int | None = None, start_beat: int | None = None):
+           cursor_beat: int | None = None, start_beat: int | None = None, draft: list | None = None):
     """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
 
     ``start_beat``: for a dance not created yet, the grid beat it would start on (marks
@@ -103,7 +107,18 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
             + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
             unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(color="#2ca02c")),
         ), row=n_rows, col=1)
-        fig.update_yaxes(categoryorder="array", categoryarray=["steps", "beats"], row=n_rows, col=1)
+        lanes = ["steps", "beats"]
+        if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
+            per = grid.period_s()
+            at = lambda k: float(t[k]) if k < len(t) else float(t[-1] + (k - len(t) + 1) * per)  # noqa: E731
+            x0 = [at(offset + b) for _, b, _ in draft]
+            x1 = [at(offset + b + n) for _, b, n in draft]
+            fig.add_trace(go.Bar(base=x0, x=np.subtract(x1, x0), y=["draft"] * len(draft), orientation="h", name=DRAFT_TRACE,
+                                 text=[c for c, _, _ in draft], textposition="inside", insidetextanchor="middle",
+                                 marker=dict(color="rgba(255,127,14,0.25)", line=dict(width=1, color="#ff7f0e"), pattern=dict(shape="/")),
+                                 hovertemplate="draft %{text}<extra></extra>"), row=n_rows, col=1)
+            lanes = ["draft"] + lanes
+        fig.update_yaxes(categoryorder="array", categoryarray=lanes, row=n_rows, col=1)
         for tr_ in fig.data:
             if tr_.name == STEPS_TRACE:
                 tr_.update(unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(opacity=1)))
@@ -267,7 +282,9 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
     lib = editing.Library.from_tables(t["caus"], t["clips"], t["c3d_files"])
     warnings = editing.check_sequence(specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s)
     axis = st.session_state.get("x_axis", "seconds")
-    fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"))
+    draft = st.session_state.get(f"model_draft:{cid}")
+    fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"),
+                 draft=draft["steps"] if draft else None)
     st.session_state["_figure_traces"] = [d.name for d in fig.data]
     st.plotly_chart(fig, width="stretch", key="track_figure", config={"scrollZoom": True, "displaylogo": False},
                     on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
@@ -413,6 +430,8 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             from annotator.player import player_html
 
             component(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
+    if grid is not None and place is not None:
+        model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:
         c1, c2 = st.columns([1, 3])
         if c1.button("Submit for review", key="btn_submit", disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty):
@@ -428,6 +447,84 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
                 e.history = e.history.mark_saved()
                 e.last_message = f"submitted revision {new} for review"
                 st.rerun()
+
+
+def find_runs() -> list[Path]:
+    """Trained runs (directories with a run.json) under $CHOREO_RUNS, default ./runs; the variable may name one run."""
+    root = Path(os.environ.get("CHOREO_RUNS", "runs"))
+    found = [root] if (root / "run.json").is_file() else []
+    if root.is_dir():
+        found += sorted(p.parent for p in root.glob("*/run.json"))
+    return found
+
+
+def _ask_model(cid: str, run_dir: str, track_id: str, dance_type: str, start_s: float, end_s: float, offset: int) -> None:
+    from baselines.cau.data import track_music
+    from baselines.cau.predict import predict_music
+    from baselines.cau.train import load_run
+
+    ss = st.session_state
+    ss.pop(f"model_error:{cid}", None)
+    try:
+        run = load_run(Path(run_dir))
+        tm = track_music(state.dataset(), track_id)
+        gen, settings = predict_music(run, tm, dance_type, start_s=start_s, end_s=end_s, run_name=run_dir)
+    except (DatasetError, OSError, ValueError) as exc:
+        ss[f"model_error:{cid}"] = str(exc)
+        return
+    # Waits need no placing (a step past the end brings its own); steps before the dance's start cannot go in.
+    steps = [(str(tok), int(gb) - offset, int(n)) for tok, gb, n, _ in gen.steps(tm) if tok not in ("NIL", "SOD", "EOD")]
+    ss[f"model_draft:{cid}"] = {"settings": settings, "steps": [x for x in steps if x[1] >= 0]}
+
+
+def _take_draft(ds, cid: str, ctx: session.SaveContext, autosave: bool, how: str) -> None:
+    ss = st.session_state
+    d = ss.get(f"model_draft:{cid}")
+    if not d or not d["steps"]:
+        return
+    take = d["steps"] if how == "all" else d["steps"][:1]
+    ops = tuple(Place(c, n, b) for c, b, n in take)
+    what = f"{len(take)} steps of the model draft" if how == "all" else f"model draft step {take[0][0]} at beat {take[0][1]}"
+    session.accept_draft(ds, cid, ctx, autosave, ops, f"accepted {what} ({d['settings']})")
+    e: session.Edit = ss[session.key(cid)]
+    if e.pending is None:  # taken (not waiting for the editor's agreement)
+        rest = d["steps"][len(take):]
+        if rest:
+            ss[f"model_draft:{cid}"] = {**d, "steps": rest}
+        else:
+            ss.pop(f"model_draft:{cid}")
+
+
+def model_draft_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, autosave: bool) -> None:
+    """Ask a trained run for a draft of a span, see it in the figure, take it step by step or all at once."""
+    cid = e.choreography_id
+    with st.expander("Model draft", expanded=bool(st.session_state.get(f"model_draft:{cid}"))):
+        runs = find_runs()
+        if not runs:
+            st.info(f"No trained run found under {os.environ.get('CHOREO_RUNS', 'runs')} (set CHOREO_RUNS to the folder of your runs). "
+                    f"Train one with `choreo train cau {state.dataset().root} --model choreonet -o runs/choreonet` "
+                    "(`--model ngram` trains in seconds).")
+            return
+        m1, m2, m3 = st.columns([2, 1, 1])
+        run = m1.selectbox("Run", [str(r) for r in runs], key="model_run")
+        n_beats = sum(s.n_beats for s in e.history.present)
+        lo = m2.number_input("from dance beat", 0, 100000, int(st.session_state.get("at_beat", 0)), key="model_from")
+        hi = m3.number_input("to dance beat", 1, 100000, int(max(lo + 16, n_beats)), key="model_to")
+        bt = editing.dance_beat_times_from(beat_times, int(max(hi, lo) + 1))
+        st.button("Ask the model for a draft of this span", key="model_ask", disabled=hi <= lo,
+                  on_click=_ask_model, args=(cid, run, str(tr["track_id"]), str(tr["dance_type"]), float(bt[int(lo)]), float(bt[int(hi)]), place.offset_beat))
+        if st.session_state.get(f"model_error:{cid}"):
+            st.error(st.session_state[f"model_error:{cid}"])
+        d = st.session_state.get(f"model_draft:{cid}")
+        if d:
+            st.caption(f"Draft ({d['settings']}), shown in the figure's draft lane: "
+                       + ", ".join(f"{c} at beat {b} ({n})" for c, b, n in d["steps"][:12])
+                       + (" ..." if len(d["steps"]) > 12 else ""))
+            a1, a2, a3 = st.columns(3)
+            can = bool(ctx.annotator) and e.conflict is None and bool(d["steps"])
+            a1.button("Accept the next step", key="model_next", disabled=not can, on_click=_take_draft, args=(ds, cid, ctx, autosave, "next"))
+            a2.button("Accept all", key="model_all", type="primary", disabled=not can, on_click=_take_draft, args=(ds, cid, ctx, autosave, "all"))
+            a3.button("Discard the draft", key="model_discard", on_click=lambda: st.session_state.pop(f"model_draft:{cid}", None))
 
 
 def budget_of(specs) -> int:

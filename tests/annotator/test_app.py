@@ -313,3 +313,41 @@ def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
     data = demo.resolve(str(demo.read("tracks").set_index("track_id").loc["demo-waltz", "path"])).read_bytes()
     with pytest.raises(DuplicateUpload, match="is already track demo-waltz"):
         add_track_upload(demo, "waltz again.wav", data, "W")
+
+
+def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, monkeypatch, tmp_path):
+    import subprocess
+
+    from dataset.music.pipeline import run_features
+
+    run_features(demo, ["demo-waltz"], workers=1)
+    run_dir = tmp_path / "runs" / "ngram"
+    subprocess.run([sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "ngram", "-o", str(run_dir), "--heldout", "0"],
+                   check=True, capture_output=True)
+    monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "runs"))
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    cid = "DANCE_W_demo-waltz_Bea"
+    at.number_input(key="model_from").set_value(1).run()
+    at.number_input(key="model_to").set_value(25).run()
+    ok(at.button(key="model_ask").click().run())
+    draft = at.session_state[f"model_draft:{cid}"]
+    assert draft["steps"] and all(c.startswith("W-") and b >= 1 for c, b, _ in draft["steps"])
+    assert "run " in draft["settings"] and "ngram" in draft["settings"]
+    first = draft["steps"][0]
+    ok(at.button(key="model_next").click().run())
+    row, specs = cur(demo, cid)
+    assert row["comment"].startswith(f"accepted model draft step {first[0]} at beat {first[1]} (run ")
+    ok(at.button(key="model_all").click().run())
+    row, specs = cur(demo, cid)
+    assert "accepted" in row["comment"] and "ngram" in row["comment"]
+    assert [s.cau for s in specs if s.cau != "NIL"] == [c for c, _, _ in draft["steps"]]
+    assert f"model_draft:{cid}" not in at.session_state
+
+
+def test_model_draft_without_a_run_says_how_to_train_one(demo, monkeypatch, tmp_path):
+    monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "no-runs"))
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    assert any("No trained run found" in i.value and "choreo train cau" in i.value for i in at.info)
