@@ -134,7 +134,8 @@ def test_cli_exit_codes(mocap_ds, release, tmp_path, capsys):
     mapping.write_text(json.dumps({"LFHD": "NOPE"}))
     code, _, err = run(["mocap", "skeleton", ds, "22", "--mapping", str(mapping)], capsys)
     assert code == 2 and "NOPE" in err
-    code, out, _ = run(["mocap", "export-bvh", ds, "k", str(tmp_path / "k.bvh")], capsys)
-    assert code == 0 and (tmp_path / "k.bvh").exists() and "RFIN" in out
+    code, out, err = run(["mocap", "export-bvh", ds, "k", str(tmp_path / "k.bvh")], capsys)
+    assert code == 0 and (tmp_path / "k.bvh").exists() and "wrote 94 frames" in out
+    assert "choreo: warning: not solved" in err and "RFIN" in err and "RFIN" not in out  # warnings on stderr
     assert run(["mocap", "export-bvh", ds, "nothing", str(tmp_path / "n.bvh")], capsys)[0] == 2
     assert run(["mocap", "plot", ds, "k", "-o", str(tmp_path / "k.html"), "--max-frames", "5"], capsys)[0] == 0
