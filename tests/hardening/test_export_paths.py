@@ -53,8 +53,10 @@ def test_export_refuses_names_that_leave_the_folder(demo, tmp_path, capsys, tabl
 
 def test_export_of_a_clean_dataset_still_works(demo, tmp_path):
     n = export_release(demo, tmp_path / "rel")
-    assert n["media_files"] == 2  # the demo tracks have no release id, so only the two C3D files
+    assert n["media_files"] == 4  # the two C3D files, and each dance's music under the dance_id it was given
     assert sorted(p.name for p in (tmp_path / "rel" / "raw_c3d").iterdir()) == ["demo-C.c3d", "demo-W.c3d"]
+    music = sorted(str(p.relative_to(tmp_path / "rel" / "music")) for p in (tmp_path / "rel" / "music").rglob("*") if p.is_file())
+    assert len(music) == 2 and {m.split("/")[0] for m in music} == {"C", "W"}
 
 
 def test_export_does_not_read_a_fifo_stored_in_place_of_a_c3d_file(demo, tmp_path):
