@@ -485,6 +485,7 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
 def test_uploads_refuse_non_audio_and_name_duplicates(server, browser, tmp_path):
     url, ds = server
     page = page_of(browser, f"{url}/tracks?annotator=Ana")
+    page.get_by_role("heading", name="Add music").wait_for(timeout=90_000)  # after the validation the overview needs
     fake = tmp_path / "not a song.mp3"
     fake.write_text("these are lyrics, not audio\n" * 20)
     page.locator('input[type="file"]').set_input_files(str(fake))
@@ -503,4 +504,36 @@ def test_uploads_refuse_non_audio_and_name_duplicates(server, browser, tmp_path)
     click(page, "Open demo-waltz on Annotate")
     page.get_by_role("heading", name="Annotate").first.wait_for()
     assert "demo-waltz" in selected(page, "Track") and len(ds.read("tracks")) == n_tracks
+    page.context.close()
+
+
+def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_path):
+    """Its own server, on a dataset with features and a trained run (an n-gram: seconds to train)."""
+    from dataset.music.pipeline import run_features
+
+    run_features(demo, ["demo-waltz"], workers=1)
+    runs = tmp_path / "runs"
+    subprocess.run([sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "ngram", "-o", str(runs / "ngram"), "--heldout", "0"],
+                   check=True, capture_output=True)
+    port = free_port()
+    p = servers.start([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
+                       "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
+                       "--server.fileWatcherType", "none", "--", str(demo.root)],
+                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "CHOREO_RUNS": str(runs)})
+    servers.wait_healthy(p, port, timeout_s=60)
+    page = page_of(browser, f"http://127.0.0.1:{port}/annotate?annotator=Fay&track=demo-waltz")
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    cid = "DANCE_W_demo-waltz_Fay"
+    page.get_by_text(f"{cid} - revision 1").wait_for()
+    page.get_by_text("Model draft", exact=True).click()
+    number(page, "to dance beat", 25)
+    click(page, "Ask the model for a draft of this span")
+    page.get_by_text(re.compile(r"^Draft \(run .*ngram")).wait_for()
+    page.wait_for_function("() => [...document.querySelectorAll('.js-plotly-plot')].some(g => g.data && g.data.some(d => d.name === 'model draft'))")
+    shot(page, "annotate-model-draft")
+    click(page, "Accept all")
+    page.get_by_text(re.compile(r"accepted \d+ steps of the model draft \(run ")).first.wait_for()
+    row, caus = current(Dataset.open(demo.root), cid)
+    assert "ngram" in row["comment"] and len([c for c in caus if c != "NIL"]) >= 1
     page.context.close()
