@@ -537,3 +537,20 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
     row, caus = current(Dataset.open(demo.root), cid)
     assert "ngram" in row["comment"] and len([c for c in caus if c != "NIL"]) >= 1
     page.context.close()
+
+
+def test_clip_frame_range_by_typed_frames_and_arrow_keys(server, browser):
+    url, ds = server
+    page = page_of(browser, f"{url}/library?annotator=Ana&c3d=demo-W")
+    choose(page, "Clip", "+ new clip")
+    before = page.get_by_text(re.compile(r"^frames \d+-\d+ = ")).first.inner_text()
+    end = int(re.match(r"frames \d+-(\d+)", before).group(1))
+    number(page, "start frame", 17, until=page.get_by_text(re.compile(rf"^frames 17-{end} = ")))
+    field = page.get_by_label("end frame (excluded)", exact=True)
+    field.focus()
+    field.press("ArrowUp")  # one frame on
+    field.press("Enter")
+    settle(page)
+    page.get_by_text(re.compile(rf"^frames 17-{end + 1} = ")).first.wait_for()
+    shot(page, "library-frame-range")
+    page.context.close()
