@@ -225,8 +225,15 @@ def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
 
 
+def features_version() -> str:
+    """What the cached activations depend on: the features table's content, not the dataset revision (every save bumps that)."""
+    entry = dataset().manifest().tables.get("features")
+    return entry.sha256 if entry is not None else ""
+
+
 @st.cache_data(show_spinner=False, max_entries=8)
-def activations(root: str, revision: int, track_id: str):
+def activations(root: str, features: str, track_id: str):
+    """A track's activations, cached per version of the features table (``features``: see :func:`features_version`)."""
     from dataset.music.pipeline import load_activations
 
     try:

@@ -79,7 +79,7 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
             env = state.envelope(str(ds.root), str(tr["path"]), str(tr["sha256"]))
         except Exception as exc:  # undecodable audio: the figure shows the rest, validation says why
             st.caption(f"audio not shown: {exc}")
-    act = state.activations(str(ds.root), state.revision(), str(tr["track_id"])) if isinstance(tr["sha256"], str) else None
+    act = state.activations(str(ds.root), state.features_version(), str(tr["track_id"])) if isinstance(tr["sha256"], str) else None
     steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
                           "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else []})
     offset = place.offset_beat if place else 0
@@ -595,7 +595,7 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
             elif op == "delete beat":
                 cand = g.delete_beat(cand, int(args["index"]))
             else:
-                act = state.activations(str(ds.root), state.revision(), track_id)
+                act = state.activations(str(ds.root), state.features_version(), track_id)
                 if act is None:
                     raise ValueError("re-tracking needs the track's activations; extract features first")
                 cand = g.retrack_region(cand, act.beat, ACT_FPS, float(args["start_s"]), float(args["end_s"]), *map(float, (args["min_bpm"], args["max_bpm"])))
