@@ -92,8 +92,10 @@ def _fmt(x: float) -> str:
     return f"{x:.3f}"
 
 
-def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[str], timings: dict, split_rows, gen, example: str) -> None:
+def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[str], timings: dict, split_rows, gen, example: str,
+                  partial_folds: dict[str, list[int]] | None = None) -> None:
     names = [n for n in done]
+    partial_folds = partial_folds or {}
     lines = [
         "# CAU prediction on the ChoreoNet release",
         "",
@@ -121,6 +123,9 @@ def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[s
         "",
         crossval_table(res, names),
         "",
+    ] + [f"**{n}: folds {', '.join(map(str, f))} of {a.folds} only** (its run was stopped for time; its mean ± std is over these folds, "
+         f"to be compared with the other models' same folds in the per-fold log)." for n, f in partial_folds.items()] + [
+        "",
         "## BLEU-4 steps only per dance type (all folds' held-out dances pooled; dances in brackets)",
         "",
         "Expert's number of steps (*steps*):",
@@ -143,6 +148,12 @@ def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[s
             if n in names:
                 c = [f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}" for m in ("steps", "span", "free")]
                 lines.append(f"| {n} | " + " | ".join(c) + f" | {res.summary(n, 'free', 'start_error_beats')[0]:.1f} | {res.summary(n, 'free', 'length_ratio')[0]:.2f} |")
+        for n, folds in partial_folds.items():
+            def on(v: str, mode: str) -> str:
+                x = [r.metrics["bleu4_steps"] for r in res.results if r.variant == v and r.mode == mode and r.fold in folds]
+                return f"{np.mean(x):.3f}" if x else "-"
+            lines += ["", f"On the folds {n} has ({', '.join(map(str, folds))}), mean BLEU-4 steps only, steps / span / free:", ""]
+            lines += [f"- {v}: {on(v, 'steps')} / {on(v, 'span')} / {on(v, 'free')}" for v in ["choreonet", ALONE, n, "ngram"] if v in names]
         lines += ["", f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and decoded with m_t = 0 "
                   "(start and end heads then see only bar positions, the beat count and the type).", ""]
     if split_rows:
@@ -238,6 +249,7 @@ def main() -> None:
     ap.add_argument("--patience", type=int, default=12)
     ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
     ap.add_argument("--reuse", action="store_true", help="load the runs an earlier run left in --work instead of training them again")
+    ap.add_argument("--reuse-only", action="store_true", help="with --reuse: leave out folds without a saved run (the table says which)")
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
     ap.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)")
     a = ap.parse_args()
@@ -269,11 +281,18 @@ def main() -> None:
         print(f"release imported and features computed in {time.perf_counter() - t:.0f} s", flush=True)
     vs = [v for v in variants(a.epochs, a.patience) if not a.models or v.name in a.models]
     res, done, timings, gen, split_rows = None, [], {}, None, []
+    partial_folds: dict[str, list[int]] = {}
     for i, v in enumerate(vs):
         t = time.perf_counter()
         r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse,
-                     map_folds=map_folds)
+                     map_folds=map_folds, train_missing=not a.reuse_only)
         total = time.perf_counter() - t
+        got = sorted({x.fold for x in r.results if x.variant == v.name})
+        if not got:
+            print(f"{v.name}: no saved run, left out", flush=True)
+            continue
+        if len(got) < a.folds:
+            partial_folds[v.name] = got
         fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
         if a.reuse:  # the runs were loaded: the k-fold's time is its training plus this scoring
             total += sum(x.train_s for x in fr)
@@ -283,10 +302,11 @@ def main() -> None:
         if v.name == "choreonet":
             gen = generation_time(ds, work / "crossval")
         write_results(Path(a.out), a, res, done, [x.name for x in vs[i + 1:]] + ["the seeded split"], timings, split_rows, gen,
-                      example_dance(work / "crossval", res) if "choreonet" in done else "")
+                      example_dance(work / "crossval", res) if "choreonet" in done else "", partial_folds)
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
     split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
-    write_results(Path(a.out), a, res, done, [], timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "")
+    write_results(Path(a.out), a, res, done, [], timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "",
+                  partial_folds)
     (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
     print(f"wrote {a.out}")
 

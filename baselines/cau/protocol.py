@@ -122,12 +122,13 @@ MapFolds = Callable[[Callable[[TrainConfig], tuple[Run, list[Dance]]], list[Trai
 
 
 def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int = 0, out: Path | None = None, method: str = "greedy",
-             modes=MODES, log=print, reuse: bool = False, map_folds: MapFolds = map) -> Crossval:
+             modes=MODES, log=print, reuse: bool = False, map_folds: MapFolds = map, train_missing: bool = True) -> Crossval:
     """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there.
 
     ``reuse``: a fold whose run ``out`` already holds (same training settings) is loaded instead of
     trained again, and only generated and scored (e.g. after a change to decoding or scoring).
     ``map_folds``: how the folds' training runs (see MapFolds); generation, scoring and writing stay here.
+    ``train_missing`` False (with ``reuse``): folds without a saved run are left out, not trained.
     """
     vocab = build_vocabulary(ds)
     corpus = load_corpus(ds, vocab, include=())
@@ -144,9 +145,12 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
             res.outcomes[name] = {m: [] for m in modes}
         configs = [TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed}) for k in range(n_folds)]
         reused = [_reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None for k, tc in enumerate(configs)]
-        trained = iter(map_folds(partial(_train_fold, ds, corpus, v.model), [tc for tc, r in zip(configs, reused) if r is None]))
+        missing = [tc for tc, r in zip(configs, reused) if r is None] if train_missing else []
+        trained = iter(map_folds(partial(_train_fold, ds, corpus, v.model), missing))
         for k in range(n_folds):
             run = reused[k]
+            if run is None and not train_missing:
+                continue
             if run is not None:
                 test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
             else:
