@@ -282,6 +282,7 @@ def main() -> None:
     vs = [v for v in variants(a.epochs, a.patience) if not a.models or v.name in a.models]
     res, done, timings, gen, split_rows = None, [], {}, None, []
     partial_folds: dict[str, list[int]] = {}
+    left_out: list[str] = []
     for i, v in enumerate(vs):
         t = time.perf_counter()
         r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse,
@@ -290,6 +291,7 @@ def main() -> None:
         got = sorted({x.fold for x in r.results if x.variant == v.name})
         if not got:
             print(f"{v.name}: no saved run, left out", flush=True)
+            left_out.append(v.name)
             continue
         if len(got) < a.folds:
             partial_folds[v.name] = got
@@ -305,7 +307,7 @@ def main() -> None:
                       example_dance(work / "crossval", res) if "choreonet" in done else "", partial_folds)
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
     split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
-    write_results(Path(a.out), a, res, done, [], timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "",
+    write_results(Path(a.out), a, res, done, left_out, timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "",
                   partial_folds)
     (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
     print(f"wrote {a.out}")
