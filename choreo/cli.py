@@ -191,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_annotate.register(sub)
     from choreo import cli_exchange
     cli_exchange.register(sub)
+    from choreo import cli_dance_types
+    cli_dance_types.register(sub)
     return p
 
 

@@ -17,8 +17,8 @@ def _pairs(values: list[str] | None, what: str, parse) -> dict:
         if "=" not in v:
             raise DatasetError(f"--{what} expects TYPE=VALUE (e.g. W=80:100), got {v!r}")
         k, val = v.split("=", 1)
-        if k not in ("C", "R", "T", "W"):
-            raise DatasetError(f"--{what}: unknown dance type {k!r}; use C, R, T or W")
+        if not k:
+            raise DatasetError(f"--{what}: no dance type before '=' in {v!r}")
         try:
             out[k] = parse(val)
         except ValueError:
@@ -189,7 +189,7 @@ def register(sub) -> None:
     s = sub.add_parser("track-add", help="add music files (MP3, WAV, FLAC, OGG) to a dataset")
     s.add_argument("ds")
     s.add_argument("files", nargs="+")
-    s.add_argument("--type", required=True, choices=("C", "R", "T", "W"), help="dance type")
+    s.add_argument("--type", required=True, help="dance type: C, R, T, W or one the dataset declares (choreo dance-type add)")
     s.add_argument("--title")
     s.set_defaults(func=cmd_track_add)
 

@@ -12,6 +12,7 @@ columns are written down once. Time bases and beat conventions are defined in
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
@@ -20,6 +21,7 @@ DANCE_TYPES: dict[str, str] = {"C": "Cha-cha", "R": "Rumba", "T": "Tango", "W": 
 """Dance type codes of the ChoreoNet release and their names."""
 
 DANCE_TYPE_PATTERN = r"^[A-Za-z][A-Za-z0-9]{0,15}$"
+"""Form of a dance type code; which codes a dataset may use is the release's plus those its manifest declares."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,11 @@ class DanceType:
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def known_dance_types(declared: Iterable[DanceType] = ()) -> dict[str, str]:
+    """Code -> name of every dance type a dataset may use: the release's, then ``declared`` (its manifest's)."""
+    return {**DANCE_TYPES, **{d.code: d.name for d in declared}}
 
 SPECIAL_TOKENS: dict[str, str] = {
     "SOD": "start of dance (sequence start token)",
@@ -88,6 +95,9 @@ def col(
     return meta
 
 
+_DANCE_TYPE_DOC = "Dance type code: C, R, T, W (the release's) or one the manifest declares in dance_types."
+
+
 def _f(description: str, **kw: Any) -> Any:
     return field(metadata=col(description, **kw))
 
@@ -97,7 +107,7 @@ class Track:
     """A music file of the dataset."""
 
     track_id: str = _f("Track key, e.g. 'W-12' for the release's music/W/12.mp3.", pattern=ID_PATTERN)
-    dance_type: str = _f("Dance type code.", enum=tuple(DANCE_TYPES))
+    dance_type: str = _f(_DANCE_TYPE_DOC, pattern=DANCE_TYPE_PATTERN)
     title: str = _f("Human-readable title.", min_length=1)
     path: str = _f("Audio file, relative to the dataset directory (POSIX).", pattern=REL_PATH_PATTERN)
     sha256: str | None = _f("SHA-256 of the audio file; null when the file was absent at import.", pattern=SHA256_PATTERN)
@@ -125,7 +135,7 @@ class Cau:
     """A choreographic action unit, a special token, or a declared no-motion token."""
 
     cau: str = _f("CAU name '<type>-<figure>-<variant>', or a token (SOD, EOD, NIL, HOLD, START).", pattern=CAU_PATTERN)
-    dance_type: str | None = _f("Dance type the CAU belongs to; null for tokens usable in any dance.", enum=tuple(DANCE_TYPES))
+    dance_type: str | None = _f("Dance type the CAU belongs to (the release's or one the manifest declares); null for tokens usable in any dance.", pattern=DANCE_TYPE_PATTERN)
     kind: str = _f("'motion' (has or should have a clip), 'special' (SOD/EOD/NIL) or 'no_motion' (declared, e.g. HOLD).", enum=CAU_KINDS)
     n_beats: int | None = _f("Beats the CAU lasts; null when it varies (HOLD, START, SOD, EOD).", minimum=1)
     figure: int | None = _f("Figure number from the name; 0 = entry/ending figure.", minimum=0)
@@ -170,7 +180,7 @@ class Choreography:
     revision: int = _f("Revision number, from 1; a new edit appends revision + 1.", minimum=1)
     name: str = _f("Dance name, e.g. 'DANCE_W_12'.", min_length=1)
     track_id: str = _f("Track key.", pattern=ID_PATTERN)
-    dance_type: str = _f("Dance type code.", enum=tuple(DANCE_TYPES))
+    dance_type: str = _f(_DANCE_TYPE_DOC, pattern=DANCE_TYPE_PATTERN)
     annotator: str = _f("Who wrote this revision.", min_length=1)
     status: str = _f("Review status of this revision.", enum=CHOREOGRAPHY_STATUSES)
     start_s: float = _f("Time of dance beat 0, where the first step starts [s].", minimum=0)

@@ -373,17 +373,25 @@ def parse_manifest(path: Path) -> Manifest:
 
 def _parse_dance_types(path: Path, raw: list[dict[str, Any]]) -> tuple[DanceType, ...]:
     """The manifest's declared dance types (already schema-checked), with their meaning checked."""
-    out = []
+    out: list[DanceType] = []
     for i, d in enumerate(raw):
         t = DanceType(code=d["code"], name=d["name"], beats_per_bar=int(d["beats_per_bar"]), min_bpm=float(d["min_bpm"]), max_bpm=float(d["max_bpm"]))
-        if t.code in DANCE_TYPES:
-            raise DatasetError(f"{path}: dance_types[{i}] declares {t.code!r}, a dance type of the release ({DANCE_TYPES[t.code]}); declare only new codes")
-        if t.min_bpm >= t.max_bpm:
-            raise DatasetError(f"{path}: dance_types[{i}] ({t.code}): min_bpm {t.min_bpm:g} is not below max_bpm {t.max_bpm:g}")
-        if any(o.code == t.code for o in out):
-            raise DatasetError(f"{path}: dance_types[{i}] declares {t.code!r} a second time")
+        problem = _dance_type_problem(t, out)
+        if problem:
+            raise DatasetError(f"{path}: dance_types[{i}] {problem}")
         out.append(t)
     return tuple(out)
+
+
+def _dance_type_problem(t: DanceType, before: list[DanceType] | tuple[DanceType, ...]) -> str | None:
+    """Why ``t`` cannot be declared after ``before`` (None if it can); the rules the schema cannot state."""
+    if t.code in DANCE_TYPES:
+        return f"declares {t.code!r}, a dance type of the release ({DANCE_TYPES[t.code]}); declare only new codes"
+    if t.min_bpm >= t.max_bpm:
+        return f"({t.code}): min_bpm {t.min_bpm:g} is not below max_bpm {t.max_bpm:g}"
+    if any(o.code == t.code for o in before):
+        return f"declares {t.code!r} a second time"
+    return None
 
 
 def _parquet_bytes(table: str, df: pd.DataFrame) -> bytes:
@@ -708,6 +716,24 @@ class Dataset:
                 txn.metadata["title"] = title
             if license is not None:
                 txn.metadata["license"] = license
+        return txn.committed or self.manifest()
+
+    def declare_dance_type(self, t: DanceType) -> Manifest:
+        """Add ``t`` to the manifest's declared dance types (a commit); returns the new manifest.
+
+        Checked as the manifest parser checks it (the manifest schema's item, then a release
+        code, a reversed tempo range or a code declared already is refused), so nothing written
+        can make the manifest unreadable."""
+        item = schemas.load("manifest")["properties"]["dance_types"]["items"]
+        errors = sorted(jsonschema.Draft202012Validator(item).iter_errors(t.to_json()), key=lambda e: list(e.path))
+        if errors:
+            where = "/".join(str(p) for p in errors[0].path) or "(the entry)"
+            raise DatasetError(f"{self.manifest_path}: dance type {printable(repr(t.code))}: {where} is not usable: {errors[0].message}")
+        with self.transaction(f"declare dance type {t.code} ({t.name})") as txn:
+            problem = _dance_type_problem(t, txn.base.dance_types)
+            if problem:
+                raise DatasetError(f"{self.manifest_path}: the new dance type {problem}")
+            txn.metadata["dance_types"] = (*txn.base.dance_types, t)
         return txn.committed or self.manifest()
 
     def _collect_garbage(self, manifest: Manifest) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from dataset.media import MediaError, probe_audio
-from dataset.records import DANCE_TYPES, Track
+from dataset.records import Track, known_dance_types
 from dataset.schema import frame_from_records
 from dataset.store import Dataset, DatasetError
 
@@ -24,8 +24,11 @@ def track_id_from_name(name: str) -> str:
 def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None, track_id: str | None = None) -> Track:
     """Add the audio file ``src`` as a track; refuses non-audio content whatever its extension."""
     src = Path(src)
-    if dance_type not in DANCE_TYPES:
-        raise DatasetError(f"unknown dance type {dance_type!r}; use one of {list(DANCE_TYPES)} ({', '.join(DANCE_TYPES.values())})")
+    known = known_dance_types(ds.manifest().dance_types)
+    if dance_type not in known:
+        raise DatasetError(
+            f"{ds.root}: unknown dance type {dance_type!r}; use one of {', '.join(f'{k} ({v})' for k, v in known.items())}, "
+            f"or declare it first: choreo dance-type add {ds.root} {dance_type} --name NAME --beats-per-bar N --tempo MIN:MAX")
     if src.suffix.lower() not in AUDIO_SUFFIXES:
         raise DatasetError(f"{src}: unsupported file type {src.suffix!r}; use {', '.join(AUDIO_SUFFIXES)}")
     if not src.is_file():

@@ -26,7 +26,7 @@ import pandas as pd
 from dataset.choreography import latest
 from dataset.findings import Finding, Severity, sort_findings
 from dataset.media import MediaError, probe_audio
-from dataset.records import PRIMARY_KEYS, TABLES
+from dataset.records import PRIMARY_KEYS, TABLES, DanceType, known_dance_types
 from dataset.schema import check_table, coerce_frame, empty_frame
 from dataset.store import Dataset, DatasetError, sha256_file
 from dataset.timebase import implied_tempo_bpm
@@ -53,6 +53,7 @@ CODES: dict[str, tuple[Severity, str]] = {
     "empty.cell": ("error", "a cell the toolkit needs is empty (e.g. a clip without beats)"),
     "ref.track": ("error", "a choreography names a track that does not exist"),
     "ref.dance_type": ("error", "a choreography's dance type differs from its track's"),
+    "ref.dance_type_unknown": ("error", "a track, CAU or choreography names a dance type that is neither the release's (C, R, T, W) nor declared in the manifest"),
     "ref.no_steps": ("error", "a choreography revision has no steps"),
     "ref.steps_orphan": ("error", "steps belong to no choreography revision"),
     "ref.cau": ("error", "a step names a CAU the library does not have"),
@@ -180,6 +181,9 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
         return Report(sort_findings(out.findings), rows, time.perf_counter() - t0, m.revision, stages)
     tables = _Tables({name: coerce_frame(name, df) for name, df in tables.items()})
 
+    t = time.perf_counter()
+    _check_dance_types(tables, m.dance_types, out)
+    stages["dance types"] = time.perf_counter() - t
     for stage, fn in (("keys", _check_keys), ("references", _check_references), ("time", _check_time), ("agreement", _check_agreement), ("coverage", _check_coverage)):
         t = time.perf_counter()
         fn(tables, out)
@@ -357,6 +361,19 @@ def _check_keys(tables: _Tables, out: _Collector) -> None:
     same = ch[ch.duplicated(["track_id", "annotator"], keep=False)]
     for (tr, who), g in same.groupby(["track_id", "annotator"]):
         out.add("dup.dance_same_track", "choreographies", ",".join(sorted(g["name"].astype(str))), f"annotator {who!r} has {len(g)} dances of track {tr}: {sorted(g['name'].astype(str))}", "keep one, or record them under different annotators")
+
+
+def _check_dance_types(tables: _Tables, declared: tuple[DanceType, ...], out: _Collector) -> None:
+    """Every dance type code in the tables is the release's or one the manifest declares."""
+    known = known_dance_types(declared)
+    fix = ("declare it with 'choreo dance-type add DS CODE --name NAME --beats-per-bar N --tempo MIN:MAX', "
+           f"or use one of {list(known)}")
+    ch, _ = tables.current
+    for table, df, key in (("tracks", tables["tracks"], "track_id"), ("caus", tables["caus"], "cau"), ("choreographies", ch, "name")):
+        codes = df["dance_type"]
+        for r in df[codes.notna().to_numpy() & ~codes.isin(list(known)).to_numpy(dtype=bool)].itertuples():
+            out.add("ref.dance_type_unknown", table, getattr(r, key),
+                    f"dance type {r.dance_type!r} is neither the release's nor declared in the manifest (known: {', '.join(known)})", fix)
 
 
 def _check_references(tables: _Tables, out: _Collector) -> None:

@@ -6,12 +6,13 @@ import streamlit as st
 from annotator import session, state, views
 from dataset import annotation, editing
 from dataset.choreography import latest, steps_of
-from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
-from dataset.records import DANCE_TYPES
+from dataset.music.pipeline import beats_per_bar_by_type
+from dataset.records import known_dance_types
 from dataset.store import DatasetError
 
 who, autosave = state.annotator(), state.autosave()
 ds = state.dataset()
+declared = ds.manifest().dance_types
 t = state.tables()
 tracks = t["tracks"].sort_values("track_id")
 st.title("Annotate")
@@ -63,7 +64,7 @@ grid_note = "" if tg is None else f"{tg.which} grid, {len(grid)} beats, {grid.te
 
 if dance == NEW:
     st.query_params.pop("dance", None)
-    st.subheader(f"New {DANCE_TYPES[dance_type]} dance on {track_id}")
+    st.subheader(f"New {known_dance_types(declared).get(dance_type, dance_type)} dance on {track_id}")
     if grid is None:
         st.warning("This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat.")
         st.stop()
@@ -100,7 +101,7 @@ specs = e.history.present
 budget = sum(s.n_beats for s in specs)
 
 if grid is None:
-    bpb = DEFAULT_BEATS_PER_BAR.get(dance_type, 4)
+    bpb = beats_per_bar_by_type(declared).get(dance_type, 4)
     grid = state.implied_grid(float(row["start_s"]), None if pd.isna(row["end_s"]) else float(row["end_s"]),
                               sum(s.n_beats for s in saved_specs), duration_s or float(row["end_s"] or 0) + 10, bpb)
     if grid is not None:

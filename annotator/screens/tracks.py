@@ -3,12 +3,13 @@
 import streamlit as st
 
 from annotator import state
-from dataset.records import DANCE_TYPES
+from dataset.records import known_dance_types
 from dataset.store import DatasetError
 from dataset.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()
+dance_types = known_dance_types(m.dance_types)  # the release's and the dataset's declared ones
 st.title("Tracks")
 st.caption(f"Dataset {ds.root} - revision {m.revision} - {m.message}")
 overview = state.track_overview()
@@ -21,7 +22,7 @@ else:
     c3.metric("Approved tracks", int((overview["status"] == "approved").sum()))
     c4.metric("Tracks with errors", int((overview["errors"] > 0).sum()))
     kinds = st.multiselect("Dance type", sorted(overview["type"].unique()), default=sorted(overview["type"].unique()),
-                           format_func=lambda k: f"{k} ({DANCE_TYPES.get(k, k)})", key="tracks_types")
+                           format_func=lambda k: f"{k} ({dance_types.get(k, k)})", key="tracks_types")
     shown = overview[overview["type"].isin(kinds)].copy()
     badge = {"none": "⚪ none", "draft": "🟡 draft", "submitted": "🔵 submitted", "approved": "🟢 approved"}
     shown["status"] = shown["status"].map(badge)
@@ -42,7 +43,7 @@ st.subheader("Add music")
 with st.form("add_track", clear_on_submit=True):
     up = st.file_uploader("Audio file (MP3, WAV, FLAC, OGG)", type=["mp3", "wav", "flac", "ogg"], max_upload_size=MAX_AUDIO_BYTES // 2**20)
     c1, c2 = st.columns(2)
-    dtype = c1.selectbox("Dance type", list(DANCE_TYPES), format_func=lambda k: f"{k} ({DANCE_TYPES[k]})")
+    dtype = c1.selectbox("Dance type", list(dance_types), format_func=lambda k: f"{k} ({dance_types[k]})")
     title = c2.text_input("Title (optional)")
     go = st.form_submit_button("Add and extract features", type="primary")
 if go:

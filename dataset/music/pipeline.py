@@ -42,7 +42,7 @@ from dataset.music.extract import (
     ACT_FPS, CHROMA_FPS, MIN_AUDIO_S, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
 )
 from dataset.music.grid import BeatGrid
-from dataset.records import DANCE_TYPES, Beat, FeatureFile
+from dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
 from dataset.schema import frame_from_records
 from dataset.store import ConflictError, Dataset, DatasetError, utc_now
 
@@ -57,6 +57,11 @@ MIN_DANCES = 3
 PITCH_CLASSES = ("C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B")
 
 
+def beats_per_bar_by_type(declared: tuple[DanceType, ...] = ()) -> dict[str, int]:
+    """Beats per bar of every dance type a dataset may use: the release's defaults, then its declared types'."""
+    return {**DEFAULT_BEATS_PER_BAR, **{d.code: d.beats_per_bar for d in declared}}
+
+
 @dataclass(frozen=True)
 class TempoRange:
     min_bpm: float
@@ -67,9 +72,15 @@ class TempoRange:
 def tempo_ranges(ds: Dataset, overrides: dict[str, tuple[float, float]] | None = None) -> dict[str, TempoRange]:
     """Tempo range per dance type: the median tempo the expert annotations imply, x0.7 to x1.3.
 
-    ``overrides`` (dance type -> (min, max) bpm) win; types with fewer than
-    MIN_DANCES annotated dances use FALLBACK_TEMPO_BPM.
+    ``overrides`` (dance type -> (min, max) bpm) win; a type the manifest declares uses its
+    declared range (the dataset's own statement of its music); release types with fewer than
+    MIN_DANCES annotated dances use FALLBACK_TEMPO_BPM. Raises DatasetError for an override of
+    a type the dataset does not know.
     """
+    declared = {d.code: d for d in ds.manifest().dance_types}
+    unknown = sorted(set(overrides or {}) - set(known_dance_types(declared.values())))
+    if unknown:
+        raise DatasetError(f"{ds.root}: --tempo names unknown dance types {unknown}; known: {list(known_dance_types(declared.values()))}")
     t = ds.read_tables(["choreographies", "steps"])
     ch = latest(t["choreographies"])
     cur = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
@@ -91,6 +102,9 @@ def tempo_ranges(ds: Dataset, overrides: dict[str, tuple[float, float]] | None =
         else:
             lo, hi = FALLBACK_TEMPO_BPM[dt]
             out[dt] = TempoRange(lo, hi, "default (too few annotated dances)")
+    for code, d in declared.items():
+        lo, hi = (overrides or {}).get(code, (d.min_bpm, d.max_bpm))
+        out[code] = TempoRange(float(lo), float(hi), "given" if code in (overrides or {}) else "declared in the manifest")
     return out
 
 
@@ -317,7 +331,16 @@ def run_features(
             raise DatasetError(f"{ds.root}: no tracks {unknown}; known: {sorted(tracks['track_id'])[:10]}...")
         tracks = tracks[tracks["track_id"].isin(track_ids)]
     ranges = tempo_ranges(ds, tempo)
-    bpb = {**DEFAULT_BEATS_PER_BAR, **(beats_per_bar or {})}
+    bpb = beats_per_bar_by_type(ds.manifest().dance_types)
+    unknown = sorted(set(beats_per_bar or {}) - set(bpb))
+    if unknown:
+        raise DatasetError(f"{ds.root}: --beats-per-bar names unknown dance types {unknown}; known: {list(bpb)}")
+    bpb |= beats_per_bar or {}
+    undeclared = tracks[~tracks["dance_type"].isin(list(ranges))]
+    if len(undeclared):
+        r = undeclared.iloc[0]
+        raise DatasetError(f"{ds.root}: track {r['track_id']} has dance type {r['dance_type']!r}, which the manifest does not declare "
+                           f"(nothing computed); declare it: choreo dance-type add {ds.root} {r['dance_type']} --name NAME --beats-per-bar N --tempo MIN:MAX")
     act_key = settings_key(activation_settings())
     have = {(r.audio_sha256, r.kind, r.settings_key): r.path for r in tables["features"].itertuples()}
     jobs, cached, skipped = [], [], []
@@ -445,7 +468,8 @@ def _sync_detected_grid(ds: Dataset, track_id: str, trk_rel: str, beats_per_bar:
 # -- grids for the annotator and the CLI -------------------------------------------
 
 
-def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: str, root) -> tuple[str, BeatGrid]:
+def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: str, root,
+             declared: tuple[DanceType, ...] = ()) -> tuple[str, BeatGrid]:
     hit = tracks[tracks["track_id"] == track_id]
     if hit.empty:
         raise DatasetError(f"{root}: no track '{track_id}'")
@@ -456,7 +480,7 @@ def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: st
         rows = mine[mine["grid"] == g].sort_values("beat_index")
         if len(rows):
             pos = rows["beat_in_bar"].fillna(0).to_numpy(np.int64)
-            bpb = int(pos.max()) if pos.max() > 0 else DEFAULT_BEATS_PER_BAR[str(tr["dance_type"])]
+            bpb = int(pos.max()) if pos.max() > 0 else beats_per_bar_by_type(declared).get(str(tr["dance_type"]), 4)
             try:
                 return g, BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
             except ValueError as exc:
@@ -467,7 +491,7 @@ def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: st
 def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
     """A track's grid: ``corrected`` if it exists (for ``auto``), else ``detected``."""
     t = ds.read_tables(["tracks", "beats"])
-    return _grid_of(t["tracks"], t["beats"], track_id, which, ds.root)
+    return _grid_of(t["tracks"], t["beats"], track_id, which, ds.root, ds.manifest().dance_types)
 
 
 def correct_grid(ds: Dataset, track_id: str, correction: Callable[[BeatGrid], BeatGrid], what: str) -> tuple[str, BeatGrid, BeatGrid]:
@@ -478,7 +502,7 @@ def correct_grid(ds: Dataset, track_id: str, correction: Callable[[BeatGrid], Be
     Returns (which grid was corrected, the grid before, the grid after).
     """
     with ds.transaction(f"{what} on the grid of {track_id}") as txn:
-        which, cur = _grid_of(txn.read("tracks"), txn.read("beats"), track_id, "auto", ds.root)
+        which, cur = _grid_of(txn.read("tracks"), txn.read("beats"), track_id, "auto", ds.root, txn.base.dance_types)
         new = correction(cur)
         txn.write("beats", _replace_grid(txn.read("beats"), track_id, "corrected", new))
     return which, cur, new

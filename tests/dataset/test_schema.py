@@ -57,7 +57,7 @@ def test_columnwise_check_agrees_with_jsonschema(rows):
 @pytest.mark.parametrize(
     "column, value, code",
     [
-        ("dance_type", "X", "schema.enum"),
+        ("dance_type", "hip hop", "schema.pattern"),  # the form; whether it is declared is a validator check
         ("path", "../../etc/passwd", "schema.pattern"),
         ("path", "/etc/passwd", "schema.pattern"),
         ("path", "C:\\music\\a.mp3", "schema.pattern"),

@@ -27,8 +27,8 @@ def test_invalid_write_is_refused_and_nothing_written(demo):
     before = demo.manifest()
     files = sorted(p.name for p in (demo.root / "tables").iterdir())
     tracks = demo.read("tracks")
-    tracks.loc[0, "dance_type"] = "Q"
-    with pytest.raises(InvalidTableError, match="dance_type.*must be one of"):
+    tracks.loc[0, "dance_type"] = "hip hop"  # not a dance type code at all (declared or not is the validator's question)
+    with pytest.raises(InvalidTableError, match="dance_type.*must match"):
         with demo.transaction("bad") as txn:
             txn.write("tracks", tracks)
     assert demo.manifest().to_json() == before.to_json()

@@ -11,6 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from dataset.records import DanceType
 from dataset.store import Dataset, sha256_file
 from dataset.validate import CODES, validate
 
@@ -127,7 +128,7 @@ def no_motion(ds):
 CASES = {
     "manifest.checksum": manifest_field("steps", "sha256", "0" * 64),
     "manifest.rows": manifest_field("steps", "rows", 3),
-    "schema.enum": lambda ds: force_table(ds, "tracks", ds.read("tracks").assign(dance_type="X")),
+    "schema.enum": lambda ds: force_table(ds, "choreographies", ds.read("choreographies").assign(status="finished")),
     "schema.column_missing": lambda ds: force_table(ds, "steps", ds.read("steps").drop(columns=["n_beats"])),
     "schema.type": lambda ds: force_table(ds, "steps", ds.read("steps").astype({"n_beats": "string"})),
     "key.duplicate": add_rows("caus"),
@@ -138,6 +139,7 @@ CASES = {
     "empty.cell": set_cell("clips", "n_beats", None, cau="W-1-1"),
     "ref.track": set_cell("choreographies", "track_id", "nope", choreography_id="DEMO_W_1"),
     "ref.dance_type": set_cell("choreographies", "dance_type", "C", choreography_id="DEMO_W_1"),
+    "ref.dance_type_unknown": set_cell("tracks", "dance_type", "gBR", track_id="demo-waltz"),  # declared nowhere
     "ref.no_steps": lambda ds: edit(ds, "steps", lambda df: df[df["choreography_id"] != "DEMO_C_1"]),
     "ref.steps_orphan": add_rows("steps", choreography_id="GHOST"),
     "ref.cau": set_cell("steps", "cau", "W-99-1", choreography_id="DEMO_W_1", position=4),
@@ -206,3 +208,17 @@ def test_code(demo, code):
     assert f.key and f.table and f.message
     assert report.exit_code(strict=True) == (1 if any(x.severity in ("error", "warning") for x in report.findings) else 0)
     assert report.exit_code() == (1 if any(x.severity == "error" for x in report.findings) else 0)
+
+
+def test_a_declared_dance_type_is_no_finding(demo):
+    """The same code as the ref.dance_type_unknown case, declared in the manifest: clean again."""
+    CASES["ref.dance_type_unknown"](demo)
+    hits = [f for f in validate(demo).findings if f.code == "ref.dance_type_unknown"]
+    assert [(f.table, f.key) for f in hits] == [("tracks", "demo-waltz")] and "'gBR'" in hits[0].message
+    assert "choreo dance-type add" in hits[0].fix
+    demo.declare_dance_type(DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=80.0, max_bpm=130.0))
+    edit(demo, "choreographies", lambda df: df.assign(dance_type=np.where(df["track_id"] == "demo-waltz", "gBR", df["dance_type"])))
+    codes = {f.code for f in validate(demo).findings}
+    assert "ref.dance_type_unknown" not in codes and "ref.dance_type" not in codes
+    # the waltz CAUs of the dance now belong to another type than the dance: the type check still works
+    assert "ref.cau_type" in codes
