@@ -71,12 +71,13 @@ def person_box() -> tuple[str, bool]:
     if "_who" not in ss:
         ss["_who"] = qp.get("annotator", "").strip()
         ss["_autosave"] = qp.get("autosave", "on") != "off"
-    # Seeded from the tab's copy whenever Streamlit has dropped the widgets' own state.
-    ss.setdefault("annotator", ss["_who"])
-    ss.setdefault("autosave", ss["_autosave"])
+    # A new widget starts from the tab's copy as its default value (sent with the widget itself, so the
+    # field cannot show empty while the app saves under the name); an existing one keeps its own state.
+    name_default = {} if "annotator" in ss else {"value": ss["_who"]}
+    auto_default = {} if "autosave" in ss else {"value": ss["_autosave"]}
     name = st.sidebar.text_input("Your name", key="annotator", help="Recorded on every revision you save",
-                                 placeholder="e.g. Ana Ruiz").strip()
-    auto = st.sidebar.toggle("Autosave every edit", key="autosave",
+                                 placeholder="e.g. Ana Ruiz", **name_default).strip()
+    auto = st.sidebar.toggle("Autosave every edit", key="autosave", **auto_default,
                              help="Each edit is saved at once as a draft revision (a burst of edits within a minute is one "
                                   "revision), so closing the tab loses nothing")
     ss["_who"], ss["_autosave"] = name, bool(auto)
