@@ -7,6 +7,12 @@ import shutil
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Hypothesis checks properties, not speed (benchmarks/ measures that): no per-example deadline, which
+# a loaded CI machine would otherwise turn into failures that say nothing about the code.
+settings.register_profile("toolkit", deadline=None)
+settings.load_profile("toolkit")
 
 from dataset.demo import build_demo
 from dataset.store import Dataset
