@@ -100,8 +100,11 @@ class Cluster:
         import dask
         from distributed import Client, LocalCluster
 
-        dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
+        # a k-fold's tasks each carry the corpus on purpose (see _submit): no warning about large graphs
+        dask.config.set({"distributed.admin.large-graph-warning-threshold": "1GB"})
         if self.spec.address is None:
+            # the scheduler's setting; a scheduler started elsewhere has its own (Dask's default is also 3)
+            dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
             self._local = LocalCluster(n_workers=self.spec.local_workers, threads_per_worker=1, processes=True,
@@ -142,14 +145,15 @@ class Cluster:
         if self.client is None:
             raise RuntimeError("the cluster is not connected; use it as a context manager")
         run = uuid.uuid4().hex[:8]
-        # Sent once to every worker and shared by the tasks (a partial can carry a whole corpus, tens of MB);
-        # on every worker, so that where it lies does not decide where the tasks run.
-        shared_fn = self.client.scatter(fn, hash=False, broadcast=True)
+        # Each task carries fn (a partial may hold a corpus of tens of MB) rather than sharing one scattered
+        # copy: scattered data dies with the workers holding it, a task's own spec can always be run again.
         futures = []
         for i, item in enumerate(items):
-            label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else str(i)
+            # never a bare number: with keys like "0-..." (the local workers are named 0, 1, ...) the local
+            # cluster was seen closing its nannies after a worker died, and the job waited for ever
+            label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else "task"
             # earlier items first: callers order their work (longest tracks first balances the load)
-            futures.append(self.client.submit(_on_worker, shared_fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
+            futures.append(self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
         return futures
 
     def map_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None) -> Iterator[TaskOutcome]:
@@ -165,7 +169,7 @@ class Cluster:
                 try:
                     worker, value, exc = f.result()
                 except KilledWorker as killed:
-                    yield TaskOutcome(i, None, f"{ALLOWED_FAILURES + 1} workers died while running it", _address(killed.last_worker))
+                    yield TaskOutcome(i, None, f"{killed.allowed_failures + 1} workers died while running it", _address(killed.last_worker))
                 else:  # an exception inside the task fails that item only; the others go on
                     yield TaskOutcome(i, value, _message(exc), worker)
                 f.release()
@@ -185,7 +189,7 @@ class Cluster:
                 try:
                     worker, value, exc = f.result()
                 except KilledWorker as killed:
-                    raise ClusterError(f"{f.key}: {ALLOWED_FAILURES + 1} workers died while running it, the last "
+                    raise ClusterError(f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "
                                        f"{_address(killed.last_worker)}; see the workers' logs") from None
                 if exc is not None:
                     raise exc

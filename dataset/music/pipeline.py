@@ -284,7 +284,7 @@ class FeaturesSummary:
                            "duration_s": float(r.duration_s) if r.ok else None, "wall_s": float(r.wall_s),
                            "n_beats": None if beats is None else int(len(beats)),
                            "tempo_bpm": None if beats is None or len(beats) < 2 else 60.0 / float(np.median(np.diff(beats))),
-                           "error": None if r.ok else r.error, "warnings": list(r.warnings)})
+                           "error": None if r.ok else r.error, "warnings": list(r.warnings), "worker": r.worker or None})
         return {"tempo_ranges": {k: {"min_bpm": v.min_bpm, "max_bpm": v.max_bpm, "source": v.source} for k, v in self.ranges.items()},
                 "tracks": tracks, "cached": list(self.cached), "without_audio": list(self.skipped), "wall_s": self.wall_s}
 

@@ -149,3 +149,18 @@ def test_parse_cluster(spec, address, n):
     assert (got.address, got.local_workers) == (address, n)
     with pytest.raises(ClusterError, match="local:N"):
         parse_cluster("local:x")
+
+
+def _dies_on_poison(item: str) -> str:
+    if item == "poison":
+        os._exit(1)  # the worker process dies, as one killed by the OOM killer would
+    return item.upper()
+
+
+def test_a_task_that_kills_every_worker_fails_alone():
+    with Cluster("local:2") as cluster:
+        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison, ["a", "poison", "b"])}
+        assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
+        assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
+        assert outs[1].worker.startswith("tcp://")
+        assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]  # the nannies brought workers back
