@@ -106,7 +106,7 @@ def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[s
         "## Protocol",
         "",
         f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, seed {a.seed} "
-        f"(assignment in `{a.work}/folds.json`). Each fold trains on the other folds (validation tracks for early stopping and the "
+        f"(assignment in `{a.work}/crossval/folds.json`). Each fold trains on the other folds (validation tracks for early stopping and the "
         "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and the n-gram). "
         "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding.",
         "",
