@@ -117,6 +117,9 @@ class Cluster:
             raise ClusterError(f"--cluster {self.spec}: no Dask scheduler answered within {self.connect_timeout_s:g} s ({exc}). "
                                "Start one with 'dask scheduler' and workers with 'dask worker ADDRESS', "
                                "or use --cluster local:N for a cluster on this machine") from None
+        except Exception as exc:  # a server that is not a scheduler (a web proxy, say) answers with bytes Dask cannot read
+            raise ClusterError(f"--cluster {self.spec}: something answered there, but not a Dask scheduler "
+                               f"({type(exc).__name__}: {str(exc)[:120]}); check the address and port (a scheduler's is usually 8786)") from None
         if not self.workers:
             try:
                 self.client.wait_for_workers(1, timeout=self.connect_timeout_s)

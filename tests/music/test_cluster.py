@@ -164,3 +164,26 @@ def test_a_task_that_kills_every_worker_fails_alone():
         assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
         assert outs[1].worker.startswith("tcp://")
         assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]  # the nannies brought workers back
+
+
+def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
+    """A web server (or proxy) on the port answers HTTP, which Dask would read as a frame length of exabytes."""
+    import socket
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = srv.getsockname()[1]
+
+    def answer():
+        conn, _ = srv.accept()
+        conn.recv(1024)
+        conn.sendall(b"HTTP/1.1 400 Bad Request\r\nconnection: close\r\ncontent-length: 0\r\n\r\n")
+        time.sleep(1)
+        conn.close()
+
+    threading.Thread(target=answer, daemon=True).start()
+    try:
+        assert main(["features", str(demo.root), "--cluster", f"tcp://127.0.0.1:{port}"]) == 2
+    finally:
+        srv.close()
+    err = capsys.readouterr().err
+    assert "but not a Dask scheduler" in err and "Traceback" not in err
