@@ -105,6 +105,11 @@ def test_batch_predict_on_a_cluster_equals_local(waltz_run, music_folder, cluste
             assert a.prediction.steps and a.prediction.start_beat == b.prediction.start_beat
     bad = far[2]
     assert not bad.ok and "not a readable audio file" in bad.error and bad.worker.startswith("tcp://")
+    # the music by fsspec URL: the same dance; a URL that leads nowhere fails that file, naming the URL
+    by_url, gone = predict_many(waltz_run, [f"file://{files[1]}", f"file://{music_folder}/gone.wav"], "W", cluster=cluster,
+                                 start_s=3.0, end_s=30.0)
+    assert by_url.ok and by_url.prediction.steps == local[1].prediction.steps
+    assert not gone.ok and gone.error.startswith(f"file://{music_folder}/gone.wav: cannot be read here")
 
 
 def test_predict_command_over_a_folder(waltz_run, music_folder, tmp_path, capsys):
