@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 from dataset.store import DatasetError
@@ -68,6 +70,11 @@ def cmd_runs(a: argparse.Namespace) -> int:
     ds = Dataset.open(a.ds)
     runs = find_runs(ds, [Path(p) for p in a.search])
     man = ds.manifest()
+    if a.format == "json":
+        print(json.dumps([{"run": str(path), "model": run.train_config.model, "dataset_revision": run.dataset_revision,
+                           "current": run.manifest_checksum == man.checksum, "dances": len(run.trained_on), "heldout_tracks": run.split.test,
+                           "scores": run.scores} for path, run in runs], indent=1))
+        return 0
     if not runs:
         print(f"no run under {', '.join(a.search)} was trained on {ds.root}")
         return 0
@@ -99,6 +106,10 @@ def cmd_crossval(a: argparse.Namespace) -> int:
             res = crossval(ds, variants, map_folds=fold_mapper(cluster), **opts)
     else:
         res = crossval(ds, variants, **opts)
+    if a.format == "json":
+        rows = [{"model": r.variant, "fold": r.fold, "bounds": r.mode, **r.metrics} for r in res.results]
+        print(json.dumps({"signature": res.signature, "folds": res.folds, "results": rows, "per_type": res.per_type}, indent=1))
+        return 0
     print(crossval_table(res, [v.name for v in variants]))
     print(f"folds, runs, generated dances and results.json written to {a.output}")
     return 0
@@ -115,6 +126,10 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
         if not a.runs:
             raise DatasetError("give one or more RUN directories, or --predictions DIR")
         rows, sig = evaluate_runs(ds, [Path(r) for r in a.runs], method=a.method, seed=a.seed, mode=a.mode)
+    if a.format == "json":
+        print(json.dumps({"signature": sig, "bounds": None if a.predictions else a.mode, "method": None if a.predictions else a.method,
+                          "rows": [asdict(r) for r in rows]}, indent=1))
+        return 0
     print(format_table(rows))
     print(f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded; with waits: a NIL per grid beat before the start, steps only: NILs removed; "
           f"generation: {a.method + ', ' + a.mode if not a.predictions else 'given'}")
@@ -210,6 +225,7 @@ def register(sub) -> None:
     s = sub.add_parser("runs", help="list the runs trained on a dataset, with their held-out scores")
     s.add_argument("ds")
     s.add_argument("--search", nargs="+", default=["."], help="directories searched for runs (default: the current one)")
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_runs)
 
     s = sub.add_parser("evaluate", help="score models")
@@ -217,6 +233,7 @@ def register(sub) -> None:
     s = esub.add_parser("cau", help="BLEU-1..4 of CAU sequences on the runs' held-out tracks")
     s.add_argument("items", nargs="+", metavar="RUN... DS", help="run directories, then the dataset")
     s.add_argument("--predictions", help="score ChoreoNet-format JSON predictions in this directory instead of runs")
+    s.add_argument("--format", choices=("text", "json"), default="text")
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
     s.add_argument("--mode", choices=("free", "span", "steps"), default="free",
                    help="free: the model chooses start and end; span: the expert's span is given; steps: the expert's number of steps")
@@ -250,6 +267,7 @@ def register(sub) -> None:
     s.add_argument("--epochs", type=int, default=100)
     s.add_argument("--patience", type=int, default=12)
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--format", choices=("text", "json"), default="text", help="json: every fold's scores and the per-type scores")
     s.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
                    "the workers read the dataset at its path (a shared filesystem)")
     s.set_defaults(func=cmd_crossval)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -203,6 +204,10 @@ def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
         assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds, "--mode", mode]) == 0
         out = capsys.readouterr().out
         assert "| choreonet | 1 | 1 |" in out and "| ngram | 1 | 1 |" in out and "tok:none" in out and "steps only" in out
+    assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds, "--format", "json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "tok:none" in data["signature"] and {r["model"] for r in data["rows"]} == {"choreonet", "ngram"}
+    assert all(set(r["bleu_steps"]) == {"1", "2", "3", "4"} and "length_ratio" in r["other"] for r in data["rows"])
     audio = next((featured.root / "audio").iterdir())
     assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "T"]) == 2
     assert "trained on dance types" in capsys.readouterr().err

@@ -43,3 +43,6 @@ def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, caps
     assert main(["crossval", "cau", str(release_grids.root), "-o", str(tmp_path / "cli"), "--models", "ngram", "--folds", "3"]) == 0
     out = capsys.readouterr().out
     assert out.count("| ngram |") == 3 and (tmp_path / "cli" / "results.json").exists()
+    assert main(["crossval", "cau", str(release_grids.root), "-o", str(tmp_path / "cli2"), "--models", "ngram", "--folds", "3", "--format", "json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["results"]) == 9 and {r["bounds"] for r in data["results"]} == {"free", "span", "steps"} and "W" in data["per_type"]["ngram"]["steps"]

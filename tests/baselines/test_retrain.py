@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -90,6 +91,9 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
     assert main(["runs", str(ds.root), "--search", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert str(tmp_path / "old") in out and str(tmp_path / "new") in out and "(current)" in out
+    assert main(["runs", str(ds.root), "--search", str(tmp_path), "--format", "json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert {r["run"] for r in listed} == {str(tmp_path / "old"), str(tmp_path / "new")} and all(r["heldout_tracks"] == held for r in listed)
 
 
 def _shuffle_labels(ds: Dataset, keep_tracks: set[str], seed: int = 0) -> None:
