@@ -21,8 +21,9 @@ from __future__ import annotations
 import logging
 import re
 import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any
 
 from dataset.store import DatasetError
 
@@ -92,10 +93,10 @@ class Cluster:
         self.client = None
         self._local = None
 
-    def __enter__(self) -> "Cluster":
+    def __enter__(self) -> Cluster:
         return self.connect()
 
-    def connect(self) -> "Cluster":
+    def connect(self) -> Cluster:
         """Start the local cluster or connect to the scheduler (raises ClusterError when none answers)."""
         import dask
         from distributed import Client, LocalCluster
@@ -190,7 +191,7 @@ class Cluster:
         try:
             for f in futures:
                 try:
-                    worker, value, exc = f.result()
+                    _, value, exc = f.result()
                 except KilledWorker as killed:
                     raise ClusterError(f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "
                                        f"{_address(killed.last_worker)}; see the workers' logs") from None

@@ -11,10 +11,11 @@ it failed on, and the others go on.
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path, PurePosixPath
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
@@ -82,7 +83,7 @@ def _predict_one(run_dir: Path, dance_type: str, options: dict, music: str) -> P
             raise DatasetError(str(exc).replace(str(local), music)) from None
 
 
-def predict_many(run_dir: Path, music: list[str], dance_type: str, cluster: "Cluster | None" = None, show_progress: bool = False,
+def predict_many(run_dir: Path, music: list[str], dance_type: str, cluster: Cluster | None = None, show_progress: bool = False,
                  on_outcome: Callable[[FileOutcome], None] | None = None, **options) -> list[FileOutcome]:
     """Predict for every file (``options`` as :func:`predict_file` takes them, less ``into``); outcomes in the files' order."""
     if cluster is not None and options.get("into"):

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Iterator
+from typing import TYPE_CHECKING
 
 from baselines.cau.data import Dance
+from baselines.cau.protocol import MapFolds
 from baselines.cau.train import RUN_FILE, WEIGHTS_FILE, Run, TrainConfig, load_run, save_run
 
 if TYPE_CHECKING:
@@ -47,7 +49,7 @@ def _train_packed(fn: Callable[[TrainConfig], tuple[Run, list[Dance]]], tc: Trai
     return pack_run(run), test
 
 
-def fold_mapper(cluster: "Cluster") -> Callable[[Callable[[TrainConfig], tuple[Run, list[Dance]]], list[TrainConfig]], Iterator[tuple[Run, list[Dance]]]]:
+def fold_mapper(cluster: Cluster) -> MapFolds:
     """A ``map_folds`` that trains the given folds on ``cluster``'s workers; (run, held-out dances) in fold order."""
     def map_folds(fn, configs):
         configs = list(configs)

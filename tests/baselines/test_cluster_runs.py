@@ -57,7 +57,7 @@ def test_crossval_on_a_cluster_equals_the_sequential_loop(featured, cluster, tmp
 
 
 def test_a_run_travels_as_its_files(featured):
-    run, test = train(featured, TrainConfig(model="choreonet", epochs=2, n_test=1))
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=2, n_test=1))
     back = unpack_run(pack_run(run))
     assert back.history == run.history and back.best_epoch == run.best_epoch and back.lm_weight == run.lm_weight
     assert all((back.model.state_dict()[k] == v).all() for k, v in run.model.state_dict().items())
