@@ -113,7 +113,7 @@ def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", h
         sys.executable, "-m", "streamlit", "run", str(app),
         "--server.address", address, "--server.port", str(port),
         "--server.headless", "true" if headless else "false",
-        "--browser.gatherUsageStats", "false", "--client.toolbarMode", "minimal",
+        "--browser.gatherUsageStats", "false", "--server.showEmailPrompt", "false", "--client.toolbarMode", "minimal",
         "--", str(ds.root),
     ]
     rc, signum = run_server(cmd)
