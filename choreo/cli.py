@@ -193,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_exchange.register(sub)
     from choreo import cli_dance_types
     cli_dance_types.register(sub)
+    from choreo import cli_motion
+    cli_motion.register(sub)
     return p
 
 

@@ -1,0 +1,23 @@
+"""Music to dance motion: ChoreoNet's second stage.
+
+A CAU sequence on a beat grid becomes continuous skeleton motion; transitions
+between clips are filled by linear blending (the baseline) or the paper's
+spatial-temporal inpainting model. Modules, by layer:
+
+``rotations``   slerp and geodesic distance on unit quaternions (scipy ``Rotation``).
+``clips``       each CAU's clip as joint rotations and root, with its beats (reads a dataset).
+``sequence``    steps on the music's beats -> one motion: time-warp, root continuation, holds.
+``blending``    the linear-blending transition model and its config.
+``inpainting``  the spatial-temporal inpainting model (config dataclass, modules).
+``train``       training windows from solved recordings, training, saved runs.
+``metrics``     geodesic distance, beat alignment, foot sliding, velocity jumps (pure).
+``export``      continuous BVH angles and the HTML player page (pure: return data).
+``io``          the only module here that writes files.
+``synthesize``  music -> CAU sequence -> motion -> files (``choreo synthesize``).
+
+Conventions: quaternions are scipy's scalar-last ``(x, y, z, w)``; motion
+arrays are ``(n_frames, n_joints, 4)`` local joint rotations and
+``(n_frames, 3)`` root positions in the lab frame [mm], z up, as in
+:mod:`dataset.mocap.skeleton`. Frame ``k`` of a dance sits at ``start_s + k / fps``
+on the music's clock.
+"""

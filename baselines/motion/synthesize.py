@@ -1,0 +1,100 @@
+"""Music -> CAU sequence -> dance motion -> files: what ``choreo synthesize`` does.
+
+1. features and CAU prediction of a trained run (:func:`baselines.cau.predict.predict_file`);
+2. the steps laid on the music's beats and turned into motion from the dataset's
+   clips (:mod:`baselines.motion.sequence`), at the clips' frame rate;
+3. transitions at the junctions: the inpainting run given with ``motion_run``,
+   else linear blending over ``blend_frames``;
+4. resampled to ``fps`` and written: the sequence (release JSON), BVH with
+   continuous angles, C3D of the joint centres, the HTML player.
+
+Problems that leave part of the dance without motion (CAUs without a clip, a
+skeleton that could not be solved, a motion run of another skeleton) do not
+stop it: the pose is held there and ``notes`` names them. Problems that leave
+nothing to make raise a :class:`~baselines.motion.clips.MotionError` or a
+:class:`~dataset.store.DatasetError` (exit code 2).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
+from baselines.motion.clips import MotionError, load_clip_library
+from baselines.motion.export import dance_bvh, player_html, release_dance
+from baselines.motion.metrics import BeatAlignment, VelocityJumps, beat_alignment, foot_sliding_mm_s, velocity_jumps
+from baselines.motion.sequence import DanceMotion, assemble, resample, step_timings
+from dataset.store import Dataset, DatasetError
+
+
+@dataclass
+class Synthesis:
+    dance: DanceMotion
+    steps: list[tuple[str, int]]
+    paths: dict[str, Path]
+    transition: str  # what filled the junctions
+    notes: list[str] = field(default_factory=list)
+    features_s: float = 0.0
+    motion_s: float = 0.0
+    beat_alignment: BeatAlignment | None = None
+    foot_sliding_mm_s: float = 0.0
+    velocity_jumps: VelocityJumps | None = None
+
+
+def _transition(motion_run: Path | None, joints: tuple[str, ...], blend_frames: int, notes: list[str]):
+    if motion_run is None:
+        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
+    from baselines.motion.train import load_motion_run
+
+    run = load_motion_run(Path(motion_run))
+    if tuple(run.joints) != tuple(joints):
+        notes.append(f"{motion_run}: the motion run was trained on another skeleton layout ({len(run.joints)} joints "
+                     f"{list(run.joints[:4])}...) than the clips ({len(joints)} joints {list(joints[:4])}...); "
+                     f"the junctions are blended linearly over {blend_frames} frames instead")
+        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
+    return run.transition(), f"inpainting run {motion_run}"
+
+
+def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_run: Path | None = None, ds_path: Path | None = None,
+               fps: float = 30.0, blend_frames: int = 32, method: str = "greedy", seed: int = 0) -> Synthesis:
+    """Make and write a dance for ``music`` (see the module docstring)."""
+    from baselines.cau.predict import predict_file
+    from baselines.cau.train import load_run
+    from baselines.motion.io import read_music_bytes, write_synthesis
+
+    if not fps > 0:
+        raise MotionError(f"output frame rate must be positive, got {fps}")
+    audio, mime = read_music_bytes(Path(music))  # before minutes of work: a page needs the music
+    run = load_run(Path(cau_run))
+    ds_root = Path(ds_path) if ds_path is not None else Path(run.dataset_path) if run.dataset_path else None
+    if ds_root is None or not (ds_root / "dataset.json").is_file():
+        raise DatasetError(f"{cau_run}: the clips come from a dataset; the run names {run.dataset_path or 'none'}"
+                           f"{' (absent)' if run.dataset_path else ''}: give one with --ds")
+    ds = Dataset.open(ds_root)
+    t = ds.read_tables(["clips", "c3d_files"])
+    stored = set(t["c3d_files"].loc[t["c3d_files"]["sha256"].notna(), "c3d_id"])
+    if not t["clips"]["c3d_id"].isin(stored).any():  # refused before the minutes of features and prediction
+        raise MotionError(f"{ds.root}: no CAU has a usable clip (no clip of a stored C3D file); add clips with 'choreo mocap clip add'")
+    pred = predict_file(Path(cau_run), Path(music), dance_type, method=method, seed=seed)
+    if not pred.steps:
+        raise MotionError(f"{music}: the CAU model generated no step ({pred.ended_by}); nothing to move")
+    t = time.perf_counter()
+    steps = [(tok, int(n)) for tok, _, n, _ in pred.steps]
+    timings = step_timings(steps, pred.music.grid_s, pred.start_beat)
+    library = load_clip_library(ds, sorted({c for c, _ in steps}))
+    notes: list[str] = []
+    dance = assemble(timings, library)
+    notes += list(dance.notes)
+    model, how = _transition(motion_run, library.joints, blend_frames, notes)
+    dance = resample(apply_transitions(dance, model), fps)
+    centres = dance.joint_centres_mm()
+    sequence = [release_dance(f"SYNTH_{dance_type}_{Path(music).stem}", dance_type, steps, timings[0].start_s, timings[-1].end_s)]
+    page = player_html(f"{Path(music).name}: {dance_type} dance, {len(steps)} steps", audio, mime, dance, [c for c, _ in steps])
+    paths = write_synthesis(Path(out), sequence, dance_bvh(dance), dance.joints, centres, dance.fps, page)
+    res = Synthesis(dance, steps, paths, how, notes, pred.features_s, time.perf_counter() - t)
+    res.beat_alignment = beat_alignment(centres, dance.joints, dance.fps, dance.start_s, pred.music.grid_s)
+    res.foot_sliding_mm_s = foot_sliding_mm_s(centres, dance.joints, dance.fps)
+    res.velocity_jumps = velocity_jumps(centres, dance.fps, dance.junctions)
+    return res

@@ -1,0 +1,301 @@
+"""Music to dance motion: rotations, time warp, root continuation, holds, metrics, BVH, the player page, synthesize."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
+from baselines.motion.clips import ClipLibrary, ClipMotion, MotionError, beat_anchors, load_clip_library
+from baselines.motion.export import continuous_euler, dance_bvh, player_html
+from baselines.motion.metrics import foot_sliding_mm_s, geodesic_per_frame, velocity_jumps
+from baselines.motion.rotations import geodesic_rad, slerp, yaw_rad
+from baselines.motion.sequence import StepTiming, assemble, continue_root, resample, step_timings, warp_frames
+from choreo.cli import main
+
+JOINTS = ("Hips", "Spine", "Head")
+PARENTS = (-1, 0, 1)
+OFFSETS = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 300.0], [0.0, 0.0, 400.0]])
+
+
+def z_quat(angles_rad) -> np.ndarray:
+    return Rotation.from_rotvec(np.outer(np.atleast_1d(angles_rad), [0.0, 0.0, 1.0])).as_quat()
+
+
+def counting_clip(cau: str, n_frames: int, beat_frames, step_mm: float = 0.0, yaw: float = 0.0) -> ClipMotion:
+    """Spine turned about z by 0.01 rad per frame (so the angle tells the frame), the root walking along its heading."""
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n_frames, 3, 1))
+    q[:, 1] = z_quat(0.01 * np.arange(n_frames))
+    q[:, 0] = z_quat(np.full(n_frames, yaw))
+    root = np.zeros((n_frames, 3))
+    root[:, 0] = np.cos(yaw) * step_mm * np.arange(n_frames)
+    root[:, 1] = np.sin(yaw) * step_mm * np.arange(n_frames)
+    root[:, 2] = 900.0
+    return ClipMotion(f"{cau}@x", cau, q, root, 80.0, np.asarray(beat_frames, dtype=float), "even")
+
+
+def library(*clips: ClipMotion, problems=None) -> ClipLibrary:
+    return ClipLibrary({c.cau: c for c in clips}, JOINTS, PARENTS, OFFSETS, 80.0, problems or {})
+
+
+# -- rotations -------------------------------------------------------------------------------
+
+
+def test_slerp_on_known_rotations():
+    a, b = z_quat(0.0)[0], z_quat(np.pi / 2)[0]
+    half = slerp(a, b, 0.5)
+    assert np.isclose(Rotation.from_quat(half).magnitude(), np.pi / 4)
+    assert np.allclose(Rotation.from_quat(half).as_rotvec(), [0, 0, np.pi / 4])
+    assert np.allclose(slerp(a, b, 0.0), a) and np.isclose(geodesic_rad(slerp(a, b, 1.0), b), 0.0, atol=1e-12)
+    # -b is the same rotation: slerp takes the short way whichever sign it gets
+    assert np.isclose(geodesic_rad(slerp(a, -b, 0.5), half), 0.0, atol=1e-12)
+    # against scipy's own Slerp on a generic pair, at many fractions
+    r = Rotation.from_euler("ZXY", [[10, 20, 30], [-70, 50, 100]], degrees=True)
+    t = np.linspace(0, 1, 7)
+    ours = slerp(r[0].as_quat()[None], r[1].as_quat()[None], t[:, None])[:, 0]
+    assert np.allclose(geodesic_rad(ours, Slerp([0, 1], r)(t).as_quat()), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("rotvec, angle", [([0, 0, 0], 0.0), ([np.pi / 2, 0, 0], np.pi / 2), ([0, 0, np.pi], np.pi), ([0, 0.3, 0.4], 0.5)])
+def test_geodesic_distance_on_known_rotations(rotvec, angle):
+    q = Rotation.from_rotvec(rotvec).as_quat()
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    assert np.isclose(geodesic_rad(ident, q), angle)
+    assert np.isclose(geodesic_rad(q, ident), angle) and np.isclose(geodesic_rad(q, -q), 0.0, atol=1e-7)
+
+
+def test_geodesic_per_frame_scores_only_masked_frames_and_checks_input():
+    true = np.tile([0.0, 0.0, 0.0, 1.0], (4, 2, 1))
+    pred = true.copy()
+    pred[1:3, 0] = z_quat([0.2, 0.2])  # joint 0 off by 0.2 rad on frames 1, 2; joint 1 exact
+    mask = np.array([False, True, True, False])
+    assert np.isclose(geodesic_per_frame(pred, true, mask), 0.1)
+    with pytest.raises(ValueError, match="4 axes|the last of 4"):
+        geodesic_per_frame(pred[..., :3], true[..., :3], mask)
+    with pytest.raises(ValueError, match="at least one frame"):
+        geodesic_per_frame(pred, true, np.zeros(4, dtype=bool))
+
+
+# -- sequence to motion ----------------------------------------------------------------------
+
+
+def test_time_warp_puts_the_clips_beats_on_the_music_beats():
+    clip = counting_clip("A", 81, [0, 30, 50])  # uneven beats in the clip
+    beats = np.array([1.0, 1.5, 2.0, 2.5])  # the step's three beats and its end [s]
+    assert np.allclose(warp_frames(clip, beats, beats), [0, 30, 50, 80])
+    # through the whole assembly at 80 fps: the spine's angle reads the clip frame shown at each time
+    d = assemble([StepTiming("A", beats)], library(clip), fps=80.0)
+    spine = Rotation.from_quat(d.local_quat[:, 1]).as_rotvec()[:, 2]
+    for t, frame in ((1.0, 0), (1.5, 30), (2.0, 50)):
+        k = int(round((t - d.start_s) * 80))
+        assert np.isclose(spine[k], 0.01 * frame, atol=1e-9), (t, spine[k])
+    # halfway between beats 1 and 2 (1.75 s) the clip is halfway between its frames 30 and 50
+    assert np.isclose(spine[int(round(0.75 * 80))], 0.40, atol=1e-9)
+
+
+def test_beat_anchors_take_reliable_kinematic_beats_else_even():
+    anchors, src = beat_anchors(80, 4, np.array([1.0, 22.0, 39.0, 64.0]), 80.0, tolerance_s=0.1)
+    assert np.allclose(anchors, [1, 22, 39, 64]) and src == "kinematic"
+    # 21 is 1 frame from beat 1's even frame 20: taken; 70 is 10 frames from 60, beyond 0.1 s = 8 frames: not
+    anchors, src = beat_anchors(80, 4, np.array([21.0, 70.0]), 80.0, tolerance_s=0.1)
+    assert np.allclose(anchors, [0, 21, 40, 60]) and src == "mixed"
+    anchors, src = beat_anchors(80, 2, np.zeros(0), 80.0)
+    assert np.allclose(anchors, [0, 40]) and src == "even"
+
+
+def test_root_continuation_keeps_position_and_heading():
+    root = np.array([[500.0, 200.0, 900.0], [500.0, 210.0, 905.0]])  # walking along +y (heading 90 degrees)
+    quat = z_quat([np.pi / 2, np.pi / 2])
+    pos, q, turn = continue_root(root, quat, np.array([0.0, 0.0]), 0.0)
+    assert np.isclose(turn, -np.pi / 2)
+    assert np.allclose(pos[0], [0, 0, 900]) and np.allclose(pos[1], [10, 0, 905])  # now walks along +x, heights kept
+    assert np.allclose(yaw_rad(q), 0.0)
+
+
+def test_assembly_continues_the_root_across_junctions_and_holds_over_nil():
+    a = counting_clip("A", 81, [0, 40], step_mm=5.0, yaw=0.0)
+    b = counting_clip("B", 81, [0, 40], step_mm=5.0, yaw=np.pi / 2)  # recorded facing another way, elsewhere
+    b = ClipMotion(b.clip_id, b.cau, b.local_quat, b.root_position_mm + [3000.0, -2000.0, 0.0], 80.0, b.beat_frames, "even")
+    steps = step_timings([("A", 2), ("NIL", 1), ("B", 2), ("X-9-9", 1)], np.arange(0, 10) * 0.5, 0)
+    d = assemble(steps, library(a, b, problems={"X-9-9": "no clip in the clips table"}), fps=80.0)
+    assert d.clip_steps == (True, False, True, False)
+    step = np.linalg.norm(np.diff(d.root_position_mm[:, :2], axis=0), axis=1)
+    assert step.max() < 10.0  # no jump anywhere: at most one frame's walk (5 mm per clip frame, here 5 mm per output frame)
+    yaw = np.degrees(yaw_rad(d.local_quat[:, 0]))
+    assert np.abs(yaw).max() < 1e-6  # B walks on in A's direction
+    nil = d.step_of_frame == 1
+    assert np.ptp(d.root_position_mm[nil], axis=0).max() == 0.0  # the NIL holds the pose
+    assert len(d.junctions) == 1 and d.step_of_frame[d.junctions[0]] == 2
+    assert any("X-9-9" in n and "held" in n for n in d.notes)
+
+
+def test_a_sequence_without_any_clip_is_refused():
+    with pytest.raises(MotionError, match="no step of the sequence has a clip"):
+        assemble(step_timings([("Q-1-1", 2)], np.arange(5.0), 0), library(counting_clip("A", 10, [0, 5])))
+
+
+def test_blending_fills_the_junction_and_resampling_keeps_the_clock():
+    a = counting_clip("A", 81, [0, 40])
+    b = ClipMotion("B@x", "B", np.tile(z_quat(2.0)[None], (81, 3, 1)), np.full((81, 3), 900.0), 80.0, np.array([0.0, 40.0]), "even")
+    d = assemble(step_timings([("A", 2), ("B", 2)], np.arange(0, 6) * 0.5, 0), library(a, b), fps=80.0)
+    j = d.junctions[0]
+    raw_jump = geodesic_rad(d.local_quat[j - 1, 1], d.local_quat[j, 1])
+    blended = apply_transitions(d, LinearBlend(BlendConfig(16)))
+    steps = geodesic_rad(blended.local_quat[1:, 1], blended.local_quat[:-1, 1])
+    assert raw_jump > 1.0 and steps[j - 10 : j + 10].max() < raw_jump / 8
+    r = resample(blended, 30.0)
+    assert r.n_frames == int(np.ceil(d.n_frames * 30 / 80)) and r.start_s == d.start_s
+
+
+# -- metrics -----------------------------------------------------------------------------------
+
+
+def test_velocity_jumps_and_foot_sliding_on_known_motion():
+    n = 40
+    c = np.zeros((n, 2, 3))
+    c[:, :, 0] = (10.0 * np.arange(n))[:, None]  # 10 mm per frame = 800 mm/s at 80 fps
+    c[20:, :, 0] += 100.0  # a jump between frames 19 and 20
+    vj = velocity_jumps(c, 80.0, [20])
+    assert np.isclose(vj.within_clips_mm_s, 0.0) and np.isclose(vj.at_junctions_mm_s, 8000.0) and vj.n_junctions == 2
+    joints = ("LToe", "RToe")
+    feet = np.zeros((n, 2, 3))
+    feet[:, 0, 0] = 5.0 * np.arange(n)  # the left toe slides on the floor at 400 mm/s, the right one stands
+    assert np.isclose(foot_sliding_mm_s(feet, joints, 80.0), 200.0)
+    feet[:, 1, 2] = 300.0  # the right foot lifted: only the sliding one is in contact
+    assert np.isclose(foot_sliding_mm_s(feet, joints, 80.0), 400.0)
+
+
+# -- BVH angles ------------------------------------------------------------------------------
+
+
+def test_continuous_euler_never_jumps_and_keeps_each_rotation():
+    t = np.linspace(0, 4 * np.pi, 400)
+    r = Rotation.from_rotvec(np.stack([1.6 * np.sin(t), 2.9 * np.cos(0.7 * t), 3.0 * np.sin(0.5 * t)], axis=1))
+    e = r.as_euler("ZXY", degrees=True)[:, None]
+    assert np.abs(np.diff(e, axis=0)).max() > 180  # the principal angles wrap
+    c = continuous_euler(e)
+    assert np.abs(np.diff(c, axis=0)).max() < 180
+    again = Rotation.from_euler("ZXY", c[:, 0], degrees=True)
+    assert np.allclose((again.inv() * r).magnitude(), 0.0, atol=1e-9)
+
+
+# -- synthesize on the demo --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    """The demo with the Waltz's features, one Waltz clip removed, and an n-gram CAU run trained on it."""
+    from baselines.cau.train import TrainConfig, save_run, train
+    from dataset.demo import build_demo
+    from dataset.mocap.library import delete_clip
+    from dataset.music.pipeline import run_features
+
+    root = tmp_path_factory.mktemp("motion")
+    ds = build_demo(root / "ds")
+    run_features(ds, ["demo-waltz"], workers=1)
+    run, _ = train(ds, TrainConfig(model="ngram", n_test=0))
+    save_run(run, root / "cau")
+    delete_clip(ds, "W-2-1@demo-W")  # a CAU the dance uses, now without a clip
+    music = next(p for p in (root / "ds" / "audio").iterdir())
+    return root, ds, music
+
+
+@pytest.fixture(scope="module")
+def synthesized(demo_run, tmp_path_factory):
+    root, ds, _ = demo_run
+    import soundfile as sf
+
+    from dataset.demo import DEMO_TRACKS, synth_audio
+
+    wav = root / "waltz.wav"
+    sf.write(wav, synth_audio(DEMO_TRACKS[0]), 22050)
+    return root, wav
+
+
+def test_synthesize_writes_every_file_and_names_the_caus_without_clips(demo_run, synthesized, capsys):
+    root, ds, _ = demo_run
+    _, wav = synthesized
+    out = root / "out"
+    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(out)]) == 0
+    cap = capsys.readouterr()
+    assert {p.name for p in out.iterdir()} == {"sequence.json", "dance.bvh", "joints.c3d", "dance.html"}
+    seq = json.loads((out / "sequence.json").read_text())
+    assert len(seq) == 1 and seq[0]["dance_type"] == "W" and len(seq[0]["movements"]) == len(seq[0]["durations"]) > 0
+    assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
+    assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", cap.err)
+    assert "beat alignment" in cap.out and "junctions by linear blending" in cap.out
+    from dataset.mocap.io import read_c3d
+
+    c3d = read_c3d(out / "joints.c3d")
+    assert "LWrist" in c3d.labels and c3d.frame_rate_hz == 30.0
+
+
+def test_the_synthesized_bvh_parses_with_bvhio_and_never_jumps(demo_run, synthesized):
+    import bvhio
+
+    root, _, _ = demo_run
+    out = root / "out"
+    if not (out / "dance.bvh").exists():
+        pytest.fail("run test_synthesize_writes_every_file_and_names_the_caus_without_clips first (same module)")
+    text = (out / "dance.bvh").read_text()
+    b = bvhio.readAsBvh(str(out / "dance.bvh"))
+    layout = b.Root.layout()
+    names = [j.Name for j, _, _ in layout]
+    assert names[0] == "Hips" and "LKnee" in names and b.FrameCount > 100
+    assert all(len(j.Keyframes) == b.FrameCount for j, _, _ in layout)
+    rows = np.array([line.split() for line in text.split("Frame Time:")[1].strip().splitlines()[1:]], dtype=float)
+    assert rows.shape[0] == b.FrameCount
+    rot = rows[:, 3:]  # after the root's three position channels every channel is an angle
+    assert np.abs(np.diff(rot, axis=0)).max() < 180.0
+    # bvhio's reading of the first joint's angles is the rotation the file means
+    hips = np.array([[k.Rotation.x, k.Rotation.y, k.Rotation.z, k.Rotation.w] for k in layout[0][0].Keyframes])
+    ours = Rotation.from_euler("ZXY", rows[:, 3:6], degrees=True).as_quat()
+    assert np.allclose(geodesic_rad(hips, ours), 0.0, atol=1e-4)
+
+
+def test_the_player_page_is_self_contained_and_follows_the_audio_clock(demo_run, synthesized):
+    root, _, _ = demo_run
+    page = (root / "out" / "dance.html").read_text()
+    assert re.search(r'<audio id="audio" controls[^>]* src="data:audio/wav;base64,', page)
+    assert "http://" not in page and "https://" not in page and "fetch(" not in page
+    data = json.loads(re.search(r'<script id="motion" type="application/json">(.*?)</script>', page, re.S).group(1))
+    assert data["n_frames"] == len(data["frames"]) == len(data["step_of_frame"]) and len(data["frames"][0]) == len(data["joints"])
+    assert "audio.currentTime" in page and "requestAnimationFrame" in page
+
+
+def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized, tmp_path, capsys):
+    root, ds, _ = demo_run
+    _, wav = synthesized
+    assert main(["synthesize", str(tmp_path / "none.wav"), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path / "o")]) == 2
+    assert "none.wav" in capsys.readouterr().err
+    (tmp_path / "song.xyz").write_bytes(b"x")
+    assert main(["synthesize", str(tmp_path / "song.xyz"), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path / "o")]) == 2
+    assert "embeds" in capsys.readouterr().err
+    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(tmp_path / "norun"), "-o", str(tmp_path / "o")]) == 2
+    assert "no run.json" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    from dataset.store import Dataset
+
+    Dataset.create(empty)
+    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "--ds", str(empty), "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "no CAU has a usable clip" in err and "Traceback" not in err
+
+
+def test_clip_library_names_unsolvable_skeletons(demo_run, tmp_path):
+    from dataset.store import Dataset
+
+    _, ds, _ = demo_run
+    copy = tmp_path / "ds"
+    shutil.copytree(ds.root, copy)
+    ds2 = Dataset.open(copy)
+    files = ds2.read("c3d_files").set_index("c3d_id")
+    (copy / files.loc["demo-C", "path"]).write_bytes(b"not a c3d file")
+    lib = load_clip_library(ds2)
+    assert "W-0-1" in lib.clips and "C-0-1" not in lib.clips
+    assert "could not be solved" in lib.problems["C-0-1"] and "demo-C" in lib.problems["C-0-1"]
