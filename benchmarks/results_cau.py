@@ -249,7 +249,8 @@ def main() -> None:
     ap.add_argument("--patience", type=int, default=12)
     ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
     ap.add_argument("--reuse", action="store_true", help="load the runs an earlier run left in --work instead of training them again")
-    ap.add_argument("--reuse-only", action="store_true", help="with --reuse: leave out folds without a saved run (the table says which)")
+    ap.add_argument("--reuse-only", nargs="*", metavar="MODEL",
+                    help="with --reuse: leave out folds without a saved run (the table says which); with names, only for those variants")
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
     ap.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)")
     a = ap.parse_args()
@@ -280,13 +281,14 @@ def main() -> None:
         run_features(ds, workers=2)
         print(f"release imported and features computed in {time.perf_counter() - t:.0f} s", flush=True)
     vs = [v for v in variants(a.epochs, a.patience) if not a.models or v.name in a.models]
+    only_saved = lambda name: a.reuse_only is not None and (not a.reuse_only or name in a.reuse_only)  # noqa: E731
     res, done, timings, gen, split_rows = None, [], {}, None, []
     partial_folds: dict[str, list[int]] = {}
     left_out: list[str] = []
     for i, v in enumerate(vs):
         t = time.perf_counter()
         r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse,
-                     map_folds=map_folds, train_missing=not a.reuse_only)
+                     map_folds=map_folds, train_missing=not only_saved(v.name))
         total = time.perf_counter() - t
         got = sorted({x.fold for x in r.results if x.variant == v.name})
         if not got:

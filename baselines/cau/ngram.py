@@ -3,8 +3,10 @@
 One interpolated Kneser-Ney language model per dance type (``nltk.lm``, order 4 by
 default: lower orders take over where a longer context was never seen), over the
 steps of a dance followed by ``EOD``. Its start is the type's most common start
-beat in training: it never looks at the music. Trained on every annotated dance
-of the training side, those without audio too.
+beat in training: it never looks at the music. As the floor it is trained on every
+annotated dance outside the held-out tracks (validation tracks and dances without audio
+too); inside ChoreoNet's fusion it sees the training tracks only, since the fusion
+weight is chosen on the validation tracks.
 """
 
 from __future__ import annotations

@@ -274,9 +274,10 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
 
     if cfg.model == "ngram":
         ncfg = NgramConfig()
-        model = NgramModel(ncfg, vocab.tokens).fit(part["train"])
-        hist = [{"epoch": 1, "train_loss": None,
-                 "valid_loss": model.nll(part["valid"], vocab.allowed) if part["valid"] else None, "lr": None}]
+        # the floor makes no choice on the validation tracks (nothing to stop early, no weight to pick), so it
+        # learns from every annotated dance outside the held-out tracks: the strongest music-blind grammar there is
+        model = NgramModel(ncfg, vocab.tokens).fit(part["train"] + part["valid"])
+        hist = [{"epoch": 1, "train_loss": model.nll(part["train"] + part["valid"], vocab.allowed), "valid_loss": None, "lr": None}]
         run = Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args)
         run.scores = heldout_scores(run, part["test"], music)
         return run, part["test"]

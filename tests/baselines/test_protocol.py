@@ -22,10 +22,10 @@ def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, caps
         held = {t for t, f in res.folds.items() if f == k}
         assert set(run["split"]["test"]) == held
         assert not held & (set(run["split"]["train"]) | set(run["split"]["valid"]))
-        # the floor learns from every dance of the training side, the 10 without audio too
+        # the floor learns from every dance outside the held-out tracks: validation tracks and the 10 without audio too
         trained = sum(len(v) for v in run["ngram_state"]["sequences"].values())
-        n_valid_dances = len(run["split"]["valid"])
-        assert trained == 57 - len(held) - n_valid_dances
+        assert run["split"]["valid"] and trained == 57 - len(held)
+        assert len(run["trained_on"]) == trained and not {d["track_id"] for d in run["trained_on"]} & held
         gen = json.loads((tmp_path / "cv" / "ngram" / f"fold{k}" / "generated.json").read_text())
         assert {g["track"] for g in gen} == held and {g["mode"] for g in gen} == {"free", "span", "steps"}
         # the expert's number of steps, exactly
