@@ -4,12 +4,19 @@ The steps being edited live in ``st.session_state`` as an :class:`~dataset.editi
 every change to the dataset goes through :mod:`dataset.annotation`. A save that
 finds someone else's newer revision is refused by the dataset layer; the edit is
 kept here, with the other revision, until the user merges, keeps theirs or keeps mine.
+
+Autosave writes each edit to the person's working copy of the dance
+(:class:`dataset.annotation.WorkingCopy`), not to the history; the burst of edits
+becomes one revision when it ends: the person switches dance or page, presses
+Save or Submit, or rests for :func:`dataset.annotation.burst_idle_s` (checked at
+the next rerun). Reopening the dance as the same person restores the copy.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from datetime import datetime
 
 import numpy as np
 import pandas as pd
@@ -39,16 +46,6 @@ class Pending:
 
 
 @dataclass
-class Burst:
-    """Consecutive autosaves by one person on one dance: they fold into the newest revision (see annotation.fold_burst)."""
-
-    revision: int  # the burst's revision so far
-    annotator: str
-    last_at: float  # time.monotonic() of its last save
-    edits: list[str] = field(default_factory=list)
-
-
-@dataclass
 class Edit:
     """The state of one dance in this tab."""
 
@@ -60,34 +57,114 @@ class Edit:
     errors: list[str] = field(default_factory=list)
     consent: bool = False  # the editor agreed to edit a dance that is not their own draft (asked once per tab)
     pending: Pending | None = None
-    burst: Burst | None = None
+    working: annotation.WorkingCopy | None = None  # the burst kept in the person's working copy, not yet a revision
+    working_ctx: "SaveContext | None" = None  # where the burst's revision will sit (its end time), as of its last edit
+    looked_for: str = ""  # the person (person_key) whose working copy this tab has looked for
 
 
 def key(cid: str) -> str:
     return f"edit:{cid}"
 
 
-def load(cid: str, revision: int, specs: Specs) -> Edit:
-    """This tab's edit of the dance, (re)started from the dataset when there is nothing unsaved."""
+def load(ds, cid: str, revision: int, specs: Specs, who: str = "") -> Edit:
+    """This tab's edit of the dance, (re)started from the dataset when there is nothing unsaved.
+
+    The first time a person opens the dance in this tab, their working copy of it (a
+    burst of autosaved edits that never became a revision: the tab was closed) is
+    restored, and the edit says so.
+    """
     e: Edit | None = st.session_state.get(key(cid))
     if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None and e.pending is None):
         # Nothing unsaved here: follow the dataset (another tab or annotator saved) and keep undo only when it is ours.
         # An edit waiting for the editor's answer was made on the revision shown: it stays on it (a conflict if it moved).
         e = Edit(cid, revision, History.start(specs) if e is None or e.history.present != specs else e.history)
         st.session_state[key(cid)] = e
+    person = annotation.person_key(who)
+    if person and e.looked_for != person and e.working is None and not e.history.dirty:
+        e.looked_for = person
+        try:
+            wc = annotation.read_working_copy(ds, cid, who)
+        except DatasetError as exc:
+            e.errors.append(str(exc))
+            wc = None
+        if wc is not None:
+            _restore(ds, e, wc, revision, specs)
     return e
 
 
-def end_burst(cid: str) -> None:
-    """The editor moved on (another dance, a manual save, a submission): the next edit starts a new revision."""
+def _restore(ds, e: Edit, wc: annotation.WorkingCopy, revision: int, specs: Specs) -> None:
+    if wc.specs == specs:  # already in the dataset (the revision was written, the copy not yet removed)
+        annotation.discard_working_copy(ds, e.choreography_id, wc.annotator)
+        return
+    # Restoring counts as an edit: the burst goes on from here instead of being committed at once as idle.
+    e.working = replace(wc, updated_at_s=time.time())
+    e.history = History((wc.specs,), (), 0, specs, None)
+    e.base_revision = wc.base_revision
+    when = datetime.fromtimestamp(wc.updated_at_s).strftime("%Y-%m-%d %H:%M")
+    n = len(wc.edits)
+    e.last_message = (f"restored your {n} unsaved edit{'s' if n != 1 else ''} of {when} (working copy of revision {wc.base_revision}); "
+                      "they are saved as one revision when you pause, switch or press Save")
+    if wc.base_revision != revision:
+        row, theirs = annotation.current(ds, e.choreography_id)
+        e.conflict = Conflict(f"revision {int(row['revision'])} was saved by {row['annotator']} after your unsaved edits of revision "
+                              f"{wc.base_revision}", int(row["revision"]), str(row["annotator"]), theirs)
+
+
+def end_burst(ds, cid: str) -> bool:
+    """End this tab's burst of autosaved edits of the dance: its working copy becomes one revision (False: nothing to do, or refused)."""
     e: Edit | None = st.session_state.get(key(cid))
-    if e is not None:
-        e.burst = None
+    if e is None or e.working is None:
+        return False
+    wc, ctx = e.working, e.working_ctx
+    try:
+        rev = annotation.commit_working_copy(ds, replace(wc, specs=e.history.present) if e.history.present != wc.specs else wc,
+                                             None if ctx is None else ctx.grid_times_s, None if ctx is None else ctx.offset_beat)
+    except ConflictError as exc:
+        _conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
+        return False
+    except DatasetError as exc:
+        e.errors.append(str(exc))
+        return False
+    e.working, e.base_revision = None, rev
+    e.history = e.history.mark_saved()
+    e.last_message = f"saved revision {rev}: {wc.comment()}"
+    return True
+
+
+def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
+    """End this tab's bursts: all of them (the person left the page), or those idle for burst_idle_s (checked at each rerun)."""
+    now = time.time() if now_s is None else now_s
+    idle = annotation.burst_idle_s()
+    ended = []
+    for k, e in list(st.session_state.items()):
+        if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None and e.conflict is None:
+            if (not idle_only or now - e.working.updated_at_s >= idle) and end_burst(ds, e.choreography_id):
+                ended.append(e.choreography_id)
+    return ended
 
 
 def unsaved() -> list[str]:
-    """The dances with edits in this tab that are not in the dataset."""
-    return [v.choreography_id for k, v in st.session_state.items() if str(k).startswith("edit:") and isinstance(v, Edit) and v.history.dirty]
+    """The dances with edits in this tab that are neither in the dataset nor in a working copy."""
+    return [v.choreography_id for k, v in st.session_state.items() if str(k).startswith("edit:") and isinstance(v, Edit)
+            and v.history.dirty and (v.working is None or v.working.specs != v.history.present)]
+
+
+def _drop_working(ds, e: Edit) -> None:
+    """The burst's steps went into the dataset another way (a save, a submission) or were given up: its copy goes."""
+    if e.working is not None:
+        try:
+            annotation.discard_working_copy(ds, e.choreography_id, e.working.annotator)
+        except DatasetError as exc:
+            e.errors.append(str(exc))
+        e.working = None
+
+
+def submitted(ds, e: Edit, revision: int) -> None:
+    """Bookkeeping after Submit wrote ``revision`` with the present steps (the burst ends in it)."""
+    _drop_working(ds, e)
+    e.base_revision = revision
+    e.history = e.history.mark_saved()
+    e.last_message = f"submitted revision {revision} for review"
 
 
 @dataclass(frozen=True)
@@ -107,7 +184,6 @@ def _conflict(ds, e: Edit, exc: ConflictError) -> None:
 
 def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     """Write the present steps as a draft revision; on a conflict keep them and record the other revision."""
-    e.burst = None
     return _write(ds, e, ctx, comment)
 
 
@@ -121,6 +197,7 @@ def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     except DatasetError as exc:
         e.errors.append(str(exc))
         return False
+    _drop_working(ds, e)
     e.base_revision = rev
     e.history = e.history.mark_saved()
     e.last_message = f"saved revision {rev}: {comment}"
@@ -128,29 +205,29 @@ def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
 
 
 def autosave_edit(ds, e: Edit, ctx: SaveContext, what: str, now_s: float | None = None) -> bool:
-    """Save one edit at once; within a burst (same person, under BURST_S since the last) it replaces the burst's revision.
+    """Keep one edit at once in the person's working copy; the burst becomes one revision when it ends (see end_burst).
 
-    Every edit is written when it is made, so closing the tab loses nothing, and
-    the history holds one revision per burst rather than one per click.
+    Closing the tab loses nothing (the copy is on disk), and the history holds one
+    revision per burst rather than one per click; no revision is ever rewritten.
     """
-    now = time.monotonic() if now_s is None else now_s
-    b = e.burst
-    folding = (b is not None and b.revision == e.base_revision and annotation.same_person(b.annotator, ctx.annotator)
-               and now - b.last_at < annotation.BURST_S)
-    edits = (b.edits if folding else []) + [what]
-    shown = edits if len(edits) <= 4 else edits[:1] + [f"... {len(edits) - 3} more ..."] + edits[-2:]
-    comment = "autosave: " + ("; ".join(shown) if len(edits) == 1 else f"{len(edits)} edits: " + "; ".join(shown))
-    previous = e.base_revision
-    if not _write(ds, e, ctx, comment):
-        e.burst = None
+    now = time.time() if now_s is None else now_s
+    if e.working is not None and not annotation.same_person(e.working.annotator, ctx.annotator):
+        end_burst(ds, e.choreography_id)  # the name changed mid-burst: the first person's edits are theirs
+    if not e.history.dirty:  # undone back to the revision: nothing to keep
+        _drop_working(ds, e)
+        e.last_message = f"{what}: back to revision {e.base_revision}"
+        return True
+    edits = (e.working.edits if e.working is not None else ()) + (what,)
+    wc = annotation.WorkingCopy(e.choreography_id, ctx.annotator, e.base_revision, e.history.present, edits, now)
+    try:
+        annotation.write_working_copy(ds, wc)
+    except DatasetError as exc:
+        e.errors.append(f"not kept: {exc}")
         return False
-    if folding:
-        try:
-            annotation.fold_burst(ds, e.choreography_id, previous, e.base_revision, ctx.annotator)
-        except DatasetError:  # the lock was busy: the burst's revisions simply both stay
-            pass
-    e.burst = Burst(e.base_revision, ctx.annotator, now, edits)
-    e.last_message = f"saved revision {e.base_revision}: autosave: {what}" + (f" ({len(edits)} edits in this revision)" if len(edits) > 1 else "")
+    e.working, e.working_ctx = wc, ctx
+    n = len(edits)
+    e.last_message = (f"kept: {what} ({n} edit{'s' if n != 1 else ''} since revision {e.base_revision}, "
+                      "saved as one revision when you pause, switch or press Save)")
     return True
 
 
@@ -250,7 +327,7 @@ def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> 
     op = h.ops[h.cursor - 1] if redo else h.ops[h.cursor]
     st.session_state["at_beat"] = editing.op_beat(h.states[h.cursor - 1] if redo else h.present, op, after=redo)
     e.last_message = f"{'redo' if redo else 'undo'}: {label}"
-    if autosave and e.conflict is None and ctx.annotator and e.history.dirty:
+    if autosave and e.conflict is None and ctx.annotator and (e.history.dirty or e.working is not None):
         autosave_edit(ds, e, ctx, f"{'redo' if redo else 'undo'}: {label}")
 
 
@@ -264,6 +341,7 @@ def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:
     if how == "theirs":
         e.history = History.start(c.their_specs)
         e.base_revision, e.conflict = c.their_revision, None
+        _drop_working(ds, e)
         e.last_message = f"took revision {c.their_revision} by {c.their_annotator}; your unsaved edits were dropped"
         return
     if how == "merge":

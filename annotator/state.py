@@ -78,8 +78,9 @@ def person_box() -> tuple[str, bool]:
     name = st.sidebar.text_input("Your name", key="annotator", help="Recorded on every revision you save",
                                  placeholder="e.g. Ana Ruiz", **name_default).strip()
     auto = st.sidebar.toggle("Autosave every edit", key="autosave", **auto_default,
-                             help="Each edit is saved at once as a draft revision (a burst of edits within a minute is one "
-                                  "revision), so closing the tab loses nothing")
+                             help="Each edit is kept at once in your working copy of the dance, so closing the tab loses nothing; "
+                                  "the burst becomes one draft revision when you pause for a minute, switch dance or page, "
+                                  "or press Save or Submit")
     ss["_who"], ss["_autosave"] = name, bool(auto)
     if name:
         qp["annotator"] = name

@@ -376,6 +376,9 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         if not autosave:
             st.button("Save draft" + (" (unsaved changes)" if e.history.dirty else ""), key="btn_save", disabled=not (can and e.history.dirty),
                       on_click=lambda: session.save(ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)))
+        elif e.working is not None:  # ends the burst now instead of at the next pause
+            st.button(f"Save now ({len(e.working.edits)} edit{'s' if len(e.working.edits) != 1 else ''} kept)", key="btn_save", disabled=not can,
+                      on_click=session.end_burst, args=(ds, cid))
         if e.pending is not None:
             p = e.pending
             what = editing.describe(p.arg) if p.action == "do" else ("redo" if p.arg else "undo")
@@ -389,7 +392,9 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         for msg in e.errors:
             st.error(msg)
         if e.last_message:
-            st.caption(("✅ " if not e.history.dirty else "✏️ ") + e.last_message + ("" if not e.history.dirty else " - not saved yet"))
+            kept = e.working is not None and e.working.specs == e.history.present
+            st.caption(("✅ " if not e.history.dirty else "💾 " if kept else "✏️ ") + e.last_message
+                       + ("" if not e.history.dirty or kept else " - not saved yet"))
         if not ctx.annotator:
             st.info("Enter your name in the sidebar to edit.")
 
@@ -443,9 +448,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             except DatasetError as exc:
                 st.error(str(exc))
             else:
-                e.base_revision = new
-                e.history = e.history.mark_saved()
-                e.last_message = f"submitted revision {new} for review"
+                session.submitted(ds, e, new)
                 st.rerun()
 
 

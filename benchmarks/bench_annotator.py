@@ -17,7 +17,7 @@ features are computed once before timing (cached afterwards, as in use).
 Memory is the peak RSS of a fresh process that opens the release's Tracks and
 Annotate pages.
 
-Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser]
+Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser] [--no-memory]
 """
 
 from __future__ import annotations
@@ -204,6 +204,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--clicks", type=int, default=20, help="browser clicks per interaction")
     ap.add_argument("--no-browser", action="store_true", help="skip the Chromium figures")
+    ap.add_argument("--no-memory", action="store_true", help="skip the peak memory with the real release")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.memory_child:
@@ -219,8 +220,11 @@ def main() -> int:
             cid = str(ch[ch["track_id"] == "long-waltz"].iloc[0]["choreography_id"])
             n_steps = len(steps_of(ds.read("steps"), cid, 1))
             figures.update(browser_figures(ds.root, cid, n_steps, a.clicks))
+            print(json.dumps(figures), flush=True)  # shown at once: the steps below take minutes
         figures.update(interactions(ds.root, a.repeat))
-        if Path(a.release, "choreography").is_dir():
+        if a.no_memory:
+            pass
+        elif Path(a.release, "choreography").is_dir():
             from dataset.recipes.choreonet import import_release
 
             rel = Path(tmp) / "release"

@@ -9,6 +9,9 @@ someone other than the annotator who submitted.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import re
 from dataclasses import dataclass
 from typing import Sequence
@@ -135,36 +138,90 @@ def save_draft(ds: Dataset, choreography_id: str, base_revision: int, specs: Spe
                          end_s=_end_s(grid_times_s, offset_beat, specs))
 
 
-BURST_S = 60.0  # consecutive autosaves by one person closer than this fold into one revision
+BURST_IDLE_S = 60.0  # a burst of autosaved edits ends after this long without an edit (CHOREO_BURST_IDLE_S overrides)
 
 
-def fold_burst(ds: Dataset, choreography_id: str, previous: int, latest_revision: int, annotator: str) -> bool:
-    """Drop ``previous``, the earlier revision of one person's burst of autosaves, now that ``latest_revision`` holds its steps.
+def burst_idle_s() -> float:
+    """How long [s] a burst of autosaved edits may rest before it is committed as one revision."""
+    raw = os.environ.get("CHOREO_BURST_IDLE_S")
+    try:
+        return max(0.0, float(raw)) if raw else BURST_IDLE_S
+    except ValueError:
+        raise DatasetError(f"CHOREO_BURST_IDLE_S={raw!r} is not a number of seconds") from None
 
-    A burst of edits (one person, one dance, seconds apart) becomes one revision in
-    the history, while every edit is still written at once. Only a draft written by
-    the same person and followed directly by their newer revision is dropped, so
-    nothing anyone else saved, submitted or reviewed is touched; if anything else
-    happened in between, both stay and False is returned.
+
+@dataclass(frozen=True)
+class WorkingCopy:
+    """One person's autosaved edits of one dance since its revision ``base_revision``, not yet a revision.
+
+    Autosave writes every edit here at once (closing the tab loses nothing) and the
+    burst becomes ONE revision when it ends (:func:`commit_working_copy`), so the
+    history holds a revision per sitting rather than per click and no revision is
+    ever rewritten or dropped. Only its author sees it: it is kept per person.
     """
-    with ds.transaction(f"{choreography_id}: revision {latest_revision} by {annotator} folds revision {previous}") as txn:
-        ch = txn.read("choreographies")
-        mine = ch[ch["choreography_id"] == choreography_id].set_index("revision")
-        if previous not in mine.index or latest_revision not in mine.index or int(mine.index.max()) != latest_revision:
-            return False
-        earlier = mine.loc[mine.index[mine.index < latest_revision]]
-        prev, new = mine.loc[previous], mine.loc[latest_revision]
-        if int(earlier.index.max()) != previous or earlier.index.min() == previous:
-            return False  # another revision in between, or the dance's first revision: keep it
-        if not (same_person(str(prev["annotator"]), annotator) and same_person(str(new["annotator"]), annotator)):
-            return False
-        if str(prev["status"]) != "draft" or not str(prev["comment"] or "").startswith("autosave"):
-            return False
-        drop = (ch["choreography_id"] == choreography_id) & (ch["revision"] == previous)
-        txn.write("choreographies", ch[~drop].reset_index(drop=True))
-        st = txn.read("steps")
-        txn.write("steps", st[~((st["choreography_id"] == choreography_id) & (st["revision"] == previous))].reset_index(drop=True))
-    return True
+
+    choreography_id: str
+    annotator: str
+    base_revision: int
+    specs: Specs
+    edits: tuple[str, ...]  # what each edit did, oldest first (the revision's comment names them)
+    updated_at_s: float  # time.time() of the last edit [s since the epoch]
+
+    def comment(self) -> str:
+        e = list(self.edits)
+        shown = e if len(e) <= 4 else e[:1] + [f"... {len(e) - 3} more ..."] + e[-2:]
+        return "autosave: " + ("; ".join(shown) if len(e) == 1 else f"{len(e)} edits: " + "; ".join(shown))
+
+
+def _person_file(annotator: str) -> str:
+    # Readable, and exact: two names that slug alike ("Ana.Ruiz", "Ana Ruiz") still get their own file.
+    key = person_key(annotator)
+    return f"{annotator_slug(key)}-{hashlib.sha256(key.encode()).hexdigest()[:10]}.json"
+
+
+def write_working_copy(ds: Dataset, wc: WorkingCopy) -> None:
+    """Keep ``wc`` as its author's working copy of the dance (replacing the previous one)."""
+    annotator = check_annotator(wc.annotator)
+    body = {"choreography_id": wc.choreography_id, "annotator": annotator, "base_revision": int(wc.base_revision),
+            "steps": [[s.cau, int(s.n_beats)] for s in wc.specs], "edits": list(wc.edits), "updated_at_s": float(wc.updated_at_s)}
+    ds.write_working_copy(wc.choreography_id, _person_file(annotator), (json.dumps(body) + "\n").encode())
+
+
+def read_working_copy(ds: Dataset, choreography_id: str, annotator: str) -> WorkingCopy | None:
+    """``annotator``'s working copy of the dance, or None (another person's is never returned)."""
+    if not (annotator or "").strip():
+        return None
+    raw = ds.read_working_copy(choreography_id, _person_file(annotator))
+    if raw is None:
+        return None
+    try:
+        b = json.loads(raw)
+        wc = WorkingCopy(str(b["choreography_id"]), str(b["annotator"]), int(b["base_revision"]),
+                         tuple(StepSpec(str(c), int(n)) for c, n in b["steps"]), tuple(str(x) for x in b["edits"]), float(b["updated_at_s"]))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{ds.root}: the working copy of {choreography_id} by {annotator} is not readable ({exc}); "
+                           "remove it from the working/ folder to start from the dance's revision") from None
+    if wc.choreography_id != choreography_id or not same_person(wc.annotator, annotator):
+        return None
+    return wc
+
+
+def discard_working_copy(ds: Dataset, choreography_id: str, annotator: str) -> bool:
+    """Drop the person's working copy (its edits were saved another way, or the person chose the dataset's revision)."""
+    if not (annotator or "").strip():
+        return False
+    return ds.remove_working_copy(choreography_id, _person_file(annotator))
+
+
+def commit_working_copy(ds: Dataset, wc: WorkingCopy, grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+    """End the burst: its steps become one draft revision, then the working copy goes. Returns the revision.
+
+    Made on an older revision than the dance's newest: :class:`ConflictError`, and the
+    working copy stays (nothing is lost; the app offers merge, mine or theirs).
+    """
+    rev = save_draft(ds, wc.choreography_id, wc.base_revision, wc.specs, wc.annotator, wc.comment(), grid_times_s, offset_beat)
+    discard_working_copy(ds, wc.choreography_id, wc.annotator)
+    return rev
 
 
 def submit(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str | None = None,

@@ -7,6 +7,8 @@ Layout::
     DS/audio/<sha256>.<ext>          music, content-addressed
     DS/c3d/<sha256>.c3d              motion capture, content-addressed
     DS/.dataset.lock                 the writers' lock
+    DS/working/<dance>/<person>.json one person's unsaved edits of a dance (outside the history; see
+                                     dataset.annotation.WorkingCopy)
 
 Writes are transactions. Under the lock, a writer reads the manifest, writes
 each changed table to a temporary file, fsyncs it and renames it to its
@@ -51,6 +53,8 @@ FORMAT_VERSION = 1
 MANIFEST_NAME = "dataset.json"
 TABLE_DIR = "tables"
 LOCK_NAME = ".dataset.lock"
+WORKING_DIR = "working"
+MAX_WORKING_BYTES = 4 << 20  # one dance's steps as JSON: a few kB; anything larger is not a working copy
 LOCK_TIMEOUT_S = 30.0
 MAX_MANIFEST_BYTES = 16 << 20  # a manifest lists a few dozen tables: anything larger is not one
 MAX_TABLE_ROWS = 5_000_000  # per table: about 1000 times the release (a few thousand rows per table)
@@ -589,6 +593,35 @@ class Dataset:
         except (pa.ArrowInvalid, OSError) as exc:
             raise DatasetError(f"{path}: not a readable Parquet file ({exc})") from None
 
+    # -- working copies ------------------------------------------------------------
+    # Files beside the tables, not in the manifest: a person's edits between two revisions.
+    # Written atomically under the writers' lock, so a commit of the revision and the
+    # removal of the copy never interleave with another tab's write of it.
+    def _working_path(self, choreography_id: str, person_file: str) -> Path:
+        return inside(self.root, WORKING_DIR, choreography_id, person_file, what="working copy")
+
+    def write_working_copy(self, choreography_id: str, person_file: str, data: bytes) -> None:
+        with self._lock():
+            atomic_write_bytes(self._working_path(choreography_id, person_file), data)
+
+    def read_working_copy(self, choreography_id: str, person_file: str) -> bytes | None:
+        path = self._working_path(choreography_id, person_file)
+        try:
+            return read_regular(path, MAX_WORKING_BYTES, "working copy")
+        except FileNotFoundError:
+            return None
+
+    def remove_working_copy(self, choreography_id: str, person_file: str) -> bool:
+        with self._lock():
+            path = self._working_path(choreography_id, person_file)
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                return False
+            with contextlib.suppress(OSError):  # the dance's folder goes with its last copy
+                path.parent.rmdir()
+            return True
+
     # -- writing -------------------------------------------------------------------
     def _lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
         """The writers' lock. Re-entrant within a process (one lock object per path), so a
@@ -621,6 +654,10 @@ class Dataset:
             n += clean_stale_tmp(self.root / folder)
         with contextlib.suppress(FileNotFoundError, NotADirectoryError):
             for sub in (self.root / "features").iterdir():  # features/<xx>/
+                if sub.is_dir() and not sub.is_symlink():
+                    n += clean_stale_tmp(sub)
+        with contextlib.suppress(FileNotFoundError, NotADirectoryError):
+            for sub in (self.root / WORKING_DIR).iterdir():  # working/<dance>/
                 if sub.is_dir() and not sub.is_symlink():
                     n += clean_stale_tmp(sub)
         return n

@@ -92,11 +92,18 @@ if dance == NEW:
 row = mine[mine["choreography_id"] == dance].iloc[0]
 cid, rev = str(row["choreography_id"]), int(row["revision"])
 st.query_params["dance"] = cid
+# A burst of autosaved edits ends, as one revision, when the person switches dance or rests (checked here, at each rerun).
+ended = session.end_bursts(ds, idle_only=True)
 if st.session_state.get("_editing") not in (None, cid):
-    session.end_burst(st.session_state["_editing"])  # switching dance ends a burst of edits: the next edit is a new revision
+    ended += [st.session_state["_editing"]] if session.end_burst(ds, st.session_state["_editing"]) else []
 st.session_state["_editing"] = cid
+if ended:  # the tables read above are one revision behind
+    t = state.tables()
+    ch_all = t["choreographies"]
+    row = session.current_row(ch_all, cid)
+    cid, rev = str(row["choreography_id"]), int(row["revision"])
 saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
-e = session.load(cid, rev, saved_specs)
+e = session.load(ds, cid, rev, saved_specs, who)
 specs = e.history.present
 budget = sum(s.n_beats for s in specs)
 

@@ -55,6 +55,20 @@ def cur(ds, cid):
     return ch, specs_from_steps(steps_of(ds.read("steps"), cid, int(ch["revision"])))
 
 
+def kept(ds, cid, who):
+    """The person's working copy's steps (their autosaved edits not yet a revision), or None."""
+    from dataset.annotation import read_working_copy
+
+    wc = read_working_copy(ds, cid, who)
+    return None if wc is None else [s.cau for s in wc.specs]
+
+
+def seen(ds, cid, who):
+    """The steps the person works on: their working copy, else the dance's newest revision."""
+    k = kept(ds, cid, who)
+    return k if k is not None else [s.cau for s in cur(ds, cid)[1]]
+
+
 def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     at.selectbox(key="track").select("demo-waltz").run()
@@ -64,19 +78,22 @@ def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     assert cur(demo, "DEMO_W_1")[0]["revision"] == 1  # demo's approved dance: asked first, nothing saved yet
     assert any("This sends demo's approved dance back to draft" in w.value for w in at.warning)
     ok(at.button(key="consent_yes").click().run())
-    row, specs = cur(demo, "DEMO_W_1")
-    assert row["revision"] == 2 and row["annotator"] == "Ana" and row["status"] == "draft"
-    assert [s.cau for s in specs[:2]] == ["W-4-1", "W-0-1"]  # the three-beat CAU took over the three NIL waits
-    assert row["comment"] == "autosave: place W-4-1 (3 beats) at beat 0"
+    assert kept(demo, "DEMO_W_1", "Ana")[:2] == ["W-4-1", "W-0-1"]  # the three-beat CAU took over the three NIL waits
+    assert cur(demo, "DEMO_W_1")[0]["revision"] == 1  # kept in Ana's working copy, not yet a revision
     ok(at.button(key="btn_undo").click().run())
-    assert [s.cau for s in cur(demo, "DEMO_W_1")[1][:4]] == ["NIL", "NIL", "NIL", "W-0-1"]
+    assert kept(demo, "DEMO_W_1", "Ana") is None  # undone back to the revision: nothing to keep
     ok(at.button(key="btn_redo").click().run())
-    assert cur(demo, "DEMO_W_1")[0]["revision"] == 4
     at.number_input(key="run_from").set_value(0).run()
     ok(at.button(key="btn_nil").click().run())
-    assert [s.cau for s in cur(demo, "DEMO_W_1")[1][:2]] == ["NIL", "W-4-1"]
+    assert kept(demo, "DEMO_W_1", "Ana")[:2] == ["NIL", "W-4-1"]
     ok(at.button(key="btn_delete").click().run())
     assert not any("beyond_audio" in w.value for w in at.warning)
+    assert len(history(demo, "DEMO_W_1")) == 1
+    ok(at.button(key="btn_save").click().run())  # Save now: the burst is one revision
+    row, specs = cur(demo, "DEMO_W_1")
+    assert row["revision"] == 2 and row["annotator"] == "Ana" and row["status"] == "draft"
+    assert row["comment"].startswith("autosave: 3 edits: redo: place W-4-1 (3 beats) at beat 0;")
+    assert [s.cau for s in specs[:2]] == ["W-4-1", "W-0-1"] and kept(demo, "DEMO_W_1", "Ana") is None
 
 
 def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
@@ -88,10 +105,13 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     b.number_input(key="run_from").set_value(0).run()  # Bo's page shows revision 1 ...
     a.number_input(key="run_from").set_value(11).run()
     a.number_input(key="run_to").set_value(11).run()
-    ok(a.button(key="btn_delete").click().run())  # ... when Ana deletes the last step: revision 2
+    ok(a.button(key="btn_delete").click().run())  # ... when Ana deletes the last step and saves: revision 2
     ok(a.button(key="consent_yes").click().run())
-    ok(b.button(key="btn_insert").click().run())  # Bo's insert was made on revision 1: refused
+    ok(a.button(key="btn_save").click().run())
+    ok(b.button(key="btn_insert").click().run())  # Bo's insert was made on revision 1: refused when his burst ends
     ok(b.button(key="consent_yes").click().run())
+    assert kept(demo, "DEMO_W_1", "Bo")[0] == "W-4-1" and kept(demo, "DEMO_W_1", "Ana") is None
+    ok(b.button(key="btn_save").click().run())
     assert any("revision 2 was saved by Ana" in e.value for e in b.error)
     assert cur(demo, "DEMO_W_1")[0]["revision"] == 2
     ok(b.button(key="merge").click().run())
@@ -99,6 +119,7 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     assert row["revision"] == 3 and row["annotator"] == "Bo" and "merged 1 of your edits into revision 2 by Ana" in row["comment"]
     assert specs[0].cau == "W-4-1" and len(specs) == 12  # Bo's insert on top of Ana's delete
     assert list(history(demo, "DEMO_W_1")["annotator"]) == ["demo", "Ana", "Bo"]
+    assert kept(demo, "DEMO_W_1", "Bo") is None  # merged and saved: the working copy is gone
 
 
 def _approved(demo, who: str, reviewer: str) -> str:
@@ -122,6 +143,7 @@ def test_dance_is_held_by_id_and_labels_do_not_change_with_saves(demo, monkeypat
     assert box.value == b_cid and box.options == [f"{a_cid} - by Ari", f"{b_cid} - by Bea", "DEMO_W_1 - by demo", "+ new dance"]
     for _ in range(3):
         ok(at.button(key="btn_place").click().run())
+        ok(at.button(key="btn_save").click().run())
         assert at.selectbox(key="dance").options == box.options  # a save never changes what the selector shows
         assert at.selectbox(key="dance").value == b_cid
     assert len(history(demo, a_cid)) == 3 and not any("Go ahead" in w.value for w in at.warning)
@@ -140,6 +162,7 @@ def test_editing_someone_elses_dance_asks_first(demo, monkeypatch):
     ok(at.button(key="btn_nil").click().run())
     ok(at.button(key="consent_yes").click().run())
     ok(at.button(key="btn_nil").click().run())  # asked once per tab and dance
+    ok(at.button(key="btn_save").click().run())
     h = history(demo, a_cid)
     assert list(h["status"])[-1] == "draft" and not any("Go ahead" in w.value for w in at.warning)
     other = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
@@ -161,7 +184,9 @@ def test_new_dance_submit_review_restore(demo, monkeypatch):
     a.number_input(key="at_beat").set_value(0).run()
     ok(a.button(key="btn_place").click().run())
     ok(a.button(key="btn_submit").click().run())
-    assert cur(demo, cid)[0]["status"] == "submitted"
+    row, specs = cur(demo, cid)
+    assert row["status"] == "submitted" and [s.cau for s in specs] == ["W-0-1", "NIL"]  # the burst ends in the submission
+    assert kept(demo, cid, "Ana") is None and len(history(demo, cid)) == 2
     r = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Rita")
     r.selectbox(key="track").select("demo-waltz").run()
     r.selectbox(key="dance").select(cid).run()
@@ -241,6 +266,8 @@ def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
 
 
 def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
+    from dataclasses import replace
+
     at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
     at.selectbox(key="track").select("demo-waltz").run()
     at.selectbox(key="dance").select("+ new dance").run()
@@ -250,16 +277,50 @@ def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
         at.selectbox(key="palette_cau").select(cau).run()
         ok(at.button(key="btn_place").click().run())
     ok(at.button(key="btn_undo").click().run())
+    assert len(history(demo, cid)) == 1 and kept(demo, cid, "Bea") == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
+    e = at.session_state[session_key(cid)]
+    e.working = replace(e.working, updated_at_s=e.working.updated_at_s - 3600)  # an hour without an edit ...
+    ok(at.run())  # ... ends the burst at the next rerun: one revision for five edits
     h = history(demo, cid)
     assert len(h) == 2 and h.iloc[-1]["comment"].startswith("autosave: 5 edits: place W-1-1 (3 beats) at beat 1;")
-    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
-    at.session_state[session_key(cid)].burst.last_at -= 3600  # an hour later: a new burst, a new revision
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-2-1", "W-1-1"] and kept(demo, cid, "Bea") is None
     ok(at.button(key="btn_nil").click().run())
-    assert len(history(demo, cid)) == 3
+    assert len(history(demo, cid)) == 2
     at.selectbox(key="dance").select("DEMO_W_1").run()  # switching dance ends the burst too
+    assert len(history(demo, cid)) == 3
     at.selectbox(key="dance").select(cid).run()
     ok(at.button(key="btn_nil").click().run())
-    assert len(history(demo, cid)) == 4
+    ok(at.switch_page("screens/library.py").run())  # and so does leaving the page
+    assert len(history(demo, cid)) == 4 and kept(demo, cid, "Bea") is None
+
+
+def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monkeypatch):
+    monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    cid = "DANCE_W_demo-waltz_Bea"
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    for _ in range(3):
+        ok(at.button(key="btn_place").click().run())
+    del at  # the tab closes mid-burst
+    other = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bo")
+    other.selectbox(key="track").select("demo-waltz").run()
+    other.selectbox(key="dance").select(cid).run()
+    assert [x.cau for x in other.session_state[session_key(cid)].history.present] == ["NIL"]  # Bo sees the dance, not Bea's copy
+    again = open_app(demo.root, monkeypatch, "screens/annotate.py", who="bea")  # Bea reopens it, in another tab
+    again.selectbox(key="track").select("demo-waltz").run()
+    again.selectbox(key="dance").select(cid).run()
+    assert [x.cau for x in again.session_state[session_key(cid)].history.present] == ["NIL", "W-1-1", "W-1-1", "W-1-1"]
+    assert any("restored your 3 unsaved edits" in c.value for c in again.caption)
+    assert len(history(demo, cid)) == 1
+    again.selectbox(key="palette_cau").select("W-2-1").run()
+    ok(again.button(key="btn_place").click().run())  # the burst goes on ...
+    ok(again.button(key="btn_save").click().run())  # ... and is one revision
+    h = history(demo, cid)
+    assert list(h["revision"]) == [1, 2] and h.iloc[-1]["annotator"] == "bea"
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-1-1", "W-1-1", "W-2-1"] and kept(demo, cid, "Bea") is None
 
 
 def session_key(cid: str) -> str:
@@ -284,9 +345,9 @@ def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monk
     at.number_input(key="at_beat").set_value(9).run()
     ok(at.button(key="btn_place").click().run())
     assert any("Beat 9 is past the end of the dance (beat 4): placing W-1-1 there adds 5 NIL waits" in w.value for w in at.warning)
-    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"]
+    assert seen(demo, cid, "Bea") == ["NIL", "W-1-1"]
     ok(at.button(key="consent_yes").click().run())
-    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]
+    assert seen(demo, cid, "Bea") == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]
 
 
 def test_clip_frame_range_takes_typed_frames_one_at_a_time(demo, monkeypatch):

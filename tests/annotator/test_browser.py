@@ -52,7 +52,8 @@ def server(demo_template, tmp_path_factory, module_servers):
     p = module_servers.start([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
                               "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
                               "--server.fileWatcherType", "none", "--", str(root)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             # bursts end by Save, switch or page here (the idle end is AppTest's): counts stay exact on a slow machine
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"})
     module_servers.wait_healthy(p, port, timeout_s=60)
     yield f"http://127.0.0.1:{port}", Dataset.open(root)
 
@@ -135,6 +136,20 @@ def current(ds: Dataset, cid: str):
     return ch, [str(c) for c in steps_of(ds.read("steps"), cid, int(ch["revision"]))["cau"]]
 
 
+def seen(ds: Dataset, cid: str, who: str) -> list[str]:
+    """The steps the person works on: their working copy (autosaved edits not yet a revision), else the newest revision."""
+    from dataset.annotation import read_working_copy
+
+    wc = read_working_copy(ds, cid, who)
+    return [s.cau for s in wc.specs] if wc is not None else current(ds, cid)[1]
+
+
+def revisions(ds: Dataset) -> set[tuple[str, int, str]]:
+    """Every (dance, revision, annotator) in the dataset."""
+    ch = ds.read("choreographies")
+    return {(str(c), int(r), str(a)) for c, r, a in zip(ch["choreography_id"], ch["revision"], ch["annotator"])}
+
+
 def _approved_dance(ds: Dataset, track_id: str, annotator: str, reviewer: str) -> str:
     """A dance by ``annotator`` on ``track_id``, submitted and approved by ``reviewer``: someone else's finished work."""
     from dataset import annotation
@@ -168,17 +183,22 @@ def test_every_edit_lands_in_the_chosen_dance(server, browser):
         click(page, place)
         page.get_by_text(f"place {cau} ({n} beats) at beat {beat}").first.wait_for()
         beat += n
+        if i % 2 == 1:  # a save after every second placement: the label changes its revision, the selector must not move
+            click(page, re.compile("^Save now"))
+            page.get_by_text(re.compile(r"saved revision \d+: autosave: 2 edits")).first.wait_for()
         rev = int(current(ds, b_cid)[0]["revision"])
         revs.append(rev)
         # The page still shows B's dance: its caption, and the dance selector.
         page.get_by_text(re.compile(f"^{b_cid} - revision {rev} by Bea")).first.wait_for(timeout=5000)
         assert b_cid in selected(page, "Dance")
+        assert seen(ds, b_cid, "Bea") == ["NIL"] + [c for c, _ in ops[: i + 1]]
     click(page, "Insert NIL")
-    click(page, "Undo")
+    click(page, "Undo")  # back to the revision: nothing is kept, nothing to save
+    assert not page.get_by_role("button", name=re.compile("^Save now")).count()
     row, caus = current(ds, b_cid)
     assert caus == ["NIL"] + [c for c, _ in ops]
     assert row["annotator"] == "Bea" and row["status"] == "draft"
-    assert revs == sorted(set(revs)) and revs[-1] > revs[0]  # each placement saved a newer revision of B's dance
+    assert revs == sorted(revs) and list(history(ds, b_cid)["revision"]) == [1, 2, 3, 4]  # one revision per save
     a_hist = history(ds, a_cid)
     assert len(a_hist) == a_before and a_hist.iloc[-1]["status"] == "approved"  # A's dance was never touched
     shot(page, "annotate-two-dances")
@@ -192,9 +212,65 @@ def test_every_edit_lands_in_the_chosen_dance(server, browser):
     assert len(history(ds, a_cid)) == a_before
     click(page, "Insert NIL")
     click(page, "Yes, edit this dance")
+    click(page, re.compile("^Save now"))
     page.get_by_text(f"saved revision {a_before + 1}").first.wait_for()
     assert history(ds, a_cid).iloc[-1][["annotator", "status"]].tolist() == ["Bea", "draft"]
+    assert list(history(ds, b_cid)["annotator"]) == ["Bea"] * 4
     page.context.close()
+
+
+def test_two_people_close_the_tab_mid_burst_reopen_and_save(server, browser):
+    """Two people, many autosaved edits each; one closes the tab mid-burst, reopens the dance, goes on and saves.
+
+    Nothing is lost, each dance holds one revision per burst, the copy is only its
+    author's, no revision is ever deleted and every one lands in the dance it was made in.
+    """
+    url, ds = server
+    before = revisions(ds)
+    pages, cids = {}, {}
+    for who in ("Gus", "Hana"):
+        pages[who] = page_of(browser, f"{url}/annotate?annotator={who}&track=demo-waltz")
+        choose(pages[who], "Dance", "+ new dance")
+        click(pages[who], "Create the dance")
+        cids[who] = f"DANCE_W_demo-waltz_{who}"
+        pages[who].get_by_text(f"{cids[who]} - revision 1").wait_for()
+    want = {who: ["NIL"] for who in pages}
+    for k in range(5):  # the two edit in turns
+        for who, cau in (("Gus", "W-1-1"), ("Hana", "W-2-1")):
+            page = pages[who]
+            if k == 0:
+                choose(page, "CAU", cau)
+            click(page, re.compile(f"^Place {cau} at beat {1 + 3 * k}$"))
+            page.get_by_text(f"place {cau} (3 beats) at beat {1 + 3 * k}").first.wait_for()
+            want[who].append(cau)
+    assert all(seen(ds, cids[w], w) == want[w] for w in pages) and all(len(history(ds, cids[w])) == 1 for w in pages)
+    shot(pages["Gus"], "annotate-burst-kept")
+    pages["Gus"].context.close()  # Gus's tab closes mid-burst: no revision, no prompt, nothing lost
+    click(pages["Hana"], re.compile("^Save now"))
+    pages["Hana"].get_by_text("saved revision 2: autosave: 5 edits").first.wait_for()
+
+    # Hana looks at Gus's dance: she sees its revision, not Gus's working copy.
+    choose(pages["Hana"], "Dance", cids["Gus"])
+    pages["Hana"].get_by_text(re.compile(f"^{cids['Gus']} - revision 1 by Gus \\(draft\\) - 1 steps")).first.wait_for()
+    assert not pages["Hana"].get_by_text("restored your").count()
+
+    page = page_of(browser, f"{url}/annotate?annotator=Gus&track=demo-waltz&dance={cids['Gus']}")  # Gus reopens it
+    page.get_by_text("restored your 5 unsaved edits").first.wait_for()
+    page.get_by_text(re.compile(f"^{cids['Gus']} - revision 1 by Gus \\(draft\\) - 6 steps")).first.wait_for()
+    shot(page, "annotate-burst-restored")
+    choose(page, "CAU", "W-4-1")
+    click(page, re.compile("^Place W-4-1 at beat 16$"))
+    page.get_by_text("place W-4-1 (3 beats) at beat 16").first.wait_for()
+    click(page, re.compile("^Save now"))
+    page.get_by_text("saved revision 2: autosave: 6 edits").first.wait_for()
+    assert current(ds, cids["Gus"])[1] == want["Gus"] + ["W-4-1"] and current(ds, cids["Hana"])[1] == want["Hana"]
+
+    after = revisions(ds)
+    assert before <= after  # no revision was ever deleted
+    new = after - before
+    assert new == {(cids["Gus"], 1, "Gus"), (cids["Gus"], 2, "Gus"), (cids["Hana"], 1, "Hana"), (cids["Hana"], 2, "Hana")}
+    page.context.close()
+    pages["Hana"].context.close()
 
 
 def test_annotate_a_dance_save_reload_undo(server, browser):
@@ -213,22 +289,22 @@ def test_annotate_a_dance_save_reload_undo(server, browser):
         click(page, place)
         page.get_by_text(f"place {cau} ({n} beats) at beat {beat}").first.wait_for()
         beat += n
-    row, caus = current(ds, cid)
-    assert caus == ["NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1"]
-    assert row["annotator"] == "Ana" and row["status"] == "draft"
+    assert seen(ds, cid, "Ana") == ["NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1"]
     shot(page, "annotate-edit")
 
     click(page, "Undo")
     page.get_by_text("undo: place W-3-1 (6 beats) at beat 28").first.wait_for()
-    assert current(ds, cid)[1][-1] == "W-2-1"
+    assert seen(ds, cid, "Ana")[-1] == "W-2-1"
     click(page, "Redo")
     page.get_by_text("redo: place W-3-1 (6 beats) at beat 28").first.wait_for()
-    row, caus = current(ds, cid)
-    assert caus[-1] == "W-3-1"
+    assert seen(ds, cid, "Ana")[-1] == "W-3-1"
 
-    page.reload()  # a new session: everything shown comes from the dataset
+    page.reload()  # a new session: the edits come back from Ana's working copy, on revision 1
     settle(page)
-    page.get_by_text(f"{cid} - revision {int(row['revision'])} by Ana (draft) - 9 steps, 34 beats").wait_for()
+    page.get_by_text("restored your 10 unsaved edits").first.wait_for()
+    page.get_by_text(f"{cid} - revision 1 by Ana (draft) - 9 steps, 34 beats").wait_for()
+    click(page, re.compile("^Save now"))
+    page.get_by_text(f"{cid} - revision 2 by Ana (draft) - 9 steps, 34 beats").wait_for()
     page.locator(".js-plotly-plot").first.wait_for()  # the figure with the steps as blocks
 
     page.get_by_text("Preview", exact=True).click()
@@ -255,9 +331,11 @@ def test_two_annotators_conflict_in_two_browsers(server, browser):
     base = int(current(ds, "DEMO_C_1")[0]["revision"])
     click(a, "Insert NIL")
     click(a, "Yes, edit this dance")  # demo's approved dance: asked first
+    click(a, re.compile("^Save now"))
     a.get_by_text(f"saved revision {base + 1}").first.wait_for()
     click(b, "Duplicate")  # Bo's page still shows the revision Ana edited
     click(b, "Yes, edit this dance")
+    click(b, re.compile("^Save now"))
     b.get_by_text(f"revision {base + 1} was saved by Ana").first.wait_for()
     assert current(ds, "DEMO_C_1")[0]["revision"] == base + 1  # Bo's save was refused, Ana's is intact
     shot(b, "annotate-conflict")
@@ -397,7 +475,7 @@ def test_the_figure_is_where_you_edit(server, browser):
         except Exception:
             shot(page, "failure")
             raise
-    assert current(ds, cid)[1] == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
+    assert seen(ds, cid, "Dora") == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
     shot(page, "annotate-figure-placed")
     # A box over steps 1 and 2 selects them; Duplicate repeats them.
     page.locator('.modebar-btn[data-title="Box Select"]').first.click()
@@ -411,7 +489,7 @@ def test_the_figure_is_where_you_edit(server, browser):
     page.get_by_text("selected steps 1-2").first.wait_for()
     click(page, "Duplicate")
     page.get_by_text("duplicate steps 1-2").first.wait_for()
-    assert current(ds, cid)[1] == ["NIL", "W-1-1", "W-2-1", "W-1-1", "W-2-1", "W-4-1"]
+    assert seen(ds, cid, "Dora") == ["NIL", "W-1-1", "W-2-1", "W-1-1", "W-2-1", "W-4-1"]
     # With click places off, a click on a beat moves the cursor only.
     page.get_by_text("Click places it").click()
     settle(page)
@@ -419,7 +497,7 @@ def test_the_figure_is_where_you_edit(server, browser):
     page.mouse.click(*point_xy(page, "dance beats", 4))
     settle(page)
     page.get_by_role("button", name=re.compile(r"^Place W-4-1 at beat 4$")).wait_for()
-    assert len(current(ds, cid)[1]) == 6
+    assert len(seen(ds, cid, "Dora")) == 6
     page.context.close()
 
 
@@ -444,10 +522,10 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     page.keyboard.press("n")
     settle(page)
     page.get_by_text("insert 1 NIL at step 0").first.wait_for()
-    assert current(ds, cid)[1] == ["NIL", "NIL"]
+    assert seen(ds, cid, "Eli") == ["NIL", "NIL"]
     page.keyboard.press("Control+z")
     settle(page)
-    assert current(ds, cid)[1] == ["NIL"]
+    assert seen(ds, cid, "Eli") == ["NIL"]
     choose(page, "CAU", "W-1-1")
     page.get_by_role("heading", name="Annotate").first.click()
     page.keyboard.press("ArrowRight")  # the undo put the cursor back on beat 0, where the NIL went in
@@ -456,7 +534,7 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     page.keyboard.press("p")
     settle(page)
     page.get_by_text("place W-1-1 (3 beats) at beat 1").first.wait_for()
-    assert current(ds, cid)[1] == ["NIL", "W-1-1"]
+    assert seen(ds, cid, "Eli") == ["NIL", "W-1-1"]
     page.get_by_role("button", name="Keys").click()
     page.get_by_text("previous / next beat").wait_for()
     shot(page, "annotate-keys")

@@ -103,19 +103,31 @@ def test_what_an_edit_asks_first(status, creator, editor, expected):
     assert edit_warning(status, creator, editor) == expected
 
 
-def test_a_burst_of_autosaves_folds_into_its_newest_revision(demo):
-    from dataset.annotation import fold_burst
+def test_a_burst_is_a_working_copy_then_one_revision(demo):
+    from dataset.annotation import WorkingCopy, commit_working_copy, discard_working_copy, read_working_copy, write_working_copy
 
     grid = beat_times_s(W)
-    cid = new_dance(demo, W.track_id, "Ana", grid, 0, SPECS).choreography_id
-    r2 = save_draft(demo, cid, 1, SPECS + (StepSpec("W-2-1", 3),), "Ana", "autosave: place W-2-1", grid, 0)
-    r3 = save_draft(demo, cid, r2, SPECS + (StepSpec("W-2-1", 3), StepSpec("NIL", 1)), "Ana", "autosave: 2 edits", grid, 0)
-    assert not fold_burst(demo, cid, 1, r2, "Ana")  # not the newest: nothing dropped
-    assert fold_burst(demo, cid, r2, r3, "ana")
-    assert list(history(demo, cid)["revision"]) == [1, 3]
-    assert [s.cau for s in specs_from_steps(steps_of(demo.read("steps"), cid, 3))][-1] == "NIL"
-    assert not fold_burst(demo, cid, 1, 3, "Ana")  # the dance's first revision always stays
-    r4 = save_draft(demo, cid, 3, SPECS, "Bo", "autosave: delete", grid, 0)
-    assert not fold_burst(demo, cid, 3, r4, "Bo")  # Ana's revision is not Bo's to fold
-    assert list(history(demo, cid)["revision"]) == [1, 3, 4]
+    cid = new_dance(demo, W.track_id, "Ana Ruiz", grid, 0, SPECS).choreography_id
+    steps = SPECS
+    for i, cau in enumerate(("W-2-1", "W-1-1", "W-2-1", "W-4-1", "W-1-1")):  # five autosaved edits: no revision yet
+        steps = steps + (StepSpec(cau, 3),)
+        write_working_copy(demo, WorkingCopy(cid, "Ana Ruiz", 1, steps, tuple(f"place {c}" for c in ("W-2-1", "W-1-1", "W-2-1", "W-4-1", "W-1-1")[: i + 1]), 1.0 + i))
+    assert list(history(demo, cid)["revision"]) == [1]
+    wc = read_working_copy(demo, cid, "ana  ruiz")  # the same person, however spelt
+    assert wc is not None and wc.specs == steps and wc.base_revision == 1
+    assert read_working_copy(demo, cid, "Bo") is None and read_working_copy(demo, cid, "Ana.Ruiz") is None  # nobody else sees it
+    assert commit_working_copy(demo, wc, grid, 0) == 2
+    h = history(demo, cid)
+    assert list(h["revision"]) == [1, 2] and h.iloc[-1]["comment"] == "autosave: 5 edits: place W-2-1; ... 2 more ...; place W-4-1; place W-1-1"
+    assert specs_from_steps(steps_of(demo.read("steps"), cid, 2)) == steps
+    assert read_working_copy(demo, cid, "Ana Ruiz") is None
+    # A copy made on revision 1 after Bo saved revision 3 is refused, and kept for the merge.
+    save_draft(demo, cid, 2, SPECS, "Bo", "delete", grid, 0)
+    late = WorkingCopy(cid, "Ana Ruiz", 2, steps + (StepSpec("NIL", 1),), ("insert NIL",), 9.0)
+    write_working_copy(demo, late)
+    with pytest.raises(ConflictError, match="revision 3 was saved by Bo"):
+        commit_working_copy(demo, late, grid, 0)
+    assert read_working_copy(demo, cid, "Ana Ruiz") == late
+    assert discard_working_copy(demo, cid, "Ana Ruiz") and read_working_copy(demo, cid, "Ana Ruiz") is None
+    assert list(history(demo, cid)["revision"]) == [1, 2, 3]  # nothing ever dropped
     assert [f for f in validate(demo, decode_audio=False).findings if f.severity == "error"] == []
