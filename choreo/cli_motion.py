@@ -26,6 +26,50 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_motion_train(a: argparse.Namespace) -> int:
+    from baselines.motion.inpainting import InpaintConfig
+    from baselines.motion.train import InpaintTrainConfig, save_motion_run, train_inpainting
+    from dataset.store import Dataset
+
+    make = InpaintConfig.paper if a.paper_size else InpaintConfig
+    cfg = make(frame_encoder=not a.no_frame_encoder, sub_models=not a.one_model)
+    tcfg = InpaintTrainConfig(epochs=a.epochs, seed=a.seed, n_test_files=a.heldout)
+    run = train_inpainting(Dataset.open(a.ds), cfg, tcfg, log=lambda m: print(m, file=sys.stderr, flush=True))
+    save_motion_run(run, Path(a.output))
+    best = min(run.history, key=lambda h: h["valid_loss"])
+    print(f"inpainting: best validation loss {best['valid_loss']:.4f} at epoch {best['epoch']} of {len(run.history)}, {run.train_s / 60:.1f} min; "
+          f"{run.n_windows['train']} training windows from {len(run.train_files)} recordings; held out {', '.join(run.test_files)}")
+    print(f"run written to {a.output} (run.json, weights.safetensors)")
+    return 0
+
+
+def cmd_motion_evaluate(a: argparse.Namespace) -> int:
+    from baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend
+    from baselines.motion.train import load_motion_run, recordings, split_files, transition_scores
+    from dataset.store import Dataset
+
+    ds = Dataset.open(a.ds)
+    runs = {r: load_motion_run(Path(r)) for r in a.run}
+    if runs:
+        test = sorted({f for r in runs.values() for f in r.test_files})
+    else:
+        recs, _, _, _, _ = recordings(ds)
+        test = split_files([r.c3d_id for r in recs], a.heldout, a.seed)[1]
+    recs, _, parents, fps, _ = recordings(ds, test)
+    print(f"held-out recordings {', '.join(test)}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps; "
+          f"{a.window}-frame windows every {a.stride} frames")
+    print("| transition | masked frames | geodesic distance per frame [rad] | windows | ms per window |")
+    print("|---|---|---|---|---|")
+    for w in BLEND_WINDOWS:
+        s = transition_scores(recs, parents, {"b": LinearBlend(BlendConfig(w))}, a.window, w, a.stride)["b"]
+        print(f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+    for name, run in runs.items():
+        s = transition_scores(recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, a.stride)["i"]
+        print(f"| inpainting {name} | {run.config.mask_frames} | {s['geodesic_rad']:.3e} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+    print("geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the rotating joints (end sites and root excluded)")
+    return 0
+
+
 def register(sub) -> None:
     s = sub.add_parser("synthesize", help="make a dance for a music file: CAU sequence, motion, BVH, C3D and an HTML player",
                        description="Runs the features and a CAU run's prediction, turns the steps into motion from the dataset's clips "
@@ -42,3 +86,24 @@ def register(sub) -> None:
     s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_synthesize)
+
+    s = sub.add_parser("motion", help="transition models between clips: train the inpainting model, score transitions")
+    msub = s.add_subparsers(dest="what", required=True)
+    s = msub.add_parser("train", help="train the spatial-temporal inpainting model on the dataset's solved recordings")
+    s.add_argument("ds")
+    s.add_argument("-o", "--output", required=True, help="run directory")
+    s.add_argument("--epochs", type=int, default=12)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--heldout", type=int, default=3, help="recordings held out for evaluation (chosen by the seed)")
+    s.add_argument("--paper-size", action="store_true", help="the paper's widths (84-channel coders, 32-channel U-Net): about 3x slower")
+    s.add_argument("--no-frame-encoder", action="store_true", help="ablation: the U-Net on the raw parameters")
+    s.add_argument("--one-model", action="store_true", help="ablation: one model for joints and root")
+    s.set_defaults(func=cmd_motion_train)
+    s = msub.add_parser("evaluate", help="geodesic distance of filled transitions against held-out recordings: blending and runs")
+    s.add_argument("ds")
+    s.add_argument("--run", nargs="*", default=[], help="inpainting runs (their held-out recordings are scored)")
+    s.add_argument("--heldout", type=int, default=3, help="without a run: recordings held out by the seed")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--window", type=int, default=192, help="window length for blending [frames]")
+    s.add_argument("--stride", type=int, default=96, help="between scored windows [frames]")
+    s.set_defaults(func=cmd_motion_evaluate)

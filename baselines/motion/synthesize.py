@@ -43,7 +43,7 @@ class Synthesis:
     velocity_jumps: VelocityJumps | None = None
 
 
-def _transition(motion_run: Path | None, joints: tuple[str, ...], blend_frames: int, notes: list[str]):
+def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, blend_frames: int, notes: list[str]):
     if motion_run is None:
         return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
     from baselines.motion.train import load_motion_run
@@ -52,6 +52,10 @@ def _transition(motion_run: Path | None, joints: tuple[str, ...], blend_frames: 
     if tuple(run.joints) != tuple(joints):
         notes.append(f"{motion_run}: the motion run was trained on another skeleton layout ({len(run.joints)} joints "
                      f"{list(run.joints[:4])}...) than the clips ({len(joints)} joints {list(joints[:4])}...); "
+                     f"the junctions are blended linearly over {blend_frames} frames instead")
+        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
+    if run.fps != fps:
+        notes.append(f"{motion_run}: the motion run works at {run.fps:g} fps, the clips at {fps:g} fps; "
                      f"the junctions are blended linearly over {blend_frames} frames instead")
         return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
     return run.transition(), f"inpainting run {motion_run}"
@@ -87,7 +91,7 @@ def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_ru
     notes: list[str] = []
     dance = assemble(timings, library)
     notes += list(dance.notes)
-    model, how = _transition(motion_run, library.joints, blend_frames, notes)
+    model, how = _transition(motion_run, library.joints, library.frame_rate_hz, blend_frames, notes)
     dance = resample(apply_transitions(dance, model), fps)
     centres = dance.joint_centres_mm()
     sequence = [release_dance(f"SYNTH_{dance_type}_{Path(music).stem}", dance_type, steps, timings[0].start_s, timings[-1].end_s)]

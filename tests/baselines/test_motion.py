@@ -299,3 +299,89 @@ def test_clip_library_names_unsolvable_skeletons(demo_run, tmp_path):
     lib = load_clip_library(ds2)
     assert "W-0-1" in lib.clips and "C-0-1" not in lib.clips
     assert "could not be solved" in lib.problems["C-0-1"] and "demo-C" in lib.problems["C-0-1"]
+
+
+# -- the inpainting model -----------------------------------------------------------------------
+
+SYN_PARENTS = (-1, 0, 1, 2)  # root, two rotating joints, an end site
+
+
+def synthetic_recording(seed: int, n: int = 420):
+    """Joints swinging 0.8 rad at a 24-frame period with a random phase; the root walking and swaying.
+
+    Linear blending over 16 frames cuts the swing's arc; a model can read the phase from the context.
+    """
+    from baselines.motion.train import Recording
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 4, 1))
+    for j, axis in ((1, [1.0, 0, 0]), (2, [0, 1.0, 0])):
+        angle = 0.8 * np.sin(2 * np.pi * t / 24 + rng.uniform(0, 2 * np.pi))
+        q[:, j] = Rotation.from_rotvec(np.outer(angle, axis)).as_quat()
+    root = np.stack([3.0 * t, 50 * np.sin(2 * np.pi * t / 48), 900 + 20 * np.sin(2 * np.pi * t / 24)], axis=1)
+    return Recording(f"syn{seed}", q, root, np.ones(n, dtype=bool))
+
+
+def test_geodesic_loss_agrees_with_scipy():
+    import torch
+
+    from baselines.motion.inpainting import geodesic_loss
+
+    r1 = Rotation.from_rotvec([[0, 0, 0.5], [1.0, 0, 0], [0, 2.0, 0.5]])
+    r2 = Rotation.from_rotvec([[0, 0, 0.0], [1.0, 0, 0], [0, -1.0, 0.0]])
+    q1 = torch.tensor(r1.as_quat().T[None])  # (1, 4, 3): one joint, 3 frames
+    q2 = torch.tensor(-r2.as_quat().T[None])  # the other sign: the same rotations
+    expected = (r1.inv() * r2).magnitude().mean()  # one joint: the sum over joints is that joint
+    assert np.isclose(float(geodesic_loss(q1, q2)), expected, atol=1e-6)
+    assert np.isclose(float(geodesic_loss(q1, q1)), 0.0, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def tiny_run():
+    import torch
+
+    from baselines.motion.inpainting import InpaintConfig
+    from baselines.motion.train import InpaintRun, InpaintTrainConfig, cut_windows, train_windows
+
+    torch.set_num_threads(1)
+    cfg = InpaintConfig(window_frames=48, mask_frames=16, embed_dim=16, coder_layers=2, coder_width=16, coder_kernel=5, unet_depth=2,
+                        unet_channels=8)
+    tcfg = InpaintTrainConfig(epochs=10, batch_size=16, lr=3e-3, stride_frames=5, seed=0)
+    train = cut_windows([synthetic_recording(s) for s in range(4)], SYN_PARENTS, 48, 5)
+    valid = cut_windows([synthetic_recording(9)], SYN_PARENTS, 48, 12)
+    model, history, secs = train_windows(train, valid, cfg, tcfg)
+    return InpaintRun(model, cfg, tcfg, ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, ["syn0"], ["syn20"], history, secs)
+
+
+def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
+    from baselines.motion.train import transition_scores
+
+    h = tiny_run.history
+    assert h[-1]["train_loss"] < 0.6 * h[0]["train_loss"] and min(x["valid_loss"] for x in h) < 0.8 * h[0]["valid_loss"]
+    held_out = [synthetic_recording(20)]
+    s = transition_scores(held_out, SYN_PARENTS, {"blend": LinearBlend(BlendConfig(16)), "inpaint": tiny_run.transition()}, 48, 16, 12)
+    assert s["blend"]["n_windows"] == s["inpaint"]["n_windows"] > 20
+    assert s["inpaint"]["geodesic_rad"] < 0.9 * s["blend"]["geodesic_rad"], s
+
+
+def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_path):
+    from baselines.motion.synthesize import _transition
+    from baselines.motion.train import load_motion_run, save_motion_run
+
+    save_motion_run(tiny_run, tmp_path / "run")
+    assert {p.name for p in (tmp_path / "run").iterdir()} == {"run.json", "weights.safetensors"}
+    back = load_motion_run(tmp_path / "run")
+    rec = synthetic_recording(30)
+    a = tiny_run.transition().fill(rec.local_quat[:48], rec.root_position_mm[:48], 16, 32)
+    b = back.transition().fill(rec.local_quat[:48], rec.root_position_mm[:48], 16, 32)
+    assert np.allclose(a[0], b[0]) and np.allclose(a[1], b[1])
+    root, _, _ = demo_run
+    with pytest.raises(MotionError, match="not a motion run of this toolkit"):
+        load_motion_run(root / "cau")
+    with pytest.raises(MotionError, match="no run.json"):
+        load_motion_run(tmp_path / "nothing")
+    # a run of another skeleton: the dance is still made, blended, and the note says why
+    notes: list[str] = []
+    model, how = _transition(tmp_path / "run", JOINTS, 80.0, 32, notes)
+    assert isinstance(model, LinearBlend) and "another skeleton layout" in notes[0] and "blended linearly" in notes[0]

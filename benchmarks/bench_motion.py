@@ -1,0 +1,102 @@
+"""Motion stage on the real release: training the inpainting model, the transition study, inpainting and synthesis times.
+
+Targets (issue 13): training the documented (CPU-sized) config on 2 CPU cores < 30 min;
+one transition inpainted < 50 ms; synthesis of a 3-minute song < 20 s after features.
+Prints the geodesic-distance table (held-out recordings, 192-frame windows, the middle
+masked) with the paper's Table 2 figures beside ours.
+Run: nice -n 10 python benchmarks/bench_motion.py [--ds DS] [--run RUN] [--epochs N] [--out RUN_DIR]
+(without --ds the release in ../shared/choreonet is imported into a temporary directory;
+with --run an existing run is scored instead of training one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend, apply_transitions
+from baselines.motion.clips import load_clip_library
+from baselines.motion.export import dance_bvh, player_html
+from baselines.motion.inpainting import InpaintConfig
+from baselines.motion.sequence import assemble, resample, step_timings
+from baselines.motion.train import (InpaintTrainConfig, load_motion_run, recordings, save_motion_run, train_inpainting,
+                                    transition_scores)
+from dataset.store import Dataset
+
+SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
+PAPER_GEODESIC = {16: (1.72e-2, 1.24e-3), 32: (1.80e-2, 1.31e-3), 64: (1.95e-2, 1.33e-3)}  # window: (blending, inpainting), Table 2
+
+
+def verdict(seconds: float, target: float, unit: str = "s") -> str:
+    return f"{seconds:.2f} {unit} (target < {target:g} {unit}: {'met' if seconds < target else 'MISSED'})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ds")
+    ap.add_argument("--run")
+    ap.add_argument("--out", default="artifacts/motion-run")
+    ap.add_argument("--epochs", type=int, default=InpaintTrainConfig().epochs)
+    a = ap.parse_args()
+    torch.set_num_threads(1)  # the machine is shared: one thread, as the documented figure
+    with tempfile.TemporaryDirectory() as tmp:
+        if a.ds:
+            ds = Dataset.open(Path(a.ds))
+        else:
+            from dataset.recipes.choreonet import import_release
+
+            import_release(SRC, Path(tmp) / "ds", decode_audio=False)
+            ds = Dataset.open(Path(tmp) / "ds")
+        if a.run:
+            run = load_motion_run(Path(a.run))
+            print(f"run {a.run}: trained {run.train_s / 60:.1f} min, {len(run.history)} epochs")
+        else:
+            t = time.perf_counter()
+            run = train_inpainting(ds, InpaintConfig(), InpaintTrainConfig(epochs=a.epochs), log=lambda m: print(m, flush=True))
+            print(f"training {run.n_windows} windows x {len(run.history)} epochs: {verdict(run.train_s / 60, 30, 'min')} "
+                  f"(with data preparation {(time.perf_counter() - t) / 60:.1f} min; 1 torch thread, nice 10, shared 2-core CPU)")
+            save_motion_run(run, Path(a.out))
+            print(f"run written to {a.out}")
+        recs, joints, parents, fps, _ = recordings(ds, run.test_files)
+        models = {f"linear blending ({w})": LinearBlend(BlendConfig(w)) for w in BLEND_WINDOWS}
+        print(f"\nheld-out recordings {run.test_files}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps")
+        print("| transition | masked frames | geodesic distance per frame [rad] | paper | windows | ms per window |")
+        print("|---|---|---|---|---|---|")
+        for w in BLEND_WINDOWS:
+            s = transition_scores(recs, parents, {"b": LinearBlend(BlendConfig(w))}, 192, w, 96)["b"]
+            paper = f"{PAPER_GEODESIC[w][0]:.2e}" if w in PAPER_GEODESIC else "-"
+            print(f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+        s = transition_scores(recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, 96)["i"]
+        m = run.config.mask_frames
+        print(f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {PAPER_GEODESIC.get(m, ('-', '-'))[1]:.2e} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+        print(f"one transition inpainted: {verdict(s['ms_per_window'], 50, 'ms')}")
+        print("geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the 14 rotating joints; "
+              "the paper does not say how it normalises, so compare the ratio blending / inpainting, not the figures")
+
+        # synthesis of a 3-minute dance after features: a sequence of the release's CAUs with clips on a 120 bpm grid
+        lib = load_clip_library(ds)
+        caus = sorted(lib.clips)
+        rng = np.random.default_rng(0)
+        steps, beats = [], 0
+        while beats < 360:
+            c = caus[rng.integers(len(caus))]
+            n = max(1, int(round(len(lib.clips[c].beat_frames))))
+            steps.append((c, n))
+            beats += n
+        t = time.perf_counter()
+        d = assemble(step_timings(steps, 0.5 + 0.5 * np.arange(400), 0), lib)
+        d = resample(apply_transitions(d, run.transition()), 30.0)
+        dance_bvh(d)
+        player_html("bench", b"\0" * 1000, "audio/wav", d, [c for c, _ in steps])
+        syn = time.perf_counter() - t
+        print(f"synthesis of a {d.n_frames / d.fps / 60:.1f}-minute dance ({len(steps)} steps, {len(d.junctions)} junctions inpainted, "
+              f"BVH and page built) after features: {verdict(syn, 20)}")
+
+
+if __name__ == "__main__":
+    main()
