@@ -32,7 +32,7 @@ def cmd_motion_train(a: argparse.Namespace) -> int:
     from dataset.store import Dataset
 
     make = InpaintConfig.paper if a.paper_size else InpaintConfig
-    cfg = make(frame_encoder=not a.no_frame_encoder, sub_models=not a.one_model)
+    cfg = make(frame_encoder=not a.no_frame_encoder, sub_models=not a.one_model, masked_input=a.masked_input)
     tcfg = InpaintTrainConfig(epochs=a.epochs, seed=a.seed, n_test_files=a.heldout)
     run = train_inpainting(Dataset.open(a.ds), cfg, tcfg, log=lambda m: print(m, file=sys.stderr, flush=True))
     save_motion_run(run, Path(a.output))
@@ -98,6 +98,8 @@ def register(sub) -> None:
     s.add_argument("--paper-size", action="store_true", help="the paper's widths (84-channel coders, 32-channel U-Net): about 3x slower")
     s.add_argument("--no-frame-encoder", action="store_true", help="ablation: the U-Net on the raw parameters")
     s.add_argument("--one-model", action="store_true", help="ablation: one model for joints and root")
+    s.add_argument("--masked-input", choices=("blend", "zeros"), default="blend",
+                   help="what the masked frames hold on input: the blend of their neighbours, or zeros (the paper)")
     s.set_defaults(func=cmd_motion_train)
     s = msub.add_parser("evaluate", help="geodesic distance of filled transitions against held-out recordings: blending and runs")
     s.add_argument("ds")

@@ -56,12 +56,15 @@ class InpaintConfig:
     coder_kernel: int = 3  # their kernel over time [frames] (the paper does not say; 5 with paper())
     unet_depth: int = 4  # down layers (and up layers)
     unet_channels: int = 8  # hidden states of the U-Net (the paper: 32)
+    masked_input: str = "blend"  # what the masked frames hold on input: 'blend' (lerp of the frames around) or 'zeros' (the paper)
     frame_encoder: bool = True  # ablation: False = the U-Net works on the raw parameters
     sub_models: bool = True  # ablation: False = one model for joints and root
 
     def __post_init__(self) -> None:
         if not 0 < self.mask_frames < self.window_frames - 1:
             raise ValueError(f"the mask ({self.mask_frames} frames) must leave known frames on both sides of a {self.window_frames}-frame window")
+        if self.masked_input not in ("blend", "zeros"):
+            raise ValueError(f"masked_input is 'blend' or 'zeros', got {self.masked_input!r}")
         if self.coder_layers < 1 or self.unet_depth < 1:
             raise ValueError(f"coder_layers and unet_depth must be at least 1, got {self.coder_layers}, {self.unet_depth}")
 
@@ -114,6 +117,19 @@ class UNet2d(nn.Module):
         return self.out(h)
 
 
+def lerp_fill(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(B, P, T) with each row's masked span (one run of frames, not at the edges) linearly interpolated from its neighbours."""
+    B, P, T = x.shape
+    mf = mask.to(torch.float32)
+    s = mf.argmax(dim=1)  # (B,) first masked frame
+    e = T - mf.flip(1).argmax(dim=1)  # (B,) one past the last
+    left = x.gather(2, (s - 1).clamp(0, T - 1)[:, None, None].expand(B, P, 1))  # (B, P, 1)
+    right = x.gather(2, e.clamp(0, T - 1)[:, None, None].expand(B, P, 1))
+    t = torch.arange(T, device=x.device)[None, :]
+    w = ((t - s[:, None] + 1).to(x.dtype) / (e - s + 1)[:, None].to(x.dtype)).clamp(0, 1)[:, None, :]  # (B, 1, T)
+    return torch.where(mask[:, None, :], left + w * (right - left), x)
+
+
 class SubModel(nn.Module):
     """Frame encoder -> U-Net -> frame decoder on (B, P, T) parameters and (B, T) mask."""
 
@@ -128,7 +144,7 @@ class SubModel(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         m = mask[:, None, :].to(x.dtype)  # (B, 1, T)
-        x = x * (1 - m)  # the masked frames are zeros, as in the paper
+        x = lerp_fill(x, mask) if self.cfg.masked_input == "blend" else x * (1 - m)
         if self.cfg.frame_encoder:
             e = self.encoder(torch.cat([x, m], dim=1))  # (B, M, T)
         else:

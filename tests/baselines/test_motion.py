@@ -385,3 +385,13 @@ def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_pa
     notes: list[str] = []
     model, how = _transition(tmp_path / "run", JOINTS, 80.0, 32, notes)
     assert isinstance(model, LinearBlend) and "another skeleton layout" in notes[0] and "blended linearly" in notes[0]
+
+
+def test_masked_frames_start_from_the_blend_of_their_neighbours():
+    import torch
+
+    from baselines.motion.inpainting import lerp_fill
+
+    x = torch.tensor([[[0.0, 2.0, 99.0, 99.0, 99.0, 10.0, 12.0]]])  # frames 2-4 masked, between 2 and 10
+    mask = torch.tensor([[False, False, True, True, True, False, False]])
+    assert torch.allclose(lerp_fill(x, mask), torch.tensor([[[0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]]]))
