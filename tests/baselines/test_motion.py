@@ -395,3 +395,45 @@ def test_masked_frames_start_from_the_blend_of_their_neighbours():
     x = torch.tensor([[[0.0, 2.0, 99.0, 99.0, 99.0, 10.0, 12.0]]])  # frames 2-4 masked, between 2 and 10
     mask = torch.tensor([[False, False, True, True, True, False, False]])
     assert torch.allclose(lerp_fill(x, mask), torch.tensor([[[0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]]]))
+
+
+def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(demo_run, synthesized):
+    """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is fetched."""
+    import os
+
+    chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        sync_playwright = None
+    if sync_playwright is None or not os.path.exists(chromium):
+        why = "playwright is not installed" if sync_playwright is None else f"Chromium not found at {chromium}"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(why)
+        pytest.skip(why)
+    root, _, _ = demo_run
+    page_path = root / "out" / "dance.html"
+    if not page_path.exists():
+        pytest.fail("run test_synthesize_writes_every_file_and_names_the_caus_without_clips first (same module)")
+    requests: list[str] = []
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=chromium, headless=True,
+                               args=["--no-sandbox", "--disable-gpu", "--autoplay-policy=no-user-gesture-required", "--no-first-run"])
+        page = b.new_page()
+        page.on("request", lambda r: requests.append(r.url))
+        page.goto(page_path.as_uri())
+        page.wait_for_function("window.__frame !== undefined")
+        state = "() => [audio.currentTime, window.__frame, M.start_s, M.fps, M.n_frames, document.getElementById('view').toDataURL()]"
+        page.evaluate("audio.currentTime = 8.0")
+        page.wait_for_function("Math.abs(audio.currentTime - 8.0) < 0.01 && window.__frame === frameAt(8.0)")
+        t0, f0, start_s, fps, n, img0 = page.evaluate(state)
+        assert f0 == max(0, min(n - 1, int((t0 - start_s) * fps)))
+        page.evaluate("audio.play()")
+        page.wait_for_function("audio.currentTime > 9.0", timeout=20_000)
+        page.evaluate("audio.pause()")
+        page.wait_for_timeout(200)  # a frame or two: the drawing catches up with the paused clock
+        t1, f1, _, _, _, img1 = page.evaluate(state)
+        b.close()
+    assert t1 > 9.0 and f1 == max(0, min(n - 1, int((t1 - start_s) * fps))) and f1 > f0
+    assert img1 != img0  # the skeleton moved on the canvas
+    assert all(u.startswith(("file:", "data:")) for u in requests), requests
