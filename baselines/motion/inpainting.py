@@ -141,6 +141,9 @@ class SubModel(nn.Module):
             self.encoder = FrameCoder(n_params + 1, M, cfg.coder_width, cfg.coder_layers, cfg.coder_kernel)
             self.decoder = FrameCoder(M, n_params, cfg.coder_width, cfg.coder_layers, cfg.coder_kernel)
         self.unet = UNet2d(cfg.unet_depth, cfg.unet_channels)
+        last = self.decoder.convs[-1] if cfg.frame_encoder else self.unet.out
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         m = mask[:, None, :].to(x.dtype)  # (B, 1, T)
@@ -151,7 +154,9 @@ class SubModel(nn.Module):
             e = x  # (B, P, T)
         img = torch.stack([e, m.expand_as(e)], dim=1)  # (B, 2, M or P, T)
         e = e + self.unet(img)[:, 0]  # (B, M or P, T): the U-Net learns what to add
-        return self.decoder(e) if self.cfg.frame_encoder else e  # (B, P, T)
+        # the input (its masked frames filled) passes through, and the network learns what to add to it:
+        # the decoder's last layer starts at zero, so an untrained model returns its input
+        return x + (self.decoder(e) if self.cfg.frame_encoder else e - x)  # (B, P, T)
 
 
 class InpaintModel(nn.Module):
