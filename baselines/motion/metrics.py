@@ -120,9 +120,11 @@ def velocity_jumps(joint_centres_mm: np.ndarray, fps: float, junctions: tuple[in
     v = np.diff(c, axis=0) * fps  # v[k] between frames k and k+1 [mm/s]
     dv = np.linalg.norm(np.diff(v, axis=0), axis=-1).mean(axis=1)  # dv[i] = |v_(i+1) - v_i|, at frame i + 1
     at = np.zeros(dv.size, dtype=bool)
-    for j in junctions:  # a jump between frames j-1 and j changes v_(j-1): it shows in dv at frames j-1 and j
+    n = 0
+    for j in junctions:
+        n += 1 <= j < c.shape[0]  # a jump between frames j-1 and j changes v_(j-1): it shows in dv at frames j-1 and j
         for k in (j - 2, j - 1):
             if 0 <= k < dv.size:
                 at[k] = True
     within = float(dv[~at].mean()) if (~at).any() else 0.0
-    return VelocityJumps(float(dv[at].mean()) if at.any() else 0.0, within, int(at.sum()))
+    return VelocityJumps(float(dv[at].mean()) if at.any() else 0.0, within, int(n))

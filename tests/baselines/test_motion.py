@@ -161,7 +161,7 @@ def test_velocity_jumps_and_foot_sliding_on_known_motion():
     c[:, :, 0] = (10.0 * np.arange(n))[:, None]  # 10 mm per frame = 800 mm/s at 80 fps
     c[20:, :, 0] += 100.0  # a jump between frames 19 and 20
     vj = velocity_jumps(c, 80.0, [20])
-    assert np.isclose(vj.within_clips_mm_s, 0.0) and np.isclose(vj.at_junctions_mm_s, 8000.0) and vj.n_junctions == 2
+    assert np.isclose(vj.within_clips_mm_s, 0.0) and np.isclose(vj.at_junctions_mm_s, 8000.0) and vj.n_junctions == 1
     joints = ("LToe", "RToe")
     feet = np.zeros((n, 2, 3))
     feet[:, 0, 0] = 5.0 * np.arange(n)  # the left toe slides on the floor at 400 mm/s, the right one stands
