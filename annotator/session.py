@@ -62,6 +62,13 @@ class Edit:
     looked_for: str = ""  # the person (person_key) whose working copy this tab has looked for
 
 
+PAGE_STALE = "_page_stale"  # set when an edit wrote to the dataset or met a conflict: the whole page must run again
+
+
+def _page_stale() -> None:
+    st.session_state[PAGE_STALE] = True
+
+
 def key(cid: str) -> str:
     return f"edit:{cid}"
 
@@ -126,6 +133,7 @@ def end_burst(ds, cid: str) -> bool:
         e.errors.append(str(exc))
         return False
     e.working, e.base_revision = None, rev
+    _page_stale()
     e.history = e.history.mark_saved()
     e.last_message = f"saved revision {rev}: {wc.comment()}"
     return True
@@ -178,6 +186,7 @@ class SaveContext:
 
 
 def _conflict(ds, e: Edit, exc: ConflictError) -> None:
+    _page_stale()
     row, specs = annotation.current(ds, e.choreography_id)
     e.conflict = Conflict(str(exc), int(row["revision"]), str(row["annotator"]), specs)
 
@@ -198,6 +207,7 @@ def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
         e.errors.append(str(exc))
         return False
     _drop_working(ds, e)
+    _page_stale()
     e.base_revision = rev
     e.history = e.history.mark_saved()
     e.last_message = f"saved revision {rev}: {comment}"
@@ -342,6 +352,7 @@ def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:
         e.history = History.start(c.their_specs)
         e.base_revision, e.conflict = c.their_revision, None
         _drop_working(ds, e)
+        _page_stale()
         e.last_message = f"took revision {c.their_revision} by {c.their_annotator}; your unsaved edits were dropped"
         return
     if how == "merge":

@@ -40,8 +40,18 @@ def _report(root: str, revision: int) -> Report:
     return validate(Dataset.open(root), check_files=True, decode_audio=False)
 
 
+@st.cache_resource(show_spinner=False, max_entries=4)
+def _open(path: str) -> Dataset:
+    return Dataset.open(path)
+
+
 def dataset() -> Dataset:
-    return Dataset.open(dataset_path())
+    """The open dataset (opened once per server: a Dataset holds only its path; every read takes the manifest anew)."""
+    return _open(str(dataset_path()))
+
+
+def tables_at(root: str, revision: int) -> dict[str, pd.DataFrame]:
+    return _tables(root, revision)
 
 
 def revision() -> int:

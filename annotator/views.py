@@ -15,7 +15,7 @@ from dataset import annotation, editing
 from dataset.agreement import agreement
 from dataset.choreography import restore_revision, steps_of
 from dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
-from dataset.music.figure import track_figure
+from dataset.music.figure import step_times, track_figure
 from dataset.store import ConflictError, DatasetError
 
 TOKENS_IN_PALETTE = ("NIL", "HOLD")
@@ -32,6 +32,12 @@ def _steps_frame(specs, beat_times, warnings) -> pd.DataFrame:
         "start_s": [round(float(beat_times[b]), 2) for b in starts] if beat_times is not None else [None] * len(specs),
         "warnings": [", ".join(by_pos.get(i, [])) for i in range(len(specs))],
     })
+
+
+@st.cache_resource(show_spinner=False, max_entries=8)
+def palette_of(root: str, revision: int, dance_type: str) -> pd.DataFrame:
+    """:func:`palette` per dataset revision (the same frame every rerun: filter it, never change it)."""
+    return palette(state.tables_at(root, revision), dance_type)
 
 
 def palette(t: dict, dance_type: str) -> pd.DataFrame:
@@ -63,34 +69,47 @@ DRAFT_TRACE = "model draft"
 AXES = ("seconds", "dance beats", "bars")
 
 
-def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
-           cursor_beat: int | None = None, start_beat: int | None = None, draft: list | None = None):
-    """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
+class PlainFigure(go.Figure):
+    """A figure already in plotly's JSON form (``spec``), which ``st.plotly_chart`` sends as it is.
 
-    ``start_beat``: for a dance not created yet, the grid beat it would start on (marks
-    then count grid beats from 0). The x range is set once per dance, so a zoom or
-    scroll the user made stays across edits (plotly keeps UI state while ``uirevision``
-    and the figure's own range are unchanged).
+    Given a dict, ``st.plotly_chart`` rebuilds it through plotly's object model to check
+    it, and given a ``go.Figure`` it deep-copies it: on a 5-minute track either costs
+    more than the rest of a rerun. The figure's static part is built (and checked) once
+    per dance and cached; each rerun only puts the steps and the cursor into a copy.
     """
-    ds = state.dataset()
-    env = None
-    if isinstance(tr["sha256"], str) and ds.resolve(str(tr["path"])).exists():
-        try:
-            env = state.envelope(str(ds.root), str(tr["path"]), str(tr["sha256"]))
-        except Exception as exc:  # undecodable audio: the figure shows the rest, validation says why
-            st.caption(f"audio not shown: {exc}")
-    act = state.activations(str(ds.root), state.features_version(), str(tr["track_id"])) if isinstance(tr["sha256"], str) else None
-    steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
-                          "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else []})
-    offset = place.offset_beat if place else 0
-    show_steps = grid is not None and (len(specs) > 0 or start_beat is not None)
-    fig = track_figure(f"{tr['track_id']}: {row['name'] if row is not None else 'new dance'}",
-                       duration_s or float(grid.times_s[-1] if grid is not None else 1.0),
-                       env, act, grid, steps if show_steps else None, offset)
-    fig.update_layout(uirevision=str(row["choreography_id"]) if row is not None else "new", height=height or 640)
+
+    def __init__(self, spec: dict):
+        super().__init__()
+        self._spec = spec
+
+    def to_dict(self) -> dict:
+        return self._spec
+
+    @property
+    def names(self) -> list[str | None]:
+        return [d.get("name") for d in self._spec["data"]]
+
+
+def _grid_key(grid) -> str:
+    import hashlib
+
+    if grid is None:
+        return ""
+    return hashlib.sha1(np.ascontiguousarray(grid.times_s, dtype=float).tobytes() + np.ascontiguousarray(grid.beat_in_bar).tobytes()).hexdigest()
+
+
+@st.cache_resource(show_spinner=False, max_entries=16)
+def _static_figure(title: str, duration_s: float, env_key: str, _env, act_key: str, _act, grid_key: str, _grid, offset: int,
+                   start_beat: int | None, show_steps: bool, axis: str, height: int, uirevision: str) -> dict:
+    """Everything in the figure but the steps, the draft and the cursor, as plotly JSON (cached: the same dict each
+    rerun, never to be changed; ``_env``, ``_act``, ``_grid`` are named by their keys)."""
+    grid = _grid
+    placeholder = pd.DataFrame({"cau": ["NIL"], "n_beats": [1], "start_beat": [0]})  # its trace's style; the steps come per rerun
+    fig = track_figure(title, duration_s, _env, _act, grid, placeholder if show_steps else None, offset)
+    fig.update_layout(uirevision=uirevision, height=height)
     thin_lines(fig)
     if grid is None:
-        return fig
+        return fig.to_dict()
     n_rows = len(fig._grid_ref)
     t = grid.times_s
     first = offset if start_beat is None else 0
@@ -100,72 +119,130 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     if show_steps:
         fig.add_trace(go.Scatter(
             # A lane of their own above the steps, so a click on a step picks the step, not the beat under it.
-            x=t[beats], y=["beats"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
+            x=t[beats].astype(np.float32), y=["beats"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
             marker=dict(symbol="line-ns-open", size=16, color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"), line=dict(width=2)),
-            customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1),
+            customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1).astype(np.int32),
             hovertemplate=("grid beat %{customdata[0]}" if start_beat is not None else "dance beat %{customdata[0]}")
             + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
             unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(color="#2ca02c")),
         ), row=n_rows, col=1)
-        lanes = ["steps", "beats"]
-        if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
-            per = grid.period_s()
-            at = lambda k: float(t[k]) if k < len(t) else float(t[-1] + (k - len(t) + 1) * per)  # noqa: E731
-            x0 = [at(offset + b) for _, b, _ in draft]
-            x1 = [at(offset + b + n) for _, b, n in draft]
-            fig.add_trace(go.Bar(base=x0, x=np.subtract(x1, x0), y=["draft"] * len(draft), orientation="h", name=DRAFT_TRACE,
-                                 text=[c for c, _, _ in draft], textposition="inside", insidetextanchor="middle",
-                                 marker=dict(color="rgba(255,127,14,0.25)", line=dict(width=1, color="#ff7f0e"), pattern=dict(shape="/")),
-                                 hovertemplate="draft %{text}<extra></extra>"), row=n_rows, col=1)
-            lanes = ["draft"] + lanes
-        fig.update_yaxes(categoryorder="array", categoryarray=lanes, row=n_rows, col=1)
+        fig.update_yaxes(categoryorder="array", categoryarray=["steps", "beats"], row=n_rows, col=1)
         for tr_ in fig.data:
             if tr_.name == STEPS_TRACE:
                 tr_.update(unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(opacity=1)))
-    mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
-    if mark is not None:
-        x = float(t[mark]) if mark < len(t) else float(t[-1] + (mark - len(t) + 1) * grid.period_s())
-        fig.add_vline(x=x, line=dict(color="#2ca02c", width=2, dash="dot"))
     if axis != "seconds":
         every = max(1, int(np.ceil(len(beats) / 60)))
         if axis == "bars":
             keep = grid.beat_in_bar[beats] == 1
             vals, text = t[beats][keep], [str(b) for b in bars[keep]]
-            title = "bar"
+            title_x = "bar"
         else:
             keep = dance_beats % (every * (4 if every > 1 else 1)) == 0
             vals, text = t[beats][keep], [str(b) for b in dance_beats[keep]]
-            title = "grid beat" if start_beat is not None else "dance beat"
-        fig.update_xaxes(tickmode="array", tickvals=vals, ticktext=text, title_text=title, row=n_rows, col=1)
+            title_x = "grid beat" if start_beat is not None else "dance beat"
+        fig.update_xaxes(tickmode="array", tickvals=vals, ticktext=text, title_text=title_x, row=n_rows, col=1)
     # One range per dance (not per revision): a later edit leaves the user's zoom and scroll alone.
     pad = 2 * grid.period_s()
     x0 = float(t[min(offset if start_beat is None else 0, len(t) - 1)])
     fig.update_xaxes(range=[max(0.0, x0 - pad), x0 + max(24 * grid.period_s(), 12.0)])
     fig.update_layout(selectdirection="h")  # a box selects along time: a run of steps
-    return fig
+    return fig.to_dict()
 
 
-def thin_lines(fig, max_points: int = 4000) -> None:
-    """Keep each long line trace (a 5-minute envelope or activation is 30 000 points) to about ``max_points``.
+def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
+           cursor_beat: int | None = None, start_beat: int | None = None, draft: list | None = None) -> PlainFigure:
+    """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
 
-    Each bucket of samples keeps its minimum and its maximum, in time order, so peaks
-    (onsets, beats) stay visible at any zoom that shows the whole bucket; the figure
-    the browser redraws after every edit shrinks from about 1.8 MB to 0.7 MB.
+    ``start_beat``: for a dance not created yet, the grid beat it would start on (marks
+    then count grid beats from 0). The x range is set once per dance, so a zoom or
+    scroll the user made stays across edits (plotly keeps UI state while ``uirevision``
+    and the figure's own range are unchanged).
+    """
+    ds = state.dataset()
+    env, env_key = None, ""
+    if isinstance(tr["sha256"], str) and ds.resolve(str(tr["path"])).exists():
+        try:
+            env = state.envelope(str(ds.root), str(tr["path"]), str(tr["sha256"]))
+            env_key = str(tr["sha256"])
+        except Exception as exc:  # undecodable audio: the figure shows the rest, validation says why
+            st.caption(f"audio not shown: {exc}")
+    act, act_key = None, ""
+    if isinstance(tr["sha256"], str):
+        act_key = f"{tr['track_id']}:{state.features_version()}"
+        act = state.activations(str(ds.root), state.features_version(), str(tr["track_id"]))
+        act_key = act_key if act is not None else ""
+    offset = place.offset_beat if place else 0
+    show_steps = grid is not None and (len(specs) > 0 or start_beat is not None)
+    title = f"{tr['track_id']}: {row['name'] if row is not None else 'new dance'}"
+    base = _static_figure(title, float(duration_s or float(grid.times_s[-1] if grid is not None else 1.0)), env_key, env, act_key, act,
+                          _grid_key(grid), grid, int(offset), None if start_beat is None else int(start_beat), bool(show_steps), axis,
+                          int(height or 640), str(row["choreography_id"]) if row is not None else "new")
+    data, layout = list(base["data"]), dict(base["layout"])
+    names = [d.get("name") for d in data]
+    if show_steps:
+        k = names.index(STEPS_TRACE)
+        steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
+                              "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else np.zeros(0, int)})
+        placed = step_times(grid, offset, steps)
+        data[k] = {**data[k], "base": placed["start_s"].to_numpy(float), "x": (placed["end_s"] - placed["start_s"]).to_numpy(float),
+                   "y": ["steps"] * len(placed), "text": list(placed["cau"]),
+                   "marker": {**data[k].get("marker", {}), "color": ["#c7c7c7" if c == "NIL" else "#9edae5" if i % 2 else "#17becf"
+                                                                    for i, c in enumerate(placed["cau"])]},
+                   "customdata": np.stack([placed["start_beat"].to_numpy(int), placed["n_beats"].to_numpy(int)], axis=1)}
+        xaxis, yaxis = data[k].get("xaxis", "x"), data[k].get("yaxis", "y")
+        if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
+            t, per = grid.times_s, grid.period_s()
+            at = lambda b: float(t[b]) if b < len(t) else float(t[-1] + (b - len(t) + 1) * per)  # noqa: E731
+            x0 = [at(offset + b) for _, b, _ in draft]
+            x1 = [at(offset + b + n) for _, b, n in draft]
+            data.append({"type": "bar", "base": x0, "x": list(np.subtract(x1, x0)), "y": ["draft"] * len(draft), "orientation": "h",
+                         "name": DRAFT_TRACE, "text": [c for c, _, _ in draft], "textposition": "inside", "insidetextanchor": "middle",
+                         "marker": {"color": "rgba(255,127,14,0.25)", "line": {"width": 1, "color": "#ff7f0e"}, "pattern": {"shape": "/"}},
+                         "hovertemplate": "draft %{text}<extra></extra>", "xaxis": xaxis, "yaxis": yaxis})
+            ykey = "yaxis" + yaxis[1:]
+            layout[ykey] = {**layout.get(ykey, {}), "categoryarray": ["draft", "steps", "beats"]}
+    mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
+    if mark is not None and grid is not None:
+        t = grid.times_s
+        x = float(t[mark]) if mark < len(t) else float(t[-1] + (mark - len(t) + 1) * grid.period_s())
+        # One line over the whole figure (its x axes are shared): the beat cursor.
+        layout["shapes"] = list(layout.get("shapes", ())) + [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
+                                                              "line": {"color": "#2ca02c", "width": 2, "dash": "dot"}}]
+    return PlainFigure({"data": data, "layout": layout})
+
+
+def thin_lines(fig, max_points: int = 3000, max_columns: int = 1500) -> None:
+    """Keep each long evenly sampled trace (a 5-minute envelope or activation is 30 000 points) to ``max_points``.
+
+    A line keeps each bucket's maximum (onsets, beats and loud passages are the peaks;
+    the envelope and activations never go below zero), sent as y values on an even
+    step (``x0``/``dx``, no x array) as float32; the chromagram keeps each bucket's mean,
+    in 256 shades. The figure sent after every edit shrinks from about 570 kB to about 110 kB.
     """
     for tr in fig.data:
-        if tr.type != "scatter" or tr.mode != "lines" or tr.x is None or len(tr.x) <= 2 * max_points:
+        if tr.type == "heatmap" and tr.z is not None and tr.x is not None and len(tr.x) > max_columns:
+            x, z = np.asarray(tr.x, dtype=float), np.asarray(tr.z, dtype=float)
+            k = int(np.ceil(len(x) / max_columns))
+            m = len(x) // k * k
+            zb = z[:, :m].reshape(z.shape[0], -1, k).mean(axis=2)
+            lo, hi = float(np.nanmin(zb)), float(np.nanmax(zb))
+            # One byte a cell (plotly sends arrays as typed binary): 256 shades are all a colour scale shows.
+            tr.z = np.round((zb - lo) / (hi - lo or 1.0) * 255).astype(np.uint8)
+            tr.zmin, tr.zmax = 0, 255
+            tr.x, tr.x0, tr.dx = None, float(x[0] + (x[k - 1] - x[0]) / 2), float((x[1] - x[0]) * k)
+            continue
+        if tr.type != "scatter" or tr.mode != "lines" or tr.x is None or len(tr.x) <= max_points:
             continue
         x, y = np.asarray(tr.x, dtype=float), np.asarray(tr.y, dtype=float)
         if np.isnan(y).any() or np.isnan(x).any():  # line breaks (the grid's beat lines) must stay
             continue
-        k = int(np.ceil(len(x) / (max_points / 2)))
+        step = np.diff(x)
+        if not np.allclose(step, step[0], rtol=1e-6, atol=1e-9):
+            continue
+        k = int(np.ceil(len(x) / max_points))
         m = len(x) // k * k
-        xb, yb = x[:m].reshape(-1, k), y[:m].reshape(-1, k)
-        i1, i2 = yb.argmin(axis=1), yb.argmax(axis=1)
-        lo, hi = np.minimum(i1, i2), np.maximum(i1, i2)
-        r = np.arange(xb.shape[0])
-        tr.x = np.concatenate([np.stack([xb[r, lo], xb[r, hi]], axis=1).ravel(), x[m:]])
-        tr.y = np.concatenate([np.stack([yb[r, lo], yb[r, hi]], axis=1).ravel(), y[m:]])
+        tr.y = y[:m].reshape(-1, k).max(axis=1).astype(np.float32)  # sent as binary: 4 bytes a point, not 8
+        tr.x, tr.x0, tr.dx = None, float(x[0] + (x[k - 1] - x[0]) / 2), float(step[0] * k)
 
 
 def figure_pick(event, names: list[str]) -> tuple[list[int], list[int], tuple[float, float] | None]:
@@ -276,6 +353,36 @@ def clip_figure(ds, t: dict, cau: str):
     return fig, f"clip {clip['clip_id']}: frames {clip['start_frame']:g}-{clip['end_frame']:g} of {clip['c3d_id']}, {'' if pd.isna(clip['n_beats']) else int(clip['n_beats'])} beats"
 
 
+def dance_caption(row, e: session.Edit, place, grid, grid_note: str) -> str:
+    specs = e.history.present
+    rev = int(row["revision"])
+    return (f"{row['choreography_id']} - revision {rev} by {row['annotator']} ({row['status']})"
+            + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
+            + f" - {len(specs)} steps, {budget_of(specs)} beats"
+            + (f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})" if place else "")
+            + (f" - {grid_note}" if grid_note else ""))
+
+
+@st.fragment
+def edit_fragment(ds, t, tr, row, cid: str, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool, grid_note: str) -> None:
+    """The Edit view as a fragment: a click on its buttons or figure reruns only this part.
+
+    The page above it (track, dance, caption of the revision, conflict box, sidebar)
+    reruns only when an edit wrote to the dataset or met a conflict, or a burst went
+    idle: then the whole page runs again, so it never shows an old revision.
+    """
+    ss = st.session_state
+    if ss.pop(session.PAGE_STALE, False) or session.end_bursts(ds, idle_only=True):
+        st.rerun(scope="app")
+    e: session.Edit = ss[session.key(cid)]
+    if grid is not None and place is not None:  # the steps may have changed since the page ran: their beats with them
+        beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget_of(e.history.present))
+    st.caption(dance_caption(row, e, place, grid, grid_note))
+    if cid in session.unsaved():  # the sidebar's marker is drawn by the page: this one follows the fragment's edits
+        st.html('<div class="choreo-unsaved" style="display:none"></div>')
+    edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave)
+
+
 def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool) -> None:
     cid = e.choreography_id
     specs = e.history.present
@@ -285,7 +392,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
     draft = st.session_state.get(f"model_draft:{cid}")
     fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"),
                  draft=draft["steps"] if draft else None)
-    st.session_state["_figure_traces"] = [d.name for d in fig.data]
+    st.session_state["_figure_traces"] = fig.names
     st.plotly_chart(fig, width="stretch", key="track_figure", config={"scrollZoom": True, "displaylogo": False},
                     on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
     f1, f2 = st.columns([2, 3])
@@ -297,7 +404,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
     left, right = st.columns([2, 3])
     with left:
         st.markdown("**Palette**")
-        pal = palette(t, str(tr["dance_type"]))
+        pal = palette_of(str(ds.root), state.revision(), str(tr["dance_type"]))
         q = st.text_input("Search CAUs", key="cau_search", placeholder="e.g. W-3 or 6 beats").strip().lower()
         if q and not pal.empty:
             pal = pal[[q in f"{r.cau} {r.beats} beats".lower() for r in pal.itertuples()]]
@@ -393,7 +500,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             st.error(msg)
         if e.last_message:
             kept = e.working is not None and e.working.specs == e.history.present
-            st.caption(("✅ " if not e.history.dirty else "💾 " if kept else "✏️ ") + e.last_message
+            st.caption(("✅ " if not e.history.dirty else "" if kept else "✏️ ") + e.last_message
                        + ("" if not e.history.dirty or kept else " - not saved yet"))
         if not ctx.annotator:
             st.info("Enter your name in the sidebar to edit.")

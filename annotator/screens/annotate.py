@@ -71,7 +71,7 @@ if dance == NEW:
     st.session_state.setdefault("new_start", 0)
     fig = views.figure(tr, None, (), grid, None, duration_s, height=460, axis=st.session_state.get("x_axis", "seconds"),
                        start_beat=int(st.session_state["new_start"]))
-    st.session_state["_new_traces"] = [d.name for d in fig.data]
+    st.session_state["_new_traces"] = fig.names
     st.plotly_chart(fig, width="stretch", key="new_figure", config={"scrollZoom": True, "displaylogo": False},
                     on_select=views.on_new_start, selection_mode="points")
     st.caption("Click the beat mark where the dance starts (listen below), or type it.")
@@ -121,23 +121,21 @@ creator = creators.get(cid, str(row["annotator"]))
 ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat,
                           ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None)
 
-st.caption(f"{cid} - revision {rev} by {row['annotator']} ({row['status']})" + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
-           + f" - {len(specs)} steps, {budget} beats"
-           + (f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})" if place else "")
-           + (f" - {grid_note}" if grid_note else ""))
-
 if e.conflict is not None:
     views.conflict_box(ds, e, ctx)
 
 view = st.radio("View", ["Edit", "Grid", "Preview", "Review & history", "Agreement"], horizontal=True, key="view", label_visibility="collapsed")
+st.session_state.pop(session.PAGE_STALE, None)  # this run reads the dataset as it is now
 
-if view == "Edit":
-    views.edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave)
-elif view == "Grid":
+if view == "Edit":  # a fragment: an edit reruns the figure and the steps, not the page (see views.edit_fragment)
+    views.edit_fragment(ds, t, tr, row, cid, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+else:
+    st.caption(views.dance_caption(row, e, place, grid, grid_note))
+if view == "Grid":
     views.grid_view(ds, tr, row, e, tg, place)
 elif view == "Preview":
     views.preview_view(ds, t, tr, row, e, beat_times)
 elif view == "Review & history":
     views.review_view(ds, t, row, e, ctx)
-else:
+elif view == "Agreement":
     views.agreement_view(t, track_id)

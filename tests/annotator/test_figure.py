@@ -1,0 +1,81 @@
+"""The Edit figure: long traces thinned without losing their peaks, and each rerun's figure holding the edit on a cached static part."""
+
+from __future__ import annotations
+
+import base64
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import plotly.graph_objects as go
+import pytest
+from streamlit.testing.v1 import AppTest
+
+from annotator.views import thin_lines
+
+APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
+
+
+def test_thin_lines_keeps_peaks_and_the_time_axis():
+    rng = np.random.default_rng(0)
+    t = np.arange(30_000) / 100.0  # 5 minutes at 100 fps
+    y = rng.random(t.size) * 0.1
+    y[[1234, 17_777, 29_999]] = [0.9, 1.0, 0.8]  # onsets the thinned line must still show
+    chroma = rng.random((12, 3000))
+    fig = go.Figure([go.Scatter(x=t, y=y, mode="lines", name="env"),
+                     go.Scatter(x=[0.0, 1.0, None, 2.0, 3.0], y=[0, 1, None, 0, 1], mode="lines", name="beat lines"),
+                     go.Heatmap(x=np.arange(3000) / 10.0, z=chroma, name="chroma")])
+    thin_lines(fig, max_points=3000, max_columns=1500)
+    env, lines, heat = fig.data
+    assert env.x is None and len(env.y) <= 3000 and env.y.dtype == np.float32
+    k = int(np.ceil(t.size / 3000))
+    for i, v in ((1234, 0.9), (17_777, 1.0), (29_999, 0.8)):
+        assert env.y[i // k] == pytest.approx(v)  # each peak in its bucket, at its time
+        assert abs(env.x0 + (i // k) * env.dx - t[i]) <= k / 100.0
+    assert list(lines.x) == [0.0, 1.0, None, 2.0, 3.0]  # a line with breaks is left as it is
+    assert heat.x is None and np.asarray(heat.z).shape == (12, 1500) and np.asarray(heat.z).dtype == np.uint8
+    assert heat.x0 + 1499 * heat.dx == pytest.approx(299.85, abs=0.2)
+
+
+def _points(v) -> int:
+    if isinstance(v, dict) and "bdata" in v:  # plotly sends numpy arrays as typed binary
+        return len(base64.b64decode(v["bdata"])) // np.dtype(v["dtype"]).itemsize
+    return len(v) if isinstance(v, list) else 0
+
+
+def _spec(at: AppTest) -> dict:
+    for el in at.get("plotly_chart"):
+        spec = json.loads(el.proto.spec)
+        if any(d.get("name") == "CAU steps" for d in spec["data"]):
+            return spec
+    raise AssertionError("no figure with the steps on the page")
+
+
+def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
+    from dataset.music.pipeline import load_grid, run_features
+
+    run_features(demo, ["demo-waltz"], workers=1)
+    monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.run()
+    at.switch_page("screens/annotate.py").run()
+    at.sidebar.text_input(key="annotator").input("Bea").run()
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    at.button(key="create_dance").click().run()
+    before = _spec(at)
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    at.button(key="btn_place").click().run()
+    assert not at.exception, [e.message for e in at.exception]
+    after = _spec(at)
+    steps = next(d for d in after["data"] if d["name"] == "CAU steps")
+    assert steps["text"] == ["NIL", "W-1-1"]
+    grid = load_grid(demo, "demo-waltz")[1]
+    cursor = [s["x0"] for s in after["layout"].get("shapes", []) if s.get("line", {}).get("dash") == "dot"]
+    assert cursor == [pytest.approx(float(grid.times_s[4]))]  # the beat cursor moved on to the end of the step
+    static = lambda spec: [d for d in spec["data"] if d["name"] != "CAU steps"]  # noqa: E731
+    assert static(after) == static(before)  # only the steps changed
+    names = {d["name"] for d in after["data"]}
+    assert {"RMS", "beat activation", "chroma", "dance beats"} <= names
+    assert max(_points(d.get(k)) for d in after["data"] for k in ("x", "y")) <= 3000
