@@ -54,12 +54,14 @@ def main() -> None:
             ds = Dataset.open(Path(tmp) / "ds")
         if a.run:
             run = load_motion_run(Path(a.run))
-            print(f"run {a.run}: trained {run.train_s / 60:.1f} min, {len(run.history)} epochs")
+            print(f"run {a.run}: trained {run.train_s / 60:.1f} min, {run.train_config.epochs} epochs")
         else:
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             run = train_inpainting(ds, InpaintConfig(), InpaintTrainConfig(epochs=a.epochs), log=lambda m: print(m, flush=True))
-            print(f"training {run.n_windows} windows x {len(run.history)} epochs: {verdict(run.train_s / 60, 30, 'min')} "
-                  f"(with data preparation {(time.perf_counter() - t) / 60:.1f} min; 1 torch thread, nice 10, shared 2-core CPU)")
+            # wall time depends on what else the shared machine runs; the process's CPU time does not
+            print(f"training {run.n_windows} windows x {run.train_config.epochs} epochs: {verdict(run.train_s / 60, 30, 'min')} wall "
+                  f"(with data preparation {(time.perf_counter() - t) / 60:.1f} min wall, {(time.process_time() - cpu) / 60:.1f} min CPU; "
+                  "1 torch thread, nice 10, shared 2-core CPU)")
             save_motion_run(run, Path(a.out))
             print(f"run written to {a.out}")
         recs, joints, parents, fps, _ = recordings(ds, run.test_files)

@@ -37,7 +37,9 @@ def cmd_motion_train(a: argparse.Namespace) -> int:
     run = train_inpainting(Dataset.open(a.ds), cfg, tcfg, log=lambda m: print(m, file=sys.stderr, flush=True))
     save_motion_run(run, Path(a.output))
     best = min(run.history, key=lambda h: h["valid_loss"])
-    print(f"inpainting: best validation loss {best['valid_loss']:.4f} at epoch {best['epoch']} of {len(run.history)}, {run.train_s / 60:.1f} min; "
+    untrained = run.history[0]["valid_loss"] if run.history[0]["epoch"] == 0 else None
+    print(f"inpainting: best validation loss {best['valid_loss']:.4f} at epoch {best['epoch']} of {run.train_config.epochs}"
+          + (f" (untrained {untrained:.4f})" if untrained is not None else "") + f", {run.train_s / 60:.1f} min; "
           f"{run.n_windows['train']} training windows from {len(run.train_files)} recordings; held out {', '.join(run.test_files)}")
     print(f"run written to {a.output} (run.json, weights.safetensors)")
     return 0

@@ -234,6 +234,21 @@ def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: Inpa
     history: list[dict] = []
     best, best_state = float("inf"), None
     t0 = time.perf_counter()
+
+    def validation_loss() -> float:
+        with torch.no_grad():
+            parts = [(len(b), float(_loss(model, vj[b], vr[b], mask1.expand(len(b), T), tcfg.context_weight)[0]))
+                     for b in _batches(len(valid.source), 256, rng)]
+        return sum(k * v for k, v in parts) / sum(k for k, _ in parts)
+
+    if len(valid.source):
+        # epoch 0, the untrained model: with masked_input='blend' it is the blending baseline, the figure to beat
+        model.eval()
+        best = validation_loss()
+        best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        history.append({"epoch": 0, "train_loss": None, "valid_loss": best, "lr": tcfg.lr, "s": time.perf_counter() - t0})
+        if log:
+            log(f"epoch 0 (untrained): valid {best:.4f}")
     for epoch in range(1, tcfg.epochs + 1):
         model.train()
         tot, n = 0.0, 0
@@ -244,13 +259,7 @@ def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: Inpa
             opt.step()
             tot, n = tot + float(loss.detach()) * len(b), n + len(b)
         model.eval()
-        with torch.no_grad():
-            if len(valid.source):
-                vals = [_loss(model, vj[b], vr[b], mask1.expand(len(b), T), tcfg.context_weight) for b in _batches(len(valid.source), 256, rng)]
-                sizes = [len(b) for b in _batches(len(valid.source), 256, np.random.default_rng(0))]
-                vl = sum(float(v[0]) * s for v, s in zip(vals, sizes)) / sum(sizes)
-            else:
-                vl = tot / n
+        vl = validation_loss() if len(valid.source) else tot / n
         sched.step(vl)
         history.append({"epoch": epoch, "train_loss": tot / n, "valid_loss": vl, "lr": opt.param_groups[0]["lr"], "s": time.perf_counter() - t0})
         if log:

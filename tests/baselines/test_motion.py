@@ -358,7 +358,8 @@ def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
     from baselines.motion.train import transition_scores
 
     h = tiny_run.history
-    assert h[-1]["train_loss"] < 0.6 * h[0]["train_loss"] and min(x["valid_loss"] for x in h) < 0.8 * h[0]["valid_loss"]
+    assert h[0]["epoch"] == 0 and h[1]["epoch"] == 1  # epoch 0: the untrained model, which starts from the blend
+    assert h[-1]["train_loss"] < 0.6 * h[1]["train_loss"] and min(x["valid_loss"] for x in h[1:]) < 0.8 * h[0]["valid_loss"]
     held_out = [synthetic_recording(20)]
     s = transition_scores(held_out, SYN_PARENTS, {"blend": LinearBlend(BlendConfig(16)), "inpaint": tiny_run.transition()}, 48, 16, 12)
     assert s["blend"]["n_windows"] == s["inpaint"]["n_windows"] > 20
