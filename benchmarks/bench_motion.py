@@ -65,7 +65,6 @@ def main() -> None:
             save_motion_run(run, Path(a.out))
             print(f"run written to {a.out}")
         recs, joints, parents, fps, _ = recordings(ds, run.test_files)
-        models = {f"linear blending ({w})": LinearBlend(BlendConfig(w)) for w in BLEND_WINDOWS}
         print(f"\nheld-out recordings {run.test_files}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps")
         print("| transition | masked frames | geodesic distance per frame [rad] | paper | windows | ms per window |")
         print("|---|---|---|---|---|---|")
@@ -75,7 +74,8 @@ def main() -> None:
             print(f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
         s = transition_scores(recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, 96)["i"]
         m = run.config.mask_frames
-        print(f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {PAPER_GEODESIC.get(m, ('-', '-'))[1]:.2e} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+        paper = f"{PAPER_GEODESIC[m][1]:.2e}" if m in PAPER_GEODESIC else "-"
+        print(f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
         print(f"one transition inpainted: {verdict(s['ms_per_window'], 50, 'ms')}")
         print("geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the 14 rotating joints; "
               "the paper does not say how it normalises, so compare the ratio blending / inpainting, not the figures")

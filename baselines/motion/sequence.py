@@ -113,7 +113,8 @@ def warp_frames(clip: ClipMotion, beat_times_s: np.ndarray, times_s: np.ndarray)
     return np.interp(times_s, beat_times_s, src)
 
 
-def continue_root(root_mm: np.ndarray, root_quat: np.ndarray, to_xy_mm: np.ndarray | None, to_yaw_rad: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+def continue_root(root_mm: np.ndarray, root_quat: np.ndarray, to_xy_mm: np.ndarray | None,
+                  to_yaw_rad: float | None) -> tuple[np.ndarray, np.ndarray, float]:
     """Turn and move a clip's root so it starts at ``to_xy_mm`` facing ``to_yaw_rad``; returns (positions, root quats, turn [rad]).
 
     ``root_mm`` (n, 3), ``root_quat`` (n, 4). The turn is about the vertical

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
 from baselines.motion.clips import ClipLibrary, ClipMotion, MotionError, beat_anchors, load_clip_library
-from baselines.motion.export import continuous_euler, dance_bvh, player_html
+from baselines.motion.export import continuous_euler
 from baselines.motion.metrics import foot_sliding_mm_s, geodesic_per_frame, velocity_jumps
 from baselines.motion.rotations import geodesic_rad, slerp, yaw_rad
 from baselines.motion.sequence import StepTiming, assemble, continue_root, resample, step_timings, warp_frames
