@@ -58,7 +58,7 @@ class Edit:
     consent: bool = False  # the editor agreed to edit a dance that is not their own draft (asked once per tab)
     pending: Pending | None = None
     working: annotation.WorkingCopy | None = None  # the burst kept in the person's working copy, not yet a revision
-    working_ctx: "SaveContext | None" = None  # where the burst's revision will sit (its end time), as of its last edit
+    working_ctx: SaveContext | None = None  # where the burst's revision will sit (its end time), as of its last edit
     looked_for: str = ""  # the person (person_key) whose working copy this tab has looked for
 
 
@@ -145,9 +145,9 @@ def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
     idle = annotation.burst_idle_s()
     ended = []
     for k, e in list(st.session_state.items()):
-        if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None and e.conflict is None:
-            if (not idle_only or now - e.working.updated_at_s >= idle) and end_burst(ds, e.choreography_id):
-                ended.append(e.choreography_id)
+        due = isinstance(e, Edit) and e.working is not None and e.conflict is None and (not idle_only or now - e.working.updated_at_s >= idle)
+        if str(k).startswith("edit:") and due and end_burst(ds, e.choreography_id):
+            ended.append(e.choreography_id)
     return ended
 
 

@@ -192,7 +192,10 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
         xaxis, yaxis = data[k].get("xaxis", "x"), data[k].get("yaxis", "y")
         if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
             t, per = grid.times_s, grid.period_s()
-            at = lambda b: float(t[b]) if b < len(t) else float(t[-1] + (b - len(t) + 1) * per)  # noqa: E731
+
+            def at(b: int) -> float:
+                return float(t[b]) if b < len(t) else float(t[-1] + (b - len(t) + 1) * per)
+
             x0 = [at(offset + b) for _, b, _ in draft]
             x1 = [at(offset + b + n) for _, b, n in draft]
             data.append({"type": "bar", "base": x0, "x": list(np.subtract(x1, x0)), "y": ["draft"] * len(draft), "orientation": "h",

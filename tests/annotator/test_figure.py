@@ -74,7 +74,9 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     grid = load_grid(demo, "demo-waltz")[1]
     cursor = [s["x0"] for s in after["layout"].get("shapes", []) if s.get("line", {}).get("dash") == "dot"]
     assert cursor == [pytest.approx(float(grid.times_s[4]))]  # the beat cursor moved on to the end of the step
-    static = lambda spec: [d for d in spec["data"] if d["name"] != "CAU steps"]  # noqa: E731
+    def static(spec: dict) -> list[dict]:
+        return [d for d in spec["data"] if d["name"] != "CAU steps"]
+
     assert static(after) == static(before)  # only the steps changed
     names = {d["name"] for d in after["data"]}
     assert {"RMS", "beat activation", "chroma", "dance beats"} <= names
