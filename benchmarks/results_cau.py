@@ -33,6 +33,8 @@ from baselines.cau.report import crossval_table, per_type_table
 from baselines.cau.train import TrainConfig, train
 from dataset.store import Dataset
 
+import music_signal  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
+
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO.parent / "shared" / "choreonet"
 PAPER = {"choreonet": 0.704, "nonrecurrent": 0.539, "onetoone": 0.0823}
@@ -93,7 +95,7 @@ def _fmt(x: float) -> str:
 
 
 def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[str], timings: dict, split_rows, gen, example: str,
-                  partial_folds: dict[str, list[int]] | None = None) -> None:
+                  partial_folds: dict[str, list[int]] | None = None, signal: list[str] | None = None) -> None:
     names = [n for n in done]
     partial_folds = partial_folds or {}
     lines = [
@@ -156,6 +158,15 @@ def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[s
             lines += [f"- {v}: {on(v, 'steps')} / {on(v, 'span')} / {on(v, 'free')}" for v in ["choreonet", ALONE, n, "ngram"] if v in names]
         lines += ["", f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and decoded with m_t = 0 "
                   "(start and end heads then see only bar positions, the beat count and the type).", ""]
+    if signal:
+        lines += ["## Does the music tell which figure comes next? (`benchmarks/music_signal.py`)", "",
+                  "A log-linear reranker on top of the floor's n-gram (n-gram scores cross-fitted over 5 inner folds of the training side), "
+                  "with the step's place in the dance and optionally music features at the step (bar position, beat, onset and downbeat "
+                  "activations, chroma change); the expert's number of steps, greedy, the same folds. Every penalty is shown: the best is an "
+                  "upper bound, since picking it looked at the held-out dances.", ""] + signal[0] + [
+                  "", "Repeated music, repeated figure: for each step, the earlier step of the same dance with the most similar music "
+                  f"over the next {music_signal.WINDOW_BEATS} beats; the share where the expert danced the same CAU, by similarity quartile:",
+                  ""] + signal[1] + [""]
     if split_rows:
         lines += ["## The single seeded split (for comparison)", "",
                   f"Seed {a.seed}, 5 held-out tracks: {', '.join(split_rows[0][3])}.", "",
@@ -309,8 +320,9 @@ def main() -> None:
                       example_dance(work / "crossval", res) if "choreonet" in done else "", partial_folds)
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
     split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
+    signal = [music_signal.reranker_table(ds, a.folds, a.seed), music_signal.repetition_table(ds)]
     write_results(Path(a.out), a, res, done, left_out, timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "",
-                  partial_folds)
+                  partial_folds, signal)
     (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
     print(f"wrote {a.out}")
 

@@ -40,7 +40,7 @@ def cmd_features(a: argparse.Namespace) -> int:
     tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t]
     ds = Dataset.open(a.ds)
     opts = dict(workers=a.workers, tempo=_pairs(a.tempo, "tempo", _range), beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int),
-                show_progress=sys.stderr.isatty())
+                show_progress=sys.stderr.isatty(), commit_batch=a.commit_batch)
     if a.data_url and not a.cluster:
         raise DatasetError("--data-url is where cluster workers read the dataset's files; it needs --cluster")
     if a.cluster:
@@ -203,6 +203,9 @@ def register(sub) -> None:
                    "s3://bucket/my-dataset, or a path); default: the dataset's own path, on a filesystem they share")
     s.add_argument("--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100")
     s.add_argument("--beats-per-bar", action="append", metavar="TYPE=N", help="beats per bar of a dance type (default W=3, others 4)")
+    s.add_argument("--commit-batch", type=int, default=1, metavar="N",
+                   help="tracks per commit (default 1): each commit rewrites the features and beats tables, so for thousands of tracks "
+                        "commit them in batches; a killed run loses only the batch not yet committed")
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_features)
 

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from filelock import FileLock
 from hypothesis import settings
 
 # Hypothesis checks properties, not speed (benchmarks/ measures that): no per-example deadline, which
@@ -67,12 +68,15 @@ def release_grids(release, request, tmp_path_factory) -> Dataset:
 
     cache = getattr(request.config, "cache", None)
     root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
-    try:
-        import_release(release, root)
-    except DatasetError:  # a copy left by an older toolkit: start again
-        shutil.rmtree(root)
-        import_release(release, root)
-    ds = Dataset.open(root)
-    s = run_features(ds, workers=2)
-    assert not s.failed and len(s.results) + len(s.cached) == 47
+    # the test workers (pytest-xdist) share the cache: one builds it while the others wait, then find it done
+    with FileLock(str(root.parent / "build.lock")):
+        try:
+            import_release(release, root)
+        except DatasetError:  # a copy left by an older toolkit: start again
+            shutil.rmtree(root)
+            import_release(release, root)
+        ds = Dataset.open(root)
+        s = run_features(ds, workers=2)
+    if s.failed or len(s.results) + len(s.cached) != 47:
+        pytest.fail(f"features of the release: {len(s.results) + len(s.cached)} of 47 tracks, failed: {s.failed}")
     return ds

@@ -315,13 +315,20 @@ def run_features(
     on_result: Callable[[JobResult], None] | None = None,
     cluster: "Cluster | None" = None,
     data_url: str | None = None,
+    commit_batch: int = 1,
 ) -> FeaturesSummary:
     """Compute the features of ``track_ids`` (default: every track with audio) that are not cached.
 
     ``cluster``: run the tracks on its workers instead of ``workers`` local processes. They read the
     dataset's files at ``data_url`` (an fsspec URL or path of a copy of the dataset folder) when given,
     else at the dataset's own path, which must then be on a filesystem every worker mounts there.
+    ``commit_batch``: tracks per commit. A commit rewrites the features and beats tables, so its cost
+    grows with the dataset; at thousands of tracks one commit per track, not the workers, bounds the
+    job. Results wait in this process until their batch commits (a killed writer loses only those;
+    a re-run computes them again), and whatever is waiting is committed when the run stops.
     """
+    if commit_batch < 1:
+        raise DatasetError(f"commit batch {commit_batch}: give at least 1 track per commit")
     t0 = time.perf_counter()
     tables = ds.read_tables(["tracks", "features", "beats"])
     tracks = tables["tracks"]
@@ -361,12 +368,16 @@ def run_features(
         jobs.append(Job(r.track_id, r.dance_type, str(ds.resolve(r.path)), r.sha256, act_key, st, act_path))
 
     results: list[JobResult] = []
+    waiting: list[tuple[Job, JobResult]] = []
     bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)
     try:
         for res in (_execute(jobs, workers) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url)):
             job = next(j for j in jobs if j.track_id == res.track_id)
             if res.ok:
-                _commit_result(ds, job, res)
+                waiting.append((job, res))
+                if len(waiting) >= commit_batch:
+                    _commit_results(ds, waiting)
+                    waiting = []
             results.append(res)
             if on_result:
                 on_result(res)
@@ -374,6 +385,8 @@ def run_features(
             bar.update()
     finally:
         bar.close()
+        if waiting:
+            _commit_results(ds, waiting)
     summary = FeaturesSummary(results, cached, skipped, ranges, time.perf_counter() - t0)
     summary.audio_s = sum(r.duration_s for r in results)
     return summary
@@ -419,6 +432,27 @@ def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_u
 
 def _commit_result(ds: Dataset, job: Job, res: JobResult) -> None:
     """Write one track's files and rows; the commit makes them visible (resume point)."""
+    _commit_results(ds, [(job, res)])
+
+
+def _commit_results(ds: Dataset, done: list[tuple[Job, JobResult]]) -> None:
+    """Write the tracks' files, then their rows in one transaction; the commit makes them visible (resume point)."""
+    staged = [_stage(ds, job, res) for job, res in done]
+    names = ", ".join(job.track_id for job, _ in done[:3]) + (f" and {len(done) - 3} more" if len(done) > 3 else "")
+    with ds.transaction(f"features of {names}") as txn:
+        f = txn.read("features")
+        new = frame_from_records("features", [row for rows, _ in staged for row in rows])
+        keys = set(zip(new["audio_sha256"], new["kind"], new["settings_key"]))
+        f = f[[k not in keys for k in zip(f["audio_sha256"], f["kind"], f["settings_key"])]]
+        txn.write("features", pd.concat([f, new], ignore_index=True))
+        beats = txn.read("beats")
+        for (job, _), (_, grid) in zip(done, staged):
+            beats = _replace_grid(beats, job.track_id, "detected", grid)
+        txn.write("beats", beats)
+
+
+def _stage(ds: Dataset, job: Job, res: JobResult) -> tuple[list[FeatureFile], BeatGrid]:
+    """One track's feature files written (invisible until a commit lists them), its rows and detected grid."""
     now = utc_now()
     rows: list[FeatureFile] = []
     if res.computed_activations and res.act is not None:
@@ -434,14 +468,7 @@ def _commit_result(ds: Dataset, job: Job, res: JobResult) -> None:
     ds.write_blob(rel, _parquet(_tracking_frame(res.tracked)))
     rows.append(FeatureFile(job.audio_sha256, "tracking", trk_key, json.dumps(trk_settings, sort_keys=True), rel, None,
                             len(res.tracked.beat_times_s), res.duration_s, sum(v for k, v in res.timings_s.items() if "dbn" in k), now))
-    grid = BeatGrid(res.tracked.beat_times_s, res.tracked.beat_in_bar, job.settings.beats_per_bar)
-    with ds.transaction(f"features of {job.track_id}") as txn:
-        f = txn.read("features")
-        new = frame_from_records("features", rows)
-        keys = set(zip(new["audio_sha256"], new["kind"], new["settings_key"]))
-        f = f[[k not in keys for k in zip(f["audio_sha256"], f["kind"], f["settings_key"])]]
-        txn.write("features", pd.concat([f, new], ignore_index=True))
-        txn.write("beats", _replace_grid(txn.read("beats"), job.track_id, "detected", grid))
+    return rows, BeatGrid(res.tracked.beat_times_s, res.tracked.beat_in_bar, job.settings.beats_per_bar)
 
 
 def _replace_grid(beats: pd.DataFrame, track_id: str, which: str, grid: BeatGrid | None) -> pd.DataFrame:

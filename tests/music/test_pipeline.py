@@ -152,3 +152,43 @@ def test_real_alignment_findings(real_features):
     assert found[("align.start_off_grid", "DANCE_T_5")].severity == "warning"
     assert "tempo octave suspected" in found[("time.grid_budget", "DANCE_T_5")].message
     assert "480 beats" in found[("align.beyond_grid", "DANCE_T_5")].message
+
+
+def test_tracks_committed_in_batches_equal_one_commit_per_track(demo, tmp_path):
+    """--commit-batch: the same rows and grids in fewer commits; an interrupted run commits what it computed."""
+    import shutil
+
+    from dataset.store import Dataset
+
+    one = Dataset.open(shutil.copytree(demo.root, tmp_path / "one"))
+    r0 = int(one.manifest().revision)
+    run_features(one, workers=1)
+    r_one = int(one.manifest().revision) - r0
+    r0 = int(demo.manifest().revision)
+    s = run_features(demo, workers=1, commit_batch=8)
+    assert not s.failed and len(s.results) == 2
+    assert (r_one, int(demo.manifest().revision) - r0) == (2, 1)
+    for t in DEMO_TRACKS:
+        a, b = load_grid(one, t.track_id, "detected")[1], load_grid(demo, t.track_id, "detected")[1]
+        assert np.array_equal(a.times_s, b.times_s) and np.array_equal(a.beat_in_bar, b.beat_in_bar)
+    cols = ["audio_sha256", "kind", "settings_key", "path", "n_rows"]
+    fa, fb = (x.read_tables(["features"])["features"][cols].sort_values(cols).reset_index(drop=True) for x in (one, demo))
+    assert fa.equals(fb)
+
+    class Stop(Exception):
+        pass
+
+    def stop(_res):
+        raise Stop
+
+    fresh = Dataset.open(shutil.copytree(tmp_path / "one", tmp_path / "fresh"))
+    fresh_tables = fresh.read_tables(["features", "beats"])
+    with fresh.transaction("forget the features") as txn:
+        txn.write("features", fresh_tables["features"].iloc[0:0])
+        txn.write("beats", fresh_tables["beats"][fresh_tables["beats"]["grid"] != "detected"])
+    with pytest.raises(Stop):
+        run_features(fresh, workers=1, commit_batch=8, on_result=stop)  # stopped after the first track, still waiting for its batch
+    assert len(run_features(fresh, workers=1).cached) == 1  # what was computed was committed on the way out
+    with pytest.raises(DatasetError, match="at least 1"):
+        run_features(demo, workers=1, commit_batch=0)
+    assert main(["features", str(demo.root), "--commit-batch", "0"]) == 2
