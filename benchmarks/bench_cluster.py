@@ -15,7 +15,9 @@ A commit rewrites the tables, so its cost grows with the dataset; it is measured
 already holding the features and grids of N tracks, and the script projects 10,000 tracks
 on 50 workers from the measured per-track cost and commit rate.
 
-Run: python benchmarks/bench_cluster.py [--tracks 8] [--commit-sizes 0,1000,3000,10000] [--commits 15]
+With ``--commit-batch B`` the writer commits B tracks per transaction; the same sizes are timed that way.
+
+Run: python benchmarks/bench_cluster.py [--tracks 8] [--commit-sizes 0,1000,3000,10000] [--commits 15] [--commit-batch 50]
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from dataset.cluster import Cluster
-from dataset.music.pipeline import Job, JobResult, _commit_result, run_features
+from dataset.music.pipeline import Job, JobResult, _commit_result, _commit_results, run_features
 from dataset.store import Dataset
 from dataset.tracks import add_track
 
@@ -87,11 +89,20 @@ def commit_rate(ds: Dataset, job: Job, res: JobResult, commits: int) -> float:
     return commits / (time.perf_counter() - t)
 
 
+def batched_rate(ds: Dataset, job: Job, res: JobResult, batch: int, commits: int) -> float:
+    """Tracks per second of one writer committing ``batch`` new tracks per transaction (``--commit-batch``)."""
+    t = time.perf_counter()
+    for c in range(commits):
+        _commit_results(ds, [(replace(job, track_id=f"B-{c}-{i}", audio_sha256=_sha(2 * 10**9 + c * batch + i)), res) for i in range(batch)])
+    return commits * batch / (time.perf_counter() - t)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", type=int, default=8)
     ap.add_argument("--commit-sizes", default="0,1000,3000,10000", help="dataset sizes [tracks] at which commits are timed")
     ap.add_argument("--commits", type=int, default=15, help="commits timed per size")
+    ap.add_argument("--commit-batch", type=int, default=50, help="tracks per commit for the batched writer (choreo features --commit-batch)")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average {', '.join(f'{x:.1f}' for x in os.getloadavg())} at the start")
     with tempfile.TemporaryDirectory() as tmp:
@@ -141,12 +152,15 @@ def main() -> None:
         rates = {}
         print(f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, {len(sample.tracked.beat_times_s)} beats), "
               f"{a.commits} per dataset size")
-        print("| tracks in the dataset | commits/s | ms per commit |")
-        print("|---|---|---|")
+        B = a.commit_batch
+        batched = {}
+        print(f"| tracks in the dataset | commits/s | ms per commit | tracks/s, {B} per commit |")
+        print("|---|---|---|---|")
         for size in sizes:
             filled = filled_dataset(work, (job, sample), size)
             rates[size] = commit_rate(filled, job, sample, a.commits)
-            print(f"| {size} | {rates[size]:.1f} | {1000 / rates[size]:.0f} |")
+            batched[size] = batched_rate(filled, job, sample, B, max(2, a.commits // 5))
+            print(f"| {size} | {rates[size]:.1f} | {1000 / rates[size]:.0f} | {batched[size]:.1f} |")
             shutil.rmtree(filled.root)
 
         # paper projection: 10,000 tracks on 50 workers
@@ -166,6 +180,11 @@ def main() -> None:
               f"i.e. a result every {need_ms:.0f} ms")
         print(f"  the writer: {icpt:.0f} ms + {slope * 1000:.1f} ms per 1000 tracks already stored, per commit (fit to the table above); "
               f"{writer_s / 3600:.2f} h of commits for all {n_total:,}")
+        bms = np.array([1000 * B / batched[s] for s in sizes])  # ms per batched commit
+        bslope, bicpt = np.polyfit(xs, bms, 1)
+        batched_s = sum(bicpt + bslope * i for i in range(0, n_total, B)) / 1000
+        print(f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
+              f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about {max(compute_s, batched_s) / 3600:.2f} h")
         print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. up to about "
               + (f"{bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0 else "any size measured")
               + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h")
