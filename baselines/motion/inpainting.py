@@ -15,6 +15,18 @@ upsample layers, 32 hidden states"; here each layer is one 3x3 convolution
 mask is given to the model as an extra channel, so a zero that is data and a
 zero that is missing look different.
 
+What the masked frames hold on input: the paper sets them to zero
+(``masked_input='zeros'``). The default here fills them with the linear
+interpolation of the frames either side (``'blend'``), the input passes
+through to the output, and the decoder's last layer (the U-Net's, without a
+frame encoder) starts at zero, so an untrained model is the blending baseline
+and training learns what to add to it. The other layers take He
+initialisation: with PyTorch's default the signal shrank through the 16 ReLU
+layers and the first layers' gradients fell to about 1e-8, Adam's epsilon, on
+the release's windows. With zeros the CPU-sized model did not learn on the
+release (validation loss at 10.5 from the second to the fourth epoch, where
+the blend scores 3.46).
+
 Losses: the geodesic distance between predicted and true joint rotations,
 summed over joints and averaged over frames (the paper sums over frames too;
 the mean keeps the learning rate independent of the window), and L1 on the
@@ -141,9 +153,14 @@ class SubModel(nn.Module):
             self.encoder = FrameCoder(n_params + 1, M, cfg.coder_width, cfg.coder_layers, cfg.coder_kernel)
             self.decoder = FrameCoder(M, n_params, cfg.coder_width, cfg.coder_layers, cfg.coder_kernel)
         self.unet = UNet2d(cfg.unet_depth, cfg.unet_channels)
+        for mod in self.modules():
+            if isinstance(mod, (nn.Conv1d, nn.Conv2d)):
+                # He initialisation: with PyTorch's default the signal shrinks through 16 ReLU layers and the
+                # first layers' gradients fall to Adam's epsilon (measured: 1e-8 on the release's windows)
+                nn.init.kaiming_normal_(mod.weight, nonlinearity="relu")
+                nn.init.zeros_(mod.bias)
         last = self.decoder.convs[-1] if cfg.frame_encoder else self.unet.out
-        nn.init.zeros_(last.weight)
-        nn.init.zeros_(last.bias)
+        nn.init.zeros_(last.weight)  # the correction starts at zero; Adam's first steps give the layers before it a gradient
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         m = mask[:, None, :].to(x.dtype)  # (B, 1, T)
@@ -155,7 +172,7 @@ class SubModel(nn.Module):
         img = torch.stack([e, m.expand_as(e)], dim=1)  # (B, 2, M or P, T)
         e = e + self.unet(img)[:, 0]  # (B, M or P, T): the U-Net learns what to add
         # the input (its masked frames filled) passes through, and the network learns what to add to it:
-        # the decoder's last layer starts at zero, so an untrained model returns its input
+        # the decoder's last layer starts at zero (see __init__), so an untrained model returns its input
         return x + (self.decoder(e) if self.cfg.frame_encoder else e - x)  # (B, P, T)
 
 
