@@ -139,6 +139,11 @@ def end_burst(ds, cid: str) -> bool:
     return True
 
 
+def bursts() -> list[str]:
+    """The dances this tab holds a burst of autosaved edits of (kept in working copies, not yet revisions)."""
+    return [e.choreography_id for k, e in st.session_state.items() if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None]
+
+
 def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
     """End this tab's bursts: all of them (the person left the page), or those idle for burst_idle_s (checked at each rerun)."""
     now = time.time() if now_s is None else now_s
