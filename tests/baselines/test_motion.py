@@ -206,42 +206,43 @@ def demo_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def synthesized(demo_run, tmp_path_factory):
-    root, ds, _ = demo_run
+def synthesized(demo_run):
+    """``choreo synthesize`` run once on a Waltz: (exit code, stdout, stderr, output directory, the music)."""
+    import contextlib
+    import io
+
     import soundfile as sf
 
     from dataset.demo import DEMO_TRACKS, synth_audio
 
+    root, _, _ = demo_run
     wav = root / "waltz.wav"
     sf.write(wav, synth_audio(DEMO_TRACKS[0]), 22050)
-    return root, wav
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(root / "out")])
+    return rc, out.getvalue(), err.getvalue(), root / "out", wav
 
 
-def test_synthesize_writes_every_file_and_names_the_caus_without_clips(demo_run, synthesized, capsys):
-    root, ds, _ = demo_run
-    _, wav = synthesized
-    out = root / "out"
-    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(out)]) == 0
-    cap = capsys.readouterr()
+def test_synthesize_writes_every_file_and_names_the_caus_without_clips(synthesized):
+    rc, stdout, stderr, out, _ = synthesized
+    assert rc == 0, stderr
     assert {p.name for p in out.iterdir()} == {"sequence.json", "dance.bvh", "joints.c3d", "dance.html"}
     seq = json.loads((out / "sequence.json").read_text())
     assert len(seq) == 1 and seq[0]["dance_type"] == "W" and len(seq[0]["movements"]) == len(seq[0]["durations"]) > 0
     assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
-    assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", cap.err)
-    assert "beat alignment" in cap.out and "junctions by linear blending" in cap.out
+    assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", stderr)
+    assert "beat alignment" in stdout and "junctions by linear blending" in stdout
     from dataset.mocap.io import read_c3d
 
     c3d = read_c3d(out / "joints.c3d")
     assert "LWrist" in c3d.labels and c3d.frame_rate_hz == 30.0
 
 
-def test_the_synthesized_bvh_parses_with_bvhio_and_never_jumps(demo_run, synthesized):
+def test_the_synthesized_bvh_parses_with_bvhio_and_never_jumps(synthesized):
     import bvhio
 
-    root, _, _ = demo_run
-    out = root / "out"
-    if not (out / "dance.bvh").exists():
-        pytest.fail("run test_synthesize_writes_every_file_and_names_the_caus_without_clips first (same module)")
+    out = synthesized[3]
     text = (out / "dance.bvh").read_text()
     b = bvhio.readAsBvh(str(out / "dance.bvh"))
     layout = b.Root.layout()
@@ -258,9 +259,8 @@ def test_the_synthesized_bvh_parses_with_bvhio_and_never_jumps(demo_run, synthes
     assert np.allclose(geodesic_rad(hips, ours), 0.0, atol=1e-4)
 
 
-def test_the_player_page_is_self_contained_and_follows_the_audio_clock(demo_run, synthesized):
-    root, _, _ = demo_run
-    page = (root / "out" / "dance.html").read_text()
+def test_the_player_page_is_self_contained_and_follows_the_audio_clock(synthesized):
+    page = (synthesized[3] / "dance.html").read_text()
     assert re.search(r'<audio id="audio" controls[^>]* src="data:audio/wav;base64,', page)
     assert "http://" not in page and "https://" not in page and "fetch(" not in page
     data = json.loads(re.search(r'<script id="motion" type="application/json">(.*?)</script>', page, re.S).group(1))
@@ -269,8 +269,8 @@ def test_the_player_page_is_self_contained_and_follows_the_audio_clock(demo_run,
 
 
 def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized, tmp_path, capsys):
-    root, ds, _ = demo_run
-    _, wav = synthesized
+    root, _, _ = demo_run
+    wav = synthesized[4]
     assert main(["synthesize", str(tmp_path / "none.wav"), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path / "o")]) == 2
     assert "none.wav" in capsys.readouterr().err
     (tmp_path / "song.xyz").write_bytes(b"x")
@@ -398,7 +398,7 @@ def test_masked_frames_start_from_the_blend_of_their_neighbours():
     assert torch.allclose(lerp_fill(x, mask), torch.tensor([[[0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]]]))
 
 
-def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(demo_run, synthesized):
+def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(synthesized):
     """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is fetched."""
     import os
 
@@ -412,10 +412,7 @@ def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(dem
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail(why)
         pytest.skip(why)
-    root, _, _ = demo_run
-    page_path = root / "out" / "dance.html"
-    if not page_path.exists():
-        pytest.fail("run test_synthesize_writes_every_file_and_names_the_caus_without_clips first (same module)")
+    page_path = synthesized[3] / "dance.html"
     requests: list[str] = []
     with sync_playwright() as pw:
         b = pw.chromium.launch(executable_path=chromium, headless=True,
