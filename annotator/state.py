@@ -237,6 +237,33 @@ def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
 
 
+@st.cache_resource(show_spinner="Preparing the audio for the player...", max_entries=8)
+def player_audio(root: str, rel_path: str, sha256: str) -> tuple[bytes, str]:
+    """(bytes, mime type) of a track's audio for the page's player: an uncompressed WAV as Ogg Vorbis (cached by content).
+
+    ``st.audio`` reads and hashes its file on every run and the browser fetches it with
+    the page: a 5-minute WAV is 13 MB, its Vorbis about a tenth. Other formats are already
+    compressed and go as they are. Written block by block (one large write crashes libsndfile 1.2).
+    """
+    import io
+
+    import soundfile as sf
+
+    path = Dataset.open(root).resolve(rel_path)
+    suffix = path.suffix.lower()
+    mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(suffix, "audio/mpeg")
+    if suffix not in (".wav", ".flac"):
+        return path.read_bytes(), mime
+    out = io.BytesIO()
+    try:
+        with sf.SoundFile(str(path)) as fh, sf.SoundFile(out, "w", fh.samplerate, min(fh.channels, 2), format="OGG", subtype="VORBIS") as enc:
+            while (block := fh.read(fh.samplerate, dtype="float32", always_2d=True)).shape[0] > 0:
+                enc.write(block[:, :2])
+    except (sf.LibsndfileError, RuntimeError):  # an encoder refusing it: the browser still plays the original
+        return path.read_bytes(), mime
+    return out.getvalue(), "audio/ogg"
+
+
 def features_version() -> str:
     """What the cached activations depend on: the features table's content, not the dataset revision (every save bumps that)."""
     entry = dataset().manifest().tables.get("features")

@@ -78,9 +78,15 @@ class PlainFigure(go.Figure):
     per dance and cached; each rerun only puts the steps and the cursor into a copy.
     """
 
-    def __init__(self, spec: dict):
+    def __init__(self, spec: dict, music: PlainFigure | None = None):
         super().__init__()
         self._spec = spec
+        self._music = music
+
+    @property
+    def music(self) -> PlainFigure | None:
+        """The chart of the music rows drawn above this one (see :func:`split_figure`), or None."""
+        return self._music
 
     def to_dict(self) -> dict:
         return self._spec
@@ -149,6 +155,100 @@ def _static_figure(title: str, duration_s: float, env_key: str, _env, act_key: s
     return fig.to_dict()
 
 
+MUSIC_META, STEPS_META = "choreo-music", "choreo-steps"  # layout.meta: the page's scripts find the two charts by it
+# A button plotly draws but nobody sees (transparent, in the corner's margin): the zoom script below sets its
+# arguments and clicks it, which is how a page script without plotly's module can set a chart's x range.
+ZOOM_BUTTON = {"type": "buttons", "showactive": False, "x": 0.0, "y": 0.0, "xanchor": "right", "yanchor": "top", "pad": {"t": 0, "r": 0, "b": 0, "l": 0},
+               "bgcolor": "rgba(0,0,0,0)", "bordercolor": "rgba(0,0,0,0)", "borderwidth": 0, "font": {"size": 1, "color": "rgba(0,0,0,0)"},
+               "buttons": [{"label": " ", "method": "relayout", "args": [{}]}]}
+ZOOM_JS = """
+<script>
+// Installed once per tab: the music chart and the steps chart under it show the same time span. A zoom or
+// scroll on either is copied to the other; a steps chart drawn anew after an edit takes the music chart's span.
+if (!window.__choreoZoom) {
+  window.__choreoZoom = true;
+  const charts = (meta) => [...document.querySelectorAll('.js-plotly-plot')].filter(g => g.layout && g.layout.meta === meta && g.isConnected);
+  const span = (g) => g._fullLayout && g._fullLayout.xaxis && g._fullLayout.xaxis.range ? g._fullLayout.xaxis.range.map(Number) : null;
+  const same = (a, b) => a && b && Math.abs(a[0] - b[0]) < 1e-6 && Math.abs(a[1] - b[1]) < 1e-6;
+  const setSpan = (g, r) => {
+    const menu = g._fullLayout.updatemenus && g._fullLayout.updatemenus[0];
+    const el = g.querySelector('.updatemenu-button');
+    if (!menu || !el || !r || same(span(g), r)) return;
+    menu.buttons[0].args = [{'xaxis.range': [r[0], r[1]]}];
+    el.dispatchEvent(new MouseEvent('click', {bubbles: true}));
+  };
+  const pair = () => {
+    const m = charts('""" + MUSIC_META + """').pop(), s = charts('""" + STEPS_META + """').pop();
+    for (const g of [m, s]) {
+      if (!g || g.__choreoZoomOn) continue;
+      g.__choreoZoomOn = true;
+      g.on('plotly_relayout', () => { const [a, b] = [g, g === m ? charts('""" + STEPS_META + """').pop() : charts('""" + MUSIC_META + """').pop()]; if (b) setSpan(b, span(a)); });
+      if (g === s && m) setSpan(s, span(m));
+    }
+  };
+  setInterval(pair, 200);
+}
+</script>
+"""
+
+
+def split_figure(spec: dict, height: int) -> tuple[dict, dict | None]:
+    """(music, steps): a track figure's JSON cut into two charts, the music rows and the bottom (steps) row.
+
+    Streamlit gives a chart a new element whenever its content changes, and the browser
+    then draws it from scratch: with the music and the steps in one chart every edit
+    redrew 5 minutes of waveform, activations and chroma. Cut in two, the music chart's
+    content stays the same across edits (the browser keeps it as drawn) and only the
+    small steps chart is drawn again. Both keep the figure's x range and margins, so their
+    time axes line up. Without a steps row there is nothing to cut: (spec, None).
+    """
+    layout = spec["layout"]
+    ys = sorted((k for k in layout if k.startswith("yaxis")), key=lambda k: int(k[5:] or 1))
+    if len(ys) < 2 or not any(d.get("name") == STEPS_TRACE for d in spec["data"]):
+        return spec, None
+    n = int(ys[-1][5:])
+    y_n = f"y{n}"
+    lo = min(layout[k]["domain"][0] for k in ys[:-1])  # the music rows' bottom, in the whole figure's paper units
+    top = layout[ys[-1]]["domain"][1]
+
+    def music_y(y: float) -> float:
+        return (y - lo) / (1.0 - lo)
+
+    plot_px = height - 100  # the whole figure's plot area (its margins: 60 above, 40 below)
+    steps_px = max(90, round(plot_px * top))
+    music = {k: v for k, v in layout.items() if not (k.startswith(("xaxis", "yaxis")) and k[5:] == str(n))}
+    for k in list(music):
+        if k.startswith("xaxis"):
+            music[k] = {**{a: b for a, b in music[k].items() if a != "matches"}, **({"matches": "x"} if k != "xaxis" else {})}
+        elif k.startswith("yaxis"):
+            music[k] = {**music[k], "domain": [music_y(music[k]["domain"][0]), music_y(music[k]["domain"][1])]}
+    titles = layout.get("annotations", [])
+    music["annotations"] = [{**a, "y": music_y(a["y"])} for a in titles[:-1]]
+    music.update(meta=MUSIC_META, updatemenus=[ZOOM_BUTTON], height=int(height - steps_px - 20 - 40), margin={**layout.get("margin", {}), "b": 10},
+                 legend={"orientation": "h", "y": 1.06, "yanchor": "bottom", "x": 1.0, "xanchor": "right"})
+    steps_layout = {k: v for k, v in layout.items() if not k.startswith(("xaxis", "yaxis")) and k not in ("annotations", "title", "legend")}
+    steps_layout.update(
+        xaxis={**{a: b for a, b in layout[f"xaxis{n}"].items() if a not in ("matches", "anchor", "domain")}, "anchor": "y", "domain": [0.0, 1.0]},
+        yaxis={**{a: b for a, b in layout[ys[-1]].items() if a not in ("anchor", "domain")}, "anchor": "x", "domain": [0.0, 1.0]},
+        annotations=[{**titles[-1], "y": 1.0}] if titles else [], meta=STEPS_META, updatemenus=[ZOOM_BUTTON], showlegend=False, height=steps_px + 20 + 40,
+        margin={**layout.get("margin", {}), "t": 20})
+    music_data, steps_data = [], []
+    for d in spec["data"]:
+        if d.get("yaxis") == y_n:
+            steps_data.append({**d, "xaxis": "x", "yaxis": "y"})
+        else:
+            music_data.append(d)
+    return {"data": music_data, "layout": music}, {"data": steps_data, "layout": steps_layout}
+
+
+@st.cache_resource(show_spinner=False, max_entries=16)
+def _static_parts(title: str, duration_s: float, env_key: str, _env, act_key: str, _act, grid_key: str, _grid, offset: int,
+                  start_beat: int | None, show_steps: bool, axis: str, height: int, uirevision: str) -> tuple[dict, dict | None]:
+    """:func:`split_figure` of :func:`_static_figure` (cached: the same dicts each rerun, never to be changed)."""
+    return split_figure(_static_figure(title, duration_s, env_key, _env, act_key, _act, grid_key, _grid, offset, start_beat,
+                                       show_steps, axis, height, uirevision), height)
+
+
 def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
            cursor_beat: int | None = None, start_beat: int | None = None, draft: list | None = None) -> PlainFigure:
     """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
@@ -174,9 +274,11 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     offset = place.offset_beat if place else 0
     show_steps = grid is not None and (len(specs) > 0 or start_beat is not None)
     title = f"{tr['track_id']}: {row['name'] if row is not None else 'new dance'}"
-    base = _static_figure(title, float(duration_s or float(grid.times_s[-1] if grid is not None else 1.0)), env_key, env, act_key, act,
+    music, base = _static_parts(title, float(duration_s or float(grid.times_s[-1] if grid is not None else 1.0)), env_key, env, act_key, act,
                           _grid_key(grid), grid, int(offset), None if start_beat is None else int(start_beat), bool(show_steps), axis,
                           int(height or 640), str(row["choreography_id"]) if row is not None else "new")
+    if base is None:  # no steps row: one chart, the cursor on it
+        music, base = None, music
     data, layout = list(base["data"]), dict(base["layout"])
     names = [d.get("name") for d in data]
     if show_steps:
@@ -208,10 +310,20 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     if mark is not None and grid is not None:
         t = grid.times_s
         x = float(t[mark]) if mark < len(t) else float(t[-1] + (mark - len(t) + 1) * grid.period_s())
-        # One line over the whole figure (its x axes are shared): the beat cursor.
+        # One line over the steps chart (under the music chart, on its time axis): the beat cursor.
         layout["shapes"] = list(layout.get("shapes", ())) + [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
                                                               "line": {"color": "#2ca02c", "width": 2, "dash": "dot"}}]
-    return PlainFigure({"data": data, "layout": layout})
+    return PlainFigure({"data": data, "layout": layout}, PlainFigure(music) if music is not None else None)
+
+
+def show_figure(fig: PlainFigure, key: str, **kwargs) -> None:
+    """The figure's two charts (see :func:`split_figure`), music above steps; ``kwargs`` (selection) go to the steps chart."""
+    config = {"scrollZoom": True, "displaylogo": False}
+    if fig.music is not None:
+        st.plotly_chart(fig.music, width="stretch", key=f"{key}_music", config=config)
+    st.plotly_chart(fig, width="stretch", key=key, config=config, **kwargs)
+    if fig.music is not None:
+        st.html(ZOOM_JS, unsafe_allow_javascript=True)
 
 
 def thin_lines(fig, max_points: int = 3000, max_columns: int = 1500) -> None:
@@ -318,9 +430,8 @@ def audio(tr: pd.Series, start_s: float, key: str) -> None:
     if not isinstance(tr["sha256"], str) or not ds.resolve(str(tr["path"])).exists():
         st.caption("no audio file for this track")
         return
-    p = ds.resolve(str(tr["path"]))
-    fmt = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")
-    st.audio(str(p), format=fmt, start_time=float(max(0.0, start_s)))
+    data, fmt = state.player_audio(str(ds.root), str(tr["path"]), str(tr["sha256"]))
+    st.audio(data, format=fmt, start_time=float(max(0.0, start_s)))
 
 
 def fit_3d(fig):
@@ -396,8 +507,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
     fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"),
                  draft=draft["steps"] if draft else None)
     st.session_state["_figure_traces"] = fig.names
-    st.plotly_chart(fig, width="stretch", key="track_figure", config={"scrollZoom": True, "displaylogo": False},
-                    on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
+    show_figure(fig, "track_figure", on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
     f1, f2 = st.columns([2, 3])
     f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed")
     f2.caption("Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
@@ -735,8 +845,7 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
         save_corrected_grid(ds, track_id, None)
         st.rerun()
     cplace = annotation.placement(row, cand.times_s)
-    st.plotly_chart(figure(tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None),
-                    width="stretch", key="grid_figure")
+    show_figure(figure(tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None), "grid_figure")
 
 
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:

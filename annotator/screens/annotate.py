@@ -72,8 +72,7 @@ if dance == NEW:
     fig = views.figure(tr, None, (), grid, None, duration_s, height=460, axis=st.session_state.get("x_axis", "seconds"),
                        start_beat=int(st.session_state["new_start"]))
     st.session_state["_new_traces"] = fig.names
-    st.plotly_chart(fig, width="stretch", key="new_figure", config={"scrollZoom": True, "displaylogo": False},
-                    on_select=views.on_new_start, selection_mode="points")
+    views.show_figure(fig, "new_figure", on_select=views.on_new_start, selection_mode="points")
     st.caption("Click the beat mark where the dance starts (listen below), or type it.")
     start = st.number_input("Starts on grid beat", 0, len(grid) - 1, key="new_start",
                             help=f"Grid beat 0 is at {grid.times_s[0]:.2f} s; beat in bar 1 is a downbeat")

@@ -44,12 +44,16 @@ def _points(v) -> int:
     return len(v) if isinstance(v, list) else 0
 
 
-def _spec(at: AppTest) -> dict:
+def _chart(at: AppTest, trace: str):
     for el in at.get("plotly_chart"):
         spec = json.loads(el.proto.spec)
-        if any(d.get("name") == "CAU steps" for d in spec["data"]):
-            return spec
-    raise AssertionError("no figure with the steps on the page")
+        if any(d.get("name") == trace for d in spec["data"]):
+            return el.proto.id, spec
+    raise AssertionError(f"no chart with the trace {trace!r} on the page")
+
+
+def _spec(at: AppTest) -> dict:
+    return _chart(at, "CAU steps")[1]
 
 
 def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
@@ -65,6 +69,7 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     at.selectbox(key="dance").select("+ new dance").run()
     at.button(key="create_dance").click().run()
     before = _spec(at)
+    music_id, music = _chart(at, "RMS")
     at.selectbox(key="palette_cau").select("W-1-1").run()
     at.button(key="btn_place").click().run()
     assert not at.exception, [e.message for e in at.exception]
@@ -78,6 +83,31 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
         return [d for d in spec["data"] if d["name"] != "CAU steps"]
 
     assert static(after) == static(before)  # only the steps changed
-    names = {d["name"] for d in after["data"]}
-    assert {"RMS", "beat activation", "chroma", "dance beats"} <= names
-    assert max(_points(d.get(k)) for d in after["data"] for k in ("x", "y")) <= 3000
+    # The music rows are a chart of their own that the edit leaves as it was: the same element id, so
+    # the browser keeps it as drawn and draws only the small steps chart again.
+    assert _chart(at, "RMS") == (music_id, music)
+    assert _chart(at, "CAU steps")[0] != _chart(at, "RMS")[0]
+    assert {"RMS", "beat activation", "chroma"} <= {d["name"] for d in music["data"]}
+    assert {"CAU steps", "dance beats"} <= {d["name"] for d in after["data"]}
+    assert not {"RMS", "chroma"} & {d["name"] for d in after["data"]}
+    # Both charts keep the figure's time range, so their axes line up.
+    assert music["layout"]["xaxis"]["range"] == after["layout"]["xaxis"]["range"]
+    assert max(_points(d.get(k)) for spec in (music, after) for d in spec["data"] for k in ("x", "y")) <= 3000
+
+
+def test_the_player_gets_the_wav_as_vorbis_of_the_same_length(demo):
+    import io
+
+    import soundfile as sf
+
+    from annotator.state import player_audio
+
+    tr = demo.read("tracks").set_index("track_id").loc["demo-waltz"]
+    assert str(tr["path"]).endswith(".wav")
+    wav = demo.resolve(str(tr["path"]))
+    data, mime = player_audio.__wrapped__(str(demo.root), str(tr["path"]), str(tr["sha256"]))
+    assert mime == "audio/ogg" and data[:4] == b"OggS"
+    assert len(data) < wav.stat().st_size / 4  # the page fetches a fraction of the WAV
+    with sf.SoundFile(io.BytesIO(data)) as got, sf.SoundFile(str(wav)) as want:
+        assert got.samplerate == want.samplerate
+        assert abs(got.frames - want.frames) <= want.samplerate // 100  # the same music, to 10 ms: the player seeks on it
