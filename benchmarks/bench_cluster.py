@@ -103,6 +103,7 @@ def main() -> None:
     ap.add_argument("--commit-sizes", default="0,1000,3000,10000", help="dataset sizes [tracks] at which commits are timed")
     ap.add_argument("--commits", type=int, default=15, help="commits timed per size")
     ap.add_argument("--commit-batch", type=int, default=50, help="tracks per commit for the batched writer (choreo features --commit-batch)")
+    ap.add_argument("--writer-only", action="store_true", help="only the single writer: one local run for sample results, then the commit timings")
     a = ap.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average {', '.join(f'{x:.1f}' for x in os.getloadavg())} at the start")
     with tempfile.TemporaryDirectory() as tmp:
@@ -118,6 +119,9 @@ def main() -> None:
         walls: dict[str, float] = {}
         computed: dict[str, list[JobResult]] = {}
         walls["local 1"], computed["local 1"] = one_run(template, work, "l1", workers=1)
+        if a.writer_only:
+            n = len(tracks)
+            return writer(a, work, template, computed["local 1"], walls["local 1"] / n, audio_s / n)
         walls["local 2"], computed["local 2"] = one_run(template, work, "l2", workers=2)
         starts = {}
         for n in (1, 2):
@@ -145,49 +149,51 @@ def main() -> None:
             d = walls[f"cluster {w}"] - walls[f"local {w}"]
             print(f"engine overhead, {w} worker(s): {d / n * 1000:+.0f} ms per track, {100 * d / walls[f'local {w}']:+.1f} % of the local wall (goal < 5 %)")
 
-        # the single writer, on datasets of growing size
-        sample = max(results, key=lambda r: r.duration_s)
-        job = _job_for(template, sample)
-        sizes = [int(x) for x in a.commit_sizes.split(",")]
-        rates = {}
-        print(f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, {len(sample.tracked.beat_times_s)} beats), "
-              f"{a.commits} per dataset size")
-        B = a.commit_batch
-        batched = {}
-        print(f"| tracks in the dataset | commits/s | ms per commit | tracks/s, {B} per commit |")
-        print("|---|---|---|---|")
-        for size in sizes:
-            filled = filled_dataset(work, (job, sample), size)
-            rates[size] = commit_rate(filled, job, sample, a.commits)
-            batched[size] = batched_rate(filled, job, sample, B, max(2, a.commits // 5))
-            print(f"| {size} | {rates[size]:.1f} | {1000 / rates[size]:.0f} | {batched[size]:.1f} |")
-            shutil.rmtree(filled.root)
+        writer(a, work, template, results, walls["cluster 1"] / n, audio_s / n)
 
-        # paper projection: 10,000 tracks on 50 workers
-        per_track_s = walls["cluster 1"] / n  # one worker, one track at a time, this machine's cores
-        mean_audio_s = audio_s / n
-        n_total, workers = 10_000, 50
-        compute_s = n_total * per_track_s / workers
-        xs = np.array(sizes, float)
-        ms = np.array([1000 / rates[s] for s in sizes])
-        slope, icpt = np.polyfit(xs, ms, 1)  # ms per commit against tracks already in the dataset
-        writer_s = sum(icpt + slope * i for i in range(n_total)) / 1000
-        need_ms = 1000 * per_track_s / workers
-        bound_at = (need_ms - icpt) / slope if slope > 0 else float("inf")
-        print(f"\nprojection for {n_total:,} tracks of {mean_audio_s:.0f} s on {workers} workers like these "
-              f"({per_track_s:.1f} s per track per worker, measured):")
-        print(f"  compute alone: {n_total:,} x {per_track_s:.1f} s / {workers} = {compute_s / 3600:.2f} h, "
-              f"i.e. a result every {need_ms:.0f} ms")
-        print(f"  the writer: {icpt:.0f} ms + {slope * 1000:.1f} ms per 1000 tracks already stored, per commit (fit to the table above); "
-              f"{writer_s / 3600:.2f} h of commits for all {n_total:,}")
-        bms = np.array([1000 * B / batched[s] for s in sizes])  # ms per batched commit
-        bslope, bicpt = np.polyfit(xs, bms, 1)
-        batched_s = sum(bicpt + bslope * i for i in range(0, n_total, B)) / 1000
-        print(f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
-              f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about {max(compute_s, batched_s) / 3600:.2f} h")
-        print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. up to about "
-              + (f"{bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0 else "any size measured")
-              + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h")
+
+def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s: float, mean_audio_s: float) -> None:
+    """The single writer on datasets of growing size, and the projection for 10,000 tracks on 50 workers."""
+    sample = max(results, key=lambda r: r.duration_s)
+    job = _job_for(template, sample)
+    sizes = [int(x) for x in a.commit_sizes.split(",")]
+    rates = {}
+    print(f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, {len(sample.tracked.beat_times_s)} beats), "
+          f"{a.commits} per dataset size")
+    B = a.commit_batch
+    batched = {}
+    print(f"| tracks in the dataset | commits/s | ms per commit | tracks/s, {B} per commit |")
+    print("|---|---|---|---|")
+    for size in sizes:
+        filled = filled_dataset(work, (job, sample), size)
+        rates[size] = commit_rate(filled, job, sample, a.commits)
+        batched[size] = batched_rate(filled, job, sample, B, max(2, a.commits // 5))
+        print(f"| {size} | {rates[size]:.1f} | {1000 / rates[size]:.0f} | {batched[size]:.1f} |")
+        shutil.rmtree(filled.root)
+
+    # paper projection: 10,000 tracks on 50 workers
+    n_total, workers = 10_000, 50
+    compute_s = n_total * per_track_s / workers
+    xs = np.array(sizes, float)
+    ms = np.array([1000 / rates[s] for s in sizes])
+    slope, icpt = np.polyfit(xs, ms, 1)  # ms per commit against tracks already in the dataset
+    writer_s = sum(icpt + slope * i for i in range(n_total)) / 1000
+    need_ms = 1000 * per_track_s / workers
+    bound_at = (need_ms - icpt) / slope if slope > 0 else float("inf")
+    print(f"\nprojection for {n_total:,} tracks of {mean_audio_s:.0f} s on {workers} workers like these "
+          f"({per_track_s:.1f} s per track per worker, measured):")
+    print(f"  compute alone: {n_total:,} x {per_track_s:.1f} s / {workers} = {compute_s / 3600:.2f} h, "
+          f"i.e. a result every {need_ms:.0f} ms")
+    print(f"  the writer: {icpt:.0f} ms + {slope * 1000:.1f} ms per 1000 tracks already stored, per commit (fit to the table above); "
+          f"{writer_s / 3600:.2f} h of commits for all {n_total:,}")
+    bms = np.array([1000 * B / batched[s] for s in sizes])  # ms per batched commit
+    bslope, bicpt = np.polyfit(xs, bms, 1)
+    batched_s = sum(bicpt + bslope * i for i in range(0, n_total, B)) / 1000
+    print(f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
+          f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about {max(compute_s, batched_s) / 3600:.2f} h")
+    print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. up to about "
+          + (f"{bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0 else "any size measured")
+          + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h")
 
 
 def _job_for(template: Path, res: JobResult) -> Job:

@@ -110,7 +110,12 @@ def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[s
         f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, seed {a.seed} "
         f"(assignment in `{a.work}/crossval/folds.json`). Each fold trains on the other folds (validation tracks for early stopping and the "
         "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and the n-gram). "
-        "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding.",
+        "**The floor** (`ngram`): a 4-gram per dance type (interpolated Kneser-Ney, so shorter contexts take over where a longer one "
+        "was never seen) trained on every annotated dance outside the held-out tracks, the validation tracks and the dances without "
+        "audio included, as it makes no choice on them; inside ChoreoNet's fusion the n-gram sees the training tracks only, since "
+        "the fusion weight is chosen on the validation tracks. "
+        "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding; in a bounded dance the step "
+        "that would be the last also scores the type's n-gram ending the dance after it.",
         "",
         "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = the expert's start and "
         "end beat are given (the annotator's \"dance from here to here\"); **steps** = the expert's start and number of steps "

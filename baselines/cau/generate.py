@@ -12,7 +12,8 @@ decode the next step among the dance type's tokens, advance by its beats, until
   expert's count, to compare grammars at equal length.
 
 Greedy, sampling (temperature, seed) or beam search (scores normalised by steps), optionally
-never repeating a k-gram of steps (``no_repeat``).
+never repeating a k-gram of steps (``no_repeat``). In a bounded dance, a step that would be the
+last also scores how likely the type's n-gram ends a dance after it (see ``_Context._closing``).
 """
 
 from __future__ import annotations
@@ -149,6 +150,7 @@ class _Context:
             block = np.array([tail + (t,) in seen for t in self.vocab.tokens])
             if (mask & ~block).any():
                 mask &= ~block
+        close = self._closing(b, history, mask)
         if self.neural:
             remaining = np.array([bd.end_beat - b]) if bd.end_beat is not None else None
             pos = position_features(np.array([self.music.bar_position(b)]), np.array([b - start]), remaining, self.enc is not None)
@@ -160,10 +162,36 @@ class _Context:
             z = torch.log_softmax(logits[0].double(), dim=0).numpy()
             if self.lm is not None and self.lm_weight:
                 z = z + self.lm_weight * self.lm.logp(self.dance_type, history, mask)  # shallow fusion with the type's n-gram
+            z = z + close
             z[~mask] = -np.inf
             mx = z.max()
             return z - (mx + np.log(np.exp(z - mx).sum())), state
-        return np.where(mask, self.model.logp(self.dance_type, history, mask), -np.inf), None
+        z = np.where(mask, self.model.logp(self.dance_type, history, mask) + close, -np.inf)
+        mx = z.max()
+        return (z - (mx + np.log(np.exp(z - mx).sum())) if np.isfinite(mx) else z), None
+
+    def _closing(self, b: int, history: list[str], mask: np.ndarray) -> np.ndarray:
+        """(V,) log P(EOD | the steps so far + token) by the type's n-gram for tokens that would end a bounded dance, else 0.
+
+        A bounded dance ends where its span is full or its steps are counted, not by EOD, so nothing
+        else asks whether its last step is one a dance ends on; the grammar knows (a Cha-cha's last
+        figure is its closing one in most of the release's dances).
+        """
+        out = np.zeros(len(mask))
+        grammar = self.lm if self.neural else self.model
+        bd = self.bounds
+        if grammar is None:
+            return out
+        if bd.n_steps is not None:
+            final = mask.copy() if len(history) == bd.n_steps - 1 else np.zeros(len(mask), bool)
+        elif bd.end_beat is not None:
+            final = mask & (self.beats == bd.end_beat - b)
+        else:
+            return out
+        final[self.eod] = False
+        for j in np.flatnonzero(final):
+            out[j] = grammar.logp(self.dance_type, history + [self.vocab.tokens[j]], self.allowed)[self.eod]
+        return np.maximum(out, -50.0)  # a step the grammar never saw end a dance is unlikely, not impossible
 
 
 @torch.no_grad()

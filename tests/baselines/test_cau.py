@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from sacrebleu.metrics import BLEU
 
-from baselines.cau.data import FEATURE_FPS, N_CHANNELS, NIL, build_vocabulary, fold_assignment, load_corpus, split_tracks
+from baselines.cau.data import EOD, FEATURE_FPS, N_CHANNELS, NIL, Dance, build_vocabulary, fold_assignment, load_corpus, split_tracks
 from baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
 from baselines.cau.generate import Bounds, generate
 from baselines.cau.ngram import NgramConfig, NgramModel
@@ -326,3 +326,20 @@ def test_a_shared_model_file_cannot_run_code(featured, tmp_path, capsys):
     # the pickle really is live: unpickling it (what torch.load(weights_only=False) did) runs the command
     pickle.loads((evil / "model.pt").read_bytes())
     assert marker.exists()
+
+
+def test_a_bounded_dance_ends_on_a_figure_dances_end_on(featured):
+    """Counted steps end by count, not EOD: the last step also scores the grammar's end after it."""
+    v = build_vocabulary(featured)
+    _, music, _ = load_corpus(featured, v)
+    x, y, z = [t for t, ok in zip(v.tokens, v.allowed("C")) if ok and v.dance_type[t] == "C"][:3]
+    seqs = [[x, y, x, y, z], [x, y, x, y, x, y, z], [x, y, x, y, x, y, x, y, z]]
+    model = NgramModel(NgramConfig(), v.tokens).fit([Dance(f"d{i}", f"d{i}", 1, "t", "C", s, [1] * len(s), None, 0.0) for i, s in enumerate(seqs)])
+    allowed = v.allowed("C").copy()
+    allowed[v.index[EOD]] = False
+    # without the end in view the grammar goes on with x after "x y": every dance does that more often than it closes
+    assert v.tokens[int(np.argmax(model.logp("C", [x, y], allowed)))] == x
+    g = generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=3))
+    assert g.tokens == [x, y, z] and g.ended_by == "steps"
+    # mid-dance nothing changes: five steps still repeat the chain before closing
+    assert generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=5)).tokens == [x, y, x, y, z]
