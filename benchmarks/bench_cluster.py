@@ -191,8 +191,9 @@ def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s:
     batched_s = sum(bicpt + bslope * i for i in range(0, n_total, B)) / 1000
     print(f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
           f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about {max(compute_s, batched_s) / 3600:.2f} h")
-    print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. up to about "
-          + (f"{bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0 else "any size measured")
+    print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. "
+          + (f"up to about {bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0
+             else "at any size" if not np.isfinite(bound_at) else "never: a commit on an empty dataset takes longer already")
           + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h")
 
 
