@@ -1,6 +1,4 @@
-import sys
-
-from choreo.cli import main
+from choreo.cli import run
 
 if __name__ == "__main__":  # worker processes (spawn) import this module without running it
-    sys.exit(main())
+    run()

@@ -240,5 +240,25 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout = stdout
 
 
+def run() -> None:
+    """The console entry point: ``main``, then exit without the interpreter's teardown.
+
+    Arrow's native thread pool can abort the process while it is torn down at exit
+    (``terminate called without an active exception``, exit -6, apache/arrow#34314), turning
+    a finished command into a failure. Every write is committed before ``main`` returns, so
+    the teardown has nothing left to do: flush the streams and the logs, then ``os._exit``.
+    """
+    import logging
+
+    rc = main()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said on it
+            pass
+    os._exit(rc)
+
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -123,16 +123,19 @@ def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
     ctx = mp.get_context("fork")
     durations: dict[str, float] = {}
     for name, (template, cmd) in writers.items():  # how long each write takes, unkilled
-        ds = work / "measure"
-        shutil.rmtree(ds, ignore_errors=True)
-        if template is not None:
-            shutil.copytree(template, ds)
-        t0 = time.perf_counter()
-        p = ctx.Process(target=_run_cli, args=(cmd(ds),))
-        p.start()
-        p.join(120)
-        durations[name] = time.perf_counter() - t0
-        assert p.exitcode == 0, f"{name} fails even unkilled (exit {p.exitcode})"
+        runs = []
+        for _ in range(3):  # the shortest of three: a loaded machine stretches single runs
+            ds = work / "measure"
+            shutil.rmtree(ds, ignore_errors=True)
+            if template is not None:
+                shutil.copytree(template, ds)
+            t0 = time.perf_counter()
+            p = ctx.Process(target=_run_cli, args=(cmd(ds),))
+            p.start()
+            p.join(120)
+            runs.append(time.perf_counter() - t0)
+            assert p.exitcode == 0, f"{name} fails even unkilled (exit {p.exitcode})"
+        durations[name] = min(runs)
     f = Figures()
     names = list(writers)
     for k in range(n_kills):
@@ -146,7 +149,7 @@ def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
         argv = cmd(ds)
         p = ctx.Process(target=_run_cli, args=(argv,))
         p.start()
-        time.sleep(rng.uniform(0, durations[name]))
+        time.sleep(rng.uniform(0, 0.9 * durations[name]))  # inside the write, most of the time
         alive = p.exitcode is None
         with contextlib.suppress(ProcessLookupError):
             os.kill(p.pid, signal.SIGKILL)
