@@ -2,7 +2,7 @@
 
 import streamlit as st
 
-from annotator import session, state
+from choreo.annotator import session, state
 
 st.set_page_config(page_title="choreo annotator", layout="wide")
 PAGES = [

@@ -12,7 +12,7 @@ import runpy
 
 import streamlit as st
 
-from annotator.launch import APP, TOKEN_ENV
+from choreo.annotator.launch import APP, TOKEN_ENV
 
 token = os.environ.get(TOKEN_ENV, "")
 if not st.session_state.get("_choreo_access"):

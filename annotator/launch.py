@@ -19,8 +19,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dataset.demo import ensure_demo
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.demo import ensure_demo
+from choreo.dataset.store import Dataset, DatasetError
 
 APP = Path(__file__).resolve().parent / "app.py"
 TOKEN_ENV = "CHOREO_ANNOTATOR_TOKEN"  # the access token when the address is not loopback (see annotator/gate.py)

@@ -22,9 +22,9 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from dataset import annotation, editing
-from dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
-from dataset.store import ConflictError, DatasetError
+from choreo.dataset import annotation, editing
+from choreo.dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
+from choreo.dataset.store import ConflictError, DatasetError
 
 
 @dataclass

@@ -14,18 +14,18 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from dataset.choreography import latest
-from dataset.music.grid import BeatGrid
-from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
-from dataset.store import Dataset, DatasetError
-from dataset.validate import Report, validate
+from choreo.dataset.choreography import latest
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
+from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.validate import Report, validate
 
 
 def dataset_path() -> Path:
     args = [a for a in sys.argv[1:] if not a.startswith("-")]
     if args:
         return Path(args[-1])
-    from dataset.demo import ensure_demo
+    from choreo.dataset.demo import ensure_demo
 
     return ensure_demo().root
 
@@ -219,8 +219,8 @@ def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
     """
     import soundfile as sf
 
-    from dataset.media import MediaError
-    from dataset.music.figure import ENVELOPE_FPS
+    from choreo.dataset.media import MediaError
+    from choreo.dataset.music.figure import ENVELOPE_FPS
 
     path = Dataset.open(root).resolve(rel_path)
     out: list[np.ndarray] = []
@@ -273,7 +273,7 @@ def features_version() -> str:
 @st.cache_data(show_spinner=False, max_entries=8)
 def activations(root: str, features: str, track_id: str):
     """A track's activations, cached per version of the features table (``features``: see :func:`features_version`)."""
-    from dataset.music.pipeline import load_activations
+    from choreo.dataset.music.pipeline import load_activations
 
     try:
         return load_activations(Dataset.open(root), track_id)

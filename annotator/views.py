@@ -10,13 +10,13 @@ import pandas as pd
 import plotly.graph_objects as go
 import streamlit as st
 
-from annotator import session, state
-from dataset import annotation, editing
-from dataset.agreement import agreement
-from dataset.choreography import restore_revision, steps_of
-from dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
-from dataset.music.figure import step_times, track_figure
-from dataset.store import ConflictError, DatasetError
+from choreo.annotator import session, state
+from choreo.dataset import annotation, editing
+from choreo.dataset.agreement import agreement
+from choreo.dataset.choreography import restore_revision, steps_of
+from choreo.dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
+from choreo.dataset.music.figure import step_times, track_figure
+from choreo.dataset.store import ConflictError, DatasetError
 
 TOKENS_IN_PALETTE = ("NIL", "HOLD")
 
@@ -454,8 +454,8 @@ def fit_3d(fig):
 
 
 def clip_figure(ds, t: dict, cau: str):
-    from dataset.mocap.plot import animation_figure
-    from dataset.preview import clip_for, clip_joints
+    from choreo.dataset.mocap.plot import animation_figure
+    from choreo.dataset.preview import clip_for, clip_joints
 
     clip = clip_for(t["clips"], t["c3d_files"], cau)
     if clip is None:
@@ -552,7 +552,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
                     st.plotly_chart(fig, width="stretch", key="clip_fig")
                     st.caption(note)
     with right:
-        from annotator.player import KEYS_JS, SHORTCUTS
+        from choreo.annotator.player import KEYS_JS, SHORTCUTS
 
         h1, h2 = st.columns([3, 1])
         h1.markdown("**Edit**")
@@ -652,7 +652,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         if grid is not None:
             from streamlit.components.v1 import html as component
 
-            from annotator.player import player_html
+            from choreo.annotator.player import player_html
 
             component(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
     if grid is not None and place is not None:
@@ -682,9 +682,9 @@ def find_runs() -> list[Path]:
 
 
 def _ask_model(cid: str, run_dir: str, track_id: str, dance_type: str, start_s: float, end_s: float, offset: int) -> None:
-    from baselines.cau.data import track_music
-    from baselines.cau.predict import predict_music
-    from baselines.cau.train import load_run
+    from choreo.baselines.cau.data import track_music
+    from choreo.baselines.cau.predict import predict_music
+    from choreo.baselines.cau.train import load_run
 
     ss = st.session_state
     ss.pop(f"model_error:{cid}", None)
@@ -772,9 +772,9 @@ def conflict_box(ds, e: session.Edit, ctx: session.SaveContext) -> None:
 
 
 def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
-    from dataset.music import grid as g
-    from dataset.music.extract import ACT_FPS
-    from dataset.music.pipeline import save_corrected_grid
+    from choreo.dataset.music import grid as g
+    from choreo.dataset.music.extract import ACT_FPS
+    from choreo.dataset.music.pipeline import save_corrected_grid
 
     track_id = str(tr["track_id"])
     if tg is None:
@@ -849,8 +849,8 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
 
 
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
-    from dataset.mocap.plot import animation_figure
-    from dataset.preview import assemble, dance_segments
+    from choreo.dataset.mocap.plot import animation_figure
+    from choreo.dataset.preview import assemble, dance_segments
 
     specs = e.history.present
     if beat_times is None or not specs:
@@ -872,7 +872,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
         from streamlit.components.v1 import html as component
 
-        from annotator.synced import synced_player_html
+        from choreo.annotator.synced import synced_player_html
 
         p = ds_audio.resolve(str(tr["path"]))
         mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")

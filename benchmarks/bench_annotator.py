@@ -40,11 +40,11 @@ APP = str(REPO / "annotator" / "app.py")
 def five_minute_dataset(root: Path):
     import soundfile as sf
 
-    from dataset.annotation import new_dance
-    from dataset.choreography import StepSpec
-    from dataset.demo import DEMO_TRACKS, build_demo, synth_audio
-    from dataset.music.pipeline import load_grid, run_features
-    from dataset.tracks import add_track
+    from choreo.dataset.annotation import new_dance
+    from choreo.dataset.choreography import StepSpec
+    from choreo.dataset.demo import DEMO_TRACKS, build_demo, synth_audio
+    from choreo.dataset.music.pipeline import load_grid, run_features
+    from choreo.dataset.tracks import add_track
 
     ds = build_demo(root)
     t = replace(DEMO_TRACKS[0], track_id="long-waltz", title="Long Waltz (5 min)", duration_s=300.0)
@@ -214,7 +214,7 @@ def main() -> int:
         ds = five_minute_dataset(Path(tmp) / "ds")
         figures: dict[str, float] = {}
         if not a.no_browser:
-            from dataset.choreography import latest, steps_of
+            from choreo.dataset.choreography import latest, steps_of
 
             ch = latest(ds.read("choreographies"))
             cid = str(ch[ch["track_id"] == "long-waltz"].iloc[0]["choreography_id"])
@@ -225,7 +225,7 @@ def main() -> int:
         if a.no_memory:
             pass
         elif Path(a.release, "choreography").is_dir():
-            from dataset.recipes.choreonet import import_release
+            from choreo.dataset.recipes.choreonet import import_release
 
             rel = Path(tmp) / "release"
             import_release(Path(a.release), rel)

@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dataset.cluster import Cluster
-from dataset.music.pipeline import Job, JobResult, _commit_result, _commit_results, run_features
-from dataset.store import Dataset
-from dataset.tracks import add_track
+from choreo.dataset.cluster import Cluster
+from choreo.dataset.music.pipeline import Job, JobResult, _commit_result, _commit_results, run_features
+from choreo.dataset.store import Dataset
+from choreo.dataset.tracks import add_track
 
 SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 
@@ -199,7 +199,7 @@ def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s:
 
 def _job_for(template: Path, res: JobResult) -> Job:
     """The Job of a measured track, rebuilt from the template's tracks table (paths do not matter for commits)."""
-    from dataset.music.extract import TrackingSettings, activation_settings, settings_key
+    from choreo.dataset.music.extract import TrackingSettings, activation_settings, settings_key
 
     tr = Dataset.open(template).read("tracks").set_index("track_id").loc[res.track_id]
     act_key = settings_key(activation_settings())

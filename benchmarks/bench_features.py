@@ -17,8 +17,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from dataset.recipes.choreonet import import_release
-from dataset.store import Dataset
+from choreo.dataset.recipes.choreonet import import_release
+from choreo.dataset.store import Dataset
 
 SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 
@@ -32,7 +32,7 @@ def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
     from madmom.features.downbeats import DBNDownBeatTrackingProcessor, RNNDownBeatProcessor
     from madmom.features.onsets import RNNOnsetProcessor
 
-    from dataset.music.extract import _quiet_onnxruntime, to_mono_44k
+    from choreo.dataset.music.extract import _quiet_onnxruntime, to_mono_44k
 
     _quiet_onnxruntime()
     t0 = time.perf_counter()
@@ -56,7 +56,7 @@ def main() -> None:
     ap.add_argument("--tracks", type=int, default=0, help="only the first N tracks (0: all)")
     ap.add_argument("--skip-naive", action="store_true")
     a = ap.parse_args()
-    from dataset.music.pipeline import run_features
+    from choreo.dataset.music.pipeline import run_features
 
     with tempfile.TemporaryDirectory() as tmp:
         ds = Dataset.open(import_release(SRC, Path(tmp) / "ds").dataset)

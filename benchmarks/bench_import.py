@@ -10,9 +10,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from dataset.recipes.choreonet import export_release, import_release
-from dataset.store import Dataset
-from dataset.validate import summary_line, validate
+from choreo.dataset.recipes.choreonet import export_release, import_release
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import summary_line, validate
 
 SRC = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 

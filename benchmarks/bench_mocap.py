@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.mocap import library as lib
-from dataset.mocap import skeleton as sk
-from dataset.mocap.beats import BeatSettings
-from dataset.recipes.choreonet import import_release
-from dataset.store import Dataset
+from choreo.dataset.mocap import library as lib
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.beats import BeatSettings
+from choreo.dataset.recipes.choreonet import import_release
+from choreo.dataset.store import Dataset
 
 SRC = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 

@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend, apply_transitions
-from baselines.motion.clips import load_clip_library
-from baselines.motion.export import dance_bvh, player_html
-from baselines.motion.inpainting import InpaintConfig
-from baselines.motion.sequence import assemble, resample, step_timings
-from baselines.motion.train import (InpaintTrainConfig, load_motion_run, recordings, save_motion_run, train_inpainting,
+from choreo.baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend, apply_transitions
+from choreo.baselines.motion.clips import load_clip_library
+from choreo.baselines.motion.export import dance_bvh, player_html
+from choreo.baselines.motion.inpainting import InpaintConfig
+from choreo.baselines.motion.sequence import assemble, resample, step_timings
+from choreo.baselines.motion.train import (InpaintTrainConfig, load_motion_run, recordings, save_motion_run, train_inpainting,
                                     transition_scores)
-from dataset.store import Dataset
+from choreo.dataset.store import Dataset
 
 SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
 PAPER_GEODESIC = {16: (1.72e-2, 1.24e-3), 32: (1.80e-2, 1.31e-3), 64: (1.95e-2, 1.33e-3)}  # window: (blending, inpainting), Table 2
@@ -48,7 +48,7 @@ def main() -> None:
         if a.ds:
             ds = Dataset.open(Path(a.ds))
         else:
-            from dataset.recipes.choreonet import import_release
+            from choreo.dataset.recipes.choreonet import import_release
 
             import_release(SRC, Path(tmp) / "ds", decode_audio=False)
             ds = Dataset.open(Path(tmp) / "ds")

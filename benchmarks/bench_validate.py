@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dataset.schema import coerce_frame
-from dataset.store import Dataset
-from dataset.validate import summary_line, validate
+from choreo.dataset.schema import coerce_frame
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import summary_line, validate
 
 
 def synthetic(root: Path, n_dances: int, seed: int = 0) -> Dataset:

@@ -28,11 +28,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from baselines.cau.data import EOD, FEATURE_FPS, Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus  # noqa: E402
-from baselines.cau.evaluate import bleu_scores, without_waits  # noqa: E402
-from baselines.cau.generate import Bounds, generate  # noqa: E402
-from baselines.cau.ngram import NgramConfig, NgramModel  # noqa: E402
-from dataset.store import Dataset  # noqa: E402
+from choreo.baselines.cau.data import EOD, FEATURE_FPS, Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus  # noqa: E402
+from choreo.baselines.cau.evaluate import bleu_scores, without_waits  # noqa: E402
+from choreo.baselines.cau.generate import Bounds, generate  # noqa: E402
+from choreo.baselines.cau.ngram import NgramConfig, NgramModel  # noqa: E402
+from choreo.dataset.store import Dataset  # noqa: E402
 
 PENALTIES = (1e-3, 1e-2, 1e-1)
 WINDOW_BEATS = 8

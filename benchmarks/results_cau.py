@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from baselines.cau.choreonet import ModelConfig
-from baselines.cau.data import build_vocabulary, load_corpus
-from baselines.cau.evaluate import dance_metrics
-from baselines.cau.generate import generate
-from baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
-from baselines.cau.report import crossval_table, per_type_table
-from baselines.cau.train import TrainConfig, train
-from dataset.store import Dataset
+from choreo.baselines.cau.choreonet import ModelConfig
+from choreo.baselines.cau.data import build_vocabulary, load_corpus
+from choreo.baselines.cau.evaluate import dance_metrics
+from choreo.baselines.cau.generate import generate
+from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
+from choreo.baselines.cau.report import crossval_table, per_type_table
+from choreo.baselines.cau.train import TrainConfig, train
+from choreo.dataset.store import Dataset
 
 import music_signal  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
 
@@ -55,7 +55,7 @@ def variants(epochs: int, patience: int) -> list[Variant]:
 
 def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int, work: Path, reuse: bool) -> list[tuple[str, str, dict, list[str]]]:
     """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode (runs kept in ``work``/split)."""
-    from baselines.cau.train import load_run, save_run
+    from choreo.baselines.cau.train import load_run, save_run
 
     corpus = load_corpus(ds, build_vocabulary(ds), include=())
     rows = []
@@ -76,7 +76,7 @@ def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int, work: Path,
 
 def generation_time(ds: Dataset, res_dir: Path) -> tuple[float, float, str]:
     """ms to generate a dance for the longest track once its features exist (free mode), and that track's length [s]."""
-    from baselines.cau.train import load_run
+    from choreo.baselines.cau.train import load_run
 
     run = load_run(res_dir / "choreonet" / "fold0")
     _, music, _ = load_corpus(ds, run.vocab)
@@ -274,8 +274,8 @@ def main() -> None:
     if a.cluster:
         import atexit
 
-        from baselines.cau.remote import fold_mapper
-        from dataset.cluster import Cluster, ClusterError
+        from choreo.baselines.cau.remote import fold_mapper
+        from choreo.dataset.cluster import Cluster, ClusterError
 
         try:
             cluster = Cluster(a.cluster).connect()
@@ -289,8 +289,8 @@ def main() -> None:
     if a.dataset:
         ds = Dataset.open(a.dataset)
     else:
-        from dataset.music.pipeline import run_features
-        from dataset.recipes.choreonet import import_release
+        from choreo.dataset.music.pipeline import run_features
+        from choreo.dataset.recipes.choreonet import import_release
 
         t = time.perf_counter()
         ds = Dataset.open(import_release(SRC, work / "ds").dataset)

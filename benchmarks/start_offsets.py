@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.choreography import latest
-from dataset.music.align import align_dance
-from dataset.music.pipeline import load_grid
-from dataset.store import Dataset, DatasetError
-from dataset.validate import validate
+from choreo.dataset.choreography import latest
+from choreo.dataset.music.align import align_dance
+from choreo.dataset.music.pipeline import load_grid
+from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.validate import validate
 
 
 def main() -> None:

@@ -22,7 +22,7 @@ EXIT_OK, EXIT_FINDINGS, EXIT_INPUT, EXIT_CONFLICT, EXIT_INTERNAL, EXIT_INTERRUPT
 
 
 def _err(msg: str) -> None:
-    from dataset.store import printable
+    from choreo.dataset.store import printable
 
     print(printable(f"choreo: {msg}"), file=sys.stderr)
 
@@ -35,7 +35,7 @@ class _Escaping:
         self._inner = inner
 
     def write(self, text: str) -> int:
-        from dataset.store import printable
+        from choreo.dataset.store import printable
 
         return self._inner.write(printable(text))
 
@@ -44,7 +44,7 @@ class _Escaping:
 
 
 def cmd_demo(a: argparse.Namespace) -> int:
-    from dataset.demo import build_demo
+    from choreo.dataset.demo import build_demo
 
     ds = build_demo(Path(a.dst))
     print(f"wrote the demo dataset to {ds.root}")
@@ -52,7 +52,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
 
 
 def cmd_import(a: argparse.Namespace) -> int:
-    from dataset.recipes.choreonet import import_release
+    from choreo.dataset.recipes.choreonet import import_release
 
     summary = import_release(Path(a.src), Path(a.dst), show_progress=sys.stderr.isatty(), decode_audio=not a.no_decode, follow_links=a.follow_links)
     print(summary.as_text())
@@ -60,8 +60,8 @@ def cmd_import(a: argparse.Namespace) -> int:
 
 
 def cmd_export(a: argparse.Namespace) -> int:
-    from dataset.recipes.choreonet import export_release
-    from dataset.store import Dataset
+    from choreo.dataset.recipes.choreonet import export_release
+    from choreo.dataset.store import Dataset
 
     n = export_release(Dataset.open(a.ds), Path(a.out), copy_media=not a.no_media)
     print(f"wrote {n['dances']} dances, {n['clips']} clip rows and {n['media_files']} media files to {a.out}")
@@ -69,12 +69,12 @@ def cmd_export(a: argparse.Namespace) -> int:
 
 
 def cmd_validate(a: argparse.Namespace) -> int:
-    from dataset.store import Dataset
-    from dataset.validate import codes_table, summary_line, validate
+    from choreo.dataset.store import Dataset
+    from choreo.dataset.validate import codes_table, summary_line, validate
 
     if a.list_codes:
         if a.format == "json":
-            from dataset.validate import CODES
+            from choreo.dataset.validate import CODES
 
             print(json.dumps([{"code": c, "severity": sev, "meaning": m} for c, (sev, m) in CODES.items()], indent=2))
         else:
@@ -97,7 +97,7 @@ def cmd_validate(a: argparse.Namespace) -> int:
 
 
 def cmd_card(a: argparse.Namespace) -> int:
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     if a.title is not None or a.license is not None:
@@ -109,7 +109,7 @@ def cmd_card(a: argparse.Namespace) -> int:
 
 
 def cmd_annotate(a: argparse.Namespace) -> int:
-    from annotator.launch import launch
+    from choreo.annotator.launch import launch
 
     return launch(Path(a.ds) if a.ds else None, port=a.port, address=a.address, headless=a.headless)
 
@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse exits 2 on bad usage, 0 on --help
         return int(exc.code or 0)
-    from dataset.store import ConflictError, DatasetError
+    from choreo.dataset.store import ConflictError, DatasetError
 
     stdout = sys.stdout
     sys.stdout = _Escaping(stdout)

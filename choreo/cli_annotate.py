@@ -7,8 +7,8 @@ import json
 
 
 def cmd_agreement(a: argparse.Namespace) -> int:
-    from dataset.agreement import agreement
-    from dataset.store import Dataset
+    from choreo.dataset.agreement import agreement
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t] or None

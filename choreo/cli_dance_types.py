@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 
 def _tempo(v: str) -> tuple[float, float]:
@@ -17,8 +17,8 @@ def _tempo(v: str) -> tuple[float, float]:
 
 
 def cmd_add(a: argparse.Namespace) -> int:
-    from dataset.records import DanceType
-    from dataset.store import Dataset
+    from choreo.dataset.records import DanceType
+    from choreo.dataset.store import Dataset
 
     lo, hi = _tempo(a.tempo)
     ds = Dataset.open(a.ds)
@@ -30,9 +30,9 @@ def cmd_add(a: argparse.Namespace) -> int:
 
 
 def cmd_list(a: argparse.Namespace) -> int:
-    from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, FALLBACK_TEMPO_BPM
-    from dataset.records import DANCE_TYPES
-    from dataset.store import Dataset
+    from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, FALLBACK_TEMPO_BPM
+    from choreo.dataset.records import DANCE_TYPES
+    from choreo.dataset.store import Dataset
 
     declared = Dataset.open(a.ds).manifest().dance_types
     rows = [{"code": k, "name": v, "beats_per_bar": DEFAULT_BEATS_PER_BAR[k], "min_bpm": FALLBACK_TEMPO_BPM[k][0],

@@ -11,13 +11,13 @@ import argparse
 import json
 from pathlib import Path
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 MAX_EXCHANGE_BYTES = 64 << 20
 
 
 def _read_text(path: str, what: str) -> str:
-    from dataset.store import read_regular
+    from choreo.dataset.store import read_regular
 
     try:
         return read_regular(Path(path), MAX_EXCHANGE_BYTES, what).decode("utf-8-sig")
@@ -35,8 +35,8 @@ def _suffix(path: str, allowed: tuple[str, ...]) -> str:
 
 
 def _segments(path: str, allowed: tuple[str, ...]):
-    from dataset.exchange import elan, labels
-    from dataset.exchange.beats_jams import read_jams
+    from choreo.dataset.exchange import elan, labels
+    from choreo.dataset.exchange.beats_jams import read_jams
 
     s = _suffix(path, allowed)
     if s == ".eaf":
@@ -48,11 +48,11 @@ def _segments(path: str, allowed: tuple[str, ...]):
 
 
 def cmd_export_beats(a: argparse.Namespace) -> int:
-    from dataset.exchange import labels
-    from dataset.exchange.beats_jams import write_jams
-    from dataset.exchange.segments import beat_segments
-    from dataset.music.pipeline import load_grid
-    from dataset.store import Dataset, atomic_write_bytes
+    from choreo.dataset.exchange import labels
+    from choreo.dataset.exchange.beats_jams import write_jams
+    from choreo.dataset.exchange.segments import beat_segments
+    from choreo.dataset.music.pipeline import load_grid
+    from choreo.dataset.store import Dataset, atomic_write_bytes
 
     ds = Dataset.open(a.ds)
     s = _suffix(a.output, (".txt", ".csv", ".svl", ".jams"))
@@ -83,8 +83,8 @@ def cmd_export_beats(a: argparse.Namespace) -> int:
 
 
 def cmd_import_beats(a: argparse.Namespace) -> int:
-    from dataset.exchange.apply import import_beats
-    from dataset.store import Dataset
+    from choreo.dataset.exchange.apply import import_beats
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     got = _segments(a.file, (".txt", ".csv", ".svl", ".jams", ".eaf"))
@@ -96,10 +96,10 @@ def cmd_import_beats(a: argparse.Namespace) -> int:
 
 
 def cmd_export_steps(a: argparse.Namespace) -> int:
-    from dataset.exchange import elan, labels
-    from dataset.exchange.apply import dance_on_grid
-    from dataset.exchange.segments import beat_segments
-    from dataset.store import Dataset, atomic_write_bytes
+    from choreo.dataset.exchange import elan, labels
+    from choreo.dataset.exchange.apply import dance_on_grid
+    from choreo.dataset.exchange.segments import beat_segments
+    from choreo.dataset.store import Dataset, atomic_write_bytes
 
     ds = Dataset.open(a.ds)
     s = _suffix(a.output, (".txt", ".csv", ".svl", ".eaf"))
@@ -116,8 +116,8 @@ def cmd_export_steps(a: argparse.Namespace) -> int:
 
 
 def cmd_import_steps(a: argparse.Namespace) -> int:
-    from dataset.exchange.apply import import_steps
-    from dataset.store import Dataset
+    from choreo.dataset.exchange.apply import import_steps
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     got = _segments(a.file, (".txt", ".csv", ".svl", ".eaf"))
@@ -131,10 +131,10 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
 
 
 def cmd_export_labelstudio(a: argparse.Namespace) -> int:
-    from dataset.exchange import labelstudio as ls
-    from dataset.exchange.apply import dance_on_grid
-    from dataset.choreography import latest
-    from dataset.store import Dataset, atomic_write_bytes
+    from choreo.dataset.exchange import labelstudio as ls
+    from choreo.dataset.exchange.apply import dance_on_grid
+    from choreo.dataset.choreography import latest
+    from choreo.dataset.store import Dataset, atomic_write_bytes
 
     ds = Dataset.open(a.ds)
     t = ds.read_tables(["tracks", "choreographies", "caus"])
@@ -167,9 +167,9 @@ def cmd_export_labelstudio(a: argparse.Namespace) -> int:
 
 
 def cmd_import_labelstudio(a: argparse.Namespace) -> int:
-    from dataset.exchange.apply import import_label_studio
-    from dataset.exchange.labelstudio import read_export
-    from dataset.store import Dataset
+    from choreo.dataset.exchange.apply import import_label_studio
+    from choreo.dataset.exchange.labelstudio import read_export
+    from choreo.dataset.store import Dataset
 
     users = {}
     for u in a.user or []:

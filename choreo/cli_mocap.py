@@ -35,30 +35,30 @@ def _print_json(obj) -> None:
 
 
 def _open(a: argparse.Namespace):
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     return Dataset.open(a.ds)
 
 
 def _settings(a: argparse.Namespace):
-    from dataset.mocap.gaps import FillSettings
-    from dataset.mocap.skeleton import SolveSettings
+    from choreo.dataset.mocap.gaps import FillSettings
+    from choreo.dataset.mocap.skeleton import SolveSettings
 
     try:
         fill = FillSettings(max_spline_gap_s=a.max_spline_gap_s, max_gap_s=a.max_gap_s)
     except ValueError as exc:
-        from dataset.mocap.io import MocapError
+        from choreo.dataset.mocap.io import MocapError
 
         raise MocapError(str(exc)) from None
     return SolveSettings(fill=fill)
 
 
 def cmd_add(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import add_c3d_files
+    from choreo.dataset.mocap.library import add_c3d_files
 
     ids = [a.id] if a.id else None
     if ids and len(a.files) != 1:
-        from dataset.mocap.io import MocapError
+        from choreo.dataset.mocap.io import MocapError
 
         raise MocapError("--id names one file; give exactly one FILE with it")
     res = add_c3d_files(_open(a), [Path(f) for f in a.files], ids)
@@ -73,7 +73,7 @@ def cmd_add(a: argparse.Namespace) -> int:
 
 
 def cmd_gaps(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import fill_file, gaps_table, load_markers
+    from choreo.dataset.mocap.library import fill_file, gaps_table, load_markers
 
     ds = _open(a)
     df = gaps_table(ds, a.c3d or None, only_gaps=not a.all)
@@ -100,7 +100,7 @@ def cmd_gaps(a: argparse.Namespace) -> int:
 
 
 def cmd_clip(a: argparse.Namespace) -> int:
-    from dataset.mocap import library as lib
+    from choreo.dataset.mocap import library as lib
 
     ds = _open(a)
     if a.clip_command == "add":
@@ -116,7 +116,7 @@ def cmd_clip(a: argparse.Namespace) -> int:
 
 
 def cmd_skeleton(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import read_mapping, solve_skeletons
+    from choreo.dataset.mocap.library import read_mapping, solve_skeletons
 
     res = solve_skeletons(_open(a), a.c3d or None, _settings(a), read_mapping(a.mapping), force=a.force)
     if a.format == "json":
@@ -131,8 +131,8 @@ def cmd_skeleton(a: argparse.Namespace) -> int:
 
 
 def cmd_beats(a: argparse.Namespace) -> int:
-    from dataset.mocap.beats import BeatSettings
-    from dataset.mocap.library import detect_kinematic_beats, read_mapping
+    from choreo.dataset.mocap.beats import BeatSettings
+    from choreo.dataset.mocap.library import detect_kinematic_beats, read_mapping
 
     settings = BeatSettings()
     res, skipped = detect_kinematic_beats(_open(a), a.clip or None, settings, read_mapping(a.mapping))
@@ -149,7 +149,7 @@ def cmd_beats(a: argparse.Namespace) -> int:
 
 
 def cmd_export_bvh(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import export_bvh, read_mapping
+    from choreo.dataset.mocap.library import export_bvh, read_mapping
 
     n, unsolved = export_bvh(_open(a), a.target, Path(a.out), a.unit, _settings(a), read_mapping(a.mapping))
     print(f"wrote {n} frames of {a.target} to {a.out}")
@@ -159,7 +159,7 @@ def cmd_export_bvh(a: argparse.Namespace) -> int:
 
 
 def cmd_export_c3d(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import export_c3d, read_mapping
+    from choreo.dataset.mocap.library import export_c3d, read_mapping
 
     n = export_c3d(_open(a), a.target, Path(a.out), a.what, _settings(a), read_mapping(a.mapping), filled=a.filled)
     print(f"wrote {n} frames of {a.target} ({a.what}) to {a.out}")
@@ -167,7 +167,7 @@ def cmd_export_c3d(a: argparse.Namespace) -> int:
 
 
 def cmd_plot(a: argparse.Namespace) -> int:
-    from dataset.mocap.library import plot, read_mapping
+    from choreo.dataset.mocap.library import plot, read_mapping
 
     n = plot(_open(a), a.target, Path(a.output), a.what, a.max_frames, _settings(a), read_mapping(a.mapping))
     print(f"wrote a {n}-frame animation of {a.target} ({a.what}) to {a.output}")

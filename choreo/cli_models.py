@@ -9,7 +9,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 
 def _warn_include(include: list[str]) -> None:
@@ -19,8 +19,8 @@ def _warn_include(include: list[str]) -> None:
 
 
 def cmd_train(a: argparse.Namespace) -> int:
-    from baselines.cau.train import TrainConfig, save_run, train
-    from dataset.store import Dataset
+    from choreo.baselines.cau.train import TrainConfig, save_run, train
+    from choreo.dataset.store import Dataset
 
     _warn_include(a.include)
     cfg = TrainConfig(model=a.model, epochs=a.epochs, patience=a.patience, seed=a.seed, n_test=a.heldout, n_folds=a.folds, fold=a.fold,
@@ -38,9 +38,9 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 
 def cmd_retrain(a: argparse.Namespace) -> int:
-    from baselines.cau.retrain import compare, gate, retrain
-    from baselines.cau.train import load_run, save_run
-    from dataset.store import Dataset
+    from choreo.baselines.cau.retrain import compare, gate, retrain
+    from choreo.baselines.cau.train import load_run, save_run
+    from choreo.dataset.store import Dataset
 
     if a.include is not None:
         _warn_include(a.include)
@@ -64,8 +64,8 @@ def cmd_retrain(a: argparse.Namespace) -> int:
 
 
 def cmd_runs(a: argparse.Namespace) -> int:
-    from baselines.cau.retrain import find_runs
-    from dataset.store import Dataset
+    from choreo.baselines.cau.retrain import find_runs
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     runs = find_runs(ds, [Path(p) for p in a.search])
@@ -90,16 +90,16 @@ def cmd_runs(a: argparse.Namespace) -> int:
 
 
 def cmd_crossval(a: argparse.Namespace) -> int:
-    from baselines.cau.protocol import crossval, default_variants
-    from baselines.cau.report import crossval_table
-    from dataset.store import Dataset
+    from choreo.baselines.cau.protocol import crossval, default_variants
+    from choreo.baselines.cau.report import crossval_table
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     variants = default_variants(a.models, a.seed, a.epochs, a.patience)
     opts = dict(n_folds=a.folds, seed=a.seed, out=Path(a.output), method=a.method, log=lambda m: print(m, file=sys.stderr, flush=True))
     if a.cluster:
-        from baselines.cau.remote import fold_mapper
-        from dataset.cluster import Cluster
+        from choreo.baselines.cau.remote import fold_mapper
+        from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:  # the folds train on the workers; generation, scores and files stay here
             print(f"cluster {cluster.spec}: {len(cluster.workers)} workers train the folds", file=sys.stderr)
@@ -116,8 +116,8 @@ def cmd_crossval(a: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(a: argparse.Namespace) -> int:
-    from baselines.cau.score import evaluate_predictions, evaluate_runs, format_table
-    from dataset.store import Dataset
+    from choreo.baselines.cau.score import evaluate_predictions, evaluate_runs, format_table
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     if a.predictions:
@@ -137,7 +137,7 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 
 
 def cmd_predict(a: argparse.Namespace) -> int:
-    from baselines.cau.predict import predict_file
+    from choreo.baselines.cau.predict import predict_file
 
     if len(a.music) > 1 or a.cluster or Path(a.music[0]).is_dir():
         return _predict_batch(a)
@@ -158,7 +158,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
     """Many files (a folder, a list, or any with --cluster): a line per file, failures with their worker, exit 1 if any failed."""
     import json
 
-    from baselines.cau.batch import music_files, predict_many
+    from choreo.baselines.cau.batch import music_files, predict_many
 
     if a.cluster and a.into:  # refused before a cluster starts
         raise DatasetError("--into writes to a dataset, which only this process does, not the cluster's workers: add the music with "
@@ -168,7 +168,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
                 show_progress=sys.stderr.isatty())
     t = time.perf_counter()
     if a.cluster:
-        from dataset.cluster import Cluster
+        from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:
             print(f"cluster {cluster.spec}: {len(cluster.workers)} workers predict {len(files)} files", file=sys.stderr)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def cmd_synthesize(a: argparse.Namespace) -> int:
-    from baselines.motion.synthesize import synthesize
+    from choreo.baselines.motion.synthesize import synthesize
 
     res = synthesize(Path(a.music), a.dance_type, Path(a.cau), Path(a.output), motion_run=Path(a.motion) if a.motion else None,
                      ds_path=Path(a.ds) if a.ds else None, fps=a.fps, blend_frames=a.blend_frames, method=a.method, seed=a.seed)
@@ -27,9 +27,9 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
 
 
 def cmd_motion_train(a: argparse.Namespace) -> int:
-    from baselines.motion.inpainting import InpaintConfig
-    from baselines.motion.train import InpaintTrainConfig, save_motion_run, train_inpainting
-    from dataset.store import Dataset
+    from choreo.baselines.motion.inpainting import InpaintConfig
+    from choreo.baselines.motion.train import InpaintTrainConfig, save_motion_run, train_inpainting
+    from choreo.dataset.store import Dataset
 
     make = InpaintConfig.paper if a.paper_size else InpaintConfig
     cfg = make(frame_encoder=not a.no_frame_encoder, sub_models=not a.one_model, masked_input=a.masked_input)
@@ -46,9 +46,9 @@ def cmd_motion_train(a: argparse.Namespace) -> int:
 
 
 def cmd_motion_evaluate(a: argparse.Namespace) -> int:
-    from baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend
-    from baselines.motion.train import load_motion_run, recordings, split_files, transition_scores
-    from dataset.store import Dataset
+    from choreo.baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend
+    from choreo.baselines.motion.train import load_motion_run, recordings, split_files, transition_scores
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     runs = {r: load_motion_run(Path(r)) for r in a.run}

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 
 def _pairs(values: list[str] | None, what: str, parse) -> dict:
@@ -34,8 +34,8 @@ def _range(v: str) -> tuple[float, float]:
 
 
 def cmd_features(a: argparse.Namespace) -> int:
-    from dataset.music.pipeline import run_features
-    from dataset.store import Dataset
+    from choreo.dataset.music.pipeline import run_features
+    from choreo.dataset.store import Dataset
 
     tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t]
     ds = Dataset.open(a.ds)
@@ -44,7 +44,7 @@ def cmd_features(a: argparse.Namespace) -> int:
     if a.data_url and not a.cluster:
         raise DatasetError("--data-url is where cluster workers read the dataset's files; it needs --cluster")
     if a.cluster:
-        from dataset.cluster import Cluster
+        from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:
             print(f"cluster {cluster.spec}: {len(cluster.workers)} workers", file=sys.stderr)
@@ -66,10 +66,10 @@ def _tempo(grid) -> str:
 
 
 def cmd_grid(a: argparse.Namespace) -> int:
-    from dataset.music import grid as g
-    from dataset.music.extract import ACT_FPS
-    from dataset.music.pipeline import correct_grid, load_activations, load_grid, save_corrected_grid
-    from dataset.store import Dataset
+    from choreo.dataset.music import grid as g
+    from choreo.dataset.music.extract import ACT_FPS
+    from choreo.dataset.music.pipeline import correct_grid, load_activations, load_grid, save_corrected_grid
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     need = {"shift-bars": 1, "shift-phase": 1, "insert": 1, "delete": 1, "retrack": 4}.get(a.op, 0)
@@ -88,7 +88,7 @@ def cmd_grid(a: argparse.Namespace) -> int:
     if a.op in ("shift-bars", "delete") and not all(x.is_integer() and abs(x) < 2**31 for x in nums):
         raise DatasetError(f"grid {a.op}: the argument must be a whole number, got {a.args[0]}")
     if a.op == "score":
-        from dataset.exchange.score import score_beats
+        from choreo.dataset.exchange.score import score_beats
 
         _, ref = load_grid(ds, a.track, "corrected")
         _, est = load_grid(ds, a.track, "detected")
@@ -130,12 +130,12 @@ def cmd_grid(a: argparse.Namespace) -> int:
 
 
 def cmd_plot(a: argparse.Namespace) -> int:
-    from dataset.choreography import latest, steps_of
-    from dataset.media import MediaError, decode_audio
-    from dataset.music.align import align_dance
-    from dataset.music.figure import envelope, track_figure
-    from dataset.music.pipeline import load_activations, load_grid
-    from dataset.store import Dataset
+    from choreo.dataset.choreography import latest, steps_of
+    from choreo.dataset.media import MediaError, decode_audio
+    from choreo.dataset.music.align import align_dance
+    from choreo.dataset.music.figure import envelope, track_figure
+    from choreo.dataset.music.pipeline import load_activations, load_grid
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     t = ds.read_tables(["tracks", "choreographies", "steps"])
@@ -175,8 +175,8 @@ def cmd_plot(a: argparse.Namespace) -> int:
 
 
 def cmd_track_add(a: argparse.Namespace) -> int:
-    from dataset.store import Dataset
-    from dataset.tracks import add_track
+    from choreo.dataset.store import Dataset
+    from choreo.dataset.tracks import add_track
 
     ds = Dataset.open(a.ds)
     for f in a.files:

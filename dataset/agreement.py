@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import latest
+from choreo.dataset.choreography import latest
 
 MODEL_PREFIX = "model:"  # annotators of machine-made drafts (e.g. 'model:choreonet')
 

@@ -19,11 +19,11 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import StepSpec, current_revision, make_steps, save_revision, steps_of
-from dataset.editing import Specs, dance_beat_times, specs_from_steps
-from dataset.records import Choreography
-from dataset.schema import frame_from_records
-from dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.choreography import StepSpec, current_revision, make_steps, save_revision, steps_of
+from choreo.dataset.editing import Specs, dance_beat_times, specs_from_steps
+from choreo.dataset.records import Choreography
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
 
 
 def annotator_slug(name: str) -> str:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 
-from dataset.records import TABLES
+from choreo.dataset.records import TABLES
 
 CARD_NAME = "README.md"
 END_MARK = "<!-- end of the generated card: text below this line is kept when the card is regenerated -->"

@@ -12,10 +12,10 @@ from typing import Sequence
 
 import pandas as pd
 
-from dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
-from dataset.schema import frame_from_records
-from dataset.store import ConflictError, Dataset, DatasetError, utc_now
-from dataset.timebase import step_start_beats
+from choreo.dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.timebase import step_start_beats
 
 # Review workflow: which status may follow which.
 TRANSITIONS: dict[str, tuple[str, ...]] = {

@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 LOCAL = "local:"
 CONNECT_TIMEOUT_S = 10.0

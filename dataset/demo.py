@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.choreography import StepSpec, make_steps
-from dataset.media import probe_c3d
-from dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
-from dataset.schema import frame_from_records
-from dataset.store import Dataset, DatasetError, utc_now
+from choreo.dataset.choreography import StepSpec, make_steps
+from choreo.dataset.media import probe_c3d
+from choreo.dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import Dataset, DatasetError, utc_now
 
 SAMPLE_RATE_HZ = 22050
 MOCAP_FPS = 80.0

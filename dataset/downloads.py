@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from dataset.choreography import current_revision
-from dataset.card import CARD_NAME
-from dataset.store import MANIFEST_NAME, Dataset, DatasetError
+from choreo.dataset.choreography import current_revision
+from choreo.dataset.card import CARD_NAME
+from choreo.dataset.store import MANIFEST_NAME, Dataset, DatasetError
 
 
 def tables_zip(ds: Dataset, with_media: bool = False) -> bytes:
@@ -62,7 +62,7 @@ def table_csv(ds: Dataset, table: str) -> bytes:
 
 def release_zip(ds: Dataset, copy_media: bool = False) -> bytes:
     """The ChoreoNet release layout (JSON and CSV; with ``copy_media`` also the music and C3D files) as a zip."""
-    from dataset.recipes.choreonet import export_release
+    from choreo.dataset.recipes.choreonet import export_release
 
     with tempfile.TemporaryDirectory(prefix="choreo-export-") as tmp:
         out = Path(tmp) / "release"

@@ -19,8 +19,8 @@ from typing import Sequence, Union
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import StepSpec
-from dataset.timebase import step_at_beat, step_start_beats
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.timebase import step_at_beat, step_start_beats
 
 Specs = tuple[StepSpec, ...]
 NIL = "NIL"

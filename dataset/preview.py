@@ -18,8 +18,8 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import StepSpec
-from dataset.store import Dataset
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.store import Dataset
 
 PREVIEW_FPS = 25.0  # animation frames per second of the preview [fps]
 BLEND_S = 0.2  # linear blend after each junction [s]
@@ -107,8 +107,8 @@ def clip_for(clips: pd.DataFrame, c3d_files: pd.DataFrame, cau: str) -> pd.Serie
 
 def clip_joints(ds: Dataset, clip: pd.Series, cache: dict | None = None) -> tuple[np.ndarray, tuple[str, ...], list[tuple[int, int]], float]:
     """(n, J, 3) joint centres of a clip's frames [mm], the joint names, bones and frame rate, via the mocap library."""
-    from dataset.mocap import skeleton as sk
-    from dataset.mocap.library import clip_frame_indices, load_skeleton
+    from choreo.dataset.mocap import skeleton as sk
+    from choreo.dataset.mocap.library import clip_frame_indices, load_skeleton
 
     cache = {} if cache is None else cache
     c3d_id = str(clip["c3d_id"])
@@ -121,7 +121,7 @@ def clip_joints(ds: Dataset, clip: pd.Series, cache: dict | None = None) -> tupl
 
 def dance_segments(ds: Dataset, specs: Sequence[StepSpec], beat_times_s: np.ndarray, tables: dict[str, pd.DataFrame]) -> tuple[list[Segment], tuple[str, ...], list[tuple[int, int]]]:
     """Each step's segment for :func:`assemble`; ``beat_times_s`` (budget + 1,) are the dance's beat times [s]."""
-    from dataset.mocap.io import MocapError
+    from choreo.dataset.mocap.io import MocapError
 
     cache: dict = {}
     segs: list[Segment] = []

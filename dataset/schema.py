@@ -1,6 +1,6 @@
 """JSON Schemas and Arrow schemas, both derived from the records in :mod:`dataset.records`.
 
-``python -m dataset.schema`` rewrites ``schemas/<table>.schema.json``; a test
+``python -m choreo.dataset.schema`` rewrites ``schemas/<table>.schema.json``; a test
 checks that the committed files equal what this module derives, so they cannot
 drift. Tables are checked against the JSON Schemas column-wise with pandas
 (:func:`check_table`), which gives the same verdict as validating every row
@@ -26,8 +26,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from dataset.findings import Finding
-from dataset.records import PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
+from choreo.dataset.findings import Finding
+from choreo.dataset.records import PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"

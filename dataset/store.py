@@ -43,11 +43,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from filelock import FileLock, Timeout
 
-import schemas
-from dataset.card import CARD_NAME, build_card
-from dataset.findings import Finding
-from dataset.records import DANCE_TYPES, TABLES, DanceType
-from dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow, upgrade_arrow
+from choreo import schemas
+from choreo.dataset.card import CARD_NAME, build_card
+from choreo.dataset.findings import Finding
+from choreo.dataset.records import DANCE_TYPES, TABLES, DanceType
+from choreo.dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow, upgrade_arrow
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "dataset.json"

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from dataset.media import MediaError, probe_audio
-from dataset.records import Track, known_dance_types
-from dataset.schema import frame_from_records
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.media import MediaError, probe_audio
+from choreo.dataset.records import Track, known_dance_types
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import Dataset, DatasetError
 
 AUDIO_SUFFIXES = (".mp3", ".wav", ".flac", ".ogg")
 

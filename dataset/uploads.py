@@ -17,10 +17,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from dataset.media import MediaError, probe_audio
-from dataset.records import Track
-from dataset.store import Dataset, DatasetError
-from dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
+from choreo.dataset.media import MediaError, probe_audio
+from choreo.dataset.records import Track
+from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
 
 MAX_AUDIO_BYTES = 200 * 1024 * 1024  # a 10-minute WAV at 44.1 kHz stereo is about 100 MB
 MAX_C3D_BYTES = 200 * 1024 * 1024  # the release's largest C3D file is about 30 MB
@@ -112,7 +112,7 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
 
 def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):
     """Add an uploaded C3D file (refused unless it parses as C3D); returns the mocap module's ingest result."""
-    from dataset.mocap.library import add_c3d_files
+    from choreo.dataset.mocap.library import add_c3d_files
 
     _check_size(name, data, MAX_C3D_BYTES)
     suffix = _suffix(name, C3D_SUFFIXES)

@@ -23,16 +23,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import latest
-from dataset.findings import Finding, Severity, sort_findings
-from dataset.media import MediaError, probe_audio
-from dataset.records import PRIMARY_KEYS, TABLES, DanceType, known_dance_types
-from dataset.schema import check_table, coerce_frame, empty_frame
-from dataset.store import Dataset, DatasetError, sha256_file
-from dataset.timebase import implied_tempo_bpm
+from choreo.dataset.choreography import latest
+from choreo.dataset.findings import Finding, Severity, sort_findings
+from choreo.dataset.media import MediaError, probe_audio
+from choreo.dataset.records import PRIMARY_KEYS, TABLES, DanceType, known_dance_types
+from choreo.dataset.schema import check_table, coerce_frame, empty_frame
+from choreo.dataset.store import Dataset, DatasetError, sha256_file
+from choreo.dataset.timebase import implied_tempo_bpm
 
 if TYPE_CHECKING:
-    from dataset.music.align import Alignment
+    from choreo.dataset.music.align import Alignment
 
 CODES: dict[str, tuple[Severity, str]] = {
     "manifest.checksum": ("error", "a table file's SHA-256 differs from the manifest's (edited or damaged outside the toolkit)"),
@@ -509,7 +509,7 @@ def _check_time(tables: _Tables, out: _Collector) -> None:
 
 def _check_grid_budget(ch: pd.DataFrame, budget: pd.Series, grids: pd.DataFrame, out: _Collector) -> None:
     """Once a grid exists: place each dance on it (dataset.music.align) and report a poor fit."""
-    from dataset.music.align import align_dance
+    from choreo.dataset.music.align import align_dance
 
     chosen = {}
     for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
@@ -679,7 +679,7 @@ def _check_files(ds: Dataset, tables: dict[str, pd.DataFrame], out: _Collector, 
 
 def _check_c3d(path, rel: str, key: str, r) -> list[tuple]:
     """Re-read a stored C3D file with the toolkit's one reader, as audio is re-decoded."""
-    from dataset.mocap.io import MocapError, read_c3d
+    from choreo.dataset.mocap.io import MocapError, read_c3d
 
     try:
         d = read_c3d(path)

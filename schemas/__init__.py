@@ -1,7 +1,7 @@
 """JSON Schemas (draft 2020-12) of the dataset's tables, its manifest and the release format.
 
 ``<table>.schema.json`` files are derived from :mod:`dataset.records` by
-``python -m dataset.schema``; ``manifest.schema.json`` and
+``python -m choreo.dataset.schema``; ``manifest.schema.json`` and
 ``choreonet_dance.schema.json`` are written by hand.
 """
 

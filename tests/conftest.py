@@ -15,8 +15,8 @@ from hypothesis import settings
 settings.register_profile("toolkit", deadline=None)
 settings.load_profile("toolkit")
 
-from dataset.demo import build_demo
-from dataset.store import Dataset
+from choreo.dataset.demo import build_demo
+from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parent.parent
 RELEASE = Path(os.environ.get("CHOREONET_RELEASE", REPO.parent / "shared" / "choreonet"))
@@ -48,7 +48,7 @@ def release() -> Path:
 @pytest.fixture(scope="session")
 def release_ds(release, tmp_path_factory) -> Dataset:
     """The real release imported once per test session (read-only use)."""
-    from dataset.recipes.choreonet import import_release
+    from choreo.dataset.recipes.choreonet import import_release
 
     dst = tmp_path_factory.mktemp("release") / "ds"
     import_release(release, dst)
@@ -62,9 +62,9 @@ def release_grids(release, request, tmp_path_factory) -> Dataset:
     Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
     in pytest's cache between runs; the import and the feature run both skip what is done.
     """
-    from dataset.music.pipeline import run_features
-    from dataset.recipes.choreonet import import_release
-    from dataset.store import DatasetError
+    from choreo.dataset.music.pipeline import run_features
+    from choreo.dataset.recipes.choreonet import import_release
+    from choreo.dataset.store import DatasetError
 
     cache = getattr(request.config, "cache", None)
     root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"

@@ -3,8 +3,8 @@
 import pandas as pd
 import streamlit as st
 
-from annotator import state
-from dataset.agreement import agreement
+from choreo.annotator import state
+from choreo.dataset.agreement import agreement
 
 st.title("Agreement")
 inc = st.toggle("Include model drafts (annotator 'model:...')", key="agree_models")

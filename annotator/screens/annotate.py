@@ -3,12 +3,12 @@
 import pandas as pd
 import streamlit as st
 
-from annotator import session, state, views
-from dataset import annotation, editing
-from dataset.choreography import latest, steps_of
-from dataset.music.pipeline import beats_per_bar_by_type
-from dataset.records import known_dance_types
-from dataset.store import DatasetError
+from choreo.annotator import session, state, views
+from choreo.dataset import annotation, editing
+from choreo.dataset.choreography import latest, steps_of
+from choreo.dataset.music.pipeline import beats_per_bar_by_type
+from choreo.dataset.records import known_dance_types
+from choreo.dataset.store import DatasetError
 
 who, autosave = state.annotator(), state.autosave()
 ds = state.dataset()

@@ -2,11 +2,11 @@
 
 import streamlit as st
 
-from annotator import state
-from dataset import downloads
-from dataset.choreography import latest
-from dataset.records import TABLES
-from dataset.store import DatasetError
+from choreo.annotator import state
+from choreo.dataset import downloads
+from choreo.dataset.choreography import latest
+from choreo.dataset.records import TABLES
+from choreo.dataset.store import DatasetError
 
 ds = state.dataset()
 m = ds.manifest()

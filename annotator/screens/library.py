@@ -4,13 +4,13 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from annotator import state
-from annotator.views import fit_3d
-from dataset.mocap import library as mocap
-from dataset.mocap.gaps import gap_report
-from dataset.mocap.plot import animation_figure
-from dataset.store import DatasetError
-from dataset.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
+from choreo.annotator import state
+from choreo.annotator.views import fit_3d
+from choreo.dataset.mocap import library as mocap
+from choreo.dataset.mocap.gaps import gap_report
+from choreo.dataset.mocap.plot import animation_figure
+from choreo.dataset.store import DatasetError
+from choreo.dataset.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 
 who = state.annotator()
 ds = state.dataset()
@@ -74,7 +74,7 @@ def markers(root: str, c3d_id: str, sha: str):
 
 @st.cache_data(show_spinner="Solving the skeleton...", max_entries=4)
 def skeleton(root: str, c3d_id: str, sha: str):
-    from dataset.mocap import skeleton as sk
+    from choreo.dataset.mocap import skeleton as sk
 
     m = mocap.load_skeleton(state.dataset(), c3d_id)
     return m.joint_centres_mm, m.joints, sk.bones(m), m.unsolved

@@ -2,10 +2,10 @@
 
 import streamlit as st
 
-from annotator import state
-from dataset.records import known_dance_types
-from dataset.store import DatasetError
-from dataset.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
+from choreo.annotator import state
+from choreo.dataset.records import known_dance_types
+from choreo.dataset.store import DatasetError
+from choreo.dataset.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()
@@ -74,7 +74,7 @@ if missing:
         st.session_state["extract"] = missing
 todo = st.session_state.pop("extract", None)
 if todo:
-    from dataset.music.pipeline import run_features
+    from choreo.dataset.music.pipeline import run_features
 
     bar = st.progress(0.0, text=f"features: 0 of {len(todo)} tracks")
     done: list[str] = []

@@ -3,9 +3,9 @@
 import pandas as pd
 import streamlit as st
 
-from annotator import state
-from dataset.choreography import latest
-from dataset.validate import summary_line
+from choreo.annotator import state
+from choreo.dataset.choreography import latest
+from choreo.dataset.validate import summary_line
 
 st.title("Validate")
 rep = state.report()

@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
-from baselines.cau.predict import Prediction, predict_file
-from dataset.store import DatasetError
+from choreo.baselines.cau.predict import Prediction, predict_file
+from choreo.dataset.store import DatasetError
 
 if TYPE_CHECKING:
-    from dataset.cluster import Cluster
+    from choreo.dataset.cluster import Cluster
 
 MUSIC_SUFFIXES = (".mp3", ".wav", ".flac", ".ogg")
 

@@ -31,8 +31,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from baselines.cau.data import FEATURE_FPS, N_CHANNELS, WINDOW_S
-from dataset.records import DANCE_TYPES
+from choreo.baselines.cau.data import FEATURE_FPS, N_CHANNELS, WINDOW_S
+from choreo.dataset.records import DANCE_TYPES
 
 MAX_BAR = 4  # bar positions one-hot (up to 4 beats per bar)
 PHRASE = 8  # beats since the start, one-hot modulo this (phrases of the release's dances are 8 beats)

@@ -27,12 +27,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from dataset.choreography import latest
-from dataset.music.align import align_dance
-from dataset.music.extract import ACT_FPS, CHROMA_FPS
-from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_activations, load_grid
-from dataset.records import DANCE_TYPES
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.choreography import latest
+from choreo.dataset.music.align import align_dance
+from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS
+from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_activations, load_grid
+from choreo.dataset.records import DANCE_TYPES
+from choreo.dataset.store import Dataset, DatasetError
 
 PAD, SOD, EOD, NIL = "<pad>", "SOD", "EOD", "NIL"
 FEATURE_FPS = 25  # frame rate of the encoder's input: 40 ms, finer than the beat-level events steps follow

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from sacrebleu.metrics import BLEU
 
-from baselines.cau.data import NIL
+from choreo.baselines.cau.data import NIL
 
 
 def bleu_scores(hypotheses: list[list[str]], references: list[list[str]], max_order: int = 4) -> tuple[dict[int, float], str]:

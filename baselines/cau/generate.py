@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from baselines.cau.choreonet import MAX_BAR, position_features
-from baselines.cau.data import EOD, NIL, TrackMusic, Vocabulary, sod
-from baselines.cau.ngram import NgramModel
-from dataset.records import DANCE_TYPES
+from choreo.baselines.cau.choreonet import MAX_BAR, position_features
+from choreo.baselines.cau.data import EOD, NIL, TrackMusic, Vocabulary, sod
+from choreo.baselines.cau.ngram import NgramModel
+from choreo.dataset.records import DANCE_TYPES
 
 
 @dataclass(frozen=True)

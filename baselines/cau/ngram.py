@@ -19,7 +19,7 @@ import numpy as np
 from nltk.lm import KneserNeyInterpolated
 from nltk.lm.preprocessing import padded_everygram_pipeline
 
-from baselines.cau.data import EOD, Dance
+from choreo.baselines.cau.data import EOD, Dance
 
 
 @dataclass

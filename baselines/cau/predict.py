@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.cau.data import TrackMusic, frame_features
-from baselines.cau.generate import Bounds, Generated, generate
-from baselines.cau.train import Run, load_run
-from dataset.media import MediaError, decode_audio
-from dataset.music.extract import MIN_AUDIO_S, TrackingSettings, extract, track_beats
-from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
-from dataset.store import DatasetError
+from choreo.baselines.cau.data import TrackMusic, frame_features
+from choreo.baselines.cau.generate import Bounds, Generated, generate
+from choreo.baselines.cau.train import Run, load_run
+from choreo.dataset.media import MediaError, decode_audio
+from choreo.dataset.music.extract import MIN_AUDIO_S, TrackingSettings, extract, track_beats
+from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
+from choreo.dataset.store import DatasetError
 
 
 @dataclass
@@ -77,10 +77,10 @@ def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "gre
         raise DatasetError(f"{run_dir}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}")
     t0 = time.perf_counter()
     if into is not None:
-        from baselines.cau.data import track_music
-        from dataset.music.pipeline import run_features
-        from dataset.store import Dataset
-        from dataset.tracks import add_track
+        from choreo.baselines.cau.data import track_music
+        from choreo.dataset.music.pipeline import run_features
+        from choreo.dataset.store import Dataset
+        from choreo.dataset.tracks import add_track
 
         ds = Dataset.open(into)
         track = add_track(ds, music, dance_type)
@@ -114,7 +114,7 @@ def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "gre
 
 def write_draft(ds, track_id: str, model: str, pred: Prediction) -> str:
     """The prediction as a draft dance by ``model:<name>``, its comment naming the run and settings."""
-    from dataset.choreography import StepSpec, create_choreography
+    from choreo.dataset.choreography import StepSpec, create_choreography
 
     if not pred.steps:
         raise DatasetError("the model generated no CAU to write")

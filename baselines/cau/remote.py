@@ -17,12 +17,12 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from baselines.cau.data import Dance
-from baselines.cau.protocol import MapFolds
-from baselines.cau.train import RUN_FILE, WEIGHTS_FILE, Run, TrainConfig, load_run, save_run
+from choreo.baselines.cau.data import Dance
+from choreo.baselines.cau.protocol import MapFolds
+from choreo.baselines.cau.train import RUN_FILE, WEIGHTS_FILE, Run, TrainConfig, load_run, save_run
 
 if TYPE_CHECKING:
-    from dataset.cluster import Cluster
+    from choreo.dataset.cluster import Cluster
 
 HISTORY_FILE = "history.json"  # written by save_run; load_run leaves the history out
 

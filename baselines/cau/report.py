@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from baselines.cau.protocol import MODES, Crossval
+from choreo.baselines.cau.protocol import MODES, Crossval
 
 KEYS = ("bleu4_steps", "bleu4_waits", "start_error_beats", "length_ratio", "nonempty_share", "type_share")
 

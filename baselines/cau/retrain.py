@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.cau.data import Dance, build_vocabulary, load_corpus
-from baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, without_waits
-from baselines.cau.protocol import outcome
-from baselines.cau.train import Run, TrainConfig, load_run, train
-from dataset.store import Dataset, DatasetError
+from choreo.baselines.cau.data import Dance, build_vocabulary, load_corpus
+from choreo.baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, without_waits
+from choreo.baselines.cau.protocol import outcome
+from choreo.baselines.cau.train import Run, TrainConfig, load_run, train
+from choreo.dataset.store import Dataset, DatasetError
 
 GATE_KEY = "bleu4_steps"  # what the regression gate compares (span mode: the annotator's case)
 BOOTSTRAP = 200

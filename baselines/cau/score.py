@@ -8,14 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.cau.data import NIL, load_corpus
-from baselines.cau.evaluate import Metrics, bleu_scores, dance_metrics, without_waits
-from baselines.cau.protocol import outcome
-from baselines.cau.train import load_run
-from dataset.choreography import latest
-from dataset.music.align import align_dance
-from dataset.music.pipeline import load_grid
-from dataset.store import Dataset, DatasetError
+from choreo.baselines.cau.data import NIL, load_corpus
+from choreo.baselines.cau.evaluate import Metrics, bleu_scores, dance_metrics, without_waits
+from choreo.baselines.cau.protocol import outcome
+from choreo.baselines.cau.train import load_run
+from choreo.dataset.choreography import latest
+from choreo.dataset.music.align import align_dance
+from choreo.dataset.music.pipeline import load_grid
+from choreo.dataset.store import Dataset, DatasetError
 
 
 @dataclass

@@ -37,12 +37,12 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
-from baselines.cau.choreonet import MAX_BAR, ModelConfig, build, position_features
-from baselines.cau.data import EOD, Dance, Split, TrackMusic, Vocabulary, build_vocabulary, load_corpus, sod, split_tracks
-from baselines.cau.ngram import NgramConfig, NgramModel
-from dataset.music.pipeline import tempo_ranges
-from dataset.records import DANCE_TYPES
-from dataset.store import Dataset, DatasetError
+from choreo.baselines.cau.choreonet import MAX_BAR, ModelConfig, build, position_features
+from choreo.baselines.cau.data import EOD, Dance, Split, TrackMusic, Vocabulary, build_vocabulary, load_corpus, sod, split_tracks
+from choreo.baselines.cau.ngram import NgramConfig, NgramModel
+from choreo.dataset.music.pipeline import tempo_ranges
+from choreo.dataset.records import DANCE_TYPES
+from choreo.dataset.store import Dataset, DatasetError
 
 NEURAL = ("choreonet", "nonrecurrent", "onetoone")
 MODEL_NAMES = NEURAL + ("ngram",)
@@ -328,8 +328,8 @@ def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) ->
     """BLEU (both forms) and the choreographer metrics on the held-out dances, each generated over its expert span."""
     if not test:
         return {}
-    from baselines.cau.evaluate import DanceOutcome, dance_metrics
-    from baselines.cau.generate import Bounds, generate
+    from choreo.baselines.cau.evaluate import DanceOutcome, dance_metrics
+    from choreo.baselines.cau.generate import Bounds, generate
 
     outs = []
     for d in test:
@@ -342,8 +342,8 @@ def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) ->
 
 def choose_lm_weight(run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]) -> tuple[float, list[dict]]:
     """The fusion weight with the best steps-only BLEU-4 on the validation dances, each generated over its expert span."""
-    from baselines.cau.evaluate import bleu_scores
-    from baselines.cau.generate import Bounds, generate
+    from choreo.baselines.cau.evaluate import bleu_scores
+    from choreo.baselines.cau.generate import Bounds, generate
 
     seen = []
     for w in weights:

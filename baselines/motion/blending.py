@@ -20,9 +20,9 @@ from typing import Protocol
 
 import numpy as np
 
-from baselines.motion.clips import MotionError
-from baselines.motion.rotations import slerp
-from baselines.motion.sequence import DanceMotion
+from choreo.baselines.motion.clips import MotionError
+from choreo.baselines.motion.rotations import slerp
+from choreo.baselines.motion.sequence import DanceMotion
 
 BLEND_WINDOWS = (16, 32, 64, 128)  # the window study of the paper's Table 3 [frames]
 

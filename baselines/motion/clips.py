@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from dataset.mocap import beats as kbeats
-from dataset.mocap import skeleton as sk
-from dataset.mocap.io import MocapError
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.mocap import beats as kbeats
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.io import MocapError
+from choreo.dataset.store import Dataset, DatasetError
 
 BEAT_EFFECTORS = ("LWrist", "RWrist", "LAnkle", "RAnkle")  # joint centres standing in for the wrist and ankle markers
 
@@ -123,8 +123,8 @@ def load_clip_library(ds: Dataset, caus: list[str] | None = None) -> ClipLibrary
     another skeleton layout are listed in ``problems`` with why, not raised: the
     dance holds its pose there. Raises :class:`MotionError` when no clip at all is usable.
     """
-    from dataset.mocap.library import clip_frame_indices, load_skeleton
-    from dataset.preview import clip_for
+    from choreo.dataset.mocap.library import clip_frame_indices, load_skeleton
+    from choreo.dataset.preview import clip_for
 
     t = ds.read_tables(["clips", "c3d_files", "kinematic_beats"])
     wanted = sorted(set(caus) if caus is not None else set(t["clips"]["cau"]))

@@ -23,10 +23,10 @@ import json
 
 import numpy as np
 
-from baselines.motion.sequence import DanceMotion
-from dataset.mocap import skeleton as sk
-from dataset.mocap.io import BvhData
-from dataset.timebase import s_to_music_frame
+from choreo.baselines.motion.sequence import DanceMotion
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.io import BvhData
+from choreo.dataset.timebase import s_to_music_frame
 
 
 def continuous_euler(euler_deg: np.ndarray) -> np.ndarray:

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.motion.clips import MotionError
-from dataset.mocap.io import BvhData, write_bvh, write_c3d
-from dataset.store import atomic_write_bytes, read_regular
+from choreo.baselines.motion.clips import MotionError
+from choreo.dataset.mocap.io import BvhData, write_bvh, write_c3d
+from choreo.dataset.store import atomic_write_bytes, read_regular
 
 AUDIO_MIME = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".ogg": "audio/ogg", ".flac": "audio/flac", ".m4a": "audio/mp4"}
 MAX_AUDIO_BYTES = 200 << 20  # a page embeds the music; a song is a few MB

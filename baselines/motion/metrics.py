@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.motion.rotations import geodesic_rad
-from dataset.mocap import beats as kbeats
+from choreo.baselines.motion.rotations import geodesic_rad
+from choreo.dataset.mocap import beats as kbeats
 
 
 def _check(a: np.ndarray, name: str, ndim: int, last: int) -> np.ndarray:

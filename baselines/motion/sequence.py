@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from baselines.motion.clips import ClipLibrary, ClipMotion, MotionError
-from baselines.motion.rotations import about_z, slerp, slerp_track, yaw_rad
-from dataset.mocap.skeleton import SkeletonMotion, forward_kinematics
+from choreo.baselines.motion.clips import ClipLibrary, ClipMotion, MotionError
+from choreo.baselines.motion.rotations import about_z, slerp, slerp_track, yaw_rad
+from choreo.dataset.mocap.skeleton import SkeletonMotion, forward_kinematics
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
-from baselines.motion.clips import MotionError, load_clip_library
-from baselines.motion.export import dance_bvh, player_html, release_dance
-from baselines.motion.metrics import BeatAlignment, VelocityJumps, beat_alignment, foot_sliding_mm_s, velocity_jumps
-from baselines.motion.sequence import DanceMotion, assemble, resample, step_timings
-from dataset.store import Dataset, DatasetError
+from choreo.baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
+from choreo.baselines.motion.clips import MotionError, load_clip_library
+from choreo.baselines.motion.export import dance_bvh, player_html, release_dance
+from choreo.baselines.motion.metrics import BeatAlignment, VelocityJumps, beat_alignment, foot_sliding_mm_s, velocity_jumps
+from choreo.baselines.motion.sequence import DanceMotion, assemble, resample, step_timings
+from choreo.dataset.store import Dataset, DatasetError
 
 
 @dataclass
@@ -46,7 +46,7 @@ class Synthesis:
 def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, blend_frames: int, notes: list[str]):
     if motion_run is None:
         return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
-    from baselines.motion.train import load_motion_run
+    from choreo.baselines.motion.train import load_motion_run
 
     run = load_motion_run(Path(motion_run))
     if tuple(run.joints) != tuple(joints):
@@ -64,9 +64,9 @@ def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, bl
 def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_run: Path | None = None, ds_path: Path | None = None,
                fps: float = 30.0, blend_frames: int = 32, method: str = "greedy", seed: int = 0) -> Synthesis:
     """Make and write a dance for ``music`` (see the module docstring)."""
-    from baselines.cau.predict import predict_file
-    from baselines.cau.train import load_run
-    from baselines.motion.io import read_music_bytes, write_synthesis
+    from choreo.baselines.cau.predict import predict_file
+    from choreo.baselines.cau.train import load_run
+    from choreo.baselines.motion.io import read_music_bytes, write_synthesis
 
     if not fps > 0:
         raise MotionError(f"output frame rate must be positive, got {fps}")

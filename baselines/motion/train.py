@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from baselines.motion.blending import LinearBlend, BlendConfig, Transition
-from baselines.motion.clips import MotionError, hold_nearest
-from baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
-from baselines.motion.metrics import geodesic_per_frame
-from baselines.motion.rotations import hemisphere_continuous
+from choreo.baselines.motion.blending import LinearBlend, BlendConfig, Transition
+from choreo.baselines.motion.clips import MotionError, hold_nearest
+from choreo.baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
+from choreo.baselines.motion.metrics import geodesic_per_frame
+from choreo.baselines.motion.rotations import hemisphere_continuous
 
 RUN_FORMAT = "choreo-motion-run/1"
 RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
@@ -89,8 +89,8 @@ def frame_params(quat: np.ndarray, root_mm: np.ndarray, rot: list[int]) -> tuple
 
 def recordings(ds, c3d_ids: list[str] | None = None, log=None) -> tuple[list[Recording], tuple[str, ...], tuple[int, ...], float, list[str]]:
     """Solved recordings of the dataset's stored C3D files (the skeleton layout, frame rate and what was skipped, with why)."""
-    from dataset.mocap.io import MocapError
-    from dataset.mocap.library import load_skeleton
+    from choreo.dataset.mocap.io import MocapError
+    from choreo.dataset.mocap.library import load_skeleton
 
     files = ds.read("c3d_files")
     ids = sorted(c3d_ids if c3d_ids is not None else files.loc[files["sha256"].notna(), "c3d_id"])

@@ -11,14 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from dataset.annotation import check_annotator, placement, save_draft
-from dataset.choreography import StepSpec, history, latest, steps_of
-from dataset.editing import specs_from_steps
-from dataset.exchange.labelstudio import Completed
-from dataset.exchange.segments import Segment, dance_segments, grid_from_instants, specs_from_segments
-from dataset.music.grid import BeatGrid
-from dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_grid, save_corrected_grid
-from dataset.store import ConflictError, Dataset, DatasetError
+from choreo.dataset.annotation import check_annotator, placement, save_draft
+from choreo.dataset.choreography import StepSpec, history, latest, steps_of
+from choreo.dataset.editing import specs_from_steps
+from choreo.dataset.exchange.labelstudio import Completed
+from choreo.dataset.exchange.segments import Segment, dance_segments, grid_from_instants, specs_from_segments
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_grid, save_corrected_grid
+from choreo.dataset.store import ConflictError, Dataset, DatasetError
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ import json
 
 import jams
 
-from dataset.exchange.segments import Segment
-from dataset.music.grid import BeatGrid
-from dataset.store import DatasetError
+from choreo.dataset.exchange.segments import Segment
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.store import DatasetError
 
 
 def write_jams(grids: dict[str, BeatGrid], duration_s: float, title: str, track_id: str) -> str:

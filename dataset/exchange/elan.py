@@ -18,8 +18,8 @@ from typing import Sequence
 
 from pympi.Elan import Eaf, to_eaf
 
-from dataset.exchange.segments import Segment
-from dataset.store import DatasetError, atomic_output, open_regular
+from choreo.dataset.exchange.segments import Segment
+from choreo.dataset.store import DatasetError, atomic_output, open_regular
 
 STEPS_TIER = "CAU steps"
 BEATS_TIER = "beats"

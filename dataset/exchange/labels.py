@@ -22,8 +22,8 @@ import xml.etree.ElementTree as ET
 from typing import Sequence
 from xml.sax.saxutils import quoteattr
 
-from dataset.exchange.segments import Segment
-from dataset.store import DatasetError
+from choreo.dataset.exchange.segments import Segment
+from choreo.dataset.store import DatasetError
 
 SVL_RATE_HZ = 44100  # the frame rate of written .svl files; any rate is read
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 from xml.sax.saxutils import quoteattr
 
-from dataset.exchange.segments import Segment
-from dataset.store import DatasetError
+from choreo.dataset.exchange.segments import Segment
+from choreo.dataset.store import DatasetError
 
 FROM_NAME = "cau"
 TO_NAME = "audio"

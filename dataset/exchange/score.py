@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mir_eval
 import numpy as np
 
-from dataset.store import DatasetError
+from choreo.dataset.store import DatasetError
 
 MIN_BEAT_TIME_S = 5.0  # mir_eval.beat.trim_beats' default
 F_MEASURE_WINDOW_S = 0.07  # mir_eval.beat.f_measure's default

@@ -14,10 +14,10 @@ from typing import Sequence
 
 import numpy as np
 
-from dataset.choreography import StepSpec
-from dataset.editing import dance_beat_times
-from dataset.music.grid import BeatGrid
-from dataset.store import DatasetError
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.editing import dance_beat_times
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.store import DatasetError
 
 
 @dataclass(frozen=True)

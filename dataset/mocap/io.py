@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset.store import DatasetError, atomic_output, atomic_write_bytes, open_regular, printable
+from choreo.dataset.store import DatasetError, atomic_output, atomic_write_bytes, open_regular, printable
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 MAX_C3D_BYTES = 2 << 30  # the release's largest is about 30 MB

@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dataset.mocap import beats as kbeats
-from dataset.mocap import skeleton as sk
-from dataset.mocap.gaps import FillResult, FillSettings, fill_gaps, gap_report
-from dataset.mocap.io import MarkerData, MocapError, read_c3d, write_bvh, write_c3d, write_html
-from dataset.records import ID_PATTERN, C3dFile, C3dMarker, ClipKinematics, KinematicBeat, Skeleton, SkeletonBone, Clip
-from dataset.schema import frame_from_records
-from dataset.store import Dataset, utc_now
+from choreo.dataset.mocap import beats as kbeats
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.gaps import FillResult, FillSettings, fill_gaps, gap_report
+from choreo.dataset.mocap.io import MarkerData, MocapError, read_c3d, write_bvh, write_c3d, write_html
+from choreo.dataset.records import ID_PATTERN, C3dFile, C3dMarker, ClipKinematics, KinematicBeat, Skeleton, SkeletonBone, Clip
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import Dataset, utc_now
 
 SKELETON_DIR = "skeleton"
 
@@ -76,7 +76,7 @@ def add_c3d_files(ds: Dataset, paths: list[Path], ids: list[str] | None = None) 
         if not re.fullmatch(ID_PATTERN, i):
             raise MocapError(f"{p}: id {i!r} is not a valid C3D key (letters, digits, _.:@#+-)")
     data = [read_c3d(p) for p in paths]  # raises before anything is written
-    from dataset.store import sha256_file
+    from choreo.dataset.store import sha256_file
 
     digests = [sha256_file(p) for p in paths]
     known = ds.read_tables(["c3d_files", "c3d_markers"])
@@ -493,7 +493,7 @@ def export_c3d(ds: Dataset, name: str, out: Path, what: str = "markers", setting
 def plot(ds: Dataset, name: str, out: Path, what: str = "skeleton", max_frames: int = 200,
          settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None) -> int:
     """Write a plotly 3D animation (markers or skeleton) of a clip or file as HTML. Returns frames shown."""
-    from dataset.mocap.plot import animation_figure
+    from choreo.dataset.mocap.plot import animation_figure
 
     tg = resolve_target(ds, name)
     fr = _file_row(ds, tg.c3d_id)

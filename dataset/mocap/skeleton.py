@@ -68,7 +68,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from dataset.mocap.gaps import FillSettings
+from choreo.dataset.mocap.gaps import FillSettings
 
 SOLVER = "plug-in-gait/1"
 
@@ -524,7 +524,7 @@ def to_bvh(motion: SkeletonMotion, unit_per_mm: float = 0.1) -> "object":
     solved hold the nearest solved frame's value; a joint never solved keeps its
     rest pose (identity) and, when its offset is unknown, a zero offset.
     """
-    from dataset.mocap.io import BvhData
+    from choreo.dataset.mocap.io import BvhData
 
     n, J = motion.local_quat.shape[:2]
     C = Rotation.from_matrix(LAB_TO_BVH)

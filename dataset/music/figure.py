@@ -11,9 +11,9 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from dataset.music.extract import ACT_FPS, CHROMA_FPS, Activations
-from dataset.music.grid import BeatGrid
-from dataset.music.pipeline import PITCH_CLASSES
+from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS, Activations
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.pipeline import PITCH_CLASSES
 
 ENVELOPE_FPS = 100
 

@@ -36,18 +36,18 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from dataset.choreography import latest
-from dataset.media import MediaError, decode_audio, decode_audio_bytes
-from dataset.music.extract import (
+from choreo.dataset.choreography import latest
+from choreo.dataset.media import MediaError, decode_audio, decode_audio_bytes
+from choreo.dataset.music.extract import (
     ACT_FPS, CHROMA_FPS, MIN_AUDIO_S, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
 )
-from dataset.music.grid import BeatGrid
-from dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
-from dataset.schema import frame_from_records
-from dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
 
 if TYPE_CHECKING:
-    from dataset.cluster import Cluster
+    from choreo.dataset.cluster import Cluster
 
 DEFAULT_BEATS_PER_BAR = {"W": 3, "C": 4, "R": 4, "T": 4}
 # Used only when a dataset has fewer than MIN_DANCES annotated dances of a type [bpm].

@@ -39,13 +39,13 @@ import jsonschema
 import pandas as pd
 from tqdm import tqdm
 
-import schemas
-from dataset.media import AudioInfo, MediaError, probe_audio
-from dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
-from dataset.choreography import latest, make_steps, StepSpec
-from dataset.schema import frame_from_records
-from dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, share_like_open, utc_now
-from dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
+from choreo import schemas
+from choreo.dataset.media import AudioInfo, MediaError, probe_audio
+from choreo.dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
+from choreo.dataset.choreography import latest, make_steps, StepSpec
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, share_like_open, utc_now
+from choreo.dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
 CSV_COLUMNS = ["c3d_file", "movement_tag", "fake_start_frame", "fake_end_frame", "start_frame", "end_frame", "beats"]
@@ -377,8 +377,8 @@ def _import_into(ds: Dataset, source: Source, release: Release, bar: tqdm, decod
 
 def _probe(ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary) -> dict[str, Any]:
     """Phase 1: every source file the release names, checked, hashed and probed; nothing is written."""
-    from dataset.mocap.io import MocapError, read_c3d
-    from dataset.mocap.library import _marker_rows
+    from choreo.dataset.mocap.io import MocapError, read_c3d
+    from choreo.dataset.mocap.library import _marker_rows
 
     wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
     stems = {c.c3d_file for c in release.clips}

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from dataset.choreography import history, latest
-from dataset.editing import specs_from_steps
-from dataset.choreography import steps_of
+from choreo.dataset.choreography import history, latest
+from choreo.dataset.editing import specs_from_steps
+from choreo.dataset.choreography import steps_of
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 PAGES = ["screens/tracks.py", "screens/annotate.py", "screens/library.py", "screens/agreement.py", "screens/validate.py", "screens/export.py"]
@@ -57,7 +57,7 @@ def cur(ds, cid):
 
 def kept(ds, cid, who):
     """The person's working copy's steps (their autosaved edits not yet a revision), or None."""
-    from dataset.annotation import read_working_copy
+    from choreo.dataset.annotation import read_working_copy
 
     wc = read_working_copy(ds, cid, who)
     return None if wc is None else [s.cau for s in wc.specs]
@@ -123,9 +123,9 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
 
 
 def _approved(demo, who: str, reviewer: str) -> str:
-    from dataset import annotation
-    from dataset.choreography import StepSpec
-    from dataset.music.pipeline import load_grid
+    from choreo.dataset import annotation
+    from choreo.dataset.choreography import StepSpec
+    from choreo.dataset.music.pipeline import load_grid
 
     row = annotation.new_dance(demo, "demo-waltz", who, load_grid(demo, "demo-waltz")[1].times_s, 0, (StepSpec("W-1-1", 3),))
     annotation.review(demo, row.choreography_id, annotation.submit(demo, row.choreography_id, 1, (StepSpec("W-1-1", 3),), who), reviewer, True)
@@ -208,7 +208,7 @@ def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):
     ok(at.button(key="grid_apply").click().run())
     assert any("Candidate: 119 beats" in c.value and "not saved" in c.value for c in at.caption)
     ok(at.button(key="grid_save").click().run())
-    from dataset.music.pipeline import load_grid
+    from choreo.dataset.music.pipeline import load_grid
 
     assert len(load_grid(demo, "demo-chacha")[1]) == 119
 
@@ -324,7 +324,7 @@ def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monk
 
 
 def session_key(cid: str) -> str:
-    from annotator.session import key
+    from choreo.annotator.session import key
 
     return key(cid)
 
@@ -369,7 +369,7 @@ def test_clip_frame_range_takes_typed_frames_one_at_a_time(demo, monkeypatch):
 
 
 def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
-    from dataset.uploads import DuplicateUpload, add_track_upload
+    from choreo.dataset.uploads import DuplicateUpload, add_track_upload
 
     data = demo.resolve(str(demo.read("tracks").set_index("track_id").loc["demo-waltz", "path"])).read_bytes()
     with pytest.raises(DuplicateUpload, match="is already track demo-waltz"):
@@ -379,7 +379,7 @@ def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
 def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, monkeypatch, tmp_path):
     import subprocess
 
-    from dataset.music.pipeline import run_features
+    from choreo.dataset.music.pipeline import run_features
 
     run_features(demo, ["demo-waltz"], workers=1)
     run_dir = tmp_path / "runs" / "ngram"

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 from servers import free_port
 
-from dataset.choreography import history, latest, steps_of
-from dataset.demo import synth_markers, write_c3d
-from dataset.store import Dataset
+from choreo.dataset.choreography import history, latest, steps_of
+from choreo.dataset.demo import synth_markers, write_c3d
+from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "artifacts" / "screenshots"
@@ -138,7 +138,7 @@ def current(ds: Dataset, cid: str):
 
 def seen(ds: Dataset, cid: str, who: str) -> list[str]:
     """The steps the person works on: their working copy (autosaved edits not yet a revision), else the newest revision."""
-    from dataset.annotation import read_working_copy
+    from choreo.dataset.annotation import read_working_copy
 
     wc = read_working_copy(ds, cid, who)
     return [s.cau for s in wc.specs] if wc is not None else current(ds, cid)[1]
@@ -152,9 +152,9 @@ def revisions(ds: Dataset) -> set[tuple[str, int, str]]:
 
 def _approved_dance(ds: Dataset, track_id: str, annotator: str, reviewer: str) -> str:
     """A dance by ``annotator`` on ``track_id``, submitted and approved by ``reviewer``: someone else's finished work."""
-    from dataset import annotation
-    from dataset.choreography import StepSpec
-    from dataset.music.pipeline import load_grid
+    from choreo.dataset import annotation
+    from choreo.dataset.choreography import StepSpec
+    from choreo.dataset.music.pipeline import load_grid
 
     grid = load_grid(ds, track_id)[1]
     row = annotation.new_dance(ds, track_id, annotator, grid.times_s, 0, (StepSpec("C-1-1", 4), StepSpec("C-2-1", 4)))
@@ -503,7 +503,7 @@ def test_the_figure_is_where_you_edit(server, browser):
 
 def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     url, ds = server
-    from dataset.music.pipeline import load_grid
+    from choreo.dataset.music.pipeline import load_grid
 
     grid = load_grid(ds, "demo-waltz")[1]
     page = page_of(browser, f"{url}/annotate?annotator=Eli&track=demo-waltz")
@@ -587,7 +587,7 @@ def test_uploads_refuse_non_audio_and_name_duplicates(server, browser, tmp_path)
 
 def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_path):
     """Its own server, on a dataset with features and a trained run (an n-gram: seconds to train)."""
-    from dataset.music.pipeline import run_features
+    from choreo.dataset.music.pipeline import run_features
 
     run_features(demo, ["demo-waltz"], workers=1)
     runs = tmp_path / "runs"

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from streamlit.testing.v1 import AppTest
 
-from dataset.records import DanceType
-from dataset.tracks import add_track
+from choreo.dataset.records import DanceType
+from choreo.dataset.tracks import add_track
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 from streamlit.testing.v1 import AppTest
 
-from dataset.store import Dataset
-from dataset.validate import validate
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import validate
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 

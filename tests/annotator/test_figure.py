@@ -12,7 +12,7 @@ import plotly.graph_objects as go
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from annotator.views import thin_lines
+from choreo.annotator.views import thin_lines
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 
@@ -57,7 +57,7 @@ def _spec(at: AppTest) -> dict:
 
 
 def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
-    from dataset.music.pipeline import load_grid, run_features
+    from choreo.dataset.music.pipeline import load_grid, run_features
 
     run_features(demo, ["demo-waltz"], workers=1)
     monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
@@ -100,7 +100,7 @@ def test_the_player_gets_the_wav_as_vorbis_of_the_same_length(demo):
 
     import soundfile as sf
 
-    from annotator.state import player_audio
+    from choreo.annotator.state import player_audio
 
     tr = demo.read("tracks").set_index("track_id").loc["demo-waltz"]
     assert str(tr["path"]).endswith(".wav")

@@ -6,8 +6,8 @@ import re
 import numpy as np
 import pytest
 
-from annotator.synced import synced_player_html
-from dataset.mocap.plot import animation_figure
+from choreo.annotator.synced import synced_player_html
+from choreo.dataset.mocap.plot import animation_figure
 
 
 def test_player_names_frames_and_embeds_the_audio():

@@ -13,21 +13,21 @@ import numpy as np
 import pytest
 from sacrebleu.metrics import BLEU
 
-from baselines.cau.data import EOD, FEATURE_FPS, N_CHANNELS, NIL, Dance, build_vocabulary, fold_assignment, load_corpus, split_tracks
-from baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
-from baselines.cau.generate import Bounds, generate
-from baselines.cau.ngram import NgramConfig, NgramModel
-from baselines.cau.train import TrainConfig, load_run, save_run, train
+from choreo.baselines.cau.data import EOD, FEATURE_FPS, N_CHANNELS, NIL, Dance, build_vocabulary, fold_assignment, load_corpus, split_tracks
+from choreo.baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
+from choreo.baselines.cau.generate import Bounds, generate
+from choreo.baselines.cau.ngram import NgramConfig, NgramModel
+from choreo.baselines.cau.train import TrainConfig, load_run, save_run, train
 from choreo.cli import main
-from dataset.music.pipeline import run_features
-from dataset.store import DatasetError
+from choreo.dataset.music.pipeline import run_features
+from choreo.dataset.store import DatasetError
 
 
 @pytest.fixture(scope="module")
 def featured(tmp_path_factory):
     """The demo dataset with its features computed once."""
-    from dataset.demo import build_demo
-    from dataset.store import Dataset
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.store import Dataset
 
     root = tmp_path_factory.mktemp("cau") / "ds"
     ds = build_demo(root)
@@ -222,10 +222,10 @@ def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
 
 
 def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
-    from dataset.choreography import latest
-    from dataset.demo import click_track
+    from choreo.dataset.choreography import latest
+    from choreo.dataset.demo import click_track
     import soundfile as sf
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     dst = tmp_path / "ds"
     shutil.copytree(featured.root, dst)
@@ -245,7 +245,7 @@ def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
 
 
 def test_bad_inputs(featured, tmp_path):
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     empty = Dataset.create(tmp_path / "empty")
     with pytest.raises(DatasetError, match="no dance \\(approved by a person\\) with steps to learn from"):
@@ -266,7 +266,7 @@ def test_real_release_few_epochs(release_ds, tmp_path):
     """A few epochs of ChoreoNet on real dances (features of four tracks)."""
     ds_root = tmp_path / "ds"
     shutil.copytree(release_ds.root, ds_root)
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(ds_root)
     run_features(ds, ["W-15", "W-16", "W-14", "T-5"], workers=2)
@@ -280,7 +280,7 @@ def test_real_release_few_epochs(release_ds, tmp_path):
 
 def test_evaluate_release_format_predictions(featured, tmp_path, capsys):
     """The dataset's own dances, exported in the release format, score BLEU 1 against themselves."""
-    from dataset.recipes.choreonet import export_release
+    from choreo.dataset.recipes.choreonet import export_release
 
     export_release(featured, tmp_path / "pred", copy_media=False)
     assert main(["evaluate", "cau", "--predictions", str(tmp_path / "pred" / "choreography"), str(featured.root)]) == 0

@@ -7,22 +7,22 @@ import shutil
 
 import pytest
 
-from baselines.cau.batch import music_files, predict_many
-from baselines.cau.protocol import Variant, crossval
-from baselines.cau.remote import fold_mapper, pack_run, unpack_run
-from baselines.cau.train import TrainConfig, save_run, train
+from choreo.baselines.cau.batch import music_files, predict_many
+from choreo.baselines.cau.protocol import Variant, crossval
+from choreo.baselines.cau.remote import fold_mapper, pack_run, unpack_run
+from choreo.baselines.cau.train import TrainConfig, save_run, train
 from choreo.cli import main
-from dataset import cluster as cl
-from dataset.cluster import Cluster
-from dataset.music.pipeline import run_features
+from choreo.dataset import cluster as cl
+from choreo.dataset.cluster import Cluster
+from choreo.dataset.music.pipeline import run_features
 
 VARIANTS = [Variant("ngram", TrainConfig(model="ngram")), Variant("choreonet", TrainConfig(model="choreonet", epochs=3, patience=3))]
 
 
 @pytest.fixture(scope="module")
 def featured(tmp_path_factory):
-    from dataset.demo import build_demo
-    from dataset.store import Dataset
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.store import Dataset
 
     root = tmp_path_factory.mktemp("cluster-runs") / "ds"
     run_features(build_demo(root), workers=1)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
-from baselines.motion.clips import ClipLibrary, ClipMotion, MotionError, beat_anchors, load_clip_library
-from baselines.motion.export import continuous_euler
-from baselines.motion.metrics import foot_sliding_mm_s, geodesic_per_frame, velocity_jumps
-from baselines.motion.rotations import geodesic_rad, slerp, yaw_rad
-from baselines.motion.sequence import StepTiming, assemble, continue_root, resample, step_timings, warp_frames
+from choreo.baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
+from choreo.baselines.motion.clips import ClipLibrary, ClipMotion, MotionError, beat_anchors, load_clip_library
+from choreo.baselines.motion.export import continuous_euler
+from choreo.baselines.motion.metrics import foot_sliding_mm_s, geodesic_per_frame, velocity_jumps
+from choreo.baselines.motion.rotations import geodesic_rad, slerp, yaw_rad
+from choreo.baselines.motion.sequence import StepTiming, assemble, continue_root, resample, step_timings, warp_frames
 from choreo.cli import main
 
 JOINTS = ("Hips", "Spine", "Head")
@@ -190,10 +190,10 @@ def test_continuous_euler_never_jumps_and_keeps_each_rotation():
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     """The demo with the Waltz's features, one Waltz clip removed, and an n-gram CAU run trained on it."""
-    from baselines.cau.train import TrainConfig, save_run, train
-    from dataset.demo import build_demo
-    from dataset.mocap.library import delete_clip
-    from dataset.music.pipeline import run_features
+    from choreo.baselines.cau.train import TrainConfig, save_run, train
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.mocap.library import delete_clip
+    from choreo.dataset.music.pipeline import run_features
 
     root = tmp_path_factory.mktemp("motion")
     ds = build_demo(root / "ds")
@@ -213,7 +213,7 @@ def synthesized(demo_run):
 
     import soundfile as sf
 
-    from dataset.demo import DEMO_TRACKS, synth_audio
+    from choreo.dataset.demo import DEMO_TRACKS, synth_audio
 
     root, _, _ = demo_run
     wav = root / "waltz.wav"
@@ -233,7 +233,7 @@ def test_synthesize_writes_every_file_and_names_the_caus_without_clips(synthesiz
     assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
     assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", stderr)
     assert "beat alignment" in stdout and "junctions by linear blending" in stdout
-    from dataset.mocap.io import read_c3d
+    from choreo.dataset.mocap.io import read_c3d
 
     c3d = read_c3d(out / "joints.c3d")
     assert "LWrist" in c3d.labels and c3d.frame_rate_hz == 30.0
@@ -279,7 +279,7 @@ def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized
     assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(tmp_path / "norun"), "-o", str(tmp_path / "o")]) == 2
     assert "no run.json" in capsys.readouterr().err
     empty = tmp_path / "empty"
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     Dataset.create(empty)
     assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "--ds", str(empty), "-o", str(tmp_path / "o")]) == 2
@@ -288,7 +288,7 @@ def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized
 
 
 def test_clip_library_names_unsolvable_skeletons(demo_run, tmp_path):
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     _, ds, _ = demo_run
     copy = tmp_path / "ds"
@@ -311,7 +311,7 @@ def synthetic_recording(seed: int, n: int = 420):
 
     Linear blending over 16 frames cuts the swing's arc; a model can read the phase from the context.
     """
-    from baselines.motion.train import Recording
+    from choreo.baselines.motion.train import Recording
 
     rng = np.random.default_rng(seed)
     t = np.arange(n)
@@ -326,7 +326,7 @@ def synthetic_recording(seed: int, n: int = 420):
 def test_geodesic_loss_agrees_with_scipy():
     import torch
 
-    from baselines.motion.inpainting import geodesic_loss
+    from choreo.baselines.motion.inpainting import geodesic_loss
 
     r1 = Rotation.from_rotvec([[0, 0, 0.5], [1.0, 0, 0], [0, 2.0, 0.5]])
     r2 = Rotation.from_rotvec([[0, 0, 0.0], [1.0, 0, 0], [0, -1.0, 0.0]])
@@ -341,8 +341,8 @@ def test_geodesic_loss_agrees_with_scipy():
 def tiny_run():
     import torch
 
-    from baselines.motion.inpainting import InpaintConfig
-    from baselines.motion.train import InpaintRun, InpaintTrainConfig, cut_windows, train_windows
+    from choreo.baselines.motion.inpainting import InpaintConfig
+    from choreo.baselines.motion.train import InpaintRun, InpaintTrainConfig, cut_windows, train_windows
 
     torch.set_num_threads(1)
     cfg = InpaintConfig(window_frames=48, mask_frames=16, embed_dim=16, coder_layers=2, coder_width=16, coder_kernel=5, unet_depth=2,
@@ -355,7 +355,7 @@ def tiny_run():
 
 
 def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
-    from baselines.motion.train import transition_scores
+    from choreo.baselines.motion.train import transition_scores
 
     h = tiny_run.history
     assert h[0]["epoch"] == 0 and h[1]["epoch"] == 1  # epoch 0: the untrained model, which starts from the blend
@@ -367,8 +367,8 @@ def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
 
 
 def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_path):
-    from baselines.motion.synthesize import _transition
-    from baselines.motion.train import load_motion_run, save_motion_run
+    from choreo.baselines.motion.synthesize import _transition
+    from choreo.baselines.motion.train import load_motion_run, save_motion_run
 
     save_motion_run(tiny_run, tmp_path / "run")
     assert {p.name for p in (tmp_path / "run").iterdir()} == {"run.json", "weights.safetensors"}
@@ -391,7 +391,7 @@ def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_pa
 def test_masked_frames_start_from_the_blend_of_their_neighbours():
     import torch
 
-    from baselines.motion.inpainting import lerp_fill
+    from choreo.baselines.motion.inpainting import lerp_fill
 
     x = torch.tensor([[[0.0, 2.0, 99.0, 99.0, 99.0, 10.0, 12.0]]])  # frames 2-4 masked, between 2 and 10
     mask = torch.tensor([[False, False, True, True, True, False, False]])

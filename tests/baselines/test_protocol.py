@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from collections import Counter
 
-from baselines.cau.protocol import Variant, crossval
-from baselines.cau.report import crossval_table, per_type_table
-from baselines.cau.train import TrainConfig
+from choreo.baselines.cau.protocol import Variant, crossval
+from choreo.baselines.cau.report import crossval_table, per_type_table
+from choreo.baselines.cau.train import TrainConfig
 from choreo.cli import main
 
 

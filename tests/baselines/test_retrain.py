@@ -8,19 +8,19 @@ import shutil
 import numpy as np
 import pytest
 
-from baselines.cau.data import training_revisions
-from baselines.cau.retrain import data_change
-from baselines.cau.train import TrainConfig, load_run, save_run, train
+from choreo.baselines.cau.data import training_revisions
+from choreo.baselines.cau.retrain import data_change
+from choreo.baselines.cau.train import TrainConfig, load_run, save_run, train
 from choreo.cli import main
-from dataset.annotation import review, submit
-from dataset.choreography import StepSpec, create_choreography, save_revision
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.annotation import review, submit
+from choreo.dataset.choreography import StepSpec, create_choreography, save_revision
+from choreo.dataset.store import Dataset, DatasetError
 
 
 @pytest.fixture(scope="module")
 def featured(tmp_path_factory):
-    from dataset.demo import build_demo
-    from dataset.music.pipeline import run_features
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.music.pipeline import run_features
 
     root = tmp_path_factory.mktemp("retrain") / "ds"
     run_features(build_demo(root), workers=1)
@@ -98,7 +98,7 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
 
 def _shuffle_labels(ds: Dataset, keep_tracks: set[str], seed: int = 0) -> None:
     """Every dance off ``keep_tracks`` gets an approved revision whose CAUs are a permutation of its type's labels."""
-    from baselines.cau.data import current_dances
+    from choreo.baselines.cau.data import current_dances
 
     rng = np.random.default_rng(seed)
     dances = [d for d in current_dances(ds) if d.track_id not in keep_tracks]

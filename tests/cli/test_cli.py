@@ -75,11 +75,11 @@ def test_non_parquet_table_exits_2(demo):
 def test_locked_dataset_is_a_conflict(demo, monkeypatch):
     from filelock import FileLock
 
-    import dataset.store as store
+    import choreo.dataset.store as store
 
     monkeypatch.setattr(store, "LOCK_TIMEOUT_S", 0.2)
     with FileLock(str(demo.root / store.LOCK_NAME)):
-        from dataset.choreography import StepSpec, save_revision
+        from choreo.dataset.choreography import StepSpec, save_revision
 
         with pytest.raises(store.ConflictError, match="lock"):
             save_revision(demo, "DEMO_W_1", 1, [StepSpec("NIL", 1)], "x")

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 from choreo.cli import EXIT_INPUT, EXIT_OK
-from dataset.store import Dataset
+from choreo.dataset.store import Dataset
 
 
 def run(*args):

@@ -8,10 +8,10 @@ import pytest
 from sacrebleu.metrics import BLEU
 
 from choreo.cli import main
-from dataset.agreement import agreement, beat_labels, beat_match, sequence_bleu
-from dataset.annotation import new_dance
-from dataset.choreography import StepSpec
-from dataset.demo import DEMO_TRACKS, beat_times_s
+from choreo.dataset.agreement import agreement, beat_labels, beat_match, sequence_bleu
+from choreo.dataset.annotation import new_dance
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
 
 
 def test_identical_sequences_agree_fully_and_disjoint_ones_not_at_all():

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from dataset.annotation import annotator_slug, new_dance, placement, review, save_draft, submit
-from dataset.choreography import StepSpec, history, latest, steps_of
-from dataset.demo import DEMO_TRACKS, beat_times_s
-from dataset.editing import specs_from_steps
-from dataset.store import ConflictError, DatasetError
-from dataset.validate import validate
+from choreo.dataset.annotation import annotator_slug, new_dance, placement, review, save_draft, submit
+from choreo.dataset.choreography import StepSpec, history, latest, steps_of
+from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
+from choreo.dataset.editing import specs_from_steps
+from choreo.dataset.store import ConflictError, DatasetError
+from choreo.dataset.validate import validate
 
 W = DEMO_TRACKS[0]
 SPECS = (StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3))
@@ -79,7 +79,7 @@ def test_placement_snaps_without_a_valid_offset():
     ("Ana Ruiz", "ana ruiz", True), ("Ana Ruiz", "  ANA   RUIZ ", True), ("Ana Ruiz", "Ana Ruíz", False), ("Ana", "Ana Ruiz", False),
 ])
 def test_people_are_compared_ignoring_case_and_spacing(a, b, same):
-    from dataset.annotation import same_person
+    from choreo.dataset.annotation import same_person
 
     assert same_person(a, b) is same
 
@@ -98,13 +98,13 @@ def test_the_submitter_typed_differently_cannot_approve(demo):
     ("submitted", "Ana", "ANA", "This sends your submitted dance back to draft."),
 ])
 def test_what_an_edit_asks_first(status, creator, editor, expected):
-    from dataset.annotation import edit_warning
+    from choreo.dataset.annotation import edit_warning
 
     assert edit_warning(status, creator, editor) == expected
 
 
 def test_a_burst_is_a_working_copy_then_one_revision(demo):
-    from dataset.annotation import WorkingCopy, commit_working_copy, discard_working_copy, read_working_copy, write_working_copy
+    from choreo.dataset.annotation import WorkingCopy, commit_working_copy, discard_working_copy, read_working_copy, write_working_copy
 
     grid = beat_times_s(W)
     cid = new_dance(demo, W.track_id, "Ana Ruiz", grid, 0, SPECS).choreography_id

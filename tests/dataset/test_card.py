@@ -7,9 +7,9 @@ import sys
 import duckdb
 import pytest
 
-from dataset.card import END_MARK
-from dataset.choreography import StepSpec, save_revision
-from dataset.store import Dataset
+from choreo.dataset.card import END_MARK
+from choreo.dataset.choreography import StepSpec, save_revision
+from choreo.dataset.store import Dataset
 
 CHOREO = [sys.executable, "-m", "choreo"]
 

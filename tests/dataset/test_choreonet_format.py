@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dataset.recipes.choreonet import export_release, import_release
-from dataset.store import Dataset, DatasetError
+from choreo.dataset.recipes.choreonet import export_release, import_release
+from choreo.dataset.store import Dataset, DatasetError
 
 HEADER = "c3d_file,movement_tag,fake_start_frame,fake_end_frame,start_frame,end_frame,beats"
 GOOD_DANCE = {"name": "DANCE_W_1", "dance_type": "W", "dance_id": 1, "start_pos": 0, "end_pos": 100, "movements": ["W-0-1", "W-1-1"], "durations": [6, 3]}

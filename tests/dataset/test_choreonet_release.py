@@ -8,9 +8,9 @@ from collections import Counter
 
 import pytest
 
-from dataset.recipes.choreonet import export_release, import_release
-from dataset.store import Dataset
-from dataset.validate import validate
+from choreo.dataset.recipes.choreonet import export_release, import_release
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import validate
 
 pytestmark = pytest.mark.realdata
 

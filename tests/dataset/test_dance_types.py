@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from dataset.records import DanceType, known_dance_types
-from dataset.store import Dataset, DatasetError
-from dataset.tracks import add_track
-from dataset.validate import validate
+from choreo.dataset.records import DanceType, known_dance_types
+from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.tracks import add_track
+from choreo.dataset.validate import validate
 
 BREAK = DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=80.0, max_bpm=130.0)
 

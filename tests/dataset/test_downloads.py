@@ -10,10 +10,10 @@ import zipfile
 
 import pyarrow.parquet as pq
 
-from dataset.downloads import tables_zip
-from dataset.schema import arrow_schema
-from dataset.store import Dataset
-from dataset.validate import validate
+from choreo.dataset.downloads import tables_zip
+from choreo.dataset.schema import arrow_schema
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import validate
 
 CHOREO = [sys.executable, "-m", "choreo"]
 
@@ -63,7 +63,7 @@ def test_tables_only_zip_reports_the_media_as_deleted_not_as_a_broken_dataset(de
 
 
 def test_dance_json_writes_created_at_as_iso_utc(demo):
-    from dataset.downloads import dance_json
+    from choreo.dataset.downloads import dance_json
 
     doc = json.loads(dance_json(demo, "DEMO_W_1"))
     assert re.fullmatch(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}\.\d{6}Z", doc["created_at"])

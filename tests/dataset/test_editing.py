@@ -8,12 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dataset.choreography import StepSpec as S
-from dataset.editing import (
+from choreo.dataset.choreography import StepSpec as S
+from choreo.dataset.editing import (
     Delete, Duplicate, EditError, History, Insert, InsertNil, Library, Move, Place, Replace, apply, check_sequence, dance_beat_times, describe, diff,
     rebase,
 )
-from dataset.timebase import step_start_beats
+from choreo.dataset.timebase import step_start_beats
 
 A, B, C, N = S("W-1-1", 3), S("W-2-1", 3), S("W-0-1", 6), S("NIL", 1)
 
@@ -162,7 +162,7 @@ def test_inline_warnings():
     (Move(2, 3, 0), False, 3),
 ])
 def test_op_beat_is_where_the_edit_acts(op, after, beat):
-    from dataset.editing import op_beat
+    from choreo.dataset.editing import op_beat
 
     specs = (S("NIL", 1), S("W-0-1", 2), S("W-1-1", 3))  # steps start at beats 0, 1 and 3
     assert op_beat(specs, op, after=after) == beat

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from dataset.annotation import new_dance
-from dataset.choreography import StepSpec
-from dataset.demo import DEMO_TRACKS, beat_times_s
-from dataset.recipes.choreonet import export_release
+from choreo.dataset.annotation import new_dance
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
+from choreo.dataset.recipes.choreonet import export_release
 
 
 def test_two_dances_on_one_track_get_two_dance_ids_and_two_music_files(demo, tmp_path):

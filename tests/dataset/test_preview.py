@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dataset.choreography import StepSpec
-from dataset.demo import DEMO_TRACKS, beat_times_s
-from dataset.editing import dance_beat_times
-from dataset.preview import Segment, assemble, dance_segments
+from choreo.dataset.choreography import StepSpec
+from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
+from choreo.dataset.editing import dance_beat_times
+from choreo.dataset.preview import Segment, assemble, dance_segments
 
 
 def walk(n: int, x0: float, dx: float) -> np.ndarray:

@@ -7,15 +7,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import schemas
-from dataset.records import TABLES
-from dataset.schema import SCHEMA_DIR, arrow_schema, check_table, empty_frame, json_schema
+from choreo import schemas
+from choreo.dataset.records import TABLES
+from choreo.dataset.schema import SCHEMA_DIR, arrow_schema, check_table, empty_frame, json_schema
 
 
 @pytest.mark.parametrize("table", list(TABLES))
 def test_committed_schema_files_equal_the_derived_ones(table):
     on_disk = json.loads((SCHEMA_DIR / f"{table}.schema.json").read_text())
-    assert on_disk == json_schema(table), "run: python -m dataset.schema"
+    assert on_disk == json_schema(table), "run: python -m choreo.dataset.schema"
     jsonschema.Draft202012Validator.check_schema(on_disk)
 
 

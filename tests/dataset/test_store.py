@@ -6,9 +6,9 @@ import time
 
 import pytest
 
-from dataset.choreography import StepSpec, create_choreography, history, latest, restore_revision, save_revision, steps_of
-from dataset.store import ConflictError, Dataset, DatasetError, InvalidTableError
-from dataset.validate import validate
+from choreo.dataset.choreography import StepSpec, create_choreography, history, latest, restore_revision, save_revision, steps_of
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, InvalidTableError
+from choreo.dataset.validate import validate
 
 SPECS = [StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3)]
 
@@ -16,7 +16,7 @@ SPECS = [StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3)]
 def test_create_then_open_empty(tmp_path):
     ds = Dataset.create(tmp_path / "ds")
     m = Dataset.open(tmp_path / "ds").manifest()
-    from dataset.records import TABLES
+    from choreo.dataset.records import TABLES
 
     assert m.revision == 0 and set(m.tables) == set(TABLES)
     assert all(e.rows == 0 for e in m.tables.values())
@@ -140,8 +140,8 @@ def test_two_processes_never_lose_an_update(demo):
 
 KILL_SCRIPT = """
 import sys
-from dataset.store import Dataset
-from dataset.choreography import StepSpec, save_revision, latest
+from choreo.dataset.store import Dataset
+from choreo.dataset.choreography import StepSpec, save_revision, latest
 ds = Dataset(sys.argv[1])
 print("ready", flush=True)
 while True:

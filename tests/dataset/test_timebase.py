@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dataset.timebase import (
+from choreo.dataset.timebase import (
     Span,
     beat_budget,
     implied_tempo_bpm,

@@ -11,11 +11,11 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from dataset.choreography import StepSpec, save_revision
-from dataset.schema import check_table, frame_from_records
-from dataset.records import Skeleton
-from dataset.store import Dataset
-from dataset.validate import validate
+from choreo.dataset.choreography import StepSpec, save_revision
+from choreo.dataset.schema import check_table, frame_from_records
+from choreo.dataset.records import Skeleton
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import validate
 
 
 def _write_raw(ds: Dataset, table: str, tab: pa.Table) -> None:

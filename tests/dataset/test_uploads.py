@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from dataset import uploads
-from dataset.demo import synth_markers, write_c3d
-from dataset.store import DatasetError
+from choreo.dataset import uploads
+from choreo.dataset.demo import synth_markers, write_c3d
+from choreo.dataset.store import DatasetError
 
 
 def wav_bytes(seconds: float = 12.0, sr: int = 22050) -> bytes:

@@ -11,9 +11,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from dataset.records import DanceType
-from dataset.store import Dataset, sha256_file
-from dataset.validate import CODES, validate
+from choreo.dataset.records import DanceType
+from choreo.dataset.store import Dataset, sha256_file
+from choreo.dataset.validate import CODES, validate
 
 
 def edit(ds: Dataset, table: str, fn) -> None:

@@ -13,10 +13,10 @@ import pandas as pd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dataset.choreography import latest
-from dataset.schema import coerce_frame
-from dataset.store import Dataset
-from dataset.validate import _dup_sequences, _revisions_with_steps, _Tables, validate
+from choreo.dataset.choreography import latest
+from choreo.dataset.schema import coerce_frame
+from choreo.dataset.store import Dataset
+from choreo.dataset.validate import _dup_sequences, _revisions_with_steps, _Tables, validate
 
 CAUS = ["W-1-1", "W-2-1", "W-3-1", "NIL"]
 

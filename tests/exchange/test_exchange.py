@@ -13,14 +13,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from dataset.choreography import StepSpec, history, save_revision
-from dataset.exchange import labels
-from dataset.exchange.apply import dance_on_grid
-from dataset.exchange.segments import Segment, specs_from_segments
-from dataset.music.pipeline import load_grid
-from dataset.records import Beat
-from dataset.schema import frame_from_records
-from dataset.store import DatasetError
+from choreo.dataset.choreography import StepSpec, history, save_revision
+from choreo.dataset.exchange import labels
+from choreo.dataset.exchange.apply import dance_on_grid
+from choreo.dataset.exchange.segments import Segment, specs_from_segments
+from choreo.dataset.music.pipeline import load_grid
+from choreo.dataset.records import Beat
+from choreo.dataset.schema import frame_from_records
+from choreo.dataset.store import DatasetError
 
 CHOREO = [sys.executable, "-m", "choreo"]
 WALTZ_STEPS = [("NIL", 1), ("NIL", 1), ("NIL", 1), ("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3),

@@ -43,7 +43,7 @@ def _run_cli(argv: list[str]) -> None:
 
 def _intact(root: Path, before_manifest: bytes | None, before_rev: int | None) -> str | None:
     """None when the dataset is a complete committed revision, else what is wrong."""
-    from dataset.store import Dataset, DatasetError, sha256_file
+    from choreo.dataset.store import Dataset, DatasetError, sha256_file
 
     if not (root / "dataset.json").exists():
         return None if before_rev is None else "the manifest is gone"
@@ -94,7 +94,7 @@ class Figures:
 
 
 def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
-    from dataset.recipes.choreonet import import_release
+    from choreo.dataset.recipes.choreonet import import_release
 
     rng = random.Random(seed)
     work = Path(work)
@@ -107,7 +107,7 @@ def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
     shutil.copyfile(fuzzlib.RELEASE / "raw_c3d" / "ll_qq_03_3.c3d", changed / "raw_c3d" / "ll_qq_03_3.c3d")
     base = work / "base"
     import_release(release, base, decode_audio=False)
-    from dataset.demo import build_demo
+    from choreo.dataset.demo import build_demo
 
     demo = build_demo(work / "demo").root
     wav = work / "song.wav"

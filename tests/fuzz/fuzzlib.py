@@ -152,7 +152,7 @@ def mutate_release(rel: Path, rng: random.Random, secrets: dict[str, Path], fuzz
 
 
 def mutate_dataset(ds_root: Path, rng: random.Random, k: int, fuzz_root: Path) -> str:
-    from dataset.schema import to_arrow
+    from choreo.dataset.schema import to_arrow
     import pyarrow.parquet as pq
 
     m_path = ds_root / "dataset.json"
@@ -299,7 +299,7 @@ class Figures:
 
 def run(n_cases: int, seed: int, work: Path, timeout_s: float = CASE_TIMEOUT_S, log=None) -> Figures:
     """Run ``n_cases`` seeded cases under ``work`` and return the figures."""
-    from dataset.recipes.choreonet import import_release
+    from choreo.dataset.recipes.choreonet import import_release
 
     rng = random.Random(seed)
     work = Path(work)

@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import Callable
 
 import pandas as pd
-from dataset.schema import to_arrow
+from choreo.dataset.schema import to_arrow
 import pyarrow.parquet as pq
 
-from dataset.store import Dataset
+from choreo.dataset.store import Dataset
 
 
 def tamper_table(ds: Dataset, table: str, edit: Callable[[pd.DataFrame], pd.DataFrame]) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from streamlit.testing.v1 import AppTest
 
-import annotator.launch as launch_mod
+import choreo.annotator.launch as launch_mod
 
 GATE = str(Path(launch_mod.__file__).resolve().parent / "gate.py")
 

@@ -9,7 +9,7 @@ import resource
 
 import numpy as np
 import pyarrow.parquet as pq
-import dataset.store as store
+import choreo.dataset.store as store
 from choreo.cli import main
 
 N_ROWS = 4_000_000  # under MAX_TABLE_ROWS: refused for disagreeing with the manifest, not for its size
@@ -17,7 +17,7 @@ N_ROWS = 4_000_000  # under MAX_TABLE_ROWS: refused for disagreeing with the man
 
 def _write_bomb(root: str, n_rows: int, claim_rows: bool) -> None:
     """Replace the steps table by ``n_rows`` copies of its first row (a few hundred kB compressed)."""
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     ds = Dataset.open(root)
     m = json.loads(ds.manifest_path.read_text())

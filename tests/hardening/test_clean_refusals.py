@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from choreo.cli import main
-from dataset.store import Dataset
+from choreo.dataset.store import Dataset
 
 
 def _dances(mini: Path, edit) -> None:

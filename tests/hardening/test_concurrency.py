@@ -7,9 +7,9 @@ import os
 
 import pytest
 
-from dataset.music.pipeline import load_grid, save_corrected_grid
-from dataset.music import grid as g
-from dataset.store import ConflictError
+from choreo.dataset.music.pipeline import load_grid, save_corrected_grid
+from choreo.dataset.music import grid as g
+from choreo.dataset.store import ConflictError
 
 N_PER_WRITER = 12
 
@@ -48,7 +48,7 @@ def run_two_grid_writers(root, n_per_writer: int = N_PER_WRITER) -> dict[str, in
 
 
 def load_grid_from(root):
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     return load_grid(Dataset.open(root), "demo-waltz")
 

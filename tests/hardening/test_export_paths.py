@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from choreo.cli import main
-from dataset.recipes.choreonet import export_release
-from dataset.store import DatasetError
+from choreo.dataset.recipes.choreonet import export_release
+from choreo.dataset.store import DatasetError
 from tamper import files_under, tamper_table
 
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from choreo.cli import main
-from dataset.recipes.choreonet import IMPORT_MARKER, import_release
-from dataset.store import ConflictError, Dataset, DatasetError
+from choreo.dataset.recipes.choreonet import IMPORT_MARKER, import_release
+from choreo.dataset.store import ConflictError, Dataset, DatasetError
 from tamper import files_under
 
 
@@ -75,7 +75,7 @@ def test_special_files_are_refused_without_blocking(mini, tmp_path, capsys, wher
 
 
 def test_oversized_csv_is_refused_before_it_is_read(mini, tmp_path, capsys, monkeypatch):
-    import dataset.recipes.choreonet as rec
+    import choreo.dataset.recipes.choreonet as rec
 
     monkeypatch.setattr(rec, "MAX_CSV_BYTES", 100)
     assert _import(mini, tmp_path / "ds") == 2
@@ -125,7 +125,7 @@ def test_a_failed_first_import_removes_only_its_own_directory(mini, tmp_path):
 
 def test_a_first_import_holds_the_lock_so_no_other_writer_commits_into_it(mini, tmp_path, monkeypatch):
     """A writer arriving during a first import waits for it (or gets exit 3), and never loses its commit."""
-    import dataset.recipes.choreonet as rec
+    import choreo.dataset.recipes.choreonet as rec
 
     dst = tmp_path / "ds"
     entered = threading.Event()

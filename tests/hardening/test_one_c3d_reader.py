@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from choreo.cli import main
-from dataset.mocap.io import read_c3d, write_c3d
-from dataset.store import Dataset
+from choreo.dataset.mocap.io import read_c3d, write_c3d
+from choreo.dataset.store import Dataset
 
 
 def _optotrak_like(path):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from dataset.mocap import skeleton as sk
+from choreo.dataset.mocap import skeleton as sk
 
 PW, PD = 240.0, 150.0  # pelvis width and depth [mm]
 S = sk.SolveSettings()

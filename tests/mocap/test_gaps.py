@@ -8,8 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import mocap_synth as synth
-from dataset.mocap import skeleton as sk
-from dataset.mocap.gaps import FillSettings, fill_gaps, gap_report, missing_runs
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.gaps import FillSettings, fill_gaps, gap_report, missing_runs
 
 
 @given(st.lists(st.booleans(), max_size=60))

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import mocap_synth as synth
-from dataset.mocap import skeleton as sk
-from dataset.mocap.io import MocapError, bvh_text, parse_bvh, read_bvh, read_c3d, split_label, write_bvh, write_c3d
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.io import MocapError, bvh_text, parse_bvh, read_bvh, read_c3d, split_label, write_bvh, write_c3d
 
 
 def raw_c3d(path: Path, xyz: np.ndarray, labels, *, rate=100.0, units="mm", residuals=None) -> Path:

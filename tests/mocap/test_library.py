@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from choreo.cli import main
-from dataset.mocap import library as lib
-from dataset.mocap import skeleton as sk
-from dataset.mocap.io import MocapError, read_bvh
-from dataset.store import Dataset
+from choreo.dataset.mocap import library as lib
+from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.io import MocapError, read_bvh
+from choreo.dataset.store import Dataset
 
 FILES = ("22", "mm_tg_03_1", "ll_qq_03_3")  # no RFIN; real gaps incl. (0,0,0); header first frame 86 (ezc3d, 0-based: 85)
 

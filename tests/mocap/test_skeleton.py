@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dataset.mocap import skeleton as sk
+from choreo.dataset.mocap import skeleton as sk
 import mocap_synth as synth
 
 

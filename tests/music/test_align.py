@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dataset.music.align import align_dance
+from choreo.dataset.music.align import align_dance
 
 GRID = 1.0 + 0.5 * np.arange(20)
 
@@ -69,7 +69,7 @@ def _restart(ds, start_s: float, end_s: float) -> None:
 ])
 def test_validator_on_the_demo_waltz(demo, start_s, end_s, code, severity, strict_exit):
     """Demo waltz grid: 60 beats every 2/3 s from 0.5 s; DEMO_W_1 has 42 beats of steps."""
-    from dataset.validate import validate
+    from choreo.dataset.validate import validate
 
     _restart(demo, start_s, end_s)
     rep = validate(demo, check_files=False)

@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 from choreo.cli import main
-from dataset import cluster as cl
-from dataset.cluster import Cluster, ClusterError, parse_cluster
-from dataset.music.pipeline import run_features
-from dataset.store import Dataset
-from dataset.tracks import add_track
+from choreo.dataset import cluster as cl
+from choreo.dataset.cluster import Cluster, ClusterError, parse_cluster
+from choreo.dataset.music.pipeline import run_features
+from choreo.dataset.store import Dataset
+from choreo.dataset.tracks import add_track
 
 # Two short real tracks of the release (78 s of Waltz, 145 s of Tango) beside the demo's two.
 REAL = (("W", "W/30.mp3"), ("T", "T/7.mp3"))

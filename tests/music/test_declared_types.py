@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from choreo.cli import EXIT_INPUT, main
-from dataset.music.pipeline import load_grid, run_features, tempo_ranges
-from dataset.records import DanceType
-from dataset.store import DatasetError
-from dataset.tracks import add_track
+from choreo.dataset.music.pipeline import load_grid, run_features, tempo_ranges
+from choreo.dataset.records import DanceType
+from choreo.dataset.store import DatasetError
+from choreo.dataset.tracks import add_track
 
 
 def waltz_audio(ds):

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dataset.music.extract import TrackingSettings, extract, extract_naive, to_mono_44k, track_beats
-from dataset.demo import click_track
+from choreo.dataset.music.extract import TrackingSettings, extract, extract_naive, to_mono_44k, track_beats
+from choreo.dataset.demo import click_track
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_click_120bpm.npz"
 SETTINGS = TrackingSettings(90.0, 160.0, 4)

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dataset.music import grid as g
-from dataset.music.grid import BeatGrid
+from choreo.dataset.music import grid as g
+from choreo.dataset.music.grid import BeatGrid
 
 
 def uniform(n=12, period=0.5, start=1.0, bpb=4, first=1) -> BeatGrid:

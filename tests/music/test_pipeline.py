@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from choreo.cli import main
-from dataset.demo import beat_times_s, click_track, DEMO_TRACKS
-from dataset.music.pipeline import load_activations, load_grid, run_features, save_corrected_grid, tempo_ranges
-from dataset.music import grid as g
-from dataset.store import DatasetError
-from dataset.tracks import add_track
-from dataset.validate import validate
+from choreo.dataset.demo import beat_times_s, click_track, DEMO_TRACKS
+from choreo.dataset.music.pipeline import load_activations, load_grid, run_features, save_corrected_grid, tempo_ranges
+from choreo.dataset.music import grid as g
+from choreo.dataset.store import DatasetError
+from choreo.dataset.tracks import add_track
+from choreo.dataset.validate import validate
 
 
 def test_features_on_demo_then_cached(demo):
@@ -124,7 +124,7 @@ REAL_TRACKS = ["T-5", "W-15"]
 def real_features(release_ds, tmp_path_factory):
     import shutil
 
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     dst = tmp_path_factory.mktemp("rf") / "ds"
     shutil.copytree(release_ds.root, dst)
@@ -158,7 +158,7 @@ def test_tracks_committed_in_batches_equal_one_commit_per_track(demo, tmp_path):
     """--commit-batch: the same rows and grids in fewer commits; an interrupted run commits what it computed."""
     import shutil
 
-    from dataset.store import Dataset
+    from choreo.dataset.store import Dataset
 
     one = Dataset.open(shutil.copytree(demo.root, tmp_path / "one"))
     r0 = int(one.manifest().revision)
