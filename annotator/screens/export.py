@@ -3,7 +3,7 @@
 import streamlit as st
 
 from choreo.annotator import state
-from choreo.dataset import downloads
+from choreo.annotator import downloads
 from choreo.dataset.choreography import latest
 from choreo.dataset.records import TABLES
 from choreo.dataset.store import DatasetError

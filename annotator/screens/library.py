@@ -10,7 +10,7 @@ from choreo.dataset.mocap import library as mocap
 from choreo.dataset.mocap.gaps import gap_report
 from choreo.dataset.mocap.plot import animation_figure
 from choreo.dataset.store import DatasetError
-from choreo.dataset.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
+from choreo.annotator.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 
 who = state.annotator()
 ds = state.dataset()

@@ -5,7 +5,7 @@ import streamlit as st
 from choreo.annotator import state
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
-from choreo.dataset.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
+from choreo.annotator.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()

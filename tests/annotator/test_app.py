@@ -369,7 +369,7 @@ def test_clip_frame_range_takes_typed_frames_one_at_a_time(demo, monkeypatch):
 
 
 def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
-    from choreo.dataset.uploads import DuplicateUpload, add_track_upload
+    from choreo.annotator.uploads import DuplicateUpload, add_track_upload
 
     data = demo.resolve(str(demo.read("tracks").set_index("track_id").loc["demo-waltz", "path"])).read_bytes()
     with pytest.raises(DuplicateUpload, match="is already track demo-waltz"):

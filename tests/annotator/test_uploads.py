@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from choreo.dataset import uploads
+from choreo.annotator import uploads
 from choreo.dataset.demo import synth_markers, write_c3d
 from choreo.dataset.store import DatasetError
 

@@ -10,7 +10,7 @@ import zipfile
 
 import pyarrow.parquet as pq
 
-from choreo.dataset.downloads import tables_zip
+from choreo.annotator.downloads import tables_zip
 from choreo.dataset.schema import arrow_schema
 from choreo.dataset.store import Dataset
 from choreo.dataset.validate import validate
@@ -63,7 +63,7 @@ def test_tables_only_zip_reports_the_media_as_deleted_not_as_a_broken_dataset(de
 
 
 def test_dance_json_writes_created_at_as_iso_utc(demo):
-    from choreo.dataset.downloads import dance_json
+    from choreo.annotator.downloads import dance_json
 
     doc = json.loads(dance_json(demo, "DEMO_W_1"))
     assert re.fullmatch(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}\.\d{6}Z", doc["created_at"])

@@ -1,6 +1,6 @@
 """What the Export page hands out as downloads: the tables, the release layout, one dance (bytes, built in memory).
 
-Release exports go through :func:`dataset.recipes.choreonet.export_release` into
+Release exports go through :func:`choreo.dataset.recipes.choreonet.export_release` into
 a private temporary directory outside the dataset, which is zipped and removed.
 """
 

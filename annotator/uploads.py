@@ -3,7 +3,7 @@
 An upload arrives as a name and bytes. The name is untrusted: only its
 sanitised stem becomes a key and only a known suffix is kept, and nothing is
 written under that name (stored files are content-addressed by
-:meth:`dataset.store.Dataset.store_file`). The bytes are spooled to a private
+:meth:`choreo.dataset.store.Dataset.store_file`). The bytes are spooled to a private
 temporary file outside the dataset, checked by content (audio must decode, a
 C3D file must parse), and removed afterwards whatever happens.
 """
