@@ -29,7 +29,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from choreo.baselines.cau.data import EOD, FEATURE_FPS, Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus  # noqa: E402
-from choreo.baselines.cau.evaluate import bleu_scores, without_waits  # noqa: E402
+from choreo.baselines.cau.metrics import bleu_scores, without_waits  # noqa: E402
 from choreo.baselines.cau.generate import Bounds, generate  # noqa: E402
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel  # noqa: E402
 from choreo.dataset.store import Dataset  # noqa: E402

@@ -26,7 +26,7 @@ import torch
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import build_vocabulary, load_corpus
-from choreo.baselines.cau.evaluate import dance_metrics
+from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.generate import generate
 from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
 from choreo.baselines.cau.report import crossval_table, per_type_table

@@ -187,8 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_models.register(sub)
     from choreo import cli_mocap
     cli_mocap.register(sub)
-    from choreo import cli_annotate
-    cli_annotate.register(sub)
+    from choreo import cli_agreement
+    cli_agreement.register(sub)
     from choreo import cli_exchange
     cli_exchange.register(sub)
     from choreo import cli_dance_types

@@ -11,6 +11,12 @@ from pathlib import Path
 
 from choreo.dataset.store import DatasetError
 
+from choreo.dataset.records import DANCE_TYPES
+
+# baselines.cau.generate.DECODING_METHODS, named here so that building the parser does not import torch
+# (tests/baselines/test_cau.py checks that the two agree)
+DECODING_METHODS = ("greedy", "sample", "beam")
+
 
 def _warn_include(include: list[str]) -> None:
     for what, why in (("drafts", "unreviewed drafts"), ("model", "dances a model wrote")):
@@ -234,7 +240,7 @@ def register(sub) -> None:
     s.add_argument("items", nargs="+", metavar="RUN... DS", help="run directories, then the dataset")
     s.add_argument("--predictions", help="score ChoreoNet-format JSON predictions in this directory instead of runs")
     s.add_argument("--format", choices=("text", "json"), default="text")
-    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--mode", choices=("free", "span", "steps"), default="free",
                    help="free: the model chooses start and end; span: the expert's span is given; steps: the expert's number of steps")
     s.add_argument("--seed", type=int, default=0)
@@ -243,8 +249,8 @@ def register(sub) -> None:
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
     s.add_argument("run")
     s.add_argument("music", nargs="+", help="a music file; or several, folders of them, fsspec URLs (with --cluster): one line each")
-    s.add_argument("--dance-type", required=True, choices=("C", "R", "T", "W"))
-    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
+    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--temperature", type=float, default=1.0)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--start-s", type=float, help="the dance starts here [s] (snapped to the nearest beat); default: the model chooses")
@@ -266,7 +272,7 @@ def register(sub) -> None:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--epochs", type=int, default=100)
     s.add_argument("--patience", type=int, default=12)
-    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--format", choices=("text", "json"), default="text", help="json: every fold's scores and the per-type scores")
     s.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
                    "the workers read the dataset at its path (a shared filesystem)")

@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from choreo.cli_models import DECODING_METHODS
+from choreo.dataset.records import DANCE_TYPES
+
 
 def cmd_synthesize(a: argparse.Namespace) -> int:
     from choreo.baselines.motion.synthesize import synthesize
@@ -78,14 +81,14 @@ def register(sub) -> None:
                        "and writes OUT/sequence.json (release JSON), dance.bvh, joints.c3d and dance.html. CAUs without a clip hold "
                        "the pose (a warning names them). Exit 2 when nothing can be made (no clip at all, unreadable music or run).")
     s.add_argument("music")
-    s.add_argument("--dance-type", required=True, choices=("C", "R", "T", "W"))
+    s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
     s.add_argument("--cau", required=True, metavar="RUN", help="a CAU run ('choreo train cau')")
     s.add_argument("--motion", metavar="RUN", help="an inpainting run ('choreo motion train'); default: linear blending")
     s.add_argument("--ds", help="the dataset whose clips give the motion (default: the one the CAU run was trained on)")
     s.add_argument("-o", "--output", required=True, help="output directory")
     s.add_argument("--fps", type=float, default=30.0, help="frame rate of the written motion [frames/s]")
     s.add_argument("--blend-frames", type=int, default=32, help="linear blending window at each junction [frames at the clips' rate]")
-    s.add_argument("--method", choices=("greedy", "sample", "beam"), default="greedy")
+    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_synthesize)
 

@@ -194,6 +194,9 @@ class _Context:
         return np.maximum(out, -50.0)  # a step the grammar never saw end a dance is unlikely, not impossible
 
 
+DECODING_METHODS = ("greedy", "sample", "beam")  # how a dance is decoded; the command line offers these
+
+
 @torch.no_grad()
 def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, method: str = "greedy", bounds: Bounds = Bounds(),
              temperature: float = 1.0, seed: int = 0, beam: int = 5, max_steps: int = 2000, no_repeat: int = 0,
@@ -208,8 +211,8 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
     trained = sorted({t for t in vocab.dance_type.values() if t})
     if dance_type not in trained:
         raise ValueError(f"the model was trained on dance types {trained}, not {dance_type!r}")
-    if method not in ("greedy", "sample", "beam"):
-        raise ValueError(f"unknown generation method {method!r}; use greedy, sample or beam")
+    if method not in DECODING_METHODS:
+        raise ValueError(f"unknown generation method {method!r}; use {', '.join(DECODING_METHODS)}")
     if bounds.start_beat is not None and bounds.end_beat is not None and bounds.end_beat <= bounds.start_beat:
         raise ValueError(f"the span's end beat {bounds.end_beat} is not after its start beat {bounds.start_beat}")
     if hasattr(model, "eval"):

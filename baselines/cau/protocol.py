@@ -31,7 +31,7 @@ import numpy as np
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus
-from choreo.baselines.cau.evaluate import DanceOutcome, Metrics, dance_metrics
+from choreo.baselines.cau.metrics import DanceOutcome, Metrics, dance_metrics
 from choreo.baselines.cau.generate import Bounds, Generated, generate
 from choreo.baselines.cau.train import MODEL_NAMES, Run, TrainConfig, load_run, save_run, train
 from choreo.dataset.store import Dataset

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from choreo.baselines.cau.data import Dance, build_vocabulary, load_corpus
-from choreo.baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, without_waits
+from choreo.baselines.cau.metrics import DanceOutcome, bleu_scores, dance_metrics, without_waits
 from choreo.baselines.cau.protocol import outcome
 from choreo.baselines.cau.train import Run, TrainConfig, load_run, train
 from choreo.dataset.store import Dataset, DatasetError

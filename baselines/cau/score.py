@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from choreo.baselines.cau.data import NIL, load_corpus
-from choreo.baselines.cau.evaluate import Metrics, bleu_scores, dance_metrics, without_waits
+from choreo.baselines.cau.metrics import Metrics, bleu_scores, dance_metrics, without_waits
 from choreo.baselines.cau.protocol import outcome
 from choreo.baselines.cau.train import load_run
 from choreo.dataset.choreography import latest
@@ -91,8 +91,8 @@ def evaluate_predictions(ds: Dataset, directory: Path) -> tuple[list[ScoreRow], 
             lead_ref = lead_hyp = 0
             try:
                 _, grid = load_grid(ds, str(r["track_id"]))
-                lead_ref = align_dance(float(r["start_s"]), None, 1, grid.times_s).nearest_beat
-                lead_hyp = align_dance(float(d.get("start_pos", 0)) / 25.0, None, 1, grid.times_s).nearest_beat
+                lead_ref = nearest_beat(grid.times_s, float(r["start_s"]))
+                lead_hyp = nearest_beat(grid.times_s, music_frame_to_s(float(d.get("start_pos", 0))))
             except DatasetError:
                 pass
             hyps.append([NIL] * lead_hyp + [str(m) for m in d["movements"]])

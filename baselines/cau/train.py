@@ -328,7 +328,7 @@ def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) ->
     """BLEU (both forms) and the choreographer metrics on the held-out dances, each generated over its expert span."""
     if not test:
         return {}
-    from choreo.baselines.cau.evaluate import DanceOutcome, dance_metrics
+    from choreo.baselines.cau.metrics import DanceOutcome, dance_metrics
     from choreo.baselines.cau.generate import Bounds, generate
 
     outs = []
@@ -342,7 +342,7 @@ def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) ->
 
 def choose_lm_weight(run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]) -> tuple[float, list[dict]]:
     """The fusion weight with the best steps-only BLEU-4 on the validation dances, each generated over its expert span."""
-    from choreo.baselines.cau.evaluate import bleu_scores
+    from choreo.baselines.cau.metrics import bleu_scores
     from choreo.baselines.cau.generate import Bounds, generate
 
     seen = []

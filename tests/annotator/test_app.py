@@ -27,6 +27,15 @@ def open_app(ds_root: Path, monkeypatch, page: str | None = None, who: str | Non
     return at
 
 
+def new_waltz(demo, monkeypatch, who: str) -> AppTest:
+    """The Annotate page, as ``who``, on a new dance of the demo Waltz."""
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who=who)
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    ok(at.button(key="create_dance").click().run())
+    return at
+
+
 def ok(at: AppTest) -> AppTest:
     assert not at.exception, [e.message for e in at.exception]
     return at
@@ -134,10 +143,7 @@ def _approved(demo, who: str, reviewer: str) -> str:
 
 def test_dance_is_held_by_id_and_labels_do_not_change_with_saves(demo, monkeypatch):
     a_cid = _approved(demo, "Ari", "Rita")
-    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    at.selectbox(key="track").select("demo-waltz").run()
-    at.selectbox(key="dance").select("+ new dance").run()
-    ok(at.button(key="create_dance").click().run())
+    at = new_waltz(demo, monkeypatch, "Bea")
     b_cid = "DANCE_W_demo-waltz_Bea"
     box = at.selectbox(key="dance")
     assert box.value == b_cid and box.options == [f"{a_cid} - by Ari", f"{b_cid} - by Bea", "DEMO_W_1 - by demo", "+ new dance"]
@@ -268,10 +274,7 @@ def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
 def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
     from dataclasses import replace
 
-    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    at.selectbox(key="track").select("demo-waltz").run()
-    at.selectbox(key="dance").select("+ new dance").run()
-    ok(at.button(key="create_dance").click().run())
+    at = new_waltz(demo, monkeypatch, "Bea")
     cid = "DANCE_W_demo-waltz_Bea"
     for cau in ("W-1-1", "W-2-1", "W-1-1", "W-4-1"):
         at.selectbox(key="palette_cau").select(cau).run()
@@ -296,10 +299,7 @@ def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
 
 def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monkeypatch):
     monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
-    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    at.selectbox(key="track").select("demo-waltz").run()
-    at.selectbox(key="dance").select("+ new dance").run()
-    ok(at.button(key="create_dance").click().run())
+    at = new_waltz(demo, monkeypatch, "Bea")
     cid = "DANCE_W_demo-waltz_Bea"
     at.selectbox(key="palette_cau").select("W-1-1").run()
     for _ in range(3):
@@ -330,10 +330,7 @@ def session_key(cid: str) -> str:
 
 
 def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monkeypatch):
-    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    at.selectbox(key="track").select("demo-waltz").run()
-    at.selectbox(key="dance").select("+ new dance").run()
-    ok(at.button(key="create_dance").click().run())
+    at = new_waltz(demo, monkeypatch, "Bea")
     cid = "DANCE_W_demo-waltz_Bea"
     at.selectbox(key="palette_cau").select("W-1-1").run()
     ok(at.button(key="btn_place").click().run())  # at beat 1, the end of the new dance's one NIL
@@ -386,10 +383,7 @@ def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, mo
     subprocess.run([sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "ngram", "-o", str(run_dir), "--heldout", "0"],
                    check=True, capture_output=True)
     monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "runs"))
-    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    at.selectbox(key="track").select("demo-waltz").run()
-    at.selectbox(key="dance").select("+ new dance").run()
-    ok(at.button(key="create_dance").click().run())
+    at = new_waltz(demo, monkeypatch, "Bea")
     cid = "DANCE_W_demo-waltz_Bea"
     at.number_input(key="model_from").set_value(1).run()
     at.number_input(key="model_to").set_value(25).run()

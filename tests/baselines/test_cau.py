@@ -14,8 +14,8 @@ import pytest
 from sacrebleu.metrics import BLEU
 
 from choreo.baselines.cau.data import EOD, FEATURE_FPS, N_CHANNELS, NIL, Dance, build_vocabulary, fold_assignment, load_corpus, split_tracks
-from choreo.baselines.cau.evaluate import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
-from choreo.baselines.cau.generate import Bounds, generate
+from choreo.baselines.cau.metrics import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
+from choreo.baselines.cau.generate import DECODING_METHODS, Bounds, generate
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel
 from choreo.baselines.cau.train import TrainConfig, load_run, save_run, train
 from choreo.cli import main
@@ -125,6 +125,13 @@ def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
     assert a == generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     with pytest.raises(ValueError, match="not after its start"):
         generate(run.model, run.vocab, m, "W", bounds=Bounds(start_beat=9, end_beat=9))
+
+
+
+def test_the_command_line_offers_every_decoding_method():
+    from choreo import cli_models
+
+    assert cli_models.DECODING_METHODS == DECODING_METHODS
 
 
 def test_ngram_is_music_blind_and_backs_off(featured):

@@ -26,7 +26,7 @@ class Block(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, Block())
 from choreo.cli import main
 rc = main(sys.argv[1:])
-loaded = sorted({{m.split('.')[0] for m in sys.modules}} & set({BLOCKED!r}) | ({{'baselines', 'annotator'}} & {{m.split('.')[0] for m in sys.modules}}))
+loaded = sorted({{m.split('.')[0] for m in sys.modules}} & set({BLOCKED!r}) | ({{'choreo.baselines', 'choreo.annotator'}} & {{'.'.join(m.split('.')[:2]) for m in sys.modules}}))
 print('LOADED', loaded, file=sys.stderr)
 sys.exit(rc)
 """
