@@ -112,7 +112,7 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
 
 def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):
     """Add an uploaded C3D file (refused unless it parses as C3D); returns the mocap module's ingest result."""
-    from choreo.dataset.mocap.library import add_c3d_files
+    from choreo.dataset.mocap.ingest import add_c3d_files
 
     _check_size(name, data, MAX_C3D_BYTES)
     suffix = _suffix(name, C3D_SUFFIXES)

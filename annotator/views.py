@@ -455,7 +455,8 @@ def fit_3d(fig):
 
 def clip_figure(ds, t: dict, cau: str):
     from choreo.dataset.mocap.plot import animation_figure
-    from choreo.dataset.preview import clip_for, clip_joints
+    from choreo.annotator.preview import clip_joints
+    from choreo.dataset.mocap.clips import clip_for
 
     clip = clip_for(t["clips"], t["c3d_files"], cau)
     if clip is None:
@@ -850,7 +851,8 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
 
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     from choreo.dataset.mocap.plot import animation_figure
-    from choreo.dataset.preview import assemble, dance_segments
+    from choreo.annotator.preview import dance_segments
+    from choreo.dataset.mocap.assemble import assemble
 
     specs = e.history.present
     if beat_times is None or not specs:

@@ -1,4 +1,4 @@
-"""``choreo mocap ...``: motion-capture commands, thin wrappers around :mod:`dataset.mocap.library`.
+"""``choreo mocap ...``: motion-capture commands, thin wrappers around the dataset operations of :mod:`dataset.mocap`.
 
 Exit codes are the toolkit's (see :mod:`choreo.cli`): 0 ok, 2 unusable input
 (bad file, range, mapping; nothing written), 3 conflict, 4 internal error.
@@ -54,7 +54,7 @@ def _settings(a: argparse.Namespace):
 
 
 def cmd_add(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import add_c3d_files
+    from choreo.dataset.mocap.ingest import add_c3d_files
 
     ids = [a.id] if a.id else None
     if ids and len(a.files) != 1:
@@ -73,7 +73,8 @@ def cmd_add(a: argparse.Namespace) -> int:
 
 
 def cmd_gaps(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import fill_file, gaps_table, load_markers
+    from choreo.dataset.mocap.ingest import gaps_table, load_markers
+    from choreo.dataset.mocap.roles import fill_file
 
     ds = _open(a)
     df = gaps_table(ds, a.c3d or None, only_gaps=not a.all)
@@ -100,23 +101,24 @@ def cmd_gaps(a: argparse.Namespace) -> int:
 
 
 def cmd_clip(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap import library as lib
+    from choreo.dataset.mocap import clips
 
     ds = _open(a)
     if a.clip_command == "add":
-        c = lib.add_clip(ds, a.clip_id, a.cau, a.c3d, a.start_frame, a.end_frame, a.beats)
+        c = clips.add_clip(ds, a.clip_id, a.cau, a.c3d, a.start_frame, a.end_frame, a.beats)
         print(f"added clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}) at {c.frame_rate_hz:g} Hz")
     elif a.clip_command == "edit":
-        c = lib.edit_clip(ds, a.clip_id, cau=a.cau, start_frame=a.start_frame, end_frame=a.end_frame, n_beats=a.beats)
+        c = clips.edit_clip(ds, a.clip_id, cau=a.cau, start_frame=a.start_frame, end_frame=a.end_frame, n_beats=a.beats)
         print(f"edited clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}), {c.n_beats} beats")
     else:
-        lib.delete_clip(ds, a.clip_id)
+        clips.delete_clip(ds, a.clip_id)
         print(f"deleted clip {a.clip_id}")
     return EXIT_OK
 
 
 def cmd_skeleton(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import read_mapping, solve_skeletons
+    from choreo.dataset.mocap.roles import read_mapping
+    from choreo.dataset.mocap.skeleton_store import solve_skeletons
 
     res = solve_skeletons(_open(a), a.c3d or None, _settings(a), read_mapping(a.mapping), force=a.force)
     if a.format == "json":
@@ -132,7 +134,8 @@ def cmd_skeleton(a: argparse.Namespace) -> int:
 
 def cmd_beats(a: argparse.Namespace) -> int:
     from choreo.dataset.mocap.beats import BeatSettings
-    from choreo.dataset.mocap.library import detect_kinematic_beats, read_mapping
+    from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
+    from choreo.dataset.mocap.roles import read_mapping
 
     settings = BeatSettings()
     res, skipped = detect_kinematic_beats(_open(a), a.clip or None, settings, read_mapping(a.mapping))
@@ -149,7 +152,8 @@ def cmd_beats(a: argparse.Namespace) -> int:
 
 
 def cmd_export_bvh(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import export_bvh, read_mapping
+    from choreo.dataset.mocap.export import export_bvh
+    from choreo.dataset.mocap.roles import read_mapping
 
     n, unsolved = export_bvh(_open(a), a.target, Path(a.out), a.unit, _settings(a), read_mapping(a.mapping))
     print(f"wrote {n} frames of {a.target} to {a.out}")
@@ -159,7 +163,8 @@ def cmd_export_bvh(a: argparse.Namespace) -> int:
 
 
 def cmd_export_c3d(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import export_c3d, read_mapping
+    from choreo.dataset.mocap.export import export_c3d
+    from choreo.dataset.mocap.roles import read_mapping
 
     n = export_c3d(_open(a), a.target, Path(a.out), a.what, _settings(a), read_mapping(a.mapping), filled=a.filled)
     print(f"wrote {n} frames of {a.target} ({a.what}) to {a.out}")
@@ -167,7 +172,8 @@ def cmd_export_c3d(a: argparse.Namespace) -> int:
 
 
 def cmd_plot(a: argparse.Namespace) -> int:
-    from choreo.dataset.mocap.library import plot, read_mapping
+    from choreo.dataset.mocap.export import plot
+    from choreo.dataset.mocap.roles import read_mapping
 
     n = plot(_open(a), a.target, Path(a.output), a.what, a.max_frames, _settings(a), read_mapping(a.mapping))
     print(f"wrote a {n}-frame animation of {a.target} ({a.what}) to {a.output}")

@@ -6,9 +6,12 @@ import streamlit as st
 
 from choreo.annotator import state
 from choreo.annotator.views import fit_3d
-from choreo.dataset.mocap import library as mocap
+from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
+from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
 from choreo.dataset.mocap.gaps import gap_report
+from choreo.dataset.mocap.ingest import gaps_table, load_markers
 from choreo.dataset.mocap.plot import animation_figure
+from choreo.dataset.mocap.skeleton_store import load_skeleton
 from choreo.dataset.store import DatasetError
 from choreo.annotator.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 
@@ -68,7 +71,7 @@ c[3].metric("Markers", int(fr["n_markers"]))
 
 @st.cache_data(show_spinner="Reading the C3D file...", max_entries=4)
 def markers(root: str, c3d_id: str, sha: str):
-    d, _ = mocap.load_markers(state.dataset(), c3d_id)
+    d, _ = load_markers(state.dataset(), c3d_id)
     return d
 
 
@@ -76,7 +79,7 @@ def markers(root: str, c3d_id: str, sha: str):
 def skeleton(root: str, c3d_id: str, sha: str):
     from choreo.dataset.mocap import skeleton as sk
 
-    m = mocap.load_skeleton(state.dataset(), c3d_id)
+    m = load_skeleton(state.dataset(), c3d_id)
     return m.joint_centres_mm, m.joints, sk.bones(m), m.unsolved
 
 
@@ -89,7 +92,7 @@ except DatasetError as exc:
 tab = st.radio("Show", ["Clips", "3D view", "Gap report", "Kinematic beats"], horizontal=True, key="lib_view", label_visibility="collapsed")
 
 if tab == "Gap report":
-    rec = mocap.gaps_table(ds, None, only_gaps=False)
+    rec = gaps_table(ds, None, only_gaps=False)
     rec = rec[rec["c3d_id"] == c3d_id]
     if rec.empty:  # files stored before the mocap module recorded gaps: compute them from the markers
         rows = [{"marker": g.label, "n_missing_frames": g.n_missing_frames, "missing_share": g.missing_share, "n_gaps": g.n_gaps,
@@ -131,7 +134,7 @@ elif tab == "Kinematic beats":
     else:
         if st.button(f"Detect kinematic beats of {len(mine)} clips", key="kin_detect", disabled=not who):
             try:
-                done, skipped = mocap.detect_kinematic_beats(ds, list(mine["clip_id"]))
+                done, skipped = detect_kinematic_beats(ds, list(mine["clip_id"]))
             except DatasetError as exc:
                 st.error(str(exc))
             else:
@@ -205,11 +208,11 @@ else:
     if s1.button("Save clip" if cl is not None else "Define clip", type="primary", key="clip_save", disabled=not who or b <= a):
         try:
             if cl is None:
-                got = mocap.add_clip(ds, new_id.strip(), cau, c3d_id, float(a), float(b), int(n_beats))
+                got = add_clip(ds, new_id.strip(), cau, c3d_id, float(a), float(b), int(n_beats))
             else:
                 # Keep fractional frames of an imported clip unless its range was moved.
                 same = (a, b) == (a0, b0)
-                got = mocap.edit_clip(ds, clip_id, cau=cau, start_frame=None if same else float(a), end_frame=None if same else float(b), n_beats=int(n_beats))
+                got = edit_clip(ds, clip_id, cau=cau, start_frame=None if same else float(a), end_frame=None if same else float(b), n_beats=int(n_beats))
         except DatasetError as exc:
             st.error(str(exc))
         else:
@@ -218,7 +221,7 @@ else:
             st.rerun()
     if cl is not None and s2.button("Delete clip", key="clip_delete", disabled=not who):
         try:
-            mocap.delete_clip(ds, clip_id)
+            delete_clip(ds, clip_id)
         except DatasetError as exc:
             st.error(str(exc))
         else:

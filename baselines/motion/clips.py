@@ -20,6 +20,7 @@ import pandas as pd
 
 from choreo.dataset.mocap import beats as kbeats
 from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.gaps import hold_nearest
 from choreo.dataset.mocap.io import MocapError
 from choreo.dataset.store import Dataset, DatasetError
 
@@ -57,19 +58,6 @@ class ClipLibrary:
     offsets_mm: np.ndarray  # (n_joints, 3) rest offsets of the first clip's subject [mm]
     frame_rate_hz: float
     problems: dict[str, str] = field(default_factory=dict)  # CAU -> why it has no usable clip
-
-
-def hold_nearest(values: np.ndarray, good: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Rows of ``values`` where ``good`` is False take the nearest good row (``fallback`` when none is good)."""
-    if good.all():
-        return values
-    if not good.any():
-        return np.broadcast_to(fallback, values.shape).copy()
-    idx = np.flatnonzero(good)
-    t = np.arange(values.shape[0])
-    pos = np.searchsorted(idx, t).clip(0, idx.size - 1)
-    left, right = idx[(pos - 1).clip(0)], idx[pos]
-    return values[np.where(np.abs(t - left) <= np.abs(right - t), left, right)]
 
 
 def beat_anchors(n_frames: int, n_beats: int, kinematic_frames: np.ndarray, frame_rate_hz: float,
@@ -123,8 +111,8 @@ def load_clip_library(ds: Dataset, caus: list[str] | None = None) -> ClipLibrary
     another skeleton layout are listed in ``problems`` with why, not raised: the
     dance holds its pose there. Raises :class:`MotionError` when no clip at all is usable.
     """
-    from choreo.dataset.mocap.library import clip_frame_indices, load_skeleton
-    from choreo.dataset.preview import clip_for
+    from choreo.dataset.mocap.clips import clip_for, clip_frame_indices
+    from choreo.dataset.mocap.skeleton_store import load_skeleton
 
     t = ds.read_tables(["clips", "c3d_files", "kinematic_beats"])
     wanted = sorted(set(caus) if caus is not None else set(t["clips"]["cau"]))

@@ -24,7 +24,7 @@ import json
 import numpy as np
 
 from choreo.baselines.motion.sequence import DanceMotion
-from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap import bvh
 from choreo.dataset.mocap.io import BvhData
 from choreo.dataset.timebase import s_to_music_frame
 
@@ -54,14 +54,14 @@ def continuous_euler(euler_deg: np.ndarray) -> np.ndarray:
 
 def dance_bvh(d: DanceMotion, unit_per_mm: float = 0.1) -> BvhData:
     """The dance as BVH data (y up, centimetres by default) with continuous rotation channels."""
-    b = sk.to_bvh(d.skeleton_motion(), unit_per_mm)
+    b = bvh.to_bvh(d.skeleton_motion(), unit_per_mm)
     cols = []  # start column of each joint's Z, X, Y rotation triple
     c = 0
     for ch in b.channels:
         if ch:
-            k = ch.index(sk.BVH_ROTATION_CHANNELS[0])
-            if tuple(ch[k:k + 3]) != sk.BVH_ROTATION_CHANNELS:
-                raise ValueError(f"BVH rotation channels {ch} are not {sk.BVH_ROTATION_CHANNELS}")
+            k = ch.index(bvh.BVH_ROTATION_CHANNELS[0])
+            if tuple(ch[k:k + 3]) != bvh.BVH_ROTATION_CHANNELS:
+                raise ValueError(f"BVH rotation channels {ch} are not {bvh.BVH_ROTATION_CHANNELS}")
             cols.append(c + k)
         c += len(ch)
     motion = b.motion.copy()

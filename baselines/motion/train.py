@@ -30,10 +30,11 @@ import numpy as np
 import torch
 
 from choreo.baselines.motion.blending import LinearBlend, BlendConfig, Transition
-from choreo.baselines.motion.clips import MotionError, hold_nearest
+from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
 from choreo.baselines.motion.metrics import geodesic_per_frame
 from choreo.baselines.motion.rotations import hemisphere_continuous
+from choreo.dataset.mocap.gaps import hold_nearest
 
 RUN_FORMAT = "choreo-motion-run/1"
 RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
@@ -90,7 +91,7 @@ def frame_params(quat: np.ndarray, root_mm: np.ndarray, rot: list[int]) -> tuple
 def recordings(ds, c3d_ids: list[str] | None = None, log=None) -> tuple[list[Recording], tuple[str, ...], tuple[int, ...], float, list[str]]:
     """Solved recordings of the dataset's stored C3D files (the skeleton layout, frame rate and what was skipped, with why)."""
     from choreo.dataset.mocap.io import MocapError
-    from choreo.dataset.mocap.library import load_skeleton
+    from choreo.dataset.mocap.skeleton_store import load_skeleton
 
     files = ds.read("c3d_files")
     ids = sorted(c3d_ids if c3d_ids is not None else files.loc[files["sha256"].notna(), "c3d_id"])

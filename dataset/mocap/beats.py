@@ -11,7 +11,7 @@ the motion falls into by at least ``min_drop`` times the clip's median speed
 reached by a sharp fall is a sudden deceleration; the prominence threshold
 drops the small wobbles of a held pose.
 
-:func:`beat_agreement` compares the detected beats with the clip's musical
+:func:`beat_hit_share` compares the detected beats with the clip's musical
 beats, taken as ``n_beats`` evenly spaced beats from the clip's start (CAU clips
 start on a beat): the share of musical beats with a kinematic beat within
 ``tolerance_s``.
@@ -32,7 +32,7 @@ class BeatSettings:
     sigma_s: float = 0.05  # Gaussian smoothing of the speed [s]
     min_interval_s: float = 0.25  # beats at most 240 per minute [s]
     min_drop: float = 0.2  # prominence, as a share of the clip's median speed
-    tolerance_s: float = 0.1  # for beat_agreement [s]
+    tolerance_s: float = 0.1  # for beat_hit_share [s]
 
     def signature(self) -> str:
         return (f"{METHOD} effectors={','.join(self.effectors)} sigma_s={self.sigma_s:g} min_interval_s={self.min_interval_s:g} "
@@ -93,7 +93,7 @@ def detect(effectors_mm: np.ndarray, frame_rate_hz: float, settings: BeatSetting
     return KinematicBeats(idx + frac, curve[idx], props["prominences"], curve)
 
 
-def beat_agreement(beat_times_s: np.ndarray, n_beats: int, duration_s: float, tolerance_s: float) -> float:
+def beat_hit_share(beat_times_s: np.ndarray, n_beats: int, duration_s: float, tolerance_s: float) -> float:
     """Share of ``n_beats`` evenly spaced musical beats from 0 with a kinematic beat within ``tolerance_s``."""
     if n_beats < 1 or not duration_s > 0:
         raise ValueError(f"need n_beats >= 1 and a positive duration, got {n_beats} beats in {duration_s} s")

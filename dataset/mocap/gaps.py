@@ -198,3 +198,16 @@ def fill_gaps(
             outcome[(i, s, e)] = "rigid:" + ",".join(labels[d] for d in donors)
     gaps = tuple(FilledGap(mg.label, s, e, outcome[(i, s, e)]) for i, mg in enumerate(report) for s, e in mg.gaps)
     return FillResult(pos, gaps)
+
+
+def hold_nearest(values: np.ndarray, good: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Rows of ``values`` where ``good`` is False take the nearest good row (``fallback`` when none is good)."""
+    if good.all():
+        return values
+    if not good.any():
+        return np.broadcast_to(fallback, values.shape).copy()
+    idx = np.flatnonzero(good)
+    t = np.arange(values.shape[0])
+    pos = np.searchsorted(idx, t).clip(0, idx.size - 1)
+    left, right = idx[(pos - 1).clip(0)], idx[pos]
+    return values[np.where(np.abs(t - left) <= np.abs(right - t), left, right)]

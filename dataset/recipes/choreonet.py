@@ -378,7 +378,7 @@ def _import_into(ds: Dataset, source: Source, release: Release, bar: tqdm, decod
 def _probe(ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary) -> dict[str, Any]:
     """Phase 1: every source file the release names, checked, hashed and probed; nothing is written."""
     from choreo.dataset.mocap.io import MocapError, read_c3d
-    from choreo.dataset.mocap.library import _marker_rows
+    from choreo.dataset.mocap.ingest import _marker_rows
 
     wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
     stems = {c.c3d_file for c in release.clips}

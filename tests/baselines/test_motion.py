@@ -192,7 +192,7 @@ def demo_run(tmp_path_factory):
     """The demo with the Waltz's features, one Waltz clip removed, and an n-gram CAU run trained on it."""
     from choreo.baselines.cau.train import TrainConfig, save_run, train
     from choreo.dataset.demo import build_demo
-    from choreo.dataset.mocap.library import delete_clip
+    from choreo.dataset.mocap.clips import delete_clip
     from choreo.dataset.music.pipeline import run_features
 
     root = tmp_path_factory.mktemp("motion")

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import mocap_synth as synth
+from choreo.dataset.mocap import bvh
 from choreo.dataset.mocap import skeleton as sk
 from choreo.dataset.mocap.io import MocapError, bvh_text, parse_bvh, read_bvh, read_c3d, split_label, write_bvh, write_c3d
 
@@ -121,7 +122,7 @@ def test_bvh_round_trip_through_the_parser(tmp_path):
     q = synth.random_rotations(60, seed=7)
     markers, truth = synth.markers(q)
     m = sk.solve(markers, 80.0)
-    b = sk.to_bvh(m, unit_per_mm=0.1)
+    b = bvh.to_bvh(m, unit_per_mm=0.1)
     write_bvh(tmp_path / "m.bvh", b)
     back = read_bvh(tmp_path / "m.bvh")
     text = (tmp_path / "m.bvh").read_text()
@@ -130,7 +131,7 @@ def test_bvh_round_trip_through_the_parser(tmp_path):
     assert back.names == b.names and back.parents == b.parents and back.channels == b.channels
     np.testing.assert_allclose(back.offsets, b.offsets, atol=1e-5)
     # Joint positions from the parsed channels (read in file order) equal FK of the solve, in lab mm.
-    pos_lab = sk.bvh_positions(back) * 10.0 @ sk.LAB_TO_BVH
+    pos_lab = bvh.bvh_positions(back) * 10.0 @ bvh.LAB_TO_BVH
     fk = sk.forward_kinematics(m.parents, m.offsets_mm, m.local_quat, m.root_position_mm)
     np.testing.assert_allclose(pos_lab, fk, atol=0.01)
 
@@ -138,6 +139,6 @@ def test_bvh_round_trip_through_the_parser(tmp_path):
 def test_bvh_parser_rejects_malformed_text():
     with pytest.raises(MocapError, match="expected 'HIERARCHY'"):
         parse_bvh("MOTION", "x.bvh")
-    good = bvh_text(sk.to_bvh(sk.solve(synth.markers(synth.random_rotations(2))[0], 80.0)))
+    good = bvh_text(bvh.to_bvh(sk.solve(synth.markers(synth.random_rotations(2))[0], 80.0)))
     with pytest.raises(MocapError, match="values, expected 2 frames"):
         parse_bvh(good.rsplit("\n", 2)[0], "short.bvh")

@@ -9,9 +9,13 @@ import numpy as np
 import pytest
 
 from choreo.cli import main
-from choreo.dataset.mocap import library as lib
 from choreo.dataset.mocap import skeleton as sk
+from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
+from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
+from choreo.dataset.mocap.export import export_bvh, export_c3d, plot
+from choreo.dataset.mocap.ingest import add_c3d_files
 from choreo.dataset.mocap.io import MocapError, read_bvh
+from choreo.dataset.mocap.skeleton_store import load_skeleton, solve_skeletons
 from choreo.dataset.store import Dataset
 
 FILES = ("22", "mm_tg_03_1", "ll_qq_03_3")  # no RFIN; real gaps incl. (0,0,0); header first frame 86 (ezc3d, 0-based: 85)
@@ -19,7 +23,7 @@ FILES = ("22", "mm_tg_03_1", "ll_qq_03_3")  # no RFIN; real gaps incl. (0,0,0); 
 
 @pytest.fixture
 def mocap_ds(demo, release) -> Dataset:
-    lib.add_c3d_files(demo, [release / "raw_c3d" / f"{f}.c3d" for f in FILES])
+    add_c3d_files(demo, [release / "raw_c3d" / f"{f}.c3d" for f in FILES])
     return demo
 
 
@@ -34,7 +38,7 @@ def test_ingest_records_files_and_marker_gaps(mocap_ds, release):
     assert set(m["subject"].dropna()) == {"vskvsk2", "vskvsk"}
     rthi = m[(m["c3d_id"] == "mm_tg_03_1") & (m["label"] == "RTHI")].iloc[0]
     assert (rthi["n_missing_frames"], rthi["longest_gap_frames"], rthi["longest_gap_start_frame"]) == (31, 31, 502)
-    again = lib.add_c3d_files(mocap_ds, [release / "raw_c3d" / "22.c3d"])
+    again = add_c3d_files(mocap_ds, [release / "raw_c3d" / "22.c3d"])
     assert again[0].status == "unchanged"
 
 
@@ -43,32 +47,32 @@ def test_bad_file_writes_nothing(demo, release, tmp_path):
     bad.write_bytes(b"\x02\x50" + b"\x00" * 100)
     before = demo.manifest().revision
     with pytest.raises(MocapError, match="bad.c3d"):
-        lib.add_c3d_files(demo, [release / "raw_c3d" / "22.c3d", bad])
+        add_c3d_files(demo, [release / "raw_c3d" / "22.c3d", bad])
     assert demo.manifest().revision == before
     assert "22" not in set(demo.read("c3d_files")["c3d_id"])
 
 
 def test_clip_add_edit_delete_keeps_fractional_frames(mocap_ds):
-    lib.add_clip(mocap_ds, "W-1-1@22", "W-1-1", "22", 1205.2, 1284.0, 2)
+    add_clip(mocap_ds, "W-1-1@22", "W-1-1", "22", 1205.2, 1284.0, 2)
     c = mocap_ds.read("clips").set_index("clip_id").loc["W-1-1@22"]
     assert c["start_frame"] == 1205.2 and c["end_frame"] == 1284.0 and c["frame_rate_hz"] == 80.0
-    lib.edit_clip(mocap_ds, "W-1-1@22", end_frame=1285.6, n_beats=3)
+    edit_clip(mocap_ds, "W-1-1@22", end_frame=1285.6, n_beats=3)
     c = mocap_ds.read("clips").set_index("clip_id").loc["W-1-1@22"]
     assert c["end_frame"] == 1285.6 and c["n_beats"] == 3 and c["start_frame"] == 1205.2
     with pytest.raises(MocapError, match=r"not inside 22's 3482 frames"):
-        lib.edit_clip(mocap_ds, "W-1-1@22", end_frame=3482.5)
+        edit_clip(mocap_ds, "W-1-1@22", end_frame=3482.5)
     with pytest.raises(MocapError, match="not inside"):
-        lib.add_clip(mocap_ds, "x", "W-1-1", "22", 10.0, 5.0, 1)
+        add_clip(mocap_ds, "x", "W-1-1", "22", 10.0, 5.0, 1)
     with pytest.raises(MocapError, match="CAU 'Z-9-9' is not in the library"):
-        lib.add_clip(mocap_ds, "y", "Z-9-9", "22", 1.0, 5.0, 1)
-    lib.delete_clip(mocap_ds, "W-1-1@22")
+        add_clip(mocap_ds, "y", "Z-9-9", "22", 1.0, 5.0, 1)
+    delete_clip(mocap_ds, "W-1-1@22")
     assert "W-1-1@22" not in set(mocap_ds.read("clips")["clip_id"])
     with pytest.raises(MocapError, match="no clip"):
-        lib.delete_clip(mocap_ds, "W-1-1@22")
+        delete_clip(mocap_ds, "W-1-1@22")
 
 
 def test_skeleton_is_stored_reused_and_recomputed(mocap_ds):
-    first = lib.solve_skeletons(mocap_ds, ["22", "mm_tg_03_1"])
+    first = solve_skeletons(mocap_ds, ["22", "mm_tg_03_1"])
     assert [r.status for r in first] == ["solved", "solved"]
     r22 = first[0]
     assert r22.fk_mean_error_mm < 40 and r22.fk_p95_error_mm < 100
@@ -78,37 +82,37 @@ def test_skeleton_is_stored_reused_and_recomputed(mocap_ds):
     bones = mocap_ds.read("skeleton_bones")
     thigh = bones[(bones["c3d_id"] == "22") & (bones["joint"] == "LKnee")].iloc[0]
     assert 300 < thigh["length_mm"] < 500
-    assert [r.status for r in lib.solve_skeletons(mocap_ds, ["22"])] == ["up to date"]
+    assert [r.status for r in solve_skeletons(mocap_ds, ["22"])] == ["up to date"]
     other = sk.SolveSettings(knee_width_mm=110.0)
-    assert [r.status for r in lib.solve_skeletons(mocap_ds, ["22"], other)] == ["solved"]
+    assert [r.status for r in solve_skeletons(mocap_ds, ["22"], other)] == ["solved"]
     assert len(mocap_ds.read("skeletons")) == 3
-    stored = lib.load_skeleton(mocap_ds, "22")
+    stored = load_skeleton(mocap_ds, "22")
     assert stored.n_frames == 3482 and np.isnan(stored.local_quat[:, stored.joints.index("RWrist")]).all()
 
 
 def test_kinematic_beats_are_stored_per_clip(mocap_ds):
-    lib.add_clip(mocap_ds, "T-1-1@mm", "W-1-1", "mm_tg_03_1", 80.0, 400.0, 8)
-    res, skipped = lib.detect_kinematic_beats(mocap_ds, ["T-1-1@mm"])
+    add_clip(mocap_ds, "T-1-1@mm", "W-1-1", "mm_tg_03_1", 80.0, 400.0, 8)
+    res, skipped = detect_kinematic_beats(mocap_ds, ["T-1-1@mm"])
     assert res[0].n_kinematic_beats > 0 and skipped == []
     kb = mocap_ds.read("kinematic_beats")
     assert (kb["clip_id"] == "T-1-1@mm").sum() == res[0].n_kinematic_beats
     assert ((kb["frame"] >= 80.0) & (kb["frame"] < 400.0)).all()
     ck = mocap_ds.read("clip_kinematics").set_index("clip_id").loc["T-1-1@mm"]
     assert ck["n_beats"] == 8 and ck["method"].startswith("speed-minima/1")
-    lib.edit_clip(mocap_ds, "T-1-1@mm", start_frame=90.0)  # new range: stale beats dropped
+    edit_clip(mocap_ds, "T-1-1@mm", start_frame=90.0)  # new range: stale beats dropped
     assert "T-1-1@mm" not in set(mocap_ds.read("kinematic_beats")["clip_id"])
 
 
 def test_exports_bvh_c3d_and_plot(mocap_ds, tmp_path):
-    lib.add_clip(mocap_ds, "c", "W-1-1", "22", 100.5, 300.0, 4)
-    n, unsolved = lib.export_bvh(mocap_ds, "c", tmp_path / "c.bvh")
+    add_clip(mocap_ds, "c", "W-1-1", "22", 100.5, 300.0, 4)
+    n, unsolved = export_bvh(mocap_ds, "c", tmp_path / "c.bvh")
     b = read_bvh(tmp_path / "c.bvh")
     assert n == b.motion.shape[0] == 199 and b.frame_time_s == pytest.approx(1 / 80)
     assert np.isfinite(b.motion).all()
-    assert lib.export_c3d(mocap_ds, "c", tmp_path / "j.c3d", what="joints") == 199
+    assert export_c3d(mocap_ds, "c", tmp_path / "j.c3d", what="joints") == 199
     c = ezc3d.c3d(str(tmp_path / "j.c3d"))
     assert list(c["parameters"]["POINT"]["LABELS"]["value"]) == list(sk.JOINT_NAMES)
-    assert lib.plot(mocap_ds, "c", tmp_path / "c.html", what="skeleton", max_frames=20) <= 20
+    assert plot(mocap_ds, "c", tmp_path / "c.html", what="skeleton", max_frames=20) <= 20
     html = (tmp_path / "c.html").read_text()
     assert "sliders" in html and "Scatter3d".lower() in html.lower()
 

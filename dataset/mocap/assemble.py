@@ -18,9 +18,6 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from choreo.dataset.choreography import StepSpec
-from choreo.dataset.store import Dataset
-
 PREVIEW_FPS = 25.0  # animation frames per second of the preview [fps]
 BLEND_S = 0.2  # linear blend after each junction [s]
 
@@ -96,48 +93,3 @@ def assemble(segments: Sequence[Segment], fps: float = PREVIEW_FPS, blend_s: flo
         last_pose = seg[-1]
     pts = np.concatenate(parts) if parts else np.zeros((0, *shape))
     return Assembled(pts, fps, np.concatenate(owner), tuple(s.label for s in segments))
-
-
-def clip_for(clips: pd.DataFrame, c3d_files: pd.DataFrame, cau: str) -> pd.Series | None:
-    """The clip shown for a CAU: its first clip (by id) whose C3D file is stored."""
-    stored = set(c3d_files.loc[c3d_files["sha256"].notna(), "c3d_id"])
-    mine = clips[(clips["cau"] == cau) & clips["c3d_id"].isin(stored)].sort_values("clip_id")
-    return None if mine.empty else mine.iloc[0]
-
-
-def clip_joints(ds: Dataset, clip: pd.Series, cache: dict | None = None) -> tuple[np.ndarray, tuple[str, ...], list[tuple[int, int]], float]:
-    """(n, J, 3) joint centres of a clip's frames [mm], the joint names, bones and frame rate, via the mocap library."""
-    from choreo.dataset.mocap import skeleton as sk
-    from choreo.dataset.mocap.library import clip_frame_indices, load_skeleton
-
-    cache = {} if cache is None else cache
-    c3d_id = str(clip["c3d_id"])
-    if c3d_id not in cache:
-        cache[c3d_id] = load_skeleton(ds, c3d_id)
-    m = cache[c3d_id]
-    a, b = clip_frame_indices(float(clip["start_frame"]), float(clip["end_frame"]), m.n_frames)
-    return m.joint_centres_mm[a:b], m.joints, sk.bones(m), float(m.frame_rate_hz)
-
-
-def dance_segments(ds: Dataset, specs: Sequence[StepSpec], beat_times_s: np.ndarray, tables: dict[str, pd.DataFrame]) -> tuple[list[Segment], tuple[str, ...], list[tuple[int, int]]]:
-    """Each step's segment for :func:`assemble`; ``beat_times_s`` (budget + 1,) are the dance's beat times [s]."""
-    from choreo.dataset.mocap.io import MocapError
-
-    cache: dict = {}
-    segs: list[Segment] = []
-    joints: tuple[str, ...] = ()
-    bones: list[tuple[int, int]] = []
-    beat = 0
-    for s in specs:
-        dur = float(beat_times_s[beat + s.n_beats] - beat_times_s[beat])
-        beat += s.n_beats
-        clip = clip_for(tables["clips"], tables["c3d_files"], s.cau)
-        pts = None
-        fps = PREVIEW_FPS
-        if clip is not None:
-            try:
-                pts, joints, bones, fps = clip_joints(ds, clip, cache)
-            except MocapError:
-                pts = None  # unsolvable file: the preview holds the pose and the warnings say why
-        segs.append(Segment(pts, fps, dur, s.cau))
-    return segs, joints, bones

@@ -5,10 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from choreo.dataset.choreography import StepSpec
-from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
-from choreo.dataset.editing import dance_beat_times
-from choreo.dataset.preview import Segment, assemble, dance_segments
+from choreo.dataset.mocap.assemble import Segment, assemble
 
 
 def walk(n: int, x0: float, dx: float) -> np.ndarray:
@@ -40,14 +37,3 @@ def test_blend_is_linear_from_the_last_pose():
 def test_nothing_to_show():
     with pytest.raises(ValueError, match="no step of this dance has motion"):
         assemble([Segment(None, 80.0, 1.0, "NIL")])
-
-
-def test_demo_dance_preview(demo):
-    w = DEMO_TRACKS[0]
-    specs = [StepSpec("NIL", 1), StepSpec("W-0-1", 6), StepSpec("W-1-1", 3)]
-    bt = dance_beat_times(beat_times_s(w), 0, 10)
-    segs, joints, bones = dance_segments(demo, specs, bt, demo.read_tables())
-    a = assemble(segs)
-    assert a.points.shape[1] == len(joints) and bones
-    assert a.points.shape[0] == pytest.approx(10 * 60 / w.bpm * 25, abs=3)
-    assert np.isfinite(a.points).all()
