@@ -13,9 +13,10 @@ from choreo.baselines.cau.metrics import Metrics, bleu_scores, dance_metrics, wi
 from choreo.baselines.cau.protocol import outcome
 from choreo.baselines.cau.train import load_run
 from choreo.dataset.choreography import latest
-from choreo.dataset.music.align import align_dance
 from choreo.dataset.music.pipeline import load_grid
+from choreo.dataset.music.placement import nearest_beat
 from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.timebase import music_frame_to_s
 
 
 @dataclass
