@@ -3,7 +3,7 @@
 The steps being edited live in ``st.session_state`` as an :class:`~dataset.editing.History`;
 every change to the dataset goes through :mod:`dataset.annotation`. A save that
 finds someone else's newer revision is refused by the dataset layer; the edit is
-kept here, with the other revision, until the user merges, keeps theirs or keeps mine.
+kept here, with the other revision (:func:`record_conflict`), until the user merges, keeps theirs or keeps mine.
 
 Autosave writes each edit to the person's working copy of the dance
 (:class:`dataset.annotation.WorkingCopy`), not to the history; the burst of edits
@@ -19,10 +19,10 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 
 import numpy as np
-import pandas as pd
 import streamlit as st
 
 from choreo.dataset import annotation, editing
+from choreo.dataset.choreography import current_revision
 from choreo.dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
 from choreo.dataset.store import ConflictError, DatasetError
 
@@ -112,7 +112,8 @@ def _restore(ds, e: Edit, wc: annotation.WorkingCopy, revision: int, specs: Spec
     e.last_message = (f"restored your {n} unsaved edit{'s' if n != 1 else ''} of {when} (working copy of revision {wc.base_revision}); "
                       "they are saved as one revision when you pause, switch or press Save")
     if wc.base_revision != revision:
-        row, theirs = annotation.current(ds, e.choreography_id)
+        row, steps = current_revision(ds, e.choreography_id)
+        theirs = editing.specs_from_steps(steps)
         e.conflict = Conflict(f"revision {int(row['revision'])} was saved by {row['annotator']} after your unsaved edits of revision "
                               f"{wc.base_revision}", int(row["revision"]), str(row["annotator"]), theirs)
 
@@ -127,7 +128,7 @@ def end_burst(ds, cid: str) -> bool:
         rev = annotation.commit_working_copy(ds, replace(wc, specs=e.history.present) if e.history.present != wc.specs else wc,
                                              None if ctx is None else ctx.grid_times_s, None if ctx is None else ctx.offset_beat)
     except ConflictError as exc:
-        _conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
+        record_conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
         return False
     except DatasetError as exc:
         e.errors.append(str(exc))
@@ -190,10 +191,11 @@ class SaveContext:
     ask: str | None = None  # what editing this dance does that the editor agrees to first (see annotation.edit_warning)
 
 
-def _conflict(ds, e: Edit, exc: ConflictError) -> None:
+def record_conflict(ds, e: Edit, exc: ConflictError) -> None:
+    """Keep the refused edit and note the dance's current revision, for the user to merge, keep theirs or keep mine."""
     _page_stale()
-    row, specs = annotation.current(ds, e.choreography_id)
-    e.conflict = Conflict(str(exc), int(row["revision"]), str(row["annotator"]), specs)
+    row, steps = current_revision(ds, e.choreography_id)
+    e.conflict = Conflict(str(exc), int(row["revision"]), str(row["annotator"]), editing.specs_from_steps(steps))
 
 
 def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
@@ -206,7 +208,7 @@ def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
         rev = annotation.save_draft(ds, e.choreography_id, e.base_revision, e.history.present, ctx.annotator, comment,
                                     ctx.grid_times_s, ctx.offset_beat)
     except ConflictError as exc:
-        _conflict(ds, e, exc)
+        record_conflict(ds, e, exc)
         return False
     except DatasetError as exc:
         e.errors.append(str(exc))
@@ -383,8 +385,3 @@ def _replay(start: Specs, ops) -> History:
     for op in ops:
         h = h.do(op)
     return h
-
-
-def current_row(choreographies: pd.DataFrame, cid: str) -> pd.Series:
-    mine = choreographies[choreographies["choreography_id"] == cid]
-    return mine.loc[mine["revision"].idxmax()]

@@ -17,6 +17,7 @@ import streamlit as st
 from choreo.dataset.choreography import latest
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
+from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.validate import Report, validate
 
@@ -179,12 +180,9 @@ def _grid(root: str, revision: int, track_id: str) -> TrackGrid | None:
     beats = t["beats"][t["beats"]["track_id"] == track_id]
     tr = t["tracks"][t["tracks"]["track_id"] == track_id]
     bpb = DEFAULT_BEATS_PER_BAR.get(str(tr.iloc[0]["dance_type"]), 4) if len(tr) else 4
-    for which in ("corrected", "detected"):
-        rows = beats[beats["grid"] == which].sort_values("beat_index")
-        if len(rows) >= 2:
-            pos = rows["beat_in_bar"].fillna(0).to_numpy(np.int64)
-            return TrackGrid(which, BeatGrid(rows["time_s"].to_numpy(float), pos, int(pos.max()) if pos.max() > 0 else bpb))
-    return None
+    # The page places dances and draws periods: a grid of one beat has no period, so it does not apply here.
+    found = applicable_grid_rows(beats, min_beats=2)
+    return None if found is None else TrackGrid(found[0], grid_from_rows(found[1], bpb))
 
 
 def grid(track_id: str) -> TrackGrid | None:
@@ -212,56 +210,22 @@ def implied_grid(start_s: float, end_s: float | None, n_beats: int, duration_s: 
 
 @st.cache_data(show_spinner="Reading the audio...", max_entries=8)
 def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
-    """(n,) RMS envelope at 100 fps of a track's audio (cached by content).
+    """(n,) RMS envelope at 100 fps of a track's audio (cached by content; see :func:`dataset.music.audio.file_envelope`)."""
+    from choreo.dataset.music.audio import file_envelope
 
-    Decoded block by block, so a long MP3 never sits in memory whole (a 5-minute
-    stereo track would be over 100 MB as float32).
-    """
-    import soundfile as sf
-
-    from choreo.dataset.media import MediaError
-    from choreo.dataset.music.figure import ENVELOPE_FPS
-
-    path = Dataset.open(root).resolve(rel_path)
-    out: list[np.ndarray] = []
-    try:
-        with sf.SoundFile(str(path)) as fh:
-            hop = max(1, int(fh.samplerate // ENVELOPE_FPS))
-            while (block := fh.read(hop * 4096, dtype="float32", always_2d=True)).shape[0] > 0:
-                x = block.mean(axis=1)
-                n = len(x) // hop
-                if n:
-                    out.append(np.sqrt(np.mean(x[: n * hop].reshape(n, hop) ** 2, axis=1)))
-    except (sf.LibsndfileError, RuntimeError) as exc:
-        raise MediaError(f"{path}: not a readable audio file ({exc})") from None
-    return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
+    return file_envelope(Dataset.open(root).resolve(rel_path))
 
 
 @st.cache_resource(show_spinner="Preparing the audio for the player...", max_entries=8)
 def player_audio(root: str, rel_path: str, sha256: str) -> tuple[bytes, str]:
-    """(bytes, mime type) of a track's audio for the page's player: an uncompressed WAV as Ogg Vorbis (cached by content).
+    """(bytes, mime type) of a track's audio for the page's player (cached by content).
 
-    ``st.audio`` reads and hashes its file on every run and the browser fetches it with
-    the page: a 5-minute WAV is 13 MB, its Vorbis about a tenth. Other formats are already
-    compressed and go as they are. Written block by block (one large write crashes libsndfile 1.2).
+    ``st.audio`` reads and hashes its file on every run, so the app keeps the
+    compressed bytes of :func:`dataset.music.audio.browser_audio` once per file.
     """
-    import io
+    from choreo.dataset.music.audio import browser_audio
 
-    import soundfile as sf
-
-    path = Dataset.open(root).resolve(rel_path)
-    suffix = path.suffix.lower()
-    mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(suffix, "audio/mpeg")
-    if suffix not in (".wav", ".flac"):
-        return path.read_bytes(), mime
-    out = io.BytesIO()
-    try:
-        with sf.SoundFile(str(path)) as fh, sf.SoundFile(out, "w", fh.samplerate, min(fh.channels, 2), format="OGG", subtype="VORBIS") as enc:
-            while (block := fh.read(fh.samplerate, dtype="float32", always_2d=True)).shape[0] > 0:
-                enc.write(block[:, :2])
-    except (sf.LibsndfileError, RuntimeError):  # an encoder refusing it: the browser still plays the original
-        return path.read_bytes(), mime
-    return out.getvalue(), "audio/ogg"
+    return browser_audio(Dataset.open(root).resolve(rel_path))
 
 
 def features_version() -> str:

@@ -13,9 +13,10 @@ import streamlit as st
 from choreo.annotator import session, state
 from choreo.dataset import annotation, editing
 from choreo.dataset.agreement import agreement
-from choreo.dataset.choreography import restore_revision, steps_of
+from choreo.dataset.choreography import current_row, restore_revision, steps_of
 from choreo.dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
 from choreo.dataset.music.figure import step_times, track_figure
+from choreo.dataset.music.placement import dance_beat_times, extend_beat_times, grid_beat_times, placement
 from choreo.dataset.store import ConflictError, DatasetError
 
 TOKENS_IN_PALETTE = ("NIL", "HOLD")
@@ -293,13 +294,8 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
                    "customdata": np.stack([placed["start_beat"].to_numpy(int), placed["n_beats"].to_numpy(int)], axis=1)}
         xaxis, yaxis = data[k].get("xaxis", "x"), data[k].get("yaxis", "y")
         if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
-            t, per = grid.times_s, grid.period_s()
-
-            def at(b: int) -> float:
-                return float(t[b]) if b < len(t) else float(t[-1] + (b - len(t) + 1) * per)
-
-            x0 = [at(offset + b) for _, b, _ in draft]
-            x1 = [at(offset + b + n) for _, b, n in draft]
+            x0 = [float(x) for x in grid_beat_times(grid.times_s, np.array([offset + b for _, b, _ in draft], dtype=np.int64))]
+            x1 = [float(x) for x in grid_beat_times(grid.times_s, np.array([offset + b + n for _, b, n in draft], dtype=np.int64))]
             data.append({"type": "bar", "base": x0, "x": list(np.subtract(x1, x0)), "y": ["draft"] * len(draft), "orientation": "h",
                          "name": DRAFT_TRACE, "text": [c for c, _, _ in draft], "textposition": "inside", "insidetextanchor": "middle",
                          "marker": {"color": "rgba(255,127,14,0.25)", "line": {"width": 1, "color": "#ff7f0e"}, "pattern": {"shape": "/"}},
@@ -308,8 +304,7 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
             layout[ykey] = {**layout.get(ykey, {}), "categoryarray": ["draft", "steps", "beats"]}
     mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
     if mark is not None and grid is not None:
-        t = grid.times_s
-        x = float(t[mark]) if mark < len(t) else float(t[-1] + (mark - len(t) + 1) * grid.period_s())
+        x = float(grid_beat_times(grid.times_s, np.array([mark]))[0])
         # One line over the steps chart (under the music chart, on its time axis): the beat cursor.
         layout["shapes"] = list(layout.get("shapes", ())) + [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
                                                               "line": {"color": "#2ca02c", "width": 2, "dash": "dot"}}]
@@ -401,7 +396,7 @@ def on_figure(ds, cid: str, ctx: session.SaveContext, autosave: bool, beat_times
     if box is not None and beat_times is not None and specs:
         # A box takes the steps whose middle is inside it (plotly itself goes by a bar's end).
         ends = starts + np.array([x.n_beats for x in specs])
-        t = editing.dance_beat_times_from(beat_times, int(ends[-1]))
+        t = extend_beat_times(beat_times, int(ends[-1]))
         mid = (t[starts] + t[ends]) / 2
         steps = [int(i) for i in np.flatnonzero((mid >= box[0]) & (mid <= box[1]))]
         beats = []
@@ -491,7 +486,7 @@ def edit_fragment(ds, t, tr, row, cid: str, ctx: session.SaveContext, grid, plac
         st.rerun(scope="app")
     e: session.Edit = ss[session.key(cid)]
     if grid is not None and place is not None:  # the steps may have changed since the page ran: their beats with them
-        beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget_of(e.history.present))
+        beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget_of(e.history.present))
     st.caption(dance_caption(row, e, place, grid, grid_note))
     if cid in session.unsaved():  # the sidebar's marker is drawn by the page: this one follows the fragment's edits
         st.html('<div class="choreo-unsaved" style="display:none"></div>')
@@ -637,7 +632,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat", "the beat cursor"]
         p1, p2, p3 = st.columns([2, 1, 1])
         pick = p1.selectbox("Play from", opts, key="play_from")
-        bt = editing.dance_beat_times_from(beat_times, max(budget_of(specs), int(st.session_state.get("at_beat", 0))))
+        bt = extend_beat_times(beat_times, max(budget_of(specs), int(st.session_state.get("at_beat", 0))))
         if pick == "a beat":
             b = p2.number_input("dance beat", 0, budget_of(specs), 0, key="play_beat")
             start = float(bt[int(b)])
@@ -664,7 +659,7 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             try:
                 new = annotation.submit(ds, e.choreography_id, e.base_revision, specs, ctx.annotator, grid_times_s=ctx.grid_times_s, offset_beat=ctx.offset_beat)
             except ConflictError as exc:
-                session._conflict(ds, e, exc)
+                session.record_conflict(ds, e, exc)
                 st.rerun()
             except DatasetError as exc:
                 st.error(str(exc))
@@ -734,7 +729,7 @@ def model_draft_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, p
         n_beats = sum(s.n_beats for s in e.history.present)
         lo = m2.number_input("from dance beat", 0, 100000, int(st.session_state.get("at_beat", 0)), key="model_from")
         hi = m3.number_input("to dance beat", 1, 100000, int(max(lo + 16, n_beats)), key="model_to")
-        bt = editing.dance_beat_times_from(beat_times, int(max(hi, lo) + 1))
+        bt = extend_beat_times(beat_times, int(max(hi, lo) + 1))
         st.button("Ask the model for a draft of this span", key="model_ask", disabled=hi <= lo,
                   on_click=_ask_model, args=(cid, run, str(tr["track_id"]), str(tr["dance_type"]), float(bt[int(lo)]), float(bt[int(hi)]), place.offset_beat))
         if st.session_state.get(f"model_error:{cid}"):
@@ -845,7 +840,7 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
     if tg.which == "corrected" and b[3].button("Reset to detected grid", key="grid_reset"):
         save_corrected_grid(ds, track_id, None)
         st.rerun()
-    cplace = annotation.placement(row, cand.times_s)
+    cplace = placement(row, cand.times_s)
     show_figure(figure(tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None), "grid_figure")
 
 
@@ -889,7 +884,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
 def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     cid = e.choreography_id
     hist = t["choreographies"][t["choreographies"]["choreography_id"] == cid].sort_values("revision")
-    cur = hist.iloc[-1]
+    cur = current_row(t["choreographies"], cid)
     st.markdown(f"**Status: {cur['status']}** (revision {int(cur['revision'])} by {cur['annotator']} at {cur['created_at']})")
     if cur["status"] == "submitted":
         if not ctx.annotator:

@@ -1,4 +1,4 @@
-"""What the annotator app writes: new dances, drafts, submission, review, and where a dance sits on its grid.
+"""What an annotator writes: new dances, drafts, working copies, submission and review.
 
 Every function goes through :mod:`dataset.choreography` or a store transaction,
 so each save is one atomic revision and a save edited from an older revision is
@@ -19,8 +19,9 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from choreo.dataset.choreography import StepSpec, current_revision, make_steps, save_revision, steps_of
-from choreo.dataset.editing import Specs, dance_beat_times, specs_from_steps
+from choreo.dataset.choreography import StepSpec, current_row, make_steps, save_revision, steps_of
+from choreo.dataset.editing import Specs, specs_from_steps
+from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.records import Choreography
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
@@ -73,25 +74,6 @@ def edit_warning(status: str, creator: str, editor: str) -> str | None:
     if other:
         return f"This is {creator}'s dance: your edits become revisions of it under your name."
     return None
-
-
-@dataclass(frozen=True)
-class Placement:
-    """Where a dance sits on the track's grid: dance beat 0 is grid beat ``offset_beat``."""
-
-    offset_beat: int
-    start_s: float
-    how: str  # 'stored offset' or 'snapped to the nearest beat'
-
-
-def placement(row: pd.Series, grid_times_s: np.ndarray) -> Placement:
-    """The dance's offset on the grid: its stored ``grid_offset_beat`` if valid, else the beat nearest its start."""
-    t = np.asarray(grid_times_s, dtype=float)
-    g = row.get("grid_offset_beat")
-    if g is not None and not pd.isna(g) and 0 <= int(g) < t.size and abs(t[int(g)] - float(row["start_s"])) < 0.5 * float(np.median(np.diff(t))):
-        return Placement(int(g), float(row["start_s"]), "stored offset")
-    k = int(np.argmin(np.abs(t - float(row["start_s"]))))
-    return Placement(k, float(row["start_s"]), "snapped to the nearest beat")
 
 
 def new_dance(ds: Dataset, track_id: str, annotator: str, grid_times_s: np.ndarray, start_beat: int,
@@ -237,10 +219,9 @@ def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str,
     """Approve the submitted revision, or send it back to draft with a comment saying what to change."""
     reviewer = check_annotator(reviewer)
     t = ds.read_tables(["choreographies", "steps"])
-    mine = t["choreographies"][t["choreographies"]["choreography_id"] == choreography_id]
-    if mine.empty:
+    cur = current_row(t["choreographies"], choreography_id)
+    if cur is None:
         raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
-    cur = mine.loc[mine["revision"].idxmax()]
     if int(cur["revision"]) != base_revision:
         raise ConflictError(f"{choreography_id}: revision {int(cur['revision'])} was saved by {cur['annotator']} at {cur['created_at']} "
                             f"while you reviewed revision {base_revision}; look at it and review again")
@@ -254,9 +235,3 @@ def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str,
     text = (comment or "").strip()
     return save_revision(ds, choreography_id, base_revision, specs, reviewer, status="approved" if approve else "draft",
                          comment=("approved" + (f": {text}" if text else "")) if approve else f"sent back: {text}")
-
-
-def current(ds: Dataset, choreography_id: str) -> tuple[pd.Series, Specs]:
-    """The latest revision row of a dance and its steps (what a conflicting save is merged into)."""
-    row, steps = current_revision(ds, choreography_id)
-    return row, specs_from_steps(steps)

@@ -1,4 +1,9 @@
-"""Editing choreographies: every save appends a revision; history is never rewritten.
+"""Choreography revisions: which one is current, and appending new ones; history is never rewritten.
+
+The current revision of a dance is its highest-numbered one: :func:`latest` for
+every dance of a table, :func:`current_row` for one, :func:`current_revision`
+with its steps from a dataset. Everything that needs "the dance as it is now"
+asks here.
 
 A save names the revision it was edited from. If someone else saved in the
 meantime, the save is refused with :class:`~dataset.store.ConflictError` and
@@ -41,19 +46,25 @@ def latest(choreographies: pd.DataFrame) -> pd.DataFrame:
     return choreographies.loc[idx.to_numpy()].reset_index(drop=True)
 
 
+def current_row(choreographies: pd.DataFrame, choreography_id: str) -> pd.Series | None:
+    """The current (highest-numbered) revision row of one choreography, or None when it has no revision."""
+    mine = choreographies[choreographies["choreography_id"] == choreography_id]
+    if mine.empty:
+        return None
+    return mine.loc[mine["revision"].idxmax()]
+
+
 def steps_of(steps: pd.DataFrame, choreography_id: str, revision: int) -> pd.DataFrame:
     sel = steps[(steps["choreography_id"] == choreography_id) & (steps["revision"] == revision)]
     return sel.sort_values("position").reset_index(drop=True)
 
 
 def current_revision(ds: Dataset, choreography_id: str) -> tuple[pd.Series, pd.DataFrame]:
-    """The latest revision row of a choreography and its steps; DatasetError if it does not exist."""
+    """The current revision row of a choreography and its steps; DatasetError if it does not exist."""
     t = ds.read_tables(["choreographies", "steps"])
-    ch = latest(t["choreographies"])
-    hit = ch[ch["choreography_id"] == choreography_id]
-    if hit.empty:
+    row = current_row(t["choreographies"], choreography_id)
+    if row is None:
         raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
-    row = hit.iloc[0]
     return row, steps_of(t["steps"], choreography_id, int(row["revision"]))
 
 
@@ -84,10 +95,9 @@ def save_revision(
         raise DatasetError("a revision needs the annotator's name")
     with ds.transaction(f"{choreography_id}: revision by {annotator}") as txn:
         ch = txn.read("choreographies")
-        mine = ch[ch["choreography_id"] == choreography_id]
-        if mine.empty:
+        current = current_row(ch, choreography_id)
+        if current is None:
             raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
-        current = mine.loc[mine["revision"].idxmax()]
         if int(current["revision"]) != base_revision:
             raise ConflictError(
                 f"{choreography_id}: revision {int(current['revision'])} was saved by {current['annotator']} at "

@@ -21,6 +21,7 @@ from choreo.dataset.media import probe_c3d
 from choreo.dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import Dataset, DatasetError, utc_now
+from choreo.dataset.timebase import beat_period_s
 
 SAMPLE_RATE_HZ = 22050
 MOCAP_FPS = 80.0
@@ -57,7 +58,7 @@ DEMO_TRACKS = (
 
 def beat_times_s(t: DemoTrack) -> np.ndarray:
     """Exact beat times of a demo track [s]."""
-    period = 60.0 / t.bpm
+    period = beat_period_s(t.bpm)
     n = int(np.floor((t.duration_s - t.lead_in_s) / period - 1e-9)) + 1
     return t.lead_in_s + period * np.arange(n)
 

@@ -8,6 +8,7 @@ onto someone else's revision when two annotators saved the same dance. Step
 runs are half-open position ranges ``[start, end)``.
 
 Nothing here reads or writes files; :mod:`dataset.annotation` saves the result.
+Where the dance's beats fall in time is :mod:`dataset.music.placement`'s.
 """
 
 from __future__ import annotations
@@ -392,29 +393,6 @@ class Library:
             {str(c): (None if pd.isna(n) else int(n)) for c, n in zip(caus["cau"], caus["n_beats"])},
             {k: tuple(v) for k, v in cb.items()},
         )
-
-
-def dance_beat_times(grid_times_s: np.ndarray, grid_offset_beat: int, n: int) -> np.ndarray:
-    """(n + 1,) times of dance beats 0..n on a grid [s]; past the grid's end the median period extends it."""
-    t = np.asarray(grid_times_s, dtype=float)
-    if t.size < 2:
-        raise ValueError(f"a grid needs at least two beats, got {t.size}")
-    period = float(np.median(np.diff(t)))
-    idx = grid_offset_beat + np.arange(n + 1)
-    inside = idx < t.size
-    out = np.empty(n + 1)
-    out[inside] = t[idx[inside]]
-    out[~inside] = t[-1] + (idx[~inside] - t.size + 1) * period
-    return out
-
-
-def dance_beat_times_from(beat_times_s: np.ndarray, n: int) -> np.ndarray:
-    """(n + 1,) times of dance beats 0..n [s] from those of a shorter or longer dance, extended at its last period."""
-    t = np.asarray(beat_times_s, dtype=float)
-    if t.size > n:
-        return t[: n + 1]
-    period = float(t[-1] - t[-2]) if t.size >= 2 else 1.0
-    return np.concatenate([t, t[-1] + period * np.arange(1, n + 2 - t.size)])
 
 
 def check_sequence(specs: Sequence[StepSpec], dance_type: str, lib: Library, *, beat_times_s: np.ndarray | None = None,

@@ -43,7 +43,13 @@ Grid beats
     grid beat index ``i`` from 0. Grid beat ``i`` spans ``[time_s[i], time_s[i+1])``.
     A choreography's ``grid_offset_beat`` ``g`` (once aligned to a grid) puts
     dance beat ``b`` on grid beat ``g + b``. Bars: ``bar_index`` counts bars from
-    0 and ``beat_in_bar`` counts from 1 (1 is the downbeat).
+    0 and ``beat_in_bar`` counts from 1 (1 is the downbeat). Which grid applies
+    and where a dance sits on it: :mod:`dataset.music.placement`.
+
+Tempo
+    A run of beat times has the tempo of its median period
+    (:func:`beat_times_tempo_bpm`); a dance's steps imply the tempo of their beat
+    budget over its span (:func:`implied_tempo_bpm`).
 """
 
 from __future__ import annotations
@@ -59,6 +65,9 @@ RELEASE_MUSIC_FPS = 25
 
 RELEASE_MOCAP_FPS = 80.0
 """Frame rate of the release's motion capture, stated by the release [fps]."""
+
+MIN_AUDIO_S = 10.0
+"""ChoreoNet's music window [s]: shorter audio is reported by the validator and refused by the model."""
 
 
 def music_frame_to_s(frame: int, fps: int = RELEASE_MUSIC_FPS) -> float:
@@ -149,3 +158,18 @@ def implied_tempo_bpm(n_beats: float, duration_s: float) -> float:
     if not duration_s > 0:
         raise ValueError(f"duration must be positive to imply a tempo, got {duration_s} s")
     return 60.0 * n_beats / duration_s
+
+
+def beat_times_tempo_bpm(beat_times_s: Sequence[float] | np.ndarray) -> float:
+    """Tempo of a run of beat times, from their median period [bpm] (robust to a missed or spurious beat)."""
+    t = np.asarray(beat_times_s, dtype=float)
+    if t.size < 2:
+        raise ValueError(f"a tempo needs at least two beat times, got {t.size}")
+    return 60.0 / float(np.median(np.diff(t)))
+
+
+def beat_period_s(tempo_bpm: float) -> float:
+    """Time between two beats at ``tempo_bpm`` [s]."""
+    if not tempo_bpm > 0:
+        raise ValueError(f"tempo must be positive, got {tempo_bpm} bpm")
+    return 60.0 / tempo_bpm

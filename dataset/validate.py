@@ -29,7 +29,7 @@ from choreo.dataset.media import MediaError, probe_audio
 from choreo.dataset.records import PRIMARY_KEYS, TABLES, DanceType, known_dance_types
 from choreo.dataset.schema import check_table, coerce_frame, empty_frame
 from choreo.dataset.store import Dataset, DatasetError, sha256_file
-from choreo.dataset.timebase import implied_tempo_bpm
+from choreo.dataset.timebase import MIN_AUDIO_S, implied_tempo_bpm
 
 if TYPE_CHECKING:
     from choreo.dataset.music.align import Alignment
@@ -104,7 +104,6 @@ OCTAVE_BANDS = ((1.7, 2.3), (0.43, 0.59))
 AUDIO_LENGTH_TOLERANCE_S = 0.5
 TRUNCATION_TOLERANCE_S = 1.0
 END_TOLERANCE_S = 0.05
-MIN_AUDIO_S = 10.0  # ChoreoNet's music window
 MIN_DANCES_FOR_TEMPO = 3
 
 
@@ -510,11 +509,13 @@ def _check_time(tables: _Tables, out: _Collector) -> None:
 def _check_grid_budget(ch: pd.DataFrame, budget: pd.Series, grids: pd.DataFrame, out: _Collector) -> None:
     """Once a grid exists: place each dance on it (dataset.music.align) and report a poor fit."""
     from choreo.dataset.music.align import align_dance
+    from choreo.dataset.music.placement import applicable_grid_rows
 
     chosen = {}
-    for (tid, grid), gg in grids.groupby(["track_id", "grid"]):
-        if grid == "corrected" or tid not in chosen:
-            chosen[tid] = (grid, gg["time_s"].to_numpy(dtype=float))
+    for tid, gg in grids.groupby("track_id"):
+        found = applicable_grid_rows(gg)
+        if found is not None:
+            chosen[tid] = (found[0], found[1]["time_s"].to_numpy(dtype=float))
     for r in ch.itertuples():
         if r.track_id not in chosen or r.choreography_id not in budget.index:
             continue

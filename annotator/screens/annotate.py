@@ -5,8 +5,9 @@ import streamlit as st
 
 from choreo.annotator import session, state, views
 from choreo.dataset import annotation, editing
-from choreo.dataset.choreography import latest, steps_of
+from choreo.dataset.choreography import current_row, latest, steps_of
 from choreo.dataset.music.pipeline import beats_per_bar_by_type
+from choreo.dataset.music.placement import dance_beat_times, placement
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
 
@@ -99,7 +100,7 @@ st.session_state["_editing"] = cid
 if ended:  # the tables read above are one revision behind
     t = state.tables()
     ch_all = t["choreographies"]
-    row = session.current_row(ch_all, cid)
+    row = current_row(ch_all, cid)
     cid, rev = str(row["choreography_id"]), int(row["revision"])
 saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
 e = session.load(ds, cid, rev, saved_specs, who)
@@ -114,8 +115,8 @@ if grid is None:
         st.warning(f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
                    f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid.")
         grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
-place = annotation.placement(row, grid.times_s) if grid is not None else None
-beat_times = editing.dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
+place = placement(row, grid.times_s) if grid is not None else None
+beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
 creator = creators.get(cid, str(row["annotator"]))
 ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat,
                           ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None)

@@ -17,9 +17,10 @@ from choreo.baselines.cau.data import TrackMusic, frame_features
 from choreo.baselines.cau.generate import Bounds, Generated, generate
 from choreo.baselines.cau.train import Run, load_run
 from choreo.dataset.media import MediaError, decode_audio
-from choreo.dataset.music.extract import MIN_AUDIO_S, TrackingSettings, extract, track_beats
+from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
 from choreo.dataset.store import DatasetError
+from choreo.dataset.timebase import MIN_AUDIO_S
 
 
 @dataclass

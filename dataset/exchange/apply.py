@@ -11,13 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from choreo.dataset.annotation import check_annotator, placement, save_draft
+from choreo.dataset.annotation import check_annotator, save_draft
 from choreo.dataset.choreography import StepSpec, history, latest, steps_of
 from choreo.dataset.editing import specs_from_steps
 from choreo.dataset.exchange.labelstudio import Completed
 from choreo.dataset.exchange.segments import Segment, dance_segments, grid_from_instants, specs_from_segments
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_grid, save_corrected_grid
+from choreo.dataset.music.placement import placement
 from choreo.dataset.store import ConflictError, Dataset, DatasetError
 
 

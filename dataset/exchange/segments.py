@@ -15,8 +15,8 @@ from typing import Sequence
 import numpy as np
 
 from choreo.dataset.choreography import StepSpec
-from choreo.dataset.editing import dance_beat_times
 from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.store import DatasetError
 
 

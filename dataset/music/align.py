@@ -1,8 +1,8 @@
 """Placing a dance's steps on a beat grid, and how well they fit.
 
 A dance gives its start time and each step's beats (see :mod:`dataset.timebase`).
-Its first beat is snapped to the nearest grid beat, and the steps are laid beat
-by beat from there. The fit is measured three ways: the start's offset from the
+Its first beat is snapped to the nearest grid beat (:func:`dataset.music.placement.nearest_beat`),
+and the steps are laid beat by beat from there. The fit is measured three ways: the start's offset from the
 nearest beat, the beats the steps need against the grid beats in the annotated
 span, and where the last step lands against the end of the grid.
 
@@ -46,6 +46,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
+from choreo.dataset.music.placement import nearest_beat
 
 ON_BEAT_BEATS = 0.25  # a start this close to a grid beat is on it
 OUTSIDE_GRID_BEATS = 0.5  # past half a beat before the first beat (or after the last), no beat is "nearest"
@@ -104,8 +106,7 @@ def align_dance(start_s: float, end_s: float | None, need_beats: int, grid_times
     t = np.asarray(grid_times_s, dtype=float)
     if t.size < 2:
         raise ValueError(f"a grid needs at least two beats to align to, got {t.size}")
-    k = int(np.clip(np.searchsorted(t, start_s), 1, t.size - 1))
-    k = k - 1 if abs(t[k - 1] - start_s) <= abs(t[k] - start_s) else k
+    k = nearest_beat(t, start_s)
     local = float(t[min(k + 1, t.size - 1)] - t[max(k - 1, 0)]) / (2 if 0 < k < t.size - 1 else 1)
     period = float(np.median(np.diff(t)))
     offset = float(start_s - t[k])

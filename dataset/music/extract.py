@@ -35,13 +35,15 @@ from math import gcd
 
 import numpy as np
 
+from choreo.dataset.music.placement import nearest_beats
+from choreo.dataset.timebase import beat_times_tempo_bpm
+
 EXTRACTOR_VERSION = "1"
 SAMPLE_RATE_HZ = 44100  # what madmom's networks were trained on
 ACT_FPS = 100  # beat, onset and downbeat activations [fps]
 CHROMA_FPS = 10  # deep chroma [fps]
 FRAME_SIZES = (1024, 2048, 4096)
 DOWNBEAT_BANDS = {1024: 3, 2048: 6, 4096: 12}
-MIN_AUDIO_S = 10.0  # ChoreoNet's encoder window; shorter audio gets a warning
 DOWNBEAT_TEMPO_SLACK = 1.1  # the downbeat tracker searches the beat tracker's tempo / 1.1 .. x 1.1
 
 
@@ -266,7 +268,7 @@ def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
         # The downbeat DBN's Viterbi keeps (frames x states) back-pointers: over the whole tempo
         # range a 4-minute track needs about 1.6 GB. Its tempo is already known from the beat
         # tracker, so it searches only +-DOWNBEAT_TEMPO_SLACK around it (a few hundred MB).
-        bpm = 60.0 / float(np.median(np.diff(beats)))
+        bpm = beat_times_tempo_bpm(beats)
         lo, hi = max(settings.min_bpm, bpm / DOWNBEAT_TEMPO_SLACK), min(settings.max_bpm, bpm * DOWNBEAT_TEMPO_SLACK)
         try:
             bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=min(lo, hi - 1), max_bpm=hi, fps=ACT_FPS,
@@ -288,9 +290,7 @@ def bar_positions(beats_s: np.ndarray, bars: np.ndarray, beats_per_bar: int, tol
     if beats_s.size == 0 or bars.size == 0:
         return np.zeros(beats_s.shape, dtype=np.int64)
     t, pos = bars[:, 0], bars[:, 1].astype(np.int64)
-    j = np.clip(np.searchsorted(t, beats_s), 1, len(t) - 1) if len(t) > 1 else np.zeros(len(beats_s), dtype=np.int64)
-    if len(t) > 1:
-        j = np.where(np.abs(t[j - 1] - beats_s) <= np.abs(t[j] - beats_s), j - 1, j)
+    j = nearest_beats(t, beats_s)
     matched = np.abs(t[j] - beats_s) <= tolerance_s
     if not matched.any():
         return np.zeros(beats_s.shape, dtype=np.int64)

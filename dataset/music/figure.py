@@ -13,6 +13,7 @@ from plotly.subplots import make_subplots
 
 from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS, Activations
 from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.placement import grid_beat_times
 from choreo.dataset.music.pipeline import PITCH_CLASSES
 
 ENVELOPE_FPS = 100
@@ -39,16 +40,12 @@ def _vlines(times: np.ndarray, lo: float, hi: float) -> tuple[list, list]:
 
 
 def step_times(grid: BeatGrid, grid_offset_beat: int, steps: pd.DataFrame) -> pd.DataFrame:
-    """Start and end time of each step placed on the grid [s]; beyond the grid the period extends it."""
-    t = grid.times_s
-    period = grid.period_s()
-
-    def at(beat: int) -> float:
-        return float(t[beat]) if 0 <= beat < len(t) else float(t[-1] + (beat - len(t) + 1) * period)
-
-    starts = [at(grid_offset_beat + int(b)) for b in steps["start_beat"]]
-    ends = [at(grid_offset_beat + int(b) + int(n)) for b, n in zip(steps["start_beat"], steps["n_beats"])]
-    return steps.assign(start_s=starts, end_s=ends)
+    """Start and end time of each step placed on the grid [s]; beyond the grid the period extends it (see placement)."""
+    b = steps["start_beat"].to_numpy(np.int64)
+    n = steps["n_beats"].to_numpy(np.int64)
+    starts = grid_beat_times(grid.times_s, grid_offset_beat + b)
+    ends = grid_beat_times(grid.times_s, grid_offset_beat + b + n)
+    return steps.assign(start_s=[float(x) for x in starts], end_s=[float(x) for x in ends])
 
 
 def track_figure(

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from choreo.dataset.timebase import beat_times_tempo_bpm
+
 
 @dataclass(frozen=True)
 class BeatGrid:
@@ -57,7 +59,9 @@ class BeatGrid:
         return float(np.median(np.diff(self.times_s)))
 
     def tempo_bpm(self) -> float:
-        return 60.0 / self.period_s()
+        """Tempo of the median period [bpm] (see :func:`dataset.timebase.beat_times_tempo_bpm`)."""
+        self.period_s()  # the grid's own error for fewer than two beats
+        return beat_times_tempo_bpm(self.times_s)
 
     def equals(self, other: "BeatGrid", atol_s: float = 1e-9) -> bool:
         return (len(self) == len(other) and self.beats_per_bar == other.beats_per_bar

@@ -15,6 +15,7 @@ per track as in a local run, so the cache keys and numbers are the same.
 
 The tracker's beats become the track's ``detected`` grid in the ``beats`` table;
 corrections (see :mod:`dataset.music.grid`) are stored as its ``corrected`` grid.
+Which of them applies is decided in :mod:`dataset.music.placement`.
 """
 
 from __future__ import annotations
@@ -39,12 +40,14 @@ from tqdm import tqdm
 from choreo.dataset.choreography import latest
 from choreo.dataset.media import MediaError, decode_audio, decode_audio_bytes
 from choreo.dataset.music.extract import (
-    ACT_FPS, CHROMA_FPS, MIN_AUDIO_S, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
+    ACT_FPS, CHROMA_FPS, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
 )
 from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
 from choreo.dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.timebase import MIN_AUDIO_S, beat_times_tempo_bpm
 
 if TYPE_CHECKING:
     from choreo.dataset.cluster import Cluster
@@ -283,7 +286,7 @@ class FeaturesSummary:
             tracks.append({"track_id": r.track_id, "ok": bool(r.ok), "computed": bool(r.ok and r.computed_activations),
                            "duration_s": float(r.duration_s) if r.ok else None, "wall_s": float(r.wall_s),
                            "n_beats": None if beats is None else int(len(beats)),
-                           "tempo_bpm": None if beats is None or len(beats) < 2 else 60.0 / float(np.median(np.diff(beats))),
+                           "tempo_bpm": None if beats is None or len(beats) < 2 else beat_times_tempo_bpm(beats),
                            "error": None if r.ok else r.error, "warnings": list(r.warnings), "worker": r.worker or None})
         return {"tempo_ranges": {k: {"min_bpm": v.min_bpm, "max_bpm": v.max_bpm, "source": v.source} for k, v in self.ranges.items()},
                 "tracks": tracks, "cached": list(self.cached), "without_audio": list(self.skipped), "wall_s": self.wall_s}
@@ -292,7 +295,7 @@ class FeaturesSummary:
         lines = ["tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
         for r in self.results:
             if r.ok:
-                bpm = 60.0 / float(np.median(np.diff(r.tracked.beat_times_s))) if r.tracked is not None else float("nan")
+                bpm = beat_times_tempo_bpm(r.tracked.beat_times_s) if r.tracked is not None else float("nan")
                 what = "computed" if r.computed_activations else "re-tracked"
                 lines.append(f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
                              f"({r.duration_s / max(r.wall_s, 1e-9):5.1f}x realtime), {len(r.tracked.beat_times_s)} beats, {bpm:.1f} bpm, peak {r.max_rss_mb:.0f} MB")
@@ -501,22 +504,18 @@ def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: st
     if hit.empty:
         raise DatasetError(f"{root}: no track '{track_id}'")
     tr = hit.iloc[0]
-    mine = beats[beats["track_id"] == track_id]
-    order = ["corrected", "detected"] if which == "auto" else [which]
-    for g in order:
-        rows = mine[mine["grid"] == g].sort_values("beat_index")
-        if len(rows):
-            pos = rows["beat_in_bar"].fillna(0).to_numpy(np.int64)
-            bpb = int(pos.max()) if pos.max() > 0 else beats_per_bar_by_type(declared).get(str(tr["dance_type"]), 4)
-            try:
-                return g, BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
-            except ValueError as exc:
-                raise DatasetError(f"{root}: the {g} grid of {track_id} is not usable ({exc}); run 'choreo validate'") from None
+    found = applicable_grid_rows(beats[beats["track_id"] == track_id], which)
+    if found is not None:
+        g, rows = found
+        try:
+            return g, grid_from_rows(rows, beats_per_bar_by_type(declared).get(str(tr["dance_type"]), 4))
+        except ValueError as exc:
+            raise DatasetError(f"{root}: the {g} grid of {track_id} is not usable ({exc}); run 'choreo validate'") from None
     raise DatasetError(f"{root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features {root} --tracks {track_id}'")
 
 
 def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
-    """A track's grid: ``corrected`` if it exists (for ``auto``), else ``detected``."""
+    """A track's grid: for ``auto`` the one that applies (:func:`dataset.music.placement.applicable_grid_rows`)."""
     t = ds.read_tables(["tracks", "beats"])
     return _grid_of(t["tracks"], t["beats"], track_id, which, ds.root, ds.manifest().dance_types)
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from choreo.dataset.annotation import annotator_slug, new_dance, placement, review, save_draft, submit
+from choreo.dataset.annotation import annotator_slug, new_dance, review, save_draft, submit
 from choreo.dataset.choreography import StepSpec, history, latest, steps_of
 from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
 from choreo.dataset.editing import specs_from_steps
+from choreo.dataset.music.placement import placement
 from choreo.dataset.store import ConflictError, DatasetError
 from choreo.dataset.validate import validate
 

@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 
 from choreo.dataset.choreography import StepSpec as S
 from choreo.dataset.editing import (
-    Delete, Duplicate, EditError, History, Insert, InsertNil, Library, Move, Place, Replace, apply, check_sequence, dance_beat_times, describe, diff,
+    Delete, Duplicate, EditError, History, Insert, InsertNil, Library, Move, Place, Replace, apply, check_sequence, describe, diff,
     rebase,
 )
+from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.timebase import step_start_beats
 
 A, B, C, N = S("W-1-1", 3), S("W-2-1", 3), S("W-0-1", 6), S("NIL", 1)
