@@ -35,7 +35,7 @@ def file_envelope(path: Path) -> np.ndarray:
 
 
 def browser_audio(path: Path) -> tuple[bytes, str]:
-    """(bytes, mime type) of the audio file at ``path`` for a browser's player: an uncompressed WAV or FLAC as Ogg Vorbis.
+    """(bytes, mime type) of the audio file at ``path`` for a browser's player (WAV or FLAC as Ogg Vorbis).
 
     A player fetches its file with the page: a 5-minute WAV is 13 MB, its Vorbis
     about a tenth. Other formats are already compressed and go as they are.

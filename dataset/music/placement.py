@@ -32,7 +32,9 @@ GRID_PREFERENCE = ("corrected", "detected")
 """The grids a track may store, in the order they apply: a correction wins over the tracker's beats."""
 
 
-def applicable_grid_rows(track_beats: pd.DataFrame, which: str = "auto", min_beats: int = 1) -> tuple[str, pd.DataFrame] | None:
+def applicable_grid_rows(
+    track_beats: pd.DataFrame, which: str = "auto", min_beats: int = 1
+) -> tuple[str, pd.DataFrame] | None:
     """(grid name, its rows sorted by beat) of the grid that applies, from one track's rows of the ``beats`` table.
 
     ``which`` is ``auto`` (the first of :data:`GRID_PREFERENCE` with at least

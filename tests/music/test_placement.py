@@ -58,7 +58,9 @@ def test_rows_become_a_grid_with_their_bars_or_the_default():
         grid_from_rows(rows.assign(time_s=1.0), 4)
 
 
-@pytest.mark.parametrize("time_s, beat", [(1.0, 0), (1.24, 0), (1.25, 0), (1.26, 1), (0.0, 0), (4.5, 7), (9.0, 7), (2.9, 4)])
+@pytest.mark.parametrize(
+    "time_s, beat", [(1.0, 0), (1.24, 0), (1.25, 0), (1.26, 1), (0.0, 0), (4.5, 7), (9.0, 7), (2.9, 4)]
+)
 def test_a_time_snaps_to_the_nearest_beat_the_earlier_on_a_tie(time_s, beat):
     assert nearest_beat(GRID, time_s) == beat
 
