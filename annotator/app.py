@@ -26,7 +26,9 @@ for p in PAGES:  # the page list, with the person's name and autosave choice car
     st.sidebar.page_link(p, query_params=state.person_params())
 st.sidebar.divider()
 state.person_box()  # drawn here, outside the pages, so the name and the autosave choice stay across page changes
-if session.bursts() and page.url_path != "annotate":  # leaving Annotate ends the tab's bursts of autosaved edits: each becomes one revision
+if (
+    session.bursts() and page.url_path != "annotate"
+):  # leaving Annotate ends the tab's bursts of autosaved edits: each becomes one revision
     session.end_bursts(state.dataset(), idle_only=False)
 state.unload_guard(session.unsaved())
 page.run()

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from choreo.dataset.choreography import current_revision
 from choreo.dataset.card import CARD_NAME
+from choreo.dataset.choreography import current_revision
 from choreo.dataset.store import MANIFEST_NAME, Dataset, DatasetError
 
 
@@ -37,9 +37,13 @@ def tables_zip(ds: Dataset, with_media: bool = False) -> bytes:
             if attempt == 2:
                 raise
             continue  # a writer committed and removed an old table file meanwhile: take the new manifest
-        bad = [p for p, e in ((e.path, e) for e in m.tables.values()) if hashlib.sha256(files[p]).hexdigest() != e.sha256]
+        bad = [
+            p for p, e in ((e.path, e) for e in m.tables.values()) if hashlib.sha256(files[p]).hexdigest() != e.sha256
+        ]
         if bad:
-            raise DatasetError(f"{ds.root}: table files {bad} differ from their checksums in the manifest; run 'choreo validate'")
+            raise DatasetError(
+                f"{ds.root}: table files {bad} differ from their checksums in the manifest; run 'choreo validate'"
+            )
         break
     media: list[str] = []
     if with_media:
@@ -85,7 +89,10 @@ def dance_json(ds: Dataset, choreography_id: str) -> bytes:
         return None if v is None or (not isinstance(v, str) and pd.isna(v)) else (v.item() if hasattr(v, "item") else v)
 
     doc = {k: plain(v) for k, v in row.items()}
-    doc["steps"] = [{"position": int(r.position), "cau": str(r.cau), "start_beat": int(r.start_beat), "n_beats": int(r.n_beats)} for r in steps.itertuples()]
+    doc["steps"] = [
+        {"position": int(r.position), "cau": str(r.cau), "start_beat": int(r.start_beat), "n_beats": int(r.n_beats)}
+        for r in steps.itertuples()
+    ]
     doc["movements"] = [s["cau"] for s in doc["steps"]]
     doc["durations"] = [s["n_beats"] for s in doc["steps"]]
     return (json.dumps(doc, indent=2) + "\n").encode()

@@ -2,7 +2,7 @@
 
 Anyone who can reach a non-loopback address could otherwise edit the dataset.
 The token comes from the environment (:data:`TOKEN_ENV`, set by
-:func:`annotator.launch.launch`); a browser session shows the app only after it
+:func:`choreo.annotator.launch.launch`); a browser session shows the app only after it
 opened a URL carrying ``?token=<the token>``, then keeps access while the tab lives.
 """
 
@@ -20,8 +20,10 @@ if not st.session_state.get("_choreo_access"):
     # compare_digest: the time taken does not tell how much of a guess was right
     if not token or not hmac.compare_digest(given.encode(), token.encode()):
         st.set_page_config(page_title="choreo annotator")
-        st.error("This annotator needs an access token: open the address that `choreo annotate` printed "
-                 "(it ends in `?token=...`), or ask the person who started it.")
+        st.error(
+            "This annotator needs an access token: open the address that `choreo annotate` printed "
+            "(it ends in `?token=...`), or ask the person who started it."
+        )
         st.stop()
     st.session_state["_choreo_access"] = True
 runpy.run_path(str(APP), run_name="__main__")

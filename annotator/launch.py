@@ -106,15 +106,34 @@ def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", h
         token = chosen or secrets.token_urlsafe(16)
         os.environ[TOKEN_ENV] = token  # the server inherits it
         app, url = APP.parent / "gate.py", f"{url}/?token={token}"
-        print(f"annotator: WARNING: {address} is reachable from the network: anyone who can reach it and has the token can edit "
-              f"this dataset. The token is {'the one set in ' + TOKEN_ENV if chosen else 'new, set ' + TOKEN_ENV + ' to choose it'}.", file=sys.stderr)
+        print(
+            f"annotator: WARNING: {address} is reachable from the network: anyone who can reach it and has the token "
+            "can edit "
+            "this dataset. The token is "
+            f"{'the one set in ' + TOKEN_ENV if chosen else 'new, set ' + TOKEN_ENV + ' to choose it'}.",
+            file=sys.stderr,
+        )
     print(f"annotator on {url} for dataset {ds.root}", file=sys.stderr)
     cmd = [
-        sys.executable, "-m", "streamlit", "run", str(app),
-        "--server.address", address, "--server.port", str(port),
-        "--server.headless", "true" if headless else "false",
-        "--browser.gatherUsageStats", "false", "--server.showEmailPrompt", "false", "--client.toolbarMode", "minimal",
-        "--", str(ds.root),
+        sys.executable,
+        "-m",
+        "streamlit",
+        "run",
+        str(app),
+        "--server.address",
+        address,
+        "--server.port",
+        str(port),
+        "--server.headless",
+        "true" if headless else "false",
+        "--browser.gatherUsageStats",
+        "false",
+        "--server.showEmailPrompt",
+        "false",
+        "--client.toolbarMode",
+        "minimal",
+        "--",
+        str(ds.root),
     ]
     rc, signum = run_server(cmd)
     if signum is not None:

@@ -1,4 +1,5 @@
-"""The Edit view's playback: exact start, a playhead over the track figure, an optional click on the grid's beats, keyboard shortcuts.
+"""The Edit view's playback: exact start, a playhead over the track figure, an optional click on the grid's beats,
+keyboard shortcuts.
 
 ``st.audio`` serves the music but takes its start time as whole seconds (at
 87 bpm that starts up to 1.4 beats early). A small script beside it (in a
@@ -22,7 +23,9 @@ const P = %(params)s;
 const doc = window.parent.document;
 const note = document.getElementById('note');
 function audio() { return doc.querySelector('audio'); }
-function plot() { return [...doc.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === 'dance beats')); }
+function plot() {
+  return [...doc.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === 'dance beats'));
+}
 function xPixel(gd, t) {
   const tr = gd._fullData.find(d => d.name === 'dance beats');
   const xa = gd._fullLayout[tr.xaxis.replace('x', 'xaxis')];
@@ -33,7 +36,8 @@ function head(gd) {
   if (!h) {
     h = doc.createElement('div');
     h.id = 'choreo-playhead';
-    h.style.cssText = 'position:absolute;top:0;bottom:0;width:2px;background:#2ca02c;pointer-events:none;z-index:10;display:none';
+    h.style.cssText = 'position:absolute;top:0;bottom:0;width:2px;background:#2ca02c;'
+      + 'pointer-events:none;z-index:10;display:none';
     gd.style.position = 'relative';
     gd.appendChild(h);
   }
@@ -74,12 +78,17 @@ function bind() {
   const a = audio();
   if (!a) { setTimeout(bind, 100); return; }
   if (a.__choreoOff) a.__choreoOff();  // the listeners of the frame this one replaces
-  const seek = () => { a.currentTime = P.start; nextBeat = seekBeat(P.start); note.textContent = 'plays from ' + P.start.toFixed(3) + ' s'; };
+  const seek = () => {
+    a.currentTime = P.start; nextBeat = seekBeat(P.start); note.textContent = 'plays from ' + P.start.toFixed(3) + ' s';
+  };
   if (a.readyState >= 1) seek(); else a.addEventListener('loadedmetadata', seek, {once: true});
   const onPlay = () => W.requestAnimationFrame(frame);
   const onSeeked = () => { nextBeat = seekBeat(a.currentTime); frame(); };
   a.addEventListener('play', onPlay); a.addEventListener('seeked', onSeeked); a.addEventListener('pause', frame);
-  a.__choreoOff = () => { a.removeEventListener('play', onPlay); a.removeEventListener('seeked', onSeeked); a.removeEventListener('pause', frame); };
+  a.__choreoOff = () => {
+    a.removeEventListener('play', onPlay); a.removeEventListener('seeked', onSeeked);
+    a.removeEventListener('pause', frame);
+  };
   if (!a.paused) W.requestAnimationFrame(frame);
 }
 bind();
@@ -92,15 +101,23 @@ KEYS_JS = """
 if (!window.__choreoKeys) {
   window.__choreoKeys = true;
   // While a run redraws the page an old copy of a button can linger beside the new one: press the live one.
-  const live = (sel) => [...document.querySelectorAll(sel)].filter(b => !b.disabled && b.isConnected && b.offsetParent !== null).pop();
-  const press = (key) => { const b = live('.st-key-' + key + ' button'); if (b) { b.click(); return true; } return false; };
-  const step = (up) => { const b = live('.st-key-at_beat [data-testid="stNumberInputStep' + (up ? 'Up' : 'Down') + '"]'); if (b) { b.click(); return true; } return false; };
+  const live = (sel) => [...document.querySelectorAll(sel)]
+    .filter(b => !b.disabled && b.isConnected && b.offsetParent !== null).pop();
+  const press = (key) => {
+    const b = live('.st-key-' + key + ' button'); if (b) { b.click(); return true; } return false;
+  };
+  const step = (up) => {
+    const b = live('.st-key-at_beat [data-testid="stNumberInputStep' + (up ? 'Up' : 'Down') + '"]');
+    if (b) { b.click(); return true; } return false;
+  };
   document.addEventListener('keydown', (ev) => {
     const t = ev.target;
     if (t && (t.tagName === 'INPUT' || t.tagName === 'TEXTAREA' || t.isContentEditable)) return;
     const k = ev.key, mod = ev.ctrlKey || ev.metaKey;
     let done = false;
-    if (k === ' ') { const a = document.querySelector('audio'); if (a) { a.paused ? a.play() : a.pause(); done = true; } }
+    if (k === ' ') {
+      const a = document.querySelector('audio'); if (a) { a.paused ? a.play() : a.pause(); done = true; }
+    }
     else if (mod && (k === 'z' || k === 'Z')) done = press(ev.shiftKey ? 'btn_redo' : 'btn_undo');
     else if (mod && (k === 'y' || k === 'Y')) done = press('btn_redo');
     else if (mod) return;
@@ -128,7 +145,12 @@ SHORTCUTS = (
 
 
 def player_html(start_s: float, beat_times_s, downbeat, click: bool) -> str:
-    """The script for the page's audio: seek to ``start_s`` [s] exactly, playhead, and beat clicks at ``beat_times_s`` [s] if ``click``."""
-    params = {"start": float(start_s), "beats": [round(float(t), 4) for t in beat_times_s],
-              "down": [bool(d) for d in downbeat], "click": bool(click)}
+    """The script for the page's audio: seek to ``start_s`` [s] exactly, playhead, and beat clicks at ``beat_times_s``
+    [s] if ``click``."""
+    params = {
+        "start": float(start_s),
+        "beats": [round(float(t), 4) for t in beat_times_s],
+        "down": [bool(d) for d in downbeat],
+        "click": bool(click),
+    }
     return PLAYER_JS % {"params": json.dumps(params)}

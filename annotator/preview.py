@@ -1,7 +1,7 @@
 """The annotator's dance preview: which clip each step shows, as drawable joint centres.
 
-Each step of a dance becomes a :class:`dataset.mocap.assemble.Segment` of its
-CAU's clip (:func:`dataset.mocap.clips.clip_for`); a step whose CAU has no clip
+Each step of a dance becomes a :class:`choreo.dataset.mocap.assemble.Segment` of its
+CAU's clip (:func:`choreo.dataset.mocap.clips.clip_for`); a step whose CAU has no clip
 or whose skeleton cannot be solved holds the previous pose, and the page says
 which steps were held.
 """
@@ -22,7 +22,9 @@ from choreo.dataset.mocap.skeleton_store import load_skeleton
 from choreo.dataset.store import Dataset
 
 
-def clip_joints(ds: Dataset, clip: pd.Series, cache: dict | None = None) -> tuple[np.ndarray, tuple[str, ...], list[tuple[int, int]], float]:
+def clip_joints(
+    ds: Dataset, clip: pd.Series, cache: dict | None = None
+) -> tuple[np.ndarray, tuple[str, ...], list[tuple[int, int]], float]:
     """(n, J, 3) joint centres of a clip's frames [mm], the joint names, bones and frame rate, via the mocap library."""
     cache = {} if cache is None else cache
     c3d_id = str(clip["c3d_id"])
@@ -33,8 +35,10 @@ def clip_joints(ds: Dataset, clip: pd.Series, cache: dict | None = None) -> tupl
     return m.joint_centres_mm[a:b], m.joints, sk.bones(m), float(m.frame_rate_hz)
 
 
-def dance_segments(ds: Dataset, specs: Sequence[StepSpec], beat_times_s: np.ndarray, tables: dict[str, pd.DataFrame]) -> tuple[list[Segment], tuple[str, ...], list[tuple[int, int]]]:
-    """Each step's segment for :func:`dataset.mocap.assemble.assemble`.
+def dance_segments(
+    ds: Dataset, specs: Sequence[StepSpec], beat_times_s: np.ndarray, tables: dict[str, pd.DataFrame]
+) -> tuple[list[Segment], tuple[str, ...], list[tuple[int, int]]]:
+    """Each step's segment for :func:`choreo.dataset.mocap.assemble.assemble`.
 
     ``beat_times_s`` (budget + 1,) are the dance's beat times [s].
     """

@@ -1,14 +1,14 @@
 """One browser tab's edit of one dance: its undo history, the revision it was edited from, saves and conflicts.
 
-The steps being edited live in ``st.session_state`` as an :class:`~dataset.editing.History`;
-every change to the dataset goes through :mod:`dataset.annotation`. A save that
+The steps being edited live in ``st.session_state`` as an :class:`~choreo.dataset.editing.History`;
+every change to the dataset goes through :mod:`choreo.dataset.annotation`. A save that
 finds someone else's newer revision is refused by the dataset layer; the edit is
 kept here, with the other revision (:func:`record_conflict`), until the user merges, keeps theirs or keeps mine.
 
 Autosave writes each edit to the person's working copy of the dance
-(:class:`dataset.annotation.WorkingCopy`), not to the history; the burst of edits
+(:class:`choreo.dataset.annotation.WorkingCopy`), not to the history; the burst of edits
 becomes one revision when it ends: the person switches dance or page, presses
-Save or Submit, or rests for :func:`dataset.annotation.burst_idle_s` (checked at
+Save or Submit, or rests for :func:`choreo.dataset.annotation.burst_idle_s` (checked at
 the next rerun). Reopening the dance as the same person restores the copy.
 """
 
@@ -83,7 +83,8 @@ def load(ds, cid: str, revision: int, specs: Specs, who: str = "") -> Edit:
     e: Edit | None = st.session_state.get(key(cid))
     if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None and e.pending is None):
         # Nothing unsaved here: follow the dataset (another tab or annotator saved) and keep undo only when it is ours.
-        # An edit waiting for the editor's answer was made on the revision shown: it stays on it (a conflict if it moved).
+        # An edit waiting for the editor's answer was made on the revision shown: it stays on it (a conflict if it
+        # moved).
         e = Edit(cid, revision, History.start(specs) if e is None or e.history.present != specs else e.history)
         st.session_state[key(cid)] = e
     person = annotation.person_key(who)
@@ -109,24 +110,37 @@ def _restore(ds, e: Edit, wc: annotation.WorkingCopy, revision: int, specs: Spec
     e.base_revision = wc.base_revision
     when = datetime.fromtimestamp(wc.updated_at_s).strftime("%Y-%m-%d %H:%M")
     n = len(wc.edits)
-    e.last_message = (f"restored your {n} unsaved edit{'s' if n != 1 else ''} of {when} (working copy of revision {wc.base_revision}); "
-                      "they are saved as one revision when you pause, switch or press Save")
+    e.last_message = (
+        f"restored your {n} unsaved edit{'s' if n != 1 else ''} of {when} (working copy of revision "
+        f"{wc.base_revision}); "
+        "they are saved as one revision when you pause, switch or press Save"
+    )
     if wc.base_revision != revision:
         row, steps = current_revision(ds, e.choreography_id)
         theirs = editing.specs_from_steps(steps)
-        e.conflict = Conflict(f"revision {int(row['revision'])} was saved by {row['annotator']} after your unsaved edits of revision "
-                              f"{wc.base_revision}", int(row["revision"]), str(row["annotator"]), theirs)
+        e.conflict = Conflict(
+            f"revision {int(row['revision'])} was saved by {row['annotator']} after your unsaved edits of revision "
+            f"{wc.base_revision}",
+            int(row["revision"]),
+            str(row["annotator"]),
+            theirs,
+        )
 
 
 def end_burst(ds, cid: str) -> bool:
-    """End this tab's burst of autosaved edits of the dance: its working copy becomes one revision (False: nothing to do, or refused)."""
+    """End this tab's burst of autosaved edits of the dance: its working copy becomes one revision (False: nothing to
+    do, or refused)."""
     e: Edit | None = st.session_state.get(key(cid))
     if e is None or e.working is None:
         return False
     wc, ctx = e.working, e.working_ctx
     try:
-        rev = annotation.commit_working_copy(ds, replace(wc, specs=e.history.present) if e.history.present != wc.specs else wc,
-                                             None if ctx is None else ctx.grid_times_s, None if ctx is None else ctx.offset_beat)
+        rev = annotation.commit_working_copy(
+            ds,
+            replace(wc, specs=e.history.present) if e.history.present != wc.specs else wc,
+            None if ctx is None else ctx.grid_times_s,
+            None if ctx is None else ctx.offset_beat,
+        )
     except ConflictError as exc:
         record_conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
         return False
@@ -142,16 +156,26 @@ def end_burst(ds, cid: str) -> bool:
 
 def bursts() -> list[str]:
     """The dances this tab holds a burst of autosaved edits of (kept in working copies, not yet revisions)."""
-    return [e.choreography_id for k, e in st.session_state.items() if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None]
+    return [
+        e.choreography_id
+        for k, e in st.session_state.items()
+        if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None
+    ]
 
 
 def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
-    """End this tab's bursts: all of them (the person left the page), or those idle for burst_idle_s (checked at each rerun)."""
+    """End this tab's bursts: all of them (the person left the page), or those idle for burst_idle_s (checked at each
+    rerun)."""
     now = time.time() if now_s is None else now_s
     idle = annotation.burst_idle_s()
     ended = []
     for k, e in list(st.session_state.items()):
-        due = isinstance(e, Edit) and e.working is not None and e.conflict is None and (not idle_only or now - e.working.updated_at_s >= idle)
+        due = (
+            isinstance(e, Edit)
+            and e.working is not None
+            and e.conflict is None
+            and (not idle_only or now - e.working.updated_at_s >= idle)
+        )
         if str(k).startswith("edit:") and due and end_burst(ds, e.choreography_id):
             ended.append(e.choreography_id)
     return ended
@@ -159,8 +183,14 @@ def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
 
 def unsaved() -> list[str]:
     """The dances with edits in this tab that are neither in the dataset nor in a working copy."""
-    return [v.choreography_id for k, v in st.session_state.items() if str(k).startswith("edit:") and isinstance(v, Edit)
-            and v.history.dirty and (v.working is None or v.working.specs != v.history.present)]
+    return [
+        v.choreography_id
+        for k, v in st.session_state.items()
+        if str(k).startswith("edit:")
+        and isinstance(v, Edit)
+        and v.history.dirty
+        and (v.working is None or v.working.specs != v.history.present)
+    ]
 
 
 def _drop_working(ds, e: Edit) -> None:
@@ -205,8 +235,16 @@ def save(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
 
 def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
     try:
-        rev = annotation.save_draft(ds, e.choreography_id, e.base_revision, e.history.present, ctx.annotator, comment,
-                                    ctx.grid_times_s, ctx.offset_beat)
+        rev = annotation.save_draft(
+            ds,
+            e.choreography_id,
+            e.base_revision,
+            e.history.present,
+            ctx.annotator,
+            comment,
+            ctx.grid_times_s,
+            ctx.offset_beat,
+        )
     except ConflictError as exc:
         record_conflict(ds, e, exc)
         return False
@@ -243,13 +281,16 @@ def autosave_edit(ds, e: Edit, ctx: SaveContext, what: str, now_s: float | None 
         return False
     e.working, e.working_ctx = wc, ctx
     n = len(edits)
-    e.last_message = (f"kept: {what} ({n} edit{'s' if n != 1 else ''} since revision {e.base_revision}, "
-                      "saved as one revision when you pause, switch or press Save)")
+    e.last_message = (
+        f"kept: {what} ({n} edit{'s' if n != 1 else ''} since revision {e.base_revision}, "
+        "saved as one revision when you pause, switch or press Save)"
+    )
     return True
 
 
 def _held(e: Edit, ctx: SaveContext, action: str, arg, before: Specs) -> bool:
-    """Hold the edit and ask first: editing a dance that is not the editor's own draft, or padding a dance with waits."""
+    """Hold the edit and ask first: editing a dance that is not the editor's own draft, or padding a dance with
+    waits."""
     if ctx.ask is not None and not e.consent:
         e.pending = Pending(action, arg, ctx.ask, True)
         return True
@@ -257,14 +298,20 @@ def _held(e: Edit, ctx: SaveContext, action: str, arg, before: Specs) -> bool:
         total = sum(x.n_beats for x in before)
         if arg.beat > total:
             n = arg.beat - total
-            e.pending = Pending(action, arg, f"Beat {arg.beat} is past the end of the dance (beat {total}): placing {arg.cau} there "
-                                             f"adds {n} NIL wait{'s' if n != 1 else ''} before it.", False)
+            e.pending = Pending(
+                action,
+                arg,
+                f"Beat {arg.beat} is past the end of the dance (beat {total}): placing {arg.cau} there "
+                f"adds {n} NIL wait{'s' if n != 1 else ''} before it.",
+                False,
+            )
             return True
     return False
 
 
 def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
-    """The editor's answer to the held edit's question: apply it (and, for a dance question, the next edits too), or drop it."""
+    """The editor's answer to the held edit's question: apply it (and, for a dance question, the next edits too), or
+    drop it."""
     e: Edit = st.session_state[key(cid)]
     p, e.pending = e.pending, None
     if p is None:
@@ -283,7 +330,8 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
 
 
 def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
-    """Take a model's draft steps (``Place`` edits) into the dance as one edit, saved with the run named in ``comment``."""
+    """Take a model's draft steps (``Place`` edits) into the dance as one edit, saved with the run named in
+    ``comment``."""
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
     if ctx.ask is not None and not e.consent:
@@ -349,7 +397,8 @@ def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> 
 
 
 def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:
-    """End a conflict: 'merge' replays my unsaved edits onto their revision, 'mine' saves my steps over theirs, 'theirs' takes theirs."""
+    """End a conflict: 'merge' replays my unsaved edits onto their revision, 'mine' saves my steps over theirs, 'theirs'
+    takes theirs."""
     e: Edit = st.session_state[key(cid)]
     c = e.conflict
     if c is None:
@@ -365,7 +414,9 @@ def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:
     if how == "merge":
         ops = e.history.pending_ops()
         if ops is None:
-            e.errors.append("your edits since the last save went through undo, so they cannot be replayed; keep yours or theirs")
+            e.errors.append(
+                "your edits since the last save went through undo, so they cannot be replayed; keep yours or theirs"
+            )
             return
         r = rebase(c.their_specs, ops)
         e.history = _replay(c.their_specs, r.applied)

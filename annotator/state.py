@@ -1,4 +1,5 @@
-"""What the pages share: the open dataset, read through the dataset layer and cached per dataset revision, and who is working.
+"""What the pages share: the open dataset, read through the dataset layer and cached per dataset revision, and who is
+working.
 
 Reads are cached by (dataset path, revision): any save bumps the revision, so
 every page sees it at its next run, in this session or another browser's.
@@ -86,12 +87,21 @@ def person_box() -> tuple[str, bool]:
     # field cannot show empty while the app saves under the name); an existing one keeps its own state.
     name_default = {} if "annotator" in ss else {"value": ss["_who"]}
     auto_default = {} if "autosave" in ss else {"value": ss["_autosave"]}
-    name = st.sidebar.text_input("Your name", key="annotator", help="Recorded on every revision you save",
-                                 placeholder="e.g. Ana Ruiz", **name_default).strip()
-    auto = st.sidebar.toggle("Autosave every edit", key="autosave", **auto_default,
-                             help="Each edit is kept at once in your working copy of the dance, so closing the tab loses nothing; "
-                                  "the burst becomes one draft revision when you pause for a minute, switch dance or page, "
-                                  "or press Save or Submit")
+    name = st.sidebar.text_input(
+        "Your name",
+        key="annotator",
+        help="Recorded on every revision you save",
+        placeholder="e.g. Ana Ruiz",
+        **name_default,
+    ).strip()
+    auto = st.sidebar.toggle(
+        "Autosave every edit",
+        key="autosave",
+        **auto_default,
+        help="Each edit is kept at once in your working copy of the dance, so closing the tab loses nothing; "
+        "the burst becomes one draft revision when you pause for a minute, switch dance or page, "
+        "or press Save or Submit",
+    )
     ss["_who"], ss["_autosave"] = name, bool(auto)
     if name:
         qp["annotator"] = name
@@ -159,10 +169,14 @@ if (!window.__choreoGuard) {
 
 
 def unload_guard(unsaved: list[str]) -> None:
-    """Make the browser ask before a reload or close drops edits that are not saved (page changes inside the app keep them)."""
+    """Make the browser ask before a reload or close drops edits that are not saved (page changes inside the app keep
+    them)."""
     st.sidebar.html(UNLOAD_GUARD_JS, unsafe_allow_javascript=True)
     if unsaved:
-        st.sidebar.html(f'<div class="choreo-unsaved" style="font-size:0.8em;color:#b26b00">unsaved edits: {", ".join(unsaved)}</div>')
+        st.sidebar.html(
+            '<div class="choreo-unsaved" style="font-size:0.8em;color:#b26b00">unsaved edits: '
+            f"{', '.join(unsaved)}</div>"
+        )
 
 
 # -- grids and features, cached per revision -----------------------------------------------
@@ -190,7 +204,9 @@ def grid(track_id: str) -> TrackGrid | None:
     return _grid(str(ds.root), ds.manifest().revision, track_id)
 
 
-def implied_grid(start_s: float, end_s: float | None, n_beats: int, duration_s: float, beats_per_bar: int) -> BeatGrid | None:
+def implied_grid(
+    start_s: float, end_s: float | None, n_beats: int, duration_s: float, beats_per_bar: int
+) -> BeatGrid | None:
     """Evenly spaced beats at the tempo an annotation implies (start, end, beat budget), over the whole track.
 
     Shown, never stored, while a track has no beat grid, so a dance from the release
@@ -210,7 +226,8 @@ def implied_grid(start_s: float, end_s: float | None, n_beats: int, duration_s: 
 
 @st.cache_data(show_spinner="Reading the audio...", max_entries=8)
 def envelope(root: str, rel_path: str, sha256: str) -> np.ndarray:
-    """(n,) RMS envelope at 100 fps of a track's audio (cached by content; see :func:`dataset.music.audio.file_envelope`)."""
+    """(n,) RMS envelope at 100 fps of a track's audio (cached by content; see
+    :func:`choreo.dataset.music.audio.file_envelope`)."""
     from choreo.dataset.music.audio import file_envelope
 
     return file_envelope(Dataset.open(root).resolve(rel_path))
@@ -221,7 +238,7 @@ def player_audio(root: str, rel_path: str, sha256: str) -> tuple[bytes, str]:
     """(bytes, mime type) of a track's audio for the page's player (cached by content).
 
     ``st.audio`` reads and hashes its file on every run, so the app keeps the
-    compressed bytes of :func:`dataset.music.audio.browser_audio` once per file.
+    compressed bytes of :func:`choreo.dataset.music.audio.browser_audio` once per file.
     """
     from choreo.dataset.music.audio import browser_audio
 
@@ -229,7 +246,8 @@ def player_audio(root: str, rel_path: str, sha256: str) -> tuple[bytes, str]:
 
 
 def features_version() -> str:
-    """What the cached activations depend on: the features table's content, not the dataset revision (every save bumps that)."""
+    """What the cached activations depend on: the features table's content, not the dataset revision (every save bumps
+    that)."""
     entry = dataset().manifest().tables.get("features")
     return entry.sha256 if entry is not None else ""
 
@@ -272,14 +290,20 @@ def track_overview() -> pd.DataFrame:
         statuses = set(mine["status"].astype(str))
         # A track's status is its least advanced dance: 'approved' only when every dance is.
         status = "none" if mine.empty else min(statuses, key=STATUS_ORDER.index)
-        rows.append({
-            "track": r.track_id, "type": r.dance_type, "title": r.title,
-            "length_s": None if pd.isna(r.duration_s) else round(float(r.duration_s), 1),
-            "tempo_bpm": None if g is None else round(g.grid.tempo_bpm(), 1),
-            "grid": "none" if g is None else g.which,
-            "dances": len(mine), "status": status,
-            "annotators": ", ".join(sorted(set(mine["annotator"].astype(str)))),
-            "audio": "present" if isinstance(r.sha256, str) else "absent",
-            "errors": errors.get(r.track_id, 0), "warnings": warnings.get(r.track_id, 0),
-        })
+        rows.append(
+            {
+                "track": r.track_id,
+                "type": r.dance_type,
+                "title": r.title,
+                "length_s": None if pd.isna(r.duration_s) else round(float(r.duration_s), 1),
+                "tempo_bpm": None if g is None else round(g.grid.tempo_bpm(), 1),
+                "grid": "none" if g is None else g.which,
+                "dances": len(mine),
+                "status": status,
+                "annotators": ", ".join(sorted(set(mine["annotator"].astype(str)))),
+                "audio": "present" if isinstance(r.sha256, str) else "absent",
+                "errors": errors.get(r.track_id, 0),
+                "warnings": warnings.get(r.track_id, 0),
+            }
+        )
     return pd.DataFrame(rows)

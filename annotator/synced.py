@@ -27,7 +27,8 @@ function show(t) {
   if (k < 0) i = 0;
   if (i !== shown) {
     shown = i;
-    Plotly.animate(div, [String(names[i])], {mode: 'immediate', frame: {duration: 0, redraw: true}, transition: {duration: 0}});
+    Plotly.animate(div, [String(names[i])],
+                   {mode: 'immediate', frame: {duration: 0, redraw: true}, transition: {duration: 0}});
     document.getElementById('clock').textContent = (t - start).toFixed(2) + ' s into the dance';
   }
 }

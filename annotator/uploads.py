@@ -56,8 +56,16 @@ class DuplicateUpload(DatasetError):
 
 
 # How each accepted audio format begins; anything else is refused before decoding is tried.
-AUDIO_MAGIC = ((b"ID3", "MP3"), (b"\xff\xfb", "MP3"), (b"\xff\xf3", "MP3"), (b"\xff\xf2", "MP3"), (b"\xff\xe3", "MP3"),
-               (b"RIFF", "WAV"), (b"fLaC", "FLAC"), (b"OggS", "OGG"))
+AUDIO_MAGIC = (
+    (b"ID3", "MP3"),
+    (b"\xff\xfb", "MP3"),
+    (b"\xff\xf3", "MP3"),
+    (b"\xff\xf2", "MP3"),
+    (b"\xff\xe3", "MP3"),
+    (b"RIFF", "WAV"),
+    (b"fLaC", "FLAC"),
+    (b"OggS", "OGG"),
+)
 
 
 def next_track_id(tracks: pd.DataFrame, dance_type: str) -> str:
@@ -93,7 +101,10 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
     tracks = ds.read("tracks")
     existing = _same_content(tracks, "track_id", digest)
     if existing is not None:
-        raise DuplicateUpload(f"{name!r}: the same audio (SHA-256 {digest[:12]}...) is already track {existing}; nothing was added", existing)
+        raise DuplicateUpload(
+            f"{name!r}: the same audio (SHA-256 {digest[:12]}...) is already track {existing}; nothing was added",
+            existing,
+        )
     why = _not_audio(name, data)
     if why:
         raise DatasetError(why)
@@ -106,7 +117,9 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
         except MediaError:
             # libsndfile's reason names the temporary file and, for a damaged MP3, claims it does not exist.
             fmt = next(f for magic, f in AUDIO_MAGIC if data.startswith(magic))
-            raise DatasetError(f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)") from None
+            raise DatasetError(
+                f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)"
+            ) from None
         return add_track(ds, p, dance_type, title=title or Path(stem).stem, track_id=next_track_id(tracks, dance_type))
 
 
@@ -119,7 +132,9 @@ def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = Non
     digest = hashlib.sha256(data).hexdigest()
     existing = _same_content(ds.read("c3d_files"), "c3d_id", digest)
     if existing is not None:
-        raise DuplicateUpload(f"{name!r}: the same C3D file (SHA-256 {digest[:12]}...) is already {existing}; nothing was added", existing)
+        raise DuplicateUpload(
+            f"{name!r}: the same C3D file (SHA-256 {digest[:12]}...) is already {existing}; nothing was added", existing
+        )
     key = c3d_id or safe_stem(name)
     with tempfile.TemporaryDirectory(prefix="choreo-upload-") as tmp:
         p = Path(tmp) / f"upload{suffix}"

@@ -1,4 +1,5 @@
-"""The Annotate page's views: render widgets and call the dataset layer (through :mod:`annotator.session` for edits)."""
+"""The Annotate page's views: render widgets and call the dataset layer (through :mod:`choreo.annotator.session` for
+edits)."""
 
 from __future__ import annotations
 
@@ -28,11 +29,18 @@ def _steps_frame(specs, beat_times, warnings) -> pd.DataFrame:
     for w in warnings:
         if w.position is not None:
             by_pos.setdefault(w.position, []).append(w.code)
-    return pd.DataFrame({
-        "step": range(len(specs)), "cau": [s.cau for s in specs], "start_beat": starts, "n_beats": [s.n_beats for s in specs],
-        "start_s": [round(float(beat_times[b]), 2) for b in starts] if beat_times is not None else [None] * len(specs),
-        "warnings": [", ".join(by_pos.get(i, [])) for i in range(len(specs))],
-    })
+    return pd.DataFrame(
+        {
+            "step": range(len(specs)),
+            "cau": [s.cau for s in specs],
+            "start_beat": starts,
+            "n_beats": [s.n_beats for s in specs],
+            "start_s": [round(float(beat_times[b]), 2) for b in starts]
+            if beat_times is not None
+            else [None] * len(specs),
+            "warnings": [", ".join(by_pos.get(i, [])) for i in range(len(specs))],
+        }
+    )
 
 
 @st.cache_resource(show_spinner=False, max_entries=8)
@@ -52,16 +60,30 @@ def palette(t: dict, dance_type: str) -> pd.DataFrame:
         usable = cl[cl["c3d_id"].isin(stored)]
         clip_beats = sorted({int(b) for b in usable["n_beats"].dropna()})
         beats = int(r.n_beats) if pd.notna(r.n_beats) else (clip_beats[0] if clip_beats else 1)
-        rows.append({"cau": str(r.cau), "kind": str(r.kind), "beats": beats, "clips": len(usable), "clip_beats": "/".join(map(str, clip_beats))})
+        rows.append(
+            {
+                "cau": str(r.cau),
+                "kind": str(r.kind),
+                "beats": beats,
+                "clips": len(usable),
+                "clip_beats": "/".join(map(str, clip_beats)),
+            }
+        )
     df = pd.DataFrame(rows)
     if df.empty:
         return df
 
     def order(c: str) -> tuple:
         parts = c.split("-")
-        return (0, int(parts[1]), int(parts[2])) if len(parts) == 3 and parts[1].isdigit() and parts[2].isdigit() else (1, 0, 0)
+        return (
+            (0, int(parts[1]), int(parts[2]))
+            if len(parts) == 3 and parts[1].isdigit() and parts[2].isdigit()
+            else (1, 0, 0)
+        )
 
-    return df.iloc[sorted(range(len(df)), key=lambda i: (order(df.iloc[i]["cau"]), df.iloc[i]["cau"]))].reset_index(drop=True)
+    return df.iloc[sorted(range(len(df)), key=lambda i: (order(df.iloc[i]["cau"]), df.iloc[i]["cau"]))].reset_index(
+        drop=True
+    )
 
 
 BEATS_TRACE = "dance beats"  # the clickable beat marks on the steps row
@@ -102,16 +124,34 @@ def _grid_key(grid) -> str:
 
     if grid is None:
         return ""
-    return hashlib.sha1(np.ascontiguousarray(grid.times_s, dtype=float).tobytes() + np.ascontiguousarray(grid.beat_in_bar).tobytes()).hexdigest()
+    return hashlib.sha1(
+        np.ascontiguousarray(grid.times_s, dtype=float).tobytes() + np.ascontiguousarray(grid.beat_in_bar).tobytes()
+    ).hexdigest()
 
 
 @st.cache_resource(show_spinner=False, max_entries=16)
-def _static_figure(title: str, duration_s: float, env_key: str, _env, act_key: str, _act, grid_key: str, _grid, offset: int,
-                   start_beat: int | None, show_steps: bool, axis: str, height: int, uirevision: str) -> dict:
+def _static_figure(
+    title: str,
+    duration_s: float,
+    env_key: str,
+    _env,
+    act_key: str,
+    _act,
+    grid_key: str,
+    _grid,
+    offset: int,
+    start_beat: int | None,
+    show_steps: bool,
+    axis: str,
+    height: int,
+    uirevision: str,
+) -> dict:
     """Everything in the figure but the steps, the draft and the cursor, as plotly JSON (cached: the same dict each
     rerun, never to be changed; ``_env``, ``_act``, ``_grid`` are named by their keys)."""
     grid = _grid
-    placeholder = pd.DataFrame({"cau": ["NIL"], "n_beats": [1], "start_beat": [0]})  # its trace's style; the steps come per rerun
+    placeholder = pd.DataFrame(
+        {"cau": ["NIL"], "n_beats": [1], "start_beat": [0]}
+    )  # its trace's style; the steps come per rerun
     fig = track_figure(title, duration_s, _env, _act, grid, placeholder if show_steps else None, offset)
     fig.update_layout(uirevision=uirevision, height=height)
     thin_lines(fig)
@@ -124,15 +164,31 @@ def _static_figure(title: str, duration_s: float, env_key: str, _env, act_key: s
     dance_beats = beats - first
     bars = np.cumsum(grid.beat_in_bar == 1)[beats]
     if show_steps:
-        fig.add_trace(go.Scatter(
-            # A lane of their own above the steps, so a click on a step picks the step, not the beat under it.
-            x=t[beats].astype(np.float32), y=["beats"] * len(beats), mode="markers", name=BEATS_TRACE, showlegend=False,
-            marker=dict(symbol="line-ns-open", size=16, color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"), line=dict(width=2)),
-            customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1).astype(np.int32),
-            hovertemplate=("grid beat %{customdata[0]}" if start_beat is not None else "dance beat %{customdata[0]}")
-            + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
-            unselected=dict(marker=dict(opacity=1)), selected=dict(marker=dict(color="#2ca02c")),
-        ), row=n_rows, col=1)
+        fig.add_trace(
+            go.Scatter(
+                # A lane of their own above the steps, so a click on a step picks the step, not the beat under it.
+                x=t[beats].astype(np.float32),
+                y=["beats"] * len(beats),
+                mode="markers",
+                name=BEATS_TRACE,
+                showlegend=False,
+                marker=dict(
+                    symbol="line-ns-open",
+                    size=16,
+                    color=np.where(grid.beat_in_bar[beats] == 1, "#d62728", "rgba(0,0,0,0.45)"),
+                    line=dict(width=2),
+                ),
+                customdata=np.stack([dance_beats, bars, grid.beat_in_bar[beats]], axis=1).astype(np.int32),
+                hovertemplate=(
+                    "grid beat %{customdata[0]}" if start_beat is not None else "dance beat %{customdata[0]}"
+                )
+                + " (bar %{customdata[1]}, beat %{customdata[2]})<br>%{x:.3f} s<extra></extra>",
+                unselected=dict(marker=dict(opacity=1)),
+                selected=dict(marker=dict(color="#2ca02c")),
+            ),
+            row=n_rows,
+            col=1,
+        )
         fig.update_yaxes(categoryorder="array", categoryarray=["steps", "beats"], row=n_rows, col=1)
         for tr_ in fig.data:
             if tr_.name == STEPS_TRACE:
@@ -159,17 +215,31 @@ def _static_figure(title: str, duration_s: float, env_key: str, _env, act_key: s
 MUSIC_META, STEPS_META = "choreo-music", "choreo-steps"  # layout.meta: the page's scripts find the two charts by it
 # A button plotly draws but nobody sees (transparent, in the corner's margin): the zoom script below sets its
 # arguments and clicks it, which is how a page script without plotly's module can set a chart's x range.
-ZOOM_BUTTON = {"type": "buttons", "showactive": False, "x": 0.0, "y": 0.0, "xanchor": "right", "yanchor": "top", "pad": {"t": 0, "r": 0, "b": 0, "l": 0},
-               "bgcolor": "rgba(0,0,0,0)", "bordercolor": "rgba(0,0,0,0)", "borderwidth": 0, "font": {"size": 1, "color": "rgba(0,0,0,0)"},
-               "buttons": [{"label": " ", "method": "relayout", "args": [{}]}]}
-ZOOM_JS = """
+ZOOM_BUTTON = {
+    "type": "buttons",
+    "showactive": False,
+    "x": 0.0,
+    "y": 0.0,
+    "xanchor": "right",
+    "yanchor": "top",
+    "pad": {"t": 0, "r": 0, "b": 0, "l": 0},
+    "bgcolor": "rgba(0,0,0,0)",
+    "bordercolor": "rgba(0,0,0,0)",
+    "borderwidth": 0,
+    "font": {"size": 1, "color": "rgba(0,0,0,0)"},
+    "buttons": [{"label": " ", "method": "relayout", "args": [{}]}],
+}
+ZOOM_JS = (
+    """
 <script>
 // Installed once per tab: the music chart and the steps chart under it show the same time span. A zoom or
 // scroll on either is copied to the other; a steps chart drawn anew after an edit takes the music chart's span.
 if (!window.__choreoZoom) {
   window.__choreoZoom = true;
-  const charts = (meta) => [...document.querySelectorAll('.js-plotly-plot')].filter(g => g.layout && g.layout.meta === meta && g.isConnected);
-  const span = (g) => g._fullLayout && g._fullLayout.xaxis && g._fullLayout.xaxis.range ? g._fullLayout.xaxis.range.map(Number) : null;
+  const charts = (meta) => [...document.querySelectorAll('.js-plotly-plot')]
+    .filter(g => g.layout && g.layout.meta === meta && g.isConnected);
+  const span = (g) => g._fullLayout && g._fullLayout.xaxis && g._fullLayout.xaxis.range
+    ? g._fullLayout.xaxis.range.map(Number) : null;
   const same = (a, b) => a && b && Math.abs(a[0] - b[0]) < 1e-6 && Math.abs(a[1] - b[1]) < 1e-6;
   const setSpan = (g, r) => {
     const menu = g._fullLayout.updatemenus && g._fullLayout.updatemenus[0];
@@ -179,11 +249,19 @@ if (!window.__choreoZoom) {
     el.dispatchEvent(new MouseEvent('click', {bubbles: true}));
   };
   const pair = () => {
-    const m = charts('""" + MUSIC_META + """').pop(), s = charts('""" + STEPS_META + """').pop();
+    const m = charts('"""
+    + MUSIC_META
+    + """').pop(), s = charts('"""
+    + STEPS_META
+    + """').pop();
     for (const g of [m, s]) {
       if (!g || g.__choreoZoomOn) continue;
       g.__choreoZoomOn = true;
-      g.on('plotly_relayout', () => { const [a, b] = [g, g === m ? charts('""" + STEPS_META + """').pop() : charts('""" + MUSIC_META + """').pop()]; if (b) setSpan(b, span(a)); });
+      g.on('plotly_relayout', () => { const [a, b] = [g, g === m ? charts('"""
+    + STEPS_META
+    + """').pop() : charts('"""
+    + MUSIC_META
+    + """').pop()]; if (b) setSpan(b, span(a)); });
       if (g === s && m) setSpan(s, span(m));
     }
   };
@@ -191,6 +269,7 @@ if (!window.__choreoZoom) {
 }
 </script>
 """
+)
 
 
 def split_figure(spec: dict, height: int) -> tuple[dict, dict | None]:
@@ -220,19 +299,44 @@ def split_figure(spec: dict, height: int) -> tuple[dict, dict | None]:
     music = {k: v for k, v in layout.items() if not (k.startswith(("xaxis", "yaxis")) and k[5:] == str(n))}
     for k in list(music):
         if k.startswith("xaxis"):
-            music[k] = {**{a: b for a, b in music[k].items() if a != "matches"}, **({"matches": "x"} if k != "xaxis" else {})}
+            music[k] = {
+                **{a: b for a, b in music[k].items() if a != "matches"},
+                **({"matches": "x"} if k != "xaxis" else {}),
+            }
         elif k.startswith("yaxis"):
             music[k] = {**music[k], "domain": [music_y(music[k]["domain"][0]), music_y(music[k]["domain"][1])]}
     titles = layout.get("annotations", [])
     music["annotations"] = [{**a, "y": music_y(a["y"])} for a in titles[:-1]]
-    music.update(meta=MUSIC_META, updatemenus=[ZOOM_BUTTON], height=int(height - steps_px - 20 - 40), margin={**layout.get("margin", {}), "b": 10},
-                 legend={"orientation": "h", "y": 1.06, "yanchor": "bottom", "x": 1.0, "xanchor": "right"})
-    steps_layout = {k: v for k, v in layout.items() if not k.startswith(("xaxis", "yaxis")) and k not in ("annotations", "title", "legend")}
+    music.update(
+        meta=MUSIC_META,
+        updatemenus=[ZOOM_BUTTON],
+        height=int(height - steps_px - 20 - 40),
+        margin={**layout.get("margin", {}), "b": 10},
+        legend={"orientation": "h", "y": 1.06, "yanchor": "bottom", "x": 1.0, "xanchor": "right"},
+    )
+    steps_layout = {
+        k: v
+        for k, v in layout.items()
+        if not k.startswith(("xaxis", "yaxis")) and k not in ("annotations", "title", "legend")
+    }
     steps_layout.update(
-        xaxis={**{a: b for a, b in layout[f"xaxis{n}"].items() if a not in ("matches", "anchor", "domain")}, "anchor": "y", "domain": [0.0, 1.0]},
-        yaxis={**{a: b for a, b in layout[ys[-1]].items() if a not in ("anchor", "domain")}, "anchor": "x", "domain": [0.0, 1.0]},
-        annotations=[{**titles[-1], "y": 1.0}] if titles else [], meta=STEPS_META, updatemenus=[ZOOM_BUTTON], showlegend=False, height=steps_px + 20 + 40,
-        margin={**layout.get("margin", {}), "t": 20})
+        xaxis={
+            **{a: b for a, b in layout[f"xaxis{n}"].items() if a not in ("matches", "anchor", "domain")},
+            "anchor": "y",
+            "domain": [0.0, 1.0],
+        },
+        yaxis={
+            **{a: b for a, b in layout[ys[-1]].items() if a not in ("anchor", "domain")},
+            "anchor": "x",
+            "domain": [0.0, 1.0],
+        },
+        annotations=[{**titles[-1], "y": 1.0}] if titles else [],
+        meta=STEPS_META,
+        updatemenus=[ZOOM_BUTTON],
+        showlegend=False,
+        height=steps_px + 20 + 40,
+        margin={**layout.get("margin", {}), "t": 20},
+    )
     music_data, steps_data = [], []
     for d in spec["data"]:
         if d.get("yaxis") == y_n:
@@ -243,15 +347,57 @@ def split_figure(spec: dict, height: int) -> tuple[dict, dict | None]:
 
 
 @st.cache_resource(show_spinner=False, max_entries=16)
-def _static_parts(title: str, duration_s: float, env_key: str, _env, act_key: str, _act, grid_key: str, _grid, offset: int,
-                  start_beat: int | None, show_steps: bool, axis: str, height: int, uirevision: str) -> tuple[dict, dict | None]:
+def _static_parts(
+    title: str,
+    duration_s: float,
+    env_key: str,
+    _env,
+    act_key: str,
+    _act,
+    grid_key: str,
+    _grid,
+    offset: int,
+    start_beat: int | None,
+    show_steps: bool,
+    axis: str,
+    height: int,
+    uirevision: str,
+) -> tuple[dict, dict | None]:
     """:func:`split_figure` of :func:`_static_figure` (cached: the same dicts each rerun, never to be changed)."""
-    return split_figure(_static_figure(title, duration_s, env_key, _env, act_key, _act, grid_key, _grid, offset, start_beat,
-                                       show_steps, axis, height, uirevision), height)
+    return split_figure(
+        _static_figure(
+            title,
+            duration_s,
+            env_key,
+            _env,
+            act_key,
+            _act,
+            grid_key,
+            _grid,
+            offset,
+            start_beat,
+            show_steps,
+            axis,
+            height,
+            uirevision,
+        ),
+        height,
+    )
 
 
-def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height: int | None = None, axis: str = "seconds",
-           cursor_beat: int | None = None, start_beat: int | None = None, draft: list | None = None) -> PlainFigure:
+def figure(
+    tr: pd.Series,
+    row: pd.Series,
+    specs,
+    grid,
+    place,
+    duration_s,
+    height: int | None = None,
+    axis: str = "seconds",
+    cursor_beat: int | None = None,
+    start_beat: int | None = None,
+    draft: list | None = None,
+) -> PlainFigure:
     """The track figure with the steps, plus a mark on every grid beat from the dance's start that a click can pick.
 
     ``start_beat``: for a dance not created yet, the grid beat it would start on (marks
@@ -275,44 +421,105 @@ def figure(tr: pd.Series, row: pd.Series, specs, grid, place, duration_s, height
     offset = place.offset_beat if place else 0
     show_steps = grid is not None and (len(specs) > 0 or start_beat is not None)
     title = f"{tr['track_id']}: {row['name'] if row is not None else 'new dance'}"
-    music, base = _static_parts(title, float(duration_s or float(grid.times_s[-1] if grid is not None else 1.0)), env_key, env, act_key, act,
-                          _grid_key(grid), grid, int(offset), None if start_beat is None else int(start_beat), bool(show_steps), axis,
-                          int(height or 640), str(row["choreography_id"]) if row is not None else "new")
+    music, base = _static_parts(
+        title,
+        float(duration_s or float(grid.times_s[-1] if grid is not None else 1.0)),
+        env_key,
+        env,
+        act_key,
+        act,
+        _grid_key(grid),
+        grid,
+        int(offset),
+        None if start_beat is None else int(start_beat),
+        bool(show_steps),
+        axis,
+        int(height or 640),
+        str(row["choreography_id"]) if row is not None else "new",
+    )
     if base is None:  # no steps row: one chart, the cursor on it
         music, base = None, music
     data, layout = list(base["data"]), dict(base["layout"])
     names = [d.get("name") for d in data]
     if show_steps:
         k = names.index(STEPS_TRACE)
-        steps = pd.DataFrame({"cau": [s.cau for s in specs], "n_beats": [s.n_beats for s in specs],
-                              "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else np.zeros(0, int)})
+        steps = pd.DataFrame(
+            {
+                "cau": [s.cau for s in specs],
+                "n_beats": [s.n_beats for s in specs],
+                "start_beat": editing.step_start_beats([s.n_beats for s in specs]) if specs else np.zeros(0, int),
+            }
+        )
         placed = step_times(grid, offset, steps)
-        data[k] = {**data[k], "base": placed["start_s"].to_numpy(float), "x": (placed["end_s"] - placed["start_s"]).to_numpy(float),
-                   "y": ["steps"] * len(placed), "text": list(placed["cau"]),
-                   "marker": {**data[k].get("marker", {}), "color": ["#c7c7c7" if c == "NIL" else "#9edae5" if i % 2 else "#17becf"
-                                                                    for i, c in enumerate(placed["cau"])]},
-                   "customdata": np.stack([placed["start_beat"].to_numpy(int), placed["n_beats"].to_numpy(int)], axis=1)}
+        data[k] = {
+            **data[k],
+            "base": placed["start_s"].to_numpy(float),
+            "x": (placed["end_s"] - placed["start_s"]).to_numpy(float),
+            "y": ["steps"] * len(placed),
+            "text": list(placed["cau"]),
+            "marker": {
+                **data[k].get("marker", {}),
+                "color": [
+                    "#c7c7c7" if c == "NIL" else "#9edae5" if i % 2 else "#17becf" for i, c in enumerate(placed["cau"])
+                ],
+            },
+            "customdata": np.stack([placed["start_beat"].to_numpy(int), placed["n_beats"].to_numpy(int)], axis=1),
+        }
         xaxis, yaxis = data[k].get("xaxis", "x"), data[k].get("yaxis", "y")
         if draft:  # a model's draft, in a lane of its own under the steps, until it is accepted
-            x0 = [float(x) for x in grid_beat_times(grid.times_s, np.array([offset + b for _, b, _ in draft], dtype=np.int64))]
-            x1 = [float(x) for x in grid_beat_times(grid.times_s, np.array([offset + b + n for _, b, n in draft], dtype=np.int64))]
-            data.append({"type": "bar", "base": x0, "x": list(np.subtract(x1, x0)), "y": ["draft"] * len(draft), "orientation": "h",
-                         "name": DRAFT_TRACE, "text": [c for c, _, _ in draft], "textposition": "inside", "insidetextanchor": "middle",
-                         "marker": {"color": "rgba(255,127,14,0.25)", "line": {"width": 1, "color": "#ff7f0e"}, "pattern": {"shape": "/"}},
-                         "hovertemplate": "draft %{text}<extra></extra>", "xaxis": xaxis, "yaxis": yaxis})
+            x0 = [
+                float(x)
+                for x in grid_beat_times(grid.times_s, np.array([offset + b for _, b, _ in draft], dtype=np.int64))
+            ]
+            x1 = [
+                float(x)
+                for x in grid_beat_times(grid.times_s, np.array([offset + b + n for _, b, n in draft], dtype=np.int64))
+            ]
+            data.append(
+                {
+                    "type": "bar",
+                    "base": x0,
+                    "x": list(np.subtract(x1, x0)),
+                    "y": ["draft"] * len(draft),
+                    "orientation": "h",
+                    "name": DRAFT_TRACE,
+                    "text": [c for c, _, _ in draft],
+                    "textposition": "inside",
+                    "insidetextanchor": "middle",
+                    "marker": {
+                        "color": "rgba(255,127,14,0.25)",
+                        "line": {"width": 1, "color": "#ff7f0e"},
+                        "pattern": {"shape": "/"},
+                    },
+                    "hovertemplate": "draft %{text}<extra></extra>",
+                    "xaxis": xaxis,
+                    "yaxis": yaxis,
+                }
+            )
             ykey = "yaxis" + yaxis[1:]
             layout[ykey] = {**layout.get(ykey, {}), "categoryarray": ["draft", "steps", "beats"]}
     mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
     if mark is not None and grid is not None:
         x = float(grid_beat_times(grid.times_s, np.array([mark]))[0])
         # One line over the steps chart (under the music chart, on its time axis): the beat cursor.
-        layout["shapes"] = list(layout.get("shapes", ())) + [{"type": "line", "xref": "x", "yref": "paper", "x0": x, "x1": x, "y0": 0, "y1": 1,
-                                                              "line": {"color": "#2ca02c", "width": 2, "dash": "dot"}}]
+        layout["shapes"] = list(layout.get("shapes", ())) + [
+            {
+                "type": "line",
+                "xref": "x",
+                "yref": "paper",
+                "x0": x,
+                "x1": x,
+                "y0": 0,
+                "y1": 1,
+                "line": {"color": "#2ca02c", "width": 2, "dash": "dot"},
+            }
+        ]
     return PlainFigure({"data": data, "layout": layout}, PlainFigure(music) if music is not None else None)
 
 
 def show_figure(fig: PlainFigure, key: str, **kwargs) -> None:
-    """The figure's two charts (see :func:`split_figure`), music above steps; ``kwargs`` (selection) go to the steps chart."""
+    """The figure's two charts (see :func:`split_figure`), music above steps; ``kwargs`` (selection) go to the steps
+    chart."""
     config = {"scrollZoom": True, "displaylogo": False}
     if fig.music is not None:
         st.plotly_chart(fig.music, width="stretch", key=f"{key}_music", config=config)
@@ -356,13 +563,16 @@ def thin_lines(fig, max_points: int = 3000, max_columns: int = 1500) -> None:
 
 
 def figure_pick(event, names: list[str]) -> tuple[list[int], list[int], tuple[float, float] | None]:
-    """(dance beats clicked, steps clicked, the box's time range [s] or None) from a plotly selection event; ``names``: the traces'."""
+    """(dance beats clicked, steps clicked, the box's time range [s] or None) from a plotly selection event; ``names``:
+    the traces'."""
     sel = event.get("selection") if isinstance(event, dict) else getattr(event, "selection", None)
     if not sel:
         return [], [], False
     beats, steps = [], []
     for p in sel.get("points", []):
-        name = names[p["curve_number"]] if p.get("curve_number") is not None and p["curve_number"] < len(names) else None
+        name = (
+            names[p["curve_number"]] if p.get("curve_number") is not None and p["curve_number"] < len(names) else None
+        )
         cd = p.get("customdata")
         if isinstance(cd, dict):  # a numpy array arrives as a typed array: {"0": ..., "1": ...}
             cd = [cd[k] for k in sorted(cd, key=int)]
@@ -443,38 +653,74 @@ def fit_3d(fig):
         return fig
     top = max(spans)
     ratio = dict(x=spans[0] / top, y=spans[1] / top, z=spans[2] / top)
-    fig.update_layout(scene=dict(aspectmode="manual", aspectratio=ratio,
-                                 camera=dict(eye=dict(x=1.2, y=1.2, z=0.3), center=dict(x=0, y=0, z=0), up=dict(x=0, y=0, z=1))))
+    fig.update_layout(
+        scene=dict(
+            aspectmode="manual",
+            aspectratio=ratio,
+            camera=dict(eye=dict(x=1.2, y=1.2, z=0.3), center=dict(x=0, y=0, z=0), up=dict(x=0, y=0, z=1)),
+        )
+    )
     return fig
 
 
 def clip_figure(ds, t: dict, cau: str):
-    from choreo.dataset.mocap.plot import animation_figure
     from choreo.annotator.preview import clip_joints
     from choreo.dataset.mocap.clips import clip_for
+    from choreo.dataset.mocap.plot import animation_figure
 
     clip = clip_for(t["clips"], t["c3d_files"], cau)
     if clip is None:
         return None, "no clip with a stored C3D file"
     pts, joints, bones, fps = clip_joints(ds, clip)
-    fig = animation_figure(pts, joints, fps, bones=bones, first_frame=float(clip["start_frame"]), max_frames=60, title=f"{cau}: {clip['clip_id']}")
+    fig = animation_figure(
+        pts,
+        joints,
+        fps,
+        bones=bones,
+        first_frame=float(clip["start_frame"]),
+        max_frames=60,
+        title=f"{cau}: {clip['clip_id']}",
+    )
     fig.update_layout(height=380, margin=dict(l=0, r=0, t=40, b=0))
     fit_3d(fig)
-    return fig, f"clip {clip['clip_id']}: frames {clip['start_frame']:g}-{clip['end_frame']:g} of {clip['c3d_id']}, {'' if pd.isna(clip['n_beats']) else int(clip['n_beats'])} beats"
+    return (
+        fig,
+        f"clip {clip['clip_id']}: frames {clip['start_frame']:g}-{clip['end_frame']:g} of {clip['c3d_id']}, "
+        f"{'' if pd.isna(clip['n_beats']) else int(clip['n_beats'])} beats",
+    )
 
 
 def dance_caption(row, e: session.Edit, place, grid, grid_note: str) -> str:
     specs = e.history.present
     rev = int(row["revision"])
-    return (f"{row['choreography_id']} - revision {rev} by {row['annotator']} ({row['status']})"
-            + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
-            + f" - {len(specs)} steps, {budget_of(specs)} beats"
-            + (f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})" if place else "")
-            + (f" - {grid_note}" if grid_note else ""))
+    return (
+        f"{row['choreography_id']} - revision {rev} by {row['annotator']} ({row['status']})"
+        + (f", editing from revision {e.base_revision}" if e.base_revision != rev else "")
+        + f" - {len(specs)} steps, {budget_of(specs)} beats"
+        + (
+            f" - dance beat 0 = grid beat {place.offset_beat} at {grid.times_s[place.offset_beat]:.2f} s ({place.how})"
+            if place
+            else ""
+        )
+        + (f" - {grid_note}" if grid_note else "")
+    )
 
 
 @st.fragment
-def edit_fragment(ds, t, tr, row, cid: str, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool, grid_note: str) -> None:
+def edit_fragment(
+    ds,
+    t,
+    tr,
+    row,
+    cid: str,
+    ctx: session.SaveContext,
+    grid,
+    place,
+    beat_times,
+    duration_s,
+    autosave: bool,
+    grid_note: str,
+) -> None:
     """The Edit view as a fragment: a click on its buttons or figure reruns only this part.
 
     The page above it (track, dance, caption of the revision, conflict box, sidebar)
@@ -493,22 +739,42 @@ def edit_fragment(ds, t, tr, row, cid: str, ctx: session.SaveContext, grid, plac
     edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave)
 
 
-def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool) -> None:
+def edit_view(
+    ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool
+) -> None:
     cid = e.choreography_id
     specs = e.history.present
     lib = editing.Library.from_tables(t["caus"], t["clips"], t["c3d_files"])
-    warnings = editing.check_sequence(specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s)
+    warnings = editing.check_sequence(
+        specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s
+    )
     axis = st.session_state.get("x_axis", "seconds")
     draft = st.session_state.get(f"model_draft:{cid}")
-    fig = figure(tr, row, specs, grid, place, duration_s, axis=axis, cursor_beat=st.session_state.get("at_beat"),
-                 draft=draft["steps"] if draft else None)
+    fig = figure(
+        tr,
+        row,
+        specs,
+        grid,
+        place,
+        duration_s,
+        axis=axis,
+        cursor_beat=st.session_state.get("at_beat"),
+        draft=draft["steps"] if draft else None,
+    )
     st.session_state["_figure_traces"] = fig.names
-    show_figure(fig, "track_figure", on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times), selection_mode=("points", "box"))
+    show_figure(
+        fig,
+        "track_figure",
+        on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times),
+        selection_mode=("points", "box"),
+    )
     f1, f2 = st.columns([2, 3])
     f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed")
-    f2.caption("Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
-               "select it; drag a box over steps to select a run; scroll to zoom."
-               + (f" Last: {st.session_state['_figure_note']}." if st.session_state.get("_figure_note") else ""))
+    f2.caption(
+        "Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
+        "select it; drag a box over steps to select a run; scroll to zoom."
+        + (f" Last: {st.session_state['_figure_note']}." if st.session_state.get("_figure_note") else "")
+    )
 
     left, right = st.columns([2, 3])
     with left:
@@ -521,7 +787,11 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             st.info("No CAU of this dance type matches.")
             cau, n = None, 1
         else:
-            info = {r.cau: f"{r.cau} - {r.beats} beats" + (f" - {r.clips} clip" + ("s" if r.clips != 1 else "") if r.kind == "motion" else f" - {r.kind}") for r in pal.itertuples()}
+            info = {
+                r.cau: f"{r.cau} - {r.beats} beats"
+                + (f" - {r.clips} clip" + ("s" if r.clips != 1 else "") if r.kind == "motion" else f" - {r.kind}")
+                for r in pal.itertuples()
+            }
             cau = st.selectbox("CAU", list(pal["cau"]), key="palette_cau", format_func=lambda c: info.get(c, c))
             nominal = int(pal.set_index("cau").loc[cau, "beats"])
             if st.session_state.get("_beats_for") != cau:
@@ -530,13 +800,20 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
             n = st.number_input("Beats", 1, 64, key="step_beats", disabled=cau == "NIL")
             if cau == "NIL":
                 n = 1
-            st.toggle("Click places it", key="click_places", help="A click on a beat of the figure places this CAU there")
+            st.toggle(
+                "Click places it", key="click_places", help="A click on a beat of the figure places this CAU there"
+            )
             recent = [c for c in st.session_state.get("_recent_caus", []) if c in set(pal["cau"])][:5]
             if recent:
                 rc = st.columns(len(recent))
                 for i, c in enumerate(recent):
-                    rc[i].button(c, key=f"recent_{i}", help=f"key {i + 1}", width="stretch",
-                                 on_click=lambda c=c: st.session_state.__setitem__("palette_cau", c))
+                    rc[i].button(
+                        c,
+                        key=f"recent_{i}",
+                        help=f"key {i + 1}",
+                        width="stretch",
+                        on_click=lambda c=c: st.session_state.__setitem__("palette_cau", c),
+                    )
             if st.toggle("3D preview of its clip", key="clip_preview"):
                 try:
                     fig, note = clip_figure(ds, t, cau)
@@ -560,10 +837,23 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         if st.session_state.get("_at_beat_for") != cid:  # a dance opens with the cursor at its end
             st.session_state["at_beat"] = budget_of(specs)
             st.session_state["_at_beat_for"] = cid
-        at = a1.number_input("At dance beat", 0, 100000, key="at_beat", help="Where the CAU goes; snaps to the step there. Moves on after each placement.")
+        at = a1.number_input(
+            "At dance beat",
+            0,
+            100000,
+            key="at_beat",
+            help="Where the CAU goes; snaps to the step there. Moves on after each placement.",
+        )
         a2.write("")
-        a2.button(f"Place {cau or ''} at beat {at}", key="btn_place", type="primary", disabled=not can or cau is None, width="stretch",
-                  on_click=session.do, args=(ds, cid, Place(cau or "", int(n), int(at)), ctx, autosave))
+        a2.button(
+            f"Place {cau or ''} at beat {at}",
+            key="btn_place",
+            type="primary",
+            disabled=not can or cau is None,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Place(cau or "", int(n), int(at)), ctx, autosave),
+        )
         n_steps = len(specs)
         b1, b2, b3 = st.columns(3)
         lo = b1.number_input("Steps from", 0, max(n_steps - 1, 0), 0, key="run_from")
@@ -572,45 +862,122 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         lo, hi = int(min(lo, hi)), int(max(lo, hi)) + 1
         has_run = can and n_steps > 0
         r1 = st.columns(4)
-        r1[0].button("Insert before", key="btn_insert", disabled=not can or cau is None, width="stretch",
-                     on_click=session.do, args=(ds, cid, Insert(lo, cau or "", int(n)), ctx, autosave))
-        r1[1].button("Replace", key="btn_replace", disabled=not has_run or cau is None, width="stretch",
-                     on_click=session.do, args=(ds, cid, Replace(lo, hi, cau or "", int(n)), ctx, autosave))
-        r1[2].button("Delete", key="btn_delete", disabled=not has_run, width="stretch",
-                     on_click=session.do, args=(ds, cid, Delete(lo, hi), ctx, autosave))
-        r1[3].button("Duplicate", key="btn_duplicate", disabled=not has_run, width="stretch",
-                     on_click=session.do, args=(ds, cid, Duplicate(lo, hi), ctx, autosave))
+        r1[0].button(
+            "Insert before",
+            key="btn_insert",
+            disabled=not can or cau is None,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Insert(lo, cau or "", int(n)), ctx, autosave),
+        )
+        r1[1].button(
+            "Replace",
+            key="btn_replace",
+            disabled=not has_run or cau is None,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Replace(lo, hi, cau or "", int(n)), ctx, autosave),
+        )
+        r1[2].button(
+            "Delete",
+            key="btn_delete",
+            disabled=not has_run,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Delete(lo, hi), ctx, autosave),
+        )
+        r1[3].button(
+            "Duplicate",
+            key="btn_duplicate",
+            disabled=not has_run,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Duplicate(lo, hi), ctx, autosave),
+        )
         r2 = st.columns(4)
-        r2[0].button("Move", key="btn_move", disabled=not has_run, width="stretch",
-                     on_click=session.do, args=(ds, cid, Move(lo, hi, int(to)), ctx, autosave))
-        r2[1].button("Insert NIL", key="btn_nil", disabled=not can, width="stretch", help="Wait one beat before the first selected step",
-                     on_click=session.do, args=(ds, cid, InsertNil(lo if n_steps else 0), ctx, autosave))
-        r2[2].button("Undo", key="btn_undo", disabled=not (can and e.history.can_undo), width="stretch", help=e.history.undo_label,
-                     on_click=session.undo, args=(ds, cid, ctx, autosave))
-        r2[3].button("Redo", key="btn_redo", disabled=not (can and e.history.can_redo), width="stretch", help=e.history.redo_label,
-                     on_click=session.undo, args=(ds, cid, ctx, autosave, True))
+        r2[0].button(
+            "Move",
+            key="btn_move",
+            disabled=not has_run,
+            width="stretch",
+            on_click=session.do,
+            args=(ds, cid, Move(lo, hi, int(to)), ctx, autosave),
+        )
+        r2[1].button(
+            "Insert NIL",
+            key="btn_nil",
+            disabled=not can,
+            width="stretch",
+            help="Wait one beat before the first selected step",
+            on_click=session.do,
+            args=(ds, cid, InsertNil(lo if n_steps else 0), ctx, autosave),
+        )
+        r2[2].button(
+            "Undo",
+            key="btn_undo",
+            disabled=not (can and e.history.can_undo),
+            width="stretch",
+            help=e.history.undo_label,
+            on_click=session.undo,
+            args=(ds, cid, ctx, autosave),
+        )
+        r2[3].button(
+            "Redo",
+            key="btn_redo",
+            disabled=not (can and e.history.can_redo),
+            width="stretch",
+            help=e.history.redo_label,
+            on_click=session.undo,
+            args=(ds, cid, ctx, autosave, True),
+        )
         if not autosave:
-            st.button("Save draft" + (" (unsaved changes)" if e.history.dirty else ""), key="btn_save", disabled=not (can and e.history.dirty),
-                      on_click=lambda: session.save(ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)))
+            st.button(
+                "Save draft" + (" (unsaved changes)" if e.history.dirty else ""),
+                key="btn_save",
+                disabled=not (can and e.history.dirty),
+                on_click=lambda: session.save(
+                    ds, e, ctx, "saved: " + editing.diff_text(e.history.saved, e.history.present)
+                ),
+            )
         elif e.working is not None:  # ends the burst now instead of at the next pause
-            st.button(f"Save now ({len(e.working.edits)} edit{'s' if len(e.working.edits) != 1 else ''} kept)", key="btn_save", disabled=not can,
-                      on_click=session.end_burst, args=(ds, cid))
+            st.button(
+                f"Save now ({len(e.working.edits)} edit{'s' if len(e.working.edits) != 1 else ''} kept)",
+                key="btn_save",
+                disabled=not can,
+                on_click=session.end_burst,
+                args=(ds, cid),
+            )
         if e.pending is not None:
             p = e.pending
             what = editing.describe(p.arg) if p.action == "do" else ("redo" if p.arg else "undo")
-            st.warning(f"{p.question} Go ahead with \"{what}\"?", icon="✋")
+            st.warning(f'{p.question} Go ahead with "{what}"?', icon="✋")
             y, n_ = st.columns(2)
-            y.button("Yes, edit this dance" if p.for_dance else "Yes, add the waits", key="consent_yes", type="primary", width="stretch",
-                     on_click=session.answer, args=(ds, cid, ctx, autosave, True))
-            n_.button("Cancel", key="consent_no", width="stretch", on_click=session.answer, args=(ds, cid, ctx, autosave, False))
+            y.button(
+                "Yes, edit this dance" if p.for_dance else "Yes, add the waits",
+                key="consent_yes",
+                type="primary",
+                width="stretch",
+                on_click=session.answer,
+                args=(ds, cid, ctx, autosave, True),
+            )
+            n_.button(
+                "Cancel",
+                key="consent_no",
+                width="stretch",
+                on_click=session.answer,
+                args=(ds, cid, ctx, autosave, False),
+            )
         elif ctx.ask and not e.consent:
             st.caption(f"✋ {ctx.ask} You will be asked before the first edit.")
         for msg in e.errors:
             st.error(msg)
         if e.last_message:
             kept = e.working is not None and e.working.specs == e.history.present
-            st.caption(("✅ " if not e.history.dirty else "" if kept else "✏️ ") + e.last_message
-                       + ("" if not e.history.dirty or kept else " - not saved yet"))
+            st.caption(
+                ("✅ " if not e.history.dirty else "" if kept else "✏️ ")
+                + e.last_message
+                + ("" if not e.history.dirty or kept else " - not saved yet")
+            )
         if not ctx.annotator:
             st.info("Enter your name in the sidebar to edit.")
 
@@ -620,9 +987,18 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         counts: dict[str, int] = {}
         for w in warnings:
             counts[w.code] = counts.get(w.code, 0) + 1
-        words = {"no_mocap": "without motion capture", "beyond_audio": "beyond the audio", "wrong_type": "of another dance type",
-                 "unknown_cau": "not in the library", "clip_beats": "with beats unlike their clip's", "cau_beats": "with beats unlike the library's"}
-        line = "; ".join(f"{n} step{'s' if n != 1 else ''} {words.get(c, c)}" if c != "beyond_audio" else words[c] for c, n in counts.items())
+        words = {
+            "no_mocap": "without motion capture",
+            "beyond_audio": "beyond the audio",
+            "wrong_type": "of another dance type",
+            "unknown_cau": "not in the library",
+            "clip_beats": "with beats unlike their clip's",
+            "cau_beats": "with beats unlike the library's",
+        }
+        line = "; ".join(
+            f"{n} step{'s' if n != 1 else ''} {words.get(c, c)}" if c != "beyond_audio" else words[c]
+            for c, n in counts.items()
+        )
         with st.expander(f"⚠️ {len(warnings)} warning{'s' if len(warnings) != 1 else ''}: {line}", expanded=False):
             for w in warnings:
                 st.markdown(f"- {w.message}")
@@ -643,7 +1019,9 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         else:
             k = int(pick.split(":")[0].split()[1])
             start = float(beat_times[int(editing.step_start_beats([s.n_beats for s in specs])[k])])
-        click = p3.toggle("Click on the beats", key="metronome", help="A click on every grid beat while it plays, higher on downbeats")
+        click = p3.toggle(
+            "Click on the beats", key="metronome", help="A click on every grid beat while it plays, higher on downbeats"
+        )
         audio(tr, start, "play")
         if grid is not None:
             from streamlit.components.v1 import html as component
@@ -655,9 +1033,21 @@ def edit_view(ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, p
         model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:
         c1, c2 = st.columns([1, 3])
-        if c1.button("Submit for review", key="btn_submit", disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty):
+        if c1.button(
+            "Submit for review",
+            key="btn_submit",
+            disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty,
+        ):
             try:
-                new = annotation.submit(ds, e.choreography_id, e.base_revision, specs, ctx.annotator, grid_times_s=ctx.grid_times_s, offset_beat=ctx.offset_beat)
+                new = annotation.submit(
+                    ds,
+                    e.choreography_id,
+                    e.base_revision,
+                    specs,
+                    ctx.annotator,
+                    grid_times_s=ctx.grid_times_s,
+                    offset_beat=ctx.offset_beat,
+                )
             except ConflictError as exc:
                 session.record_conflict(ds, e, exc)
                 st.rerun()
@@ -677,7 +1067,9 @@ def find_runs() -> list[Path]:
     return found
 
 
-def _ask_model(cid: str, run_dir: str, track_id: str, dance_type: str, start_s: float, end_s: float, offset: int) -> None:
+def _ask_model(
+    cid: str, run_dir: str, track_id: str, dance_type: str, start_s: float, end_s: float, offset: int
+) -> None:
     from choreo.baselines.cau.data import track_music
     from choreo.baselines.cau.predict import predict_music
     from choreo.baselines.cau.train import load_run
@@ -692,7 +1084,9 @@ def _ask_model(cid: str, run_dir: str, track_id: str, dance_type: str, start_s: 
         ss[f"model_error:{cid}"] = str(exc)
         return
     # Waits need no placing (a step past the end brings its own); steps before the dance's start cannot go in.
-    steps = [(str(tok), int(gb) - offset, int(n)) for tok, gb, n, _ in gen.steps(tm) if tok not in ("NIL", "SOD", "EOD")]
+    steps = [
+        (str(tok), int(gb) - offset, int(n)) for tok, gb, n, _ in gen.steps(tm) if tok not in ("NIL", "SOD", "EOD")
+    ]
     ss[f"model_draft:{cid}"] = {"settings": settings, "steps": [x for x in steps if x[1] >= 0]}
 
 
@@ -703,26 +1097,35 @@ def _take_draft(ds, cid: str, ctx: session.SaveContext, autosave: bool, how: str
         return
     take = d["steps"] if how == "all" else d["steps"][:1]
     ops = tuple(Place(c, n, b) for c, b, n in take)
-    what = f"{len(take)} steps of the model draft" if how == "all" else f"model draft step {take[0][0]} at beat {take[0][1]}"
+    what = (
+        f"{len(take)} steps of the model draft"
+        if how == "all"
+        else f"model draft step {take[0][0]} at beat {take[0][1]}"
+    )
     session.accept_draft(ds, cid, ctx, autosave, ops, f"accepted {what} ({d['settings']})")
     e: session.Edit = ss[session.key(cid)]
     if e.pending is None:  # taken (not waiting for the editor's agreement)
-        rest = d["steps"][len(take):]
+        rest = d["steps"][len(take) :]
         if rest:
             ss[f"model_draft:{cid}"] = {**d, "steps": rest}
         else:
             ss.pop(f"model_draft:{cid}")
 
 
-def model_draft_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, autosave: bool) -> None:
+def model_draft_panel(
+    ds, tr, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, autosave: bool
+) -> None:
     """Ask a trained run for a draft of a span, see it in the figure, take it step by step or all at once."""
     cid = e.choreography_id
     with st.expander("Model draft", expanded=bool(st.session_state.get(f"model_draft:{cid}"))):
         runs = find_runs()
         if not runs:
-            st.info(f"No trained run found under {os.environ.get('CHOREO_RUNS', 'runs')} (set CHOREO_RUNS to the folder of your runs). "
-                    f"Train one with `choreo train cau {state.dataset().root} --model choreonet -o runs/choreonet` "
-                    "(`--model ngram` trains in seconds).")
+            st.info(
+                f"No trained run found under {os.environ.get('CHOREO_RUNS', 'runs')} (set CHOREO_RUNS to the folder "
+                "of your runs). "
+                f"Train one with `choreo train cau {state.dataset().root} --model choreonet -o runs/choreonet` "
+                "(`--model ngram` trains in seconds)."
+            )
             return
         m1, m2, m3 = st.columns([2, 1, 1])
         run = m1.selectbox("Run", [str(r) for r in runs], key="model_run")
@@ -730,20 +1133,52 @@ def model_draft_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, p
         lo = m2.number_input("from dance beat", 0, 100000, int(st.session_state.get("at_beat", 0)), key="model_from")
         hi = m3.number_input("to dance beat", 1, 100000, int(max(lo + 16, n_beats)), key="model_to")
         bt = extend_beat_times(beat_times, int(max(hi, lo) + 1))
-        st.button("Ask the model for a draft of this span", key="model_ask", disabled=hi <= lo,
-                  on_click=_ask_model, args=(cid, run, str(tr["track_id"]), str(tr["dance_type"]), float(bt[int(lo)]), float(bt[int(hi)]), place.offset_beat))
+        st.button(
+            "Ask the model for a draft of this span",
+            key="model_ask",
+            disabled=hi <= lo,
+            on_click=_ask_model,
+            args=(
+                cid,
+                run,
+                str(tr["track_id"]),
+                str(tr["dance_type"]),
+                float(bt[int(lo)]),
+                float(bt[int(hi)]),
+                place.offset_beat,
+            ),
+        )
         if st.session_state.get(f"model_error:{cid}"):
             st.error(st.session_state[f"model_error:{cid}"])
         d = st.session_state.get(f"model_draft:{cid}")
         if d:
-            st.caption(f"Draft ({d['settings']}), shown in the figure's draft lane: "
-                       + ", ".join(f"{c} at beat {b} ({n})" for c, b, n in d["steps"][:12])
-                       + (" ..." if len(d["steps"]) > 12 else ""))
+            st.caption(
+                f"Draft ({d['settings']}), shown in the figure's draft lane: "
+                + ", ".join(f"{c} at beat {b} ({n})" for c, b, n in d["steps"][:12])
+                + (" ..." if len(d["steps"]) > 12 else "")
+            )
             a1, a2, a3 = st.columns(3)
             can = bool(ctx.annotator) and e.conflict is None and bool(d["steps"])
-            a1.button("Accept the next step", key="model_next", disabled=not can, on_click=_take_draft, args=(ds, cid, ctx, autosave, "next"))
-            a2.button("Accept all", key="model_all", type="primary", disabled=not can, on_click=_take_draft, args=(ds, cid, ctx, autosave, "all"))
-            a3.button("Discard the draft", key="model_discard", on_click=lambda: st.session_state.pop(f"model_draft:{cid}", None))
+            a1.button(
+                "Accept the next step",
+                key="model_next",
+                disabled=not can,
+                on_click=_take_draft,
+                args=(ds, cid, ctx, autosave, "next"),
+            )
+            a2.button(
+                "Accept all",
+                key="model_all",
+                type="primary",
+                disabled=not can,
+                on_click=_take_draft,
+                args=(ds, cid, ctx, autosave, "all"),
+            )
+            a3.button(
+                "Discard the draft",
+                key="model_discard",
+                on_click=lambda: st.session_state.pop(f"model_draft:{cid}", None),
+            )
 
 
 def budget_of(specs) -> int:
@@ -759,12 +1194,31 @@ def conflict_box(ds, e: session.Edit, ctx: session.SaveContext) -> None:
     m1.code(" ".join(s.cau for s in mine) or "(empty)", language=None)
     m2.markdown(f"**Revision {c.their_revision} by {c.their_annotator}** ({len(theirs)} steps)")
     m2.code(" ".join(s.cau for s in theirs) or "(empty)", language=None)
-    st.caption("From theirs to yours: " + editing.diff_text(theirs, mine, limit=5) if theirs != mine
-               else "Your steps and theirs are the same; any way out keeps them once.")
+    st.caption(
+        "From theirs to yours: " + editing.diff_text(theirs, mine, limit=5)
+        if theirs != mine
+        else "Your steps and theirs are the same; any way out keeps them once."
+    )
     b = st.columns(3)
-    b[0].button("Merge: replay my edits onto theirs", key="merge", type="primary", on_click=session.resolve, args=(ds, e.choreography_id, "merge", ctx))
-    b[1].button("Keep mine (theirs stays in the history)", key="keep_mine", on_click=session.resolve, args=(ds, e.choreography_id, "mine", ctx))
-    b[2].button("Take theirs (drop my unsaved edits)", key="take_theirs", on_click=session.resolve, args=(ds, e.choreography_id, "theirs", ctx))
+    b[0].button(
+        "Merge: replay my edits onto theirs",
+        key="merge",
+        type="primary",
+        on_click=session.resolve,
+        args=(ds, e.choreography_id, "merge", ctx),
+    )
+    b[1].button(
+        "Keep mine (theirs stays in the history)",
+        key="keep_mine",
+        on_click=session.resolve,
+        args=(ds, e.choreography_id, "mine", ctx),
+    )
+    b[2].button(
+        "Take theirs (drop my unsaved edits)",
+        key="take_theirs",
+        on_click=session.resolve,
+        args=(ds, e.choreography_id, "theirs", ctx),
+    )
 
 
 def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
@@ -778,10 +1232,17 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
         return
     ck = f"grid_candidate:{track_id}"
     cand = st.session_state.get(ck, tg.grid)
-    st.caption(f"Editing the {tg.which} grid: {len(tg.grid)} beats at {tg.grid.tempo_bpm():.1f} bpm. "
-               f"Candidate: {len(cand)} beats at {cand.tempo_bpm():.1f} bpm" + (" (unchanged)" if cand.equals(tg.grid) else " (not saved)"))
+    st.caption(
+        f"Editing the {tg.which} grid: {len(tg.grid)} beats at {tg.grid.tempo_bpm():.1f} bpm. "
+        f"Candidate: {len(cand)} beats at {cand.tempo_bpm():.1f} bpm"
+        + (" (unchanged)" if cand.equals(tg.grid) else " (not saved)")
+    )
     c = st.columns(4)
-    op = c[0].selectbox("Correction", ["halve", "double", "shift bars", "shift phase", "insert beat", "delete beat", "retrack region"], key="grid_op")
+    op = c[0].selectbox(
+        "Correction",
+        ["halve", "double", "shift bars", "shift phase", "insert beat", "delete beat", "retrack region"],
+        key="grid_op",
+    )
     args: dict = {}
     if op == "halve":
         args["keep"] = c[1].selectbox("keep beat", [0, 1], key="g_keep")
@@ -790,14 +1251,20 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
     elif op == "shift phase":
         args["fraction"] = c[1].number_input("fraction of a beat", -0.95, 0.95, 0.5, 0.05, key="g_frac")
     elif op == "insert beat":
-        args["time_s"] = c[1].number_input("at time [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[0]), 0.01, key="g_t")
+        args["time_s"] = c[1].number_input(
+            "at time [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[0]), 0.01, key="g_t"
+        )
     elif op == "delete beat":
         args["index"] = c[1].number_input("beat index", 0, len(cand) - 1, 0, key="g_i")
     elif op == "retrack region":
         args["start_s"] = c[1].number_input("from [s]", 0.0, float(cand.times_s[-1]), 0.0, key="g_a")
-        args["end_s"] = c[2].number_input("to [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[-1]), key="g_b")
+        args["end_s"] = c[2].number_input(
+            "to [s]", 0.0, float(cand.times_s[-1]) + 10, float(cand.times_s[-1]), key="g_b"
+        )
         bpm = cand.tempo_bpm()
-        args["min_bpm"], args["max_bpm"] = c[3].slider("tempo range [bpm]", 30.0, 260.0, (round(bpm * 0.8), round(bpm * 1.2)), key="g_bpm")
+        args["min_bpm"], args["max_bpm"] = c[3].slider(
+            "tempo range [bpm]", 30.0, 260.0, (round(bpm * 0.8), round(bpm * 1.2)), key="g_bpm"
+        )
     b = st.columns(4)
     if b[0].button("Apply to candidate", key="grid_apply"):
         try:
@@ -817,13 +1284,27 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
                 act = state.activations(str(ds.root), state.features_version(), track_id)
                 if act is None:
                     raise ValueError("re-tracking needs the track's activations; extract features first")
-                cand = g.retrack_region(cand, act.beat, ACT_FPS, float(args["start_s"]), float(args["end_s"]), *map(float, (args["min_bpm"], args["max_bpm"])))
-            st.session_state.setdefault(f"{ck}:base", tg.grid)  # what the candidate was built on, for the save's conflict check
+                cand = g.retrack_region(
+                    cand,
+                    act.beat,
+                    ACT_FPS,
+                    float(args["start_s"]),
+                    float(args["end_s"]),
+                    *map(float, (args["min_bpm"], args["max_bpm"])),
+                )
+            st.session_state.setdefault(
+                f"{ck}:base", tg.grid
+            )  # what the candidate was built on, for the save's conflict check
             st.session_state[ck] = cand
             st.rerun()
         except ValueError as exc:
             st.error(str(exc))
-    if b[1].button("Save as corrected grid", key="grid_save", type="primary", disabled=cand.equals(tg.grid) or not state.annotator()):
+    if b[1].button(
+        "Save as corrected grid",
+        key="grid_save",
+        type="primary",
+        disabled=cand.equals(tg.grid) or not state.annotator(),
+    ):
         try:
             save_corrected_grid(ds, track_id, cand, expected=st.session_state.get(f"{ck}:base", tg.grid))
         except DatasetError as exc:
@@ -841,13 +1322,18 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
         save_corrected_grid(ds, track_id, None)
         st.rerun()
     cplace = placement(row, cand.times_s)
-    show_figure(figure(tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None), "grid_figure")
+    show_figure(
+        figure(
+            tr, row, e.history.present, cand, cplace, float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None
+        ),
+        "grid_figure",
+    )
 
 
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
-    from choreo.dataset.mocap.plot import animation_figure
     from choreo.annotator.preview import dance_segments
     from choreo.dataset.mocap.assemble import assemble
+    from choreo.dataset.mocap.plot import animation_figure
 
     specs = e.history.present
     if beat_times is None or not specs:
@@ -860,11 +1346,20 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
         st.info(f"No preview: {exc}")
         return
     held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
-    fig = animation_figure(a.points, joints, a.frame_rate_hz, bones=bones, max_frames=400, title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s")
+    fig = animation_figure(
+        a.points,
+        joints,
+        a.frame_rate_hz,
+        bones=bones,
+        max_frames=400,
+        title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s",
+    )
     fig.update_layout(height=560)
     fit_3d(fig)
-    st.caption(f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
-               "the music's player drives the dance: play, pause or seek it and the skeleton follows.")
+    st.caption(
+        f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
+        "the music's player drives the dance: play, pause or seek it and the skeleton follows."
+    )
     ds_audio = state.dataset()
     if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
         from streamlit.components.v1 import html as component
@@ -872,8 +1367,13 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
         from choreo.annotator.synced import synced_player_html
 
         p = ds_audio.resolve(str(tr["path"]))
-        mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(p.suffix.lower(), "audio/mpeg")
-        component(synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz), height=720)
+        mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(
+            p.suffix.lower(), "audio/mpeg"
+        )
+        component(
+            synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz),
+            height=720,
+        )
     else:
         st.caption("no audio file for this track: the animation plays on its own")
         st.plotly_chart(fig, width="stretch", key="preview_fig")
@@ -885,14 +1385,18 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     cid = e.choreography_id
     hist = t["choreographies"][t["choreographies"]["choreography_id"] == cid].sort_values("revision")
     cur = current_row(t["choreographies"], cid)
-    st.markdown(f"**Status: {cur['status']}** (revision {int(cur['revision'])} by {cur['annotator']} at {cur['created_at']})")
+    st.markdown(
+        f"**Status: {cur['status']}** (revision {int(cur['revision'])} by {cur['annotator']} at {cur['created_at']})"
+    )
     if cur["status"] == "submitted":
         if not ctx.annotator:
             st.info("Enter your name in the sidebar to review.")
         elif annotation.same_person(ctx.annotator, str(cur["annotator"])):
             st.info(f"You submitted this revision; a reviewer other than {ctx.annotator} approves it or sends it back.")
         else:
-            comment = st.text_input("Reviewer's comment", key="review_comment", placeholder="what to change (needed to send back)")
+            comment = st.text_input(
+                "Reviewer's comment", key="review_comment", placeholder="what to change (needed to send back)"
+            )
             r1, r2 = st.columns(2)
             for label, approve, col in (("Approve", True, r1), ("Send back to draft", False, r2)):
                 if col.button(label, key=f"review_{approve}", type="primary" if approve else "secondary"):
@@ -908,9 +1412,19 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     prev: tuple = ()
     for r in hist.itertuples():
         specs = editing.specs_from_steps(steps_of(t["steps"], cid, int(r.revision)))
-        rows.append({"revision": int(r.revision), "who": r.annotator, "when": r.created_at, "status": r.status,
-                     "comment": r.comment if isinstance(r.comment, str) else "", "steps": len(specs),
-                     "what changed": "first revision" if r.revision == hist["revision"].min() else editing.diff_text(prev, specs)})
+        rows.append(
+            {
+                "revision": int(r.revision),
+                "who": r.annotator,
+                "when": r.created_at,
+                "status": r.status,
+                "comment": r.comment if isinstance(r.comment, str) else "",
+                "steps": len(specs),
+                "what changed": "first revision"
+                if r.revision == hist["revision"].min()
+                else editing.diff_text(prev, specs),
+            }
+        )
         prev = specs
     st.markdown("**Revision history**")
     st.dataframe(pd.DataFrame(rows[::-1]), hide_index=True, width="stretch", key="history_table")
@@ -919,9 +1433,16 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     old = editing.specs_from_steps(steps_of(t["steps"], cid, int(pick)))
     st.code(" ".join(s.cau for s in old) or "(no steps)", language=None)
     if pick != revs[-1]:
-        st.caption("Against the current revision: " + editing.diff_text(old, editing.specs_from_steps(steps_of(t["steps"], cid, revs[-1])), limit=6))
-        if st.button(f"Restore revision {pick}", key="restore", disabled=not ctx.annotator or e.history.dirty,
-                     help="Appends a copy of it as a new draft revision; nothing is deleted"):
+        st.caption(
+            "Against the current revision: "
+            + editing.diff_text(old, editing.specs_from_steps(steps_of(t["steps"], cid, revs[-1])), limit=6)
+        )
+        if st.button(
+            f"Restore revision {pick}",
+            key="restore",
+            disabled=not ctx.annotator or e.history.dirty,
+            help="Appends a copy of it as a new draft revision; nothing is deleted",
+        ):
             try:
                 new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator)
             except DatasetError as exc:
@@ -939,5 +1460,7 @@ def agreement_view(t, track_id: str) -> None:
     else:
         st.metric("BLEU (this track)", f"{rep.corpus_bleu:.1f}")
         st.metric("Beats with the same CAU", f"{rep.beat_share:.0%}")
-        st.dataframe(pd.DataFrame([p.__dict__ for p in rep.pairs]), hide_index=True, width="stretch", key="agreement_pairs")
+        st.dataframe(
+            pd.DataFrame([p.__dict__ for p in rep.pairs]), hide_index=True, width="stretch", key="agreement_pairs"
+        )
     st.caption(rep.signature)

@@ -17,7 +17,8 @@ features are computed once before timing (cached afterwards, as in use).
 Memory is the peak RSS of a fresh process that opens the release's Tracks and
 Annotate pages.
 
-Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser] [--no-memory]
+Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser]
+[--no-memory]
 """
 
 from __future__ import annotations
@@ -56,7 +57,9 @@ def five_minute_dataset(root: Path):
     run_features(ds, ["long-waltz"], workers=1)
     print(f"features of the 5-minute track (once, then cached): {time.perf_counter() - t0:.1f} s")
     _, grid = load_grid(ds, "long-waltz")
-    specs = [StepSpec("NIL", 1)] + [StepSpec(c, n) for c, n in [("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)] * 12]
+    specs = [StepSpec("NIL", 1)] + [
+        StepSpec(c, n) for c, n in [("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)] * 12
+    ]
     new_dance(ds, "long-waltz", "bench", grid.times_s, 4, specs)
     return ds
 
@@ -76,7 +79,9 @@ def interactions(ds_root: Path, repeat: int) -> dict[str, float]:
     at.run()
     at.switch_page("screens/annotate.py").run()
     at.sidebar.text_input(key="annotator").input("bench").run()
-    out["first load of a 5-minute track (features cached) [ms]"] = timed(lambda: at.selectbox(key="track").select("long-waltz").run())
+    out["first load of a 5-minute track (features cached) [ms]"] = timed(
+        lambda: at.selectbox(key="track").select("long-waltz").run()
+    )
     if at.exception:
         raise SystemExit(f"the app failed: {[e.message for e in at.exception]}")
     at.selectbox(key="palette_cau").select("W-2-1").run()
@@ -98,15 +103,29 @@ def interactions(ds_root: Path, repeat: int) -> dict[str, float]:
     return out
 
 
-FIGURE_JS = """() => [...document.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === 'CAU steps'))"""
-BARS_JS = "(n) => { const g = (" + FIGURE_JS + ")(); return !!g && !!g._fullData && g._fullData.find(d => d.name === 'CAU steps').x.length === n; }"
-CURSOR_JS = "(x) => { const g = (" + FIGURE_JS + ")(); return !!g && (g.layout.shapes || []).some(s => Math.abs(s.x0 - x) < 1e-6); }"
-STEP_XY_JS = """(i) => {
-  const g = (""" + FIGURE_JS + """)(), k = g.data.findIndex(d => d.name === 'CAU steps'), tr = g._fullData[k];
-  const xa = g._fullLayout[tr.xaxis.replace('x', 'xaxis')], ya = g._fullLayout[tr.yaxis.replace('y', 'yaxis')], r = g.getBoundingClientRect();
+FIGURE_JS = """() => [...document.querySelectorAll('.js-plotly-plot')]
+  .find(g => g.data && g.data.some(d => d.name === 'CAU steps'))"""
+BARS_JS = (
+    "(n) => { const g = ("
+    + FIGURE_JS
+    + ")(); return !!g && !!g._fullData && g._fullData.find(d => d.name === 'CAU steps').x.length === n; }"
+)
+CURSOR_JS = (
+    "(x) => { const g = ("
+    + FIGURE_JS
+    + ")(); return !!g && (g.layout.shapes || []).some(s => Math.abs(s.x0 - x) < 1e-6); }"
+)
+STEP_XY_JS = (
+    """(i) => {
+  const g = ("""
+    + FIGURE_JS
+    + """)(), k = g.data.findIndex(d => d.name === 'CAU steps'), tr = g._fullData[k];
+  const xa = g._fullLayout[tr.xaxis.replace('x', 'xaxis')], ya = g._fullLayout[tr.yaxis.replace('y', 'yaxis')];
+  const r = g.getBoundingClientRect();
   // a quarter into the block: its middle can be a beat mark, which a click would pick instead
   return [r.left + xa._offset + xa.l2p(tr.base[i] + tr.x[i] / 4), r.top + ya._offset + ya.d2p('steps'), tr.base[i]];
 }"""
+)
 
 
 def percentile(xs: list[float], q: float) -> float:
@@ -126,9 +145,29 @@ def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    server = subprocess.Popen([sys.executable, "-m", "streamlit", "run", APP, "--server.address", "127.0.0.1", "--server.port", str(port),
-                               "--server.headless", "true", "--browser.gatherUsageStats", "false", "--server.fileWatcherType", "none",
-                               "--", str(ds_root)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            APP,
+            "--server.address",
+            "127.0.0.1",
+            "--server.port",
+            str(port),
+            "--server.headless",
+            "true",
+            "--browser.gatherUsageStats",
+            "false",
+            "--server.fileWatcherType",
+            "none",
+            "--",
+            str(ds_root),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     out: dict[str, float] = {}
     try:
         url = f"http://127.0.0.1:{port}"
@@ -142,7 +181,9 @@ def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[
             b = pw.chromium.launch(executable_path=chromium, headless=True, args=["--no-sandbox", "--disable-gpu"])
             page = b.new_page(viewport={"width": 1500, "height": 1600})
             page.set_default_timeout(60_000)
-            page.goto(f"{url}/annotate?annotator=warmup&track=long-waltz&dance={cid}")  # the server's caches warm, as in use
+            page.goto(
+                f"{url}/annotate?annotator=warmup&track=long-waltz&dance={cid}"
+            )  # the server's caches warm, as in use
             page.wait_for_function(BARS_JS, arg=n_steps)
             page.close()
             page = b.new_page(viewport={"width": 1500, "height": 1600})
@@ -194,7 +235,9 @@ def memory_child(release_ds: str) -> None:
     if at.exception:
         raise SystemExit(f"the app failed: {[e.message for e in at.exception]}")
     # VmHWM, not getrusage: ru_maxrss of an exec'd child keeps the parent's peak from before the fork.
-    hwm_kb = next(int(line.split()[1]) for line in Path("/proc/self/status").read_text().splitlines() if line.startswith("VmHWM:"))
+    hwm_kb = next(
+        int(line.split()[1]) for line in Path("/proc/self/status").read_text().splitlines() if line.startswith("VmHWM:")
+    )
     print(json.dumps({"peak_rss_mb": hwm_kb / 1024}))
 
 
@@ -229,13 +272,28 @@ def main() -> int:
 
             rel = Path(tmp) / "release"
             import_release(Path(a.release), rel)
-            got = subprocess.run([sys.executable, __file__, "--memory-child", str(rel)], capture_output=True, text=True, check=True)
-            figures["app peak memory with the real release [MB]"] = json.loads(got.stdout.strip().splitlines()[-1])["peak_rss_mb"]
+            got = subprocess.run(
+                [sys.executable, __file__, "--memory-child", str(rel)], capture_output=True, text=True, check=True
+            )
+            figures["app peak memory with the real release [MB]"] = json.loads(got.stdout.strip().splitlines()[-1])[
+                "peak_rss_mb"
+            ]
         else:
             print(f"real release not found at {a.release}: memory not measured")
     load = os.getloadavg()[0]
-    print(f"load average while measuring: {load:.1f} on {os.cpu_count()} CPUs" + ("  (not a quiet machine: figures are inflated)" if load > 1.0 else ""))
-    targets = {"first load": 2000.0, "p95": 500.0, "p50": None, "place": 300.0, "undo": 300.0, "save": 300.0, "memory": 1024.0}
+    print(
+        f"load average while measuring: {load:.1f} on {os.cpu_count()} CPUs"
+        + ("  (not a quiet machine: figures are inflated)" if load > 1.0 else "")
+    )
+    targets = {
+        "first load": 2000.0,
+        "p95": 500.0,
+        "p50": None,
+        "place": 300.0,
+        "undo": 300.0,
+        "save": 300.0,
+        "memory": 1024.0,
+    }
     for k, v in figures.items():
         target = next((t for name, t in targets.items() if name in k), None)
         verdict = "" if target is None else ("  ok" if v < target else f"  OVER the target of {target:g}")

@@ -17,7 +17,8 @@ on 50 workers from the measured per-track cost and commit rate.
 
 With ``--commit-batch B`` the writer commits B tracks per transaction; the same sizes are timed that way.
 
-Run: python benchmarks/bench_cluster.py [--tracks 8] [--commit-sizes 0,1000,3000,10000] [--commits 15] [--commit-batch 50]
+Run: python benchmarks/bench_cluster.py [--tracks 8] [--commit-sizes 0,1000,3000,10000] [--commits 15] [--commit-batch
+50]
 """
 
 from __future__ import annotations
@@ -93,19 +94,38 @@ def batched_rate(ds: Dataset, job: Job, res: JobResult, batch: int, commits: int
     """Tracks per second of one writer committing ``batch`` new tracks per transaction (``--commit-batch``)."""
     t = time.perf_counter()
     for c in range(commits):
-        _commit_results(ds, [(replace(job, track_id=f"B-{c}-{i}", audio_sha256=_sha(2 * 10**9 + c * batch + i)), res) for i in range(batch)])
+        _commit_results(
+            ds,
+            [
+                (replace(job, track_id=f"B-{c}-{i}", audio_sha256=_sha(2 * 10**9 + c * batch + i)), res)
+                for i in range(batch)
+            ],
+        )
     return commits * batch / (time.perf_counter() - t)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", type=int, default=8)
-    ap.add_argument("--commit-sizes", default="0,1000,3000,10000", help="dataset sizes [tracks] at which commits are timed")
+    ap.add_argument(
+        "--commit-sizes", default="0,1000,3000,10000", help="dataset sizes [tracks] at which commits are timed"
+    )
     ap.add_argument("--commits", type=int, default=15, help="commits timed per size")
-    ap.add_argument("--commit-batch", type=int, default=50, help="tracks per commit for the batched writer (choreo features --commit-batch)")
-    ap.add_argument("--writer-only", action="store_true", help="only the single writer: one local run for sample results, then the commit timings")
+    ap.add_argument(
+        "--commit-batch",
+        type=int,
+        default=50,
+        help="tracks per commit for the batched writer (choreo features --commit-batch)",
+    )
+    ap.add_argument(
+        "--writer-only",
+        action="store_true",
+        help="only the single writer: one local run for sample results, then the commit timings",
+    )
     a = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores, load average {', '.join(f'{x:.1f}' for x in os.getloadavg())} at the start")
+    print(
+        f"machine: {os.cpu_count()} cores, load average {', '.join(f'{x:.1f}' for x in os.getloadavg())} at the start"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         template = work / "template"
@@ -131,23 +151,37 @@ def main() -> None:
                 walls[f"cluster {n}"], computed[f"cluster {n}"] = one_run(template, work, f"c{n}", cluster=cluster)
         results = computed["cluster 1"]
         n = len(tracks)
-        print("\n| run | wall [s] | tracks/min | audio s per s | wall per track [s] | compute per track inside the worker [s] |")
+        print(
+            "\n| run | wall [s] | tracks/min | audio s per s | wall per track [s] | compute per track inside the "
+            "worker [s] |"
+        )
         print("|---|---|---|---|---|---|")
         for k, w in walls.items():
             inside = sum(r.wall_s for r in computed[k]) / n
             print(f"| {k} | {w:.1f} | {60 * n / w:.2f} | {audio_s / w:.1f} | {w / n:.2f} | {inside:.2f} |")
-        print(f"\nlocal cluster start: {starts[1]:.1f} s (1 worker), {starts[2]:.1f} s (2 workers), once per job, not in the walls above")
-        print(f"throughput 2 vs 1 workers: cluster {walls['cluster 1'] / walls['cluster 2']:.2f}x, "
-              f"local processes {walls['local 1'] / walls['local 2']:.2f}x (goal >= 1.8x)")
+        print(
+            f"\nlocal cluster start: {starts[1]:.1f} s (1 worker), {starts[2]:.1f} s (2 workers), once per job, not "
+            "in the walls above"
+        )
+        print(
+            f"throughput 2 vs 1 workers: cluster {walls['cluster 1'] / walls['cluster 2']:.2f}x, "
+            f"local processes {walls['local 1'] / walls['local 2']:.2f}x (goal >= 1.8x)"
+        )
         # On a shared machine the load drifts between runs; with one worker, wall minus the compute inside
         # the task is what the engine adds (dispatch, transfer, and the commit here), whatever the load.
         outside = {k: (walls[f"{k} 1"] - sum(r.wall_s for r in computed[f"{k} 1"])) / n for k in ("local", "cluster")}
-        print(f"outside the task, 1 worker: local {outside['local'] * 1000:.0f} ms per track, cluster {outside['cluster'] * 1000:.0f} ms per track "
-              f"(engine: {(outside['cluster'] - outside['local']) * 1000:+.0f} ms, "
-              f"{100 * (outside['cluster'] - outside['local']) / (walls['local 1'] / n):+.1f} % of a local track)")
+        print(
+            f"outside the task, 1 worker: local {outside['local'] * 1000:.0f} ms per track, cluster "
+            f"{outside['cluster'] * 1000:.0f} ms per track "
+            f"(engine: {(outside['cluster'] - outside['local']) * 1000:+.0f} ms, "
+            f"{100 * (outside['cluster'] - outside['local']) / (walls['local 1'] / n):+.1f} % of a local track)"
+        )
         for w in (1, 2):
             d = walls[f"cluster {w}"] - walls[f"local {w}"]
-            print(f"engine overhead, {w} worker(s): {d / n * 1000:+.0f} ms per track, {100 * d / walls[f'local {w}']:+.1f} % of the local wall (goal < 5 %)")
+            print(
+                f"engine overhead, {w} worker(s): {d / n * 1000:+.0f} ms per track, "
+                f"{100 * d / walls[f'local {w}']:+.1f} % of the local wall (goal < 5 %)"
+            )
 
         writer(a, work, template, results, walls["cluster 1"] / n, audio_s / n)
 
@@ -158,8 +192,11 @@ def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s:
     job = _job_for(template, sample)
     sizes = [int(x) for x in a.commit_sizes.split(",")]
     rates = {}
-    print(f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, {len(sample.tracked.beat_times_s)} beats), "
-          f"{a.commits} per dataset size")
+    print(
+        f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, "
+        f"{len(sample.tracked.beat_times_s)} beats), "
+        f"{a.commits} per dataset size"
+    )
     B = a.commit_batch
     batched = {}
     print(f"| tracks in the dataset | commits/s | ms per commit | tracks/s, {B} per commit |")
@@ -180,21 +217,38 @@ def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s:
     writer_s = sum(icpt + slope * i for i in range(n_total)) / 1000
     need_ms = 1000 * per_track_s / workers
     bound_at = (need_ms - icpt) / slope if slope > 0 else float("inf")
-    print(f"\nprojection for {n_total:,} tracks of {mean_audio_s:.0f} s on {workers} workers like these "
-          f"({per_track_s:.1f} s per track per worker, measured):")
-    print(f"  compute alone: {n_total:,} x {per_track_s:.1f} s / {workers} = {compute_s / 3600:.2f} h, "
-          f"i.e. a result every {need_ms:.0f} ms")
-    print(f"  the writer: {icpt:.0f} ms + {slope * 1000:.1f} ms per 1000 tracks already stored, per commit (fit to the table above); "
-          f"{writer_s / 3600:.2f} h of commits for all {n_total:,}")
+    print(
+        f"\nprojection for {n_total:,} tracks of {mean_audio_s:.0f} s on {workers} workers like these "
+        f"({per_track_s:.1f} s per track per worker, measured):"
+    )
+    print(
+        f"  compute alone: {n_total:,} x {per_track_s:.1f} s / {workers} = {compute_s / 3600:.2f} h, "
+        f"i.e. a result every {need_ms:.0f} ms"
+    )
+    print(
+        f"  the writer: {icpt:.0f} ms + {slope * 1000:.1f} ms per 1000 tracks already stored, per commit (fit to the "
+        "table above); "
+        f"{writer_s / 3600:.2f} h of commits for all {n_total:,}"
+    )
     bms = np.array([1000 * B / batched[s] for s in sizes])  # ms per batched commit
     bslope, bicpt = np.polyfit(xs, bms, 1)
     batched_s = sum(bicpt + bslope * i for i in range(0, n_total, B)) / 1000
-    print(f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
-          f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about {max(compute_s, batched_s) / 3600:.2f} h")
-    print(f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. "
-          + (f"up to about {bound_at:,.0f} tracks in the dataset" if np.isfinite(bound_at) and bound_at > 0
-             else "at any size" if not np.isfinite(bound_at) else "never: a commit on an empty dataset takes longer already")
-          + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h")
+    print(
+        f"  with --commit-batch {B}: {bicpt:.0f} ms + {bslope * 1000:.1f} ms per 1000 tracks per commit of {B}; "
+        f"{batched_s / 3600:.2f} h of commits for all {n_total:,}, the job about "
+        f"{max(compute_s, batched_s) / 3600:.2f} h"
+    )
+    print(
+        f"  the writer keeps up while a commit takes under {need_ms:.0f} ms, i.e. "
+        + (
+            f"up to about {bound_at:,.0f} tracks in the dataset"
+            if np.isfinite(bound_at) and bound_at > 0
+            else "at any size"
+            if not np.isfinite(bound_at)
+            else "never: a commit on an empty dataset takes longer already"
+        )
+        + f"; the job takes about max(compute, writer) = {max(compute_s, writer_s) / 3600:.2f} h"
+    )
 
 
 def _job_for(template: Path, res: JobResult) -> Job:

@@ -38,7 +38,12 @@ def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
     t0 = time.perf_counter()
     steps: dict[str, float] = {}
     out = {}
-    for name, make in (("beat", RNNBeatProcessor), ("onset", RNNOnsetProcessor), ("downbeat", RNNDownBeatProcessor), ("chroma", DeepChromaProcessor)):
+    for name, make in (
+        ("beat", RNNBeatProcessor),
+        ("onset", RNNOnsetProcessor),
+        ("downbeat", RNNDownBeatProcessor),
+        ("chroma", DeepChromaProcessor),
+    ):
         t = time.perf_counter()
         x, sr = sf.read(path, dtype="float32", always_2d=True)  # each processor loads the file itself
         out[name] = make()(Signal(to_mono_44k(x, sr), sample_rate=44100, num_channels=1))
@@ -69,19 +74,32 @@ def main() -> None:
         s = run_features(ds, ids, workers=a.workers)
         shared = time.perf_counter() - t
         audio = sum(r.duration_s for r in s.results)
-        print(f"shared pipeline: {len(s.results)} tracks, {audio / 60:.1f} min of audio in {shared:.1f} s on {a.workers} processes "
-              f"({audio / shared:.1f}x realtime; target < 240 s: {'met' if shared < 240 else 'MISSED'}); failed: {[r.track_id for r in s.failed]}")
+        print(
+            f"shared pipeline: {len(s.results)} tracks, {audio / 60:.1f} min of audio in {shared:.1f} s on "
+            f"{a.workers} processes "
+            f"({audio / shared:.1f}x realtime; target < 240 s: {'met' if shared < 240 else 'MISSED'}); failed: "
+            f"{[r.track_id for r in s.failed]}"
+        )
         steps: dict[str, float] = {}
         for r in s.results:
             for k, v in r.timings_s.items():
                 steps[k] = steps.get(k, 0.0) + v
-        print("  realtime factor per step (audio s / compute s, one process): " + ", ".join(f"{k} {audio / v:.0f}x" for k, v in steps.items()))
-        print(f"  peak memory per worker: {max(r.max_rss_mb for r in s.results):.0f} MB (target < 2048 MB); longest track {max(r.duration_s for r in s.results):.0f} s")
+        print(
+            "  realtime factor per step (audio s / compute s, one process): "
+            + ", ".join(f"{k} {audio / v:.0f}x" for k, v in steps.items())
+        )
+        print(
+            f"  peak memory per worker: {max(r.max_rss_mb for r in s.results):.0f} MB (target < 2048 MB); longest "
+            f"track {max(r.duration_s for r in s.results):.0f} s"
+        )
 
         t = time.perf_counter()
         again = run_features(ds, ids, workers=a.workers)
         cached = time.perf_counter() - t
-        print(f"cached re-run: {cached:.2f} s, {len(again.results)} computed, {len(again.cached)} cached (target < 5 s: {'met' if cached < 5 else 'MISSED'})")
+        print(
+            f"cached re-run: {cached:.2f} s, {len(again.results)} computed, {len(again.cached)} cached (target < 5 s: "
+            f"{'met' if cached < 5 else 'MISSED'})"
+        )
 
         if not a.skip_naive:
             t = time.perf_counter()
@@ -92,9 +110,18 @@ def main() -> None:
             for _, _, st, _ in res:
                 for k, v in st.items():
                     nsteps[k] = nsteps.get(k, 0.0) + v
-            print(f"naive pipeline: {naive:.1f} s on {a.workers} processes ({audio / naive:.1f}x realtime), peak {max(r[3] for r in res):.0f} MB per worker")
-            print("  per processor (audio s / compute s): " + ", ".join(f"{k} {audio / v:.0f}x" for k, v in nsteps.items()))
-            print(f"speed-up of the shared pipeline: {naive / shared:.2f}x (target >= 1.3x: {'met' if naive / shared >= 1.3 else 'MISSED'})")
+            print(
+                f"naive pipeline: {naive:.1f} s on {a.workers} processes ({audio / naive:.1f}x realtime), peak "
+                f"{max(r[3] for r in res):.0f} MB per worker"
+            )
+            print(
+                "  per processor (audio s / compute s): "
+                + ", ".join(f"{k} {audio / v:.0f}x" for k, v in nsteps.items())
+            )
+            print(
+                f"speed-up of the shared pipeline: {naive / shared:.2f}x (target >= 1.3x: "
+                f"{'met' if naive / shared >= 1.3 else 'MISSED'})"
+            )
 
 
 if __name__ == "__main__":

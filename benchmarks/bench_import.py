@@ -24,7 +24,10 @@ def main() -> None:
         s = import_release(SRC, dst)
         first = time.perf_counter() - t
         print(s.as_text())
-        print(f"import (audio decoded to verify lengths): {first:.2f} s (target < 30 s: {'met' if first < 30 else 'MISSED'})")
+        print(
+            f"import (audio decoded to verify lengths): {first:.2f} s (target < 30 s: "
+            f"{'met' if first < 30 else 'MISSED'})"
+        )
         t = time.perf_counter()
         import_release(SRC, dst)
         print(f"re-import (nothing to do): {time.perf_counter() - t:.2f} s")

@@ -41,7 +41,10 @@ def main() -> None:
         res = add_c3d_files(fresh, files)
         ingest = time.perf_counter() - t
         frames = sum(r.n_frames for r in res)
-        print(f"ingest {len(res)} C3D files ({mb:.1f} MB, {frames} frames, {sum(r.markers_with_gaps for r in res)} markers with gaps): {verdict(ingest, 20)}")
+        print(
+            f"ingest {len(res)} C3D files ({mb:.1f} MB, {frames} frames, {sum(r.markers_with_gaps for r in res)} "
+            f"markers with gaps): {verdict(ingest, 20)}"
+        )
 
         ds_path = Path(tmp) / "release"
         import_release(SRC, ds_path, decode_audio=False)
@@ -55,9 +58,15 @@ def main() -> None:
         solve = time.perf_counter() - t
         n_solved = sum(r.n_frames for r in solved)
         err_all = np.concatenate([r.fk_errors_mm for r in solved])
-        print(f"skeleton solve of every clip: {len(usable)} clips with a stored file (of {len(clips)}) in {len(solved)} files, "
-              f"{n_solved} frames (whole files, gap-filled, stored): {verdict(solve, 30)}")
-        print(f"  FK joint-centre error, all solved frames and joints: mean {err_all.mean():.1f} mm, p95 {np.percentile(err_all, 95):.1f} mm (n={err_all.size})")
+        print(
+            f"skeleton solve of every clip: {len(usable)} clips with a stored file (of {len(clips)}) in {len(solved)} "
+            "files, "
+            f"{n_solved} frames (whole files, gap-filled, stored): {verdict(solve, 30)}"
+        )
+        print(
+            f"  FK joint-centre error, all solved frames and joints: mean {err_all.mean():.1f} mm, p95 "
+            f"{np.percentile(err_all, 95):.1f} mm (n={err_all.size})"
+        )
         per_clip = []
         cache = {c: load_skeleton(ds, c) for c in sorted(set(usable["c3d_id"]))}
         for c in usable.itertuples():
@@ -65,10 +74,15 @@ def main() -> None:
             a, b = clip_frame_indices(c.start_frame, c.end_frame, m.n_frames)
             per_clip.append(sk.fk_error_mm(m.slice(a, b)))
         e = np.concatenate(per_clip)
-        print(f"  FK joint-centre error over clip frames only: mean {e.mean():.1f} mm, p95 {np.percentile(e, 95):.1f} mm")
+        print(
+            f"  FK joint-centre error over clip frames only: mean {e.mean():.1f} mm, p95 {np.percentile(e, 95):.1f} mm"
+        )
         t = time.perf_counter()
         rest = solve_skeletons(ds, sorted(stored))
-        print(f"skeleton solve of the other {sum(r.status == 'solved' for r in rest)} stored files (no clip uses them): {time.perf_counter() - t:.2f} s")
+        print(
+            f"skeleton solve of the other {sum(r.status == 'solved' for r in rest)} stored files (no clip uses them): "
+            f"{time.perf_counter() - t:.2f} s"
+        )
         unsolved = [u for r in rest for u in r.unsolved if "not solved" in u]
         print(f"  not solved: {unsolved}")
 
@@ -78,15 +92,21 @@ def main() -> None:
         with_nb = [r for r in kb if r.n_beats]
         ratio = sum(r.n_kinematic_beats for r in with_nb) / sum(r.n_beats for r in with_nb)
         hit = np.mean([r.beat_hit_share for r in with_nb])
-        print(f"kinematic beats of {len(kb)} clips in {beats_s:.2f} s ({BeatSettings().signature()}): "
-              f"{ratio:.2f} kinematic beats per musical beat, {hit:.0%} of musical beats within {BeatSettings().tolerance_s:g} s of one; skipped {len(skipped)}")
+        print(
+            f"kinematic beats of {len(kb)} clips in {beats_s:.2f} s ({BeatSettings().signature()}): "
+            f"{ratio:.2f} kinematic beats per musical beat, {hit:.0%} of musical beats within "
+            f"{BeatSettings().tolerance_s:g} s of one; skipped {len(skipped)}"
+        )
 
         longest = usable.assign(n=usable["end_frame"] - usable["start_frame"]).sort_values("n").iloc[-1]
         out = Path(tmp) / "longest.bvh"
         t = time.perf_counter()
         n, _ = export_bvh(ds, longest["clip_id"], out)
         bvh = time.perf_counter() - t
-        print(f"BVH export of the longest clip {longest['clip_id']} ({n} frames, {out.stat().st_size / 1e6:.1f} MB): {verdict(bvh, 1)}")
+        print(
+            f"BVH export of the longest clip {longest['clip_id']} ({n} frames, {out.stat().st_size / 1e6:.1f} MB): "
+            f"{verdict(bvh, 1)}"
+        )
 
 
 if __name__ == "__main__":

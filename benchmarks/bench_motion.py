@@ -1,4 +1,5 @@
-"""Motion stage on the real release: training the inpainting model, the transition study, inpainting and synthesis times.
+"""Motion stage on the real release: training the inpainting model, the transition study, inpainting and synthesis
+times.
 
 Targets (issue 13): training the documented (CPU-sized) config on 2 CPU cores < 30 min;
 one transition inpainted < 50 ms; synthesis of a 3-minute song < 20 s after features.
@@ -24,12 +25,22 @@ from choreo.baselines.motion.clips import load_clip_library
 from choreo.baselines.motion.export import dance_bvh, player_html
 from choreo.baselines.motion.inpainting import InpaintConfig
 from choreo.baselines.motion.sequence import assemble, resample, step_timings
-from choreo.baselines.motion.train import (InpaintTrainConfig, load_motion_run, recordings, save_motion_run, train_inpainting,
-                                    transition_scores)
+from choreo.baselines.motion.train import (
+    InpaintTrainConfig,
+    load_motion_run,
+    recordings,
+    save_motion_run,
+    train_inpainting,
+    transition_scores,
+)
 from choreo.dataset.store import Dataset
 
 SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
-PAPER_GEODESIC = {16: (1.72e-2, 1.24e-3), 32: (1.80e-2, 1.31e-3), 64: (1.95e-2, 1.33e-3)}  # window: (blending, inpainting), Table 2
+PAPER_GEODESIC = {
+    16: (1.72e-2, 1.24e-3),
+    32: (1.80e-2, 1.31e-3),
+    64: (1.95e-2, 1.33e-3),
+}  # window: (blending, inpainting), Table 2
 
 
 def verdict(seconds: float, target: float, unit: str = "s") -> str:
@@ -57,28 +68,47 @@ def main() -> None:
             print(f"run {a.run}: trained {run.train_s / 60:.1f} min, {run.train_config.epochs} epochs")
         else:
             t, cpu = time.perf_counter(), time.process_time()
-            run = train_inpainting(ds, InpaintConfig(), InpaintTrainConfig(epochs=a.epochs), log=lambda m: print(m, flush=True))
+            run = train_inpainting(
+                ds, InpaintConfig(), InpaintTrainConfig(epochs=a.epochs), log=lambda m: print(m, flush=True)
+            )
             # wall time depends on what else the shared machine runs; the process's CPU time does not
-            print(f"training {run.n_windows} windows x {run.train_config.epochs} epochs: {verdict(run.train_s / 60, 30, 'min')} wall "
-                  f"(with data preparation {(time.perf_counter() - t) / 60:.1f} min wall, {(time.process_time() - cpu) / 60:.1f} min CPU; "
-                  "1 torch thread, nice 10, shared 2-core CPU)")
+            print(
+                f"training {run.n_windows} windows x {run.train_config.epochs} epochs: "
+                f"{verdict(run.train_s / 60, 30, 'min')} wall "
+                f"(with data preparation {(time.perf_counter() - t) / 60:.1f} min wall, "
+                f"{(time.process_time() - cpu) / 60:.1f} min CPU; "
+                "1 torch thread, nice 10, shared 2-core CPU)"
+            )
             save_motion_run(run, Path(a.out))
             print(f"run written to {a.out}")
         recs, joints, parents, fps, _ = recordings(ds, run.test_files)
-        print(f"\nheld-out recordings {run.test_files}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps")
+        print(
+            f"\nheld-out recordings {run.test_files}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps"
+        )
         print("| transition | masked frames | geodesic distance per frame [rad] | paper | windows | ms per window |")
         print("|---|---|---|---|---|---|")
         for w in BLEND_WINDOWS:
             s = transition_scores(recs, parents, {"b": LinearBlend(BlendConfig(w))}, 192, w, 96)["b"]
             paper = f"{PAPER_GEODESIC[w][0]:.2e}" if w in PAPER_GEODESIC else "-"
-            print(f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
-        s = transition_scores(recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, 96)["i"]
+            print(
+                f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | "
+                f"{s['ms_per_window']:.2f} |"
+            )
+        s = transition_scores(
+            recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, 96
+        )["i"]
         m = run.config.mask_frames
         paper = f"{PAPER_GEODESIC[m][1]:.2e}" if m in PAPER_GEODESIC else "-"
-        print(f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
+        print(
+            f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | "
+            f"{s['ms_per_window']:.2f} |"
+        )
         print(f"one transition inpainted: {verdict(s['ms_per_window'], 50, 'ms')}")
-        print("geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the 14 rotating joints; "
-              "the paper does not say how it normalises, so compare the ratio blending / inpainting, not the figures")
+        print(
+            "geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the 14 rotating "
+            "joints; "
+            "the paper does not say how it normalises, so compare the ratio blending / inpainting, not the figures"
+        )
 
         # synthesis of a 3-minute dance after features: a sequence of the release's CAUs with clips on a 120 bpm grid
         lib = load_clip_library(ds)
@@ -96,8 +126,11 @@ def main() -> None:
         dance_bvh(d)
         player_html("bench", b"\0" * 1000, "audio/wav", d, [c for c, _ in steps])
         syn = time.perf_counter() - t
-        print(f"synthesis of a {d.n_frames / d.fps / 60:.1f}-minute dance ({len(steps)} steps, {len(d.junctions)} junctions inpainted, "
-              f"BVH and page built) after features: {verdict(syn, 20)}")
+        print(
+            f"synthesis of a {d.n_frames / d.fps / 60:.1f}-minute dance ({len(steps)} steps, {len(d.junctions)} "
+            "junctions inpainted, "
+            f"BVH and page built) after features: {verdict(syn, 20)}"
+        )
 
 
 if __name__ == "__main__":

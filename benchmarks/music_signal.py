@@ -28,9 +28,17 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from choreo.baselines.cau.data import EOD, FEATURE_FPS, Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus  # noqa: E402
-from choreo.baselines.cau.metrics import bleu_scores, without_waits  # noqa: E402
+from choreo.baselines.cau.data import (  # noqa: E402
+    EOD,
+    FEATURE_FPS,
+    Dance,
+    TrackMusic,
+    build_vocabulary,
+    fold_assignment,
+    load_corpus,
+)
 from choreo.baselines.cau.generate import Bounds, generate  # noqa: E402
+from choreo.baselines.cau.metrics import bleu_scores, without_waits  # noqa: E402
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel  # noqa: E402
 from choreo.dataset.store import Dataset  # noqa: E402
 
@@ -42,25 +50,32 @@ def beat_features(music: TrackMusic) -> np.ndarray:
     """(n_beats, 16) frame features averaged over each grid beat, normalised per track (mean 0, std 1 per channel)."""
     f, fr = music.features, np.clip((music.grid_s * FEATURE_FPS).astype(int), 0, music.features.shape[1] - 1)
     ends = np.r_[fr[1:], f.shape[1]]
-    per = np.stack([f[:, a:max(b, a + 1)].mean(axis=1) for a, b in zip(fr, ends)])
+    per = np.stack([f[:, a : max(b, a + 1)].mean(axis=1) for a, b in zip(fr, ends)])
     return (per - per.mean(axis=0)) / (per.std(axis=0) + 1e-6)
 
 
 def step_features(d: Dance, i: int, beat: int, music: TrackMusic, per: np.ndarray, with_music: bool) -> np.ndarray:
     n = len(d.caus)
-    x = [1.0, i / n, (i / n) ** 2, float(i == 0), float(i == n - 1)]  # where in the dance: known in this setting, not music
+    x = [
+        1.0,
+        i / n,
+        (i / n) ** 2,
+        float(i == 0),
+        float(i == n - 1),
+    ]  # where in the dance: known in this setting, not music
     if with_music:
         b = min(beat, len(per) - 1)
         bar = np.zeros(4)
         bar[min(music.bar_position(beat), 3)] = 1.0
-        before, after = per[max(0, b - 4):max(1, b)].mean(axis=0)[:12], per[b:b + 4].mean(axis=0)[:12]
+        before, after = per[max(0, b - 4) : max(1, b)].mean(axis=0)[:12], per[b : b + 4].mean(axis=0)[:12]
         change = 1.0 - before @ after / (np.linalg.norm(before) * np.linalg.norm(after) + 1e-9)
         x += list(bar) + list(per[b, 12:16]) + [change]
     return np.asarray(x, np.float32)
 
 
 class MusicReranker:
-    """logits = the n-gram's log-probabilities + x_t @ W; W fitted by L-BFGS on the cross-entropy of the expert's steps."""
+    """logits = the n-gram's log-probabilities + x_t @ W; W fitted by L-BFGS on the cross-entropy of the expert's
+    steps."""
 
     def __init__(self, vocab, music: dict[str, TrackMusic], with_music: bool, penalty: float):
         self.vocab, self.music, self.with_music, self.penalty = vocab, music, with_music, penalty
@@ -89,7 +104,9 @@ class MusicReranker:
         inner = {d.track_id: j % 5 for j, d in enumerate(with_music)}
         X, P, Y = [], [], []
         for j in range(5):  # cross-fitted n-gram scores: each dance scored by an n-gram that never saw it
-            lm = NgramModel(NgramConfig(), self.vocab.tokens).fit([d for d in train if not (d.has_music and inner[d.track_id] == j)])
+            lm = NgramModel(NgramConfig(), self.vocab.tokens).fit(
+                [d for d in train if not (d.has_music and inner[d.track_id] == j)]
+            )
             x, p, y = self._rows([d for d in with_music if inner[d.track_id] == j], lm)
             X += x
             P += p
@@ -102,7 +119,7 @@ class MusicReranker:
 
         def closure():
             opt.zero_grad()
-            loss = torch.nn.functional.cross_entropy(Pt + Xt @ W, Yt) + self.penalty * (W ** 2).sum()
+            loss = torch.nn.functional.cross_entropy(Pt + Xt @ W, Yt) + self.penalty * (W**2).sum()
             loss.backward()
             return loss
 
@@ -114,7 +131,10 @@ class MusicReranker:
     def generate(self, d: Dance) -> list[str]:
         allowed, out, b = self._allowed(d.dance_type), [], int(d.start_beat)
         for i in range(len(d.caus)):
-            z = self.lm.logp(d.dance_type, out, allowed) + step_features(d, i, b, self.music[d.track_id], self.per[d.track_id], self.with_music) @ self.W
+            z = (
+                self.lm.logp(d.dance_type, out, allowed)
+                + step_features(d, i, b, self.music[d.track_id], self.per[d.track_id], self.with_music) @ self.W
+            )
             z[~allowed] = -np.inf
             t = self.vocab.tokens[int(np.argmax(z))]
             out.append(t)
@@ -133,15 +153,30 @@ def reranker_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
         train = [d for d in dances if not (d.has_music and folds[d.track_id] == k)]
         refs = [without_waits(list(d.caus)) for d in test]
         floor = NgramModel(NgramConfig(), vocab.tokens).fit(train)
-        hyps = [generate(floor, vocab, music[d.track_id], d.dance_type, bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus))).tokens for d in test]
-        scores.setdefault("floor (the n-gram alone)", []).append(bleu_scores([without_waits(h) for h in hyps], refs)[0][4])
+        hyps = [
+            generate(
+                floor,
+                vocab,
+                music[d.track_id],
+                d.dance_type,
+                bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus)),
+            ).tokens
+            for d in test
+        ]
+        scores.setdefault("floor (the n-gram alone)", []).append(
+            bleu_scores([without_waits(h) for h in hyps], refs)[0][4]
+        )
         for with_music in (False, True):
             for pen in PENALTIES:
                 r = MusicReranker(vocab, music, with_music, pen).fit(train)
                 name = f"+ {'position and music' if with_music else 'position only'}, penalty {pen:g}"
-                scores.setdefault(name, []).append(bleu_scores([without_waits(r.generate(d)) for d in test], refs)[0][4])
+                scores.setdefault(name, []).append(
+                    bleu_scores([without_waits(r.generate(d)) for d in test], refs)[0][4]
+                )
     lines = ["| reranker | BLEU-4 steps only, mean ± std over folds | per fold |", "|---|---|---|"]
-    lines += [f"| {n} | {np.mean(s):.3f} ± {np.std(s):.3f} | {' / '.join(f'{x:.3f}' for x in s)} |" for n, s in scores.items()]
+    lines += [
+        f"| {n} | {np.mean(s):.3f} ± {np.std(s):.3f} | {' / '.join(f'{x:.3f}' for x in s)} |" for n, s in scores.items()
+    ]
     return lines
 
 
@@ -156,14 +191,17 @@ def repetition_table(ds: Dataset) -> list[str]:
         beats = d.step_beats()[:-1]
         vec = []
         for b in beats:
-            w = per[min(int(b), len(per) - 1):min(int(b) + WINDOW_BEATS, len(per))]
+            w = per[min(int(b), len(per) - 1) : min(int(b) + WINDOW_BEATS, len(per))]
             vec.append((w if len(w) else per[-1:]).mean(axis=0))
         for i in range(1, len(d.caus)):
             sims = [vec[i] @ vec[j] / (np.linalg.norm(vec[i]) * np.linalg.norm(vec[j]) + 1e-9) for j in range(i)]
             j = int(np.argmax(sims))
             rows.setdefault(d.dance_type, []).append((sims[j], d.caus[i] == d.caus[j], d.caus[i] in d.caus[:i]))
-    lines = ["| type | steps | same CAU as the most similar earlier music, by similarity quartile (low → high) | CAU danced earlier in the dance at all |",
-             "|---|---|---|---|"]
+    lines = [
+        "| type | steps | same CAU as the most similar earlier music, by similarity quartile (low → high) | CAU "
+        "danced earlier in the dance at all |",
+        "|---|---|---|---|",
+    ]
     for dt, r in sorted(rows.items()):
         a = np.array(r, dtype=float)
         q = np.quantile(a[:, 0], [0.25, 0.5, 0.75])
@@ -175,7 +213,9 @@ def repetition_table(ds: Dataset) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", required=True, help="a dataset with features (e.g. the release after 'choreo features')")
+    ap.add_argument(
+        "--dataset", required=True, help="a dataset with features (e.g. the release after 'choreo features')"
+    )
     a = ap.parse_args()
     ds = Dataset.open(a.dataset)
     print("\n".join(reranker_table(ds)))

@@ -1,6 +1,7 @@
-"""Train and score every CAU model on the real release with the k-fold protocol; writes RESULTS.md (never edit it by hand).
+"""Train and score every CAU model on the real release with the k-fold protocol; writes RESULTS.md (never edit it by
+hand).
 
-The protocol is :mod:`baselines.cau.protocol` (the same as ``choreo crossval cau``):
+The protocol is :mod:`choreo.baselines.cau.protocol` (the same as ``choreo crossval cau``):
 5 folds over the tracks with music, stratified by dance type, every model, the
 fold assignment saved; plus the single seeded split for comparison, the
 ablations, timings (one fold, the whole k-fold, generation for a 4-minute song
@@ -21,19 +22,18 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import music_signal  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
 import numpy as np
 import torch
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import build_vocabulary, load_corpus
-from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.generate import generate
+from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
 from choreo.baselines.cau.report import crossval_table, per_type_table
 from choreo.baselines.cau.train import TrainConfig, train
 from choreo.dataset.store import Dataset
-
-import music_signal  # noqa: E402  (benchmarks/ is on sys.path when this script runs)
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO.parent / "shared" / "choreonet"
@@ -53,8 +53,11 @@ def variants(epochs: int, patience: int) -> list[Variant]:
     ]
 
 
-def seeded_split(ds: Dataset, seed: int, epochs: int, patience: int, work: Path, reuse: bool) -> list[tuple[str, str, dict, list[str]]]:
-    """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode (runs kept in ``work``/split)."""
+def seeded_split(
+    ds: Dataset, seed: int, epochs: int, patience: int, work: Path, reuse: bool
+) -> list[tuple[str, str, dict, list[str]]]:
+    """The single split by seed (5 held-out tracks): ChoreoNet and the n-gram, every mode (runs kept in
+    ``work``/split)."""
     from choreo.baselines.cau.train import load_run, save_run
 
     corpus = load_corpus(ds, build_vocabulary(ds), include=())
@@ -94,103 +97,202 @@ def _fmt(x: float) -> str:
     return f"{x:.3f}"
 
 
-def write_results(path: Path, a, res: Crossval, done: list[str], pending: list[str], timings: dict, split_rows, gen, example: str,
-                  partial_folds: dict[str, list[int]] | None = None, signal: list[str] | None = None) -> None:
+def write_results(
+    path: Path,
+    a,
+    res: Crossval,
+    done: list[str],
+    pending: list[str],
+    timings: dict,
+    split_rows,
+    gen,
+    example: str,
+    partial_folds: dict[str, list[int]] | None = None,
+    signal: list[str] | None = None,
+) -> None:
     names = [n for n in done]
     partial_folds = partial_folds or {}
-    lines = [
-        "# CAU prediction on the ChoreoNet release",
-        "",
-        f"Produced by `python benchmarks/results_cau.py --folds {a.folds} --seed {a.seed} --epochs {a.epochs} --patience {a.patience}`; do not edit by hand."
-        + (f" Still to run when this was written: {', '.join(pending)}." if pending else ""),
-        f"Machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}, CPU only (2 cores shared with other jobs while this ran).",
-        "",
-        "## Protocol",
-        "",
-        f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, seed {a.seed} "
-        f"(assignment in `{a.work}/crossval/folds.json`). Each fold trains on the other folds (validation tracks for early stopping and the "
-        "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and the n-gram). "
-        "**The floor** (`ngram`): a 4-gram per dance type (interpolated Kneser-Ney, so shorter contexts take over where a longer one "
-        "was never seen) trained on every annotated dance outside the held-out tracks, the validation tracks and the dances without "
-        "audio included, as it makes no choice on them; inside ChoreoNet's fusion the n-gram sees the training tracks only, since "
-        "the fusion weight is chosen on the validation tracks. "
-        "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding; in a bounded dance the step "
-        "that would be the last also scores the type's n-gram ending the dance after it.",
-        "",
-        "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = the expert's start and "
-        "end beat are given (the annotator's \"dance from here to here\"); **steps** = the expert's start and number of steps "
-        "(the music-blind floor's setting: equal length, grammar against grammar).",
-        "",
-        f"BLEU: sacrebleu corpus BLEU-n on 0..1, `{res.signature}` (BLEU-n = `max_ngram_order=n`), one reference per dance; "
-        "*steps only* = NILs removed on both sides, *with waits* = a NIL per grid beat before the start (the paper's sequences). "
-        "Per fold a corpus score over its held-out dances; mean ± std over folds. Start error: median |start beat - expert's|; "
-        "length ratio: median generated beats / expert beats.",
-        "",
-        "## Models, k-fold",
-        "",
-        crossval_table(res, names),
-        "",
-    ] + [f"**{n}: folds {', '.join(map(str, f))} of {a.folds} only** (its run was stopped for time; its mean ± std is over these folds, "
-         f"to be compared with the other models' same folds in the per-fold log)." for n, f in partial_folds.items()] + [
-        "",
-        "## BLEU-4 steps only per dance type (all folds' held-out dances pooled; dances in brackets)",
-        "",
-        "Expert's number of steps (*steps*):",
-        "",
-        per_type_table(res, names, "steps"),
-        "",
-        "Expert's span (*span*):",
-        "",
-        per_type_table(res, names, "span"),
-        "",
-        "Free:",
-        "",
-        per_type_table(res, names, "free"),
-        "",
-    ]
+    lines = (
+        [
+            "# CAU prediction on the ChoreoNet release",
+            "",
+            f"Produced by `python benchmarks/results_cau.py --folds {a.folds} --seed {a.seed} --epochs {a.epochs} "
+            f"--patience {a.patience}`; do not edit by hand."
+            + (f" Still to run when this was written: {', '.join(pending)}." if pending else ""),
+            f"Machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}, CPU only "
+            "(2 cores shared with other jobs while this ran).",
+            "",
+            "## Protocol",
+            "",
+            f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, "
+            f"seed {a.seed} "
+            f"(assignment in `{a.work}/crossval/folds.json`). Each fold trains on the other folds (validation tracks "
+            "for early stopping and the "
+            "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and "
+            "the n-gram). "
+            "**The floor** (`ngram`): a 4-gram per dance type (interpolated Kneser-Ney, so shorter contexts take over "
+            "where a longer one "
+            "was never seen) trained on every annotated dance outside the held-out tracks, the validation tracks and "
+            "the dances without "
+            "audio included, as it makes no choice on them; inside ChoreoNet's fusion the n-gram sees the training "
+            "tracks only, since "
+            "the fusion weight is chosen on the validation tracks. "
+            "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding; in a bounded "
+            "dance the step "
+            "that would be the last also scores the type's n-gram ending the dance after it.",
+            "",
+            "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = "
+            "the expert's start and "
+            "end beat are given (the annotator's \"dance from here to here\"); **steps** = the expert's start and "
+            "number of steps "
+            "(the music-blind floor's setting: equal length, grammar against grammar).",
+            "",
+            f"BLEU: sacrebleu corpus BLEU-n on 0..1, `{res.signature}` (BLEU-n = `max_ngram_order=n`), one reference "
+            "per dance; "
+            "*steps only* = NILs removed on both sides, *with waits* = a NIL per grid beat before the start (the "
+            "paper's sequences). "
+            "Per fold a corpus score over its held-out dances; mean ± std over folds. Start error: median |start beat "
+            "- expert's|; "
+            "length ratio: median generated beats / expert beats.",
+            "",
+            "## Models, k-fold",
+            "",
+            crossval_table(res, names),
+            "",
+        ]
+        + [
+            f"**{n}: folds {', '.join(map(str, f))} of {a.folds} only** (its run was stopped for time; its mean ± std "
+            "is over these folds, "
+            f"to be compared with the other models' same folds in the per-fold log)."
+            for n, f in partial_folds.items()
+        ]
+        + [
+            "",
+            "## BLEU-4 steps only per dance type (all folds' held-out dances pooled; dances in brackets)",
+            "",
+            "Expert's number of steps (*steps*):",
+            "",
+            per_type_table(res, names, "steps"),
+            "",
+            "Expert's span (*span*):",
+            "",
+            per_type_table(res, names, "span"),
+            "",
+            "Free:",
+            "",
+            per_type_table(res, names, "free"),
+            "",
+        ]
+    )
     if "choreonet" in done and "ngram" in done:
-        lines += ["## Ablations (k-fold, BLEU-4 steps only, mean ± std)", "",
-                  "| variant | steps | span | free | free: start error [beats] | free: length ratio |", "|---|---|---|---|---|---|"]
+        lines += [
+            "## Ablations (k-fold, BLEU-4 steps only, mean ± std)",
+            "",
+            "| variant | steps | span | free | free: start error [beats] | free: length ratio |",
+            "|---|---|---|---|---|---|",
+        ]
         for n in ["choreonet", ALONE, NO_MUSIC, "ngram"]:
             if n in names:
-                c = [f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}" for m in ("steps", "span", "free")]
-                lines.append(f"| {n} | " + " | ".join(c) + f" | {res.summary(n, 'free', 'start_error_beats')[0]:.1f} | {res.summary(n, 'free', 'length_ratio')[0]:.2f} |")
+                c = [
+                    f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}"
+                    for m in ("steps", "span", "free")
+                ]
+                lines.append(
+                    f"| {n} | " + " | ".join(c) + f" | {res.summary(n, 'free', 'start_error_beats')[0]:.1f} | "
+                    f"{res.summary(n, 'free', 'length_ratio')[0]:.2f} |"
+                )
         for n, folds in partial_folds.items():
+
             def on(v: str, mode: str) -> str:
-                x = [r.metrics["bleu4_steps"] for r in res.results if r.variant == v and r.mode == mode and r.fold in folds]
+                x = [
+                    r.metrics["bleu4_steps"]
+                    for r in res.results
+                    if r.variant == v and r.mode == mode and r.fold in folds
+                ]
                 return f"{np.mean(x):.3f}" if x else "-"
-            lines += ["", f"On the folds {n} has ({', '.join(map(str, folds))}), mean BLEU-4 steps only, steps / span / free:", ""]
-            lines += [f"- {v}: {on(v, 'steps')} / {on(v, 'span')} / {on(v, 'free')}" for v in ["choreonet", ALONE, n, "ngram"] if v in names]
-        lines += ["", f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and decoded with m_t = 0 "
-                  "(start and end heads then see only bar positions, the beat count and the type).", ""]
+
+            lines += [
+                "",
+                f"On the folds {n} has ({', '.join(map(str, folds))}), mean BLEU-4 steps only, steps / span / free:",
+                "",
+            ]
+            lines += [
+                f"- {v}: {on(v, 'steps')} / {on(v, 'span')} / {on(v, 'free')}"
+                for v in ["choreonet", ALONE, n, "ngram"]
+                if v in names
+            ]
+        lines += [
+            "",
+            f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and "
+            "decoded with m_t = 0 "
+            "(start and end heads then see only bar positions, the beat count and the type).",
+            "",
+        ]
     if signal:
-        lines += ["## Does the music tell which figure comes next? (`benchmarks/music_signal.py`)", "",
-                  "A log-linear reranker on top of the floor's n-gram (n-gram scores cross-fitted over 5 inner folds of the training side), "
-                  "with the step's place in the dance and optionally music features at the step (bar position, beat, onset and downbeat "
-                  "activations, chroma change); the expert's number of steps, greedy, the same folds. Every penalty is shown: the best is an "
-                  "upper bound, since picking it looked at the held-out dances.", ""] + signal[0] + [
-                  "", "Repeated music, repeated figure: for each step, the earlier step of the same dance with the most similar music "
-                  f"over the next {music_signal.WINDOW_BEATS} beats; the share where the expert danced the same CAU, by similarity quartile:",
-                  ""] + signal[1] + [""]
+        lines += (
+            [
+                "## Does the music tell which figure comes next? (`benchmarks/music_signal.py`)",
+                "",
+                "A log-linear reranker on top of the floor's n-gram (n-gram scores cross-fitted over 5 inner folds of "
+                "the training side), "
+                "with the step's place in the dance and optionally music features at the step (bar position, beat, "
+                "onset and downbeat "
+                "activations, chroma change); the expert's number of steps, greedy, the same folds. Every penalty is "
+                "shown: the best is an "
+                "upper bound, since picking it looked at the held-out dances.",
+                "",
+            ]
+            + signal[0]
+            + [
+                "",
+                "Repeated music, repeated figure: for each step, the earlier step of the same dance with the most "
+                "similar music "
+                f"over the next {music_signal.WINDOW_BEATS} beats; the share where the expert danced the same CAU, by "
+                "similarity quartile:",
+                "",
+            ]
+            + signal[1]
+            + [""]
+        )
     if split_rows:
-        lines += ["## The single seeded split (for comparison)", "",
-                  f"Seed {a.seed}, 5 held-out tracks: {', '.join(split_rows[0][3])}.", "",
-                  "| model | bounds | BLEU-4 steps only | BLEU-4 with waits | start error | length ratio |", "|---|---|---|---|---|---|"]
+        lines += [
+            "## The single seeded split (for comparison)",
+            "",
+            f"Seed {a.seed}, 5 held-out tracks: {', '.join(split_rows[0][3])}.",
+            "",
+            "| model | bounds | BLEU-4 steps only | BLEU-4 with waits | start error | length ratio |",
+            "|---|---|---|---|---|---|",
+        ]
         for m, mode, r, _ in split_rows:
-            lines.append(f"| {m} | {mode} | {_fmt(r['bleu4_steps'])} | {_fmt(r['bleu4_waits'])} | {r['start_error_beats']:.1f} | {r['length_ratio']:.2f} |")
+            lines.append(
+                f"| {m} | {mode} | {_fmt(r['bleu4_steps'])} | {_fmt(r['bleu4_waits'])} | {r['start_error_beats']:.1f} "
+                f"| {r['length_ratio']:.2f} |"
+            )
         lines.append("")
     if timings:
-        lines += ["## Timings", "", "| model | one fold (mean) [s] | whole k-fold [s] | best epoch (mean) |", "|---|---|---|---|"]
+        lines += [
+            "## Timings",
+            "",
+            "| model | one fold (mean) [s] | whole k-fold [s] | best epoch (mean) |",
+            "|---|---|---|---|",
+        ]
         for n, t in timings.items():
             lines.append(f"| {n} | {t['fold_s']:.0f} | {t['total_s']:.0f} | {t['best_epoch']:.0f} |")
         lines.append("")
         if gen:
-            lines += [f"Generation once features exist (ChoreoNet fold 0, free mode, best of 3): {gen[0]:.0f} ms for {gen[2]} ({gen[1]:.0f} s of music).", ""]
+            lines += [
+                f"Generation once features exist (ChoreoNet fold 0, free mode, best of 3): {gen[0]:.0f} ms for "
+                f"{gen[2]} ({gen[1]:.0f} s of music).",
+                "",
+            ]
     lines += targets(res, names, timings, gen)
     if example:
         lines += ["## What a choreographer gets", "", example, ""]
-    lines += ["The paper's figures (BLEU-4 0.704, 0.539, 0.0823) are on its own 5 held-out pieces of a 62-piece set, with waits; "
-              "this copy of the release lacks those pieces, so the numbers here are on k-fold held-out tracks instead."]
+    lines += [
+        "The paper's figures (BLEU-4 0.704, 0.539, 0.0823) are on its own 5 held-out pieces of a 62-piece set, with "
+        "waits; "
+        "this copy of the release lacks those pieces, so the numbers here are on k-fold held-out tracks instead."
+    ]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -202,7 +304,11 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
 
     if "choreonet" in names:
         ne = min(r.metrics["nonempty_share"] for r in res.results if r.variant == "choreonet" and r.mode == "free")
-        row("no empty dances (free, every held-out dance gets CAUs)", f"lowest fold share with a CAU: {ne:.2f}", ne == 1.0)
+        row(
+            "no empty dances (free, every held-out dance gets CAUs)",
+            f"lowest fold share with a CAU: {ne:.2f}",
+            ne == 1.0,
+        )
         st = float(np.median([abs(o.hyp_start_beat - o.ref_start_beat) for o in res.outcomes["choreonet"]["free"]]))
         row("start within 2 beats of the expert's, median (free)", f"{st:.1f} beats", st <= 2)
         lr = float(np.median([o.hyp_beats / max(o.ref_beats, 1) for o in res.outcomes["choreonet"]["free"]]))
@@ -210,26 +316,50 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
     if "choreonet" in names and "ngram" in names:
         c, cs = res.summary("choreonet", "steps", "bleu4_steps")
         n, ns = res.summary("ngram", "steps", "bleu4_steps")
-        row("ChoreoNet beats the n-gram floor on BLEU-4 steps only by more than the fold std (expert's number of steps)",
-            f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})", c - n > max(cs, ns))
+        row(
+            "ChoreoNet beats the n-gram floor on BLEU-4 steps only by more than the fold std (expert's number of "
+            "steps)",
+            f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})",
+            c - n > max(cs, ns),
+        )
         d = paired(res, "choreonet", "ngram", "steps")
-        row("(paired view: ChoreoNet - n-gram per fold, same held-out dances)",
-            f"{np.mean(d):+.3f} ± {np.std(d):.3f}; ChoreoNet ahead on {sum(x > 0 for x in d)} of {len(d)} folds", None if not d else bool(min(d) > 0))
+        row(
+            "(paired view: ChoreoNet - n-gram per fold, same held-out dances)",
+            f"{np.mean(d):+.3f} ± {np.std(d):.3f}; ChoreoNet ahead on {sum(x > 0 for x in d)} of {len(d)} folds",
+            None if not d else bool(min(d) > 0),
+        )
         types = sorted(res.per_type["ngram"]["steps"])
-        wins = [dt for dt in types if res.per_type["choreonet"]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]]
-        row("... and on every dance type", f"better on {', '.join(wins) or 'none'} of {', '.join(types)}", len(wins) == len(types))
+        wins = [
+            dt
+            for dt in types
+            if res.per_type["choreonet"]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]
+        ]
+        row(
+            "... and on every dance type",
+            f"better on {', '.join(wins) or 'none'} of {', '.join(types)}",
+            len(wins) == len(types),
+        )
         best = max(res.summary("choreonet", m, "bleu4_steps")[0] for m in MODES)
         row("BLEU-4 steps only >= 0.5 (first bar; the paper's 0.704 the goal)", f"best mode {best:.3f}", best >= 0.5)
     if {"choreonet", "nonrecurrent", "onetoone"} <= set(names):
         v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in ("choreonet", "nonrecurrent", "onetoone")}
-        row("ChoreoNet > non-recurrent > one-to-one (steps)", ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
-            v["choreonet"] > v["nonrecurrent"] > v["onetoone"])
+        row(
+            "ChoreoNet > non-recurrent > one-to-one (steps)",
+            ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
+            v["choreonet"] > v["nonrecurrent"] > v["onetoone"],
+        )
     if "choreonet" in timings:
-        row("k-fold training of ChoreoNet < 30 min on 2 cores; one fold < 6 min",
+        row(
+            "k-fold training of ChoreoNet < 30 min on 2 cores; one fold < 6 min",
             f"{timings['choreonet']['total_s'] / 60:.1f} min; one fold {timings['choreonet']['fold_s'] / 60:.1f} min",
-            timings["choreonet"]["total_s"] < 1800 and timings["choreonet"]["fold_s"] < 360)
+            timings["choreonet"]["total_s"] < 1800 and timings["choreonet"]["fold_s"] < 360,
+        )
     if gen:
-        row("prediction for a 4-minute song < 1 s once features exist", f"{gen[0]:.0f} ms ({gen[1]:.0f} s of music)", gen[0] < 1000)
+        row(
+            "prediction for a 4-minute song < 1 s once features exist",
+            f"{gen[0]:.0f} ms ({gen[1]:.0f} s of music)",
+            gen[0] < 1000,
+        )
     return out + [""]
 
 
@@ -248,10 +378,15 @@ def example_dance(res_dir: Path, res: Crossval) -> str:
             break
         for g in json.loads(p.read_text()):
             if g["variant"] == "choreonet" and g["mode"] == "free" and g["track"].startswith("W-"):
-                o = next(o for o in res.outcomes["choreonet"]["free"] if o.hyp_with_waits[o.hyp_start_beat:] == g["steps"])
-                return (f"Held-out {g['dance']} (fold {k}), free: starts on beat {g['start_beat']} (expert {o.ref_start_beat}), "
-                        f"{sum(g['n_beats'])} beats (expert {o.ref_beats}).\n\n    generated: {' '.join(g['steps'])}\n"
-                        f"    expert:    {' '.join(t for t in o.ref_with_waits if t != 'NIL')}")
+                o = next(
+                    o for o in res.outcomes["choreonet"]["free"] if o.hyp_with_waits[o.hyp_start_beat :] == g["steps"]
+                )
+                return (
+                    f"Held-out {g['dance']} (fold {k}), free: starts on beat {g['start_beat']} (expert "
+                    f"{o.ref_start_beat}), "
+                    f"{sum(g['n_beats'])} beats (expert {o.ref_beats}).\n\n    generated: {' '.join(g['steps'])}\n"
+                    f"    expert:    {' '.join(t for t in o.ref_with_waits if t != 'NIL')}"
+                )
     return ""
 
 
@@ -264,11 +399,24 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=100)
     ap.add_argument("--patience", type=int, default=12)
     ap.add_argument("--models", nargs="+", help="only these variants (names as in the table)")
-    ap.add_argument("--reuse", action="store_true", help="load the runs an earlier run left in --work instead of training them again")
-    ap.add_argument("--reuse-only", nargs="*", metavar="MODEL",
-                    help="with --reuse: leave out folds without a saved run (the table says which); with names, only for those variants")
+    ap.add_argument(
+        "--reuse",
+        action="store_true",
+        help="load the runs an earlier run left in --work instead of training them again",
+    )
+    ap.add_argument(
+        "--reuse-only",
+        nargs="*",
+        metavar="MODEL",
+        help="with --reuse: leave out folds without a saved run (the table says which); with names, only for those "
+        "variants",
+    )
     ap.add_argument("--out", default=str(REPO / "RESULTS.md"))
-    ap.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)")
+    ap.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)",
+    )
     a = ap.parse_args()
     map_folds = map
     if a.cluster:
@@ -303,8 +451,17 @@ def main() -> None:
     left_out: list[str] = []
     for i, v in enumerate(vs):
         t = time.perf_counter()
-        r = crossval(ds, [v], n_folds=a.folds, seed=a.seed, out=work / "crossval", log=lambda m: print(m, flush=True), reuse=a.reuse,
-                     map_folds=map_folds, train_missing=not only_saved(v.name))
+        r = crossval(
+            ds,
+            [v],
+            n_folds=a.folds,
+            seed=a.seed,
+            out=work / "crossval",
+            log=lambda m: print(m, flush=True),
+            reuse=a.reuse,
+            map_folds=map_folds,
+            train_missing=not only_saved(v.name),
+        )
         total = time.perf_counter() - t
         got = sorted({x.fold for x in r.results if x.variant == v.name})
         if not got:
@@ -316,19 +473,46 @@ def main() -> None:
         fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
         if a.reuse:  # the runs were loaded: the k-fold's time is its training plus this scoring
             total += sum(x.train_s for x in fr)
-        timings[v.name] = {"fold_s": float(np.mean([x.train_s for x in fr])), "total_s": total, "best_epoch": float(np.mean([x.best_epoch for x in fr]))}
+        timings[v.name] = {
+            "fold_s": float(np.mean([x.train_s for x in fr])),
+            "total_s": total,
+            "best_epoch": float(np.mean([x.best_epoch for x in fr])),
+        }
         res = r if res is None else res.merge(r)
         done += [v.name] + list(v.alternatives)
         if v.name == "choreonet":
             gen = generation_time(ds, work / "crossval")
-        write_results(Path(a.out), a, res, done, [x.name for x in vs[i + 1:]] + ["the seeded split"], timings, split_rows, gen,
-                      example_dance(work / "crossval", res) if "choreonet" in done else "", partial_folds)
+        write_results(
+            Path(a.out),
+            a,
+            res,
+            done,
+            [x.name for x in vs[i + 1 :]] + ["the seeded split"],
+            timings,
+            split_rows,
+            gen,
+            example_dance(work / "crossval", res) if "choreonet" in done else "",
+            partial_folds,
+        )
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
     split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
     signal = [music_signal.reranker_table(ds, a.folds, a.seed), music_signal.repetition_table(ds)]
-    write_results(Path(a.out), a, res, done, left_out, timings, split_rows, gen, example_dance(work / "crossval", res) if "choreonet" in done else "",
-                  partial_folds, signal)
-    (work / "timings.json").write_text(json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str))
+    write_results(
+        Path(a.out),
+        a,
+        res,
+        done,
+        left_out,
+        timings,
+        split_rows,
+        gen,
+        example_dance(work / "crossval", res) if "choreonet" in done else "",
+        partial_folds,
+        signal,
+    )
+    (work / "timings.json").write_text(
+        json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str)
+    )
     print(f"wrote {a.out}")
 
 

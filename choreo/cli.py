@@ -54,7 +54,13 @@ def cmd_demo(a: argparse.Namespace) -> int:
 def cmd_import(a: argparse.Namespace) -> int:
     from choreo.dataset.recipes.choreonet import import_release
 
-    summary = import_release(Path(a.src), Path(a.dst), show_progress=sys.stderr.isatty(), decode_audio=not a.no_decode, follow_links=a.follow_links)
+    summary = import_release(
+        Path(a.src),
+        Path(a.dst),
+        show_progress=sys.stderr.isatty(),
+        decode_audio=not a.no_decode,
+        follow_links=a.follow_links,
+    )
     print(summary.as_text())
     return EXIT_OK
 
@@ -124,8 +130,14 @@ def _version() -> str:
 
 
 # Parts installed by extras: a command that needs one names the extra instead of failing inside.
-OPTIONAL_MODULES = {"torch": "models", "safetensors": "models", "nltk": "models", "madmom": "models", "distributed": "models",
-                    "streamlit": "app"}
+OPTIONAL_MODULES = {
+    "torch": "models",
+    "safetensors": "models",
+    "nltk": "models",
+    "madmom": "models",
+    "distributed": "models",
+    "streamlit": "app",
+}
 
 
 class _UsageError(Exception):
@@ -133,8 +145,11 @@ class _UsageError(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="choreo", description="Choreographic action unit (CAU) datasets: annotate, validate, import and export.",
-                                epilog="Exit codes: 0 ok, 1 validation errors, 2 unusable input, 3 conflict, 4 internal error.")
+    p = argparse.ArgumentParser(
+        prog="choreo",
+        description="Choreographic action unit (CAU) datasets: annotate, validate, import and export.",
+        epilog="Exit codes: 0 ok, 1 validation errors, 2 unusable input, 3 conflict, 4 internal error.",
+    )
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -146,7 +161,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("src", help="the release directory (choreography/, movement_interval.csv, music/, raw_c3d/)")
     s.add_argument("dst", help="dataset directory (created if absent)")
     s.add_argument("--no-decode", action="store_true", help="read audio headers only (faster; lengths not verified)")
-    s.add_argument("--follow-links", action="store_true", help="also read files that symbolic links in the release point at outside it")
+    s.add_argument(
+        "--follow-links",
+        action="store_true",
+        help="also read files that symbolic links in the release point at outside it",
+    )
     s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("export-choreonet", help="write a dataset in the ChoreoNet release layout")
@@ -186,14 +205,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_models.register(sub)
     from choreo import cli_mocap
+
     cli_mocap.register(sub)
     from choreo import cli_agreement
+
     cli_agreement.register(sub)
     from choreo import cli_exchange
+
     cli_exchange.register(sub)
     from choreo import cli_dance_types
+
     cli_dance_types.register(sub)
     from choreo import cli_motion
+
     cli_motion.register(sub)
     return p
 
@@ -229,7 +253,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise
             _err(f"internal error: {exc} (set CHOREO_DEBUG=1 for the traceback)")
             return EXIT_INTERNAL
-        _err(f"error: 'choreo {args.command}' needs {exc.name}, which the [{extra}] extra installs: pip install 'choreo-toolkit[{extra}]'")
+        _err(
+            f"error: 'choreo {args.command}' needs {exc.name}, which the [{extra}] extra installs: pip install "
+            f"'choreo-toolkit[{extra}]'"
+        )
         return EXIT_INPUT
     except Exception as exc:
         if os.environ.get("CHOREO_DEBUG"):

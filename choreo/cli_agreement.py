@@ -18,9 +18,13 @@ def cmd_agreement(a: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    s = sub.add_parser("agreement", help="agreement between annotators of the same track: BLEU and beats with the same CAU")
+    s = sub.add_parser(
+        "agreement", help="agreement between annotators of the same track: BLEU and beats with the same CAU"
+    )
     s.add_argument("ds")
     s.add_argument("--tracks", nargs="*", help="only these tracks (comma or space separated)")
     s.add_argument("--format", choices=("text", "json"), default="text")
-    s.add_argument("--include-models", action="store_true", help="count model drafts (annotator 'model:...') as annotators")
+    s.add_argument(
+        "--include-models", action="store_true", help="count model drafts (annotator 'model:...') as annotators"
+    )
     s.set_defaults(func=cmd_agreement)

@@ -24,8 +24,11 @@ def cmd_add(a: argparse.Namespace) -> int:
     ds = Dataset.open(a.ds)
     t = DanceType(code=a.code, name=a.name, beats_per_bar=a.beats_per_bar, min_bpm=lo, max_bpm=hi)
     m = ds.declare_dance_type(t)
-    print(f"declared dance type {t.code} ({t.name}): {t.beats_per_bar} beats per bar, {t.min_bpm:g} to {t.max_bpm:g} bpm; "
-          f"dataset revision {m.revision}")
+    print(
+        f"declared dance type {t.code} ({t.name}): {t.beats_per_bar} beats per bar, {t.min_bpm:g} to {t.max_bpm:g} "
+        "bpm; "
+        f"dataset revision {m.revision}"
+    )
     return 0
 
 
@@ -35,15 +38,27 @@ def cmd_list(a: argparse.Namespace) -> int:
     from choreo.dataset.store import Dataset
 
     declared = Dataset.open(a.ds).manifest().dance_types
-    rows = [{"code": k, "name": v, "beats_per_bar": DEFAULT_BEATS_PER_BAR[k], "min_bpm": FALLBACK_TEMPO_BPM[k][0],
-             "max_bpm": FALLBACK_TEMPO_BPM[k][1], "source": "release"} for k, v in DANCE_TYPES.items()]
+    rows = [
+        {
+            "code": k,
+            "name": v,
+            "beats_per_bar": DEFAULT_BEATS_PER_BAR[k],
+            "min_bpm": FALLBACK_TEMPO_BPM[k][0],
+            "max_bpm": FALLBACK_TEMPO_BPM[k][1],
+            "source": "release",
+        }
+        for k, v in DANCE_TYPES.items()
+    ]
     rows += [{**d.to_json(), "source": "declared"} for d in declared]
     if a.format == "json":
         print(json.dumps(rows, indent=2))
         return 0
     # The release types' tempo is the fallback range: 'choreo features' prefers the annotations' median.
     for r in rows:
-        print(f"{r['code']:<8} {r['name']:<20} {r['beats_per_bar']:>2} beats/bar  {r['min_bpm']:g}-{r['max_bpm']:g} bpm  {r['source']}")
+        print(
+            f"{r['code']:<8} {r['name']:<20} {r['beats_per_bar']:>2} beats/bar  {r['min_bpm']:g}-{r['max_bpm']:g} bpm "
+            f" {r['source']}"
+        )
     return 0
 
 
@@ -52,10 +67,14 @@ def register(sub) -> None:
     ops = s.add_subparsers(dest="op", required=True)
     o = ops.add_parser("add", help="declare a dance type in the manifest (a commit)")
     o.add_argument("ds")
-    o.add_argument("code", help="code used in the tables' dance_type columns: a letter, then up to 15 letters or digits (e.g. gBR)")
+    o.add_argument(
+        "code", help="code used in the tables' dance_type columns: a letter, then up to 15 letters or digits (e.g. gBR)"
+    )
     o.add_argument("--name", required=True, help="its name, e.g. 'Break'")
     o.add_argument("--beats-per-bar", type=int, required=True, help="beats per bar for the downbeat tracker (1 to 16)")
-    o.add_argument("--tempo", required=True, metavar="MIN:MAX", help="tempo range [bpm] the beat tracker searches, e.g. 80:130")
+    o.add_argument(
+        "--tempo", required=True, metavar="MIN:MAX", help="tempo range [bpm] the beat tracker searches, e.g. 80:130"
+    )
     o.set_defaults(func=cmd_add)
     o = ops.add_parser("list", help="the dance types the dataset may use")
     o.add_argument("ds")

@@ -61,16 +61,22 @@ def cmd_export_beats(a: argparse.Namespace) -> int:
         if a.track not in tr.index:
             raise DatasetError(f"{ds.root}: no track '{a.track}'")
         grids = {}
-        for which in (("detected", "corrected") if a.grid == "auto" else (a.grid,)):
+        for which in ("detected", "corrected") if a.grid == "auto" else (a.grid,):
             try:
                 grids[which] = load_grid(ds, a.track, which)[1]
             except DatasetError:
                 if a.grid != "auto":
                     raise
         if not grids:
-            raise DatasetError(f"{ds.root}: track {a.track} has no beat grid; run 'choreo features {ds.root} --tracks {a.track}'")
+            raise DatasetError(
+                f"{ds.root}: track {a.track} has no beat grid; run 'choreo features {ds.root} --tracks {a.track}'"
+            )
         row = tr.loc[a.track]
-        duration = float(row["duration_s"]) if row["duration_s"] is not None and str(row["duration_s"]) != "<NA>" else max(g.times_s[-1] for g in grids.values())
+        duration = (
+            float(row["duration_s"])
+            if row["duration_s"] is not None and str(row["duration_s"]) != "<NA>"
+            else max(g.times_s[-1] for g in grids.values())
+        )
         text = write_jams(grids, duration, str(row["title"]), a.track)
         what = " and ".join(f"{w} ({len(g)} beats)" for w, g in grids.items())
     else:
@@ -110,7 +116,9 @@ def cmd_export_steps(a: argparse.Namespace) -> int:
         media = ds.resolve(str(tr["path"])) if tr["sha256"] is not None and str(tr["sha256"]) != "<NA>" else None
         elan.write_eaf(Path(a.output), segs, beat_segments(d.grid), media, d.annotator)
     else:
-        atomic_write_bytes(Path(a.output), labels.FORMATS[s][1](segs, f"{d.name} revision {d.revision}").encode("utf-8"))
+        atomic_write_bytes(
+            Path(a.output), labels.FORMATS[s][1](segs, f"{d.name} revision {d.revision}").encode("utf-8")
+        )
     print(f"wrote {len(segs)} steps of {d.name} (revision {d.revision}, on the {d.which_grid} grid) to {a.output}")
     return 0
 
@@ -126,14 +134,16 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
     if not who:
         raise DatasetError(f"{a.file}: say who edited the steps: --annotator NAME")
     rev, specs = import_steps(ds, a.dance, segs, who, a.file)
-    print(f"{a.dance}: revision {rev} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) from {a.file}")
+    print(
+        f"{a.dance}: revision {rev} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) from {a.file}"
+    )
     return 0
 
 
 def cmd_export_labelstudio(a: argparse.Namespace) -> int:
+    from choreo.dataset.choreography import latest
     from choreo.dataset.exchange import labelstudio as ls
     from choreo.dataset.exchange.apply import dance_on_grid
-    from choreo.dataset.choreography import latest
     from choreo.dataset.store import Dataset, atomic_write_bytes
 
     ds = Dataset.open(a.ds)
@@ -151,8 +161,15 @@ def cmd_export_labelstudio(a: argparse.Namespace) -> int:
             skipped.append(f"{cid} ({exc})")
             continue
         tr = tracks.loc[d.track_id]
-        data = {"audio": a.audio_prefix + str(tr["path"]), "title": f"{d.name} ({tr['title']})", "track_id": d.track_id,
-                "choreography_id": d.choreography_id, "revision": d.revision, "dance_type": d.dance_type, "grid": d.which_grid}
+        data = {
+            "audio": a.audio_prefix + str(tr["path"]),
+            "title": f"{d.name} ({tr['title']})",
+            "track_id": d.track_id,
+            "choreography_id": d.choreography_id,
+            "revision": d.revision,
+            "dance_type": d.dance_type,
+            "grid": d.which_grid,
+        }
         tasks.append(ls.task(data, d.segments(), f"{d.name} revision {d.revision} by {d.annotator}"))
         types.add(d.dance_type)
     caus = t["caus"]
@@ -160,7 +177,10 @@ def cmd_export_labelstudio(a: argparse.Namespace) -> int:
     out = Path(a.output)
     atomic_write_bytes(out / "tasks.json", (json.dumps(tasks, indent=2) + "\n").encode("utf-8"))
     atomic_write_bytes(out / "config.xml", ls.labeling_config(names).encode("utf-8"))
-    print(f"wrote {len(tasks)} tasks to {out / 'tasks.json'} and the labelling config ({len(names)} labels) to {out / 'config.xml'}")
+    print(
+        f"wrote {len(tasks)} tasks to {out / 'tasks.json'} and the labelling config ({len(names)} labels) to "
+        f"{out / 'config.xml'}"
+    )
     for s in skipped:
         print(f"choreo: warning: skipped {s}", file=__import__("sys").stderr)
     return 0
@@ -186,44 +206,78 @@ def cmd_import_labelstudio(a: argparse.Namespace) -> int:
 
 
 def register(sub) -> None:
-    s = sub.add_parser("export-beats", help="write a track's beat grid as Audacity labels (.txt), a Sonic Visualiser layer (.csv, .svl) or JAMS (.jams)")
+    s = sub.add_parser(
+        "export-beats",
+        help="write a track's beat grid as Audacity labels (.txt), a Sonic Visualiser layer (.csv, .svl) or JAMS "
+        "(.jams)",
+    )
     s.add_argument("ds")
     s.add_argument("track")
     s.add_argument("-o", "--output", required=True, help="FILE.txt | FILE.csv | FILE.svl | FILE.jams")
-    s.add_argument("--grid", choices=("auto", "detected", "corrected"), default="auto",
-                   help="which grid (auto: corrected if there is one, else detected; JAMS: every grid there is)")
+    s.add_argument(
+        "--grid",
+        choices=("auto", "detected", "corrected"),
+        default="auto",
+        help="which grid (auto: corrected if there is one, else detected; JAMS: every grid there is)",
+    )
     s.set_defaults(func=cmd_export_beats)
 
-    s = sub.add_parser("import-beats", help="store beats from a .txt, .csv, .svl, .jams or .eaf file as the track's corrected grid")
+    s = sub.add_parser(
+        "import-beats", help="store beats from a .txt, .csv, .svl, .jams or .eaf file as the track's corrected grid"
+    )
     s.add_argument("ds")
     s.add_argument("track")
     s.add_argument("file")
     s.set_defaults(func=cmd_import_beats)
 
-    s = sub.add_parser("export-steps", help="write a dance's steps as labels (.txt, .csv, .svl) or ELAN (.eaf, with a beats tier and the media linked)")
+    s = sub.add_parser(
+        "export-steps",
+        help="write a dance's steps as labels (.txt, .csv, .svl) or ELAN (.eaf, with a beats tier and the media "
+        "linked)",
+    )
     s.add_argument("ds")
     s.add_argument("dance", help="choreography_id or name")
     s.add_argument("-o", "--output", required=True)
     s.set_defaults(func=cmd_export_steps)
 
-    s = sub.add_parser("import-steps", help="append the steps of a .txt, .csv, .svl or .eaf file as a draft revision of a dance")
+    s = sub.add_parser(
+        "import-steps", help="append the steps of a .txt, .csv, .svl or .eaf file as a draft revision of a dance"
+    )
     s.add_argument("ds")
     s.add_argument("dance", help="choreography_id or name")
     s.add_argument("file")
     s.add_argument("--annotator", help="who edited them (an .eaf's tier annotator by default)")
     s.set_defaults(func=cmd_import_steps)
 
-    s = sub.add_parser("export-labelstudio", help="write Label Studio tasks (tasks.json) with the dances as pre-annotations, and the labelling config")
+    s = sub.add_parser(
+        "export-labelstudio",
+        help="write Label Studio tasks (tasks.json) with the dances as pre-annotations, and the labelling config",
+    )
     s.add_argument("ds")
     s.add_argument("-o", "--output", required=True, help="directory for tasks.json and config.xml")
-    s.add_argument("--dances", action="append", help="choreography ids (comma-separated or repeated); default: every dance on a grid")
-    s.add_argument("--audio-prefix", default="/data/local-files/?d=",
-                   help="prefix of the audio's dataset-relative path in each task (default: Label Studio's local file serving, "
-                        "its document root at the dataset folder)")
+    s.add_argument(
+        "--dances",
+        action="append",
+        help="choreography ids (comma-separated or repeated); default: every dance on a grid",
+    )
+    s.add_argument(
+        "--audio-prefix",
+        default="/data/local-files/?d=",
+        help="prefix of the audio's dataset-relative path in each task (default: Label Studio's local file serving, "
+        "its document root at the dataset folder)",
+    )
     s.set_defaults(func=cmd_export_labelstudio)
 
-    s = sub.add_parser("import-labelstudio", help="import the completed annotations of a Label Studio JSON export as revisions by their annotators")
+    s = sub.add_parser(
+        "import-labelstudio",
+        help="import the completed annotations of a Label Studio JSON export as revisions by their annotators",
+    )
     s.add_argument("ds")
     s.add_argument("file")
-    s.add_argument("--user", action="append", metavar="ID=NAME", help="name of a Label Studio user id the export gives without a name")
+    s.add_argument(
+        "--user",
+        action="append",
+        metavar="ID=NAME",
+        help="name of a Label Studio user id the export gives without a name",
+    )
     s.set_defaults(func=cmd_import_labelstudio)

@@ -1,4 +1,5 @@
-"""``choreo mocap ...``: motion-capture commands, thin wrappers around the dataset operations of :mod:`dataset.mocap`.
+"""``choreo mocap ...``: motion-capture commands, thin wrappers around the dataset operations of
+:mod:`choreo.dataset.mocap`.
 
 Exit codes are the toolkit's (see :mod:`choreo.cli`): 0 ok, 2 unusable input
 (bad file, range, mapping; nothing written), 3 conflict, 4 internal error.
@@ -66,7 +67,10 @@ def cmd_add(a: argparse.Namespace) -> int:
         _print_json(res)
         return EXIT_OK
     for r in res:
-        print(f"{r.status:9} {r.c3d_id}: {r.n_frames} frames at {r.frame_rate_hz:g} Hz, {r.n_markers} markers, {r.markers_with_gaps} with gaps")
+        print(
+            f"{r.status:9} {r.c3d_id}: {r.n_frames} frames at {r.frame_rate_hz:g} Hz, {r.n_markers} markers, "
+            f"{r.markers_with_gaps} with gaps"
+        )
         for note in r.notes:
             print(f"choreo: note: {note}", file=sys.stderr)
     return EXIT_OK
@@ -82,17 +86,28 @@ def cmd_gaps(a: argparse.Namespace) -> int:
         out = {"markers": df.to_dict("records")}
         if a.fill:
             settings = _settings(a).fill
-            out["filled"] = [{"c3d_id": c, **_plain(g)} for c in (a.c3d or sorted(set(df["c3d_id"]))) for g in fill_file(load_markers(ds, c)[0], settings).gaps]
+            out["filled"] = [
+                {"c3d_id": c, **_plain(g)}
+                for c in (a.c3d or sorted(set(df["c3d_id"])))
+                for g in fill_file(load_markers(ds, c)[0], settings).gaps
+            ]
         _print_json(out)
         return EXIT_OK
     if df.empty:
         print("no marker has gaps")
     for r in df.itertuples():
-        where = "" if r.longest_gap_start_frame is None or str(r.longest_gap_start_frame) == "<NA>" else f" at frames [{r.longest_gap_start_frame}, {r.longest_gap_start_frame + r.longest_gap_frames})"
-        print(f"{r.c3d_id:14} {r.label:6} missing {r.missing_share:7.2%} ({r.n_missing_frames} frames) in {r.n_gaps} gaps, longest {r.longest_gap_frames}{where}")
+        where = (
+            ""
+            if r.longest_gap_start_frame is None or str(r.longest_gap_start_frame) == "<NA>"
+            else f" at frames [{r.longest_gap_start_frame}, {r.longest_gap_start_frame + r.longest_gap_frames})"
+        )
+        print(
+            f"{r.c3d_id:14} {r.label:6} missing {r.missing_share:7.2%} ({r.n_missing_frames} frames) in {r.n_gaps} "
+            f"gaps, longest {r.longest_gap_frames}{where}"
+        )
     if a.fill:
         settings = _settings(a).fill
-        for c3d_id in (a.c3d or sorted(set(df["c3d_id"]))):
+        for c3d_id in a.c3d or sorted(set(df["c3d_id"])):
             d, _ = load_markers(ds, c3d_id)
             res = fill_file(d, settings)
             for g in res.gaps:
@@ -106,10 +121,16 @@ def cmd_clip(a: argparse.Namespace) -> int:
     ds = _open(a)
     if a.clip_command == "add":
         c = clips.add_clip(ds, a.clip_id, a.cau, a.c3d, a.start_frame, a.end_frame, a.beats)
-        print(f"added clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}) at {c.frame_rate_hz:g} Hz")
+        print(
+            f"added clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}) at "
+            f"{c.frame_rate_hz:g} Hz"
+        )
     elif a.clip_command == "edit":
         c = clips.edit_clip(ds, a.clip_id, cau=a.cau, start_frame=a.start_frame, end_frame=a.end_frame, n_beats=a.beats)
-        print(f"edited clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}), {c.n_beats} beats")
+        print(
+            f"edited clip {c.clip_id}: {c.cau} in {c.c3d_id} frames [{c.start_frame!r}, {c.end_frame!r}), {c.n_beats} "
+            "beats"
+        )
     else:
         clips.delete_clip(ds, a.clip_id)
         print(f"deleted clip {a.clip_id}")
@@ -125,7 +146,11 @@ def cmd_skeleton(a: argparse.Namespace) -> int:
         _print_json(res)
         return EXIT_OK
     for r in res:
-        fk = "no joint solved" if r.fk_mean_error_mm is None else f"FK joint-centre error mean {r.fk_mean_error_mm:.1f} mm, p95 {r.fk_p95_error_mm:.1f} mm"
+        fk = (
+            "no joint solved"
+            if r.fk_mean_error_mm is None
+            else f"FK joint-centre error mean {r.fk_mean_error_mm:.1f} mm, p95 {r.fk_p95_error_mm:.1f} mm"
+        )
         print(f"{r.status:10} {r.c3d_id}: {r.n_frames} frames, {fk} (settings {r.settings_hash})")
         for u in r.unsolved:
             print(f"choreo: warning: {r.c3d_id} not solved: {u}", file=sys.stderr)
@@ -144,7 +169,11 @@ def cmd_beats(a: argparse.Namespace) -> int:
         return EXIT_OK
     print(f"method: {settings.signature()}")
     for r in res:
-        hit = "" if r.beat_hit_share is None else f", {r.beat_hit_share:.0%} of its beats within {settings.tolerance_s:g} s of one"
+        hit = (
+            ""
+            if r.beat_hit_share is None
+            else f", {r.beat_hit_share:.0%} of its beats within {settings.tolerance_s:g} s of one"
+        )
         print(f"{r.clip_id:20} {r.n_kinematic_beats:3} kinematic beats, {r.n_beats if r.n_beats else '?'} musical{hit}")
     for s in skipped:
         print(f"choreo: warning: skipped {s}", file=sys.stderr)
@@ -182,13 +211,17 @@ def cmd_plot(a: argparse.Namespace) -> int:
 
 def _solver_options(s: argparse.ArgumentParser) -> None:
     s.add_argument("--mapping", help="JSON file {role: your marker label} for marker sets other than Plug-in Gait")
-    s.add_argument("--max-spline-gap-s", type=float, default=0.25, help="spline-fill gaps up to this long [s] (default 0.25)")
+    s.add_argument(
+        "--max-spline-gap-s", type=float, default=0.25, help="spline-fill gaps up to this long [s] (default 0.25)"
+    )
     s.add_argument("--max-gap-s", type=float, default=2.0, help="never fill gaps longer than this [s] (default 2.0)")
 
 
 def register(sub) -> None:
     """Add the ``mocap`` command group to the top-level subparsers."""
-    m = sub.add_parser("mocap", help="motion capture: add C3D files, gaps, clips, skeleton, beats, BVH/C3D export, plots")
+    m = sub.add_parser(
+        "mocap", help="motion capture: add C3D files, gaps, clips, skeleton, beats, BVH/C3D export, plots"
+    )
     ms = m.add_subparsers(dest="mocap_command", required=True)
 
     s = ms.add_parser("add", help="store C3D files and record their markers, frame rate, units and gaps")
@@ -198,7 +231,9 @@ def register(sub) -> None:
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_add)
 
-    s = ms.add_parser("gaps", help="per-marker gap report (share missing, longest gap, where); --fill shows what filling does")
+    s = ms.add_parser(
+        "gaps", help="per-marker gap report (share missing, longest gap, where); --fill shows what filling does"
+    )
     s.add_argument("ds")
     s.add_argument("c3d", nargs="*", help="C3D ids (default: all)")
     s.add_argument("--all", action="store_true", help="list markers without gaps too")
@@ -207,7 +242,9 @@ def register(sub) -> None:
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_gaps)
 
-    s = ms.add_parser("clip", help="define, edit or delete CAU clips (frame ranges of a C3D file, fractional frames kept)")
+    s = ms.add_parser(
+        "clip", help="define, edit or delete CAU clips (frame ranges of a C3D file, fractional frames kept)"
+    )
     cs = s.add_subparsers(dest="clip_command", required=True)
     c = cs.add_parser("add")
     c.add_argument("ds")
@@ -231,7 +268,11 @@ def register(sub) -> None:
     c.add_argument("clip_id")
     c.set_defaults(func=cmd_clip)
 
-    s = ms.add_parser("skeleton", help="solve the Plug-in Gait skeleton of C3D files (default: every file a clip uses); stored, reused while current")
+    s = ms.add_parser(
+        "skeleton",
+        help="solve the Plug-in Gait skeleton of C3D files (default: every file a clip uses); stored, reused while "
+        "current",
+    )
     s.add_argument("ds")
     s.add_argument("c3d", nargs="*")
     s.add_argument("--force", action="store_true", help="solve again even when a current skeleton is stored")

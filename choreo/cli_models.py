@@ -9,9 +9,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from choreo.dataset.store import DatasetError
-
 from choreo.dataset.records import DANCE_TYPES
+from choreo.dataset.store import DatasetError
 
 # baselines.cau.generate.DECODING_METHODS, named here so that building the parser does not import torch
 # (tests/baselines/test_cau.py checks that the two agree)
@@ -29,16 +28,30 @@ def cmd_train(a: argparse.Namespace) -> int:
     from choreo.dataset.store import Dataset
 
     _warn_include(a.include)
-    cfg = TrainConfig(model=a.model, epochs=a.epochs, patience=a.patience, seed=a.seed, n_test=a.heldout, n_folds=a.folds, fold=a.fold,
-                      include=tuple(a.include))
+    cfg = TrainConfig(
+        model=a.model,
+        epochs=a.epochs,
+        patience=a.patience,
+        seed=a.seed,
+        n_test=a.heldout,
+        n_folds=a.folds,
+        fold=a.fold,
+        include=tuple(a.include),
+    )
     run, test = train(Dataset.open(a.ds), cfg, show_progress=sys.stderr.isatty())
     save_run(run, Path(a.output))
     last = run.history[run.best_epoch - 1]
     vl = f"{last['valid_loss']:.3f}" if last["valid_loss"] is not None else "n/a"
-    print(f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
-          f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: {', '.join(run.split.test)})")
-    print(f"trained on {len(run.trained_on)} dances of dataset revision {run.dataset_revision} (approved by people"
-          + (f", plus {', '.join(a.include)}" if a.include else "") + "); the list is in run.json")
+    print(
+        f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
+        f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: "
+        f"{', '.join(run.split.test)})"
+    )
+    print(
+        f"trained on {len(run.trained_on)} dances of dataset revision {run.dataset_revision} (approved by people"
+        + (f", plus {', '.join(a.include)}" if a.include else "")
+        + "); the list is in run.json"
+    )
     print(f"run written to {a.output} (run.json, weights.safetensors, history.json, loss.html)")
     return 0
 
@@ -51,10 +64,15 @@ def cmd_retrain(a: argparse.Namespace) -> int:
     if a.include is not None:
         _warn_include(a.include)
     ds = Dataset.open(a.ds)
-    old, new, change = retrain(Path(a.run), ds, tuple(a.include) if a.include is not None else None, show_progress=sys.stderr.isatty())
+    old, new, change = retrain(
+        Path(a.run), ds, tuple(a.include) if a.include is not None else None, show_progress=sys.stderr.isatty()
+    )
     save_run(new, Path(a.output))
-    print(f"retrained {new.train_config.model} on dataset revision {new.dataset_revision} (the old run: revision {old.dataset_revision}); "
-          f"held out: {', '.join(new.split.test)}")
+    print(
+        f"retrained {new.train_config.model} on dataset revision {new.dataset_revision} (the old run: revision "
+        f"{old.dataset_revision}); "
+        f"held out: {', '.join(new.split.test)}"
+    )
     print("\n".join(change.lines()))
     cmp = compare(ds, old, new, new.split.test)
     print("\n".join(cmp.lines(str(a.run), str(a.output))))
@@ -77,9 +95,23 @@ def cmd_runs(a: argparse.Namespace) -> int:
     runs = find_runs(ds, [Path(p) for p in a.search])
     man = ds.manifest()
     if a.format == "json":
-        print(json.dumps([{"run": str(path), "model": run.train_config.model, "dataset_revision": run.dataset_revision,
-                           "current": run.manifest_checksum == man.checksum, "dances": len(run.trained_on), "heldout_tracks": run.split.test,
-                           "scores": run.scores} for path, run in runs], indent=1))
+        print(
+            json.dumps(
+                [
+                    {
+                        "run": str(path),
+                        "model": run.train_config.model,
+                        "dataset_revision": run.dataset_revision,
+                        "current": run.manifest_checksum == man.checksum,
+                        "dances": len(run.trained_on),
+                        "heldout_tracks": run.split.test,
+                        "scores": run.scores,
+                    }
+                    for path, run in runs
+                ],
+                indent=1,
+            )
+        )
         return 0
     if not runs:
         print(f"no run under {', '.join(a.search)} was trained on {ds.root}")
@@ -90,7 +122,11 @@ def cmd_runs(a: argparse.Namespace) -> int:
         rev = f"{run.dataset_revision}" + (" (current)" if run.manifest_checksum == man.checksum else "")
         sc = run.scores
         cells = [f"{sc['bleu4_steps']:.3f}", f"{sc['bleu4_waits']:.3f}"] if sc else ["-", "-"]
-        print(f"| {path} | {run.train_config.model} | {rev} | {len(run.trained_on)} | {', '.join(run.split.test)} | " + " | ".join(cells) + " |")
+        print(
+            f"| {path} | {run.train_config.model} | {rev} | {len(run.trained_on)} | {', '.join(run.split.test)} | "
+            + " | ".join(cells)
+            + " |"
+        )
     print(f"dataset {ds.root} is at revision {man.revision}")
     return 0
 
@@ -102,7 +138,13 @@ def cmd_crossval(a: argparse.Namespace) -> int:
 
     ds = Dataset.open(a.ds)
     variants = default_variants(a.models, a.seed, a.epochs, a.patience)
-    opts = dict(n_folds=a.folds, seed=a.seed, out=Path(a.output), method=a.method, log=lambda m: print(m, file=sys.stderr, flush=True))
+    opts = dict(
+        n_folds=a.folds,
+        seed=a.seed,
+        out=Path(a.output),
+        method=a.method,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+    )
     if a.cluster:
         from choreo.baselines.cau.remote import fold_mapper
         from choreo.dataset.cluster import Cluster
@@ -114,7 +156,11 @@ def cmd_crossval(a: argparse.Namespace) -> int:
         res = crossval(ds, variants, **opts)
     if a.format == "json":
         rows = [{"model": r.variant, "fold": r.fold, "bounds": r.mode, **r.metrics} for r in res.results]
-        print(json.dumps({"signature": res.signature, "folds": res.folds, "results": rows, "per_type": res.per_type}, indent=1))
+        print(
+            json.dumps(
+                {"signature": res.signature, "folds": res.folds, "results": rows, "per_type": res.per_type}, indent=1
+            )
+        )
         return 0
     print(crossval_table(res, [v.name for v in variants]))
     print(f"folds, runs, generated dances and results.json written to {a.output}")
@@ -133,12 +179,24 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
             raise DatasetError("give one or more RUN directories, or --predictions DIR")
         rows, sig = evaluate_runs(ds, [Path(r) for r in a.runs], method=a.method, seed=a.seed, mode=a.mode)
     if a.format == "json":
-        print(json.dumps({"signature": sig, "bounds": None if a.predictions else a.mode, "method": None if a.predictions else a.method,
-                          "rows": [asdict(r) for r in rows]}, indent=1))
+        print(
+            json.dumps(
+                {
+                    "signature": sig,
+                    "bounds": None if a.predictions else a.mode,
+                    "method": None if a.predictions else a.method,
+                    "rows": [asdict(r) for r in rows],
+                },
+                indent=1,
+            )
+        )
         return 0
     print(format_table(rows))
-    print(f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded; with waits: a NIL per grid beat before the start, steps only: NILs removed; "
-          f"generation: {a.method + ', ' + a.mode if not a.predictions else 'given'}")
+    print(
+        f"BLEU: sacrebleu corpus BLEU-n, {sig}; SOD/EOD excluded; with waits: a NIL per grid beat before the start, "
+        "steps only: NILs removed; "
+        f"generation: {a.method + ', ' + a.mode if not a.predictions else 'given'}"
+    )
     return 0
 
 
@@ -148,30 +206,55 @@ def cmd_predict(a: argparse.Namespace) -> int:
     if len(a.music) > 1 or a.cluster or Path(a.music[0]).is_dir():
         return _predict_batch(a)
     t = time.perf_counter()
-    res = predict_file(Path(a.run), Path(a.music[0]), a.dance_type, method=a.method, seed=a.seed, temperature=a.temperature,
-                       into=Path(a.into) if a.into else None, start_s=a.start_s, end_s=a.end_s)
+    res = predict_file(
+        Path(a.run),
+        Path(a.music[0]),
+        a.dance_type,
+        method=a.method,
+        seed=a.seed,
+        temperature=a.temperature,
+        into=Path(a.into) if a.into else None,
+        start_s=a.start_s,
+        end_s=a.end_s,
+    )
     print(f"starts on grid beat {res.start_beat} at {res.music.beat_time(res.start_beat):.2f} s")
     for tok, b, n, ts in res.steps:
         print(f"{b:5d}  {ts:8.2f} s  {n:3d} beats  {tok}")
-    print(f"{len(res.steps)} steps ({res.ended_by}); features {res.features_s:.1f} s, generation {res.generate_s * 1000:.0f} ms; total {time.perf_counter() - t:.1f} s")
+    print(
+        f"{len(res.steps)} steps ({res.ended_by}); features {res.features_s:.1f} s, generation "
+        f"{res.generate_s * 1000:.0f} ms; total {time.perf_counter() - t:.1f} s"
+    )
     print(f"settings: {res.settings}")
     if res.choreography_id:
-        print(f"written to {a.into} as draft {res.choreography_id} of track {res.track_id}; open it in the annotator to correct it")
+        print(
+            f"written to {a.into} as draft {res.choreography_id} of track {res.track_id}; open it in the annotator to "
+            "correct it"
+        )
     return 0
 
 
 def _predict_batch(a: argparse.Namespace) -> int:
-    """Many files (a folder, a list, or any with --cluster): a line per file, failures with their worker, exit 1 if any failed."""
+    """Many files (a folder, a list, or any with --cluster): a line per file, failures with their worker, exit 1 if any
+    failed."""
     import json
 
     from choreo.baselines.cau.batch import music_files, predict_many
 
     if a.cluster and a.into:  # refused before a cluster starts
-        raise DatasetError("--into writes to a dataset, which only this process does, not the cluster's workers: add the music with "
-                           "'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster")
+        raise DatasetError(
+            "--into writes to a dataset, which only this process does, not the cluster's workers: add the music with "
+            "'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster"
+        )
     files = music_files(a.music)
-    opts = dict(method=a.method, seed=a.seed, temperature=a.temperature, into=Path(a.into) if a.into else None, start_s=a.start_s, end_s=a.end_s,
-                show_progress=sys.stderr.isatty())
+    opts = dict(
+        method=a.method,
+        seed=a.seed,
+        temperature=a.temperature,
+        into=Path(a.into) if a.into else None,
+        start_s=a.start_s,
+        end_s=a.end_s,
+        show_progress=sys.stderr.isatty(),
+    )
     t = time.perf_counter()
     if a.cluster:
         from choreo.dataset.cluster import Cluster
@@ -184,8 +267,12 @@ def _predict_batch(a: argparse.Namespace) -> int:
     for o in outcomes:
         p = o.prediction
         if o.ok:
-            print(f"{o.music}: {len(p.steps)} steps ({p.ended_by}) from grid beat {p.start_beat} at {p.music.beat_time(p.start_beat):.2f} s: "
-                  + " ".join(tok for tok, _, _, _ in p.steps) + (f"; draft {p.choreography_id} of track {p.track_id}" if p.choreography_id else ""))
+            print(
+                f"{o.music}: {len(p.steps)} steps ({p.ended_by}) from grid beat {p.start_beat} at "
+                f"{p.music.beat_time(p.start_beat):.2f} s: "
+                + " ".join(tok for tok, _, _, _ in p.steps)
+                + (f"; draft {p.choreography_id} of track {p.track_id}" if p.choreography_id else "")
+            )
         else:
             print(f"{o.music}: FAILED " + (f"on worker {o.worker}: " if o.worker else "") + o.error)
     failed = [o for o in outcomes if not o.ok]
@@ -193,10 +280,22 @@ def _predict_batch(a: argparse.Namespace) -> int:
         print(f"settings: {next(o.prediction.settings for o in outcomes if o.ok)}")
     print(f"{len(outcomes) - len(failed)} files predicted, {len(failed)} failed; {time.perf_counter() - t:.1f} s")
     if a.output:
-        rows = [{"music": o.music, "worker": o.worker, "error": o.error} | ({
-            "start_beat": o.prediction.start_beat, "ended_by": o.prediction.ended_by, "settings": o.prediction.settings,
-            "steps": [{"cau": tok, "beat": b, "n_beats": n, "time_s": ts} for tok, b, n, ts in o.prediction.steps]} if o.ok else {})
-            for o in outcomes]
+        rows = [
+            {"music": o.music, "worker": o.worker, "error": o.error}
+            | (
+                {
+                    "start_beat": o.prediction.start_beat,
+                    "ended_by": o.prediction.ended_by,
+                    "settings": o.prediction.settings,
+                    "steps": [
+                        {"cau": tok, "beat": b, "n_beats": n, "time_s": ts} for tok, b, n, ts in o.prediction.steps
+                    ],
+                }
+                if o.ok
+                else {}
+            )
+            for o in outcomes
+        ]
         Path(a.output).write_text(json.dumps(rows, indent=1))
         print(f"predictions written to {a.output}")
     return 1 if failed else 0
@@ -210,27 +309,44 @@ def register(sub) -> None:
     s.add_argument("--model", required=True, choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
     s.add_argument("-o", "--output", required=True, help="run directory")
     s.add_argument("--epochs", type=int, default=100)
-    s.add_argument("--patience", type=int, default=12, help="stop after this many epochs without a better validation loss")
+    s.add_argument(
+        "--patience", type=int, default=12, help="stop after this many epochs without a better validation loss"
+    )
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--heldout", type=int, default=5, help="held-out test tracks (chosen by the seed)")
     s.add_argument("--folds", type=int, help="k-fold over tracks instead of --heldout")
     s.add_argument("--fold", type=int, default=0)
-    s.add_argument("--include", nargs="+", default=[], choices=("submitted", "drafts", "model"),
-                   help="train also on these besides dances approved by people (drafts and model output are warned about)")
+    s.add_argument(
+        "--include",
+        nargs="+",
+        default=[],
+        choices=("submitted", "drafts", "model"),
+        help="train also on these besides dances approved by people (drafts and model output are warned about)",
+    )
     s.set_defaults(func=cmd_train)
 
-    s = sub.add_parser("retrain", help="retrain a run on the dataset as it is now, compare with it, and gate regressions")
+    s = sub.add_parser(
+        "retrain", help="retrain a run on the dataset as it is now, compare with it, and gate regressions"
+    )
     s.add_argument("run", help="the run to retrain: its model, configs and held-out tracks are reused")
     s.add_argument("ds")
     s.add_argument("-o", "--output", required=True, help="the new run directory")
-    s.add_argument("--include", nargs="+", choices=("submitted", "drafts", "model"), help="default: what the old run included")
-    s.add_argument("--fail-below", metavar="RUN", help="exit 1 when the new run scores below RUN by more than --margin (BLEU-4 steps only, span)")
+    s.add_argument(
+        "--include", nargs="+", choices=("submitted", "drafts", "model"), help="default: what the old run included"
+    )
+    s.add_argument(
+        "--fail-below",
+        metavar="RUN",
+        help="exit 1 when the new run scores below RUN by more than --margin (BLEU-4 steps only, span)",
+    )
     s.add_argument("--margin", type=float, default=0.02)
     s.set_defaults(func=cmd_retrain)
 
     s = sub.add_parser("runs", help="list the runs trained on a dataset, with their held-out scores")
     s.add_argument("ds")
-    s.add_argument("--search", nargs="+", default=["."], help="directories searched for runs (default: the current one)")
+    s.add_argument(
+        "--search", nargs="+", default=["."], help="directories searched for runs (default: the current one)"
+    )
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_runs)
 
@@ -241,40 +357,75 @@ def register(sub) -> None:
     s.add_argument("--predictions", help="score ChoreoNet-format JSON predictions in this directory instead of runs")
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
-    s.add_argument("--mode", choices=("free", "span", "steps"), default="free",
-                   help="free: the model chooses start and end; span: the expert's span is given; steps: the expert's number of steps")
+    s.add_argument(
+        "--mode",
+        choices=("free", "span", "steps"),
+        default="free",
+        help="free: the model chooses start and end; span: the expert's span is given; steps: the expert's number of "
+        "steps",
+    )
     s.add_argument("--seed", type=int, default=0)
-    s.set_defaults(func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]})))
+    s.set_defaults(
+        func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]}))
+    )
 
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
     s.add_argument("run")
-    s.add_argument("music", nargs="+", help="a music file; or several, folders of them, fsspec URLs (with --cluster): one line each")
+    s.add_argument(
+        "music",
+        nargs="+",
+        help="a music file; or several, folders of them, fsspec URLs (with --cluster): one line each",
+    )
     s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
     s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--temperature", type=float, default=1.0)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--start-s", type=float, help="the dance starts here [s] (snapped to the nearest beat); default: the model chooses")
+    s.add_argument(
+        "--start-s",
+        type=float,
+        help="the dance starts here [s] (snapped to the nearest beat); default: the model chooses",
+    )
     s.add_argument("--end-s", type=float, help="the dance fills the music up to here [s]; default: the model ends it")
     s.add_argument("--into", help="also write it as a draft choreography into this dataset")
-    s.add_argument("--cluster", metavar="ADDRESS", help="predict the files on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
-                   "the workers read RUN at its path and the music by path or URL")
+    s.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="predict the files on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
+        "the workers read RUN at its path and the music by path or URL",
+    )
     s.add_argument("-o", "--output", help="many files: also write the predictions to this JSON file")
     s.set_defaults(func=cmd_predict)
 
     s = sub.add_parser("crossval", help="the evaluation protocol: k-fold over tracks, every model")
     csub = s.add_subparsers(dest="what", required=True)
-    s = csub.add_parser("cau", help="k-fold cross-validation of CAU prediction models (BLEU with waits and steps only, start, length)")
+    s = csub.add_parser(
+        "cau", help="k-fold cross-validation of CAU prediction models (BLEU with waits and steps only, start, length)"
+    )
     s.add_argument("ds")
-    s.add_argument("-o", "--output", required=True, help="directory for the fold assignment, runs, generated dances and results.json")
-    s.add_argument("--models", nargs="+", default=["choreonet", "nonrecurrent", "onetoone", "ngram"],
-                   choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
+    s.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="directory for the fold assignment, runs, generated dances and results.json",
+    )
+    s.add_argument(
+        "--models",
+        nargs="+",
+        default=["choreonet", "nonrecurrent", "onetoone", "ngram"],
+        choices=("choreonet", "nonrecurrent", "onetoone", "ngram"),
+    )
     s.add_argument("--folds", type=int, default=5)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--epochs", type=int, default=100)
     s.add_argument("--patience", type=int, default=12)
     s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
-    s.add_argument("--format", choices=("text", "json"), default="text", help="json: every fold's scores and the per-type scores")
-    s.add_argument("--cluster", metavar="ADDRESS", help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
-                   "the workers read the dataset at its path (a shared filesystem)")
+    s.add_argument(
+        "--format", choices=("text", "json"), default="text", help="json: every fold's scores and the per-type scores"
+    )
+    s.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
+        "the workers read the dataset at its path (a shared filesystem)",
+    )
     s.set_defaults(func=cmd_crossval)
-

@@ -39,8 +39,13 @@ def cmd_features(a: argparse.Namespace) -> int:
 
     tracks = [t for arg in a.tracks or [] for t in arg.split(",") if t]
     ds = Dataset.open(a.ds)
-    opts = dict(workers=a.workers, tempo=_pairs(a.tempo, "tempo", _range), beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int),
-                show_progress=sys.stderr.isatty(), commit_batch=a.commit_batch)
+    opts = dict(
+        workers=a.workers,
+        tempo=_pairs(a.tempo, "tempo", _range),
+        beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int),
+        show_progress=sys.stderr.isatty(),
+        commit_batch=a.commit_batch,
+    )
     if a.data_url and not a.cluster:
         raise DatasetError("--data-url is where cluster workers read the dataset's files; it needs --cluster")
     if a.cluster:
@@ -93,14 +98,34 @@ def cmd_grid(a: argparse.Namespace) -> int:
         _, ref = load_grid(ds, a.track, "corrected")
         _, est = load_grid(ds, a.track, "detected")
         sc = score_beats(ref.times_s, est.times_s, f"{ds.root}: {a.track}")
-        print(json.dumps({"track_id": a.track, **sc.as_dict()}, indent=2) if a.format == "json" else f"{a.track}: {sc.as_text()}")
+        print(
+            json.dumps({"track_id": a.track, **sc.as_dict()}, indent=2)
+            if a.format == "json"
+            else f"{a.track}: {sc.as_text()}"
+        )
         return 0
     if a.op == "show":
         which, cur = load_grid(ds, a.track)
         if a.format == "json":
-            print(json.dumps({"track_id": a.track, "grid": which, "tempo_bpm": cur.tempo_bpm() if len(cur) > 1 else None,
-                              "beats_per_bar": cur.beats_per_bar, "beats": [{"beat_index": i, "time_s": float(cur.times_s[i]),
-                              "beat_in_bar": int(cur.beat_in_bar[i]) or None} for i in range(min(len(cur), a.limit))]}, indent=2))
+            print(
+                json.dumps(
+                    {
+                        "track_id": a.track,
+                        "grid": which,
+                        "tempo_bpm": cur.tempo_bpm() if len(cur) > 1 else None,
+                        "beats_per_bar": cur.beats_per_bar,
+                        "beats": [
+                            {
+                                "beat_index": i,
+                                "time_s": float(cur.times_s[i]),
+                                "beat_in_bar": int(cur.beat_in_bar[i]) or None,
+                            }
+                            for i in range(min(len(cur), a.limit))
+                        ],
+                    },
+                    indent=2,
+                )
+            )
             return 0
         print(f"{a.track}: {which} grid, {len(cur)} beats, {_tempo(cur)}, {cur.beats_per_bar} beats per bar")
         for i in range(min(len(cur), a.limit)):
@@ -125,7 +150,10 @@ def cmd_grid(a: argparse.Namespace) -> int:
 
     # Read, correct and write under the dataset lock: two corrections at once both apply.
     which, cur, new = correct_grid(ds, a.track, correction, f"grid {a.op} {' '.join(a.args)}".strip())
-    print(f"{a.track}: {a.op} of the {which} grid -> corrected grid of {len(new)} beats ({len(cur)} before), {_tempo(new)}")
+    print(
+        f"{a.track}: {a.op} of the {which} grid -> corrected grid of {len(new)} beats ({len(cur)} before), "
+        f"{_tempo(new)}"
+    )
     return 0
 
 
@@ -165,8 +193,15 @@ def cmd_plot(a: argparse.Namespace) -> int:
         steps = steps_of(t["steps"], row["choreography_id"], int(row["revision"]))
         if grid is not None:
             offset = align_dance(float(row["start_s"]), None, int(steps["n_beats"].sum()), grid.times_s).nearest_beat
-    fig = track_figure(f"{tr['title']} ({a.track})" + (f" - {a.dance}" if a.dance else "") + (f" - {which} grid" if which else ""),
-                       len(samples) / rate, envelope(samples, rate), act, grid, steps, offset)
+    fig = track_figure(
+        f"{tr['title']} ({a.track})" + (f" - {a.dance}" if a.dance else "") + (f" - {which} grid" if which else ""),
+        len(samples) / rate,
+        envelope(samples, rate),
+        act,
+        grid,
+        steps,
+        offset,
+    )
     out = Path(a.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.write_html(out, include_plotlyjs=True)
@@ -181,7 +216,9 @@ def cmd_track_add(a: argparse.Namespace) -> int:
     ds = Dataset.open(a.ds)
     for f in a.files:
         t = add_track(ds, Path(f), a.type, title=a.title if len(a.files) == 1 else None)
-        print(f"added track {t.track_id}: {t.title}, {t.duration_s:.1f} s, {t.sample_rate_hz} Hz, {t.n_channels} channels")
+        print(
+            f"added track {t.track_id}: {t.title}, {t.duration_s:.1f} s, {t.sample_rate_hz} Hz, {t.n_channels} channels"
+        )
     return 0
 
 
@@ -189,29 +226,58 @@ def register(sub) -> None:
     s = sub.add_parser("track-add", help="add music files (MP3, WAV, FLAC, OGG) to a dataset")
     s.add_argument("ds")
     s.add_argument("files", nargs="+")
-    s.add_argument("--type", required=True, help="dance type: C, R, T, W or one the dataset declares (choreo dance-type add)")
+    s.add_argument(
+        "--type", required=True, help="dance type: C, R, T, W or one the dataset declares (choreo dance-type add)"
+    )
     s.add_argument("--title")
     s.set_defaults(func=cmd_track_add)
 
-    s = sub.add_parser("features", help="compute madmom features and beat grids of the dataset's tracks (cached, parallel)")
+    s = sub.add_parser(
+        "features", help="compute madmom features and beat grids of the dataset's tracks (cached, parallel)"
+    )
     s.add_argument("ds")
     s.add_argument("--tracks", action="append", help="track ids (comma-separated or repeated); default: all with audio")
     s.add_argument("--workers", type=int, default=2)
-    s.add_argument("--cluster", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N "
-                   "(a local cluster of N workers); default: --workers local processes")
-    s.add_argument("--data-url", metavar="URL", help="with --cluster: where the workers read the dataset folder (an fsspec URL such as "
-                   "s3://bucket/my-dataset, or a path); default: the dataset's own path, on a filesystem they share")
-    s.add_argument("--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100")
-    s.add_argument("--beats-per-bar", action="append", metavar="TYPE=N", help="beats per bar of a dance type (default W=3, others 4)")
-    s.add_argument("--commit-batch", type=int, default=1, metavar="N",
-                   help="tracks per commit (default 1): each commit rewrites the features and beats tables, so for thousands of tracks "
-                        "commit them in batches; a killed run loses only the batch not yet committed")
+    s.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N "
+        "(a local cluster of N workers); default: --workers local processes",
+    )
+    s.add_argument(
+        "--data-url",
+        metavar="URL",
+        help="with --cluster: where the workers read the dataset folder (an fsspec URL such as "
+        "s3://bucket/my-dataset, or a path); default: the dataset's own path, on a filesystem they share",
+    )
+    s.add_argument(
+        "--tempo", action="append", metavar="TYPE=MIN:MAX", help="tempo range of a dance type [bpm], e.g. W=80:100"
+    )
+    s.add_argument(
+        "--beats-per-bar",
+        action="append",
+        metavar="TYPE=N",
+        help="beats per bar of a dance type (default W=3, others 4)",
+    )
+    s.add_argument(
+        "--commit-batch",
+        type=int,
+        default=1,
+        metavar="N",
+        help="tracks per commit (default 1): each commit rewrites the features and beats tables, so for thousands of "
+        "tracks "
+        "commit them in batches; a killed run loses only the batch not yet committed",
+    )
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.set_defaults(func=cmd_features)
 
-    s = sub.add_parser("grid", help="show or correct a track's beat grid (the corrected grid is kept beside the detected one)",
-                       description="Operations: show; score (mir_eval F-measure, CMLt, AMLt of the detected grid against the corrected one); halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
-                                   "delete INDEX; retrack START_S END_S MIN_BPM MAX_BPM; reset (drop the corrected grid).")
+    s = sub.add_parser(
+        "grid",
+        help="show or correct a track's beat grid (the corrected grid is kept beside the detected one)",
+        description="Operations: show; score (mir_eval F-measure, CMLt, AMLt of the detected grid against the "
+        "corrected one); halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
+        "delete INDEX; retrack START_S END_S MIN_BPM MAX_BPM; reset (drop the corrected grid).",
+    )
     s.add_argument("ds")
     s.add_argument("track")
     s.add_argument("op", choices=GRID_OPS)

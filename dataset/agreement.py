@@ -68,17 +68,28 @@ class AgreementReport:
     signature: str
 
     def as_dict(self) -> dict:
-        return {"signature": self.signature, "tracks_compared": self.tracks_compared, "corpus_bleu": self.corpus_bleu,
-                "beat_share": self.beat_share, "pairs": [asdict(p) for p in self.pairs], "dances": [asdict(d) for d in self.dances]}
+        return {
+            "signature": self.signature,
+            "tracks_compared": self.tracks_compared,
+            "corpus_bleu": self.corpus_bleu,
+            "beat_share": self.beat_share,
+            "pairs": [asdict(p) for p in self.pairs],
+            "dances": [asdict(d) for d in self.dances],
+        }
 
     def as_text(self) -> str:
         if not self.pairs:
             return f"no track has dances by two annotators; nothing to compare ({self.signature})"
         lines = [f"{'track':14} {'dance A':24} {'dance B':24} {'BLEU':>6} {'beats':>6}"]
         for p in self.pairs:
-            lines.append(f"{p.track_id:14} {p.dance_a + ' (' + p.annotator_a + ')':24} {p.dance_b + ' (' + p.annotator_b + ')':24} {p.bleu:6.1f} {p.beat_share:6.1%}")
-        lines.append(f"over {self.tracks_compared} tracks, {len(self.pairs)} pairs: corpus BLEU {self.corpus_bleu:.1f}, "
-                     f"same CAU on {self.beat_share:.1%} of beats ({self.signature})")
+            lines.append(
+                f"{p.track_id:14} {p.dance_a + ' (' + p.annotator_a + ')':24} "
+                f"{p.dance_b + ' (' + p.annotator_b + ')':24} {p.bleu:6.1f} {p.beat_share:6.1%}"
+            )
+        lines.append(
+            f"over {self.tracks_compared} tracks, {len(self.pairs)} pairs: corpus BLEU {self.corpus_bleu:.1f}, "
+            f"same CAU on {self.beat_share:.1%} of beats ({self.signature})"
+        )
         return "\n".join(lines)
 
 
@@ -91,7 +102,10 @@ def _bleu():
 def signature() -> str:
     bleu = _bleu()
     bleu.sentence_score("x", ["x"])  # sacrebleu states the number of references only after a score
-    return f"{bleu.get_signature()}|pair=mean of both directions|tokens=steps incl. NIL|beats=grid-aligned else dance beat 0"
+    return (
+        f"{bleu.get_signature()}|pair=mean of both directions|tokens=steps incl. NIL"
+        "|beats=grid-aligned else dance beat 0"
+    )
 
 
 def sequence_bleu(a: list[str], b: list[str]) -> float:
@@ -127,7 +141,9 @@ def beat_match(a: list[str], b: list[str], shift: int = 0) -> tuple[int, int]:
     return matches, covered
 
 
-def agreement(tables: dict[str, pd.DataFrame], track_ids: list[str] | None = None, include_models: bool = False) -> AgreementReport:
+def agreement(
+    tables: dict[str, pd.DataFrame], track_ids: list[str] | None = None, include_models: bool = False
+) -> AgreementReport:
     """Agreement over ``tables`` (``choreographies`` and ``steps``), optionally for some tracks only."""
     ch = latest(tables["choreographies"])
     if not include_models and len(ch):
@@ -139,7 +155,9 @@ def agreement(tables: dict[str, pd.DataFrame], track_ids: list[str] | None = Non
     seqs: dict[str, tuple[list[str], list[int]]] = {}
     for r in ch.itertuples():
         g = grouped.get((r.choreography_id, r.revision))
-        seqs[r.choreography_id] = ([], []) if g is None else (g["cau"].astype(str).tolist(), g["n_beats"].astype(int).tolist())
+        seqs[r.choreography_id] = (
+            ([], []) if g is None else (g["cau"].astype(str).tolist(), g["n_beats"].astype(int).tolist())
+        )
     pairs: list[PairAgreement] = []
     hyps: list[str] = []
     refs: list[str] = []
@@ -159,8 +177,20 @@ def agreement(tables: dict[str, pd.DataFrame], track_ids: list[str] | None = Non
                 else:
                     shift, how = 0, "dance beat 0"
                 m, c = beat_match(beat_labels(*ca), beat_labels(*cb), shift)
-                pairs.append(PairAgreement(str(tid), str(a.name), str(b.name), str(a.annotator), str(b.annotator),
-                                           sequence_bleu(ca[0], cb[0]), m / c if c else 0.0, m, c, how))
+                pairs.append(
+                    PairAgreement(
+                        str(tid),
+                        str(a.name),
+                        str(b.name),
+                        str(a.annotator),
+                        str(b.annotator),
+                        sequence_bleu(ca[0], cb[0]),
+                        m / c if c else 0.0,
+                        m,
+                        c,
+                        how,
+                    )
+                )
                 if ca[0] and cb[0]:
                     hyps += [" ".join(ca[0]), " ".join(cb[0])]
                     refs += [" ".join(cb[0]), " ".join(ca[0])]
@@ -170,8 +200,16 @@ def agreement(tables: dict[str, pd.DataFrame], track_ids: list[str] | None = Non
     for name in sorted({p.dance_a for p in pairs} | {p.dance_b for p in pairs}):
         mine = [p for p in pairs if name in (p.dance_a, p.dance_b)]
         r = names[name]
-        dances.append(DanceAgreement(name, str(r.track_id), str(r.annotator), len(mine), float(np.mean([p.bleu for p in mine])),
-                                     float(np.mean([p.beat_share for p in mine]))))
+        dances.append(
+            DanceAgreement(
+                name,
+                str(r.track_id),
+                str(r.annotator),
+                len(mine),
+                float(np.mean([p.bleu for p in mine])),
+                float(np.mean([p.beat_share for p in mine])),
+            )
+        )
     corpus = None
     if hyps:
         from sacrebleu.metrics import BLEU

@@ -1,9 +1,9 @@
 """What an annotator writes: new dances, drafts, working copies, submission and review.
 
-Every function goes through :mod:`dataset.choreography` or a store transaction,
+Every function goes through :mod:`choreo.dataset.choreography` or a store transaction,
 so each save is one atomic revision and a save edited from an older revision is
-refused with :class:`~dataset.store.ConflictError` (nothing is overwritten).
-Review follows :data:`dataset.choreography.TRANSITIONS`; a reviewer must be
+refused with :class:`~choreo.dataset.store.ConflictError` (nothing is overwritten).
+Review follows :data:`choreo.dataset.choreography.TRANSITIONS`; a reviewer must be
 someone other than the annotator who submitted.
 """
 
@@ -45,7 +45,8 @@ def check_annotator(name: str) -> str:
 
 
 def person_key(name: str) -> str:
-    """A name as compared between people: case and runs of spaces do not tell two people apart ("ana  ruiz" is "Ana Ruiz")."""
+    """A name as compared between people: case and runs of spaces do not tell two people apart ("ana  ruiz" is "Ana
+    Ruiz")."""
     return " ".join(str(name or "").split()).casefold()
 
 
@@ -70,14 +71,25 @@ def edit_warning(status: str, creator: str, editor: str) -> str | None:
     other = not same_person(creator, editor)
     whose = f"{creator}'s" if other else "your"
     if status in ("submitted", "approved"):
-        return f"This sends {whose} {status} dance back to draft" + (" (its review starts again)" if status == "approved" else "") + "."
+        return (
+            f"This sends {whose} {status} dance back to draft"
+            + (" (its review starts again)" if status == "approved" else "")
+            + "."
+        )
     if other:
         return f"This is {creator}'s dance: your edits become revisions of it under your name."
     return None
 
 
-def new_dance(ds: Dataset, track_id: str, annotator: str, grid_times_s: np.ndarray, start_beat: int,
-              specs: Sequence[StepSpec] = (), comment: str | None = "new dance") -> Choreography:
+def new_dance(
+    ds: Dataset,
+    track_id: str,
+    annotator: str,
+    grid_times_s: np.ndarray,
+    start_beat: int,
+    specs: Sequence[StepSpec] = (),
+    comment: str | None = "new dance",
+) -> Choreography:
     """Revision 1 of a new draft dance of ``track_id`` starting on grid beat ``start_beat``."""
     annotator = check_annotator(annotator)
     t = np.asarray(grid_times_s, dtype=float)
@@ -99,9 +111,26 @@ def new_dance(ds: Dataset, track_id: str, annotator: str, grid_times_s: np.ndarr
         while cid in taken:
             n += 1
             cid = f"{base}_{n}"
-        row = Choreography(cid, 1, cid, track_id, dt, annotator, "draft", float(t[start_beat]), end_s, int(start_beat), utc_now(), comment, None)
+        row = Choreography(
+            choreography_id=cid,
+            revision=1,
+            name=cid,
+            track_id=track_id,
+            dance_type=dt,
+            annotator=annotator,
+            status="draft",
+            start_s=float(t[start_beat]),
+            end_s=end_s,
+            grid_offset_beat=int(start_beat),
+            created_at=utc_now(),
+            comment=comment,
+            release_order=None,
+        )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
-        txn.write("steps", pd.concat([txn.read("steps"), frame_from_records("steps", make_steps(cid, 1, specs))], ignore_index=True))
+        txn.write(
+            "steps",
+            pd.concat([txn.read("steps"), frame_from_records("steps", make_steps(cid, 1, specs))], ignore_index=True),
+        )
     return row
 
 
@@ -111,13 +140,31 @@ def _end_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Spec
     return float(dance_beat_times(grid_times_s, offset_beat, sum(s.n_beats for s in specs))[-1])
 
 
-def save_draft(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str,
-               grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+def save_draft(
+    ds: Dataset,
+    choreography_id: str,
+    base_revision: int,
+    specs: Specs,
+    annotator: str,
+    comment: str,
+    grid_times_s: np.ndarray | None = None,
+    offset_beat: int | None = None,
+) -> int:
     """Append the edited steps as a draft revision; its end time follows from the grid when one is given."""
     if not specs:
-        raise DatasetError(f"{choreography_id}: a dance keeps at least one step; insert a NIL wait before deleting the last one")
-    return save_revision(ds, choreography_id, base_revision, specs, check_annotator(annotator), status="draft", comment=comment,
-                         end_s=_end_s(grid_times_s, offset_beat, specs))
+        raise DatasetError(
+            f"{choreography_id}: a dance keeps at least one step; insert a NIL wait before deleting the last one"
+        )
+    return save_revision(
+        ds,
+        choreography_id,
+        base_revision,
+        specs,
+        check_annotator(annotator),
+        status="draft",
+        comment=comment,
+        end_s=_end_s(grid_times_s, offset_beat, specs),
+    )
 
 
 BURST_IDLE_S = 60.0  # a burst of autosaved edits ends after this long without an edit (CHOREO_BURST_IDLE_S overrides)
@@ -164,8 +211,14 @@ def _person_file(annotator: str) -> str:
 def write_working_copy(ds: Dataset, wc: WorkingCopy) -> None:
     """Keep ``wc`` as its author's working copy of the dance (replacing the previous one)."""
     annotator = check_annotator(wc.annotator)
-    body = {"choreography_id": wc.choreography_id, "annotator": annotator, "base_revision": int(wc.base_revision),
-            "steps": [[s.cau, int(s.n_beats)] for s in wc.specs], "edits": list(wc.edits), "updated_at_s": float(wc.updated_at_s)}
+    body = {
+        "choreography_id": wc.choreography_id,
+        "annotator": annotator,
+        "base_revision": int(wc.base_revision),
+        "steps": [[s.cau, int(s.n_beats)] for s in wc.specs],
+        "edits": list(wc.edits),
+        "updated_at_s": float(wc.updated_at_s),
+    }
     ds.write_working_copy(wc.choreography_id, _person_file(annotator), (json.dumps(body) + "\n").encode())
 
 
@@ -178,11 +231,19 @@ def read_working_copy(ds: Dataset, choreography_id: str, annotator: str) -> Work
         return None
     try:
         b = json.loads(raw)
-        wc = WorkingCopy(str(b["choreography_id"]), str(b["annotator"]), int(b["base_revision"]),
-                         tuple(StepSpec(str(c), int(n)) for c, n in b["steps"]), tuple(str(x) for x in b["edits"]), float(b["updated_at_s"]))
+        wc = WorkingCopy(
+            str(b["choreography_id"]),
+            str(b["annotator"]),
+            int(b["base_revision"]),
+            tuple(StepSpec(str(c), int(n)) for c, n in b["steps"]),
+            tuple(str(x) for x in b["edits"]),
+            float(b["updated_at_s"]),
+        )
     except (ValueError, KeyError, TypeError) as exc:
-        raise DatasetError(f"{ds.root}: the working copy of {choreography_id} by {annotator} is not readable ({exc}); "
-                           "remove it from the working/ folder to start from the dance's revision") from None
+        raise DatasetError(
+            f"{ds.root}: the working copy of {choreography_id} by {annotator} is not readable ({exc}); "
+            "remove it from the working/ folder to start from the dance's revision"
+        ) from None
     if wc.choreography_id != choreography_id or not same_person(wc.annotator, annotator):
         return None
     return wc
@@ -195,27 +256,49 @@ def discard_working_copy(ds: Dataset, choreography_id: str, annotator: str) -> b
     return ds.remove_working_copy(choreography_id, _person_file(annotator))
 
 
-def commit_working_copy(ds: Dataset, wc: WorkingCopy, grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+def commit_working_copy(
+    ds: Dataset, wc: WorkingCopy, grid_times_s: np.ndarray | None = None, offset_beat: int | None = None
+) -> int:
     """End the burst: its steps become one draft revision, then the working copy goes. Returns the revision.
 
     Made on an older revision than the dance's newest: :class:`ConflictError`, and the
     working copy stays (nothing is lost; the app offers merge, mine or theirs).
     """
-    rev = save_draft(ds, wc.choreography_id, wc.base_revision, wc.specs, wc.annotator, wc.comment(), grid_times_s, offset_beat)
+    rev = save_draft(
+        ds, wc.choreography_id, wc.base_revision, wc.specs, wc.annotator, wc.comment(), grid_times_s, offset_beat
+    )
     discard_working_copy(ds, wc.choreography_id, wc.annotator)
     return rev
 
 
-def submit(ds: Dataset, choreography_id: str, base_revision: int, specs: Specs, annotator: str, comment: str | None = None,
-           grid_times_s: np.ndarray | None = None, offset_beat: int | None = None) -> int:
+def submit(
+    ds: Dataset,
+    choreography_id: str,
+    base_revision: int,
+    specs: Specs,
+    annotator: str,
+    comment: str | None = None,
+    grid_times_s: np.ndarray | None = None,
+    offset_beat: int | None = None,
+) -> int:
     """Append the steps as a submitted revision, for a reviewer to approve or send back."""
     if not specs:
         raise DatasetError(f"{choreography_id}: a dance with no steps cannot be submitted")
-    return save_revision(ds, choreography_id, base_revision, specs, check_annotator(annotator), status="submitted",
-                         comment=comment or "submitted for review", end_s=_end_s(grid_times_s, offset_beat, specs))
+    return save_revision(
+        ds,
+        choreography_id,
+        base_revision,
+        specs,
+        check_annotator(annotator),
+        status="submitted",
+        comment=comment or "submitted for review",
+        end_s=_end_s(grid_times_s, offset_beat, specs),
+    )
 
 
-def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str, approve: bool, comment: str | None = None) -> int:
+def review(
+    ds: Dataset, choreography_id: str, base_revision: int, reviewer: str, approve: bool, comment: str | None = None
+) -> int:
     """Approve the submitted revision, or send it back to draft with a comment saying what to change."""
     reviewer = check_annotator(reviewer)
     t = ds.read_tables(["choreographies", "steps"])
@@ -223,15 +306,28 @@ def review(ds: Dataset, choreography_id: str, base_revision: int, reviewer: str,
     if cur is None:
         raise DatasetError(f"{ds.root}: choreography '{choreography_id}' does not exist")
     if int(cur["revision"]) != base_revision:
-        raise ConflictError(f"{choreography_id}: revision {int(cur['revision'])} was saved by {cur['annotator']} at {cur['created_at']} "
-                            f"while you reviewed revision {base_revision}; look at it and review again")
+        raise ConflictError(
+            f"{choreography_id}: revision {int(cur['revision'])} was saved by {cur['annotator']} at "
+            f"{cur['created_at']} "
+            f"while you reviewed revision {base_revision}; look at it and review again"
+        )
     if str(cur["status"]) != "submitted":
-        raise DatasetError(f"{choreography_id}: revision {base_revision} is {cur['status']}, not submitted; only submitted dances are reviewed")
+        raise DatasetError(
+            f"{choreography_id}: revision {base_revision} is {cur['status']}, not submitted; only submitted dances "
+            "are reviewed"
+        )
     if same_person(str(cur["annotator"]), reviewer):
         raise DatasetError(f"{choreography_id}: {reviewer} submitted this revision; another person reviews it")
     if not approve and not (comment or "").strip():
         raise DatasetError(f"{choreography_id}: say what to change when sending a dance back")
     specs = specs_from_steps(steps_of(t["steps"], choreography_id, base_revision))
     text = (comment or "").strip()
-    return save_revision(ds, choreography_id, base_revision, specs, reviewer, status="approved" if approve else "draft",
-                         comment=("approved" + (f": {text}" if text else "")) if approve else f"sent back: {text}")
+    return save_revision(
+        ds,
+        choreography_id,
+        base_revision,
+        specs,
+        reviewer,
+        status="approved" if approve else "draft",
+        comment=("approved" + (f": {text}" if text else "")) if approve else f"sent back: {text}",
+    )

@@ -6,7 +6,7 @@ with its steps from a dataset. Everything that needs "the dance as it is now"
 asks here.
 
 A save names the revision it was edited from. If someone else saved in the
-meantime, the save is refused with :class:`~dataset.store.ConflictError` and
+meantime, the save is refused with :class:`~choreo.dataset.store.ConflictError` and
 nothing is written; the caller shows the other revision and merges.
 """
 
@@ -75,7 +75,17 @@ def history(ds: Dataset, choreography_id: str) -> pd.DataFrame:
 
 def make_steps(choreography_id: str, revision: int, specs: Sequence[StepSpec]) -> list[Step]:
     starts = step_start_beats([s.n_beats for s in specs])
-    return [Step(choreography_id, revision, i, s.cau, int(b), int(s.n_beats)) for i, (s, b) in enumerate(zip(specs, starts))]
+    return [
+        Step(
+            choreography_id=choreography_id,
+            revision=revision,
+            position=i,
+            cau=s.cau,
+            start_beat=int(b),
+            n_beats=int(s.n_beats),
+        )
+        for i, (s, b) in enumerate(zip(specs, starts))
+    ]
 
 
 def save_revision(
@@ -106,7 +116,10 @@ def save_revision(
             )
         new_status = status or str(current["status"])
         if new_status not in TRANSITIONS[str(current["status"])]:
-            raise DatasetError(f"{choreography_id}: status cannot go from '{current['status']}' to '{new_status}'; allowed: {TRANSITIONS[str(current['status'])]}")
+            raise DatasetError(
+                f"{choreography_id}: status cannot go from '{current['status']}' to '{new_status}'; allowed: "
+                f"{TRANSITIONS[str(current['status'])]}"
+            )
         rev = base_revision + 1
         row = Choreography(
             choreography_id=choreography_id,
@@ -125,7 +138,10 @@ def save_revision(
         )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
         st = txn.read("steps")
-        txn.write("steps", pd.concat([st, frame_from_records("steps", make_steps(choreography_id, rev, specs))], ignore_index=True))
+        txn.write(
+            "steps",
+            pd.concat([st, frame_from_records("steps", make_steps(choreography_id, rev, specs))], ignore_index=True),
+        )
     return rev
 
 
@@ -153,10 +169,27 @@ def create_choreography(
         ch = txn.read("choreographies")
         if (ch["choreography_id"] == choreography_id).any():
             raise ConflictError(f"{ds.root}: choreography '{choreography_id}' already exists; pick another id")
-        row = Choreography(choreography_id, 1, name, track_id, str(hit.iloc[0]["dance_type"]), annotator, status, start_s, end_s, None, utc_now(), comment, None)
+        row = Choreography(
+            choreography_id=choreography_id,
+            revision=1,
+            name=name,
+            track_id=track_id,
+            dance_type=str(hit.iloc[0]["dance_type"]),
+            annotator=annotator,
+            status=status,
+            start_s=start_s,
+            end_s=end_s,
+            grid_offset_beat=None,
+            created_at=utc_now(),
+            comment=comment,
+            release_order=None,
+        )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
         st = txn.read("steps")
-        txn.write("steps", pd.concat([st, frame_from_records("steps", make_steps(choreography_id, 1, specs))], ignore_index=True))
+        txn.write(
+            "steps",
+            pd.concat([st, frame_from_records("steps", make_steps(choreography_id, 1, specs))], ignore_index=True),
+        )
     return row
 
 
@@ -166,5 +199,12 @@ def restore_revision(ds: Dataset, choreography_id: str, base_revision: int, old_
     if st.empty:
         raise DatasetError(f"{choreography_id}: revision {old_revision} has no steps or does not exist")
     specs = [StepSpec(str(r.cau), int(r.n_beats)) for r in st.itertuples()]
-    return save_revision(ds, choreography_id, base_revision, specs, annotator, status="draft", comment=f"restored revision {old_revision}")
-
+    return save_revision(
+        ds,
+        choreography_id,
+        base_revision,
+        specs,
+        annotator,
+        status="draft",
+        comment=f"restored revision {old_revision}",
+    )

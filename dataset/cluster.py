@@ -53,13 +53,15 @@ def parse_cluster(spec: str) -> ClusterSpec:
     """``local:N`` or a scheduler address (``tcp://HOST:PORT``, ``HOST:PORT``); raises ClusterError otherwise."""
     spec = spec.strip()
     if spec.startswith(LOCAL):
-        n = spec[len(LOCAL):]
+        n = spec[len(LOCAL) :]
         if not n.isdigit() or not 1 <= int(n) <= 512:
             raise ClusterError(f"--cluster {spec!r}: local:N needs a number of workers from 1 to 512, e.g. local:2")
         return ClusterSpec(local_workers=int(n))
     m = _ADDRESS.match(spec)
     if not m or not 0 < int(m.group(3)) < 65536:
-        raise ClusterError(f"--cluster {spec!r}: expected a Dask scheduler address such as tcp://10.0.0.5:8786 (or local:N)")
+        raise ClusterError(
+            f"--cluster {spec!r}: expected a Dask scheduler address such as tcp://10.0.0.5:8786 (or local:N)"
+        )
     return ClusterSpec(address=spec if m.group(1) else f"tcp://{spec}")
 
 
@@ -74,7 +76,8 @@ class TaskOutcome:
 
 
 def _on_worker(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any, BaseException | None]:
-    """Runs on the worker: the worker's address with the value, or with the exception (so a failure names its worker)."""
+    """Runs on the worker: the worker's address with the value, or with the exception (so a failure names its
+    worker)."""
     from distributed import get_worker
 
     worker = get_worker().address
@@ -108,25 +111,38 @@ class Cluster:
             dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
-            self._local = LocalCluster(n_workers=self.spec.local_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+            self._local = LocalCluster(
+                n_workers=self.spec.local_workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
             self.client = Client(self._local)
             return self
         try:
             self.client = Client(self.spec.address, timeout=self.connect_timeout_s)
         except (OSError, TimeoutError) as exc:
-            raise ClusterError(f"--cluster {self.spec}: no Dask scheduler answered within {self.connect_timeout_s:g} s ({exc}). "
-                               "Start one with 'dask scheduler' and workers with 'dask worker ADDRESS', "
-                               "or use --cluster local:N for a cluster on this machine") from None
-        except Exception as exc:  # a server that is not a scheduler (a web proxy, say) answers with bytes Dask cannot read
-            raise ClusterError(f"--cluster {self.spec}: something answered there, but not a Dask scheduler "
-                               f"({type(exc).__name__}: {str(exc)[:120]}); check the address and port (a scheduler's is usually 8786)") from None
+            raise ClusterError(
+                f"--cluster {self.spec}: no Dask scheduler answered within {self.connect_timeout_s:g} s ({exc}). "
+                "Start one with 'dask scheduler' and workers with 'dask worker ADDRESS', "
+                "or use --cluster local:N for a cluster on this machine"
+            ) from None
+        except (
+            Exception
+        ) as exc:  # a server that is not a scheduler (a web proxy, say) answers with bytes Dask cannot read
+            raise ClusterError(
+                f"--cluster {self.spec}: something answered there, but not a Dask scheduler "
+                f"({type(exc).__name__}: {str(exc)[:120]}); check the address and port (a scheduler's is usually 8786)"
+            ) from None
         if not self.workers:
             try:
                 self.client.wait_for_workers(1, timeout=self.connect_timeout_s)
             except (OSError, TimeoutError):
                 self.close()
-                raise ClusterError(f"--cluster {self.spec}: the scheduler has no workers; start some with 'dask worker {self.spec}'") from None
+                raise ClusterError(
+                    f"--cluster {self.spec}: the scheduler has no workers; start some with 'dask worker {self.spec}'"
+                ) from None
         return self
 
     def __exit__(self, *exc) -> None:
@@ -157,11 +173,16 @@ class Cluster:
             # cluster was seen closing its nannies after a worker died, and the job waited for ever
             label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else "task"
             # earlier items first: callers order their work (longest tracks first balances the load)
-            futures.append(self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False))
+            futures.append(
+                self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False)
+            )
         return futures
 
-    def map_unordered(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None) -> Iterator[TaskOutcome]:
-        """Run ``fn`` on every item; outcomes as tasks finish. A task that raises, or whose workers all died, is a failed outcome."""
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None
+    ) -> Iterator[TaskOutcome]:
+        """Run ``fn`` on every item; outcomes as tasks finish. A task that raises, or whose workers all died, is a
+        failed outcome."""
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
@@ -173,7 +194,12 @@ class Cluster:
                 try:
                     worker, value, exc = f.result()
                 except KilledWorker as killed:
-                    yield TaskOutcome(i, None, f"{killed.allowed_failures + 1} workers died while running it", _address(killed.last_worker))
+                    yield TaskOutcome(
+                        i,
+                        None,
+                        f"{killed.allowed_failures + 1} workers died while running it",
+                        _address(killed.last_worker),
+                    )
                 else:  # an exception inside the task fails that item only; the others go on
                     yield TaskOutcome(i, value, _message(exc), worker)
                 f.release()
@@ -182,7 +208,9 @@ class Cluster:
                 if not f.done():
                     f.cancel()
 
-    def map_ordered(self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None) -> Iterator[Any]:
+    def map_ordered(
+        self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None
+    ) -> Iterator[Any]:
         """Run ``fn`` on every item; values in the items' order. An exception inside a task is raised here."""
         from distributed.scheduler import KilledWorker
 
@@ -193,8 +221,10 @@ class Cluster:
                 try:
                     _, value, exc = f.result()
                 except KilledWorker as killed:
-                    raise ClusterError(f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "
-                                       f"{_address(killed.last_worker)}; see the workers' logs") from None
+                    raise ClusterError(
+                        f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "
+                        f"{_address(killed.last_worker)}; see the workers' logs"
+                    ) from None
                 if exc is not None:
                     raise exc
                 f.release()

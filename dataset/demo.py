@@ -47,12 +47,28 @@ class DemoTrack:
 
 
 DEMO_TRACKS = (
-    DemoTrack("demo-waltz", "W", "Demo Waltz (90 bpm, 3/4)", 90.0, 3, 40.0, 0.5,
-              (("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)),
-              ("NIL", "NIL", "NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1", "W-0-1")),
-    DemoTrack("demo-chacha", "C", "Demo Cha-cha (120 bpm, 4/4)", 120.0, 4, 30.0, 0.25,
-              (("C-0-1", 8), ("C-1-1", 4), ("C-2-1", 4), ("C-3-1", 8)),
-              ("NIL", "NIL", "NIL", "NIL", "C-0-1", "C-1-1", "C-2-1", "C-3-1", "C-1-1", "C-2-1", "C-0-1")),
+    DemoTrack(
+        "demo-waltz",
+        "W",
+        "Demo Waltz (90 bpm, 3/4)",
+        90.0,
+        3,
+        40.0,
+        0.5,
+        (("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)),
+        ("NIL", "NIL", "NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1", "W-0-1"),
+    ),
+    DemoTrack(
+        "demo-chacha",
+        "C",
+        "Demo Cha-cha (120 bpm, 4/4)",
+        120.0,
+        4,
+        30.0,
+        0.25,
+        (("C-0-1", 8), ("C-1-1", 4), ("C-2-1", 4), ("C-3-1", 8)),
+        ("NIL", "NIL", "NIL", "NIL", "C-0-1", "C-1-1", "C-2-1", "C-3-1", "C-1-1", "C-2-1", "C-0-1"),
+    ),
 )
 
 
@@ -77,14 +93,19 @@ def synth_audio(t: DemoTrack, sr: int = SAMPLE_RATE_HZ) -> np.ndarray:
     for i, bt in enumerate(beat_times_s(t)):
         s = int(round(bt * sr))
         down = i % t.beats_per_bar == 0
-        tone = np.sin(2 * np.pi * (1760.0 if down else 880.0) * np.arange(click_len) / sr) * env * (0.9 if down else 0.5)
+        tone = (
+            np.sin(2 * np.pi * (1760.0 if down else 880.0) * np.arange(click_len) / sr) * env * (0.9 if down else 0.5)
+        )
         e = min(n, s + click_len)
         y[s:e] += tone[: e - s]
     return np.clip(y, -1, 1).astype(np.float32)
 
 
-def click_track(duration_s: float = 12.0, bpm: float = 120.0, sr: int = SAMPLE_RATE_HZ, beats_per_bar: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """(samples (n,) float32, beat times (n_beats,) [s]) of a click track with a known beat (first beat at 0.5 s, accented downbeats)."""
+def click_track(
+    duration_s: float = 12.0, bpm: float = 120.0, sr: int = SAMPLE_RATE_HZ, beats_per_bar: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """(samples (n,) float32, beat times (n_beats,) [s]) of a click track with a known beat (first beat at 0.5 s,
+    accented downbeats)."""
     t = DemoTrack("click", "C", "click", bpm, beats_per_bar, duration_s, 0.5, (), ())
     return synth_audio(t, sr), beat_times_s(t)
 
@@ -96,11 +117,35 @@ def synth_markers(n_frames: int, bpm: float, fps: float = MOCAP_FPS, seed: int =
     base = np.zeros((3, len(PLUG_IN_GAIT_41)))
     for j, name in enumerate(PLUG_IN_GAIT_41):
         side = -1.0 if name.startswith("L") else (1.0 if name.startswith("R") else 0.0)
-        height = {"HD": 1650, "C7": 1450, "T10": 1250, "CLAV": 1420, "STRN": 1250, "RBAC": 1300, "SHO": 1420, "UPA": 1300,
-                  "ELB": 1150, "FRM": 1050, "WRA": 950, "WRB": 950, "FIN": 880, "WT": 1000, "THI": 750, "KNE": 500,
-                  "SHN": 300, "ANK": 80, "HEE": 50, "TOE": 40, "MT5": 40}
+        height = {
+            "HD": 1650,
+            "C7": 1450,
+            "T10": 1250,
+            "CLAV": 1420,
+            "STRN": 1250,
+            "RBAC": 1300,
+            "SHO": 1420,
+            "UPA": 1300,
+            "ELB": 1150,
+            "FRM": 1050,
+            "WRA": 950,
+            "WRB": 950,
+            "FIN": 880,
+            "WT": 1000,
+            "THI": 750,
+            "KNE": 500,
+            "SHN": 300,
+            "ANK": 80,
+            "HEE": 50,
+            "TOE": 40,
+            "MT5": 40,
+        }
         h = next(v for k, v in height.items() if name.endswith(k))
-        width = 80 if name.endswith(("HD", "WT")) else (180 if name.endswith(("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN")) else 100)
+        width = (
+            80
+            if name.endswith(("HD", "WT"))
+            else (180 if name.endswith(("SHO", "UPA", "ELB", "FRM", "WRA", "WRB", "FIN")) else 100)
+        )
         base[:, j] = (side * width, 60.0 if name.startswith(("LF", "RF")) or name.endswith(("TOE", "MT5")) else 0.0, h)
     t = np.arange(n_frames) / fps
     phase = 2 * np.pi * bpm / 60.0 * t
@@ -142,9 +187,32 @@ def build_demo(dst: Path) -> Dataset:
         sf.write(buf, audio, SAMPLE_RATE_HZ, format="WAV", subtype="PCM_16")
         rel, digest = ds.store_bytes(buf.getvalue(), "audio", ".wav")
         dur = len(audio) / SAMPLE_RATE_HZ
-        tracks.append(Track(t.track_id, t.dance_type, t.title, rel, digest, dur, dur, SAMPLE_RATE_HZ, 1, None))
+        tracks.append(
+            Track(
+                track_id=t.track_id,
+                dance_type=t.dance_type,
+                title=t.title,
+                path=rel,
+                sha256=digest,
+                duration_s=dur,
+                header_duration_s=dur,
+                sample_rate_hz=SAMPLE_RATE_HZ,
+                n_channels=1,
+                release_dance_id=None,
+            )
+        )
         bt = beat_times_s(t)
-        beats += [Beat(t.track_id, "corrected", i, float(x), i // t.beats_per_bar, i % t.beats_per_bar + 1) for i, x in enumerate(bt)]
+        beats += [
+            Beat(
+                track_id=t.track_id,
+                grid="corrected",
+                beat_index=i,
+                time_s=float(x),
+                bar_index=i // t.beats_per_bar,
+                beat_in_bar=i % t.beats_per_bar + 1,
+            )
+            for i, x in enumerate(bt)
+        ]
 
         # One C3D file per dance type holding its clips back to back, as a capture session would.
         frames_per_beat = MOCAP_FPS * 60.0 / t.bpm
@@ -155,25 +223,78 @@ def build_demo(dst: Path) -> Dataset:
             info = probe_c3d(p)
             c3d_rel, c3d_sha = ds.store_file(p, "c3d", ".c3d")
         c3d_id = f"demo-{t.dance_type}"
-        files.append(C3dFile(c3d_id, c3d_sha, c3d_rel, info.frame_rate_hz, info.n_frames, info.first_frame, info.n_markers, info.units))
+        files.append(
+            C3dFile(
+                c3d_id=c3d_id,
+                sha256=c3d_sha,
+                path=c3d_rel,
+                frame_rate_hz=info.frame_rate_hz,
+                n_frames=info.n_frames,
+                first_frame=info.first_frame,
+                n_markers=info.n_markers,
+                units=info.units,
+            )
+        )
         start = 0.0
         for cau, nb in t.caus:
             end = start + nb * frames_per_beat
-            clips.append(Clip(f"{cau}@{c3d_id}", cau, c3d_id, start, end, MOCAP_FPS, nb, None, None, None))
+            clips.append(
+                Clip(
+                    clip_id=f"{cau}@{c3d_id}",
+                    cau=cau,
+                    c3d_id=c3d_id,
+                    start_frame=start,
+                    end_frame=end,
+                    frame_rate_hz=MOCAP_FPS,
+                    n_beats=nb,
+                    release_row=None,
+                    release_half_start_frame=None,
+                    release_half_end_frame=None,
+                )
+            )
             fig, var = (int(x) for x in cau.split("-")[1:])
-            caus.append(Cau(cau, t.dance_type, "motion", nb, fig, var))
+            caus.append(Cau(cau=cau, dance_type=t.dance_type, kind="motion", n_beats=nb, figure=fig, variant=var))
             start = end
 
         beats_of = dict(t.caus) | {"NIL": 1}
         specs = [StepSpec(c, beats_of[c]) for c in t.sequence]
         budget = sum(s.n_beats for s in specs)
         cid = f"DEMO_{t.dance_type}_1"
-        chors.append(Choreography(cid, 1, cid, t.track_id, t.dance_type, "demo", "approved", float(bt[0]), float(bt[0] + budget * 60.0 / t.bpm), 0, now, "built-in demo", None))
+        chors.append(
+            Choreography(
+                choreography_id=cid,
+                revision=1,
+                name=cid,
+                track_id=t.track_id,
+                dance_type=t.dance_type,
+                annotator="demo",
+                status="approved",
+                start_s=float(bt[0]),
+                end_s=float(bt[0] + budget * 60.0 / t.bpm),
+                grid_offset_beat=0,
+                created_at=now,
+                comment="built-in demo",
+                release_order=None,
+            )
+        )
         steps += make_steps(cid, 1, specs)
-    caus += [Cau(n, None, "special", 1 if n == "NIL" else None, None, None) for n in SPECIAL_TOKENS]
-    caus += [Cau(n, None, "no_motion", None, None, None) for n in NO_MOTION_TOKENS]
+    caus += [
+        Cau(cau=n, dance_type=None, kind="special", n_beats=1 if n == "NIL" else None, figure=None, variant=None)
+        for n in SPECIAL_TOKENS
+    ]
+    caus += [
+        Cau(cau=n, dance_type=None, kind="no_motion", n_beats=None, figure=None, variant=None) for n in NO_MOTION_TOKENS
+    ]
     with ds.transaction("demo dataset") as txn:
-        for name, rows in (("tracks", tracks), ("beats", beats), ("caus", caus), ("c3d_files", files), ("clips", clips), ("choreographies", chors), ("steps", steps)):
+        for name, rows in (
+            ("tracks", tracks),
+            ("beats", beats),
+            ("caus", caus),
+            ("c3d_files", files),
+            ("clips", clips),
+            ("choreographies", chors),
+            ("steps", steps),
+        ):
             txn.write(name, frame_from_records(name, rows))
     return ds
 
@@ -193,4 +314,14 @@ def ensure_demo(path: Path | None = None) -> Dataset:
     return build_demo(path)
 
 
-__all__ = ["build_demo", "ensure_demo", "default_demo_path", "DEMO_TRACKS", "beat_times_s", "synth_audio", "click_track", "write_c3d", "synth_markers"]
+__all__ = [
+    "build_demo",
+    "ensure_demo",
+    "default_demo_path",
+    "DEMO_TRACKS",
+    "beat_times_s",
+    "synth_audio",
+    "click_track",
+    "write_c3d",
+    "synth_markers",
+]

@@ -1,14 +1,14 @@
 """Editing a step list: pure operations, undo/redo, replaying edits onto another revision, diffs, inline checks.
 
-A dance is a tuple of :class:`~dataset.choreography.StepSpec` (CAU and beats);
-start beats follow from the order (see :mod:`dataset.timebase`: contiguous from
+A dance is a tuple of :class:`~choreo.dataset.choreography.StepSpec` (CAU and beats);
+start beats follow from the order (see :mod:`choreo.dataset.timebase`: contiguous from
 dance beat 0, waits are ``NIL`` steps of one beat). Every operation is a frozen
 record, so an edit can be shown ("place W-1-1 at beat 12"), undone, and replayed
 onto someone else's revision when two annotators saved the same dance. Step
 runs are half-open position ranges ``[start, end)``.
 
-Nothing here reads or writes files; :mod:`dataset.annotation` saves the result.
-Where the dance's beats fall in time is :mod:`dataset.music.placement`'s.
+Nothing here reads or writes files; :mod:`choreo.dataset.annotation` saves the result.
+Where the dance's beats fall in time is :mod:`choreo.dataset.music.placement`'s.
 """
 
 from __future__ import annotations
@@ -113,7 +113,9 @@ def _check_spec(cau: str, n_beats: int) -> StepSpec:
 
 def _check_run(specs: Specs, start: int, end: int) -> None:
     if not 0 <= start < end <= len(specs):
-        raise EditError(f"steps [{start}, {end}) are not a run of this dance's {len(specs)} steps (positions count from 0)")
+        raise EditError(
+            f"steps [{start}, {end}) are not a run of this dance's {len(specs)} steps (positions count from 0)"
+        )
 
 
 def _check_index(specs: Specs, index: int) -> None:
@@ -156,7 +158,10 @@ def apply(specs: Sequence[StepSpec], op: Op) -> Specs:
         _check_run(s, op.start, op.end)
         _check_index(s, op.to)
         if op.start <= op.to <= op.end:
-            raise EditError(f"moving steps [{op.start}, {op.end}) before step {op.to} leaves them where they are; pick a position outside the run")
+            raise EditError(
+                f"moving steps [{op.start}, {op.end}) before step {op.to} leaves them where they are; pick a position "
+                "outside the run"
+            )
         run = s[op.start : op.end]
         rest = s[: op.start] + s[op.end :]
         to = op.to if op.to < op.start else op.to - (op.end - op.start)
@@ -173,7 +178,8 @@ def apply(specs: Sequence[StepSpec], op: Op) -> Specs:
 
 
 def placed_start(specs: Sequence[StepSpec], op: Place) -> int:
-    """The dance beat where :class:`Place` puts its CAU: the start of the step at ``op.beat``, or ``op.beat`` past the end."""
+    """The dance beat where :class:`Place` puts its CAU: the start of the step at ``op.beat``, or ``op.beat`` past the
+    end."""
     counts = [x.n_beats for x in specs]
     if op.beat >= sum(counts):
         return op.beat
@@ -182,7 +188,8 @@ def placed_start(specs: Sequence[StepSpec], op: Place) -> int:
 
 
 def op_beat(specs: Sequence[StepSpec], op: Op, after: bool = False) -> int:
-    """The dance beat an edit acts at in ``specs`` (the step list it applies to): where a beat cursor goes back to on undo.
+    """The dance beat an edit acts at in ``specs`` (the step list it applies to): where a beat cursor goes back to on
+    undo.
 
     ``after``: for :class:`Place`, the beat just past the placed step (where the next
     placement usually goes), as after doing or redoing it.
@@ -331,7 +338,8 @@ def _label(x: StepSpec) -> str:
 
 
 def diff(old: Sequence[StepSpec], new: Sequence[StepSpec]) -> list[str]:
-    """The changes from ``old`` to ``new`` in words, by position in ``old`` ("replaced W-1-1(3) by W-2-1(3) at step 4")."""
+    """The changes from ``old`` to ``new`` in words, by position in ``old`` ("replaced W-1-1(3) by W-2-1(3) at step
+    4")."""
     a, b = [_label(x) for x in old], [_label(x) for x in new]
     out: list[str] = []
     for tag, i1, i2, j1, j2 in difflib.SequenceMatcher(a=a, b=b, autojunk=False).get_opcodes():
@@ -395,8 +403,14 @@ class Library:
         )
 
 
-def check_sequence(specs: Sequence[StepSpec], dance_type: str, lib: Library, *, beat_times_s: np.ndarray | None = None,
-                   audio_duration_s: float | None = None) -> list[EditWarning]:
+def check_sequence(
+    specs: Sequence[StepSpec],
+    dance_type: str,
+    lib: Library,
+    *,
+    beat_times_s: np.ndarray | None = None,
+    audio_duration_s: float | None = None,
+) -> list[EditWarning]:
     """What a reviewer would flag in this step list, as you edit.
 
     ``beat_times_s`` (len(budget) + 1,) are the times of the dance's beats on the
@@ -414,17 +428,41 @@ def check_sequence(specs: Sequence[StepSpec], dance_type: str, lib: Library, *, 
         if kind == "motion":
             clips = lib.clip_beats.get(s.cau, ())
             if not clips:
-                out.append(EditWarning(i, "no_mocap", f"step {i}: {s.cau} has no motion-capture clip; the preview holds the pose there"))
+                out.append(
+                    EditWarning(
+                        i, "no_mocap", f"step {i}: {s.cau} has no motion-capture clip; the preview holds the pose there"
+                    )
+                )
             elif all(b is not None and b != s.n_beats for b in clips):
-                out.append(EditWarning(i, "clip_beats", f"step {i}: {s.cau} lasts {s.n_beats} beats here but its clip lasts {'/'.join(str(b) for b in clips)}"))
+                out.append(
+                    EditWarning(
+                        i,
+                        "clip_beats",
+                        f"step {i}: {s.cau} lasts {s.n_beats} beats here but its clip lasts "
+                        f"{'/'.join(str(b) for b in clips)}",
+                    )
+                )
         nominal = lib.cau_beats.get(s.cau)
-        if kind == "motion" and nominal is not None and nominal != s.n_beats and not (lib.clip_beats.get(s.cau) and any(b == s.n_beats for b in lib.clip_beats[s.cau])):
-            out.append(EditWarning(i, "cau_beats", f"step {i}: {s.cau} lasts {s.n_beats} beats here, {nominal} in the library"))
+        if (
+            kind == "motion"
+            and nominal is not None
+            and nominal != s.n_beats
+            and not (lib.clip_beats.get(s.cau) and any(b == s.n_beats for b in lib.clip_beats[s.cau]))
+        ):
+            out.append(
+                EditWarning(i, "cau_beats", f"step {i}: {s.cau} lasts {s.n_beats} beats here, {nominal} in the library")
+            )
     if beat_times_s is not None and audio_duration_s is not None and specs:
         starts = step_start_beats([s.n_beats for s in specs])
         ends = np.asarray(beat_times_s, dtype=float)[starts + np.array([s.n_beats for s in specs])]
         over = np.flatnonzero(ends > audio_duration_s + 1e-6)
         if over.size:
             k = int(over[0])
-            out.append(EditWarning(k, "beyond_audio", f"steps from {k} on end after the audio ({float(ends[-1]):.2f} s > {audio_duration_s:.2f} s)"))
+            out.append(
+                EditWarning(
+                    k,
+                    "beyond_audio",
+                    f"steps from {k} on end after the audio ({float(ends[-1]):.2f} s > {audio_duration_s:.2f} s)",
+                )
+            )
     return out

@@ -3,7 +3,7 @@
 A finding names the table, the key of the record (the dance name, the CAU, the
 file), says what is wrong with both values, and what to do. Codes are stable:
 tools and tests match on them. The catalogue of codes lives in
-:data:`dataset.validate.CODES`.
+:data:`choreo.dataset.validate.CODES`.
 """
 
 from __future__ import annotations

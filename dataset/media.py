@@ -92,7 +92,7 @@ class C3dInfo:
 
 
 def probe_c3d(path: Path) -> C3dInfo:
-    """Point facts of a C3D file, read by the toolkit's one C3D reader (:func:`dataset.mocap.io.read_c3d`)."""
+    """Point facts of a C3D file, read by the toolkit's one C3D reader (:func:`choreo.dataset.mocap.io.read_c3d`)."""
     from choreo.dataset.mocap.io import MocapError, read_c3d
 
     try:

@@ -3,10 +3,10 @@
 Each dataclass below is one table. Field annotations give the column's type
 (``X | None`` means the column may be null; ``datetime`` is a UTC timestamp with
 microseconds, ``list[str]`` a list of strings); ``col(...)`` gives its description,
-units and constraints. :mod:`dataset.schema` derives both the JSON Schemas in
+units and constraints. :mod:`choreo.dataset.schema` derives both the JSON Schemas in
 ``schemas/`` and the Arrow schemas of the Parquet files from these classes, so
 columns are written down once. Time bases and beat conventions are defined in
-:mod:`dataset.timebase`.
+:mod:`choreo.dataset.timebase`.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ DANCE_TYPE_PATTERN = r"^[A-Za-z][A-Za-z0-9]{0,15}$"
 """Form of a dance type code; which codes a dataset may use is the release's plus those its manifest declares."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DanceType:
     """A dance type a dataset declares in its manifest beyond the release's (e.g. an AIST++ genre).
 
@@ -45,6 +45,7 @@ class DanceType:
 def known_dance_types(declared: Iterable[DanceType] = ()) -> dict[str, str]:
     """Code -> name of every dance type a dataset may use: the release's, then ``declared`` (its manifest's)."""
     return {**DANCE_TYPES, **{d.code: d.name for d in declared}}
+
 
 SPECIAL_TOKENS: dict[str, str] = {
     "SOD": "start of dance (sequence start token)",
@@ -102,7 +103,7 @@ def _f(description: str, **kw: Any) -> Any:
     return field(metadata=col(description, **kw))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Track:
     """A music file of the dataset."""
 
@@ -110,7 +111,9 @@ class Track:
     dance_type: str = _f(_DANCE_TYPE_DOC, pattern=DANCE_TYPE_PATTERN)
     title: str = _f("Human-readable title.", min_length=1)
     path: str = _f("Audio file, relative to the dataset directory (POSIX).", pattern=REL_PATH_PATTERN)
-    sha256: str | None = _f("SHA-256 of the audio file; null when the file was absent at import.", pattern=SHA256_PATTERN)
+    sha256: str | None = _f(
+        "SHA-256 of the audio file; null when the file was absent at import.", pattern=SHA256_PATTERN
+    )
     duration_s: float | None = _f("Length of the decoded audio [s].", exclusive_minimum=0)
     header_duration_s: float | None = _f("Length the file's header claims [s].", exclusive_minimum=0)
     sample_rate_hz: int | None = _f("Sample rate [Hz].", minimum=1)
@@ -118,7 +121,7 @@ class Track:
     release_dance_id: int | None = _f("dance_id of the music in the ChoreoNet release, if imported from it.", minimum=0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Beat:
     """One beat of a track's beat grid; detected and corrected grids are kept apart."""
 
@@ -130,19 +133,26 @@ class Beat:
     beat_in_bar: int | None = _f("Position in its bar, 1 = downbeat; null when unknown.", minimum=1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Cau:
     """A choreographic action unit, a special token, or a declared no-motion token."""
 
     cau: str = _f("CAU name '<type>-<figure>-<variant>', or a token (SOD, EOD, NIL, HOLD, START).", pattern=CAU_PATTERN)
-    dance_type: str | None = _f("Dance type the CAU belongs to (the release's or one the manifest declares); null for tokens usable in any dance.", pattern=DANCE_TYPE_PATTERN)
-    kind: str = _f("'motion' (has or should have a clip), 'special' (SOD/EOD/NIL) or 'no_motion' (declared, e.g. HOLD).", enum=CAU_KINDS)
+    dance_type: str | None = _f(
+        "Dance type the CAU belongs to (the release's or one the manifest declares); null for tokens usable in any "
+        "dance.",
+        pattern=DANCE_TYPE_PATTERN,
+    )
+    kind: str = _f(
+        "'motion' (has or should have a clip), 'special' (SOD/EOD/NIL) or 'no_motion' (declared, e.g. HOLD).",
+        enum=CAU_KINDS,
+    )
     n_beats: int | None = _f("Beats the CAU lasts; null when it varies (HOLD, START, SOD, EOD).", minimum=1)
     figure: int | None = _f("Figure number from the name; 0 = entry/ending figure.", minimum=0)
     variant: int | None = _f("Variant number from the name.", minimum=0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class C3dFile:
     """A motion-capture file, stored content-addressed under c3d/<sha256>.c3d."""
 
@@ -151,12 +161,14 @@ class C3dFile:
     path: str | None = _f("Stored file relative to the dataset; null when absent.", pattern=REL_PATH_PATTERN)
     frame_rate_hz: float | None = _f("Point frame rate [Hz].", exclusive_minimum=0)
     n_frames: int | None = _f("Frames stored in the file.", minimum=0)
-    first_frame: int | None = _f("Header's first frame number (mocap frames count from the first stored frame, not from this).", minimum=0)
+    first_frame: int | None = _f(
+        "Header's first frame number (mocap frames count from the first stored frame, not from this).", minimum=0
+    )
     n_markers: int | None = _f("Point markers in the file.", minimum=0)
     units: str | None = _f("Point units ('mm' or 'm').")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Clip:
     """A CAU's motion: a frame range of a C3D file."""
 
@@ -168,11 +180,13 @@ class Clip:
     frame_rate_hz: float = _f("Frame rate of the frame numbers [Hz].", exclusive_minimum=0)
     n_beats: int | None = _f("Beats the clip lasts; null when the source left it empty.", minimum=1)
     release_row: int | None = _f("1-based data row in the release's movement_interval.csv.", minimum=1)
-    release_half_start_frame: float | None = _f("The release's fake_start_frame (same span at half rate), kept verbatim.")
+    release_half_start_frame: float | None = _f(
+        "The release's fake_start_frame (same span at half rate), kept verbatim."
+    )
     release_half_end_frame: float | None = _f("The release's fake_end_frame, kept verbatim.")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Choreography:
     """One revision of an annotated dance of one track by one annotator (append-only)."""
 
@@ -186,12 +200,14 @@ class Choreography:
     start_s: float = _f("Time of dance beat 0, where the first step starts [s].", minimum=0)
     end_s: float | None = _f("Time where the last step ends [s]; null until known.", minimum=0)
     grid_offset_beat: int | None = _f("Grid beat of dance beat 0; null until aligned to a grid.", minimum=0)
-    created_at: datetime = _f("When the revision was written (UTC, microseconds; ISO 8601 '2026-01-31T12:00:00Z' in JSON).")
+    created_at: datetime = _f(
+        "When the revision was written (UTC, microseconds; ISO 8601 '2026-01-31T12:00:00Z' in JSON)."
+    )
     comment: str | None = _f("What changed, or a reviewer's comment.")
     release_order: int | None = _f("Position in the release's choreography/<type>.json, from 0.", minimum=0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Step:
     """One step (CAU occurrence) of a choreography revision."""
 
@@ -230,12 +246,16 @@ PRIMARY_KEYS: dict[str, tuple[str, ...]] = {
 FEATURE_KINDS = ("activations", "chroma", "tracking")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FeatureFile:
     """A cached feature file of one audio file, keyed by the audio's SHA-256, its kind and its settings."""
 
     audio_sha256: str = _f("SHA-256 of the audio the features were computed from.", pattern=SHA256_PATTERN)
-    kind: str = _f("'activations' (beat, onset, downbeat RNNs at 100 fps), 'chroma' (deep chroma at 10 fps) or 'tracking' (DBN beats and bar positions).", enum=FEATURE_KINDS)
+    kind: str = _f(
+        "'activations' (beat, onset, downbeat RNNs at 100 fps), 'chroma' (deep chroma at 10 fps) or 'tracking' (DBN "
+        "beats and bar positions).",
+        enum=FEATURE_KINDS,
+    )
     settings_key: str = _f("Hash of the settings and versions that produced the file.", pattern=r"^[0-9a-f]{16}$")
     settings_json: str = _f("Those settings, as JSON.", min_length=2)
     path: str = _f("Parquet file relative to the dataset.", pattern=REL_PATH_PATTERN)
@@ -262,7 +282,7 @@ def columns(table: str) -> list[str]:
 SETTINGS_HASH_PATTERN = r"^[0-9a-f]{16}$"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class C3dMarker:
     """One marker (point) of a C3D file, with its gaps as stored in the file (before any filling)."""
 
@@ -271,34 +291,50 @@ class C3dMarker:
     label: str = _f("Marker label without the subject prefix, e.g. 'LFHD'.", min_length=1)
     raw_label: str = _f("Label as stored, e.g. 'vskvsk2:LFHD'.", min_length=1)
     subject: str | None = _f("Subject prefix of the label (text before ':'); null when unprefixed.")
-    n_missing_frames: int = _f("Frames where the marker is missing (NaN, negative residual or exactly (0, 0, 0)) [frames].", minimum=0)
+    n_missing_frames: int = _f(
+        "Frames where the marker is missing (NaN, negative residual or exactly (0, 0, 0)) [frames].", minimum=0
+    )
     missing_share: float = _f("n_missing_frames / the file's n_frames.", minimum=0)
     n_gaps: int = _f("Runs of consecutive missing frames.", minimum=0)
     longest_gap_frames: int = _f("Length of the longest run of missing frames [frames].", minimum=0)
-    longest_gap_start_frame: int | None = _f("First mocap frame of the longest gap; null without gaps [frames].", minimum=0)
+    longest_gap_start_frame: int | None = _f(
+        "First mocap frame of the longest gap; null without gaps [frames].", minimum=0
+    )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Skeleton:
     """A skeleton solved from one C3D file's markers with given solver settings; frames in a blob."""
 
     c3d_id: str = _f("C3D file key.", pattern=ID_PATTERN)
-    settings_hash: str = _f("First 16 hex digits of the SHA-256 of the solver version, settings and marker mapping.", pattern=SETTINGS_HASH_PATTERN)
-    c3d_sha256: str = _f("SHA-256 of the C3D file solved; a different file under the same key means the row is stale.", pattern=SHA256_PATTERN)
+    settings_hash: str = _f(
+        "First 16 hex digits of the SHA-256 of the solver version, settings and marker mapping.",
+        pattern=SETTINGS_HASH_PATTERN,
+    )
+    c3d_sha256: str = _f(
+        "SHA-256 of the C3D file solved; a different file under the same key means the row is stale.",
+        pattern=SHA256_PATTERN,
+    )
     solver: str = _f("Solver name and version, e.g. 'plug-in-gait/1'.", min_length=1)
-    path: str = _f("NPZ blob with the per-frame data (skeleton/<sha256>.npz), relative to the dataset.", pattern=REL_PATH_PATTERN)
+    path: str = _f(
+        "NPZ blob with the per-frame data (skeleton/<sha256>.npz), relative to the dataset.", pattern=REL_PATH_PATTERN
+    )
     subject: str | None = _f("Subject prefix of the markers; null when unprefixed.")
     frame_rate_hz: float = _f("Frame rate of the solved frames [Hz].", exclusive_minimum=0)
     n_frames: int = _f("Frames solved (all stored frames of the file) [frames].", minimum=1)
     n_joints: int = _f("Joints of the skeleton, end sites included.", minimum=1)
     solved_share: float = _f("Share of (frame, joint) rotations solved.", minimum=0)
-    fk_mean_error_mm: float | None = _f("Mean distance between forward-kinematics and solved joint centres [mm]; null when none solved.", minimum=0)
+    fk_mean_error_mm: float | None = _f(
+        "Mean distance between forward-kinematics and solved joint centres [mm]; null when none solved.", minimum=0
+    )
     fk_p95_error_mm: float | None = _f("95th percentile of that distance [mm].", minimum=0)
-    unsolved: list[str] | None = _f("What could not be solved and why, one entry per joint or segment; null when everything was.")
+    unsolved: list[str] | None = _f(
+        "What could not be solved and why, one entry per joint or segment; null when everything was."
+    )
     created_at: datetime = _f("When the skeleton was solved (UTC).")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SkeletonBone:
     """One joint of a solved skeleton: its parent and rest offset, i.e. the subject's bone."""
 
@@ -313,7 +349,7 @@ class SkeletonBone:
     solved_share: float = _f("Share of frames where the joint's position and rotation were solved.", minimum=0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class KinematicBeat:
     """A moment of sudden limb deceleration in a clip (a local minimum of end-effector speed)."""
 
@@ -325,7 +361,7 @@ class KinematicBeat:
     drop_mm_s: float = _f("How far the speed fell into this minimum (prominence) [mm/s].", minimum=0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ClipKinematics:
     """Kinematic-beat summary of a clip, against the beats the clip is said to last."""
 
@@ -335,21 +371,27 @@ class ClipKinematics:
     n_kinematic_beats: int = _f("Kinematic beats detected in the clip.", minimum=0)
     n_beats: int | None = _f("The clip's beats (musical); null when the clip has none.", minimum=1)
     kinematic_per_musical_beat: float | None = _f("n_kinematic_beats / n_beats; null without n_beats.", minimum=0)
-    beat_hit_share: float | None = _f("Share of the clip's evenly spaced musical beats with a kinematic beat within tolerance_s.", minimum=0)
+    beat_hit_share: float | None = _f(
+        "Share of the clip's evenly spaced musical beats with a kinematic beat within tolerance_s.", minimum=0
+    )
     tolerance_s: float = _f("Tolerance of beat_hit_share [s].", exclusive_minimum=0)
 
 
-TABLES.update({
-    "c3d_markers": C3dMarker,
-    "skeletons": Skeleton,
-    "skeleton_bones": SkeletonBone,
-    "kinematic_beats": KinematicBeat,
-    "clip_kinematics": ClipKinematics,
-})
-PRIMARY_KEYS.update({
-    "c3d_markers": ("c3d_id", "marker_index"),
-    "skeletons": ("c3d_id", "settings_hash"),
-    "skeleton_bones": ("c3d_id", "settings_hash", "joint"),
-    "kinematic_beats": ("clip_id", "beat_index"),
-    "clip_kinematics": ("clip_id",),
-})
+TABLES.update(
+    {
+        "c3d_markers": C3dMarker,
+        "skeletons": Skeleton,
+        "skeleton_bones": SkeletonBone,
+        "kinematic_beats": KinematicBeat,
+        "clip_kinematics": ClipKinematics,
+    }
+)
+PRIMARY_KEYS.update(
+    {
+        "c3d_markers": ("c3d_id", "marker_index"),
+        "skeletons": ("c3d_id", "settings_hash"),
+        "skeleton_bones": ("c3d_id", "settings_hash", "joint"),
+        "kinematic_beats": ("clip_id", "beat_index"),
+        "clip_kinematics": ("clip_id",),
+    }
+)

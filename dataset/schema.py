@@ -1,4 +1,4 @@
-"""JSON Schemas and Arrow schemas, both derived from the records in :mod:`dataset.records`.
+"""JSON Schemas and Arrow schemas, both derived from the records in :mod:`choreo.dataset.records`.
 
 ``python -m choreo.dataset.schema`` rewrites ``schemas/<table>.schema.json``; a test
 checks that the committed files equal what this module derives, so they cannot
@@ -36,10 +36,22 @@ SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"
 _JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean", datetime: "string", list: "array"}
 _JSON_EXTRA: dict[type, dict[str, Any]] = {datetime: {"format": "date-time"}, list: {"items": {"type": "string"}}}
 TIMESTAMP_TYPE = pa.timestamp("us", tz="UTC")
-_ARROW_TYPES = {str: pa.string(), int: pa.int64(), float: pa.float64(), bool: pa.bool_(), datetime: TIMESTAMP_TYPE,
-                list: pa.list_(pa.field("element", pa.string(), nullable=False))}  # Parquet names list items "element"
-_PANDAS_TYPES = {str: pd.StringDtype(), int: pd.Int64Dtype(), float: pd.Float64Dtype(), bool: pd.BooleanDtype(),
-                 datetime: pd.DatetimeTZDtype(unit="us", tz="UTC"), list: np.dtype(object)}
+_ARROW_TYPES = {
+    str: pa.string(),
+    int: pa.int64(),
+    float: pa.float64(),
+    bool: pa.bool_(),
+    datetime: TIMESTAMP_TYPE,
+    list: pa.list_(pa.field("element", pa.string(), nullable=False)),
+}  # Parquet names list items "element"
+_PANDAS_TYPES = {
+    str: pd.StringDtype(),
+    int: pd.Int64Dtype(),
+    float: pd.Float64Dtype(),
+    bool: pd.BooleanDtype(),
+    datetime: pd.DatetimeTZDtype(unit="us", tz="UTC"),
+    list: np.dtype(object),
+}
 MAX_EXAMPLES = 5  # rows listed per schema finding; the rest are counted
 
 
@@ -86,7 +98,9 @@ def arrow_schema(table: str) -> pa.Schema:
     fields = []
     for f in dataclasses.fields(record):
         base, nullable = _field_type(record, f.name)
-        fields.append(pa.field(f.name, _ARROW_TYPES[base], nullable=nullable, metadata={"description": f.metadata["description"]}))
+        fields.append(
+            pa.field(f.name, _ARROW_TYPES[base], nullable=nullable, metadata={"description": f.metadata["description"]})
+        )
     return pa.schema(fields, metadata={"table": table})
 
 
@@ -115,7 +129,11 @@ def coerce_frame(table: str, df: pd.DataFrame) -> pd.DataFrame:
             raise ValueError(f"table '{table}' lacks column '{name}'")
         try:
             if dtype == np.dtype(object):  # a list column: each cell a list of strings, or None
-                out[name] = pd.Series([_as_list(v) for v in df[name]], dtype=object, index=df.index) if len(df) else pd.Series([], dtype=dtype)
+                out[name] = (
+                    pd.Series([_as_list(v) for v in df[name]], dtype=object, index=df.index)
+                    if len(df)
+                    else pd.Series([], dtype=dtype)
+                )
             else:
                 out[name] = df[name].astype(dtype) if len(df) else pd.Series([], dtype=dtype)
         except (TypeError, ValueError) as exc:
@@ -146,7 +164,9 @@ _KIND_NAMES = {datetime: "timestamp (UTC)", list: "list of strings"}
 
 def _py_check(value: Any, base: type) -> bool:
     if base is datetime:  # text in the ISO form of files from earlier versions is a timestamp too
-        return (isinstance(value, datetime) and value.tzinfo is not None) or (isinstance(value, str) and re.match(TIMESTAMP_PATTERN, value) is not None)
+        return (isinstance(value, datetime) and value.tzinfo is not None) or (
+            isinstance(value, str) and re.match(TIMESTAMP_PATTERN, value) is not None
+        )
     if base is list:
         return isinstance(value, (list, tuple, np.ndarray)) and all(isinstance(x, str) for x in value)
     if base is str:
@@ -154,8 +174,10 @@ def _py_check(value: Any, base: type) -> bool:
     if base is bool:
         return isinstance(value, (bool, np.bool_))
     if base is int:
-        return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) or (
-            isinstance(value, (float, np.floating)) and float(value).is_integer()
+        return (
+            isinstance(value, (int, np.integer))
+            and not isinstance(value, (bool, np.bool_))
+            or (isinstance(value, (float, np.floating)) and float(value).is_integer())
         )
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
@@ -176,9 +198,19 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
     missing = [c for c in props if c not in df.columns]
     extra = [c for c in df.columns if c not in props]
     if missing:
-        add("schema.column_missing", "*", f"columns {missing} are missing", f"write every column of schemas/{table}.schema.json")
+        add(
+            "schema.column_missing",
+            "*",
+            f"columns {missing} are missing",
+            f"write every column of schemas/{table}.schema.json",
+        )
     if extra:
-        add("schema.column_unknown", "*", f"columns {extra} are not in the schema", "drop them or add them to dataset/records.py")
+        add(
+            "schema.column_unknown",
+            "*",
+            f"columns {extra} are not in the schema",
+            "drop them or add them to dataset/records.py",
+        )
     if missing:
         return findings
 
@@ -211,19 +243,45 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
                 continue
         if "enum" in prop:
             allowed = [v for v in prop["enum"] if v is not None]
-            report("schema.enum", name, present & ~s.isin(allowed).to_numpy(dtype=bool), f"must be one of {allowed}", "use one of the allowed values")
+            report(
+                "schema.enum",
+                name,
+                present & ~s.isin(allowed).to_numpy(dtype=bool),
+                f"must be one of {allowed}",
+                "use one of the allowed values",
+            )
         if base in (int, float):
             num = pd.to_numeric(s, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
             if base is float:
-                report("schema.type", name, present & ~np.isfinite(num), "must be a finite number", "write a finite number")
+                report(
+                    "schema.type", name, present & ~np.isfinite(num), "must be a finite number", "write a finite number"
+                )
             if "minimum" in prop:
-                report("schema.minimum", name, present & (num < prop["minimum"]), f"must be >= {prop['minimum']}", "fix the value")
+                report(
+                    "schema.minimum",
+                    name,
+                    present & (num < prop["minimum"]),
+                    f"must be >= {prop['minimum']}",
+                    "fix the value",
+                )
             if "exclusiveMinimum" in prop:
-                report("schema.minimum", name, present & (num <= prop["exclusiveMinimum"]), f"must be > {prop['exclusiveMinimum']}", "fix the value")
+                report(
+                    "schema.minimum",
+                    name,
+                    present & (num <= prop["exclusiveMinimum"]),
+                    f"must be > {prop['exclusiveMinimum']}",
+                    "fix the value",
+                )
         if base is str:
             st = s.astype("string")
             if "minLength" in prop:
-                report("schema.min_length", name, present & (st.str.len().fillna(0).to_numpy() < prop["minLength"]), f"must have at least {prop['minLength']} characters", "fill in the value")
+                report(
+                    "schema.min_length",
+                    name,
+                    present & (st.str.len().fillna(0).to_numpy() < prop["minLength"]),
+                    f"must have at least {prop['minLength']} characters",
+                    "fill in the value",
+                )
             if "pattern" in prop:
                 with warnings.catch_warnings():  # pandas warns about groups in the pattern; we only test matches
                     warnings.simplefilter("ignore", UserWarning)
@@ -300,16 +358,27 @@ def upgrade_arrow(table: str, tab: pa.Table) -> pa.Table:
         cols.append(c)
     if not changed:
         return tab
-    fields = [want.field(n) if n in want.names and want.field(n).type == c.type else pa.field(n, c.type) for n, c in zip(tab.column_names, cols)]
+    fields = [
+        want.field(n) if n in want.names and want.field(n).type == c.type else pa.field(n, c.type)
+        for n, c in zip(tab.column_names, cols)
+    ]
     return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=want.metadata if tab.schema.metadata else None))
 
 
 def from_arrow(table: str, tab: pa.Table) -> pd.DataFrame:
-    mapping = {pa.string(): pd.StringDtype(), pa.large_string(): pd.StringDtype(), pa.int64(): pd.Int64Dtype(), pa.float64(): pd.Float64Dtype(), pa.bool_(): pd.BooleanDtype()}
+    mapping = {
+        pa.string(): pd.StringDtype(),
+        pa.large_string(): pd.StringDtype(),
+        pa.int64(): pd.Int64Dtype(),
+        pa.float64(): pd.Float64Dtype(),
+        pa.bool_(): pd.BooleanDtype(),
+    }
     df = tab.to_pandas(types_mapper=mapping.get)
     for f in tab.schema:
         if pa.types.is_list(f.type):  # numpy arrays from Arrow; lists are what records hold
-            df[f.name] = pd.Series([None if v is None else [str(x) for x in v] for v in df[f.name]], dtype=object, index=df.index)
+            df[f.name] = pd.Series(
+                [None if v is None else [str(x) for x in v] for v in df[f.name]], dtype=object, index=df.index
+            )
     return df
 
 

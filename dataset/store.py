@@ -47,7 +47,15 @@ from choreo import schemas
 from choreo.dataset.card import CARD_NAME, build_card
 from choreo.dataset.findings import Finding
 from choreo.dataset.records import DANCE_TYPES, TABLES, DanceType
-from choreo.dataset.schema import arrow_schema, check_table, coerce_frame, empty_frame, from_arrow, to_arrow, upgrade_arrow
+from choreo.dataset.schema import (
+    arrow_schema,
+    check_table,
+    coerce_frame,
+    empty_frame,
+    from_arrow,
+    to_arrow,
+    upgrade_arrow,
+)
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "dataset.json"
@@ -98,8 +106,13 @@ def printable(text: str) -> str:
 
 
 def _kind(mode: int) -> str:
-    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+    for test, name in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -159,9 +172,21 @@ def check_file_name(name: str, what: str) -> str:
     Names built from table values (a C3D key, a dance type, a track id) go
     through this before any file is written under them.
     """
-    if (not isinstance(name, str) or not name or name in (".", "..") or name.startswith(".") or len(name.encode("utf-8", "surrogatepass")) > 255
-            or "/" in name or "\\" in name or _CONTROL.search(name) or ":" in name):
-        raise DatasetError(f"{what} {printable(repr(name))} cannot be used as a file name (it must be one plain name, without '/', '\\', ':', a leading '.' or control characters)")
+    if (
+        not isinstance(name, str)
+        or not name
+        or name in (".", "..")
+        or name.startswith(".")
+        or len(name.encode("utf-8", "surrogatepass")) > 255
+        or "/" in name
+        or "\\" in name
+        or _CONTROL.search(name)
+        or ":" in name
+    ):
+        raise DatasetError(
+            f"{what} {printable(repr(name))} cannot be used as a file name (it must be one plain name, without '/', "
+            "'\\', ':', a leading '.' or control characters)"
+        )
     return name
 
 
@@ -345,12 +370,17 @@ def parse_manifest(path: Path) -> Manifest:
     try:
         raw = json.loads(read_regular(path, MAX_MANIFEST_BYTES, "dataset manifest").decode("utf-8"))
     except FileNotFoundError:
-        raise DatasetError(f"{path}: no dataset manifest here; is this a dataset directory? (create one with 'choreo demo' or 'choreo import-choreonet')") from None
+        raise DatasetError(
+            f"{path}: no dataset manifest here; is this a dataset directory? (create one with 'choreo demo' or "
+            "'choreo import-choreonet')"
+        ) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from None
     except (RecursionError, ValueError) as exc:  # nesting too deep, an integer of thousands of digits
         raise DatasetError(f"{path}: not a usable manifest ({str(exc)[:200]})") from None
-    errors = sorted(jsonschema.Draft202012Validator(schemas.load("manifest")).iter_errors(raw), key=lambda e: list(e.path))
+    errors = sorted(
+        jsonschema.Draft202012Validator(schemas.load("manifest")).iter_errors(raw), key=lambda e: list(e.path)
+    )
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.path) or "(top level)"
@@ -379,7 +409,13 @@ def _parse_dance_types(path: Path, raw: list[dict[str, Any]]) -> tuple[DanceType
     """The manifest's declared dance types (already schema-checked), with their meaning checked."""
     out: list[DanceType] = []
     for i, d in enumerate(raw):
-        t = DanceType(code=d["code"], name=d["name"], beats_per_bar=int(d["beats_per_bar"]), min_bpm=float(d["min_bpm"]), max_bpm=float(d["max_bpm"]))
+        t = DanceType(
+            code=d["code"],
+            name=d["name"],
+            beats_per_bar=int(d["beats_per_bar"]),
+            min_bpm=float(d["min_bpm"]),
+            max_bpm=float(d["max_bpm"]),
+        )
         problem = _dance_type_problem(t, out)
         if problem:
             raise DatasetError(f"{path}: dance_types[{i}] {problem}")
@@ -448,7 +484,9 @@ class Dataset:
         """A table as typed DataFrame; ``raw`` returns it as stored, for the validator to judge."""
         return self.read_tables([table], manifest, raw)[table]
 
-    def read_tables(self, tables: list[str] | None = None, manifest: Manifest | None = None, raw: bool = False) -> dict[str, pd.DataFrame]:
+    def read_tables(
+        self, tables: list[str] | None = None, manifest: Manifest | None = None, raw: bool = False
+    ) -> dict[str, pd.DataFrame]:
         """Typed DataFrames of a consistent snapshot (one manifest) of the dataset."""
         names = list(TABLES) if tables is None else tables
         for attempt in range(3):
@@ -459,8 +497,10 @@ class Dataset:
                 # A writer removed files of an older revision between our manifest read
                 # and the file read; a fresh manifest points at files that exist.
                 if manifest is not None or attempt == 2:
-                    raise DatasetError(f"{exc.filename or exc}: a table file named by the manifest is missing; "
-                                       "restore it, or run 'choreo validate' for details") from None
+                    raise DatasetError(
+                        f"{exc.filename or exc}: a table file named by the manifest is missing; "
+                        "restore it, or run 'choreo validate' for details"
+                    ) from None
                 time.sleep(0.05)
         raise AssertionError("unreachable")
 
@@ -475,7 +515,10 @@ class Dataset:
         if rows != entry.rows:
             # Checked from the footer before decoding: a small file can expand to
             # millions of rows, and the manifest's count bounds what is read.
-            raise DatasetError(f"{path}: table '{table}' holds {rows} rows but the manifest says {entry.rows}; run 'choreo validate' for details")
+            raise DatasetError(
+                f"{path}: table '{table}' holds {rows} rows but the manifest says {entry.rows}; run 'choreo validate' "
+                "for details"
+            )
         try:
             with open_regular(path, what=f"Parquet file of table '{table}'") as fh:
                 tab = pq.read_table(fh)
@@ -488,7 +531,10 @@ class Dataset:
         if raw:
             return df
         if tab.schema.remove_metadata() != arrow_schema(table).remove_metadata():
-            raise DatasetError(f"{path}: table '{table}' does not have the columns and types of schemas/{table}.schema.json; run 'choreo validate' for details")
+            raise DatasetError(
+                f"{path}: table '{table}' does not have the columns and types of schemas/{table}.schema.json; run "
+                "'choreo validate' for details"
+            )
         return df
 
     def table_rows(self, table: str, m: Manifest) -> int:
@@ -506,8 +552,10 @@ class Dataset:
             raise DatasetError(f"{path}: table '{table}' is not a readable Parquet file ({exc})") from None
         size = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
         if size > MAX_TABLE_BYTES or meta.num_rows > MAX_TABLE_ROWS:
-            raise DatasetError(f"{path}: table '{table}' expands to {meta.num_rows} rows and {size} bytes, over the limits "
-                               f"({MAX_TABLE_ROWS} rows, {MAX_TABLE_BYTES} bytes)")
+            raise DatasetError(
+                f"{path}: table '{table}' expands to {meta.num_rows} rows and {size} bytes, over the limits "
+                f"({MAX_TABLE_ROWS} rows, {MAX_TABLE_BYTES} bytes)"
+            )
         return int(meta.num_rows)
 
     def table_path(self, table: str, m: Manifest | None = None) -> Path:
@@ -628,8 +676,10 @@ class Dataset:
         writer holding it (a first import) can run transactions inside it."""
         path = self.root / LOCK_NAME
         if path.is_symlink() or (path.exists() and not path.is_file()):
-            raise DatasetError(f"{path}: the lock file is {'a link' if path.is_symlink() else _kind(path.stat().st_mode)}; "
-                               "remove it (no writer holds a lock that is not a regular file) and try again")
+            raise DatasetError(
+                f"{path}: the lock file is {'a link' if path.is_symlink() else _kind(path.stat().st_mode)}; "
+                "remove it (no writer holds a lock that is not a regular file) and try again"
+            )
         lock = FileLock(str(path), is_singleton=True)
 
         @contextlib.contextmanager
@@ -637,7 +687,10 @@ class Dataset:
             try:
                 lock.acquire(timeout=timeout_s)
             except Timeout:
-                raise ConflictError(f"{self.root}: another writer has held the dataset lock for over {timeout_s:.0f} s; try again when it is done") from None
+                raise ConflictError(
+                    f"{self.root}: another writer has held the dataset lock for over {timeout_s:.0f} s; try again "
+                    "when it is done"
+                ) from None
             except OSError as exc:
                 raise DatasetError(f"{path}: cannot take the dataset lock ({exc.strerror or exc})") from None
             try:
@@ -676,15 +729,19 @@ class Dataset:
         return TableEntry(path=rel, rows=len(df), sha256=digest, bytes=len(data))
 
     @contextlib.contextmanager
-    def transaction(self, message: str, expected_revision: int | None = None, timeout_s: float = LOCK_TIMEOUT_S) -> Iterator["Transaction"]:
+    def transaction(
+        self, message: str, expected_revision: int | None = None, timeout_s: float = LOCK_TIMEOUT_S
+    ) -> Iterator["Transaction"]:
         """Read-check-write under the lock; commits on normal exit, writes nothing on error."""
         with self._lock(timeout_s):
             base = self.manifest()
             self.clean_leftovers()
             if expected_revision is not None and base.revision != expected_revision:
                 raise ConflictError(
-                    f"{self.manifest_path}: the dataset is at revision {base.revision} ({base.message!r}, {base.updated_at}) "
-                    f"but this change was made on revision {expected_revision}; nothing was saved. Reload and apply the change again."
+                    f"{self.manifest_path}: the dataset is at revision {base.revision} ({base.message!r}, "
+                    f"{base.updated_at}) "
+                    f"but this change was made on revision {expected_revision}; nothing was saved. Reload and apply "
+                    "the change again."
                 )
             txn = Transaction(self, base)
             yield txn
@@ -748,7 +805,9 @@ class Dataset:
 
     def set_card(self, title: str | None = None, license: str | None = None) -> Manifest:
         """Record the card's title and licence in the manifest (a commit); returns the new manifest."""
-        with self.transaction("dataset card: " + ", ".join(k for k, v in (("title", title), ("license", license)) if v is not None)) as txn:
+        with self.transaction(
+            "dataset card: " + ", ".join(k for k, v in (("title", title), ("license", license)) if v is not None)
+        ) as txn:
             if title is not None:
                 txn.metadata["title"] = title
             if license is not None:
@@ -765,7 +824,10 @@ class Dataset:
         errors = sorted(jsonschema.Draft202012Validator(item).iter_errors(t.to_json()), key=lambda e: list(e.path))
         if errors:
             where = "/".join(str(p) for p in errors[0].path) or "(the entry)"
-            raise DatasetError(f"{self.manifest_path}: dance type {printable(repr(t.code))}: {where} is not usable: {errors[0].message}")
+            raise DatasetError(
+                f"{self.manifest_path}: dance type {printable(repr(t.code))}: {where} is not usable: "
+                f"{errors[0].message}"
+            )
         with self.transaction(f"declare dance type {t.code} ({t.name})") as txn:
             problem = _dance_type_problem(t, txn.base.dance_types)
             if problem:

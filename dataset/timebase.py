@@ -44,7 +44,7 @@ Grid beats
     A choreography's ``grid_offset_beat`` ``g`` (once aligned to a grid) puts
     dance beat ``b`` on grid beat ``g + b``. Bars: ``bar_index`` counts bars from
     0 and ``beat_in_bar`` counts from 1 (1 is the downbeat). Which grid applies
-    and where a dance sits on it: :mod:`dataset.music.placement`.
+    and where a dance sits on it: :mod:`choreo.dataset.music.placement`.
 
 Tempo
     A run of beat times has the tempo of its median period

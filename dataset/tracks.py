@@ -27,8 +27,11 @@ def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None,
     known = known_dance_types(ds.manifest().dance_types)
     if dance_type not in known:
         raise DatasetError(
-            f"{ds.root}: unknown dance type {dance_type!r}; use one of {', '.join(f'{k} ({v})' for k, v in known.items())}, "
-            f"or declare it first: choreo dance-type add {ds.root} {dance_type} --name NAME --beats-per-bar N --tempo MIN:MAX")
+            f"{ds.root}: unknown dance type {dance_type!r}; use one of "
+            f"{', '.join(f'{k} ({v})' for k, v in known.items())}, "
+            f"or declare it first: choreo dance-type add {ds.root} {dance_type} --name NAME --beats-per-bar N --tempo "
+            "MIN:MAX"
+        )
     if src.suffix.lower() not in AUDIO_SUFFIXES:
         raise DatasetError(f"{src}: unsupported file type {src.suffix!r}; use {', '.join(AUDIO_SUFFIXES)}")
     if not src.is_file():
@@ -43,6 +46,17 @@ def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None,
         if (tracks["track_id"] == tid).any():
             raise DatasetError(f"{ds.root}: track '{tid}' exists already; pass another track id")
         rel, digest = ds.store_file(src, "audio", src.suffix)
-        row = Track(tid, dance_type, title or Path(src.name).stem, rel, digest, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, None)
+        row = Track(
+            track_id=tid,
+            dance_type=dance_type,
+            title=title or Path(src.name).stem,
+            path=rel,
+            sha256=digest,
+            duration_s=info.duration_s,
+            header_duration_s=info.header_duration_s,
+            sample_rate_hz=info.sample_rate_hz,
+            n_channels=info.n_channels,
+            release_dance_id=None,
+        )
         txn.write("tracks", pd.concat([tracks, frame_from_records("tracks", [row])], ignore_index=True))
     return row

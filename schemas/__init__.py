@@ -1,6 +1,6 @@
 """JSON Schemas (draft 2020-12) of the dataset's tables, its manifest and the release format.
 
-``<table>.schema.json`` files are derived from :mod:`dataset.records` by
+``<table>.schema.json`` files are derived from :mod:`choreo.dataset.records` by
 ``python -m choreo.dataset.schema``; ``manifest.schema.json`` and
 ``choreonet_dance.schema.json`` are written by hand.
 """

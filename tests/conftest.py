@@ -15,8 +15,8 @@ from hypothesis import settings
 settings.register_profile("toolkit", deadline=None)
 settings.load_profile("toolkit")
 
-from choreo.dataset.demo import build_demo
-from choreo.dataset.store import Dataset
+from choreo.dataset.demo import build_demo  # noqa: E402  (after the profile: it applies to every test)
+from choreo.dataset.store import Dataset  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 RELEASE = Path(os.environ.get("CHOREONET_RELEASE", REPO.parent / "shared" / "choreonet"))

@@ -18,9 +18,25 @@ c1.metric("Tracks compared", rep.tracks_compared)
 c2.metric("Corpus BLEU", f"{rep.corpus_bleu:.1f}")
 c3.metric("Beats with the same CAU", f"{rep.beat_share:.1%}")
 st.subheader("Per dance")
-st.dataframe(pd.DataFrame([d.__dict__ for d in rep.dances]), hide_index=True, width="stretch", key="agree_dances",
-             column_config={"bleu": st.column_config.NumberColumn("BLEU", format="%.1f"), "beat_share": st.column_config.NumberColumn("same CAU", format="percent")})
+st.dataframe(
+    pd.DataFrame([d.__dict__ for d in rep.dances]),
+    hide_index=True,
+    width="stretch",
+    key="agree_dances",
+    column_config={
+        "bleu": st.column_config.NumberColumn("BLEU", format="%.1f"),
+        "beat_share": st.column_config.NumberColumn("same CAU", format="percent"),
+    },
+)
 st.subheader("Pairs")
-st.dataframe(pd.DataFrame([p.__dict__ for p in rep.pairs]), hide_index=True, width="stretch", key="agree_pairs",
-             column_config={"bleu": st.column_config.NumberColumn("BLEU", format="%.1f"), "beat_share": st.column_config.NumberColumn("same CAU", format="percent")})
+st.dataframe(
+    pd.DataFrame([p.__dict__ for p in rep.pairs]),
+    hide_index=True,
+    width="stretch",
+    key="agree_pairs",
+    column_config={
+        "bleu": st.column_config.NumberColumn("BLEU", format="%.1f"),
+        "beat_share": st.column_config.NumberColumn("same CAU", format="percent"),
+    },
+)
 st.caption(f"{rep.signature}; also: choreo agreement DS")

@@ -1,4 +1,5 @@
-"""Annotate: lay CAU steps on a track's beat grid, correct the grid, preview, submit and review, see history and agreement."""
+"""Annotate: lay CAU steps on a track's beat grid, correct the grid, preview, submit and review, see history and
+agreement."""
 
 import pandas as pd
 import streamlit as st
@@ -33,8 +34,9 @@ if opened and opened.get("track") in track_ids:
     if opened.get("dance"):
         st.session_state["_dance_next"] = opened["dance"]
 c1, c2 = st.columns([1, 2])
-track_id = c1.selectbox("Track", track_ids, key="track",
-                        format_func=lambda k: f"{k} - {tracks.set_index('track_id').loc[k, 'title']}")
+track_id = c1.selectbox(
+    "Track", track_ids, key="track", format_func=lambda k: f"{k} - {tracks.set_index('track_id').loc[k, 'title']}"
+)
 st.query_params["track"] = track_id
 tr = tracks[tracks["track_id"] == track_id].iloc[0]
 dance_type = str(tr["dance_type"])
@@ -48,8 +50,13 @@ NEW = "+ new dance"
 # change it and the selector would fall back to another dance), only the id and who created it.
 cids = list(mine["choreography_id"].astype(str))
 creators = annotation.creators(ch_all)
-labels = {str(r.choreography_id): (str(r.name) if str(r.name) == str(r.choreography_id) else f"{r.name} ({r.choreography_id})")
-          + f" - by {creators.get(str(r.choreography_id), r.annotator)}" for r in mine.itertuples()}
+labels = {
+    str(r.choreography_id): (
+        str(r.name) if str(r.name) == str(r.choreography_id) else f"{r.name} ({r.choreography_id})"
+    )
+    + f" - by {creators.get(str(r.choreography_id), r.annotator)}"
+    for r in mine.itertuples()
+}
 by_name = {str(n): str(c) for n, c in zip(mine["name"], mine["choreography_id"])}
 wanted = st.query_params.get("dance") if first_run else None
 nxt = st.session_state.pop("_dance_next", None) or wanted  # just created, or asked for by a link
@@ -67,17 +74,36 @@ if dance == NEW:
     st.query_params.pop("dance", None)
     st.subheader(f"New {known_dance_types(declared).get(dance_type, dance_type)} dance on {track_id}")
     if grid is None:
-        st.warning("This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat.")
+        st.warning(
+            "This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat."
+        )
         st.stop()
     st.session_state.setdefault("new_start", 0)
-    fig = views.figure(tr, None, (), grid, None, duration_s, height=460, axis=st.session_state.get("x_axis", "seconds"),
-                       start_beat=int(st.session_state["new_start"]))
+    fig = views.figure(
+        tr,
+        None,
+        (),
+        grid,
+        None,
+        duration_s,
+        height=460,
+        axis=st.session_state.get("x_axis", "seconds"),
+        start_beat=int(st.session_state["new_start"]),
+    )
     st.session_state["_new_traces"] = fig.names
     views.show_figure(fig, "new_figure", on_select=views.on_new_start, selection_mode="points")
     st.caption("Click the beat mark where the dance starts (listen below), or type it.")
-    start = st.number_input("Starts on grid beat", 0, len(grid) - 1, key="new_start",
-                            help=f"Grid beat 0 is at {grid.times_s[0]:.2f} s; beat in bar 1 is a downbeat")
-    st.caption(f"Grid beat {start} sounds at {grid.times_s[start]:.2f} s (beat {grid.beat_in_bar[start]} of its bar). {grid_note}")
+    start = st.number_input(
+        "Starts on grid beat",
+        0,
+        len(grid) - 1,
+        key="new_start",
+        help=f"Grid beat 0 is at {grid.times_s[0]:.2f} s; beat in bar 1 is a downbeat",
+    )
+    st.caption(
+        f"Grid beat {start} sounds at {grid.times_s[start]:.2f} s (beat {grid.beat_in_bar[start]} of its bar). "
+        f"{grid_note}"
+    )
     views.audio(tr, float(grid.times_s[start]), "new_audio")
     if st.button("Create the dance", type="primary", disabled=not who, key="create_dance"):
         try:
@@ -92,7 +118,8 @@ if dance == NEW:
 row = mine[mine["choreography_id"] == dance].iloc[0]
 cid, rev = str(row["choreography_id"]), int(row["revision"])
 st.query_params["dance"] = cid
-# A burst of autosaved edits ends, as one revision, when the person switches dance or rests (checked here, at each rerun).
+# A burst of autosaved edits ends, as one revision, when the person switches dance or rests (checked here, at each
+# rerun).
 ended = session.end_bursts(ds, idle_only=True)
 if st.session_state.get("_editing") not in (None, cid):
     ended += [st.session_state["_editing"]] if session.end_burst(ds, st.session_state["_editing"]) else []
@@ -109,22 +136,39 @@ budget = sum(s.n_beats for s in specs)
 
 if grid is None:
     bpb = beats_per_bar_by_type(declared).get(dance_type, 4)
-    grid = state.implied_grid(float(row["start_s"]), None if pd.isna(row["end_s"]) else float(row["end_s"]),
-                              sum(s.n_beats for s in saved_specs), duration_s or float(row["end_s"] or 0) + 10, bpb)
+    grid = state.implied_grid(
+        float(row["start_s"]),
+        None if pd.isna(row["end_s"]) else float(row["end_s"]),
+        sum(s.n_beats for s in saved_specs),
+        duration_s or float(row["end_s"] or 0) + 10,
+        bpb,
+    )
     if grid is not None:
-        st.warning(f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
-                   f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid.")
+        st.warning(
+            f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
+            f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid."
+        )
         grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
 place = placement(row, grid.times_s) if grid is not None else None
 beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
 creator = creators.get(cid, str(row["annotator"]))
-ctx = session.SaveContext(who, None if tg is None else tg.grid.times_s, None if tg is None or place is None else place.offset_beat,
-                          ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None)
+ctx = session.SaveContext(
+    who,
+    None if tg is None else tg.grid.times_s,
+    None if tg is None or place is None else place.offset_beat,
+    ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None,
+)
 
 if e.conflict is not None:
     views.conflict_box(ds, e, ctx)
 
-view = st.radio("View", ["Edit", "Grid", "Preview", "Review & history", "Agreement"], horizontal=True, key="view", label_visibility="collapsed")
+view = st.radio(
+    "View",
+    ["Edit", "Grid", "Preview", "Review & history", "Agreement"],
+    horizontal=True,
+    key="view",
+    label_visibility="collapsed",
+)
 st.session_state.pop(session.PAGE_STALE, None)  # this run reads the dataset as it is now
 
 if view == "Edit":  # a fragment: an edit reruns the figure and the steps, not the page (see views.edit_fragment)

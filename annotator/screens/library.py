@@ -1,10 +1,12 @@
-"""Library: upload C3D files, look at markers and skeleton in 3D, the gap report, define and edit clips, kinematic beats."""
+"""Library: upload C3D files, look at markers and skeleton in 3D, the gap report, define and edit clips, kinematic
+beats."""
 
 import numpy as np
 import pandas as pd
 import streamlit as st
 
 from choreo.annotator import state
+from choreo.annotator.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 from choreo.annotator.views import fit_3d
 from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
 from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
@@ -13,7 +15,6 @@ from choreo.dataset.mocap.ingest import gaps_table, load_markers
 from choreo.dataset.mocap.plot import animation_figure
 from choreo.dataset.mocap.skeleton_store import load_skeleton
 from choreo.dataset.store import DatasetError
-from choreo.annotator.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
 
 who = state.annotator()
 ds = state.dataset()
@@ -22,7 +23,13 @@ st.title("Library")
 
 with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
     with st.form("c3d_upload", clear_on_submit=True):
-        ups = st.file_uploader("C3D files", type=["c3d"], accept_multiple_files=True, max_upload_size=MAX_C3D_BYTES // 2**20, key="c3d_files_up")
+        ups = st.file_uploader(
+            "C3D files",
+            type=["c3d"],
+            accept_multiple_files=True,
+            max_upload_size=MAX_C3D_BYTES // 2**20,
+            key="c3d_files_up",
+        )
         go = st.form_submit_button("Add to the library", type="primary")
     if go:
         for up in ups or []:
@@ -34,8 +41,11 @@ with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
             except DatasetError as exc:
                 st.error(f"{up.name}: not added: {exc}")
             else:
-                st.success(f"{up.name}: {res.status} as {res.c3d_id} ({res.n_frames} frames, {res.n_markers} markers at {res.frame_rate_hz:g} Hz, "
-                           f"{res.markers_with_gaps} markers with gaps)")
+                st.success(
+                    f"{up.name}: {res.status} as {res.c3d_id} ({res.n_frames} frames, {res.n_markers} markers at "
+                    f"{res.frame_rate_hz:g} Hz, "
+                    f"{res.markers_with_gaps} markers with gaps)"
+                )
                 st.session_state["lib_c3d"] = res.c3d_id
         t = state.tables()
 
@@ -57,8 +67,14 @@ elif want_c3d in ids and st.session_state.get("_c3d_from_url") != want_c3d:
     st.session_state["lib_c3d"] = want_c3d
 if st.session_state.get("lib_c3d") not in ids:
     st.session_state.pop("lib_c3d", None)
-c3d_id = st.selectbox("C3D file", ids, key="lib_c3d",
-                      format_func=lambda k: f"{k} ({int(files.set_index('c3d_id').loc[k, 'n_frames'])} frames, {(clips['c3d_id'] == k).sum()} clips)")
+c3d_id = st.selectbox(
+    "C3D file",
+    ids,
+    key="lib_c3d",
+    format_func=lambda k: (
+        f"{k} ({int(files.set_index('c3d_id').loc[k, 'n_frames'])} frames, {(clips['c3d_id'] == k).sum()} clips)"
+    ),
+)
 fr = files[files["c3d_id"] == c3d_id].iloc[0]
 fps = float(fr["frame_rate_hz"])
 n_frames = int(fr["n_frames"])
@@ -89,24 +105,45 @@ except DatasetError as exc:
     st.error(str(exc))
     st.stop()
 
-tab = st.radio("Show", ["Clips", "3D view", "Gap report", "Kinematic beats"], horizontal=True, key="lib_view", label_visibility="collapsed")
+tab = st.radio(
+    "Show",
+    ["Clips", "3D view", "Gap report", "Kinematic beats"],
+    horizontal=True,
+    key="lib_view",
+    label_visibility="collapsed",
+)
 
 if tab == "Gap report":
     rec = gaps_table(ds, None, only_gaps=False)
     rec = rec[rec["c3d_id"] == c3d_id]
     if rec.empty:  # files stored before the mocap module recorded gaps: compute them from the markers
-        rows = [{"marker": g.label, "n_missing_frames": g.n_missing_frames, "missing_share": g.missing_share, "n_gaps": g.n_gaps,
-                 "longest_gap_frames": g.longest_gap_frames} for g in gap_report(d.positions_mm, d.labels)]
+        rows = [
+            {
+                "marker": g.label,
+                "n_missing_frames": g.n_missing_frames,
+                "missing_share": g.missing_share,
+                "n_gaps": g.n_gaps,
+                "longest_gap_frames": g.longest_gap_frames,
+            }
+            for g in gap_report(d.positions_mm, d.labels)
+        ]
         rec = pd.DataFrame(rows)
     else:
-        rec = rec.rename(columns={"label": "marker"})[["marker", "n_missing_frames", "missing_share", "n_gaps", "longest_gap_frames", "longest_gap_start_frame"]]
+        rec = rec.rename(columns={"label": "marker"})[
+            ["marker", "n_missing_frames", "missing_share", "n_gaps", "longest_gap_frames", "longest_gap_start_frame"]
+        ]
     gappy = rec[rec["n_missing_frames"] > 0].sort_values("missing_share", ascending=False)
     if gappy.empty:
         st.success(f"No marker of {c3d_id} has a gap.")
     else:
         st.warning(f"{len(gappy)} of {len(rec)} markers have gaps.")
-    st.dataframe(gappy if len(gappy) else rec, hide_index=True, width="stretch", key="gap_table",
-                 column_config={"missing_share": st.column_config.NumberColumn("missing", format="percent")})
+    st.dataframe(
+        gappy if len(gappy) else rec,
+        hide_index=True,
+        width="stretch",
+        key="gap_table",
+        column_config={"missing_share": st.column_config.NumberColumn("missing", format="percent")},
+    )
 
 elif tab == "3D view":
     what = st.radio("Draw", ["skeleton", "markers"], horizontal=True, key="lib_draw")
@@ -117,12 +154,16 @@ elif tab == "3D view":
         if what == "skeleton":
             try:
                 pts, joints, bones, unsolved = skeleton(str(ds.root), c3d_id, str(fr["sha256"]))
-                fig = animation_figure(pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=120, title=f"{c3d_id}: skeleton")
+                fig = animation_figure(
+                    pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=120, title=f"{c3d_id}: skeleton"
+                )
             except DatasetError as exc:
                 st.error(str(exc))
                 fig = None
         else:
-            fig = animation_figure(d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=120, title=f"{c3d_id}: markers")
+            fig = animation_figure(
+                d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=120, title=f"{c3d_id}: markers"
+            )
         if fig is not None:
             fig.update_layout(height=600)
             st.plotly_chart(fit_3d(fig), width="stretch", key="lib_fig")
@@ -144,15 +185,34 @@ elif tab == "Kinematic beats":
         if ck.empty:
             st.caption("No kinematic beats detected yet.")
         else:
-            st.dataframe(ck[["clip_id", "n_kinematic_beats", "n_beats", "kinematic_per_musical_beat", "beat_hit_share", "tolerance_s", "method"]],
-                         hide_index=True, width="stretch", key="kin_table",
-                         column_config={"beat_hit_share": st.column_config.NumberColumn("beats hit", format="percent")})
+            st.dataframe(
+                ck[
+                    [
+                        "clip_id",
+                        "n_kinematic_beats",
+                        "n_beats",
+                        "kinematic_per_musical_beat",
+                        "beat_hit_share",
+                        "tolerance_s",
+                        "method",
+                    ]
+                ],
+                hide_index=True,
+                width="stretch",
+                key="kin_table",
+                column_config={"beat_hit_share": st.column_config.NumberColumn("beats hit", format="percent")},
+            )
             kb = t["kinematic_beats"][t["kinematic_beats"]["clip_id"].isin(mine["clip_id"])]
             st.dataframe(kb, hide_index=True, width="stretch", key="kin_beats")
 
 else:
     mine = clips[clips["c3d_id"] == c3d_id].sort_values("start_frame")
-    st.dataframe(mine[["clip_id", "cau", "start_frame", "end_frame", "n_beats"]], hide_index=True, width="stretch", key="clip_table")
+    st.dataframe(
+        mine[["clip_id", "cau", "start_frame", "end_frame", "n_beats"]],
+        hide_index=True,
+        width="stretch",
+        key="clip_table",
+    )
     NEW = "+ new clip"
     options = [NEW] + list(mine["clip_id"])
     if "_lib_clip_next" in st.session_state:
@@ -192,31 +252,57 @@ else:
     cau_default = cau_list.index(str(cl["cau"])) if cl is not None and str(cl["cau"]) in cau_list else 0
     cau = c1.selectbox("CAU", cau_list, index=cau_default, key=f"clip_cau:{c3d_id}:{k}")
     nominal = caus.set_index("cau")["n_beats"].get(cau)
-    beats0 = int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
+    beats0 = (
+        int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
+    )
     n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{c3d_id}:{k}:{cau}")
-    new_id = c3.text_input("Clip id", value=f"{cau}@{c3d_id}" if cl is None else clip_id, key=f"clip_id:{c3d_id}:{k}:{cau}", disabled=cl is not None)
-    st.caption(f"frames {a}-{b} = {(b - a) / fps:.2f} s; {n_beats} beats here means {60.0 * n_beats / max((b - a) / fps, 1e-9):.1f} bpm at capture")
+    new_id = c3.text_input(
+        "Clip id",
+        value=f"{cau}@{c3d_id}" if cl is None else clip_id,
+        key=f"clip_id:{c3d_id}:{k}:{cau}",
+        disabled=cl is not None,
+    )
+    st.caption(
+        f"frames {a}-{b} = {(b - a) / fps:.2f} s; {n_beats} beats here means "
+        f"{60.0 * n_beats / max((b - a) / fps, 1e-9):.1f} bpm at capture"
+    )
     if b > a and st.toggle("Live preview", value=True, key="clip_live"):
         try:
             pts, joints, bones, _ = skeleton(str(ds.root), c3d_id, str(fr["sha256"]))
-            fig = animation_figure(pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=60, title=f"{cau}: frames {a}-{b}")
+            fig = animation_figure(
+                pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=60, title=f"{cau}: frames {a}-{b}"
+            )
         except DatasetError:
-            fig = animation_figure(d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=60, title=f"{cau}: markers {a}-{b}")
+            fig = animation_figure(
+                d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=60, title=f"{cau}: markers {a}-{b}"
+            )
         fig.update_layout(height=420, margin=dict(l=0, r=0, t=40, b=0))
         st.plotly_chart(fit_3d(fig), width="stretch", key="clip_live_fig")
     s1, s2 = st.columns(2)
-    if s1.button("Save clip" if cl is not None else "Define clip", type="primary", key="clip_save", disabled=not who or b <= a):
+    if s1.button(
+        "Save clip" if cl is not None else "Define clip", type="primary", key="clip_save", disabled=not who or b <= a
+    ):
         try:
             if cl is None:
                 got = add_clip(ds, new_id.strip(), cau, c3d_id, float(a), float(b), int(n_beats))
             else:
                 # Keep fractional frames of an imported clip unless its range was moved.
                 same = (a, b) == (a0, b0)
-                got = edit_clip(ds, clip_id, cau=cau, start_frame=None if same else float(a), end_frame=None if same else float(b), n_beats=int(n_beats))
+                got = edit_clip(
+                    ds,
+                    clip_id,
+                    cau=cau,
+                    start_frame=None if same else float(a),
+                    end_frame=None if same else float(b),
+                    n_beats=int(n_beats),
+                )
         except DatasetError as exc:
             st.error(str(exc))
         else:
-            st.session_state["_lib_msg"] = f"saved clip {got.clip_id}: {got.cau}, frames {got.start_frame:g}-{got.end_frame:g}, {got.n_beats} beats"
+            st.session_state["_lib_msg"] = (
+                f"saved clip {got.clip_id}: {got.cau}, frames {got.start_frame:g}-{got.end_frame:g}, {got.n_beats} "
+                "beats"
+            )
             st.session_state["_lib_clip_next"] = got.clip_id
             st.rerun()
     if cl is not None and s2.button("Delete clip", key="clip_delete", disabled=not who):

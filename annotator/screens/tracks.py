@@ -1,11 +1,12 @@
-"""Tracks: every track with its type, length, tempo, annotation status and findings; add music and extract its features."""
+"""Tracks: every track with its type, length, tempo, annotation status and findings; add music and extract its
+features."""
 
 import streamlit as st
 
 from choreo.annotator import state
+from choreo.annotator.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
-from choreo.annotator.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
 
 ds = state.dataset()
 m = ds.manifest()
@@ -21,19 +22,46 @@ else:
     c2.metric("Dances", int(overview["dances"].sum()))
     c3.metric("Approved tracks", int((overview["status"] == "approved").sum()))
     c4.metric("Tracks with errors", int((overview["errors"] > 0).sum()))
-    kinds = st.multiselect("Dance type", sorted(overview["type"].unique()), default=sorted(overview["type"].unique()),
-                           format_func=lambda k: f"{k} ({dance_types.get(k, k)})", key="tracks_types")
+    kinds = st.multiselect(
+        "Dance type",
+        sorted(overview["type"].unique()),
+        default=sorted(overview["type"].unique()),
+        format_func=lambda k: f"{k} ({dance_types.get(k, k)})",
+        key="tracks_types",
+    )
     shown = overview[overview["type"].isin(kinds)].copy()
     badge = {"none": "⚪ none", "draft": "🟡 draft", "submitted": "🔵 submitted", "approved": "🟢 approved"}
     shown["status"] = shown["status"].map(badge)
-    shown["checks"] = [("⛔ " + str(e) + " errors" if e else "") + (" ⚠️ " + str(w) + " warnings" if w else "") or "✅ clean"
-                       for e, w in zip(shown["errors"], shown["warnings"])]
+    shown["checks"] = [
+        ("⛔ " + str(e) + " errors" if e else "") + (" ⚠️ " + str(w) + " warnings" if w else "") or "✅ clean"
+        for e, w in zip(shown["errors"], shown["warnings"])
+    ]
     n = st.session_state.get("_tracks_table_n", 0)
     ev = st.dataframe(
-        shown[["track", "type", "title", "length_s", "tempo_bpm", "grid", "dances", "status", "annotators", "checks", "audio"]],
-        hide_index=True, width="stretch", key=f"tracks_table_{n}", on_select="rerun", selection_mode="single-row",
-        column_config={"length_s": st.column_config.NumberColumn("length [s]", format="%.1f"),
-                       "tempo_bpm": st.column_config.NumberColumn("tempo [bpm]", format="%.1f")},
+        shown[
+            [
+                "track",
+                "type",
+                "title",
+                "length_s",
+                "tempo_bpm",
+                "grid",
+                "dances",
+                "status",
+                "annotators",
+                "checks",
+                "audio",
+            ]
+        ],
+        hide_index=True,
+        width="stretch",
+        key=f"tracks_table_{n}",
+        on_select="rerun",
+        selection_mode="single-row",
+        column_config={
+            "length_s": st.column_config.NumberColumn("length [s]", format="%.1f"),
+            "tempo_bpm": st.column_config.NumberColumn("tempo [bpm]", format="%.1f"),
+        },
     )
     st.caption("Choose a track's row to annotate it.")
     if ev.selection.rows:
@@ -41,7 +69,9 @@ else:
 
 st.subheader("Add music")
 with st.form("add_track", clear_on_submit=True):
-    up = st.file_uploader("Audio file (MP3, WAV, FLAC, OGG)", type=["mp3", "wav", "flac", "ogg"], max_upload_size=MAX_AUDIO_BYTES // 2**20)
+    up = st.file_uploader(
+        "Audio file (MP3, WAV, FLAC, OGG)", type=["mp3", "wav", "flac", "ogg"], max_upload_size=MAX_AUDIO_BYTES // 2**20
+    )
     c1, c2 = st.columns(2)
     dtype = c1.selectbox("Dance type", list(dance_types), format_func=lambda k: f"{k} ({dance_types[k]})")
     title = c2.text_input("Title (optional)")
@@ -67,7 +97,11 @@ if "_duplicate_track" in st.session_state:
         st.session_state.pop("_duplicate_track")
         state.open_link(f"annotate?track={existing}", "_tracks_table_n")
 
-missing = [] if overview.empty else list(overview.loc[(overview["grid"] == "none") & (overview["audio"] == "present"), "track"])
+missing = (
+    []
+    if overview.empty
+    else list(overview.loc[(overview["grid"] == "none") & (overview["audio"] == "present"), "track"])
+)
 if missing:
     st.caption(f"{len(missing)} tracks have audio but no beat grid yet.")
     if st.button(f"Extract features of {len(missing)} tracks", key="extract_missing"):
@@ -81,7 +115,10 @@ if todo:
 
     def on_result(res) -> None:
         done.append(res.track_id)
-        bar.progress(len(done) / len(todo), text=f"features: {len(done)} of {len(todo)} tracks ({res.track_id} {'ok' if res.ok else 'FAILED'})")
+        bar.progress(
+            len(done) / len(todo),
+            text=f"features: {len(done)} of {len(todo)} tracks ({res.track_id} {'ok' if res.ok else 'FAILED'})",
+        )
 
     try:
         summary = run_features(ds, todo, workers=1, on_result=on_result)

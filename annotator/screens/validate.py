@@ -46,9 +46,15 @@ sev = c1.multiselect("Severity", ["error", "warning", "info"], default=["error",
 codes = c2.multiselect("Codes", sorted(df["code"].unique()), key="val_codes")
 shown = df[df["severity"].isin(sev) & (df["code"].isin(codes) if codes else True)]
 n = st.session_state.get("_findings_n", 0)
-ev = st.dataframe(shown[["severity", "code", "table", "key", "message", "fix", "open"]], hide_index=True, width="stretch",
-                  key=f"findings_{n}", on_select="rerun", selection_mode="single-row",
-                  column_config={"open": st.column_config.TextColumn("opens", help="where choosing the row takes you")})
+ev = st.dataframe(
+    shown[["severity", "code", "table", "key", "message", "fix", "open"]],
+    hide_index=True,
+    width="stretch",
+    key=f"findings_{n}",
+    on_select="rerun",
+    selection_mode="single-row",
+    column_config={"open": st.column_config.TextColumn("opens", help="where choosing the row takes you")},
+)
 st.caption("Choose a finding's row to open the dance, track, clip or file it concerns.")
 if ev.selection.rows and isinstance(shown.iloc[ev.selection.rows[0]]["open"], str):
     state.open_link(shown.iloc[ev.selection.rows[0]]["open"], "_findings_n")

@@ -1,8 +1,8 @@
 """Predicting dances for many music files at once (``choreo predict RUN FOLDER|FILE...``), locally or on a cluster.
 
-Each file goes through :func:`baselines.cau.predict.predict_file` as a single
+Each file goes through :func:`choreo.baselines.cau.predict.predict_file` as a single
 ``choreo predict`` would, so a file's dance is the same whichever way it ran. On a
-cluster (:mod:`dataset.cluster`) every worker loads the run from its directory (a
+cluster (:mod:`choreo.dataset.cluster`) every worker loads the run from its directory (a
 path every worker can reach) and reads the music from a path or an fsspec URL;
 the predictions come back here. A file that fails is reported with the worker
 it failed on, and the others go on.
@@ -83,12 +83,22 @@ def _predict_one(run_dir: Path, dance_type: str, options: dict, music: str) -> P
             raise DatasetError(str(exc).replace(str(local), music)) from None
 
 
-def predict_many(run_dir: Path, music: list[str], dance_type: str, cluster: Cluster | None = None, show_progress: bool = False,
-                 on_outcome: Callable[[FileOutcome], None] | None = None, **options) -> list[FileOutcome]:
-    """Predict for every file (``options`` as :func:`predict_file` takes them, less ``into``); outcomes in the files' order."""
+def predict_many(
+    run_dir: Path,
+    music: list[str],
+    dance_type: str,
+    cluster: Cluster | None = None,
+    show_progress: bool = False,
+    on_outcome: Callable[[FileOutcome], None] | None = None,
+    **options,
+) -> list[FileOutcome]:
+    """Predict for every file (``options`` as :func:`predict_file` takes them, less ``into``); outcomes in the files'
+    order."""
     if cluster is not None and options.get("into"):
-        raise DatasetError("--into writes to a dataset, which only this process does, not the cluster's workers: "
-                           "add the music with 'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster")
+        raise DatasetError(
+            "--into writes to a dataset, which only this process does, not the cluster's workers: "
+            "add the music with 'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster"
+        )
     task = partial(_predict_one, Path(run_dir).resolve(), dance_type, options)
     outcomes: list[FileOutcome | None] = [None] * len(music)
     bar = tqdm(total=len(music), desc="predict", unit="file", disable=not show_progress)
@@ -96,8 +106,10 @@ def predict_many(run_dir: Path, music: list[str], dance_type: str, cluster: Clus
         if cluster is None:
             done = (_local(task, i, m) for i, m in enumerate(music))
         else:
-            done = ((o.index, FileOutcome(music[o.index], o.value, o.error, o.worker))
-                    for o in cluster.map_unordered(task, music, labels=[f"predict-{Path(m).name}" for m in music]))
+            done = (
+                (o.index, FileOutcome(music[o.index], o.value, o.error, o.worker))
+                for o in cluster.map_unordered(task, music, labels=[f"predict-{Path(m).name}" for m in music])
+            )
         for i, out in done:
             outcomes[i] = out
             if on_outcome:

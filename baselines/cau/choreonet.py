@@ -57,7 +57,9 @@ class ModelConfig:
     dropout: float = 0.2
     start_beats: int = 128  # the start head scores grid beats 0..start_beats-1
     end_beats: int = 640  # the end head scores the beats 1..end_beats-1 after the start
-    context_tokens: int = 3  # ChoreoNet/NonRecurrent read the embeddings of this many previous steps (the GRU keeps the rest)
+    context_tokens: int = (
+        3  # ChoreoNet/NonRecurrent read the embeddings of this many previous steps (the GRU keeps the rest)
+    )
     use_music: bool = True  # False: m_t is zero everywhere (the ablation "without music")
     use_position: bool = True  # False: no bar/elapsed/remaining features
 
@@ -69,7 +71,9 @@ class ModelConfig:
         return 2 ** len(self.conv_channels) / self.fps
 
 
-def position_features(bar_pos: np.ndarray, elapsed: np.ndarray, remaining: np.ndarray | None, has_music: bool) -> np.ndarray:
+def position_features(
+    bar_pos: np.ndarray, elapsed: np.ndarray, remaining: np.ndarray | None, has_music: bool
+) -> np.ndarray:
     """(T, N_POS) float32 for steps at bar positions (T,) 0.., beats since the start (T,), beats left (T,) or None."""
     T = len(elapsed)
     out = np.zeros((T, N_POS), dtype=np.float32)
@@ -92,11 +96,17 @@ class MusicEncoder(nn.Module):
         for out in cfg.conv_channels:
             # BatchNorm keeps the ReLUs alive: without it some seeds start with a music feature so
             # large and constant that training stalls at the marginal distribution.
-            layers += [nn.Conv1d(c, out, cfg.conv_kernel, stride=2, padding=cfg.conv_kernel // 2), nn.BatchNorm1d(out), nn.ReLU()]
+            layers += [
+                nn.Conv1d(c, out, cfg.conv_kernel, stride=2, padding=cfg.conv_kernel // 2),
+                nn.BatchNorm1d(out),
+                nn.ReLU(),
+            ]
             c = out
         self.conv = nn.Sequential(*layers)
         k = int(round(cfg.window_s / cfg.hop_s)) | 1  # odd, so output j is centred on its window
-        self.window = nn.Sequential(nn.Conv1d(c, 64, k, padding=k // 2), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Conv1d(64, cfg.music_dim, 1))
+        self.window = nn.Sequential(
+            nn.Conv1d(c, 64, k, padding=k // 2), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Conv1d(64, cfg.music_dim, 1)
+        )
         self.norm = nn.LayerNorm(cfg.music_dim)
         self.hop_s = cfg.hop_s
 
@@ -125,8 +135,12 @@ class _Base(nn.Module):
         self.cfg = cfg
         self.encoder = MusicEncoder(cfg)
         self.type_embed = nn.Embedding(len(DANCE_TYPES), 8)
-        self.start_head = nn.Sequential(nn.Linear(cfg.music_dim + MAX_BAR + 1 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1))
-        self.end_head = nn.Sequential(nn.Linear(cfg.music_dim + MAX_BAR + 2 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1))
+        self.start_head = nn.Sequential(
+            nn.Linear(cfg.music_dim + MAX_BAR + 1 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1)
+        )
+        self.end_head = nn.Sequential(
+            nn.Linear(cfg.music_dim + MAX_BAR + 2 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1)
+        )
 
     def music(self, enc: torch.Tensor | None, times_s: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
         """(B, T, music_dim) m_t at the steps' times; zero where the music is absent (present (B,) bool) or unused."""
@@ -135,19 +149,34 @@ class _Base(nn.Module):
             return torch.zeros(B, T, self.cfg.music_dim)
         return self.encoder.at(enc, times_s) * present.float().view(B, 1, 1)
 
-    def start_logits(self, enc: torch.Tensor, beat_times_s: torch.Tensor, bar_onehot: torch.Tensor, type_idx: torch.Tensor,
-                     valid: torch.Tensor) -> torch.Tensor:
+    def start_logits(
+        self,
+        enc: torch.Tensor,
+        beat_times_s: torch.Tensor,
+        bar_onehot: torch.Tensor,
+        type_idx: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> torch.Tensor:
         """Scores of the start beat: enc (B, D, L), the first S grid beats' times (B, S) [s], bar one-hot (B, S, 4),
         type (B,), valid (B, S) bool -> (B, S) logits (-inf where not a beat of the track)."""
         B, S = beat_times_s.shape
         m = self.music(enc, beat_times_s, torch.ones(B, dtype=torch.bool))  # (B, S, D)
         where = (torch.arange(S, dtype=torch.float32) / self.cfg.start_beats).view(1, S, 1).expand(B, S, 1)
         ty = self.type_embed(type_idx).unsqueeze(1).expand(B, S, -1)  # (B, S, 8)
-        logits = self.start_head(torch.cat([m, bar_onehot if self.cfg.use_position else torch.zeros_like(bar_onehot), where, ty], dim=-1))[..., 0]
+        logits = self.start_head(
+            torch.cat([m, bar_onehot if self.cfg.use_position else torch.zeros_like(bar_onehot), where, ty], dim=-1)
+        )[..., 0]
         return logits.masked_fill(~valid, float("-inf"))
 
-    def end_logits(self, enc: torch.Tensor, beat_times_s: torch.Tensor, bar_onehot: torch.Tensor, elapsed: torch.Tensor,
-                   type_idx: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    def end_logits(
+        self,
+        enc: torch.Tensor,
+        beat_times_s: torch.Tensor,
+        bar_onehot: torch.Tensor,
+        elapsed: torch.Tensor,
+        type_idx: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> torch.Tensor:
         """Scores of the end beat among E candidates: their times (B, E) [s], bar one-hot (B, E, 4), beats since the
         start (B, E), type (B,), valid (B, E) -> (B, E) logits."""
         B, E = beat_times_s.shape
@@ -193,7 +222,8 @@ class ChoreoNet(_Tokens):
         return self.head(h)
 
     def step(self, m: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor, state):
-        """One generation step: m (B, music_dim), prev (B, context_tokens), pos (B, N_POS) -> logits (B, V), new state."""
+        """One generation step: m (B, music_dim), prev (B, context_tokens), pos (B, N_POS) -> logits (B, V), new
+        state."""
         h, state = self.gru(self._x(m[:, None], prev[:, None], pos[:, None]), state)  # (B, 1, units)
         return self.head(h[:, 0]), state
 
@@ -219,15 +249,19 @@ class NonRecurrent(_Tokens):
     def step(self, m: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor, state):
         """state: the fused inputs of the last steps (B, <=2k-1, fuse_dim), the CNN's whole view."""
         x = self._x(m[:, None], prev[:, None], pos[:, None])
-        state = x if state is None else torch.cat([state, x], dim=1)[:, -(2 * self.k - 1):]
+        state = x if state is None else torch.cat([state, x], dim=1)[:, -(2 * self.k - 1) :]
         return self.head(self._cnn(state)[:, -1]), state
 
 
 class OneToOne(_Base):
     def __init__(self, cfg: ModelConfig):
         super().__init__(cfg)
-        self.head = nn.Sequential(nn.Linear(cfg.music_dim + N_POS, cfg.gru_units), nn.ReLU(), nn.Dropout(cfg.dropout),
-                                  nn.Linear(cfg.gru_units, cfg.vocab_size))
+        self.head = nn.Sequential(
+            nn.Linear(cfg.music_dim + N_POS, cfg.gru_units),
+            nn.ReLU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.gru_units, cfg.vocab_size),
+        )
 
     def forward(self, m: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([m, self._pos(pos)], dim=-1))  # (B, T, V); prev is ignored by design

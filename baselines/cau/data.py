@@ -67,7 +67,9 @@ class Vocabulary:
     def allowed(self, dance_type: str) -> np.ndarray:
         """(V,) bool: tokens a dance of this type may generate: its CAUs, shared tokens (NIL waits, no-motion
         tokens) and EOD; never PAD or a SOD."""
-        return np.array([t != PAD and not t.startswith(SOD) and self.dance_type.get(t) in (None, dance_type) for t in self.tokens])
+        return np.array(
+            [t != PAD and not t.startswith(SOD) and self.dance_type.get(t) in (None, dance_type) for t in self.tokens]
+        )
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -122,8 +124,14 @@ class Dance:
 
     def lineage(self) -> dict:
         """What a run records of a dance it trained on."""
-        return {"name": self.name, "choreography_id": self.choreography_id, "revision": self.revision, "track_id": self.track_id,
-                "status": self.status, "annotator": self.annotator}
+        return {
+            "name": self.name,
+            "choreography_id": self.choreography_id,
+            "revision": self.revision,
+            "track_id": self.track_id,
+            "status": self.status,
+            "annotator": self.annotator,
+        }
 
     @property
     def has_music(self) -> bool:
@@ -170,18 +178,30 @@ def training_revisions(choreographies: pd.DataFrame, include: tuple[str, ...] = 
         raise DatasetError(f"--include {', '.join(bad)}: choose from {', '.join(INCLUDE_CHOICES)}")
     if choreographies.empty:
         return choreographies
-    statuses = {"approved"} | ({"submitted"} if "submitted" in include else set()) | ({"draft"} if "drafts" in include else set())
+    statuses = (
+        {"approved"}
+        | ({"submitted"} if "submitted" in include else set())
+        | ({"draft"} if "drafts" in include else set())
+    )
     ch = choreographies
     by_ok = ("model" in include) | ~ch["annotator"].astype(str).map(is_model_annotator).to_numpy(bool)
     current = ch.index.isin(ch.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy())
     takes_current = current & ch["status"].astype(str).isin(statuses).to_numpy(bool) & by_ok
     approved = ch[(ch["status"].astype(str) == "approved").to_numpy(bool) & by_ok]
-    fallback = approved.loc[approved.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy()] if len(approved) else approved
-    chosen = pd.concat([ch[takes_current], fallback[~fallback["choreography_id"].isin(ch.loc[takes_current, "choreography_id"])]])
+    fallback = (
+        approved.loc[approved.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy()]
+        if len(approved)
+        else approved
+    )
+    chosen = pd.concat(
+        [ch[takes_current], fallback[~fallback["choreography_id"].isin(ch.loc[takes_current, "choreography_id"])]]
+    )
     return chosen.sort_values(["choreography_id"]).reset_index(drop=True)
 
 
-def current_dances(ds: Dataset, music_tracks: set[str] | None = None, include: tuple[str, ...] | None = None) -> list[Dance]:
+def current_dances(
+    ds: Dataset, music_tracks: set[str] | None = None, include: tuple[str, ...] | None = None
+) -> list[Dance]:
     """Dances with at least one step; ``start_beat`` is set where the track is in ``music_tracks``.
 
     ``include`` None: the current revision of every dance (what is scored and shown);
@@ -189,7 +209,11 @@ def current_dances(ds: Dataset, music_tracks: set[str] | None = None, include: t
     """
     t = ds.read_tables(["choreographies", "steps"])
     ch = latest(t["choreographies"]) if include is None else training_revisions(t["choreographies"], include)
-    steps = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"]).sort_values(["choreography_id", "position"])
+    steps = (
+        t["steps"]
+        .merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
+        .sort_values(["choreography_id", "position"])
+    )
     by_cid = {cid: g for cid, g in steps.groupby("choreography_id", sort=False)}
     grids: dict[str, np.ndarray] = {}
     out = []
@@ -199,15 +223,32 @@ def current_dances(ds: Dataset, music_tracks: set[str] | None = None, include: t
             continue
         caus, beats = [str(c) for c in g["cau"]], [int(n) for n in g["n_beats"]]
         lead = 0
-        while lead < len(caus) - 1 and caus[lead] == NIL:  # waits that open a dance are its start, as the release writes it
+        while (
+            lead < len(caus) - 1 and caus[lead] == NIL
+        ):  # waits that open a dance are its start, as the release writes it
             lead += 1
         start = None
         if music_tracks is not None and r.track_id in music_tracks:
             if r.track_id not in grids:
                 grids[r.track_id] = load_grid(ds, str(r.track_id))[1].times_s
-            start = align_dance(float(r.start_s), None, int(g["n_beats"].sum()), grids[r.track_id]).nearest_beat + sum(beats[:lead])
-        out.append(Dance(str(r.name), str(r.choreography_id), int(r.revision), str(r.track_id), str(r.dance_type),
-                         caus[lead:], beats[lead:], start, float(r.start_s), str(r.status), str(r.annotator)))
+            start = align_dance(float(r.start_s), None, int(g["n_beats"].sum()), grids[r.track_id]).nearest_beat + sum(
+                beats[:lead]
+            )
+        out.append(
+            Dance(
+                str(r.name),
+                str(r.choreography_id),
+                int(r.revision),
+                str(r.track_id),
+                str(r.dance_type),
+                caus[lead:],
+                beats[lead:],
+                start,
+                float(r.start_s),
+                str(r.status),
+                str(r.annotator),
+            )
+        )
     return out
 
 
@@ -247,7 +288,8 @@ class TrackMusic:
 
 
 def frame_features(beat: np.ndarray, onset: np.ndarray, downbeat: np.ndarray, chroma: np.ndarray) -> np.ndarray:
-    """(N_CHANNELS, n) at FEATURE_FPS from activations at ACT_FPS (n_act,), (n_act, 2) and chroma (n_chroma, 12) at CHROMA_FPS."""
+    """(N_CHANNELS, n) at FEATURE_FPS from activations at ACT_FPS (n_act,), (n_act, 2) and chroma (n_chroma, 12) at
+    CHROMA_FPS."""
     step = ACT_FPS // FEATURE_FPS
     n = len(beat) // step
     act = np.concatenate([beat[:, None], onset[:, None], downbeat], axis=1)[: n * step]  # (n*step, 4)
@@ -261,7 +303,9 @@ def track_music(ds: Dataset, track_id: str) -> TrackMusic:
     act = load_activations(ds, track_id)  # raises a clear DatasetError when features are missing
     _, grid = load_grid(ds, track_id)
     bpb = grid.beats_per_bar or DEFAULT_BEATS_PER_BAR.get(track_id.split("-")[0], 4)
-    return TrackMusic(track_id, grid.times_s, grid.beat_in_bar, bpb, frame_features(act.beat, act.onset, act.downbeat, act.chroma))
+    return TrackMusic(
+        track_id, grid.times_s, grid.beat_in_bar, bpb, frame_features(act.beat, act.onset, act.downbeat, act.chroma)
+    )
 
 
 def tracks_with_features(ds: Dataset) -> set[str]:
@@ -270,7 +314,9 @@ def tracks_with_features(ds: Dataset) -> set[str]:
     return {str(r.track_id) for r in t["tracks"].itertuples() if isinstance(r.sha256, str) and r.sha256 in have}
 
 
-def load_corpus(ds: Dataset, vocab: Vocabulary | None = None, include: tuple[str, ...] | None = None) -> tuple[list[Dance], dict[str, TrackMusic], list[str]]:
+def load_corpus(
+    ds: Dataset, vocab: Vocabulary | None = None, include: tuple[str, ...] | None = None
+) -> tuple[list[Dance], dict[str, TrackMusic], list[str]]:
     """The dances (see :func:`current_dances` for ``include``), the music of the tracks that have features,
     and the dances left out with why."""
     have = tracks_with_features(ds)
@@ -287,7 +333,11 @@ def load_corpus(ds: Dataset, vocab: Vocabulary | None = None, include: tuple[str
             skipped.append(f"{d.name}: track {d.track_id} has no features (its steps still train the decoder)")
         out.append(d)
     if not out:
-        what = "" if include is None else " (approved by a person" + (f", or {', '.join(include)}" if include else "") + ")"
+        what = (
+            ""
+            if include is None
+            else " (approved by a person" + (f", or {', '.join(include)}" if include else "") + ")"
+        )
         raise DatasetError(f"{ds.root}: no dance{what} with steps to learn from")
     return out, music, skipped
 
@@ -326,8 +376,14 @@ def fold_assignment(track_types: dict[str, str], n_folds: int, seed: int) -> dic
     return out
 
 
-def split_tracks(track_types: dict[str, str], seed: int, n_test: int = 5, n_folds: int | None = None, fold: int | None = None,
-                 valid_share: float = 0.15) -> Split:
+def split_tracks(
+    track_types: dict[str, str],
+    seed: int,
+    n_test: int = 5,
+    n_folds: int | None = None,
+    fold: int | None = None,
+    valid_share: float = 0.15,
+) -> Split:
     """Held-out tracks by seed (``n_test`` of them, or fold ``fold`` of ``n_folds``), the rest train/valid.
 
     ``track_types`` maps each track with music to its dance type. The validation

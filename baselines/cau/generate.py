@@ -66,8 +66,17 @@ class Generated:
 class _Context:
     """What every step needs: the encoded track, the allowed tokens and the bounds."""
 
-    def __init__(self, model, vocab: Vocabulary, music: TrackMusic, dance_type: str, bounds: Bounds, no_repeat: int = 0,
-                 lm: NgramModel | None = None, lm_weight: float = 0.0):
+    def __init__(
+        self,
+        model,
+        vocab: Vocabulary,
+        music: TrackMusic,
+        dance_type: str,
+        bounds: Bounds,
+        no_repeat: int = 0,
+        lm: NgramModel | None = None,
+        lm_weight: float = 0.0,
+    ):
         self.model, self.vocab, self.music, self.dance_type, self.bounds = model, vocab, music, dance_type, bounds
         self.no_repeat, self.lm, self.lm_weight = no_repeat, lm, lm_weight
         self.allowed = vocab.allowed(dance_type)
@@ -94,7 +103,9 @@ class _Context:
             bar[0, b, min(self.music.bar_position(b), MAX_BAR - 1)] = 1.0
         valid = torch.zeros(1, S, dtype=torch.bool)
         valid[0, :s_n] = True
-        logits = self.model.start_logits(self.enc, times, bar, torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid)[0].numpy()
+        logits = self.model.start_logits(
+            self.enc, times, bar, torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
+        )[0].numpy()
         if method == "sample":
             p = np.exp(logits[:s_n] - logits[:s_n].max())
             return int(rng.choice(s_n, p=p / p.sum()))
@@ -116,7 +127,9 @@ class _Context:
             bar[0, i, min(self.music.bar_position(int(b)), MAX_BAR - 1)] = 1.0
         valid = torch.zeros(1, E, dtype=torch.bool)
         valid[0, 1:e_n] = True
-        logits = self.model.end_logits(self.enc, times, bar, torch.arange(E)[None], torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid)[0].numpy()
+        logits = self.model.end_logits(
+            self.enc, times, bar, torch.arange(E)[None], torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
+        )[0].numpy()
         if method == "sample":
             z = logits[1:e_n]
             p = np.exp(z - z.max())
@@ -128,7 +141,7 @@ class _Context:
         if self.bounds.end_beat is not None:
             return int(self.bounds.end_beat)
         if self.bounds.n_steps is not None:
-            return 10 ** 9  # the expert's count decides; a dance may outlast the detected grid
+            return 10**9  # the expert's count decides; a dance may outlast the detected grid
         return len(self.music.grid_s)
 
     def logp(self, b: int, start: int, history: list[str], state) -> tuple[np.ndarray, object]:
@@ -145,23 +158,29 @@ class _Context:
         k = self.no_repeat
         if k and len(history) >= k - 1:
             # no k-gram twice: greedy decoders otherwise circle in one chain of figures
-            seen = {tuple(history[i:i + k]) for i in range(len(history) - k + 1)}
-            tail = tuple(history[len(history) - k + 1:]) if k > 1 else ()
+            seen = {tuple(history[i : i + k]) for i in range(len(history) - k + 1)}
+            tail = tuple(history[len(history) - k + 1 :]) if k > 1 else ()
             block = np.array([tail + (t,) in seen for t in self.vocab.tokens])
             if (mask & ~block).any():
                 mask &= ~block
         close = self._closing(b, history, mask)
         if self.neural:
             remaining = np.array([bd.end_beat - b]) if bd.end_beat is not None else None
-            pos = position_features(np.array([self.music.bar_position(b)]), np.array([b - start]), remaining, self.enc is not None)
-            m = self.model.music(self.enc, torch.tensor([[self.music.beat_time(b)]], dtype=torch.float32), torch.tensor([True]))[:, 0]
+            pos = position_features(
+                np.array([self.music.bar_position(b)]), np.array([b - start]), remaining, self.enc is not None
+            )
+            m = self.model.music(
+                self.enc, torch.tensor([[self.music.beat_time(b)]], dtype=torch.float32), torch.tensor([True])
+            )[:, 0]
             C = self.model.cfg.context_tokens
             hist = [sod(self.dance_type)] * C + list(history)
             prev = torch.tensor([[self.vocab.index[t] for t in reversed(hist[-C:])]])  # (1, C), most recent first
             logits, state = self.model.step(m, prev, torch.from_numpy(pos), state)
             z = torch.log_softmax(logits[0].double(), dim=0).numpy()
             if self.lm is not None and self.lm_weight:
-                z = z + self.lm_weight * self.lm.logp(self.dance_type, history, mask)  # shallow fusion with the type's n-gram
+                z = z + self.lm_weight * self.lm.logp(
+                    self.dance_type, history, mask
+                )  # shallow fusion with the type's n-gram
             z = z + close
             z[~mask] = -np.inf
             mx = z.max()
@@ -171,7 +190,8 @@ class _Context:
         return (z - (mx + np.log(np.exp(z - mx).sum())) if np.isfinite(mx) else z), None
 
     def _closing(self, b: int, history: list[str], mask: np.ndarray) -> np.ndarray:
-        """(V,) log P(EOD | the steps so far + token) by the type's n-gram for tokens that would end a bounded dance, else 0.
+        """(V,) log P(EOD | the steps so far + token) by the type's n-gram for tokens that would end a bounded dance,
+        else 0.
 
         A bounded dance ends where its span is full or its steps are counted, not by EOD, so nothing
         else asks whether its last step is one a dance ends on; the grammar knows (a Cha-cha's last
@@ -198,9 +218,21 @@ DECODING_METHODS = ("greedy", "sample", "beam")  # how a dance is decoded; the c
 
 
 @torch.no_grad()
-def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, method: str = "greedy", bounds: Bounds = Bounds(),
-             temperature: float = 1.0, seed: int = 0, beam: int = 5, max_steps: int = 2000, no_repeat: int = 0,
-             lm: NgramModel | None = None, lm_weight: float = 0.0) -> Generated:
+def generate(
+    model,
+    vocab: Vocabulary,
+    music: TrackMusic,
+    dance_type: str,
+    method: str = "greedy",
+    bounds: Bounds = Bounds(),
+    temperature: float = 1.0,
+    seed: int = 0,
+    beam: int = 5,
+    max_steps: int = 2000,
+    no_repeat: int = 0,
+    lm: NgramModel | None = None,
+    lm_weight: float = 0.0,
+) -> Generated:
     """Generate with a neural model (ChoreoNet, NonRecurrent, OneToOne) or an :class:`NgramModel`.
 
     ``no_repeat`` = k > 0: a step that would repeat a k-gram of steps already in the dance is not
@@ -222,12 +254,28 @@ def generate(model, vocab: Vocabulary, music: TrackMusic, dance_type: str, metho
     # (measured on a loaded 2-core machine: 56 ms per step with 2 threads, about 1 ms with one)
     torch.set_num_threads(1)
     try:
-        return _generate(model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight)
+        return _generate(
+            model,
+            vocab,
+            music,
+            dance_type,
+            method,
+            bounds,
+            temperature,
+            seed,
+            beam,
+            max_steps,
+            no_repeat,
+            lm,
+            lm_weight,
+        )
     finally:
         torch.set_num_threads(threads)
 
 
-def _generate(model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight) -> Generated:
+def _generate(
+    model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight
+) -> Generated:
     ctx = _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight)
     rng = np.random.default_rng(seed)
     start = ctx.start(method, rng)
@@ -260,7 +308,13 @@ def _generate(model, vocab, music, dance_type, method, bounds, temperature, seed
         starts.append(b)
         lens.append(n)
         b += n
-    ended = "steps" if bounds.n_steps is not None and len(out) >= bounds.n_steps else "span full" if bounds.end_beat is not None else "music end"
+    ended = (
+        "steps"
+        if bounds.n_steps is not None and len(out) >= bounds.n_steps
+        else "span full"
+        if bounds.end_beat is not None
+        else "music end"
+    )
     return Generated(out, starts, lens, start, ended)
 
 
@@ -278,7 +332,19 @@ def _beam(ctx: _Context, start: int, width: int, max_steps: int) -> Generated:
         cand = []
         for score, toks, st, ln, b, state in beams:
             if b >= limit or len(toks) >= max_steps or (n_steps is not None and len(toks) >= n_steps):
-                done.append((score, toks, st, ln, "steps" if n_steps is not None else "span full" if ctx.bounds.end_beat is not None else "music end"))
+                done.append(
+                    (
+                        score,
+                        toks,
+                        st,
+                        ln,
+                        "steps"
+                        if n_steps is not None
+                        else "span full"
+                        if ctx.bounds.end_beat is not None
+                        else "music end",
+                    )
+                )
                 continue
             logp, new_state = ctx.logp(b, start, toks, state)
             if not np.isfinite(logp).any():

@@ -26,7 +26,9 @@ from sacrebleu.metrics import BLEU
 from choreo.baselines.cau.data import NIL
 
 
-def bleu_scores(hypotheses: list[list[str]], references: list[list[str]], max_order: int = 4) -> tuple[dict[int, float], str]:
+def bleu_scores(
+    hypotheses: list[list[str]], references: list[list[str]], max_order: int = 4
+) -> tuple[dict[int, float], str]:
     """({n: corpus BLEU-n on 0..1}, sacrebleu signature of BLEU-4)."""
     if len(hypotheses) != len(references):
         raise ValueError(f"{len(hypotheses)} hypotheses but {len(references)} references; they must pair up")
@@ -71,9 +73,15 @@ class Metrics:
     n_dances: int
 
     def row(self) -> dict[str, float]:
-        return {**{f"bleu{n}_waits": v for n, v in self.bleu_waits.items()}, **{f"bleu{n}_steps": v for n, v in self.bleu_steps.items()},
-                "start_error_beats": self.start_error_beats, "length_ratio": self.length_ratio, "nonempty_share": self.nonempty_share,
-                "type_share": self.type_share, "n_dances": self.n_dances}
+        return {
+            **{f"bleu{n}_waits": v for n, v in self.bleu_waits.items()},
+            **{f"bleu{n}_steps": v for n, v in self.bleu_steps.items()},
+            "start_error_beats": self.start_error_beats,
+            "length_ratio": self.length_ratio,
+            "nonempty_share": self.nonempty_share,
+            "type_share": self.type_share,
+            "n_dances": self.n_dances,
+        }
 
 
 def start_error_beats(hyp_start: list[int], ref_start: list[int]) -> float:
@@ -101,9 +109,12 @@ def type_share(dance_types: list[str], step_types: list[list[str | None]]) -> fl
 def dance_metrics(outcomes: list[DanceOutcome]) -> tuple[Metrics, str]:
     """All metrics over a set of generated dances, and the BLEU signature."""
     bw, sig = bleu_scores([o.hyp_with_waits for o in outcomes], [o.ref_with_waits for o in outcomes])
-    bs, _ = bleu_scores([without_waits(o.hyp_with_waits) for o in outcomes], [without_waits(o.ref_with_waits) for o in outcomes])
+    bs, _ = bleu_scores(
+        [without_waits(o.hyp_with_waits) for o in outcomes], [without_waits(o.ref_with_waits) for o in outcomes]
+    )
     return Metrics(
-        bw, bs,
+        bw,
+        bs,
         start_error_beats([o.hyp_start_beat for o in outcomes], [o.ref_start_beat for o in outcomes]),
         length_ratio([o.hyp_beats for o in outcomes], [o.ref_beats for o in outcomes]),
         nonempty_share([o.hyp_with_waits for o in outcomes]),

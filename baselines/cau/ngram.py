@@ -12,8 +12,8 @@ weight is chosen on the validation tracks.
 from __future__ import annotations
 
 from collections import Counter
-from functools import lru_cache
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 from nltk.lm import KneserNeyInterpolated
@@ -64,14 +64,15 @@ class NgramModel:
 
     def logp(self, dance_type: str, history: list[str], allowed: np.ndarray) -> np.ndarray:
         """(V,) log-probabilities of the next token given the dance's steps so far (most recent last)."""
-        ctx = tuple((["<s>"] * (self.cfg.order - 1) + list(history))[-(self.cfg.order - 1):])
+        ctx = tuple((["<s>"] * (self.cfg.order - 1) + list(history))[-(self.cfg.order - 1) :])
         p = np.where(allowed, self._probs(dance_type, ctx), 0.0)
         if p.sum() <= 0:
             p = allowed.astype(float)
         return np.where(allowed, np.log(np.maximum(p / p.sum(), 1e-300)), -np.inf)
 
     def _probs(self, dance_type: str, ctx: tuple[str, ...]) -> np.ndarray:
-        """(V,) the LM's probability of every token after ``ctx``, cached: generation asks for the same contexts often."""
+        """(V,) the LM's probability of every token after ``ctx``, cached: generation asks for the same contexts
+        often."""
         key = (dance_type, ctx)
         if key not in self._cache:
             lm = self.lms.get(dance_type)

@@ -54,28 +54,68 @@ def span_bounds(music: TrackMusic, start_s: float | None, end_s: float | None) -
     return Bounds(start_beat=sb, end_beat=eb)
 
 
-def predict_music(run: Run, tm: TrackMusic, dance_type: str, method: str = "greedy", seed: int = 0, temperature: float = 1.0,
-                  start_s: float | None = None, end_s: float | None = None, run_name: str = "") -> tuple[Generated, str]:
+def predict_music(
+    run: Run,
+    tm: TrackMusic,
+    dance_type: str,
+    method: str = "greedy",
+    seed: int = 0,
+    temperature: float = 1.0,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    run_name: str = "",
+) -> tuple[Generated, str]:
     """Generate for a track's music; returns the dance and the settings line recorded with it."""
     if run.split.dance_types and dance_type not in run.split.dance_types:
-        raise DatasetError(f"{run_name or 'the run'}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}")
+        raise DatasetError(
+            f"{run_name or 'the run'}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}"
+        )
     bounds = span_bounds(tm, start_s, end_s)
     try:
-        gen = generate(run.model, run.vocab, tm, dance_type, method=method, bounds=bounds, seed=seed, temperature=temperature, **run.decoding())
+        gen = generate(
+            run.model,
+            run.vocab,
+            tm,
+            dance_type,
+            method=method,
+            bounds=bounds,
+            seed=seed,
+            temperature=temperature,
+            **run.decoding(),
+        )
     except ValueError as exc:
         raise DatasetError(f"{run_name}: {exc}") from None
-    span = "free" if start_s is None and end_s is None else f"span {'model' if start_s is None else f'{start_s:.2f}'}-{'model' if end_s is None else f'{end_s:.2f}'} s"
-    settings = (f"run {run_name} ({run.train_config.model}, trained on dataset {run.manifest_checksum[:12]}"
-                + (f", n-gram weight {run.lm_weight:g}" if run.lm is not None else "") + f"), {method}"
-                + (f" seed {seed} temperature {temperature}" if method == "sample" else "") + f", {span}")
+    span = (
+        "free"
+        if start_s is None and end_s is None
+        else f"span {'model' if start_s is None else f'{start_s:.2f}'}-{'model' if end_s is None else f'{end_s:.2f}'} s"
+    )
+    settings = (
+        f"run {run_name} ({run.train_config.model}, trained on dataset {run.manifest_checksum[:12]}"
+        + (f", n-gram weight {run.lm_weight:g}" if run.lm is not None else "")
+        + f"), {method}"
+        + (f" seed {seed} temperature {temperature}" if method == "sample" else "")
+        + f", {span}"
+    )
     return gen, settings
 
 
-def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "greedy", seed: int = 0, temperature: float = 1.0,
-                 into: Path | None = None, start_s: float | None = None, end_s: float | None = None) -> Prediction:
+def predict_file(
+    run_dir: Path,
+    music: Path,
+    dance_type: str,
+    method: str = "greedy",
+    seed: int = 0,
+    temperature: float = 1.0,
+    into: Path | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+) -> Prediction:
     run = load_run(run_dir)
     if run.split.dance_types and dance_type not in run.split.dance_types:
-        raise DatasetError(f"{run_dir}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}")
+        raise DatasetError(
+            f"{run_dir}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}"
+        )
     t0 = time.perf_counter()
     if into is not None:
         from choreo.baselines.cau.data import track_music
@@ -95,21 +135,32 @@ def predict_file(run_dir: Path, music: Path, dance_type: str, method: str = "gre
         except MediaError as exc:
             raise DatasetError(str(exc)) from None
         if len(samples) / rate < MIN_AUDIO_S:
-            raise DatasetError(f"{music}: {len(samples) / rate:.1f} s of music is shorter than the model's {MIN_AUDIO_S:.0f} s window")
+            raise DatasetError(
+                f"{music}: {len(samples) / rate:.1f} s of music is shorter than the model's {MIN_AUDIO_S:.0f} s window"
+            )
         act = extract(samples, rate)
         lo, hi = run.tempo.get(dance_type, (60.0, 180.0))
         bpb = DEFAULT_BEATS_PER_BAR[dance_type]
         tr = track_beats(act, TrackingSettings(lo, hi, bpb))
         if len(tr.beat_times_s) < 2:
             raise DatasetError(f"{music}: no beats detected")
-        tm = TrackMusic("music", tr.beat_times_s, tr.beat_in_bar.astype(np.int64), bpb, frame_features(act.beat, act.onset, act.downbeat, act.chroma))
+        tm = TrackMusic(
+            "music",
+            tr.beat_times_s,
+            tr.beat_in_bar.astype(np.int64),
+            bpb,
+            frame_features(act.beat, act.onset, act.downbeat, act.chroma),
+        )
     features_s = time.perf_counter() - t0
     t = time.perf_counter()
     gen, settings = predict_music(run, tm, dance_type, method, seed, temperature, start_s, end_s, run_name=str(run_dir))
     gen_s = time.perf_counter() - t
     pred = Prediction(gen.steps(tm), gen.start_beat, gen.ended_by, features_s, gen_s, settings, music=tm)
     if into is not None:
-        pred.track_id, pred.choreography_id = track.track_id, write_draft(ds, track.track_id, run.train_config.model, pred)
+        pred.track_id, pred.choreography_id = (
+            track.track_id,
+            write_draft(ds, track.track_id, run.train_config.model, pred),
+        )
     return pred
 
 
@@ -123,6 +174,16 @@ def write_draft(ds, track_id: str, model: str, pred: Prediction) -> str:
     last = pred.steps[-1]
     end_s = pred.music.beat_time(last[1] + last[2])
     cid = f"PRED_{track_id}_{model}_{int(time.time())}"
-    create_choreography(ds, cid, cid, track_id, f"model:{model}", [StepSpec(t, n) for t, _, n, _ in pred.steps], start_s=start_s, end_s=end_s,
-                        status="draft", comment=f"predicted ({pred.settings}); correct it")
+    create_choreography(
+        ds,
+        cid,
+        cid,
+        track_id,
+        f"model:{model}",
+        [StepSpec(t, n) for t, _, n, _ in pred.steps],
+        start_s=start_s,
+        end_s=end_s,
+        status="draft",
+        comment=f"predicted ({pred.settings}); correct it",
+    )
     return cid

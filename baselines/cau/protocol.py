@@ -1,10 +1,10 @@
 """The evaluation protocol of CAU prediction: k-fold over tracks, every model, every way to bound a dance.
 
 Folds are over the tracks with music, stratified by dance type and seeded
-(:func:`baselines.cau.data.fold_assignment`); the assignment is saved. For each
+(:func:`choreo.baselines.cau.data.fold_assignment`); the assignment is saved. For each
 fold every model trains on the other folds' dances (validation tracks for early
 stopping come from those too; dances without music always train) and generates
-each held-out dance three ways (see :class:`baselines.cau.generate.Bounds`):
+each held-out dance three ways (see :class:`choreo.baselines.cau.generate.Bounds`):
 
 * ``free``: the model chooses start and end, the paper's setting;
 * ``span``: the expert's span is given (start and end beat), the annotator's case;
@@ -31,8 +31,8 @@ import numpy as np
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus
-from choreo.baselines.cau.metrics import DanceOutcome, Metrics, dance_metrics
 from choreo.baselines.cau.generate import Bounds, Generated, generate
+from choreo.baselines.cau.metrics import DanceOutcome, Metrics, dance_metrics
 from choreo.baselines.cau.train import MODEL_NAMES, Run, TrainConfig, load_run, save_run, train
 from choreo.dataset.store import Dataset
 
@@ -49,11 +49,30 @@ def bounds_for(dance: Dance, mode: str) -> Bounds:
     raise ValueError(f"unknown mode {mode!r}; use one of {MODES}")
 
 
-def outcome(run: Run, dance: Dance, music: TrackMusic, mode: str, method: str = "greedy", seed: int = 0, no_repeat: int = 0) -> tuple[DanceOutcome, Generated]:
-    g = generate(run.model, run.vocab, music, dance.dance_type, method=method, bounds=bounds_for(dance, mode), seed=seed, no_repeat=no_repeat,
-                 **run.decoding())
-    return DanceOutcome(dance.dance_type, g.with_waits(), dance.with_waits(), g.start_beat, int(dance.start_beat), g.total_beats,
-                        dance.total_beats, [run.vocab.dance_type.get(t) for t in g.tokens]), g
+def outcome(
+    run: Run, dance: Dance, music: TrackMusic, mode: str, method: str = "greedy", seed: int = 0, no_repeat: int = 0
+) -> tuple[DanceOutcome, Generated]:
+    g = generate(
+        run.model,
+        run.vocab,
+        music,
+        dance.dance_type,
+        method=method,
+        bounds=bounds_for(dance, mode),
+        seed=seed,
+        no_repeat=no_repeat,
+        **run.decoding(),
+    )
+    return DanceOutcome(
+        dance.dance_type,
+        g.with_waits(),
+        dance.with_waits(),
+        g.start_beat,
+        int(dance.start_beat),
+        g.total_beats,
+        dance.total_beats,
+        [run.vocab.dance_type.get(t) for t in g.tokens],
+    ), g
 
 
 @dataclass
@@ -82,10 +101,16 @@ class FoldResult:
 class Crossval:
     folds: dict[str, int]  # track -> fold
     results: list[FoldResult] = field(default_factory=list)
-    per_type: dict[str, dict[str, dict[str, dict[str, float]]]] = field(default_factory=dict)  # variant -> mode -> type -> metrics
-    outcomes: dict[str, dict[str, list[DanceOutcome]]] = field(default_factory=dict)  # variant -> mode -> all held-out dances
+    per_type: dict[str, dict[str, dict[str, dict[str, float]]]] = field(
+        default_factory=dict
+    )  # variant -> mode -> type -> metrics
+    outcomes: dict[str, dict[str, list[DanceOutcome]]] = field(
+        default_factory=dict
+    )  # variant -> mode -> all held-out dances
     signature: str = ""
-    generate_s: dict[str, float] = field(default_factory=dict)  # variant -> mean generation time per dance (free mode) [s]
+    generate_s: dict[str, float] = field(
+        default_factory=dict
+    )  # variant -> mean generation time per dance (free mode) [s]
 
     def merge(self, other: "Crossval") -> "Crossval":
         self.results += other.results
@@ -118,11 +143,24 @@ def _train_fold(ds: Dataset, corpus, model_config: ModelConfig | None, tc: Train
 
 # map_folds(fn, train_configs) -> (run, test dances) per config, in their order. The default trains each fold when the
 # loop reaches it; baselines.cau.remote.fold_mapper trains them all at once on a cluster's workers.
-MapFolds = Callable[[Callable[[TrainConfig], tuple[Run, list[Dance]]], list[TrainConfig]], Iterable[tuple[Run, list[Dance]]]]
+MapFolds = Callable[
+    [Callable[[TrainConfig], tuple[Run, list[Dance]]], list[TrainConfig]], Iterable[tuple[Run, list[Dance]]]
+]
 
 
-def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int = 0, out: Path | None = None, method: str = "greedy",
-             modes=MODES, log=print, reuse: bool = False, map_folds: MapFolds = map, train_missing: bool = True) -> Crossval:
+def crossval(
+    ds: Dataset,
+    variants: list[Variant],
+    n_folds: int = 5,
+    seed: int = 0,
+    out: Path | None = None,
+    method: str = "greedy",
+    modes=MODES,
+    log=print,
+    reuse: bool = False,
+    map_folds: MapFolds = map,
+    train_missing: bool = True,
+) -> Crossval:
     """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there.
 
     ``reuse``: a fold whose run ``out`` already holds (same training settings) is loaded instead of
@@ -137,14 +175,21 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
     res = Crossval(folds)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "folds.json").write_text(json.dumps({"n_folds": n_folds, "seed": seed, "track_fold": folds}, indent=1, sort_keys=True))
+        (out / "folds.json").write_text(
+            json.dumps({"n_folds": n_folds, "seed": seed, "track_fold": folds}, indent=1, sort_keys=True)
+        )
     gen_time: dict[str, list[float]] = {}
     for v in variants:
         names = [v.name] + list(v.alternatives)
         for name in names:
             res.outcomes[name] = {m: [] for m in modes}
-        configs = [TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed}) for k in range(n_folds)]
-        reused = [_reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None for k, tc in enumerate(configs)]
+        configs = [
+            TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed}) for k in range(n_folds)
+        ]
+        reused = [
+            _reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None
+            for k, tc in enumerate(configs)
+        ]
         missing = [tc for tc, r in zip(configs, reused) if r is None] if train_missing else []
         trained = iter(map_folds(partial(_train_fold, ds, corpus, v.model), missing))
         for k in range(n_folds):
@@ -169,10 +214,22 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
                         if mode == "free":
                             gen_time.setdefault(name, []).append(time.perf_counter() - t0)
                         outs.append(o)
-                        generated.append({"variant": name, "dance": d.name, "track": d.track_id, "mode": mode, "start_beat": g.start_beat,
-                                          "steps": g.tokens, "n_beats": g.n_beats, "ended_by": g.ended_by})
+                        generated.append(
+                            {
+                                "variant": name,
+                                "dance": d.name,
+                                "track": d.track_id,
+                                "mode": mode,
+                                "start_beat": g.start_beat,
+                                "steps": g.tokens,
+                                "n_beats": g.n_beats,
+                                "ended_by": g.ended_by,
+                            }
+                        )
                     met, res.signature = dance_metrics(outs)
-                    res.results.append(FoldResult(name, k, mode, met.row(), run.train_s, run.best_epoch, len(run.history)))
+                    res.results.append(
+                        FoldResult(name, k, mode, met.row(), run.train_s, run.best_epoch, len(run.history))
+                    )
                     res.outcomes[name][mode] += outs
                 for a, val in saved.items():
                     setattr(run, a, val)
@@ -180,9 +237,14 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
                 save_run(run, out / v.name / f"fold{k}")
                 (out / v.name / f"fold{k}" / "generated.json").write_text(json.dumps(generated, indent=1))
             r = [x for x in res.results if x.variant == v.name and x.fold == k]
-            log(f"{v.name} fold {k} (lm weight {run.lm_weight:g}): "
-                + ", ".join(f"{x.mode} BLEU-4 steps {x.metrics['bleu4_steps']:.3f} waits {x.metrics['bleu4_waits']:.3f}" for x in r)
-                + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{len(run.history)}")
+            log(
+                f"{v.name} fold {k} (lm weight {run.lm_weight:g}): "
+                + ", ".join(
+                    f"{x.mode} BLEU-4 steps {x.metrics['bleu4_steps']:.3f} waits {x.metrics['bleu4_waits']:.3f}"
+                    for x in r
+                )
+                + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{len(run.history)}"
+            )
         for name in names:
             res.per_type[name] = {}
             for mode in modes:
@@ -192,8 +254,18 @@ def crossval(ds: Dataset, variants: list[Variant], n_folds: int = 5, seed: int =
                     res.per_type[name][mode][dt] = met.row()
     res.generate_s = {k: float(np.mean(x)) for k, x in gen_time.items()}
     if out is not None:
-        (out / "results.json").write_text(json.dumps({"folds": folds, "results": [asdict(r) for r in res.results], "per_type": res.per_type,
-                                                      "signature": res.signature, "generate_s": res.generate_s}, indent=1))
+        (out / "results.json").write_text(
+            json.dumps(
+                {
+                    "folds": folds,
+                    "results": [asdict(r) for r in res.results],
+                    "per_type": res.per_type,
+                    "signature": res.signature,
+                    "generate_s": res.generate_s,
+                },
+                indent=1,
+            )
+        )
     return res
 
 

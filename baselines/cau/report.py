@@ -1,4 +1,4 @@
-"""Tables of the evaluation protocol (:mod:`baselines.cau.protocol`) as Markdown."""
+"""Tables of the evaluation protocol (:mod:`choreo.baselines.cau.protocol`) as Markdown."""
 
 from __future__ import annotations
 
@@ -14,15 +14,28 @@ def _ms(res: Crossval, variant: str, mode: str, key: str) -> str:
 
 def crossval_table(res: Crossval, variants: list[str], modes=MODES) -> str:
     """One row per model and mode: BLEU-1..4 both forms and the choreographer metrics, mean ± std over folds."""
-    lines = ["| model | bounds | BLEU-1 / 2 / 3 / 4 steps only | BLEU-1 / 2 / 3 / 4 with waits | start error [beats] | length ratio | dances with a CAU | CAUs of the type |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| model | bounds | BLEU-1 / 2 / 3 / 4 steps only | BLEU-1 / 2 / 3 / 4 with waits | start error [beats] | "
+        "length ratio | dances with a CAU | CAUs of the type |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for v in variants:
         for mode in modes:
             if not any(r.variant == v and r.mode == mode for r in res.results):
                 continue
-            steps = " / ".join(f"{res.summary(v, mode, f'bleu{n}_steps')[0]:.3f}" for n in range(1, 4)) + " / " + _ms(res, v, mode, "bleu4_steps")
-            waits = " / ".join(f"{res.summary(v, mode, f'bleu{n}_waits')[0]:.3f}" for n in range(1, 4)) + " / " + _ms(res, v, mode, "bleu4_waits")
-            lines.append(f"| {v} | {mode} | {steps} | {waits} | " + " | ".join(_ms(res, v, mode, k) for k in KEYS[2:]) + " |")
+            steps = (
+                " / ".join(f"{res.summary(v, mode, f'bleu{n}_steps')[0]:.3f}" for n in range(1, 4))
+                + " / "
+                + _ms(res, v, mode, "bleu4_steps")
+            )
+            waits = (
+                " / ".join(f"{res.summary(v, mode, f'bleu{n}_waits')[0]:.3f}" for n in range(1, 4))
+                + " / "
+                + _ms(res, v, mode, "bleu4_waits")
+            )
+            lines.append(
+                f"| {v} | {mode} | {steps} | {waits} | " + " | ".join(_ms(res, v, mode, k) for k in KEYS[2:]) + " |"
+            )
     return "\n".join(lines)
 
 
@@ -32,5 +45,9 @@ def per_type_table(res: Crossval, variants: list[str], mode: str, key: str = "bl
     lines = ["| model | " + " | ".join(types) + " |", "|---|" + "---|" * len(types)]
     for v in variants:
         pt = res.per_type.get(v, {}).get(mode, {})
-        lines.append(f"| {v} | " + " | ".join(f"{pt[dt][key]:.3f} ({int(pt[dt]['n_dances'])})" if dt in pt else "-" for dt in types) + " |")
+        lines.append(
+            f"| {v} | "
+            + " | ".join(f"{pt[dt][key]:.3f} ({int(pt[dt]['n_dances'])})" if dt in pt else "-" for dt in types)
+            + " |"
+        )
     return "\n".join(lines)

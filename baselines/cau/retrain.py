@@ -2,7 +2,7 @@
 
 ``retrain`` reuses a run's model, configs and held-out tracks, trains on the
 dataset's dances as they are now (the training set chosen by
-:func:`baselines.cau.data.training_revisions`), and compares the two runs on the
+:func:`choreo.baselines.cau.data.training_revisions`), and compares the two runs on the
 same held-out dances: the dataset's approved dances by people on those tracks.
 The spread of a difference is the standard deviation of the BLEU-4 difference
 over 200 paired bootstrap resamples of those dances (one run has no folds to
@@ -36,10 +36,15 @@ class DataChange:
     unchanged: int = 0
 
     def lines(self) -> list[str]:
-        out = [f"training dances: {len(self.added)} added, {len(self.revised)} revised, {len(self.removed)} removed, {self.unchanged} unchanged"]
+        out = [
+            f"training dances: {len(self.added)} added, {len(self.revised)} revised, {len(self.removed)} removed, "
+            f"{self.unchanged} unchanged"
+        ]
         for what, names in (("added", self.added), ("revised", self.revised), ("removed", self.removed)):
             if names:
-                out.append(f"  {what}: " + ", ".join(names[:12]) + (f" and {len(names) - 12} more" if len(names) > 12 else ""))
+                out.append(
+                    f"  {what}: " + ", ".join(names[:12]) + (f" and {len(names) - 12} more" if len(names) > 12 else "")
+                )
         return out
 
 
@@ -54,7 +59,11 @@ def data_change(old: list[dict], new: list[dict]) -> DataChange:
             ch.revised.append(f"{d['name']} (rev {o[cid]['revision']} -> {d['revision']})")
         else:
             ch.unchanged += 1
-    ch.removed = [f"{d['name']} (rev {d['revision']})" for cid, d in sorted(o.items(), key=lambda kv: kv[1]["name"]) if cid not in n]
+    ch.removed = [
+        f"{d['name']} (rev {d['revision']})"
+        for cid, d in sorted(o.items(), key=lambda kv: kv[1]["name"])
+        if cid not in n
+    ]
     return ch
 
 
@@ -72,15 +81,30 @@ class Comparison:
         return self.new[mode][key] - self.old[mode][key]
 
     def lines(self, old_name: str, new_name: str) -> list[str]:
-        keys = ("bleu4_steps", "bleu4_waits", "bleu1_steps", "start_error_beats", "length_ratio", "nonempty_share", "type_share")
-        out = [f"held-out dances ({len(self.dances)}): {', '.join(self.dances)}",
-               f"| bounds | metric | {old_name} | {new_name} | difference |", "|---|---|---|---|---|"]
+        keys = (
+            "bleu4_steps",
+            "bleu4_waits",
+            "bleu1_steps",
+            "start_error_beats",
+            "length_ratio",
+            "nonempty_share",
+            "type_share",
+        )
+        out = [
+            f"held-out dances ({len(self.dances)}): {', '.join(self.dances)}",
+            f"| bounds | metric | {old_name} | {new_name} | difference |",
+            "|---|---|---|---|---|",
+        ]
         for mode in self.old:
             for k in keys:
-                out.append(f"| {mode} | {k} | {self.old[mode][k]:.3f} | {self.new[mode][k]:.3f} | {self.diff(mode, k):+.3f} |")
+                out.append(
+                    f"| {mode} | {k} | {self.old[mode][k]:.3f} | {self.new[mode][k]:.3f} | {self.diff(mode, k):+.3f} |"
+                )
         d = self.diff("span", GATE_KEY)
-        out.append(f"BLEU-4 steps only (span) changed by {d:+.3f}; the bootstrap spread is {self.spread:.3f}: "
-                   + ("larger than the spread" if abs(d) > self.spread else "within the spread"))
+        out.append(
+            f"BLEU-4 steps only (span) changed by {d:+.3f}; the bootstrap spread is {self.spread:.3f}: "
+            + ("larger than the spread" if abs(d) > self.spread else "within the spread")
+        )
         if self.signature:
             out.append(f"BLEU: sacrebleu {self.signature}")
         return out
@@ -93,7 +117,9 @@ def _outcomes(run: Run, dances: list[Dance], music, mode: str) -> list[DanceOutc
         raise DatasetError(str(exc)) from None
 
 
-def paired_bootstrap_spread(old: list[DanceOutcome], new: list[DanceOutcome], n: int = BOOTSTRAP, seed: int = 0) -> float:
+def paired_bootstrap_spread(
+    old: list[DanceOutcome], new: list[DanceOutcome], n: int = BOOTSTRAP, seed: int = 0
+) -> float:
     """Std of corpus BLEU-4 (steps only) new - old over resamples of the dances with replacement."""
     if len(old) < 2:
         return 0.0
@@ -113,7 +139,9 @@ def compare(ds: Dataset, old: Run, new: Run, tracks: list[str]) -> Comparison:
     dances, music, _ = load_corpus(ds, build_vocabulary(ds), include=())
     test = [d for d in dances if d.has_music and d.track_id in set(tracks)]
     if not test:
-        raise DatasetError(f"{ds.root}: none of the held-out tracks {tracks} has an approved dance with features to score on")
+        raise DatasetError(
+            f"{ds.root}: none of the held-out tracks {tracks} has an approved dance with features to score on"
+        )
     res: dict[str, dict[str, dict[str, float]]] = {"old": {}, "new": {}}
     kept: dict[str, list[DanceOutcome]] = {}
     sig = ""
@@ -124,15 +152,25 @@ def compare(ds: Dataset, old: Run, new: Run, tracks: list[str]) -> Comparison:
             res[name][mode] = met.row()
             if mode == "span":
                 kept[name] = outs
-    return Comparison([d.name for d in test], res["old"], res["new"], paired_bootstrap_spread(kept["old"], kept["new"]), sig)
+    return Comparison(
+        [d.name for d in test], res["old"], res["new"], paired_bootstrap_spread(kept["old"], kept["new"]), sig
+    )
 
 
-def retrain(run_dir: Path, ds: Dataset, include: tuple[str, ...] | None = None, show_progress: bool = False) -> tuple[Run, Run, DataChange]:
-    """(old run, new run, what changed in its training data); the new run keeps the old one's configs and held-out tracks."""
+def retrain(
+    run_dir: Path, ds: Dataset, include: tuple[str, ...] | None = None, show_progress: bool = False
+) -> tuple[Run, Run, DataChange]:
+    """(old run, new run, what changed in its training data); the new run keeps the old one's configs and held-out
+    tracks."""
     old = load_run(run_dir)
     tc = TrainConfig(**{**asdict(old.train_config), **({"include": tuple(include)} if include is not None else {})})
-    new, _ = train(ds, tc, show_progress=show_progress, model_config=old.model_config if old.lm is not None or tc.model != "ngram" else None,
-                   keep_split=old.split)
+    new, _ = train(
+        ds,
+        tc,
+        show_progress=show_progress,
+        model_config=old.model_config if old.lm is not None or tc.model != "ngram" else None,
+        keep_split=old.split,
+    )
     return old, new, data_change(old.trained_on, new.trained_on)
 
 
@@ -140,8 +178,11 @@ def gate(comparison: Comparison, margin: float) -> tuple[bool, str]:
     """(passes, why): the new run may score at most ``margin`` below the reference run (BLEU-4 steps only, span)."""
     d = comparison.diff("span", GATE_KEY)
     ok = d >= -margin
-    return ok, (f"BLEU-4 steps only (span) {comparison.new['span'][GATE_KEY]:.3f} against the reference's {comparison.old['span'][GATE_KEY]:.3f}: "
-                f"{d:+.3f}, " + ("within" if ok else "beyond") + f" the allowed margin of {margin:.3f}")
+    return ok, (
+        f"BLEU-4 steps only (span) {comparison.new['span'][GATE_KEY]:.3f} against the reference's "
+        f"{comparison.old['span'][GATE_KEY]:.3f}: "
+        f"{d:+.3f}, " + ("within" if ok else "beyond") + f" the allowed margin of {margin:.3f}"
+    )
 
 
 def find_runs(ds: Dataset, roots: list[Path]) -> list[tuple[Path, Run]]:

@@ -34,7 +34,9 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(np.mean(values)), float(np.std(values))
 
 
-def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: int = 0, mode: str = "free") -> tuple[list[ScoreRow], str]:
+def evaluate_runs(
+    ds: Dataset, runs: list[Path], method: str = "greedy", seed: int = 0, mode: str = "free"
+) -> tuple[list[ScoreRow], str]:
     """Scores of every run on its own held-out tracks; runs of one model (folds) are averaged."""
     per_model: dict[str, list[tuple[Metrics, int]]] = {}
     sig = ""
@@ -47,7 +49,10 @@ def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: i
         dances, music, skipped = load_corpus(ds, run.vocab, include=())  # references: approved dances by people
         test = [d for d in dances if d.has_music and d.track_id in set(run.split.test)]
         if not test:
-            raise DatasetError(f"{path}: none of its held-out tracks {run.split.test} has a scorable dance in {ds.root}" + (f" ({skipped[0]})" if skipped else ""))
+            raise DatasetError(
+                f"{path}: none of its held-out tracks {run.split.test} has a scorable dance in {ds.root}"
+                + (f" ({skipped[0]})" if skipped else "")
+            )
         try:
             met, sig = dance_metrics([outcome(run, d, music[d.track_id], mode, method, seed)[0] for d in test])
         except ValueError as exc:
@@ -55,12 +60,20 @@ def evaluate_runs(ds: Dataset, runs: list[Path], method: str = "greedy", seed: i
         per_model.setdefault(name, []).append((met, len(test)))
     rows = []
     for name, res in per_model.items():
-        rows.append(ScoreRow(
-            name, len(res), sum(r[1] for r in res),
-            {n: _mean_std([r[0].bleu_waits[n] for r in res]) for n in range(1, 5)},
-            {n: _mean_std([r[0].bleu_steps[n] for r in res]) for n in range(1, 5)},
-            {k: _mean_std([getattr(r[0], k) for r in res]) for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")},
-            "; ".join(sorted(notes.get(name, ())))))
+        rows.append(
+            ScoreRow(
+                name,
+                len(res),
+                sum(r[1] for r in res),
+                {n: _mean_std([r[0].bleu_waits[n] for r in res]) for n in range(1, 5)},
+                {n: _mean_std([r[0].bleu_steps[n] for r in res]) for n in range(1, 5)},
+                {
+                    k: _mean_std([getattr(r[0], k) for r in res])
+                    for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")
+                },
+                "; ".join(sorted(notes.get(name, ()))),
+            )
+        )
     return rows, sig
 
 
@@ -88,7 +101,9 @@ def evaluate_predictions(ds: Dataset, directory: Path) -> tuple[list[ScoreRow], 
                 missing.append(d["name"])
                 continue
             r = ch.loc[d["name"]]
-            st = t["steps"][(t["steps"]["choreography_id"] == r["choreography_id"]) & (t["steps"]["revision"] == r["revision"])].sort_values("position")
+            st = t["steps"][
+                (t["steps"]["choreography_id"] == r["choreography_id"]) & (t["steps"]["revision"] == r["revision"])
+            ].sort_values("position")
             lead_ref = lead_hyp = 0
             try:
                 _, grid = load_grid(ds, str(r["track_id"]))
@@ -103,19 +118,35 @@ def evaluate_predictions(ds: Dataset, directory: Path) -> tuple[list[ScoreRow], 
     scores, sig = bleu_scores(hyps, refs)
     note = f"{len(missing)} predictions name no dance of the dataset" if missing else ""
     steps, _ = bleu_scores([without_waits(h) for h in hyps], [without_waits(r) for r in refs])
-    return [ScoreRow(str(directory), 1, len(hyps), {n: (v, 0.0) for n, v in scores.items()}, {n: (v, 0.0) for n, v in steps.items()},
-                     notes=note)], sig
+    return [
+        ScoreRow(
+            str(directory),
+            1,
+            len(hyps),
+            {n: (v, 0.0) for n, v in scores.items()},
+            {n: (v, 0.0) for n, v in steps.items()},
+            notes=note,
+        )
+    ], sig
 
 
 def format_table(rows: list[ScoreRow]) -> str:
     def cell(ms: tuple[float, float], runs: int) -> str:
         return f"{ms[0]:.3f}" + (f" ± {ms[1]:.3f}" if runs > 1 else "")
 
-    lines = ["| model | runs | dances | BLEU-1..4 with waits | BLEU-1..4 steps only | start error [beats] | length ratio | with a CAU | CAUs of the type | notes |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| model | runs | dances | BLEU-1..4 with waits | BLEU-1..4 steps only | start error [beats] | length ratio | "
+        "with a CAU | CAUs of the type | notes |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         waits = " / ".join(cell(r.bleu[n], r.runs) for n in range(1, 5))
         steps = " / ".join(cell(r.bleu_steps[n], r.runs) for n in range(1, 5)) if r.bleu_steps else "-"
-        other = [cell(r.other[k], r.runs) if k in r.other else "-" for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")]
-        lines.append(f"| {r.model} | {r.runs} | {r.dances} | {waits} | {steps} | " + " | ".join(other) + f" | {r.notes} |")
+        other = [
+            cell(r.other[k], r.runs) if k in r.other else "-"
+            for k in ("start_error_beats", "length_ratio", "nonempty_share", "type_share")
+        ]
+        lines.append(
+            f"| {r.model} | {r.runs} | {r.dances} | {waits} | {steps} | " + " | ".join(other) + f" | {r.notes} |"
+        )
     return "\n".join(lines)

@@ -38,7 +38,17 @@ from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from choreo.baselines.cau.choreonet import MAX_BAR, ModelConfig, build, position_features
-from choreo.baselines.cau.data import EOD, Dance, Split, TrackMusic, Vocabulary, build_vocabulary, load_corpus, sod, split_tracks
+from choreo.baselines.cau.data import (
+    EOD,
+    Dance,
+    Split,
+    TrackMusic,
+    Vocabulary,
+    build_vocabulary,
+    load_corpus,
+    sod,
+    split_tracks,
+)
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel
 from choreo.dataset.music.pipeline import tempo_ranges
 from choreo.dataset.records import DANCE_TYPES
@@ -69,8 +79,14 @@ class TrainConfig:
     span_share: float = 0.5  # share of sequences shown with the beats left to their end
     no_music_dances: bool = True  # dances whose music is absent train the decoder
     start_weight: float = 1.0  # weight of the start and end heads' losses (one decision each per dance)
-    lm_weights: tuple[float, ...] = (0.0, 0.5, 1.0)  # fusion weights tried on the validation tracks (0: the network alone)
-    include: tuple[str, ...] = ()  # besides approved dances by people: "submitted", "drafts", "model" (see data.training_revisions)
+    lm_weights: tuple[float, ...] = (
+        0.0,
+        0.5,
+        1.0,
+    )  # fusion weights tried on the validation tracks (0: the network alone)
+    include: tuple[
+        str, ...
+    ] = ()  # besides approved dances by people: "submitted", "drafts", "model" (see data.training_revisions)
 
 
 @dataclass
@@ -88,13 +104,15 @@ class Run:
     lm: NgramModel | None = None  # neural runs: the type's n-gram, fitted on the same training dances
     lm_weight: float = 0.0  # its weight in shallow fusion, chosen on the validation tracks
     selection: list[dict] = field(default_factory=list)  # what the choice of lm_weight saw
-    trained_on: list[dict] = field(default_factory=list)  # every dance and revision of the training and validation sides
+    trained_on: list[dict] = field(
+        default_factory=list
+    )  # every dance and revision of the training and validation sides
     dataset_revision: int | None = None
     dataset_path: str = ""
     scores: dict = field(default_factory=dict)  # held-out scores at training time (span mode), for `choreo runs`
 
     def decoding(self) -> dict:
-        """The keyword arguments of :func:`baselines.cau.generate.generate` this run decodes with."""
+        """The keyword arguments of :func:`choreo.baselines.cau.generate.generate` this run decodes with."""
         return {"lm": self.lm, "lm_weight": self.lm_weight} if self.lm is not None else {}
 
 
@@ -103,7 +121,9 @@ class Batch:
     feats: torch.Tensor  # (B, 16, N) frame features, zero where absent
     present: torch.Tensor  # (B,) bool: the dance has music (and it is shown)
     times_s: torch.Tensor  # (B, T) time of each step's beat in the (stretched) music [s]
-    prev: torch.Tensor  # (B, T, C) ids of the C previous tokens, most recent first (SOD of the type before the first step)
+    prev: (
+        torch.Tensor
+    )  # (B, T, C) ids of the C previous tokens, most recent first (SOD of the type before the first step)
     tgt: torch.Tensor  # (B, T) next token ids (steps, then EOD); 0 = PAD, ignored
     pos: torch.Tensor  # (B, T, N_POS)
     start_times_s: torch.Tensor  # (B, S) times of the first S grid beats [s]
@@ -117,11 +137,24 @@ class Batch:
     end_tgt: torch.Tensor  # (B,) the expert's length in beats; -100 = no music or beyond the candidates (ignored)
 
 
-def make_batch(dances: list[Dance], music: dict[str, TrackMusic], vocab: Vocabulary, cfg: ModelConfig, tc: TrainConfig,
-               rng: np.random.Generator | None, span_known: bool | None = None) -> Batch:
+def make_batch(
+    dances: list[Dance],
+    music: dict[str, TrackMusic],
+    vocab: Vocabulary,
+    cfg: ModelConfig,
+    tc: TrainConfig,
+    rng: np.random.Generator | None,
+    span_known: bool | None = None,
+) -> Batch:
     """Tensors for a batch of dances; ``rng`` given = training (augmentation, music dropout, random span knowledge)."""
     idx = vocab.index
-    B, T, S, E, C = len(dances), max(len(d.caus) + 1 for d in dances), cfg.start_beats, cfg.end_beats, cfg.context_tokens
+    B, T, S, E, C = (
+        len(dances),
+        max(len(d.caus) + 1 for d in dances),
+        cfg.start_beats,
+        cfg.end_beats,
+        cfg.context_tokens,
+    )
     feats_l, present = [], np.zeros(B, bool)
     times = np.zeros((B, T), np.float32)
     prev = np.zeros((B, T, C), np.int64)
@@ -137,7 +170,7 @@ def make_batch(dances: list[Dance], music: dict[str, TrackMusic], vocab: Vocabul
         tgt[i, :n] = ids
         hist = [idx[sod(d.dance_type)]] * C + ids[:-1]  # the SOD pads the context before the first step
         for j in range(C):
-            prev[i, :n, j] = hist[C - 1 - j: C - 1 - j + n]
+            prev[i, :n, j] = hist[C - 1 - j : C - 1 - j + n]
         beats = d.step_beats()  # (n,) grid beats of the steps and EOD
         elapsed = beats - beats[0]
         known = span_known if span_known is not None else (rng is not None and rng.random() < tc.span_share)
@@ -182,10 +215,23 @@ def make_batch(dances: list[Dance], music: dict[str, TrackMusic], vocab: Vocabul
         if s != 1.0:
             x = F.interpolate(x[None], size=int(np.ceil(f.shape[1] * s)), mode="linear", align_corners=False)[0]
         feats[i, :, : x.shape[1]] = x
-    return Batch(feats, torch.from_numpy(present), torch.from_numpy(times), torch.from_numpy(prev), torch.from_numpy(tgt),
-                 torch.from_numpy(pos), torch.from_numpy(st_t), torch.from_numpy(st_bar), torch.from_numpy(st_valid),
-                 torch.from_numpy(st_tgt), torch.tensor([TYPE_INDEX.get(d.dance_type, 0) for d in dances]),
-                 torch.from_numpy(en_t), torch.from_numpy(en_bar), torch.from_numpy(en_valid), torch.from_numpy(en_tgt))
+    return Batch(
+        feats,
+        torch.from_numpy(present),
+        torch.from_numpy(times),
+        torch.from_numpy(prev),
+        torch.from_numpy(tgt),
+        torch.from_numpy(pos),
+        torch.from_numpy(st_t),
+        torch.from_numpy(st_bar),
+        torch.from_numpy(st_valid),
+        torch.from_numpy(st_tgt),
+        torch.tensor([TYPE_INDEX.get(d.dance_type, 0) for d in dances]),
+        torch.from_numpy(en_t),
+        torch.from_numpy(en_bar),
+        torch.from_numpy(en_valid),
+        torch.from_numpy(en_tgt),
+    )
 
 
 def batch_loss(model, b: Batch, start_weight: float) -> tuple[torch.Tensor, float, int, float, int]:
@@ -198,12 +244,24 @@ def batch_loss(model, b: Batch, start_weight: float) -> tuple[torch.Tensor, floa
     has_start, has_end = b.start_tgt >= 0, b.end_tgt >= 0
     st_sum, n_st = torch.zeros(()), int(has_start.sum())
     if n_st and enc is not None:
-        sl = model.start_logits(enc[has_start], b.start_times_s[has_start], b.start_bar[has_start], b.types[has_start], b.start_valid[has_start])
+        sl = model.start_logits(
+            enc[has_start],
+            b.start_times_s[has_start],
+            b.start_bar[has_start],
+            b.types[has_start],
+            b.start_valid[has_start],
+        )
         st_sum = st_sum + F.cross_entropy(sl, b.start_tgt[has_start], reduction="sum")
     if int(has_end.sum()) and enc is not None:
         E = b.end_times_s.shape[1]
-        el = model.end_logits(enc[has_end], b.end_times_s[has_end], b.end_bar[has_end], torch.arange(E).expand(int(has_end.sum()), E),
-                              b.types[has_end], b.end_valid[has_end])
+        el = model.end_logits(
+            enc[has_end],
+            b.end_times_s[has_end],
+            b.end_bar[has_end],
+            torch.arange(E).expand(int(has_end.sum()), E),
+            b.types[has_end],
+            b.end_valid[has_end],
+        )
         st_sum = st_sum + F.cross_entropy(el, b.end_tgt[has_end], reduction="sum")
     loss = tok / max(n_tok, 1) + start_weight * st_sum / max(n_st, 1)
     return loss, float(tok.detach()), n_tok, float(st_sum.detach()), n_st
@@ -215,7 +273,7 @@ def _valid_loss(model, dances, music, vocab, mcfg, tc) -> float:
     tok, nt, st, ns = 0.0, 0, 0.0, 0
     with torch.no_grad():
         for i in range(0, len(dances), tc.batch_dances):
-            b = make_batch(dances[i:i + tc.batch_dances], music, vocab, mcfg, tc, None, span_known=True)
+            b = make_batch(dances[i : i + tc.batch_dances], music, vocab, mcfg, tc, None, span_known=True)
             _, a, n1, c, n2 = batch_loss(model, b, tc.start_weight)
             tok, nt, st, ns = tok + a, nt + n1, st + c, ns + n2
     return tok / max(nt, 1) + tc.start_weight * st / max(ns, 1)
@@ -239,9 +297,14 @@ def split_corpus(dances: list[Dance], split: Split) -> dict[str, list[Dance]]:
     return out
 
 
-def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
-          corpus: tuple[list[Dance], dict[str, TrackMusic], list[str]] | None = None,
-          model_config: ModelConfig | None = None, keep_split: Split | None = None) -> tuple[Run, list[Dance]]:
+def train(
+    ds: Dataset,
+    cfg: TrainConfig,
+    show_progress: bool = False,
+    corpus: tuple[list[Dance], dict[str, TrackMusic], list[str]] | None = None,
+    model_config: ModelConfig | None = None,
+    keep_split: Split | None = None,
+) -> tuple[Run, list[Dance]]:
     """Train one model on the dataset's dances (see ``TrainConfig.include``); returns the run and the held-out dances.
 
     ``keep_split``: hold out that split's test tracks (and validate on its validation tracks) instead of
@@ -258,7 +321,11 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
     if not with_music:
         raise DatasetError(f"{ds.root}: no dance has music features; run 'choreo features {ds.root}' first")
     try:
-        split = split_tracks(with_music, cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold) if keep_split is None else kept_split(keep_split, with_music)
+        split = (
+            split_tracks(with_music, cfg.seed, cfg.n_test, cfg.n_folds, cfg.fold)
+            if keep_split is None
+            else kept_split(keep_split, with_music)
+        )
     except ValueError as exc:
         raise DatasetError(f"{ds.root}: {exc}") from None
     split.notes = skipped
@@ -268,16 +335,30 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
     split.dance_types = sorted({d.dance_type for d in part["train"]})
     ranges = {k: (v.min_bpm, v.max_bpm) for k, v in tempo_ranges(ds).items()}
     man = ds.manifest()
-    run_args = dict(vocab=vocab, split=split, tempo=ranges, manifest_checksum=man.checksum, train_config=cfg,
-                    trained_on=[d.lineage() for d in part["train"] + part["valid"]], dataset_revision=int(man.revision),
-                    dataset_path=str(Path(ds.root).resolve()))
+    run_args = dict(
+        vocab=vocab,
+        split=split,
+        tempo=ranges,
+        manifest_checksum=man.checksum,
+        train_config=cfg,
+        trained_on=[d.lineage() for d in part["train"] + part["valid"]],
+        dataset_revision=int(man.revision),
+        dataset_path=str(Path(ds.root).resolve()),
+    )
 
     if cfg.model == "ngram":
         ncfg = NgramConfig()
         # the floor makes no choice on the validation tracks (nothing to stop early, no weight to pick), so it
         # learns from every annotated dance outside the held-out tracks: the strongest music-blind grammar there is
         model = NgramModel(ncfg, vocab.tokens).fit(part["train"] + part["valid"])
-        hist = [{"epoch": 1, "train_loss": model.nll(part["train"] + part["valid"], vocab.allowed), "valid_loss": None, "lr": None}]
+        hist = [
+            {
+                "epoch": 1,
+                "train_loss": model.nll(part["train"] + part["valid"], vocab.allowed),
+                "valid_loss": None,
+                "lr": None,
+            }
+        ]
         run = Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args)
         run.scores = heldout_scores(run, part["test"], music)
         return run, part["test"]
@@ -297,7 +378,7 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
         total, n = 0.0, 0
         order = rng.permutation(len(train_set))
         for i in range(0, len(order), cfg.batch_dances):
-            b = make_batch([train_set[j] for j in order[i:i + cfg.batch_dances]], music, vocab, mcfg, cfg, rng)
+            b = make_batch([train_set[j] for j in order[i : i + cfg.batch_dances]], music, vocab, mcfg, cfg, rng)
             loss, tok, nt, _, _ = batch_loss(model, b, cfg.start_weight)
             opt.zero_grad()
             loss.backward()
@@ -306,7 +387,9 @@ def train(ds: Dataset, cfg: TrainConfig, show_progress: bool = False,
             total, n = total + tok, n + nt
         vloss = _valid_loss(model, valid, music, vocab, mcfg, cfg)
         sched.step(vloss)
-        history.append({"epoch": epoch, "train_loss": total / max(n, 1), "valid_loss": vloss, "lr": opt.param_groups[0]["lr"]})
+        history.append(
+            {"epoch": epoch, "train_loss": total / max(n, 1), "valid_loss": vloss, "lr": opt.param_groups[0]["lr"]}
+        )
         if vloss < best - 1e-6:
             best, best_epoch = vloss, epoch
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -328,28 +411,59 @@ def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) ->
     """BLEU (both forms) and the choreographer metrics on the held-out dances, each generated over its expert span."""
     if not test:
         return {}
-    from choreo.baselines.cau.metrics import DanceOutcome, dance_metrics
     from choreo.baselines.cau.generate import Bounds, generate
+    from choreo.baselines.cau.metrics import DanceOutcome, dance_metrics
 
     outs = []
     for d in test:
-        g = generate(run.model, run.vocab, music[d.track_id], d.dance_type, bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats),
-                     **run.decoding())
-        outs.append(DanceOutcome(d.dance_type, g.with_waits(), d.with_waits(), g.start_beat, int(d.start_beat), g.total_beats, d.total_beats,
-                                 [run.vocab.dance_type.get(t) for t in g.tokens]))
+        g = generate(
+            run.model,
+            run.vocab,
+            music[d.track_id],
+            d.dance_type,
+            bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats),
+            **run.decoding(),
+        )
+        outs.append(
+            DanceOutcome(
+                d.dance_type,
+                g.with_waits(),
+                d.with_waits(),
+                g.start_beat,
+                int(d.start_beat),
+                g.total_beats,
+                d.total_beats,
+                [run.vocab.dance_type.get(t) for t in g.tokens],
+            )
+        )
     return {"mode": "span", **dance_metrics(outs)[0].row()}
 
 
-def choose_lm_weight(run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]) -> tuple[float, list[dict]]:
-    """The fusion weight with the best steps-only BLEU-4 on the validation dances, each generated over its expert span."""
-    from choreo.baselines.cau.metrics import bleu_scores
+def choose_lm_weight(
+    run: Run, valid: list[Dance], music: dict[str, TrackMusic], weights: tuple[float, ...]
+) -> tuple[float, list[dict]]:
+    """The fusion weight with the best steps-only BLEU-4 on the validation dances, each generated over its expert
+    span."""
     from choreo.baselines.cau.generate import Bounds, generate
+    from choreo.baselines.cau.metrics import bleu_scores
 
     seen = []
     for w in weights:
-        hyps = [generate(run.model, run.vocab, music[d.track_id], d.dance_type, lm=run.lm, lm_weight=w,
-                         bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats)).tokens for d in valid]
-        score = bleu_scores([[t for t in h if t != "NIL"] or ["-"] for h in hyps], [d.steps_only() for d in valid])[0][4]
+        hyps = [
+            generate(
+                run.model,
+                run.vocab,
+                music[d.track_id],
+                d.dance_type,
+                lm=run.lm,
+                lm_weight=w,
+                bounds=Bounds(start_beat=d.start_beat, end_beat=int(d.start_beat) + d.total_beats),
+            ).tokens
+            for d in valid
+        ]
+        score = bleu_scores([[t for t in h if t != "NIL"] or ["-"] for h in hyps], [d.steps_only() for d in valid])[0][
+            4
+        ]
         seen.append({"lm_weight": w, "valid_bleu4_steps": score})
     best = max(seen, key=lambda r: (r["valid_bleu4_steps"], -r["lm_weight"]))
     return float(best["lm_weight"]), seen
@@ -360,19 +474,32 @@ RUN_FORMAT = 2
 
 
 def save_run(run: Run, out: Path) -> None:
-    """Write the run as data only: ``run.json`` (config, vocabulary, split, the n-gram's sequences) and ``weights.safetensors``.
+    """Write the run as data only: ``run.json`` (config, vocabulary, split, the n-gram's sequences) and
+    ``weights.safetensors``.
 
     Runs are shared between people, so nothing in them may execute on loading: no pickle anywhere.
     """
     out.mkdir(parents=True, exist_ok=True)
     is_ngram = isinstance(run.model, NgramModel)
     meta = {
-        "format": RUN_FORMAT, "kind": "ngram" if is_ngram else run.model_config.model, "model_config": asdict(run.model_config),
-        "train_config": asdict(run.train_config), "vocab": run.vocab.to_json(), "split": asdict(run.split), "tempo": run.tempo,
-        "manifest_checksum": run.manifest_checksum, "best_epoch": run.best_epoch, "train_s": run.train_s,
+        "format": RUN_FORMAT,
+        "kind": "ngram" if is_ngram else run.model_config.model,
+        "model_config": asdict(run.model_config),
+        "train_config": asdict(run.train_config),
+        "vocab": run.vocab.to_json(),
+        "split": asdict(run.split),
+        "tempo": run.tempo,
+        "manifest_checksum": run.manifest_checksum,
+        "best_epoch": run.best_epoch,
+        "train_s": run.train_s,
         "ngram_state": run.model.state() if is_ngram else None,
-        "lm_state": run.lm.state() if run.lm is not None else None, "lm_weight": run.lm_weight, "selection": run.selection,
-        "trained_on": run.trained_on, "dataset_revision": run.dataset_revision, "dataset_path": run.dataset_path, "scores": run.scores,
+        "lm_state": run.lm.state() if run.lm is not None else None,
+        "lm_weight": run.lm_weight,
+        "selection": run.selection,
+        "trained_on": run.trained_on,
+        "dataset_revision": run.dataset_revision,
+        "dataset_path": run.dataset_path,
+        "scores": run.scores,
     }
     if not is_ngram:
         save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
@@ -389,7 +516,11 @@ def _loss_curve(run: Run):
     fig.add_trace(go.Scatter(x=ep, y=[h["train_loss"] for h in run.history], name="train"))
     fig.add_trace(go.Scatter(x=ep, y=[h["valid_loss"] for h in run.history], name="validation"))
     fig.add_vline(x=run.best_epoch, line_dash="dot", annotation_text=f"best epoch {run.best_epoch}")
-    fig.update_layout(title=f"{run.train_config.model}: negative log-likelihood per token", xaxis_title="epoch", yaxis_title="NLL [nats]")
+    fig.update_layout(
+        title=f"{run.train_config.model}: negative log-likelihood per token",
+        xaxis_title="epoch",
+        yaxis_title="NLL [nats]",
+    )
     return fig
 
 
@@ -401,15 +532,20 @@ def load_run(path: Path) -> Run:
     meta_p = d / RUN_FILE
     if not meta_p.is_file():
         if (d / "model.pt").exists():
-            raise DatasetError(f"{d / 'model.pt'}: pickle checkpoints are not loaded (a pickle can run code); "
-                               f"retrain with 'choreo train cau' to get {RUN_FILE} and {WEIGHTS_FILE}")
+            raise DatasetError(
+                f"{d / 'model.pt'}: pickle checkpoints are not loaded (a pickle can run code); "
+                f"retrain with 'choreo train cau' to get {RUN_FILE} and {WEIGHTS_FILE}"
+            )
         raise DatasetError(f"{d}: no {RUN_FILE}; train a run with 'choreo train cau'")
     try:
         ck = json.loads(meta_p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatasetError(f"{meta_p}: not a readable run file ({exc})") from None
     if not isinstance(ck, dict) or ck.get("format") != RUN_FORMAT:
-        raise DatasetError(f"{meta_p}: not a run of this toolkit (format {ck.get('format') if isinstance(ck, dict) else None!r}, expected {RUN_FORMAT})")
+        raise DatasetError(
+            f"{meta_p}: not a run of this toolkit (format {ck.get('format') if isinstance(ck, dict) else None!r}, "
+            f"expected {RUN_FORMAT})"
+        )
     try:
         vocab = Vocabulary.from_json(ck["vocab"])
         tc = TrainConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["train_config"].items()})
@@ -428,6 +564,22 @@ def load_run(path: Path) -> Run:
         raise DatasetError(f"{d / WEIGHTS_FILE}: missing; the run is incomplete") from None
     except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
-    return Run(model, cfg, tc, vocab, split, tempo, ck["manifest_checksum"], [], ck["best_epoch"], ck["train_s"], lm,
-               float(ck.get("lm_weight") or 0.0), list(ck.get("selection") or []), list(ck.get("trained_on") or []),
-               ck.get("dataset_revision"), str(ck.get("dataset_path") or ""), dict(ck.get("scores") or {}))
+    return Run(
+        model,
+        cfg,
+        tc,
+        vocab,
+        split,
+        tempo,
+        ck["manifest_checksum"],
+        [],
+        ck["best_epoch"],
+        ck["train_s"],
+        lm,
+        float(ck.get("lm_weight") or 0.0),
+        list(ck.get("selection") or []),
+        list(ck.get("trained_on") or []),
+        ck.get("dataset_revision"),
+        str(ck.get("dataset_path") or ""),
+        dict(ck.get("scores") or {}),
+    )

@@ -18,6 +18,6 @@ spatial-temporal inpainting model. Modules, by layer:
 Conventions: quaternions are scipy's scalar-last ``(x, y, z, w)``; motion
 arrays are ``(n_frames, n_joints, 4)`` local joint rotations and
 ``(n_frames, 3)`` root positions in the lab frame [mm], z up, as in
-:mod:`dataset.mocap.skeleton`. Frame ``k`` of a dance sits at ``start_s + k / fps``
+:mod:`choreo.dataset.mocap.skeleton`. Frame ``k`` of a dance sits at ``start_s + k / fps``
 on the music's clock.
 """

@@ -68,8 +68,11 @@ class LinearBlend:
         return {"kind": self.kind, "config": asdict(self.cfg)}
 
 
-def window_around(quat: np.ndarray, root_mm: np.ndarray, centre: int, length: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """``length`` frames starting at ``centre - length // 2`` (edge frames repeated past the ends), and that first frame."""
+def window_around(
+    quat: np.ndarray, root_mm: np.ndarray, centre: int, length: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``length`` frames starting at ``centre - length // 2`` (edge frames repeated past the ends), and that first
+    frame."""
     first = centre - length // 2
     idx = np.clip(np.arange(first, first + length), 0, quat.shape[0] - 1)
     return quat[idx], root_mm[idx], first

@@ -8,7 +8,7 @@ position ``i * n_frames / n_beats`` when one lies within ``tolerance_s`` of it
 increasing. Kinematic beats come from the dataset's ``kinematic_beats`` table
 when ``choreo mocap beats`` stored them, else they are detected on the clip's
 solved wrist and ankle centres with the same detector
-(:func:`dataset.mocap.beats.detect`).
+(:func:`choreo.dataset.mocap.beats.detect`).
 """
 
 from __future__ import annotations
@@ -60,8 +60,9 @@ class ClipLibrary:
     problems: dict[str, str] = field(default_factory=dict)  # CAU -> why it has no usable clip
 
 
-def beat_anchors(n_frames: int, n_beats: int, kinematic_frames: np.ndarray, frame_rate_hz: float,
-                 tolerance_s: float = 0.1) -> tuple[np.ndarray, str]:
+def beat_anchors(
+    n_frames: int, n_beats: int, kinematic_frames: np.ndarray, frame_rate_hz: float, tolerance_s: float = 0.1
+) -> tuple[np.ndarray, str]:
     """(n_beats,) anchor frames of a clip's musical beats and where they came from (see the module docstring)."""
     if n_beats < 1:
         raise ValueError(f"a clip lasts at least one beat, got {n_beats}")
@@ -82,8 +83,14 @@ def beat_anchors(n_frames: int, n_beats: int, kinematic_frames: np.ndarray, fram
     return anchors, source
 
 
-def clip_motion(clip_id: str, cau: str, motion: sk.SkeletonMotion, n_beats: int, kinematic_frames: np.ndarray | None = None,
-                tolerance_s: float = 0.1) -> ClipMotion:
+def clip_motion(
+    clip_id: str,
+    cau: str,
+    motion: sk.SkeletonMotion,
+    n_beats: int,
+    kinematic_frames: np.ndarray | None = None,
+    tolerance_s: float = 0.1,
+) -> ClipMotion:
     """A clip's motion from its (already sliced) solved skeleton; gaps hold the nearest solved frame."""
     if motion.n_frames < 2:
         raise MotionError(f"clip {clip_id}: {motion.n_frames} frames, too few to move")
@@ -126,8 +133,11 @@ def load_clip_library(ds: Dataset, caus: list[str] | None = None) -> ClipLibrary
         clip = clip_for(t["clips"], t["c3d_files"], cau)
         if clip is None:
             listed = t["clips"][t["clips"]["cau"] == cau]
-            problems[cau] = ("no clip in the clips table" if listed.empty else
-                             f"its clips' C3D files are absent ({', '.join(sorted(set(listed['c3d_id'])))})")
+            problems[cau] = (
+                "no clip in the clips table"
+                if listed.empty
+                else f"its clips' C3D files are absent ({', '.join(sorted(set(listed['c3d_id'])))})"
+            )
             continue
         c3d_id = str(clip["c3d_id"])
         if c3d_id not in cache:

@@ -60,7 +60,7 @@ def dance_bvh(d: DanceMotion, unit_per_mm: float = 0.1) -> BvhData:
     for ch in b.channels:
         if ch:
             k = ch.index(bvh.BVH_ROTATION_CHANNELS[0])
-            if tuple(ch[k:k + 3]) != bvh.BVH_ROTATION_CHANNELS:
+            if tuple(ch[k : k + 3]) != bvh.BVH_ROTATION_CHANNELS:
                 raise ValueError(f"BVH rotation channels {ch} are not {bvh.BVH_ROTATION_CHANNELS}")
             cols.append(c + k)
         c += len(ch)
@@ -70,15 +70,25 @@ def dance_bvh(d: DanceMotion, unit_per_mm: float = 0.1) -> BvhData:
     return BvhData(b.names, b.parents, b.offsets, b.channels, b.frame_time_s, motion)
 
 
-def release_dance(name: str, dance_type: str, steps: list[tuple[str, int]], start_s: float, end_s: float, dance_id: int = 1) -> dict:
+def release_dance(
+    name: str, dance_type: str, steps: list[tuple[str, int]], start_s: float, end_s: float, dance_id: int = 1
+) -> dict:
     """One dance in the release's ``choreography/<type>.json`` form (music frames at 25 fps)."""
-    return {"name": name, "dance_type": dance_type, "dance_id": dance_id, "start_pos": s_to_music_frame(start_s),
-            "end_pos": s_to_music_frame(end_s), "movements": [c for c, _ in steps], "durations": [int(n) for _, n in steps]}
+    return {
+        "name": name,
+        "dance_type": dance_type,
+        "dance_id": dance_id,
+        "start_pos": s_to_music_frame(start_s),
+        "end_pos": s_to_music_frame(end_s),
+        "movements": [c for c, _ in steps],
+        "durations": [int(n) for _, n in steps],
+    }
 
 
 _PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{title}</title>
-<style>body{{font-family:sans-serif;margin:1em;background:#fafafa}}canvas{{background:#fff;border:1px solid #ccc;cursor:grab}}
+<style>body{{font-family:sans-serif;margin:1em;background:#fafafa}}
+canvas{{background:#fff;border:1px solid #ccc;cursor:grab}}
 #info{{font-family:monospace}}</style></head>
 <body><h3>{title}</h3>
 <audio id="audio" controls preload="auto" src="{audio}"></audio>
@@ -116,10 +126,13 @@ function draw() {{
   }}
   ctx.stroke();
   ctx.strokeStyle = "#1f4e9c"; ctx.lineWidth = 4; ctx.beginPath();
-  for (const [p, j] of M.bones) {{ const a = project(P[p], c), b = project(P[j], c); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); }}
+  for (const [p, j] of M.bones) {{
+    const a = project(P[p], c), b = project(P[j], c); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]);
+  }}
   ctx.stroke();
   const s = M.step_of_frame[k];
-  info.textContent = `t ${{audio.currentTime.toFixed(2)}} s  frame ${{k}}/${{M.n_frames}}  step ${{s + 1}}: ${{M.steps[s]}}`;
+  info.textContent = `t ${{audio.currentTime.toFixed(2)}} s  frame ${{k}}/${{M.n_frames}}  `
+    + `step ${{s + 1}}: ${{M.steps[s]}}`;
   window.__frame = k;
   requestAnimationFrame(draw);
 }}
@@ -128,14 +141,22 @@ requestAnimationFrame(draw);
 """
 
 
-def player_html(title: str, audio: bytes, audio_mime: str, d: DanceMotion, step_names: list[str], max_fps: float = 30.0) -> str:
+def player_html(
+    title: str, audio: bytes, audio_mime: str, d: DanceMotion, step_names: list[str], max_fps: float = 30.0
+) -> str:
     """The self-contained player page (see the module docstring); frames thinned to at most ``max_fps``."""
     every = max(1, int(np.ceil(d.fps / max_fps - 1e-9)))
     centres = d.joint_centres_mm()[::every]
-    data = {"fps": d.fps / every, "start_s": d.start_s, "n_frames": int(centres.shape[0]), "joints": list(d.joints),
-            "bones": [[p, j] for j, p in enumerate(d.parents) if p >= 0], "steps": step_names,
-            "step_of_frame": d.step_of_frame[::every].astype(int).tolist(),
-            "frames": np.round(np.nan_to_num(centres), 1).tolist()}
+    data = {
+        "fps": d.fps / every,
+        "start_s": d.start_s,
+        "n_frames": int(centres.shape[0]),
+        "joints": list(d.joints),
+        "bones": [[p, j] for j, p in enumerate(d.parents) if p >= 0],
+        "steps": step_names,
+        "step_of_frame": d.step_of_frame[::every].astype(int).tolist(),
+        "frames": np.round(np.nan_to_num(centres), 1).tolist(),
+    }
     text = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")  # no '</script>' inside the script element
     uri = f"data:{audio_mime};base64,{base64.b64encode(audio).decode('ascii')}"
     return _PAGE.format(title=html.escape(title), audio=uri, data=text)

@@ -68,17 +68,24 @@ class InpaintConfig:
     coder_kernel: int = 3  # their kernel over time [frames] (the paper does not say; 5 with paper())
     unet_depth: int = 4  # down layers (and up layers)
     unet_channels: int = 8  # hidden states of the U-Net (the paper: 32)
-    masked_input: str = "blend"  # what the masked frames hold on input: 'blend' (lerp of the frames around) or 'zeros' (the paper)
+    masked_input: str = (
+        "blend"  # what the masked frames hold on input: 'blend' (lerp of the frames around) or 'zeros' (the paper)
+    )
     frame_encoder: bool = True  # ablation: False = the U-Net works on the raw parameters
     sub_models: bool = True  # ablation: False = one model for joints and root
 
     def __post_init__(self) -> None:
         if not 0 < self.mask_frames < self.window_frames - 1:
-            raise ValueError(f"the mask ({self.mask_frames} frames) must leave known frames on both sides of a {self.window_frames}-frame window")
+            raise ValueError(
+                f"the mask ({self.mask_frames} frames) must leave known frames on both sides of a "
+                f"{self.window_frames}-frame window"
+            )
         if self.masked_input not in ("blend", "zeros"):
             raise ValueError(f"masked_input is 'blend' or 'zeros', got {self.masked_input!r}")
         if self.coder_layers < 1 or self.unet_depth < 1:
-            raise ValueError(f"coder_layers and unet_depth must be at least 1, got {self.coder_layers}, {self.unet_depth}")
+            raise ValueError(
+                f"coder_layers and unet_depth must be at least 1, got {self.coder_layers}, {self.unet_depth}"
+            )
 
     @classmethod
     def paper(cls, **changes) -> "InpaintConfig":
@@ -111,8 +118,12 @@ class UNet2d(nn.Module):
 
     def __init__(self, depth: int, channels: int):
         super().__init__()
-        self.down = nn.ModuleList(nn.Conv2d(2 if k == 0 else channels, channels, 3, stride=2, padding=1) for k in range(depth))
-        self.up = nn.ModuleList(nn.Conv2d(channels + (2 if k == depth - 1 else channels), channels, 3, padding=1) for k in range(depth))
+        self.down = nn.ModuleList(
+            nn.Conv2d(2 if k == 0 else channels, channels, 3, stride=2, padding=1) for k in range(depth)
+        )
+        self.up = nn.ModuleList(
+            nn.Conv2d(channels + (2 if k == depth - 1 else channels), channels, 3, padding=1) for k in range(depth)
+        )
         self.out = nn.Conv2d(channels, 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -130,7 +141,8 @@ class UNet2d(nn.Module):
 
 
 def lerp_fill(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """(B, P, T) with each row's masked span (one run of frames, not at the edges) linearly interpolated from its neighbours."""
+    """(B, P, T) with each row's masked span (one run of frames, not at the edges) linearly interpolated from its
+    neighbours."""
     B, P, T = x.shape
     mf = mask.to(torch.float32)
     s = mf.argmax(dim=1)  # (B,) first masked frame
@@ -160,7 +172,9 @@ class SubModel(nn.Module):
                 nn.init.kaiming_normal_(mod.weight, nonlinearity="relu")
                 nn.init.zeros_(mod.bias)
         last = self.decoder.convs[-1] if cfg.frame_encoder else self.unet.out
-        nn.init.zeros_(last.weight)  # the correction starts at zero; Adam's first steps give the layers before it a gradient
+        nn.init.zeros_(
+            last.weight
+        )  # the correction starts at zero; Adam's first steps give the layers before it a gradient
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         m = mask[:, None, :].to(x.dtype)  # (B, 1, T)
@@ -189,12 +203,14 @@ class InpaintModel(nn.Module):
         else:
             self.both = SubModel(P + ROOT_PARAMS, cfg)
 
-    def forward(self, joints: torch.Tensor, root: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, joints: torch.Tensor, root: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         if self.cfg.sub_models:
             qj, r = self.joints(joints, mask), self.root(root, mask)
         else:
             out = self.both(torch.cat([joints, root], dim=1), mask)
-            qj, r = out[:, : joints.shape[1]], out[:, joints.shape[1]:]
+            qj, r = out[:, : joints.shape[1]], out[:, joints.shape[1] :]
         B, _, T = qj.shape
         q = qj.view(B, self.n_rot_joints, 4, T)
         q = q / q.norm(dim=2, keepdim=True).clamp_min(1e-6)  # unit quaternions
@@ -202,7 +218,8 @@ class InpaintModel(nn.Module):
 
 
 def geodesic_loss(pred: torch.Tensor, true: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
-    """(B, 4*J, T) unit quaternions -> mean over (B, T) of the summed joint angles [rad], frames weighted by ``weight`` (B, T).
+    """(B, 4*J, T) unit quaternions -> mean over (B, T) of the summed joint angles [rad], frames weighted by ``weight``
+    (B, T).
 
     A differentiable form of ``||log(R R_hat^T)||``: for unit quaternions the
     rotation angle is ``4 atan2(|q - q'|, |q + q'|)`` with the sign of q' that

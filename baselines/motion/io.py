@@ -1,4 +1,4 @@
-"""The files of the motion stage: the only module of :mod:`baselines.motion` that reads or writes them."""
+"""The files of the motion stage: the only module of :mod:`choreo.baselines.motion` that reads or writes them."""
 
 from __future__ import annotations
 
@@ -11,7 +11,13 @@ from choreo.baselines.motion.clips import MotionError
 from choreo.dataset.mocap.io import BvhData, write_bvh, write_c3d
 from choreo.dataset.store import atomic_write_bytes, read_regular
 
-AUDIO_MIME = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".ogg": "audio/ogg", ".flac": "audio/flac", ".m4a": "audio/mp4"}
+AUDIO_MIME = {
+    ".mp3": "audio/mpeg",
+    ".wav": "audio/wav",
+    ".ogg": "audio/ogg",
+    ".flac": "audio/flac",
+    ".m4a": "audio/mp4",
+}
 MAX_AUDIO_BYTES = 200 << 20  # a page embeds the music; a song is a few MB
 
 SEQUENCE_FILE, BVH_FILE, C3D_FILE, PAGE_FILE = "sequence.json", "dance.bvh", "joints.c3d", "dance.html"
@@ -22,21 +28,32 @@ def read_music_bytes(path: Path) -> tuple[bytes, str]:
     path = Path(path)
     mime = AUDIO_MIME.get(path.suffix.lower())
     if mime is None:
-        raise MotionError(f"{path}: the player page embeds {sorted(AUDIO_MIME)} audio, not {path.suffix or 'a file without suffix'}")
+        raise MotionError(
+            f"{path}: the player page embeds {sorted(AUDIO_MIME)} audio, not {path.suffix or 'a file without suffix'}"
+        )
     try:
         return read_regular(path, MAX_AUDIO_BYTES, "music file"), mime
     except OSError as exc:
         raise MotionError(f"{path}: cannot read the music file ({exc.strerror or exc})") from None
 
 
-def write_synthesis(out: Path, sequence: list[dict], bvh: BvhData, joints: tuple[str, ...], centres_mm: np.ndarray, fps: float,
-                    page: str) -> dict[str, Path]:
+def write_synthesis(
+    out: Path,
+    sequence: list[dict],
+    bvh: BvhData,
+    joints: tuple[str, ...],
+    centres_mm: np.ndarray,
+    fps: float,
+    page: str,
+) -> dict[str, Path]:
     """Write the sequence JSON, BVH, C3D of joint centres and the player page into ``out``; returns name -> path."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise MotionError(f"{out}: exists and is not a directory; give a directory for the synthesized files")
     out.mkdir(parents=True, exist_ok=True)
-    paths = {k: out / v for k, v in (("sequence", SEQUENCE_FILE), ("bvh", BVH_FILE), ("c3d", C3D_FILE), ("page", PAGE_FILE))}
+    paths = {
+        k: out / v for k, v in (("sequence", SEQUENCE_FILE), ("bvh", BVH_FILE), ("c3d", C3D_FILE), ("page", PAGE_FILE))
+    }
     atomic_write_bytes(paths["sequence"], (json.dumps(sequence, indent=1) + "\n").encode("utf-8"))
     write_bvh(paths["bvh"], bvh)
     write_c3d(paths["c3d"], list(joints), centres_mm, fps)

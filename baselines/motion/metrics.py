@@ -8,7 +8,7 @@ returned with them (``signature``) so that a table can print them beside it.
   [rad], averaged over the masked frames and the rotating joints (end sites
   carry no rotation and are left out);
 * **beat alignment**: the share of the music's beats inside the dance that have
-  a kinematic beat (:func:`dataset.mocap.beats.detect` on the wrist and ankle
+  a kinematic beat (:func:`choreo.dataset.mocap.beats.detect` on the wrist and ankle
   centres) within ``tolerance_s``; 1 is every beat marked by a deceleration;
 * **foot sliding**: the mean horizontal speed [mm/s] of each toe over the
   frames it is in contact, contact meaning the toe within ``contact_mm`` of the
@@ -38,7 +38,9 @@ def _check(a: np.ndarray, name: str, ndim: int, last: int) -> np.ndarray:
     return a
 
 
-def geodesic_per_frame(pred_quat: np.ndarray, true_quat: np.ndarray, mask: np.ndarray, rotating: np.ndarray | None = None) -> float:
+def geodesic_per_frame(
+    pred_quat: np.ndarray, true_quat: np.ndarray, mask: np.ndarray, rotating: np.ndarray | None = None
+) -> float:
     """Mean geodesic distance [rad] over the masked frames and rotating joints of ``(n, J, 4)`` quaternion tracks.
 
     ``mask`` (n,) bool marks the frames scored; ``rotating`` (J,) bool the joints
@@ -49,7 +51,10 @@ def geodesic_per_frame(pred_quat: np.ndarray, true_quat: np.ndarray, mask: np.nd
         raise ValueError(f"predicted and true motions differ in shape: {p.shape} vs {t.shape}")
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != (p.shape[0],) or not mask.any():
-        raise ValueError(f"mask must be (n_frames,) = ({p.shape[0]},) with at least one frame set, got {mask.shape}, {int(mask.sum())} set")
+        raise ValueError(
+            f"mask must be (n_frames,) = ({p.shape[0]},) with at least one frame set, got {mask.shape}, "
+            f"{int(mask.sum())} set"
+        )
     joints = np.ones(p.shape[1], dtype=bool) if rotating is None else np.asarray(rotating, dtype=bool)
     return float(geodesic_rad(p[mask][:, joints], t[mask][:, joints]).mean())
 
@@ -62,9 +67,16 @@ class BeatAlignment:
     signature: str
 
 
-def beat_alignment(joint_centres_mm: np.ndarray, joints: tuple[str, ...], fps: float, start_s: float, music_beats_s: np.ndarray,
-                   tolerance_s: float = 0.1) -> BeatAlignment:
-    """Beat alignment of a dance (see the module docstring); the dance's frame 0 is at ``start_s`` on the music's clock [s]."""
+def beat_alignment(
+    joint_centres_mm: np.ndarray,
+    joints: tuple[str, ...],
+    fps: float,
+    start_s: float,
+    music_beats_s: np.ndarray,
+    tolerance_s: float = 0.1,
+) -> BeatAlignment:
+    """Beat alignment of a dance (see the module docstring); the dance's frame 0 is at ``start_s`` on the music's clock
+    [s]."""
     c = np.asarray(joint_centres_mm, dtype=np.float64)
     if c.ndim != 3 or c.shape[1] != len(joints):
         raise ValueError(f"joint centres must be (n_frames, {len(joints)}, 3), got {c.shape}")
@@ -83,8 +95,13 @@ def beat_alignment(joint_centres_mm: np.ndarray, joints: tuple[str, ...], fps: f
     return BeatAlignment(float(hit.mean()), int(mb.size), int(kt.size), sig)
 
 
-def foot_sliding_mm_s(joint_centres_mm: np.ndarray, joints: tuple[str, ...], fps: float, contact_mm: float = 50.0,
-                      vertical_mm_s: float = 100.0) -> float:
+def foot_sliding_mm_s(
+    joint_centres_mm: np.ndarray,
+    joints: tuple[str, ...],
+    fps: float,
+    contact_mm: float = 50.0,
+    vertical_mm_s: float = 100.0,
+) -> float:
     """Mean horizontal toe speed in contact [mm/s] (see the module docstring); 0 when no frame is in contact."""
     c = np.asarray(joint_centres_mm, dtype=np.float64)
     if not fps > 0:

@@ -1,6 +1,6 @@
 """A CAU sequence on the music's beats -> one continuous skeleton motion.
 
-For each step with a clip (:mod:`baselines.motion.clips`):
+For each step with a clip (:mod:`choreo.baselines.motion.clips`):
 
 1. **time warp**: output frame times in the step map piecewise linearly onto
    the clip's frames so that clip beat ``i`` (its anchor frame) lands on the
@@ -71,23 +71,49 @@ class DanceMotion:
         return forward_kinematics(self.parents, self.offsets_mm, self.local_quat, self.root_position_mm)
 
     def skeleton_motion(self) -> SkeletonMotion:
-        return SkeletonMotion(self.joints, self.parents, self.offsets_mm, self.local_quat, self.root_position_mm, self.joint_centres_mm(),
-                              float(self.fps), ())
+        return SkeletonMotion(
+            self.joints,
+            self.parents,
+            self.offsets_mm,
+            self.local_quat,
+            self.root_position_mm,
+            self.joint_centres_mm(),
+            float(self.fps),
+            (),
+        )
 
     def with_motion(self, local_quat: np.ndarray, root_position_mm: np.ndarray) -> "DanceMotion":
-        return DanceMotion(self.joints, self.parents, self.offsets_mm, local_quat, root_position_mm, self.fps, self.start_s,
-                           self.step_of_frame, self.junctions, self.clip_steps, self.notes)
+        return DanceMotion(
+            self.joints,
+            self.parents,
+            self.offsets_mm,
+            local_quat,
+            root_position_mm,
+            self.fps,
+            self.start_s,
+            self.step_of_frame,
+            self.junctions,
+            self.clip_steps,
+            self.notes,
+        )
 
 
 def step_timings(steps: list[tuple[str, int]], grid_s: np.ndarray, start_beat: int) -> list[StepTiming]:
-    """Steps ``(CAU, n_beats)`` laid end to end on a beat grid from ``start_beat``; beyond the grid at its median period."""
+    """Steps ``(CAU, n_beats)`` laid end to end on a beat grid from ``start_beat``; beyond the grid at its median
+    period."""
     g = np.asarray(grid_s, dtype=np.float64)
     if g.size < 2:
         raise MotionError(f"a beat grid needs at least 2 beats, got {g.size}")
     period = float(np.median(np.diff(g)))
 
     def at(b: int) -> float:
-        return float(g[b]) if 0 <= b < g.size else float(g[-1] + (b - g.size + 1) * period) if b >= g.size else float(g[0] + b * period)
+        return (
+            float(g[b])
+            if 0 <= b < g.size
+            else float(g[-1] + (b - g.size + 1) * period)
+            if b >= g.size
+            else float(g[0] + b * period)
+        )
 
     out, b = [], int(start_beat)
     for cau, n in steps:
@@ -99,7 +125,8 @@ def step_timings(steps: list[tuple[str, int]], grid_s: np.ndarray, start_beat: i
 
 
 def warp_frames(clip: ClipMotion, beat_times_s: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """Fractional clip frames shown at music times ``times_s``: clip beat i at ``beat_times_s[i]``, the last frame at the end.
+    """Fractional clip frames shown at music times ``times_s``: clip beat i at ``beat_times_s[i]``, the last frame at
+    the end.
 
     ``beat_times_s`` (n_beats + 1,) are the step's beats and its end; ``times_s``
     lie in [beat_times_s[0], beat_times_s[-1]].
@@ -113,9 +140,11 @@ def warp_frames(clip: ClipMotion, beat_times_s: np.ndarray, times_s: np.ndarray)
     return np.interp(times_s, beat_times_s, src)
 
 
-def continue_root(root_mm: np.ndarray, root_quat: np.ndarray, to_xy_mm: np.ndarray | None,
-                  to_yaw_rad: float | None) -> tuple[np.ndarray, np.ndarray, float]:
-    """Turn and move a clip's root so it starts at ``to_xy_mm`` facing ``to_yaw_rad``; returns (positions, root quats, turn [rad]).
+def continue_root(
+    root_mm: np.ndarray, root_quat: np.ndarray, to_xy_mm: np.ndarray | None, to_yaw_rad: float | None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Turn and move a clip's root so it starts at ``to_xy_mm`` facing ``to_yaw_rad``; returns (positions, root quats,
+    turn [rad]).
 
     ``root_mm`` (n, 3), ``root_quat`` (n, 4). The turn is about the vertical
     axis through the clip's first root position; heights are kept.
@@ -149,7 +178,9 @@ def assemble(steps: list[StepTiming], library: ClipLibrary, fps: float | None = 
     first = next((library.clips[s.cau] for s in steps if s.cau in library.clips), None)
     if first is None:
         missing = sorted({s.cau for s in steps})
-        raise MotionError(f"no step of the sequence has a clip (CAUs {missing[:10]}{' ...' if len(missing) > 10 else ''})")
+        raise MotionError(
+            f"no step of the sequence has a clip (CAUs {missing[:10]}{' ...' if len(missing) > 10 else ''})"
+        )
     pose_q, pose_p = first.local_quat[0], first.root_position_mm[0]  # the pose held until something moves
     end_xy, end_yaw = None, None
     junctions, moved = [], []
@@ -179,9 +210,24 @@ def assemble(steps: list[StepTiming], library: ClipLibrary, fps: float | None = 
             prev_any = True
         pose_q, pose_p = q[-1], p[-1]
         end_xy, end_yaw = p[-1, :2], float(yaw_rad(q[-1:, 0])[0])
-    notes = tuple(f"{cau}: no usable clip ({library.problems.get(cau, 'not in the clip library')}); the pose is held over its "
-                  f"{k} step{'s' if k > 1 else ''}" for cau, k in sorted(held_for.items()))
-    return DanceMotion(library.joints, library.parents, library.offsets_mm, quat, root, fps, t0, owner, tuple(junctions), tuple(moved), notes)
+    notes = tuple(
+        f"{cau}: no usable clip ({library.problems.get(cau, 'not in the clip library')}); the pose is held over its "
+        f"{k} step{'s' if k > 1 else ''}"
+        for cau, k in sorted(held_for.items())
+    )
+    return DanceMotion(
+        library.joints,
+        library.parents,
+        library.offsets_mm,
+        quat,
+        root,
+        fps,
+        t0,
+        owner,
+        tuple(junctions),
+        tuple(moved),
+        notes,
+    )
 
 
 def resample(d: DanceMotion, fps: float) -> DanceMotion:
@@ -197,7 +243,9 @@ def resample(d: DanceMotion, fps: float) -> DanceMotion:
     p = np.stack([np.interp(src, np.arange(d.n_frames), d.root_position_mm[:, k]) for k in range(3)], axis=1)
     owner = d.step_of_frame[np.clip(np.floor(src + 1e-9).astype(int), 0, d.n_frames - 1)]
     junctions = tuple(sorted({int(np.ceil(j * fps / d.fps - 1e-9)) for j in d.junctions if j * fps / d.fps < n}))
-    return DanceMotion(d.joints, d.parents, d.offsets_mm, q, p, float(fps), d.start_s, owner, junctions, d.clip_steps, d.notes)
+    return DanceMotion(
+        d.joints, d.parents, d.offsets_mm, q, p, float(fps), d.start_s, owner, junctions, d.clip_steps, d.notes
+    )
 
 
 def blend_pose(qa: np.ndarray, qb: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Music -> CAU sequence -> dance motion -> files: what ``choreo synthesize`` does.
 
-1. features and CAU prediction of a trained run (:func:`baselines.cau.predict.predict_file`);
+1. features and CAU prediction of a trained run (:func:`choreo.baselines.cau.predict.predict_file`);
 2. the steps laid on the music's beats and turned into motion from the dataset's
-   clips (:mod:`baselines.motion.sequence`), at the clips' frame rate;
+   clips (:mod:`choreo.baselines.motion.sequence`), at the clips' frame rate;
 3. transitions at the junctions: the inpainting run given with ``motion_run``,
    else linear blending over ``blend_frames``;
 4. resampled to ``fps`` and written: the sequence (release JSON), BVH with
@@ -11,8 +11,8 @@
 Problems that leave part of the dance without motion (CAUs without a clip, a
 skeleton that could not be solved, a motion run of another skeleton) do not
 stop it: the pose is held there and ``notes`` names them. Problems that leave
-nothing to make raise a :class:`~baselines.motion.clips.MotionError` or a
-:class:`~dataset.store.DatasetError` (exit code 2).
+nothing to make raise a :class:`~choreo.baselines.motion.clips.MotionError` or a
+:class:`~choreo.dataset.store.DatasetError` (exit code 2).
 """
 
 from __future__ import annotations
@@ -24,7 +24,13 @@ from pathlib import Path
 from choreo.baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
 from choreo.baselines.motion.clips import MotionError, load_clip_library
 from choreo.baselines.motion.export import dance_bvh, player_html, release_dance
-from choreo.baselines.motion.metrics import BeatAlignment, VelocityJumps, beat_alignment, foot_sliding_mm_s, velocity_jumps
+from choreo.baselines.motion.metrics import (
+    BeatAlignment,
+    VelocityJumps,
+    beat_alignment,
+    foot_sliding_mm_s,
+    velocity_jumps,
+)
 from choreo.baselines.motion.sequence import DanceMotion, assemble, resample, step_timings
 from choreo.dataset.store import Dataset, DatasetError
 
@@ -50,19 +56,33 @@ def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, bl
 
     run = load_motion_run(Path(motion_run))
     if tuple(run.joints) != tuple(joints):
-        notes.append(f"{motion_run}: the motion run was trained on another skeleton layout ({len(run.joints)} joints "
-                     f"{list(run.joints[:4])}...) than the clips ({len(joints)} joints {list(joints[:4])}...); "
-                     f"the junctions are blended linearly over {blend_frames} frames instead")
+        notes.append(
+            f"{motion_run}: the motion run was trained on another skeleton layout ({len(run.joints)} joints "
+            f"{list(run.joints[:4])}...) than the clips ({len(joints)} joints {list(joints[:4])}...); "
+            f"the junctions are blended linearly over {blend_frames} frames instead"
+        )
         return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
     if run.fps != fps:
-        notes.append(f"{motion_run}: the motion run works at {run.fps:g} fps, the clips at {fps:g} fps; "
-                     f"the junctions are blended linearly over {blend_frames} frames instead")
+        notes.append(
+            f"{motion_run}: the motion run works at {run.fps:g} fps, the clips at {fps:g} fps; "
+            f"the junctions are blended linearly over {blend_frames} frames instead"
+        )
         return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
     return run.transition(), f"inpainting run {motion_run}"
 
 
-def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_run: Path | None = None, ds_path: Path | None = None,
-               fps: float = 30.0, blend_frames: int = 32, method: str = "greedy", seed: int = 0) -> Synthesis:
+def synthesize(
+    music: Path,
+    dance_type: str,
+    cau_run: Path,
+    out: Path,
+    motion_run: Path | None = None,
+    ds_path: Path | None = None,
+    fps: float = 30.0,
+    blend_frames: int = 32,
+    method: str = "greedy",
+    seed: int = 0,
+) -> Synthesis:
     """Make and write a dance for ``music`` (see the module docstring)."""
     from choreo.baselines.cau.predict import predict_file
     from choreo.baselines.cau.train import load_run
@@ -74,13 +94,18 @@ def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_ru
     run = load_run(Path(cau_run))
     ds_root = Path(ds_path) if ds_path is not None else Path(run.dataset_path) if run.dataset_path else None
     if ds_root is None or not (ds_root / "dataset.json").is_file():
-        raise DatasetError(f"{cau_run}: the clips come from a dataset; the run names {run.dataset_path or 'none'}"
-                           f"{' (absent)' if run.dataset_path else ''}: give one with --ds")
+        raise DatasetError(
+            f"{cau_run}: the clips come from a dataset; the run names {run.dataset_path or 'none'}"
+            f"{' (absent)' if run.dataset_path else ''}: give one with --ds"
+        )
     ds = Dataset.open(ds_root)
     t = ds.read_tables(["clips", "c3d_files"])
     stored = set(t["c3d_files"].loc[t["c3d_files"]["sha256"].notna(), "c3d_id"])
     if not t["clips"]["c3d_id"].isin(stored).any():  # refused before the minutes of features and prediction
-        raise MotionError(f"{ds.root}: no CAU has a usable clip (no clip of a stored C3D file); add clips with 'choreo mocap clip add'")
+        raise MotionError(
+            f"{ds.root}: no CAU has a usable clip (no clip of a stored C3D file); add clips with 'choreo mocap clip "
+            "add'"
+        )
     pred = predict_file(Path(cau_run), Path(music), dance_type, method=method, seed=seed)
     if not pred.steps:
         raise MotionError(f"{music}: the CAU model generated no step ({pred.ended_by}); nothing to move")
@@ -94,8 +119,14 @@ def synthesize(music: Path, dance_type: str, cau_run: Path, out: Path, motion_ru
     model, how = _transition(motion_run, library.joints, library.frame_rate_hz, blend_frames, notes)
     dance = resample(apply_transitions(dance, model), fps)
     centres = dance.joint_centres_mm()
-    sequence = [release_dance(f"SYNTH_{dance_type}_{Path(music).stem}", dance_type, steps, timings[0].start_s, timings[-1].end_s)]
-    page = player_html(f"{Path(music).name}: {dance_type} dance, {len(steps)} steps", audio, mime, dance, [c for c, _ in steps])
+    sequence = [
+        release_dance(
+            f"SYNTH_{dance_type}_{Path(music).stem}", dance_type, steps, timings[0].start_s, timings[-1].end_s
+        )
+    ]
+    page = player_html(
+        f"{Path(music).name}: {dance_type} dance, {len(steps)} steps", audio, mime, dance, [c for c, _ in steps]
+    )
     paths = write_synthesis(Path(out), sequence, dance_bvh(dance), dance.joints, centres, dance.fps, page)
     res = Synthesis(dance, steps, paths, how, notes, pred.features_s, time.perf_counter() - t)
     res.beat_alignment = beat_alignment(centres, dance.joints, dance.fps, dance.start_s, pred.music.grid_s)

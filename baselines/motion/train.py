@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from choreo.baselines.motion.blending import LinearBlend, BlendConfig, Transition
+from choreo.baselines.motion.blending import BlendConfig, LinearBlend, Transition
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
 from choreo.baselines.motion.metrics import geodesic_per_frame
@@ -88,8 +88,11 @@ def frame_params(quat: np.ndarray, root_mm: np.ndarray, rot: list[int]) -> tuple
     return joints.astype(np.float32), root.astype(np.float32)
 
 
-def recordings(ds, c3d_ids: list[str] | None = None, log=None) -> tuple[list[Recording], tuple[str, ...], tuple[int, ...], float, list[str]]:
-    """Solved recordings of the dataset's stored C3D files (the skeleton layout, frame rate and what was skipped, with why)."""
+def recordings(
+    ds, c3d_ids: list[str] | None = None, log=None
+) -> tuple[list[Recording], tuple[str, ...], tuple[int, ...], float, list[str]]:
+    """Solved recordings of the dataset's stored C3D files (the skeleton layout, frame rate and what was skipped, with
+    why)."""
     from choreo.dataset.mocap.io import MocapError
     from choreo.dataset.mocap.skeleton_store import load_skeleton
 
@@ -111,14 +114,18 @@ def recordings(ds, c3d_ids: list[str] | None = None, log=None) -> tuple[list[Rec
         rot = [0] + rotating_joints(m.parents)
         solved = np.isfinite(m.local_quat[:, rot]).all(axis=(1, 2)) & np.isfinite(m.root_position_mm).all(axis=1)
         q = m.local_quat.copy()
-        for j in range(q.shape[1]):  # end sites and short gaps: nearest solved frame (windows with gaps are skipped anyway)
+        for j in range(
+            q.shape[1]
+        ):  # end sites and short gaps: nearest solved frame (windows with gaps are skipped anyway)
             q[:, j] = hold_nearest(q[:, j], np.isfinite(q[:, j]).all(axis=1), np.array([0.0, 0.0, 0.0, 1.0]))
         root = hold_nearest(m.root_position_mm, np.isfinite(m.root_position_mm).all(axis=1), np.zeros(3))
         out.append(Recording(cid, q, root, solved))
         if log:
             log(f"{cid}: {m.n_frames} frames, {solved.mean():.0%} solved")
     if layout is None:
-        raise MotionError(f"{ds.root}: no C3D file could be solved into a skeleton" + (f" ({skipped[0]})" if skipped else ""))
+        raise MotionError(
+            f"{ds.root}: no C3D file could be solved into a skeleton" + (f" ({skipped[0]})" if skipped else "")
+        )
     return out, layout[0], layout[1], float(fps), skipped
 
 
@@ -135,8 +142,11 @@ def cut_windows(recs: list[Recording], parents: tuple[int, ...], window_frames: 
             R.append(rt)
             src.append((r.c3d_id, a))
     n_j = 4 * len(rot)
-    return Windows(np.stack(J) if J else np.zeros((0, n_j, window_frames), np.float32),
-                   np.stack(R) if R else np.zeros((0, ROOT_PARAMS, window_frames), np.float32), src)
+    return Windows(
+        np.stack(J) if J else np.zeros((0, n_j, window_frames), np.float32),
+        np.stack(R) if R else np.zeros((0, ROOT_PARAMS, window_frames), np.float32),
+        src,
+    )
 
 
 def split_files(ids: list[str], n_test: int, seed: int) -> tuple[list[str], list[str]]:
@@ -168,7 +178,7 @@ class InpaintRun:
 
 
 class InpaintTransition:
-    """A trained model as a :class:`~baselines.motion.blending.Transition`."""
+    """A trained model as a :class:`~choreo.baselines.motion.blending.Transition`."""
 
     def __init__(self, model: InpaintModel, cfg: InpaintConfig, parents: tuple[int, ...]):
         self.model, self.cfg, self.parents = model.eval(), cfg, parents
@@ -179,8 +189,10 @@ class InpaintTransition:
     def fill(self, quat: np.ndarray, root_mm: np.ndarray, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
         T = self.cfg.window_frames
         if quat.shape[0] != T or (start, end) != (self.cfg.mask_start, self.cfg.mask_start + self.cfg.mask_frames):
-            raise ValueError(f"the model fills frames [{self.cfg.mask_start}, {self.cfg.mask_start + self.cfg.mask_frames}) of {T}, "
-                             f"not [{start}, {end}) of {quat.shape[0]}")
+            raise ValueError(
+                f"the model fills frames [{self.cfg.mask_start}, {self.cfg.mask_start + self.cfg.mask_frames}) of {T}, "
+                f"not [{start}, {end}) of {quat.shape[0]}"
+            )
         j, r = frame_params(quat, root_mm, self.rot)
         mask = torch.zeros(1, T, dtype=torch.bool)
         mask[0, start:end] = True
@@ -208,19 +220,28 @@ def _batches(n: int, size: int, rng: np.random.Generator):
         yield idx[a : a + size]
 
 
-def _loss(model: InpaintModel, j: torch.Tensor, r: torch.Tensor, mask: torch.Tensor, context_weight: float) -> tuple[torch.Tensor, float, float]:
+def _loss(
+    model: InpaintModel, j: torch.Tensor, r: torch.Tensor, mask: torch.Tensor, context_weight: float
+) -> tuple[torch.Tensor, float, float]:
     pj, pr = model(j, r, mask)
-    w = torch.where(mask, 1.0, context_weight)  # (B, T): the filled frames count fully, the context it only reproduces less
+    w = torch.where(
+        mask, 1.0, context_weight
+    )  # (B, T): the filled frames count fully, the context it only reproduces less
     w = w / w.mean()
     lj = geodesic_loss(pj, j, w)
     lr = ((pr - r).abs().sum(dim=1) * w).mean()
     return lj + lr, float(lj.detach()), float(lr.detach())
 
 
-def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: InpaintTrainConfig, log=None) -> tuple[InpaintModel, list[dict], float]:
-    """Train on ``train``, schedule on ``valid``; returns the model with the best validation loss, the history and seconds."""
+def train_windows(
+    train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: InpaintTrainConfig, log=None
+) -> tuple[InpaintModel, list[dict], float]:
+    """Train on ``train``, schedule on ``valid``; returns the model with the best validation loss, the history and
+    seconds."""
     if len(train.source) == 0:
-        raise MotionError(f"no training window of {cfg.window_frames} solved frames; use shorter windows or more recordings")
+        raise MotionError(
+            f"no training window of {cfg.window_frames} solved frames; use shorter windows or more recordings"
+        )
     torch.manual_seed(tcfg.seed)
     rng = np.random.default_rng(tcfg.seed)
     n_rot = train.joints.shape[1] // 4
@@ -238,8 +259,10 @@ def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: Inpa
 
     def validation_loss() -> float:
         with torch.no_grad():
-            parts = [(len(b), float(_loss(model, vj[b], vr[b], mask1.expand(len(b), T), tcfg.context_weight)[0]))
-                     for b in _batches(len(valid.source), 256, rng)]
+            parts = [
+                (len(b), float(_loss(model, vj[b], vr[b], mask1.expand(len(b), T), tcfg.context_weight)[0]))
+                for b in _batches(len(valid.source), 256, rng)
+            ]
         return sum(k * v for k, v in parts) / sum(k for k, _ in parts)
 
     if len(valid.source):
@@ -247,7 +270,9 @@ def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: Inpa
         model.eval()
         best = validation_loss()
         best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-        history.append({"epoch": 0, "train_loss": None, "valid_loss": best, "lr": tcfg.lr, "s": time.perf_counter() - t0})
+        history.append(
+            {"epoch": 0, "train_loss": None, "valid_loss": best, "lr": tcfg.lr, "s": time.perf_counter() - t0}
+        )
         if log:
             log(f"epoch 0 (untrained): valid {best:.4f}")
     for epoch in range(1, tcfg.epochs + 1):
@@ -262,16 +287,29 @@ def train_windows(train: Windows, valid: Windows, cfg: InpaintConfig, tcfg: Inpa
         model.eval()
         vl = validation_loss() if len(valid.source) else tot / n
         sched.step(vl)
-        history.append({"epoch": epoch, "train_loss": tot / n, "valid_loss": vl, "lr": opt.param_groups[0]["lr"], "s": time.perf_counter() - t0})
+        history.append(
+            {
+                "epoch": epoch,
+                "train_loss": tot / n,
+                "valid_loss": vl,
+                "lr": opt.param_groups[0]["lr"],
+                "s": time.perf_counter() - t0,
+            }
+        )
         if log:
-            log(f"epoch {epoch}: train {tot / n:.4f}, valid {vl:.4f}, lr {opt.param_groups[0]['lr']:.2e}, {time.perf_counter() - t0:.0f} s")
+            log(
+                f"epoch {epoch}: train {tot / n:.4f}, valid {vl:.4f}, lr {opt.param_groups[0]['lr']:.2e}, "
+                f"{time.perf_counter() - t0:.0f} s"
+            )
         if vl < best:
             best, best_state = vl, {k: v.detach().clone() for k, v in model.state_dict().items()}
     model.load_state_dict(best_state)
     return model.eval(), history, time.perf_counter() - t0
 
 
-def train_inpainting(ds, cfg: InpaintConfig = InpaintConfig(), tcfg: InpaintTrainConfig = InpaintTrainConfig(), log=None) -> InpaintRun:
+def train_inpainting(
+    ds, cfg: InpaintConfig = InpaintConfig(), tcfg: InpaintTrainConfig = InpaintTrainConfig(), log=None
+) -> InpaintRun:
     """Train on the dataset's solved recordings, holding out ``tcfg.n_test_files`` of them."""
     recs, joints, parents, fps, skipped = recordings(ds, log=log)
     for s in skipped:
@@ -289,10 +327,25 @@ def train_inpainting(ds, cfg: InpaintConfig = InpaintConfig(), tcfg: InpaintTrai
     train = Windows(w.joints[tr_idx], w.root[tr_idx], [w.source[i] for i in tr_idx])
     valid = Windows(w.joints[va_idx], w.root[va_idx], [w.source[i] for i in va_idx])
     if log:
-        log(f"{len(train.source)} training and {len(valid.source)} validation windows from {len(train_ids)} recordings; held out {test_ids}")
+        log(
+            f"{len(train.source)} training and {len(valid.source)} validation windows from {len(train_ids)} "
+            f"recordings; held out {test_ids}"
+        )
     model, history, secs = train_windows(train, valid, cfg, tcfg, log)
-    return InpaintRun(model, cfg, tcfg, joints, parents, fps, train_ids, test_ids, history, secs,
-                      {"train": len(train.source), "valid": len(valid.source)}, ds.manifest().revision)
+    return InpaintRun(
+        model,
+        cfg,
+        tcfg,
+        joints,
+        parents,
+        fps,
+        train_ids,
+        test_ids,
+        history,
+        secs,
+        {"train": len(train.source), "valid": len(valid.source)},
+        ds.manifest().revision,
+    )
 
 
 def save_motion_run(run: InpaintRun, out: Path) -> None:
@@ -301,10 +354,22 @@ def save_motion_run(run: InpaintRun, out: Path) -> None:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"format": RUN_FORMAT, "kind": "inpainting", "config": asdict(run.config), "train_config": asdict(run.train_config),
-            "joints": list(run.joints), "parents": list(run.parents), "fps": run.fps, "train_files": run.train_files,
-            "test_files": run.test_files, "history": run.history, "train_s": run.train_s, "n_windows": run.n_windows,
-            "dataset_revision": run.dataset_revision, "n_rot_joints": run.model.n_rot_joints}
+    meta = {
+        "format": RUN_FORMAT,
+        "kind": "inpainting",
+        "config": asdict(run.config),
+        "train_config": asdict(run.train_config),
+        "joints": list(run.joints),
+        "parents": list(run.parents),
+        "fps": run.fps,
+        "train_files": run.train_files,
+        "test_files": run.test_files,
+        "history": run.history,
+        "train_s": run.train_s,
+        "n_windows": run.n_windows,
+        "dataset_revision": run.dataset_revision,
+        "n_rot_joints": run.model.n_rot_joints,
+    }
     save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
     (out / RUN_FILE).write_text(json.dumps(meta, indent=1))
 
@@ -322,8 +387,11 @@ def load_motion_run(path: Path) -> InpaintRun:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MotionError(f"{meta_p}: not a readable run file ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != RUN_FORMAT:
-        raise MotionError(f"{meta_p}: not a motion run of this toolkit (format {meta.get('format') if isinstance(meta, dict) else None!r}, "
-                          f"expected {RUN_FORMAT}); a CAU run goes to --cau")
+        raise MotionError(
+            f"{meta_p}: not a motion run of this toolkit (format "
+            f"{meta.get('format') if isinstance(meta, dict) else None!r}, "
+            f"expected {RUN_FORMAT}); a CAU run goes to --cau"
+        )
     try:
         cfg = InpaintConfig(**meta["config"])
         tcfg = InpaintTrainConfig(**meta["train_config"])
@@ -331,13 +399,32 @@ def load_motion_run(path: Path) -> InpaintRun:
         model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
     except (KeyError, TypeError, ValueError, RuntimeError, OSError) as exc:
         raise MotionError(f"{d}: the run's config or weights do not load ({type(exc).__name__}: {exc})") from None
-    return InpaintRun(model.eval(), cfg, tcfg, tuple(meta["joints"]), tuple(meta["parents"]), float(meta["fps"]), meta["train_files"],
-                      meta["test_files"], meta["history"], float(meta["train_s"]), meta["n_windows"], meta.get("dataset_revision"))
+    return InpaintRun(
+        model.eval(),
+        cfg,
+        tcfg,
+        tuple(meta["joints"]),
+        tuple(meta["parents"]),
+        float(meta["fps"]),
+        meta["train_files"],
+        meta["test_files"],
+        meta["history"],
+        float(meta["train_s"]),
+        meta["n_windows"],
+        meta.get("dataset_revision"),
+    )
 
 
-def transition_scores(recs: list[Recording], parents: tuple[int, ...], models: dict[str, Transition], window_frames: int = 192,
-                      mask_frames: int = 64, stride_frames: int = 96) -> dict[str, dict]:
-    """Geodesic distance per frame [rad] of each model's filled middle ``mask_frames`` against the recordings' own frames.
+def transition_scores(
+    recs: list[Recording],
+    parents: tuple[int, ...],
+    models: dict[str, Transition],
+    window_frames: int = 192,
+    mask_frames: int = 64,
+    stride_frames: int = 96,
+) -> dict[str, dict]:
+    """Geodesic distance per frame [rad] of each model's filled middle ``mask_frames`` against the recordings' own
+    frames.
 
     Each model fills the same windows (``window_frames`` solved frames every
     ``stride_frames``); a blending model reads only the frames next to the mask.
@@ -361,8 +448,11 @@ def transition_scores(recs: list[Recording], parents: tuple[int, ...], models: d
                 secs += time.perf_counter() - t
                 n += 1
                 dists.append(geodesic_per_frame(fq, q, mask, np.isin(np.arange(q.shape[1]), rot)))
-        out[name] = {"geodesic_rad": float(np.mean(dists)) if dists else float("nan"), "n_windows": n,
-                     "ms_per_window": 1000 * secs / max(n, 1)}
+        out[name] = {
+            "geodesic_rad": float(np.mean(dists)) if dists else float("nan"),
+            "n_windows": n,
+            "ms_per_window": 1000 * secs / max(n, 1),
+        }
     return out
 
 

@@ -49,14 +49,28 @@ def dance_on_grid(ds: Dataset, dance: str) -> DanceOnGrid:
     if hit.empty:
         raise DatasetError(f"{ds.root}: no dance '{dance}' (give its choreography_id or name)")
     if len(hit) > 1:
-        raise DatasetError(f"{ds.root}: several dances are named '{dance}': {sorted(hit['choreography_id'])}; give the choreography_id")
+        raise DatasetError(
+            f"{ds.root}: several dances are named '{dance}': {sorted(hit['choreography_id'])}; give the choreography_id"
+        )
     row = hit.iloc[0]
     which, grid = load_grid(ds, str(row["track_id"]))
     if len(grid) < 2:
-        raise DatasetError(f"{ds.root}: the {which} grid of {row['track_id']} has {len(grid)} beat(s); a dance needs a grid to sit on")
+        raise DatasetError(
+            f"{ds.root}: the {which} grid of {row['track_id']} has {len(grid)} beat(s); a dance needs a grid to sit on"
+        )
     specs = tuple(specs_from_steps(steps_of(t["steps"], str(row["choreography_id"]), int(row["revision"]))))
-    return DanceOnGrid(str(row["choreography_id"]), str(row["name"]), str(row["track_id"]), str(row["dance_type"]), int(row["revision"]),
-                       str(row["annotator"]), which, grid, placement(row, grid.times_s).offset_beat, specs)
+    return DanceOnGrid(
+        str(row["choreography_id"]),
+        str(row["name"]),
+        str(row["track_id"]),
+        str(row["dance_type"]),
+        int(row["revision"]),
+        str(row["annotator"]),
+        which,
+        grid,
+        placement(row, grid.times_s).offset_beat,
+        specs,
+    )
 
 
 def import_beats(ds: Dataset, track_id: str, beats: Sequence[Segment], source: str) -> tuple[BeatGrid, BeatGrid | None]:
@@ -75,8 +89,15 @@ def import_beats(ds: Dataset, track_id: str, beats: Sequence[Segment], source: s
     return grid, before
 
 
-def import_steps(ds: Dataset, dance: str, segments: Sequence[Segment], annotator: str, source: str, comment: str | None = None,
-                 base_revision: int | None = None) -> tuple[int, list[StepSpec]]:
+def import_steps(
+    ds: Dataset,
+    dance: str,
+    segments: Sequence[Segment],
+    annotator: str,
+    source: str,
+    comment: str | None = None,
+    base_revision: int | None = None,
+) -> tuple[int, list[StepSpec]]:
     """Append the segments as a draft revision of ``dance`` by ``annotator``; returns (revision, steps).
 
     ``base_revision`` is the revision the file was made from (a conflict if someone saved since);
@@ -85,8 +106,16 @@ def import_steps(ds: Dataset, dance: str, segments: Sequence[Segment], annotator
     annotator = check_annotator(annotator)
     d = dance_on_grid(ds, dance)
     specs = specs_from_segments(segments, d.grid.times_s, d.offset_beat, source)
-    rev = save_draft(ds, d.choreography_id, d.revision if base_revision is None else base_revision, specs, annotator,
-                     comment or f"imported from {source}", d.grid.times_s, d.offset_beat)
+    rev = save_draft(
+        ds,
+        d.choreography_id,
+        d.revision if base_revision is None else base_revision,
+        specs,
+        annotator,
+        comment or f"imported from {source}",
+        d.grid.times_s,
+        d.offset_beat,
+    )
     return rev, specs
 
 
@@ -107,7 +136,10 @@ def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str
     for c in completed:
         cid = c.data.get("choreography_id")
         if not isinstance(cid, str):
-            raise DatasetError(f"{source}: task {c.task_id} has no data.choreography_id; was it exported by 'choreo export-labelstudio'?")
+            raise DatasetError(
+                f"{source}: task {c.task_id} has no data.choreography_id; was it exported by 'choreo "
+                "export-labelstudio'?"
+            )
         h = history(ds, cid)
         if h.empty:
             raise DatasetError(f"{source}: task {c.task_id} names dance '{cid}', which the dataset does not have")
@@ -119,9 +151,19 @@ def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str
         foreign = later[~later["comment"].fillna("").str.contains("label-studio task ", regex=False)]
         if not foreign.empty:
             r = foreign.iloc[0]
-            raise ConflictError(f"{source}: task {c.task_id} shows revision {shown} of {cid}, but {r['annotator']} saved revision "
-                                f"{int(r['revision'])} at {r['created_at']} since; export the task again to annotate the current revision")
-        rev, _ = import_steps(ds, cid, c.segments, c.annotator, source, comment=f"{c.tag} ({source})", base_revision=int(h["revision"].max()))
+            raise ConflictError(
+                f"{source}: task {c.task_id} shows revision {shown} of {cid}, but {r['annotator']} saved revision "
+                f"{int(r['revision'])} at {r['created_at']} since; export the task again to annotate the current "
+                "revision"
+            )
+        rev, _ = import_steps(
+            ds,
+            cid,
+            c.segments,
+            c.annotator,
+            source,
+            comment=f"{c.tag} ({source})",
+            base_revision=int(h["revision"].max()),
+        )
         done.append((cid, rev, c.annotator))
     return LabelStudioImport(done, skipped)
-

@@ -51,5 +51,8 @@ def read_jams(text: str, source: str, which: str | None = None) -> list[Segment]
         beats = [a for a in beats if a.annotation_metadata.data_source == "corrected"] or beats
     if len(beats) != 1:
         found = [a.annotation_metadata.data_source or "(unnamed)" for a in j.search(namespace="beat")]
-        raise DatasetError(f"{source}: expected one beat annotation{f' from {which!r}' if which else ''}, found {len(beats)} (data sources {found})")
+        raise DatasetError(
+            f"{source}: expected one beat annotation{f' from {which!r}' if which else ''}, found {len(beats)} (data "
+            f"sources {found})"
+        )
     return [Segment(float(o.time), float(o.time), "" if o.value is None else str(int(o.value))) for o in beats[0].data]

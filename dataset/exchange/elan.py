@@ -4,7 +4,7 @@ A dance becomes two tiers beside its linked media: ``CAU steps`` (one annotation
 its CAU as the value, from its first beat to the beat after its last) and ``beats`` (one
 annotation per grid beat, from the beat to the next, its position in the bar as the value).
 ELAN counts milliseconds, so times are rounded to 1 ms; read back, step boundaries snap to
-the nearest beats (see :mod:`dataset.exchange.segments`) and beats keep their millisecond.
+the nearest beats (see :mod:`choreo.dataset.exchange.segments`) and beats keep their millisecond.
 The tiers' ANNOTATOR attribute carries who wrote them.
 """
 
@@ -39,8 +39,11 @@ def _ms(x: float) -> int:
     return int(round(x * 1000.0))
 
 
-def write_eaf(path: Path, steps: Sequence[Segment], beats: Sequence[Segment], media: Path | None, annotator: str) -> None:
-    """Write an .eaf with the steps and beats tiers; ``media`` (the track's audio) is linked by absolute and relative path."""
+def write_eaf(
+    path: Path, steps: Sequence[Segment], beats: Sequence[Segment], media: Path | None, annotator: str
+) -> None:
+    """Write an .eaf with the steps and beats tiers; ``media`` (the track's audio) is linked by absolute and relative
+    path."""
     eaf = Eaf(author="choreo-toolkit")
     if media is not None:
         rel = os.path.relpath(media, Path(path).resolve().parent)
@@ -51,7 +54,9 @@ def write_eaf(path: Path, steps: Sequence[Segment], beats: Sequence[Segment], me
     for s in steps:
         eaf.add_annotation(STEPS_TIER, _ms(s.start_s), _ms(s.end_s), s.label)
     for i, b in enumerate(beats):
-        end = beats[i + 1].start_s if i + 1 < len(beats) else b.start_s + (b.start_s - beats[i - 1].start_s if i else 0.5)
+        end = (
+            beats[i + 1].start_s if i + 1 < len(beats) else b.start_s + (b.start_s - beats[i - 1].start_s if i else 0.5)
+        )
         eaf.add_annotation(BEATS_TIER, _ms(b.start_s), _ms(end), b.label)
     with atomic_output(Path(path), suffix=".tmp.eaf") as tmp:
         to_eaf(str(tmp), eaf, pretty=True)
@@ -79,4 +84,6 @@ def read_eaf(path: Path) -> EafContent:
 
     ann = eaf.tiers[STEPS_TIER][2].get("ANNOTATOR") if STEPS_TIER in tiers else None
     media = [m.get("MEDIA_URL", "") for m in eaf.media_descriptors]
-    return EafContent(tier(STEPS_TIER), [Segment(b.start_s, b.start_s, b.label) for b in tier(BEATS_TIER)], ann or None, media)
+    return EafContent(
+        tier(STEPS_TIER), [Segment(b.start_s, b.start_s, b.label) for b in tier(BEATS_TIER)], ann or None, media
+    )

@@ -62,7 +62,9 @@ def write_sv_csv(segments: Sequence[Segment]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     regions = any(s.end_s > s.start_s for s in segments)
     for i, s in enumerate(segments):
-        w.writerow([f"{s.start_s:.6f}", i, f"{s.end_s - s.start_s:.6f}", s.label] if regions else [f"{s.start_s:.6f}", s.label])
+        w.writerow(
+            [f"{s.start_s:.6f}", i, f"{s.end_s - s.start_s:.6f}", s.label] if regions else [f"{s.start_s:.6f}", s.label]
+        )
     return buf.getvalue()
 
 
@@ -88,15 +90,46 @@ def write_svl(segments: Sequence[Segment], name: str) -> str:
     end = max((s.end_s for s in segments), default=0.0)
     fr = lambda x: int(round(x * SVL_RATE_HZ))  # noqa: E731
     dims = 3 if regions else 1
-    model = (f'    <model id="1" name={quoteattr(name)} sampleRate="{SVL_RATE_HZ}" start="0" end="{fr(end)}" type="sparse" '
-             f'dimensions="{dims}" resolution="1" notifyOnAdd="true" dataset="0"'
-             + (' subtype="region" valueQuantization="0" minimum="0" maximum="{}" units=""'.format(max(len(segments) - 1, 0)) if regions else "") + " />")
-    points = [(f'      <point frame="{fr(s.start_s)}" value="{i}" duration="{fr(s.end_s) - fr(s.start_s)}" label={quoteattr(s.label)} />' if regions
-               else f'      <point frame="{fr(s.start_s)}" label={quoteattr(s.label)} />') for i, s in enumerate(segments)]
+    model = (
+        f'    <model id="1" name={quoteattr(name)} sampleRate="{SVL_RATE_HZ}" start="0" end="{fr(end)}" type="sparse" '
+        f'dimensions="{dims}" resolution="1" notifyOnAdd="true" dataset="0"'
+        + (
+            ' subtype="region" valueQuantization="0" minimum="0" maximum="{}" units=""'.format(
+                max(len(segments) - 1, 0)
+            )
+            if regions
+            else ""
+        )
+        + " />"
+    )
+    points = [
+        (
+            f'      <point frame="{fr(s.start_s)}" value="{i}" duration="{fr(s.end_s) - fr(s.start_s)}" '
+            f"label={quoteattr(s.label)} />"
+            if regions
+            else f'      <point frame="{fr(s.start_s)}" label={quoteattr(s.label)} />'
+        )
+        for i, s in enumerate(segments)
+    ]
     layer = "regions" if regions else "timeinstants"
-    return "\n".join(['<?xml version="1.0" encoding="UTF-8"?>', "<!DOCTYPE sonic-visualiser>", "<sv>", "  <data>", model,
-                      f'    <dataset id="0" dimensions="{dims}">', *points, "    </dataset>", "  </data>", "  <display>",
-                      f'    <layer id="2" type="{layer}" name={quoteattr(name)} model="1" />', "  </display>", "</sv>", ""])
+    return "\n".join(
+        [
+            '<?xml version="1.0" encoding="UTF-8"?>',
+            "<!DOCTYPE sonic-visualiser>",
+            "<sv>",
+            "  <data>",
+            model,
+            f'    <dataset id="0" dimensions="{dims}">',
+            *points,
+            "    </dataset>",
+            "  </data>",
+            "  <display>",
+            f'    <layer id="2" type="{layer}" name={quoteattr(name)} model="1" />',
+            "  </display>",
+            "</sv>",
+            "",
+        ]
+    )
 
 
 def read_svl(text: str, source: str) -> list[Segment]:
@@ -122,20 +155,28 @@ def read_svl(text: str, source: str) -> list[Segment]:
             frame = int(p.get("frame", ""))
             dur = int(p.get("duration", "0"))
         except ValueError:
-            raise DatasetError(f"{source}: point {n}: frame {p.get('frame')!r} or duration {p.get('duration')!r} is not a whole number") from None
+            raise DatasetError(
+                f"{source}: point {n}: frame {p.get('frame')!r} or duration {p.get('duration')!r} is not a whole number"
+            ) from None
         if frame < 0 or dur < 0:
             raise DatasetError(f"{source}: point {n}: negative frame or duration")
         out.append(Segment(frame / rate, (frame + dur) / rate, (p.get("label") or "").strip()))
     return out
 
 
-FORMATS = {".txt": (read_audacity, lambda segs, name: write_audacity(segs)), ".csv": (read_sv_csv, lambda segs, name: write_sv_csv(segs)),
-           ".svl": (read_svl, write_svl)}
+FORMATS = {
+    ".txt": (read_audacity, lambda segs, name: write_audacity(segs)),
+    ".csv": (read_sv_csv, lambda segs, name: write_sv_csv(segs)),
+    ".svl": (read_svl, write_svl),
+}
 """File suffix -> (parser, writer) of the label formats."""
 
 
 def format_of(path_name: str) -> str:
     suffix = "." + path_name.rsplit(".", 1)[-1].lower() if "." in path_name else ""
     if suffix not in FORMATS:
-        raise DatasetError(f"{path_name}: unknown label format {suffix or '(no suffix)'}; use .txt (Audacity), .csv or .svl (Sonic Visualiser)")
+        raise DatasetError(
+            f"{path_name}: unknown label format {suffix or '(no suffix)'}; use .txt (Audacity), .csv or .svl (Sonic "
+            "Visualiser)"
+        )
     return suffix

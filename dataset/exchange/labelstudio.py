@@ -28,14 +28,25 @@ TO_NAME = "audio"
 
 def labeling_config(caus: Sequence[str]) -> str:
     labels = "\n".join(f"    <Label value={quoteattr(c)}/>" for c in caus)
-    return (f'<View>\n  <Header value="$title"/>\n  <Labels name="{FROM_NAME}" toName="{TO_NAME}" choice="single">\n{labels}\n'
-            f'  </Labels>\n  <Audio name="{TO_NAME}" value="$audio"/>\n</View>\n')
+    return (
+        f'<View>\n  <Header value="$title"/>\n  <Labels name="{FROM_NAME}" toName="{TO_NAME}" '
+        f'choice="single">\n{labels}\n'
+        f'  </Labels>\n  <Audio name="{TO_NAME}" value="$audio"/>\n</View>\n'
+    )
 
 
 def task(data: dict[str, Any], segments: Sequence[Segment], model_version: str) -> dict[str, Any]:
-    result = [{"id": f"s{i}", "from_name": FROM_NAME, "to_name": TO_NAME, "type": "labels", "origin": "prediction",
-               "value": {"start": round(s.start_s, 6), "end": round(s.end_s, 6), "channel": 0, "labels": [s.label]}}
-              for i, s in enumerate(segments)]
+    result = [
+        {
+            "id": f"s{i}",
+            "from_name": FROM_NAME,
+            "to_name": TO_NAME,
+            "type": "labels",
+            "origin": "prediction",
+            "value": {"start": round(s.start_s, 6), "end": round(s.end_s, 6), "channel": 0, "labels": [s.label]},
+        }
+        for i, s in enumerate(segments)
+    ]
     return {"data": data, "predictions": [{"model_version": model_version, "result": result}]}
 
 
@@ -62,8 +73,10 @@ def _who(completed_by: Any, users: dict[str, str], where: str) -> str:
         completed_by = completed_by.get("id")
     if completed_by is not None and str(completed_by) in users:
         return users[str(completed_by)]
-    raise DatasetError(f"{where} was completed by Label Studio user {completed_by!r}, whose name the export does not give; "
-                       f"pass --user {completed_by}=NAME")
+    raise DatasetError(
+        f"{where} was completed by Label Studio user {completed_by!r}, whose name the export does not give; "
+        f"pass --user {completed_by}=NAME"
+    )
 
 
 def read_export(text: str, source: str, users: dict[str, str] | None = None) -> list[Completed]:
@@ -90,8 +103,14 @@ def read_export(text: str, source: str, users: dict[str, str] | None = None) -> 
                 labels = v.get("labels") or []
                 start, end = v.get("start"), v.get("end")
                 if len(labels) != 1 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (start, end)):
-                    raise DatasetError(f"{where}: region {ri + 1} needs one label and numeric start and end, got {v!r}"[:300])
+                    raise DatasetError(
+                        f"{where}: region {ri + 1} needs one label and numeric start and end, got {v!r}"[:300]
+                    )
                 segs.append(Segment(float(start), float(end), str(labels[0])))
             if segs:
-                out.append(Completed(t.get("id"), a.get("id"), t["data"], _who(a.get("completed_by"), users or {}, where), segs))
+                out.append(
+                    Completed(
+                        t.get("id"), a.get("id"), t["data"], _who(a.get("completed_by"), users or {}, where), segs
+                    )
+                )
     return out

@@ -1,7 +1,7 @@
 """Timed segments: the common form of beat grids and dances in other tools' files.
 
 A :class:`Segment` is a labelled span ``[start_s, end_s)`` in seconds from the start of the audio
-(see :mod:`dataset.timebase`); a beat is an instant, ``end_s == start_s``. A dance becomes one
+(see :mod:`choreo.dataset.timebase`); a beat is an instant, ``end_s == start_s``. A dance becomes one
 segment per step, from the time of its first dance beat on the grid to the time of the beat
 after its last. Read back, a segment's start and end snap to the nearest dance beats, so a
 boundary moved by less than half a beat is the same step; uncovered beats become NIL waits.
@@ -16,7 +16,7 @@ import numpy as np
 
 from choreo.dataset.choreography import StepSpec
 from choreo.dataset.music.grid import BeatGrid
-from choreo.dataset.music.placement import dance_beat_times
+from choreo.dataset.music.placement import dance_beat_times, nearest_beat
 from choreo.dataset.store import DatasetError
 
 
@@ -49,7 +49,14 @@ def grid_from_instants(segments: Sequence[Segment], beats_per_bar: int, source: 
     if dup.size:
         raise DatasetError(f"{source}: two beats at {times[dup[0]]:.6f} s; remove one")
     ordered = sorted(segments, key=lambda s: s.start_s)
-    phase = next(((i, int(s.label)) for i, s in enumerate(ordered) if s.label.strip().isdigit() and 1 <= int(s.label) <= beats_per_bar), None)
+    phase = next(
+        (
+            (i, int(s.label))
+            for i, s in enumerate(ordered)
+            if s.label.strip().isdigit() and 1 <= int(s.label) <= beats_per_bar
+        ),
+        None,
+    )
     if phase is None:
         pos = np.zeros(times.size, dtype=np.int64)
     else:
@@ -59,7 +66,8 @@ def grid_from_instants(segments: Sequence[Segment], beats_per_bar: int, source: 
 
 
 def dance_segments(specs: Sequence[StepSpec], grid_times_s: np.ndarray, offset_beat: int) -> list[Segment]:
-    """One segment per step of a dance placed at grid beat ``offset_beat`` (past the grid's end the median period extends it)."""
+    """One segment per step of a dance placed at grid beat ``offset_beat`` (past the grid's end the median period
+    extends it)."""
     n = sum(s.n_beats for s in specs)
     t = dance_beat_times(grid_times_s, offset_beat, n)
     out, b = [], 0
@@ -69,7 +77,9 @@ def dance_segments(specs: Sequence[StepSpec], grid_times_s: np.ndarray, offset_b
     return out
 
 
-def specs_from_segments(segments: Sequence[Segment], grid_times_s: np.ndarray, offset_beat: int, source: str) -> list[StepSpec]:
+def specs_from_segments(
+    segments: Sequence[Segment], grid_times_s: np.ndarray, offset_beat: int, source: str
+) -> list[StepSpec]:
     """The steps the segments describe on a dance that starts at grid beat ``offset_beat``.
 
     Raises DatasetError naming the segment when one lasts under half a beat, overlaps the one
@@ -84,20 +94,21 @@ def specs_from_segments(segments: Sequence[Segment], grid_times_s: np.ndarray, o
     n = max(1, len(t) - offset_beat) + max(0, int(np.ceil((last - t[-1]) / period)) + 2)
     beats = dance_beat_times(t, offset_beat, n)  # times of dance beats 0..n
 
-    def snap(x: float) -> int:
-        return int(np.argmin(np.abs(beats - x)))
-
     specs: list[StepSpec] = []
     cursor = 0
     for i, s in enumerate(segs):
         where = f"{source}: segment {i + 1} ({s.label!r} at {s.start_s:.3f}-{s.end_s:.3f} s)"
         if s.start_s < beats[0] - period / 2:
             raise DatasetError(f"{where} starts before the dance's first beat at {beats[0]:.3f} s")
-        b0, b1 = snap(s.start_s), snap(s.end_s)
+        b0, b1 = nearest_beat(beats, s.start_s), nearest_beat(beats, s.end_s)
         if b1 <= b0:
-            raise DatasetError(f"{where} lasts less than half a beat (the beat is {period:.3f} s); make it span its beats")
+            raise DatasetError(
+                f"{where} lasts less than half a beat (the beat is {period:.3f} s); make it span its beats"
+            )
         if b0 < cursor:
-            raise DatasetError(f"{where} overlaps the step before it, which ends at dance beat {cursor} ({beats[cursor]:.3f} s)")
+            raise DatasetError(
+                f"{where} overlaps the step before it, which ends at dance beat {cursor} ({beats[cursor]:.3f} s)"
+            )
         specs += [StepSpec("NIL", 1)] * (b0 - cursor)  # uncovered beats are waits
         label = s.label.strip()
         specs += [StepSpec("NIL", 1)] * (b1 - b0) if label == "NIL" else [StepSpec(label, b1 - b0)]

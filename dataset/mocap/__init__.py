@@ -28,5 +28,5 @@ Dataset operations (``choreo mocap ...`` calls these; each writes in one transac
 ``export``          a clip's (or file's) motion as BVH, C3D or an HTML animation.
 
 Coordinates are the C3D file's lab frame (Vicon: z up), in millimetres. Mocap
-frame numbers follow :mod:`dataset.timebase` (0 = first stored frame).
+frame numbers follow :mod:`choreo.dataset.timebase` (0 = first stored frame).
 """

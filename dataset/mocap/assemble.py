@@ -57,7 +57,9 @@ def _warp(p: np.ndarray, n_out: int) -> np.ndarray:
     src = np.linspace(0.0, 1.0, p.shape[0])
     dst = np.linspace(0.0, 1.0, n_out)
     flat = p.reshape(p.shape[0], -1)
-    return np.stack([np.interp(dst, src, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape(n_out, *p.shape[1:])
+    return np.stack([np.interp(dst, src, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape(
+        n_out, *p.shape[1:]
+    )
 
 
 def assemble(segments: Sequence[Segment], fps: float = PREVIEW_FPS, blend_s: float = BLEND_S) -> Assembled:

@@ -35,8 +35,11 @@ class BeatSettings:
     tolerance_s: float = 0.1  # for beat_hit_share [s]
 
     def signature(self) -> str:
-        return (f"{METHOD} effectors={','.join(self.effectors)} sigma_s={self.sigma_s:g} min_interval_s={self.min_interval_s:g} "
-                f"min_drop={self.min_drop:g} tolerance_s={self.tolerance_s:g}")
+        return (
+            f"{METHOD} effectors={','.join(self.effectors)} sigma_s={self.sigma_s:g} "
+            f"min_interval_s={self.min_interval_s:g} "
+            f"min_drop={self.min_drop:g} tolerance_s={self.tolerance_s:g}"
+        )
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,9 @@ def detect(effectors_mm: np.ndarray, frame_rate_hz: float, settings: BeatSetting
     speed = np.linalg.norm(np.gradient(flat, axis=0), axis=2) * frame_rate_hz  # (n_frames, n_effectors) [mm/s]
     curve = gaussian_filter1d(speed.sum(axis=1), settings.sigma_s * frame_rate_hz, mode="nearest")
     prom = settings.min_drop * float(np.median(curve))
-    idx, props = find_peaks(-curve, distance=max(1, int(round(settings.min_interval_s * frame_rate_hz))), prominence=max(prom, 1e-9))
+    idx, props = find_peaks(
+        -curve, distance=max(1, int(round(settings.min_interval_s * frame_rate_hz))), prominence=max(prom, 1e-9)
+    )
     # Sub-frame position of each minimum by a parabola through it and its neighbours.
     frac = np.zeros(idx.size)
     inner = (idx > 0) & (idx < curve.size - 1)

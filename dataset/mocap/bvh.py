@@ -1,8 +1,8 @@
 """A solved skeleton as BVH: axes (lab z up -> BVH y up), Euler channels, and joint positions of parsed BVH.
 
-The BVH text itself is written and parsed by :mod:`dataset.mocap.io`; this
-module converts between :class:`dataset.mocap.skeleton.SkeletonMotion` and the
-in-memory :class:`dataset.mocap.io.BvhData`.
+The BVH text itself is written and parsed by :mod:`choreo.dataset.mocap.io`; this
+module converts between :class:`choreo.dataset.mocap.skeleton.SkeletonMotion` and the
+in-memory :class:`choreo.dataset.mocap.io.BvhData`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ BVH_ROTATION_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")  # R = Rz @ Rx @
 
 
 def to_bvh(motion: SkeletonMotion, unit_per_mm: float = 0.1) -> "object":
-    """:class:`dataset.mocap.io.BvhData` of a skeleton motion, y up, lengths in mm x ``unit_per_mm``.
+    """:class:`choreo.dataset.mocap.io.BvhData` of a skeleton motion, y up, lengths in mm x ``unit_per_mm``.
 
     The default writes centimetres. Frames where a rotation (or the root) was not
     solved hold the nearest solved frame's value; a joint never solved keeps its
@@ -73,7 +73,11 @@ def bvh_positions(b: "object") -> np.ndarray:
         vals = b.motion[:, col : col + len(ch)]
         col += len(ch)
         rot_axes = "".join(c[0] for c in ch if c.endswith("rotation"))
-        rot_vals = np.stack([vals[:, k] for k, c in enumerate(ch) if c.endswith("rotation")], axis=1) if rot_axes else np.zeros((n, 0))
+        rot_vals = (
+            np.stack([vals[:, k] for k, c in enumerate(ch) if c.endswith("rotation")], axis=1)
+            if rot_axes
+            else np.zeros((n, 0))
+        )
         local = Rotation.from_euler(rot_axes.upper(), rot_vals, degrees=True) if rot_axes else Rotation.identity(n)
         trans = np.zeros((n, 3))
         for k, c in enumerate(ch):

@@ -1,7 +1,7 @@
 """Kinematic beats of a dataset's clips: detected, compared with the clips' beat counts, stored.
 
 Beats are keyed by the C3D file's SHA-256 and the clip's range: editing a clip's range or
-beats drops them (:func:`dataset.mocap.clips.edit_clip`).
+beats drops them (:func:`choreo.dataset.mocap.clips.edit_clip`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,12 @@ class ClipBeats:
     beat_hit_share: float | None
 
 
-def detect_kinematic_beats(ds: Dataset, clip_ids: list[str] | None = None, settings: kbeats.BeatSettings = kbeats.BeatSettings(),
-                           mapping: dict[str, str] | None = None) -> tuple[list[ClipBeats], list[str]]:
+def detect_kinematic_beats(
+    ds: Dataset,
+    clip_ids: list[str] | None = None,
+    settings: kbeats.BeatSettings = kbeats.BeatSettings(),
+    mapping: dict[str, str] | None = None,
+) -> tuple[list[ClipBeats], list[str]]:
     """Detect and store kinematic beats of clips (default: every clip whose file is stored).
 
     Returns the per-clip summaries and the clips skipped, with why (absent file).
@@ -62,7 +66,9 @@ def detect_kinematic_beats(ds: Dataset, clip_ids: list[str] | None = None, setti
         d, eff = cache[c.c3d_id]
         a, b = clip_frame_indices(float(c.start_frame), float(c.end_frame), d.n_frames)
         if b - a < 3:
-            skipped.append(f"{c.clip_id}: range [{c.start_frame:g}, {c.end_frame:g}) holds {b - a} stored frames of {c.c3d_id}")
+            skipped.append(
+                f"{c.clip_id}: range [{c.start_frame:g}, {c.end_frame:g}) holds {b - a} stored frames of {c.c3d_id}"
+            )
             continue
         try:
             kb = kbeats.detect(eff[a:b], d.frame_rate_hz, settings)
@@ -74,16 +80,42 @@ def detect_kinematic_beats(ds: Dataset, clip_ids: list[str] | None = None, setti
         keep = times >= 0
         frames, times = frames[keep], times[keep]
         for i, (f, ts, v, dr) in enumerate(zip(frames, times, kb.speed_mm_s[keep], kb.drop_mm_s[keep])):
-            beat_rows.append(KinematicBeat(c.clip_id, i, float(f), float(ts), max(float(v), 0.0), max(float(dr), 0.0)))
+            beat_rows.append(
+                KinematicBeat(
+                    clip_id=c.clip_id,
+                    beat_index=i,
+                    frame=float(f),
+                    time_s=float(ts),
+                    speed_mm_s=max(float(v), 0.0),
+                    drop_mm_s=max(float(dr), 0.0),
+                )
+            )
         nb = None if pd.isna(c.n_beats) else int(c.n_beats)
         duration = (float(c.end_frame) - float(c.start_frame)) / d.frame_rate_hz
         hit = kbeats.beat_hit_share(times, nb, duration, settings.tolerance_s) if nb else None
-        kin_rows.append(ClipKinematics(c.clip_id, sha, settings.signature(), int(frames.size), nb, None if not nb else frames.size / nb, hit, settings.tolerance_s))
+        kin_rows.append(
+            ClipKinematics(
+                clip_id=c.clip_id,
+                c3d_sha256=sha,
+                method=settings.signature(),
+                n_kinematic_beats=int(frames.size),
+                n_beats=nb,
+                kinematic_per_musical_beat=None if not nb else frames.size / nb,
+                beat_hit_share=hit,
+                tolerance_s=settings.tolerance_s,
+            )
+        )
         summaries.append(ClipBeats(c.clip_id, int(frames.size), nb, hit))
     if kin_rows:
         done = {r.clip_id for r in kin_rows}
         with ds.transaction(f"mocap beats: {len(done)} clips") as txn:
             kb_df, ck = txn.read("kinematic_beats"), txn.read("clip_kinematics")
-            txn.write("kinematic_beats", pd.concat([kb_df[~kb_df["clip_id"].isin(done)], frame_from_records("kinematic_beats", beat_rows)]))
-            txn.write("clip_kinematics", pd.concat([ck[~ck["clip_id"].isin(done)], frame_from_records("clip_kinematics", kin_rows)]))
+            txn.write(
+                "kinematic_beats",
+                pd.concat([kb_df[~kb_df["clip_id"].isin(done)], frame_from_records("kinematic_beats", beat_rows)]),
+            )
+            txn.write(
+                "clip_kinematics",
+                pd.concat([ck[~ck["clip_id"].isin(done)], frame_from_records("clip_kinematics", kin_rows)]),
+            )
     return summaries, skipped

@@ -26,11 +26,16 @@ def _check_range(ds: Dataset, c3d_id: str, start: float, end: float, files: pd.D
         if not math.isfinite(v):
             raise MocapError(f"clip {name} must be a finite frame number, got {v}")
     if not (0 <= start < end <= n):
-        raise MocapError(f"clip range [{start:g}, {end:g}) is not inside {c3d_id}'s {n} frames [0, {n}) or is empty; frames count from the first stored frame")
+        raise MocapError(
+            f"clip range [{start:g}, {end:g}) is not inside {c3d_id}'s {n} frames [0, {n}) or is empty; frames count "
+            "from the first stored frame"
+        )
     return float(r["frame_rate_hz"])
 
 
-def add_clip(ds: Dataset, clip_id: str, cau: str, c3d_id: str, start_frame: float, end_frame: float, n_beats: int | None) -> Clip:
+def add_clip(
+    ds: Dataset, clip_id: str, cau: str, c3d_id: str, start_frame: float, end_frame: float, n_beats: int | None
+) -> Clip:
     """Define a clip; frames are kept exactly as given (fractional allowed)."""
     with ds.transaction(f"mocap clip add {clip_id}") as txn:
         t = {k: txn.read(k) for k in ("clips", "caus", "c3d_files")}
@@ -41,7 +46,18 @@ def add_clip(ds: Dataset, clip_id: str, cau: str, c3d_id: str, start_frame: floa
         if n_beats is not None and n_beats < 1:
             raise MocapError(f"clip {clip_id}: n_beats must be at least 1, got {n_beats}")
         fps = _check_range(ds, c3d_id, start_frame, end_frame, t["c3d_files"])
-        clip = Clip(clip_id, cau, c3d_id, float(start_frame), float(end_frame), fps, n_beats, None, None, None)
+        clip = Clip(
+            clip_id=clip_id,
+            cau=cau,
+            c3d_id=c3d_id,
+            start_frame=float(start_frame),
+            end_frame=float(end_frame),
+            frame_rate_hz=fps,
+            n_beats=n_beats,
+            release_row=None,
+            release_half_start_frame=None,
+            release_half_end_frame=None,
+        )
         txn.write("clips", pd.concat([t["clips"], frame_from_records("clips", [clip])]))
     return clip
 
@@ -53,8 +69,15 @@ def _drop_kinematics(txn, clip_ids: set[str]) -> None:
             txn.write(table, df[~df["clip_id"].isin(clip_ids)])
 
 
-def edit_clip(ds: Dataset, clip_id: str, *, cau: str | None = None, start_frame: float | None = None, end_frame: float | None = None,
-              n_beats: int | None = None) -> Clip:
+def edit_clip(
+    ds: Dataset,
+    clip_id: str,
+    *,
+    cau: str | None = None,
+    start_frame: float | None = None,
+    end_frame: float | None = None,
+    n_beats: int | None = None,
+) -> Clip:
     """Change a clip's CAU, range or beats; its kinematic beats are dropped when the range changes."""
     with ds.transaction(f"mocap clip edit {clip_id}") as txn:
         t = {k: txn.read(k) for k in ("clips", "caus", "c3d_files")}
@@ -72,8 +95,20 @@ def edit_clip(ds: Dataset, clip_id: str, *, cau: str | None = None, start_frame:
             raise MocapError(f"clip {clip_id}: n_beats must be at least 1, got {n_beats}")
         fps = _check_range(ds, str(r["c3d_id"]), s, e, t["c3d_files"])
         nb = n_beats if n_beats is not None else (None if pd.isna(r["n_beats"]) else int(r["n_beats"]))
-        clip = Clip(clip_id, new_cau, str(r["c3d_id"]), s, e, fps, nb,
-                    *(None if pd.isna(r[c]) else r[c] for c in ("release_row", "release_half_start_frame", "release_half_end_frame")))
+        kept = {
+            c: None if pd.isna(r[c]) else r[c]
+            for c in ("release_row", "release_half_start_frame", "release_half_end_frame")
+        }
+        clip = Clip(
+            clip_id=clip_id,
+            cau=new_cau,
+            c3d_id=str(r["c3d_id"]),
+            start_frame=s,
+            end_frame=e,
+            frame_rate_hz=fps,
+            n_beats=nb,
+            **kept,
+        )
         txn.write("clips", pd.concat([cl[~hit], frame_from_records("clips", [clip])]))
         if (s, e) != (float(r["start_frame"]), float(r["end_frame"])) or n_beats is not None:
             _drop_kinematics(txn, {clip_id})
@@ -95,6 +130,7 @@ def clip_frame_indices(start_frame: float, end_frame: float, n_frames: int) -> t
     b = min(n_frames, int(math.ceil(end_frame)))
     return a, max(a, b)
 
+
 @dataclass(frozen=True)
 class Target:
     name: str
@@ -113,7 +149,10 @@ def resolve_target(ds: Dataset, name: str) -> Target:
         fr = file_row(ds, str(c["c3d_id"]), t["c3d_files"])
         a, b = clip_frame_indices(float(c["start_frame"]), float(c["end_frame"]), int(fr["n_frames"]))
         if b <= a:
-            raise MocapError(f"clip {name}: range [{c['start_frame']:g}, {c['end_frame']:g}) holds no stored frame of {c['c3d_id']} ({int(fr['n_frames'])} frames)")
+            raise MocapError(
+                f"clip {name}: range [{c['start_frame']:g}, {c['end_frame']:g}) holds no stored frame of "
+                f"{c['c3d_id']} ({int(fr['n_frames'])} frames)"
+            )
         return Target(name, str(c["c3d_id"]), a, b, c)
     if name in set(t["c3d_files"]["c3d_id"]):
         fr = file_row(ds, name, t["c3d_files"])

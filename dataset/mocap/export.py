@@ -14,8 +14,14 @@ from choreo.dataset.mocap.skeleton_store import load_skeleton
 from choreo.dataset.store import Dataset
 
 
-def export_bvh(ds: Dataset, name: str, out: Path, unit: str = "cm", settings: sk.SolveSettings = sk.SolveSettings(),
-               mapping: dict[str, str] | None = None) -> tuple[int, tuple[str, ...]]:
+def export_bvh(
+    ds: Dataset,
+    name: str,
+    out: Path,
+    unit: str = "cm",
+    settings: sk.SolveSettings = sk.SolveSettings(),
+    mapping: dict[str, str] | None = None,
+) -> tuple[int, tuple[str, ...]]:
     """Write a clip's (or file's) skeleton motion as BVH. Returns (frames, what was not solved)."""
     scale = {"mm": 1.0, "cm": 0.1, "m": 0.001}
     if unit not in scale:
@@ -26,8 +32,15 @@ def export_bvh(ds: Dataset, name: str, out: Path, unit: str = "cm", settings: sk
     return motion.n_frames, motion.unsolved
 
 
-def export_c3d(ds: Dataset, name: str, out: Path, what: str = "markers", settings: sk.SolveSettings = sk.SolveSettings(),
-               mapping: dict[str, str] | None = None, filled: bool = False) -> int:
+def export_c3d(
+    ds: Dataset,
+    name: str,
+    out: Path,
+    what: str = "markers",
+    settings: sk.SolveSettings = sk.SolveSettings(),
+    mapping: dict[str, str] | None = None,
+    filled: bool = False,
+) -> int:
     """Write a clip's markers (as stored, or gap-filled) or joint centres as a C3D file. Returns frames."""
     tg = resolve_target(ds, name)
     fr = file_row(ds, tg.c3d_id)
@@ -46,8 +59,15 @@ def export_c3d(ds: Dataset, name: str, out: Path, what: str = "markers", setting
     return tg.end - tg.start
 
 
-def plot(ds: Dataset, name: str, out: Path, what: str = "skeleton", max_frames: int = 200,
-         settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None) -> int:
+def plot(
+    ds: Dataset,
+    name: str,
+    out: Path,
+    what: str = "skeleton",
+    max_frames: int = 200,
+    settings: sk.SolveSettings = sk.SolveSettings(),
+    mapping: dict[str, str] | None = None,
+) -> int:
     """Write a plotly 3D animation (markers or skeleton) of a clip or file as HTML. Returns frames shown."""
     from choreo.dataset.mocap.plot import animation_figure
 
@@ -56,10 +76,25 @@ def plot(ds: Dataset, name: str, out: Path, what: str = "skeleton", max_frames: 
     fps = float(fr["frame_rate_hz"])
     if what == "skeleton":
         m = load_skeleton(ds, tg.c3d_id, settings, mapping)
-        fig = animation_figure(m.joint_centres_mm[tg.start : tg.end], m.joints, fps, bones=sk.bones(m), first_frame=tg.start, max_frames=max_frames, title=f"{name}: skeleton")
+        fig = animation_figure(
+            m.joint_centres_mm[tg.start : tg.end],
+            m.joints,
+            fps,
+            bones=sk.bones(m),
+            first_frame=tg.start,
+            max_frames=max_frames,
+            title=f"{name}: skeleton",
+        )
     elif what == "markers":
         d, _ = load_markers(ds, tg.c3d_id)
-        fig = animation_figure(d.positions_mm[tg.start : tg.end], d.labels, fps, first_frame=tg.start, max_frames=max_frames, title=f"{name}: markers")
+        fig = animation_figure(
+            d.positions_mm[tg.start : tg.end],
+            d.labels,
+            fps,
+            first_frame=tg.start,
+            max_frames=max_frames,
+            title=f"{name}: markers",
+        )
     else:
         raise MocapError(f"plot draws 'markers' or 'skeleton', got {what!r}")
     write_html(out, fig)

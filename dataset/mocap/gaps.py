@@ -1,7 +1,7 @@
 """Marker gaps: where each marker is missing, and filling them the way Vicon Nexus and Qualisys do.
 
 Pure functions on arrays ``(n_frames, n_markers, 3)`` [mm] with NaN for missing
-samples (see :func:`dataset.mocap.io.read_c3d` for how files encode gaps).
+samples (see :func:`choreo.dataset.mocap.io.read_c3d` for how files encode gaps).
 
 Filling (:func:`fill_gaps`), in this order:
 
@@ -70,7 +70,10 @@ def gap_report(positions_mm: np.ndarray, labels: tuple[str, ...] | list[str]) ->
         raise ValueError(f"positions must have shape (n_frames, {len(labels)}, 3), got {pos.shape}")
     missing = ~np.isfinite(pos).all(axis=2)  # (n_frames, n_markers)
     n = max(pos.shape[0], 1)
-    return [MarkerGaps(lab, int(missing[:, i].sum()), float(missing[:, i].sum() / n), tuple(missing_runs(missing[:, i]))) for i, lab in enumerate(labels)]
+    return [
+        MarkerGaps(lab, int(missing[:, i].sum()), float(missing[:, i].sum() / n), tuple(missing_runs(missing[:, i])))
+        for i, lab in enumerate(labels)
+    ]
 
 
 @dataclass(frozen=True)
@@ -82,14 +85,18 @@ class FillSettings:
 
     def __post_init__(self) -> None:
         if not (0 <= self.max_spline_gap_s <= self.max_gap_s):
-            raise ValueError(f"need 0 <= max_spline_gap_s <= max_gap_s, got {self.max_spline_gap_s} and {self.max_gap_s} s")
+            raise ValueError(
+                f"need 0 <= max_spline_gap_s <= max_gap_s, got {self.max_spline_gap_s} and {self.max_gap_s} s"
+            )
 
     def signature(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
 
     def frames(self, frame_rate_hz: float) -> tuple[int, int]:
         """(spline limit, overall limit) in whole frames at ``frame_rate_hz``."""
-        return int(np.floor(self.max_spline_gap_s * frame_rate_hz + 1e-9)), int(np.floor(self.max_gap_s * frame_rate_hz + 1e-9))
+        return int(np.floor(self.max_spline_gap_s * frame_rate_hz + 1e-9)), int(
+            np.floor(self.max_gap_s * frame_rate_hz + 1e-9)
+        )
 
 
 @dataclass(frozen=True)
@@ -184,12 +191,18 @@ def fill_gaps(
             if (i, s, e) in outcome:
                 continue
             if e - s > gap_max:
-                outcome[(i, s, e)] = f"left: {e - s} frames is longer than the {gap_max}-frame limit ({settings.max_gap_s:g} s)"
+                outcome[(i, s, e)] = (
+                    f"left: {e - s} frames is longer than the {gap_max}-frame limit ({settings.max_gap_s:g} s)"
+                )
                 continue
             donors = [d for d in cluster_of.get(i, []) if np.isfinite(pos[s:e, d]).all()]
             filled = _rigid_fill(pos, i, donors, s, e) if len(donors) >= 3 else None
             if filled is None:
-                why = "no three markers of its segment are visible throughout" if len(donors) < 3 else "its segment has no frame with every marker visible next to the gap"
+                why = (
+                    "no three markers of its segment are visible throughout"
+                    if len(donors) < 3
+                    else "its segment has no frame with every marker visible next to the gap"
+                )
                 if e - s <= spline_max:
                     why = "it touches the start or end of the take and " + why
                 outcome[(i, s, e)] = f"left: {why}"

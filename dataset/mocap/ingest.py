@@ -38,8 +38,20 @@ def _marker_rows(c3d_id: str, d: MarkerData) -> list[C3dMarker]:
     for i, g in enumerate(gap_report(d.positions_mm, d.labels)):
         longest = g.longest
         subject = d.raw_labels[i].rsplit(":", 1)[0] if ":" in d.raw_labels[i] else None
-        rows.append(C3dMarker(c3d_id, i, d.labels[i], d.raw_labels[i], subject or None, g.n_missing_frames, g.missing_share, g.n_gaps,
-                              g.longest_gap_frames, None if longest is None else longest[0]))
+        rows.append(
+            C3dMarker(
+                c3d_id=c3d_id,
+                marker_index=i,
+                label=d.labels[i],
+                raw_label=d.raw_labels[i],
+                subject=subject or None,
+                n_missing_frames=g.n_missing_frames,
+                missing_share=g.missing_share,
+                n_gaps=g.n_gaps,
+                longest_gap_frames=g.longest_gap_frames,
+                longest_gap_start_frame=None if longest is None else longest[0],
+            )
+        )
     return rows
 
 
@@ -77,16 +89,42 @@ def add_c3d_files(ds: Dataset, paths: list[Path], ids: list[str] | None = None) 
             out.append(Ingested(c3d_id, "unchanged", d.n_frames, d.n_markers, d.frame_rate_hz, gaps, d.notes))
             continue
         rel, sha = ds.store_file(p, "c3d", ".c3d")
-        new_files.append(C3dFile(c3d_id, sha, rel, d.frame_rate_hz, d.n_frames, d.first_frame, d.n_markers, "mm" if d.units.lower() == "mm" else d.units.lower()))
+        new_files.append(
+            C3dFile(
+                c3d_id=c3d_id,
+                sha256=sha,
+                path=rel,
+                frame_rate_hz=d.frame_rate_hz,
+                n_frames=d.n_frames,
+                first_frame=d.first_frame,
+                n_markers=d.n_markers,
+                units="mm" if d.units.lower() == "mm" else d.units.lower(),
+            )
+        )
         new_markers += _marker_rows(c3d_id, d)
-        out.append(Ingested(c3d_id, "replaced" if isinstance(prev, str) and prev != digest else "added", d.n_frames, d.n_markers, d.frame_rate_hz, gaps, d.notes))
+        out.append(
+            Ingested(
+                c3d_id,
+                "replaced" if isinstance(prev, str) and prev != digest else "added",
+                d.n_frames,
+                d.n_markers,
+                d.frame_rate_hz,
+                gaps,
+                d.notes,
+            )
+        )
     if new_files:
         changed = {f.c3d_id for f in new_files}
         with ds.transaction(f"mocap add: {', '.join(sorted(changed))}") as txn:
             fdf = txn.read("c3d_files")
             mdf = txn.read("c3d_markers")
-            txn.write("c3d_files", pd.concat([fdf[~fdf["c3d_id"].isin(changed)], frame_from_records("c3d_files", new_files)]))
-            txn.write("c3d_markers", pd.concat([mdf[~mdf["c3d_id"].isin(changed)], frame_from_records("c3d_markers", new_markers)]))
+            txn.write(
+                "c3d_files", pd.concat([fdf[~fdf["c3d_id"].isin(changed)], frame_from_records("c3d_files", new_files)])
+            )
+            txn.write(
+                "c3d_markers",
+                pd.concat([mdf[~mdf["c3d_id"].isin(changed)], frame_from_records("c3d_markers", new_markers)]),
+            )
     return out
 
 
@@ -97,7 +135,10 @@ def file_row(ds: Dataset, c3d_id: str, files: pd.DataFrame | None = None) -> pd.
         raise MocapError(f"{ds.root}: no C3D file {c3d_id!r} in c3d_files; add it with 'choreo mocap add'")
     r = row.iloc[0]
     if pd.isna(r["path"]) or pd.isna(r["sha256"]):
-        raise MocapError(f"{ds.root}: C3D file {c3d_id!r} is recorded but absent (it was missing at import); add the file with 'choreo mocap add'")
+        raise MocapError(
+            f"{ds.root}: C3D file {c3d_id!r} is recorded but absent (it was missing at import); add the file with "
+            "'choreo mocap add'"
+        )
     return r
 
 
@@ -122,4 +163,6 @@ def gaps_table(ds: Dataset, c3d_ids: list[str] | None = None, only_gaps: bool = 
         m = m[m["c3d_id"].isin(c3d_ids)]
     if only_gaps:
         m = m[m["n_missing_frames"] > 0]
-    return m.sort_values(["missing_share", "c3d_id", "marker_index"], ascending=[False, True, True]).reset_index(drop=True)
+    return m.sort_values(["missing_share", "c3d_id", "marker_index"], ascending=[False, True, True]).reset_index(
+        drop=True
+    )

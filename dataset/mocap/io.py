@@ -138,7 +138,11 @@ def _param(group: dict, name: str, default=None):
 def _text(label: str) -> str:
     # C3D labels are ASCII by the standard; ezc3d hands over other bytes as
     # surrogates, which no table or terminal accepts. Legacy files use Latin-1.
-    return label.encode("utf-8", "surrogateescape").decode("utf-8", "replace") if _is_utf8(label) else label.encode("utf-8", "surrogateescape").decode("latin-1")
+    return (
+        label.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+        if _is_utf8(label)
+        else label.encode("utf-8", "surrogateescape").decode("latin-1")
+    )
 
 
 def _is_utf8(label: str) -> bool:
@@ -173,7 +177,9 @@ def read_c3d(path: Path | str) -> MarkerData:
     if len(head) < 2 or head[1] != 0x50:
         raise MocapError(f"{path}: not a C3D file (byte 2 is not 0x50)")
     if head[0] < 2:
-        raise MocapError(f"{path}: not a readable C3D file (its header points the parameter section at block {head[0]})")
+        raise MocapError(
+            f"{path}: not a readable C3D file (its header points the parameter section at block {head[0]})"
+        )
     header, declared = _raw_frame_counts(path)
     header_n = None if header is None else max(0, header[1] - header[0] + 1)
     if declared == 0 or header_n == 0:
@@ -201,8 +207,10 @@ def read_c3d(path: Path | str) -> MarkerData:
     if pts.shape[2] == 0:
         raise MocapError(f"{path}: holds no frames")
     if declared and header_n is not None and header_n != declared:
-        notes.append(f"{path.name}: the header's frame range {header[0]}-{header[1]} ({header_n} frames) disagrees with "
-                     f"POINT:FRAMES ({declared}); the parameter section is used")
+        notes.append(
+            f"{path.name}: the header's frame range {header[0]}-{header[1]} ({header_n} frames) disagrees with "
+            f"POINT:FRAMES ({declared}); the parameter section is used"
+        )
     units_raw = params.get("UNITS", {}).get("value", ["mm"])
     units = (_text(str(units_raw[0])).strip() if len(units_raw) else "mm") or "mm"
     if units.lower() not in UNIT_TO_MM:
@@ -218,7 +226,9 @@ def read_c3d(path: Path | str) -> MarkerData:
     stored = [str(s) for s in params.get("LABELS", {}).get("value", [])]
     bad = [i for i, lab in enumerate(stored) if not _is_utf8(lab)]
     if bad:
-        notes.append(f"{path.name}: marker labels {bad[:10]} are not UTF-8 text (damaged, or a legacy encoding); read as Latin-1")
+        notes.append(
+            f"{path.name}: marker labels {bad[:10]} are not UTF-8 text (damaged, or a legacy encoding); read as Latin-1"
+        )
     raw = tuple(_text(lab) for lab in stored)
     raw = raw + tuple(f"point{i}" for i in range(len(raw), xyz.shape[1]))
     raw = raw[: xyz.shape[1]]
@@ -237,7 +247,9 @@ def _head(path: Path) -> bytes:
         return fh.read(2)
 
 
-def write_c3d(path: Path | str, labels: list[str] | tuple[str, ...], positions_mm: np.ndarray, frame_rate_hz: float) -> None:
+def write_c3d(
+    path: Path | str, labels: list[str] | tuple[str, ...], positions_mm: np.ndarray, frame_rate_hz: float
+) -> None:
     """Write points ``(n_frames, n_points, 3)`` [mm] as a float C3D file; NaN -> residual -1 (invalid).
 
     Missing samples are written the portable way, coordinates 0 and residual -1,
@@ -301,7 +313,13 @@ def bvh_text(b: BvhData) -> str:
             lines.extend([f"{ind}End Site", f"{ind}{{", f"{ind}\tOFFSET {ox:.6f} {oy:.6f} {oz:.6f}", f"{ind}}}"])
             return
         lines.append(f"{ind}{'ROOT' if b.parents[j] < 0 else 'JOINT'} {b.names[j]}")
-        lines.extend([f"{ind}{{", f"{ind}\tOFFSET {ox:.6f} {oy:.6f} {oz:.6f}", f"{ind}\tCHANNELS {len(b.channels[j])} {' '.join(b.channels[j])}"])
+        lines.extend(
+            [
+                f"{ind}{{",
+                f"{ind}\tOFFSET {ox:.6f} {oy:.6f} {oz:.6f}",
+                f"{ind}\tCHANNELS {len(b.channels[j])} {' '.join(b.channels[j])}",
+            ]
+        )
         for k in children[j]:
             emit(k, depth + 1)
         lines.append(f"{ind}}}")
@@ -389,7 +407,14 @@ def parse_bvh(text: str, source: str = "<bvh>") -> BvhData:
     values = np.array(tokens[i:], dtype=np.float64)
     if values.size != n_frames * n_ch:
         raise MocapError(f"{source}: BVH motion has {values.size} values, expected {n_frames} frames x {n_ch} channels")
-    return BvhData(tuple(names), tuple(parents), np.array(offsets, dtype=np.float64), tuple(channels), frame_time, values.reshape(n_frames, n_ch))
+    return BvhData(
+        tuple(names),
+        tuple(parents),
+        np.array(offsets, dtype=np.float64),
+        tuple(channels),
+        frame_time,
+        values.reshape(n_frames, n_ch),
+    )
 
 
 def read_bvh(path: Path | str) -> BvhData:

@@ -5,9 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 
-def animation_figure(points_mm: np.ndarray, labels: tuple[str, ...] | list[str], frame_rate_hz: float, *,
-                     bones: list[tuple[int, int]] | None = None, first_frame: float = 0.0, max_frames: int = 200,
-                     title: str = "") -> "object":
+def animation_figure(
+    points_mm: np.ndarray,
+    labels: tuple[str, ...] | list[str],
+    frame_rate_hz: float,
+    *,
+    bones: list[tuple[int, int]] | None = None,
+    first_frame: float = 0.0,
+    max_frames: int = 200,
+    title: str = "",
+) -> "object":
     """A plotly ``Figure`` animating ``points_mm`` (n_frames, n_points, 3) [mm] over a frame slider.
 
     ``bones`` are (i, j) point pairs drawn as lines (a skeleton). Long takes are
@@ -31,29 +38,77 @@ def animation_figure(points_mm: np.ndarray, labels: tuple[str, ...] | list[str],
 
     def traces(k: int) -> list:
         q = p[k]
-        out = [go.Scatter3d(x=q[:, 0], y=q[:, 1], z=q[:, 2], mode="markers", text=list(labels), hoverinfo="text",
-                            marker={"size": 3, "color": "#1f77b4"}, name="points")]
+        out = [
+            go.Scatter3d(
+                x=q[:, 0],
+                y=q[:, 1],
+                z=q[:, 2],
+                mode="markers",
+                text=list(labels),
+                hoverinfo="text",
+                marker={"size": 3, "color": "#1f77b4"},
+                name="points",
+            )
+        ]
         if bones:
             xs, ys, zs = [], [], []
             for i, j in bones:
                 xs += [q[i, 0], q[j, 0], None]
                 ys += [q[i, 1], q[j, 1], None]
                 zs += [q[i, 2], q[j, 2], None]
-            out.append(go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", line={"width": 4, "color": "#d62728"}, name="bones", hoverinfo="skip"))
+            out.append(
+                go.Scatter3d(
+                    x=xs,
+                    y=ys,
+                    z=zs,
+                    mode="lines",
+                    line={"width": 4, "color": "#d62728"},
+                    name="bones",
+                    hoverinfo="skip",
+                )
+            )
         return out
 
     frames = [go.Frame(data=traces(int(k)), name=str(int(k))) for k in shown]
-    steps = [{"method": "animate", "label": f"{first_frame + k:g} ({k / frame_rate_hz:.2f} s)",
-              "args": [[str(int(k))], {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}]} for k in shown]
+    steps = [
+        {
+            "method": "animate",
+            "label": f"{first_frame + k:g} ({k / frame_rate_hz:.2f} s)",
+            "args": [
+                [str(int(k))],
+                {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}},
+            ],
+        }
+        for k in shown
+    ]
     dt_ms = 1000.0 * step / frame_rate_hz
     fig = go.Figure(data=traces(int(shown[0])), frames=frames)
     fig.update_layout(
         title=title,
-        scene={"xaxis": {"range": [lo[0] - pad, hi[0] + pad], "title": "x [mm]"}, "yaxis": {"range": [lo[1] - pad, hi[1] + pad], "title": "y [mm]"},
-               "zaxis": {"range": [lo[2] - pad, hi[2] + pad], "title": "z [mm]"}, "aspectmode": "data"},
-        updatemenus=[{"type": "buttons", "showactive": False, "buttons": [
-            {"label": "play", "method": "animate", "args": [None, {"frame": {"duration": dt_ms, "redraw": True}, "fromcurrent": True}]},
-            {"label": "pause", "method": "animate", "args": [[None], {"mode": "immediate", "frame": {"duration": 0}}]}]}],
+        scene={
+            "xaxis": {"range": [lo[0] - pad, hi[0] + pad], "title": "x [mm]"},
+            "yaxis": {"range": [lo[1] - pad, hi[1] + pad], "title": "y [mm]"},
+            "zaxis": {"range": [lo[2] - pad, hi[2] + pad], "title": "z [mm]"},
+            "aspectmode": "data",
+        },
+        updatemenus=[
+            {
+                "type": "buttons",
+                "showactive": False,
+                "buttons": [
+                    {
+                        "label": "play",
+                        "method": "animate",
+                        "args": [None, {"frame": {"duration": dt_ms, "redraw": True}, "fromcurrent": True}],
+                    },
+                    {
+                        "label": "pause",
+                        "method": "animate",
+                        "args": [[None], {"mode": "immediate", "frame": {"duration": 0}}],
+                    },
+                ],
+            }
+        ],
         sliders=[{"steps": steps, "currentvalue": {"prefix": "frame "}}],
     )
     return fig

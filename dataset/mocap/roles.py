@@ -1,7 +1,7 @@
 """A C3D file's markers in the Plug-in Gait template's roles: the mapping file, role order, gap filling.
 
 A mapping file (JSON, role -> the file's marker label) names markers of another
-marker set; without one, labels are the roles (:func:`dataset.mocap.skeleton.resolve_roles`).
+marker set; without one, labels are the roles (:func:`choreo.dataset.mocap.skeleton.resolve_roles`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ def role_markers(d: MarkerData, mapping: dict[str, str] | None = None) -> np.nda
     return sk.role_array(d.positions_mm, roles)
 
 
-def fill_file(d: MarkerData, settings: FillSettings = FillSettings(), mapping: dict[str, str] | None = None) -> FillResult:
+def fill_file(
+    d: MarkerData, settings: FillSettings = FillSettings(), mapping: dict[str, str] | None = None
+) -> FillResult:
     """Gap-fill a file's markers in role order (rigid clusters of the Plug-in Gait template)."""
     return fill_gaps(role_markers(d, mapping), sk.PLUG_IN_GAIT_ROLES, d.frame_rate_hz, settings, sk.RIGID_CLUSTERS)

@@ -79,7 +79,15 @@ PLUG_IN_GAIT_ROLES: tuple[str, ...] = tuple(
 )
 """Marker roles of the template: the release's 41 Plug-in Gait markers."""
 
-ROLE_ALIASES: dict[str, str] = {"LASI": "LFWT", "RASI": "RFWT", "LPSI": "LBWT", "RPSI": "RBWT", "LTIB": "LSHN", "RTIB": "RSHN", "LWRIST": "LWRA"}
+ROLE_ALIASES: dict[str, str] = {
+    "LASI": "LFWT",
+    "RASI": "RFWT",
+    "LPSI": "LBWT",
+    "RPSI": "RBWT",
+    "LTIB": "LSHN",
+    "RTIB": "RSHN",
+    "LWRIST": "LWRA",
+}
 """Labels of the current Plug-in Gait naming that play a template role under another name."""
 
 PELVIS_ROLES = ("LFWT", "RFWT", "LBWT", "RBWT")
@@ -111,7 +119,12 @@ def _side(s: str) -> tuple[Joint, ...]:
     return (
         Joint(f"{s}Hip", "Hips", f"{s}thigh", (*pelvis, f"{s}THI", f"{s}KNE")),
         Joint(f"{s}Knee", f"{s}Hip", f"{s}shank", (*pelvis, f"{s}KNE", f"{s}THI", f"{s}SHN", f"{s}ANK")),
-        Joint(f"{s}Ankle", f"{s}Knee", f"{s}foot", (f"{s}KNE", f"{s}THI", f"{s}ANK", f"{s}SHN", f"{s}HEE", f"{s}TOE", f"{s}MT5")),
+        Joint(
+            f"{s}Ankle",
+            f"{s}Knee",
+            f"{s}foot",
+            (f"{s}KNE", f"{s}THI", f"{s}ANK", f"{s}SHN", f"{s}HEE", f"{s}TOE", f"{s}MT5"),
+        ),
         Joint(f"{s}Toe", f"{s}Ankle", None, (f"{s}TOE",)),
     )
 
@@ -120,7 +133,9 @@ def _arm(s: str) -> tuple[Joint, ...]:
     thorax = ("C7", "T10", "CLAV", "STRN")
     return (
         Joint(f"{s}Shoulder", "Spine", f"{s}upperarm", (*thorax, f"{s}SHO", f"{s}UPA", f"{s}ELB")),
-        Joint(f"{s}Elbow", f"{s}Shoulder", f"{s}forearm", (*thorax, f"{s}SHO", f"{s}UPA", f"{s}ELB", f"{s}WRA", f"{s}WRB")),
+        Joint(
+            f"{s}Elbow", f"{s}Shoulder", f"{s}forearm", (*thorax, f"{s}SHO", f"{s}UPA", f"{s}ELB", f"{s}WRA", f"{s}WRB")
+        ),
         Joint(f"{s}Wrist", f"{s}Elbow", f"{s}hand", (f"{s}WRA", f"{s}WRB", f"{s}FIN")),
         Joint(f"{s}Hand", f"{s}Wrist", None, (f"{s}FIN",)),
     )
@@ -165,7 +180,9 @@ class TemplateError(ValueError):
     """The markers do not fit the template (and no mapping says how they do)."""
 
 
-def resolve_roles(labels: tuple[str, ...] | list[str], mapping: dict[str, str] | None = None, source: str = "") -> dict[str, int]:
+def resolve_roles(
+    labels: tuple[str, ...] | list[str], mapping: dict[str, str] | None = None, source: str = ""
+) -> dict[str, int]:
     """Template role -> marker column. Raises :class:`TemplateError` when no template matches.
 
     Without ``mapping``, labels are the roles (or their :data:`ROLE_ALIASES`); the
@@ -177,10 +194,15 @@ def resolve_roles(labels: tuple[str, ...] | list[str], mapping: dict[str, str] |
     if mapping is not None:
         unknown = sorted(set(mapping) - set(PLUG_IN_GAIT_ROLES))
         if unknown:
-            raise TemplateError(f"{where}mapping names roles {unknown} that the Plug-in Gait template does not have; its roles are {list(PLUG_IN_GAIT_ROLES)}")
+            raise TemplateError(
+                f"{where}mapping names roles {unknown} that the Plug-in Gait template does not have; its roles are "
+                f"{list(PLUG_IN_GAIT_ROLES)}"
+            )
         absent = sorted(lab for lab in mapping.values() if lab not in index)
         if absent:
-            raise TemplateError(f"{where}mapping names markers {absent} that are not in the file (it has {list(labels)})")
+            raise TemplateError(
+                f"{where}mapping names markers {absent} that are not in the file (it has {list(labels)})"
+            )
         roles = {r: index[lab] for r, lab in mapping.items()}
     else:
         roles = {}
@@ -191,11 +213,12 @@ def resolve_roles(labels: tuple[str, ...] | list[str], mapping: dict[str, str] |
     missing_pelvis = [r for r in PELVIS_ROLES if r not in roles]
     if missing_pelvis or len(roles) < len(PLUG_IN_GAIT_ROLES) / 2:
         raise TemplateError(
-            f"{where}no skeleton template matches these markers: the Plug-in Gait full-body template needs its 41 markers "
+            f"{where}no skeleton template matches these markers: the Plug-in Gait full-body template needs its 41 "
+            "markers "
             f"(at least the pelvis {list(PELVIS_ROLES)} and half of the rest); found {len(roles)} of them"
             + (f", pelvis lacks {missing_pelvis}" if missing_pelvis else "")
             + f". Markers in the file: {list(labels)[:12]}{' ...' if len(labels) > 12 else ''}. "
-            "Write a mapping file, a JSON object {\"<role>\": \"<your label>\", ...}, and pass it with --mapping"
+            'Write a mapping file, a JSON object {"<role>": "<your label>", ...}, and pass it with --mapping'
         )
     return roles
 
@@ -225,13 +248,21 @@ def _frame(primary: np.ndarray, hint: np.ndarray, kind: str) -> np.ndarray:
     """
     a = _unit(primary)
     if kind == "zx":  # z exact, x near hint
-        z = a; y = _unit(np.cross(z, hint)); x = np.cross(y, z)
+        z = a
+        y = _unit(np.cross(z, hint))
+        x = np.cross(y, z)
     elif kind == "zy":  # z exact, y near hint
-        z = a; x = _unit(np.cross(hint, z)); y = np.cross(z, x)
+        z = a
+        x = _unit(np.cross(hint, z))
+        y = np.cross(z, x)
     elif kind == "yx":  # y exact, x near hint
-        y = a; z = _unit(np.cross(hint, y)); x = np.cross(y, z)
+        y = a
+        z = _unit(np.cross(hint, y))
+        x = np.cross(y, z)
     elif kind == "xy":  # x exact, y near hint
-        x = a; z = _unit(np.cross(x, hint)); y = np.cross(z, x)
+        x = a
+        z = _unit(np.cross(x, hint))
+        y = np.cross(z, x)
     else:
         raise ValueError(kind)
     return np.stack([x, y, z], axis=-1)
@@ -307,7 +338,9 @@ class SkeletonMotion:
     joints: tuple[str, ...]
     parents: tuple[int, ...]  # -1 for the root
     offsets_mm: np.ndarray  # (n_joints, 3) rest offset from the parent, parent segment frame [mm]
-    local_quat: np.ndarray  # (n_frames, n_joints, 4) rotation relative to the parent, (x, y, z, w); identity at end sites
+    local_quat: (
+        np.ndarray
+    )  # (n_frames, n_joints, 4) rotation relative to the parent, (x, y, z, w); identity at end sites
     root_position_mm: np.ndarray  # (n_frames, 3) root joint (Hips) in the lab [mm]
     joint_centres_mm: np.ndarray  # (n_frames, n_joints, 3) solved joint centres in the lab [mm]
     frame_rate_hz: float
@@ -333,8 +366,16 @@ class SkeletonMotion:
         return out
 
     def slice(self, start: int, end: int) -> "SkeletonMotion":
-        return SkeletonMotion(self.joints, self.parents, self.offsets_mm, self.local_quat[start:end], self.root_position_mm[start:end],
-                              self.joint_centres_mm[start:end], self.frame_rate_hz, self.unsolved)
+        return SkeletonMotion(
+            self.joints,
+            self.parents,
+            self.offsets_mm,
+            self.local_quat[start:end],
+            self.root_position_mm[start:end],
+            self.joint_centres_mm[start:end],
+            self.frame_rate_hz,
+            self.unsolved,
+        )
 
 
 def _to_rotation(m: np.ndarray) -> tuple[Rotation, np.ndarray]:
@@ -344,7 +385,9 @@ def _to_rotation(m: np.ndarray) -> tuple[Rotation, np.ndarray]:
     return Rotation.from_matrix(safe), ok
 
 
-def solve(markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings = SolveSettings(), source: str = "") -> SkeletonMotion:
+def solve(
+    markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings = SolveSettings(), source: str = ""
+) -> SkeletonMotion:
     """Solve the skeleton from markers in template role order, (n_frames, 41, 3) [mm], NaN = missing.
 
     Use :func:`resolve_roles` and :func:`role_array` to bring a file's markers into
@@ -352,7 +395,9 @@ def solve(markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings 
     listed in ``unsolved``; everything else is solved.
     """
     if markers_mm.ndim != 3 or markers_mm.shape[1:] != (len(PLUG_IN_GAIT_ROLES), 3):
-        raise ValueError(f"markers must have shape (n_frames, {len(PLUG_IN_GAIT_ROLES)}, 3) in role order, got {markers_mm.shape}")
+        raise ValueError(
+            f"markers must have shape (n_frames, {len(PLUG_IN_GAIT_ROLES)}, 3) in role order, got {markers_mm.shape}"
+        )
     if not frame_rate_hz > 0:
         raise ValueError(f"frame rate must be positive, got {frame_rate_hz} Hz")
     n = markers_mm.shape[0]
@@ -367,7 +412,11 @@ def solve(markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings 
     seg["pelvis"] = _frame(lasi - rasi, mid_asis - mid_psis, "yx")
     with np.errstate(all="ignore"):
         pw = float(np.nanmedian(np.linalg.norm(lasi - rasi, axis=1))) if np.isfinite(lasi - rasi).any() else np.nan
-        pd_ = float(np.nanmedian(np.linalg.norm(mid_asis - mid_psis, axis=1))) if np.isfinite(mid_asis - mid_psis).any() else np.nan
+        pd_ = (
+            float(np.nanmedian(np.linalg.norm(mid_asis - mid_psis, axis=1)))
+            if np.isfinite(mid_asis - mid_psis).any()
+            else np.nan
+        )
     hips_local = harrington_hip_mm(pw, pd_)
     for k, s in enumerate("LR"):
         pos[f"{s}Hip"] = mid_asis + np.einsum("nij,j->ni", seg["pelvis"], hips_local[k])
@@ -450,11 +499,21 @@ def solve(markers_mm: np.ndarray, frame_rate_hz: float, settings: SolveSettings 
         else:
             unsolved.append(f"{what}: solved in {share:.1%} of frames (its markers have gaps left unfilled)")
     where = f"{source}: " if source else ""
-    return SkeletonMotion(JOINT_NAMES, PARENTS, offsets, local, pos["Hips"].copy(), centres, float(frame_rate_hz),
-                          tuple(f"{where}{u}" for u in unsolved))
+    return SkeletonMotion(
+        JOINT_NAMES,
+        PARENTS,
+        offsets,
+        local,
+        pos["Hips"].copy(),
+        centres,
+        float(frame_rate_hz),
+        tuple(f"{where}{u}" for u in unsolved),
+    )
 
 
-def forward_kinematics(parents: tuple[int, ...], offsets_mm: np.ndarray, local_quat: np.ndarray, root_position_mm: np.ndarray) -> np.ndarray:
+def forward_kinematics(
+    parents: tuple[int, ...], offsets_mm: np.ndarray, local_quat: np.ndarray, root_position_mm: np.ndarray
+) -> np.ndarray:
     """(n_frames, n_joints, 3) joint positions [mm] from rest offsets, local rotations and the root.
 
     ``local_quat`` (n_frames, n_joints, 4) scalar-last; joint ``j`` sits at
@@ -491,7 +550,11 @@ def fk_error_mm(motion: SkeletonMotion) -> np.ndarray:
 
 def bone_lengths_mm(motion: SkeletonMotion) -> dict[str, float]:
     """Joint -> length of the bone from its parent [mm] (the rest offset's norm)."""
-    return {name: float(np.linalg.norm(motion.offsets_mm[k])) for k, name in enumerate(motion.joints) if motion.parents[k] >= 0}
+    return {
+        name: float(np.linalg.norm(motion.offsets_mm[k]))
+        for k, name in enumerate(motion.joints)
+        if motion.parents[k] >= 0
+    }
 
 
 def bones(motion: SkeletonMotion) -> list[tuple[int, int]]:

@@ -43,23 +43,40 @@ class Solved:
     fk_errors_mm: np.ndarray | None = None  # (n,) every (frame, joint) error, when just solved
 
 
-def solve_file(d: MarkerData, settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None) -> tuple[sk.SkeletonMotion, FillResult]:
+def solve_file(
+    d: MarkerData, settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None
+) -> tuple[sk.SkeletonMotion, FillResult]:
     """Gap-fill and solve one file's markers (pure: no dataset involved)."""
     filled = fill_file(d, settings.fill, mapping)
     left = [f"{g.label} frames [{g.start_frame}, {g.end_frame}) left unfilled: {g.method[6:]}" for g in filled.left]
     motion = sk.solve(filled.positions_mm, d.frame_rate_hz, settings, source=d.source)
     if left:
-        motion = sk.SkeletonMotion(motion.joints, motion.parents, motion.offsets_mm, motion.local_quat, motion.root_position_mm,
-                                   motion.joint_centres_mm, motion.frame_rate_hz, motion.unsolved + tuple(f"{d.source}: {x}" for x in left[:20]))
+        motion = sk.SkeletonMotion(
+            motion.joints,
+            motion.parents,
+            motion.offsets_mm,
+            motion.local_quat,
+            motion.root_position_mm,
+            motion.joint_centres_mm,
+            motion.frame_rate_hz,
+            motion.unsolved + tuple(f"{d.source}: {x}" for x in left[:20]),
+        )
     return motion, filled
 
 
 def _motion_npz(m: sk.SkeletonMotion) -> bytes:
     buf = _io.BytesIO()
-    np.savez(buf, joints=np.array(m.joints), parents=np.array(m.parents), offsets_mm=m.offsets_mm,
-             local_quat=m.local_quat.astype(np.float32), root_position_mm=m.root_position_mm,
-             joint_centres_mm=m.joint_centres_mm.astype(np.float32), frame_rate_hz=np.array(m.frame_rate_hz),
-             unsolved=np.array(m.unsolved, dtype=str))
+    np.savez(
+        buf,
+        joints=np.array(m.joints),
+        parents=np.array(m.parents),
+        offsets_mm=m.offsets_mm,
+        local_quat=m.local_quat.astype(np.float32),
+        root_position_mm=m.root_position_mm,
+        joint_centres_mm=m.joint_centres_mm.astype(np.float32),
+        frame_rate_hz=np.array(m.frame_rate_hz),
+        unsolved=np.array(m.unsolved, dtype=str),
+    )
     return buf.getvalue()
 
 
@@ -67,13 +84,26 @@ def _motion_from_npz(path: Path) -> sk.SkeletonMotion:
     with np.load(path, allow_pickle=False) as z:
         q = z["local_quat"].astype(np.float64)
         q /= np.linalg.norm(q, axis=2, keepdims=True)  # float32 storage: renormalise
-        return sk.SkeletonMotion(tuple(str(x) for x in z["joints"]), tuple(int(x) for x in z["parents"]), z["offsets_mm"], q,
-                                 z["root_position_mm"], z["joint_centres_mm"].astype(np.float64), float(z["frame_rate_hz"]),
-                                 tuple(str(x) for x in z["unsolved"]))
+        return sk.SkeletonMotion(
+            tuple(str(x) for x in z["joints"]),
+            tuple(int(x) for x in z["parents"]),
+            z["offsets_mm"],
+            q,
+            z["root_position_mm"],
+            z["joint_centres_mm"].astype(np.float64),
+            float(z["frame_rate_hz"]),
+            tuple(str(x) for x in z["unsolved"]),
+        )
 
 
-def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.SolveSettings = sk.SolveSettings(),
-                    mapping: dict[str, str] | None = None, force: bool = False, progress=None) -> list[Solved]:
+def solve_skeletons(
+    ds: Dataset,
+    c3d_ids: list[str] | None = None,
+    settings: sk.SolveSettings = sk.SolveSettings(),
+    mapping: dict[str, str] | None = None,
+    force: bool = False,
+    progress=None,
+) -> list[Solved]:
     """Solve (or reuse) the skeleton of each C3D file; default: every file some clip uses.
 
     A stored skeleton is reused when its row has the file's current SHA-256 and
@@ -86,9 +116,13 @@ def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.
     files = t["c3d_files"]
     if c3d_ids is None:
         used = set(t["clips"]["c3d_id"])
-        c3d_ids = [c for c in files["c3d_id"] if c in used and isinstance(files.set_index("c3d_id")["sha256"].get(c), str)]
+        c3d_ids = [
+            c for c in files["c3d_id"] if c in used and isinstance(files.set_index("c3d_id")["sha256"].get(c), str)
+        ]
         if not c3d_ids:
-            raise MocapError(f"{ds.root}: no clip uses a stored C3D file; add files with 'choreo mocap add' or name them")
+            raise MocapError(
+                f"{ds.root}: no clip uses a stored C3D file; add files with 'choreo mocap add' or name them"
+            )
     rows = {(r.c3d_id, r.settings_hash): r for r in t["skeletons"].itertuples()}
     results: list[Solved] = []
     new_rows: list[Skeleton] = []
@@ -97,8 +131,17 @@ def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.
         fr = file_row(ds, c3d_id, files)
         prev = rows.get((c3d_id, h))
         if not force and prev is not None and prev.c3d_sha256 == fr["sha256"] and ds.resolve(prev.path).exists():
-            results.append(Solved(c3d_id, "up to date", h, int(prev.n_frames), _opt(prev.fk_mean_error_mm), _opt(prev.fk_p95_error_mm),
-                                  tuple(prev.unsolved) if isinstance(prev.unsolved, list) else ()))
+            results.append(
+                Solved(
+                    c3d_id,
+                    "up to date",
+                    h,
+                    int(prev.n_frames),
+                    _opt(prev.fk_mean_error_mm),
+                    _opt(prev.fk_p95_error_mm),
+                    tuple(prev.unsolved) if isinstance(prev.unsolved, list) else (),
+                )
+            )
             continue
         t0 = time.perf_counter()
         d = read_stored(ds, c3d_id, fr)
@@ -109,23 +152,60 @@ def solve_skeletons(ds: Dataset, c3d_ids: list[str] | None = None, settings: sk.
         mean = float(err.mean()) if err.size else None
         p95 = float(np.percentile(err, 95)) if err.size else None
         subject = d.subject
-        new_rows.append(Skeleton(c3d_id, h, str(fr["sha256"]), sk.SOLVER, rel, subject, d.frame_rate_hz, motion.n_frames, len(motion.joints),
-                                 float(done.mean()), mean, p95, list(motion.unsolved) or None, utc_now()))
+        new_rows.append(
+            Skeleton(
+                c3d_id=c3d_id,
+                settings_hash=h,
+                c3d_sha256=str(fr["sha256"]),
+                solver=sk.SOLVER,
+                path=rel,
+                subject=subject,
+                frame_rate_hz=d.frame_rate_hz,
+                n_frames=motion.n_frames,
+                n_joints=len(motion.joints),
+                solved_share=float(done.mean()),
+                fk_mean_error_mm=mean,
+                fk_p95_error_mm=p95,
+                unsolved=list(motion.unsolved) or None,
+                created_at=utc_now(),
+            )
+        )
         for k, name in enumerate(motion.joints):
             p = motion.parents[k]
             o = motion.offsets_mm[k]
             o = np.nan_to_num(o) if p >= 0 else np.zeros(3)
-            new_bones.append(SkeletonBone(c3d_id, h, name, None if p < 0 else motion.joints[p], float(o[0]), float(o[1]), float(o[2]),
-                                          float(np.linalg.norm(o)), float(done[:, k].mean())))
-        results.append(Solved(c3d_id, "solved", h, motion.n_frames, mean, p95, motion.unsolved, time.perf_counter() - t0, err))
+            new_bones.append(
+                SkeletonBone(
+                    c3d_id=c3d_id,
+                    settings_hash=h,
+                    joint=name,
+                    parent=None if p < 0 else motion.joints[p],
+                    offset_x_mm=float(o[0]),
+                    offset_y_mm=float(o[1]),
+                    offset_z_mm=float(o[2]),
+                    length_mm=float(np.linalg.norm(o)),
+                    solved_share=float(done[:, k].mean()),
+                )
+            )
+        results.append(
+            Solved(c3d_id, "solved", h, motion.n_frames, mean, p95, motion.unsolved, time.perf_counter() - t0, err)
+        )
         if progress:
             progress(results[-1])
     if new_rows:
         keys = {(r.c3d_id, r.settings_hash) for r in new_rows}
         with ds.transaction(f"mocap skeleton: {len(new_rows)} files") as txn:
             s, b = txn.read("skeletons"), txn.read("skeleton_bones")
-            keep_s = ~pd.Series(list(zip(s["c3d_id"], s["settings_hash"])), dtype=object).isin(keys).to_numpy(dtype=bool) if len(s) else np.ones(0, bool)
-            keep_b = ~pd.Series(list(zip(b["c3d_id"], b["settings_hash"])), dtype=object).isin(keys).to_numpy(dtype=bool) if len(b) else np.ones(0, bool)
+            keep_s = (
+                ~pd.Series(list(zip(s["c3d_id"], s["settings_hash"])), dtype=object).isin(keys).to_numpy(dtype=bool)
+                if len(s)
+                else np.ones(0, bool)
+            )
+            keep_b = (
+                ~pd.Series(list(zip(b["c3d_id"], b["settings_hash"])), dtype=object).isin(keys).to_numpy(dtype=bool)
+                if len(b)
+                else np.ones(0, bool)
+            )
             txn.write("skeletons", pd.concat([s[keep_s], frame_from_records("skeletons", new_rows)]))
             txn.write("skeleton_bones", pd.concat([b[keep_b], frame_from_records("skeleton_bones", new_bones)]))
     return results
@@ -135,7 +215,9 @@ def _opt(x) -> float | None:
     return None if x is None or pd.isna(x) else float(x)
 
 
-def load_skeleton(ds: Dataset, c3d_id: str, settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None) -> sk.SkeletonMotion:
+def load_skeleton(
+    ds: Dataset, c3d_id: str, settings: sk.SolveSettings = sk.SolveSettings(), mapping: dict[str, str] | None = None
+) -> sk.SkeletonMotion:
     """The stored skeleton of a file when it is current, else a fresh solve (not stored)."""
     fr = file_row(ds, c3d_id)
     h = settings.settings_hash(mapping)

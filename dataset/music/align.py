@@ -1,7 +1,7 @@
 """Placing a dance's steps on a beat grid, and how well they fit.
 
-A dance gives its start time and each step's beats (see :mod:`dataset.timebase`).
-Its first beat is snapped to the nearest grid beat (:func:`dataset.music.placement.nearest_beat`),
+A dance gives its start time and each step's beats (see :mod:`choreo.dataset.timebase`).
+Its first beat is snapped to the nearest grid beat (:func:`choreo.dataset.music.placement.nearest_beat`),
 and the steps are laid beat by beat from there. The fit is measured three ways: the start's offset from the
 nearest beat, the beats the steps need against the grid beats in the annotated
 span, and where the last step lands against the end of the grid.
@@ -115,5 +115,15 @@ def align_dance(start_s: float, end_s: float | None, need_beats: int, grid_times
         in_span = int(((t >= start_s - half) & (t < end_s - half)).sum())
     else:
         in_span = 0
-    return Alignment(start_s, k, offset, offset / local if local > 0 else 0.0, int(need_beats), in_span, k + int(need_beats), int(t.size), period,
-                     None if end_s is None else float(end_s))
+    return Alignment(
+        start_s,
+        k,
+        offset,
+        offset / local if local > 0 else 0.0,
+        int(need_beats),
+        in_span,
+        k + int(need_beats),
+        int(t.size),
+        period,
+        None if end_s is None else float(end_s),
+    )

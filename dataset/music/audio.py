@@ -45,12 +45,17 @@ def browser_audio(path: Path) -> tuple[bytes, str]:
 
     path = Path(path)
     suffix = path.suffix.lower()
-    mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(suffix, "audio/mpeg")
+    mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(
+        suffix, "audio/mpeg"
+    )
     if suffix not in (".wav", ".flac"):
         return path.read_bytes(), mime
     out = io.BytesIO()
     try:
-        with sf.SoundFile(str(path)) as fh, sf.SoundFile(out, "w", fh.samplerate, min(fh.channels, 2), format="OGG", subtype="VORBIS") as enc:
+        with (
+            sf.SoundFile(str(path)) as fh,
+            sf.SoundFile(out, "w", fh.samplerate, min(fh.channels, 2), format="OGG", subtype="VORBIS") as enc,
+        ):
             while (block := fh.read(fh.samplerate, dtype="float32", always_2d=True)).shape[0] > 0:
                 enc.write(block[:, :2])
     except (sf.LibsndfileError, RuntimeError):  # an encoder refusing it: the browser still plays the original

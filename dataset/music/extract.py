@@ -1,6 +1,6 @@
 """Music features with madmom: deep chroma, beat, onset and downbeat activations, beats and bars.
 
-Pure computation on in-memory samples; :mod:`dataset.music.pipeline` reads files
+Pure computation on in-memory samples; :mod:`choreo.dataset.music.pipeline` reads files
 and stores results. Two implementations give the same numbers:
 
 * :func:`extract_naive` runs each madmom processor on its own, as madmom's
@@ -21,7 +21,8 @@ a tempo range re-runs only the DBN trackers.
 [2] J. Schlüter, S. Böck, "Improved Musical Onset Detection with Convolutional Neural Networks", ICASSP 2014
     (madmom's offline RNN onset model: S. Böck et al., "Online Real-time Onset Detection with RNNs", DAFx 2012).
 [3] S. Böck, F. Krebs, G. Widmer, "Joint Beat and Downbeat Tracking with Recurrent Neural Networks", ISMIR 2016.
-Deep chroma: F. Korzeniowski, G. Widmer, "Feature Learning for Chord Recognition: The Deep Chroma Extractor", ISMIR 2016.
+Deep chroma: F. Korzeniowski, G. Widmer, "Feature Learning for Chord Recognition: The Deep Chroma Extractor", ISMIR
+2016.
 """
 
 from __future__ import annotations
@@ -77,8 +78,14 @@ class TrackingSettings:
 
 def activation_settings() -> dict:
     """Everything the activations depend on (for the cache key)."""
-    return {"extractor": EXTRACTOR_VERSION, "madmom": madmom_version(), "sample_rate_hz": SAMPLE_RATE_HZ,
-            "frame_sizes": FRAME_SIZES, "act_fps": ACT_FPS, "chroma_fps": CHROMA_FPS}
+    return {
+        "extractor": EXTRACTOR_VERSION,
+        "madmom": madmom_version(),
+        "sample_rate_hz": SAMPLE_RATE_HZ,
+        "frame_sizes": FRAME_SIZES,
+        "act_fps": ACT_FPS,
+        "chroma_fps": CHROMA_FPS,
+    }
 
 
 def settings_key(settings: dict) -> str:
@@ -182,7 +189,12 @@ def _quiet_onnxruntime() -> None:
 def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
     """All activations of one track, sharing the STFT front end between processors."""
     from madmom.audio.signal import FramedSignal, Signal
-    from madmom.audio.spectrogram import FilteredSpectrogram, LogarithmicSpectrogram, Spectrogram, SpectrogramDifferenceProcessor
+    from madmom.audio.spectrogram import (
+        FilteredSpectrogram,
+        LogarithmicSpectrogram,
+        Spectrogram,
+        SpectrogramDifferenceProcessor,
+    )
     from madmom.audio.stft import ShortTimeFourierTransform
 
     timings: dict[str, float] = {}
@@ -208,7 +220,11 @@ def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activ
         if DOWNBEAT_BANDS[fs] == 6:
             dlog = log1
         else:
-            dlog = LogarithmicSpectrogram(FilteredSpectrogram(spec, num_bands=DOWNBEAT_BANDS[fs], fmin=30, fmax=17000, norm_filters=True), mul=1, add=1)
+            dlog = LogarithmicSpectrogram(
+                FilteredSpectrogram(spec, num_bands=DOWNBEAT_BANDS[fs], fmin=30, fmax=17000, norm_filters=True),
+                mul=1,
+                add=1,
+            )
         # np.array(...) keeps only the numbers: madmom's spectrogram objects hold references back to
         # their STFT, which would keep every frame size's complex STFT (the largest arrays) alive.
         beat_parts.append(np.array(diff_beat(log1)))
@@ -243,7 +259,12 @@ def extract_naive(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) ->
     _quiet_onnxruntime()
     timings: dict[str, float] = {}
     out = {}
-    for name, make in (("beat", RNNBeatProcessor), ("onset", RNNOnsetProcessor), ("downbeat", RNNDownBeatProcessor), ("chroma", DeepChromaProcessor)):
+    for name, make in (
+        ("beat", RNNBeatProcessor),
+        ("onset", RNNOnsetProcessor),
+        ("downbeat", RNNDownBeatProcessor),
+        ("chroma", DeepChromaProcessor),
+    ):
         t = time.perf_counter()
         sig = Signal(to_mono_44k(samples, sample_rate_hz), sample_rate=SAMPLE_RATE_HZ, num_channels=1)
         out[name] = np.asarray(make(intra_op_num_threads=threads)(sig), dtype=np.float32)
@@ -259,8 +280,13 @@ def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    beats = DBNBeatTrackingProcessor(min_bpm=settings.min_bpm, max_bpm=settings.max_bpm, fps=ACT_FPS,
-                                     transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.beat)
+    beats = DBNBeatTrackingProcessor(
+        min_bpm=settings.min_bpm,
+        max_bpm=settings.max_bpm,
+        fps=ACT_FPS,
+        transition_lambda=settings.transition_lambda,
+        threshold=settings.threshold,
+    )(act.beat)
     timings["beat_dbn"] = time.perf_counter() - t
     t = time.perf_counter()
     bars = np.zeros((0, 2))
@@ -271,12 +297,22 @@ def track_beats(act: Activations, settings: TrackingSettings) -> Tracked:
         bpm = beat_times_tempo_bpm(beats)
         lo, hi = max(settings.min_bpm, bpm / DOWNBEAT_TEMPO_SLACK), min(settings.max_bpm, bpm * DOWNBEAT_TEMPO_SLACK)
         try:
-            bars = DBNDownBeatTrackingProcessor(beats_per_bar=[settings.beats_per_bar], min_bpm=min(lo, hi - 1), max_bpm=hi, fps=ACT_FPS,
-                                                transition_lambda=settings.transition_lambda, threshold=settings.threshold)(act.downbeat)
+            bars = DBNDownBeatTrackingProcessor(
+                beats_per_bar=[settings.beats_per_bar],
+                min_bpm=min(lo, hi - 1),
+                max_bpm=hi,
+                fps=ACT_FPS,
+                transition_lambda=settings.transition_lambda,
+                threshold=settings.threshold,
+            )(act.downbeat)
         except (IndexError, ValueError):  # madmom fails on activations without any beat
             pass
     timings["downbeat_dbn"] = time.perf_counter() - t
-    return Tracked(np.asarray(beats, dtype=float), bar_positions(np.asarray(beats, dtype=float), np.asarray(bars, dtype=float), settings.beats_per_bar), timings)
+    return Tracked(
+        np.asarray(beats, dtype=float),
+        bar_positions(np.asarray(beats, dtype=float), np.asarray(bars, dtype=float), settings.beats_per_bar),
+        timings,
+    )
 
 
 def bar_positions(beats_s: np.ndarray, bars: np.ndarray, beats_per_bar: int, tolerance_s: float = 0.07) -> np.ndarray:

@@ -13,8 +13,8 @@ from plotly.subplots import make_subplots
 
 from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS, Activations
 from choreo.dataset.music.grid import BeatGrid
-from choreo.dataset.music.placement import grid_beat_times
 from choreo.dataset.music.pipeline import PITCH_CLASSES
+from choreo.dataset.music.placement import grid_beat_times
 
 ENVELOPE_FPS = 100
 
@@ -60,33 +60,91 @@ def track_figure(
     """The figure of one track; any part may be missing."""
     rows = ["waveform", "activations", "chroma"] + (["steps"] if steps is not None and grid is not None else [])
     heights = {"waveform": 0.2, "activations": 0.35, "chroma": 0.3, "steps": 0.15}
-    fig = make_subplots(rows=len(rows), cols=1, shared_xaxes=True, vertical_spacing=0.03,
-                        row_heights=[heights[r] for r in rows], subplot_titles=[r.capitalize() for r in rows])
+    fig = make_subplots(
+        rows=len(rows),
+        cols=1,
+        shared_xaxes=True,
+        vertical_spacing=0.03,
+        row_heights=[heights[r] for r in rows],
+        subplot_titles=[r.capitalize() for r in rows],
+    )
     row = {name: i + 1 for i, name in enumerate(rows)}
     if env is not None and env.size:
         tt = np.arange(env.size) / ENVELOPE_FPS
-        fig.add_trace(go.Scatter(x=tt, y=env, mode="lines", name="RMS", line=dict(width=1, color="#555"), fill="tozeroy"), row=row["waveform"], col=1)
+        fig.add_trace(
+            go.Scatter(x=tt, y=env, mode="lines", name="RMS", line=dict(width=1, color="#555"), fill="tozeroy"),
+            row=row["waveform"],
+            col=1,
+        )
     if act is not None:
         ta = np.arange(act.beat.size) / ACT_FPS
-        fig.add_trace(go.Scatter(x=ta, y=act.beat, mode="lines", name="beat activation", line=dict(width=1, color="#1f77b4")), row=row["activations"], col=1)
-        fig.add_trace(go.Scatter(x=ta, y=act.onset, mode="lines", name="onset activation", line=dict(width=1, color="#ff7f0e"), opacity=0.7), row=row["activations"], col=1)
+        fig.add_trace(
+            go.Scatter(x=ta, y=act.beat, mode="lines", name="beat activation", line=dict(width=1, color="#1f77b4")),
+            row=row["activations"],
+            col=1,
+        )
+        fig.add_trace(
+            go.Scatter(
+                x=ta,
+                y=act.onset,
+                mode="lines",
+                name="onset activation",
+                line=dict(width=1, color="#ff7f0e"),
+                opacity=0.7,
+            ),
+            row=row["activations"],
+            col=1,
+        )
         if act.chroma.size:
             tc = np.arange(act.chroma.shape[0]) / CHROMA_FPS
-            fig.add_trace(go.Heatmap(x=tc, y=list(PITCH_CLASSES), z=act.chroma.T, colorscale="Viridis", showscale=False, name="chroma"), row=row["chroma"], col=1)
+            fig.add_trace(
+                go.Heatmap(
+                    x=tc, y=list(PITCH_CLASSES), z=act.chroma.T, colorscale="Viridis", showscale=False, name="chroma"
+                ),
+                row=row["chroma"],
+                col=1,
+            )
     if grid is not None and len(grid):
         down = grid.beat_in_bar == 1
         xs, ys = _vlines(grid.times_s[~down], 0, 1)
-        fig.add_trace(go.Scatter(x=xs, y=ys, mode="lines", name="beats", line=dict(width=1, color="rgba(0,0,0,0.35)")), row=row["activations"], col=1)
+        fig.add_trace(
+            go.Scatter(x=xs, y=ys, mode="lines", name="beats", line=dict(width=1, color="rgba(0,0,0,0.35)")),
+            row=row["activations"],
+            col=1,
+        )
         if down.any():
             xs, ys = _vlines(grid.times_s[down], 0, 1)
-            fig.add_trace(go.Scatter(x=xs, y=ys, mode="lines", name="downbeats", line=dict(width=2, color="#d62728")), row=row["activations"], col=1)
+            fig.add_trace(
+                go.Scatter(x=xs, y=ys, mode="lines", name="downbeats", line=dict(width=2, color="#d62728")),
+                row=row["activations"],
+                col=1,
+            )
     if "steps" in row:
         placed = step_times(grid, grid_offset_beat, steps)
         colors = ["#c7c7c7" if c == "NIL" else "#9edae5" if i % 2 else "#17becf" for i, c in enumerate(placed["cau"])]
-        fig.add_trace(go.Bar(base=placed["start_s"], x=placed["end_s"] - placed["start_s"], y=["steps"] * len(placed), orientation="h",
-                             text=placed["cau"], textposition="inside", insidetextanchor="middle", marker=dict(color=colors, line=dict(width=1, color="white")),
-                             name="CAU steps", customdata=np.stack([placed["start_beat"], placed["n_beats"]], axis=1),
-                             hovertemplate="%{text}: beat %{customdata[0]}, %{customdata[1]} beats<br>%{base:.2f} s<extra></extra>"), row=row["steps"], col=1)
+        fig.add_trace(
+            go.Bar(
+                base=placed["start_s"],
+                x=placed["end_s"] - placed["start_s"],
+                y=["steps"] * len(placed),
+                orientation="h",
+                text=placed["cau"],
+                textposition="inside",
+                insidetextanchor="middle",
+                marker=dict(color=colors, line=dict(width=1, color="white")),
+                name="CAU steps",
+                customdata=np.stack([placed["start_beat"], placed["n_beats"]], axis=1),
+                hovertemplate="%{text}: beat %{customdata[0]}, %{customdata[1]} beats<br>%{base:.2f} s<extra></extra>",
+            ),
+            row=row["steps"],
+            col=1,
+        )
     fig.update_xaxes(range=[0, duration_s], title_text="time [s]", row=len(rows), col=1)
-    fig.update_layout(title=title, height=220 * len(rows), showlegend=True, legend=dict(orientation="h"), margin=dict(l=50, r=20, t=60, b=40))
+    fig.update_layout(
+        title=title,
+        height=220 * len(rows),
+        showlegend=True,
+        legend=dict(orientation="h"),
+        margin=dict(l=50, r=20, t=60, b=40),
+    )
     return fig

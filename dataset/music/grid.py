@@ -4,8 +4,8 @@ Detected grids go wrong on ballroom music in known ways: the tempo octave (twice
 or half the counted beats), the phase (off by half a beat), a missed or spurious
 beat, or a region tracked at the wrong tempo. Each operation here fixes one of
 them and returns a new grid; the detected grid is never changed (the corrected
-one is stored beside it, see :mod:`dataset.music.pipeline`). Beat indices and
-bar positions follow :mod:`dataset.timebase`.
+one is stored beside it, see :mod:`choreo.dataset.music.pipeline`). Beat indices and
+bar positions follow :mod:`choreo.dataset.timebase`.
 """
 
 from __future__ import annotations
@@ -32,7 +32,9 @@ class BeatGrid:
             raise ValueError(f"times and bar positions must be 1-d of one length, got {t.shape} and {b.shape}")
         if t.size > 1 and not np.all(np.diff(t) > 0):
             k = int(np.flatnonzero(np.diff(t) <= 0)[0])
-            raise ValueError(f"beat times must increase: beat {k + 1} at {t[k + 1]:.3f} s is not after beat {k} at {t[k]:.3f} s")
+            raise ValueError(
+                f"beat times must increase: beat {k + 1} at {t[k + 1]:.3f} s is not after beat {k} at {t[k]:.3f} s"
+            )
         if self.beats_per_bar < 1:
             raise ValueError(f"beats per bar must be at least 1, got {self.beats_per_bar}")
         object.__setattr__(self, "times_s", t)
@@ -59,14 +61,17 @@ class BeatGrid:
         return float(np.median(np.diff(self.times_s)))
 
     def tempo_bpm(self) -> float:
-        """Tempo of the median period [bpm] (see :func:`dataset.timebase.beat_times_tempo_bpm`)."""
+        """Tempo of the median period [bpm] (see :func:`choreo.dataset.timebase.beat_times_tempo_bpm`)."""
         self.period_s()  # the grid's own error for fewer than two beats
         return beat_times_tempo_bpm(self.times_s)
 
     def equals(self, other: "BeatGrid", atol_s: float = 1e-9) -> bool:
-        return (len(self) == len(other) and self.beats_per_bar == other.beats_per_bar
-                and bool(np.allclose(self.times_s, other.times_s, atol=atol_s, rtol=0))
-                and bool(np.array_equal(self.beat_in_bar, other.beat_in_bar)))
+        return (
+            len(self) == len(other)
+            and self.beats_per_bar == other.beats_per_bar
+            and bool(np.allclose(self.times_s, other.times_s, atol=atol_s, rtol=0))
+            and bool(np.array_equal(self.beat_in_bar, other.beat_in_bar))
+        )
 
 
 def _relabel(n: int, first: int, beats_per_bar: int, known: bool) -> np.ndarray:
@@ -163,8 +168,15 @@ def delete_beat(grid: BeatGrid, index: int) -> BeatGrid:
     return BeatGrid(out, _relabel(out.size, first, grid.beats_per_bar, True), grid.beats_per_bar)
 
 
-def retrack_region(grid: BeatGrid, beat_activation: np.ndarray, fps: float, start_s: float, end_s: float,
-                   min_bpm: float, max_bpm: float) -> BeatGrid:
+def retrack_region(
+    grid: BeatGrid,
+    beat_activation: np.ndarray,
+    fps: float,
+    start_s: float,
+    end_s: float,
+    min_bpm: float,
+    max_bpm: float,
+) -> BeatGrid:
     """Re-run the DBN beat tracker on ``[start_s, end_s)`` with another tempo range and splice it in.
 
     ``beat_activation`` is the track's (n,) beat activation at ``fps``. Beats of
@@ -179,8 +191,15 @@ def retrack_region(grid: BeatGrid, beat_activation: np.ndarray, fps: float, star
         raise ValueError(f"tempo range must satisfy 0 < min < max, got {min_bpm}-{max_bpm} bpm")
     a, b = int(round(start_s * fps)), min(int(round(end_s * fps)), len(beat_activation))
     if b - a < 2 * fps:
-        raise ValueError(f"region [{start_s:.2f}, {end_s:.2f}) s is too short to track (at least 2 s of activation needed)")
-    new = DBNBeatTrackingProcessor(min_bpm=min_bpm, max_bpm=max_bpm, fps=fps)(np.asarray(beat_activation[a:b], dtype=np.float32)) + a / fps
+        raise ValueError(
+            f"region [{start_s:.2f}, {end_s:.2f}) s is too short to track (at least 2 s of activation needed)"
+        )
+    new = (
+        DBNBeatTrackingProcessor(min_bpm=min_bpm, max_bpm=max_bpm, fps=fps)(
+            np.asarray(beat_activation[a:b], dtype=np.float32)
+        )
+        + a / fps
+    )
     new = new[(new >= start_s) & (new < end_s)]
     t = grid.times_s
     out = np.concatenate([t[t < start_s], new, t[t >= end_s]])

@@ -7,15 +7,15 @@ computed again; a changed tempo range re-runs only the trackers. Each finished
 track is committed at once, so an interrupted run resumes where it stopped, and
 a track that fails is reported without stopping the others.
 
-With a cluster (:mod:`dataset.cluster`) the same jobs run on its workers: each
+With a cluster (:mod:`choreo.dataset.cluster`) the same jobs run on its workers: each
 reads the track's audio from the dataset folder (a shared filesystem) or from an
 fsspec URL of a copy of it (``data_url``), checks it against the track's SHA-256,
 computes and sends the result back; this process alone commits, one transaction
 per track as in a local run, so the cache keys and numbers are the same.
 
 The tracker's beats become the track's ``detected`` grid in the ``beats`` table;
-corrections (see :mod:`dataset.music.grid`) are stored as its ``corrected`` grid.
-Which of them applies is decided in :mod:`dataset.music.placement`.
+corrections (see :mod:`choreo.dataset.music.grid`) are stored as its ``corrected`` grid.
+Which of them applies is decided in :mod:`choreo.dataset.music.placement`.
 """
 
 from __future__ import annotations
@@ -40,7 +40,15 @@ from tqdm import tqdm
 from choreo.dataset.choreography import latest
 from choreo.dataset.media import MediaError, decode_audio, decode_audio_bytes
 from choreo.dataset.music.extract import (
-    ACT_FPS, CHROMA_FPS, Activations, Tracked, TrackingSettings, activation_settings, extract, settings_key, track_beats,
+    ACT_FPS,
+    CHROMA_FPS,
+    Activations,
+    Tracked,
+    TrackingSettings,
+    activation_settings,
+    extract,
+    settings_key,
+    track_beats,
 )
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
@@ -83,7 +91,10 @@ def tempo_ranges(ds: Dataset, overrides: dict[str, tuple[float, float]] | None =
     declared = {d.code: d for d in ds.manifest().dance_types}
     unknown = sorted(set(overrides or {}) - set(known_dance_types(declared.values())))
     if unknown:
-        raise DatasetError(f"{ds.root}: --tempo names unknown dance types {unknown}; known: {list(known_dance_types(declared.values()))}")
+        raise DatasetError(
+            f"{ds.root}: --tempo names unknown dance types {unknown}; known: "
+            f"{list(known_dance_types(declared.values()))}"
+        )
     t = ds.read_tables(["choreographies", "steps"])
     ch = latest(t["choreographies"])
     cur = t["steps"].merge(ch[["choreography_id", "revision"]], on=["choreography_id", "revision"])
@@ -101,13 +112,19 @@ def tempo_ranges(ds: Dataset, overrides: dict[str, tuple[float, float]] | None =
         bpm = 60.0 * beats[ok] / span[ok]
         if bpm.size >= MIN_DANCES:
             med = float(np.median(bpm))
-            out[dt] = TempoRange(round(med * TEMPO_SPREAD[0], 1), round(med * TEMPO_SPREAD[1], 1), f"annotations: median {med:.1f} bpm over {bpm.size} dances")
+            out[dt] = TempoRange(
+                round(med * TEMPO_SPREAD[0], 1),
+                round(med * TEMPO_SPREAD[1], 1),
+                f"annotations: median {med:.1f} bpm over {bpm.size} dances",
+            )
         else:
             lo, hi = FALLBACK_TEMPO_BPM[dt]
             out[dt] = TempoRange(lo, hi, "default (too few annotated dances)")
     for code, d in declared.items():
         lo, hi = (overrides or {}).get(code, (d.min_bpm, d.max_bpm))
-        out[code] = TempoRange(float(lo), float(hi), "given" if code in (overrides or {}) else "declared in the manifest")
+        out[code] = TempoRange(
+            float(lo), float(hi), "given" if code in (overrides or {}) else "declared in the manifest"
+        )
     return out
 
 
@@ -125,7 +142,9 @@ def _parquet(df: pd.DataFrame) -> bytes:
 
 
 def _act_frame(a: Activations) -> pd.DataFrame:
-    return pd.DataFrame({"beat": a.beat, "onset": a.onset, "downbeat_beat": a.downbeat[:, 0], "downbeat_downbeat": a.downbeat[:, 1]})
+    return pd.DataFrame(
+        {"beat": a.beat, "onset": a.onset, "downbeat_beat": a.downbeat[:, 0], "downbeat_downbeat": a.downbeat[:, 1]}
+    )
 
 
 def _chroma_frame(a: Activations) -> pd.DataFrame:
@@ -141,14 +160,23 @@ def load_activations(ds: Dataset, track_id: str) -> Activations:
     tr = _track(ds, track_id)
     f = ds.read("features")
     key = settings_key(activation_settings())
-    rows = {k: f[(f["audio_sha256"] == tr["sha256"]) & (f["kind"] == k) & (f["settings_key"] == key)] for k in ("activations", "chroma")}
+    rows = {
+        k: f[(f["audio_sha256"] == tr["sha256"]) & (f["kind"] == k) & (f["settings_key"] == key)]
+        for k in ("activations", "chroma")
+    }
     if any(r.empty for r in rows.values()):
-        raise DatasetError(f"{ds.root}: track {track_id} has no features yet; run 'choreo features {ds.root} --tracks {track_id}'")
+        raise DatasetError(
+            f"{ds.root}: track {track_id} has no features yet; run 'choreo features {ds.root} --tracks {track_id}'"
+        )
     act = ds.read_parquet(rows["activations"].iloc[0]["path"])
     chroma = ds.read_parquet(rows["chroma"].iloc[0]["path"])
-    return Activations(act["beat"].to_numpy(np.float32), act["onset"].to_numpy(np.float32),
-                       act[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32), chroma.to_numpy(np.float32),
-                       float(rows["activations"].iloc[0]["duration_s"]))
+    return Activations(
+        act["beat"].to_numpy(np.float32),
+        act["onset"].to_numpy(np.float32),
+        act[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32),
+        chroma.to_numpy(np.float32),
+        float(rows["activations"].iloc[0]["duration_s"]),
+    )
 
 
 def _track(ds: Dataset, track_id: str) -> pd.Series:
@@ -203,8 +231,11 @@ def _fetch_audio(job: Job) -> tuple[np.ndarray, int]:
     # A stale or partial copy would store features under the wrong track's cache key.
     digest = hashlib.sha256(data).hexdigest()
     if digest != job.audio_sha256:
-        raise MediaError(f"{job.audio_path}: the file read has SHA-256 {digest[:12]}..., the dataset records {job.audio_sha256[:12]}... "
-                         "for this track; the copy the workers read is not the dataset's")
+        raise MediaError(
+            f"{job.audio_path}: the file read has SHA-256 {digest[:12]}..., the dataset records "
+            f"{job.audio_sha256[:12]}... "
+            "for this track; the copy the workers read is not the dataset's"
+        )
     return decode_audio_bytes(data, job.audio_path)
 
 
@@ -231,15 +262,25 @@ def _run_job(job: Job) -> JobResult:
             res.timings_s.update(act.timings_s)
         else:
             a = _read_activations(job)
-            act = Activations(a["beat"].to_numpy(np.float32), a["onset"].to_numpy(np.float32),
-                              a[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32), np.zeros((0, 12), np.float32), len(a) / ACT_FPS)
+            act = Activations(
+                a["beat"].to_numpy(np.float32),
+                a["onset"].to_numpy(np.float32),
+                a[["downbeat_beat", "downbeat_downbeat"]].to_numpy(np.float32),
+                np.zeros((0, 12), np.float32),
+                len(a) / ACT_FPS,
+            )
         res.duration_s = act.duration_s
         if act.duration_s < MIN_AUDIO_S:
-            res.warnings.append(f"audio lasts {act.duration_s:.1f} s, shorter than the {MIN_AUDIO_S:.0f} s music window ChoreoNet encodes")
+            res.warnings.append(
+                f"audio lasts {act.duration_s:.1f} s, shorter than the {MIN_AUDIO_S:.0f} s music window ChoreoNet "
+                "encodes"
+            )
         tracked = track_beats(act, job.settings)
         res.timings_s.update(tracked.timings_s)
         if tracked.beat_times_s.size < 2:
-            raise MediaError(f"{job.audio_path}: no beats detected in {act.duration_s:.1f} s of audio (silent or without a beat?)")
+            raise MediaError(
+                f"{job.audio_path}: no beats detected in {act.duration_s:.1f} s of audio (silent or without a beat?)"
+            )
         res.tracked, res.ok = tracked, True
     except MediaError as exc:
         res.error = str(exc)
@@ -283,28 +324,54 @@ class FeaturesSummary:
         tracks = []
         for r in self.results:
             beats = r.tracked.beat_times_s if r.ok and r.tracked is not None else None
-            tracks.append({"track_id": r.track_id, "ok": bool(r.ok), "computed": bool(r.ok and r.computed_activations),
-                           "duration_s": float(r.duration_s) if r.ok else None, "wall_s": float(r.wall_s),
-                           "n_beats": None if beats is None else int(len(beats)),
-                           "tempo_bpm": None if beats is None or len(beats) < 2 else beat_times_tempo_bpm(beats),
-                           "error": None if r.ok else r.error, "warnings": list(r.warnings), "worker": r.worker or None})
-        return {"tempo_ranges": {k: {"min_bpm": v.min_bpm, "max_bpm": v.max_bpm, "source": v.source} for k, v in self.ranges.items()},
-                "tracks": tracks, "cached": list(self.cached), "without_audio": list(self.skipped), "wall_s": self.wall_s}
+            tracks.append(
+                {
+                    "track_id": r.track_id,
+                    "ok": bool(r.ok),
+                    "computed": bool(r.ok and r.computed_activations),
+                    "duration_s": float(r.duration_s) if r.ok else None,
+                    "wall_s": float(r.wall_s),
+                    "n_beats": None if beats is None else int(len(beats)),
+                    "tempo_bpm": None if beats is None or len(beats) < 2 else beat_times_tempo_bpm(beats),
+                    "error": None if r.ok else r.error,
+                    "warnings": list(r.warnings),
+                    "worker": r.worker or None,
+                }
+            )
+        return {
+            "tempo_ranges": {
+                k: {"min_bpm": v.min_bpm, "max_bpm": v.max_bpm, "source": v.source} for k, v in self.ranges.items()
+            },
+            "tracks": tracks,
+            "cached": list(self.cached),
+            "without_audio": list(self.skipped),
+            "wall_s": self.wall_s,
+        }
 
     def as_text(self) -> str:
-        lines = ["tempo ranges: " + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())]
+        lines = [
+            "tempo ranges: "
+            + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())
+        ]
         for r in self.results:
             if r.ok:
                 bpm = beat_times_tempo_bpm(r.tracked.beat_times_s) if r.tracked is not None else float("nan")
                 what = "computed" if r.computed_activations else "re-tracked"
-                lines.append(f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
-                             f"({r.duration_s / max(r.wall_s, 1e-9):5.1f}x realtime), {len(r.tracked.beat_times_s)} beats, {bpm:.1f} bpm, peak {r.max_rss_mb:.0f} MB")
+                lines.append(
+                    f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
+                    f"({r.duration_s / max(r.wall_s, 1e-9):5.1f}x realtime), {len(r.tracked.beat_times_s)} beats, "
+                    f"{bpm:.1f} bpm, peak {r.max_rss_mb:.0f} MB"
+                )
             else:
-                lines.append(f"  {r.track_id:12} FAILED     " + (f"on worker {r.worker}: " if r.worker else "") + r.error)
+                lines.append(
+                    f"  {r.track_id:12} FAILED     " + (f"on worker {r.worker}: " if r.worker else "") + r.error
+                )
             for w in r.warnings:
                 lines.append(f"  {r.track_id:12} warning    {w}")
-        lines.append(f"{sum(r.ok for r in self.results)} tracks computed, {len(self.failed)} failed, {len(self.cached)} cached, "
-                     f"{len(self.skipped)} without audio; {self.wall_s:.1f} s")
+        lines.append(
+            f"{sum(r.ok for r in self.results)} tracks computed, {len(self.failed)} failed, {len(self.cached)} cached, "
+            f"{len(self.skipped)} without audio; {self.wall_s:.1f} s"
+        )
         return "\n".join(lines)
 
 
@@ -349,8 +416,11 @@ def run_features(
     undeclared = tracks[~tracks["dance_type"].isin(list(ranges))]
     if len(undeclared):
         r = undeclared.iloc[0]
-        raise DatasetError(f"{ds.root}: track {r['track_id']} has dance type {r['dance_type']!r}, which the manifest does not declare "
-                           f"(nothing computed); declare it: choreo dance-type add {ds.root} {r['dance_type']} --name NAME --beats-per-bar N --tempo MIN:MAX")
+        raise DatasetError(
+            f"{ds.root}: track {r['track_id']} has dance type {r['dance_type']!r}, which the manifest does not declare "
+            f"(nothing computed); declare it: choreo dance-type add {ds.root} {r['dance_type']} --name NAME "
+            "--beats-per-bar N --tempo MIN:MAX"
+        )
     act_key = settings_key(activation_settings())
     have = {(r.audio_sha256, r.kind, r.settings_key): r.path for r in tables["features"].itertuples()}
     jobs, cached, skipped = [], [], []
@@ -361,7 +431,10 @@ def run_features(
         rng = ranges[r.dance_type]
         st = TrackingSettings(rng.min_bpm, rng.max_bpm, int(bpb[r.dance_type]))
         trk_key = settings_key({"activations": act_key, "tracking": asdict(st)})
-        act_ok = all(have.get((r.sha256, k, act_key)) and ds.resolve(have[(r.sha256, k, act_key)]).exists() for k in ("activations", "chroma"))
+        act_ok = all(
+            have.get((r.sha256, k, act_key)) and ds.resolve(have[(r.sha256, k, act_key)]).exists()
+            for k in ("activations", "chroma")
+        )
         trk_rel = have.get((r.sha256, "tracking", trk_key))
         if act_ok and trk_rel and ds.resolve(trk_rel).exists():
             cached.append(r.track_id)
@@ -374,7 +447,7 @@ def run_features(
     waiting: list[tuple[Job, JobResult]] = []
     bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)
     try:
-        for res in (_execute(jobs, workers) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url)):
+        for res in _execute(jobs, workers) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url):
             job = next(j for j in jobs if j.track_id == res.track_id)
             if res.ok:
                 waiting.append((job, res))
@@ -384,7 +457,11 @@ def run_features(
             results.append(res)
             if on_result:
                 on_result(res)
-            bar.set_postfix_str(f"{res.track_id} {res.wall_s:.1f}s" + (f" on {res.worker}" if res.worker else "") + ("" if res.ok else " FAILED"))
+            bar.set_postfix_str(
+                f"{res.track_id} {res.wall_s:.1f}s"
+                + (f" on {res.worker}" if res.worker else "")
+                + ("" if res.ok else " FAILED")
+            )
             bar.update()
     finally:
         bar.close()
@@ -417,7 +494,8 @@ def _execute(jobs: list[Job], workers: int):
 
 
 def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_url: str | None):
-    """Results as the cluster's workers finish them; a track whose workers died is a failed result naming the last one."""
+    """Results as the cluster's workers finish them; a track whose workers died is a failed result naming the last
+    one."""
     root = ds.root.resolve()
 
     def where(path: str | None) -> str | None:
@@ -428,7 +506,11 @@ def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_u
     order = sorted(jobs, key=lambda j: -Path(j.audio_path).stat().st_size)  # longest tracks first, as locally
     remote = [replace(j, audio_path=where(j.audio_path), act_path=where(j.act_path), fetched=True) for j in order]
     for out in cluster.map_unordered(_run_job, remote, labels=[f"features-{j.track_id}" for j in order]):
-        res = out.value if out.value is not None else JobResult(order[out.index].track_id, ok=False, error=f"{remote[out.index].audio_path}: {out.error}")
+        res = (
+            out.value
+            if out.value is not None
+            else JobResult(order[out.index].track_id, ok=False, error=f"{remote[out.index].audio_path}: {out.error}")
+        )
         res.worker = out.worker
         yield res
 
@@ -460,17 +542,45 @@ def _stage(ds: Dataset, job: Job, res: JobResult) -> tuple[list[FeatureFile], Be
     rows: list[FeatureFile] = []
     if res.computed_activations and res.act is not None:
         settings = json.dumps(activation_settings(), sort_keys=True)
-        for kind, frame, fps in (("activations", _act_frame(res.act), ACT_FPS), ("chroma", _chroma_frame(res.act), CHROMA_FPS)):
+        for kind, frame, fps in (
+            ("activations", _act_frame(res.act), ACT_FPS),
+            ("chroma", _chroma_frame(res.act), CHROMA_FPS),
+        ):
             rel = _rel(job.audio_sha256, kind, job.act_key)
             ds.write_blob(rel, _parquet(frame))
             spent = sum(v for k, v in res.timings_s.items() if ("chroma" in k) == (kind == "chroma") and "dbn" not in k)
-            rows.append(FeatureFile(job.audio_sha256, kind, job.act_key, settings, rel, float(fps), len(frame), res.duration_s, spent, now))
+            rows.append(
+                FeatureFile(
+                    audio_sha256=job.audio_sha256,
+                    kind=kind,
+                    settings_key=job.act_key,
+                    settings_json=settings,
+                    path=rel,
+                    fps=float(fps),
+                    n_rows=len(frame),
+                    duration_s=res.duration_s,
+                    compute_s=spent,
+                    created_at=now,
+                )
+            )
     trk_settings = {"activations": job.act_key, "tracking": asdict(job.settings)}
     trk_key = settings_key(trk_settings)
     rel = _rel(job.audio_sha256, "tracking", trk_key)
     ds.write_blob(rel, _parquet(_tracking_frame(res.tracked)))
-    rows.append(FeatureFile(job.audio_sha256, "tracking", trk_key, json.dumps(trk_settings, sort_keys=True), rel, None,
-                            len(res.tracked.beat_times_s), res.duration_s, sum(v for k, v in res.timings_s.items() if "dbn" in k), now))
+    rows.append(
+        FeatureFile(
+            audio_sha256=job.audio_sha256,
+            kind="tracking",
+            settings_key=trk_key,
+            settings_json=json.dumps(trk_settings, sort_keys=True),
+            path=rel,
+            fps=None,
+            n_rows=len(res.tracked.beat_times_s),
+            duration_s=res.duration_s,
+            compute_s=sum(v for k, v in res.timings_s.items() if "dbn" in k),
+            created_at=now,
+        )
+    )
     return rows, BeatGrid(res.tracked.beat_times_s, res.tracked.beat_in_bar, job.settings.beats_per_bar)
 
 
@@ -479,8 +589,17 @@ def _replace_grid(beats: pd.DataFrame, track_id: str, which: str, grid: BeatGrid
     if grid is None or len(grid) == 0:
         return keep
     bars = grid.bar_index if grid.has_bars else None
-    rows = [Beat(track_id, which, i, float(t), None if bars is None else int(bars[i]), None if bars is None else int(grid.beat_in_bar[i]))
-            for i, t in enumerate(grid.times_s)]
+    rows = [
+        Beat(
+            track_id=track_id,
+            grid=which,
+            beat_index=i,
+            time_s=float(t),
+            bar_index=None if bars is None else int(bars[i]),
+            beat_in_bar=None if bars is None else int(grid.beat_in_bar[i]),
+        )
+        for i, t in enumerate(grid.times_s)
+    ]
     return pd.concat([keep, frame_from_records("beats", rows)], ignore_index=True)
 
 
@@ -488,7 +607,9 @@ def _sync_detected_grid(ds: Dataset, track_id: str, trk_rel: str, beats_per_bar:
     """Make the stored detected grid the cached tracking result (after a settings change back, say)."""
     cur = beats[(beats["track_id"] == track_id) & (beats["grid"] == "detected")].sort_values("beat_index")
     cached = ds.read_parquet(trk_rel)
-    if len(cur) == len(cached) and np.allclose(cur["time_s"].to_numpy(float), cached["time_s"].to_numpy(float), atol=1e-9):
+    if len(cur) == len(cached) and np.allclose(
+        cur["time_s"].to_numpy(float), cached["time_s"].to_numpy(float), atol=1e-9
+    ):
         return
     grid = BeatGrid(cached["time_s"].to_numpy(float), cached["beat_in_bar"].to_numpy(np.int64), beats_per_bar)
     with ds.transaction(f"detected grid of {track_id} from cache") as txn:
@@ -498,8 +619,9 @@ def _sync_detected_grid(ds: Dataset, track_id: str, trk_rel: str, beats_per_bar:
 # -- grids for the annotator and the CLI -------------------------------------------
 
 
-def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: str, root,
-             declared: tuple[DanceType, ...] = ()) -> tuple[str, BeatGrid]:
+def _grid_of(
+    tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: str, root, declared: tuple[DanceType, ...] = ()
+) -> tuple[str, BeatGrid]:
     hit = tracks[tracks["track_id"] == track_id]
     if hit.empty:
         raise DatasetError(f"{root}: no track '{track_id}'")
@@ -510,17 +632,25 @@ def _grid_of(tracks: pd.DataFrame, beats: pd.DataFrame, track_id: str, which: st
         try:
             return g, grid_from_rows(rows, beats_per_bar_by_type(declared).get(str(tr["dance_type"]), 4))
         except ValueError as exc:
-            raise DatasetError(f"{root}: the {g} grid of {track_id} is not usable ({exc}); run 'choreo validate'") from None
-    raise DatasetError(f"{root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features {root} --tracks {track_id}'")
+            raise DatasetError(
+                f"{root}: the {g} grid of {track_id} is not usable ({exc}); run 'choreo validate'"
+            ) from None
+    raise DatasetError(
+        f"{root}: track {track_id} has no {'beat grid' if which == 'auto' else which + ' grid'}; run 'choreo features "
+        f"{root} --tracks {track_id}'"
+    )
 
 
 def load_grid(ds: Dataset, track_id: str, which: str = "auto") -> tuple[str, BeatGrid]:
-    """A track's grid: for ``auto`` the one that applies (:func:`dataset.music.placement.applicable_grid_rows`)."""
+    """A track's grid: for ``auto`` the one that applies
+    (:func:`choreo.dataset.music.placement.applicable_grid_rows`)."""
     t = ds.read_tables(["tracks", "beats"])
     return _grid_of(t["tracks"], t["beats"], track_id, which, ds.root, ds.manifest().dance_types)
 
 
-def correct_grid(ds: Dataset, track_id: str, correction: Callable[[BeatGrid], BeatGrid], what: str) -> tuple[str, BeatGrid, BeatGrid]:
+def correct_grid(
+    ds: Dataset, track_id: str, correction: Callable[[BeatGrid], BeatGrid], what: str
+) -> tuple[str, BeatGrid, BeatGrid]:
     """Apply ``correction`` to the track's grid and store the result as its corrected grid.
 
     Read, correct and write happen in one transaction under the dataset lock, so
@@ -552,7 +682,9 @@ def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None, expec
             except DatasetError:
                 which, now = "no", None
             if now is None or not now.equals(expected):
-                raise ConflictError(f"{ds.root}: the grid of {track_id} changed since it was loaded (now the {which} grid, "
-                                    f"{0 if now is None else len(now)} beats; the edit started from {len(expected)} beats); "
-                                    "nothing was saved. Reload and apply the correction again.")
+                raise ConflictError(
+                    f"{ds.root}: the grid of {track_id} changed since it was loaded (now the {which} grid, "
+                    f"{0 if now is None else len(now)} beats; the edit started from {len(expected)} beats); "
+                    "nothing was saved. Reload and apply the correction again."
+                )
         txn.write("beats", _replace_grid(beats, track_id, "corrected", grid))

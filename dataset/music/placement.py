@@ -6,7 +6,7 @@ validator, the exchange formats and the scorer agree on
 - which grid applies to a track (:func:`applicable_grid_rows`): its
   ``corrected`` grid when one is stored, else its ``detected`` one
   (:data:`GRID_PREFERENCE`); a correction never replaces the detected grid, it
-  is stored beside it (see :mod:`dataset.music.pipeline`);
+  is stored beside it (see :mod:`choreo.dataset.music.pipeline`);
 - the grid beat a time snaps to (:func:`nearest_beat`, :func:`nearest_beats`):
   the nearest one, the earlier of two equally near;
 - where a dance sits (:func:`placement`): its stored ``grid_offset_beat`` while
@@ -15,8 +15,8 @@ validator, the exchange formats and the scorer agree on
   grid's median period carries on from its last beat, so a dance longer than
   the detected beats still has an end time.
 
-Beat indices follow :mod:`dataset.timebase` (grid beat ``g + b`` is dance beat ``b``).
-How well a placed dance fits its grid is measured in :mod:`dataset.music.align`.
+Beat indices follow :mod:`choreo.dataset.timebase` (grid beat ``g + b`` is dance beat ``b``).
+How well a placed dance fits its grid is measured in :mod:`choreo.dataset.music.align`.
 """
 
 from __future__ import annotations
@@ -120,6 +120,11 @@ def placement(row: pd.Series, grid_times_s: np.ndarray) -> Placement:
     """The dance's offset on the grid: its stored ``grid_offset_beat`` if valid, else the beat nearest its start."""
     t = np.asarray(grid_times_s, dtype=float)
     g = row.get("grid_offset_beat")
-    if g is not None and not pd.isna(g) and 0 <= int(g) < t.size and abs(t[int(g)] - float(row["start_s"])) < 0.5 * float(np.median(np.diff(t))):
+    if (
+        g is not None
+        and not pd.isna(g)
+        and 0 <= int(g) < t.size
+        and abs(t[int(g)] - float(row["start_s"])) < 0.5 * float(np.median(np.diff(t)))
+    ):
         return Placement(int(g), float(row["start_s"]), "stored offset")
     return Placement(nearest_beat(t, float(row["start_s"])), float(row["start_s"]), "snapped to the nearest beat")

@@ -3,12 +3,13 @@
 Release layout (see ``../shared/choreonet/FORMAT.md``)::
 
     choreography/{C,R,T,W}.json   dances: name, dance_type, dance_id, start_pos, end_pos (25 fps), movements, durations
-    movement_interval.csv         CAU -> C3D clip: c3d_file, movement_tag, fake_start_frame, fake_end_frame, start_frame, end_frame, beats
+    movement_interval.csv         CAU -> C3D clip: c3d_file, movement_tag, fake_start_frame, fake_end_frame,
+    start_frame, end_frame, beats
     music/<type>/<dance_id>.mp3
     raw_c3d/<name>.c3d
 
 Import checks the whole source before it writes anything: malformed files stop
-it with :class:`~dataset.store.DatasetError` (exit code 2) naming the file and
+it with :class:`~choreo.dataset.store.DatasetError` (exit code 2) naming the file and
 record. Absent music and C3D files are recorded (rows with null checksums and an
 ``import_report`` in the manifest) and do not stop it. Re-running it skips files
 whose checksum is already known and dances whose content is unchanged; a dance
@@ -40,11 +41,34 @@ import pandas as pd
 from tqdm import tqdm
 
 from choreo import schemas
+from choreo.dataset.choreography import StepSpec, latest, make_steps
 from choreo.dataset.media import AudioInfo, MediaError, probe_audio
-from choreo.dataset.records import DANCE_TYPES, NO_MOTION_TOKENS, SPECIAL_TOKENS, C3dFile, Cau, Choreography, Clip, Track
-from choreo.dataset.choreography import latest, make_steps, StepSpec
+from choreo.dataset.records import (
+    DANCE_TYPES,
+    NO_MOTION_TOKENS,
+    SPECIAL_TOKENS,
+    C3dFile,
+    Cau,
+    Choreography,
+    Clip,
+    Track,
+)
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import MANIFEST_NAME, ConflictError, Dataset, DatasetError, atomic_write_bytes, sha256_file, check_file_name, inside, open_regular, printable, read_regular, share_like_open, utc_now
+from choreo.dataset.store import (
+    MANIFEST_NAME,
+    ConflictError,
+    Dataset,
+    DatasetError,
+    atomic_write_bytes,
+    check_file_name,
+    inside,
+    open_regular,
+    printable,
+    read_regular,
+    sha256_file,
+    share_like_open,
+    utc_now,
+)
 from choreo.dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
 RELEASE_ANNOTATOR = "choreonet-release"
@@ -90,6 +114,13 @@ MAX_CSV_BYTES = 64 << 20  # movement_interval.csv is about 30 kB
 MAX_MEDIA_BYTES = 2 << 30  # one MP3 or C3D file
 
 
+def _file_kind(mode: int) -> str:
+    """What a path that is not a regular file is, for the message that refuses it."""
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    return "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device or socket"
+
+
 class Source:
     """The release directory as the importer may read it: regular files inside it only.
 
@@ -110,17 +141,22 @@ class Source:
             return None
         real = p.resolve()
         if not real.is_relative_to(self.real_root) and not self.follow_links:
-            raise DatasetError(f"{p}: is a link to {printable(str(real))}, outside the release {self.root}; "
-                               "only files inside the release are read (pass --follow-links to read it anyway)")
+            raise DatasetError(
+                f"{p}: is a link to {printable(str(real))}, outside the release {self.root}; "
+                "only files inside the release are read (pass --follow-links to read it anyway)"
+            )
         try:
             st = os.stat(real)
         except FileNotFoundError:
             raise DatasetError(f"{p}: is a broken link (to {printable(str(real))})") from None
         if not stat.S_ISREG(st.st_mode):
-            raise DatasetError(f"{p}: is {'a directory' if stat.S_ISDIR(st.st_mode) else 'a FIFO (named pipe)' if stat.S_ISFIFO(st.st_mode) else 'a device or socket'}, "
-                               "expected a regular file; only regular files are read")
+            raise DatasetError(
+                f"{p}: is {_file_kind(st.st_mode)}, expected a regular file; only regular files are read"
+            )
         if st.st_size > MAX_MEDIA_BYTES:
-            raise DatasetError(f"{p}: {st.st_size} bytes is over the limit of {MAX_MEDIA_BYTES} bytes for one file of the release")
+            raise DatasetError(
+                f"{p}: {st.st_size} bytes is over the limit of {MAX_MEDIA_BYTES} bytes for one file of the release"
+            )
         return p
 
     def read(self, rel: str, max_bytes: int, what: str) -> bytes | None:
@@ -148,21 +184,48 @@ def read_dances(path: Path, dance_type: str, data: bytes | None = None) -> list[
     validator = jsonschema.Draft202012Validator(schemas.load("choreonet_dance"))
     out = []
     for i, rec in enumerate(raw):
-        label = f"record {i}" + (f" ({printable(rec.get('name'))[:80]})" if isinstance(rec, dict) and isinstance(rec.get("name"), str) else "")
+        label = f"record {i}" + (
+            f" ({printable(rec.get('name'))[:80]})"
+            if isinstance(rec, dict) and isinstance(rec.get("name"), str)
+            else ""
+        )
         errors = sorted(validator.iter_errors(rec), key=lambda e: list(e.absolute_path))
         if errors:
             e = errors[0]
             where = "/".join(str(p) for p in e.absolute_path) or "(record)"
-            raise DatasetError(f"{path}: {label}: field '{printable(where)[:80]}': {printable(e.message)[:300]} (schemas/choreonet_dance.schema.json)")
+            raise DatasetError(
+                f"{path}: {label}: field '{printable(where)[:80]}': {printable(e.message)[:300]} "
+                "(schemas/choreonet_dance.schema.json)"
+            )
         # JSON Schema counts 7.0 as an integer; the dataset stores them as integers.
-        rec = {**rec, **{k: int(rec[k]) for k in ("dance_id", "start_pos", "end_pos")}, "durations": [int(b) for b in rec["durations"]]}
+        rec = {
+            **rec,
+            **{k: int(rec[k]) for k in ("dance_id", "start_pos", "end_pos")},
+            "durations": [int(b) for b in rec["durations"]],
+        }
         if rec["dance_type"] != dance_type:
-            raise DatasetError(f"{path}: {label}: dance_type is '{rec['dance_type']}' but the file holds type '{dance_type}' dances")
+            raise DatasetError(
+                f"{path}: {label}: dance_type is '{rec['dance_type']}' but the file holds type '{dance_type}' dances"
+            )
         if len(rec["movements"]) != len(rec["durations"]):
-            raise DatasetError(f"{path}: {label}: {len(rec['movements'])} movements but {len(rec['durations'])} durations; they must pair up")
+            raise DatasetError(
+                f"{path}: {label}: {len(rec['movements'])} movements but {len(rec['durations'])} durations; they must "
+                "pair up"
+            )
         if rec["end_pos"] <= rec["start_pos"]:
             raise DatasetError(f"{path}: {label}: end_pos {rec['end_pos']} is not after start_pos {rec['start_pos']}")
-        out.append(ReleaseDance(i, rec["name"], rec["dance_type"], rec["dance_id"], rec["start_pos"], rec["end_pos"], list(rec["movements"]), list(rec["durations"])))
+        out.append(
+            ReleaseDance(
+                i,
+                rec["name"],
+                rec["dance_type"],
+                rec["dance_id"],
+                rec["start_pos"],
+                rec["end_pos"],
+                list(rec["movements"]),
+                list(rec["durations"]),
+            )
+        )
     return out
 
 
@@ -174,7 +237,9 @@ def _number(path: Path, row: int, column: str, text: str, allow_empty: bool = Fa
     try:
         value = float(text)
     except ValueError:
-        raise DatasetError(f"{path}: row {row}: column '{column}' is {printable(repr(text))[:80]}, not a number") from None
+        raise DatasetError(
+            f"{path}: row {row}: column '{column}' is {printable(repr(text))[:80]}, not a number"
+        ) from None
     if not math.isfinite(value):
         raise DatasetError(f"{path}: row {row}: column '{column}' is {printable(repr(text))[:80]}, not a finite number")
     return value
@@ -207,13 +272,21 @@ def read_intervals(path: Path, data: bytes | None = None) -> list[ReleaseClip]:
         fs, fe, s, e = (_number(path, i, CSV_COLUMNS[k], cells[k]) for k in (2, 3, 4, 5))
         beats = _number(path, i, "beats", cells[6], allow_empty=True)
         if beats is not None and (beats < 1 or beats > MAX_CLIP_BEATS or not float(beats).is_integer()):
-            raise DatasetError(f"{path}: row {i} ({printable(tag)}): beats is {printable(repr(cells[6]))}; it must be a whole number from 1 to {MAX_CLIP_BEATS}")
+            raise DatasetError(
+                f"{path}: row {i} ({printable(tag)}): beats is {printable(repr(cells[6]))}; it must be a whole number "
+                f"from 1 to {MAX_CLIP_BEATS}"
+            )
         if s < 0 or e < 0:
             raise DatasetError(f"{path}: row {i} ({printable(tag)}): frame range [{cells[4]}, {cells[5]}) is negative")
         if e <= s:
-            raise DatasetError(f"{path}: row {i} ({printable(tag)}): frame range [{cells[4]}, {cells[5]}) is empty or reversed; end_frame must be after start_frame")
+            raise DatasetError(
+                f"{path}: row {i} ({printable(tag)}): frame range [{cells[4]}, {cells[5]}) is empty or reversed; "
+                "end_frame must be after start_frame"
+            )
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", c3d):
-            raise DatasetError(f"{path}: row {i} ({printable(tag)}): c3d_file {printable(repr(c3d))} is not a plain file name")
+            raise DatasetError(
+                f"{path}: row {i} ({printable(tag)}): c3d_file {printable(repr(c3d))} is not a plain file name"
+            )
         out.append(ReleaseClip(i, c3d, tag, fs, fe, s, e, None if beats is None else int(beats)))
     return out
 
@@ -233,9 +306,16 @@ def read_release(src: Path | Source) -> Release:
             dances.extend(read_dances(src / rel, t, data))
         else:
             missing.append(rel)
-    extra = sorted(p.name for p in (src / "choreography").glob("*.json") if p.stem not in DANCE_TYPES) if (src / "choreography").is_dir() else []
+    extra = (
+        sorted(p.name for p in (src / "choreography").glob("*.json") if p.stem not in DANCE_TYPES)
+        if (src / "choreography").is_dir()
+        else []
+    )
     if extra:
-        raise DatasetError(f"{src / 'choreography'}: files {printable(str(extra))} name unknown dance types; known: {list(DANCE_TYPES)}")
+        raise DatasetError(
+            f"{src / 'choreography'}: files {printable(str(extra))} name unknown dance types; known: "
+            f"{list(DANCE_TYPES)}"
+        )
     if not dances:
         raise DatasetError(f"{src}: no choreography/<type>.json files; is this the ChoreoNet release?")
     data = source.read("movement_interval.csv", MAX_CSV_BYTES, "CSV file")
@@ -245,7 +325,10 @@ def read_release(src: Path | Source) -> Release:
     names = [d.name for d in dances]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise DatasetError(f"{src / 'choreography'}: dance names {printable(str(dup))} occur more than once; names are the dances' keys")
+        raise DatasetError(
+            f"{src / 'choreography'}: dance names {printable(str(dup))} occur more than once; names are the dances' "
+            "keys"
+        )
     return Release(dances, clips, missing)
 
 
@@ -265,24 +348,36 @@ class ImportSummary:
 
     def as_text(self) -> str:
         lines = [
-            f"imported into {self.dataset}: {self.dances_added} dances added, {self.dances_revised} revised, {self.dances_unchanged} unchanged",
+            f"imported into {self.dataset}: {self.dances_added} dances added, {self.dances_revised} revised, "
+            f"{self.dances_unchanged} unchanged",
             f"files: {self.files_copied} copied/probed, {self.files_known} already known",
         ]
         if self.missing:
-            lines.append(f"absent in the source ({len(self.missing)}), recorded and skipped: " + ", ".join(self.missing))
+            lines.append(
+                f"absent in the source ({len(self.missing)}), recorded and skipped: " + ", ".join(self.missing)
+            )
         lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
 def _cau_record(name: str, beats: int | None) -> Cau:
     if name in SPECIAL_TOKENS:
-        return Cau(name, None, "special", 1 if name == "NIL" else None, None, None)
+        return Cau(
+            cau=name, dance_type=None, kind="special", n_beats=1 if name == "NIL" else None, figure=None, variant=None
+        )
     if name in NO_MOTION_TOKENS:
-        return Cau(name, None, "no_motion", None, None, None)
+        return Cau(cau=name, dance_type=None, kind="no_motion", n_beats=None, figure=None, variant=None)
     m = CAU_NAME.match(name)
     if m:
-        return Cau(name, m.group(1), "motion", beats, int(m.group(2)), int(m.group(3)))
-    return Cau(name, None, "motion", beats, None, None)
+        return Cau(
+            cau=name,
+            dance_type=m.group(1),
+            kind="motion",
+            n_beats=beats,
+            figure=int(m.group(2)),
+            variant=int(m.group(3)),
+        )
+    return Cau(cau=name, dance_type=None, kind="motion", n_beats=beats, figure=None, variant=None)
 
 
 def _merge(old: pd.DataFrame, new: pd.DataFrame, key: str) -> pd.DataFrame:
@@ -343,7 +438,10 @@ def _first_import(dst: Path, source: Source, release: Release, bar: tqdm, decode
     try:
         with ds._lock(FIRST_IMPORT_LOCK_TIMEOUT_S):
             if ds.manifest_path.exists():
-                raise ConflictError(f"{dst}: another writer created a dataset here while this import started; nothing was imported, run it again")
+                raise ConflictError(
+                    f"{dst}: another writer created a dataset here while this import started; nothing was imported, "
+                    "run it again"
+                )
             ds.clean_leftovers()
             Dataset.create(dst, message=f"import {source.root}")
             _store_and_commit(ds, source, release, probed, summary)
@@ -375,10 +473,12 @@ def _import_into(ds: Dataset, source: Source, release: Release, bar: tqdm, decod
     return summary
 
 
-def _probe(ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary) -> dict[str, Any]:
+def _probe(
+    ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary
+) -> dict[str, Any]:
     """Phase 1: every source file the release names, checked, hashed and probed; nothing is written."""
-    from choreo.dataset.mocap.io import MocapError, read_c3d
     from choreo.dataset.mocap.ingest import _marker_rows
+    from choreo.dataset.mocap.io import MocapError, read_c3d
 
     wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
     stems = {c.c3d_file for c in release.clips}
@@ -428,12 +528,23 @@ def _probe(ds: Dataset | None, source: Source, release: Release, bar: tqdm, deco
             d = read_c3d(p)  # the toolkit's one C3D reader, as 'choreo mocap add' uses
         except MocapError as exc:
             raise DatasetError(printable(str(exc))) from None
-        row = C3dFile(stem, digest, None, d.frame_rate_hz, d.n_frames, d.first_frame, d.n_markers, d.units.lower())
+        row = C3dFile(
+            c3d_id=stem,
+            sha256=digest,
+            path=None,
+            frame_rate_hz=d.frame_rate_hz,
+            n_frames=d.n_frames,
+            first_frame=d.first_frame,
+            n_markers=d.n_markers,
+            units=d.units.lower(),
+        )
         c3d[stem] = _Probed(rel, p, digest, {"row": row, "markers": _marker_rows(stem, d), "notes": d.notes})
     return {"audio": audio, "c3d": c3d, "wanted": wanted}
 
 
-def _store_and_commit(ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary) -> None:
+def _store_and_commit(
+    ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary
+) -> None:
     """Phases 2 and 3: store the probed files, then commit every table at once.
 
     On failure the files this call stored are removed again (those no table
@@ -458,12 +569,16 @@ def _store_and_commit(ds: Dataset, source: Source, release: Release, probed: dic
 def _stored(ds: Dataset, pr: _Probed, folder: str, suffix: str, created: list[Path]) -> str:
     rel, digest = ds.store_file(pr.path, folder, suffix, created)
     if digest != pr.sha256:
-        raise DatasetError(f"{pr.path}: changed while it was imported (SHA-256 {digest[:12]}... now, {pr.sha256[:12]}... when probed); run the import again")
+        raise DatasetError(
+            f"{pr.path}: changed while it was imported (SHA-256 {digest[:12]}... now, {pr.sha256[:12]}... when "
+            "probed); run the import again"
+        )
     return rel
 
 
-def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary,
-                            created: list[Path]) -> None:
+def _store_and_commit_inner(
+    ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary, created: list[Path]
+) -> None:
     tracks: list[Track] = []
     for t, did in probed["wanted"]:
         rel = f"music/{t}/{did}.mp3"
@@ -472,17 +587,56 @@ def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probe
         pr = probed["audio"][(t, did)]
         if pr is None:
             summary.missing.append(rel)
-            tracks.append(Track(tid, t, title, rel, None, None, None, None, None, did))
+            tracks.append(
+                Track(
+                    track_id=tid,
+                    dance_type=t,
+                    title=title,
+                    path=rel,
+                    sha256=None,
+                    duration_s=None,
+                    header_duration_s=None,
+                    sample_rate_hz=None,
+                    n_channels=None,
+                    release_dance_id=did,
+                )
+            )
             continue
         stored = _stored(ds, pr, "audio", pr.path.suffix, created)
         if not isinstance(pr.facts, AudioInfo):  # a known row: reuse what was measured
             prev = pr.facts
             summary.files_known += 1
-            tracks.append(Track(tid, t, title, stored, pr.sha256, float(prev.duration_s), float(prev.header_duration_s), int(prev.sample_rate_hz), int(prev.n_channels), did))
+            tracks.append(
+                Track(
+                    track_id=tid,
+                    dance_type=t,
+                    title=title,
+                    path=stored,
+                    sha256=pr.sha256,
+                    duration_s=float(prev.duration_s),
+                    header_duration_s=float(prev.header_duration_s),
+                    sample_rate_hz=int(prev.sample_rate_hz),
+                    n_channels=int(prev.n_channels),
+                    release_dance_id=did,
+                )
+            )
             continue
         info = pr.facts
         summary.files_copied += 1
-        tracks.append(Track(tid, t, title, stored, pr.sha256, info.duration_s, info.header_duration_s, info.sample_rate_hz, info.n_channels, did))
+        tracks.append(
+            Track(
+                track_id=tid,
+                dance_type=t,
+                title=title,
+                path=stored,
+                sha256=pr.sha256,
+                duration_s=info.duration_s,
+                header_duration_s=info.header_duration_s,
+                sample_rate_hz=info.sample_rate_hz,
+                n_channels=info.n_channels,
+                release_dance_id=did,
+            )
+        )
 
     c3d_rows: list[C3dFile] = []
     marker_rows: list = []
@@ -492,20 +646,53 @@ def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probe
     for stem, pr in sorted(probed["c3d"].items()):
         if pr is None:
             summary.missing.append(f"raw_c3d/{stem}.c3d")
-            c3d_rows.append(C3dFile(stem, None, None, None, None, None, None, None))
+            c3d_rows.append(
+                C3dFile(
+                    c3d_id=stem,
+                    sha256=None,
+                    path=None,
+                    frame_rate_hz=None,
+                    n_frames=None,
+                    first_frame=None,
+                    n_markers=None,
+                    units=None,
+                )
+            )
             continue
         stored = _stored(ds, pr, "c3d", ".c3d", created)
         if isinstance(pr.facts, dict):  # read now (a known file carries its stored row)
             row, markers, file_notes = pr.facts["row"], pr.facts["markers"], pr.facts["notes"]
             summary.files_copied += 1
-            c3d_rows.append(C3dFile(stem, pr.sha256, stored, row.frame_rate_hz, row.n_frames, row.first_frame, row.n_markers, row.units))
+            c3d_rows.append(
+                C3dFile(
+                    c3d_id=stem,
+                    sha256=pr.sha256,
+                    path=stored,
+                    frame_rate_hz=row.frame_rate_hz,
+                    n_frames=row.n_frames,
+                    first_frame=row.first_frame,
+                    n_markers=row.n_markers,
+                    units=row.units,
+                )
+            )
             marker_rows += markers
             fresh_markers.add(stem)
             notes += list(file_notes)
         else:
             prev = pr.facts
             summary.files_known += 1
-            c3d_rows.append(C3dFile(stem, pr.sha256, stored, prev.frame_rate_hz, prev.n_frames, prev.first_frame, prev.n_markers, prev.units))
+            c3d_rows.append(
+                C3dFile(
+                    c3d_id=stem,
+                    sha256=pr.sha256,
+                    path=stored,
+                    frame_rate_hz=prev.frame_rate_hz,
+                    n_frames=prev.n_frames,
+                    first_frame=prev.first_frame,
+                    n_markers=prev.n_markers,
+                    units=prev.units,
+                )
+            )
         rates[stem] = float(c3d_rows[-1].frame_rate_hz)
 
     # Clips, keyed '<CAU>@<c3d>' ('#2', '#3' for repeats in one file).
@@ -515,28 +702,65 @@ def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probe
         base = f"{c.movement_tag}@{c.c3d_file}"
         seen[base] = seen.get(base, 0) + 1
         cid = base if seen[base] == 1 else f"{base}#{seen[base]}"
-        clips.append(Clip(cid, c.movement_tag, c.c3d_file, c.start_frame, c.end_frame, rates.get(c.c3d_file, RELEASE_MOCAP_FPS), c.beats, c.row, c.fake_start_frame, c.fake_end_frame))
+        clips.append(
+            Clip(
+                clip_id=cid,
+                cau=c.movement_tag,
+                c3d_id=c.c3d_file,
+                start_frame=c.start_frame,
+                end_frame=c.end_frame,
+                frame_rate_hz=rates.get(c.c3d_file, RELEASE_MOCAP_FPS),
+                n_beats=c.beats,
+                release_row=c.row,
+                release_half_start_frame=c.fake_start_frame,
+                release_half_end_frame=c.fake_end_frame,
+            )
+        )
 
     # CAU library: every name the clips or dances use; beats from the first clip that states them.
     clip_beats: dict[str, int] = {}
     for c in release.clips:
         if c.beats is not None:
             clip_beats.setdefault(c.movement_tag, c.beats)
-    names = list(dict.fromkeys([c.movement_tag for c in release.clips] + [m for d in release.dances for m in d.movements] + list(SPECIAL_TOKENS)))
+    names = list(
+        dict.fromkeys(
+            [c.movement_tag for c in release.clips]
+            + [m for d in release.dances for m in d.movements]
+            + list(SPECIAL_TOKENS)
+        )
+    )
     caus = [_cau_record(n, clip_beats.get(n)) for n in names]
     # CAUs without a clip take the beats their dances give them, when those agree.
     dance_beats: dict[str, set[int]] = {}
     for d in release.dances:
         for m, b in zip(d.movements, d.durations):
             dance_beats.setdefault(m, set()).add(b)
-    caus = [c if c.n_beats is not None or c.kind != "motion" or len(dance_beats.get(c.cau, ())) != 1 else Cau(c.cau, c.dance_type, c.kind, next(iter(dance_beats[c.cau])), c.figure, c.variant) for c in caus]
+    caus = [
+        c
+        if c.n_beats is not None or c.kind != "motion" or len(dance_beats.get(c.cau, ())) != 1
+        else Cau(
+            cau=c.cau,
+            dance_type=c.dance_type,
+            kind=c.kind,
+            n_beats=next(iter(dance_beats[c.cau])),
+            figure=c.figure,
+            variant=c.variant,
+        )
+        for c in caus
+    ]
 
     with ds.transaction(f"import-choreonet {source.root}") as txn:
         txn.write("tracks", _merge(txn.read("tracks"), frame_from_records("tracks", tracks), "track_id"))
         txn.write("c3d_files", _merge(txn.read("c3d_files"), frame_from_records("c3d_files", c3d_rows), "c3d_id"))
         if fresh_markers:  # per-marker gaps, as 'choreo mocap add' records them
             mk = txn.read("c3d_markers")
-            txn.write("c3d_markers", pd.concat([mk[~mk["c3d_id"].isin(fresh_markers)], frame_from_records("c3d_markers", marker_rows)], ignore_index=True))
+            txn.write(
+                "c3d_markers",
+                pd.concat(
+                    [mk[~mk["c3d_id"].isin(fresh_markers)], frame_from_records("c3d_markers", marker_rows)],
+                    ignore_index=True,
+                ),
+            )
         txn.write("clips", _merge(txn.read("clips"), frame_from_records("clips", clips), "clip_id"))
         txn.write("caus", _merge(txn.read("caus"), frame_from_records("caus", caus), "cau"))
 
@@ -567,12 +791,35 @@ def _store_and_commit_inner(ds: Dataset, source: Source, release: Release, probe
                 summary.dances_revised += 1
             else:
                 summary.dances_added += 1
-            new_ch.append(Choreography(d.name, rev, d.name, f"{d.dance_type}-{d.dance_id}", d.dance_type, RELEASE_ANNOTATOR, "approved", start_s, end_s, None, now, "imported from the ChoreoNet release" if rev == 1 else "re-imported: the release changed", d.order))
+            new_ch.append(
+                Choreography(
+                    choreography_id=d.name,
+                    revision=rev,
+                    name=d.name,
+                    track_id=f"{d.dance_type}-{d.dance_id}",
+                    dance_type=d.dance_type,
+                    annotator=RELEASE_ANNOTATOR,
+                    status="approved",
+                    start_s=start_s,
+                    end_s=end_s,
+                    grid_offset_beat=None,
+                    created_at=now,
+                    comment="imported from the ChoreoNet release" if rev == 1 else "re-imported: the release changed",
+                    release_order=d.order,
+                )
+            )
             new_st.extend(make_steps(d.name, rev, specs))
         if new_ch:
-            txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True))
+            txn.write(
+                "choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True)
+            )
             txn.write("steps", pd.concat([st, frame_from_records("steps", new_st)], ignore_index=True))
-        txn.import_report = {"source": str(source.root), "imported_at": now, "missing_files": sorted(summary.missing), "notes": notes}
+        txn.import_report = {
+            "source": str(source.root),
+            "imported_at": now,
+            "missing_files": sorted(summary.missing),
+            "notes": notes,
+        }
     summary.notes = notes
 
 
@@ -602,16 +849,25 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
         ids = tracks[tracks["dance_type"] == dt]["release_dance_id"].dropna()
         next_id[dt] = int(ids.max()) + 1 if len(ids) else 1
     used: set[tuple[str, int]] = set()
-    extra_music: list[tuple[str, int, str]] = []  # (dance type, dance_id, track_id): ids beside a track's own release id
+    extra_music: list[
+        tuple[str, int, str]
+    ] = []  # (dance type, dance_id, track_id): ids beside a track's own release id
     order = cur.assign(_o=cur["release_order"].fillna(10**9)).sort_values(["dance_type", "_o", "name"], kind="stable")
     grouped = {k: g for k, g in steps.groupby(["choreography_id", "revision"], sort=False)}
     for r in order.itertuples():
         if r.dance_type not in DANCE_TYPES:
-            raise DatasetError(f"{ds.root}: choreography {printable(repr(r.name))} has dance type {printable(repr(r.dance_type))}, not one of {list(DANCE_TYPES)}; nothing was written")
+            raise DatasetError(
+                f"{ds.root}: choreography {printable(repr(r.name))} has dance type {printable(repr(r.dance_type))}, "
+                f"not one of {list(DANCE_TYPES)}; nothing was written"
+            )
         tr = tracks.loc[r.track_id] if r.track_id in tracks.index else None
         # Each dance has its own dance_id (the release names music files by it): the first dance of a release
         # track keeps the track's id, any other dance gets a new one and its own copy of the music.
-        if tr is not None and not pd.isna(tr["release_dance_id"]) and (r.dance_type, int(tr["release_dance_id"])) not in used:
+        if (
+            tr is not None
+            and not pd.isna(tr["release_dance_id"])
+            and (r.dance_type, int(tr["release_dance_id"])) not in used
+        ):
             did = int(tr["release_dance_id"])
         else:
             did = next_id[r.dance_type]
@@ -623,28 +879,54 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
         end_s = r.end_s if not pd.isna(r.end_s) else None
         if end_s is None:
             raise DatasetError(f"{ds.root}: choreography '{r.name}' has no end time; the release format needs end_pos")
-        by_type.setdefault(r.dance_type, []).append({
-            "name": r.name, "dance_type": r.dance_type, "dance_id": did,
-            "start_pos": s_to_music_frame(float(r.start_s)), "end_pos": s_to_music_frame(float(end_s)),
-            "movements": [str(c) for c in g["cau"]], "durations": [int(b) for b in g["n_beats"]],
-        })
+        by_type.setdefault(r.dance_type, []).append(
+            {
+                "name": r.name,
+                "dance_type": r.dance_type,
+                "dance_id": did,
+                "start_pos": s_to_music_frame(float(r.start_s)),
+                "end_pos": s_to_music_frame(float(end_s)),
+                "movements": [str(c) for c in g["cau"]],
+                "durations": [int(b) for b in g["n_beats"]],
+            }
+        )
 
     clips = t["clips"].assign(_o=t["clips"]["release_row"].fillna(10**9)).sort_values(["_o", "clip_id"], kind="stable")
     lines = [",".join(CSV_COLUMNS)]
     for c in clips.itertuples():
-        check_file_name(str(c.c3d_id), f"clip {printable(repr(c.clip_id))}: c3d_id")  # the CSV names the file raw_c3d/<c3d_id>.c3d
+        check_file_name(
+            str(c.c3d_id), f"clip {printable(repr(c.clip_id))}: c3d_id"
+        )  # the CSV names the file raw_c3d/<c3d_id>.c3d
         if re.search(r'[,"\r\n]', str(c.cau)):
-            raise DatasetError(f"{ds.root}: clip {printable(repr(c.clip_id))}: CAU {printable(repr(c.cau))} cannot be written as a CSV cell; nothing was written")
+            raise DatasetError(
+                f"{ds.root}: clip {printable(repr(c.clip_id))}: CAU {printable(repr(c.cau))} cannot be written as a "
+                "CSV cell; nothing was written"
+            )
         hs = c.release_half_start_frame if not pd.isna(c.release_half_start_frame) else c.start_frame / 2 + 1
         he = c.release_half_end_frame if not pd.isna(c.release_half_end_frame) else c.end_frame / 2
-        lines.append(",".join([c.c3d_id, c.cau, _fmt(hs), _fmt(he), _fmt(c.start_frame), _fmt(c.end_frame), "" if pd.isna(c.n_beats) else str(int(c.n_beats))]))
+        lines.append(
+            ",".join(
+                [
+                    c.c3d_id,
+                    c.cau,
+                    _fmt(hs),
+                    _fmt(he),
+                    _fmt(c.start_frame),
+                    _fmt(c.end_frame),
+                    "" if pd.isna(c.n_beats) else str(int(c.n_beats)),
+                ]
+            )
+        )
 
     # Every name that comes from the tables is checked before anything is written:
     # a key like '../../x' must not place a file outside the export.
     files: list[tuple[tuple[str, ...], bytes | Path]] = []
     for dt, dances in by_type.items():
         if dt not in DANCE_TYPES:
-            raise DatasetError(f"{ds.root}: choreography {printable(repr(dances[0]['name']))} has dance type {printable(repr(dt))}, not one of {list(DANCE_TYPES)}; nothing was written")
+            raise DatasetError(
+                f"{ds.root}: choreography {printable(repr(dances[0]['name']))} has dance type {printable(repr(dt))}, "
+                f"not one of {list(DANCE_TYPES)}; nothing was written"
+            )
         files.append((("choreography", f"{dt}.json"), json.dumps(dances).encode()))
     files.append((("movement_interval.csv",), "\r\n".join(lines).encode()))
     if copy_media:
@@ -654,7 +936,10 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
                 if srcp.exists():
                     dt = str(tr["dance_type"])
                     if dt not in DANCE_TYPES:
-                        raise DatasetError(f"{ds.root}: track {printable(repr(tid))} has dance type {printable(repr(dt))}, not one of {list(DANCE_TYPES)}; nothing was written")
+                        raise DatasetError(
+                            f"{ds.root}: track {printable(repr(tid))} has dance type {printable(repr(dt))}, not one "
+                            f"of {list(DANCE_TYPES)}; nothing was written"
+                        )
                     files.append((("music", dt, f"{int(tr['release_dance_id'])}{srcp.suffix}"), srcp))
         for dt, did, tid in extra_music:
             tr = tracks.loc[tid] if tid in tracks.index else None
@@ -696,5 +981,3 @@ def export_release(ds: Dataset, out: Path, copy_media: bool = True) -> dict[str,
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return {"dances": sum(len(v) for v in by_type.values()), "clips": len(clips), "media_files": n_media}
-
-

@@ -1,4 +1,5 @@
-"""AppTest: every page renders on the demo and the real release; the Annotate page's editing, saving, conflicts and review."""
+"""AppTest: every page renders on the demo and the real release; the Annotate page's editing, saving, conflicts and
+review."""
 
 from __future__ import annotations
 
@@ -8,12 +9,18 @@ from pathlib import Path
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from choreo.dataset.choreography import history, latest
+from choreo.dataset.choreography import history, latest, steps_of
 from choreo.dataset.editing import specs_from_steps
-from choreo.dataset.choreography import steps_of
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
-PAGES = ["screens/tracks.py", "screens/annotate.py", "screens/library.py", "screens/agreement.py", "screens/validate.py", "screens/export.py"]
+PAGES = [
+    "screens/tracks.py",
+    "screens/annotate.py",
+    "screens/library.py",
+    "screens/agreement.py",
+    "screens/validate.py",
+    "screens/export.py",
+]
 
 
 def open_app(ds_root: Path, monkeypatch, page: str | None = None, who: str | None = None) -> AppTest:
@@ -125,7 +132,11 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     assert cur(demo, "DEMO_W_1")[0]["revision"] == 2
     ok(b.button(key="merge").click().run())
     row, specs = cur(demo, "DEMO_W_1")
-    assert row["revision"] == 3 and row["annotator"] == "Bo" and "merged 1 of your edits into revision 2 by Ana" in row["comment"]
+    assert (
+        row["revision"] == 3
+        and row["annotator"] == "Bo"
+        and "merged 1 of your edits into revision 2 by Ana" in row["comment"]
+    )
     assert specs[0].cau == "W-4-1" and len(specs) == 12  # Bo's insert on top of Ana's delete
     assert list(history(demo, "DEMO_W_1")["annotator"]) == ["demo", "Ana", "Bo"]
     assert kept(demo, "DEMO_W_1", "Bo") is None  # merged and saved: the working copy is gone
@@ -136,8 +147,16 @@ def _approved(demo, who: str, reviewer: str) -> str:
     from choreo.dataset.choreography import StepSpec
     from choreo.dataset.music.pipeline import load_grid
 
-    row = annotation.new_dance(demo, "demo-waltz", who, load_grid(demo, "demo-waltz")[1].times_s, 0, (StepSpec("W-1-1", 3),))
-    annotation.review(demo, row.choreography_id, annotation.submit(demo, row.choreography_id, 1, (StepSpec("W-1-1", 3),), who), reviewer, True)
+    row = annotation.new_dance(
+        demo, "demo-waltz", who, load_grid(demo, "demo-waltz")[1].times_s, 0, (StepSpec("W-1-1", 3),)
+    )
+    annotation.review(
+        demo,
+        row.choreography_id,
+        annotation.submit(demo, row.choreography_id, 1, (StepSpec("W-1-1", 3),), who),
+        reviewer,
+        True,
+    )
     return row.choreography_id
 
 
@@ -146,7 +165,12 @@ def test_dance_is_held_by_id_and_labels_do_not_change_with_saves(demo, monkeypat
     at = new_waltz(demo, monkeypatch, "Bea")
     b_cid = "DANCE_W_demo-waltz_Bea"
     box = at.selectbox(key="dance")
-    assert box.value == b_cid and box.options == [f"{a_cid} - by Ari", f"{b_cid} - by Bea", "DEMO_W_1 - by demo", "+ new dance"]
+    assert box.value == b_cid and box.options == [
+        f"{a_cid} - by Ari",
+        f"{b_cid} - by Bea",
+        "DEMO_W_1 - by demo",
+        "+ new dance",
+    ]
     for _ in range(3):
         ok(at.button(key="btn_place").click().run())
         ok(at.button(key="btn_save").click().run())
@@ -191,7 +215,10 @@ def test_new_dance_submit_review_restore(demo, monkeypatch):
     ok(a.button(key="btn_place").click().run())
     ok(a.button(key="btn_submit").click().run())
     row, specs = cur(demo, cid)
-    assert row["status"] == "submitted" and [s.cau for s in specs] == ["W-0-1", "NIL"]  # the burst ends in the submission
+    assert row["status"] == "submitted" and [s.cau for s in specs] == [
+        "W-0-1",
+        "NIL",
+    ]  # the burst ends in the submission
     assert kept(demo, cid, "Ana") is None and len(history(demo, cid)) == 2
     r = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Rita")
     r.selectbox(key="track").select("demo-waltz").run()
@@ -232,7 +259,9 @@ def test_library_defines_a_clip(demo, monkeypatch):
     for view in ["3D view", "Gap report", "Kinematic beats"]:
         ok(at.radio(key="lib_view").set_value(view).run())
     ok(at.button(key="kin_detect").click().run())
-    assert set(demo.read("clip_kinematics")["clip_id"]) == set(demo.read("clips").query("c3d_id == 'demo-W'")["clip_id"])
+    assert set(demo.read("clip_kinematics")["clip_id"]) == set(
+        demo.read("clips").query("c3d_id == 'demo-W'")["clip_id"]
+    )
 
 
 @pytest.mark.realdata
@@ -258,8 +287,14 @@ def test_name_and_autosave_survive_page_changes(demo, monkeypatch):
     at.sidebar.toggle(key="autosave").set_value(False).run()
     for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
         ok(at.switch_page(page).run())
-        assert at.sidebar.text_input(key="annotator").value == "Ana Ruiz" and at.sidebar.toggle(key="autosave").value is False
-    assert at.query_params["annotator"] in ("Ana Ruiz", ["Ana Ruiz"]) and at.query_params["autosave"] in ("off", ["off"])
+        assert (
+            at.sidebar.text_input(key="annotator").value == "Ana Ruiz"
+            and at.sidebar.toggle(key="autosave").value is False
+        )
+    assert at.query_params["annotator"] in ("Ana Ruiz", ["Ana Ruiz"]) and at.query_params["autosave"] in (
+        "off",
+        ["off"],
+    )
     assert at.button(key="btn_save")  # autosave off: the Save draft button is there
 
 
@@ -308,7 +343,9 @@ def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monk
     other = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bo")
     other.selectbox(key="track").select("demo-waltz").run()
     other.selectbox(key="dance").select(cid).run()
-    assert [x.cau for x in other.session_state[session_key(cid)].history.present] == ["NIL"]  # Bo sees the dance, not Bea's copy
+    assert [x.cau for x in other.session_state[session_key(cid)].history.present] == [
+        "NIL"
+    ]  # Bo sees the dance, not Bea's copy
     again = open_app(demo.root, monkeypatch, "screens/annotate.py", who="bea")  # Bea reopens it, in another tab
     again.selectbox(key="track").select("demo-waltz").run()
     again.selectbox(key="dance").select(cid).run()
@@ -320,7 +357,9 @@ def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monk
     ok(again.button(key="btn_save").click().run())  # ... and is one revision
     h = history(demo, cid)
     assert list(h["revision"]) == [1, 2] and h.iloc[-1]["annotator"] == "bea"
-    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-1-1", "W-1-1", "W-2-1"] and kept(demo, cid, "Bea") is None
+    assert [s.cau for s in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-1-1", "W-1-1", "W-2-1"] and kept(
+        demo, cid, "Bea"
+    ) is None
 
 
 def session_key(cid: str) -> str:
@@ -341,7 +380,10 @@ def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monk
     assert at.number_input(key="at_beat").value == 4
     at.number_input(key="at_beat").set_value(9).run()
     ok(at.button(key="btn_place").click().run())
-    assert any("Beat 9 is past the end of the dance (beat 4): placing W-1-1 there adds 5 NIL waits" in w.value for w in at.warning)
+    assert any(
+        "Beat 9 is past the end of the dance (beat 4): placing W-1-1 there adds 5 NIL waits" in w.value
+        for w in at.warning
+    )
     assert seen(demo, cid, "Bea") == ["NIL", "W-1-1"]
     ok(at.button(key="consent_yes").click().run())
     assert seen(demo, cid, "Bea") == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]
@@ -380,8 +422,24 @@ def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, mo
 
     run_features(demo, ["demo-waltz"], workers=1)
     run_dir = tmp_path / "runs" / "ngram"
-    subprocess.run([sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "ngram", "-o", str(run_dir), "--heldout", "0"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "choreo",
+            "train",
+            "cau",
+            str(demo.root),
+            "--model",
+            "ngram",
+            "-o",
+            str(run_dir),
+            "--heldout",
+            "0",
+        ],
+        check=True,
+        capture_output=True,
+    )
     monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "runs"))
     at = new_waltz(demo, monkeypatch, "Bea")
     cid = "DANCE_W_demo-waltz_Bea"

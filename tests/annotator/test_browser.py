@@ -1,4 +1,5 @@
-"""End to end in a real Chromium (Debian's, driven by Playwright): annotate, save, reload, undo, two annotators, upload a C3D.
+"""End to end in a real Chromium (Debian's, driven by Playwright): annotate, save, reload, undo, two annotators, upload
+a C3D.
 
 Screenshots of every page go to ``artifacts/screenshots/``. Without Chromium or
 Playwright these tests skip, except under ``CI=true`` where they fail.
@@ -11,7 +12,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -24,7 +24,15 @@ from choreo.dataset.store import Dataset
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "artifacts" / "screenshots"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 TIMEOUT_MS = 30_000
 
 
@@ -49,11 +57,31 @@ def server(demo_template, tmp_path_factory, module_servers):
     root = tmp_path_factory.mktemp("e2e") / "demo"
     shutil.copytree(demo_template, root)
     port = free_port()
-    p = module_servers.start([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
-                              "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
-                              "--server.fileWatcherType", "none", "--", str(root)],
-                             # bursts end by Save, switch or page here (the idle end is AppTest's): counts stay exact on a slow machine
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"})
+    p = module_servers.start(
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            str(REPO / "annotator" / "app.py"),
+            "--server.address",
+            "127.0.0.1",
+            "--server.port",
+            str(port),
+            "--server.headless",
+            "true",
+            "--browser.gatherUsageStats",
+            "false",
+            "--server.fileWatcherType",
+            "none",
+            "--",
+            str(root),
+        ],
+        # bursts end by Save, switch or page here (the idle end is AppTest's): counts stay exact on a slow machine
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"},
+    )
     module_servers.wait_healthy(p, port, timeout_s=60)
     yield f"http://127.0.0.1:{port}", Dataset.open(root)
 
@@ -137,7 +165,8 @@ def current(ds: Dataset, cid: str):
 
 
 def seen(ds: Dataset, cid: str, who: str) -> list[str]:
-    """The steps the person works on: their working copy (autosaved edits not yet a revision), else the newest revision."""
+    """The steps the person works on: their working copy (autosaved edits not yet a revision), else the newest
+    revision."""
     from choreo.dataset.annotation import read_working_copy
 
     wc = read_working_copy(ds, cid, who)
@@ -151,7 +180,8 @@ def revisions(ds: Dataset) -> set[tuple[str, int, str]]:
 
 
 def _approved_dance(ds: Dataset, track_id: str, annotator: str, reviewer: str) -> str:
-    """A dance by ``annotator`` on ``track_id``, submitted and approved by ``reviewer``: someone else's finished work."""
+    """A dance by ``annotator`` on ``track_id``, submitted and approved by ``reviewer``: someone else's finished
+    work."""
     from choreo.dataset import annotation
     from choreo.dataset.choreography import StepSpec
     from choreo.dataset.music.pipeline import load_grid
@@ -183,7 +213,9 @@ def test_every_edit_lands_in_the_chosen_dance(server, browser):
         click(page, place)
         page.get_by_text(f"place {cau} ({n} beats) at beat {beat}").first.wait_for()
         beat += n
-        if i % 2 == 1:  # a save after every second placement: the label changes its revision, the selector must not move
+        if (
+            i % 2 == 1
+        ):  # a save after every second placement: the label changes its revision, the selector must not move
             click(page, re.compile("^Save now"))
             page.get_by_text(re.compile(r"saved revision \d+: autosave: 2 edits")).first.wait_for()
         rev = int(current(ds, b_cid)[0]["revision"])
@@ -268,7 +300,12 @@ def test_two_people_close_the_tab_mid_burst_reopen_and_save(server, browser):
     after = revisions(ds)
     assert before <= after  # no revision was ever deleted
     new = after - before
-    assert new == {(cids["Gus"], 1, "Gus"), (cids["Gus"], 2, "Gus"), (cids["Hana"], 1, "Hana"), (cids["Hana"], 2, "Hana")}
+    assert new == {
+        (cids["Gus"], 1, "Gus"),
+        (cids["Gus"], 2, "Gus"),
+        (cids["Hana"], 1, "Hana"),
+        (cids["Hana"], 2, "Hana"),
+    }
     page.context.close()
     pages["Hana"].context.close()
 
@@ -281,7 +318,16 @@ def test_annotate_a_dance_save_reload_undo(server, browser):
     cid = "DANCE_W_demo-waltz_Ana"
     page.get_by_text(f"{cid} - revision 1").wait_for()
     beat = 1  # a new dance starts with one NIL wait
-    for cau, n in [("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6)]:
+    for cau, n in [
+        ("W-0-1", 6),
+        ("W-1-1", 3),
+        ("W-2-1", 3),
+        ("W-3-1", 6),
+        ("W-4-1", 3),
+        ("W-1-1", 3),
+        ("W-2-1", 3),
+        ("W-3-1", 6),
+    ]:
         choose(page, "CAU", cau)
         place = re.compile(f"^Place {cau} at beat {beat}$")
         if beat == 1:  # later the beat moves on to the end of the step just placed
@@ -376,7 +422,9 @@ def test_upload_c3d_and_define_a_clip(server, browser, tmp_path):
     page.context.close()
 
 
-@pytest.mark.parametrize("path, title", [("", "Tracks"), ("agreement", "Agreement"), ("validate", "Validate"), ("export", "Export")])
+@pytest.mark.parametrize(
+    "path, title", [("", "Tracks"), ("agreement", "Agreement"), ("validate", "Validate"), ("export", "Export")]
+)
 def test_screenshots_of_the_other_pages(server, browser, path, title):
     url, _ = server
     page = page_of(browser, f"{url}/{path}?annotator=Ana")
@@ -403,7 +451,9 @@ def test_the_persons_context_stays_across_pages_links_and_reloads(server, browse
         shot(page, "failure")
         raise
     settle(page)
-    assert "/annotate" in page.url and "annotator=Cleo" in page.url and "track=demo-waltz" in page.url  # same tab, name kept
+    assert (
+        "/annotate" in page.url and "annotator=Cleo" in page.url and "track=demo-waltz" in page.url
+    )  # same tab, name kept
     assert "demo-waltz" in selected(page, "Track")
     page.get_by_text("Autosave every edit").click()  # off
     settle(page)
@@ -591,13 +641,49 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
 
     run_features(demo, ["demo-waltz"], workers=1)
     runs = tmp_path / "runs"
-    subprocess.run([sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "ngram", "-o", str(runs / "ngram"), "--heldout", "0"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "choreo",
+            "train",
+            "cau",
+            str(demo.root),
+            "--model",
+            "ngram",
+            "-o",
+            str(runs / "ngram"),
+            "--heldout",
+            "0",
+        ],
+        check=True,
+        capture_output=True,
+    )
     port = free_port()
-    p = servers.start([sys.executable, "-m", "streamlit", "run", str(REPO / "annotator" / "app.py"), "--server.address", "127.0.0.1",
-                       "--server.port", str(port), "--server.headless", "true", "--browser.gatherUsageStats", "false",
-                       "--server.fileWatcherType", "none", "--", str(demo.root)],
-                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "CHOREO_RUNS": str(runs)})
+    p = servers.start(
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            str(REPO / "annotator" / "app.py"),
+            "--server.address",
+            "127.0.0.1",
+            "--server.port",
+            str(port),
+            "--server.headless",
+            "true",
+            "--browser.gatherUsageStats",
+            "false",
+            "--server.fileWatcherType",
+            "none",
+            "--",
+            str(demo.root),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "CHOREO_RUNS": str(runs)},
+    )
     servers.wait_healthy(p, port, timeout_s=60)
     page = page_of(browser, f"http://127.0.0.1:{port}/annotate?annotator=Fay&track=demo-waltz")
     choose(page, "Dance", "+ new dance")
@@ -608,7 +694,10 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
     number(page, "to dance beat", 25)
     click(page, "Ask the model for a draft of this span")
     page.get_by_text(re.compile(r"^Draft \(run .*ngram")).wait_for()
-    page.wait_for_function("() => [...document.querySelectorAll('.js-plotly-plot')].some(g => g.data && g.data.some(d => d.name === 'model draft'))")
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('.js-plotly-plot')].some(g => g.data && g.data.some(d => d.name === "
+        "'model draft'))"
+    )
     shot(page, "annotate-model-draft")
     click(page, "Accept all")
     page.get_by_text(re.compile(r"accepted \d+ steps of the model draft \(run ")).first.wait_for()

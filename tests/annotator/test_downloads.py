@@ -37,12 +37,19 @@ def test_tables_zip_is_the_stored_files_under_the_manifest_names(demo, tmp_path)
         assert hashlib.sha256(data).hexdigest() == e.sha256 and len(data) == e.bytes
         schema = pq.read_schema(got.root / e.path)
         assert schema.equals(arrow_schema(name), check_metadata=True), name  # descriptions and not-null flags kept
-    assert not any(f.severity == "error" and f.code.startswith(("manifest.", "schema.")) for f in validate(got, check_files=False).findings)
+    assert not any(
+        f.severity == "error" and f.code.startswith(("manifest.", "schema."))
+        for f in validate(got, check_files=False).findings
+    )
     assert (got.root / "README.md").read_text().startswith("---\nlicense:")
     r = subprocess.run([*CHOREO, "validate", str(got.root), "--no-files"], capture_output=True, text=True)
     r0 = subprocess.run([*CHOREO, "validate", str(demo.root), "--no-files"], capture_output=True, text=True)
     assert r.returncode == r0.returncode == 0
-    assert re.sub(r", [0-9.]+ s\)", ")", r.stdout) == re.sub(r", [0-9.]+ s\)", ")", r0.stdout) == "0 errors, 0 warnings, 0 infos in 172 rows (dataset revision 1)\n"
+    assert (
+        re.sub(r", [0-9.]+ s\)", ")", r.stdout)
+        == re.sub(r", [0-9.]+ s\)", ")", r0.stdout)
+        == "0 errors, 0 warnings, 0 infos in 172 rows (dataset revision 1)\n"
+    )
 
 
 def test_tables_zip_with_media_validates_with_file_checks_as_the_dataset_does(demo, tmp_path):

@@ -1,4 +1,5 @@
-"""The Edit figure: long traces thinned without losing their peaks, and each rerun's figure holding the edit on a cached static part."""
+"""The Edit figure: long traces thinned without losing their peaks, and each rerun's figure holding the edit on a cached
+static part."""
 
 from __future__ import annotations
 
@@ -23,9 +24,13 @@ def test_thin_lines_keeps_peaks_and_the_time_axis():
     y = rng.random(t.size) * 0.1
     y[[1234, 17_777, 29_999]] = [0.9, 1.0, 0.8]  # onsets the thinned line must still show
     chroma = rng.random((12, 3000))
-    fig = go.Figure([go.Scatter(x=t, y=y, mode="lines", name="env"),
-                     go.Scatter(x=[0.0, 1.0, None, 2.0, 3.0], y=[0, 1, None, 0, 1], mode="lines", name="beat lines"),
-                     go.Heatmap(x=np.arange(3000) / 10.0, z=chroma, name="chroma")])
+    fig = go.Figure(
+        [
+            go.Scatter(x=t, y=y, mode="lines", name="env"),
+            go.Scatter(x=[0.0, 1.0, None, 2.0, 3.0], y=[0, 1, None, 0, 1], mode="lines", name="beat lines"),
+            go.Heatmap(x=np.arange(3000) / 10.0, z=chroma, name="chroma"),
+        ]
+    )
     thin_lines(fig, max_points=3000, max_columns=1500)
     env, lines, heat = fig.data
     assert env.x is None and len(env.y) <= 3000 and env.y.dtype == np.float32
@@ -79,6 +84,7 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     grid = load_grid(demo, "demo-waltz")[1]
     cursor = [s["x0"] for s in after["layout"].get("shapes", []) if s.get("line", {}).get("dash") == "dot"]
     assert cursor == [pytest.approx(float(grid.times_s[4]))]  # the beat cursor moved on to the end of the step
+
     def static(spec: dict) -> list[dict]:
         return [d for d in spec["data"] if d["name"] != "CAU steps"]
 
@@ -110,4 +116,6 @@ def test_the_player_gets_the_wav_as_vorbis_of_the_same_length(demo):
     assert len(data) < wav.stat().st_size / 4  # the page fetches a fraction of the WAV
     with sf.SoundFile(io.BytesIO(data)) as got, sf.SoundFile(str(wav)) as want:
         assert got.samplerate == want.samplerate
-        assert abs(got.frames - want.frames) <= want.samplerate // 100  # the same music, to 10 ms: the player seeks on it
+        assert (
+            abs(got.frames - want.frames) <= want.samplerate // 100
+        )  # the same music, to 10 ms: the player seeks on it

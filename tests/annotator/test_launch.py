@@ -23,8 +23,13 @@ PORT_FREE_WITHIN_S = 5.0
 
 
 def annotate(servers: ServerGroup, *args: str, env: dict | None = None) -> subprocess.Popen:
-    return servers.start([sys.executable, "-m", "choreo", "annotate", "--headless", *args],
-                         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return servers.start(
+        [sys.executable, "-m", "choreo", "annotate", "--headless", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def wait_port_free(port: int, within_s: float = PORT_FREE_WITHIN_S) -> float:
@@ -98,8 +103,14 @@ def test_a_port_in_use_is_refused_before_starting(servers, demo):
 def test_the_fixture_catches_an_orphan():
     """The check itself can fail: a grandchild left behind by a killed parent is reported."""
     g = ServerGroup()
-    parent = g.start([sys.executable, "-c", "import subprocess, sys, time; "
-                      "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']); time.sleep(60)"])
+    parent = g.start(
+        [
+            sys.executable,
+            "-c",
+            "import subprocess, sys, time; "
+            "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']); time.sleep(60)",
+        ]
+    )
     deadline = time.monotonic() + 10
     while len(g.note_tree(parent)) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -8,8 +8,8 @@ import pytest
 from choreo.annotator.preview import dance_segments
 from choreo.dataset.choreography import StepSpec
 from choreo.dataset.demo import DEMO_TRACKS, beat_times_s
-from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.mocap.assemble import assemble
+from choreo.dataset.music.placement import dance_beat_times
 
 
 def test_demo_dance_preview(demo):

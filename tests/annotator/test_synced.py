@@ -17,7 +17,9 @@ def test_player_names_frames_and_embeds_the_audio():
     assert 'id="music"' in html and "data:audio/wav;base64," in html
     assert re.search(r"const fps = 25\.0+, start = 1\.50+, names = \[0, 5, 10", html)
     spec = json.loads(re.search(r"const fig = (.*);\nconst fps", html).group(1))
-    assert "sliders" not in spec["layout"] and "updatemenus" not in spec["layout"]  # the audio player is the only transport
+    assert (
+        "sliders" not in spec["layout"] and "updatemenus" not in spec["layout"]
+    )  # the audio player is the only transport
     assert len(spec["frames"]) == 10
     assert "<script src=" not in html  # plotly.js is inlined: nothing is downloaded at run time
 

@@ -15,7 +15,12 @@ from choreo.dataset.store import DatasetError
 
 def wav_bytes(seconds: float = 12.0, sr: int = 22050) -> bytes:
     buf = io.BytesIO()
-    sf.write(buf, 0.1 * np.sin(np.linspace(0, 2 * np.pi * 440 * seconds, int(seconds * sr))).astype(np.float32), sr, format="WAV")
+    sf.write(
+        buf,
+        0.1 * np.sin(np.linspace(0, 2 * np.pi * 440 * seconds, int(seconds * sr))).astype(np.float32),
+        sr,
+        format="WAV",
+    )
     return buf.getvalue()
 
 
@@ -26,18 +31,35 @@ def files_outside(root, before):
 def test_audio_upload_with_a_hostile_name_lands_content_addressed_inside(demo):
     before = {p for p in demo.root.parent.rglob("*") if not p.is_relative_to(demo.root)}
     tr = uploads.add_track_upload(demo, "../../etc/evil name;rm -rf.wav", wav_bytes(), "W")
-    assert tr.track_id == "W-1" and tr.title == "evil-name-rm--rf" and tr.path.startswith("audio/") and tr.path.endswith(".wav")
+    assert (
+        tr.track_id == "W-1"
+        and tr.title == "evil-name-rm--rf"
+        and tr.path.startswith("audio/")
+        and tr.path.endswith(".wav")
+    )
     assert demo.resolve(tr.path).exists()
     assert files_outside(demo.root, before) == set()
 
 
-@pytest.mark.parametrize("name, data, match", [
-    ("song.wav", b"", "empty"),
-    ("song.wav", b"not audio at all" * 100, r"^'song.wav': not an audio file \(it begins with text b'not audio at', not an MP3, WAV, FLAC or OGG header\)$"),
-    ("song.mp3", b"ID3\x03\x00" + b"\x00" * 500, r"^'song.mp3': not an audio file \(it begins like MP3 but does not decode as MP3 audio\)$"),
-    ("song.exe", b"MZ" * 100, "unsupported file type"),
-    ("song", b"x" * 100, "unsupported file type"),
-])
+@pytest.mark.parametrize(
+    "name, data, match",
+    [
+        ("song.wav", b"", "empty"),
+        (
+            "song.wav",
+            b"not audio at all" * 100,
+            r"^'song.wav': not an audio file \(it begins with text b'not audio at', not an MP3, WAV, FLAC or OGG "
+            r"header\)$",
+        ),
+        (
+            "song.mp3",
+            b"ID3\x03\x00" + b"\x00" * 500,
+            r"^'song.mp3': not an audio file \(it begins like MP3 but does not decode as MP3 audio\)$",
+        ),
+        ("song.exe", b"MZ" * 100, "unsupported file type"),
+        ("song", b"x" * 100, "unsupported file type"),
+    ],
+)
 def test_bad_audio_uploads_are_refused(demo, name, data, match):
     rev = demo.manifest().revision
     with pytest.raises(DatasetError, match=match):
@@ -58,7 +80,10 @@ def test_c3d_upload(demo, tmp_path):
     assert (res.c3d_id, res.status, res.n_frames) == ("take-7", "added", 200)
     with pytest.raises(DatasetError, match="not a C3D file"):
         uploads.add_c3d_upload(demo, "fake.c3d", b"RIFF" * 100)
-    with pytest.raises(uploads.DuplicateUpload, match=r"'again.c3d': the same C3D file \(SHA-256 [0-9a-f]{12}\.\.\.\) is already take-7") as exc:
+    with pytest.raises(
+        uploads.DuplicateUpload,
+        match=r"'again.c3d': the same C3D file \(SHA-256 [0-9a-f]{12}\.\.\.\) is already take-7",
+    ) as exc:
         uploads.add_c3d_upload(demo, "again.c3d", p.read_bytes())
     assert exc.value.existing == "take-7"
 
@@ -69,7 +94,11 @@ def test_uploaded_tracks_get_release_style_ids_and_duplicates_are_named(demo):
     c = uploads.add_track_upload(demo, "third.wav", wav_bytes(14.0), "T")
     assert (a.track_id, b.track_id, c.track_id) == ("W-1", "W-2", "T-1")
     rev = demo.manifest().revision
-    with pytest.raises(uploads.DuplicateUpload, match=r"'copy of first.wav': the same audio \(SHA-256 [0-9a-f]{12}\.\.\.\) is already track W-1; nothing was added") as exc:
+    with pytest.raises(
+        uploads.DuplicateUpload,
+        match=r"'copy of first.wav': the same audio \(SHA-256 [0-9a-f]{12}\.\.\.\) is already track W-1; nothing was "
+        r"added",
+    ) as exc:
         uploads.add_track_upload(demo, "copy of first.wav", wav_bytes(12.0), "T")
     assert exc.value.existing == "W-1" and demo.manifest().revision == rev
 

@@ -13,9 +13,27 @@ import numpy as np
 import pytest
 from sacrebleu.metrics import BLEU
 
-from choreo.baselines.cau.data import EOD, FEATURE_FPS, N_CHANNELS, NIL, Dance, build_vocabulary, fold_assignment, load_corpus, split_tracks
-from choreo.baselines.cau.metrics import DanceOutcome, bleu_scores, dance_metrics, length_ratio, nonempty_share, start_error_beats, type_share
+from choreo.baselines.cau.data import (
+    EOD,
+    FEATURE_FPS,
+    N_CHANNELS,
+    NIL,
+    Dance,
+    build_vocabulary,
+    fold_assignment,
+    load_corpus,
+    split_tracks,
+)
 from choreo.baselines.cau.generate import DECODING_METHODS, Bounds, generate
+from choreo.baselines.cau.metrics import (
+    DanceOutcome,
+    bleu_scores,
+    dance_metrics,
+    length_ratio,
+    nonempty_share,
+    start_error_beats,
+    type_share,
+)
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel
 from choreo.baselines.cau.train import TrainConfig, load_run, save_run, train
 from choreo.cli import main
@@ -55,7 +73,9 @@ def test_vocabulary_and_corpus(featured):
 def test_allowed_tokens_follow_the_dance_type(featured):
     v = build_vocabulary(featured)
     allowed = {t for t, ok in zip(v.tokens, v.allowed("W")) if ok}
-    assert "W-1-1" in allowed and "NIL" in allowed and "EOD" in allowed and "C-1-1" not in allowed and "SOD" not in allowed
+    assert (
+        "W-1-1" in allowed and "NIL" in allowed and "EOD" in allowed and "C-1-1" not in allowed and "SOD" not in allowed
+    )
     assert not any(t.startswith("SOD") for t in allowed)
 
 
@@ -104,7 +124,9 @@ def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=5, n_test=0, seed=0))
     save_run(run, tmp_path / "run")
     run = load_run(tmp_path / "run")
-    assert {"run.json", "weights.safetensors", "history.json", "loss.html"} <= {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"run.json", "weights.safetensors", "history.json", "loss.html"} <= {
+        p.name for p in (tmp_path / "run").iterdir()
+    }
     assert not list((tmp_path / "run").glob("*.pt"))  # no pickle is written
     _, music, _ = load_corpus(featured, run.vocab)
     m = music["demo-waltz"]
@@ -115,17 +137,27 @@ def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
         assert not g.tokens or (g.start_beats[0] == g.start_beat and g.start_beats[-1] < len(m.grid_s))
         assert all(n == run.vocab.beats[t] for t, n in zip(g.tokens, g.n_beats))
         # a span: the dance starts on its first beat and never runs past its end
-        s = generate(run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=4, end_beat=40), seed=1, beam=3)
-        assert s.start_beat == 4 and s.start_beats[0] == 4 and 4 + s.total_beats <= 40 and s.ended_by in ("span full", "EOD")
-        assert 40 - (4 + s.total_beats) < max(run.vocab.beats[t] for t in run.vocab.tokens if run.vocab.dance_type[t] == "W")
+        s = generate(
+            run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=4, end_beat=40), seed=1, beam=3
+        )
+        assert (
+            s.start_beat == 4
+            and s.start_beats[0] == 4
+            and 4 + s.total_beats <= 40
+            and s.ended_by in ("span full", "EOD")
+        )
+        assert 40 - (4 + s.total_beats) < max(
+            run.vocab.beats[t] for t in run.vocab.tokens if run.vocab.dance_type[t] == "W"
+        )
         # a number of steps: exactly that many, also past the grid's end
-        n = generate(run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=0, n_steps=25), seed=1, beam=3)
+        n = generate(
+            run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=0, n_steps=25), seed=1, beam=3
+        )
         assert len(n.tokens) == 25 and n.ended_by == "steps"
     a = generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     assert a == generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     with pytest.raises(ValueError, match="not after its start"):
         generate(run.model, run.vocab, m, "W", bounds=Bounds(start_beat=9, end_beat=9))
-
 
 
 def test_the_command_line_offers_every_decoding_method():
@@ -142,8 +174,10 @@ def test_ngram_is_music_blind_and_backs_off(featured):
     assert g.tokens and all(v.dance_type[t] in (None, "C") for t in g.tokens)
     assert g.start_beat == 4  # the type's most common start in training, whatever the music
     # the same dance on other music: a music-blind model writes the same steps
-    assert generate(model, v, music["demo-waltz"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens == \
-        generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens
+    assert (
+        generate(model, v, music["demo-waltz"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens
+        == generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=6)).tokens
+    )
     allowed = v.allowed("C")
     seen = np.exp(model.logp("C", ["C-0-1", "C-1-1", "C-2-1"], allowed))
     assert seen.sum() == pytest.approx(1.0) and v.tokens[int(np.argmax(seen))] == "C-3-1"
@@ -175,7 +209,8 @@ def test_bleu_golden_figures_by_hand():
     # 1) a prefix of the reference: every precision is 1, brevity penalty exp(1 - 5/4)
     s, _ = bleu_scores([["a", "b", "c", "d"]], [["a", "b", "c", "d", "e"]])
     assert s[4] == pytest.approx(math.exp(-0.25), abs=1e-9) and s[1] == pytest.approx(math.exp(-0.25), abs=1e-9)
-    # 2) 'a b a b' against 'a b c d': p1 = 2/4 (clipped), p2 = 1/3, p3 = 0/2 -> (1/2)/2, p4 = 0/1 -> (1/4)/1; equal lengths
+    # 2) 'a b a b' against 'a b c d': p1 = 2/4 (clipped), p2 = 1/3, p3 = 0/2 -> (1/2)/2, p4 = 0/1 -> (1/4)/1; equal
+    # lengths
     s, _ = bleu_scores([["a", "b", "a", "b"]], [["a", "b", "c", "d"]])
     assert s[2] == pytest.approx(math.sqrt(0.5 * 1 / 3), abs=1e-9)
     assert s[4] == pytest.approx((0.5 * (1 / 3) * 0.25 * 0.25) ** 0.25, abs=1e-9)  # 0.3195
@@ -192,7 +227,10 @@ def test_choreographer_metrics_on_known_cases():
     assert length_ratio([45], [60]) == 0.75
     assert nonempty_share([[NIL, NIL], [NIL, "W-1-1"], [], ["W-2-1"]]) == 0.5
     assert type_share(["W", "C"], [["W", "W", None, "C"], ["C"]]) == 0.8  # 4 of 5 steps fit their dance
-    outs = [DanceOutcome("W", [NIL] * 3, ["W-1-1"], 3, 0, 0, 3, []), DanceOutcome("C", ["C-1-1"], ["C-1-1"], 0, 0, 4, 4, ["C"])]
+    outs = [
+        DanceOutcome("W", [NIL] * 3, ["W-1-1"], 3, 0, 0, 3, []),
+        DanceOutcome("C", ["C-1-1"], ["C-1-1"], 0, 0, 4, 4, ["C"]),
+    ]
     met, _ = dance_metrics(outs)
     assert met.nonempty_share == 0.5 and met.type_share == 1.0 and met.start_error_beats == 1.5 and met.n_dances == 2
 
@@ -204,13 +242,18 @@ def test_bleu_rejects_unpaired_input():
 
 def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
     ds = str(featured.root)
-    assert main(["train", "cau", ds, "--model", "choreonet", "-o", str(tmp_path / "r"), "--epochs", "3", "--heldout", "1"]) == 0
+    assert (
+        main(["train", "cau", ds, "--model", "choreonet", "-o", str(tmp_path / "r"), "--epochs", "3", "--heldout", "1"])
+        == 0
+    )
     assert main(["train", "cau", ds, "--model", "ngram", "-o", str(tmp_path / "n"), "--heldout", "1"]) == 0
     capsys.readouterr()
     for mode in ("free", "span", "steps"):
         assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds, "--mode", mode]) == 0
         out = capsys.readouterr().out
-        assert "| choreonet | 1 | 1 |" in out and "| ngram | 1 | 1 |" in out and "tok:none" in out and "steps only" in out
+        assert (
+            "| choreonet | 1 | 1 |" in out and "| ngram | 1 | 1 |" in out and "tok:none" in out and "steps only" in out
+        )
     assert main(["evaluate", "cau", str(tmp_path / "r"), str(tmp_path / "n"), ds, "--format", "json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert "tok:none" in data["signature"] and {r["model"] for r in data["rows"]} == {"choreonet", "ngram"}
@@ -219,19 +262,24 @@ def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
     assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "T"]) == 2
     assert "trained on dance types" in capsys.readouterr().err
     # a span the user chooses: the dance starts on the beat nearest 3 s and fills the music up to 20 s
-    assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "3", "--end-s", "20"]) == 0
+    assert (
+        main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "3", "--end-s", "20"]) == 0
+    )
     out = capsys.readouterr().out
     assert "span 3.00-20.00 s" in out and "starts on grid beat" in out
-    assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "20", "--end-s", "3"]) == 2
+    assert (
+        main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "20", "--end-s", "3"]) == 2
+    )
     assert "not after its start" in capsys.readouterr().err
     assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "900"]) == 2
     assert "outside the music's beats" in capsys.readouterr().err
 
 
 def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
+    import soundfile as sf
+
     from choreo.dataset.choreography import latest
     from choreo.dataset.demo import click_track
-    import soundfile as sf
     from choreo.dataset.store import Dataset
 
     dst = tmp_path / "ds"
@@ -240,8 +288,28 @@ def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
     save_run(run, tmp_path / "r")
     x, _ = click_track(duration_s=20.0, bpm=90.0, beats_per_bar=3)
     sf.write(tmp_path / "song.wav", x, 22050)
-    assert main(["predict", str(tmp_path / "r"), str(tmp_path / "song.wav"), "--dance-type", "W", "--into", str(dst), "--method", "sample",
-                 "--seed", "3", "--start-s", "2", "--end-s", "15"]) == 0
+    assert (
+        main(
+            [
+                "predict",
+                str(tmp_path / "r"),
+                str(tmp_path / "song.wav"),
+                "--dance-type",
+                "W",
+                "--into",
+                str(dst),
+                "--method",
+                "sample",
+                "--seed",
+                "3",
+                "--start-s",
+                "2",
+                "--end-s",
+                "15",
+            ]
+        )
+        == 0
+    )
     ch = latest(Dataset.open(dst).read("choreographies"))
     draft = ch[ch["annotator"] == "model:choreonet"]
     assert len(draft) == 1 and draft.iloc[0]["status"] == "draft"
@@ -341,7 +409,9 @@ def test_a_bounded_dance_ends_on_a_figure_dances_end_on(featured):
     _, music, _ = load_corpus(featured, v)
     x, y, z = [t for t, ok in zip(v.tokens, v.allowed("C")) if ok and v.dance_type[t] == "C"][:3]
     seqs = [[x, y, x, y, z], [x, y, x, y, x, y, z], [x, y, x, y, x, y, x, y, z]]
-    model = NgramModel(NgramConfig(), v.tokens).fit([Dance(f"d{i}", f"d{i}", 1, "t", "C", s, [1] * len(s), None, 0.0) for i, s in enumerate(seqs)])
+    model = NgramModel(NgramConfig(), v.tokens).fit(
+        [Dance(f"d{i}", f"d{i}", 1, "t", "C", s, [1] * len(s), None, 0.0) for i, s in enumerate(seqs)]
+    )
     allowed = v.allowed("C").copy()
     allowed[v.index[EOD]] = False
     # without the end in view the grammar goes on with x after "x y": every dance does that more often than it closes
@@ -349,4 +419,10 @@ def test_a_bounded_dance_ends_on_a_figure_dances_end_on(featured):
     g = generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=3))
     assert g.tokens == [x, y, z] and g.ended_by == "steps"
     # mid-dance nothing changes: five steps still repeat the chain before closing
-    assert generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=5)).tokens == [x, y, x, y, z]
+    assert generate(model, v, music["demo-chacha"], "C", bounds=Bounds(start_beat=0, n_steps=5)).tokens == [
+        x,
+        y,
+        x,
+        y,
+        z,
+    ]

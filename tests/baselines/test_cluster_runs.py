@@ -16,7 +16,10 @@ from choreo.dataset import cluster as cl
 from choreo.dataset.cluster import Cluster
 from choreo.dataset.music.pipeline import run_features
 
-VARIANTS = [Variant("ngram", TrainConfig(model="ngram")), Variant("choreonet", TrainConfig(model="choreonet", epochs=3, patience=3))]
+VARIANTS = [
+    Variant("ngram", TrainConfig(model="ngram")),
+    Variant("choreonet", TrainConfig(model="choreonet", epochs=3, patience=3)),
+]
 
 
 @pytest.fixture(scope="module")
@@ -41,9 +44,14 @@ def _files(root):
 
 def test_crossval_on_a_cluster_equals_the_sequential_loop(featured, cluster, tmp_path):
     local = crossval(featured, VARIANTS, n_folds=2, out=tmp_path / "local", log=lambda m: None)
-    far = crossval(featured, VARIANTS, n_folds=2, out=tmp_path / "far", log=lambda m: None, map_folds=fold_mapper(cluster))
+    far = crossval(
+        featured, VARIANTS, n_folds=2, out=tmp_path / "far", log=lambda m: None, map_folds=fold_mapper(cluster)
+    )
+
     def table(res):  # as JSON, where NaN (a share over no steps) equals NaN
-        return json.dumps([(r.variant, r.fold, r.mode, r.metrics, r.best_epoch, r.epochs) for r in res.results] + [res.per_type])
+        return json.dumps(
+            [(r.variant, r.fold, r.mode, r.metrics, r.best_epoch, r.epochs) for r in res.results] + [res.per_type]
+        )
 
     assert len(local.results) == 2 * 2 * 3 and table(far) == table(local)
     a, b = _files(tmp_path / "local"), _files(tmp_path / "far")
@@ -65,12 +73,31 @@ def test_a_run_travels_as_its_files(featured):
 
 def test_crossval_command_with_cluster(featured, tmp_path, capsys, monkeypatch):
     ds = str(featured.root)
-    assert main(["crossval", "cau", ds, "-o", str(tmp_path / "cv"), "--models", "ngram", "--folds", "2", "--cluster", "local:2"]) == 0
+    assert (
+        main(
+            [
+                "crossval",
+                "cau",
+                ds,
+                "-o",
+                str(tmp_path / "cv"),
+                "--models",
+                "ngram",
+                "--folds",
+                "2",
+                "--cluster",
+                "local:2",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr()
     assert out.out.count("| ngram |") == 3 and "local:2: 2 workers train the folds" in out.err
     assert len(json.loads((tmp_path / "cv" / "results.json").read_text())["results"]) == 6
     monkeypatch.setattr(cl, "CONNECT_TIMEOUT_S", 1.0)
-    assert main(["crossval", "cau", ds, "-o", str(tmp_path / "no"), "--models", "ngram", "--cluster", "127.0.0.1:9"]) == 2
+    assert (
+        main(["crossval", "cau", ds, "-o", str(tmp_path / "no"), "--models", "ngram", "--cluster", "127.0.0.1:9"]) == 2
+    )
     assert "no Dask scheduler answered within 1 s" in capsys.readouterr().err and not (tmp_path / "no").exists()
 
 
@@ -101,26 +128,63 @@ def test_batch_predict_on_a_cluster_equals_local(waltz_run, music_folder, cluste
     for a, b in zip(local, far):
         assert a.music == b.music and a.ok == b.ok and a.error == b.error
         if a.ok:
-            assert a.prediction.steps == b.prediction.steps and a.prediction.settings == b.prediction.settings and b.worker.startswith("tcp://")
+            assert (
+                a.prediction.steps == b.prediction.steps
+                and a.prediction.settings == b.prediction.settings
+                and b.worker.startswith("tcp://")
+            )
             assert a.prediction.steps and a.prediction.start_beat == b.prediction.start_beat
     bad = far[2]
     assert not bad.ok and "not a readable audio file" in bad.error and bad.worker.startswith("tcp://")
     # the music by fsspec URL: the same dance; a URL that leads nowhere fails that file, naming the URL
-    by_url, gone = predict_many(waltz_run, [f"file://{files[1]}", f"file://{music_folder}/gone.wav"], "W", cluster=cluster,
-                                 start_s=3.0, end_s=30.0)
+    by_url, gone = predict_many(
+        waltz_run,
+        [f"file://{files[1]}", f"file://{music_folder}/gone.wav"],
+        "W",
+        cluster=cluster,
+        start_s=3.0,
+        end_s=30.0,
+    )
     assert by_url.ok and by_url.prediction.steps == local[1].prediction.steps
     assert not gone.ok and gone.error.startswith(f"file://{music_folder}/gone.wav: cannot be read here")
 
 
 def test_predict_command_over_a_folder(waltz_run, music_folder, tmp_path, capsys):
     out_json = tmp_path / "pred.json"
-    assert main(["predict", str(waltz_run), str(music_folder), "--dance-type", "W", "--cluster", "local:2", "-o", str(out_json)]) == 1
+    assert (
+        main(
+            [
+                "predict",
+                str(waltz_run),
+                str(music_folder),
+                "--dance-type",
+                "W",
+                "--cluster",
+                "local:2",
+                "-o",
+                str(out_json),
+            ]
+        )
+        == 1
+    )
     out = capsys.readouterr().out
     assert "notes.mp3: FAILED on worker tcp://" in out and "2 files predicted, 1 failed" in out
     rows = json.loads(out_json.read_text())
     assert [bool(r["error"]) for r in rows] == [False, False, True] and all(r["steps"] for r in rows[:2])
     # the same folder locally: same lines for the good files, the bad one without a worker
-    assert main(["predict", str(waltz_run), str(music_folder / "demo-waltz.wav"), str(music_folder / "notes.mp3"), "--dance-type", "W"]) == 1
+    assert (
+        main(
+            [
+                "predict",
+                str(waltz_run),
+                str(music_folder / "demo-waltz.wav"),
+                str(music_folder / "notes.mp3"),
+                "--dance-type",
+                "W",
+            ]
+        )
+        == 1
+    )
     local = capsys.readouterr().out
     waltz = next(line for line in out.splitlines() if "demo-waltz.wav:" in line)
     assert waltz in local and "notes.mp3: FAILED " in local and "on worker" not in local
@@ -128,7 +192,22 @@ def test_predict_command_over_a_folder(waltz_run, music_folder, tmp_path, capsys
 
 def test_predict_into_is_not_for_a_cluster(waltz_run, music_folder, featured, capsys):
     before = featured.manifest().revision
-    assert main(["predict", str(waltz_run), str(music_folder), "--dance-type", "W", "--cluster", "local:1", "--into", str(featured.root)]) == 2
+    assert (
+        main(
+            [
+                "predict",
+                str(waltz_run),
+                str(music_folder),
+                "--dance-type",
+                "W",
+                "--cluster",
+                "local:1",
+                "--into",
+                str(featured.root),
+            ]
+        )
+        == 2
+    )
     assert "only this process does" in capsys.readouterr().err and featured.manifest().revision == before
     assert main(["predict", str(waltz_run), str(music_folder / "missing.mp3"), "str", "--dance-type", "W"]) == 2
     assert "no such music file or folder" in capsys.readouterr().err

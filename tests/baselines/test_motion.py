@@ -61,7 +61,9 @@ def test_slerp_on_known_rotations():
     assert np.allclose(geodesic_rad(ours, Slerp([0, 1], r)(t).as_quat()), 0.0, atol=1e-9)
 
 
-@pytest.mark.parametrize("rotvec, angle", [([0, 0, 0], 0.0), ([np.pi / 2, 0, 0], np.pi / 2), ([0, 0, np.pi], np.pi), ([0, 0.3, 0.4], 0.5)])
+@pytest.mark.parametrize(
+    "rotvec, angle", [([0, 0, 0], 0.0), ([np.pi / 2, 0, 0], np.pi / 2), ([0, 0, np.pi], np.pi), ([0, 0.3, 0.4], 0.5)]
+)
 def test_geodesic_distance_on_known_rotations(rotvec, angle):
     q = Rotation.from_rotvec(rotvec).as_quat()
     ident = np.array([0.0, 0.0, 0.0, 1.0])
@@ -120,12 +122,16 @@ def test_root_continuation_keeps_position_and_heading():
 def test_assembly_continues_the_root_across_junctions_and_holds_over_nil():
     a = counting_clip("A", 81, [0, 40], step_mm=5.0, yaw=0.0)
     b = counting_clip("B", 81, [0, 40], step_mm=5.0, yaw=np.pi / 2)  # recorded facing another way, elsewhere
-    b = ClipMotion(b.clip_id, b.cau, b.local_quat, b.root_position_mm + [3000.0, -2000.0, 0.0], 80.0, b.beat_frames, "even")
+    b = ClipMotion(
+        b.clip_id, b.cau, b.local_quat, b.root_position_mm + [3000.0, -2000.0, 0.0], 80.0, b.beat_frames, "even"
+    )
     steps = step_timings([("A", 2), ("NIL", 1), ("B", 2), ("X-9-9", 1)], np.arange(0, 10) * 0.5, 0)
     d = assemble(steps, library(a, b, problems={"X-9-9": "no clip in the clips table"}), fps=80.0)
     assert d.clip_steps == (True, False, True, False)
     step = np.linalg.norm(np.diff(d.root_position_mm[:, :2], axis=0), axis=1)
-    assert step.max() < 10.0  # no jump anywhere: at most one frame's walk (5 mm per clip frame, here 5 mm per output frame)
+    assert (
+        step.max() < 10.0
+    )  # no jump anywhere: at most one frame's walk (5 mm per clip frame, here 5 mm per output frame)
     yaw = np.degrees(yaw_rad(d.local_quat[:, 0]))
     assert np.abs(yaw).max() < 1e-6  # B walks on in A's direction
     nil = d.step_of_frame == 1
@@ -141,7 +147,9 @@ def test_a_sequence_without_any_clip_is_refused():
 
 def test_blending_fills_the_junction_and_resampling_keeps_the_clock():
     a = counting_clip("A", 81, [0, 40])
-    b = ClipMotion("B@x", "B", np.tile(z_quat(2.0)[None], (81, 3, 1)), np.full((81, 3), 900.0), 80.0, np.array([0.0, 40.0]), "even")
+    b = ClipMotion(
+        "B@x", "B", np.tile(z_quat(2.0)[None], (81, 3, 1)), np.full((81, 3), 900.0), 80.0, np.array([0.0, 40.0]), "even"
+    )
     d = assemble(step_timings([("A", 2), ("B", 2)], np.arange(0, 6) * 0.5, 0), library(a, b), fps=80.0)
     j = d.junctions[0]
     raw_jump = geodesic_rad(d.local_quat[j - 1, 1], d.local_quat[j, 1])
@@ -264,25 +272,74 @@ def test_the_player_page_is_self_contained_and_follows_the_audio_clock(synthesiz
     assert re.search(r'<audio id="audio" controls[^>]* src="data:audio/wav;base64,', page)
     assert "http://" not in page and "https://" not in page and "fetch(" not in page
     data = json.loads(re.search(r'<script id="motion" type="application/json">(.*?)</script>', page, re.S).group(1))
-    assert data["n_frames"] == len(data["frames"]) == len(data["step_of_frame"]) and len(data["frames"][0]) == len(data["joints"])
+    assert data["n_frames"] == len(data["frames"]) == len(data["step_of_frame"]) and len(data["frames"][0]) == len(
+        data["joints"]
+    )
     assert "audio.currentTime" in page and "requestAnimationFrame" in page
 
 
 def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized, tmp_path, capsys):
     root, _, _ = demo_run
     wav = synthesized[4]
-    assert main(["synthesize", str(tmp_path / "none.wav"), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path / "o")]) == 2
+    assert (
+        main(
+            [
+                "synthesize",
+                str(tmp_path / "none.wav"),
+                "--dance-type",
+                "W",
+                "--cau",
+                str(root / "cau"),
+                "-o",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 2
+    )
     assert "none.wav" in capsys.readouterr().err
     (tmp_path / "song.xyz").write_bytes(b"x")
-    assert main(["synthesize", str(tmp_path / "song.xyz"), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path / "o")]) == 2
+    assert (
+        main(
+            [
+                "synthesize",
+                str(tmp_path / "song.xyz"),
+                "--dance-type",
+                "W",
+                "--cau",
+                str(root / "cau"),
+                "-o",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 2
+    )
     assert "embeds" in capsys.readouterr().err
-    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(tmp_path / "norun"), "-o", str(tmp_path / "o")]) == 2
+    assert (
+        main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(tmp_path / "norun"), "-o", str(tmp_path / "o")])
+        == 2
+    )
     assert "no run.json" in capsys.readouterr().err
     empty = tmp_path / "empty"
     from choreo.dataset.store import Dataset
 
     Dataset.create(empty)
-    assert main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "--ds", str(empty), "-o", str(tmp_path / "o")]) == 2
+    assert (
+        main(
+            [
+                "synthesize",
+                str(wav),
+                "--dance-type",
+                "W",
+                "--cau",
+                str(root / "cau"),
+                "--ds",
+                str(empty),
+                "-o",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "no CAU has a usable clip" in err and "Traceback" not in err
 
@@ -345,13 +402,23 @@ def tiny_run():
     from choreo.baselines.motion.train import InpaintRun, InpaintTrainConfig, cut_windows, train_windows
 
     torch.set_num_threads(1)
-    cfg = InpaintConfig(window_frames=48, mask_frames=16, embed_dim=16, coder_layers=2, coder_width=16, coder_kernel=5, unet_depth=2,
-                        unet_channels=8)
+    cfg = InpaintConfig(
+        window_frames=48,
+        mask_frames=16,
+        embed_dim=16,
+        coder_layers=2,
+        coder_width=16,
+        coder_kernel=5,
+        unet_depth=2,
+        unet_channels=8,
+    )
     tcfg = InpaintTrainConfig(epochs=10, batch_size=16, lr=3e-3, stride_frames=5, seed=0)
     train = cut_windows([synthetic_recording(s) for s in range(4)], SYN_PARENTS, 48, 5)
     valid = cut_windows([synthetic_recording(9)], SYN_PARENTS, 48, 12)
     model, history, secs = train_windows(train, valid, cfg, tcfg)
-    return InpaintRun(model, cfg, tcfg, ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, ["syn0"], ["syn20"], history, secs)
+    return InpaintRun(
+        model, cfg, tcfg, ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, ["syn0"], ["syn20"], history, secs
+    )
 
 
 def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
@@ -359,9 +426,14 @@ def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
 
     h = tiny_run.history
     assert h[0]["epoch"] == 0 and h[1]["epoch"] == 1  # epoch 0: the untrained model, which starts from the blend
-    assert h[-1]["train_loss"] < 0.6 * h[1]["train_loss"] and min(x["valid_loss"] for x in h[1:]) < 0.8 * h[0]["valid_loss"]
+    assert (
+        h[-1]["train_loss"] < 0.6 * h[1]["train_loss"]
+        and min(x["valid_loss"] for x in h[1:]) < 0.8 * h[0]["valid_loss"]
+    )
     held_out = [synthetic_recording(20)]
-    s = transition_scores(held_out, SYN_PARENTS, {"blend": LinearBlend(BlendConfig(16)), "inpaint": tiny_run.transition()}, 48, 16, 12)
+    s = transition_scores(
+        held_out, SYN_PARENTS, {"blend": LinearBlend(BlendConfig(16)), "inpaint": tiny_run.transition()}, 48, 16, 12
+    )
     assert s["blend"]["n_windows"] == s["inpaint"]["n_windows"] > 20
     assert s["inpaint"]["geodesic_rad"] < 0.9 * s["blend"]["geodesic_rad"], s
 
@@ -399,7 +471,8 @@ def test_masked_frames_start_from_the_blend_of_their_neighbours():
 
 
 def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(synthesized):
-    """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is fetched."""
+    """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is
+    fetched."""
     import os
 
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
@@ -415,13 +488,19 @@ def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(syn
     page_path = synthesized[3] / "dance.html"
     requests: list[str] = []
     with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=chromium, headless=True,
-                               args=["--no-sandbox", "--disable-gpu", "--autoplay-policy=no-user-gesture-required", "--no-first-run"])
+        b = pw.chromium.launch(
+            executable_path=chromium,
+            headless=True,
+            args=["--no-sandbox", "--disable-gpu", "--autoplay-policy=no-user-gesture-required", "--no-first-run"],
+        )
         page = b.new_page()
         page.on("request", lambda r: requests.append(r.url))
         page.goto(page_path.as_uri())
         page.wait_for_function("window.__frame !== undefined")
-        state = "() => [audio.currentTime, window.__frame, M.start_s, M.fps, M.n_frames, document.getElementById('view').toDataURL()]"
+        state = (
+            "() => [audio.currentTime, window.__frame, M.start_s, M.fps, M.n_frames, "
+            "document.getElementById('view').toDataURL()]"
+        )
         page.evaluate("audio.currentTime = 8.0")
         page.wait_for_function("Math.abs(audio.currentTime - 8.0) < 0.01 && window.__frame === frameAt(8.0)")
         t0, f0, start_s, fps, n, img0 = page.evaluate(state)

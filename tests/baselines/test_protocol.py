@@ -12,8 +12,16 @@ from choreo.cli import main
 
 
 def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, capsys):
-    """Five stratified folds over the 47 tracks with music; every track is held out exactly once and never trains then."""
-    res = crossval(release_grids, [Variant("ngram", TrainConfig(model="ngram"))], n_folds=5, seed=0, out=tmp_path / "cv", log=lambda m: None)
+    """Five stratified folds over the 47 tracks with music; every track is held out exactly once and never trains
+    then."""
+    res = crossval(
+        release_grids,
+        [Variant("ngram", TrainConfig(model="ngram"))],
+        n_folds=5,
+        seed=0,
+        out=tmp_path / "cv",
+        log=lambda m: None,
+    )
     saved = json.loads((tmp_path / "cv" / "folds.json").read_text())
     assert saved["n_folds"] == 5 and len(saved["track_fold"]) == 47 and saved["track_fold"] == res.folds
     assert sorted(Counter(res.folds.values()).values()) == [9, 9, 9, 10, 10]
@@ -32,17 +40,57 @@ def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, caps
         assert all(g["ended_by"] == "steps" for g in gen if g["mode"] == "steps")
     for mode in ("free", "span", "steps"):
         rows = [r for r in res.results if r.mode == mode]
-        assert len(rows) == 5 and all(r.metrics["nonempty_share"] == 1.0 and r.metrics["type_share"] == 1.0 for r in rows)
+        assert len(rows) == 5 and all(
+            r.metrics["nonempty_share"] == 1.0 and r.metrics["type_share"] == 1.0 for r in rows
+        )
     mean, std = res.summary("ngram", "steps", "bleu4_steps")
     assert 0.15 < mean < 0.5 and std > 0  # the floor is a real one, and folds differ
     assert res.summary("ngram", "span", "length_ratio")[0] == 1.0  # a span is filled exactly
-    assert res.per_type["ngram"]["steps"]["T"]["bleu4_steps"] > res.per_type["ngram"]["steps"]["W"]["bleu4_steps"]  # Tango repeats its chains
+    assert (
+        res.per_type["ngram"]["steps"]["T"]["bleu4_steps"] > res.per_type["ngram"]["steps"]["W"]["bleu4_steps"]
+    )  # Tango repeats its chains
     table = crossval_table(res, ["ngram"])
     assert table.count("| ngram |") == 3 and " ± " in table
     assert "| ngram | " in per_type_table(res, ["ngram"], "steps")
-    assert main(["crossval", "cau", str(release_grids.root), "-o", str(tmp_path / "cli"), "--models", "ngram", "--folds", "3"]) == 0
+    assert (
+        main(
+            [
+                "crossval",
+                "cau",
+                str(release_grids.root),
+                "-o",
+                str(tmp_path / "cli"),
+                "--models",
+                "ngram",
+                "--folds",
+                "3",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert out.count("| ngram |") == 3 and (tmp_path / "cli" / "results.json").exists()
-    assert main(["crossval", "cau", str(release_grids.root), "-o", str(tmp_path / "cli2"), "--models", "ngram", "--folds", "3", "--format", "json"]) == 0
+    assert (
+        main(
+            [
+                "crossval",
+                "cau",
+                str(release_grids.root),
+                "-o",
+                str(tmp_path / "cli2"),
+                "--models",
+                "ngram",
+                "--folds",
+                "3",
+                "--format",
+                "json",
+            ]
+        )
+        == 0
+    )
     data = json.loads(capsys.readouterr().out)
-    assert len(data["results"]) == 9 and {r["bounds"] for r in data["results"]} == {"free", "span", "steps"} and "W" in data["per_type"]["ngram"]["steps"]
+    assert (
+        len(data["results"]) == 9
+        and {r["bounds"] for r in data["results"]} == {"free", "span", "steps"}
+        and "W" in data["per_type"]["ngram"]["steps"]
+    )

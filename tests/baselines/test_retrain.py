@@ -33,11 +33,17 @@ def mixed(featured, tmp_path) -> Dataset:
     shutil.copytree(featured, tmp_path / "ds")
     ds = Dataset.open(tmp_path / "ds")
     w = [StepSpec("W-1-1", 6), StepSpec("W-2-1", 6), StepSpec("W-3-1", 6)]
-    save_revision(ds, "DEMO_W_1", 1, w, "Ana Ruiz", status="draft", comment="unfinished rework")  # newer draft of an approved dance
-    create_choreography(ds, "PRED_1", "PRED_1", "demo-waltz", "model:choreonet", w, start_s=1.0, status="draft", comment="predicted")
+    save_revision(
+        ds, "DEMO_W_1", 1, w, "Ana Ruiz", status="draft", comment="unfinished rework"
+    )  # newer draft of an approved dance
+    create_choreography(
+        ds, "PRED_1", "PRED_1", "demo-waltz", "model:choreonet", w, start_s=1.0, status="draft", comment="predicted"
+    )
     create_choreography(ds, "SUB_1", "SUB_1", "demo-waltz", "Bo", w, start_s=2.0, status="draft")
     submit(ds, "SUB_1", 1, w, "Bo")
-    create_choreography(ds, "BACK_1", "BACK_1", "demo-chacha", "Bo", [StepSpec("C-1-1", 4)] * 3, start_s=2.0, status="draft")
+    create_choreography(
+        ds, "BACK_1", "BACK_1", "demo-chacha", "Bo", [StepSpec("C-1-1", 4)] * 3, start_s=2.0, status="draft"
+    )
     submit(ds, "BACK_1", 1, [StepSpec("C-1-1", 4)] * 3, "Bo")
     review(ds, "BACK_1", 2, "Ana Ruiz", approve=False, comment="too repetitive")
     return ds
@@ -51,23 +57,52 @@ def _chosen(ds: Dataset, include=()) -> dict[str, int]:
 def test_the_default_training_set_is_the_approved_dances_by_people(mixed):
     assert _chosen(mixed) == {"DEMO_W_1": 1, "DEMO_C_1": 1}  # the approved revision, not the newer draft
     assert _chosen(mixed, ("submitted",)) == {"DEMO_W_1": 1, "DEMO_C_1": 1, "SUB_1": 2}
-    assert _chosen(mixed, ("drafts",)) == {"DEMO_W_1": 2, "DEMO_C_1": 1, "BACK_1": 3}  # the current drafts; SUB_1 awaits review
+    assert _chosen(mixed, ("drafts",)) == {
+        "DEMO_W_1": 2,
+        "DEMO_C_1": 1,
+        "BACK_1": 3,
+    }  # the current drafts; SUB_1 awaits review
     assert _chosen(mixed, ("model",)) == {"DEMO_W_1": 1, "DEMO_C_1": 1}  # the model's dance is only a draft
     assert _chosen(mixed, ("model", "drafts"))["PRED_1"] == 1
     with pytest.raises(DatasetError, match="choose from"):
         _chosen(mixed, ("everything",))
     run, _ = train(mixed, TrainConfig(model="ngram", n_test=0))
-    assert sorted((d["choreography_id"], d["revision"], d["status"]) for d in run.trained_on) == [("DEMO_C_1", 1, "approved"), ("DEMO_W_1", 1, "approved")]
+    assert sorted((d["choreography_id"], d["revision"], d["status"]) for d in run.trained_on) == [
+        ("DEMO_C_1", 1, "approved"),
+        ("DEMO_W_1", 1, "approved"),
+    ]
     run, _ = train(mixed, TrainConfig(model="ngram", n_test=0, include=("submitted", "drafts", "model")))
     assert {d["choreography_id"] for d in run.trained_on} == {"DEMO_W_1", "DEMO_C_1", "SUB_1", "BACK_1", "PRED_1"}
 
 
 def test_train_command_warns_and_records_what_it_trained_on(mixed, tmp_path, capsys):
-    assert main(["train", "cau", str(mixed.root), "--model", "ngram", "-o", str(tmp_path / "r"), "--heldout", "0", "--include", "drafts", "model"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "cau",
+                str(mixed.root),
+                "--model",
+                "ngram",
+                "-o",
+                str(tmp_path / "r"),
+                "--heldout",
+                "0",
+                "--include",
+                "drafts",
+                "model",
+            ]
+        )
+        == 0
+    )
     cap = capsys.readouterr()
     assert "warning: --include drafts" in cap.err and "warning: --include model" in cap.err
     run = load_run(tmp_path / "r")
-    assert run.dataset_revision == mixed.manifest().revision and len(run.trained_on) == 4 and run.train_config.include == ("drafts", "model")
+    assert (
+        run.dataset_revision == mixed.manifest().revision
+        and len(run.trained_on) == 4
+        and run.train_config.include == ("drafts", "model")
+    )
 
 
 def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_path, capsys):
@@ -85,7 +120,12 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
     out = capsys.readouterr().out
     new = load_run(tmp_path / "new")
     assert new.split.test == held and new.train_config.epochs == 2 and new.model_config == run.model_config
-    assert f"{cid} (rev 1 -> 2)" in out and "1 revised" in out and "| span | bleu4_steps |" in out and "bootstrap spread" in out
+    assert (
+        f"{cid} (rev 1 -> 2)" in out
+        and "1 revised" in out
+        and "| span | bleu4_steps |" in out
+        and "bootstrap spread" in out
+    )
     ch = data_change(run.trained_on, new.trained_on)
     assert ch.revised and not ch.added and not ch.removed
     assert main(["runs", str(ds.root), "--search", str(tmp_path)]) == 0
@@ -93,7 +133,9 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
     assert str(tmp_path / "old") in out and str(tmp_path / "new") in out and "(current)" in out
     assert main(["runs", str(ds.root), "--search", str(tmp_path), "--format", "json"]) == 0
     listed = json.loads(capsys.readouterr().out)
-    assert {r["run"] for r in listed} == {str(tmp_path / "old"), str(tmp_path / "new")} and all(r["heldout_tracks"] == held for r in listed)
+    assert {r["run"] for r in listed} == {str(tmp_path / "old"), str(tmp_path / "new")} and all(
+        r["heldout_tracks"] == held for r in listed
+    )
 
 
 def _shuffle_labels(ds: Dataset, keep_tracks: set[str], seed: int = 0) -> None:
@@ -106,8 +148,15 @@ def _shuffle_labels(ds: Dataset, keep_tracks: set[str], seed: int = 0) -> None:
         labels = sorted({c for d in dances if d.dance_type == dt for c in d.caus})
         perm = dict(zip(labels, rng.permutation(labels)))
         for d in (d for d in dances if d.dance_type == dt):
-            save_revision(ds, d.choreography_id, d.revision, [StepSpec(perm[c], n) for c, n in zip(d.caus, d.n_beats)], "Shuffler",
-                          status="approved", comment="labels shuffled")
+            save_revision(
+                ds,
+                d.choreography_id,
+                d.revision,
+                [StepSpec(perm[c], n) for c, n in zip(d.caus, d.n_beats)],
+                "Shuffler",
+                status="approved",
+                comment="labels shuffled",
+            )
 
 
 def test_regression_gate_on_the_release(release_grids, tmp_path, capsys):
@@ -115,11 +164,37 @@ def test_regression_gate_on_the_release(release_grids, tmp_path, capsys):
     ds = Dataset.open(shutil.copytree(release_grids.root, tmp_path / "ds"))
     run, _ = train(ds, TrainConfig(model="ngram", n_test=5, seed=0))
     save_run(run, tmp_path / "base")
-    assert main(["retrain", str(tmp_path / "base"), str(ds.root), "-o", str(tmp_path / "same"), "--fail-below", str(tmp_path / "base")]) == 0
+    assert (
+        main(
+            [
+                "retrain",
+                str(tmp_path / "base"),
+                str(ds.root),
+                "-o",
+                str(tmp_path / "same"),
+                "--fail-below",
+                str(tmp_path / "base"),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "regression gate: passed" in out and "+0.000" in out and "0 added, 0 revised, 0 removed" in out
     _shuffle_labels(ds, set(run.split.test))
-    assert main(["retrain", str(tmp_path / "base"), str(ds.root), "-o", str(tmp_path / "worse"), "--fail-below", str(tmp_path / "base")]) == 1
+    assert (
+        main(
+            [
+                "retrain",
+                str(tmp_path / "base"),
+                str(ds.root),
+                "-o",
+                str(tmp_path / "worse"),
+                "--fail-below",
+                str(tmp_path / "base"),
+            ]
+        )
+        == 1
+    )
     out = capsys.readouterr().out
     assert "regression gate: FAILED" in out and "52 revised" in out
     assert load_run(tmp_path / "worse").split.test == run.split.test

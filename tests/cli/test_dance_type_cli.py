@@ -23,7 +23,10 @@ def test_declare_list_and_add_a_track(tmp_path):
 
     p = run("track-add", ds, audio, "--type", "gBR")
     assert p.returncode == EXIT_INPUT
-    assert "unknown dance type 'gBR'" in p.stderr and f"choreo dance-type add {ds} gBR --name NAME --beats-per-bar N --tempo MIN:MAX" in p.stderr
+    assert (
+        "unknown dance type 'gBR'" in p.stderr
+        and f"choreo dance-type add {ds} gBR --name NAME --beats-per-bar N --tempo MIN:MAX" in p.stderr
+    )
 
     p = run("dance-type", "add", ds, "gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "80:130")
     assert p.returncode == EXIT_OK, p.stderr
@@ -32,7 +35,14 @@ def test_declare_list_and_add_a_track(tmp_path):
     p = run("dance-type", "list", ds, "--format", "json")
     rows = {r["code"]: r for r in json.loads(p.stdout)}
     assert list(rows) == ["C", "R", "T", "W", "gBR"]
-    assert rows["gBR"] == {"code": "gBR", "name": "Break", "beats_per_bar": 4, "min_bpm": 80.0, "max_bpm": 130.0, "source": "declared"}
+    assert rows["gBR"] == {
+        "code": "gBR",
+        "name": "Break",
+        "beats_per_bar": 4,
+        "min_bpm": 80.0,
+        "max_bpm": 130.0,
+        "source": "declared",
+    }
     assert rows["W"]["beats_per_bar"] == 3 and rows["W"]["source"] == "release"
 
     p = run("track-add", ds, audio, "--type", "gBR", "--title", "a break")
@@ -48,14 +58,23 @@ def test_bad_declarations_exit_2_with_the_reason(tmp_path):
     before = (ds / "dataset.json").read_bytes()
     for args, says in [
         (["W", "--name", "Waltz", "--beats-per-bar", "3", "--tempo", "60:100"], "a dance type of the release (Waltz)"),
-        (["gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "130:80"], "min_bpm 130 is not below max_bpm 80"),
+        (
+            ["gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "130:80"],
+            "min_bpm 130 is not below max_bpm 80",
+        ),
         (["gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "fast"], "--tempo expects MIN:MAX in bpm"),
-        (["gBR", "--name", "Break", "--beats-per-bar", "40", "--tempo", "80:130"], "beats_per_bar is not usable: 40 is greater than the maximum of 16"),
+        (
+            ["gBR", "--name", "Break", "--beats-per-bar", "40", "--tempo", "80:130"],
+            "beats_per_bar is not usable: 40 is greater than the maximum of 16",
+        ),
         (["hip-hop", "--name", "Hip-hop", "--beats-per-bar", "4", "--tempo", "80:130"], "code is not usable"),
     ]:
         p = run("dance-type", "add", ds, *args)
         assert p.returncode == EXIT_INPUT and says in p.stderr, (args, p.stderr)
     assert (ds / "dataset.json").read_bytes() == before
-    assert run("dance-type", "add", ds, "gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "80:130").returncode == EXIT_OK
+    assert (
+        run("dance-type", "add", ds, "gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "80:130").returncode
+        == EXIT_OK
+    )
     p = run("dance-type", "add", ds, "gBR", "--name", "Breaking", "--beats-per-bar", "4", "--tempo", "90:140")
     assert p.returncode == EXIT_INPUT and "declares 'gBR' a second time" in p.stderr

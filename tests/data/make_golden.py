@@ -4,8 +4,8 @@ from pathlib import Path
 
 import numpy as np
 
-from choreo.dataset.music.extract import extract
 from choreo.dataset.demo import click_track
+from choreo.dataset.music.extract import extract
 
 if __name__ == "__main__":
     samples, _ = click_track()

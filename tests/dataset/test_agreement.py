@@ -1,4 +1,5 @@
-"""Agreement between annotators: BLEU with CAU names kept whole, beats with the same CAU, per dance and over a dataset, the CLI."""
+"""Agreement between annotators: BLEU with CAU names kept whole, beats with the same CAU, per dance and over a dataset,
+the CLI."""
 
 from __future__ import annotations
 
@@ -32,18 +33,23 @@ def test_cau_names_are_single_tokens():
 def test_bleu_is_the_mean_of_both_directions():
     a, b = ["W-1-1", "W-2-1", "W-3-1", "W-4-1"], ["W-1-1", "W-2-1", "W-3-1"]
     bleu = BLEU(tokenize="none", effective_order=True)
-    want = 0.5 * (bleu.sentence_score(" ".join(a), [" ".join(b)]).score + bleu.sentence_score(" ".join(b), [" ".join(a)]).score)
+    want = 0.5 * (
+        bleu.sentence_score(" ".join(a), [" ".join(b)]).score + bleu.sentence_score(" ".join(b), [" ".join(a)]).score
+    )
     assert sequence_bleu(a, b) == pytest.approx(want)
     assert sequence_bleu(a, b) == pytest.approx(sequence_bleu(b, a))
 
 
-@pytest.mark.parametrize("a, b, shift, want", [
-    (["A", "A", "B"], ["A", "A", "B"], 0, (3, 3)),
-    (["A", "A", "B"], ["A", "B", "B"], 0, (2, 3)),
-    (["A", "A"], ["A", "A", "C", "C"], 0, (2, 4)),  # beats only one dance covers count as disagreement
-    (["N", "A", "A"], ["A", "A"], 1, (2, 3)),  # b starts one grid beat later
-    ([], [], 0, (0, 0)),
-])
+@pytest.mark.parametrize(
+    "a, b, shift, want",
+    [
+        (["A", "A", "B"], ["A", "A", "B"], 0, (3, 3)),
+        (["A", "A", "B"], ["A", "B", "B"], 0, (2, 3)),
+        (["A", "A"], ["A", "A", "C", "C"], 0, (2, 4)),  # beats only one dance covers count as disagreement
+        (["N", "A", "A"], ["A", "A"], 1, (2, 3)),  # b starts one grid beat later
+        ([], [], 0, (0, 0)),
+    ],
+)
 def test_beat_match(a, b, shift, want):
     assert beat_match(a, b, shift) == want
 

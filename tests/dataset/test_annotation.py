@@ -76,9 +76,15 @@ def test_placement_snaps_without_a_valid_offset():
     assert (p.offset_beat, p.how) == (7, "snapped to the nearest beat")
 
 
-@pytest.mark.parametrize("a, b, same", [
-    ("Ana Ruiz", "ana ruiz", True), ("Ana Ruiz", "  ANA   RUIZ ", True), ("Ana Ruiz", "Ana Ruíz", False), ("Ana", "Ana Ruiz", False),
-])
+@pytest.mark.parametrize(
+    "a, b, same",
+    [
+        ("Ana Ruiz", "ana ruiz", True),
+        ("Ana Ruiz", "  ANA   RUIZ ", True),
+        ("Ana Ruiz", "Ana Ruíz", False),
+        ("Ana", "Ana Ruiz", False),
+    ],
+)
 def test_people_are_compared_ignoring_case_and_spacing(a, b, same):
     from choreo.dataset.annotation import same_person
 
@@ -92,12 +98,15 @@ def test_the_submitter_typed_differently_cannot_approve(demo):
         review(demo, row.choreography_id, rev, "ana ruiz", True)
 
 
-@pytest.mark.parametrize("status, creator, editor, expected", [
-    ("draft", "Ana", "ana", None),
-    ("draft", "Ana", "Bo", "This is Ana's dance: your edits become revisions of it under your name."),
-    ("approved", "Ana", "Bo", "This sends Ana's approved dance back to draft (its review starts again)."),
-    ("submitted", "Ana", "ANA", "This sends your submitted dance back to draft."),
-])
+@pytest.mark.parametrize(
+    "status, creator, editor, expected",
+    [
+        ("draft", "Ana", "ana", None),
+        ("draft", "Ana", "Bo", "This is Ana's dance: your edits become revisions of it under your name."),
+        ("approved", "Ana", "Bo", "This sends Ana's approved dance back to draft (its review starts again)."),
+        ("submitted", "Ana", "ANA", "This sends your submitted dance back to draft."),
+    ],
+)
 def test_what_an_edit_asks_first(status, creator, editor, expected):
     from choreo.dataset.annotation import edit_warning
 
@@ -105,21 +114,42 @@ def test_what_an_edit_asks_first(status, creator, editor, expected):
 
 
 def test_a_burst_is_a_working_copy_then_one_revision(demo):
-    from choreo.dataset.annotation import WorkingCopy, commit_working_copy, discard_working_copy, read_working_copy, write_working_copy
+    from choreo.dataset.annotation import (
+        WorkingCopy,
+        commit_working_copy,
+        discard_working_copy,
+        read_working_copy,
+        write_working_copy,
+    )
 
     grid = beat_times_s(W)
     cid = new_dance(demo, W.track_id, "Ana Ruiz", grid, 0, SPECS).choreography_id
     steps = SPECS
     for i, cau in enumerate(("W-2-1", "W-1-1", "W-2-1", "W-4-1", "W-1-1")):  # five autosaved edits: no revision yet
         steps = steps + (StepSpec(cau, 3),)
-        write_working_copy(demo, WorkingCopy(cid, "Ana Ruiz", 1, steps, tuple(f"place {c}" for c in ("W-2-1", "W-1-1", "W-2-1", "W-4-1", "W-1-1")[: i + 1]), 1.0 + i))
+        write_working_copy(
+            demo,
+            WorkingCopy(
+                cid,
+                "Ana Ruiz",
+                1,
+                steps,
+                tuple(f"place {c}" for c in ("W-2-1", "W-1-1", "W-2-1", "W-4-1", "W-1-1")[: i + 1]),
+                1.0 + i,
+            ),
+        )
     assert list(history(demo, cid)["revision"]) == [1]
     wc = read_working_copy(demo, cid, "ana  ruiz")  # the same person, however spelt
     assert wc is not None and wc.specs == steps and wc.base_revision == 1
-    assert read_working_copy(demo, cid, "Bo") is None and read_working_copy(demo, cid, "Ana.Ruiz") is None  # nobody else sees it
+    assert (
+        read_working_copy(demo, cid, "Bo") is None and read_working_copy(demo, cid, "Ana.Ruiz") is None
+    )  # nobody else sees it
     assert commit_working_copy(demo, wc, grid, 0) == 2
     h = history(demo, cid)
-    assert list(h["revision"]) == [1, 2] and h.iloc[-1]["comment"] == "autosave: 5 edits: place W-2-1; ... 2 more ...; place W-4-1; place W-1-1"
+    assert (
+        list(h["revision"]) == [1, 2]
+        and h.iloc[-1]["comment"] == "autosave: 5 edits: place W-2-1; ... 2 more ...; place W-4-1; place W-1-1"
+    )
     assert specs_from_steps(steps_of(demo.read("steps"), cid, 2)) == steps
     assert read_working_copy(demo, cid, "Ana Ruiz") is None
     # A copy made on revision 1 after Bo saved revision 3 is refused, and kept for the merge.

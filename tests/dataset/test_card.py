@@ -15,17 +15,27 @@ CHOREO = [sys.executable, "-m", "choreo"]
 
 
 def _modes(root):
-    return {p.relative_to(root).as_posix(): stat.S_IMODE(p.stat().st_mode) for p in root.rglob("*") if not p.is_symlink()}
+    return {
+        p.relative_to(root).as_posix(): stat.S_IMODE(p.stat().st_mode) for p in root.rglob("*") if not p.is_symlink()
+    }
 
 
-@pytest.mark.parametrize("umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775), (0o077, 0o600, 0o700)])
+@pytest.mark.parametrize(
+    "umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775), (0o077, 0o600, 0o700)]
+)
 def test_files_follow_the_umask(tmp_path, umask, file_mode, dir_mode):
     # In a child process: the umask is process-wide and the test must not change pytest's.
-    code = f"import os; os.umask({umask:#o}); from dataset.demo import build_demo; build_demo(__import__('pathlib').Path({str(tmp_path / 'ds')!r}))"
+    code = (
+        f"import os; os.umask({umask:#o}); from choreo.dataset.demo import build_demo; "
+        f"build_demo(__import__('pathlib').Path({str(tmp_path / 'ds')!r}))"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     out = tmp_path / "out"
-    code = (f"import os; os.umask({umask:#o}); from dataset.recipes.choreonet import export_release; from dataset.store import Dataset; "
-            f"export_release(Dataset({str(tmp_path / 'ds')!r}), __import__('pathlib').Path({str(out)!r}))")
+    code = (
+        f"import os; os.umask({umask:#o}); from dataset.recipes.choreonet import export_release; from dataset.store "
+        "import Dataset; "
+        f"export_release(Dataset({str(tmp_path / 'ds')!r}), __import__('pathlib').Path({str(out)!r}))"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     for root in (tmp_path / "ds", out):
         modes = _modes(root)
@@ -40,7 +50,7 @@ def test_files_follow_the_umask(tmp_path, umask, file_mode, dir_mode):
 def test_card_names_each_non_empty_table_and_follows_commits(demo):
     text = demo.card_path.read_text()
     m = demo.manifest()
-    assert text.startswith("---\nlicense: \"unknown\"\n")
+    assert text.startswith('---\nlicense: "unknown"\n')
     for name, e in m.tables.items():
         assert (f"- config_name: {name}\n" in text) == (e.rows > 0)
     assert f'path: "{m.tables["steps"].path}"' in text
@@ -78,7 +88,9 @@ def test_validate_where_the_card_cannot_be_written_notes_and_still_validates(dem
     demo.card_path.unlink()
     demo.card_path.mkdir()
     (demo.card_path / "x").write_text("x")
-    r = subprocess.run([*CHOREO, "validate", str(demo.root), "--no-decode", "--format", "json"], capture_output=True, text=True)
+    r = subprocess.run(
+        [*CHOREO, "validate", str(demo.root), "--no-decode", "--format", "json"], capture_output=True, text=True
+    )
     assert r.returncode in (0, 1) and "note: the dataset card was not updated" in r.stderr and "README.md" in r.stderr
     assert isinstance(__import__("json").loads(r.stdout), list)
 
@@ -88,9 +100,17 @@ def test_duckdb_reads_every_table_with_the_manifest_counts(demo):
     for name, e in m.tables.items():
         n = duckdb.sql(f"SELECT count(*) FROM '{demo.root / e.path}'").fetchall()[0][0]
         assert n == e.rows, name
-    rows = duckdb.sql(f"SELECT cau, n_beats FROM '{demo.root / m.tables['steps'].path}' "
-                      "WHERE choreography_id = 'DEMO_W_1' ORDER BY position").fetchall()
-    assert rows[:3] == [(c, n) for c, n in demo.read("steps").query("choreography_id == 'DEMO_W_1'")[["cau", "n_beats"]].head(3).itertuples(index=False)]
+    rows = duckdb.sql(
+        f"SELECT cau, n_beats FROM '{demo.root / m.tables['steps'].path}' "
+        "WHERE choreography_id = 'DEMO_W_1' ORDER BY position"
+    ).fetchall()
+    assert rows[:3] == [
+        (c, n)
+        for c, n in demo.read("steps")
+        .query("choreography_id == 'DEMO_W_1'")[["cau", "n_beats"]]
+        .head(3)
+        .itertuples(index=False)
+    ]
 
 
 def test_hugging_face_datasets_loads_a_table_by_config(demo, tmp_path, monkeypatch):

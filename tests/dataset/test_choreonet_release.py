@@ -74,9 +74,17 @@ def test_export_is_byte_identical(release, release_ds, tmp_path):
     out = tmp_path / "out"
     n = export_release(release_ds, out)
     assert n["dances"] == 57
-    for rel in ["choreography/C.json", "choreography/R.json", "choreography/T.json", "choreography/W.json", "movement_interval.csv"]:
+    for rel in [
+        "choreography/C.json",
+        "choreography/R.json",
+        "choreography/T.json",
+        "choreography/W.json",
+        "movement_interval.csv",
+    ]:
         assert (out / rel).read_bytes() == (release / rel).read_bytes(), rel
-    assert sorted(p.name for p in (out / "raw_c3d").iterdir()) == sorted(p.name for p in (release / "raw_c3d").iterdir())
+    assert sorted(p.name for p in (out / "raw_c3d").iterdir()) == sorted(
+        p.name for p in (release / "raw_c3d").iterdir()
+    )
     assert sum(1 for _ in (out / "music").rglob("*.mp3")) == 47
 
 
@@ -117,4 +125,7 @@ def test_start_offsets_on_the_detected_grids(release_grids):
     assert "fits the grid from that beat" in infos["DANCE_W_16"].message
     assert "+0.50 beats" in infos["DANCE_R_3"].message  # halfway between beats, still information
     # the grid's other findings do not depend on the start rule
-    assert Counter(f.code for f in rep.findings if f.code in ("time.grid_budget", "align.beyond_grid")) == {"time.grid_budget": 7, "align.beyond_grid": 4}
+    assert Counter(f.code for f in rep.findings if f.code in ("time.grid_budget", "align.beyond_grid")) == {
+        "time.grid_budget": 7,
+        "align.beyond_grid": 4,
+    }

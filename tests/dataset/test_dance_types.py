@@ -25,7 +25,8 @@ def test_declare_is_a_commit_the_manifest_keeps(demo):
     again = Dataset.open(demo.root).manifest()
     assert again.dance_types == (BREAK,)
     assert json.loads(demo.manifest_path.read_text())["dance_types"] == [
-        {"code": "gBR", "name": "Break", "beats_per_bar": 4, "min_bpm": 80.0, "max_bpm": 130.0}]
+        {"code": "gBR", "name": "Break", "beats_per_bar": 4, "min_bpm": 80.0, "max_bpm": 130.0}
+    ]
     assert list(known_dance_types(again.dance_types)) == ["C", "R", "T", "W", "gBR"]
     assert "gBR" in demo.card_path.read_text() and "Break" in demo.card_path.read_text()
     assert validate(demo).findings == []
@@ -34,11 +35,20 @@ def test_declare_is_a_commit_the_manifest_keeps(demo):
 @pytest.mark.parametrize(
     "t, match",
     [
-        (DanceType(code="W", name="Waltz again", beats_per_bar=3, min_bpm=60.0, max_bpm=100.0), "a dance type of the release"),
-        (DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=130.0, max_bpm=80.0), "min_bpm 130 is not below max_bpm 80"),
+        (
+            DanceType(code="W", name="Waltz again", beats_per_bar=3, min_bpm=60.0, max_bpm=100.0),
+            "a dance type of the release",
+        ),
+        (
+            DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=130.0, max_bpm=80.0),
+            "min_bpm 130 is not below max_bpm 80",
+        ),
         (DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=0.0, max_bpm=80.0), "min_bpm is not usable"),
         (DanceType(code="hip hop", name="Hip-hop", beats_per_bar=4, min_bpm=80.0, max_bpm=130.0), "code is not usable"),
-        (DanceType(code="gBR", name="Break", beats_per_bar=0, min_bpm=80.0, max_bpm=130.0), "beats_per_bar is not usable"),
+        (
+            DanceType(code="gBR", name="Break", beats_per_bar=0, min_bpm=80.0, max_bpm=130.0),
+            "beats_per_bar is not usable",
+        ),
         (DanceType(code="gBR", name="", beats_per_bar=4, min_bpm=80.0, max_bpm=130.0), "name is not usable"),
     ],
 )
@@ -76,7 +86,9 @@ def test_a_dataset_of_declared_types_validates_in_full(demo):
         tracks, caus, ch, st, cl = (txn.read(n) for n in ("tracks", "caus", "choreographies", "steps", "clips"))
         rename = {c: "gBR" + c[1:] for c in caus["cau"] if c.startswith("W-")}
         txn.write("tracks", tracks.assign(dance_type=tracks["dance_type"].replace({"W": "gBR"})))
-        txn.write("caus", caus.assign(cau=caus["cau"].replace(rename), dance_type=caus["dance_type"].replace({"W": "gBR"})))
+        txn.write(
+            "caus", caus.assign(cau=caus["cau"].replace(rename), dance_type=caus["dance_type"].replace({"W": "gBR"}))
+        )
         txn.write("choreographies", ch.assign(dance_type=ch["dance_type"].replace({"W": "gBR"})))
         txn.write("steps", st.assign(cau=st["cau"].replace(rename)))
         txn.write("clips", cl.assign(cau=cl["cau"].replace(rename)))

@@ -1,4 +1,5 @@
-"""Step-list editing: each operation on a case table, invariants under random edits, undo/redo, rebase, diffs, warnings."""
+"""Step-list editing: each operation on a case table, invariants under random edits, undo/redo, rebase, diffs,
+warnings."""
 
 from __future__ import annotations
 
@@ -10,7 +11,20 @@ from hypothesis import strategies as st
 
 from choreo.dataset.choreography import StepSpec as S
 from choreo.dataset.editing import (
-    Delete, Duplicate, EditError, History, Insert, InsertNil, Library, Move, Place, Replace, apply, check_sequence, describe, diff,
+    Delete,
+    Duplicate,
+    EditError,
+    History,
+    Insert,
+    InsertNil,
+    Library,
+    Move,
+    Place,
+    Replace,
+    apply,
+    check_sequence,
+    describe,
+    diff,
     rebase,
 )
 from choreo.dataset.music.placement import dance_beat_times
@@ -23,41 +37,51 @@ def seq(text: str) -> tuple:
     return tuple({"A": A, "B": B, "C": C, "N": N}[c] for c in text)
 
 
-@pytest.mark.parametrize("before, op, after", [
-    ("NNNN", Place("W-1-1", 3, 0), "AN"),  # fills the wait under its beats
-    ("NNNN", Place("W-1-1", 3, 1), "NA"),
-    ("AB", Place("W-0-1", 6, 4), "CAB"[0:0] + "ACB"),  # beat 4 is inside B's beats [3, 6): snaps to B's start, goes in before it
-    ("AB", Place("W-0-1", 6, 3), "ACB"),
-    ("AB", Place("W-2-1", 3, 6), "ABB"),  # at the end: appended
-    ("AB", Place("W-2-1", 3, 8), "ABNNB"),  # past the end: NIL waits pad up to it
-    ("ANNB", Place("W-0-1", 6, 3), "ACNNB"),  # the wait is too short for 6 beats: inserted, nothing overwritten
-    ("AB", Insert(1, "W-0-1", 6), "ACB"),
-    ("AB", Insert(2, "W-0-1", 6), "ABC"),
-    ("ABA", Replace(1, 2, "W-0-1", 6), "ACA"),
-    ("ABA", Replace(0, 2, "W-0-1", 6), "CA"),
-    ("ABC", Delete(1, 3), "A"),
-    ("ABC", Move(0, 1, 3), "BCA"),
-    ("ABC", Move(2, 3, 0), "CAB"),
-    ("ABCN", Move(1, 3, 4), "ANBC"),
-    ("AB", Duplicate(0, 2), "ABAB"),
-    ("AB", InsertNil(1), "ANB"),
-    ("AB", InsertNil(0, 2), "NNAB"),
-])
+@pytest.mark.parametrize(
+    "before, op, after",
+    [
+        ("NNNN", Place("W-1-1", 3, 0), "AN"),  # fills the wait under its beats
+        ("NNNN", Place("W-1-1", 3, 1), "NA"),
+        (
+            "AB",
+            Place("W-0-1", 6, 4),
+            "CAB"[0:0] + "ACB",
+        ),  # beat 4 is inside B's beats [3, 6): snaps to B's start, goes in before it
+        ("AB", Place("W-0-1", 6, 3), "ACB"),
+        ("AB", Place("W-2-1", 3, 6), "ABB"),  # at the end: appended
+        ("AB", Place("W-2-1", 3, 8), "ABNNB"),  # past the end: NIL waits pad up to it
+        ("ANNB", Place("W-0-1", 6, 3), "ACNNB"),  # the wait is too short for 6 beats: inserted, nothing overwritten
+        ("AB", Insert(1, "W-0-1", 6), "ACB"),
+        ("AB", Insert(2, "W-0-1", 6), "ABC"),
+        ("ABA", Replace(1, 2, "W-0-1", 6), "ACA"),
+        ("ABA", Replace(0, 2, "W-0-1", 6), "CA"),
+        ("ABC", Delete(1, 3), "A"),
+        ("ABC", Move(0, 1, 3), "BCA"),
+        ("ABC", Move(2, 3, 0), "CAB"),
+        ("ABCN", Move(1, 3, 4), "ANBC"),
+        ("AB", Duplicate(0, 2), "ABAB"),
+        ("AB", InsertNil(1), "ANB"),
+        ("AB", InsertNil(0, 2), "NNAB"),
+    ],
+)
 def test_operations(before, op, after):
     assert apply(seq(before), op) == seq(after)
     assert describe(op)
 
 
-@pytest.mark.parametrize("specs, op, match", [
-    ("AB", Delete(1, 5), "not a run"),
-    ("AB", Delete(1, 1), "not a run"),
-    ("AB", Move(0, 1, 1), "leaves them where they are"),
-    ("AB", Insert(3, "W-1-1", 3), "outside"),
-    ("AB", Insert(0, "NIL", 2), "exactly one beat"),
-    ("AB", Insert(0, "W-1-1", 0), "at least 1 beat"),
-    ("AB", Place("W-1-1", 3, -1), "count from 0"),
-    ("AB", InsertNil(0, 0), "at least one"),
-])
+@pytest.mark.parametrize(
+    "specs, op, match",
+    [
+        ("AB", Delete(1, 5), "not a run"),
+        ("AB", Delete(1, 1), "not a run"),
+        ("AB", Move(0, 1, 1), "leaves them where they are"),
+        ("AB", Insert(3, "W-1-1", 3), "outside"),
+        ("AB", Insert(0, "NIL", 2), "exactly one beat"),
+        ("AB", Insert(0, "W-1-1", 0), "at least 1 beat"),
+        ("AB", Place("W-1-1", 3, -1), "count from 0"),
+        ("AB", InsertNil(0, 0), "at least one"),
+    ],
+)
 def test_bad_edits_are_refused(specs, op, match):
     with pytest.raises(EditError, match=match):
         apply(seq(specs), op)
@@ -139,9 +163,22 @@ def test_dance_beat_times_extend_past_the_grid():
 
 
 def test_inline_warnings():
-    caus = pd.DataFrame({"cau": ["W-1-1", "W-0-1", "C-1-1", "NIL", "W-9-1"], "dance_type": ["W", "W", "C", None, "W"],
-                         "kind": ["motion", "motion", "motion", "special", "motion"], "n_beats": [3, 6, 4, 1, 3]})
-    clips = pd.DataFrame({"clip_id": ["a", "b", "c"], "cau": ["W-1-1", "W-0-1", "C-1-1"], "c3d_id": ["f", "f", "f"], "n_beats": [3, 12, 4]})
+    caus = pd.DataFrame(
+        {
+            "cau": ["W-1-1", "W-0-1", "C-1-1", "NIL", "W-9-1"],
+            "dance_type": ["W", "W", "C", None, "W"],
+            "kind": ["motion", "motion", "motion", "special", "motion"],
+            "n_beats": [3, 6, 4, 1, 3],
+        }
+    )
+    clips = pd.DataFrame(
+        {
+            "clip_id": ["a", "b", "c"],
+            "cau": ["W-1-1", "W-0-1", "C-1-1"],
+            "c3d_id": ["f", "f", "f"],
+            "n_beats": [3, 12, 4],
+        }
+    )
     files = pd.DataFrame({"c3d_id": ["f"], "sha256": ["0" * 64]})
     lib = Library.from_tables(caus, clips, files)
     specs = (S("W-1-1", 3), S("C-1-1", 4), S("W-9-1", 3), S("W-0-1", 6), S("X-1-1", 2), S("NIL", 1))
@@ -153,15 +190,18 @@ def test_inline_warnings():
     assert check_sequence(specs[:1], "W", lib, beat_times_s=times, audio_duration_s=100.0) == []
 
 
-@pytest.mark.parametrize("op, after, beat", [
-    (Place("W-1-1", 3, 4), False, 3),  # beat 4 is inside the 3-beat step that starts at beat 3: that step's start
-    (Place("W-1-1", 3, 4), True, 6),  # just past the placed step
-    (Place("W-1-1", 3, 20), False, 20),  # past the end: where it was asked for
-    (Insert(2, "W-1-1", 3), False, 3),
-    (Delete(1, 3), False, 1),
-    (InsertNil(3), False, 6),  # at the end of the 6-beat dance
-    (Move(2, 3, 0), False, 3),
-])
+@pytest.mark.parametrize(
+    "op, after, beat",
+    [
+        (Place("W-1-1", 3, 4), False, 3),  # beat 4 is inside the 3-beat step that starts at beat 3: that step's start
+        (Place("W-1-1", 3, 4), True, 6),  # just past the placed step
+        (Place("W-1-1", 3, 20), False, 20),  # past the end: where it was asked for
+        (Insert(2, "W-1-1", 3), False, 3),
+        (Delete(1, 3), False, 1),
+        (InsertNil(3), False, 6),  # at the end of the 6-beat dance
+        (Move(2, 3, 0), False, 3),
+    ],
+)
 def test_op_beat_is_where_the_edit_acts(op, after, beat):
     from choreo.dataset.editing import op_beat
 

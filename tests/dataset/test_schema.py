@@ -33,21 +33,32 @@ def test_hand_written_schemas_are_valid(name):
     jsonschema.Draft202012Validator.check_schema(schemas.load(name))
 
 
-STEP_VALUES = st.fixed_dictionaries({
-    "choreography_id": st.one_of(st.just("DANCE_W_1"), st.just(""), st.just("../x"), st.text(max_size=4)),
-    "revision": st.one_of(st.integers(-2, 3), st.none()),
-    "position": st.integers(-1, 3),
-    "cau": st.sampled_from(["W-1-1", "NIL", "w 1", "", "HOLD"]),
-    "start_beat": st.integers(-1, 5),
-    "n_beats": st.one_of(st.integers(0, 4), st.none()),
-})
+STEP_VALUES = st.fixed_dictionaries(
+    {
+        "choreography_id": st.one_of(st.just("DANCE_W_1"), st.just(""), st.just("../x"), st.text(max_size=4)),
+        "revision": st.one_of(st.integers(-2, 3), st.none()),
+        "position": st.integers(-1, 3),
+        "cau": st.sampled_from(["W-1-1", "NIL", "w 1", "", "HOLD"]),
+        "start_beat": st.integers(-1, 5),
+        "n_beats": st.one_of(st.integers(0, 4), st.none()),
+    }
+)
 
 
 @settings(max_examples=200, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(STEP_VALUES, min_size=1, max_size=6))
 def test_columnwise_check_agrees_with_jsonschema(rows):
     """The fast column-wise check must give jsonschema's verdict row by row."""
-    df = pd.DataFrame(rows).astype({"revision": "Int64", "n_beats": "Int64", "position": "Int64", "start_beat": "Int64", "choreography_id": "string", "cau": "string"})
+    df = pd.DataFrame(rows).astype(
+        {
+            "revision": "Int64",
+            "n_beats": "Int64",
+            "position": "Int64",
+            "start_beat": "Int64",
+            "choreography_id": "string",
+            "cau": "string",
+        }
+    )
     validator = jsonschema.Draft202012Validator(json_schema("steps"))
     bad_rows = {i for i, r in enumerate(rows) if not validator.is_valid(r)}
     findings = check_table("steps", df, "test")
@@ -68,8 +79,18 @@ def test_columnwise_check_agrees_with_jsonschema(rows):
     ],
 )
 def test_track_cell_problems(column, value, code):
-    row = {"track_id": "W-1", "dance_type": "W", "title": "t", "path": "audio/a.mp3", "sha256": None,
-           "duration_s": 1.0, "header_duration_s": 1.0, "sample_rate_hz": 44100, "n_channels": 2, "release_dance_id": 1}
+    row = {
+        "track_id": "W-1",
+        "dance_type": "W",
+        "title": "t",
+        "path": "audio/a.mp3",
+        "sha256": None,
+        "duration_s": 1.0,
+        "header_duration_s": 1.0,
+        "sample_rate_hz": 44100,
+        "n_channels": 2,
+        "release_dance_id": 1,
+    }
     assert check_table("tracks", pd.DataFrame([row]).astype({"duration_s": "Float64"}), "t") == []
     row[column] = value
     df = pd.DataFrame([row])

@@ -6,7 +6,15 @@ import time
 
 import pytest
 
-from choreo.dataset.choreography import StepSpec, create_choreography, history, latest, restore_revision, save_revision, steps_of
+from choreo.dataset.choreography import (
+    StepSpec,
+    create_choreography,
+    history,
+    latest,
+    restore_revision,
+    save_revision,
+    steps_of,
+)
 from choreo.dataset.store import ConflictError, Dataset, DatasetError, InvalidTableError
 from choreo.dataset.validate import validate
 
@@ -27,7 +35,9 @@ def test_invalid_write_is_refused_and_nothing_written(demo):
     before = demo.manifest()
     files = sorted(p.name for p in (demo.root / "tables").iterdir())
     tracks = demo.read("tracks")
-    tracks.loc[0, "dance_type"] = "hip hop"  # not a dance type code at all (declared or not is the validator's question)
+    tracks.loc[0, "dance_type"] = (
+        "hip hop"  # not a dance type code at all (declared or not is the validator's question)
+    )
     with pytest.raises(InvalidTableError, match="dance_type.*must match"):
         with demo.transaction("bad") as txn:
             txn.write("tracks", tracks)
@@ -96,7 +106,10 @@ def test_non_parquet_table_is_unusable(demo):
         demo.read("steps")
 
 
-@pytest.mark.parametrize("text, match", [("{", "not valid JSON"), ('{"format_version": 1}', "breaks schemas/manifest.schema.json"), ("", "not valid JSON")])
+@pytest.mark.parametrize(
+    "text, match",
+    [("{", "not valid JSON"), ('{"format_version": 1}', "breaks schemas/manifest.schema.json"), ("", "not valid JSON")],
+)
 def test_bad_manifest_is_unusable(demo, text, match):
     (demo.root / "dataset.json").write_text(text)
     with pytest.raises(DatasetError, match=match):
@@ -132,7 +145,9 @@ def test_two_processes_never_lose_an_update(demo):
     assert {w for w, _, _ in out} == {"alice", "bob"}
     h = history(demo, "DEMO_W_1")
     assert h["revision"].tolist() == list(range(1, 12))  # 1 + 5 + 5: every save landed, none overwritten
-    assert sorted(h["comment"].dropna().tolist()[1:]) == sorted([f"{w} {i}" for w in ("alice", "bob") for i in range(5)])
+    assert sorted(h["comment"].dropna().tolist()[1:]) == sorted(
+        [f"{w} {i}" for w in ("alice", "bob") for i in range(5)]
+    )
     assert sum(c for _, _, c in out) >= 1  # they really did collide
 
 

@@ -12,8 +12,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from choreo.dataset.choreography import StepSpec, save_revision
-from choreo.dataset.schema import check_table, frame_from_records
 from choreo.dataset.records import Skeleton
+from choreo.dataset.schema import check_table, frame_from_records
 from choreo.dataset.store import Dataset
 from choreo.dataset.validate import validate
 
@@ -66,17 +66,35 @@ def test_text_that_is_no_timestamp_is_a_schema_finding_naming_the_record(demo):
     _write_raw(demo, "choreographies", _as_text_created_at(demo, ["yesterday"] + ["2026-01-31T12:00:00Z"] * (n - 1)))
     found = [f for f in validate(demo, check_files=False).findings if f.code == "schema.type"]
     assert len(found) == 1 and found[0].table == "choreographies" and found[0].key == "DEMO_W_1/1"
-    assert "created_at" in found[0].message and "timestamp (UTC)" in found[0].message and "'yesterday'" in found[0].message
+    assert (
+        "created_at" in found[0].message and "timestamp (UTC)" in found[0].message and "'yesterday'" in found[0].message
+    )
 
 
 def _skeleton(unsolved):
-    return Skeleton(c3d_id="22", settings_hash="0" * 16, c3d_sha256="a" * 64, solver="plug-in-gait/1", path="skeleton/x.npz", subject=None,
-                    frame_rate_hz=100.0, n_frames=10, n_joints=20, solved_share=0.9, fk_mean_error_mm=1.0, fk_p95_error_mm=2.0,
-                    unsolved=unsolved, created_at="2026-01-31T12:00:00Z")
+    return Skeleton(
+        c3d_id="22",
+        settings_hash="0" * 16,
+        c3d_sha256="a" * 64,
+        solver="plug-in-gait/1",
+        path="skeleton/x.npz",
+        subject=None,
+        frame_rate_hz=100.0,
+        n_frames=10,
+        n_joints=20,
+        solved_share=0.9,
+        fk_mean_error_mm=1.0,
+        fk_p95_error_mm=2.0,
+        unsolved=unsolved,
+        created_at="2026-01-31T12:00:00Z",
+    )
 
 
 def test_unsolved_is_a_list_column(demo):
-    df = frame_from_records("skeletons", [_skeleton(["RWrist: not solved, markers ['RFIN'] are absent", "RHand: not solved"]), _skeleton(None)])
+    df = frame_from_records(
+        "skeletons",
+        [_skeleton(["RWrist: not solved, markers ['RFIN'] are absent", "RHand: not solved"]), _skeleton(None)],
+    )
     with demo.transaction("skeletons") as txn:
         txn.write("skeletons", df)
     got = demo.read("skeletons")
@@ -89,10 +107,16 @@ def test_unsolved_is_a_list_column(demo):
 
 def test_unsolved_as_joined_text_reads_as_a_list(demo):
     with demo.transaction("skeletons") as txn:
-        txn.write("skeletons", frame_from_records("skeletons", [_skeleton(["a: not solved", "b: solved in 50.0% of frames"])]))
+        txn.write(
+            "skeletons", frame_from_records("skeletons", [_skeleton(["a: not solved", "b: solved in 50.0% of frames"])])
+        )
     tab = pq.read_table(demo.table_path("skeletons"))
     i = tab.schema.get_field_index("unsolved")
-    _write_raw(demo, "skeletons", tab.set_column(i, pa.field("unsolved", pa.string()), pa.array(["a: not solved; b: solved in 50.0% of frames"])))
+    _write_raw(
+        demo,
+        "skeletons",
+        tab.set_column(i, pa.field("unsolved", pa.string()), pa.array(["a: not solved; b: solved in 50.0% of frames"])),
+    )
     assert demo.read("skeletons")["unsolved"].tolist() == [["a: not solved", "b: solved in 50.0% of frames"]]
 
 

@@ -61,6 +61,7 @@ def set_cell(table, col, value, **where):
     def fn(df):
         df.loc[row_where(df, **where), col] = value
         return df
+
     return lambda ds: edit(ds, table, fn)
 
 
@@ -69,6 +70,7 @@ def manifest_field(table, field, value):
         m = json.loads(ds.manifest_path.read_text())
         m["tables"][table][field] = value
         ds.manifest_path.write_text(json.dumps(m))
+
     return apply
 
 
@@ -78,6 +80,7 @@ def add_rows(table, **changes):
         for k, v in changes.items():
             extra[k] = v
         return pd.concat([df, extra])
+
     return lambda ds: edit(ds, table, fn)
 
 
@@ -86,6 +89,7 @@ def three_waltzes_then(mutation):
         copy_dance(ds, "W_COPY_1", "a")
         copy_dance(ds, "W_COPY_2", "b")
         mutation(ds)
+
     return apply
 
 
@@ -99,13 +103,14 @@ def overwrite_audio(data: bytes):
         p = audio_path(ds)
         p.chmod(0o644)
         p.write_bytes(data)
+
     return apply
 
 
 def flip_byte(data: bytes) -> bytes:
     """The same bytes with one sample byte in the middle changed (the length stays)."""
     i = len(data) // 2
-    return data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:]
+    return data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1 :]
 
 
 def _cut_c3d(ds):
@@ -153,25 +158,41 @@ CASES = {
     "clip.half_rate": set_cell("clips", "release_half_start_frame", 5.0, cau="W-1-1"),
     "clip.frame_rate": set_cell("clips", "frame_rate_hz", 100.0, cau="W-1-1"),
     "time.position": set_cell("steps", "position", 40, choreography_id="DEMO_W_1", position=4),
-    "time.first_beat": lambda ds: edit(ds, "steps", lambda df: df.assign(start_beat=df["start_beat"] + (df["choreography_id"] == "DEMO_W_1").astype(int))),
+    "time.first_beat": lambda ds: edit(
+        ds,
+        "steps",
+        lambda df: df.assign(start_beat=df["start_beat"] + (df["choreography_id"] == "DEMO_W_1").astype(int)),
+    ),
     "time.gap": set_cell("steps", "start_beat", 13, choreography_id="DEMO_W_1", position=5),
     "time.overlap": set_cell("steps", "start_beat", 9, choreography_id="DEMO_W_1", position=5),
-    "time.nil_beats": lambda ds: edit(ds, "steps", lambda df: restep(df.assign(n_beats=np.where((df["cau"] == "NIL") & (df["position"] == 0), 2, df["n_beats"])))),
+    "time.nil_beats": lambda ds: edit(
+        ds,
+        "steps",
+        lambda df: restep(df.assign(n_beats=np.where((df["cau"] == "NIL") & (df["position"] == 0), 2, df["n_beats"]))),
+    ),
     "time.span": set_cell("choreographies", "end_s", 0.1, choreography_id="DEMO_W_1"),
     "time.beyond_audio": set_cell("choreographies", "end_s", 100.0, choreography_id="DEMO_W_1"),
     "time.tempo": three_waltzes_then(lambda ds: copy_dance(ds, "W_FAST", "c", end_scale=0.5)),
     "time.grid_order": set_cell("beats", "beat_index", 7, track_id="demo-waltz", beat_index=8),
     "time.grid_beyond_audio": set_cell("beats", "time_s", 999.0, track_id="demo-waltz", beat_index=59),
     "time.grid_budget": lambda ds: copy_dance(ds, "W_HALF", "c", end_scale=0.5),
-    "agree.step_beats": lambda ds: edit(ds, "steps", lambda df: restep(df.assign(n_beats=np.where(df["cau"] == "W-1-1", 4, df["n_beats"])))),
+    "agree.step_beats": lambda ds: edit(
+        ds, "steps", lambda df: restep(df.assign(n_beats=np.where(df["cau"] == "W-1-1", 4, df["n_beats"])))
+    ),
     "agree.library_beats": set_cell("caus", "n_beats", 4, cau="W-1-1"),
     "agree.clip_tempo": three_waltzes_then(set_cell("clips", "end_frame", 200.0, cau="W-0-1")),
     "coverage.no_motion": no_motion,
     "coverage.declared_no_motion": set_cell("steps", "cau", "HOLD", choreography_id="DEMO_W_1", position=0),
     "coverage.unused": add_rows("caus", cau="W-9-9", figure=9, variant=9),
     "file.path": symlink_out,
-    "file.missing": lambda ds: edit(ds, "c3d_files", lambda df: df.assign(path=np.where(df["c3d_id"] == "demo-W", None, df["path"]),
-                                                                         sha256=np.where(df["c3d_id"] == "demo-W", None, df["sha256"]))),
+    "file.missing": lambda ds: edit(
+        ds,
+        "c3d_files",
+        lambda df: df.assign(
+            path=np.where(df["c3d_id"] == "demo-W", None, df["path"]),
+            sha256=np.where(df["c3d_id"] == "demo-W", None, df["sha256"]),
+        ),
+    ),
     "file.deleted": lambda ds: ds.resolve(ds.read("c3d_files")["path"].iloc[0]).unlink(),
     "file.not_regular": lambda ds: (audio_path(ds).unlink(), os.mkfifo(audio_path(ds))),
     "file.c3d_unreadable": lambda ds: _cut_c3d(ds),
@@ -180,9 +201,25 @@ CASES = {
     "file.audio_unreadable": overwrite_audio(b"this is not audio at all" * 100),
     "file.audio_length": set_cell("tracks", "duration_s", 10.0, track_id="demo-waltz"),
     "file.audio_short": set_cell("tracks", "duration_s", 5.0, track_id="demo-waltz"),
-    "align.start_offset": lambda ds: edit(ds, "choreographies", lambda df: df.assign(start_s=df["start_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0), end_s=df["end_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0))),
-    "align.start_off_grid": lambda ds: edit(ds, "choreographies", lambda df: df.assign(start_s=np.where(df["choreography_id"] == "DEMO_W_1", 0.0, df["start_s"]), end_s=np.where(df["choreography_id"] == "DEMO_W_1", 14.0, df["end_s"]))),
-    "align.beyond_grid": lambda ds: edit(ds, "beats", lambda df: df[~((df["track_id"] == "demo-waltz") & (df["beat_index"] >= 30))]),
+    "align.start_offset": lambda ds: edit(
+        ds,
+        "choreographies",
+        lambda df: df.assign(
+            start_s=df["start_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0),
+            end_s=df["end_s"] + np.where(df["choreography_id"] == "DEMO_W_1", 0.25, 0.0),
+        ),
+    ),
+    "align.start_off_grid": lambda ds: edit(
+        ds,
+        "choreographies",
+        lambda df: df.assign(
+            start_s=np.where(df["choreography_id"] == "DEMO_W_1", 0.0, df["start_s"]),
+            end_s=np.where(df["choreography_id"] == "DEMO_W_1", 14.0, df["end_s"]),
+        ),
+    ),
+    "align.beyond_grid": lambda ds: edit(
+        ds, "beats", lambda df: df[~((df["track_id"] == "demo-waltz") & (df["beat_index"] >= 30))]
+    ),
 }
 # Covered by the real release (a truncated MP3 is not easy to fake honestly): file.audio_truncated.
 REAL_ONLY = {"file.audio_truncated"}
@@ -206,7 +243,9 @@ def test_code(demo, code):
     f = hits[0]
     assert f.severity == CODES[code][0]
     assert f.key and f.table and f.message
-    assert report.exit_code(strict=True) == (1 if any(x.severity in ("error", "warning") for x in report.findings) else 0)
+    assert report.exit_code(strict=True) == (
+        1 if any(x.severity in ("error", "warning") for x in report.findings) else 0
+    )
     assert report.exit_code() == (1 if any(x.severity == "error" for x in report.findings) else 0)
 
 
@@ -217,7 +256,11 @@ def test_a_declared_dance_type_is_no_finding(demo):
     assert [(f.table, f.key) for f in hits] == [("tracks", "demo-waltz")] and "'gBR'" in hits[0].message
     assert "choreo dance-type add" in hits[0].fix
     demo.declare_dance_type(DanceType(code="gBR", name="Break", beats_per_bar=4, min_bpm=80.0, max_bpm=130.0))
-    edit(demo, "choreographies", lambda df: df.assign(dance_type=np.where(df["track_id"] == "demo-waltz", "gBR", df["dance_type"])))
+    edit(
+        demo,
+        "choreographies",
+        lambda df: df.assign(dance_type=np.where(df["track_id"] == "demo-waltz", "gBR", df["dance_type"])),
+    )
     codes = {f.code for f in validate(demo).findings}
     assert "ref.dance_type_unknown" not in codes and "ref.dance_type" not in codes
     # the waltz CAUs of the dance now belong to another type than the dance: the type check still works

@@ -23,8 +23,20 @@ from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import DatasetError
 
 CHOREO = [sys.executable, "-m", "choreo"]
-WALTZ_STEPS = [("NIL", 1), ("NIL", 1), ("NIL", 1), ("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3),
-               ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-0-1", 6)]
+WALTZ_STEPS = [
+    ("NIL", 1),
+    ("NIL", 1),
+    ("NIL", 1),
+    ("W-0-1", 6),
+    ("W-1-1", 3),
+    ("W-2-1", 3),
+    ("W-3-1", 6),
+    ("W-4-1", 3),
+    ("W-1-1", 3),
+    ("W-2-1", 3),
+    ("W-3-1", 6),
+    ("W-0-1", 6),
+]
 
 
 def run(*args, ok=0):
@@ -39,6 +51,7 @@ def specs(ds, cid):
 
 
 # -- beats: Audacity and Sonic Visualiser, corrected there and brought back -----------------------
+
 
 @pytest.mark.parametrize("suffix", [".txt", ".csv", ".svl"])
 def test_beats_round_trip_unchanged(demo, tmp_path, suffix):
@@ -83,6 +96,7 @@ def test_a_malformed_label_file_names_the_file_and_line(demo, tmp_path):
 
 # -- steps: label tracks and ELAN -------------------------------------------------------------
 
+
 @pytest.mark.parametrize("suffix", [".txt", ".csv", ".svl", ".eaf"])
 def test_steps_round_trip_as_a_revision_by_the_annotator(demo, tmp_path, suffix):
     out = tmp_path / f"steps{suffix}"
@@ -114,7 +128,10 @@ def test_steps_edited_in_audacity_snap_to_beats_and_waits_fill_gaps(demo, tmp_pa
 def test_overlapping_steps_are_refused_with_the_segment(demo):
     grid = dance_on_grid(demo, "DEMO_W_1").grid
     segs = [Segment(0.5, 2.5, "W-0-1"), Segment(1.9, 3.0, "W-1-1")]
-    with pytest.raises(DatasetError, match=r"f.txt: segment 2 \('W-1-1' at 1.900-3.000 s\) overlaps the step before it, which ends at dance beat 3"):
+    with pytest.raises(
+        DatasetError,
+        match=r"f.txt: segment 2 \('W-1-1' at 1.900-3.000 s\) overlaps the step before it, which ends at dance beat 3",
+    ):
         specs_from_segments(segs, grid.times_s, 0, "f.txt")
     with pytest.raises(DatasetError, match="segment 1 .* lasts less than half a beat"):
         specs_from_segments([Segment(0.5, 0.7, "W-0-1")], grid.times_s, 0, "f.txt")
@@ -141,11 +158,15 @@ def test_elan_file_links_the_media_and_carries_both_tiers(demo, tmp_path):
 
 # -- JAMS and mir_eval scores ---------------------------------------------------------------------
 
+
 def _set_detected(ds, track_id, times):
     with ds.transaction("detected grid for the test") as txn:
         b = txn.read("beats")
         keep = b[~((b["track_id"] == track_id) & (b["grid"] == "detected"))]
-        rows = [Beat(track_id, "detected", i, float(t), None, None) for i, t in enumerate(times)]
+        rows = [
+            Beat(track_id=track_id, grid="detected", beat_index=i, time_s=float(t), bar_index=None, beat_in_bar=None)
+            for i, t in enumerate(times)
+        ]
         txn.write("beats", pd.concat([keep, frame_from_records("beats", rows)], ignore_index=True))
 
 
@@ -169,15 +190,19 @@ def test_jams_holds_both_grids_and_brings_back_the_corrected(demo, tmp_path):
     assert np.allclose(g.times_s, 0.25 + 0.5 * np.arange(60)) and g.beat_in_bar[:5].tolist() == [1, 2, 3, 4, 1]
 
 
-@pytest.mark.parametrize("detected, f, cmlt, amlt", [
-    (0.25 + 0.5 * np.arange(60) + 0.03, 1.0, 1.0, 1.0),          # 30 ms late: within every tolerance
-    # double tempo: half the 100 estimated beats (5.0 ... 29.75) are extra, F = 2 * 0.5 * 1 / 1.5; at double
-    # tempo the reference has 99 beats (5.25 ... 29.75), all in one run, and mir_eval divides by the longer list: 99 / 100
-    (0.25 + 0.25 * np.arange(119), 2 / 3, 0.0, 0.99),
-    # off-beat: no beat within 70 ms, F = 0; the reference's off-beats (midpoints 5.5 ... 29.5) are 49 beats, all
-    # matched, over the 50 estimated beats (5.0 ... 29.5): AMLt 49 / 50
-    (0.5 + 0.5 * np.arange(59), 0.0, 0.0, 0.98),
-])
+@pytest.mark.parametrize(
+    "detected, f, cmlt, amlt",
+    [
+        (0.25 + 0.5 * np.arange(60) + 0.03, 1.0, 1.0, 1.0),  # 30 ms late: within every tolerance
+        # double tempo: half the 100 estimated beats (5.0 ... 29.75) are extra, F = 2 * 0.5 * 1 / 1.5; at double
+        # tempo the reference has 99 beats (5.25 ... 29.75), all in one run, and mir_eval divides by the longer list: 99
+        # / 100
+        (0.25 + 0.25 * np.arange(119), 2 / 3, 0.0, 0.99),
+        # off-beat: no beat within 70 ms, F = 0; the reference's off-beats (midpoints 5.5 ... 29.5) are 49 beats, all
+        # matched, over the 50 estimated beats (5.0 ... 29.5): AMLt 49 / 50
+        (0.5 + 0.5 * np.arange(59), 0.0, 0.0, 0.98),
+    ],
+)
 def test_grid_score_prints_mir_eval_figures(demo, detected, f, cmlt, amlt):
     _set_detected(demo, "demo-chacha", detected)
     r = run("grid", demo.root, "demo-chacha", "score", "--format", "json")
@@ -196,9 +221,12 @@ def test_grid_score_without_a_detected_grid_is_unusable_input(demo):
 
 # -- Label Studio ---------------------------------------------------------------------------------
 
+
 def _complete(task, task_id, annotations):
     t = dict(task, id=task_id)
-    t["annotations"] = [{"id": aid, "completed_by": who, "was_cancelled": False, "result": result} for aid, who, result in annotations]
+    t["annotations"] = [
+        {"id": aid, "completed_by": who, "was_cancelled": False, "result": result} for aid, who, result in annotations
+    ]
     return t
 
 
@@ -217,7 +245,16 @@ def test_label_studio_round_trip_revisions_by_their_annotators(demo, tmp_path):
     edited = json.loads(json.dumps(pre))
     k = next(i for i, r in enumerate(edited) if r["value"]["labels"] == ["W-4-1"])
     edited[k]["value"]["labels"] = ["W-5-1"]
-    export = [_complete(waltz, 11, [(21, {"id": 1, "email": "ana@example.org", "first_name": "Ana", "last_name": "Ruiz"}, pre), (22, 3, edited)])]
+    export = [
+        _complete(
+            waltz,
+            11,
+            [
+                (21, {"id": 1, "email": "ana@example.org", "first_name": "Ana", "last_name": "Ruiz"}, pre),
+                (22, 3, edited),
+            ],
+        )
+    ]
     (tmp_path / "export.json").write_text(json.dumps(export))
     r = run("import-labelstudio", demo.root, tmp_path / "export.json", ok=2)
     assert "completed by Label Studio user 3" in r.stderr and "--user 3=NAME" in r.stderr

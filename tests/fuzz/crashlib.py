@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import hashlib
 import io
 import json
 import multiprocessing as mp
@@ -88,9 +87,11 @@ class Figures:
     per_writer: dict[str, int] = field(default_factory=dict)
 
     def line(self) -> str:
-        return (f"kills {self.kills} (mid-write {self.killed_mid_write}) / last committed revision intact {self.intact} "
-                f"(new revision already committed {self.committed}) / kills leaving temp files {self.tmp_left_by_kill} / "
-                f"next writer succeeded {self.next_writer_ok} / stray temp files after it {self.stray_tmp_after_next}")
+        return (
+            f"kills {self.kills} (mid-write {self.killed_mid_write}) / last committed revision intact {self.intact} "
+            f"(new revision already committed {self.committed}) / kills leaving temp files {self.tmp_left_by_kill} / "
+            f"next writer succeeded {self.next_writer_ok} / stray temp files after it {self.stray_tmp_after_next}"
+        )
 
 
 def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
@@ -116,9 +117,28 @@ def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
         "first import": (None, lambda ds: ["import-choreonet", str(release), str(ds), "--no-decode"]),
         "re-import": (base, lambda ds: ["import-choreonet", str(changed), str(ds), "--no-decode"]),
         "grid insert": (demo, lambda ds: ["grid", str(ds), "demo-waltz", "insert", f"{rng.uniform(1, 30):.4f}"]),
-        "clip add": (demo, lambda ds: ["mocap", "clip", "add", str(ds), f"clip{rng.randrange(10**6)}", "--cau", "W-1-1", "--c3d", "demo-W",
-                                       "--start-frame", "0", "--end-frame", "40"]),
-        "track-add": (demo, lambda ds: ["track-add", str(ds), str(_copy(wav, work / f"song{rng.randrange(10**6)}.wav")), "--type", "W"]),
+        "clip add": (
+            demo,
+            lambda ds: [
+                "mocap",
+                "clip",
+                "add",
+                str(ds),
+                f"clip{rng.randrange(10**6)}",
+                "--cau",
+                "W-1-1",
+                "--c3d",
+                "demo-W",
+                "--start-frame",
+                "0",
+                "--end-frame",
+                "40",
+            ],
+        ),
+        "track-add": (
+            demo,
+            lambda ds: ["track-add", str(ds), str(_copy(wav, work / f"song{rng.randrange(10**6)}.wav")), "--type", "W"],
+        ),
     }
     ctx = mp.get_context("fork")
     durations: dict[str, float] = {}
@@ -177,7 +197,10 @@ def run(n_kills: int, seed: int, work: Path, log=None) -> Figures:
         if left:
             f.problems.append(f"kill {k} ({name}): temp files left after the next writer: {left[:3]}")
         if log:
-            log(f"kill {k:3d} {name:12} {'mid-write' if alive else 'after exit'} intact={problem is None} next={q.exitcode}")
+            log(
+                f"kill {k:3d} {name:12} {'mid-write' if alive else 'after exit'} intact={problem is None} "
+                f"next={q.exitcode}"
+            )
         shutil.rmtree(ds, ignore_errors=True)
     return f
 

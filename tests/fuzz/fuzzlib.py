@@ -36,9 +36,38 @@ C3D_STEMS = ("mm_tg_02_1", "mm_tg_03_1")
 DANCES = ("DANCE_C_1", "DANCE_C_6")
 MP3_BYTES = 200_000
 CASE_TIMEOUT_S = 60.0
-HOSTILE_JSON = ["1e30", "-1", '"x"', "null", "9" * 5000, "[]", "{}", "1.5", "true", '"\\u001b[2J\\u0000"', "[" * 50_000 + "]" * 50_000,
-                '"../../../escaped"', "-1e308", "2147483648"]
-HOSTILE_CELLS = ["", "nan", "inf", "-inf", "1e20", "-5", "0", "../../x", "a b", "9" * 5000, "\x00", "\x1b[31m", "1e-320", "2.5"]
+HOSTILE_JSON = [
+    "1e30",
+    "-1",
+    '"x"',
+    "null",
+    "9" * 5000,
+    "[]",
+    "{}",
+    "1.5",
+    "true",
+    '"\\u001b[2J\\u0000"',
+    "[" * 50_000 + "]" * 50_000,
+    '"../../../escaped"',
+    "-1e308",
+    "2147483648",
+]
+HOSTILE_CELLS = [
+    "",
+    "nan",
+    "inf",
+    "-inf",
+    "1e20",
+    "-5",
+    "0",
+    "../../x",
+    "a b",
+    "9" * 5000,
+    "\x00",
+    "\x1b[31m",
+    "1e-320",
+    "2.5",
+]
 
 
 def make_mini_release(dst: Path, release: Path = RELEASE) -> Path:
@@ -75,7 +104,21 @@ def _files(root: Path) -> list[Path]:
 
 
 def mutate_release(rel: Path, rng: random.Random, secrets: dict[str, Path], fuzz_root: Path) -> str:
-    kind = rng.choice(["json_value", "json_bytes", "csv_cell", "csv_bytes", "c3d_bytes", "c3d_header", "c3d_cut", "audio", "special", "special", "truncate"])
+    kind = rng.choice(
+        [
+            "json_value",
+            "json_bytes",
+            "csv_cell",
+            "csv_bytes",
+            "c3d_bytes",
+            "c3d_header",
+            "c3d_cut",
+            "audio",
+            "special",
+            "special",
+            "truncate",
+        ]
+    )
     if kind == "json_value":
         p = rel / "choreography" / "C.json"
         text = p.read_text()
@@ -121,7 +164,17 @@ def mutate_release(rel: Path, rng: random.Random, secrets: dict[str, Path], fuzz
     if kind == "audio":
         p = rel / "music" / "C" / rng.choice(["1.mp3", "6.mp3"])
         data = p.read_bytes()
-        p.write_bytes(rng.choice([data[: rng.randrange(0, len(data))], _flip(data, rng, 50), b"", b"ID3" + b"\x00" * 100, b"not audio" * 99]))
+        p.write_bytes(
+            rng.choice(
+                [
+                    data[: rng.randrange(0, len(data))],
+                    _flip(data, rng, 50),
+                    b"",
+                    b"ID3" + b"\x00" * 100,
+                    b"not audio" * 99,
+                ]
+            )
+        )
         return kind
     if kind == "truncate":
         p = rng.choice([rel / "choreography" / "C.json", rel / "movement_interval.csv"])
@@ -129,8 +182,16 @@ def mutate_release(rel: Path, rng: random.Random, secrets: dict[str, Path], fuzz
         p.write_bytes(data[: rng.randrange(0, len(data))])
         return kind
     # special files where a regular file should be
-    where = rng.choice(["raw_c3d/extra.c3d", f"raw_c3d/{C3D_STEMS[0]}.c3d", "music/C/1.mp3", "movement_interval.csv", "choreography/C.json",
-                        "choreography/W.json"])
+    where = rng.choice(
+        [
+            "raw_c3d/extra.c3d",
+            f"raw_c3d/{C3D_STEMS[0]}.c3d",
+            "music/C/1.mp3",
+            "movement_interval.csv",
+            "choreography/C.json",
+            "choreography/W.json",
+        ]
+    )
     what = rng.choice(["link_secret", "link_secret", "dev_zero", "fifo", "dir", "broken", "link_dir"])
     p = rel / where
     if p.exists() or p.is_symlink():
@@ -152,16 +213,32 @@ def mutate_release(rel: Path, rng: random.Random, secrets: dict[str, Path], fuzz
 
 
 def mutate_dataset(ds_root: Path, rng: random.Random, k: int, fuzz_root: Path) -> str:
-    from choreo.dataset.schema import to_arrow
     import pyarrow.parquet as pq
+
+    from choreo.dataset.schema import to_arrow
 
     m_path = ds_root / "dataset.json"
     m = json.loads(m_path.read_text())
-    kind = rng.choice(["manifest_value", "manifest_bytes", "table_bytes", "table_value", "table_value", "stored_file", "lock"])
+    kind = rng.choice(
+        ["manifest_value", "manifest_bytes", "table_bytes", "table_value", "table_value", "stored_file", "lock"]
+    )
     if kind == "manifest_value":
         t = rng.choice(sorted(m["tables"]))
         f = rng.choice(["path", "rows", "sha256", "bytes"])
-        m["tables"][t][f] = json.loads(rng.choice(['"../../../escaped"', '"/etc/passwd"', "-1", "1e30", "99999999999", '"tables/x.0123456789abcdef.parquet"', "null", "[]"]))
+        m["tables"][t][f] = json.loads(
+            rng.choice(
+                [
+                    '"../../../escaped"',
+                    '"/etc/passwd"',
+                    "-1",
+                    "1e30",
+                    "99999999999",
+                    '"tables/x.0123456789abcdef.parquet"',
+                    "null",
+                    "[]",
+                ]
+            )
+        )
         if rng.random() < 0.3:
             m[rng.choice(["revision", "format_version"])] = rng.choice([-1, 2**63, "x", None])
         m_path.write_text(json.dumps(m))
@@ -178,18 +255,20 @@ def mutate_dataset(ds_root: Path, rng: random.Random, k: int, fuzz_root: Path) -
         p.write_bytes(rng.choice([_flip(data, rng, rng.randint(1, 20)), data[: rng.randrange(len(data))]]))
         return f"{kind}:{t}"
     if kind == "table_value":
-        table, col, values = rng.choice([
-            ("c3d_files", "c3d_id", [f"../../../escaped_{k}", f"{fuzz_root}/escaped_abs_{k}", "a/b", ".x", "x:y"]),
-            ("c3d_files", "path", ["../../outside/secret.c3d", "/etc/hostname", "c3d/../../x"]),
-            ("tracks", "path", ["../../outside/secret.mp3", "/dev/zero"]),
-            ("tracks", "dance_type", ["../../x", "Q"]),
-            ("choreographies", "dance_type", [f"../../../escaped_{k}", "Z"]),
-            ("choreographies", "name", ["\x1b[2J", "a/b"]),
-            ("clips", "c3d_id", [f"../../escaped_{k}", "nope"]),
-            ("clips", "cau", ["C-1-1,evil\r\n", "NIL"]),
-            ("steps", "n_beats", [-1, 0, 2**40]),
-            ("clips", "start_frame", [float("nan"), -1e300, 1e300]),
-        ])
+        table, col, values = rng.choice(
+            [
+                ("c3d_files", "c3d_id", [f"../../../escaped_{k}", f"{fuzz_root}/escaped_abs_{k}", "a/b", ".x", "x:y"]),
+                ("c3d_files", "path", ["../../outside/secret.c3d", "/etc/hostname", "c3d/../../x"]),
+                ("tracks", "path", ["../../outside/secret.mp3", "/dev/zero"]),
+                ("tracks", "dance_type", ["../../x", "Q"]),
+                ("choreographies", "dance_type", [f"../../../escaped_{k}", "Z"]),
+                ("choreographies", "name", ["\x1b[2J", "a/b"]),
+                ("clips", "c3d_id", [f"../../escaped_{k}", "nope"]),
+                ("clips", "cau", ["C-1-1,evil\r\n", "NIL"]),
+                ("steps", "n_beats", [-1, 0, 2**40]),
+                ("clips", "start_frame", [float("nan"), -1e300, 1e300]),
+            ]
+        )
         entry = m["tables"][table]
         df = pq.read_table(ds_root / entry["path"]).to_pandas()
         if len(df):
@@ -252,7 +331,9 @@ def _child(case: Path, mode: str, result: Path) -> None:
         err = io.StringIO()
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
             rc = main(cmd)
-        codes.append({"cmd": cmd[0], "rc": rc, "traceback": "Traceback" in err.getvalue(), "err": err.getvalue()[-300:]})
+        codes.append(
+            {"cmd": cmd[0], "rc": rc, "traceback": "Traceback" in err.getvalue(), "err": err.getvalue()[-300:]}
+        )
     result.write_text(json.dumps(codes))
     os._exit(0)
 
@@ -293,8 +374,10 @@ class Figures:
     problems: list[str] = field(default_factory=list)
 
     def line(self) -> str:
-        return (f"cases {self.cases} / clean refusals {self.refusals} (accepted or reported as findings {self.accepted}) / "
-                f"exit 4 {self.exit4} / hangs {self.hangs} / files outside {self.outside}")
+        return (
+            f"cases {self.cases} / clean refusals {self.refusals} (accepted or reported as findings {self.accepted}) / "
+            f"exit 4 {self.exit4} / hangs {self.hangs} / files outside {self.outside}"
+        )
 
 
 def run(n_cases: int, seed: int, work: Path, timeout_s: float = CASE_TIMEOUT_S, log=None) -> Figures:
@@ -309,8 +392,12 @@ def run(n_cases: int, seed: int, work: Path, timeout_s: float = CASE_TIMEOUT_S, 
     outside = work / "outside"
     outside.mkdir()
     secrets = {}
-    for suffix, src in ((".c3d", template / "raw_c3d" / f"{C3D_STEMS[0]}.c3d"), (".mp3", template / "music" / "C" / "1.mp3"),
-                        (".json", template / "choreography" / "C.json"), (".csv", template / "movement_interval.csv")):
+    for suffix, src in (
+        (".c3d", template / "raw_c3d" / f"{C3D_STEMS[0]}.c3d"),
+        (".mp3", template / "music" / "C" / "1.mp3"),
+        (".json", template / "choreography" / "C.json"),
+        (".csv", template / "movement_interval.csv"),
+    ):
         data = bytearray(src.read_bytes())
         data[-1] ^= 0x01  # unique content: the secret is recognisable wherever it is copied
         secrets[suffix] = outside / f"secret{suffix}"
@@ -347,20 +434,37 @@ def run(n_cases: int, seed: int, work: Path, timeout_s: float = CASE_TIMEOUT_S, 
         bad = [c for c in codes if c["rc"] not in (0, 1, 2, 3) or c["traceback"]]
         if hung:
             figures.hangs += 1
-            figures.problems.append(f"case {k} {kind}: hang after {time.perf_counter() - t0:.0f} s ({[c['cmd'] for c in codes]} done)")
+            figures.problems.append(
+                f"case {k} {kind}: hang after {time.perf_counter() - t0:.0f} s ({[c['cmd'] for c in codes]} done)"
+            )
         elif p.exitcode != 0 or bad:
             figures.exit4 += 1
-            figures.problems.append(f"case {k} {kind}: " + ("child died" if p.exitcode != 0 else "; ".join(f"{c['cmd']} exit {c['rc']}: {c['err'].strip()[-200:]}" for c in bad)))
+            figures.problems.append(
+                f"case {k} {kind}: "
+                + (
+                    "child died"
+                    if p.exitcode != 0
+                    else "; ".join(f"{c['cmd']} exit {c['rc']}: {c['err'].strip()[-200:]}" for c in bad)
+                )
+            )
         else:
             figures.clean += 1
-            refused = any(c["rc"] in (2, 3) for c in codes[:1 if mode == "release" else 2])  # import; or validate, export
+            refused = any(
+                c["rc"] in (2, 3) for c in codes[: 1 if mode == "release" else 2]
+            )  # import; or validate, export
             figures.refusals += refused
             figures.accepted += not refused
         if changed or leaked:
             figures.outside += 1
-            figures.problems.append(f"case {k} {kind}: outside: {[c[0] for c in changed][:5]}{' secret copied in' if leaked else ''}")
+            figures.problems.append(
+                f"case {k} {kind}: outside: {[c[0] for c in changed][:5]}{' secret copied in' if leaked else ''}"
+            )
         if log:
-            log(f"case {k:4d} {mode:7} {kind:40.40} " + " ".join(f"{c['cmd']}={c['rc']}" for c in codes) + (" HANG" if hung else ""))
+            log(
+                f"case {k:4d} {mode:7} {kind:40.40} "
+                + " ".join(f"{c['cmd']}={c['rc']}" for c in codes)
+                + (" HANG" if hung else "")
+            )
         shutil.rmtree(case, ignore_errors=True)
         if case.exists():  # a FIFO or odd file: remove what rmtree left
             os.system(f"rm -rf '{case}'")

@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import Callable
 
 import pandas as pd
-from choreo.dataset.schema import to_arrow
 import pyarrow.parquet as pq
 
+from choreo.dataset.schema import to_arrow
 from choreo.dataset.store import Dataset
 
 

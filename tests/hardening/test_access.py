@@ -25,7 +25,9 @@ def _gate(ds_root, monkeypatch, token: str | None, query: str | None) -> AppTest
     return at.run()
 
 
-@pytest.mark.parametrize("token,query", [("s3cret-token", None), ("s3cret-token", "wrong"), (None, ""), ("s3cret-token", "s3cret-toke")])
+@pytest.mark.parametrize(
+    "token,query", [("s3cret-token", None), ("s3cret-token", "wrong"), (None, ""), ("s3cret-token", "s3cret-toke")]
+)
 def test_without_the_token_nothing_of_the_dataset_is_shown(demo, monkeypatch, token, query):
     at = _gate(demo.root, monkeypatch, token, query)
     assert not at.exception

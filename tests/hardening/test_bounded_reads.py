@@ -9,6 +9,7 @@ import resource
 
 import numpy as np
 import pyarrow.parquet as pq
+
 import choreo.dataset.store as store
 from choreo.cli import main
 
@@ -27,8 +28,12 @@ def _write_bomb(root: str, n_rows: int, claim_rows: bool) -> None:
     path = ds.root / "tables" / "steps.0000000000b0b000.parquet"
     pq.write_table(bomb, path, compression="zstd")
     data = path.read_bytes()
-    m["tables"]["steps"] = {"path": "tables/steps.0000000000b0b000.parquet", "rows": n_rows if claim_rows else entry["rows"],
-                            "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    m["tables"]["steps"] = {
+        "path": "tables/steps.0000000000b0b000.parquet",
+        "rows": n_rows if claim_rows else entry["rows"],
+        "sha256": hashlib.sha256(data).hexdigest(),
+        "bytes": len(data),
+    }
     ds.manifest_path.write_text(json.dumps(m))
 
 
@@ -53,9 +58,12 @@ def test_rows_beyond_the_manifest_are_reported_without_decoding(demo, capsys):
     grew = _peak_mb() - before
     out = capsys.readouterr().out
     with capsys.disabled():
-        print(f"\nbounded read: steps file of {size / 1e3:.0f} kB holding {N_ROWS} rows; validate exit {rc}, peak memory grew {grew:.0f} MB")
+        print(
+            f"\nbounded read: steps file of {size / 1e3:.0f} kB holding {N_ROWS} rows; validate exit {rc}, peak "
+            f"memory grew {grew:.0f} MB"
+        )
     assert rc == 1
-    assert f"manifest.rows" in out and f"file has {N_ROWS} rows, the manifest says" in out
+    assert "manifest.rows" in out and f"file has {N_ROWS} rows, the manifest says" in out
     assert grew < 150  # decoding the table would take over 1 GB
     # the other readers refuse it too, with exit 2 and a message
     assert main(["export-choreonet", str(demo.root), str(demo.root.parent / "out")]) == 2

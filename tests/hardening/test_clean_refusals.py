@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
 
 import pytest
@@ -22,6 +21,7 @@ def _set_first(field, value):
     def edit(dances):
         text = json.dumps(dances)
         return text.replace(f'"{field}": {json.dumps(dances[0][field])}', f'"{field}": {value}', 1)
+
     return edit
 
 
@@ -41,14 +41,29 @@ def _c3d(mini: Path) -> Path:
 CASES = {
     "dance_id 1e30": (lambda m: _dances(m, _set_first("dance_id", "1e30")), "dance_id"),
     "start_pos 5000 digits": (lambda m: _dances(m, _set_first("start_pos", "9" * 5000)), "C.json"),
-    "durations float 1e20": (lambda m: _dances(m, lambda d: json.dumps(d).replace('"durations": [', '"durations": [1e20, ', 1)), "durations"),
-    "nested JSON": (lambda m: (m / "choreography" / "C.json").write_text("[" * 100_000 + "]" * 100_000), "nested too deeply"),
+    "durations float 1e20": (
+        lambda m: _dances(m, lambda d: json.dumps(d).replace('"durations": [', '"durations": [1e20, ', 1)),
+        "durations",
+    ),
+    "nested JSON": (
+        lambda m: (m / "choreography" / "C.json").write_text("[" * 100_000 + "]" * 100_000),
+        "nested too deeply",
+    ),
     "beats 1e20": (lambda m: _csv_cell(m, 6, "1e20"), "beats is '1e20'"),
     "frame 5000 digits": (lambda m: _csv_cell(m, 4, "9" * 5000), "not a finite number"),
-    "directory for C.json": (lambda m: ((m / "choreography" / "C.json").unlink(), (m / "choreography" / "C.json").mkdir()), "is a directory"),
+    "directory for C.json": (
+        lambda m: ((m / "choreography" / "C.json").unlink(), (m / "choreography" / "C.json").mkdir()),
+        "is a directory",
+    ),
     "directory for a C3D": (lambda m: (_c3d(m).unlink(), _c3d(m).mkdir()), "is a directory"),
-    "C3D first byte 0": (lambda m: _c3d(m).write_bytes(b"\x00" + _c3d(m).read_bytes()[1:]), "mm_tg_02_1.c3d: not a readable C3D file"),
-    "C3D parameter block past the end": (lambda m: _c3d(m).write_bytes(b"\xff" + _c3d(m).read_bytes()[1:20000]), "mm_tg_02_1.c3d"),
+    "C3D first byte 0": (
+        lambda m: _c3d(m).write_bytes(b"\x00" + _c3d(m).read_bytes()[1:]),
+        "mm_tg_02_1.c3d: not a readable C3D file",
+    ),
+    "C3D parameter block past the end": (
+        lambda m: _c3d(m).write_bytes(b"\xff" + _c3d(m).read_bytes()[1:20000]),
+        "mm_tg_02_1.c3d",
+    ),
 }
 
 
@@ -85,13 +100,16 @@ def test_a_lock_that_is_a_directory_is_a_clean_refusal(demo, capsys):
     assert rc == 2 and ".dataset.lock: the lock file is a directory" in err
 
 
-@pytest.mark.parametrize("args,expected", [
-    (["insert", "nan"], "finite"),
-    (["insert", "1e400"], "finite"),
-    (["delete", "1e30"], "whole number"),
-    (["delete", "99999"], "outside the grid"),
-    (["shift-phase", "3"], "fraction"),
-])
+@pytest.mark.parametrize(
+    "args,expected",
+    [
+        (["insert", "nan"], "finite"),
+        (["insert", "1e400"], "finite"),
+        (["delete", "1e30"], "whole number"),
+        (["delete", "99999"], "outside the grid"),
+        (["shift-phase", "3"], "fraction"),
+    ],
+)
 def test_grid_arguments_are_checked(demo, capsys, args, expected):
     rc = main(["grid", str(demo.root), "demo-waltz", *args])
     err = capsys.readouterr().err

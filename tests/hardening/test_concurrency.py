@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 
 import pytest
 
-from choreo.dataset.music.pipeline import load_grid, save_corrected_grid
 from choreo.dataset.music import grid as g
+from choreo.dataset.music.pipeline import load_grid, save_corrected_grid
 from choreo.dataset.store import ConflictError
 
 N_PER_WRITER = 12
@@ -43,8 +42,15 @@ def run_two_grid_writers(root, n_per_writer: int = N_PER_WRITER) -> dict[str, in
         codes = list(rcs)
     _, after = load_grid_from(root)
     ok = sum(c == 0 for c in codes)
-    return {"commands": len(codes), "exit_0": ok, "exit_3": sum(c == 3 for c in codes), "other_exit": sum(c not in (0, 3) for c in codes),
-            "beats_before": len(before), "beats_after": len(after), "lost_updates": len(before) + ok - len(after)}
+    return {
+        "commands": len(codes),
+        "exit_0": ok,
+        "exit_3": sum(c == 3 for c in codes),
+        "other_exit": sum(c not in (0, 3) for c in codes),
+        "beats_before": len(before),
+        "beats_after": len(after),
+        "lost_updates": len(before) + ok - len(after),
+    }
 
 
 def load_grid_from(root):
@@ -56,7 +62,10 @@ def load_grid_from(root):
 def test_two_grid_writers_lose_no_update(demo, capsys):
     res = run_two_grid_writers(demo.root)
     with capsys.disabled():
-        print(f"\nconcurrency: 2 writers x {N_PER_WRITER} 'choreo grid insert' on one track: " + ", ".join(f"{k} {v}" for k, v in res.items()))
+        print(
+            f"\nconcurrency: 2 writers x {N_PER_WRITER} 'choreo grid insert' on one track: "
+            + ", ".join(f"{k} {v}" for k, v in res.items())
+        )
     assert res["commands"] == 2 * N_PER_WRITER
     assert res["other_exit"] == 0
     assert res["lost_updates"] == 0

@@ -9,11 +9,11 @@ import time
 from pathlib import Path
 
 import pytest
+from tamper import files_under
 
 from choreo.cli import main
 from choreo.dataset.recipes.choreonet import IMPORT_MARKER, import_release
 from choreo.dataset.store import ConflictError, Dataset, DatasetError
-from tamper import files_under
 
 
 def _import(mini: Path, dst: Path, *extra: str) -> int:
@@ -55,7 +55,9 @@ def test_a_link_inside_the_release_is_read(mini, tmp_path):
     assert _import(mini, tmp_path / "ds") == 0
 
 
-@pytest.mark.parametrize("where", ["raw_c3d/mm_tg_02_1.c3d", "music/C/1.mp3", "movement_interval.csv", "choreography/C.json"])
+@pytest.mark.parametrize(
+    "where", ["raw_c3d/mm_tg_02_1.c3d", "music/C/1.mp3", "movement_interval.csv", "choreography/C.json"]
+)
 @pytest.mark.parametrize("kind", ["fifo", "dev_zero", "directory"])
 def test_special_files_are_refused_without_blocking(mini, tmp_path, capsys, where, kind):
     p = mini / where

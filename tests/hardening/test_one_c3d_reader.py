@@ -6,7 +6,6 @@ import shutil
 import struct
 
 import numpy as np
-import pytest
 
 from choreo.cli import main
 from choreo.dataset.mocap.io import read_c3d, write_c3d
@@ -27,10 +26,15 @@ def test_header_and_parameters_disagree_the_parameter_wins_and_is_reported(tmp_p
     p = _optotrak_like(tmp_path / "opto.c3d")
     d = read_c3d(p)
     assert d.n_frames == 29
-    assert d.notes == ("opto.c3d: the header's frame range 1-1149 (1149 frames) disagrees with POINT:FRAMES (29); the parameter section is used",)
+    assert d.notes == (
+        "opto.c3d: the header's frame range 1-1149 (1149 frames) disagrees with POINT:FRAMES (29); the parameter "
+        "section is used",
+    )
     assert main(["mocap", "add", str(demo.root), str(p)]) == 0
     out = capsys.readouterr()
-    assert "choreo: note: opto.c3d: the header's frame range 1-1149" in out.err and "note:" not in out.out  # notes go to stderr
+    assert (
+        "choreo: note: opto.c3d: the header's frame range 1-1149" in out.err and "note:" not in out.out
+    )  # notes go to stderr
 
 
 def test_import_and_mocap_add_agree_on_truncated_copies(mini, tmp_path, capsys):

@@ -86,23 +86,37 @@ def markers(local_quat: np.ndarray, root_mm: np.ndarray | None = None) -> tuple[
         M[name] = origin + seg[segment].apply(np.asarray(local, dtype=float))
 
     mid_asis = P["Hips"] - seg["pelvis"].apply(HIPS_IN_PELVIS)
-    put("LFWT", "pelvis", mid_asis, [0, PW / 2, 0]); put("RFWT", "pelvis", mid_asis, [0, -PW / 2, 0])
-    put("LBWT", "pelvis", mid_asis, [-PD, 45, 0]); put("RBWT", "pelvis", mid_asis, [-PD, -45, 0])
+    put("LFWT", "pelvis", mid_asis, [0, PW / 2, 0])
+    put("RFWT", "pelvis", mid_asis, [0, -PW / 2, 0])
+    put("LBWT", "pelvis", mid_asis, [-PD, 45, 0])
+    put("RBWT", "pelvis", mid_asis, [-PD, -45, 0])
     for s in "LR":
         lat = 1.0 if s == "L" else -1.0
-        put(f"{s}KNE", f"{s}thigh", P[f"{s}Knee"], [0, lat * D_KNEE, 0]); put(f"{s}THI", f"{s}thigh", P[f"{s}Knee"], [0, lat * 70, 200])
-        put(f"{s}ANK", f"{s}shank", P[f"{s}Ankle"], [0, lat * D_ANKLE, 0]); put(f"{s}SHN", f"{s}shank", P[f"{s}Ankle"], [0, lat * 60, 200])
-        put(f"{s}TOE", f"{s}foot", P[f"{s}Ankle"], [150, 0, -60]); put(f"{s}HEE", f"{s}foot", P[f"{s}Ankle"], [-50, 0, -60])
+        put(f"{s}KNE", f"{s}thigh", P[f"{s}Knee"], [0, lat * D_KNEE, 0])
+        put(f"{s}THI", f"{s}thigh", P[f"{s}Knee"], [0, lat * 70, 200])
+        put(f"{s}ANK", f"{s}shank", P[f"{s}Ankle"], [0, lat * D_ANKLE, 0])
+        put(f"{s}SHN", f"{s}shank", P[f"{s}Ankle"], [0, lat * 60, 200])
+        put(f"{s}TOE", f"{s}foot", P[f"{s}Ankle"], [150, 0, -60])
+        put(f"{s}HEE", f"{s}foot", P[f"{s}Ankle"], [-50, 0, -60])
         put(f"{s}MT5", f"{s}foot", P[f"{s}Ankle"], [100, lat * 40, -60])
         M[f"{s}SHO"] = P[f"{s}Shoulder"] + seg["thorax"].apply([0, 0, S.shoulder_offset_mm + R_MK])
-        put(f"{s}ELB", f"{s}upperarm", P[f"{s}Elbow"], [0, lat * D_ELBOW, 0]); put(f"{s}UPA", f"{s}upperarm", P[f"{s}Elbow"], [0, lat * 60, 150])
-        put(f"{s}WRA", f"{s}forearm", P[f"{s}Wrist"], [0, lat * 30, 0]); put(f"{s}WRB", f"{s}forearm", P[f"{s}Wrist"], [0, -lat * 30, 0])
+        put(f"{s}ELB", f"{s}upperarm", P[f"{s}Elbow"], [0, lat * D_ELBOW, 0])
+        put(f"{s}UPA", f"{s}upperarm", P[f"{s}Elbow"], [0, lat * 60, 150])
+        put(f"{s}WRA", f"{s}forearm", P[f"{s}Wrist"], [0, lat * 30, 0])
+        put(f"{s}WRB", f"{s}forearm", P[f"{s}Wrist"], [0, -lat * 30, 0])
         put(f"{s}FRM", f"{s}forearm", P[f"{s}Wrist"], [0, lat * 40, 120])
         put(f"{s}FIN", f"{s}hand", P[f"{s}Wrist"], [0, 0, -80])
-    put("T10", "thorax", P["Spine"], [-90, 0, -10]); put("STRN", "thorax", P["Spine"], [90, 0, 10])
-    put("C7", "thorax", P["Spine"], [-80, 0, 290]); put("CLAV", "thorax", P["Spine"], [80, 0, 270])
+    put("T10", "thorax", P["Spine"], [-90, 0, -10])
+    put("STRN", "thorax", P["Spine"], [90, 0, 10])
+    put("C7", "thorax", P["Spine"], [-80, 0, 290])
+    put("CLAV", "thorax", P["Spine"], [80, 0, 270])
     put("RBAC", "thorax", P["Spine"], [-90, -60, 200])
-    for name, loc in {"LFHD": [100, 70, 150], "RFHD": [100, -70, 150], "LBHD": [-80, 70, 150], "RBHD": [-80, -70, 150]}.items():
+    for name, loc in {
+        "LFHD": [100, 70, 150],
+        "RFHD": [100, -70, 150],
+        "LBHD": [-80, 70, 150],
+        "RBHD": [-80, -70, 150],
+    }.items():
         put(name, "head", P["Neck"], loc)
     arr = np.stack([M[r] for r in sk.PLUG_IN_GAIT_ROLES], axis=1)
     truth = sk.SkeletonMotion(sk.JOINT_NAMES, sk.PARENTS, off, local_quat, root, pos, 80.0)
@@ -111,4 +125,6 @@ def markers(local_quat: np.ndarray, root_mm: np.ndarray | None = None) -> tuple[
 
 def angle_error_deg(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
     """Angle of the rotation between two quaternion arrays [deg]."""
-    return np.degrees((Rotation.from_quat(q_a.reshape(-1, 4)).inv() * Rotation.from_quat(q_b.reshape(-1, 4))).magnitude()).reshape(q_a.shape[:-1])
+    return np.degrees(
+        (Rotation.from_quat(q_a.reshape(-1, 4)).inv() * Rotation.from_quat(q_b.reshape(-1, 4))).magnitude()
+    ).reshape(q_a.shape[:-1])

@@ -17,7 +17,11 @@ def walk(n: int, x0: float, dx: float) -> np.ndarray:
 
 
 def test_segments_fit_their_beats_and_join_on_the_floor():
-    segs = [Segment(walk(80, 0.0, 10.0), 80.0, 2.0, "A"), Segment(None, 80.0, 0.5, "NIL"), Segment(walk(40, 5000.0, 10.0), 80.0, 1.0, "B")]
+    segs = [
+        Segment(walk(80, 0.0, 10.0), 80.0, 2.0, "A"),
+        Segment(None, 80.0, 0.5, "NIL"),
+        Segment(walk(40, 5000.0, 10.0), 80.0, 1.0, "B"),
+    ]
     a = assemble(segs, fps=20.0, blend_s=0.0)
     assert a.points.shape == (40 + 10 + 20, 2, 3)
     assert list(np.bincount(a.step_of_frame)) == [40, 10, 20]

@@ -18,7 +18,11 @@ from choreo.dataset.mocap.io import MocapError, read_bvh
 from choreo.dataset.mocap.skeleton_store import load_skeleton, solve_skeletons
 from choreo.dataset.store import Dataset
 
-FILES = ("22", "mm_tg_03_1", "ll_qq_03_3")  # no RFIN; real gaps incl. (0,0,0); header first frame 86 (ezc3d, 0-based: 85)
+FILES = (
+    "22",
+    "mm_tg_03_1",
+    "ll_qq_03_3",
+)  # no RFIN; real gaps incl. (0,0,0); header first frame 86 (ezc3d, 0-based: 85)
 
 
 @pytest.fixture
@@ -126,9 +130,45 @@ def run(args, capsys):
 def test_cli_exit_codes(mocap_ds, release, tmp_path, capsys):
     ds = str(mocap_ds.root)
     assert run(["mocap", "gaps", ds, "mm_tg_03_1"], capsys)[0] == 0
-    code, out, _ = run(["mocap", "clip", "add", ds, "k", "--cau", "W-1-1", "--c3d", "22", "--start-frame", "1205.2", "--end-frame", "1300", "--beats", "2"], capsys)
+    code, out, _ = run(
+        [
+            "mocap",
+            "clip",
+            "add",
+            ds,
+            "k",
+            "--cau",
+            "W-1-1",
+            "--c3d",
+            "22",
+            "--start-frame",
+            "1205.2",
+            "--end-frame",
+            "1300",
+            "--beats",
+            "2",
+        ],
+        capsys,
+    )
     assert code == 0 and "1205.2" in out
-    code, _, err = run(["mocap", "clip", "add", ds, "k2", "--cau", "W-1-1", "--c3d", "22", "--start-frame", "3000", "--end-frame", "4000"], capsys)
+    code, _, err = run(
+        [
+            "mocap",
+            "clip",
+            "add",
+            ds,
+            "k2",
+            "--cau",
+            "W-1-1",
+            "--c3d",
+            "22",
+            "--start-frame",
+            "3000",
+            "--end-frame",
+            "4000",
+        ],
+        capsys,
+    )
     assert code == 2 and "not inside 22's 3482 frames" in err and "Traceback" not in err
     bad = tmp_path / "bad.c3d"
     bad.write_text("hello")

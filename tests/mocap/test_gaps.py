@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import mocap_synth as synth
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-import mocap_synth as synth
 from choreo.dataset.mocap import skeleton as sk
 from choreo.dataset.mocap.gaps import FillSettings, fill_gaps, gap_report, missing_runs
 
@@ -65,7 +65,9 @@ def test_gaps_beyond_the_limit_stay_and_say_why():
     holed = truth.copy()
     holed[50:250, head] = np.nan  # 2.5 s > max_gap_s
     holed[300:340, knee] = np.nan  # 0.5 s, and the thigh has no three rigid donors
-    res = fill_gaps(holed, sk.PLUG_IN_GAIT_ROLES, 80.0, FillSettings(max_spline_gap_s=0.25, max_gap_s=2.0), sk.RIGID_CLUSTERS)
+    res = fill_gaps(
+        holed, sk.PLUG_IN_GAIT_ROLES, 80.0, FillSettings(max_spline_gap_s=0.25, max_gap_s=2.0), sk.RIGID_CLUSTERS
+    )
     why = {g.label: g.method for g in res.left}
     assert "longer than the 160-frame limit" in why["LFHD"]
     assert "no three markers of its segment" in why["LKNE"]

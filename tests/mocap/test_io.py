@@ -6,13 +6,22 @@ import struct
 from pathlib import Path
 
 import ezc3d
+import mocap_synth as synth
 import numpy as np
 import pytest
 
-import mocap_synth as synth
 from choreo.dataset.mocap import bvh
 from choreo.dataset.mocap import skeleton as sk
-from choreo.dataset.mocap.io import MocapError, bvh_text, parse_bvh, read_bvh, read_c3d, split_label, write_bvh, write_c3d
+from choreo.dataset.mocap.io import (
+    MocapError,
+    bvh_text,
+    parse_bvh,
+    read_bvh,
+    read_c3d,
+    split_label,
+    write_bvh,
+    write_c3d,
+)
 
 
 def raw_c3d(path: Path, xyz: np.ndarray, labels, *, rate=100.0, units="mm", residuals=None) -> Path:
@@ -49,9 +58,15 @@ def test_units_in_metres_are_normalised_to_mm(tmp_path):
     np.testing.assert_allclose(d.positions_mm, 1500.0, rtol=1e-6)
 
 
-@pytest.mark.parametrize("raw,expected", [
-    ("vskvskok2:LFHD", ("vskvskok2", "LFHD")), ("vskvsk:LFHD", ("vskvsk", "LFHD")), ("LFHD", (None, "LFHD")), (" RFIN ", (None, "RFIN")),
-])
+@pytest.mark.parametrize(
+    "raw,expected",
+    [
+        ("vskvskok2:LFHD", ("vskvskok2", "LFHD")),
+        ("vskvsk:LFHD", ("vskvsk", "LFHD")),
+        ("LFHD", (None, "LFHD")),
+        (" RFIN ", (None, "RFIN")),
+    ],
+)
 def test_subject_prefixes(raw, expected):
     assert split_label(raw) == expected
 
@@ -115,7 +130,9 @@ def test_c3d_round_trip_through_ezc3d(tmp_path):
     ok = np.isfinite(pts).all(axis=2)
     np.testing.assert_allclose(back[ok], pts[ok], atol=1e-3)
     assert c["data"]["meta_points"]["residuals"][0, 1, 3] < 0 and np.isnan(back[3, 1]).all()
-    np.testing.assert_allclose(np.nan_to_num(read_c3d(tmp_path / "out.c3d").positions_mm), np.nan_to_num(pts), atol=1e-3)
+    np.testing.assert_allclose(
+        np.nan_to_num(read_c3d(tmp_path / "out.c3d").positions_mm), np.nan_to_num(pts), atol=1e-3
+    )
 
 
 def test_bvh_round_trip_through_the_parser(tmp_path):

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import mocap_synth as synth
 import numpy as np
 import pytest
 
 from choreo.dataset.mocap import skeleton as sk
-import mocap_synth as synth
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -83,7 +83,10 @@ def test_mapping_names_roles():
 
 
 def test_current_plug_in_gait_names_are_aliases():
-    labels = [("LASI" if r == "LFWT" else "RASI" if r == "RFWT" else "LPSI" if r == "LBWT" else "RPSI" if r == "RBWT" else r) for r in sk.PLUG_IN_GAIT_ROLES]
+    labels = [
+        ("LASI" if r == "LFWT" else "RASI" if r == "RFWT" else "LPSI" if r == "LBWT" else "RPSI" if r == "RBWT" else r)
+        for r in sk.PLUG_IN_GAIT_ROLES
+    ]
     roles = sk.resolve_roles(labels)
     assert roles["LFWT"] == labels.index("LASI")
 

@@ -61,12 +61,15 @@ def _restart(ds, start_s: float, end_s: float) -> None:
         txn.write("choreographies", ch.assign(start_s=ch["start_s"].mask(w, start_s), end_s=ch["end_s"].mask(w, end_s)))
 
 
-@pytest.mark.parametrize("start_s,end_s,code,severity,strict_exit", [
-    (0.5, 28.5, None, None, 0),  # the demo: on its first beat (0.5 s), 42 beats to 28.5 s
-    (0.0, 28.5, "align.start_offset", "info", 0),  # the file's start, 0.75 beats early, the 42 beats fit from 0.5 s
-    (0.75, 28.75, "align.start_offset", "info", 0),  # 0.375 beats late
-    (0.0, 14.0, "align.start_off_grid", "warning", 1),  # 0.75 beats early and only 21 grid beats for 42
-])
+@pytest.mark.parametrize(
+    "start_s,end_s,code,severity,strict_exit",
+    [
+        (0.5, 28.5, None, None, 0),  # the demo: on its first beat (0.5 s), 42 beats to 28.5 s
+        (0.0, 28.5, "align.start_offset", "info", 0),  # the file's start, 0.75 beats early, the 42 beats fit from 0.5 s
+        (0.75, 28.75, "align.start_offset", "info", 0),  # 0.375 beats late
+        (0.0, 14.0, "align.start_off_grid", "warning", 1),  # 0.75 beats early and only 21 grid beats for 42
+    ],
+)
 def test_validator_on_the_demo_waltz(demo, start_s, end_s, code, severity, strict_exit):
     """Demo waltz grid: 60 beats every 2/3 s from 0.5 s; DEMO_W_1 has 42 beats of steps."""
     from choreo.dataset.validate import validate

@@ -53,8 +53,10 @@ def assert_same_features(ds: Dataset, ref: Dataset) -> None:
     for rel in want["path"]:
         assert ds.resolve(rel).read_bytes() == ref.resolve(rel).read_bytes(), rel
     order = ["track_id", "grid", "beat_index"]
-    pd.testing.assert_frame_equal(ds.read("beats").sort_values(order).reset_index(drop=True),
-                                  ref.read("beats").sort_values(order).reset_index(drop=True))
+    pd.testing.assert_frame_equal(
+        ds.read("beats").sort_values(order).reset_index(drop=True),
+        ref.read("beats").sort_values(order).reset_index(drop=True),
+    )
 
 
 @pytest.mark.realdata
@@ -83,7 +85,9 @@ def test_worker_killed_mid_job_the_job_finishes_and_its_track_is_redone(four_tra
     out: dict = {}
     with Cluster("local:2") as cluster:
         client = cluster.client
-        job = threading.Thread(target=lambda: out.update(s=run_features(ds, cluster=cluster, data_url=f"file://{mirror.root.resolve()}")))
+        job = threading.Thread(
+            target=lambda: out.update(s=run_features(ds, cluster=cluster, data_url=f"file://{mirror.root.resolve()}"))
+        )
         job.start()
         victim, lost = None, []
         deadline = time.monotonic() + 120
@@ -130,20 +134,31 @@ def test_unreachable_scheduler_is_a_clear_refusal(demo, monkeypatch, capsys):
     assert "Traceback" not in err and demo.manifest().revision == before
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--cluster", "local:0"], "local:N needs a number of workers from 1 to 512"),
-    (["--cluster", "my-laptop"], "expected a Dask scheduler address such as tcp://"),
-    (["--cluster", "tcp://host:99999"], "expected a Dask scheduler address"),
-    (["--data-url", "s3://bucket/ds"], "--data-url is where cluster workers read the dataset's files; it needs --cluster"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--cluster", "local:0"], "local:N needs a number of workers from 1 to 512"),
+        (["--cluster", "my-laptop"], "expected a Dask scheduler address such as tcp://"),
+        (["--cluster", "tcp://host:99999"], "expected a Dask scheduler address"),
+        (
+            ["--data-url", "s3://bucket/ds"],
+            "--data-url is where cluster workers read the dataset's files; it needs --cluster",
+        ),
+    ],
+)
 def test_bad_cluster_arguments_exit_2(demo, capsys, argv, match):
     assert main(["features", str(demo.root), *argv]) == 2
     assert match in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("spec, address, n", [
-    ("local:3", None, 3), ("10.0.0.5:8786", "tcp://10.0.0.5:8786", None), ("tls://head.lab:8786", "tls://head.lab:8786", None),
-])
+@pytest.mark.parametrize(
+    "spec, address, n",
+    [
+        ("local:3", None, 3),
+        ("10.0.0.5:8786", "tcp://10.0.0.5:8786", None),
+        ("tls://head.lab:8786", "tls://head.lab:8786", None),
+    ],
+)
 def test_parse_cluster(spec, address, n):
     got = parse_cluster(spec)
     assert (got.address, got.local_workers) == (address, n)

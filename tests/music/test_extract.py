@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from choreo.dataset.music.extract import TrackingSettings, extract, extract_naive, to_mono_44k, track_beats
 from choreo.dataset.demo import click_track
+from choreo.dataset.music.extract import TrackingSettings, extract, extract_naive, to_mono_44k, track_beats
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_click_120bpm.npz"
 SETTINGS = TrackingSettings(90.0, 160.0, 4)
@@ -65,7 +65,9 @@ def test_resampling_keeps_duration():
         to_mono_44k(np.zeros((2, 2, 2)), 44100)
 
 
-@pytest.mark.parametrize("lo, hi, bpb, match", [(100, 90, 4, "tempo range"), (0, 90, 4, "tempo range"), (60, 90, 1, "beats per bar")])
+@pytest.mark.parametrize(
+    "lo, hi, bpb, match", [(100, 90, 4, "tempo range"), (0, 90, 4, "tempo range"), (60, 90, 1, "beats per bar")]
+)
 def test_bad_settings(lo, hi, bpb, match):
     with pytest.raises(ValueError, match=match):
         TrackingSettings(lo, hi, bpb)

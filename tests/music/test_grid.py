@@ -17,8 +17,14 @@ def uniform(n=12, period=0.5, start=1.0, bpb=4, first=1) -> BeatGrid:
 
 
 grids = st.builds(
-    lambda n, start, periods, bpb, first: BeatGrid(start + np.concatenate([[0], np.cumsum(periods[: n - 1])]), (np.arange(n) + (first % bpb)) % bpb + 1, bpb),
-    st.integers(3, 40), st.floats(0.0, 30.0), st.lists(st.floats(0.2, 1.5), min_size=40, max_size=40), st.sampled_from([2, 3, 4]), st.integers(0, 3),
+    lambda n, start, periods, bpb, first: BeatGrid(
+        start + np.concatenate([[0], np.cumsum(periods[: n - 1])]), (np.arange(n) + (first % bpb)) % bpb + 1, bpb
+    ),
+    st.integers(3, 40),
+    st.floats(0.0, 30.0),
+    st.lists(st.floats(0.2, 1.5), min_size=40, max_size=40),
+    st.sampled_from([2, 3, 4]),
+    st.integers(0, 3),
 )
 
 
@@ -101,7 +107,9 @@ def test_retrack_region_replaces_only_the_region():
     spikes = np.zeros(12 * fps)
     for t in np.arange(4.0, 10.0, 0.4):
         spikes[int(round(t * fps))] = 1.0
-    act = (0.01 + 0.9 * np.convolve(spikes, np.hanning(7), mode="same")).astype(np.float32)  # activation-like: never exactly 0 or 1
+    act = (0.01 + 0.9 * np.convolve(spikes, np.hanning(7), mode="same")).astype(
+        np.float32
+    )  # activation-like: never exactly 0 or 1
     old = uniform(n=24, period=0.5, start=0.0)
     new = g.retrack_region(old, act, fps, 4.0, 10.0, 130, 170)
     np.testing.assert_allclose(new.times_s[new.times_s < 4.0], old.times_s[old.times_s < 4.0])

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from choreo.cli import main
-from choreo.dataset.demo import beat_times_s, click_track, DEMO_TRACKS
-from choreo.dataset.music.pipeline import load_activations, load_grid, run_features, save_corrected_grid, tempo_ranges
+from choreo.dataset.demo import DEMO_TRACKS, beat_times_s, click_track
 from choreo.dataset.music import grid as g
+from choreo.dataset.music.pipeline import load_activations, load_grid, run_features, save_corrected_grid, tempo_ranges
 from choreo.dataset.store import DatasetError
 from choreo.dataset.tracks import add_track
 from choreo.dataset.validate import validate
@@ -22,7 +22,7 @@ def test_features_on_demo_then_cached(demo):
         truth = beat_times_s(t)
         assert len(grid) == len(truth)
         assert np.abs(grid.times_s - truth).max() < 0.020
-        assert grid.beats_per_bar == t.beats_per_bar and (grid.beat_in_bar[::t.beats_per_bar] == 1).all()
+        assert grid.beats_per_bar == t.beats_per_bar and (grid.beat_in_bar[:: t.beats_per_bar] == 1).all()
     act = load_activations(demo, "demo-waltz")
     assert act.beat.shape[0] == pytest.approx(40 * 100, abs=2) and act.chroma.shape == (pytest.approx(400, abs=2), 12)
     again = run_features(demo, workers=1)
@@ -70,8 +70,11 @@ def test_bad_tracks_are_reported_and_others_go_on(demo, write_audio):
 
 @pytest.mark.parametrize(
     "name, data, match",
-    [("empty.mp3", b"", "not a readable audio file"), ("text.mp3", b"ID3 this is not audio" * 50, "not a readable audio file"),
-     ("noise.wav", b"RIFF\x00\x00\x00\x00WAVEjunk", "not a readable audio file")],
+    [
+        ("empty.mp3", b"", "not a readable audio file"),
+        ("text.mp3", b"ID3 this is not audio" * 50, "not a readable audio file"),
+        ("noise.wav", b"RIFF\x00\x00\x00\x00WAVEjunk", "not a readable audio file"),
+    ],
 )
 def test_add_track_checks_content_not_extension(demo, tmp_path, name, data, match):
     p = tmp_path / name
@@ -145,10 +148,22 @@ def test_real_tracks_features(real_features):
 def test_real_alignment_findings(real_features):
     """Pinned: what placing DANCE_T_5 and DANCE_W_15 on their detected grids finds."""
     ds, _ = real_features
-    found = {(f.code, f.key): f for f in validate(ds, check_files=False).findings if f.code.startswith(("align.", "time.grid"))}
-    assert set(found) == {("time.grid_budget", "DANCE_T_5"), ("align.beyond_grid", "DANCE_T_5"), ("align.start_off_grid", "DANCE_T_5"), ("align.start_offset", "DANCE_W_15")}
+    found = {
+        (f.code, f.key): f
+        for f in validate(ds, check_files=False).findings
+        if f.code.startswith(("align.", "time.grid"))
+    }
+    assert set(found) == {
+        ("time.grid_budget", "DANCE_T_5"),
+        ("align.beyond_grid", "DANCE_T_5"),
+        ("align.start_off_grid", "DANCE_T_5"),
+        ("align.start_offset", "DANCE_W_15"),
+    }
     # DANCE_W_15 starts at 0.0 s, 0.8 beats before the first beat, and its 84 beats fit the grid from there: information
-    assert found[("align.start_offset", "DANCE_W_15")].severity == "info" and "0.79 beats" in found[("align.start_offset", "DANCE_W_15")].message
+    assert (
+        found[("align.start_offset", "DANCE_W_15")].severity == "info"
+        and "0.79 beats" in found[("align.start_offset", "DANCE_W_15")].message
+    )
     assert found[("align.start_off_grid", "DANCE_T_5")].severity == "warning"
     assert "tempo octave suspected" in found[("time.grid_budget", "DANCE_T_5")].message
     assert "480 beats" in found[("align.beyond_grid", "DANCE_T_5")].message
@@ -172,7 +187,9 @@ def test_tracks_committed_in_batches_equal_one_commit_per_track(demo, tmp_path):
         a, b = load_grid(one, t.track_id, "detected")[1], load_grid(demo, t.track_id, "detected")[1]
         assert np.array_equal(a.times_s, b.times_s) and np.array_equal(a.beat_in_bar, b.beat_in_bar)
     cols = ["audio_sha256", "kind", "settings_key", "path", "n_rows"]
-    fa, fb = (x.read_tables(["features"])["features"][cols].sort_values(cols).reset_index(drop=True) for x in (one, demo))
+    fa, fb = (
+        x.read_tables(["features"])["features"][cols].sort_values(cols).reset_index(drop=True) for x in (one, demo)
+    )
     assert fa.equals(fb)
 
     class Stop(Exception):
@@ -187,7 +204,9 @@ def test_tracks_committed_in_batches_equal_one_commit_per_track(demo, tmp_path):
         txn.write("features", fresh_tables["features"].iloc[0:0])
         txn.write("beats", fresh_tables["beats"][fresh_tables["beats"]["grid"] != "detected"])
     with pytest.raises(Stop):
-        run_features(fresh, workers=1, commit_batch=8, on_result=stop)  # stopped after the first track, still waiting for its batch
+        run_features(
+            fresh, workers=1, commit_batch=8, on_result=stop
+        )  # stopped after the first track, still waiting for its batch
     assert len(run_features(fresh, workers=1).cached) == 1  # what was computed was committed on the way out
     with pytest.raises(DatasetError, match="at least 1"):
         run_features(demo, workers=1, commit_batch=0)

@@ -29,8 +29,11 @@ GRID = 1.0 + 0.5 * np.arange(8)  # last beat at 4.5 s
 
 def beats_rows(**grids: int) -> pd.DataFrame:
     """Rows of the beats table for one track: ``grid name -> number of beats`` (0.5 s apart, bars of 3)."""
-    rows = [{"track_id": "T", "grid": g, "beat_index": i, "time_s": 1.0 + 0.5 * i, "beat_in_bar": i % 3 + 1}
-            for g, n in grids.items() for i in range(n)]
+    rows = [
+        {"track_id": "T", "grid": g, "beat_index": i, "time_s": 1.0 + 0.5 * i, "beat_in_bar": i % 3 + 1}
+        for g, n in grids.items()
+        for i in range(n)
+    ]
     return pd.DataFrame(rows, columns=["track_id", "grid", "beat_index", "time_s", "beat_in_bar"])
 
 
