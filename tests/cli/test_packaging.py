@@ -110,3 +110,14 @@ def test_grid_show_json_pins_the_demo_grid(demo):
         {"beat_index": 0, "time_s": 0.5, "beat_in_bar": 1},
         {"beat_index": 1, "time_s": pytest.approx(0.5 + 2 / 3), "beat_in_bar": 2},
     ]
+
+
+def test_the_wheel_installs_every_layer_under_the_choreo_namespace():
+    setup = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    packages, where = set(setup["packages"]), setup["package-dir"]
+    assert {p.split(".")[0] for p in packages} == {"choreo"}  # no top-level name beside choreo is claimed
+    found = {"choreo"}
+    for name, folder in where.items():
+        for init in sorted((REPO / folder).rglob("__init__.py")):
+            found.add(".".join([name, *init.parent.relative_to(REPO / folder).parts]))
+    assert found == packages, f"packages in pyproject.toml differ from the folders: {sorted(found ^ packages)}"
