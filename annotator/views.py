@@ -517,14 +517,24 @@ def figure(
     return PlainFigure({"data": data, "layout": layout}, PlainFigure(music) if music is not None else None)
 
 
-def show_figure(fig: PlainFigure, key: str, **kwargs) -> None:
+FIGURE_CONFIG = {"scrollZoom": True, "displaylogo": False}
+
+
+def show_music(fig: PlainFigure, key: str) -> None:
+    """The figure's music chart alone (see :func:`split_figure`). The Edit view draws it outside its fragment: it
+    does not change with an edit, so an edit neither sends it again (about 100 kB for a 5-minute track) nor has
+    the browser redraw it."""
+    if fig.music is not None:
+        st.plotly_chart(fig.music, width="stretch", key=f"{key}_music", config=FIGURE_CONFIG)
+
+
+def show_figure(fig: PlainFigure, key: str, with_music: bool = True, **kwargs) -> None:
     """The figure's two charts (see :func:`split_figure`), music above steps; ``kwargs`` (selection) go to the steps
-    chart."""
-    config = {"scrollZoom": True, "displaylogo": False}
-    if fig.music is not None:
-        st.plotly_chart(fig.music, width="stretch", key=f"{key}_music", config=config)
-    st.plotly_chart(fig, width="stretch", key=key, config=config, **kwargs)
-    if fig.music is not None:
+    chart. ``with_music=False``: the music chart was drawn already (:func:`show_music`)."""
+    if with_music:
+        show_music(fig, key)
+    st.plotly_chart(fig, width="stretch", key=key, config=FIGURE_CONFIG, **kwargs)
+    if fig.music is not None:  # links the zoom of the steps chart just drawn to the music chart's
         st.html(ZOOM_JS, unsafe_allow_javascript=True)
 
 
@@ -733,14 +743,50 @@ def edit_fragment(
     e: session.Edit = ss[session.key(cid)]
     if grid is not None and place is not None:  # the steps may have changed since the page ran: their beats with them
         beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget_of(e.history.present))
-    st.caption(dance_caption(row, e, place, grid, grid_note))
     if cid in session.unsaved():  # the sidebar's marker is drawn by the page: this one follows the fragment's edits
         st.html('<div class="choreo-unsaved" style="display:none"></div>')
-    edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave)
+    edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+
+
+def edit_figure(tr, row, specs, grid, place, duration_s) -> PlainFigure:
+    """The Edit view's figure as the session shows it: its x axis, the beat cursor, a model draft."""
+    draft = st.session_state.get(f"model_draft:{row['choreography_id']}")
+    return figure(
+        tr,
+        row,
+        specs,
+        grid,
+        place,
+        duration_s,
+        axis=st.session_state.get("x_axis", "seconds"),
+        cursor_beat=st.session_state.get("at_beat"),
+        draft=draft["steps"] if draft else None,
+    )
+
+
+def edit_music(tr, row, specs, grid, place, duration_s) -> None:
+    """The Edit view's music chart, drawn by the page above the fragment (:func:`show_music`)."""
+    show_music(edit_figure(tr, row, specs, grid, place, duration_s), "track_figure")
+
+
+def _axis_changed() -> None:
+    # the music chart is drawn outside the fragment: a new x axis reruns the page, so it follows
+    st.session_state[session.PAGE_STALE] = True
 
 
 def edit_view(
-    ds, t, tr, row, e: session.Edit, ctx: session.SaveContext, grid, place, beat_times, duration_s, autosave: bool
+    ds,
+    t,
+    tr,
+    row,
+    e: session.Edit,
+    ctx: session.SaveContext,
+    grid,
+    place,
+    beat_times,
+    duration_s,
+    autosave: bool,
+    grid_note: str = "",
 ) -> None:
     cid = e.choreography_id
     specs = e.history.present
@@ -748,28 +794,18 @@ def edit_view(
     warnings = editing.check_sequence(
         specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s
     )
-    axis = st.session_state.get("x_axis", "seconds")
-    draft = st.session_state.get(f"model_draft:{cid}")
-    fig = figure(
-        tr,
-        row,
-        specs,
-        grid,
-        place,
-        duration_s,
-        axis=axis,
-        cursor_beat=st.session_state.get("at_beat"),
-        draft=draft["steps"] if draft else None,
-    )
+    fig = edit_figure(tr, row, specs, grid, place, duration_s)
     st.session_state["_figure_traces"] = fig.names
     show_figure(
         fig,
         "track_figure",
+        with_music=False,
         on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times),
         selection_mode=("points", "box"),
     )
+    st.caption(dance_caption(row, e, place, grid, grid_note))
     f1, f2 = st.columns([2, 3])
-    f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed")
+    f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed", on_change=_axis_changed)
     f2.caption(
         "Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
         "select it; drag a box over steps to select a run; scroll to zoom."

@@ -213,6 +213,8 @@ def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[
                 select.append(1000.0 * (time.perf_counter() - t0))
                 page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
             b.close()
+        for name, xs in (("place", place), ("undo", undo), ("select", select)):  # the spread, not only two quantiles
+            print(f"browser {name}, every click [ms]: " + " ".join(f"{x:.0f}" for x in xs))
         for name, xs in (("place a CAU", place), ("undo", undo), ("select a step on the figure", select)):
             out[f"browser: {name}, click to updated figure, p50 [ms]"] = statistics.median(xs)
             out[f"browser: {name}, click to updated figure, p95 [ms]"] = percentile(xs, 95)

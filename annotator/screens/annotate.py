@@ -172,6 +172,7 @@ view = st.radio(
 st.session_state.pop(session.PAGE_STALE, None)  # this run reads the dataset as it is now
 
 if view == "Edit":  # a fragment: an edit reruns the figure and the steps, not the page (see views.edit_fragment)
+    views.edit_music(tr, row, specs, grid, place, duration_s)  # the music chart does not change with an edit
     views.edit_fragment(ds, t, tr, row, cid, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
 else:
     st.caption(views.dance_caption(row, e, place, grid, grid_note))
