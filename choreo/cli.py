@@ -136,6 +136,7 @@ OPTIONAL_MODULES = {
     "nltk": "models",
     "madmom": "models",
     "distributed": "models",
+    "PIL": "models",
     "streamlit": "app",
 }
 

@@ -25,6 +25,7 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
         blend_frames=a.blend_frames,
         method=a.method,
         seed=a.seed,
+        video=Path(a.video) if a.video else None,
     )
     for note in res.notes:
         print(f"warning: {note}", file=sys.stderr)
@@ -133,6 +134,12 @@ def register(sub) -> None:
     )
     s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--video",
+        metavar="OUT.mp4",
+        help="also render the stick figure with the music as MP4 (H.264 + AAC by the ffmpeg that imageio-ffmpeg "
+        "ships); without it, or if it fails, the other files are written and the command exits 2",
+    )
     s.set_defaults(func=cmd_synthesize)
 
     s = sub.add_parser("motion", help="transition models between clips: train the inpainting model, score transitions")

@@ -21,6 +21,7 @@ AUDIO_MIME = {
 MAX_AUDIO_BYTES = 200 << 20  # a page embeds the music; a song is a few MB
 
 SEQUENCE_FILE, BVH_FILE, C3D_FILE, PAGE_FILE = "sequence.json", "dance.bvh", "joints.c3d", "dance.html"
+VIDEO_ENCODER = "libx264 (H.264) with AAC audio, by the ffmpeg that imageio-ffmpeg ships"
 
 
 def read_music_bytes(path: Path) -> tuple[bytes, str]:
@@ -59,3 +60,51 @@ def write_synthesis(
     write_c3d(paths["c3d"], list(joints), centres_mm, fps)
     atomic_write_bytes(paths["page"], page.encode("utf-8"))
     return paths
+
+
+def write_video(path: Path, frames, size: tuple[int, int], fps: float, music: Path) -> Path:
+    """Encode ``frames`` (RGB uint8, ``size`` = (width, height)) to an MP4 at ``fps`` with ``music`` muxed from its
+    start (:data:`VIDEO_ENCODER`), written to a temporary name and renamed, so a failed encode leaves no file.
+
+    The music is cut where the frames end. Raises MotionError when no encoder runs or it fails.
+    """
+    import os
+    import tempfile
+
+    try:
+        import imageio_ffmpeg
+    except ModuleNotFoundError:
+        raise MotionError(
+            f"{path}: --video needs an encoder: pip install imageio-ffmpeg (it ships ffmpeg); the other files "
+            "are written"
+        ) from None
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp.mp4", dir=path.parent)
+    os.close(fd)
+    try:
+        writer = imageio_ffmpeg.write_frames(
+            tmp,
+            size,
+            fps=fps,
+            codec="libx264",
+            macro_block_size=1,
+            audio_path=str(music),
+            audio_codec="aac",
+            output_params=["-shortest"],
+        )
+        writer.send(None)  # starts ffmpeg
+        for frame in frames:
+            writer.send(frame)
+        writer.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # as any file written here (mkstemp makes it private)
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as exc:
+        raise MotionError(
+            f"{path}: the video encoder failed ({str(exc).strip()[-300:]}); the other files are written"
+        ) from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path

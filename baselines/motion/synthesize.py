@@ -6,7 +6,8 @@
 3. transitions at the junctions: the inpainting run given with ``motion_run``,
    else linear blending over ``blend_frames``;
 4. resampled to ``fps`` and written: the sequence (release JSON), BVH with
-   continuous angles, C3D of the joint centres, the HTML player.
+   continuous angles, C3D of the joint centres, the HTML player; with ``video``
+   also an MP4 of the stick figure with the music (:mod:`choreo.baselines.motion.video`).
 
 Problems that leave part of the dance without motion (CAUs without a clip, a
 skeleton that could not be solved, a motion run of another skeleton) do not
@@ -82,8 +83,13 @@ def synthesize(
     blend_frames: int = 32,
     method: str = "greedy",
     seed: int = 0,
+    video: Path | None = None,
 ) -> Synthesis:
-    """Make and write a dance for ``music`` (see the module docstring)."""
+    """Make and write a dance for ``music`` (see the module docstring).
+
+    ``video``: also write an MP4 there, last, so that an encoder that is missing or fails (a MotionError naming
+    it) leaves the other files written.
+    """
     from choreo.baselines.cau.predict import predict_file
     from choreo.baselines.cau.train import load_run
     from choreo.baselines.motion.io import read_music_bytes, write_synthesis
@@ -132,4 +138,11 @@ def synthesize(
     res.beat_alignment = beat_alignment(centres, dance.joints, dance.fps, dance.start_s, pred.music.grid_s)
     res.foot_sliding_mm_s = foot_sliding_mm_s(centres, dance.joints, dance.fps)
     res.velocity_jumps = velocity_jumps(centres, dance.fps, dance.junctions)
+    if video is not None:
+        from choreo.baselines.motion.io import write_video
+        from choreo.baselines.motion.video import VideoConfig, render_frames
+
+        cfg = VideoConfig()
+        frames = render_frames(dance, [c for c, _ in steps], cfg)
+        paths["video"] = write_video(Path(video), frames, (cfg.width_px, cfg.height_px), dance.fps, Path(music))
     return res

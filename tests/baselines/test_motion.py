@@ -228,14 +228,17 @@ def synthesized(demo_run):
     sf.write(wav, synth_audio(DEMO_TRACKS[0]), 22050)
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(root / "out")])
+        rc = main(
+            ["synthesize", str(wav), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(root / "out")]
+            + ["--video", str(root / "out" / "dance.mp4")]
+        )
     return rc, out.getvalue(), err.getvalue(), root / "out", wav
 
 
 def test_synthesize_writes_every_file_and_names_the_caus_without_clips(synthesized):
     rc, stdout, stderr, out, _ = synthesized
     assert rc == 0, stderr
-    assert {p.name for p in out.iterdir()} == {"sequence.json", "dance.bvh", "joints.c3d", "dance.html"}
+    assert {p.name for p in out.iterdir()} == {"sequence.json", "dance.bvh", "joints.c3d", "dance.html", "dance.mp4"}
     seq = json.loads((out / "sequence.json").read_text())
     assert len(seq) == 1 and seq[0]["dance_type"] == "W" and len(seq[0]["movements"]) == len(seq[0]["durations"]) > 0
     assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
@@ -276,6 +279,47 @@ def test_the_player_page_is_self_contained_and_follows_the_audio_clock(synthesiz
         data["joints"]
     )
     assert "audio.currentTime" in page and "requestAnimationFrame" in page
+
+
+def test_the_video_shows_the_figure_moving_in_step_with_the_music(synthesized):
+    import imageio_ffmpeg
+
+    rc, out, _, root, wav = synthesized
+    assert rc == 0 and f"video: {root / 'dance.mp4'}" in out
+    reader = imageio_ffmpeg.read_frames(str(root / "dance.mp4"))
+    meta = next(reader)
+    frames = [np.frombuffer(f, np.uint8).reshape(480, 640, 3).astype(float) for f in reader]
+    assert meta["size"] == (640, 480) and meta["fps"] == 30.0
+    assert "aac" in meta.get("audio_codec", "") or "Audio: aac" in subprocess_probe(root / "dance.mp4")
+    first_step = re.search(r"steps from ([0-9.]+) s", out)
+    lead = round(float(first_step.group(1)) * 30)  # the music plays from 0 s; the figure waits for the dance
+    assert lead > 10 and len(frames) > lead + 300
+    assert np.abs(frames[lead - 1] - frames[0]).mean() < 1.0  # held before the dance (up to the codec's noise)
+    moved = [np.abs(frames[k] - frames[k - 15]).mean() for k in range(lead + 30, len(frames), 30)]
+    assert np.median(moved) > 1.0  # in the dance the figure moves
+
+
+def subprocess_probe(path) -> str:
+    """ffmpeg's description of the file's streams (it prints them on stderr)."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    return subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(path)], capture_output=True, text=True).stderr
+
+
+def test_without_an_encoder_video_is_refused_after_the_other_files(
+    demo_run, synthesized, tmp_path, capsys, monkeypatch
+):
+    import sys
+
+    root, _, _ = demo_run
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # as if it were not installed
+    argv = ["synthesize", str(synthesized[4]), "--dance-type", "W", "--cau", str(root / "cau"), "-o", str(tmp_path)]
+    assert main(argv + ["--video", str(tmp_path / "d.mp4")]) == 2
+    assert "imageio-ffmpeg" in capsys.readouterr().err
+    assert (tmp_path / "dance.bvh").is_file() and (tmp_path / "dance.html").is_file()
+    assert not (tmp_path / "d.mp4").exists() and not list(tmp_path.glob("*.tmp*"))
 
 
 def test_synthesize_bad_input_exits_2_with_a_clear_message(demo_run, synthesized, tmp_path, capsys):
