@@ -22,8 +22,8 @@ from choreo.dataset.records import Track
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
 
-MAX_AUDIO_BYTES = 200 * 1024 * 1024  # a 10-minute WAV at 44.1 kHz stereo is about 100 MB
-MAX_C3D_BYTES = 200 * 1024 * 1024  # the release's largest C3D file is about 30 MB
+MAX_UPLOAD_AUDIO_BYTES = 200 * 1024 * 1024  # a 10-minute WAV at 44.1 kHz stereo is about 100 MB
+MAX_UPLOAD_C3D_BYTES = 200 * 1024 * 1024  # the release's largest C3D file is about 30 MB
 C3D_SUFFIXES = (".c3d",)
 
 
@@ -95,7 +95,7 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
     The same audio already in the dataset (same SHA-256) is refused with
     :class:`DuplicateUpload` naming the track that has it.
     """
-    _check_size(name, data, MAX_AUDIO_BYTES)
+    _check_size(name, data, MAX_UPLOAD_AUDIO_BYTES)
     suffix = _suffix(name, AUDIO_SUFFIXES)
     digest = hashlib.sha256(data).hexdigest()
     tracks = ds.read("tracks")
@@ -127,7 +127,7 @@ def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = Non
     """Add an uploaded C3D file (refused unless it parses as C3D); returns the mocap module's ingest result."""
     from choreo.dataset.mocap.ingest import add_c3d_files
 
-    _check_size(name, data, MAX_C3D_BYTES)
+    _check_size(name, data, MAX_UPLOAD_C3D_BYTES)
     suffix = _suffix(name, C3D_SUFFIXES)
     digest = hashlib.sha256(data).hexdigest()
     existing = _same_content(ds.read("c3d_files"), "c3d_id", digest)

@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from choreo.dataset.cluster import Cluster
-from choreo.dataset.music.pipeline import Job, JobResult, _commit_result, _commit_results, run_features
+from choreo.dataset.music.pipeline import Job, JobResult, commit_result, commit_results, run_features
 from choreo.dataset.store import Dataset
 from choreo.dataset.tracks import add_track
 
@@ -68,7 +68,7 @@ def filled_dataset(work: Path, template_result: tuple[Job, JobResult], n_tracks:
     ds = Dataset.create(work / f"filled-{n_tracks}")
     if n_tracks:
         one = Dataset.create(work / f"one-{n_tracks}")
-        _commit_result(one, job, res)
+        commit_result(one, job, res)
         feats, beats = one.read("features"), one.read("beats")
         feats = pd.concat([feats.assign(audio_sha256=_sha(i)) for i in range(n_tracks)], ignore_index=True)
         beats = pd.concat([beats.assign(track_id=f"F-{i}") for i in range(n_tracks)], ignore_index=True)
@@ -86,7 +86,7 @@ def commit_rate(ds: Dataset, job: Job, res: JobResult, commits: int) -> float:
     """Commits per second of one writer adding new tracks' results to ``ds``."""
     t = time.perf_counter()
     for i in range(commits):
-        _commit_result(ds, replace(job, track_id=f"N-{i}", audio_sha256=_sha(10**9 + i)), res)
+        commit_result(ds, replace(job, track_id=f"N-{i}", audio_sha256=_sha(10**9 + i)), res)
     return commits / (time.perf_counter() - t)
 
 
@@ -94,7 +94,7 @@ def batched_rate(ds: Dataset, job: Job, res: JobResult, batch: int, commits: int
     """Tracks per second of one writer committing ``batch`` new tracks per transaction (``--commit-batch``)."""
     t = time.perf_counter()
     for c in range(commits):
-        _commit_results(
+        commit_results(
             ds,
             [
                 (replace(job, track_id=f"B-{c}-{i}", audio_sha256=_sha(2 * 10**9 + c * batch + i)), res)

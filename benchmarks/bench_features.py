@@ -32,9 +32,9 @@ def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
     from madmom.features.downbeats import DBNDownBeatTrackingProcessor, RNNDownBeatProcessor
     from madmom.features.onsets import RNNOnsetProcessor
 
-    from choreo.dataset.music.extract import _quiet_onnxruntime, to_mono_44k
+    from choreo.dataset.music.extract import quiet_onnxruntime, to_mono_44k
 
-    _quiet_onnxruntime()
+    quiet_onnxruntime()
     t0 = time.perf_counter()
     steps: dict[str, float] = {}
     out = {}

@@ -34,7 +34,7 @@ from choreo.dataset.choreography import latest
 MODEL_PREFIX = "model:"  # annotators of machine-made drafts (e.g. 'model:choreonet')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PairAgreement:
     track_id: str
     dance_a: str
@@ -179,16 +179,16 @@ def agreement(
                 m, c = beat_match(beat_labels(*ca), beat_labels(*cb), shift)
                 pairs.append(
                     PairAgreement(
-                        str(tid),
-                        str(a.name),
-                        str(b.name),
-                        str(a.annotator),
-                        str(b.annotator),
-                        sequence_bleu(ca[0], cb[0]),
-                        m / c if c else 0.0,
-                        m,
-                        c,
-                        how,
+                        track_id=str(tid),
+                        dance_a=str(a.name),
+                        dance_b=str(b.name),
+                        annotator_a=str(a.annotator),
+                        annotator_b=str(b.annotator),
+                        bleu=sequence_bleu(ca[0], cb[0]),
+                        beat_share=m / c if c else 0.0,
+                        matching_beats=m,
+                        covered_beats=c,
+                        aligned_by=how,
                     )
                 )
                 if ca[0] and cb[0]:

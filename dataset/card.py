@@ -114,7 +114,7 @@ def build_card(manifest, existing: str | None = None) -> str:
         "import datasets",
         f'datasets.load_dataset(".", "{ex_name}")  # one config per non-empty table, split \'train\'',
         "",
-        "from dataset.store import Dataset       # choreo-toolkit: typed tables, safe writes",
+        "from choreo.dataset.store import Dataset  # choreo-toolkit: typed tables, safe writes",
         f'Dataset(".").read("{ex_name}")',
         "```",
         "",

@@ -21,10 +21,10 @@ from choreo.dataset.media import probe_c3d
 from choreo.dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import Dataset, DatasetError, utc_now
-from choreo.dataset.timebase import beat_period_s
+from choreo.dataset.timebase import RELEASE_MOCAP_FPS, beat_period_s
 
 SAMPLE_RATE_HZ = 22050
-MOCAP_FPS = 80.0
+MOCAP_FPS = RELEASE_MOCAP_FPS  # the demo records as the release does
 SUBJECT = "demo"
 PLUG_IN_GAIT_41 = (
     "LFHD RFHD LBHD RBHD C7 T10 CLAV STRN RBAC LSHO LUPA LELB LFRM LWRA LWRB LFIN "
@@ -33,7 +33,7 @@ PLUG_IN_GAIT_41 = (
 ).split()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DemoTrack:
     track_id: str
     dance_type: str
@@ -48,26 +48,26 @@ class DemoTrack:
 
 DEMO_TRACKS = (
     DemoTrack(
-        "demo-waltz",
-        "W",
-        "Demo Waltz (90 bpm, 3/4)",
-        90.0,
-        3,
-        40.0,
-        0.5,
-        (("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)),
-        ("NIL", "NIL", "NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1", "W-0-1"),
+        track_id="demo-waltz",
+        dance_type="W",
+        title="Demo Waltz (90 bpm, 3/4)",
+        bpm=90.0,
+        beats_per_bar=3,
+        duration_s=40.0,
+        lead_in_s=0.5,
+        caus=(("W-0-1", 6), ("W-1-1", 3), ("W-2-1", 3), ("W-3-1", 6), ("W-4-1", 3)),
+        sequence=("NIL", "NIL", "NIL", "W-0-1", "W-1-1", "W-2-1", "W-3-1", "W-4-1", "W-1-1", "W-2-1", "W-3-1", "W-0-1"),
     ),
     DemoTrack(
-        "demo-chacha",
-        "C",
-        "Demo Cha-cha (120 bpm, 4/4)",
-        120.0,
-        4,
-        30.0,
-        0.25,
-        (("C-0-1", 8), ("C-1-1", 4), ("C-2-1", 4), ("C-3-1", 8)),
-        ("NIL", "NIL", "NIL", "NIL", "C-0-1", "C-1-1", "C-2-1", "C-3-1", "C-1-1", "C-2-1", "C-0-1"),
+        track_id="demo-chacha",
+        dance_type="C",
+        title="Demo Cha-cha (120 bpm, 4/4)",
+        bpm=120.0,
+        beats_per_bar=4,
+        duration_s=30.0,
+        lead_in_s=0.25,
+        caus=(("C-0-1", 8), ("C-1-1", 4), ("C-2-1", 4), ("C-3-1", 8)),
+        sequence=("NIL", "NIL", "NIL", "NIL", "C-0-1", "C-1-1", "C-2-1", "C-3-1", "C-1-1", "C-2-1", "C-0-1"),
     ),
 )
 
@@ -106,7 +106,17 @@ def click_track(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(samples (n,) float32, beat times (n_beats,) [s]) of a click track with a known beat (first beat at 0.5 s,
     accented downbeats)."""
-    t = DemoTrack("click", "C", "click", bpm, beats_per_bar, duration_s, 0.5, (), ())
+    t = DemoTrack(
+        track_id="click",
+        dance_type="C",
+        title="click",
+        bpm=bpm,
+        beats_per_bar=beats_per_bar,
+        duration_s=duration_s,
+        lead_in_s=0.5,
+        caus=(),
+        sequence=(),
+    )
     return synth_audio(t, sr), beat_times_s(t)
 
 

@@ -127,7 +127,7 @@ class Beat:
 
     track_id: str = _f("Track key.", pattern=ID_PATTERN)
     grid: str = _f("Which grid: 'detected' (beat tracker) or 'corrected' (edited by a person).", enum=BEAT_GRIDS)
-    beat_index: int = _f("Grid beat index, from 0 (see dataset.timebase).", minimum=0)
+    beat_index: int = _f("Grid beat index, from 0 (see choreo.dataset.timebase).", minimum=0)
     time_s: float = _f("Time of the beat [s].", minimum=0)
     bar_index: int | None = _f("Bar of the beat, from 0; null when bars are unknown.", minimum=0)
     beat_in_bar: int | None = _f("Position in its bar, 1 = downbeat; null when unknown.", minimum=1)
@@ -215,7 +215,7 @@ class Step:
     revision: int = _f("Choreography revision the step belongs to.", minimum=1)
     position: int = _f("Order of the step in the dance, from 0.", minimum=0)
     cau: str = _f("CAU name or token.", pattern=CAU_PATTERN)
-    start_beat: int = _f("First dance beat of the step (see dataset.timebase).", minimum=0)
+    start_beat: int = _f("First dance beat of the step (see choreo.dataset.timebase).", minimum=0)
     n_beats: int = _f("Beats the step lasts.", minimum=1)
 
 
@@ -355,7 +355,9 @@ class KinematicBeat:
 
     clip_id: str = _f("Clip key.", pattern=ID_PATTERN)
     beat_index: int = _f("Order of the kinematic beat in the clip, from 0.", minimum=0)
-    frame: float = _f("Mocap frame of the beat in the clip's C3D file (see dataset.timebase) [frames].", minimum=0)
+    frame: float = _f(
+        "Mocap frame of the beat in the clip's C3D file (see choreo.dataset.timebase) [frames].", minimum=0
+    )
     time_s: float = _f("Time of the beat from the clip's start_frame [s].", minimum=0)
     speed_mm_s: float = _f("Smoothed summed end-effector speed at the beat [mm/s].", minimum=0)
     drop_mm_s: float = _f("How far the speed fell into this minimum (prominence) [mm/s].", minimum=0)

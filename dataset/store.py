@@ -8,7 +8,7 @@ Layout::
     DS/c3d/<sha256>.c3d              motion capture, content-addressed
     DS/.dataset.lock                 the writers' lock
     DS/working/<dance>/<person>.json one person's unsaved edits of a dance (outside the history; see
-                                     dataset.annotation.WorkingCopy)
+                                     choreo.dataset.annotation.WorkingCopy)
 
 Writes are transactions. Under the lock, a writer reads the manifest, writes
 each changed table to a temporary file, fsyncs it and renames it to its
@@ -105,7 +105,8 @@ def printable(text: str) -> str:
     return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a path that is not a regular file is (from its ``st_mode``), for the message that refuses it."""
     for test, name in (
         (stat.S_ISDIR, "a directory"),
         (stat.S_ISFIFO, "a FIFO (named pipe)"),
@@ -137,7 +138,7 @@ def open_regular(path: Path, max_bytes: int | None = None, what: str = "file") -
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise DatasetError(f"{path}: is {_kind(st.st_mode)}, expected a {what}; only regular files are read")
+            raise DatasetError(f"{path}: is {file_kind(st.st_mode)}, expected a {what}; only regular files are read")
         if max_bytes is not None and st.st_size > max_bytes:
             raise DatasetError(f"{path}: {st.st_size} bytes is over the limit of {max_bytes} bytes for a {what}")
         os.set_blocking(fd, True)
@@ -463,7 +464,7 @@ class Dataset:
         if ds.manifest_path.exists():
             raise DatasetError(f"{ds.manifest_path}: a dataset already exists here")
         ds.root.mkdir(parents=True, exist_ok=True)
-        with ds._lock():
+        with ds.lock():
             manifest = Manifest(revision=0, updated_at=utc_now(), tables={}, message=message)
             for table in TABLES:
                 manifest.tables[table] = ds._write_table_file(table, empty_frame(table))
@@ -649,7 +650,7 @@ class Dataset:
         return inside(self.root, WORKING_DIR, choreography_id, person_file, what="working copy")
 
     def write_working_copy(self, choreography_id: str, person_file: str, data: bytes) -> None:
-        with self._lock():
+        with self.lock():
             atomic_write_bytes(self._working_path(choreography_id, person_file), data)
 
     def read_working_copy(self, choreography_id: str, person_file: str) -> bytes | None:
@@ -660,7 +661,7 @@ class Dataset:
             return None
 
     def remove_working_copy(self, choreography_id: str, person_file: str) -> bool:
-        with self._lock():
+        with self.lock():
             path = self._working_path(choreography_id, person_file)
             try:
                 path.unlink()
@@ -671,13 +672,13 @@ class Dataset:
             return True
 
     # -- writing -------------------------------------------------------------------
-    def _lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
+    def lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
         """The writers' lock. Re-entrant within a process (one lock object per path), so a
         writer holding it (a first import) can run transactions inside it."""
         path = self.root / LOCK_NAME
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise DatasetError(
-                f"{path}: the lock file is {'a link' if path.is_symlink() else _kind(path.stat().st_mode)}; "
+                f"{path}: the lock file is {'a link' if path.is_symlink() else file_kind(path.stat().st_mode)}; "
                 "remove it (no writer holds a lock that is not a regular file) and try again"
             )
         lock = FileLock(str(path), is_singleton=True)
@@ -733,7 +734,7 @@ class Dataset:
         self, message: str, expected_revision: int | None = None, timeout_s: float = LOCK_TIMEOUT_S
     ) -> Iterator["Transaction"]:
         """Read-check-write under the lock; commits on normal exit, writes nothing on error."""
-        with self._lock(timeout_s):
+        with self.lock(timeout_s):
             base = self.manifest()
             self.clean_leftovers()
             if expected_revision is not None and base.revision != expected_revision:
@@ -795,7 +796,7 @@ class Dataset:
         A read-only checkout or a lock held by another writer is not an error of the dataset:
         the caller reports the reason as a note."""
         try:
-            with self._lock(timeout_s=2.0):
+            with self.lock(timeout_s=2.0):
                 self.write_card()
         except (ConflictError, DatasetError) as exc:
             return str(exc)

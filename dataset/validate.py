@@ -783,7 +783,7 @@ def _check_time(tables: _Tables, out: _Collector) -> None:
 
 
 def _check_grid_budget(ch: pd.DataFrame, budget: pd.Series, grids: pd.DataFrame, out: _Collector) -> None:
-    """Once a grid exists: place each dance on it (dataset.music.align) and report a poor fit."""
+    """Once a grid exists: place each dance on it (choreo.dataset.music.align) and report a poor fit."""
     from choreo.dataset.music.align import align_dance
     from choreo.dataset.music.placement import applicable_grid_rows
 
@@ -825,7 +825,7 @@ def _check_grid_budget(ch: pd.DataFrame, budget: pd.Series, grids: pd.DataFrame,
 
 def _report_start(r, a: "Alignment", grid: str, tm: np.ndarray, out: _Collector) -> None:
     """The start's place on the grid; which cases are information and which a warning is
-    decided in dataset.music.align (measured on the release: its start times are not beat-precise)."""
+    decided in choreo.dataset.music.align (measured on the release: its start times are not beat-precise)."""
     fit = a.start_fit
     if fit == "on_beat":
         return

@@ -1,0 +1,1 @@
+"""The app's pages, one file each: Tracks, Annotate, Library, Agreement, Validate, Export (views only)."""

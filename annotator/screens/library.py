@@ -6,7 +6,7 @@ import pandas as pd
 import streamlit as st
 
 from choreo.annotator import state
-from choreo.annotator.uploads import MAX_C3D_BYTES, DuplicateUpload, add_c3d_upload
+from choreo.annotator.uploads import MAX_UPLOAD_C3D_BYTES, DuplicateUpload, add_c3d_upload
 from choreo.annotator.views import fit_3d
 from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
 from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
@@ -15,6 +15,7 @@ from choreo.dataset.mocap.ingest import gaps_table, load_markers
 from choreo.dataset.mocap.plot import animation_figure
 from choreo.dataset.mocap.skeleton_store import load_skeleton
 from choreo.dataset.store import DatasetError
+from choreo.dataset.timebase import implied_tempo_bpm
 
 who = state.annotator()
 ds = state.dataset()
@@ -27,7 +28,7 @@ with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
             "C3D files",
             type=["c3d"],
             accept_multiple_files=True,
-            max_upload_size=MAX_C3D_BYTES // 2**20,
+            max_upload_size=MAX_UPLOAD_C3D_BYTES // 2**20,
             key="c3d_files_up",
         )
         go = st.form_submit_button("Add to the library", type="primary")
@@ -264,7 +265,7 @@ else:
     )
     st.caption(
         f"frames {a}-{b} = {(b - a) / fps:.2f} s; {n_beats} beats here means "
-        f"{60.0 * n_beats / max((b - a) / fps, 1e-9):.1f} bpm at capture"
+        f"{implied_tempo_bpm(n_beats, max((b - a) / fps, 1e-9)):.1f} bpm at capture"
     )
     if b > a and st.toggle("Live preview", value=True, key="clip_live"):
         try:

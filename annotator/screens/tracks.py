@@ -4,7 +4,7 @@ features."""
 import streamlit as st
 
 from choreo.annotator import state
-from choreo.annotator.uploads import MAX_AUDIO_BYTES, DuplicateUpload, add_track_upload
+from choreo.annotator.uploads import MAX_UPLOAD_AUDIO_BYTES, DuplicateUpload, add_track_upload
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
 
@@ -70,7 +70,9 @@ else:
 st.subheader("Add music")
 with st.form("add_track", clear_on_submit=True):
     up = st.file_uploader(
-        "Audio file (MP3, WAV, FLAC, OGG)", type=["mp3", "wav", "flac", "ogg"], max_upload_size=MAX_AUDIO_BYTES // 2**20
+        "Audio file (MP3, WAV, FLAC, OGG)",
+        type=["mp3", "wav", "flac", "ogg"],
+        max_upload_size=MAX_UPLOAD_AUDIO_BYTES // 2**20,
     )
     c1, c2 = st.columns(2)
     dtype = c1.selectbox("Dance type", list(dance_types), format_func=lambda k: f"{k} ({dance_types[k]})")

@@ -31,6 +31,7 @@ from choreo.dataset.choreography import latest
 from choreo.dataset.music.align import align_dance
 from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_activations, load_grid
+from choreo.dataset.music.placement import grid_beat_times
 from choreo.dataset.records import DANCE_TYPES
 from choreo.dataset.store import Dataset, DatasetError
 
@@ -106,7 +107,7 @@ def build_vocabulary(ds: Dataset) -> Vocabulary:
     return Vocabulary(tokens, types, beats)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Dance:
     """One current dance as the models see it."""
 
@@ -236,17 +237,17 @@ def current_dances(
             )
         out.append(
             Dance(
-                str(r.name),
-                str(r.choreography_id),
-                int(r.revision),
-                str(r.track_id),
-                str(r.dance_type),
-                caus[lead:],
-                beats[lead:],
-                start,
-                float(r.start_s),
-                str(r.status),
-                str(r.annotator),
+                name=str(r.name),
+                choreography_id=str(r.choreography_id),
+                revision=int(r.revision),
+                track_id=str(r.track_id),
+                dance_type=str(r.dance_type),
+                caus=caus[lead:],
+                n_beats=beats[lead:],
+                start_beat=start,
+                start_s=float(r.start_s),
+                status=str(r.status),
+                annotator=str(r.annotator),
             )
         )
     return out
@@ -264,14 +265,12 @@ class TrackMusic:
 
     def beat_time(self, b: int) -> float:
         """Time of grid beat ``b`` [s]; beyond the grid, at the median period."""
-        g = self.grid_s
-        if 0 <= b < len(g):
-            return float(g[b])
-        period = float(np.median(np.diff(g)))
-        return float(g[-1] + (b - len(g) + 1) * period) if b >= len(g) else float(g[0] + b * period)
+        if 0 <= b < len(self.grid_s):  # the common case, without the median
+            return float(self.grid_s[b])
+        return float(grid_beat_times(self.grid_s, np.array([b]))[0])
 
     def beat_times(self, beats: np.ndarray) -> np.ndarray:
-        return np.array([self.beat_time(int(b)) for b in beats], dtype=np.float64)
+        return grid_beat_times(self.grid_s, np.asarray(beats, dtype=np.int64)).astype(np.float64)
 
     def bar_position(self, b: int) -> int:
         """0..beats_per_bar-1 for grid beat ``b`` (0 = downbeat); extrapolated past the grid's end."""

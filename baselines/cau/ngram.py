@@ -105,7 +105,21 @@ class NgramModel:
     def from_state(cls, cfg: NgramConfig, vocab_tokens: list[str], state: dict) -> "NgramModel":
         m = cls(cfg, vocab_tokens)
         seqs = {dt: [list(s) for s in v] for dt, v in state["sequences"].items()}
-        fake = [Dance("", "", 0, "", dt, s[:-1], [1] * (len(s) - 1), None, 0.0) for dt, v in seqs.items() for s in v]
+        fake = [
+            Dance(
+                name="",
+                choreography_id="",
+                revision=0,
+                track_id="",
+                dance_type=dt,
+                caus=s[:-1],
+                n_beats=[1] * (len(s) - 1),
+                start_beat=None,
+                start_s=0.0,
+            )
+            for dt, v in seqs.items()
+            for s in v
+        ]
         m.fit(fake)
         m.start_beat = {k: int(v) for k, v in state["start_beat"].items()}
         return m

@@ -19,6 +19,7 @@ from choreo.baselines.cau.train import Run, load_run
 from choreo.dataset.media import MediaError, decode_audio
 from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
+from choreo.dataset.music.placement import nearest_beat
 from choreo.dataset.store import DatasetError
 from choreo.dataset.timebase import MIN_AUDIO_S
 
@@ -40,7 +41,7 @@ def _nearest_beat(music: TrackMusic, t_s: float, what: str) -> int:
     g = music.grid_s
     if not g[0] - 1.0 <= t_s <= g[-1] + 1.0:
         raise DatasetError(f"{what} {t_s:.2f} s is outside the music's beats ({g[0]:.2f}-{g[-1]:.2f} s)")
-    return int(np.argmin(np.abs(g - t_s)))
+    return nearest_beat(g, t_s)
 
 
 def span_bounds(music: TrackMusic, start_s: float | None, end_s: float | None) -> Bounds:

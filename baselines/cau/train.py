@@ -89,7 +89,7 @@ class TrainConfig:
     ] = ()  # besides approved dances by people: "submitted", "drafts", "model" (see data.training_revisions)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Run:
     model: object
     model_config: ModelConfig | NgramConfig
@@ -116,7 +116,7 @@ class Run:
         return {"lm": self.lm, "lm_weight": self.lm_weight} if self.lm is not None else {}
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Batch:
     feats: torch.Tensor  # (B, 16, N) frame features, zero where absent
     present: torch.Tensor  # (B,) bool: the dance has music (and it is shown)
@@ -216,21 +216,21 @@ def make_batch(
             x = F.interpolate(x[None], size=int(np.ceil(f.shape[1] * s)), mode="linear", align_corners=False)[0]
         feats[i, :, : x.shape[1]] = x
     return Batch(
-        feats,
-        torch.from_numpy(present),
-        torch.from_numpy(times),
-        torch.from_numpy(prev),
-        torch.from_numpy(tgt),
-        torch.from_numpy(pos),
-        torch.from_numpy(st_t),
-        torch.from_numpy(st_bar),
-        torch.from_numpy(st_valid),
-        torch.from_numpy(st_tgt),
-        torch.tensor([TYPE_INDEX.get(d.dance_type, 0) for d in dances]),
-        torch.from_numpy(en_t),
-        torch.from_numpy(en_bar),
-        torch.from_numpy(en_valid),
-        torch.from_numpy(en_tgt),
+        feats=feats,
+        present=torch.from_numpy(present),
+        times_s=torch.from_numpy(times),
+        prev=torch.from_numpy(prev),
+        tgt=torch.from_numpy(tgt),
+        pos=torch.from_numpy(pos),
+        start_times_s=torch.from_numpy(st_t),
+        start_bar=torch.from_numpy(st_bar),
+        start_valid=torch.from_numpy(st_valid),
+        start_tgt=torch.from_numpy(st_tgt),
+        types=torch.tensor([TYPE_INDEX.get(d.dance_type, 0) for d in dances]),
+        end_times_s=torch.from_numpy(en_t),
+        end_bar=torch.from_numpy(en_bar),
+        end_valid=torch.from_numpy(en_valid),
+        end_tgt=torch.from_numpy(en_tgt),
     )
 
 
@@ -359,7 +359,9 @@ def train(
                 "lr": None,
             }
         ]
-        run = Run(model, ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args)
+        run = Run(
+            model=model, model_config=ncfg, history=hist, best_epoch=1, train_s=time.perf_counter() - t0, **run_args
+        )
         run.scores = heldout_scores(run, part["test"], music)
         return run, part["test"]
 
@@ -398,7 +400,7 @@ def train(
             break
     model.load_state_dict(best_state)
     model.eval()
-    run = Run(model, mcfg, history=history, best_epoch=best_epoch, **run_args)
+    run = Run(model=model, model_config=mcfg, history=history, best_epoch=best_epoch, **run_args)
     run.lm = NgramModel(NgramConfig(), vocab.tokens).fit(part["train"])
     if part["valid"]:
         run.lm_weight, run.selection = choose_lm_weight(run, part["valid"], music, cfg.lm_weights)
@@ -565,21 +567,21 @@ def load_run(path: Path) -> Run:
     except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
     return Run(
-        model,
-        cfg,
-        tc,
-        vocab,
-        split,
-        tempo,
-        ck["manifest_checksum"],
-        [],
-        ck["best_epoch"],
-        ck["train_s"],
-        lm,
-        float(ck.get("lm_weight") or 0.0),
-        list(ck.get("selection") or []),
-        list(ck.get("trained_on") or []),
-        ck.get("dataset_revision"),
-        str(ck.get("dataset_path") or ""),
-        dict(ck.get("scores") or {}),
+        model=model,
+        model_config=cfg,
+        train_config=tc,
+        vocab=vocab,
+        split=split,
+        tempo=tempo,
+        manifest_checksum=ck["manifest_checksum"],
+        history=[],
+        best_epoch=ck["best_epoch"],
+        train_s=ck["train_s"],
+        lm=lm,
+        lm_weight=float(ck.get("lm_weight") or 0.0),
+        selection=list(ck.get("selection") or []),
+        trained_on=list(ck.get("trained_on") or []),
+        dataset_revision=ck.get("dataset_revision"),
+        dataset_path=str(ck.get("dataset_path") or ""),
+        scores=dict(ck.get("scores") or {}),
     )

@@ -12,6 +12,7 @@ spatial-temporal inpainting model. Modules, by layer:
 ``train``       training windows from solved recordings, training, saved runs.
 ``metrics``     geodesic distance, beat alignment, foot sliding, velocity jumps (pure).
 ``export``      continuous BVH angles and the HTML player page (pure: return data).
+``video``       the stick figure drawn frame by frame for ``--video`` (pure: yields frames).
 ``io``          the only module here that writes files.
 ``synthesize``  music -> CAU sequence -> motion -> files (``choreo synthesize``).
 

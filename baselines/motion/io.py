@@ -18,7 +18,7 @@ AUDIO_MIME = {
     ".flac": "audio/flac",
     ".m4a": "audio/mp4",
 }
-MAX_AUDIO_BYTES = 200 << 20  # a page embeds the music; a song is a few MB
+MAX_EMBEDDED_AUDIO_BYTES = 200 << 20  # a page embeds the music; a song is a few MB
 
 SEQUENCE_FILE, BVH_FILE, C3D_FILE, PAGE_FILE = "sequence.json", "dance.bvh", "joints.c3d", "dance.html"
 VIDEO_ENCODER = "libx264 (H.264) with AAC audio, by the ffmpeg that imageio-ffmpeg ships"
@@ -33,7 +33,7 @@ def read_music_bytes(path: Path) -> tuple[bytes, str]:
             f"{path}: the player page embeds {sorted(AUDIO_MIME)} audio, not {path.suffix or 'a file without suffix'}"
         )
     try:
-        return read_regular(path, MAX_AUDIO_BYTES, "music file"), mime
+        return read_regular(path, MAX_EMBEDDED_AUDIO_BYTES, "music file"), mime
     except OSError as exc:
         raise MotionError(f"{path}: cannot read the music file ({exc.strerror or exc})") from None
 

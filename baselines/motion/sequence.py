@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 from choreo.baselines.motion.clips import ClipLibrary, ClipMotion, MotionError
 from choreo.baselines.motion.rotations import about_z, slerp, slerp_track, yaw_rad
 from choreo.dataset.mocap.skeleton import SkeletonMotion, forward_kinematics
+from choreo.dataset.music.placement import grid_beat_times
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ class StepTiming:
         return float(self.beat_times_s[-1])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DanceMotion:
     """A dance as skeleton motion on the music's clock."""
 
@@ -84,17 +85,17 @@ class DanceMotion:
 
     def with_motion(self, local_quat: np.ndarray, root_position_mm: np.ndarray) -> "DanceMotion":
         return DanceMotion(
-            self.joints,
-            self.parents,
-            self.offsets_mm,
-            local_quat,
-            root_position_mm,
-            self.fps,
-            self.start_s,
-            self.step_of_frame,
-            self.junctions,
-            self.clip_steps,
-            self.notes,
+            joints=self.joints,
+            parents=self.parents,
+            offsets_mm=self.offsets_mm,
+            local_quat=local_quat,
+            root_position_mm=root_position_mm,
+            fps=self.fps,
+            start_s=self.start_s,
+            step_of_frame=self.step_of_frame,
+            junctions=self.junctions,
+            clip_steps=self.clip_steps,
+            notes=self.notes,
         )
 
 
@@ -104,16 +105,9 @@ def step_timings(steps: list[tuple[str, int]], grid_s: np.ndarray, start_beat: i
     g = np.asarray(grid_s, dtype=np.float64)
     if g.size < 2:
         raise MotionError(f"a beat grid needs at least 2 beats, got {g.size}")
-    period = float(np.median(np.diff(g)))
 
     def at(b: int) -> float:
-        return (
-            float(g[b])
-            if 0 <= b < g.size
-            else float(g[-1] + (b - g.size + 1) * period)
-            if b >= g.size
-            else float(g[0] + b * period)
-        )
+        return float(g[b]) if 0 <= b < g.size else float(grid_beat_times(g, np.array([b]))[0])
 
     out, b = [], int(start_beat)
     for cau, n in steps:
@@ -216,17 +210,17 @@ def assemble(steps: list[StepTiming], library: ClipLibrary, fps: float | None = 
         for cau, k in sorted(held_for.items())
     )
     return DanceMotion(
-        library.joints,
-        library.parents,
-        library.offsets_mm,
-        quat,
-        root,
-        fps,
-        t0,
-        owner,
-        tuple(junctions),
-        tuple(moved),
-        notes,
+        joints=library.joints,
+        parents=library.parents,
+        offsets_mm=library.offsets_mm,
+        local_quat=quat,
+        root_position_mm=root,
+        fps=fps,
+        start_s=t0,
+        step_of_frame=owner,
+        junctions=tuple(junctions),
+        clip_steps=tuple(moved),
+        notes=notes,
     )
 
 
@@ -244,7 +238,17 @@ def resample(d: DanceMotion, fps: float) -> DanceMotion:
     owner = d.step_of_frame[np.clip(np.floor(src + 1e-9).astype(int), 0, d.n_frames - 1)]
     junctions = tuple(sorted({int(np.ceil(j * fps / d.fps - 1e-9)) for j in d.junctions if j * fps / d.fps < n}))
     return DanceMotion(
-        d.joints, d.parents, d.offsets_mm, q, p, float(fps), d.start_s, owner, junctions, d.clip_steps, d.notes
+        joints=d.joints,
+        parents=d.parents,
+        offsets_mm=d.offsets_mm,
+        local_quat=q,
+        root_position_mm=p,
+        fps=float(fps),
+        start_s=d.start_s,
+        step_of_frame=owner,
+        junctions=junctions,
+        clip_steps=d.clip_steps,
+        notes=d.notes,
     )
 
 

@@ -158,7 +158,7 @@ def split_files(ids: list[str], n_test: int, seed: int) -> tuple[list[str], list
     return [i for i in sorted(ids) if i not in test], test
 
 
-@dataclass
+@dataclass(kw_only=True)
 class InpaintRun:
     model: InpaintModel
     config: InpaintConfig
@@ -333,18 +333,18 @@ def train_inpainting(
         )
     model, history, secs = train_windows(train, valid, cfg, tcfg, log)
     return InpaintRun(
-        model,
-        cfg,
-        tcfg,
-        joints,
-        parents,
-        fps,
-        train_ids,
-        test_ids,
-        history,
-        secs,
-        {"train": len(train.source), "valid": len(valid.source)},
-        ds.manifest().revision,
+        model=model,
+        config=cfg,
+        train_config=tcfg,
+        joints=joints,
+        parents=parents,
+        fps=fps,
+        train_files=train_ids,
+        test_files=test_ids,
+        history=history,
+        train_s=secs,
+        n_windows={"train": len(train.source), "valid": len(valid.source)},
+        dataset_revision=ds.manifest().revision,
     )
 
 
@@ -400,18 +400,18 @@ def load_motion_run(path: Path) -> InpaintRun:
     except (KeyError, TypeError, ValueError, RuntimeError, OSError) as exc:
         raise MotionError(f"{d}: the run's config or weights do not load ({type(exc).__name__}: {exc})") from None
     return InpaintRun(
-        model.eval(),
-        cfg,
-        tcfg,
-        tuple(meta["joints"]),
-        tuple(meta["parents"]),
-        float(meta["fps"]),
-        meta["train_files"],
-        meta["test_files"],
-        meta["history"],
-        float(meta["train_s"]),
-        meta["n_windows"],
-        meta.get("dataset_revision"),
+        model=model.eval(),
+        config=cfg,
+        train_config=tcfg,
+        joints=tuple(meta["joints"]),
+        parents=tuple(meta["parents"]),
+        fps=float(meta["fps"]),
+        train_files=meta["train_files"],
+        test_files=meta["test_files"],
+        history=meta["history"],
+        train_s=float(meta["train_s"]),
+        n_windows=meta["n_windows"],
+        dataset_revision=meta.get("dataset_revision"),
     )
 
 

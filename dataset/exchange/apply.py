@@ -22,7 +22,7 @@ from choreo.dataset.music.placement import placement
 from choreo.dataset.store import ConflictError, Dataset, DatasetError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DanceOnGrid:
     """A dance's current revision placed on its track's grid: what exports show and imports snap to."""
 
@@ -60,16 +60,16 @@ def dance_on_grid(ds: Dataset, dance: str) -> DanceOnGrid:
         )
     specs = tuple(specs_from_steps(steps_of(t["steps"], str(row["choreography_id"]), int(row["revision"]))))
     return DanceOnGrid(
-        str(row["choreography_id"]),
-        str(row["name"]),
-        str(row["track_id"]),
-        str(row["dance_type"]),
-        int(row["revision"]),
-        str(row["annotator"]),
-        which,
-        grid,
-        placement(row, grid.times_s).offset_beat,
-        specs,
+        choreography_id=str(row["choreography_id"]),
+        name=str(row["name"]),
+        track_id=str(row["track_id"]),
+        dance_type=str(row["dance_type"]),
+        revision=int(row["revision"]),
+        annotator=str(row["annotator"]),
+        which_grid=which,
+        grid=grid,
+        offset_beat=placement(row, grid.times_s).offset_beat,
+        specs=specs,
     )
 
 

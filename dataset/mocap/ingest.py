@@ -33,7 +33,7 @@ class Ingested:
     notes: tuple[str, ...] = ()  # what the reader noticed (e.g. the header's frame range against POINT:FRAMES)
 
 
-def _marker_rows(c3d_id: str, d: MarkerData) -> list[C3dMarker]:
+def marker_rows(c3d_id: str, d: MarkerData) -> list[C3dMarker]:
     rows = []
     for i, g in enumerate(gap_report(d.positions_mm, d.labels)):
         longest = g.longest
@@ -101,7 +101,7 @@ def add_c3d_files(ds: Dataset, paths: list[Path], ids: list[str] | None = None) 
                 units="mm" if d.units.lower() == "mm" else d.units.lower(),
             )
         )
-        new_markers += _marker_rows(c3d_id, d)
+        new_markers += marker_rows(c3d_id, d)
         out.append(
             Ingested(
                 c3d_id,

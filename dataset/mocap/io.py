@@ -30,14 +30,14 @@ import numpy as np
 from choreo.dataset.store import DatasetError, atomic_output, atomic_write_bytes, open_regular, printable
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-MAX_C3D_BYTES = 2 << 30  # the release's largest is about 30 MB
+MAX_READ_C3D_BYTES = 2 << 30  # the release's largest is about 30 MB
 
 
 class MocapError(DatasetError):
     """A motion-capture file or request the toolkit cannot use (exit code 2); names the file."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MarkerData:
     """Marker trajectories of one C3D file, in millimetres, gaps as NaN."""
 
@@ -239,11 +239,21 @@ def read_c3d(path: Path | str) -> MarkerData:
     subjects = {s for s, _ in split if s}
     subject = subjects.pop() if len(subjects) == 1 else None
     first = int(c["header"]["points"]["first_frame"])
-    return MarkerData(path.name, labels, raw, subject, xyz, rate, max(first, 0), units, tuple(notes))
+    return MarkerData(
+        source=path.name,
+        labels=labels,
+        raw_labels=raw,
+        subject=subject,
+        positions_mm=xyz,
+        frame_rate_hz=rate,
+        first_frame=max(first, 0),
+        units=units,
+        notes=tuple(notes),
+    )
 
 
 def _head(path: Path) -> bytes:
-    with open_regular(path, MAX_C3D_BYTES, "C3D file") as fh:
+    with open_regular(path, MAX_READ_C3D_BYTES, "C3D file") as fh:
         return fh.read(2)
 
 

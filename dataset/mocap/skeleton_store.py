@@ -30,7 +30,7 @@ from choreo.dataset.store import Dataset, utc_now
 SKELETON_DIR = "skeleton"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Solved:
     c3d_id: str
     status: str  # 'solved' or 'up to date'
@@ -133,13 +133,13 @@ def solve_skeletons(
         if not force and prev is not None and prev.c3d_sha256 == fr["sha256"] and ds.resolve(prev.path).exists():
             results.append(
                 Solved(
-                    c3d_id,
-                    "up to date",
-                    h,
-                    int(prev.n_frames),
-                    _opt(prev.fk_mean_error_mm),
-                    _opt(prev.fk_p95_error_mm),
-                    tuple(prev.unsolved) if isinstance(prev.unsolved, list) else (),
+                    c3d_id=c3d_id,
+                    status="up to date",
+                    settings_hash=h,
+                    n_frames=int(prev.n_frames),
+                    fk_mean_error_mm=_opt(prev.fk_mean_error_mm),
+                    fk_p95_error_mm=_opt(prev.fk_p95_error_mm),
+                    unsolved=tuple(prev.unsolved) if isinstance(prev.unsolved, list) else (),
                 )
             )
             continue
@@ -188,7 +188,17 @@ def solve_skeletons(
                 )
             )
         results.append(
-            Solved(c3d_id, "solved", h, motion.n_frames, mean, p95, motion.unsolved, time.perf_counter() - t0, err)
+            Solved(
+                c3d_id=c3d_id,
+                status="solved",
+                settings_hash=h,
+                n_frames=motion.n_frames,
+                fk_mean_error_mm=mean,
+                fk_p95_error_mm=p95,
+                unsolved=motion.unsolved,
+                seconds=time.perf_counter() - t0,
+                fk_errors_mm=err,
+            )
         )
         if progress:
             progress(results[-1])

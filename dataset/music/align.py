@@ -56,7 +56,7 @@ BUDGET_TOLERANCE = 0.05  # share of the grid's beats in the span the steps may d
 StartFit = Literal["on_beat", "between_beats", "outside_fits", "outside_unfit"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Alignment:
     start_s: float
     nearest_beat: int  # grid beat the dance starts on
@@ -116,14 +116,14 @@ def align_dance(start_s: float, end_s: float | None, need_beats: int, grid_times
     else:
         in_span = 0
     return Alignment(
-        start_s,
-        k,
-        offset,
-        offset / local if local > 0 else 0.0,
-        int(need_beats),
-        in_span,
-        k + int(need_beats),
-        int(t.size),
-        period,
-        None if end_s is None else float(end_s),
+        start_s=start_s,
+        nearest_beat=k,
+        start_offset_s=offset,
+        start_offset_beats=offset / local if local > 0 else 0.0,
+        need_beats=int(need_beats),
+        grid_beats_in_span=in_span,
+        placed_end_beat=k + int(need_beats),
+        grid_length=int(t.size),
+        period_s=period,
+        end_s=None if end_s is None else float(end_s),
     )

@@ -139,7 +139,7 @@ def _networks(threads: int = 1):
     from madmom.ml.nn import NeuralNetworkEnsemble, average_predictions
     from madmom.models import BEATS_BLSTM, DOWNBEATS_BLSTM, ONSETS_BRNN
 
-    _quiet_onnxruntime()
+    quiet_onnxruntime()
     _no_memory_arenas()
     beat = NeuralNetworkEnsemble.load(BEATS_BLSTM, ensemble_fn=average_predictions, intra_op_num_threads=threads)
     onset = NeuralNetworkEnsemble.load(ONSETS_BRNN, intra_op_num_threads=threads)
@@ -175,7 +175,7 @@ def _no_memory_arenas() -> None:
     rt._create_session_options = options
 
 
-def _quiet_onnxruntime() -> None:
+def quiet_onnxruntime() -> None:
     # The ONNX models declare 1-d outputs and return 2-d ones; onnxruntime warns about it
     # on every call, which would bury the progress bar. Errors still show.
     try:
@@ -256,7 +256,7 @@ def extract_naive(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) ->
     from madmom.features.downbeats import RNNDownBeatProcessor
     from madmom.features.onsets import RNNOnsetProcessor
 
-    _quiet_onnxruntime()
+    quiet_onnxruntime()
     timings: dict[str, float] = {}
     out = {}
     for name, make in (

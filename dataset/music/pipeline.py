@@ -452,7 +452,7 @@ def run_features(
             if res.ok:
                 waiting.append((job, res))
                 if len(waiting) >= commit_batch:
-                    _commit_results(ds, waiting)
+                    commit_results(ds, waiting)
                     waiting = []
             results.append(res)
             if on_result:
@@ -466,7 +466,7 @@ def run_features(
     finally:
         bar.close()
         if waiting:
-            _commit_results(ds, waiting)
+            commit_results(ds, waiting)
     summary = FeaturesSummary(results, cached, skipped, ranges, time.perf_counter() - t0)
     summary.audio_s = sum(r.duration_s for r in results)
     return summary
@@ -515,12 +515,12 @@ def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_u
         yield res
 
 
-def _commit_result(ds: Dataset, job: Job, res: JobResult) -> None:
+def commit_result(ds: Dataset, job: Job, res: JobResult) -> None:
     """Write one track's files and rows; the commit makes them visible (resume point)."""
-    _commit_results(ds, [(job, res)])
+    commit_results(ds, [(job, res)])
 
 
-def _commit_results(ds: Dataset, done: list[tuple[Job, JobResult]]) -> None:
+def commit_results(ds: Dataset, done: list[tuple[Job, JobResult]]) -> None:
     """Write the tracks' files, then their rows in one transaction; the commit makes them visible (resume point)."""
     staged = [_stage(ds, job, res) for job, res in done]
     names = ", ".join(job.track_id for job, _ in done[:3]) + (f" and {len(done) - 3} more" if len(done) > 3 else "")

@@ -80,16 +80,19 @@ def nearest_beat(grid_times_s: np.ndarray, time_s: float) -> int:
 
 
 def grid_beat_times(grid_times_s: np.ndarray, beats: np.ndarray) -> np.ndarray:
-    """Times of grid beats ``beats`` [s]; a beat past the grid's last one is extrapolated at the median period."""
+    """Times of grid beats ``beats`` [s]; a beat past the grid's last one (or a negative one, before its first) is
+    extrapolated at the median period."""
     t = np.asarray(grid_times_s, dtype=float)
     if t.size < 2:
         raise ValueError(f"a grid needs at least two beats, got {t.size}")
     idx = np.asarray(beats, dtype=np.int64)
     period = float(np.median(np.diff(t)))
-    inside = idx < t.size
+    after, before = idx >= t.size, idx < 0
+    inside = ~(after | before)
     out = np.empty(idx.shape)
     out[inside] = t[idx[inside]]
-    out[~inside] = t[-1] + (idx[~inside] - t.size + 1) * period
+    out[after] = t[-1] + (idx[after] - t.size + 1) * period
+    out[before] = t[0] + idx[before] * period
     return out
 
 

@@ -61,6 +61,7 @@ from choreo.dataset.store import (
     DatasetError,
     atomic_write_bytes,
     check_file_name,
+    file_kind,
     inside,
     open_regular,
     printable,
@@ -114,13 +115,6 @@ MAX_CSV_BYTES = 64 << 20  # movement_interval.csv is about 30 kB
 MAX_MEDIA_BYTES = 2 << 30  # one MP3 or C3D file
 
 
-def _file_kind(mode: int) -> str:
-    """What a path that is not a regular file is, for the message that refuses it."""
-    if stat.S_ISDIR(mode):
-        return "a directory"
-    return "a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device or socket"
-
-
 class Source:
     """The release directory as the importer may read it: regular files inside it only.
 
@@ -150,9 +144,7 @@ class Source:
         except FileNotFoundError:
             raise DatasetError(f"{p}: is a broken link (to {printable(str(real))})") from None
         if not stat.S_ISREG(st.st_mode):
-            raise DatasetError(
-                f"{p}: is {_file_kind(st.st_mode)}, expected a regular file; only regular files are read"
-            )
+            raise DatasetError(f"{p}: is {file_kind(st.st_mode)}, expected a regular file; only regular files are read")
         if st.st_size > MAX_MEDIA_BYTES:
             raise DatasetError(
                 f"{p}: {st.st_size} bytes is over the limit of {MAX_MEDIA_BYTES} bytes for one file of the release"
@@ -436,7 +428,7 @@ def _first_import(dst: Path, source: Source, release: Release, bar: tqdm, decode
         atomic_write_bytes(marker, (json.dumps({"source": str(source.root), "started_at": utc_now()}) + "\n").encode())
     ds = Dataset(dst)
     try:
-        with ds._lock(FIRST_IMPORT_LOCK_TIMEOUT_S):
+        with ds.lock(FIRST_IMPORT_LOCK_TIMEOUT_S):
             if ds.manifest_path.exists():
                 raise ConflictError(
                     f"{dst}: another writer created a dataset here while this import started; nothing was imported, "
@@ -477,7 +469,7 @@ def _probe(
     ds: Dataset | None, source: Source, release: Release, bar: tqdm, decode_audio: bool, summary: ImportSummary
 ) -> dict[str, Any]:
     """Phase 1: every source file the release names, checked, hashed and probed; nothing is written."""
-    from choreo.dataset.mocap.ingest import _marker_rows
+    from choreo.dataset.mocap.ingest import marker_rows
     from choreo.dataset.mocap.io import MocapError, read_c3d
 
     wanted = sorted({(d.dance_type, d.dance_id) for d in release.dances}, key=lambda k: (k[0], k[1]))
@@ -538,7 +530,7 @@ def _probe(
             n_markers=d.n_markers,
             units=d.units.lower(),
         )
-        c3d[stem] = _Probed(rel, p, digest, {"row": row, "markers": _marker_rows(stem, d), "notes": d.notes})
+        c3d[stem] = _Probed(rel, p, digest, {"row": row, "markers": marker_rows(stem, d), "notes": d.notes})
     return {"audio": audio, "c3d": c3d, "wanted": wanted}
 
 
@@ -555,7 +547,7 @@ def _store_and_commit(
         _store_and_commit_inner(ds, source, release, probed, summary, created)
     except BaseException:
         if created:
-            with ds._lock():
+            with ds.lock():
                 m = ds.manifest()
                 t = ds.read_tables(["tracks", "c3d_files"], m)
                 used = {str(x) for x in pd.concat([t["tracks"]["path"], t["c3d_files"]["path"]]).dropna()}

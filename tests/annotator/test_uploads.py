@@ -68,7 +68,7 @@ def test_bad_audio_uploads_are_refused(demo, name, data, match):
 
 
 def test_size_limit(demo, monkeypatch):
-    monkeypatch.setattr(uploads, "MAX_AUDIO_BYTES", 1000)
+    monkeypatch.setattr(uploads, "MAX_UPLOAD_AUDIO_BYTES", 1000)
     with pytest.raises(DatasetError, match="over the upload limit"):
         uploads.add_track_upload(demo, "big.wav", wav_bytes(), "W")
 

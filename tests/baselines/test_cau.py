@@ -410,7 +410,20 @@ def test_a_bounded_dance_ends_on_a_figure_dances_end_on(featured):
     x, y, z = [t for t, ok in zip(v.tokens, v.allowed("C")) if ok and v.dance_type[t] == "C"][:3]
     seqs = [[x, y, x, y, z], [x, y, x, y, x, y, z], [x, y, x, y, x, y, x, y, z]]
     model = NgramModel(NgramConfig(), v.tokens).fit(
-        [Dance(f"d{i}", f"d{i}", 1, "t", "C", s, [1] * len(s), None, 0.0) for i, s in enumerate(seqs)]
+        [
+            Dance(
+                name=f"d{i}",
+                choreography_id=f"d{i}",
+                revision=1,
+                track_id="t",
+                dance_type="C",
+                caus=s,
+                n_beats=[1] * len(s),
+                start_beat=None,
+                start_s=0.0,
+            )
+            for i, s in enumerate(seqs)
+        ]
     )
     allowed = v.allowed("C").copy()
     allowed[v.index[EOD]] = False

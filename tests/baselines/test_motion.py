@@ -461,7 +461,16 @@ def tiny_run():
     valid = cut_windows([synthetic_recording(9)], SYN_PARENTS, 48, 12)
     model, history, secs = train_windows(train, valid, cfg, tcfg)
     return InpaintRun(
-        model, cfg, tcfg, ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, ["syn0"], ["syn20"], history, secs
+        model=model,
+        config=cfg,
+        train_config=tcfg,
+        joints=("Hips", "A", "B", "B_end"),
+        parents=SYN_PARENTS,
+        fps=80.0,
+        train_files=["syn0"],
+        test_files=["syn20"],
+        history=history,
+        train_s=secs,
     )
 
 

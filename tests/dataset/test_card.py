@@ -32,7 +32,8 @@ def test_files_follow_the_umask(tmp_path, umask, file_mode, dir_mode):
     subprocess.run([sys.executable, "-c", code], check=True)
     out = tmp_path / "out"
     code = (
-        f"import os; os.umask({umask:#o}); from dataset.recipes.choreonet import export_release; from dataset.store "
+        f"import os; os.umask({umask:#o}); from choreo.dataset.recipes.choreonet import export_release; from "
+        "choreo.dataset.store "
         "import Dataset; "
         f"export_release(Dataset({str(tmp_path / 'ds')!r}), __import__('pathlib').Path({str(out)!r}))"
     )

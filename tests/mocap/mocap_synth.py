@@ -1,7 +1,7 @@
 """Synthetic Plug-in Gait markers from a KNOWN skeleton with known joint rotations.
 
 Markers are placed rigidly in each segment's frame exactly where the solver's
-definitions (dataset.mocap.skeleton) put them relative to the joint centres, so a
+definitions (choreo.dataset.mocap.skeleton) put them relative to the joint centres, so a
 correct solver recovers the generating rotations. Units mm; lab z up.
 """
 

@@ -1,4 +1,4 @@
-"""Placing a dance on a grid: the start classes of dataset.music.align, worked out by hand.
+"""Placing a dance on a grid: the start classes of choreo.dataset.music.align, worked out by hand.
 
 The grid is 20 beats every 0.5 s from 1.0 s (last beat at 10.5 s).
 """

@@ -1,4 +1,5 @@
-"""Where a dance is on its grid (dataset.music.placement): which grid applies, snapping, beats past the grid's end.
+"""Where a dance is on its grid (choreo.dataset.music.placement): which grid applies, snapping, beats past the grid's
+end.
 
 Worked out by hand on a grid of beats every 0.5 s from 1.0 s, and against
 brute force (the argmin of the distance) for snapping.
