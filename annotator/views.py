@@ -14,7 +14,7 @@ import streamlit as st
 from choreo.annotator import session, state
 from choreo.dataset import annotation, editing
 from choreo.dataset.agreement import agreement
-from choreo.dataset.choreography import current_row, restore_revision, steps_of
+from choreo.dataset.choreography import current_row, history_of, restore_revision, steps_of
 from choreo.dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
 from choreo.dataset.music.figure import step_times, track_figure
 from choreo.dataset.music.placement import dance_beat_times, extend_beat_times, grid_beat_times, placement
@@ -1419,7 +1419,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
 
 def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     cid = e.choreography_id
-    hist = t["choreographies"][t["choreographies"]["choreography_id"] == cid].sort_values("revision")
+    hist = history_of(t["choreographies"], cid)
     cur = current_row(t["choreographies"], cid)
     st.markdown(
         f"**Status: {cur['status']}** (revision {int(cur['revision'])} by {cur['annotator']} at {cur['created_at']})"

@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from choreo.dataset.choreography import StepSpec, current_row, make_steps, save_revision, steps_of
+from choreo.dataset.choreography import StepSpec, current_row, first_revisions, make_steps, save_revision, steps_of
 from choreo.dataset.editing import Specs, specs_from_steps
 from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.records import Choreography
@@ -58,7 +58,7 @@ def creators(choreographies: pd.DataFrame) -> dict[str, str]:
     """Who created each dance (the annotator of its first revision), by choreography_id."""
     if choreographies.empty:
         return {}
-    first = choreographies.loc[choreographies.groupby("choreography_id", sort=False)["revision"].idxmin().to_numpy()]
+    first = first_revisions(choreographies)
     return dict(zip(first["choreography_id"].astype(str), first["annotator"].astype(str)))
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import numpy as np
 import pandas as pd
 
 from choreo.dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
@@ -38,11 +39,25 @@ class StepSpec:
     n_beats: int
 
 
+def latest_index(choreographies: pd.DataFrame) -> np.ndarray:
+    """Index labels of the current (highest-numbered) revision row of every choreography in ``choreographies``."""
+    if choreographies.empty:
+        return choreographies.index.to_numpy()
+    return choreographies.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy()
+
+
 def latest(choreographies: pd.DataFrame) -> pd.DataFrame:
     """The current revision row of every choreography."""
     if choreographies.empty:
         return choreographies
-    idx = choreographies.groupby("choreography_id", sort=False)["revision"].idxmax()
+    return choreographies.loc[latest_index(choreographies)].reset_index(drop=True)
+
+
+def first_revisions(choreographies: pd.DataFrame) -> pd.DataFrame:
+    """The first revision row of every choreography (who created it, and when)."""
+    if choreographies.empty:
+        return choreographies
+    idx = choreographies.groupby("choreography_id", sort=False)["revision"].idxmin()
     return choreographies.loc[idx.to_numpy()].reset_index(drop=True)
 
 
@@ -68,9 +83,15 @@ def current_revision(ds: Dataset, choreography_id: str) -> tuple[pd.Series, pd.D
     return row, steps_of(t["steps"], choreography_id, int(row["revision"]))
 
 
+def history_of(choreographies: pd.DataFrame, choreography_id: str) -> pd.DataFrame:
+    """Every revision row of one choreography, in revision order."""
+    mine = choreographies[choreographies["choreography_id"] == choreography_id]
+    return mine.sort_values("revision").reset_index(drop=True)
+
+
 def history(ds: Dataset, choreography_id: str) -> pd.DataFrame:
-    ch = ds.read("choreographies")
-    return ch[ch["choreography_id"] == choreography_id].sort_values("revision").reset_index(drop=True)
+    """Every revision row of one choreography in ``ds``, in revision order."""
+    return history_of(ds.read("choreographies"), choreography_id)
 
 
 def make_steps(choreography_id: str, revision: int, specs: Sequence[StepSpec]) -> list[Step]:

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from choreo.dataset.choreography import latest
+from choreo.dataset.choreography import latest, latest_index
 from choreo.dataset.music.align import align_dance
 from choreo.dataset.music.extract import ACT_FPS, CHROMA_FPS
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_activations, load_grid
@@ -186,14 +186,10 @@ def training_revisions(choreographies: pd.DataFrame, include: tuple[str, ...] = 
     )
     ch = choreographies
     by_ok = ("model" in include) | ~ch["annotator"].astype(str).map(is_model_annotator).to_numpy(bool)
-    current = ch.index.isin(ch.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy())
+    current = ch.index.isin(latest_index(ch))
     takes_current = current & ch["status"].astype(str).isin(statuses).to_numpy(bool) & by_ok
     approved = ch[(ch["status"].astype(str) == "approved").to_numpy(bool) & by_ok]
-    fallback = (
-        approved.loc[approved.groupby("choreography_id", sort=False)["revision"].idxmax().to_numpy()]
-        if len(approved)
-        else approved
-    )
+    fallback = latest(approved)  # a dance whose current revision does not train: its last approved one
     chosen = pd.concat(
         [ch[takes_current], fallback[~fallback["choreography_id"].isin(ch.loc[takes_current, "choreography_id"])]]
     )
