@@ -129,16 +129,12 @@ def _grid_key(grid) -> str:
     ).hexdigest()
 
 
-@st.cache_resource(show_spinner=False, max_entries=16)
 def _static_figure(
     title: str,
     duration_s: float,
-    env_key: str,
-    _env,
-    act_key: str,
-    _act,
-    grid_key: str,
-    _grid,
+    env,
+    act,
+    grid,
     offset: int,
     start_beat: int | None,
     show_steps: bool,
@@ -146,13 +142,12 @@ def _static_figure(
     height: int,
     uirevision: str,
 ) -> dict:
-    """Everything in the figure but the steps, the draft and the cursor, as plotly JSON (cached: the same dict each
-    rerun, never to be changed; ``_env``, ``_act``, ``_grid`` are named by their keys)."""
-    grid = _grid
+    """Everything in the figure but the steps, the draft and the cursor, as plotly JSON (built once per key by
+    :func:`_static_parts`)."""
     placeholder = pd.DataFrame(
         {"cau": ["NIL"], "n_beats": [1], "start_beat": [0]}
     )  # its trace's style; the steps come per rerun
-    fig = track_figure(title, duration_s, _env, _act, grid, placeholder if show_steps else None, offset)
+    fig = track_figure(title, duration_s, env, act, grid, placeholder if show_steps else None, offset)
     fig.update_layout(uirevision=uirevision, height=height)
     thin_lines(fig)
     if grid is None:
@@ -363,26 +358,10 @@ def _static_parts(
     height: int,
     uirevision: str,
 ) -> tuple[dict, dict | None]:
-    """:func:`split_figure` of :func:`_static_figure` (cached: the same dicts each rerun, never to be changed)."""
-    return split_figure(
-        _static_figure(
-            title,
-            duration_s,
-            env_key,
-            _env,
-            act_key,
-            _act,
-            grid_key,
-            _grid,
-            offset,
-            start_beat,
-            show_steps,
-            axis,
-            height,
-            uirevision,
-        ),
-        height,
-    )
+    """:func:`split_figure` of :func:`_static_figure` (cached: the same dicts each rerun, never to be changed;
+    ``_env``, ``_act``, ``_grid`` are named by their keys)."""
+    fig = _static_figure(title, duration_s, _env, _act, _grid, offset, start_beat, show_steps, axis, height, uirevision)
+    return split_figure(fig, height)
 
 
 def figure(
