@@ -40,14 +40,19 @@ SRC = REPO.parent / "shared" / "choreonet"
 PAPER = {"choreonet": 0.704, "nonrecurrent": 0.539, "onetoone": 0.0823}
 ALONE = "choreonet, network alone"
 NO_MUSIC = "choreonet without music"
+MBR = {"method": "mbr"}  # the same runs decoded by minimum Bayes risk (see choreo.baselines.cau.generate)
+
+
+def mbr(name: str) -> str:
+    return f"{name}, MBR"
 
 
 def variants(epochs: int, patience: int) -> list[Variant]:
     tc = lambda m: TrainConfig(model=m, epochs=epochs, patience=patience)  # noqa: E731
     return [
-        Variant("ngram", tc("ngram")),
-        Variant("choreonet", tc("choreonet"), alternatives={ALONE: {"lm_weight": 0.0}}),
-        Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False)),
+        Variant("ngram", tc("ngram"), alternatives={mbr("ngram"): MBR}),
+        Variant("choreonet", tc("choreonet"), alternatives={ALONE: {"lm_weight": 0.0}, mbr("choreonet"): MBR}),
+        Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False), alternatives={mbr(NO_MUSIC): MBR}),
         Variant("nonrecurrent", tc("nonrecurrent")),
         Variant("onetoone", tc("onetoone")),
     ]
@@ -471,8 +476,8 @@ def main() -> None:
         if len(got) < a.folds:
             partial_folds[v.name] = got
         fr = [x for x in r.results if x.variant == v.name and x.mode == "free"]
-        if a.reuse:  # the runs were loaded: the k-fold's time is its training plus this scoring
-            total += sum(x.train_s for x in fr)
+        if a.reuse:  # the runs were loaded: the k-fold's time is their training (scoring every decoding is apart)
+            total = sum(x.train_s for x in fr)
         timings[v.name] = {
             "fold_s": float(np.mean([x.train_s for x in fr])),
             "total_s": total,

@@ -14,7 +14,18 @@ from choreo.dataset.store import DatasetError
 
 # baselines.cau.generate.DECODING_METHODS, named here so that building the parser does not import torch
 # (tests/baselines/test_cau.py checks that the two agree)
-DECODING_METHODS = ("greedy", "sample", "beam")
+DECODING_METHODS = ("greedy", "sample", "beam", "mbr")
+
+
+def _positive_or_zero(v: str) -> int:
+    """An argparse type: a whole number >= 0 (argparse reports anything else and exits 2)."""
+    try:
+        n = int(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {v!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected 0 or more, got {n}")
+    return n
 
 
 def _warn_include(include: list[str]) -> None:
@@ -216,6 +227,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
         into=Path(a.into) if a.into else None,
         start_s=a.start_s,
         end_s=a.end_s,
+        no_repeat=a.no_repeat,
     )
     print(f"starts on grid beat {res.start_beat} at {res.music.beat_time(res.start_beat):.2f} s")
     for tok, b, n, ts in res.steps:
@@ -253,6 +265,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
         into=Path(a.into) if a.into else None,
         start_s=a.start_s,
         end_s=a.end_s,
+        no_repeat=a.no_repeat,
         show_progress=sys.stderr.isatty(),
     )
     t = time.perf_counter()
@@ -377,9 +390,21 @@ def register(sub) -> None:
         help="a music file; or several, folders of them, fsspec URLs (with --cluster): one line each",
     )
     s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
-    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
+    s.add_argument(
+        "--method",
+        choices=DECODING_METHODS,
+        default="greedy",
+        help="mbr: the dance most like the others among the greedy one and 64 sampled at --temperature",
+    )
     s.add_argument("--temperature", type=float, default=1.0)
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--no-repeat",
+        type=_positive_or_zero,
+        default=0,
+        metavar="K",
+        help="never repeat a K-gram of steps (e.g. 2 or 3 stops a dance circling in one chain of figures); 0: off",
+    )
     s.add_argument(
         "--start-s",
         type=float,

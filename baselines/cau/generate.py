@@ -11,17 +11,22 @@ decode the next step among the dance type's tokens, advance by its beats, until
 * ``n_steps``: exactly that many steps (``EOD`` not allowed before), e.g. the
   expert's count, to compare grammars at equal length.
 
-Greedy, sampling (temperature, seed) or beam search (scores normalised by steps), optionally
-never repeating a k-gram of steps (``no_repeat``). In a bounded dance, a step that would be the
+Greedy, sampling (temperature, seed), beam search (scores normalised by steps) or minimum
+Bayes risk (``mbr``: the greedy dance and ``mbr_samples`` sampled ones, all under the same bounds;
+the one with the highest mean sentence BLEU-4 against the others is kept, since the sampled dances
+stand for what the model believes an expert would dance), optionally never repeating a k-gram of
+steps (``no_repeat``). In a bounded dance, a step that would be the
 last also scores how likely the type's n-gram ends a dance after it (see ``_Context._closing``).
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 import torch
+from sacrebleu.metrics import BLEU
 
 from choreo.baselines.cau.choreonet import MAX_BAR, position_features
 from choreo.baselines.cau.data import EOD, NIL, TrackMusic, Vocabulary, sod
@@ -76,6 +81,7 @@ class _Context:
         no_repeat: int = 0,
         lm: NgramModel | None = None,
         lm_weight: float = 0.0,
+        enc: torch.Tensor | None = None,
     ):
         self.model, self.vocab, self.music, self.dance_type, self.bounds = model, vocab, music, dance_type, bounds
         self.no_repeat, self.lm, self.lm_weight = no_repeat, lm, lm_weight
@@ -83,8 +89,8 @@ class _Context:
         self.beats = np.array([max(1, vocab.beats[t]) for t in vocab.tokens])
         self.eod = vocab.index[EOD]
         self.neural = not isinstance(model, NgramModel)
-        self.enc = None
-        if self.neural and model.cfg.use_music:
+        self.enc = enc
+        if self.enc is None and self.neural and model.cfg.use_music:
             self.enc = model.encoder(torch.from_numpy(music.features)[None])  # (1, D, L)
 
     def start(self, method: str, rng: np.random.Generator) -> int:
@@ -214,7 +220,10 @@ class _Context:
         return np.maximum(out, -50.0)  # a step the grammar never saw end a dance is unlikely, not impossible
 
 
-DECODING_METHODS = ("greedy", "sample", "beam")  # how a dance is decoded; the command line offers these
+DECODING_METHODS = ("greedy", "sample", "beam", "mbr")  # how a dance is decoded; the command line offers these
+MBR_SAMPLES = 64  # sampled candidates of a minimum-Bayes-risk decode (besides the greedy one)
+# the MBR utility: sentence BLEU-4 over steps; effective order, as two short dances may share no 4-gram
+MBR_BLEU = BLEU(tokenize="none", effective_order=True)
 
 
 @torch.no_grad()
@@ -232,6 +241,7 @@ def generate(
     no_repeat: int = 0,
     lm: NgramModel | None = None,
     lm_weight: float = 0.0,
+    mbr_samples: int = MBR_SAMPLES,
 ) -> Generated:
     """Generate with a neural model (ChoreoNet, NonRecurrent, OneToOne) or an :class:`NgramModel`.
 
@@ -239,6 +249,8 @@ def generate(
     chosen (unless nothing else is allowed). ``lm`` with ``lm_weight`` > 0: a neural model's
     log-probabilities plus ``lm_weight`` times the n-gram's (shallow fusion).
     In free mode a neural model's end head sets the end, and the dance fills that span.
+    ``mbr``: ``mbr_samples`` dances sampled at ``temperature`` (seeds ``seed``, ``seed + 1``, ...) and the
+    greedy one; the one with the highest mean sentence BLEU-4 of its steps against the others.
     """
     trained = sorted({t for t in vocab.dance_type.values() if t})
     if dance_type not in trained:
@@ -254,29 +266,42 @@ def generate(
     # (measured on a loaded 2-core machine: 56 ms per step with 2 threads, about 1 ms with one)
     torch.set_num_threads(1)
     try:
-        return _generate(
-            model,
-            vocab,
-            music,
-            dance_type,
-            method,
-            bounds,
-            temperature,
-            seed,
-            beam,
-            max_steps,
-            no_repeat,
-            lm,
-            lm_weight,
-        )
+        enc = None
+        if not isinstance(model, NgramModel) and model.cfg.use_music:
+            enc = model.encoder(torch.from_numpy(music.features)[None])  # (1, D, L), shared by every candidate
+
+        def one(how: str, s: int) -> Generated:
+            ctx = _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight, enc)
+            return _generate(ctx, how, bounds, temperature, s, beam, max_steps)
+
+        if method != "mbr":
+            return one(method, seed)
+        if mbr_samples < 1:
+            raise ValueError(f"MBR needs at least 1 sampled candidate, not {mbr_samples}")
+        return mbr_choice([one("greedy", seed)] + [one("sample", seed + i) for i in range(mbr_samples)])
     finally:
         torch.set_num_threads(threads)
 
 
-def _generate(
-    model, vocab, music, dance_type, method, bounds, temperature, seed, beam, max_steps, no_repeat, lm, lm_weight
-) -> Generated:
-    ctx = _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight)
+def mbr_choice(candidates: list[Generated]) -> Generated:
+    """The candidate whose steps have the highest mean sentence BLEU-4 against every other candidate's steps
+    (duplicates count as often as they were drawn; ties go to the earliest candidate, the greedy one first)."""
+    text = [" ".join(g.tokens) for g in candidates]
+    drawn = Counter(text)
+    unique = list(drawn)
+    if len(unique) == 1:
+        return candidates[0]
+    gain = {
+        h: sum(n * MBR_BLEU.sentence_score(h, [r]).score for r, n in drawn.items() if r != h)
+        + (drawn[h] - 1) * 100.0  # the candidate's own other draws agree with it fully
+        for h in unique
+    }
+    best = max(unique, key=lambda h: (gain[h], -text.index(h)))
+    return candidates[text.index(best)]
+
+
+def _generate(ctx: _Context, method, bounds, temperature, seed, beam, max_steps) -> Generated:
+    vocab = ctx.vocab
     rng = np.random.default_rng(seed)
     start = ctx.start(method, rng)
     if bounds.mode == "free":

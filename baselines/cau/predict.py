@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from choreo.baselines.cau.data import TrackMusic, frame_features
-from choreo.baselines.cau.generate import Bounds, Generated, generate
+from choreo.baselines.cau.generate import MBR_SAMPLES, Bounds, Generated, generate
 from choreo.baselines.cau.train import Run, load_run
 from choreo.dataset.media import MediaError, decode_audio
 from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
@@ -65,6 +65,7 @@ def predict_music(
     start_s: float | None = None,
     end_s: float | None = None,
     run_name: str = "",
+    no_repeat: int = 0,
 ) -> tuple[Generated, str]:
     """Generate for a track's music; returns the dance and the settings line recorded with it."""
     if run.split.dance_types and dance_type not in run.split.dance_types:
@@ -82,6 +83,7 @@ def predict_music(
             bounds=bounds,
             seed=seed,
             temperature=temperature,
+            no_repeat=no_repeat,
             **run.decoding(),
         )
     except ValueError as exc:
@@ -95,7 +97,9 @@ def predict_music(
         f"run {run_name} ({run.train_config.model}, trained on dataset {run.manifest_checksum[:12]}"
         + (f", n-gram weight {run.lm_weight:g}" if run.lm is not None else "")
         + f"), {method}"
-        + (f" seed {seed} temperature {temperature}" if method == "sample" else "")
+        + (f" seed {seed} temperature {temperature}" if method in ("sample", "mbr") else "")
+        + (f" of {MBR_SAMPLES} samples" if method == "mbr" else "")
+        + (f", no {no_repeat}-gram repeated" if no_repeat else "")
         + f", {span}"
     )
     return gen, settings
@@ -111,6 +115,7 @@ def predict_file(
     into: Path | None = None,
     start_s: float | None = None,
     end_s: float | None = None,
+    no_repeat: int = 0,
 ) -> Prediction:
     run = load_run(run_dir)
     if run.split.dance_types and dance_type not in run.split.dance_types:
@@ -154,7 +159,9 @@ def predict_file(
         )
     features_s = time.perf_counter() - t0
     t = time.perf_counter()
-    gen, settings = predict_music(run, tm, dance_type, method, seed, temperature, start_s, end_s, run_name=str(run_dir))
+    gen, settings = predict_music(
+        run, tm, dance_type, method, seed, temperature, start_s, end_s, run_name=str(run_dir), no_repeat=no_repeat
+    )
     gen_s = time.perf_counter() - t
     pred = Prediction(gen.steps(tm), gen.start_beat, gen.ended_by, features_s, gen_s, settings, music=tm)
     if into is not None:

@@ -82,7 +82,8 @@ class Variant:
     name: str
     train: TrainConfig
     model: ModelConfig | None = None
-    # decoding alternatives scored on the same trained runs: name -> Run attributes to override (e.g. lm_weight 0)
+    # decoding alternatives scored on the same trained runs: name -> Run attributes to override (e.g. lm_weight 0),
+    # and "method" for another decoding method than the protocol's
     alternatives: dict[str, dict] = field(default_factory=dict)
 
 
@@ -203,14 +204,16 @@ def crossval(
             assert not set(run.split.train + run.split.valid) & set(run.split.test)
             generated = []
             for name in names:
-                saved = {a: getattr(run, a) for a in v.alternatives.get(name, {})}
-                for a, val in v.alternatives.get(name, {}).items():
+                overrides = dict(v.alternatives.get(name, {}))
+                how = overrides.pop("method", method)
+                saved = {a: getattr(run, a) for a in overrides}
+                for a, val in overrides.items():
                     setattr(run, a, val)
                 for mode in modes:
                     outs = []
                     for d in test:
                         t0 = time.perf_counter()
-                        o, g = outcome(run, d, music[d.track_id], mode, method)
+                        o, g = outcome(run, d, music[d.track_id], mode, how)
                         if mode == "free":
                             gen_time.setdefault(name, []).append(time.perf_counter() - t0)
                         outs.append(o)

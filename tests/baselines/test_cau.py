@@ -24,7 +24,7 @@ from choreo.baselines.cau.data import (
     load_corpus,
     split_tracks,
 )
-from choreo.baselines.cau.generate import DECODING_METHODS, Bounds, generate
+from choreo.baselines.cau.generate import DECODING_METHODS, Bounds, Generated, generate, mbr_choice
 from choreo.baselines.cau.metrics import (
     DanceOutcome,
     bleu_scores,
@@ -130,15 +130,23 @@ def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
     assert not list((tmp_path / "run").glob("*.pt"))  # no pickle is written
     _, music, _ = load_corpus(featured, run.vocab)
     m = music["demo-waltz"]
-    for method in ("greedy", "sample", "beam"):
-        g = generate(run.model, run.vocab, m, "W", method=method, seed=1, beam=3)
+    for method in ("greedy", "sample", "beam", "mbr"):
+        g = generate(run.model, run.vocab, m, "W", method=method, seed=1, beam=3, mbr_samples=4)
         assert all(run.vocab.dance_type[t] in (None, "W") for t in g.tokens)
         assert all(b2 == b1 + n for b1, n, b2 in zip(g.start_beats, g.n_beats, g.start_beats[1:]))
         assert not g.tokens or (g.start_beats[0] == g.start_beat and g.start_beats[-1] < len(m.grid_s))
         assert all(n == run.vocab.beats[t] for t, n in zip(g.tokens, g.n_beats))
         # a span: the dance starts on its first beat and never runs past its end
         s = generate(
-            run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=4, end_beat=40), seed=1, beam=3
+            run.model,
+            run.vocab,
+            m,
+            "W",
+            method=method,
+            bounds=Bounds(start_beat=4, end_beat=40),
+            seed=1,
+            beam=3,
+            mbr_samples=4,
         )
         assert (
             s.start_beat == 4
@@ -151,13 +159,66 @@ def test_generation_obeys_beats_dance_type_and_bounds(featured, tmp_path):
         )
         # a number of steps: exactly that many, also past the grid's end
         n = generate(
-            run.model, run.vocab, m, "W", method=method, bounds=Bounds(start_beat=0, n_steps=25), seed=1, beam=3
+            run.model,
+            run.vocab,
+            m,
+            "W",
+            method=method,
+            bounds=Bounds(start_beat=0, n_steps=25),
+            seed=1,
+            beam=3,
+            mbr_samples=4,
         )
         assert len(n.tokens) == 25 and n.ended_by == "steps"
     a = generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     assert a == generate(run.model, run.vocab, m, "W", method="sample", seed=5, temperature=1.5).tokens
     with pytest.raises(ValueError, match="not after its start"):
         generate(run.model, run.vocab, m, "W", bounds=Bounds(start_beat=9, end_beat=9))
+
+
+def _dance(steps: str) -> Generated:
+    toks = steps.split()
+    return Generated(toks, list(range(len(toks))), [1] * len(toks), 0, "steps")
+
+
+def test_mbr_keeps_the_dance_most_like_the_others():
+    """Hand-made candidates: the greedy dance first, then the 'samples'."""
+    greedy, a, b, far = _dance("x y z w v"), _dance("a b c d e"), _dance("a b c d f"), _dance("q r s t u")
+    # 'a b c d e' was drawn twice and shares four of its five steps in order with 'a b c d f': it wins over the
+    # greedy dance, which agrees with nothing
+    assert mbr_choice([greedy, a, b, _dance("a b c d e"), far]).tokens == a.tokens
+    # one draw each, nothing shared: every candidate has the same expected gain, and the greedy one is kept
+    assert mbr_choice([greedy, far, _dance("k l m n o")]) is greedy
+    # the same dance every time: that dance
+    assert mbr_choice([a, _dance("a b c d e")]).tokens == a.tokens
+
+
+def test_mbr_and_no_repeat_from_the_command_line(featured, tmp_path, capsys):
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=3, n_test=0, seed=0))
+    save_run(run, tmp_path / "r")
+    audio = next((featured.root / "audio").iterdir())
+    args = ["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W"]
+    assert main(args + ["--method", "mbr", "--no-repeat", "2", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "mbr seed 3 temperature 1.0 of 64 samples, no 2-gram repeated" in out
+    assert " beats  " in out  # its steps are listed
+    # what --no-repeat asks: in 30 steps from the sampled candidates, no pair of consecutive steps comes twice
+    _, music, _ = load_corpus(featured, run.vocab)
+    for method in ("mbr", "sample", "greedy"):
+        g = generate(
+            run.model,
+            run.vocab,
+            music["demo-waltz"],
+            "W",
+            method=method,
+            bounds=Bounds(start_beat=0, n_steps=30),
+            no_repeat=2,
+            mbr_samples=8,
+        )
+        pairs = list(zip(g.tokens, g.tokens[1:]))
+        assert len(g.tokens) == 30 and len(pairs) == len(set(pairs)), g.tokens
+    assert main(args + ["--no-repeat", "-1"]) == 2
+    assert "expected 0 or more, got -1" in capsys.readouterr().err
 
 
 def test_the_command_line_offers_every_decoding_method():
