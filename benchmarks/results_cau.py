@@ -28,7 +28,7 @@ import torch
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import build_vocabulary, load_corpus
-from choreo.baselines.cau.generate import generate
+from choreo.baselines.cau.generate import MBR_BLEU, MBR_SAMPLES, generate
 from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
 from choreo.baselines.cau.report import crossval_table, per_type_table
@@ -144,7 +144,11 @@ def write_results(
             "the fusion weight is chosen on the validation tracks. "
             "Held-out tracks are never used for training, early stopping or any choice. Greedy decoding; in a bounded "
             "dance the step "
-            "that would be the last also scores the type's n-gram ending the dance after it.",
+            "that would be the last also scores the type's n-gram ending the dance after it. "
+            f"Rows marked *MBR*: the same runs decoded by minimum Bayes risk: the greedy dance and {MBR_SAMPLES} "
+            "dances sampled at temperature 1 (seeds 0, 1, ...) under the same bounds, keeping the one with the "
+            "highest mean sentence BLEU-4 of its steps against the others "
+            f"(`{MBR_BLEU.get_signature()}`); it looks at no reference.",
             "",
             "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = "
             "the expert's start and "
@@ -196,7 +200,7 @@ def write_results(
             "| variant | steps | span | free | free: start error [beats] | free: length ratio |",
             "|---|---|---|---|---|---|",
         ]
-        for n in ["choreonet", ALONE, NO_MUSIC, "ngram"]:
+        for n in ["choreonet", ALONE, NO_MUSIC, "ngram", mbr("choreonet"), mbr(NO_MUSIC), mbr("ngram")]:
             if n in names:
                 c = [
                     f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}"
@@ -344,8 +348,44 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
             f"better on {', '.join(wins) or 'none'} of {', '.join(types)}",
             len(wins) == len(types),
         )
-        best = max(res.summary("choreonet", m, "bleu4_steps")[0] for m in MODES)
-        row("BLEU-4 steps only >= 0.5 (first bar; the paper's 0.704 the goal)", f"best mode {best:.3f}", best >= 0.5)
+        cm, nm = mbr("choreonet"), mbr("ngram")
+        if cm in names:
+            c2, cs2 = res.summary(cm, "steps", "bleu4_steps")
+            row(
+                "ChoreoNet decoded by MBR beats the floor (the n-gram, greedy) by more than the fold std (steps)",
+                f"{c2:.3f} ± {cs2:.3f} vs {n:.3f} ± {ns:.3f} (margin {c2 - n:+.3f})",
+                c2 - n > max(cs2, ns),
+            )
+            d2 = paired(res, cm, "ngram", "steps")
+            row(
+                "(paired view: ChoreoNet MBR - n-gram greedy per fold)",
+                f"{np.mean(d2):+.3f} ± {np.std(d2):.3f}; ahead on {sum(x > 0 for x in d2)} of {len(d2)} folds",
+                None if not d2 else bool(min(d2) > 0),
+            )
+        if cm in names and nm in names:
+            d3 = paired(res, cm, nm, "steps")
+            row(
+                "same decoding on both sides: ChoreoNet MBR - n-gram MBR per fold (steps)",
+                f"{np.mean(d3):+.3f} ± {np.std(d3):.3f}; ahead on {sum(x > 0 for x in d3)} of {len(d3)} folds",
+                None if not d3 else bool(min(d3) > 0),
+            )
+        if cm in names and mbr(NO_MUSIC) in names:
+            d4 = paired(res, cm, mbr(NO_MUSIC), "steps")
+            row(
+                "the music's share: ChoreoNet MBR - ChoreoNet without music MBR per fold (steps)",
+                f"{np.mean(d4):+.3f} ± {np.std(d4):.3f}; ahead on {sum(x > 0 for x in d4)} of {len(d4)} folds",
+                None if not d4 else bool(min(d4) > 0),
+            )
+        best_name = max(
+            (x for x in ("choreonet", cm) if x in names),
+            key=lambda x: max(res.summary(x, m, "bleu4_steps")[0] for m in MODES),
+        )
+        best = max(res.summary(best_name, m, "bleu4_steps")[0] for m in MODES)
+        row(
+            "BLEU-4 steps only >= 0.5 (first bar; the paper's 0.704 the goal)",
+            f"best: {best:.3f} ({best_name})",
+            best >= 0.5,
+        )
     if {"choreonet", "nonrecurrent", "onetoone"} <= set(names):
         v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in ("choreonet", "nonrecurrent", "onetoone")}
         row(
