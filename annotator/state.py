@@ -307,3 +307,32 @@ def track_overview() -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+# -- the preview's motion run --------------------------------------------------------------
+
+
+@st.cache_resource(show_spinner="Loading the motion run...", max_entries=4)
+def _motion_run(path: str, mtime_ns: int):
+    from choreo.baselines.motion.train import load_motion_run
+
+    return load_motion_run(Path(path))
+
+
+def run_mtime_ns(path: str) -> int:
+    """The newest modification time of a run's files [ns] (0 when absent): a retrained run is loaded anew."""
+    from choreo.baselines.motion.train import RUN_FILE, WEIGHTS_FILE
+
+    times = []
+    for name in (RUN_FILE, WEIGHTS_FILE):
+        try:
+            times.append((Path(path) / name).stat().st_mtime_ns)
+        except OSError:
+            pass
+    return max(times, default=0)
+
+
+def motion_run(path: str):
+    """The motion run in folder ``path`` (:func:`choreo.baselines.motion.train.load_motion_run`), loaded once per
+    version of its files; raises MotionError naming the folder when it does not load."""
+    return _motion_run(str(Path(path).resolve()), run_mtime_ns(path))

@@ -1345,36 +1345,101 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
     )
 
 
+@st.cache_data(show_spinner="Filling the transitions with the motion run...", max_entries=8)
+def _learned_preview(root: str, revision: int, steps: tuple, beat_times: tuple, run_path: str, mtime_ns: int):
+    """The motion stage's preview, cached per dataset revision, steps, grid and version of the run's files."""
+    from choreo.annotator.motion_preview import learned_preview
+    from choreo.dataset.choreography import StepSpec
+    from choreo.dataset.store import Dataset
+
+    run = state.motion_run(run_path)
+    specs = [StepSpec(c, n) for c, n in steps]
+    return learned_preview(Dataset.open(root), specs, np.asarray(beat_times, dtype=np.float64), run)
+
+
+def preview_transitions() -> tuple[str, bool]:
+    """The Preview's motion run (a folder; default the first found under $CHOREO_RUNS) and whether to use it."""
+    from choreo.annotator.motion_preview import find_motion_runs, runs_folder
+
+    ss = st.session_state
+    if "_preview_run" not in ss:  # the tab's choice: the widgets' own state goes when another view is shown
+        found = find_motion_runs()
+        ss["_preview_run"], ss["_preview_learned"] = (str(found[0]) if found else ""), True
+    c1, c2 = st.columns([3, 1])
+    run = c1.text_input(
+        "Motion run",
+        key="preview_motion_run",
+        **({} if "preview_motion_run" in ss else {"value": ss["_preview_run"]}),
+        placeholder=f"a folder written by choreo motion train (none found under {runs_folder()})",
+        help="The transitions model that fills each junction (`choreo motion train DS -o runs/inpaint`). The first "
+        "motion run under $CHOREO_RUNS (default ./runs) is chosen by itself; empty: the 0.2 s linear blend.",
+    ).strip()
+    learned = c2.toggle(
+        "Learned transitions",
+        key="preview_learned",
+        disabled=not run,
+        help="Off: the same dance joined with the 0.2 s linear blend, to compare",
+        **({} if "preview_learned" in ss else {"value": ss["_preview_learned"]}),
+    )
+    ss["_preview_run"], ss["_preview_learned"] = run, bool(learned)
+    return run, bool(run) and learned
+
+
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     from choreo.annotator.preview import dance_segments
-    from choreo.dataset.mocap.assemble import assemble
+    from choreo.dataset.mocap.assemble import BLEND_S, assemble
     from choreo.dataset.mocap.plot import animation_figure
 
     specs = e.history.present
     if beat_times is None or not specs:
         st.info("Nothing to preview: the dance needs steps and a beat grid.")
         return
-    try:
-        segs, joints, bones = dance_segments(ds, specs, beat_times, t)
-        a = assemble(segs)
-    except (ValueError, DatasetError) as exc:
-        st.info(f"No preview: {exc}")
-        return
-    held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
+    run_path, learned = preview_transitions()
+    lp = None
+    if learned:
+        try:
+            lp = _learned_preview(
+                str(ds.root),
+                ds.manifest().revision,
+                tuple((s.cau, int(s.n_beats)) for s in specs),
+                tuple(float(b) for b in beat_times),
+                str(Path(run_path).resolve()),
+                state.run_mtime_ns(run_path),
+            )
+        except (DatasetError, ValueError, OSError, RuntimeError) as exc:  # MotionError is a DatasetError
+            st.warning(f"Motion run {run_path}: {exc}. The preview shows the {BLEND_S:.1f} s linear blend instead.")
+    if lp is not None:
+        points, joints, bones, fps, held = lp.points_mm, lp.joints, lp.bones, lp.frame_rate_hz, list(lp.held)
+        how = (
+            "Clips time-warped to their beats on the grid, the root continued from clip to clip, and the "
+            f"{lp.n_junctions} junctions filled by the learned transitions of {run_path}; "
+        )
+    else:
+        try:
+            segs, joints, bones = dance_segments(ds, specs, beat_times, t)
+            a = assemble(segs)
+        except (ValueError, DatasetError) as exc:
+            st.info(f"No preview: {exc}")
+            return
+        points, fps = a.points, a.frame_rate_hz
+        held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
+        how = f"Clips fitted to their beats on the grid, joined with a {BLEND_S:.1f} s linear blend at each junction; "
     fig = animation_figure(
-        a.points,
+        points,
         joints,
-        a.frame_rate_hz,
+        fps,
         bones=bones,
         max_frames=400,
-        title=f"{row['name']}: {len(specs)} steps, {a.points.shape[0] / a.frame_rate_hz:.1f} s",
+        title=f"{row['name']}: {len(specs)} steps, {points.shape[0] / fps:.1f} s",
     )
     fig.update_layout(height=560)
     fit_3d(fig)
-    st.caption(
-        f"Clips fitted to their beats on the grid and joined with a {0.2:.1f} s linear blend at each junction; "
-        "the music's player drives the dance: play, pause or seek it and the skeleton follows."
-    )
+    st.caption(how + "the music's player drives the dance: play, pause or seek it and the skeleton follows.")
+    if not run_path:
+        st.caption(
+            "Learned transitions: train a motion run (`choreo motion train DS -o runs/inpaint`) and give its folder "
+            "above, or keep it under $CHOREO_RUNS (default ./runs) to have it chosen by itself."
+        )
     ds_audio = state.dataset()
     if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
         from streamlit.components.v1 import html as component
@@ -1386,7 +1451,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
             p.suffix.lower(), "audio/mpeg"
         )
         component(
-            synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), a.frame_rate_hz),
+            synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), fps),
             height=720,
         )
     else:
