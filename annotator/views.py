@@ -1385,10 +1385,36 @@ def preview_transitions() -> tuple[str, bool]:
     return run, bool(run) and learned
 
 
+def _preview_figure(points: np.ndarray, joints: tuple, bones: list, fps: float, title: str) -> go.Figure:
+    from choreo.dataset.mocap.plot import animation_figure
+
+    fig = animation_figure(points, joints, fps, bones=bones, max_frames=400, title=title)
+    fig.update_layout(height=560)
+    return fit_3d(fig)
+
+
+@st.cache_data(show_spinner="Drawing the dance...", max_entries=4)
+def _preview_page(
+    points: np.ndarray, joints: tuple, bones: list, fps: float, title: str, audio: tuple[str, str, str], start_s: float
+) -> str:
+    """The synced player's page (figure and music, several MB), drawn once per dance and transitions, so toggling
+    between the learned transitions and the blend, or coming back to the view, sends it without drawing it again.
+    ``audio`` is (dataset root, track path, sha256): the content is part of the key."""
+    from choreo.annotator.synced import synced_player_html
+    from choreo.dataset.store import Dataset
+
+    root, path, _ = audio
+    ds = Dataset.open(root)
+    mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(
+        ds.resolve(path).suffix.lower(), "audio/mpeg"
+    )
+    fig = _preview_figure(points, joints, bones, fps, title)
+    return synced_player_html(fig, ds.read_bytes(path), mime, start_s, fps)
+
+
 def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     from choreo.annotator.preview import dance_segments
     from choreo.dataset.mocap.assemble import BLEND_S, assemble
-    from choreo.dataset.mocap.plot import animation_figure
 
     specs = e.history.present
     if beat_times is None or not specs:
@@ -1424,39 +1450,22 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
         points, fps = a.points, a.frame_rate_hz
         held = [s.label for s in segs if s.points is None and s.label not in ("NIL", "HOLD", "START")]
         how = f"Clips fitted to their beats on the grid, joined with a {BLEND_S:.1f} s linear blend at each junction; "
-    fig = animation_figure(
-        points,
-        joints,
-        fps,
-        bones=bones,
-        max_frames=400,
-        title=f"{row['name']}: {len(specs)} steps, {points.shape[0] / fps:.1f} s",
-    )
-    fig.update_layout(height=560)
-    fit_3d(fig)
     st.caption(how + "the music's player drives the dance: play, pause or seek it and the skeleton follows.")
     if not run_path:
         st.caption(
             "Learned transitions: train a motion run (`choreo motion train DS -o runs/inpaint`) and give its folder "
             "above, or keep it under $CHOREO_RUNS (default ./runs) to have it chosen by itself."
         )
+    title = f"{row['name']}: {len(specs)} steps, {points.shape[0] / fps:.1f} s"
     ds_audio = state.dataset()
     if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
         from streamlit.components.v1 import html as component
 
-        from choreo.annotator.synced import synced_player_html
-
-        p = ds_audio.resolve(str(tr["path"]))
-        mime = {".mp3": "audio/mpeg", ".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}.get(
-            p.suffix.lower(), "audio/mpeg"
-        )
-        component(
-            synced_player_html(fig, ds_audio.read_bytes(str(tr["path"])), mime, float(beat_times[0]), fps),
-            height=720,
-        )
+        audio = (str(ds_audio.root), str(tr["path"]), str(tr["sha256"]))
+        component(_preview_page(points, joints, bones, fps, title, audio, float(beat_times[0])), height=720)
     else:
         st.caption("no audio file for this track: the animation plays on its own")
-        st.plotly_chart(fig, width="stretch", key="preview_fig")
+        st.plotly_chart(_preview_figure(points, joints, bones, fps, title), width="stretch", key="preview_fig")
     if held:
         st.caption(f"holding the pose for steps without a clip: {', '.join(sorted(set(held)))}")
 
