@@ -4,10 +4,14 @@ times.
 Targets (issue 13): training the documented (CPU-sized) config on 2 CPU cores < 30 min;
 one transition inpainted < 50 ms; synthesis of a 3-minute song < 20 s after features.
 Prints the geodesic-distance table (held-out recordings, 192-frame windows, the middle
-masked) with the paper's Table 2 figures beside ours.
+masked) with the paper's Table 2 figures beside ours, then the FID table: a motion
+autoencoder (:mod:`choreo.baselines.motion.fid`) trained on the training recordings, its
+training time, and FID of the filled windows against the real ones.
 Run: nice -n 10 python benchmarks/bench_motion.py [--ds DS] [--run RUN] [--epochs N] [--out RUN_DIR]
+     [--no-fid | --fid-ae AE_DIR | --fid-epochs N --fid-out AE_DIR]
 (without --ds the release in ../shared/choreonet is imported into a temporary directory;
-with --run an existing run is scored instead of training one).
+with --run an existing run is scored instead of training one; with --fid-ae an existing
+autoencoder extracts the features instead of training one).
 """
 
 from __future__ import annotations
@@ -23,6 +27,13 @@ import torch
 from choreo.baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend, apply_transitions
 from choreo.baselines.motion.clips import load_clip_library
 from choreo.baselines.motion.export import dance_bvh, player_html
+from choreo.baselines.motion.fid import (
+    MotionAETrainConfig,
+    load_motion_ae,
+    save_motion_ae,
+    train_motion_ae,
+    transition_fid,
+)
 from choreo.baselines.motion.inpainting import InpaintConfig
 from choreo.baselines.motion.sequence import assemble, resample, step_timings
 from choreo.baselines.motion.train import (
@@ -41,6 +52,8 @@ PAPER_GEODESIC = {
     32: (1.80e-2, 1.31e-3),
     64: (1.95e-2, 1.33e-3),
 }  # window: (blending, inpainting), Table 2
+PAPER_FID = {16: (85.1, 76.9), 32: (75.8, 67.8), 64: (69.7, 63.9), 128: (105.4, 78.4)}  # the same, Table 2's FID
+FID_STRIDE = 24  # FID windows every 24 frames: ~4x the geodesic table's, so the 16-d covariances rest on ~140 windows
 
 
 def verdict(seconds: float, target: float, unit: str = "s") -> str:
@@ -53,6 +66,10 @@ def main() -> None:
     ap.add_argument("--run")
     ap.add_argument("--out", default="artifacts/motion-run")
     ap.add_argument("--epochs", type=int, default=InpaintTrainConfig().epochs)
+    ap.add_argument("--no-fid", action="store_true", help="skip the FID table (and the autoencoder's training)")
+    ap.add_argument("--fid-ae", help="an autoencoder run to extract FID features (default: train one)")
+    ap.add_argument("--fid-out", default="artifacts/motion-ae", help="where a trained autoencoder is written")
+    ap.add_argument("--fid-epochs", type=int, default=MotionAETrainConfig().epochs)
     a = ap.parse_args()
     torch.set_num_threads(1)  # the machine is shared: one thread, as the documented figure
     with tempfile.TemporaryDirectory() as tmp:
@@ -131,6 +148,45 @@ def main() -> None:
             "junctions inpainted, "
             f"BVH and page built) after features: {verdict(syn, 20)}"
         )
+        if not a.no_fid:
+            fid_table(ds, run, a)
+
+
+def fid_table(ds: Dataset, run, a: argparse.Namespace) -> None:
+    """The autoencoder (trained on the run's training recordings, or loaded) and FID of each transition."""
+    recs, joints, parents, fps, _ = recordings(ds)
+    if a.fid_ae:
+        ae = load_motion_ae(Path(a.fid_ae))
+        print(f"\nautoencoder {a.fid_ae}: trained {ae.train_s / 60:.1f} min on {ae.n_windows} windows")
+    else:
+        tcfg = MotionAETrainConfig(epochs=a.fid_epochs, n_test_files=len(run.test_files), seed=run.train_config.seed)
+        ae = train_motion_ae(recs, joints, parents, fps, tcfg=tcfg, test_files=run.test_files)
+        save_motion_ae(ae, Path(a.fid_out))
+        print(
+            f"\nmotion autoencoder: {ae.n_windows} training windows x {tcfg.epochs} epochs in "
+            f"{ae.train_s / 60:.1f} min wall (1 torch thread, nice 10, shared 2-core CPU); written to {a.fid_out}"
+        )
+    if sorted(ae.test_files) != sorted(run.test_files):
+        print(f"note: the autoencoder held out {ae.test_files}, the inpainting run {run.test_files}")
+    test = [r for r in recs if r.c3d_id in run.test_files]
+    loss = f"{ae.test_loss:.3f}" if ae.test_loss is not None else "-"
+    print(
+        f"reconstruction error (standardised MSE): training {ae.history[-1]['train_loss']:.3f}, held-out {loss}; "
+        f"{ae.config.feature_dim}-d features of {ae.config.window_frames}-frame windows"
+    )
+    print("| transition | masked frames | FID | paper | windows |")
+    print("|---|---|---|---|---|")
+    rows = [("linear blending", w, LinearBlend(BlendConfig(w)), 0) for w in BLEND_WINDOWS]
+    rows.append(("inpainting (CPU config)", run.config.mask_frames, run.transition(), 1))
+    for name, m, model, col in rows:
+        s = transition_fid(ae, test, parents, {"m": model}, m, FID_STRIDE)["m"]
+        paper = f"{PAPER_FID[m][col]:.1f}" if m in PAPER_FID else "-"
+        print(f"| {name} | {m} | {s['fid']:.4f} | {paper} | {s['n_windows']} |")
+    print(
+        f"FID: Fréchet distance of the autoencoder's features, the held-out recordings' windows (every {FID_STRIDE} "
+        "frames, all solved) against the same windows with their middle filled; 0 = indistinguishable. "
+        "The paper's extractor is another, so compare the order, not the figures"
+    )
 
 
 if __name__ == "__main__":
