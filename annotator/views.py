@@ -1433,7 +1433,10 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
                 state.run_mtime_ns(run_path),
             )
         except (DatasetError, ValueError, OSError, RuntimeError) as exc:  # MotionError is a DatasetError
-            st.warning(f"Motion run {run_path}: {exc}. The preview shows the {BLEND_S:.1f} s linear blend instead.")
+            why = str(exc)
+            for named in (str(Path(run_path).resolve()), run_path):  # the loader's messages open with the folder
+                why = why.removeprefix(f"{named}: ")
+            st.warning(f"Motion run {run_path}: {why}. The preview shows the {BLEND_S:.1f} s linear blend instead.")
     if lp is not None:
         points, joints, bones, fps, held = lp.points_mm, lp.joints, lp.bones, lp.frame_rate_hz, list(lp.held)
         how = (

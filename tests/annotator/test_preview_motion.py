@@ -139,7 +139,8 @@ def test_a_run_that_does_not_load_or_fits_another_skeleton_warns_and_shows_the_b
     (broken / "run.json").write_text(json.dumps({"format": "choreo-motion-run/1", "config": {}}))
     at = preview(demo.root, monkeypatch, runs)
     warnings = [w.value for w in at.main.warning]
-    assert len(warnings) == 1 and f"Motion run {broken}" in warnings[0] and "do not load" in warnings[0], warnings
+    assert len(warnings) == 1 and warnings[0].startswith(f"Motion run {broken}: the run's config"), warnings
+    assert "do not load" in warnings[0] and "linear blend instead" in warnings[0]
     assert any("0.2 s linear blend at each junction" in c.value for c in at.caption)
     assert len(shown_figure(at)["frames"]) > 100
 
