@@ -8,10 +8,13 @@ masked) with the paper's Table 2 figures beside ours, then the FID table: a moti
 autoencoder (:mod:`choreo.baselines.motion.fid`) trained on the training recordings, its
 training time, and FID of the filled windows against the real ones.
 Run: nice -n 10 python benchmarks/bench_motion.py [--ds DS] [--run RUN] [--epochs N] [--out RUN_DIR]
-     [--no-fid | --fid-ae AE_DIR | --fid-epochs N --fid-out AE_DIR]
+     [--no-fid | --fid-ae AE_DIR | --fid-epochs N --fid-out AE_DIR] [--music2quater [--m2q-s S --m2q-out DIR]]
 (without --ds the release in ../shared/choreonet is imported into a temporary directory;
 with --run an existing run is scored instead of training one; with --fid-ae an existing
-autoencoder extracts the features instead of training one).
+autoencoder extracts the features instead of training one). --music2quater also trains the
+direct music-to-quaternion baseline (:mod:`choreo.baselines.motion.music2quater`) for --m2q-s
+seconds and prints its motion variance against the assembled dances' (without --ds the
+release's music is then decoded and its features computed first, minutes).
 """
 
 from __future__ import annotations
@@ -35,11 +38,20 @@ from choreo.baselines.motion.fid import (
     transition_fid,
 )
 from choreo.baselines.motion.inpainting import InpaintConfig
+from choreo.baselines.motion.music2quater import (
+    Music2QuaterConfig,
+    Music2QuaterTrainConfig,
+    dance_examples,
+    save_music2quater,
+    train_music2quater,
+    variance_report,
+)
 from choreo.baselines.motion.sequence import assemble, resample, step_timings
 from choreo.baselines.motion.train import (
     InpaintTrainConfig,
     load_motion_run,
     recordings,
+    rotating_joints,
     save_motion_run,
     train_inpainting,
     transition_scores,
@@ -70,6 +82,11 @@ def main() -> None:
     ap.add_argument("--fid-ae", help="an autoencoder run to extract FID features (default: train one)")
     ap.add_argument("--fid-out", default="artifacts/motion-ae", help="where a trained autoencoder is written")
     ap.add_argument("--fid-epochs", type=int, default=MotionAETrainConfig().epochs)
+    ap.add_argument("--music2quater", action="store_true", help="train Music2Quater and print its motion variance")
+    ap.add_argument(
+        "--m2q-s", type=float, default=Music2QuaterTrainConfig().max_train_s, help="its training budget [s]"
+    )
+    ap.add_argument("--m2q-out", default="artifacts/music2quater", help="where the Music2Quater run is written")
     a = ap.parse_args()
     torch.set_num_threads(1)  # the machine is shared: one thread, as the documented figure
     with tempfile.TemporaryDirectory() as tmp:
@@ -78,8 +95,14 @@ def main() -> None:
         else:
             from choreo.dataset.recipes.choreonet import import_release
 
-            import_release(SRC, Path(tmp) / "ds", decode_audio=False)
+            import_release(SRC, Path(tmp) / "ds", decode_audio=a.music2quater)
             ds = Dataset.open(Path(tmp) / "ds")
+            if a.music2quater:
+                from choreo.dataset.music.pipeline import run_features
+
+                t = time.perf_counter()
+                run_features(ds, workers=2)
+                print(f"music features of the release computed in {(time.perf_counter() - t) / 60:.1f} min", flush=True)
         if a.run:
             run = load_motion_run(Path(a.run))
             print(f"run {a.run}: trained {run.train_s / 60:.1f} min, {run.train_config.epochs} epochs")
@@ -150,6 +173,51 @@ def main() -> None:
         )
         if not a.no_fid:
             fid_table(ds, run, a)
+        if a.music2quater:
+            music2quater_table(ds, a)
+
+
+def music2quater_table(ds: Dataset, a: argparse.Namespace) -> None:
+    """Train Music2Quater on the dances with clip motion and print the held-out dances' motion variance."""
+    t = time.perf_counter()
+    tcfg, fps = Music2QuaterTrainConfig(max_train_s=a.m2q_s), Music2QuaterConfig().fps
+    examples, joints, parents, skipped = dance_examples(ds, fps, tcfg.min_moved_share)
+    print(
+        f"\nMusic2Quater: {len(examples)} dances with music features and clip motion "
+        f"({sum(e.n_frames for e in examples) / fps / 60:.0f} min at {fps:g} fps), {len(skipped)} left out "
+        f"(e.g. {skipped[0] if skipped else '-'}); examples built in {time.perf_counter() - t:.0f} s"
+    )
+    run = train_music2quater(examples, joints, parents, tcfg=tcfg)
+    save_music2quater(run, Path(a.m2q_out))
+    h = run.history
+    print(
+        f"training: {len(h)} epochs in {run.train_s / 60:.1f} min wall (budget {a.m2q_s:g} s; 1 torch thread, nice 10, "
+        f"shared 2-core CPU), loss {h[0]['train_loss']:.3f} -> {h[-1]['train_loss']:.3f}; written to {a.m2q_out}"
+    )
+    test = [e for e in examples if e.track_id in run.test_tracks]
+    train = [e for e in examples if e.track_id not in run.test_tracks]
+    print(f"held-out tracks {run.test_tracks}")
+    print("| dance | frames | generated: all | first 5 s | after 5 s | target: all | first 5 s | after 5 s |")
+    print("|---|---|---|---|---|---|---|---|")
+    rows = variance_report(run, test)
+
+    def cells(g: dict, tr: dict) -> str:
+        return " | ".join(f"{d[x]:.4f}" for d in (g, tr) for x in ("all", "first", "later"))
+
+    for r in rows:
+        print(f"| {r['name']} | {r['n_frames']} | {cells(r['generated'], r['target'])} |")
+    for what, rs in (("held-out mean", rows), ("training dances' mean", variance_report(run, train))):
+        m = {
+            k: {x: float(np.nanmean([r[k][x] for r in rs])) for x in ("all", "first", "later")}
+            for k in ("generated", "target")
+        }
+        print(f"| {what} | {sum(r['n_frames'] for r in rs)} | {cells(m['generated'], m['target'])} |")
+    print(
+        f"motion variance: mean over the {len(rotating_joints(parents))} rotating joints of each joint's mean squared "
+        "geodesic distance to its mean rotation [rad^2], over the whole dance, its first 5 s and the 5-s spans after "
+        f"(averaged); the target is the dance's CAU sequence assembled from the clips at {fps:g} fps. "
+        "The paper: Music2Quater collapses to a still pose"
+    )
 
 
 def fid_table(ds: Dataset, run, a: argparse.Namespace) -> None:
