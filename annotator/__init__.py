@@ -8,6 +8,7 @@
 ``player``     exact-start playback, playhead, beat clicks, keyboard shortcuts (JavaScript).
 ``synced``     music and motion on one clock (the preview player).
 ``preview``    which clip each step shows, as drawable joint centres.
+``motion_preview`` the Preview's dance made by a motion run (clips time-warped, junctions inpainted).
 ``uploads``    files handed over by the browser: size-limited, checked, stored through the dataset.
 ``downloads``  what the Export page hands out: tables, the release layout, one dance.
 ``launch``     starting the server; ``gate`` the access token for non-loopback addresses.

@@ -16,7 +16,6 @@ one run), keeping those whose ``run.json`` says it is a motion run.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +25,9 @@ import numpy as np
 
 from choreo.baselines.motion.blending import apply_transitions
 from choreo.baselines.motion.clips import MotionError, load_clip_library
+from choreo.baselines.motion.io import RUN_FILE, is_motion_run
 from choreo.baselines.motion.sequence import assemble, resample, step_timings
-from choreo.baselines.motion.train import RUN_FILE, RUN_FORMAT, InpaintRun
+from choreo.baselines.motion.train import InpaintRun
 from choreo.dataset.choreography import StepSpec
 from choreo.dataset.mocap.assemble import PREVIEW_FPS
 from choreo.dataset.store import Dataset
@@ -39,21 +39,13 @@ def runs_folder() -> Path:
     return Path(os.environ.get("CHOREO_RUNS", "runs"))
 
 
-def _is_motion_run(d: Path) -> bool:
-    try:
-        meta = json.loads((d / RUN_FILE).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return False
-    return isinstance(meta, dict) and meta.get("format") == RUN_FORMAT
-
-
 def find_motion_runs() -> list[Path]:
     """Motion runs under :func:`runs_folder` (see the module docstring), sorted by path."""
     root = runs_folder()
     found = [root] if (root / RUN_FILE).is_file() else []
     if root.is_dir():
         found += sorted(p.parent for p in root.glob(f"*/{RUN_FILE}"))
-    return [d for d in found if _is_motion_run(d)]
+    return [d for d in found if is_motion_run(d)]
 
 
 @dataclass(frozen=True, kw_only=True)

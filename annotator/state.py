@@ -321,7 +321,7 @@ def _motion_run(path: str, mtime_ns: int):
 
 def run_mtime_ns(path: str) -> int:
     """The newest modification time of a run's files [ns] (0 when absent): a retrained run is loaded anew."""
-    from choreo.baselines.motion.train import RUN_FILE, WEIGHTS_FILE
+    from choreo.baselines.motion.io import RUN_FILE, WEIGHTS_FILE
 
     times = []
     for name in (RUN_FILE, WEIGHTS_FILE):

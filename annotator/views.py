@@ -1074,12 +1074,15 @@ def edit_view(
 
 
 def find_runs() -> list[Path]:
-    """Trained runs (directories with a run.json) under $CHOREO_RUNS, default ./runs; the variable may name one run."""
+    """Trained CAU runs (directories with a run.json) under $CHOREO_RUNS, default ./runs; the variable may name one
+    run. Motion runs there are the Preview's (:func:`choreo.annotator.motion_preview.find_motion_runs`)."""
+    from choreo.baselines.motion.io import is_motion_run
+
     root = Path(os.environ.get("CHOREO_RUNS", "runs"))
     found = [root] if (root / "run.json").is_file() else []
     if root.is_dir():
         found += sorted(p.parent for p in root.glob("*/run.json"))
-    return found
+    return [p for p in found if not is_motion_run(p)]
 
 
 def _ask_model(

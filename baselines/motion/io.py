@@ -11,6 +11,19 @@ from choreo.baselines.motion.clips import MotionError
 from choreo.dataset.mocap.io import BvhData, write_bvh, write_c3d
 from choreo.dataset.store import atomic_write_bytes, read_regular
 
+RUN_FORMAT = "choreo-motion-run/1"  # run.json's "format" of a motion run (a CAU run's says 2)
+RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
+
+
+def is_motion_run(path: Path) -> bool:
+    """Whether ``path`` holds the run.json of a motion run; reads only that file (no model, no torch)."""
+    try:
+        meta = json.loads((Path(path) / RUN_FILE).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(meta, dict) and meta.get("format") == RUN_FORMAT
+
+
 AUDIO_MIME = {
     ".mp3": "audio/mpeg",
     ".wav": "audio/wav",

@@ -32,12 +32,11 @@ import torch
 from choreo.baselines.motion.blending import BlendConfig, LinearBlend, Transition
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
+from choreo.baselines.motion.io import RUN_FILE, RUN_FORMAT, WEIGHTS_FILE
 from choreo.baselines.motion.metrics import geodesic_per_frame
 from choreo.baselines.motion.rotations import hemisphere_continuous
 from choreo.dataset.mocap.gaps import hold_nearest
 
-RUN_FORMAT = "choreo-motion-run/1"
-RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
 VELOCITY_MM = 10.0  # root speed unit [mm/frame]: 0.8 m/s at 80 fps
 HEIGHT_MM = 1000.0  # root height unit [mm]
 
