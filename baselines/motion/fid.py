@@ -354,9 +354,10 @@ def frechet_distance(feats_a: np.ndarray, feats_b: np.ndarray) -> float:
     ``d^2 = |mu_a - mu_b|^2 + Tr(S_a + S_b - 2 (S_a S_b)^(1/2))`` with the means
     ``mu`` and the (unbiased, ``N - 1``) covariances ``S`` of each set (Heusel et
     al. 2017); the value returned is ``d^2``, as FID is reported. The matrix
-    square root is scipy's ``sqrtm``; when ``S_a S_b`` is singular (fewer
-    windows than features) ``1e-6`` is added to both diagonals first, and the
-    tiny imaginary part that rounding leaves is dropped. For 1-D sets it is
+    square root is scipy's ``sqrtm``; when it comes out not finite (a
+    singular product, as with fewer windows than features) it is taken again
+    with ``1e-6`` added to both diagonals, and the tiny imaginary part that
+    rounding leaves is dropped. For 1-D sets it is
     ``(mu_a - mu_b)^2 + (sigma_a - sigma_b)^2``.
     """
     a = np.asarray(feats_a, dtype=np.float64)

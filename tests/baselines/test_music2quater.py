@@ -53,7 +53,7 @@ def example(name: str, track: str, seed: int, n: int = 120) -> DanceExample:
 def trained():
     torch.set_num_threads(1)
     ex = [example(f"D{k}", f"T-{k % 3}", k) for k in range(6)]
-    tcfg = Music2QuaterTrainConfig(epochs=30, batch_size=4, crop_frames=60, lr=1e-2, n_test_tracks=1, max_train_s=60)
+    tcfg = Music2QuaterTrainConfig(epochs=15, batch_size=4, crop_frames=60, lr=1e-2, n_test_tracks=1, max_train_s=60)
     return train_music2quater(ex, JOINTS, PARENTS, TINY, tcfg), ex
 
 
