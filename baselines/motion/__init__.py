@@ -11,6 +11,8 @@ spatial-temporal inpainting model. Modules, by layer:
 ``inpainting``  the spatial-temporal inpainting model (config dataclass, modules).
 ``train``       training windows from solved recordings, training, saved runs.
 ``metrics``     geodesic distance, beat alignment, foot sliding, velocity jumps (pure).
+``fid``         the motion autoencoder whose features give FID, and the Frechet distance.
+``music2quater`` the direct baseline: music features -> joint quaternions (a recurrent encoder-decoder).
 ``export``      continuous BVH angles and the HTML player page (pure: return data).
 ``video``       the stick figure drawn frame by frame for ``--video`` (pure: yields frames).
 ``io``          the only module here that writes files.

@@ -57,11 +57,11 @@ from torch import nn
 from choreo.baselines.motion.blending import Transition
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS
+from choreo.baselines.motion.io import RUN_FILE, WEIGHTS_FILE
 from choreo.baselines.motion.rotations import about_z, yaw_rad
 from choreo.baselines.motion.train import Recording, cut_windows, frame_params, rotating_joints, split_files
 
 AE_FORMAT = "choreo-motion-ae/1"
-RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
 
 
 @dataclass(frozen=True)

@@ -55,11 +55,11 @@ from torch import nn
 from choreo.baselines.cau.data import FEATURE_FPS, N_CHANNELS
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import geodesic_loss
+from choreo.baselines.motion.io import RUN_FILE, WEIGHTS_FILE
 from choreo.baselines.motion.rotations import geodesic_rad
 from choreo.baselines.motion.train import HEIGHT_MM, VELOCITY_MM, frame_params, rotating_joints
 
 M2Q_FORMAT = "choreo-music2quater/1"
-RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
 ROOT_EXTRA = 3  # root horizontal velocity (2) and height (1) per frame
 
 
