@@ -64,6 +64,7 @@ PAPER_GEODESIC = {
     32: (1.80e-2, 1.31e-3),
     64: (1.95e-2, 1.33e-3),
 }  # window: (blending, inpainting), Table 2
+PAPER_ABLATION = {"without frame encoder": 2.02e-3, "without sub-models": 5.14e-3, "full model": 1.33e-3}  # Table 3
 PAPER_FID = {16: (85.1, 76.9), 32: (75.8, 67.8), 64: (69.7, 63.9), 128: (105.4, 78.4)}  # the same, Table 2's FID
 FID_STRIDE = 24  # FID windows every 24 frames: ~4x the geodesic table's, so the 16-d covariances rest on ~140 windows
 
@@ -87,6 +88,13 @@ def main() -> None:
         "--m2q-s", type=float, default=Music2QuaterTrainConfig().max_train_s, help="its training budget [s]"
     )
     ap.add_argument("--m2q-out", default="artifacts/music2quater", help="where the Music2Quater run is written")
+    ap.add_argument(
+        "--ablations",
+        nargs="+",
+        metavar="RUN",
+        help="runs trained with 'choreo motion train --no-frame-encoder' / '--one-model': the paper's Table 3 "
+        "(geodesic distance, and FID with --fid-ae) beside --run",
+    )
     a = ap.parse_args()
     torch.set_num_threads(1)  # the machine is shared: one thread, as the documented figure
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,6 +183,38 @@ def main() -> None:
             fid_table(ds, run, a)
         if a.music2quater:
             music2quater_table(ds, a)
+        if a.ablations:
+            ablation_table(ds, run, [load_motion_run(Path(r)) for r in a.ablations], a)
+
+
+def ablation_name(run) -> str:
+    c = run.config
+    if not c.frame_encoder and c.sub_models:
+        return "without frame encoder"
+    if c.frame_encoder and not c.sub_models:
+        return "without sub-models"
+    return "full model" if c.frame_encoder else "without frame encoder and sub-models"
+
+
+def ablation_table(ds: Dataset, run, ablations: list, a: argparse.Namespace) -> None:
+    """The paper's Table 3: each variant's geodesic distance (and FID, given --fid-ae) on the same held-out windows."""
+    recs, _, parents, _, _ = recordings(ds, run.test_files)
+    ae = load_motion_ae(Path(a.fid_ae)) if a.fid_ae else None
+    print("\n| variant | masked frames | geodesic distance per frame [rad] | paper | FID | best validation loss |")
+    print("|---|---|---|---|---|---|")
+    for r in [run] + ablations:
+        if sorted(r.test_files) != sorted(run.test_files):
+            print(f"note: {ablation_name(r)} held out {r.test_files}, not {run.test_files}")
+        m = r.config.mask_frames
+        g = transition_scores(recs, parents, {"i": r.transition()}, r.config.window_frames, m, 96)["i"]
+        f = transition_fid(ae, recs, parents, {"i": r.transition()}, m, FID_STRIDE)["i"]["fid"] if ae else None
+        best = min(h["valid_loss"] for h in r.history)
+        paper = PAPER_ABLATION.get(ablation_name(r))
+        print(
+            f"| {ablation_name(r)} | {m} | {g['geodesic_rad']:.3e} | {'-' if paper is None else f'{paper:.2e}'} | "
+            f"{'-' if f is None else f'{f:.4f}'} | {best:.4f} |"
+        )
+    print("the same held-out windows as the geodesic table; every variant trained with the same epochs and seed")
 
 
 def music2quater_table(ds: Dataset, a: argparse.Namespace) -> None:

@@ -356,6 +356,16 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
                 f"{c2:.3f} ± {cs2:.3f} vs {n:.3f} ± {ns:.3f} (margin {c2 - n:+.3f})",
                 c2 - n > max(cs2, ns),
             )
+            wins2 = [
+                dt
+                for dt in types
+                if res.per_type[cm]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]
+            ]
+            row(
+                "... ChoreoNet MBR against the floor on every dance type (steps)",
+                f"better on {', '.join(wins2) or 'none'} of {', '.join(types)}",
+                len(wins2) == len(types),
+            )
             d2 = paired(res, cm, "ngram", "steps")
             row(
                 "(paired view: ChoreoNet MBR - n-gram greedy per fold)",
