@@ -42,7 +42,6 @@ A run is ``run.json`` (configs, skeleton layout, files, history) and
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -57,7 +56,7 @@ from torch import nn
 from choreo.baselines.motion.blending import Transition
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS
-from choreo.baselines.motion.io import RUN_FILE, WEIGHTS_FILE
+from choreo.baselines.motion.io import read_run, write_run
 from choreo.baselines.motion.rotations import about_z, yaw_rad
 from choreo.baselines.motion.train import Recording, cut_windows, frame_params, rotating_joints, split_files
 
@@ -282,10 +281,6 @@ def train_motion_ae(
 
 def save_motion_ae(run: MotionAERun, out: Path) -> None:
     """``run.json`` and ``weights.safetensors`` (data only: a shared run cannot execute code on loading)."""
-    from safetensors.torch import save_file
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": AE_FORMAT,
         "kind": "motion-autoencoder",
@@ -302,31 +297,19 @@ def save_motion_ae(run: MotionAERun, out: Path) -> None:
         "test_loss": run.test_loss,
         "n_params": run.model.n_params,
     }
-    save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
-    (out / RUN_FILE).write_text(json.dumps(meta, indent=1))
+    write_run(out, meta, run.model.state_dict())
 
 
 def load_motion_ae(path: Path) -> MotionAERun:
     """Read a run written by :func:`save_motion_ae`; raises MotionError naming the file when it is not one."""
-    from safetensors.torch import load_file
-
     d = Path(path)
-    meta_p = d / RUN_FILE
-    try:
-        meta = json.loads(meta_p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(f"{d}: no {RUN_FILE}; train an autoencoder with benchmarks/bench_motion.py") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MotionError(f"{meta_p}: not a readable run file ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != AE_FORMAT:
-        raise MotionError(
-            f"{meta_p}: not a motion autoencoder of this toolkit (format "
-            f"{meta.get('format') if isinstance(meta, dict) else None!r}, expected {AE_FORMAT})"
-        )
+    meta, weights = read_run(
+        d, AE_FORMAT, "a motion autoencoder", "train an autoencoder with benchmarks/bench_motion.py"
+    )
     try:
         cfg = MotionAEConfig(**meta["config"])
         model = MotionAE(int(meta["n_params"]), cfg)
-        model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
+        model.load_state_dict(weights())
         run = MotionAERun(
             model=model.eval(),
             config=cfg,

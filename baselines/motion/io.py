@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -13,6 +14,47 @@ from choreo.dataset.store import atomic_write_bytes, read_regular
 
 RUN_FORMAT = "choreo-motion-run/1"  # run.json's "format" of a motion run (a CAU run's says 2)
 RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
+
+
+def write_run(out: Path, meta: dict, state: dict) -> None:
+    """A run as ``weights.safetensors`` (the tensors of ``state``) and ``run.json`` (``meta``): data only, so a
+    shared run cannot execute code on loading. The weights go first and ``run.json`` last, each atomically: a
+    folder with a run.json holds the weights it describes."""
+    from safetensors.torch import save
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / WEIGHTS_FILE, save({k: v.detach().contiguous() for k, v in state.items()}))
+    atomic_write_bytes(out / RUN_FILE, json.dumps(meta, indent=1).encode("utf-8"))
+
+
+def read_run(
+    path: Path, run_format: str, what: str, train_hint: str, other_hint: str = ""
+) -> tuple[dict, Callable[[], dict]]:
+    """(``run.json`` of a run of ``run_format``, a function reading its weights); MotionError naming the file
+    when the folder holds no such run (``what``: e.g. "a motion run"; ``train_hint``: how to make one;
+    ``other_hint``: where a run of another format goes)."""
+    d = Path(path)
+    meta_p = d / RUN_FILE
+    try:
+        meta = json.loads(meta_p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MotionError(f"{d}: no {RUN_FILE}; {train_hint}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MotionError(f"{meta_p}: not a readable run file ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != run_format:
+        raise MotionError(
+            f"{meta_p}: not {what} of this toolkit (format "
+            f"{meta.get('format') if isinstance(meta, dict) else None!r}, expected {run_format})"
+            + (f"; {other_hint}" if other_hint else "")
+        )
+
+    def weights() -> dict:
+        from safetensors.torch import load_file
+
+        return load_file(str(d / WEIGHTS_FILE))
+
+    return meta, weights
 
 
 def is_motion_run(path: Path) -> bool:

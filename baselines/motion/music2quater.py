@@ -41,7 +41,6 @@ A run is ``run.json`` and ``weights.safetensors``: data only, never a pickle.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -55,7 +54,7 @@ from torch import nn
 from choreo.baselines.cau.data import FEATURE_FPS, N_CHANNELS
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import geodesic_loss
-from choreo.baselines.motion.io import RUN_FILE, WEIGHTS_FILE
+from choreo.baselines.motion.io import read_run, write_run
 from choreo.baselines.motion.rotations import geodesic_rad
 from choreo.baselines.motion.train import HEIGHT_MM, VELOCITY_MM, frame_params, rotating_joints
 
@@ -353,10 +352,6 @@ def variance_report(run: Music2QuaterRun, examples: list[DanceExample], segment_
 
 def save_music2quater(run: Music2QuaterRun, out: Path) -> None:
     """``run.json`` and ``weights.safetensors`` (data only: a shared run cannot execute code on loading)."""
-    from safetensors.torch import save_file
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": M2Q_FORMAT,
         "kind": "music2quater",
@@ -370,31 +365,19 @@ def save_music2quater(run: Music2QuaterRun, out: Path) -> None:
         "train_s": run.train_s,
         "n_rot_joints": run.model.n_rot_joints,
     }
-    save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
-    (out / RUN_FILE).write_text(json.dumps(meta, indent=1))
+    write_run(out, meta, run.model.state_dict())
 
 
 def load_music2quater(path: Path) -> Music2QuaterRun:
     """Read a run written by :func:`save_music2quater`; raises MotionError naming the file when it is not one."""
-    from safetensors.torch import load_file
-
     d = Path(path)
-    meta_p = d / RUN_FILE
-    try:
-        meta = json.loads(meta_p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(f"{d}: no {RUN_FILE}; train Music2Quater with benchmarks/bench_motion.py") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MotionError(f"{meta_p}: not a readable run file ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != M2Q_FORMAT:
-        raise MotionError(
-            f"{meta_p}: not a Music2Quater run (format "
-            f"{meta.get('format') if isinstance(meta, dict) else None!r}, expected {M2Q_FORMAT})"
-        )
+    meta, weights = read_run(
+        d, M2Q_FORMAT, "a Music2Quater run", "train Music2Quater with benchmarks/bench_motion.py --music2quater"
+    )
     try:
         cfg = Music2QuaterConfig(**meta["config"])
         model = Music2Quater(int(meta["n_rot_joints"]), cfg)
-        model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
+        model.load_state_dict(weights())
         return Music2QuaterRun(
             model=model.eval(),
             config=cfg,

@@ -21,7 +21,6 @@ A run is ``run.json`` (configs, skeleton layout, held-out files, history) and
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ import torch
 from choreo.baselines.motion.blending import BlendConfig, LinearBlend, Transition
 from choreo.baselines.motion.clips import MotionError
 from choreo.baselines.motion.inpainting import ROOT_PARAMS, InpaintConfig, InpaintModel, geodesic_loss
-from choreo.baselines.motion.io import RUN_FILE, RUN_FORMAT, WEIGHTS_FILE
+from choreo.baselines.motion.io import RUN_FORMAT, read_run, write_run
 from choreo.baselines.motion.metrics import geodesic_per_frame
 from choreo.baselines.motion.rotations import hemisphere_continuous
 from choreo.dataset.mocap.gaps import hold_nearest
@@ -349,10 +348,6 @@ def train_inpainting(
 
 def save_motion_run(run: InpaintRun, out: Path) -> None:
     """``run.json`` and ``weights.safetensors`` (data only: a shared run cannot execute code on loading)."""
-    from safetensors.torch import save_file
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": RUN_FORMAT,
         "kind": "inpainting",
@@ -369,33 +364,20 @@ def save_motion_run(run: InpaintRun, out: Path) -> None:
         "dataset_revision": run.dataset_revision,
         "n_rot_joints": run.model.n_rot_joints,
     }
-    save_file({k: v.detach().contiguous() for k, v in run.model.state_dict().items()}, str(out / WEIGHTS_FILE))
-    (out / RUN_FILE).write_text(json.dumps(meta, indent=1))
+    write_run(out, meta, run.model.state_dict())
 
 
 def load_motion_run(path: Path) -> InpaintRun:
     """Read a run written by :func:`save_motion_run`; raises MotionError naming the file when it is not one."""
-    from safetensors.torch import load_file
-
     d = Path(path)
-    meta_p = d / RUN_FILE
-    try:
-        meta = json.loads(meta_p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(f"{d}: no {RUN_FILE}; train a motion run with 'choreo motion train'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MotionError(f"{meta_p}: not a readable run file ({exc})") from None
-    if not isinstance(meta, dict) or meta.get("format") != RUN_FORMAT:
-        raise MotionError(
-            f"{meta_p}: not a motion run of this toolkit (format "
-            f"{meta.get('format') if isinstance(meta, dict) else None!r}, "
-            f"expected {RUN_FORMAT}); a CAU run goes to --cau"
-        )
+    meta, weights = read_run(
+        d, RUN_FORMAT, "a motion run", "train a motion run with 'choreo motion train'", "a CAU run goes to --cau"
+    )
     try:
         cfg = InpaintConfig(**meta["config"])
         tcfg = InpaintTrainConfig(**meta["train_config"])
         model = InpaintModel(int(meta["n_rot_joints"]), cfg)
-        model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
+        model.load_state_dict(weights())
     except (KeyError, TypeError, ValueError, RuntimeError, OSError) as exc:
         raise MotionError(f"{d}: the run's config or weights do not load ({type(exc).__name__}: {exc})") from None
     return InpaintRun(
