@@ -178,7 +178,9 @@ def test_a_task_that_kills_every_worker_fails_alone():
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
         assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
         assert outs[1].worker.startswith("tcp://")
-        assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]  # the nannies brought workers back
+        # the nannies bring workers back; a nanny that never does fails here instead of leaving the map waiting
+        cluster.client.wait_for_workers(1, timeout=180)
+        assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]
 
 
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
