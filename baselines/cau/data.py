@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -58,8 +59,9 @@ class Vocabulary:
     dance_type: dict[str, str | None]
     beats: dict[str, int]  # beats a token advances the music by when generated
 
-    @property
+    @cached_property
     def index(self) -> dict[str, int]:
+        # asked for at every decoding step of every candidate: build it once (the tokens never change)
         return {t: i for i, t in enumerate(self.tokens)}
 
     def __len__(self) -> int:

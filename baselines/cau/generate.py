@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from sacrebleu.metrics import BLEU
+from sacrebleu.metrics.helpers import extract_all_word_ngrams
 
 from choreo.baselines.cau.choreonet import MAX_BAR, position_features
 from choreo.baselines.cau.data import EOD, NIL, TrackMusic, Vocabulary, sod
@@ -82,6 +83,7 @@ class _Context:
         lm: NgramModel | None = None,
         lm_weight: float = 0.0,
         enc: torch.Tensor | None = None,
+        memo: dict | None = None,
     ):
         self.model, self.vocab, self.music, self.dance_type, self.bounds = model, vocab, music, dance_type, bounds
         self.no_repeat, self.lm, self.lm_weight = no_repeat, lm, lm_weight
@@ -90,6 +92,8 @@ class _Context:
         self.eod = vocab.index[EOD]
         self.neural = not isinstance(model, NgramModel)
         self.enc = enc
+        # start and end scores depend on the music (and the start) only: candidates of one decode share them
+        self.memo = {} if memo is None else memo
         if self.enc is None and self.neural and model.cfg.use_music:
             self.enc = model.encoder(torch.from_numpy(music.features)[None])  # (1, D, L)
 
@@ -102,16 +106,18 @@ class _Context:
         s_n = min(S, len(self.music.grid_s))
         if self.enc is None:
             return 0
-        times = torch.zeros(1, S)
-        times[0, :s_n] = torch.from_numpy(self.music.grid_s[:s_n].astype(np.float32))
-        bar = torch.zeros(1, S, MAX_BAR)
-        for b in range(s_n):
-            bar[0, b, min(self.music.bar_position(b), MAX_BAR - 1)] = 1.0
-        valid = torch.zeros(1, S, dtype=torch.bool)
-        valid[0, :s_n] = True
-        logits = self.model.start_logits(
-            self.enc, times, bar, torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
-        )[0].numpy()
+        if "start" not in self.memo:
+            times = torch.zeros(1, S)
+            times[0, :s_n] = torch.from_numpy(self.music.grid_s[:s_n].astype(np.float32))
+            bar = torch.zeros(1, S, MAX_BAR)
+            for b in range(s_n):
+                bar[0, b, min(self.music.bar_position(b), MAX_BAR - 1)] = 1.0
+            valid = torch.zeros(1, S, dtype=torch.bool)
+            valid[0, :s_n] = True
+            self.memo["start"] = self.model.start_logits(
+                self.enc, times, bar, torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
+            )[0].numpy()
+        logits = self.memo["start"]
         if method == "sample":
             p = np.exp(logits[:s_n] - logits[:s_n].max())
             return int(rng.choice(s_n, p=p / p.sum()))
@@ -125,6 +131,8 @@ class _Context:
         e_n = max(0, min(E, len(self.music.grid_s) - start))
         if e_n < 2:
             return None
+        if ("end", start) in self.memo:
+            return self._pick_end(start, e_n, self.memo["end", start], method, rng)
         beats = start + np.arange(e_n)
         times = torch.zeros(1, E)
         times[0, :e_n] = torch.from_numpy(self.music.grid_s[beats].astype(np.float32))
@@ -136,6 +144,11 @@ class _Context:
         logits = self.model.end_logits(
             self.enc, times, bar, torch.arange(E)[None], torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
         )[0].numpy()
+        self.memo["end", start] = logits
+        return self._pick_end(start, e_n, logits, method, rng)
+
+    @staticmethod
+    def _pick_end(start: int, e_n: int, logits: np.ndarray, method: str, rng: np.random.Generator) -> int:
         if method == "sample":
             z = logits[1:e_n]
             p = np.exp(z - z.max())
@@ -150,8 +163,8 @@ class _Context:
             return 10**9  # the expert's count decides; a dance may outlast the detected grid
         return len(self.music.grid_s)
 
-    def logp(self, b: int, start: int, history: list[str], state) -> tuple[np.ndarray, object]:
-        """(V,) log-probabilities of the next token at grid beat ``b`` under the bounds, and the decoder's new state."""
+    def constraints(self, b: int, history: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """(V,) the tokens allowed at grid beat ``b`` under the bounds, and (V,) their closing scores."""
         mask = self.allowed.copy()
         bd = self.bounds
         if bd.end_beat is not None:
@@ -169,31 +182,30 @@ class _Context:
             block = np.array([tail + (t,) in seen for t in self.vocab.tokens])
             if (mask & ~block).any():
                 mask &= ~block
-        close = self._closing(b, history, mask)
+        return mask, self._closing(b, history, mask)
+
+    def combine(self, z: np.ndarray | None, history: list[str], mask: np.ndarray, close: np.ndarray) -> np.ndarray:
+        """(V,) normalised log-probabilities of the next token from the network's (V,) log-softmax ``z`` (None
+        for the n-gram), the n-gram fusion, the closing scores and the mask."""
         if self.neural:
-            remaining = np.array([bd.end_beat - b]) if bd.end_beat is not None else None
-            pos = position_features(
-                np.array([self.music.bar_position(b)]), np.array([b - start]), remaining, self.enc is not None
-            )
-            m = self.model.music(
-                self.enc, torch.tensor([[self.music.beat_time(b)]], dtype=torch.float32), torch.tensor([True])
-            )[:, 0]
-            C = self.model.cfg.context_tokens
-            hist = [sod(self.dance_type)] * C + list(history)
-            prev = torch.tensor([[self.vocab.index[t] for t in reversed(hist[-C:])]])  # (1, C), most recent first
-            logits, state = self.model.step(m, prev, torch.from_numpy(pos), state)
-            z = torch.log_softmax(logits[0].double(), dim=0).numpy()
             if self.lm is not None and self.lm_weight:
-                z = z + self.lm_weight * self.lm.logp(
-                    self.dance_type, history, mask
-                )  # shallow fusion with the type's n-gram
+                z = z + self.lm_weight * self.lm.logp(self.dance_type, history, mask)  # shallow fusion
             z = z + close
             z[~mask] = -np.inf
             mx = z.max()
-            return z - (mx + np.log(np.exp(z - mx).sum())), state
+            return z - (mx + np.log(np.exp(z - mx).sum()))
         z = np.where(mask, self.model.logp(self.dance_type, history, mask) + close, -np.inf)
         mx = z.max()
-        return (z - (mx + np.log(np.exp(z - mx).sum())) if np.isfinite(mx) else z), None
+        return z - (mx + np.log(np.exp(z - mx).sum())) if np.isfinite(mx) else z
+
+    def logp(self, b: int, start: int, history: list[str], state) -> tuple[np.ndarray, object]:
+        """(V,) log-probabilities of the next token at grid beat ``b`` under the bounds, and the decoder's new state."""
+        mask, close = self.constraints(b, history)
+        z = None
+        if self.neural:
+            z, state = _network([self], [b], [start], [history], state)
+            z = z[0]
+        return self.combine(z, history, mask, close), state
 
     def _closing(self, b: int, history: list[str], mask: np.ndarray) -> np.ndarray:
         """(V,) log P(EOD | the steps so far + token) by the type's n-gram for tokens that would end a bounded dance,
@@ -218,6 +230,33 @@ class _Context:
         for j in np.flatnonzero(final):
             out[j] = grammar.logp(self.dance_type, history + [self.vocab.tokens[j]], self.allowed)[self.eod]
         return np.maximum(out, -50.0)  # a step the grammar never saw end a dance is unlikely, not impossible
+
+
+def _network(ctxs: list[_Context], beats: list[int], starts: list[int], histories: list[list[str]], state):
+    """One decoder step for B dances of the same model and track, each under its own bounds: (B, V) float64
+    log-softmax and the new state. Sampled MBR candidates go through here together, as one batch."""
+    c0 = ctxs[0]
+    model, music, C = c0.model, c0.music, c0.model.cfg.context_tokens
+    pos = np.concatenate(
+        [
+            position_features(
+                np.array([music.bar_position(b)]),
+                np.array([b - s]),
+                np.array([c.bounds.end_beat - b]) if c.bounds.end_beat is not None else None,
+                c.enc is not None,
+            )
+            for c, b, s in zip(ctxs, beats, starts)
+        ]
+    )  # (B, N_POS)
+    B = len(ctxs)
+    times = torch.tensor([[music.beat_time(b)] for b in beats], dtype=torch.float32)  # (B, 1) [s]
+    enc = None if c0.enc is None else c0.enc.expand(B, -1, -1)  # (B, D, L), a view of the one encoding
+    m = model.music(enc, times, torch.ones(B, dtype=torch.bool))[:, 0]  # (B, music_dim)
+    prev = torch.tensor(
+        [[c0.vocab.index[t] for t in reversed(([sod(c0.dance_type)] * C + list(h))[-C:])] for h in histories]
+    )  # (B, C), most recent first
+    logits, state = model.step(m, prev, torch.from_numpy(pos), state)  # (B, V)
+    return torch.log_softmax(logits.double(), dim=1).numpy(), state
 
 
 DECODING_METHODS = ("greedy", "sample", "beam", "mbr")  # how a dance is decoded; the command line offers these
@@ -270,77 +309,156 @@ def generate(
         if not isinstance(model, NgramModel) and model.cfg.use_music:
             enc = model.encoder(torch.from_numpy(music.features)[None])  # (1, D, L), shared by every candidate
 
-        def one(how: str, s: int) -> Generated:
-            ctx = _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight, enc)
-            return _generate(ctx, how, bounds, temperature, s, beam, max_steps)
+        memo: dict = {}
 
+        def ctx() -> _Context:
+            return _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight, enc, memo)
+
+        if method == "beam":
+            c = ctx()
+            return _beam(c, _open(c, "greedy", np.random.default_rng(seed)), beam, max_steps)
         if method != "mbr":
-            return one(method, seed)
+            return _decode([ctx()], method, temperature, [seed], max_steps)[0]
         if mbr_samples < 1:
             raise ValueError(f"MBR needs at least 1 sampled candidate, not {mbr_samples}")
-        return mbr_choice([one("greedy", seed)] + [one("sample", seed + i) for i in range(mbr_samples)])
+        greedy = _decode([ctx()], "greedy", temperature, [seed], max_steps)
+        sampled = _decode(
+            [ctx() for _ in range(mbr_samples)],
+            "sample",
+            temperature,
+            [seed + i for i in range(mbr_samples)],
+            max_steps,
+        )
+        return mbr_choice(greedy + sampled)
     finally:
         torch.set_num_threads(threads)
 
 
 def mbr_choice(candidates: list[Generated]) -> Generated:
     """The candidate whose steps have the highest mean sentence BLEU-4 against every other candidate's steps
-    (duplicates count as often as they were drawn; ties go to the earliest candidate, the greedy one first)."""
+    (duplicates count as often as they were drawn; ties go to the earliest candidate, the greedy one first).
+
+    The score is sacrebleu's (``MBR_BLEU``'s settings, through ``BLEU.compute_bleu``); only the n-gram
+    counting is done here, once per distinct candidate instead of once per pair (65 candidates make
+    4,160 pairs: the counting was most of an MBR decode's time).
+    """
     text = [" ".join(g.tokens) for g in candidates]
     drawn = Counter(text)
     unique = list(drawn)
     if len(unique) == 1:
         return candidates[0]
-    gain = {
-        h: sum(n * MBR_BLEU.sentence_score(h, [r]).score for r, n in drawn.items() if r != h)
-        + (drawn[h] - 1) * 100.0  # the candidate's own other draws agree with it fully
-        for h in unique
-    }
-    best = max(unique, key=lambda h: (gain[h], -text.index(h)))
+    order = MBR_BLEU.max_ngram_order
+    grams = [extract_all_word_ngrams(h, 1, order) for h in unique]  # (n-gram counts, length) per distinct dance
+    ids: dict[tuple, int] = {}
+    for g, _ in grams:
+        for k in g:
+            ids.setdefault(k, len(ids))
+    counts = np.zeros((len(unique), len(ids)), np.int64)  # (U, G) each dance's count of each n-gram
+    for u, (g, _) in enumerate(grams):
+        counts[u, [ids[k] for k in g]] = list(g.values())
+    gram_order = np.array([len(k) for k in ids])  # (G,) 1..order
+    # clipped matches of hypothesis u against every reference, per n-gram order: (U, order, U); totals (U, order).
+    # Only u's own n-grams can match, so each row looks at those columns alone.
+    matched = np.zeros((len(unique), order, len(unique)), np.int64)
+    totals = np.zeros((len(unique), order), np.int64)
+    for u in range(len(unique)):
+        cols = np.flatnonzero(counts[u])
+        clipped = np.minimum(counts[u, cols], counts[:, cols])  # (U, n-grams of u)
+        for n in range(order):
+            of_n = gram_order[cols] == n + 1
+            matched[u, n] = clipped[:, of_n].sum(-1)
+            totals[u, n] = counts[u, cols[of_n]].sum()
+    length = [n for _, n in grams]
+    n_drawn = [drawn[h] for h in unique]
+    gain = [
+        sum(
+            n_drawn[v]
+            * MBR_BLEU.compute_bleu(
+                matched[u, :, v].tolist(),
+                totals[u].tolist(),
+                length[u],
+                length[v],
+                smooth_method=MBR_BLEU.smooth_method,
+                smooth_value=MBR_BLEU.smooth_value,
+                effective_order=MBR_BLEU.effective_order,
+                max_ngram_order=order,
+            ).score
+            for v in range(len(unique))
+            if v != u
+        )
+        + (n_drawn[u] - 1) * 100.0  # the candidate's own other draws agree with it fully
+        for u in range(len(unique))
+    ]
+    best = unique[max(range(len(unique)), key=lambda u: (gain[u], -text.index(unique[u])))]
     return candidates[text.index(best)]
 
 
-def _generate(ctx: _Context, method, bounds, temperature, seed, beam, max_steps) -> Generated:
-    vocab = ctx.vocab
-    rng = np.random.default_rng(seed)
+def _open(ctx: _Context, method: str, rng: np.random.Generator) -> int:
+    """The dance's start beat; in free mode the model's end head then turns the bounds into a span."""
     start = ctx.start(method, rng)
-    if bounds.mode == "free":
+    if ctx.bounds.mode == "free":
         end = ctx.end(start, method, rng)
         if end is not None and end > start:
-            ctx.bounds = bounds = Bounds(start_beat=start, end_beat=end)
-    if method == "beam":
-        return _beam(ctx, start, beam, max_steps)
-    b, state = start, None
-    out, starts, lens = [], [], []
-    limit = ctx.limit()
-    while b < limit and len(out) < max_steps:
-        if bounds.n_steps is not None and len(out) >= bounds.n_steps:
-            return Generated(out, starts, lens, start, "steps")
-        logp, state = ctx.logp(b, start, out, state)
-        if not np.isfinite(logp).any():
-            break  # nothing fits what is left of the span
-        if method == "greedy":
-            k = int(np.argmax(logp))
-        else:
-            z = np.where(np.isfinite(logp), logp / max(temperature, 1e-6), -np.inf)
-            p = np.exp(z - z.max())
-            k = int(rng.choice(len(p), p=p / p.sum()))
-        tok = vocab.tokens[k]
-        if tok == EOD:
-            return Generated(out, starts, lens, start, "EOD")
-        n = int(ctx.beats[k])
-        out.append(tok)
-        starts.append(b)
-        lens.append(n)
-        b += n
-    ended = (
-        "steps"
-        if bounds.n_steps is not None and len(out) >= bounds.n_steps
-        else "span full"
-        if bounds.end_beat is not None
-        else "music end"
-    )
-    return Generated(out, starts, lens, start, ended)
+            ctx.bounds = Bounds(start_beat=start, end_beat=end)
+    return start
+
+
+def _decode(ctxs: list[_Context], method: str, temperature: float, seeds: list[int], max_steps: int) -> list[Generated]:
+    """Greedy or sampled dances, one per context (same model and track; each its own bounds and seed), decoded
+    in lockstep so that a neural model runs one batch per step for all of them. A dance's draws come from its
+    own generator in the order a lone decode makes them, so a candidate does not depend on the others."""
+    rngs = [np.random.default_rng(s) for s in seeds]
+    starts = [_open(c, method, r) for c, r in zip(ctxs, rngs)]
+    beat = list(starts)
+    out: list[list[str]] = [[] for _ in ctxs]
+    at: list[list[int]] = [[] for _ in ctxs]
+    lens: list[list[int]] = [[] for _ in ctxs]
+    ended: list[str | None] = [None] * len(ctxs)
+    limits = [c.limit() for c in ctxs]
+    neural = ctxs[0].neural
+    state = None
+    while True:
+        for i, c in enumerate(ctxs):
+            if ended[i] is None and (beat[i] >= limits[i] or len(out[i]) >= max_steps):
+                ended[i] = _ending(c.bounds, len(out[i]))
+            elif ended[i] is None and c.bounds.n_steps is not None and len(out[i]) >= c.bounds.n_steps:
+                ended[i] = "steps"
+        live = [i for i in range(len(ctxs)) if ended[i] is None]
+        if not live:
+            break
+        z = None
+        if neural:
+            # every dance stays in the batch (a finished one repeats its last input) so the state keeps its rows
+            z, state = _network(ctxs, beat, starts, out, state)
+        for i in live:
+            c = ctxs[i]
+            mask, close = c.constraints(beat[i], out[i])
+            logp = c.combine(None if z is None else z[i].copy(), out[i], mask, close)
+            if not np.isfinite(logp).any():
+                ended[i] = _ending(c.bounds, len(out[i]))  # nothing fits what is left of the span
+                continue
+            if method == "greedy":
+                k = int(np.argmax(logp))
+            else:
+                q = np.where(np.isfinite(logp), logp / max(temperature, 1e-6), -np.inf)
+                p = np.exp(q - q.max())
+                k = int(rngs[i].choice(len(p), p=p / p.sum()))
+            tok = c.vocab.tokens[k]
+            if tok == EOD:
+                ended[i] = "EOD"
+                continue
+            out[i].append(tok)
+            at[i].append(beat[i])
+            lens[i].append(int(c.beats[k]))
+            beat[i] += int(c.beats[k])
+    return [Generated(o, a, n, s, e) for o, a, n, s, e in zip(out, at, lens, starts, ended)]
+
+
+def _ending(bounds: Bounds, n_out: int) -> str:
+    """Why a dance that did not choose EOD ended."""
+    if bounds.n_steps is not None and n_out >= bounds.n_steps:
+        return "steps"
+    return "span full" if bounds.end_beat is not None else "music end"
 
 
 def _beam(ctx: _Context, start: int, width: int, max_steps: int) -> Generated:

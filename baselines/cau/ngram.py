@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 
 import numpy as np
 from nltk.lm import KneserNeyInterpolated
@@ -38,6 +37,8 @@ class NgramModel:
         self.cfg = cfg
         self.tokens = vocab_tokens
         self.lms: dict[str, KneserNeyInterpolated] = {}
+        self.tables: dict[str, _KneserNeyTable] = {}
+        self._columns: dict[str, np.ndarray] = {}  # type -> (V,) each vocabulary token's column in its table
         self.sequences: dict[str, list[list[str]]] = {}
         self.start_beat: dict[str, int] = {}
         self._cache: dict[tuple[str, tuple[str, ...]], np.ndarray] = {}
@@ -56,10 +57,9 @@ class NgramModel:
             train, vocab = padded_everygram_pipeline(self.cfg.order, seqs)
             lm = KneserNeyInterpolated(self.cfg.order, discount=self.cfg.discount)
             lm.fit(train, vocab)
-            # nltk recounts continuations over every n-gram on each call; the counts are fixed once fitted,
-            # so remember each answer (this makes a 4-minute dance's generation ~100x cheaper)
-            lm.estimator._continuation_counts = lru_cache(maxsize=None)(lm.estimator._continuation_counts)
             self.lms[dt] = lm
+            self.tables[dt] = _KneserNeyTable(lm)
+            self._columns[dt] = self.tables[dt].columns(self.tokens)
         return self
 
     def logp(self, dance_type: str, history: list[str], allowed: np.ndarray) -> np.ndarray:
@@ -75,14 +75,11 @@ class NgramModel:
         often."""
         key = (dance_type, ctx)
         if key not in self._cache:
-            lm = self.lms.get(dance_type)
+            table = self.tables.get(dance_type)
             p = np.zeros(len(self.tokens))
-            if lm is not None:
-                # tokens the type never used share the LM's unknown-word probability: score it once
-                p[:] = lm.score("<UNK>", list(ctx))
-                for i, t in enumerate(self.tokens):
-                    if t in lm.vocab:
-                        p[i] = lm.score(t, list(ctx))
+            if table is not None:
+                # tokens the type never used share the LM's unknown-word probability
+                p = table.distribution(ctx)[self._columns[dance_type]]
             self._cache[key] = p
         return self._cache[key]
 
@@ -123,3 +120,67 @@ class NgramModel:
         m.fit(fake)
         m.start_beat = {k: int(v) for k, v in state["start_beat"].items()}
         return m
+
+
+class _KneserNeyTable:
+    """nltk's interpolated Kneser-Ney scores (``lm.score``) of every word at once, from the fitted counts.
+
+    The same formulas as ``nltk.lm.KneserNeyInterpolated`` (highest order on raw counts, lower orders on
+    continuation counts, the discount's mass passed down), with each context's counts as one vector: nltk
+    scores a word at a time, walking its counters, and a bounded dance asks for the whole distribution after
+    every candidate last step (tens of thousands of scores for one 4-minute dance). Tests hold it to
+    ``lm.score``.
+    """
+
+    def __init__(self, lm: KneserNeyInterpolated):
+        self.lm, self.order, self.discount = lm, lm.order, lm.estimator.discount
+        self.words = sorted(set(lm.vocab) | {lm.vocab.unk_label})
+        self.col = {w: i for i, w in enumerate(self.words)}
+        W = len(self.words)
+        # continuation counts of a context c: over the contexts u one word longer that end with c,
+        # cont[c][w] = how many have followed by w, and cont_total[c] = their distinct continuations together
+        self.cont: dict[tuple, np.ndarray] = {}
+        self.cont_total: dict[tuple, float] = {}
+        for n in range(2, self.order + 1):  # counts[n]: contexts of n - 1 words
+            for u in lm.counts[n]:
+                fd = lm.counts[n][u]
+                c = tuple(u[1:])
+                vec = self.cont.setdefault(c, np.zeros(W))
+                seen = [self.col[w] for w, k in fd.items() if k > 0]
+                vec[seen] += 1
+                self.cont_total[c] = self.cont_total.get(c, 0.0) + len(seen)
+        self._memo: dict[tuple, np.ndarray] = {}
+
+    def columns(self, tokens: list[str]) -> np.ndarray:
+        """(len(tokens),) column of each token (the unknown word's for tokens the LM never saw)."""
+        unk = self.col[self.lm.vocab.unk_label]
+        return np.array([self.col[t] if t in self.lm.vocab else unk for t in tokens])
+
+    def distribution(self, context: tuple[str, ...]) -> np.ndarray:
+        """(W,) ``lm.score(w, context)`` for every word w of ``self.words``."""
+        ctx = tuple(self.lm.vocab.lookup(context))[-(self.order - 1) :] if self.order > 1 else ()
+        return self._dist(ctx)
+
+    def _dist(self, ctx: tuple) -> np.ndarray:
+        if ctx in self._memo:
+            return self._memo[ctx]
+        if not ctx:
+            out = self.cont.get((), np.zeros(len(self.words))) / max(self.cont_total.get((), 0.0), 1.0)
+        else:
+            fd = self.lm.counts[list(ctx)]
+            if not fd:
+                out = self._dist(ctx[1:])  # no data for this context: the shorter one alone (alpha 0, gamma 1)
+            else:
+                if len(ctx) + 1 == self.order:
+                    num = np.zeros(len(self.words))
+                    for w, k in fd.items():
+                        num[self.col[w]] = k
+                    total = float(fd.N())
+                else:
+                    num, total = self.cont[ctx], self.cont_total[ctx]
+                n_plus = sum(1 for k in fd.values() if k > 0)
+                alpha = np.maximum(num - self.discount, 0.0) / total
+                gamma = self.discount * n_plus / total
+                out = alpha + gamma * self._dist(ctx[1:])
+        self._memo[ctx] = out
+        return out

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from sacrebleu.metrics import BLEU
 
 from choreo.baselines.cau.data import (
@@ -193,6 +194,65 @@ def test_mbr_keeps_the_dance_most_like_the_others():
     assert mbr_choice([a, _dance("a b c d e")]).tokens == a.tokens
 
 
+def test_mbr_scores_pairs_as_sacrebleu_sentence_bleu_does():
+    """mbr_choice counts n-grams once per candidate; its pair scores must be sacrebleu's sentence BLEU-4 with
+    effective order (the expected gains are compared on random dances over a small alphabet, so pairs share
+    n-grams of every order, and on dances shorter than 4 steps)."""
+    import random
+
+    from choreo.baselines.cau import generate as gen
+
+    rng = random.Random(7)
+    cands = [_dance(" ".join(rng.choice("abcd") for _ in range(rng.randint(1, 12)))) for _ in range(25)]
+    text = [" ".join(c.tokens) for c in cands]
+    drawn = Counter(text)
+    bleu = BLEU(tokenize="none", effective_order=True)
+    gain = {
+        h: sum(n * bleu.sentence_score(h, [r]).score for r, n in drawn.items() if r != h) + (drawn[h] - 1) * 100.0
+        for h in drawn
+    }
+    best = max(drawn, key=lambda h: (gain[h], -text.index(h)))
+    assert " ".join(mbr_choice(cands).tokens) == best
+    assert gen.MBR_BLEU.effective_order and gen.MBR_BLEU.max_ngram_order == 4
+    # every candidate but one moved away in turn: the choice still follows sacrebleu's gains
+    for drop in range(0, 25, 5):
+        rest = cands[:drop] + cands[drop + 1 :]
+        t = [" ".join(c.tokens) for c in rest]
+        d = Counter(t)
+        g = {
+            h: sum(n * bleu.sentence_score(h, [r]).score for r, n in d.items() if r != h) + (d[h] - 1) * 100.0
+            for h in d
+        }
+        assert " ".join(mbr_choice(rest).tokens) == max(d, key=lambda h: (g[h], -t.index(h)))
+
+
+def test_sampled_candidates_decoded_together_equal_each_decoded_alone(featured, tmp_path):
+    """MBR decodes its sampled dances in one batch; each must be the dance that sampling with its seed alone
+    makes (same steps, start and ending), in every bound."""
+    from choreo.baselines.cau import generate as gen
+
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=3, n_test=0, seed=0))
+    _, music, _ = load_corpus(featured, run.vocab)
+    m = music["demo-waltz"]
+    for bounds in (Bounds(), Bounds(start_beat=2, end_beat=60), Bounds(start_beat=0, n_steps=12)):
+        alone = [
+            generate(run.model, run.vocab, m, "W", method="sample", bounds=bounds, seed=s, **run.decoding())
+            for s in range(6)
+        ]
+        kw = run.decoding()
+        enc = run.model.encoder(torch.from_numpy(m.features)[None])
+        memo: dict = {}
+        ctxs = [
+            gen._Context(run.model, run.vocab, m, "W", bounds, 0, kw.get("lm"), kw.get("lm_weight", 0.0), enc, memo)
+            for _ in range(6)
+        ]
+        with torch.no_grad():
+            together = gen._decode(ctxs, "sample", 1.0, list(range(6)), 2000)
+        assert len({tuple(g.tokens) for g in alone}) > 1  # the seeds make different dances
+        for a, t in zip(alone, together):
+            assert (a.tokens, a.start_beat, a.n_beats, a.ended_by) == (t.tokens, t.start_beat, t.n_beats, t.ended_by)
+
+
 def test_mbr_and_no_repeat_from_the_command_line(featured, tmp_path, capsys):
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=3, n_test=0, seed=0))
     save_run(run, tmp_path / "r")
@@ -225,6 +285,32 @@ def test_the_command_line_offers_every_decoding_method():
     from choreo import cli_models
 
     assert cli_models.DECODING_METHODS == DECODING_METHODS
+
+
+def test_ngram_distribution_is_nltks_score_of_every_token(featured):
+    """The n-gram's vectorised Kneser-Ney table gives nltk's own ``lm.score`` for every token, in contexts seen
+    in training, shorter ones, unseen ones and ones with unknown tokens."""
+    import random
+
+    v = build_vocabulary(featured)
+    dances, _, _ = load_corpus(featured, v)
+    model = NgramModel(NgramConfig(), v.tokens).fit(dances)
+    rng = random.Random(3)
+    checked = 0
+    for dt, lm in model.lms.items():
+        words = sorted(set(lm.vocab))
+        seqs = model.sequences[dt]
+        for trial in range(60):
+            if trial % 2:
+                seq = rng.choice(seqs)
+                ctx = (["<s>"] * 3 + seq[: rng.randrange(len(seq))])[-rng.randint(0, 3) :]
+            else:
+                ctx = [rng.choice(words + ["never-seen"]) for _ in range(rng.randint(0, 3))]
+            p = model.tables[dt].distribution(tuple(ctx))
+            for w in words:
+                assert p[model.tables[dt].col[w]] == pytest.approx(lm.score(w, list(ctx)), abs=1e-12), (dt, ctx, w)
+                checked += 1
+    assert checked > 1000
 
 
 def test_ngram_is_music_blind_and_backs_off(featured):
