@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import tempfile
 import time
@@ -28,7 +29,7 @@ import torch
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import build_vocabulary, load_corpus
-from choreo.baselines.cau.generate import MBR_BLEU, MBR_SAMPLES, generate
+from choreo.baselines.cau.generate import DEFAULT_METHOD, MBR_BLEU, MBR_SAMPLES, generate
 from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
 from choreo.baselines.cau.report import crossval_table, per_type_table
@@ -53,8 +54,8 @@ def variants(epochs: int, patience: int) -> list[Variant]:
         Variant("ngram", tc("ngram"), alternatives={mbr("ngram"): MBR}),
         Variant("choreonet", tc("choreonet"), alternatives={ALONE: {"lm_weight": 0.0}, mbr("choreonet"): MBR}),
         Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False), alternatives={mbr(NO_MUSIC): MBR}),
-        Variant("nonrecurrent", tc("nonrecurrent")),
-        Variant("onetoone", tc("onetoone")),
+        Variant("nonrecurrent", tc("nonrecurrent"), alternatives={mbr("nonrecurrent"): MBR}),
+        Variant("onetoone", tc("onetoone"), alternatives={mbr("onetoone"): MBR}),
     ]
 
 
@@ -76,26 +77,38 @@ def seeded_split(
         else:
             run, test = train(ds, tc, corpus=corpus)
             save_run(run, where)
-        for mode in MODES:
-            met, _ = dance_metrics([outcome(run, d, corpus[1][d.track_id], mode)[0] for d in test])
-            rows.append((m, mode, met.row(), run.split.test))
+        for method in ("greedy", "mbr"):
+            for mode in MODES:
+                met, _ = dance_metrics([outcome(run, d, corpus[1][d.track_id], mode, method)[0] for d in test])
+                rows.append((m if method == "greedy" else mbr(m), mode, met.row(), run.split.test))
     return rows
 
 
-def generation_time(ds: Dataset, res_dir: Path) -> tuple[float, float, str]:
-    """ms to generate a dance for the longest track once its features exist (free mode), and that track's length [s]."""
+def generation_time(ds: Dataset, res_dir: Path) -> dict:
+    """What ``choreo predict`` costs once features exist, for the longest track (free mode): the default decoding
+    (MBR) on a freshly loaded run (its first call pays for the n-gram's tables) and its best of 3, and greedy's
+    best of 3 [ms]; with the track and its length [s]."""
     from choreo.baselines.cau.train import load_run
 
     run = load_run(res_dir / "choreonet" / "fold0")
     _, music, _ = load_corpus(ds, run.vocab)
     tid = max(music, key=lambda t: music[t].duration_s)
     m = music[tid]
-    best = float("inf")
-    for _ in range(3):
+
+    def timed(method: str) -> float:
         t = time.perf_counter()
-        generate(run.model, run.vocab, m, tid.split("-")[0], **run.decoding())
-        best = min(best, time.perf_counter() - t)
-    return best * 1000, m.duration_s, tid
+        generate(run.model, run.vocab, m, tid.split("-")[0], method=method, **run.decoding())
+        return (time.perf_counter() - t) * 1000
+
+    first = timed(DEFAULT_METHOD)
+    return {
+        "track": tid,
+        "music_s": m.duration_s,
+        "method": DEFAULT_METHOD,
+        "first_ms": first,
+        "best_ms": min([first] + [timed(DEFAULT_METHOD) for _ in range(2)]),
+        "greedy_ms": min(timed("greedy") for _ in range(3)),
+    }
 
 
 def _fmt(x: float) -> str:
@@ -124,8 +137,9 @@ def write_results(
             f"Produced by `python benchmarks/results_cau.py --folds {a.folds} --seed {a.seed} --epochs {a.epochs} "
             f"--patience {a.patience}`; do not edit by hand."
             + (f" Still to run when this was written: {', '.join(pending)}." if pending else ""),
-            f"Machine: {platform.machine()}, {torch.get_num_threads()} threads, torch {torch.__version__}, CPU only "
-            "(2 cores shared with other jobs while this ran).",
+            f"Machine: {platform.machine()}, {os.cpu_count()} cores, {torch.get_num_threads()} threads, torch "
+            f"{torch.__version__}, CPU only; load average (1 min) {a.load_start:.1f} when this run started and "
+            f"{os.getloadavg()[0]:.1f} when this file was written.",
             "",
             "## Protocol",
             "",
@@ -148,7 +162,9 @@ def write_results(
             f"Rows marked *MBR*: the same runs decoded by minimum Bayes risk: the greedy dance and {MBR_SAMPLES} "
             "dances sampled at temperature 1 (seeds 0, 1, ...) under the same bounds, keeping the one with the "
             "highest mean sentence BLEU-4 of its steps against the others "
-            f"(`{MBR_BLEU.get_signature()}`); it looks at no reference.",
+            f"(`{MBR_BLEU.get_signature()}`); it looks at no reference. MBR is the decoding `choreo predict`, "
+            "`choreo synthesize` and the annotator's model draft use by default, since it scores higher than greedy "
+            "here; the floor stays the n-gram decoded greedily.",
             "",
             "Bounds of a generated dance: **free** = the model picks start and end (the paper's setting); **span** = "
             "the expert's start and "
@@ -290,8 +306,9 @@ def write_results(
         lines.append("")
         if gen:
             lines += [
-                f"Generation once features exist (ChoreoNet fold 0, free mode, best of 3): {gen[0]:.0f} ms for "
-                f"{gen[2]} ({gen[1]:.0f} s of music).",
+                f"Generation once features exist (ChoreoNet fold 0, free mode, {gen['track']}, {gen['music_s']:.0f} s "
+                f"of music): {gen['method']} (the default) {gen['first_ms']:.0f} ms on a freshly loaded run, "
+                f"{gen['best_ms']:.0f} ms best of 3; greedy {gen['greedy_ms']:.0f} ms best of 3.",
                 "",
             ]
     lines += targets(res, names, timings, gen)
@@ -311,17 +328,19 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
     def row(what: str, measured: str, ok: bool | None) -> None:
         out.append(f"| {what} | {measured} | {'yes' if ok else 'no' if ok is not None else '-'} |")
 
-    if "choreonet" in names:
-        ne = min(r.metrics["nonempty_share"] for r in res.results if r.variant == "choreonet" and r.mode == "free")
+    for name, how in (("choreonet", "greedy"), (mbr("choreonet"), "MBR, the default")):
+        if name not in names:
+            continue
+        ne = min(r.metrics["nonempty_share"] for r in res.results if r.variant == name and r.mode == "free")
         row(
-            "no empty dances (free, every held-out dance gets CAUs)",
+            f"no empty dances (free, every held-out dance gets CAUs; {how})",
             f"lowest fold share with a CAU: {ne:.2f}",
             ne == 1.0,
         )
-        st = float(np.median([abs(o.hyp_start_beat - o.ref_start_beat) for o in res.outcomes["choreonet"]["free"]]))
-        row("start within 2 beats of the expert's, median (free)", f"{st:.1f} beats", st <= 2)
-        lr = float(np.median([o.hyp_beats / max(o.ref_beats, 1) for o in res.outcomes["choreonet"]["free"]]))
-        row("length ratio within 0.8-1.25, median (free)", f"{lr:.2f}", 0.8 <= lr <= 1.25)
+        st = float(np.median([abs(o.hyp_start_beat - o.ref_start_beat) for o in res.outcomes[name]["free"]]))
+        row(f"start within 2 beats of the expert's, median (free; {how})", f"{st:.1f} beats", st <= 2)
+        lr = float(np.median([o.hyp_beats / max(o.ref_beats, 1) for o in res.outcomes[name]["free"]]))
+        row(f"length ratio within 0.8-1.25, median (free; {how})", f"{lr:.2f}", 0.8 <= lr <= 1.25)
     if "choreonet" in names and "ngram" in names:
         c, cs = res.summary("choreonet", "steps", "bleu4_steps")
         n, ns = res.summary("ngram", "steps", "bleu4_steps")
@@ -396,13 +415,15 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
             f"best: {best:.3f} ({best_name})",
             best >= 0.5,
         )
-    if {"choreonet", "nonrecurrent", "onetoone"} <= set(names):
-        v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in ("choreonet", "nonrecurrent", "onetoone")}
-        row(
-            "ChoreoNet > non-recurrent > one-to-one (steps)",
-            ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
-            v["choreonet"] > v["nonrecurrent"] > v["onetoone"],
-        )
+    for how, name in (("greedy", lambda x: x), ("MBR", mbr)):
+        trio = [name(x) for x in ("choreonet", "nonrecurrent", "onetoone")]
+        if set(trio) <= set(names):
+            v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in trio}
+            row(
+                f"ChoreoNet > non-recurrent > one-to-one (steps, {how})",
+                ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
+                v[trio[0]] > v[trio[1]] > v[trio[2]],
+            )
     if "choreonet" in timings:
         row(
             "k-fold training of ChoreoNet < 30 min on 2 cores; one fold < 6 min",
@@ -411,9 +432,10 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
         )
     if gen:
         row(
-            "prediction for a 4-minute song < 1 s once features exist",
-            f"{gen[0]:.0f} ms ({gen[1]:.0f} s of music)",
-            gen[0] < 1000,
+            f"prediction for a 4-minute song < 1 s once features exist (the default decoding, {gen['method']}, on a "
+            "freshly loaded run)",
+            f"{gen['first_ms']:.0f} ms ({gen['music_s']:.0f} s of music); greedy {gen['greedy_ms']:.0f} ms",
+            gen["first_ms"] < 1000,
         )
     return out + [""]
 
@@ -473,6 +495,7 @@ def main() -> None:
         help="train the folds on a Dask cluster: tcp://HOST:8786 or local:N (see README)",
     )
     a = ap.parse_args()
+    a.load_start = os.getloadavg()[0]
     map_folds = map
     if a.cluster:
         import atexit

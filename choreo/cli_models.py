@@ -15,6 +15,7 @@ from choreo.dataset.store import DatasetError
 # baselines.cau.generate.DECODING_METHODS, named here so that building the parser does not import torch
 # (tests/baselines/test_cau.py checks that the two agree)
 DECODING_METHODS = ("greedy", "sample", "beam", "mbr")
+DEFAULT_METHOD = "mbr"  # the generation commands' default (baselines.cau.generate.DEFAULT_METHOD)
 
 
 def _positive_or_zero(v: str) -> int:
@@ -393,8 +394,9 @@ def register(sub) -> None:
     s.add_argument(
         "--method",
         choices=DECODING_METHODS,
-        default="greedy",
-        help="mbr: the dance most like the others among the greedy one and 64 sampled at --temperature",
+        default=DEFAULT_METHOD,
+        help="mbr (default): the dance most like the others among the greedy one and 64 sampled at --temperature; "
+        "greedy: the most likely step each time",
     )
     s.add_argument("--temperature", type=float, default=1.0)
     s.add_argument("--seed", type=int, default=0)

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from choreo.cli_models import DECODING_METHODS
+from choreo.cli_models import DECODING_METHODS, DEFAULT_METHOD
 from choreo.dataset.records import DANCE_TYPES
 
 
@@ -132,7 +132,7 @@ def register(sub) -> None:
         default=32,
         help="linear blending window at each junction [frames at the clips' rate]",
     )
-    s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
+    s.add_argument("--method", choices=DECODING_METHODS, default=DEFAULT_METHOD)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument(
         "--video",

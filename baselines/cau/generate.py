@@ -260,6 +260,10 @@ def _network(ctxs: list[_Context], beats: list[int], starts: list[int], historie
 
 
 DECODING_METHODS = ("greedy", "sample", "beam", "mbr")  # how a dance is decoded; the command line offers these
+# what a choreographer gets unless they ask otherwise (predict, synthesize, the annotator's draft): MBR scores
+# higher than greedy on the k-fold protocol's held-out dances in every bound (RESULTS.md) and takes under a
+# second for a 4-minute song. Evaluation commands keep greedy, the paper's decoding, unless told otherwise.
+DEFAULT_METHOD = "mbr"
 MBR_SAMPLES = 64  # sampled candidates of a minimum-Bayes-risk decode (besides the greedy one)
 # the MBR utility: sentence BLEU-4 over steps; effective order, as two short dances may share no 4-gram
 MBR_BLEU = BLEU(tokenize="none", effective_order=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from choreo.baselines.cau.data import TrackMusic, frame_features
-from choreo.baselines.cau.generate import MBR_SAMPLES, Bounds, Generated, generate
+from choreo.baselines.cau.generate import DEFAULT_METHOD, MBR_SAMPLES, Bounds, Generated, generate
 from choreo.baselines.cau.train import Run, load_run
 from choreo.dataset.media import MediaError, decode_audio
 from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
@@ -59,7 +59,7 @@ def predict_music(
     run: Run,
     tm: TrackMusic,
     dance_type: str,
-    method: str = "greedy",
+    method: str = DEFAULT_METHOD,
     seed: int = 0,
     temperature: float = 1.0,
     start_s: float | None = None,
@@ -109,7 +109,7 @@ def predict_file(
     run_dir: Path,
     music: Path,
     dance_type: str,
-    method: str = "greedy",
+    method: str = DEFAULT_METHOD,
     seed: int = 0,
     temperature: float = 1.0,
     into: Path | None = None,

@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from choreo.baselines.cau.generate import DEFAULT_METHOD
 from choreo.baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
 from choreo.baselines.motion.clips import MotionError, load_clip_library
 from choreo.baselines.motion.export import dance_bvh, player_html, release_dance
@@ -81,7 +82,7 @@ def synthesize(
     ds_path: Path | None = None,
     fps: float = 30.0,
     blend_frames: int = 32,
-    method: str = "greedy",
+    method: str = DEFAULT_METHOD,
     seed: int = 0,
     video: Path | None = None,
 ) -> Synthesis:

@@ -25,7 +25,7 @@ from choreo.baselines.cau.data import (
     load_corpus,
     split_tracks,
 )
-from choreo.baselines.cau.generate import DECODING_METHODS, Bounds, Generated, generate, mbr_choice
+from choreo.baselines.cau.generate import DECODING_METHODS, DEFAULT_METHOD, Bounds, Generated, generate, mbr_choice
 from choreo.baselines.cau.metrics import (
     DanceOutcome,
     bleu_scores,
@@ -285,6 +285,7 @@ def test_the_command_line_offers_every_decoding_method():
     from choreo import cli_models
 
     assert cli_models.DECODING_METHODS == DECODING_METHODS
+    assert cli_models.DEFAULT_METHOD == DEFAULT_METHOD == "mbr"
 
 
 def test_ngram_distribution_is_nltks_score_of_every_token(featured):
