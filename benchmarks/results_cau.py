@@ -29,7 +29,7 @@ import torch
 
 from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import build_vocabulary, load_corpus
-from choreo.baselines.cau.generate import DEFAULT_METHOD, MBR_BLEU, MBR_SAMPLES, generate
+from choreo.baselines.cau.generate import DEFAULT_METHOD, MBR_SAMPLES, generate, mbr_signature
 from choreo.baselines.cau.metrics import dance_metrics
 from choreo.baselines.cau.protocol import MODES, Crossval, Variant, crossval, outcome
 from choreo.baselines.cau.report import crossval_table, per_type_table
@@ -162,7 +162,7 @@ def write_results(
             f"Rows marked *MBR*: the same runs decoded by minimum Bayes risk: the greedy dance and {MBR_SAMPLES} "
             "dances sampled at temperature 1 (seeds 0, 1, ...) under the same bounds, keeping the one with the "
             "highest mean sentence BLEU-4 of its steps against the others "
-            f"(`{MBR_BLEU.get_signature()}`); it looks at no reference. MBR is the decoding `choreo predict`, "
+            f"(`{mbr_signature()}`); it looks at no reference. MBR is the decoding `choreo predict`, "
             "`choreo synthesize` and the annotator's model draft use by default, since it scores higher than greedy "
             "here; the floor stays the n-gram decoded greedily.",
             "",

@@ -269,6 +269,12 @@ MBR_SAMPLES = 64  # sampled candidates of a minimum-Bayes-risk decode (besides t
 MBR_BLEU = BLEU(tokenize="none", effective_order=True)
 
 
+def mbr_signature() -> str:
+    """sacrebleu's signature of the MBR utility (it knows the number of references only after a scoring)."""
+    MBR_BLEU.sentence_score("x", ["x"])
+    return str(MBR_BLEU.get_signature())
+
+
 @torch.no_grad()
 def generate(
     model,

@@ -214,6 +214,7 @@ def test_mbr_scores_pairs_as_sacrebleu_sentence_bleu_does():
     best = max(drawn, key=lambda h: (gain[h], -text.index(h)))
     assert " ".join(mbr_choice(cands).tokens) == best
     assert gen.MBR_BLEU.effective_order and gen.MBR_BLEU.max_ngram_order == 4
+    assert gen.mbr_signature() == "nrefs:1|case:mixed|eff:yes|tok:none|smooth:exp|version:2.6.0"
     # every candidate but one moved away in turn: the choice still follows sacrebleu's gains
     for drop in range(0, 25, 5):
         rest = cands[:drop] + cands[drop + 1 :]
