@@ -298,12 +298,20 @@ def write_results(
         lines += [
             "## Timings",
             "",
-            "| model | one fold (mean) [s] | whole k-fold [s] | best epoch (mean) |",
-            "|---|---|---|---|",
+            "| model | one fold (mean) [s] | whole k-fold [s] | best epoch (mean) | trained by this run |",
+            "|---|---|---|---|---|",
         ]
         for n, t in timings.items():
-            lines.append(f"| {n} | {t['fold_s']:.0f} | {t['total_s']:.0f} | {t['best_epoch']:.0f} |")
-        lines.append("")
+            lines.append(
+                f"| {n} | {t['fold_s']:.0f} | {t['total_s']:.0f} | {t['best_epoch']:.0f} | "
+                f"{'yes' if t.get('trained_here', True) else 'no'} |"
+            )
+        lines += [
+            "",
+            "Runs loaded from an earlier run (*no*) keep the training time measured when they were trained, under "
+            "whatever load the machine had then.",
+            "",
+        ]
         if gen:
             lines += [
                 f"Generation once features exist (ChoreoNet fold 0, free mode, {gen['track']}, {gen['music_s']:.0f} s "
@@ -448,22 +456,39 @@ def paired(res: Crossval, a: str, b: str, mode: str, key: str = "bleu4_steps") -
 
 
 def example_dance(res_dir: Path, res: Crossval) -> str:
-    """One held-out Waltz as ChoreoNet generated it (free) beside the expert's."""
+    """One held-out Waltz as ChoreoNet generated it (free), by the default decoding (MBR) and greedily, beside the
+    expert's."""
     for k in range(10):
         p = res_dir / "choreonet" / f"fold{k}" / "generated.json"
         if not p.exists():
             break
-        for g in json.loads(p.read_text()):
+        made = json.loads(p.read_text())
+        for g in made:
             if g["variant"] == "choreonet" and g["mode"] == "free" and g["track"].startswith("W-"):
                 o = next(
                     o for o in res.outcomes["choreonet"]["free"] if o.hyp_with_waits[o.hyp_start_beat :] == g["steps"]
                 )
-                return (
-                    f"Held-out {g['dance']} (fold {k}), free: starts on beat {g['start_beat']} (expert "
-                    f"{o.ref_start_beat}), "
-                    f"{sum(g['n_beats'])} beats (expert {o.ref_beats}).\n\n    generated: {' '.join(g['steps'])}\n"
-                    f"    expert:    {' '.join(t for t in o.ref_with_waits if t != 'NIL')}"
+                m = next(
+                    (
+                        x
+                        for x in made
+                        if x["variant"] == mbr("choreonet") and x["mode"] == "free" and x["dance"] == g["dance"]
+                    ),
+                    None,
                 )
+                lines = [
+                    f"Held-out {g['dance']} (fold {k}), free; the expert starts on beat {o.ref_start_beat} and "
+                    f"dances {o.ref_beats} beats.",
+                    "",
+                ]
+                for how, x in (("MBR (the default)", m), ("greedy", g)):
+                    if x is not None:
+                        lines.append(
+                            f"    {how}: starts on beat {x['start_beat']}, {sum(x['n_beats'])} beats: "
+                            + " ".join(x["steps"])
+                        )
+                lines.append(f"    expert: {' '.join(t for t in o.ref_with_waits if t != 'NIL')}")
+                return "\n".join(lines)
     return ""
 
 
@@ -528,6 +553,7 @@ def main() -> None:
     partial_folds: dict[str, list[int]] = {}
     left_out: list[str] = []
     for i, v in enumerate(vs):
+        saved = [(work / "crossval" / v.name / f"fold{k}" / "run.json").is_file() for k in range(a.folds)]
         t = time.perf_counter()
         r = crossval(
             ds,
@@ -555,6 +581,7 @@ def main() -> None:
             "fold_s": float(np.mean([x.train_s for x in fr])),
             "total_s": total,
             "best_epoch": float(np.mean([x.best_epoch for x in fr])),
+            "trained_here": not (a.reuse and all(saved)),
         }
         res = r if res is None else res.merge(r)
         done += [v.name] + list(v.alternatives)
