@@ -286,16 +286,22 @@ def test_the_video_shows_the_figure_moving_in_step_with_the_music(synthesized):
 
     rc, out, _, root, wav = synthesized
     assert rc == 0 and f"video: {root / 'dance.mp4'}" in out
-    reader = imageio_ffmpeg.read_frames(str(root / "dance.mp4"))
-    meta = next(reader)
-    frames = [np.frombuffer(f, np.uint8).reshape(480, 640, 3).astype(float) for f in reader]
-    assert meta["size"] == (640, 480) and meta["fps"] == 30.0
-    assert "aac" in meta.get("audio_codec", "") or "Audio: aac" in subprocess_probe(root / "dance.mp4")
     first_step = re.search(r"steps from ([0-9.]+) s", out)
     lead = round(float(first_step.group(1)) * 30)  # the music plays from 0 s; the figure waits for the dance
-    assert lead > 10 and len(frames) > lead + 300
+    reader = imageio_ffmpeg.read_frames(str(root / "dance.mp4"))
+    meta = next(reader)
+    # keep only the frames compared below (all of them as floats would be gigabytes): the first, the last before the
+    # dance, and in the dance every 30th with the one 15 frames before it
+    frames, n = {}, 0
+    for n, f in enumerate(reader, start=1):
+        i = n - 1
+        if i in (0, lead - 1) or (i >= lead + 15 and (i - lead) % 30 in (0, 15)):
+            frames[i] = np.frombuffer(f, np.uint8).reshape(480, 640, 3).astype(float)
+    assert meta["size"] == (640, 480) and meta["fps"] == 30.0
+    assert "aac" in meta.get("audio_codec", "") or "Audio: aac" in subprocess_probe(root / "dance.mp4")
+    assert lead > 10 and n > lead + 300
     assert np.abs(frames[lead - 1] - frames[0]).mean() < 1.0  # held before the dance (up to the codec's noise)
-    moved = [np.abs(frames[k] - frames[k - 15]).mean() for k in range(lead + 30, len(frames), 30)]
+    moved = [np.abs(frames[k] - frames[k - 15]).mean() for k in range(lead + 30, n, 30)]
     assert np.median(moved) > 1.0  # in the dance the figure moves
 
 
