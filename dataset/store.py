@@ -672,9 +672,11 @@ class Dataset:
             return True
 
     # -- writing -------------------------------------------------------------------
-    def lock(self, timeout_s: float = LOCK_TIMEOUT_S) -> contextlib.AbstractContextManager:
-        """The writers' lock. Re-entrant within a process (one lock object per path), so a
-        writer holding it (a first import) can run transactions inside it."""
+    def lock(self, timeout_s: float | None = None) -> contextlib.AbstractContextManager:
+        """The writers' lock (waiting up to ``timeout_s``, default ``LOCK_TIMEOUT_S`` read at the call). Re-entrant
+        within a process (one lock object per path), so a writer holding it (a first import) can run transactions
+        inside it."""
+        timeout_s = LOCK_TIMEOUT_S if timeout_s is None else timeout_s
         path = self.root / LOCK_NAME
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise DatasetError(
@@ -731,7 +733,7 @@ class Dataset:
 
     @contextlib.contextmanager
     def transaction(
-        self, message: str, expected_revision: int | None = None, timeout_s: float = LOCK_TIMEOUT_S
+        self, message: str, expected_revision: int | None = None, timeout_s: float | None = None
     ) -> Iterator["Transaction"]:
         """Read-check-write under the lock; commits on normal exit, writes nothing on error."""
         with self.lock(timeout_s):
