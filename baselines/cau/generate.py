@@ -110,8 +110,7 @@ class _Context:
             times = torch.zeros(1, S)
             times[0, :s_n] = torch.from_numpy(self.music.grid_s[:s_n].astype(np.float32))
             bar = torch.zeros(1, S, MAX_BAR)
-            for b in range(s_n):
-                bar[0, b, min(self.music.bar_position(b), MAX_BAR - 1)] = 1.0
+            bar[0, :s_n] = self._bars()[:s_n]
             valid = torch.zeros(1, S, dtype=torch.bool)
             valid[0, :s_n] = True
             self.memo["start"] = self.model.start_logits(
@@ -137,8 +136,7 @@ class _Context:
         times = torch.zeros(1, E)
         times[0, :e_n] = torch.from_numpy(self.music.grid_s[beats].astype(np.float32))
         bar = torch.zeros(1, E, MAX_BAR)
-        for i, b in enumerate(beats):
-            bar[0, i, min(self.music.bar_position(int(b)), MAX_BAR - 1)] = 1.0
+        bar[0, :e_n] = self._bars()[start : start + e_n]
         valid = torch.zeros(1, E, dtype=torch.bool)
         valid[0, 1:e_n] = True
         logits = self.model.end_logits(
@@ -154,6 +152,17 @@ class _Context:
             p = np.exp(z - z.max())
             return start + 1 + int(rng.choice(e_n - 1, p=p / p.sum()))
         return start + int(np.argmax(logits[:e_n]))
+
+    def _bars(self) -> torch.Tensor:
+        """(n_grid_beats, MAX_BAR) one-hot bar position of every grid beat, built once per decode (each sampled
+        start asks the end head about hundreds of beats)."""
+        if "bars" not in self.memo:
+            n = len(self.music.grid_s)
+            pos = np.minimum([self.music.bar_position(b) for b in range(n)], MAX_BAR - 1)
+            bars = torch.zeros(n, MAX_BAR)
+            bars[torch.arange(n), torch.from_numpy(np.asarray(pos, dtype=np.int64))] = 1.0
+            self.memo["bars"] = bars
+        return self.memo["bars"]
 
     def limit(self) -> int:
         """The first beat no step may start on."""
