@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import re
+import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -27,10 +28,14 @@ from typing import Any
 
 from choreo.dataset.store import DatasetError
 
+log = logging.getLogger(__name__)
+
 LOCAL = "local:"
 CONNECT_TIMEOUT_S = 10.0
 # Deaths of workers a task may cause before it counts as failed (Dask's own default is 3).
 ALLOWED_FAILURES = 3
+LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
+LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._as_completed)
 _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss)://)?([A-Za-z0-9.\-_]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
 
 
@@ -183,13 +188,12 @@ class Cluster:
     ) -> Iterator[TaskOutcome]:
         """Run ``fn`` on every item; outcomes as tasks finish. A task that raises, or whose workers all died, is a
         failed outcome."""
-        from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
         futures = self._submit(fn, items, labels)
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for f in as_completed(futures):
+            for f in self._as_completed(futures):
                 i = index[f.key]
                 try:
                     worker, value, exc = f.result()
@@ -208,6 +212,37 @@ class Cluster:
                 if not f.done():
                     f.cancel()
 
+    def _as_completed(self, futures):
+        """The futures as they finish. On a local cluster that has had no worker for ``LOCAL_REVIVE_S`` (its
+        nannies gone too, as seen under load after a task killed every worker), start its workers again instead
+        of waiting for ever: nothing else would bring them back. A remote cluster is waited for, since its workers
+        may join later."""
+        from distributed import wait
+
+        pending, idle_since = list(futures), None
+        while pending:
+            try:
+                done, not_done = wait(pending, timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done, not_done = [], pending
+            yield from done
+            pending = list(not_done)
+            if done or self._local is None or self.workers:
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since >= LOCAL_REVIVE_S:
+                log.warning(
+                    "the local cluster lost all its workers and none came back; starting %d again",
+                    self.spec.local_workers,
+                )
+                self._local.scale(0)
+                stop = time.monotonic() + LOCAL_REVIVE_S
+                while self._local.workers and time.monotonic() < stop:  # the dead nannies leave the spec first
+                    time.sleep(0.1)
+                self._local.scale(self.spec.local_workers)
+                idle_since = None
+
     def map_ordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None
     ) -> Iterator[Any]:
@@ -218,6 +253,8 @@ class Cluster:
         futures = self._submit(fn, items, labels)
         try:
             for f in futures:
+                for _ in self._as_completed([f]):  # waits as map_unordered does (a dead local cluster is restarted)
+                    pass
                 try:
                     _, value, exc = f.result()
                 except KilledWorker as killed:

@@ -64,7 +64,7 @@ def test_two_worker_cluster_equals_local_run(four_tracks, tmp_path):
     base, ref = four_tracks
     ds = _copy(base, tmp_path)
     with Cluster("local:2") as cluster:
-        assert len(cluster.workers) == 2
+        cluster.client.wait_for_workers(2, timeout=60)  # both come back
         s = run_features(ds, cluster=cluster)
     assert not s.failed and len(s.results) == 4
     assert len({r.worker for r in s.results}) == 2  # both workers took tracks
@@ -204,3 +204,21 @@ def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
         srv.close()
     err = capsys.readouterr().err
     assert "but not a Dask scheduler" in err and "Traceback" not in err
+
+
+def test_a_local_cluster_whose_workers_and_nannies_are_gone_is_started_again(monkeypatch):
+    """Under load, after a task had killed every worker, the local cluster's nannies were seen gone and a map
+    waited for ever: a local cluster without workers is started again, and the map finishes."""
+    monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
+    monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
+    with Cluster("local:2") as cluster:
+        assert list(cluster.map_ordered(_dies_on_poison, ["a"])) == ["A"]
+        for nanny in list(cluster._local.workers.values()):
+            cluster._local.sync(nanny.close)  # the workers and their nannies end, and nothing restarts them
+        deadline = time.monotonic() + 60
+        while cluster.workers and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not cluster.workers
+        assert list(cluster.map_ordered(_dies_on_poison, ["c", "d"])) == ["C", "D"]
+        assert sorted(o.value for o in cluster.map_unordered(_dies_on_poison, ["e", "f"])) == ["E", "F"]
+        cluster.client.wait_for_workers(2, timeout=60)  # both come back
