@@ -8,7 +8,11 @@ place, undo and save < 300 ms each; app memory with the real release < 1 GB.
 Browser figures: the app runs as a server (``streamlit run``) and Debian's
 Chromium, driven by Playwright, clicks the page's own buttons and figure; the
 clock stops when the figure in the page holds the new state (the steps' bars,
-or the beat cursor's line), so the figure's drawing is included.
+or the beat cursor's line), so the figure's drawing is included. The first
+load is timed in a tab opened after one earlier visit in the same browser
+profile (its cache warm), and beside it the same for a page of one heading and
+one three-point chart (``floor_app.py``): Streamlit's own cost with its plotly
+chart, below which no page of the app can load; their ratio is printed.
 
 Times are the Streamlit script runs measured in-process with ``streamlit.testing``
 (AppTest): the server's share of an interaction, without the browser's drawing.
@@ -136,62 +140,25 @@ def percentile(xs: list[float], q: float) -> float:
 def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[str, float]:
     """Click to updated figure in Chromium [ms]: first load, place, undo, select a step on the figure."""
     import shutil
-    import socket
-    import urllib.request
 
     from playwright.sync_api import sync_playwright
 
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            APP,
-            "--server.address",
-            "127.0.0.1",
-            "--server.port",
-            str(port),
-            "--server.headless",
-            "true",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-            "--",
-            str(ds_root),
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    server, url = serve(APP, str(ds_root))
+    floor_server, floor_url = serve(str(FLOOR_APP))
     out: dict[str, float] = {}
     try:
-        url = f"http://127.0.0.1:{port}"
-        for _ in range(200):
-            try:
-                with urllib.request.urlopen(f"{url}/_stcore/health", timeout=2):
-                    break
-            except OSError:
-                time.sleep(0.3)
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=chromium, headless=True, args=["--no-sandbox", "--disable-gpu"])
+            out["browser: first load of a page with one small chart, Streamlit's floor [ms]"] = first_load(
+                b, floor_url, PLOT_JS, None
+            )
+            annotate = f"{url}/annotate?annotator=bench&track=long-waltz&dance={cid}"
+            out["browser: first load of a 5-minute track [ms]"] = first_load(b, annotate, BARS_JS, n_steps)
             page = b.new_page(viewport={"width": 1500, "height": 1600})
             page.set_default_timeout(60_000)
-            page.goto(
-                f"{url}/annotate?annotator=warmup&track=long-waltz&dance={cid}"
-            )  # the server's caches warm, as in use
+            page.goto(annotate)
             page.wait_for_function(BARS_JS, arg=n_steps)
-            page.close()
-            page = b.new_page(viewport={"width": 1500, "height": 1600})
-            page.set_default_timeout(60_000)
-            t0 = time.perf_counter()
-            page.goto(f"{url}/annotate?annotator=bench&track=long-waltz&dance={cid}")
-            page.wait_for_function(BARS_JS, arg=n_steps)
-            out["browser: first load of a 5-minute track [ms]"] = 1000.0 * (time.perf_counter() - t0)
             page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
             place, undo, select = [], [], []
             n = n_steps
@@ -219,9 +186,78 @@ def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[
             out[f"browser: {name}, click to updated figure, p50 [ms]"] = statistics.median(xs)
             out[f"browser: {name}, click to updated figure, p95 [ms]"] = percentile(xs, 95)
     finally:
-        server.terminate()
-        server.wait(10)
+        for p in (server, floor_server):
+            p.terminate()
+            p.wait(10)
+    if "browser: first load of a 5-minute track [ms]" in out:
+        out["browser: first load, 5-minute track / Streamlit's floor [ratio]"] = (
+            out["browser: first load of a 5-minute track [ms]"]
+            / out["browser: first load of a page with one small chart, Streamlit's floor [ms]"]
+        )
     return out
+
+
+# The baseline for the first load: what Streamlit and its plotly chart cost before any of the app's own work. A
+# page of one heading and one three-point chart, served and loaded the same way as the Annotate page.
+FLOOR_APP = Path(__file__).with_name("floor_app.py")
+PLOT_JS = "() => { const g = document.querySelector('.js-plotly-plot'); return !!g && !!g._fullData; }"
+
+
+def serve(app: str, *args: str) -> tuple[subprocess.Popen, str]:
+    """``streamlit run app -- args`` on a free local port, once it answers its health check."""
+    import socket
+    import urllib.request
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            app,
+            "--server.address",
+            "127.0.0.1",
+            "--server.port",
+            str(port),
+            "--server.headless",
+            "true",
+            "--browser.gatherUsageStats",
+            "false",
+            "--server.fileWatcherType",
+            "none",
+            "--",
+            *args,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    url = f"http://127.0.0.1:{port}"
+    for _ in range(200):
+        try:
+            with urllib.request.urlopen(f"{url}/_stcore/health", timeout=2):
+                break
+        except OSError:
+            time.sleep(0.3)
+    return server, url
+
+
+def first_load(browser, url: str, ready_js: str, arg) -> float:
+    """Milliseconds from opening ``url`` in a new tab to ``ready_js`` holding, after one warm-up visit (the
+    browser's cache and the server's warm, as for a person who opens the page again)."""
+    ctx = browser.new_context(viewport={"width": 1500, "height": 1600})
+    for _ in ("warm-up", "measured"):
+        page = ctx.new_page()
+        page.set_default_timeout(60_000)
+        t0 = time.perf_counter()
+        page.goto(url)
+        page.wait_for_function(ready_js, arg=arg)
+        ms = 1000.0 * (time.perf_counter() - t0)
+        page.close()
+    ctx.close()
+    return ms
 
 
 def memory_child(release_ds: str) -> None:
@@ -288,6 +324,8 @@ def main() -> int:
         + ("  (not a quiet machine: figures are inflated)" if load > 1.0 else "")
     )
     targets = {
+        "floor": None,
+        "ratio": None,
         "first load": 2000.0,
         "p95": 500.0,
         "p50": None,
@@ -299,7 +337,7 @@ def main() -> int:
     for k, v in figures.items():
         target = next((t for name, t in targets.items() if name in k), None)
         verdict = "" if target is None else ("  ok" if v < target else f"  OVER the target of {target:g}")
-        print(f"{k:72} {v:8.0f}{verdict}")
+        print(f"{k:72} {v:8.2f}{verdict}" if k.endswith("[ratio]") else f"{k:72} {v:8.0f}{verdict}")
     return 0
 
 

@@ -47,16 +47,25 @@ def release() -> Path:
 
 @pytest.fixture(scope="session")
 def release_ds(release, tmp_path_factory) -> Dataset:
-    """The real release imported once per test session (read-only use)."""
+    """The real release imported once per test run (read-only use).
+
+    The test workers (pytest-xdist) share one import: the first to get here imports while the
+    others wait, then open it. Importing takes about half a minute.
+    """
     from choreo.dataset.recipes.choreonet import import_release
 
-    dst = tmp_path_factory.mktemp("release") / "ds"
-    import_release(release, dst)
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the run's directory, above each worker's
+    dst = shared / "release" / "ds"
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(dst.parent / "import.lock")):
+        if not (dst / "dataset.json").exists():
+            import_release(release, dst)
     return Dataset.open(dst)
 
 
 @pytest.fixture(scope="session")
-def release_grids(release, request, tmp_path_factory) -> Dataset:
+def release_grids(release, release_ds, request, tmp_path_factory) -> Dataset:
     """The release with the detected grid of every track that has audio.
 
     Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
@@ -70,6 +79,8 @@ def release_grids(release, request, tmp_path_factory) -> Dataset:
     root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
     # the test workers (pytest-xdist) share the cache: one builds it while the others wait, then find it done
     with FileLock(str(root.parent / "build.lock")):
+        if not root.exists():  # a first run: start from this run's import
+            shutil.copytree(release_ds.root, root)
         try:
             import_release(release, root)
         except DatasetError:  # a copy left by an older toolkit: start again

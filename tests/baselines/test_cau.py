@@ -486,20 +486,17 @@ def test_bad_inputs(featured, tmp_path):
     assert main(["predict", str(tmp_path / "nothing"), "x.wav", "--dance-type", "W"]) == 2
 
 
-def test_real_release_few_epochs(release_ds, tmp_path):
-    """A few epochs of ChoreoNet on real dances (features of four tracks)."""
-    ds_root = tmp_path / "ds"
-    shutil.copytree(release_ds.root, ds_root)
+def test_real_release_few_epochs(release_grids, tmp_path):
+    """A few epochs of ChoreoNet on real dances (the release with the features of its 47 tracks with music)."""
     from choreo.dataset.store import Dataset
 
-    ds = Dataset.open(ds_root)
-    run_features(ds, ["W-15", "W-16", "W-14", "T-5"], workers=2)
+    ds = Dataset.open(shutil.copytree(release_grids.root, tmp_path / "ds"))
     run, test = train(ds, TrainConfig(model="choreonet", epochs=4, n_test=1, seed=0))
     assert len(run.history) == 4 and run.history[-1]["train_loss"] < run.history[0]["train_loss"]
     assert run.split.dance_types and len(test) == 1
-    # the dances whose music is absent (and those of tracks without features here) train the decoder too
+    # the dances whose music is absent train the decoder too
     dances, _, _ = load_corpus(ds, run.vocab)
-    assert len(dances) == 57 and sum(d.has_music for d in dances) == 4
+    assert len(dances) == 57 and sum(d.has_music for d in dances) == 47
 
 
 def test_evaluate_release_format_predictions(featured, tmp_path, capsys):

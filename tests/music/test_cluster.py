@@ -7,9 +7,11 @@ import shutil
 import signal
 import threading
 import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
+import soundfile as sf
 
 from choreo.cli import main
 from choreo.dataset import cluster as cl
@@ -18,8 +20,10 @@ from choreo.dataset.music.pipeline import run_features
 from choreo.dataset.store import Dataset
 from choreo.dataset.tracks import add_track
 
-# Two short real tracks of the release (78 s of Waltz, 145 s of Tango) beside the demo's two.
+# Two real tracks of the release beside the demo's two: 40 s of each (from 20 s in), so that a job lasts long enough
+# to be cut by a killed worker while four runs of it stay short.
 REAL = (("W", "W/30.mp3"), ("T", "T/7.mp3"))
+EXCERPT_S = (20.0, 60.0)
 # What differs between two runs by construction: when a file was computed and how long it took.
 RUN_COLUMNS = ["created_at", "compute_s"]
 
@@ -31,7 +35,10 @@ def four_tracks(demo_template, release, tmp_path_factory):
     shutil.copytree(demo_template, base)
     ds = Dataset.open(base)
     for dance_type, rel in REAL:
-        add_track(ds, release / "music" / rel, dance_type)
+        audio, sr = sf.read(release / "music" / rel, dtype="float32", always_2d=True)
+        excerpt = base.parent / f"{dance_type}-{Path(rel).stem}.wav"
+        sf.write(excerpt, audio[int(EXCERPT_S[0] * sr) : int(EXCERPT_S[1] * sr)], sr, subtype="PCM_16")
+        add_track(ds, excerpt, dance_type)
     ref = base.parent / "local"
     shutil.copytree(base, ref)
     s = run_features(Dataset.open(ref), workers=1)

@@ -124,22 +124,15 @@ REAL_TRACKS = ["T-5", "W-15"]
 
 
 @pytest.fixture(scope="module")
-def real_features(release_ds, tmp_path_factory):
-    import shutil
-
-    from choreo.dataset.store import Dataset
-
-    dst = tmp_path_factory.mktemp("rf") / "ds"
-    shutil.copytree(release_ds.root, dst)
-    ds = Dataset.open(dst)
-    s = run_features(ds, REAL_TRACKS, workers=2)
-    return ds, s
+def real_features(release_grids):
+    """The release with its features (the session's release_grids; built there once for every test that needs it)."""
+    return release_grids
 
 
 @pytest.mark.realdata
 def test_real_tracks_features(real_features):
-    ds, s = real_features
-    assert not s.failed and len(s.results) == 2
+    ds = real_features
+    assert all(load_grid(ds, t, "detected")[1] is not None for t in REAL_TRACKS)
     _, grid = load_grid(ds, "W-15", "detected")
     assert 80 < grid.tempo_bpm() < 95 and grid.beats_per_bar == 3
 
@@ -147,11 +140,11 @@ def test_real_tracks_features(real_features):
 @pytest.mark.realdata
 def test_real_alignment_findings(real_features):
     """Pinned: what placing DANCE_T_5 and DANCE_W_15 on their detected grids finds."""
-    ds, _ = real_features
+    ds = real_features
     found = {
         (f.code, f.key): f
         for f in validate(ds, check_files=False).findings
-        if f.code.startswith(("align.", "time.grid"))
+        if f.code.startswith(("align.", "time.grid")) and f.key in ("DANCE_T_5", "DANCE_W_15")
     }
     assert set(found) == {
         ("time.grid_budget", "DANCE_T_5"),
