@@ -33,7 +33,9 @@ ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-TIMEOUT_MS = 30_000
+# A bound for a page that never answers, not a speed check (benchmarks/ times the app): on CI the browser tests share
+# two cores with feature extraction and model training, and a page can take tens of seconds to answer then.
+TIMEOUT_MS = 90_000
 
 
 def _need_browser():
