@@ -196,7 +196,7 @@ class Cluster:
             for f in self._as_completed(futures):
                 i = index[f.key]
                 try:
-                    worker, value, exc = f.result()
+                    worker, value, exc = self._result(f)
                 except KilledWorker as killed:
                     yield TaskOutcome(
                         i,
@@ -227,21 +227,37 @@ class Cluster:
                 done, not_done = [], pending
             yield from done
             pending = list(not_done)
-            if done or self._local is None or self.workers:
-                idle_since = None
-            elif idle_since is None:
-                idle_since = time.monotonic()
-            elif time.monotonic() - idle_since >= LOCAL_REVIVE_S:
-                log.warning(
-                    "the local cluster lost all its workers and none came back; starting %d again",
-                    self.spec.local_workers,
-                )
-                self._local.scale(0)
-                stop = time.monotonic() + LOCAL_REVIVE_S
-                while self._local.workers and time.monotonic() < stop:  # the dead nannies leave the spec first
-                    time.sleep(0.1)
-                self._local.scale(self.spec.local_workers)
-                idle_since = None
+            idle_since = self._watch(idle_since, bool(done))
+
+    def _result(self, future):
+        """``future.result()``, watched as :meth:`_as_completed` watches: a finished task's value lives on the
+        worker that ran it, so if that worker dies the task runs again, which a local cluster left without
+        workers would never do (seen under load: the map waited for ever on a finished task)."""
+        idle_since = None
+        while True:
+            try:
+                return future.result(timeout=LOCAL_POLL_S)
+            except TimeoutError:
+                idle_since = self._watch(idle_since, False)
+
+    def _watch(self, idle_since: float | None, progressed: bool) -> float | None:
+        """One look at a local cluster while waiting: since when it has had no worker (None: it has some, or the
+        wait made progress), and started again once that lasts ``LOCAL_REVIVE_S``."""
+        if progressed or self._local is None or self.workers:
+            return None
+        if idle_since is None:
+            return time.monotonic()
+        if time.monotonic() - idle_since < LOCAL_REVIVE_S:
+            return idle_since
+        log.warning(
+            "the local cluster lost all its workers and none came back; starting %d again", self.spec.local_workers
+        )
+        self._local.scale(0)
+        stop = time.monotonic() + LOCAL_REVIVE_S
+        while self._local.workers and time.monotonic() < stop:  # the dead nannies leave the spec first
+            time.sleep(0.1)
+        self._local.scale(self.spec.local_workers)
+        return None
 
     def map_ordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None
@@ -256,7 +272,7 @@ class Cluster:
                 for _ in self._as_completed([f]):  # waits as map_unordered does (a dead local cluster is restarted)
                     pass
                 try:
-                    _, value, exc = f.result()
+                    _, value, exc = self._result(f)
                 except KilledWorker as killed:
                     raise ClusterError(
                         f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "

@@ -229,3 +229,23 @@ def test_a_local_cluster_whose_workers_and_nannies_are_gone_is_started_again(mon
         assert list(cluster.map_ordered(_dies_on_poison, ["c", "d"])) == ["C", "D"]
         assert sorted(o.value for o in cluster.map_unordered(_dies_on_poison, ["e", "f"])) == ["E", "F"]
         cluster.client.wait_for_workers(2, timeout=60)  # both come back
+
+
+def test_a_finished_task_whose_worker_is_gone_is_run_again(monkeypatch):
+    """Seen under load: a task had finished, its worker then died with every nanny, and fetching its value waited
+    for ever. The value is fetched under the same watch as the wait: the local cluster is started again and the task
+    runs again there."""
+    monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
+    monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
+    with Cluster("local:2") as cluster:
+        (f,) = cluster._submit(_dies_on_poison, ["a"], None)
+        for _ in cluster._as_completed([f]):
+            pass
+        for nanny in list(cluster._local.workers.values()):
+            cluster._local.sync(nanny.close)  # the value of the finished task goes with its worker
+        deadline = time.monotonic() + 60
+        while cluster.workers and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not cluster.workers
+        worker, value, exc = cluster._result(f)
+        assert (value, exc) == ("A", None) and worker.startswith("tcp://")
