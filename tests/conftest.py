@@ -64,19 +64,26 @@ def release_ds(release, tmp_path_factory) -> Dataset:
     return Dataset.open(dst)
 
 
+# The tracks whose features the real-data tests compute: every dance type, the shortest tracks and the ones whose
+# findings are pinned (T-5 and T-7 do not fit their grid from its first beat, W-16 starts 4.57 beats early, R-3 half
+# a beat off). 27 min of the release's 2.4 h of music: the features of all 47 tracks took CI about ten minutes of
+# its two cores. benchmarks/start_offsets.py measures the whole release.
+GRID_TRACKS = ("C-8", "C-4", "R-2", "R-3", "T-7", "T-5", "T-2", "W-30", "W-15", "W-16", "W-8", "W-26")
+
+
 @pytest.fixture(scope="session")
 def release_grids(release, release_ds, request, tmp_path_factory) -> Dataset:
-    """The release with the detected grid of every track that has audio.
+    """The release with the detected grids of the tracks in ``GRID_TRACKS`` (and no other features).
 
-    Extracting the features takes minutes (about 4.5 on one core), so the dataset is kept
-    in pytest's cache between runs; the import and the feature run both skip what is done.
+    Extracting the features takes minutes, so the dataset is kept in pytest's cache between
+    runs; the import and the feature run both skip what is done.
     """
     from choreo.dataset.music.pipeline import run_features
     from choreo.dataset.recipes.choreonet import import_release
     from choreo.dataset.store import DatasetError
 
     cache = getattr(request.config, "cache", None)
-    root = (cache.mkdir("choreonet-release-grids") if cache else tmp_path_factory.mktemp("grids")) / "ds"
+    root = (cache.mkdir("choreonet-release-grids-12") if cache else tmp_path_factory.mktemp("grids")) / "ds"
     # the test workers (pytest-xdist) share the cache: one builds it while the others wait, then find it done
     with FileLock(str(root.parent / "build.lock")):
         if not root.exists():  # a first run: start from this run's import
@@ -87,7 +94,8 @@ def release_grids(release, release_ds, request, tmp_path_factory) -> Dataset:
             shutil.rmtree(root)
             import_release(release, root)
         ds = Dataset.open(root)
-        s = run_features(ds, workers=2)
-    if s.failed or len(s.results) + len(s.cached) != 47:
-        pytest.fail(f"features of the release: {len(s.results) + len(s.cached)} of 47 tracks, failed: {s.failed}")
+        s = run_features(ds, list(GRID_TRACKS), workers=2)
+    if s.failed or len(s.results) + len(s.cached) != len(GRID_TRACKS):
+        done = len(s.results) + len(s.cached)
+        pytest.fail(f"features of the release: {done} of {len(GRID_TRACKS)} tracks, failed: {s.failed}")
     return ds

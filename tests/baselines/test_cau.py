@@ -487,16 +487,16 @@ def test_bad_inputs(featured, tmp_path):
 
 
 def test_real_release_few_epochs(release_grids, tmp_path):
-    """A few epochs of ChoreoNet on real dances (the release with the features of its 47 tracks with music)."""
+    """A few epochs of ChoreoNet on real dances (the release with the features of 12 of its tracks)."""
     from choreo.dataset.store import Dataset
 
     ds = Dataset.open(shutil.copytree(release_grids.root, tmp_path / "ds"))
     run, test = train(ds, TrainConfig(model="choreonet", epochs=4, n_test=1, seed=0))
     assert len(run.history) == 4 and run.history[-1]["train_loss"] < run.history[0]["train_loss"]
     assert run.split.dance_types and len(test) == 1
-    # the dances whose music is absent train the decoder too
+    # the dances whose music is absent, or has no features here, train the decoder too
     dances, _, _ = load_corpus(ds, run.vocab)
-    assert len(dances) == 57 and sum(d.has_music for d in dances) == 47
+    assert len(dances) == 57 and sum(d.has_music for d in dances) == 12
 
 
 def test_evaluate_release_format_predictions(featured, tmp_path, capsys):

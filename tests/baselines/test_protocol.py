@@ -12,8 +12,8 @@ from choreo.cli import main
 
 
 def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, capsys):
-    """Five stratified folds over the 47 tracks with music; every track is held out exactly once and never trains
-    then."""
+    """Five stratified folds over the tracks with features (12 of the release's 47 here); every track is held out
+    exactly once and never trains then."""
     res = crossval(
         release_grids,
         [Variant("ngram", TrainConfig(model="ngram"))],
@@ -23,8 +23,8 @@ def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, caps
         log=lambda m: None,
     )
     saved = json.loads((tmp_path / "cv" / "folds.json").read_text())
-    assert saved["n_folds"] == 5 and len(saved["track_fold"]) == 47 and saved["track_fold"] == res.folds
-    assert sorted(Counter(res.folds.values()).values()) == [9, 9, 9, 10, 10]
+    assert saved["n_folds"] == 5 and len(saved["track_fold"]) == 12 and saved["track_fold"] == res.folds
+    assert sorted(Counter(res.folds.values()).values()) == [2, 2, 2, 3, 3]
     for k in range(5):
         run = json.loads((tmp_path / "cv" / "ngram" / f"fold{k}" / "run.json").read_text())
         held = {t for t, f in res.folds.items() if f == k}

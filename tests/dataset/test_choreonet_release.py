@@ -114,11 +114,12 @@ def test_changed_release_appends_a_revision(release, tmp_path):
 
 
 def test_start_offsets_on_the_detected_grids(release_grids):
-    """Placed on their detected grids, 33 dances start more than a quarter beat off a beat; only the
-    two whose steps cannot fit the grid from its first beat (a tempo octave, a truncated file) warn."""
+    """Placed on their detected grids, 10 of the 12 tracks' dances start more than a quarter beat off a beat (33 of
+    the release's 47, benchmarks/start_offsets.py); only the two whose steps cannot fit the grid from its first beat
+    (a tempo octave, a truncated file) warn."""
     rep = validate(release_grids, check_files=False)
     starts = Counter(f.severity for f in rep.findings if f.code.startswith("align.start"))
-    assert starts == {"info": 31, "warning": 2}
+    assert starts == {"info": 8, "warning": 2}
     assert {f.key for f in rep.findings if f.code == "align.start_off_grid"} == {"DANCE_T_5", "DANCE_T_7"}
     infos = {f.key: f for f in rep.findings if f.code == "align.start_offset"}
     assert "4.57 beats (3.06 s) before the first detected beat" in infos["DANCE_W_16"].message
@@ -126,6 +127,6 @@ def test_start_offsets_on_the_detected_grids(release_grids):
     assert "+0.50 beats" in infos["DANCE_R_3"].message  # halfway between beats, still information
     # the grid's other findings do not depend on the start rule
     assert Counter(f.code for f in rep.findings if f.code in ("time.grid_budget", "align.beyond_grid")) == {
-        "time.grid_budget": 7,
-        "align.beyond_grid": 4,
+        "time.grid_budget": 4,
+        "align.beyond_grid": 3,
     }
