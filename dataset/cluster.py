@@ -36,6 +36,9 @@ CONNECT_TIMEOUT_S = 10.0
 ALLOWED_FAILURES = 3
 LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
 LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._as_completed)
+# How long a restarted local cluster is given for its first worker to come up before it may be restarted again: a
+# second restart while its workers are still starting would kill them, and count as deaths of the tasks they took.
+LOCAL_START_S = 120.0
 _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss)://)?([A-Za-z0-9.\-_]+|\[[0-9A-Fa-f:]+\]):(\d{1,5})$")
 
 
@@ -257,6 +260,10 @@ class Cluster:
         while self._local.workers and time.monotonic() < stop:  # the dead nannies leave the spec first
             time.sleep(0.1)
         self._local.scale(self.spec.local_workers)
+        try:
+            self.client.wait_for_workers(1, timeout=LOCAL_START_S)
+        except TimeoutError:  # none came up: the next look may restart it again
+            pass
         return None
 
     def map_ordered(
