@@ -98,23 +98,8 @@ def browser(server):
         b.close()
 
 
-# Counts the script runs the page has seen start (``__runs``) and keeps the page's run state (``__state``), so that
-# :func:`settle` can tell a run the last interaction started from none at all.
-RUNS_JS = """
-window.__runs = 0; window.__mark = 0; window.__state = null;
-new MutationObserver(() => {
-  const app = document.querySelector('[data-testid="stApp"]');
-  const s = app && app.getAttribute('data-test-script-state');
-  if (s !== window.__state) { if (s === 'running') window.__runs += 1; window.__state = s; }
-}).observe(document, {subtree: true, childList: true, attributes: true, attributeFilter: ['data-test-script-state']});
-"""
-SETTLED_JS = """([quiet_ms, t0]) => window.__state === 'notRunning'
-  && (window.__runs > window.__mark || performance.now() - t0 > quiet_ms)"""
-
-
 def page_of(browser, url: str):
     ctx = browser.new_context(viewport={"width": 1500, "height": 2400})
-    ctx.add_init_script(RUNS_JS)
     page = ctx.new_page()
     page.set_default_timeout(TIMEOUT_MS)
     page.goto(url)
@@ -122,16 +107,11 @@ def page_of(browser, url: str):
     return page
 
 
-def settle(page, quiet_ms: int = 300) -> None:
-    """Wait until the script run the last interaction started has finished.
-
-    The browser learns that a run started only after the server says so: a run seen since the last settle
-    ends the wait when it finishes, and with none seen the page is taken as settled after ``quiet_ms``.
-    """
-    t0 = page.evaluate("performance.now()")
-    # polled on a timer, not on animation frames, which a busy headless page can hold back
-    page.wait_for_function(SETTLED_JS, arg=[quiet_ms, t0], polling=100, timeout=TIMEOUT_MS)
-    page.evaluate("window.__mark = window.__runs")
+def settle(page) -> None:
+    """Wait until the script run the last interaction started has finished."""
+    # The browser learns that a run started only after the server says so: give it a moment, then wait for the end.
+    page.wait_for_timeout(300)
+    page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]', timeout=TIMEOUT_MS)
     page.wait_for_timeout(100)
 
 
@@ -143,7 +123,7 @@ def shot(page, name: str) -> None:
 def choose(page, label: str, text: str) -> None:
     box = page.locator('[data-testid="stSelectbox"]').filter(has=page.get_by_text(label, exact=True)).first
     box.locator("input").click()
-    box.locator("input").fill(text)  # one input event: typed key by key, each key filters the list again
+    page.keyboard.type(text)
     page.get_by_role("option").filter(has_text=text).first.click()
     settle(page)
 
