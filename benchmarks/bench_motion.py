@@ -37,7 +37,8 @@ from choreo.baselines.motion.fid import (
     train_motion_ae,
     transition_fid,
 )
-from choreo.baselines.motion.inpainting import InpaintConfig
+from choreo.baselines.motion.inpainting import InpaintConfig, InpaintModel
+from choreo.baselines.motion.metrics import velocity_jumps
 from choreo.baselines.motion.music2quater import (
     Music2QuaterConfig,
     Music2QuaterTrainConfig,
@@ -49,6 +50,7 @@ from choreo.baselines.motion.music2quater import (
 from choreo.baselines.motion.sequence import assemble, resample, step_timings
 from choreo.baselines.motion.train import (
     InpaintTrainConfig,
+    InpaintTransition,
     load_motion_run,
     recordings,
     rotating_joints,
@@ -71,6 +73,13 @@ FID_STRIDE = 24  # FID windows every 24 frames: ~4x the geodesic table's, so the
 
 def verdict(seconds: float, target: float, unit: str = "s") -> str:
     return f"{seconds:.2f} {unit} (target < {target:g} {unit}: {'met' if seconds < target else 'MISSED'})"
+
+
+def untrained(run):
+    """The run's model before training (the decoder's last layer at zero): it returns its input, the masked frames
+    filled by ``masked_input``."""
+    torch.manual_seed(0)
+    return InpaintTransition(InpaintModel(run.model.n_rot_joints, run.config), run.config, run.parents)
 
 
 def main() -> None:
@@ -142,14 +151,23 @@ def main() -> None:
                 f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | "
                 f"{s['ms_per_window']:.2f} |"
             )
+        m = run.config.mask_frames
+        if run.config.masked_input != "zeros":
+            # the untrained model returns its input: what training starts from, so what it adds is the difference
+            s = transition_scores(
+                recs, parents, {"u": untrained(run)}, run.config.window_frames, run.config.mask_frames, 96
+            )["u"]
+            print(
+                f"| the model's input, untrained ({run.config.masked_input} fill) | {m} | {s['geodesic_rad']:.3e} "
+                f"| - | {s['n_windows']} | {s['ms_per_window']:.2f} |"
+            )
         s = transition_scores(
             recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, 96
         )["i"]
-        m = run.config.mask_frames
         paper = f"{PAPER_GEODESIC[m][1]:.2e}" if m in PAPER_GEODESIC else "-"
         print(
-            f"| inpainting (CPU config) | {m} | {s['geodesic_rad']:.3e} | {paper} | {s['n_windows']} | "
-            f"{s['ms_per_window']:.2f} |"
+            f"| inpainting (CPU config, {run.train_config.epochs} epochs) | {m} | {s['geodesic_rad']:.3e} | {paper} "
+            f"| {s['n_windows']} | {s['ms_per_window']:.2f} |"
         )
         print(f"one transition inpainted: {verdict(s['ms_per_window'], 50, 'ms')}")
         print(
@@ -179,6 +197,18 @@ def main() -> None:
             "junctions inpainted, "
             f"BVH and page built) after features: {verdict(syn, 20)}"
         )
+        # the same dance's junctions as a viewer meets them: how much the joints' velocity jumps there
+        raw = assemble(step_timings(steps, 0.5 + 0.5 * np.arange(400), 0), lib)
+        print("| transition (the 3-minute dance, 30 fps) | velocity jump at junctions [mm/s] | within clips [mm/s] |")
+        print("|---|---|---|")
+        for name, model in (
+            ("linear blending, 64 frames", LinearBlend(BlendConfig(64))),
+            (f"the model's input, untrained ({run.config.masked_input} fill)", untrained(run)),
+            ("inpainting (the run)", run.transition()),
+        ):
+            dd = resample(apply_transitions(raw, model), 30.0)
+            vj = velocity_jumps(dd.joint_centres_mm(), dd.fps, dd.junctions)
+            print(f"| {name} | {vj.at_junctions_mm_s:.0f} | {vj.within_clips_mm_s:.0f} |")
         if not a.no_fid:
             fid_table(ds, run, a)
         if a.music2quater:
@@ -285,10 +315,19 @@ def fid_table(ds: Dataset, run, a: argparse.Namespace) -> None:
     print("| transition | masked frames | FID | paper | windows |")
     print("|---|---|---|---|---|")
     rows = [("linear blending", w, LinearBlend(BlendConfig(w)), 0) for w in BLEND_WINDOWS]
+    if run.config.masked_input != "zeros":
+        rows.append(
+            (
+                f"the model's input, untrained ({run.config.masked_input} fill)",
+                run.config.mask_frames,
+                untrained(run),
+                None,
+            )
+        )
     rows.append(("inpainting (CPU config)", run.config.mask_frames, run.transition(), 1))
     for name, m, model, col in rows:
         s = transition_fid(ae, test, parents, {"m": model}, m, FID_STRIDE)["m"]
-        paper = f"{PAPER_FID[m][col]:.1f}" if m in PAPER_FID else "-"
+        paper = f"{PAPER_FID[m][col]:.1f}" if m in PAPER_FID and col is not None else "-"
         print(f"| {name} | {m} | {s['fid']:.4f} | {paper} | {s['n_windows']} |")
     print(
         f"FID: Fréchet distance of the autoencoder's features, the held-out recordings' windows (every {FID_STRIDE} "

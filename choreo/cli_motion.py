@@ -159,9 +159,10 @@ def register(sub) -> None:
     s.add_argument("--one-model", action="store_true", help="ablation: one model for joints and root")
     s.add_argument(
         "--masked-input",
-        choices=("blend", "zeros"),
-        default="blend",
-        help="what the masked frames hold on input: the blend of their neighbours, or zeros (the paper)",
+        choices=("cubic", "blend", "zeros"),
+        default="cubic",
+        help="what the masked frames hold on input: a cubic curve through their neighbours with their velocity, "
+        "the straight line between them, or zeros (the paper)",
     )
     s.set_defaults(func=cmd_motion_train)
     s = msub.add_parser(

@@ -16,16 +16,18 @@ mask is given to the model as an extra channel, so a zero that is data and a
 zero that is missing look different.
 
 What the masked frames hold on input: the paper sets them to zero
-(``masked_input='zeros'``). The default here fills them with the linear
-interpolation of the frames either side (``'blend'``), the input passes
-through to the output, and the decoder's last layer (the U-Net's, without a
-frame encoder) starts at zero, so an untrained model is the blending baseline
-and training learns what to add to it. The other layers take He
-initialisation: with PyTorch's default the signal shrank through the 16 ReLU
-layers and the first layers' gradients fell to about 1e-8, Adam's epsilon, on
-the release's windows. With zeros the CPU-sized model did not learn on the
-release (validation loss at 10.5 from the second to the fourth epoch, where
-the blend scores 3.46).
+(``masked_input='zeros'``). Here they are filled from the frames either side
+and the input passes through to the output, with the decoder's last layer
+(the U-Net's, without a frame encoder) starting at zero, so an untrained model
+returns that fill and training learns what to add to it. The default fill is a
+cubic curve that carries part of the known frames' velocity into the gap
+(``'cubic'``, :func:`cubic_fill`); ``'blend'`` is the straight line, i.e. the
+linear-blending baseline. The other layers take He initialisation: with
+PyTorch's default the signal shrank through the 16 ReLU layers and the first
+layers' gradients fell to about 1e-8, Adam's epsilon, on the release's
+windows. With zeros the CPU-sized model did not learn on the release
+(validation loss at 10.5 from the second to the fourth epoch, where the blend
+scores 3.46); from the blend, 12 epochs moved it by 0.1 %.
 
 Losses: the geodesic distance between predicted and true joint rotations,
 summed over joints and averaged over frames (the paper sums over frames too;
@@ -68,9 +70,9 @@ class InpaintConfig:
     coder_kernel: int = 3  # their kernel over time [frames] (the paper does not say; 5 with paper())
     unet_depth: int = 4  # down layers (and up layers)
     unet_channels: int = 8  # hidden states of the U-Net (the paper: 32)
-    masked_input: str = (
-        "blend"  # what the masked frames hold on input: 'blend' (lerp of the frames around) or 'zeros' (the paper)
-    )
+    # what the masked frames hold on input: 'cubic' (a Hermite curve through the frames around, with their velocity),
+    # 'blend' (the straight line between them) or 'zeros' (the paper)
+    masked_input: str = "cubic"
     frame_encoder: bool = True  # ablation: False = the U-Net works on the raw parameters
     sub_models: bool = True  # ablation: False = one model for joints and root
 
@@ -80,8 +82,8 @@ class InpaintConfig:
                 f"the mask ({self.mask_frames} frames) must leave known frames on both sides of a "
                 f"{self.window_frames}-frame window"
             )
-        if self.masked_input not in ("blend", "zeros"):
-            raise ValueError(f"masked_input is 'blend' or 'zeros', got {self.masked_input!r}")
+        if self.masked_input not in ("blend", "cubic", "zeros"):
+            raise ValueError(f"masked_input is 'blend', 'cubic' or 'zeros', got {self.masked_input!r}")
         if self.coder_layers < 1 or self.unet_depth < 1:
             raise ValueError(
                 f"coder_layers and unet_depth must be at least 1, got {self.coder_layers}, {self.unet_depth}"
@@ -154,6 +156,43 @@ def lerp_fill(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return torch.where(mask[:, None, :], left + w * (right - left), x)
 
 
+def cubic_fill(x: torch.Tensor, mask: torch.Tensor, slope_frames: int = 4, tangent_weight: float = 0.4) -> torch.Tensor:
+    """(B, P, T) with each row's masked span filled by a cubic Hermite curve between the known frames either side.
+
+    Each end's tangent is ``tangent_weight`` of the velocity the known frames had there (over ``slope_frames``
+    frames, fewer where the window ends) plus the rest of the straight line's slope: 0 gives
+    :func:`lerp_fill`, 1 carries the measured velocity fully into the gap. The line stops a moving limb
+    dead at both ends of the gap; the full velocity overshoots where the limb turns within it.
+    Measured on the 1421 training windows of the release's recordings (192 frames, the middle 64 masked, 80 fps;
+    geodesic distance per joint and frame): 0.255 rad for the line, 0.274 at weight 1, 0.242 at 0.35-0.4
+    (chosen there), so the weight is 0.4.
+    """
+    B, P, T = x.shape
+    mf = mask.to(torch.float32)
+    s = mf.argmax(dim=1)  # (B,) first masked frame
+    e = T - mf.flip(1).argmax(dim=1)  # (B,) one past the last
+
+    def at(i: torch.Tensor) -> torch.Tensor:  # (B,) frame indices -> (B, P, 1)
+        return x.gather(2, i.clamp(0, T - 1)[:, None, None].expand(B, P, 1))
+
+    a, b = (s - 1).clamp(0, T - 1), e.clamp(0, T - 1)  # the known frames either side
+    ka = (a - (a - slope_frames).clamp_min(0)).clamp_min(1)  # (B,) frames the left slope is measured over
+    kb = ((b + slope_frames).clamp_max(T - 1) - b).clamp_min(1)
+    left, right = at(a), at(b)  # (B, P, 1)
+    n = (b - a).clamp_min(1)[:, None, None].to(x.dtype)  # frames from the left known frame to the right one
+    chord = (right - left) / n  # the line's slope per frame
+    w = tangent_weight
+    t_left = w * (left - at(a - ka)) / ka[:, None, None].to(x.dtype) + (1 - w) * chord  # (B, P, 1) per frame
+    t_right = w * (at(b + kb) - right) / kb[:, None, None].to(x.dtype) + (1 - w) * chord
+    u = ((torch.arange(T, device=x.device)[None, None, :] - a[:, None, None]).to(x.dtype) / n).clamp(0, 1)
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    curve = h00 * left + h10 * n * t_left + h01 * right + h11 * n * t_right  # (B, P, T)
+    return torch.where(mask[:, None, :], curve, x)
+
+
+FILLS = {"blend": lerp_fill, "cubic": cubic_fill}
+
+
 class SubModel(nn.Module):
     """Frame encoder -> U-Net -> frame decoder on (B, P, T) parameters and (B, T) mask."""
 
@@ -178,7 +217,7 @@ class SubModel(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         m = mask[:, None, :].to(x.dtype)  # (B, 1, T)
-        x = lerp_fill(x, mask) if self.cfg.masked_input == "blend" else x * (1 - m)
+        x = FILLS[self.cfg.masked_input](x, mask) if self.cfg.masked_input in FILLS else x * (1 - m)
         if self.cfg.frame_encoder:
             e = self.encoder(torch.cat([x, m], dim=1))  # (B, M, T)
         else:

@@ -264,7 +264,7 @@ def train_windows(
         return sum(k * v for k, v in parts) / sum(k for k, _ in parts)
 
     if len(valid.source):
-        # epoch 0, the untrained model: with masked_input='blend' it is the blending baseline, the figure to beat
+        # epoch 0, the untrained model: it returns its input's fill (with masked_input='blend', the blending baseline)
         model.eval()
         best = validation_loss()
         best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}

@@ -529,6 +529,31 @@ def test_masked_frames_start_from_the_blend_of_their_neighbours():
     assert torch.allclose(lerp_fill(x, mask), torch.tensor([[[0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0]]]))
 
 
+def test_the_cubic_fill_carries_the_motion_into_the_gap():
+    import torch
+
+    from choreo.baselines.motion.inpainting import cubic_fill, lerp_fill
+
+    t = torch.arange(40, dtype=torch.float64)
+    mask = ((t >= 15) & (t < 32))[None]  # 17 frames masked, known frames 14 and 32 either side
+    line = (3.0 * t - 7.0)[None, None]
+    for w in (0.0, 0.4, 1.0):  # a straight line stays straight, whatever the tangent weight
+        assert torch.allclose(cubic_fill(line, mask, tangent_weight=w), line)
+    wave = torch.sin(2 * torch.pi * t / 24)[None, None]  # the gap holds most of a swing's period
+    assert torch.allclose(cubic_fill(wave, mask, tangent_weight=0.0), lerp_fill(wave, mask))
+    full = cubic_fill(wave, mask, slope_frames=1, tangent_weight=1.0)[0, 0]
+    straight = lerp_fill(wave, mask)[0, 0]
+    # with the measured velocity the curve leaves frame 14 about as the swing arrived there (the slope of frames
+    # 13 -> 14) and reaches frame 32 as the swing goes on (32 -> 33); the line leaves and arrives at its own slope
+    for k, v in ((14, wave[0, 0, 14] - wave[0, 0, 13]), (31, wave[0, 0, 33] - wave[0, 0, 32])):
+        assert abs(full[k + 1] - full[k] - v) < 0.2 * abs(straight[k + 1] - straight[k] - v)
+    err = {
+        w: float((cubic_fill(wave, mask, tangent_weight=w) - wave)[mask[:, None].expand_as(wave)].abs().mean())
+        for w in (0.0, 0.4, 1.0)
+    }
+    assert err[1.0] < err[0.4] < err[0.0], err  # on a smooth swing the measured velocity is right, and helps
+
+
 def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(synthesized):
     """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is
     fetched."""
