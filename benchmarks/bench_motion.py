@@ -199,16 +199,26 @@ def main() -> None:
         )
         # the same dance's junctions as a viewer meets them: how much the joints' velocity jumps there
         raw = assemble(step_timings(steps, 0.5 + 0.5 * np.arange(400), 0), lib)
-        print("| transition (the 3-minute dance, 30 fps) | velocity jump at junctions [mm/s] | within clips [mm/s] |")
-        print("|---|---|---|")
+        # at the clips' rate: a filled span's velocity can jump where it meets the clips (its first and last frame),
+        # not only at the junction in its middle (where a straight line has no jump at all)
+        m = run.config.mask_frames
+        print(
+            f"| transition (the 3-minute dance, {raw.fps:g} fps, {m} frames filled) | velocity jump at the junctions "
+            "[mm/s] | at the filled spans' ends [mm/s] | within clips [mm/s] |"
+        )
+        print("|---|---|---|---|")
         for name, model in (
-            ("linear blending, 64 frames", LinearBlend(BlendConfig(64))),
+            (f"linear blending, {m} frames", LinearBlend(BlendConfig(m))),
             (f"the model's input, untrained ({run.config.masked_input} fill)", untrained(run)),
             ("inpainting (the run)", run.transition()),
         ):
-            dd = resample(apply_transitions(raw, model), 30.0)
-            vj = velocity_jumps(dd.joint_centres_mm(), dd.fps, dd.junctions)
-            print(f"| {name} | {vj.at_junctions_mm_s:.0f} | {vj.within_clips_mm_s:.0f} |")
+            dd = apply_transitions(raw, model)
+            c = dd.joint_centres_mm()
+            ends = [j - m // 2 + k for j in dd.junctions for k in (0, m)]
+            at, edge = velocity_jumps(c, dd.fps, dd.junctions), velocity_jumps(c, dd.fps, ends)
+            print(
+                f"| {name} | {at.at_junctions_mm_s:.0f} | {edge.at_junctions_mm_s:.0f} | {at.within_clips_mm_s:.0f} |"
+            )
         if not a.no_fid:
             fid_table(ds, run, a)
         if a.music2quater:
