@@ -5,8 +5,11 @@ joint rotations and root at the capture rate. A training window is
 ``window_frames`` consecutive frames, every ``stride_frames``, in which every
 rotating joint and the root are solved; recordings are held out by file (the
 ``n_test_files`` chosen by the seed), so no test window shares a take with a
-training one. Every ``valid_every``-th training window (in blocks of the same
-take, so overlap leaks little) is the validation set that ReduceLROnPlateau watches.
+training one. The validation set that ReduceLROnPlateau watches, and that picks
+the epoch a run keeps, is held out by file too (``n_valid_files`` more recordings):
+windows of the training takes themselves (tried first, every ``valid_every``-th
+block of them) rated epochs that were worse than the untrained model on unseen
+recordings. With too few recordings for that, those blocks validate.
 
 Parameters per frame: the rotating joints' quaternions (end sites and the root
 excluded), made hemisphere-continuous in time; the root's quaternion, its
@@ -49,7 +52,8 @@ class InpaintTrainConfig:
     plateau_factor: float = 0.7
     stride_frames: int = 48  # between training windows [frames]
     n_test_files: int = 3  # recordings held out for evaluation
-    valid_every: int = 10  # every n-th training window validates
+    n_valid_files: int = 3  # recordings held out for validation and the choice of epoch
+    valid_every: int = 10  # with too few recordings for n_valid_files: every n-th block of training windows validates
     seed: int = 0
     max_train_windows: int | None = None  # cap (chosen by the seed), for quick runs
     context_weight: float = 0.1  # loss weight of the context frames against the masked ones (the paper: 1)
@@ -165,6 +169,7 @@ class InpaintRun:
     parents: tuple[int, ...]
     fps: float
     train_files: list[str] = field(default_factory=list)
+    valid_files: list[str] = field(default_factory=list)
     test_files: list[str] = field(default_factory=list)
     history: list[dict] = field(default_factory=list)
     train_s: float = 0.0
@@ -314,20 +319,28 @@ def train_inpainting(
         if log:
             log(f"skipped {s}")
     train_ids, test_ids = split_files([r.c3d_id for r in recs], tcfg.n_test_files, tcfg.seed)
+    valid_ids: list[str] = []
+    if tcfg.n_valid_files and len(train_ids) > 2 * tcfg.n_valid_files:
+        train_ids, valid_ids = split_files(train_ids, tcfg.n_valid_files, tcfg.seed + 1)
     w = cut_windows([r for r in recs if r.c3d_id in train_ids], parents, cfg.window_frames, tcfg.stride_frames)
     n = len(w.source)
     keep = np.arange(n)
     if tcfg.max_train_windows is not None and n > tcfg.max_train_windows:
         keep = np.sort(np.random.default_rng(tcfg.seed).choice(n, tcfg.max_train_windows, replace=False))
-    is_valid = (np.arange(n) // 4) % tcfg.valid_every == tcfg.valid_every - 1  # blocks of 4 neighbouring windows
-    tr_idx = keep[~is_valid[keep]]
-    va_idx = np.flatnonzero(is_valid)
+    if valid_ids:
+        tr_idx = keep
+        valid = cut_windows([r for r in recs if r.c3d_id in valid_ids], parents, cfg.window_frames, tcfg.stride_frames)
+    else:
+        is_valid = (np.arange(n) // 4) % tcfg.valid_every == tcfg.valid_every - 1  # blocks of 4 neighbouring windows
+        tr_idx = keep[~is_valid[keep]]
+        va_idx = np.flatnonzero(is_valid)
+        valid = Windows(w.joints[va_idx], w.root[va_idx], [w.source[i] for i in va_idx])
     train = Windows(w.joints[tr_idx], w.root[tr_idx], [w.source[i] for i in tr_idx])
-    valid = Windows(w.joints[va_idx], w.root[va_idx], [w.source[i] for i in va_idx])
     if log:
         log(
-            f"{len(train.source)} training and {len(valid.source)} validation windows from {len(train_ids)} "
-            f"recordings; held out {test_ids}"
+            f"{len(train.source)} training windows from {len(train_ids)} recordings, {len(valid.source)} validation "
+            + (f"windows from {valid_ids}" if valid_ids else "windows among them")
+            + f"; held out {test_ids}"
         )
     model, history, secs = train_windows(train, valid, cfg, tcfg, log)
     return InpaintRun(
@@ -338,6 +351,7 @@ def train_inpainting(
         parents=parents,
         fps=fps,
         train_files=train_ids,
+        valid_files=valid_ids,
         test_files=test_ids,
         history=history,
         train_s=secs,
@@ -357,6 +371,7 @@ def save_motion_run(run: InpaintRun, out: Path) -> None:
         "parents": list(run.parents),
         "fps": run.fps,
         "train_files": run.train_files,
+        "valid_files": run.valid_files,
         "test_files": run.test_files,
         "history": run.history,
         "train_s": run.train_s,
@@ -388,6 +403,7 @@ def load_motion_run(path: Path) -> InpaintRun:
         parents=tuple(meta["parents"]),
         fps=float(meta["fps"]),
         train_files=meta["train_files"],
+        valid_files=meta.get("valid_files", []),
         test_files=meta["test_files"],
         history=meta["history"],
         train_s=float(meta["train_s"]),

@@ -497,6 +497,46 @@ def test_tiny_inpainting_lowers_the_loss_and_beats_blending(tiny_run):
     assert s["inpaint"]["geodesic_rad"] < 0.9 * s["blend"]["geodesic_rad"], s
 
 
+def test_validation_recordings_are_held_out_by_file(monkeypatch):
+    """The epoch a run keeps is chosen on recordings it never trained on; with few recordings, blocks of the
+    training ones validate."""
+    import torch
+
+    from choreo.baselines.motion import train as train_mod
+    from choreo.baselines.motion.inpainting import InpaintConfig
+    from choreo.baselines.motion.train import InpaintTrainConfig, train_inpainting
+
+    torch.set_num_threads(1)
+    cfg = InpaintConfig(
+        window_frames=48, mask_frames=16, embed_dim=8, coder_layers=1, coder_width=8, unet_depth=1, unet_channels=4
+    )
+
+    class FakeDataset:
+        root = "syn"
+
+        def manifest(self):
+            return type("Manifest", (), {"revision": 7})()
+
+    def split(n_recs: int, **tc):
+        recs = [synthetic_recording(s, n=120) for s in range(n_recs)]
+        monkeypatch.setattr(
+            train_mod, "recordings", lambda ds, log=None: (recs, ("H", "A", "B", "E"), SYN_PARENTS, 80.0, [])
+        )
+        tcfg = InpaintTrainConfig(epochs=1, batch_size=8, stride_frames=24, seed=0, **tc)
+        return train_inpainting(FakeDataset(), cfg, tcfg)
+
+    run = split(8, n_test_files=1, n_valid_files=2)
+    assert len(run.train_files) == 5 and len(run.valid_files) == 2 and len(run.test_files) == 1
+    assert not (
+        set(run.train_files) & set(run.valid_files) or set(run.test_files) & set(run.train_files + run.valid_files)
+    )
+    assert run.n_windows == {"train": 5 * 4, "valid": 2 * 4}  # 120 frames: 48-frame windows at 0, 24, 48, 72
+    assert [h["epoch"] for h in run.history] == [0, 1] and run.dataset_revision == 7
+    few = split(4, n_test_files=1, n_valid_files=2)  # 3 left to train on: too few to give 2 away
+    assert few.valid_files == [] and len(few.train_files) == 3
+    assert few.n_windows["train"] + few.n_windows["valid"] == 3 * 4
+
+
 def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_path):
     from choreo.baselines.motion.synthesize import _transition
     from choreo.baselines.motion.train import load_motion_run, save_motion_run
