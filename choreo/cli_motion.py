@@ -64,8 +64,9 @@ def cmd_motion_train(a: argparse.Namespace) -> int:
         f"{run.train_config.epochs}"
         + (f" (untrained {untrained:.4f})" if untrained is not None else "")
         + f", {run.train_s / 60:.1f} min; "
-        f"{run.n_windows['train']} training windows from {len(run.train_files)} recordings; held out "
-        f"{', '.join(run.test_files)}"
+        f"{run.n_windows['train']} training windows from {len(run.train_files)} recordings; "
+        + (f"validated on {', '.join(run.valid_files)}; " if run.valid_files else "")
+        + f"held out {', '.join(run.test_files)}"
     )
     print(f"run written to {a.output} (run.json, weights.safetensors)")
     return 0
