@@ -38,7 +38,8 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
     print(
         f"beat alignment {ba.share:.2f} ({ba.n_music_beats} music beats, {ba.n_kinematic_beats} kinematic; "
         f"{ba.signature}); "
-        f"foot sliding {res.foot_sliding_mm_s:.0f} mm/s; velocity jumps at junctions {vj.at_junctions_mm_s:.0f} mm/s "
+        f"foot sliding {res.foot_sliding_mm_s:.0f} mm/s; velocity jumps at junctions {vj.at_junctions_mm_s:.0f} mm/s, "
+        f"at the transitions' ends {res.span_end_jumps.at_junctions_mm_s:.0f} mm/s, "
         f"against {vj.within_clips_mm_s:.0f} mm/s within clips"
     )
     print(f"features {res.features_s:.1f} s, motion and files {res.motion_s:.1f} s")

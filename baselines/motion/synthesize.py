@@ -49,6 +49,9 @@ class Synthesis:
     beat_alignment: BeatAlignment | None = None
     foot_sliding_mm_s: float = 0.0
     velocity_jumps: VelocityJumps | None = None
+    # the same at the first frame of each filled span and the first after it, where the transition meets the clips
+    # (a straight line has no jump at the junction in its middle, but stops and restarts every joint there)
+    span_end_jumps: VelocityJumps | None = None
 
 
 def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, blend_frames: int, notes: list[str]):
@@ -139,6 +142,8 @@ def synthesize(
     res.beat_alignment = beat_alignment(centres, dance.joints, dance.fps, dance.start_s, pred.music.grid_s)
     res.foot_sliding_mm_s = foot_sliding_mm_s(centres, dance.joints, dance.fps)
     res.velocity_jumps = velocity_jumps(centres, dance.fps, dance.junctions)
+    half = int(round(model.mask_frames / 2 * dance.fps / library.frame_rate_hz))  # [frames at the output rate]
+    res.span_end_jumps = velocity_jumps(centres, dance.fps, [j + k for j in dance.junctions for k in (-half, half)])
     if video is not None:
         from choreo.baselines.motion.io import write_video
         from choreo.baselines.motion.video import VideoConfig, render_frames

@@ -244,6 +244,11 @@ def test_synthesize_writes_every_file_and_names_the_caus_without_clips(synthesiz
     assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
     assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", stderr)
     assert "beat alignment" in stdout and "junctions by linear blending" in stdout
+    # a straight line has no jump in its middle (the junction) but stops and restarts the joints at its ends
+    at, ends = (
+        float(x) for x in re.search(r"at junctions (\d+) mm/s, at the transitions' ends (\d+) mm/s", stdout).groups()
+    )
+    assert ends > at, stdout
     from choreo.dataset.mocap.io import read_c3d
 
     c3d = read_c3d(out / "joints.c3d")
