@@ -92,6 +92,20 @@ def _loopback(address: str) -> bool:
         return False
 
 
+def streamlit_command(
+    app: Path | str, app_args: list[str], port: int, address: str = "127.0.0.1", headless: bool = True, **options: str
+) -> list[str]:
+    """``python -m streamlit run APP -- APP_ARGS`` with the settings every server of this app uses (no usage
+    statistics, no e-mail prompt); ``options`` adds Streamlit settings, ``server_fileWatcherType="none"`` for
+    ``--server.fileWatcherType none``."""
+    cmd = [sys.executable, "-m", "streamlit", "run", str(app), "--server.address", address, "--server.port", str(port)]
+    cmd += ["--server.headless", "true" if headless else "false", "--browser.gatherUsageStats", "false"]
+    cmd += ["--server.showEmailPrompt", "false"]
+    for key, value in options.items():
+        cmd += ["--" + key.replace("_", ".", 1), value]
+    return cmd + ["--", *app_args]
+
+
 def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", headless: bool = False) -> int:
     """Serve the app until it stops: 0 when it exits cleanly by itself, 130 when stopped by a
     signal, 4 when the server failed (its own message is above)."""
@@ -114,27 +128,7 @@ def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", h
             file=sys.stderr,
         )
     print(f"annotator on {url} for dataset {ds.root}", file=sys.stderr)
-    cmd = [
-        sys.executable,
-        "-m",
-        "streamlit",
-        "run",
-        str(app),
-        "--server.address",
-        address,
-        "--server.port",
-        str(port),
-        "--server.headless",
-        "true" if headless else "false",
-        "--browser.gatherUsageStats",
-        "false",
-        "--server.showEmailPrompt",
-        "false",
-        "--client.toolbarMode",
-        "minimal",
-        "--",
-        str(ds.root),
-    ]
+    cmd = streamlit_command(app, [str(ds.root)], port, address, headless, client_toolbarMode="minimal")
     rc, signum = run_server(cmd)
     if signum is not None:
         print(f"annotator: stopped on {signal.Signals(signum).name}", file=sys.stderr)

@@ -208,29 +208,13 @@ def serve(app: str, *args: str) -> tuple[subprocess.Popen, str]:
     import socket
     import urllib.request
 
+    from choreo.annotator.launch import streamlit_command
+
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     server = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            app,
-            "--server.address",
-            "127.0.0.1",
-            "--server.port",
-            str(port),
-            "--server.headless",
-            "true",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-            "--",
-            *args,
-        ],
+        streamlit_command(app, list(args), port, server_fileWatcherType="none"),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from servers import free_port
 
+from choreo.annotator.launch import streamlit_command
 from choreo.dataset.choreography import history, latest, steps_of
 from choreo.dataset.demo import synth_markers, write_c3d
 from choreo.dataset.store import Dataset
@@ -60,25 +61,7 @@ def server(demo_template, tmp_path_factory, module_servers):
     shutil.copytree(demo_template, root)
     port = free_port()
     p = module_servers.start(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            str(REPO / "annotator" / "app.py"),
-            "--server.address",
-            "127.0.0.1",
-            "--server.port",
-            str(port),
-            "--server.headless",
-            "true",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-            "--",
-            str(root),
-        ],
+        streamlit_command(REPO / "annotator" / "app.py", [str(root)], port, server_fileWatcherType="none"),
         # bursts end by Save, switch or page here (the idle end is AppTest's): counts stay exact on a slow machine
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -663,25 +646,7 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
     )
     port = free_port()
     p = servers.start(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            str(REPO / "annotator" / "app.py"),
-            "--server.address",
-            "127.0.0.1",
-            "--server.port",
-            str(port),
-            "--server.headless",
-            "true",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-            "--",
-            str(demo.root),
-        ],
+        streamlit_command(REPO / "annotator" / "app.py", [str(demo.root)], port, server_fileWatcherType="none"),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env={**os.environ, "CHOREO_RUNS": str(runs)},
