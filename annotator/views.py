@@ -1039,11 +1039,9 @@ def edit_view(
         )
         audio(tr, start, "play")
         if grid is not None:
-            from streamlit.components.v1 import html as component
-
             from choreo.annotator.player import player_html
 
-            component(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
+            st.iframe(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
     if grid is not None and place is not None:
         model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:
@@ -1465,10 +1463,8 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
     title = f"{row['name']}: {len(specs)} steps, {points.shape[0] / fps:.1f} s"
     ds_audio = state.dataset()
     if isinstance(tr["sha256"], str) and ds_audio.resolve(str(tr["path"])).exists():
-        from streamlit.components.v1 import html as component
-
         audio = (str(ds_audio.root), str(tr["path"]), str(tr["sha256"]))
-        component(_preview_page(points, joints, bones, fps, title, audio, float(beat_times[0])), height=720)
+        st.iframe(_preview_page(points, joints, bones, fps, title, audio, float(beat_times[0])), height=720)
     else:
         st.caption("no audio file for this track: the animation plays on its own")
         st.plotly_chart(_preview_figure(points, joints, bones, fps, title), width="stretch", key="preview_fig")

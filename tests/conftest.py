@@ -45,23 +45,31 @@ def release() -> Path:
     return RELEASE
 
 
+def _release_ds_path(tmp_path_factory) -> Path:
+    """Where a test run keeps its one import of the release: the run's directory, above each worker's."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "release" / "ds"
+
+
+def _import_release_once(dst: Path) -> Dataset:
+    from choreo.dataset.recipes.choreonet import import_release
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(dst.parent / "import.lock")):
+        if not (dst / "dataset.json").exists():
+            import_release(RELEASE, dst)
+    return Dataset.open(dst)
+
+
 @pytest.fixture(scope="session")
 def release_ds(release, tmp_path_factory) -> Dataset:
     """The real release imported once per test run (read-only use).
 
     The test workers (pytest-xdist) share one import: the first to get here imports while the
-    others wait, then open it. Importing takes about half a minute.
+    others wait, then open it (or the controller made it before they started: ``pytest_sessionstart``).
+    Importing takes about half a minute.
     """
-    from choreo.dataset.recipes.choreonet import import_release
-
-    base = tmp_path_factory.getbasetemp()
-    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the run's directory, above each worker's
-    dst = shared / "release" / "ds"
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(dst.parent / "import.lock")):
-        if not (dst / "dataset.json").exists():
-            import_release(release, dst)
-    return Dataset.open(dst)
+    return _import_release_once(_release_ds_path(tmp_path_factory))
 
 
 # The tracks whose features the real-data tests compute: every dance type, the shortest tracks and the ones whose
@@ -71,6 +79,30 @@ def release_ds(release, tmp_path_factory) -> Dataset:
 GRID_TRACKS = ("C-8", "C-4", "R-2", "R-3", "T-7", "T-5", "T-2", "W-30", "W-15", "W-16", "W-8", "W-26")
 
 
+def _grids_path(cache) -> Path:
+    return cache.mkdir("choreonet-release-grids-12") / "ds"
+
+
+def _build_grids_once(root: Path, release_ds: Dataset) -> tuple[Dataset, object]:
+    """The release with the detected grids of ``GRID_TRACKS`` at ``root``; what is done already is skipped."""
+    from choreo.dataset.music.pipeline import run_features
+    from choreo.dataset.recipes.choreonet import import_release
+    from choreo.dataset.store import DatasetError
+
+    root.parent.mkdir(parents=True, exist_ok=True)
+    # the test workers (pytest-xdist) share the cache: one builds it while the others wait, then find it done
+    with FileLock(str(root.parent / "build.lock")):
+        if not root.exists():  # a first run: start from this run's import
+            shutil.copytree(release_ds.root, root)
+        try:
+            import_release(RELEASE, root)
+        except DatasetError:  # a copy left by an older toolkit: start again
+            shutil.rmtree(root)
+            import_release(RELEASE, root)
+        ds = Dataset.open(root)
+        return ds, run_features(ds, list(GRID_TRACKS), workers=2)
+
+
 @pytest.fixture(scope="session")
 def release_grids(release, release_ds, request, tmp_path_factory) -> Dataset:
     """The release with the detected grids of the tracks in ``GRID_TRACKS`` (and no other features).
@@ -78,24 +110,29 @@ def release_grids(release, release_ds, request, tmp_path_factory) -> Dataset:
     Extracting the features takes minutes, so the dataset is kept in pytest's cache between
     runs; the import and the feature run both skip what is done.
     """
-    from choreo.dataset.music.pipeline import run_features
-    from choreo.dataset.recipes.choreonet import import_release
-    from choreo.dataset.store import DatasetError
-
     cache = getattr(request.config, "cache", None)
-    root = (cache.mkdir("choreonet-release-grids-12") if cache else tmp_path_factory.mktemp("grids")) / "ds"
-    # the test workers (pytest-xdist) share the cache: one builds it while the others wait, then find it done
-    with FileLock(str(root.parent / "build.lock")):
-        if not root.exists():  # a first run: start from this run's import
-            shutil.copytree(release_ds.root, root)
-        try:
-            import_release(release, root)
-        except DatasetError:  # a copy left by an older toolkit: start again
-            shutil.rmtree(root)
-            import_release(release, root)
-        ds = Dataset.open(root)
-        s = run_features(ds, list(GRID_TRACKS), workers=2)
+    root = _grids_path(cache) if cache else tmp_path_factory.mktemp("grids") / "ds"
+    ds, s = _build_grids_once(root, release_ds)
     if s.failed or len(s.results) + len(s.cached) != len(GRID_TRACKS):
         done = len(s.results) + len(s.cached)
         pytest.fail(f"features of the release: {done} of {len(GRID_TRACKS)} tracks, failed: {s.failed}")
     return ds
+
+
+def pytest_sessionstart(session) -> None:
+    """The whole suite under pytest-xdist: the controller imports the release and extracts its grids before the
+    workers start.
+
+    Built inside a worker, the grids kept that worker busy for two to three minutes while every other worker that
+    reached a real-data test waited on the lock, idle (a third of CI's time went to such waits). Here the feature
+    run has both cores and nothing waits. A run of chosen tests (paths or ``-k``) builds only what its tests ask for.
+    """
+    config = session.config
+    if os.environ.get("PYTEST_XDIST_WORKER") or not config.getoption("numprocesses", None):
+        return
+    if config.getoption("file_or_dir") or config.getoption("keyword") or not (RELEASE / "choreography").is_dir():
+        return
+    cache = getattr(config, "cache", None)
+    release_ds = _import_release_once(_release_ds_path(config._tmp_path_factory))
+    if cache is not None:
+        _build_grids_once(_grids_path(cache), release_ds)

@@ -149,7 +149,9 @@ def test_batch_predict_on_a_cluster_equals_local(waltz_run, music_folder, cluste
     assert not gone.ok and gone.error.startswith(f"file://{music_folder}/gone.wav: cannot be read here")
 
 
-def test_predict_command_over_a_folder(waltz_run, music_folder, tmp_path, capsys):
+def test_predict_command_over_a_folder(waltz_run, music_folder, cluster, tmp_path, capsys):
+    """By the address of a running scheduler (this module's cluster; ``local:N`` from the command line is
+    test_crossval_command_with_cluster's)."""
     out_json = tmp_path / "pred.json"
     assert (
         main(
@@ -160,7 +162,7 @@ def test_predict_command_over_a_folder(waltz_run, music_folder, tmp_path, capsys
                 "--dance-type",
                 "W",
                 "--cluster",
-                "local:2",
+                cluster.client.scheduler.address,
                 "-o",
                 str(out_json),
             ]

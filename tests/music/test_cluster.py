@@ -179,7 +179,9 @@ def _dies_on_poison(item: str) -> str:
     return item.upper()
 
 
-def test_a_task_that_kills_every_worker_fails_alone():
+def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
+    # two deaths instead of the default four: each one waits for a nanny to start a worker again
+    monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)
     with Cluster("local:2") as cluster:
         outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison, ["a", "poison", "b"])}
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
