@@ -24,8 +24,13 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split('.')[0] in {BLOCKED!r}:
             raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
 sys.meta_path.insert(0, Block())
+import json
 from choreo.cli import main
-rc = main(sys.argv[1:])
+# one command (its arguments), or several (a JSON list of argument lists) in one process
+many = json.loads(sys.argv[2]) if sys.argv[1:2] == ['--many'] else [sys.argv[1:]]
+codes = [main(argv) for argv in many]
+rc = max(codes)
+print('CODES', codes, file=sys.stderr)
 top = {{m.split('.')[0] for m in sys.modules}}
 layers = {{'.'.join(m.split('.')[:2]) for m in sys.modules}}
 loaded = sorted(top & set({BLOCKED!r}) | ({{'choreo.baselines', 'choreo.annotator'}} & layers))
@@ -47,17 +52,22 @@ def test_version_is_the_installed_one():
 
 
 def test_the_data_part_runs_without_torch_streamlit_or_madmom(demo, tmp_path):
-    base("validate", demo.root)
-    base("validate", demo.root, "--format", "json")
-    base("card", demo.root, "--license", "CC-BY-4.0")
-    base("export-choreonet", demo.root, tmp_path / "release")
-    base("import-choreonet", tmp_path / "release", tmp_path / "again", "--no-decode")
-    base("validate", tmp_path / "again", "--no-files")
-    base("export-beats", demo.root, "demo-waltz", "-o", tmp_path / "b.jams")
-    base("export-steps", demo.root, "DEMO_W_1", "-o", tmp_path / "d.eaf")
-    base("import-steps", demo.root, "DEMO_W_1", tmp_path / "d.eaf")
-    base("grid", demo.root, "demo-waltz", "show", "--format", "json")
-    base("agreement", demo.root, "--format", "json")
+    commands = [
+        ("validate", demo.root),
+        ("validate", demo.root, "--format", "json"),
+        ("card", demo.root, "--license", "CC-BY-4.0"),
+        ("export-choreonet", demo.root, tmp_path / "release"),
+        ("import-choreonet", tmp_path / "release", tmp_path / "again", "--no-decode"),
+        ("validate", tmp_path / "again", "--no-files"),
+        ("export-beats", demo.root, "demo-waltz", "-o", tmp_path / "b.jams"),
+        ("export-steps", demo.root, "DEMO_W_1", "-o", tmp_path / "d.eaf"),
+        ("import-steps", demo.root, "DEMO_W_1", tmp_path / "d.eaf"),
+        ("grid", demo.root, "demo-waltz", "show", "--format", "json"),
+        ("agreement", demo.root, "--format", "json"),
+    ]
+    # in one process (a start each costs seconds): every command succeeds, and none of them loaded an optional part
+    r = base("--many", json.dumps([[str(a) for a in c] for c in commands]))
+    assert f"CODES {[0] * len(commands)}" in r.stderr, r.stderr
 
 
 def test_a_command_that_needs_an_extra_names_it(demo):
