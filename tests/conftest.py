@@ -136,3 +136,15 @@ def pytest_sessionstart(session) -> None:
     release_ds = _import_release_once(_release_ds_path(config._tmp_path_factory))
     if cache is not None:
         _build_grids_once(_grids_path(cache), release_ds)
+
+
+def pytest_runtest_logreport(report) -> None:
+    """``CHOREO_TEST_TIMELINE=FILE``: each phase of each test as a JSON line (worker, test, phase, start, stop), to
+    see where a run's time goes across its workers."""
+    path = os.environ.get("CHOREO_TEST_TIMELINE")
+    if path and os.environ.get("PYTEST_XDIST_WORKER"):
+        import json
+
+        line = [os.environ["PYTEST_XDIST_WORKER"], report.nodeid, report.when, report.start, report.stop]
+        with open(path, "a") as fh:
+            fh.write(json.dumps(line) + "\n")

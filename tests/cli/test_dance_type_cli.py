@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+
+from inprocess import run_cli
 
 from choreo.cli import EXIT_INPUT, EXIT_OK
 from choreo.dataset.store import Dataset
 
 
 def run(*args):
-    p = subprocess.run([sys.executable, "-m", "choreo", *map(str, args)], check=False, capture_output=True, text=True)
+    p = run_cli(*args)
     assert "Traceback" not in p.stderr
     return p
 

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pandas as pd
 import pytest
+from inprocess import run_cli
 
 from choreo.dataset.choreography import StepSpec, history, save_revision
 from choreo.dataset.exchange import labels
@@ -22,7 +21,6 @@ from choreo.dataset.records import Beat
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import DatasetError
 
-CHOREO = [sys.executable, "-m", "choreo"]
 WALTZ_STEPS = [
     ("NIL", 1),
     ("NIL", 1),
@@ -40,7 +38,7 @@ WALTZ_STEPS = [
 
 
 def run(*args, ok=0):
-    r = subprocess.run([*CHOREO, *map(str, args)], capture_output=True, text=True)
+    r = run_cli(*args)
     assert r.returncode == ok, r.stdout + r.stderr
     assert "Traceback" not in r.stderr
     return r
