@@ -12,7 +12,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import soundfile as sf
-from dying import dies_on_poison
 
 from choreo.cli import main
 from choreo.dataset import cluster as cl
@@ -174,15 +173,21 @@ def test_parse_cluster(spec, address, n):
         parse_cluster("local:x")
 
 
+def _dies_on_poison(item: str) -> str:
+    if item == "poison":
+        os._exit(1)  # the worker process dies, as one killed by the OOM killer would
+    return item.upper()
+
+
 def test_a_task_that_kills_every_worker_fails_alone():
     with Cluster("local:2") as cluster:
-        outs = {o.index: o for o in cluster.map_unordered(dies_on_poison, ["a", "poison", "b"])}
+        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison, ["a", "poison", "b"])}
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
         assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
         assert outs[1].worker.startswith("tcp://")
         # the nannies bring workers back; a nanny that never does fails here instead of leaving the map waiting
         cluster.client.wait_for_workers(1, timeout=180)
-        assert list(cluster.map_ordered(dies_on_poison, ["c"])) == ["C"]
+        assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]
 
 
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
@@ -214,15 +219,15 @@ def test_a_local_cluster_whose_workers_and_nannies_are_gone_is_started_again(mon
     monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
     monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
     with Cluster("local:2") as cluster:
-        assert list(cluster.map_ordered(dies_on_poison, ["a"])) == ["A"]
+        assert list(cluster.map_ordered(_dies_on_poison, ["a"])) == ["A"]
         for nanny in list(cluster._local.workers.values()):
             cluster._local.sync(nanny.close)  # the workers and their nannies end, and nothing restarts them
         deadline = time.monotonic() + 60
         while cluster.workers and time.monotonic() < deadline:
             time.sleep(0.2)
         assert not cluster.workers
-        assert list(cluster.map_ordered(dies_on_poison, ["c", "d"])) == ["C", "D"]
-        assert sorted(o.value for o in cluster.map_unordered(dies_on_poison, ["e", "f"])) == ["E", "F"]
+        assert list(cluster.map_ordered(_dies_on_poison, ["c", "d"])) == ["C", "D"]
+        assert sorted(o.value for o in cluster.map_unordered(_dies_on_poison, ["e", "f"])) == ["E", "F"]
         cluster.client.wait_for_workers(2, timeout=60)  # both come back
 
 
@@ -233,7 +238,7 @@ def test_a_finished_task_whose_worker_is_gone_is_run_again(monkeypatch):
     monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
     monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
     with Cluster("local:2") as cluster:
-        (f,) = cluster._submit(dies_on_poison, ["a"], None)
+        (f,) = cluster._submit(_dies_on_poison, ["a"], None)
         for _ in cluster._as_completed([f]):
             pass
         for nanny in list(cluster._local.workers.values()):
