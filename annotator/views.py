@@ -101,10 +101,11 @@ class PlainFigure(go.Figure):
     per dance and cached; each rerun only puts the steps and the cursor into a copy.
     """
 
-    def __init__(self, spec: dict, music: PlainFigure | None = None):
+    def __init__(self, spec: dict, music: PlainFigure | None = None, note: str = ""):
         super().__init__()
         self._spec = spec
         self._music = music
+        self._note = note
 
     @property
     def music(self) -> PlainFigure | None:
@@ -113,6 +114,11 @@ class PlainFigure(go.Figure):
 
     def to_dict(self) -> dict:
         return self._spec
+
+    @property
+    def note(self) -> str:
+        """A line shown under the music rows: what the figure lacks, and how to get it ("" when nothing)."""
+        return self._note
 
     @property
     def names(self) -> list[str | None]:
@@ -413,7 +419,7 @@ def figure(
         None if start_beat is None else int(start_beat),
         bool(show_steps),
         axis,
-        int(height or 640),
+        int(height or full_height(env, act, grid, show_steps)),
         str(row["choreography_id"]) if row is not None else "new",
     )
     if base is None:  # no steps row: one chart, the cursor on it
@@ -493,10 +499,25 @@ def figure(
                 "line": {"color": "#2ca02c", "width": 2, "dash": "dot"},
             }
         ]
-    return PlainFigure({"data": data, "layout": layout}, PlainFigure(music) if music is not None else None)
+    note = (
+        f"No music features for {tr['track_id']} yet, so no activations or chroma: "
+        f"`choreo features {ds.root} --tracks {tr['track_id']}` computes them from its audio."
+        if act is None and isinstance(tr["sha256"], str)
+        else ""
+    )
+    return PlainFigure({"data": data, "layout": layout}, PlainFigure(music) if music is not None else None, note)
 
 
 FIGURE_CONFIG = {"scrollZoom": True, "displaylogo": False}
+FULL_HEIGHT_PX = 640  # the figure with every row: waveform, activations, chroma, steps
+
+
+def full_height(env, act, grid, show_steps: bool) -> int:
+    """The figure's height [px]: a track without features has fewer and shorter rows, so a shorter figure."""
+    from choreo.dataset.music.figure import figure_rows, row_heights
+
+    rows = figure_rows(env, act, grid, pd.DataFrame() if show_steps else None)
+    return max(420, round(FULL_HEIGHT_PX * sum(row_heights(rows, act))))
 
 
 def show_music(fig: PlainFigure, key: str) -> None:
@@ -504,6 +525,8 @@ def show_music(fig: PlainFigure, key: str) -> None:
     does not change with an edit, so an edit neither sends it again (about 100 kB for a 5-minute track) nor has
     the browser redraw it."""
     if fig.music is not None:
+        if fig.note:  # above the chart: under it, the line would part the music chart from the steps chart
+            st.caption(fig.note)
         st.plotly_chart(fig.music, width="stretch", key=f"{key}_music", config=FIGURE_CONFIG)
 
 
@@ -513,6 +536,8 @@ def show_figure(fig: PlainFigure, key: str, with_music: bool = True, **kwargs) -
     if with_music:
         show_music(fig, key)
     st.plotly_chart(fig, width="stretch", key=key, config=FIGURE_CONFIG, **kwargs)
+    if fig.music is None and fig.note:
+        st.caption(fig.note)
     if fig.music is not None:  # links the zoom of the steps chart just drawn to the music chart's
         st.html(ZOOM_JS, unsafe_allow_javascript=True)
 

@@ -48,6 +48,28 @@ def step_times(grid: BeatGrid, grid_offset_beat: int, steps: pd.DataFrame) -> pd
     return steps.assign(start_s=[float(x) for x in starts], end_s=[float(x) for x in ends])
 
 
+ROW_HEIGHTS = {"waveform": 0.2, "activations": 0.35, "chroma": 0.3, "steps": 0.15}  # shares of a full figure
+
+
+def figure_rows(
+    env: np.ndarray | None, act: Activations | None, grid: BeatGrid | None, steps: pd.DataFrame | None
+) -> list[str]:
+    """The rows :func:`track_figure` draws: a part that is missing gets none (a track whose features were never
+    computed shows no empty chroma band), and a grid without activations gets a short row of beat marks."""
+    rows = (
+        (["waveform"] if (env is not None and env.size > 0) or (act is None and grid is None) else [])
+        + (["activations"] if act is not None or (grid is not None and len(grid)) else [])
+        + (["chroma"] if act is not None and act.chroma.size > 0 else [])
+        + (["steps"] if steps is not None and grid is not None else [])
+    )
+    return rows
+
+
+def row_heights(rows: list[str], act: Activations | None) -> list[float]:
+    """Each row's share of a full four-row figure; beat marks alone need less than activations."""
+    return [0.12 if r == "activations" and act is None else ROW_HEIGHTS[r] for r in rows]
+
+
 def track_figure(
     title: str,
     duration_s: float,
@@ -57,19 +79,20 @@ def track_figure(
     steps: pd.DataFrame | None = None,
     grid_offset_beat: int = 0,
 ) -> go.Figure:
-    """The figure of one track; any part may be missing."""
-    rows = ["waveform", "activations", "chroma"] + (["steps"] if steps is not None and grid is not None else [])
-    heights = {"waveform": 0.2, "activations": 0.35, "chroma": 0.3, "steps": 0.15}
+    """The figure of one track; any part may be missing (see :func:`figure_rows`)."""
+    rows = figure_rows(env, act, grid, steps)
+    has_env, has_chroma = "waveform" in rows and env is not None, "chroma" in rows
+    titles = {"activations": "Activations" if act is not None else "Beats"}
     fig = make_subplots(
         rows=len(rows),
         cols=1,
         shared_xaxes=True,
         vertical_spacing=0.03,
-        row_heights=[heights[r] for r in rows],
-        subplot_titles=[r.capitalize() for r in rows],
+        row_heights=row_heights(rows, act),
+        subplot_titles=[titles.get(r, r.capitalize()) for r in rows],
     )
     row = {name: i + 1 for i, name in enumerate(rows)}
-    if env is not None and env.size:
+    if has_env:
         tt = np.arange(env.size) / ENVELOPE_FPS
         fig.add_trace(
             go.Scatter(x=tt, y=env, mode="lines", name="RMS", line=dict(width=1, color="#555"), fill="tozeroy"),
@@ -95,7 +118,7 @@ def track_figure(
             row=row["activations"],
             col=1,
         )
-        if act.chroma.size:
+        if has_chroma:
             tc = np.arange(act.chroma.shape[0]) / CHROMA_FPS
             fig.add_trace(
                 go.Heatmap(
@@ -139,6 +162,8 @@ def track_figure(
             row=row["steps"],
             col=1,
         )
+    if "activations" in row and act is None:  # beat marks only: their 0..1 height means nothing
+        fig.update_yaxes(showticklabels=False, showgrid=False, row=row["activations"], col=1)
     fig.update_xaxes(range=[0, duration_s], title_text="time [s]", row=len(rows), col=1)
     fig.update_layout(
         title=title,

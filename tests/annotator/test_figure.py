@@ -101,6 +101,45 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     assert max(_points(d.get(k)) for spec in (music, after) for d in spec["data"] for k in ("x", "y")) <= 3000
 
 
+def _titles(spec: dict) -> list[str]:
+    return [a["text"] for a in spec["layout"].get("annotations", [])]
+
+
+def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(demo, monkeypatch):
+    """The demo ships beat grids but no madmom features: its figure has the waveform and the beat marks, no blank
+    chroma band, a shorter music chart, and a line naming the command; after the features the full figure."""
+    from choreo.dataset.music.pipeline import run_features
+
+    monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
+
+    def open_waltz() -> AppTest:
+        at = AppTest.from_file(APP, default_timeout=60)
+        at.run()
+        at.switch_page("screens/annotate.py").run()
+        at.sidebar.text_input(key="annotator").input("Bea").run()
+        at.selectbox(key="track").select("demo-waltz").run()
+        assert not at.exception, [e.message for e in at.exception]
+        return at
+
+    at = open_waltz()
+    music = _chart(at, "RMS")[1]
+    assert _titles(music) == ["Waveform", "Beats"]
+    assert {d["name"] for d in music["data"]} == {"RMS", "beats", "downbeats"}
+    notes = [c.value for c in at.caption if "No music features for demo-waltz" in c.value]
+    assert len(notes) == 1 and f"choreo features {demo.root} --tracks demo-waltz" in notes[0]
+    short = music["layout"]["height"]
+
+    run_features(demo, ["demo-waltz"], workers=1)
+    at = open_waltz()
+    music = _chart(at, "RMS")[1]
+    assert _titles(music) == ["Waveform", "Activations", "Chroma"]
+    assert {"beat activation", "onset activation", "chroma"} <= {d["name"] for d in music["data"]}
+    assert not [c.value for c in at.caption if "No music features" in c.value]
+    assert music["layout"]["height"] > short + 150  # the chroma and activation rows take room only when drawn
+    steps = _spec(at)
+    assert music["layout"]["xaxis"]["range"] == steps["layout"]["xaxis"]["range"]
+
+
 def test_the_player_gets_the_wav_as_vorbis_of_the_same_length(demo):
     import io
 
