@@ -106,10 +106,30 @@ def streamlit_command(
     return cmd + ["--", *app_args]
 
 
+def _demo_features(ds: Dataset) -> None:
+    """The built-in demo ships exact beat grids but no madmom features (the data part builds it without madmom): the
+    annotator computes them once (a few seconds), so its figure shows the activations and chroma from the start."""
+    from choreo.dataset.music.pipeline import run_features, tracks_without_features
+
+    missing = tracks_without_features(ds)
+    if not missing:
+        return
+    print(f"annotator: extracting the demo's music features ({len(missing)} tracks, once)", file=sys.stderr)
+    try:
+        summary = run_features(ds, missing, workers=1)
+    except (ImportError, DatasetError) as exc:  # the app still works: the Tracks page says how to get them
+        print(f"annotator: the demo's features were not computed: {exc}", file=sys.stderr)
+        return
+    if summary.failed:
+        print(f"annotator: features failed for {[r.track_id for r in summary.failed]}", file=sys.stderr)
+
+
 def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", headless: bool = False) -> int:
     """Serve the app until it stops: 0 when it exits cleanly by itself, 130 when stopped by a
     signal, 4 when the server failed (its own message is above)."""
     ds = Dataset.open(ds_path) if ds_path else ensure_demo()
+    if not ds_path:
+        _demo_features(ds)
     if not _port_free(address, port):
         raise DatasetError(f"port {port} on {address} is in use (another annotator or server?); stop it or pass --port")
     app, url = APP, f"http://{address}:{port}"

@@ -252,6 +252,13 @@ def features_version() -> str:
     return entry.sha256 if entry is not None else ""
 
 
+def tracks_without_features() -> list[str]:
+    """Tracks with audio and no activations or chroma yet (see the pipeline's function of that name)."""
+    from choreo.dataset.music.pipeline import tracks_without_features as missing
+
+    return missing(dataset())
+
+
 @st.cache_data(show_spinner=False, max_entries=8)
 def activations(root: str, features: str, track_id: str):
     """A track's activations, cached per version of the features table (``features``: see :func:`features_version`)."""

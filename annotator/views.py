@@ -501,7 +501,8 @@ def figure(
         ]
     note = (
         f"No music features for {tr['track_id']} yet, so no activations or chroma: "
-        f"`choreo features {ds.root} --tracks {tr['track_id']}` computes them from its audio."
+        f"*Extract features* on the Tracks page, or `choreo features {ds.root} --tracks {tr['track_id']}`, "
+        "computes them from its audio."
         if act is None and isinstance(tr["sha256"], str)
         else ""
     )

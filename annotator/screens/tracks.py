@@ -99,16 +99,7 @@ if "_duplicate_track" in st.session_state:
         st.session_state.pop("_duplicate_track")
         state.open_link(f"annotate?track={existing}", "_tracks_table_n")
 
-missing = (
-    []
-    if overview.empty
-    else list(overview.loc[(overview["grid"] == "none") & (overview["audio"] == "present"), "track"])
-)
-if missing:
-    st.caption(f"{len(missing)} tracks have audio but no beat grid yet.")
-    if st.button(f"Extract features of {len(missing)} tracks", key="extract_missing"):
-        st.session_state["extract"] = missing
-todo = st.session_state.pop("extract", None)
+todo = st.session_state.pop("extract", None)  # an upload or the button below asked for features
 if todo:
     from choreo.dataset.music.pipeline import run_features
 
@@ -131,3 +122,21 @@ if todo:
         st.code(summary.as_text(), language=None)
         if summary.failed:
             st.error("Some tracks failed; see above.")
+
+missing = [] if overview.empty else state.tracks_without_features()
+if missing:
+    no_grid = set(overview.loc[overview["grid"] == "none", "track"])
+    st.caption(
+        f"{len(missing)} track{'s' if len(missing) != 1 else ''} with audio but no music features yet (activations, "
+        "chroma"
+        + (f", and for {len(no_grid & set(missing))} no beat grid" if no_grid & set(missing) else "")
+        + "): "
+        + ", ".join(missing[:8])
+        + (" ..." if len(missing) > 8 else "")
+        + ". A grid that is already corrected stays as it is."
+    )
+    st.button(  # a callback: the click's own run extracts, then this line counts what is still missing
+        f"Extract features of {len(missing)} track{'s' if len(missing) != 1 else ''}",
+        key="extract_missing",
+        on_click=lambda: st.session_state.__setitem__("extract", missing),
+    )

@@ -155,6 +155,20 @@ def _tracking_frame(tr: Tracked) -> pd.DataFrame:
     return pd.DataFrame({"time_s": tr.beat_times_s, "beat_in_bar": tr.beat_in_bar.astype(np.int64)})
 
 
+def tracks_without_features(ds: Dataset) -> list[str]:
+    """Tracks with audio whose activations or chroma (under the current settings) were never computed: a track can
+    have a beat grid without them (the demo's exact grids, an imported or corrected grid)."""
+    t = ds.read_tables(["tracks", "features"])
+    tracks, f = t["tracks"], t["features"]
+    key = settings_key(activation_settings())
+    f = f[f["settings_key"] == key]
+    done = set(f.loc[f["kind"] == "activations", "audio_sha256"]) & set(f.loc[f["kind"] == "chroma", "audio_sha256"])
+    with_audio = tracks[tracks["sha256"].notna() & (tracks["sha256"].astype(str) != "")]
+    return sorted(
+        str(r.track_id) for r in with_audio.itertuples() if r.sha256 not in done and ds.resolve(str(r.path)).exists()
+    )
+
+
 def load_activations(ds: Dataset, track_id: str) -> Activations:
     """The cached activations and chroma of a track (raises DatasetError if not computed)."""
     tr = _track(ds, track_id)

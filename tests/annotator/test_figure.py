@@ -107,10 +107,12 @@ def _titles(spec: dict) -> list[str]:
 
 def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(demo, monkeypatch):
     """The demo ships beat grids but no madmom features: its figure has the waveform and the beat marks, no blank
-    chroma band, a shorter music chart, and a line naming the command; after the features the full figure."""
-    from choreo.dataset.music.pipeline import run_features
+    chroma band, a shorter music chart, and a line saying how to get them; after Extract features on the Tracks
+    page, the full figure on the grid that was corrected."""
+    from choreo.dataset.music.pipeline import load_grid, tracks_without_features
 
     monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
+    assert tracks_without_features(demo) == ["demo-chacha", "demo-waltz"]
 
     def open_waltz() -> AppTest:
         at = AppTest.from_file(APP, default_timeout=60)
@@ -129,7 +131,16 @@ def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(d
     assert len(notes) == 1 and f"choreo features {demo.root} --tracks demo-waltz" in notes[0]
     short = music["layout"]["height"]
 
-    run_features(demo, ["demo-waltz"], workers=1)
+    at = AppTest.from_file(APP, default_timeout=120)
+    at.run()
+    at.switch_page("screens/tracks.py").run()
+    line = next(c.value for c in at.caption if "no music features yet" in c.value)
+    assert "demo-chacha, demo-waltz" in line and "no beat grid" not in line  # the demo's grids are exact
+    at.button(key="extract_missing").click().run()
+    assert not at.exception, [e.message for e in at.exception]
+    assert not any("no music features yet" in c.value for c in at.caption)
+    assert tracks_without_features(demo) == []
+    assert load_grid(demo, "demo-waltz")[0] == "corrected"  # the features leave the corrected grid as it was
     at = open_waltz()
     music = _chart(at, "RMS")[1]
     assert _titles(music) == ["Waveform", "Activations", "Chroma"]

@@ -46,6 +46,12 @@ def test_annotate_serves_the_demo(servers, tmp_path):
     p = annotate(servers, "--port", str(port), env={**os.environ, "CHOREO_HOME": str(tmp_path)})
     servers.wait_healthy(p, port)
     assert (tmp_path / "demo-dataset" / "dataset.json").exists()
+    from choreo.dataset.music.pipeline import load_grid, tracks_without_features
+    from choreo.dataset.store import Dataset
+
+    demo = Dataset.open(tmp_path / "demo-dataset")
+    assert tracks_without_features(demo) == []  # its figure shows activations and chroma from the first visit
+    assert load_grid(demo, "demo-waltz")[0] == "corrected"  # on the demo's exact grid
     with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as r:
         assert r.status == 200
     # bound to localhost only
