@@ -554,6 +554,10 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
 
     # Keys press the buttons: N waits a beat, Ctrl+Z undoes it, → moves the cursor, P places.
     page.get_by_role("heading", name="Annotate").first.click()
+    # The Edit view's script installs the keys when its element mounts, which on a loaded machine can come after
+    # the run has ended: a person presses a key once the page is there, so wait for it as they would.
+    page.wait_for_function("() => window.__choreoKeys === true")
+    page.wait_for_selector('.st-key-btn_nil button:not([disabled])')
     page.keyboard.press("n")
     settle(page)
     page.get_by_text("insert 1 NIL at step 0").first.wait_for()
