@@ -483,6 +483,9 @@ def figure(
             )
             ykey = "yaxis" + yaxis[1:]
             layout[ykey] = {**layout.get(ykey, {}), "categoryarray": ["draft", "steps", "beats"]}
+            # a third lane as tall as the other two, so the draft's CAU names fit inside its bars
+            layout["height"] = int(layout.get("height", 150)) + DRAFT_LANE_PX
+            layout["barmode"] = "overlay"  # grouped, two bar traces would each take half of every lane
     mark = start_beat if start_beat is not None else (offset + cursor_beat if cursor_beat is not None else None)
     if mark is not None and grid is not None:
         x = float(grid_beat_times(grid.times_s, np.array([mark]))[0])
@@ -510,6 +513,7 @@ def figure(
 
 
 FIGURE_CONFIG = {"scrollZoom": True, "displaylogo": False}
+DRAFT_LANE_PX = 45  # the steps chart's lanes (beats, steps) are about this tall each
 FULL_HEIGHT_PX = 640  # the figure with every row: waveform, activations, chroma, steps
 
 

@@ -557,7 +557,7 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     # The Edit view's script installs the keys when its element mounts, which on a loaded machine can come after
     # the run has ended: a person presses a key once the page is there, so wait for it as they would.
     page.wait_for_function("() => window.__choreoKeys === true")
-    page.wait_for_selector('.st-key-btn_nil button:not([disabled])')
+    page.wait_for_selector(".st-key-btn_nil button:not([disabled])")
     page.keyboard.press("n")
     settle(page)
     page.get_by_text("insert 1 NIL at step 0").first.wait_for()
@@ -669,6 +669,20 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
         "() => [...document.querySelectorAll('.js-plotly-plot')].some(g => g.data && g.data.some(d => d.name === "
         "'model draft'))"
     )
+    # The draft's lane is as tall as the steps' lane and its bars carry their CAU names in readable type.
+    lanes = page.evaluate(
+        """() => {
+      const g = [...document.querySelectorAll('.js-plotly-plot')].find(g => g.data.some(d => d.name === 'model draft'));
+      return [...g.querySelectorAll('.barlayer .trace')].map(t => ({
+        thick: Math.max(0, ...[...t.querySelectorAll('.point path')].map(p => p.getBBox().height)),
+        font: Math.min(99, ...[...t.querySelectorAll('.bartext')].filter(x => x.textContent).map(
+          x => parseFloat(getComputedStyle(x).fontSize))),
+      }));
+    }"""
+    )
+    steps_lane, draft_lane = lanes
+    assert draft_lane["thick"] >= 0.9 * steps_lane["thick"] > 20, lanes
+    assert 10 <= draft_lane["font"] < 99, lanes
     shot(page, "annotate-model-draft")
     click(page, "Accept all")
     page.get_by_text(re.compile(r"accepted \d+ steps of the model draft \(run ")).first.wait_for()
