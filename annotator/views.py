@@ -1419,9 +1419,20 @@ def preview_transitions() -> tuple[str, bool]:
 def _preview_figure(points: np.ndarray, joints: tuple, bones: list, fps: float, title: str) -> go.Figure:
     from choreo.dataset.mocap.plot import animation_figure
 
-    fig = animation_figure(points, joints, fps, bones=bones, max_frames=400, title=title)
+    pts = np.asarray(points, dtype=float)
+    flat = pts[np.isfinite(pts).all(axis=2)]
+    travel_mm = float(np.max(flat[:, :2].max(axis=0) - flat[:, :2].min(axis=0))) if len(flat) else 0.0
+    # A dance that crosses the room: the camera follows the dancer, or the whole path would leave them tiny.
+    follow = FOLLOW_WINDOW_MM if travel_mm > 1.5 * FOLLOW_WINDOW_MM else None
+    fig = animation_figure(points, joints, fps, bones=bones, max_frames=400, title=title, follow_mm=follow)
     fig.update_layout(height=560)
-    return fit_3d(fig)
+    fit_3d(fig)
+    if follow:  # the followed window is a wide, low box: from further back its floor corners stay in view
+        fig.update_layout(scene_camera_eye=dict(x=1.5, y=1.5, z=0.45))
+    return fig
+
+
+FOLLOW_WINDOW_MM = 3000.0  # the floor a followed dancer is shown on: arms spread and a step each way
 
 
 @st.cache_data(show_spinner="Drawing the dance...", max_entries=4)

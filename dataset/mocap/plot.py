@@ -14,12 +14,18 @@ def animation_figure(
     first_frame: float = 0.0,
     max_frames: int = 200,
     title: str = "",
+    follow_mm: float | None = None,
 ) -> "object":
     """A plotly ``Figure`` animating ``points_mm`` (n_frames, n_points, 3) [mm] over a frame slider.
 
     ``bones`` are (i, j) point pairs drawn as lines (a skeleton). Long takes are
     subsampled to at most ``max_frames`` animation frames so the HTML stays small;
     slider steps are labelled with the mocap frame (``first_frame`` + index) and time.
+
+    ``follow_mm``: a camera that follows a dancer who travels. Each frame then shows a
+    square floor window this wide [mm] around the body's horizontal middle (smoothed over
+    half a second, so the floor does not shake with each step) instead of the whole path,
+    in which a dance that crosses the room leaves the body a few pixels tall.
     """
     import plotly.graph_objects as go
 
@@ -69,7 +75,30 @@ def animation_figure(
             )
         return out
 
-    frames = [go.Frame(data=traces(int(k)), name=str(int(k))) for k in shown]
+    windows = None
+    if follow_mm is not None:
+        if not follow_mm > 0:
+            raise ValueError(f"the followed window must be wider than 0 mm, got {follow_mm}")
+        with np.errstate(invalid="ignore"):
+            mid = np.nanmean(np.where(np.isfinite(p[:, :, :2]), p[:, :, :2], np.nan), axis=1)  # (n_frames, 2)
+        known = np.isfinite(mid).all(axis=1)
+        if known.any():  # frames without a finite point take the nearest known middle
+            idx = np.arange(len(mid))
+            mid = np.stack([np.interp(idx, idx[known], mid[known, d]) for d in range(2)], axis=1)
+            half_s = max(1, int(round(frame_rate_hz / 4)))
+            kernel = np.ones(2 * half_s + 1) / (2 * half_s + 1)
+            padded = np.pad(mid, ((half_s, half_s), (0, 0)), mode="edge")
+            mid = np.stack([np.convolve(padded[:, d], kernel, mode="valid") for d in range(2)], axis=1)
+            h = float(follow_mm) / 2.0
+            windows = {int(k): ([mid[k, 0] - h, mid[k, 0] + h], [mid[k, 1] - h, mid[k, 1] + h]) for k in shown}
+
+    def frame_layout(k: int) -> dict | None:
+        if windows is None:
+            return None
+        wx, wy = windows[k]
+        return {"scene": {"xaxis": {"range": wx}, "yaxis": {"range": wy}}}
+
+    frames = [go.Frame(data=traces(int(k)), name=str(int(k)), layout=frame_layout(int(k))) for k in shown]
     steps = [
         {
             "method": "animate",
@@ -83,11 +112,12 @@ def animation_figure(
     ]
     dt_ms = 1000.0 * step / frame_rate_hz
     fig = go.Figure(data=traces(int(shown[0])), frames=frames)
+    x0, y0 = windows[int(shown[0])] if windows else ([lo[0] - pad, hi[0] + pad], [lo[1] - pad, hi[1] + pad])
     fig.update_layout(
         title=title,
         scene={
-            "xaxis": {"range": [lo[0] - pad, hi[0] + pad], "title": "x [mm]"},
-            "yaxis": {"range": [lo[1] - pad, hi[1] + pad], "title": "y [mm]"},
+            "xaxis": {"range": x0, "title": "x [mm]"},
+            "yaxis": {"range": y0, "title": "y [mm]"},
             "zaxis": {"range": [lo[2] - pad, hi[2] + pad], "title": "z [mm]"},
             "aspectmode": "data",
         },
