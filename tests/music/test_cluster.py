@@ -179,15 +179,23 @@ def _dies_on_poison(item: str) -> str:
     return item.upper()
 
 
-def test_a_task_that_kills_every_worker_fails_alone():
+def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
     with Cluster("local:2") as cluster:
         outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison, ["a", "poison", "b"])}
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
         assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
         assert outs[1].worker.startswith("tcp://")
-        # the nannies bring workers back; a nanny that never does fails here instead of leaving the map waiting
-        cluster.client.wait_for_workers(1, timeout=180)
-        assert list(cluster.map_ordered(_dies_on_poison, ["c"])) == ["C"]
+        # The next map runs: on the workers the nannies bring back, or, where a machine under load left the nannies
+        # without a worker (seen in CI: none back after 180 s), on a local cluster the map starts again itself. A
+        # shorter wait before that restart keeps the test short; a map that still hangs fails here, not CI.
+        monkeypatch.setattr(cl, "LOCAL_POLL_S", 1.0)
+        monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 15.0)
+        got: list = []  # a daemon thread: one that hangs neither blocks the test's end nor pytest's exit
+        runner = threading.Thread(target=lambda: got.extend(cluster.map_ordered(_dies_on_poison, ["c"])), daemon=True)
+        runner.start()
+        runner.join(timeout=400)
+        assert not runner.is_alive(), "the map after the workers' deaths did not finish in 400 s"
+        assert got == ["C"]
 
 
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
