@@ -117,7 +117,7 @@ class PlainFigure(go.Figure):
 
     @property
     def note(self) -> str:
-        """A line shown under the music rows: what the figure lacks, and how to get it ("" when nothing)."""
+        """A line shown above the music rows: what the figure lacks, and how to get it ("" when nothing)."""
         return self._note
 
     @property

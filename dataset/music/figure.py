@@ -56,13 +56,12 @@ def figure_rows(
 ) -> list[str]:
     """The rows :func:`track_figure` draws: a part that is missing gets none (a track whose features were never
     computed shows no empty chroma band), and a grid without activations gets a short row of beat marks."""
-    rows = (
+    return (
         (["waveform"] if (env is not None and env.size > 0) or (act is None and grid is None) else [])
         + (["activations"] if act is not None or (grid is not None and len(grid)) else [])
         + (["chroma"] if act is not None and act.chroma.size > 0 else [])
         + (["steps"] if steps is not None and grid is not None else [])
     )
-    return rows
 
 
 def row_heights(rows: list[str], act: Activations | None) -> list[float]:
