@@ -23,9 +23,17 @@ if tracks.empty:
     st.stop()
 
 track_ids = list(tracks["track_id"].astype(str))
+NEW = "+ new dance"
+LAST_OPEN = "_annotate_last"  # {"track", "dance"} this tab last showed: not a widget's key, so it outlives the page
 # A link (from Tracks or Validate) names the track and dance in the URL; it applies when the tab opens.
 first_run = not st.session_state.get("_annotate_opened")
 st.session_state["_annotate_opened"] = True
+# Streamlit forgets a page's widgets once another page has run: coming back from Library or Tracks, the track and
+# dance this tab was on are put back (a link below still wins).
+was = st.session_state.get(LAST_OPEN)
+if "track" not in st.session_state and was and was["track"] in track_ids:
+    st.session_state["track"] = was["track"]
+    st.session_state["dance" if was["dance"] == NEW else "_dance_next"] = was["dance"]
 if first_run and st.query_params.get("track") in track_ids:
     st.session_state["track"] = st.query_params.get("track")
 opened = st.session_state.pop("_open", None)  # a row chosen on Tracks or Validate, in this tab
@@ -44,7 +52,6 @@ duration_s = float(tr["duration_s"]) if pd.notna(tr["duration_s"]) else None
 ch_all = t["choreographies"]
 ch = latest(ch_all)
 mine = ch[ch["track_id"] == track_id].sort_values("name")
-NEW = "+ new dance"
 # The dance is held by its choreography_id. A selectbox sends back the label it showed, so a label
 # must never change while the dance is open: no revision number or status in it (a save would
 # change it and the selector would fall back to another dance), only the id and who created it.
@@ -65,6 +72,7 @@ if nxt is not None and (nxt in cids or nxt in by_name):
 if st.session_state.get("dance") not in cids + [NEW]:
     st.session_state.pop("dance", None)
 dance = c2.selectbox("Dance", cids + [NEW], key="dance", format_func=lambda c: labels.get(c, c))
+st.session_state[LAST_OPEN] = {"track": track_id, "dance": dance}
 
 tg = state.grid(track_id)
 grid = tg.grid if tg is not None else None

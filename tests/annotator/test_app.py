@@ -298,6 +298,28 @@ def test_name_and_autosave_survive_page_changes(demo, monkeypatch):
     assert at.button(key="btn_save")  # autosave off: the Save draft button is there
 
 
+def test_the_track_and_dance_survive_page_changes(demo, monkeypatch):
+    """Annotate -> Library -> Tracks -> Annotate comes back to the dance being edited, not to the first track's
+    first dance (Streamlit forgets a page's widgets once another page has run)."""
+    at = new_waltz(demo, monkeypatch, "Ana Ruiz")
+    cid = at.selectbox(key="dance").value
+    assert cid != "+ new dance" and at.selectbox(key="track").value == "demo-waltz"
+    at.button(key="btn_nil").click().run()
+    for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+    assert (at.selectbox(key="track").value, at.selectbox(key="dance").value) == ("demo-waltz", cid)
+    # a choice made after coming back is the one remembered next
+    at.selectbox(key="track").select("demo-chacha").run()
+    chacha = at.selectbox(key="dance").value
+    ok(at.switch_page("screens/library.py").run())
+    ok(at.switch_page("screens/annotate.py").run())
+    assert (at.selectbox(key="track").value, at.selectbox(key="dance").value) == ("demo-chacha", chacha)
+    at.selectbox(key="dance").select("+ new dance").run()  # a dance being started, too
+    ok(at.switch_page("screens/tracks.py").run())
+    ok(at.switch_page("screens/annotate.py").run())
+    assert (at.selectbox(key="track").value, at.selectbox(key="dance").value) == ("demo-chacha", "+ new dance")
+
+
 def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
     at = AppTest.from_file(APP, default_timeout=60)
