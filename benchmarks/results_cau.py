@@ -41,6 +41,7 @@ SRC = REPO.parent / "shared" / "choreonet"
 PAPER = {"choreonet": 0.704, "nonrecurrent": 0.539, "onetoone": 0.0823}
 ALONE = "choreonet, network alone"
 NO_MUSIC = "choreonet without music"
+ENSEMBLE = "choreonet, ensemble of 3"  # three ChoreoNets from seeds 0, 1, 2; decoded by the mean of their probabilities
 MBR = {"method": "mbr"}  # the same runs decoded by minimum Bayes risk (see choreo.baselines.cau.generate)
 
 
@@ -53,6 +54,7 @@ def variants(epochs: int, patience: int) -> list[Variant]:
     return [
         Variant("ngram", tc("ngram"), alternatives={mbr("ngram"): MBR}),
         Variant("choreonet", tc("choreonet"), alternatives={ALONE: {"lm_weight": 0.0}, mbr("choreonet"): MBR}),
+        Variant(ENSEMBLE, tc("choreonet"), ModelConfig(members=3), alternatives={mbr(ENSEMBLE): MBR}),
         Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False), alternatives={mbr(NO_MUSIC): MBR}),
         Variant("nonrecurrent", tc("nonrecurrent"), alternatives={mbr("nonrecurrent"): MBR}),
         Variant("onetoone", tc("onetoone"), alternatives={mbr("onetoone"): MBR}),
@@ -84,13 +86,13 @@ def seeded_split(
     return rows
 
 
-def generation_time(ds: Dataset, res_dir: Path) -> dict:
+def generation_time(ds: Dataset, res_dir: Path, name: str = "choreonet") -> dict:
     """What ``choreo predict`` costs once features exist, for the longest track (free mode): the default decoding
     (MBR) on a freshly loaded run (its first call pays for the n-gram's tables) and its best of 3, and greedy's
     best of 3 [ms]; with the track and its length [s]."""
     from choreo.baselines.cau.train import load_run
 
-    run = load_run(res_dir / "choreonet" / "fold0")
+    run = load_run(res_dir / name / "fold0")
     _, music, _ = load_corpus(ds, run.vocab)
     tid = max(music, key=lambda t: music[t].duration_s)
     m = music[tid]
@@ -216,7 +218,17 @@ def write_results(
             "| variant | steps | span | free | free: start error [beats] | free: length ratio |",
             "|---|---|---|---|---|---|",
         ]
-        for n in ["choreonet", ALONE, NO_MUSIC, "ngram", mbr("choreonet"), mbr(NO_MUSIC), mbr("ngram")]:
+        for n in [
+            "choreonet",
+            ALONE,
+            NO_MUSIC,
+            ENSEMBLE,
+            "ngram",
+            mbr("choreonet"),
+            mbr(NO_MUSIC),
+            mbr(ENSEMBLE),
+            mbr("ngram"),
+        ]:
             if n in names:
                 c = [
                     f"{res.summary(n, m, 'bleu4_steps')[0]:.3f} ± {res.summary(n, m, 'bleu4_steps')[1]:.3f}"
@@ -250,7 +262,10 @@ def write_results(
             "",
             f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and "
             "decoded with m_t = 0 "
-            "(start and end heads then see only bar positions, the beat count and the type).",
+            "(start and end heads then see only bar positions, the beat count and the type); "
+            f"*{ENSEMBLE}*: three ChoreoNets trained alone from seeds 0, 1 and 2 on the same fold, every decision "
+            "(start, end, next step) taken on the mean of their probabilities, the fusion weight chosen for the "
+            "ensemble on the validation tracks (`choreo train cau --members 3`).",
             "",
         ]
     if signal:
@@ -312,13 +327,14 @@ def write_results(
             "whatever load the machine had then.",
             "",
         ]
-        if gen:
-            lines += [
-                f"Generation once features exist (ChoreoNet fold 0, free mode, {gen['track']}, {gen['music_s']:.0f} s "
-                f"of music): {gen['method']} (the default) {gen['first_ms']:.0f} ms on a freshly loaded run, "
-                f"{gen['best_ms']:.0f} ms best of 3; greedy {gen['greedy_ms']:.0f} ms best of 3.",
-                "",
-            ]
+        for label, g in (("ChoreoNet", gen), ("ChoreoNet ensemble of 3", (gen or {}).get("ensemble"))):
+            if g and "track" in g:
+                lines += [
+                    f"Generation once features exist ({label} fold 0, free mode, {g['track']}, {g['music_s']:.0f} s "
+                    f"of music): {g['method']} (the default) {g['first_ms']:.0f} ms on a freshly loaded run, "
+                    f"{g['best_ms']:.0f} ms best of 3; greedy {g['greedy_ms']:.0f} ms best of 3.",
+                    "",
+                ]
     lines += targets(res, names, timings, gen)
     if example:
         lines += ["## What a choreographer gets", "", example, ""]
@@ -350,62 +366,49 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
         lr = float(np.median([o.hyp_beats / max(o.ref_beats, 1) for o in res.outcomes[name]["free"]]))
         row(f"length ratio within 0.8-1.25, median (free; {how})", f"{lr:.2f}", 0.8 <= lr <= 1.25)
     if "choreonet" in names and "ngram" in names:
-        c, cs = res.summary("choreonet", "steps", "bleu4_steps")
         n, ns = res.summary("ngram", "steps", "bleu4_steps")
-        row(
-            "ChoreoNet beats the n-gram floor on BLEU-4 steps only by more than the fold std (expert's number of "
-            "steps)",
-            f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})",
-            c - n > max(cs, ns),
-        )
-        d = paired(res, "choreonet", "ngram", "steps")
-        row(
-            "(paired view: ChoreoNet - n-gram per fold, same held-out dances)",
-            f"{np.mean(d):+.3f} ± {np.std(d):.3f}; ChoreoNet ahead on {sum(x > 0 for x in d)} of {len(d)} folds",
-            None if not d else bool(min(d) > 0),
-        )
         types = sorted(res.per_type["ngram"]["steps"])
-        wins = [
-            dt
-            for dt in types
-            if res.per_type["choreonet"]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]
-        ]
-        row(
-            "... and on every dance type",
-            f"better on {', '.join(wins) or 'none'} of {', '.join(types)}",
-            len(wins) == len(types),
+        forms = (
+            ("choreonet", "ChoreoNet", "greedy"),
+            (mbr("choreonet"), "ChoreoNet MBR", "MBR"),
+            (ENSEMBLE, "ChoreoNet ensemble of 3", "greedy"),
+            (mbr(ENSEMBLE), "ChoreoNet ensemble of 3, MBR", "MBR"),
         )
-        cm, nm = mbr("choreonet"), mbr("ngram")
-        if cm in names:
-            c2, cs2 = res.summary(cm, "steps", "bleu4_steps")
+        for name, label, how in forms:
+            if name not in names:
+                continue
+            c, cs = res.summary(name, "steps", "bleu4_steps")
             row(
-                "ChoreoNet decoded by MBR beats the floor (the n-gram, greedy) by more than the fold std (steps)",
-                f"{c2:.3f} ± {cs2:.3f} vs {n:.3f} ± {ns:.3f} (margin {c2 - n:+.3f})",
-                c2 - n > max(cs2, ns),
+                f"{label} beats the floor (the n-gram, greedy) on BLEU-4 steps only by more than the fold std "
+                "(expert's number of steps)",
+                f"{c:.3f} ± {cs:.3f} vs {n:.3f} ± {ns:.3f} (margin {c - n:+.3f})",
+                c - n > max(cs, ns),
             )
-            wins2 = [
+            wins = [
                 dt
                 for dt in types
-                if res.per_type[cm]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]
+                if res.per_type[name]["steps"][dt]["bleu4_steps"] > res.per_type["ngram"]["steps"][dt]["bleu4_steps"]
             ]
             row(
-                "... ChoreoNet MBR against the floor on every dance type (steps)",
-                f"better on {', '.join(wins2) or 'none'} of {', '.join(types)}",
-                len(wins2) == len(types),
+                f"... {label} against the floor on every dance type (steps)",
+                f"better on {', '.join(wins) or 'none'} of {', '.join(types)}",
+                len(wins) == len(types),
             )
-            d2 = paired(res, cm, "ngram", "steps")
+            d = paired(res, name, "ngram", "steps")
             row(
-                "(paired view: ChoreoNet MBR - n-gram greedy per fold)",
-                f"{np.mean(d2):+.3f} ± {np.std(d2):.3f}; ahead on {sum(x > 0 for x in d2)} of {len(d2)} folds",
-                None if not d2 else bool(min(d2) > 0),
+                f"(paired view: {label} - n-gram greedy per fold, same held-out dances)",
+                f"{np.mean(d):+.3f} ± {np.std(d):.3f}; ahead on {sum(x > 0 for x in d)} of {len(d)} folds",
+                None if not d else bool(min(d) > 0),
             )
-        if cm in names and nm in names:
-            d3 = paired(res, cm, nm, "steps")
-            row(
-                "same decoding on both sides: ChoreoNet MBR - n-gram MBR per fold (steps)",
-                f"{np.mean(d3):+.3f} ± {np.std(d3):.3f}; ahead on {sum(x > 0 for x in d3)} of {len(d3)} folds",
-                None if not d3 else bool(min(d3) > 0),
-            )
+        cm, nm = mbr("choreonet"), mbr("ngram")
+        for a, label in ((cm, "ChoreoNet MBR"), (mbr(ENSEMBLE), "ChoreoNet ensemble of 3, MBR")):
+            if a in names and nm in names:
+                d3 = paired(res, a, nm, "steps")
+                row(
+                    f"same decoding on both sides: {label} - n-gram MBR per fold (steps)",
+                    f"{np.mean(d3):+.3f} ± {np.std(d3):.3f}; ahead on {sum(x > 0 for x in d3)} of {len(d3)} folds",
+                    None if not d3 else bool(min(d3) > 0),
+                )
         if cm in names and mbr(NO_MUSIC) in names:
             d4 = paired(res, cm, mbr(NO_MUSIC), "steps")
             row(
@@ -414,7 +417,7 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
                 None if not d4 else bool(min(d4) > 0),
             )
         best_name = max(
-            (x for x in ("choreonet", cm) if x in names),
+            (x for x in ("choreonet", cm, ENSEMBLE, mbr(ENSEMBLE)) if x in names),
             key=lambda x: max(res.summary(x, m, "bleu4_steps")[0] for m in MODES),
         )
         best = max(res.summary(best_name, m, "bleu4_steps")[0] for m in MODES)
@@ -432,19 +435,22 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
                 ", ".join(f"{k} {x:.3f}" for k, x in v.items()),
                 v[trio[0]] > v[trio[1]] > v[trio[2]],
             )
-    if "choreonet" in timings:
-        row(
-            "k-fold training of ChoreoNet < 30 min on 2 cores; one fold < 6 min",
-            f"{timings['choreonet']['total_s'] / 60:.1f} min; one fold {timings['choreonet']['fold_s'] / 60:.1f} min",
-            timings["choreonet"]["total_s"] < 1800 and timings["choreonet"]["fold_s"] < 360,
-        )
-    if gen:
-        row(
-            f"prediction for a 4-minute song < 1 s once features exist (the default decoding, {gen['method']}, on a "
-            "freshly loaded run)",
-            f"{gen['first_ms']:.0f} ms ({gen['music_s']:.0f} s of music); greedy {gen['greedy_ms']:.0f} ms",
-            gen["first_ms"] < 1000,
-        )
+    for name in ("choreonet", ENSEMBLE):
+        if name in timings:
+            t = timings[name]
+            row(
+                f"k-fold training of {name} < 30 min on 2 cores; one fold < 6 min",
+                f"{t['total_s'] / 60:.1f} min; one fold {t['fold_s'] / 60:.1f} min",
+                t["total_s"] < 1800 and t["fold_s"] < 360,
+            )
+    for label, g in (("", gen), (" (ChoreoNet ensemble of 3)", (gen or {}).get("ensemble"))):
+        if g and "track" in g:
+            row(
+                f"prediction for a 4-minute song < 1 s once features exist{label} (the default decoding, "
+                f"{g['method']}, on a freshly loaded run)",
+                f"{g['first_ms']:.0f} ms ({g['music_s']:.0f} s of music); greedy {g['greedy_ms']:.0f} ms",
+                g["first_ms"] < 1000,
+            )
     return out + [""]
 
 
@@ -586,7 +592,9 @@ def main() -> None:
         res = r if res is None else res.merge(r)
         done += [v.name] + list(v.alternatives)
         if v.name == "choreonet":
-            gen = generation_time(ds, work / "crossval")
+            gen = {**(gen or {}), **generation_time(ds, work / "crossval")}
+        if v.name == ENSEMBLE:
+            gen = {**(gen or {}), "ensemble": generation_time(ds, work / "crossval", ENSEMBLE)}
         write_results(
             Path(a.out),
             a,

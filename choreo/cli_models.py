@@ -35,7 +35,22 @@ def _warn_include(include: list[str]) -> None:
             print(f"warning: --include {what}: {why} become training targets", file=sys.stderr)
 
 
+def _best_epochs(history: list[dict]) -> str:
+    """'best validation loss L at epoch E of N', per member for an ensemble."""
+    parts = []
+    members = sorted({h.get("member", 0) for h in history})
+    for k in members:
+        hist = [h for h in history if h.get("member", 0) == k]
+        scored = [h for h in hist if h["valid_loss"] is not None]
+        best = min(scored, key=lambda h: h["valid_loss"]) if scored else hist[0]
+        vl = f"{best['valid_loss']:.3f}" if best["valid_loss"] is not None else "n/a"
+        tag = f"member {k} (seed offset {k}): " if len(members) > 1 else ""
+        parts.append(f"{tag}best validation loss {vl} at epoch {best['epoch']} of {len(hist)}")
+    return ("ensemble of %d networks; " % len(members) if len(members) > 1 else "") + "; ".join(parts)
+
+
 def cmd_train(a: argparse.Namespace) -> int:
+    from choreo.baselines.cau.choreonet import ModelConfig
     from choreo.baselines.cau.train import TrainConfig, save_run, train
     from choreo.dataset.store import Dataset
 
@@ -50,12 +65,19 @@ def cmd_train(a: argparse.Namespace) -> int:
         fold=a.fold,
         include=tuple(a.include),
     )
-    run, test = train(Dataset.open(a.ds), cfg, show_progress=sys.stderr.isatty())
+    if a.members < 1 or (a.members > 1 and a.model == "ngram"):
+        why = "an ensemble is of neural models (the n-gram has no seed)" if a.members > 1 else "at least 1"
+        print(f"error: --members {a.members}: {why}; nothing written", file=sys.stderr)
+        return 2
+    run, test = train(
+        Dataset.open(a.ds),
+        cfg,
+        show_progress=sys.stderr.isatty(),
+        model_config=ModelConfig(members=a.members) if a.model != "ngram" else None,
+    )
     save_run(run, Path(a.output))
-    last = run.history[run.best_epoch - 1]
-    vl = f"{last['valid_loss']:.3f}" if last["valid_loss"] is not None else "n/a"
     print(
-        f"{a.model}: best validation loss {vl} at epoch {run.best_epoch} of {len(run.history)}, {run.train_s:.1f} s; "
+        f"{a.model}: {_best_epochs(run.history)}, {run.train_s:.1f} s; "
         f"train {len(run.split.train)} / valid {len(run.split.valid)} / test {len(run.split.test)} tracks (test: "
         f"{', '.join(run.split.test)})"
     )
@@ -327,6 +349,12 @@ def register(sub) -> None:
         "--patience", type=int, default=12, help="stop after this many epochs without a better validation loss"
     )
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--members",
+        type=int,
+        default=1,
+        help="train this many networks from seeds SEED, SEED+1, ... and decode with the mean of their probabilities",
+    )
     s.add_argument("--heldout", type=int, default=5, help="held-out test tracks (chosen by the seed)")
     s.add_argument("--folds", type=int, help="k-fold over tracks instead of --heldout")
     s.add_argument("--fold", type=int, default=0)

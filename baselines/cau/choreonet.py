@@ -12,6 +12,8 @@
   softmax over the vocabulary.
 * :class:`NonRecurrent`: the GRU replaced by a causal CNN over the last steps.
 * :class:`OneToOne`: no CAU context at all: an MLP from m_t and the position.
+* :class:`Ensemble`: ``members`` networks of one of these, trained from different
+  seeds; every decision (start, end, next step) is the mixture of theirs.
 
 All three have a start head: a score for each of the first ``start_beats`` grid
 beats from m_t there, its bar position and the dance type (softmax over beats),
@@ -62,6 +64,7 @@ class ModelConfig:
     )
     use_music: bool = True  # False: m_t is zero everywhere (the ablation "without music")
     use_position: bool = True  # False: no bar/elapsed/remaining features
+    members: int = 1  # > 1: an ensemble of that many networks of this config, trained from seeds seed, seed + 1, ...
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -273,7 +276,74 @@ class OneToOne(_Base):
 MODELS = {"choreonet": ChoreoNet, "nonrecurrent": NonRecurrent, "onetoone": OneToOne}
 
 
+def _mixture(log_probs: list[torch.Tensor]) -> torch.Tensor:
+    """log of the mean of the members' probabilities, from their (..., V) log-probabilities."""
+    return torch.logsumexp(torch.stack(log_probs), dim=0) - float(np.log(len(log_probs)))
+
+
+class Ensemble(nn.Module):
+    """``cfg.members`` networks of one config, each trained alone from its own seed; decoding mixes them.
+
+    A fold of the release trains on about 40 dances, so one network's choices depend much on its seed;
+    the mean of several networks' probabilities (as ensembles of translation models are decoded) is
+    steadier. It offers the single models' decoding interface: the encoding is the members' encodings
+    stacked on the channel axis, and the step, start and end scores are log-probabilities of the mixture.
+    """
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        one = ModelConfig(**{**asdict(cfg), "members": 1})
+        self.members = nn.ModuleList(MODELS[cfg.model](one) for _ in range(cfg.members))
+
+    @property
+    def encoder(self):
+        return self.encode
+
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 16, N) -> (B, members * music_dim, L), each member's encoding in turn."""
+        return torch.cat([m.encoder(x) for m in self.members], dim=1)
+
+    def _split(self, enc: torch.Tensor | None) -> list[torch.Tensor | None]:
+        return [None] * len(self.members) if enc is None else list(enc.chunk(len(self.members), dim=1))
+
+    def music(self, enc: torch.Tensor | None, times_s: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        """(B, T, members * music_dim): each member's m_t from its own encoding."""
+        return torch.cat([m.music(e, times_s, present) for m, e in zip(self.members, self._split(enc))], dim=-1)
+
+    def step(self, m: torch.Tensor, prev: torch.Tensor, pos: torch.Tensor, state):
+        """m (B, members * music_dim), prev (B, context_tokens), pos (B, N_POS), state: one per member (or None)
+        -> (B, V) log-probabilities of the mixture, the members' new states."""
+        states = state if state is not None else [None] * len(self.members)
+        out, new = [], []
+        for net, mi, st in zip(self.members, m.chunk(len(self.members), dim=-1), states):
+            logits, s = net.step(mi, prev, pos, st)
+            out.append(torch.log_softmax(logits, dim=-1))
+            new.append(s)
+        return _mixture(out), new
+
+    def start_logits(self, enc, beat_times_s, bar_onehot, type_idx, valid) -> torch.Tensor:
+        """(B, S) log-probabilities of the start beat under the mixture (-inf where not a beat)."""
+        return _mixture(
+            [
+                torch.log_softmax(net.start_logits(e, beat_times_s, bar_onehot, type_idx, valid), dim=-1)
+                for net, e in zip(self.members, self._split(enc))
+            ]
+        )
+
+    def end_logits(self, enc, beat_times_s, bar_onehot, elapsed, type_idx, valid) -> torch.Tensor:
+        """(B, E) log-probabilities of the end beat under the mixture (-inf where not a candidate)."""
+        return _mixture(
+            [
+                torch.log_softmax(net.end_logits(e, beat_times_s, bar_onehot, elapsed, type_idx, valid), dim=-1)
+                for net, e in zip(self.members, self._split(enc))
+            ]
+        )
+
+
 def build(cfg: ModelConfig) -> nn.Module:
     if cfg.model not in MODELS:
         raise ValueError(f"unknown model {cfg.model!r}; choose one of {sorted(MODELS)} or 'ngram'")
-    return MODELS[cfg.model](cfg)
+    if cfg.members < 1:
+        raise ValueError(f"an ensemble needs at least one member, not {cfg.members}")
+    return MODELS[cfg.model](cfg) if cfg.members == 1 else Ensemble(cfg)

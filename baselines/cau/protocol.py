@@ -130,12 +130,19 @@ def default_variants(models=MODEL_NAMES, seed: int = 0, epochs: int = 100, patie
     return [Variant(m, TrainConfig(model=m, seed=seed, epochs=epochs, patience=patience)) for m in models]
 
 
-def _reusable(path: Path, tc: TrainConfig) -> Run | None:
-    """A run saved by an earlier protocol run with the same training settings, or None."""
+def _reusable(path: Path, tc: TrainConfig, mc: ModelConfig | None = None) -> Run | None:
+    """A run saved by an earlier protocol run with the same training and model settings, or None."""
     if not (path / "run.json").is_file():
         return None
     run = load_run(path)
-    return run if asdict(run.train_config) == asdict(tc) else None
+    if asdict(run.train_config) != asdict(tc):
+        return None
+    if tc.model == "ngram":
+        return run
+    fixed = ("model", "vocab_size")  # set by training from the model's name and the dataset
+    want = {k: v for k, v in asdict(mc or ModelConfig()).items() if k not in fixed}
+    have = {k: v for k, v in asdict(run.model_config).items() if k not in fixed}
+    return run if have == want else None
 
 
 def _train_fold(ds: Dataset, corpus, model_config: ModelConfig | None, tc: TrainConfig) -> tuple[Run, list[Dance]]:
@@ -188,7 +195,7 @@ def crossval(
             TrainConfig(**{**asdict(v.train), "n_folds": n_folds, "fold": k, "seed": seed}) for k in range(n_folds)
         ]
         reused = [
-            _reusable(out / v.name / f"fold{k}", tc) if reuse and out is not None else None
+            _reusable(out / v.name / f"fold{k}", tc, v.model) if reuse and out is not None else None
             for k, tc in enumerate(configs)
         ]
         missing = [tc for tc, r in zip(configs, reused) if r is None] if train_missing else []

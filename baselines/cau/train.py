@@ -367,14 +367,50 @@ def train(
 
     mcfg = model_config or ModelConfig(model=cfg.model)
     mcfg = ModelConfig(**{**asdict(mcfg), "model": cfg.model, "vocab_size": len(vocab)})
+    valid = part["valid"] or [d for d in part["train"] if d.has_music]  # tiny datasets: no separate validation tracks
+    one = ModelConfig(**{**asdict(mcfg), "members": 1})
+    nets, history, best_epochs = [], [], []
+    for k in range(mcfg.members):
+        net, hist, best_epoch = _fit_network(one, part["train"], valid, music, vocab, cfg, cfg.seed + k, show_progress)
+        nets.append(net)
+        history += [{**h, "member": k} for h in hist] if mcfg.members > 1 else hist
+        best_epochs.append(best_epoch)
+    if mcfg.members == 1:
+        model = nets[0]
+    else:
+        model = build(mcfg)
+        for slot, net in zip(model.members, nets):
+            slot.load_state_dict(net.state_dict())
+    model.eval()
+    best_epoch = int(round(float(np.mean(best_epochs))))
+    run = Run(model=model, model_config=mcfg, history=history, best_epoch=best_epoch, **run_args)
+    run.lm = NgramModel(NgramConfig(), vocab.tokens).fit(part["train"])
+    if part["valid"]:
+        run.lm_weight, run.selection = choose_lm_weight(run, part["valid"], music, cfg.lm_weights)
+    run.train_s = time.perf_counter() - t0
+    run.scores = heldout_scores(run, part["test"], music)
+    return run, part["test"]
+
+
+def _fit_network(
+    mcfg: ModelConfig,
+    train_set: list[Dance],
+    valid: list[Dance],
+    music: dict[str, TrackMusic],
+    vocab: Vocabulary,
+    cfg: TrainConfig,
+    seed: int,
+    show_progress: bool,
+) -> tuple[torch.nn.Module, list[dict], int]:
+    """One network trained from ``seed`` with early stopping on ``valid``: the best epoch's weights, the history
+    and that epoch."""
+    torch.manual_seed(seed)
     model = build(mcfg)
     opt = torch.optim.RMSprop(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", patience=cfg.lr_patience, factor=cfg.lr_factor)
-    rng = np.random.default_rng(cfg.seed)
-    valid = part["valid"] or [d for d in part["train"] if d.has_music]  # tiny datasets: no separate validation tracks
+    rng = np.random.default_rng(seed)
     best, best_state, best_epoch, history = float("inf"), None, 0, []
     bar = tqdm(range(1, cfg.epochs + 1), desc=f"train {cfg.model}", unit="epoch", disable=not show_progress)
-    train_set = part["train"]
     for epoch in bar:
         model.train()
         total, n = 0.0, 0
@@ -400,13 +436,7 @@ def train(
             break
     model.load_state_dict(best_state)
     model.eval()
-    run = Run(model=model, model_config=mcfg, history=history, best_epoch=best_epoch, **run_args)
-    run.lm = NgramModel(NgramConfig(), vocab.tokens).fit(part["train"])
-    if part["valid"]:
-        run.lm_weight, run.selection = choose_lm_weight(run, part["valid"], music, cfg.lm_weights)
-    run.train_s = time.perf_counter() - t0
-    run.scores = heldout_scores(run, part["test"], music)
-    return run, part["test"]
+    return model, history, best_epoch
 
 
 def heldout_scores(run: Run, test: list[Dance], music: dict[str, TrackMusic]) -> dict:
@@ -513,11 +543,16 @@ def save_run(run: Run, out: Path) -> None:
 def _loss_curve(run: Run):
     import plotly.graph_objects as go
 
-    ep = [h["epoch"] for h in run.history]
     fig = go.Figure()
-    fig.add_trace(go.Scatter(x=ep, y=[h["train_loss"] for h in run.history], name="train"))
-    fig.add_trace(go.Scatter(x=ep, y=[h["valid_loss"] for h in run.history], name="validation"))
-    fig.add_vline(x=run.best_epoch, line_dash="dot", annotation_text=f"best epoch {run.best_epoch}")
+    members = sorted({h.get("member", 0) for h in run.history})
+    for k in members:  # an ensemble's members each trained alone: one pair of curves each
+        hist = [h for h in run.history if h.get("member", 0) == k]
+        ep = [h["epoch"] for h in hist]
+        tag = f" (member {k})" if len(members) > 1 else ""
+        fig.add_trace(go.Scatter(x=ep, y=[h["train_loss"] for h in hist], name="train" + tag))
+        fig.add_trace(go.Scatter(x=ep, y=[h["valid_loss"] for h in hist], name="validation" + tag))
+    best = "mean best epoch" if len(members) > 1 else "best epoch"
+    fig.add_vline(x=run.best_epoch, line_dash="dot", annotation_text=f"{best} {run.best_epoch}")
     fig.update_layout(
         title=f"{run.train_config.model}: negative log-likelihood per token",
         xaxis_title="epoch",

@@ -110,6 +110,49 @@ def test_tiny_training_lowers_the_loss_and_reproduces(featured, model):
     assert [h["train_loss"] for h in again.history] == pytest.approx(losses, rel=1e-5)
 
 
+def test_an_ensemble_mixes_its_members_and_survives_saving(featured, tmp_path):
+    """members=2: each member is the single network its seed trains; every decision is the mean of their
+    probabilities (checked against the members' own softmax); the run saves, loads and decodes the same."""
+    from choreo.baselines.cau.choreonet import ModelConfig, position_features
+
+    cfg = TrainConfig(model="choreonet", epochs=4, patience=100, n_test=0, seed=3)
+    ens, _ = train(featured, cfg, model_config=ModelConfig(members=2))
+    single = {s: train(featured, TrainConfig(**{**cfg.__dict__, "seed": s}))[0] for s in (3, 4)}
+    for k, s in enumerate((3, 4)):
+        got, want = ens.model.members[k].state_dict(), single[s].model.state_dict()
+        assert all(torch.equal(got[n], want[n]) for n in want), f"member {k} is not the run of seed {s}"
+    assert {h["member"] for h in ens.history} == {0, 1}
+
+    _, music, _ = load_corpus(featured, ens.vocab)
+    m = music["demo-waltz"]
+    x = torch.from_numpy(m.features)[None]
+    with torch.no_grad():
+        enc = ens.model.encoder(x)  # (1, 2 * music_dim, L)
+        assert enc.shape[1] == 2 * ens.model_config.music_dim
+        times = torch.tensor([[1.0], [2.5]])
+        prev = torch.tensor([[1, 1, 1], [2, 1, 1]])
+        pos = torch.from_numpy(position_features(np.array([0, 1]), np.array([0, 3]), None, True))  # (2, N_POS)
+        mix, _ = ens.model.step(
+            ens.model.music(enc.expand(2, -1, -1), times, torch.ones(2, dtype=torch.bool))[:, 0], prev, pos, None
+        )
+        probs = []
+        for s in (3, 4):
+            net = single[s].model
+            e = net.encoder(x).expand(2, -1, -1)
+            logits, _ = net.step(net.music(e, times, torch.ones(2, dtype=torch.bool))[:, 0], prev, pos, None)
+            probs.append(torch.softmax(logits, -1))
+    assert torch.allclose(mix.exp(), (probs[0] + probs[1]) / 2, atol=1e-6)
+    assert not torch.allclose(probs[0], probs[1], atol=1e-3)  # two seeds, two different networks
+
+    save_run(ens, tmp_path / "ens")
+    back = load_run(tmp_path / "ens")
+    assert back.model_config.members == 2
+    for bounds in (Bounds(), Bounds(start_beat=0, n_steps=10)):
+        a = generate(ens.model, ens.vocab, m, "W", bounds=bounds, **ens.decoding())
+        b = generate(back.model, back.vocab, m, "W", bounds=bounds, **back.decoding())
+        assert a.tokens and (a.tokens, a.start_beat) == (b.tokens, b.start_beat)
+
+
 def test_a_tiny_run_makes_a_dance_on_the_demo(featured):
     """Trained on the two demo dances, ChoreoNet writes a dance of CAUs, not a run of waits."""
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=60, patience=100, n_test=0, seed=0))
@@ -422,6 +465,23 @@ def test_commands_train_evaluate_predict(featured, tmp_path, capsys):
     assert "not after its start" in capsys.readouterr().err
     assert main(["predict", str(tmp_path / "r"), str(audio), "--dance-type", "W", "--start-s", "900"]) == 2
     assert "outside the music's beats" in capsys.readouterr().err
+
+
+def test_an_ensemble_from_the_command_line(featured, tmp_path, capsys):
+    ds = str(featured.root)
+    out = tmp_path / "ens"
+    args = ["train", "cau", ds, "--model", "choreonet", "--epochs", "2", "--heldout", "0", "-o"]
+    assert main(args + [str(out), "--members", "2"]) == 0
+    said = capsys.readouterr().out
+    assert "ensemble of 2 networks; member 0 (seed offset 0): best validation loss" in said and "member 1" in said
+    assert load_run(out).model_config.members == 2
+    audio = next((featured.root / "audio").iterdir())
+    assert main(["predict", str(out), str(audio), "--dance-type", "W", "--method", "greedy"]) == 0
+    assert "starts on grid beat" in capsys.readouterr().out
+    for bad, why in ((["--members", "0"], "at least 1"), (["--members", "2", "--model", "ngram"], "neural models")):
+        assert main(args + [str(tmp_path / "bad")] + bad) == 2
+        assert why in capsys.readouterr().err
+        assert not (tmp_path / "bad").exists()
 
 
 def test_predict_into_writes_a_draft(featured, tmp_path, capsys):
