@@ -237,9 +237,7 @@ def crossval(
                             }
                         )
                     met, res.signature = dance_metrics(outs)
-                    res.results.append(
-                        FoldResult(name, k, mode, met.row(), run.train_s, run.best_epoch, len(run.history))
-                    )
+                    res.results.append(FoldResult(name, k, mode, met.row(), run.train_s, run.best_epoch, run.epochs))
                     res.outcomes[name][mode] += outs
                 for a, val in saved.items():
                     setattr(run, a, val)
@@ -253,7 +251,7 @@ def crossval(
                     f"{x.mode} BLEU-4 steps {x.metrics['bleu4_steps']:.3f} waits {x.metrics['bleu4_waits']:.3f}"
                     for x in r
                 )
-                + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{len(run.history)}"
+                + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{run.epochs}"
             )
         for name in names:
             res.per_type[name] = {}

@@ -111,6 +111,12 @@ class Run:
     dataset_path: str = ""
     scores: dict = field(default_factory=dict)  # held-out scores at training time (span mode), for `choreo runs`
 
+    @property
+    def epochs(self) -> int:
+        """Epochs trained (per network, rounded, for an ensemble, whose history holds every member's)."""
+        members = max(1, len({h.get("member", 0) for h in self.history}))
+        return int(round(len(self.history) / members))
+
     def decoding(self) -> dict:
         """The keyword arguments of :func:`choreo.baselines.cau.generate.generate` this run decodes with."""
         return {"lm": self.lm, "lm_weight": self.lm_weight} if self.lm is not None else {}

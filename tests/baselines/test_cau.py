@@ -121,7 +121,7 @@ def test_an_ensemble_mixes_its_members_and_survives_saving(featured, tmp_path):
     for k, s in enumerate((3, 4)):
         got, want = ens.model.members[k].state_dict(), single[s].model.state_dict()
         assert all(torch.equal(got[n], want[n]) for n in want), f"member {k} is not the run of seed {s}"
-    assert {h["member"] for h in ens.history} == {0, 1}
+    assert {h["member"] for h in ens.history} == {0, 1} and ens.epochs == 4  # epochs per network, not summed
 
     _, music, _ = load_corpus(featured, ens.vocab)
     m = music["demo-waltz"]
