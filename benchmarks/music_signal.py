@@ -13,8 +13,12 @@
    of the same dance whose music (track-normalised chroma and activations over the next
    ``WINDOW_BEATS`` beats) is most similar: how often the expert dances the same CAU
    there, by similarity quartile.
+3. **How far back does the grammar reach?** The floor's n-gram at orders 2 to 6 (the
+   floor is order 4), the same folds and setting: where a longer context stops helping,
+   a decoder's memory beyond it (ChoreoNet's GRU, against the non-recurrent model's view
+   of the last few steps) has nothing more to learn from these dances.
 
-``python benchmarks/music_signal.py --dataset DS`` prints both; ``results_cau.py`` adds them to RESULTS.md.
+``python benchmarks/music_signal.py --dataset DS`` prints all three; ``results_cau.py`` adds them to RESULTS.md.
 """
 
 from __future__ import annotations
@@ -180,6 +184,45 @@ def reranker_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
     return lines
 
 
+CONTEXT_ORDERS = (2, 3, 4, 5, 6)
+
+
+def context_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
+    """BLEU-4 steps only of the type n-gram at each order in ``CONTEXT_ORDERS``: the floor's protocol (trained on
+    every dance outside the fold's held-out tracks, the expert's start and number of steps, greedy)."""
+    vocab = build_vocabulary(ds)
+    dances, music, _ = load_corpus(ds, vocab, include=())
+    folds = fold_assignment({d.track_id: d.dance_type for d in dances if d.has_music}, n_folds, seed)
+    lines = [
+        "| n-gram order (previous steps seen) | BLEU-4 steps only, mean ± std over folds | per fold |",
+        "|---|---|---|",
+    ]
+    for order in CONTEXT_ORDERS:
+        per = []
+        for k in range(n_folds):
+            test = [d for d in dances if d.has_music and folds[d.track_id] == k]
+            lm = NgramModel(NgramConfig(order=order), vocab.tokens).fit(
+                [d for d in dances if not (d.has_music and folds[d.track_id] == k)]
+            )
+            hyps = [
+                generate(
+                    lm,
+                    vocab,
+                    music[d.track_id],
+                    d.dance_type,
+                    bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus)),
+                ).tokens
+                for d in test
+            ]
+            per.append(bleu_scores([without_waits(h) for h in hyps], [without_waits(list(d.caus)) for d in test])[0][4])
+        tag = " (the floor)" if order == NgramConfig().order else ""
+        lines.append(
+            f"| {order} ({order - 1}){tag} | {np.mean(per):.3f} ± {np.std(per):.3f} | "
+            f"{' / '.join(f'{x:.3f}' for x in per)} |"
+        )
+    return lines
+
+
 def repetition_table(ds: Dataset) -> list[str]:
     vocab = build_vocabulary(ds)
     dances, music, _ = load_corpus(ds, vocab, include=())
@@ -221,6 +264,8 @@ def main() -> None:
     print("\n".join(reranker_table(ds)))
     print()
     print("\n".join(repetition_table(ds)))
+    print()
+    print("\n".join(context_table(ds)))
 
 
 if __name__ == "__main__":

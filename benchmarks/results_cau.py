@@ -294,6 +294,21 @@ def write_results(
             + signal[1]
             + [""]
         )
+        if len(signal) > 2:
+            lines += (
+                [
+                    "How far back does the grammar reach? The floor's n-gram at other orders, the same folds and "
+                    "setting (the expert's start and number of steps, greedy). ChoreoNet and the non-recurrent model "
+                    "both read the embeddings of the last three steps, and the non-recurrent model's CNN sees those of "
+                    "the last five steps; "
+                    "what the GRU adds is a memory further back. Where the n-gram stops gaining from a longer "
+                    "context, that memory has nothing more to learn from these dances, and the paper's ordering "
+                    "(ChoreoNet ahead of the non-recurrent model) need not appear:",
+                    "",
+                ]
+                + signal[2]
+                + [""]
+            )
     if split_rows:
         lines += [
             "## The single seeded split (for comparison)",
@@ -609,7 +624,11 @@ def main() -> None:
         )
         print(f"{v.name} done in {total:.0f} s; {a.out} updated", flush=True)
     split_rows = seeded_split(ds, a.seed, a.epochs, a.patience, work, a.reuse)
-    signal = [music_signal.reranker_table(ds, a.folds, a.seed), music_signal.repetition_table(ds)]
+    signal = [
+        music_signal.reranker_table(ds, a.folds, a.seed),
+        music_signal.repetition_table(ds),
+        music_signal.context_table(ds, a.folds, a.seed),
+    ]
     write_results(
         Path(a.out),
         a,
