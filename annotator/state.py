@@ -65,6 +65,14 @@ def tables() -> dict[str, pd.DataFrame]:
     return _tables(str(ds.root), ds.manifest().revision)
 
 
+def dances_on(track_id: str) -> list[str]:
+    """The choreography ids of the track's dances in the dataset as it is now, sorted."""
+    from choreo.dataset.choreography import latest
+
+    ch = latest(tables()["choreographies"])
+    return sorted(ch.loc[ch["track_id"].astype(str) == track_id, "choreography_id"].astype(str))
+
+
 def report() -> Report:
     ds = dataset()
     return _report(str(ds.root), ds.manifest().revision)

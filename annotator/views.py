@@ -747,7 +747,11 @@ def edit_fragment(
     idle: then the whole page runs again, so it never shows an old revision.
     """
     ss = st.session_state
-    if ss.pop(session.PAGE_STALE, False) or session.end_bursts(ds, idle_only=True):
+    if (
+        ss.pop(session.PAGE_STALE, False)
+        or session.end_bursts(ds, idle_only=True)
+        or dance_list_stale(str(tr["track_id"]))
+    ):
         st.rerun(scope="app")
     e: session.Edit = ss[session.key(cid)]
     if grid is not None and place is not None:  # the steps may have changed since the page ran: their beats with them
@@ -755,6 +759,34 @@ def edit_fragment(
     if cid in session.unsaved():  # the sidebar's marker is drawn by the page: this one follows the fragment's edits
         st.html('<div class="choreo-unsaved" style="display:none"></div>')
     edit_view(ds, t, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+
+
+DANCES_LISTED = "_dances_listed"  # {"track", "ids", "revision"}: what the page's Dance selector offers, as of when
+
+
+def list_dances(track_id: str, ids: list[str], revision: int) -> None:
+    """Record the dances the page offers on ``track_id``, read from the dataset at ``revision``."""
+    st.session_state[DANCES_LISTED] = {"track": track_id, "ids": sorted(ids), "revision": revision}
+
+
+def dance_list_stale(track_id: str) -> bool:
+    """Someone else created a dance on this track since the page listed them.
+
+    A click in the Edit view reruns only its fragment, so the Dance selector above it would not
+    offer the new dance until the page next runs in full. Only the list is compared: another
+    person's revisions of a listed dance leave it alone (they are met, if at all, by the
+    conflict check when this person saves).
+    """
+    listed = st.session_state.get(DANCES_LISTED)
+    if not listed or listed["track"] != track_id:
+        return False
+    rev = state.revision()
+    if rev == listed["revision"]:
+        return False
+    if state.dances_on(track_id) == listed["ids"]:
+        listed["revision"] = rev  # the dataset changed elsewhere: no need to look again until it changes more
+        return False
+    return True
 
 
 def edit_figure(tr, row, specs, grid, place, duration_s) -> PlainFigure:

@@ -15,6 +15,7 @@ from choreo.dataset.store import DatasetError
 who, autosave = state.annotator(), state.autosave()
 ds = state.dataset()
 declared = ds.manifest().dance_types
+read_at = state.revision()  # before the tables: a change between the two reads is seen again, not missed
 t = state.tables()
 tracks = t["tracks"].sort_values("track_id")
 st.title("Annotate")
@@ -72,6 +73,7 @@ if nxt is not None and (nxt in cids or nxt in by_name):
 if st.session_state.get("dance") not in cids + [NEW]:
     st.session_state.pop("dance", None)
 dance = c2.selectbox("Dance", cids + [NEW], key="dance", format_func=lambda c: labels.get(c, c))
+views.list_dances(track_id, cids, read_at)  # an Edit click reruns the page when another person adds a dance here
 st.session_state[LAST_OPEN] = {"track": track_id, "dance": dance}
 
 tg = state.grid(track_id)

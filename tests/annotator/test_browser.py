@@ -379,6 +379,51 @@ def test_two_annotators_conflict_in_two_browsers(server, browser):
     b.context.close()
 
 
+def dance_options(page) -> list[str]:
+    """The labels the Dance selector offers (its list opened, read and closed again)."""
+    box = page.locator('[data-testid="stSelectbox"]').filter(has=page.get_by_text("Dance", exact=True)).first
+    box.locator("input").click()
+    page.get_by_role("option").first.wait_for()
+    out = page.get_by_role("option").all_inner_texts()
+    page.keyboard.press("Escape")
+    return out
+
+
+def test_a_dance_someone_else_creates_is_offered_at_the_next_edit(server, browser):
+    """Dora edits her dance on the Waltz while Emil creates one there from his own tab. An Edit click reruns only
+    the Edit view, yet Dora's next click makes her Dance list offer Emil's dance; her page stays on her dance and
+    each of her edits lands in it, before and after."""
+    from choreo.dataset import annotation
+    from choreo.dataset.music.pipeline import load_grid
+
+    url, ds = server
+    page = page_of(browser, f"{url}/annotate?annotator=Dora&track=demo-waltz")
+    choose(page, "Dance", "+ new dance")
+    click(page, "Create the dance")
+    d_cid = "DANCE_W_demo-waltz_Dora"
+    page.get_by_text(f"{d_cid} - revision 1").wait_for()
+    before = seen(ds, d_cid, "Dora")
+    click(page, "Insert NIL")
+    assert not any("Emil" in o for o in dance_options(page))
+    e_cid = annotation.new_dance(ds, "demo-waltz", "Emil", load_grid(ds, "demo-waltz")[1].times_s, 4).choreography_id
+    click(page, "Insert NIL")  # Dora's next edit, in the fragment
+    for _ in range(20):  # the page's run follows the fragment's: on a loaded machine it may start a moment later
+        offered = dance_options(page)
+        if any(e_cid in o and "by Emil" in o for o in offered):
+            break
+        page.wait_for_timeout(500)
+    else:
+        shot(page, "failure")
+        raise AssertionError(f"Emil's new dance is not offered: {offered}")
+    assert d_cid in selected(page, "Dance")  # still her dance
+    click(page, "Insert NIL")
+    assert seen(ds, d_cid, "Dora") == ["NIL"] * 3 + before
+    assert current(ds, e_cid)[1] == seen(ds, e_cid, "Emil")  # nothing of Dora's went into Emil's dance
+    assert {a for c, _, a in revisions(ds) if c == e_cid} == {"Emil"}
+    shot(page, "annotate-new-dance-of-another")
+    page.context.close()
+
+
 def test_upload_c3d_and_define_a_clip(server, browser, tmp_path):
     url, ds = server
     src = tmp_path / "session 3.c3d"
