@@ -42,6 +42,12 @@ PAPER = {"choreonet": 0.704, "nonrecurrent": 0.539, "onetoone": 0.0823}
 ALONE = "choreonet, network alone"
 NO_MUSIC = "choreonet without music"
 ENSEMBLE = "choreonet, ensemble of 3"  # three ChoreoNets from seeds 0, 1, 2; decoded by the mean of their probabilities
+
+
+def ensemble(name: str) -> str:
+    return f"{name}, ensemble of 3"
+
+
 MBR = {"method": "mbr"}  # the same runs decoded by minimum Bayes risk (see choreo.baselines.cau.generate)
 
 
@@ -58,6 +64,16 @@ def variants(epochs: int, patience: int) -> list[Variant]:
         Variant(NO_MUSIC, tc("choreonet"), ModelConfig(use_music=False), alternatives={mbr(NO_MUSIC): MBR}),
         Variant("nonrecurrent", tc("nonrecurrent"), alternatives={mbr("nonrecurrent"): MBR}),
         Variant("onetoone", tc("onetoone"), alternatives={mbr("onetoone"): MBR}),
+        # the paper's ordering compared at equal footing: the two ablations as ensembles of 3 too
+        Variant(
+            ensemble("nonrecurrent"),
+            tc("nonrecurrent"),
+            ModelConfig(members=3),
+            alternatives={mbr(ensemble("nonrecurrent")): MBR},
+        ),
+        Variant(
+            ensemble("onetoone"), tc("onetoone"), ModelConfig(members=3), alternatives={mbr(ensemble("onetoone")): MBR}
+        ),
     ]
 
 
@@ -441,7 +457,12 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
             f"best: {best:.3f} ({best_name})",
             best >= 0.5,
         )
-    for how, name in (("greedy", lambda x: x), ("MBR", mbr)):
+    for how, name in (
+        ("greedy", lambda x: x),
+        ("MBR", mbr),
+        ("ensembles of 3, greedy", ensemble),
+        ("ensembles of 3, MBR", lambda x: mbr(ensemble(x))),
+    ):
         trio = [name(x) for x in ("choreonet", "nonrecurrent", "onetoone")]
         if set(trio) <= set(names):
             v = {n: res.summary(n, "steps", "bleu4_steps")[0] for n in trio}
