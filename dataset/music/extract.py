@@ -187,7 +187,20 @@ def quiet_onnxruntime() -> None:
 
 
 def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
-    """All activations of one track, sharing the STFT front end between processors."""
+    """All activations of one track, sharing the STFT front end between processors.
+
+    The front end's filterbank products run on one BLAS thread, whatever the process allows: with
+    two threads OpenBLAS sums in another order on some CPUs (seen on a 2-core AMD EPYC: activations
+    differing by up to 4e-6), and a track computed on a cluster worker (which Dask starts with one
+    BLAS thread) must give the same bytes as one computed locally, so that either is the other's cache.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _extract(samples, sample_rate_hz, threads)
+
+
+def _extract(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activations:
     from madmom.audio.signal import FramedSignal, Signal
     from madmom.audio.spectrogram import (
         FilteredSpectrogram,

@@ -390,36 +390,36 @@ def dance_options(page) -> list[str]:
 
 
 def test_a_dance_someone_else_creates_is_offered_at_the_next_edit(server, browser):
-    """Dora edits her dance on the Waltz while Emil creates one there from his own tab. An Edit click reruns only
-    the Edit view, yet Dora's next click makes her Dance list offer Emil's dance; her page stays on her dance and
+    """Ines edits her dance on the Waltz while Jon creates one there from his own tab. An Edit click reruns only
+    the Edit view, yet Ines's next click makes her Dance list offer Jon's dance; her page stays on her dance and
     each of her edits lands in it, before and after."""
     from choreo.dataset import annotation
     from choreo.dataset.music.pipeline import load_grid
 
     url, ds = server
-    page = page_of(browser, f"{url}/annotate?annotator=Dora&track=demo-waltz")
+    page = page_of(browser, f"{url}/annotate?annotator=Ines&track=demo-waltz")
     choose(page, "Dance", "+ new dance")
     click(page, "Create the dance")
-    d_cid = "DANCE_W_demo-waltz_Dora"
-    page.get_by_text(f"{d_cid} - revision 1").wait_for()
-    before = seen(ds, d_cid, "Dora")
+    i_cid = "DANCE_W_demo-waltz_Ines"
+    page.get_by_text(f"{i_cid} - revision 1").wait_for()
+    before = seen(ds, i_cid, "Ines")
     click(page, "Insert NIL")
-    assert not any("Emil" in o for o in dance_options(page))
-    e_cid = annotation.new_dance(ds, "demo-waltz", "Emil", load_grid(ds, "demo-waltz")[1].times_s, 4).choreography_id
-    click(page, "Insert NIL")  # Dora's next edit, in the fragment
+    assert not any("Jon" in o for o in dance_options(page))
+    j_cid = annotation.new_dance(ds, "demo-waltz", "Jon", load_grid(ds, "demo-waltz")[1].times_s, 4).choreography_id
+    click(page, "Insert NIL")  # Ines's next edit, in the fragment
     for _ in range(20):  # the page's run follows the fragment's: on a loaded machine it may start a moment later
         offered = dance_options(page)
-        if any(e_cid in o and "by Emil" in o for o in offered):
+        if any(j_cid in o and "by Jon" in o for o in offered):
             break
         page.wait_for_timeout(500)
     else:
         shot(page, "failure")
-        raise AssertionError(f"Emil's new dance is not offered: {offered}")
-    assert d_cid in selected(page, "Dance")  # still her dance
+        raise AssertionError(f"Jon's new dance is not offered: {offered}")
+    assert i_cid in selected(page, "Dance")  # still her dance
     click(page, "Insert NIL")
-    assert seen(ds, d_cid, "Dora") == ["NIL"] * 3 + before
-    assert current(ds, e_cid)[1] == seen(ds, e_cid, "Emil")  # nothing of Dora's went into Emil's dance
-    assert {a for c, _, a in revisions(ds) if c == e_cid} == {"Emil"}
+    assert seen(ds, i_cid, "Ines") == ["NIL"] * 3 + before
+    assert current(ds, j_cid)[1] == seen(ds, j_cid, "Jon")  # nothing of Ines's went into Jon's dance
+    assert {a for c, _, a in revisions(ds) if c == j_cid} == {"Jon"}
     shot(page, "annotate-new-dance-of-another")
     page.context.close()
 
