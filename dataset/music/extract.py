@@ -262,7 +262,15 @@ def _extract(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activati
 
 
 def extract_naive(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
-    """The same activations with each madmom processor run on its own (the baseline)."""
+    """The same activations with each madmom processor run on its own (the baseline), on one BLAS thread as
+    :func:`extract` runs."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _extract_naive(samples, sample_rate_hz, threads)
+
+
+def _extract_naive(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activations:
     from madmom.audio.chroma import DeepChromaProcessor
     from madmom.audio.signal import Signal
     from madmom.features.beats import RNNBeatProcessor
