@@ -146,6 +146,17 @@ class MusicReranker:
         return out
 
 
+def steps_bleu4(lm: NgramModel, vocab, music: dict[str, TrackMusic], test: list[Dance]) -> float:
+    """Corpus BLEU-4, steps only, of the n-gram's greedy dances with each expert's start and number of steps."""
+    hyps = [
+        generate(
+            lm, vocab, music[d.track_id], d.dance_type, bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus))
+        ).tokens
+        for d in test
+    ]
+    return bleu_scores([without_waits(h) for h in hyps], [without_waits(list(d.caus)) for d in test])[0][4]
+
+
 def reranker_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
     torch.set_num_threads(1)
     vocab = build_vocabulary(ds)
@@ -157,19 +168,7 @@ def reranker_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
         train = [d for d in dances if not (d.has_music and folds[d.track_id] == k)]
         refs = [without_waits(list(d.caus)) for d in test]
         floor = NgramModel(NgramConfig(), vocab.tokens).fit(train)
-        hyps = [
-            generate(
-                floor,
-                vocab,
-                music[d.track_id],
-                d.dance_type,
-                bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus)),
-            ).tokens
-            for d in test
-        ]
-        scores.setdefault("floor (the n-gram alone)", []).append(
-            bleu_scores([without_waits(h) for h in hyps], refs)[0][4]
-        )
+        scores.setdefault("floor (the n-gram alone)", []).append(steps_bleu4(floor, vocab, music, test))
         for with_music in (False, True):
             for pen in PENALTIES:
                 r = MusicReranker(vocab, music, with_music, pen).fit(train)
@@ -204,17 +203,7 @@ def context_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
             lm = NgramModel(NgramConfig(order=order), vocab.tokens).fit(
                 [d for d in dances if not (d.has_music and folds[d.track_id] == k)]
             )
-            hyps = [
-                generate(
-                    lm,
-                    vocab,
-                    music[d.track_id],
-                    d.dance_type,
-                    bounds=Bounds(start_beat=d.start_beat, n_steps=len(d.caus)),
-                ).tokens
-                for d in test
-            ]
-            per.append(bleu_scores([without_waits(h) for h in hyps], [without_waits(list(d.caus)) for d in test])[0][4])
+            per.append(steps_bleu4(lm, vocab, music, test))
         tag = " (the floor)" if order == NgramConfig().order else ""
         lines.append(
             f"| {order} ({order - 1}){tag} | {np.mean(per):.3f} ± {np.std(per):.3f} | "
