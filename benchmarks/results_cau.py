@@ -163,7 +163,8 @@ def write_results(
             "",
             f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, "
             f"seed {a.seed} "
-            f"(assignment in `{a.work}/crossval/folds.json`). Each fold trains on the other folds (validation tracks "
+            "(assignment in `crossval/folds.json` of the `--work` folder, with every fold's run). "
+            "Each fold trains on the other folds (validation tracks "
             "for early stopping and the "
             "n-gram fusion weight come from those); the 10 dances whose music is absent always train (the decoder and "
             "the n-gram). "

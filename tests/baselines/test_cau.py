@@ -319,8 +319,15 @@ def test_mbr_and_no_repeat_from_the_command_line(featured, tmp_path, capsys):
             no_repeat=2,
             mbr_samples=8,
         )
-        pairs = list(zip(g.tokens, g.tokens[1:]))
-        assert len(g.tokens) == 30 and len(pairs) == len(set(pairs)), g.tokens
+        assert len(g.tokens) == 30, g.tokens
+        # a pair comes twice only where every step the type allows after its first step had come after it already
+        # (the decoder then relaxes the rule rather than end the dance early)
+        allowed = {t for t, ok in zip(run.vocab.tokens, run.vocab.allowed("W")) if ok and t != EOD}
+        seen: set[tuple[str, str]] = set()
+        for i, pair in enumerate(zip(g.tokens, g.tokens[1:])):
+            if pair in seen:
+                assert {(pair[0], t) for t in allowed} <= seen, (method, i, g.tokens)
+            seen.add(pair)
     assert main(args + ["--no-repeat", "-1"]) == 2
     assert "expected 0 or more, got -1" in capsys.readouterr().err
 
