@@ -64,6 +64,13 @@ class ModelConfig:
     )
     use_music: bool = True  # False: m_t is zero everywhere (the ablation "without music")
     use_position: bool = True  # False: no bar/elapsed/remaining features
+    # the end head also reads the music left after each candidate end: a Tango of the release dances until the
+    # music stops (6-7 s before), a Waltz stops after 60-100 beats whatever follows; runs saved before it: False
+    end_sees_track_end: bool = True
+    # the end head scores on top of the type's length prior (lengths of the training dances, those without music
+    # included): a fold holds two Tangos with music, too few for the head to learn that a Tango lasts 350-550
+    # beats, while the five Tangos without music still tell how long one lasts; runs saved before it: False
+    end_length_prior: bool = True
     members: int = 1  # > 1: an ensemble of that many networks of this config, trained from seeds seed, seed + 1, ...
 
     def to_json(self) -> dict:
@@ -88,6 +95,41 @@ def position_features(
         out[:, MAX_BAR + PHRASE + 2] = 1.0
     out[:, -1] = float(has_music)
     return out
+
+
+LENGTH_BANDWIDTH = 0.15  # of the length prior, in log beats: a dance of 80 beats makes 68-92 beats likely
+LENGTH_TAIL, LENGTH_TAIL_BANDWIDTH = 0.02, 1.0  # a broad kernel's share: no length ruled out, and of two lengths
+# far from every dance the nearer one is likelier (music shorter than any Tango of the data: dance to its end)
+
+
+def length_log_prior(lengths_beats: dict[str, list[int]], n_beats: int) -> np.ndarray:
+    """(types, n_beats) log-probability that a dance lasts e = 0..n_beats-1 beats, per type in DANCE_TYPES order: a
+    Gaussian kernel density over the log length of that type's dances (LENGTH_BANDWIDTH), mixed with LENGTH_TAIL of
+    the same with LENGTH_TAIL_BANDWIDTH; uniform for a type without dances. e = 0 is never a length (-inf)."""
+    e = np.arange(n_beats, dtype=np.float64)
+    out = np.full((len(DANCE_TYPES), n_beats), -np.log(n_beats - 1))
+    log_e = np.log(np.maximum(e, 1.0))
+
+    def density(ls: np.ndarray, bandwidth: float) -> np.ndarray:
+        z = (log_e[:, None] - ls[None, :]) / bandwidth  # (n_beats, n_dances)
+        d = np.exp(-0.5 * z**2).sum(axis=1)
+        d[0] = 0.0
+        return d / d.sum()
+
+    for k, t in enumerate(DANCE_TYPES):
+        ls = np.log(np.asarray([n for n in lengths_beats.get(t, []) if n > 0], dtype=np.float64))
+        if len(ls):
+            mix = (1 - LENGTH_TAIL) * density(ls, LENGTH_BANDWIDTH) + LENGTH_TAIL * density(ls, LENGTH_TAIL_BANDWIDTH)
+            with np.errstate(divide="ignore"):
+                out[k] = np.log(mix)
+    out[:, 0] = -np.inf
+    return out.astype(np.float32)
+
+
+def _end_extra(cfg: ModelConfig) -> int:
+    """Inputs of the end head besides m_t, the bar and the type: elapsed beats (and squared) unless the length prior
+    gives the length, and the music left (minutes, near-end) when it reads the track's end."""
+    return (0 if cfg.end_length_prior else 2) + (2 if cfg.end_sees_track_end else 0)
 
 
 class MusicEncoder(nn.Module):
@@ -142,8 +184,20 @@ class _Base(nn.Module):
             nn.Linear(cfg.music_dim + MAX_BAR + 1 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1)
         )
         self.end_head = nn.Sequential(
-            nn.Linear(cfg.music_dim + MAX_BAR + 2 + 8, 64), nn.ReLU(), nn.Dropout(cfg.dropout), nn.Linear(64, 1)
+            nn.Linear(cfg.music_dim + MAX_BAR + 8 + _end_extra(cfg), 64),
+            nn.ReLU(),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(64, 1),
         )
+
+        if cfg.end_length_prior:
+            # (types, end_beats) log P(the dance lasts e beats | type), set from the training dances (set_end_prior)
+            self.register_buffer("end_prior", torch.zeros(len(DANCE_TYPES), cfg.end_beats))
+
+    def set_end_prior(self, lengths_beats: dict[str, list[int]]) -> None:
+        """Fix the length prior from the training dances' lengths per type [beats] (before training: the head then
+        learns what the music and the grid add to it)."""
+        self.end_prior.copy_(torch.from_numpy(length_log_prior(lengths_beats, self.cfg.end_beats)))
 
     def music(self, enc: torch.Tensor | None, times_s: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
         """(B, T, music_dim) m_t at the steps' times; zero where the music is absent (present (B,) bool) or unused."""
@@ -179,15 +233,24 @@ class _Base(nn.Module):
         elapsed: torch.Tensor,
         type_idx: torch.Tensor,
         valid: torch.Tensor,
+        track_end_s: torch.Tensor,
     ) -> torch.Tensor:
         """Scores of the end beat among E candidates: their times (B, E) [s], bar one-hot (B, E, 4), beats since the
-        start (B, E), type (B,), valid (B, E) -> (B, E) logits."""
+        start (B, E), type (B,), valid (B, E), the music's end (B,) [s] -> (B, E) logits."""
         B, E = beat_times_s.shape
         m = self.music(enc, beat_times_s, torch.ones(B, dtype=torch.bool))  # (B, E, D)
         x = elapsed.float().unsqueeze(-1) / 64.0  # (B, E, 1)
         ty = self.type_embed(type_idx).unsqueeze(1).expand(B, E, -1)
         bar = bar_onehot if self.cfg.use_position else torch.zeros_like(bar_onehot)
-        logits = self.end_head(torch.cat([m, bar, x, x * x, ty], dim=-1))[..., 0]
+        # with the prior the length is the prior's: a head shared by the types and fed the elapsed beats learns
+        # the Waltz's 80 beats from 28 Waltzes and ends a Tango there too, whatever the prior says
+        parts = [m, bar, ty] if self.cfg.end_length_prior else [m, bar, x, x * x, ty]
+        if self.cfg.end_sees_track_end:
+            left_s = (track_end_s.view(B, 1, 1) - beat_times_s.unsqueeze(-1)).clamp(min=0.0)  # (B, E, 1)
+            parts += [left_s / 60.0, torch.exp(-left_s / 10.0)]  # minutes left, and "the music is about to stop"
+        logits = self.end_head(torch.cat(parts, dim=-1))[..., 0]
+        if self.cfg.end_length_prior:
+            logits = logits + self.end_prior[type_idx, :E]  # (B, E): the head corrects the type's prior
         return logits.masked_fill(~valid, float("-inf"))
 
     def _pos(self, pos: torch.Tensor) -> torch.Tensor:
@@ -331,11 +394,13 @@ class Ensemble(nn.Module):
             ]
         )
 
-    def end_logits(self, enc, beat_times_s, bar_onehot, elapsed, type_idx, valid) -> torch.Tensor:
+    def end_logits(self, enc, beat_times_s, bar_onehot, elapsed, type_idx, valid, track_end_s) -> torch.Tensor:
         """(B, E) log-probabilities of the end beat under the mixture (-inf where not a candidate)."""
         return _mixture(
             [
-                torch.log_softmax(net.end_logits(e, beat_times_s, bar_onehot, elapsed, type_idx, valid), dim=-1)
+                torch.log_softmax(
+                    net.end_logits(e, beat_times_s, bar_onehot, elapsed, type_idx, valid, track_end_s), dim=-1
+                )
                 for net, e in zip(self.members, self._split(enc))
             ]
         )

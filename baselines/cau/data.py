@@ -283,6 +283,16 @@ class TrackMusic:
     def duration_s(self) -> float:
         return self.features.shape[1] / FEATURE_FPS
 
+    def beats_in_music(self) -> int:
+        """Grid beats that start inside the music: the detected ones, then beats at the median period up to the music's
+        end. The tracker can lose the beat long before the music stops (T-7 of the release: detected beats end at
+        97 s of 260 s, the expert dances to 253 s), and a dance's end may lie there."""
+        n = len(self.grid_s)
+        if n < 2:
+            return n
+        period = float(np.median(np.diff(self.grid_s)))
+        return n + max(0, int(np.floor((self.duration_s - float(self.grid_s[-1])) / period)))
+
 
 def frame_features(beat: np.ndarray, onset: np.ndarray, downbeat: np.ndarray, chroma: np.ndarray) -> np.ndarray:
     """(N_CHANNELS, n) at FEATURE_FPS from activations at ACT_FPS (n_act,), (n_act, 2) and chroma (n_chroma, 12) at

@@ -127,20 +127,26 @@ class _Context:
         if not self.neural or self.enc is None:
             return None
         E = self.model.cfg.end_beats
-        e_n = max(0, min(E, len(self.music.grid_s) - start))
+        e_n = max(0, min(E, self.music.beats_in_music() - start))  # past the detected grid too, as in training
         if e_n < 2:
             return None
         if ("end", start) in self.memo:
             return self._pick_end(start, e_n, self.memo["end", start], method, rng)
         beats = start + np.arange(e_n)
         times = torch.zeros(1, E)
-        times[0, :e_n] = torch.from_numpy(self.music.grid_s[beats].astype(np.float32))
+        times[0, :e_n] = torch.from_numpy(self.music.beat_times(beats).astype(np.float32))
         bar = torch.zeros(1, E, MAX_BAR)
         bar[0, :e_n] = self._bars()[start : start + e_n]
         valid = torch.zeros(1, E, dtype=torch.bool)
         valid[0, 1:e_n] = True
         logits = self.model.end_logits(
-            self.enc, times, bar, torch.arange(E)[None], torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
+            self.enc,
+            times,
+            bar,
+            torch.arange(E)[None],
+            torch.tensor([list(DANCE_TYPES).index(self.dance_type)]),
+            valid,
+            torch.tensor([self.music.duration_s], dtype=torch.float32),
         )[0].numpy()
         self.memo["end", start] = logits
         return self._pick_end(start, e_n, logits, method, rng)
@@ -154,10 +160,10 @@ class _Context:
         return start + int(np.argmax(logits[:e_n]))
 
     def _bars(self) -> torch.Tensor:
-        """(n_grid_beats, MAX_BAR) one-hot bar position of every grid beat, built once per decode (each sampled
+        """(beats_in_music, MAX_BAR) one-hot bar position of every grid beat, built once per decode (each sampled
         start asks the end head about hundreds of beats)."""
         if "bars" not in self.memo:
-            n = len(self.music.grid_s)
+            n = max(len(self.music.grid_s), self.music.beats_in_music())
             pos = np.minimum([self.music.bar_position(b) for b in range(n)], MAX_BAR - 1)
             bars = torch.zeros(n, MAX_BAR)
             bars[torch.arange(n), torch.from_numpy(np.asarray(pos, dtype=np.int64))] = 1.0
@@ -170,7 +176,7 @@ class _Context:
             return int(self.bounds.end_beat)
         if self.bounds.n_steps is not None:
             return 10**9  # the expert's count decides; a dance may outlast the detected grid
-        return len(self.music.grid_s)
+        return max(len(self.music.grid_s), self.music.beats_in_music())  # free: until the music ends
 
     def constraints(self, b: int, history: list[str]) -> tuple[np.ndarray, np.ndarray]:
         """(V,) the tokens allowed at grid beat ``b`` under the bounds, and (V,) their closing scores."""

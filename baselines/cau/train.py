@@ -141,6 +141,7 @@ class Batch:
     end_bar: torch.Tensor  # (B, E, MAX_BAR)
     end_valid: torch.Tensor  # (B, E) bool: a beat of the track, after the start
     end_tgt: torch.Tensor  # (B,) the expert's length in beats; -100 = no music or beyond the candidates (ignored)
+    track_end_s: torch.Tensor  # (B,) where the (stretched) music ends [s]; 0 without music
 
 
 def make_batch(
@@ -170,6 +171,7 @@ def make_batch(
     st_tgt = np.full(B, -100, np.int64)
     en_t, en_bar, en_valid = np.zeros((B, E), np.float32), np.zeros((B, E, MAX_BAR), np.float32), np.zeros((B, E), bool)
     en_tgt = np.full(B, -100, np.int64)
+    track_end = np.zeros(B, np.float32)
     for i, d in enumerate(dances):
         n = len(d.caus) + 1
         ids = [idx[c] for c in d.caus] + [idx[EOD]]
@@ -191,6 +193,7 @@ def make_batch(
                     f[:12] = np.roll(f[:12], int(rng.integers(12)), axis=0)
                 stretch = float(rng.uniform(1 - tc.tempo_jitter, 1 + tc.tempo_jitter)) if tc.tempo_jitter else 1.0
             feats_l.append((f, stretch))
+            track_end[i] = m.duration_s * stretch
             times[i, :n] = m.beat_times(beats) * stretch
             bar = np.array([m.bar_position(int(b)) for b in beats])
             s_n = min(S, len(m.grid_s))
@@ -199,10 +202,10 @@ def make_batch(
             st_bar[i, np.arange(s_n), [min(m.bar_position(b), MAX_BAR - 1) for b in range(s_n)]] = 1.0
             if d.start_beat is not None and d.start_beat < s_n:
                 st_tgt[i] = d.start_beat
-            e_n = max(0, min(E, len(m.grid_s) - beats[0]))  # candidate ends: beats of the track from the start on
+            e_n = max(0, min(E, m.beats_in_music() - beats[0]))  # candidate ends: the music's beats from the start on
             if e_n > 1:
                 eb = beats[0] + np.arange(e_n)
-                en_t[i, :e_n] = m.grid_s[eb] * stretch
+                en_t[i, :e_n] = m.beat_times(eb) * stretch
                 en_bar[i, np.arange(e_n), [min(m.bar_position(int(b)), MAX_BAR - 1) for b in eb]] = 1.0
                 en_valid[i, 1:e_n] = True
                 if d.total_beats < e_n:
@@ -237,6 +240,7 @@ def make_batch(
         end_bar=torch.from_numpy(en_bar),
         end_valid=torch.from_numpy(en_valid),
         end_tgt=torch.from_numpy(en_tgt),
+        track_end_s=torch.from_numpy(track_end),
     )
 
 
@@ -267,6 +271,7 @@ def batch_loss(model, b: Batch, start_weight: float) -> tuple[torch.Tensor, floa
             torch.arange(E).expand(int(has_end.sum()), E),
             b.types[has_end],
             b.end_valid[has_end],
+            b.track_end_s[has_end],
         )
         st_sum = st_sum + F.cross_entropy(el, b.end_tgt[has_end], reduction="sum")
     loss = tok / max(n_tok, 1) + start_weight * st_sum / max(n_st, 1)
@@ -412,6 +417,11 @@ def _fit_network(
     and that epoch."""
     torch.manual_seed(seed)
     model = build(mcfg)
+    if mcfg.end_length_prior:
+        lengths: dict[str, list[int]] = {}
+        for d in train_set:
+            lengths.setdefault(d.dance_type, []).append(d.total_beats)
+        model.set_end_prior(lengths)
     opt = torch.optim.RMSprop(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, mode="min", patience=cfg.lr_patience, factor=cfg.lr_factor)
     rng = np.random.default_rng(seed)
@@ -597,7 +607,9 @@ def load_run(path: Path) -> Run:
             cfg = NgramConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
             model = NgramModel.from_state(cfg, vocab.tokens, ck["ngram_state"])
         else:
-            cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ck["model_config"].items()})
+            # runs saved before the end head read the music's end and the length prior
+            saved = {"end_sees_track_end": False, "end_length_prior": False, **ck["model_config"]}
+            cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
             model = build(cfg)
             model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
             model.eval()

@@ -153,6 +153,107 @@ def test_an_ensemble_mixes_its_members_and_survives_saving(featured, tmp_path):
         assert a.tokens and (a.tokens, a.start_beat) == (b.tokens, b.start_beat)
 
 
+def test_the_length_prior_is_a_density_over_beats_around_the_types_dances():
+    from choreo.baselines.cau.choreonet import length_log_prior
+    from choreo.dataset.records import DANCE_TYPES
+
+    n = 640
+    prior = length_log_prior({"W": [72, 84, 84, 96], "T": [352, 544]}, n)  # (types, n)
+    assert prior.shape == (len(DANCE_TYPES), n)
+    p = np.exp(prior.astype(np.float64))
+    assert np.allclose(p.sum(axis=1), 1.0, atol=1e-5) and (p[:, 0] == 0).all()
+    w, t, c = (list(DANCE_TYPES).index(k) for k in "WTC")
+    assert int(np.argmax(prior[w])) == 84  # the mode: two of the four dances last 84 beats
+    assert p[w, 50:130].sum() > 0.9  # a Waltz of 50-130 beats; 300 beats is possible but unlikely
+    assert 0 < p[w, 600] < p[w, 300] < p[w, 150]  # possible, and the farther from the Waltzes the less likely
+    assert p[t, 250:640].sum() > 0.9 and int(np.argmax(prior[t])) in range(330, 560)
+    assert p[t, 5] < p[t, 100] < p[t, 200]  # music too short for any Tango: the longest dance it holds is likeliest
+    assert np.allclose(p[c, 1:], 1.0 / (n - 1))  # no Cha-cha among the dances: every length alike
+
+
+def test_an_untrained_end_head_ends_a_dance_where_the_type_s_dances_end():
+    """The prior sets the end before any training: the Tango of a fresh network lasts about as long as the
+    training Tangos, not the few dozen beats its untrained head would score highest."""
+    from choreo.baselines.cau.choreonet import ModelConfig, build
+
+    torch.manual_seed(0)
+    net = build(ModelConfig(vocab_size=12)).eval()
+    net.set_end_prior({"T": [400, 420, 440]})
+    E = net.cfg.end_beats
+    grid_s = np.arange(E) * 0.5
+    with torch.no_grad():
+        enc = net.encoder(torch.zeros(1, N_CHANNELS, int(E * 0.5 * FEATURE_FPS)))
+        logits = net.end_logits(
+            enc,
+            torch.from_numpy(grid_s.astype(np.float32))[None],
+            torch.zeros(1, E, 4),
+            torch.arange(E)[None],
+            torch.tensor([2]),  # Tango
+            torch.arange(E)[None] > 0,
+            torch.tensor([float(grid_s[-1])]),
+        )
+    assert 380 <= int(torch.argmax(logits[0])) <= 460
+
+
+def test_beats_in_music_go_on_after_the_tracker_lost_the_beat():
+    from choreo.baselines.cau.data import TrackMusic
+
+    grid = np.arange(21) * 0.5  # detected beats 0..10 s, 120 bpm
+    m = TrackMusic("t", grid, np.ones(21, int), 4, np.zeros((N_CHANNELS, 20 * FEATURE_FPS), np.float32))  # 20 s
+    assert m.beats_in_music() == 21 + 20  # 10.5 .. 20.0 s at the median period: the last one starts at 20.0 s
+    assert m.beat_time(40) == pytest.approx(20.0)
+
+
+def test_a_free_dance_ends_where_the_music_goes_on_after_the_detected_grid(featured, tmp_path):
+    """Cut a track's detected grid to its first 8 beats: in free mode the dance still lasts about as long as the
+    training dances (the length prior), on beats extrapolated at the grid's period, not 8 beats; the end head
+    reads where the music stops."""
+    from dataclasses import replace
+
+    run, _ = train(featured, TrainConfig(model="choreonet", epochs=2, patience=100, n_test=0, seed=0))
+    assert run.model_config.end_length_prior and run.model_config.end_sees_track_end
+    dances, music, _ = load_corpus(featured, run.vocab)
+    d = next(x for x in dances if x.track_id == "demo-waltz")
+    m = music["demo-waltz"]
+    cut = replace(m, grid_s=m.grid_s[:8], beat_in_bar=m.beat_in_bar[:8])
+    assert cut.beats_in_music() > d.total_beats > 8
+    g = generate(run.model, run.vocab, cut, "W", bounds=Bounds(start_beat=0), method="greedy", **run.decoding())
+    assert g.total_beats > 8 and g.total_beats >= 0.5 * d.total_beats, (g.total_beats, d.total_beats)
+    assert cut.beat_time(g.start_beats[-1]) < cut.duration_s
+    # the head reads the music left after each candidate end
+    E = 6
+    args = (
+        torch.from_numpy(m.grid_s[:E].astype(np.float32))[None],
+        torch.zeros(1, E, 4),
+        torch.arange(E)[None],
+        torch.tensor([3]),
+        torch.ones(1, E, dtype=torch.bool),
+    )
+    with torch.no_grad():
+        enc = run.model.encoder(torch.from_numpy(m.features)[None])
+        here = run.model.end_logits(enc, *args, torch.tensor([m.duration_s]))
+        longer = run.model.end_logits(enc, *args, torch.tensor([m.duration_s + 120.0]))
+    assert not torch.allclose(here, longer)
+
+
+def test_a_run_saved_before_the_length_prior_loads_as_it_was_trained(featured, tmp_path):
+    from choreo.baselines.cau.choreonet import ModelConfig
+
+    cfg = TrainConfig(model="choreonet", epochs=2, patience=100, n_test=0, seed=0)
+    old, _ = train(featured, cfg, model_config=ModelConfig(end_sees_track_end=False, end_length_prior=False))
+    save_run(old, tmp_path / "old")
+    meta = json.loads((tmp_path / "old" / "run.json").read_text())
+    del meta["model_config"]["end_sees_track_end"], meta["model_config"]["end_length_prior"]
+    (tmp_path / "old" / "run.json").write_text(json.dumps(meta))
+    back = load_run(tmp_path / "old")
+    assert not back.model_config.end_sees_track_end and not back.model_config.end_length_prior
+    _, music, _ = load_corpus(featured, old.vocab)
+    m = music["demo-waltz"]
+    want = generate(old.model, old.vocab, m, "W", **old.decoding())
+    got = generate(back.model, back.vocab, m, "W", **back.decoding())
+    assert (got.tokens, got.start_beat, got.n_beats) == (want.tokens, want.start_beat, want.n_beats)
+
+
 def test_a_tiny_run_makes_a_dance_on_the_demo(featured):
     """Trained on the two demo dances, ChoreoNet writes a dance of CAUs, not a run of waits."""
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=60, patience=100, n_test=0, seed=0))
