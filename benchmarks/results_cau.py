@@ -279,7 +279,8 @@ def write_results(
             "",
             f"*{ALONE}*: the same runs decoded without the n-gram (fusion weight 0); *{NO_MUSIC}*: trained and "
             "decoded with m_t = 0 "
-            "(start and end heads then see only bar positions, the beat count and the type); "
+            "(the start head then sees only the beats' bar positions and index and the type, the end head bar "
+            "positions, the type, how much music is left and the type's length prior); "
             f"*{ENSEMBLE}*: three ChoreoNets trained alone from seeds 0, 1 and 2 on the same fold, every decision "
             "(start, end, next step) taken on the mean of their probabilities, the fusion weight chosen for the "
             "ensemble on the validation tracks (`choreo train cau --members 3`).",
