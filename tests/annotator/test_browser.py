@@ -12,6 +12,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -407,14 +408,18 @@ def test_a_dance_someone_else_creates_is_offered_at_the_next_edit(server, browse
     assert not any("Jon" in o for o in dance_options(page))
     j_cid = annotation.new_dance(ds, "demo-waltz", "Jon", load_grid(ds, "demo-waltz")[1].times_s, 4).choreography_id
     click(page, "Insert NIL")  # Ines's next edit, in the fragment
-    for _ in range(20):  # the page's run follows the fragment's: on a loaded machine it may start a moment later
+    # The page's run follows the fragment's: on a loaded machine (CI trains models beside this test) it may start
+    # seconds later, so the bound is the one for a page that never answers, not a speed check.
+    deadline = time.monotonic() + TIMEOUT_MS / 1000
+    while True:
+        settle(page)
         offered = dance_options(page)
         if any(j_cid in o and "by Jon" in o for o in offered):
             break
+        if time.monotonic() > deadline:
+            shot(page, "failure")
+            raise AssertionError(f"Jon's new dance is not offered: {offered}")
         page.wait_for_timeout(500)
-    else:
-        shot(page, "failure")
-        raise AssertionError(f"Jon's new dance is not offered: {offered}")
     assert i_cid in selected(page, "Dance")  # still her dance
     click(page, "Insert NIL")
     assert seen(ds, i_cid, "Ines") == ["NIL"] * 3 + before
