@@ -815,6 +815,9 @@ def _axis_changed() -> None:
     st.session_state[session.PAGE_STALE] = True
 
 
+CURSOR_KEPT = "_at_beat_kept"  # the cursor of the dance in "_at_beat_for": not a widget key, so it outlives a page
+
+
 def edit_view(
     ds,
     t,
@@ -914,6 +917,10 @@ def edit_view(
         if st.session_state.get("_at_beat_for") != cid:  # a dance opens with the cursor at its end
             st.session_state["at_beat"] = budget_of(specs)
             st.session_state["_at_beat_for"] = cid
+        elif "at_beat" not in st.session_state:
+            # Back from another page: Streamlit forgot the widget (its value would read 0, and the next placement
+            # would go to the dance's start), not where this person left the cursor.
+            st.session_state["at_beat"] = st.session_state.get(CURSOR_KEPT, budget_of(specs))
         at = a1.number_input(
             "At dance beat",
             0,
@@ -921,6 +928,7 @@ def edit_view(
             key="at_beat",
             help="Where the CAU goes; snaps to the step there. Moves on after each placement.",
         )
+        st.session_state[CURSOR_KEPT] = int(at)
         a2.write("")
         a2.button(
             f"Place {cau or ''} at beat {at}",

@@ -320,6 +320,27 @@ def test_the_track_and_dance_survive_page_changes(demo, monkeypatch):
     assert (at.selectbox(key="track").value, at.selectbox(key="dance").value) == ("demo-chacha", "+ new dance")
 
 
+def test_the_beat_cursor_stays_where_it_was_across_pages_and_views(demo, monkeypatch):
+    """Streamlit forgets the cursor's widget while another page (or the Grid view) runs; coming back, the next
+    placement goes where the person left the cursor, not to the dance's beat 0."""
+    at = new_waltz(demo, monkeypatch, "Ana Ruiz")
+    cid = at.selectbox(key="dance").value
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    ok(at.button(key="btn_place").click().run())
+    ok(at.button(key="btn_place").click().run())
+    assert at.number_input(key="at_beat").value == 7  # after NIL and two 3-beat steps
+    for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+    assert at.selectbox(key="dance").value == cid and at.number_input(key="at_beat").value == 7
+    at.number_input(key="at_beat").set_value(4).run()  # a cursor the person moved is kept too
+    ok(at.radio(key="view").set_value("Grid").run())
+    ok(at.radio(key="view").set_value("Edit").run())
+    assert at.number_input(key="at_beat").value == 4
+    at.selectbox(key="palette_cau").select("W-2-1").run()
+    ok(at.button(key="btn_place").click().run())
+    assert seen(demo, cid, "Ana Ruiz") == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
+
+
 def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
     at = AppTest.from_file(APP, default_timeout=60)
