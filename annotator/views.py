@@ -3,6 +3,7 @@ edits)."""
 
 from __future__ import annotations
 
+import html
 import os
 from pathlib import Path
 
@@ -40,6 +41,44 @@ def _steps_frame(specs, beat_times, warnings) -> pd.DataFrame:
             else [None] * len(specs),
             "warnings": [", ".join(by_pos.get(i, [])) for i in range(len(specs))],
         }
+    )
+
+
+STEPS_TABLE_CSS = (
+    ".choreo-steps-table{max-height:400px;overflow:auto;border:1px solid rgba(49,51,63,.2);border-radius:.5rem}"
+    ".choreo-steps-table table{border-collapse:collapse;width:100%;font-size:14px}"
+    ".choreo-steps-table th{position:sticky;top:0;background:#f8f9fb;text-align:left;font-weight:400;color:#555}"
+    ".choreo-steps-table th,.choreo-steps-table td{padding:4px 8px;border-bottom:1px solid rgba(49,51,63,.1)}"
+    ".choreo-steps-table .num{text-align:right;font-variant-numeric:tabular-nums}"
+)
+
+
+def steps_table_html(df: pd.DataFrame) -> str:
+    """The steps as a plain HTML table, scrolling past 400 px with its header kept.
+
+    Not ``st.dataframe``: the Edit view only shows the steps (edits go through the
+    figure and the buttons), and the grid's script modules (about 1.5 MB) cost a
+    first load of the 5-minute track about 0.4 s of the browser's time.
+    """
+    numeric = [pd.api.types.is_numeric_dtype(df[c]) for c in df.columns]
+    head = "".join(
+        f"<th class='num'>{html.escape(str(c))}</th>" if n else f"<th>{html.escape(str(c))}</th>"
+        for c, n in zip(df.columns, numeric)
+    )
+
+    def cell(v, num: bool) -> str:
+        if v is None or (isinstance(v, float) and np.isnan(v)):
+            text = ""
+        else:
+            text = f"{v:.2f}" if isinstance(v, float) else html.escape(str(v))
+        return f"<td class='num'>{text}</td>" if num else f"<td>{text}</td>"
+
+    body = "".join(
+        "<tr>" + "".join(cell(v, n) for v, n in zip(row, numeric)) + "</tr>" for row in df.itertuples(index=False)
+    )
+    return (
+        f"<style>{STEPS_TABLE_CSS}</style>"
+        f"<div class='choreo-steps-table'><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
     )
 
 
@@ -815,7 +854,29 @@ def _axis_changed() -> None:
     st.session_state[session.PAGE_STALE] = True
 
 
-CURSOR_KEPT = "_at_beat_kept"  # the cursor of the dance in "_at_beat_for": not a widget key, so it outlives a page
+KEPT = "_kept_widgets"  # {widget key: (scope, value)}: not a widget's key, so it outlives a page change
+
+
+def restore(key: str, default, scope=None, valid=lambda v: True) -> None:
+    """Give the widget ``key`` a value before it is drawn, when Streamlit has none for it: the one it showed last
+    (:func:`remember`) if that was in the same ``scope`` (the dance, the CAU) and is ``valid`` now, else ``default``.
+
+    Streamlit forgets a page's widgets while another page runs, and the Edit view
+    is left out while another view is shown: back on it, each field would read its
+    default (the CAU's beats 1, the palette its first CAU, the run steps 0), and the
+    next edit would go somewhere the person did not leave it.
+    """
+    ss = st.session_state
+    if key in ss:
+        return
+    kept = ss.get(KEPT, {}).get(key)
+    ss[key] = kept[1] if kept is not None and kept[0] == scope and valid(kept[1]) else default
+
+
+def remember(key: str, value, scope=None):
+    """Keep what the widget ``key`` shows now, for :func:`restore`; returns ``value``."""
+    st.session_state.setdefault(KEPT, {})[key] = (scope, value)
+    return value
 
 
 def edit_view(
@@ -849,7 +910,10 @@ def edit_view(
     )
     st.caption(dance_caption(row, e, place, grid, grid_note))
     f1, f2 = st.columns([2, 3])
-    f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed", on_change=_axis_changed)
+    remember(
+        "x_axis",
+        f1.radio("x axis", AXES, horizontal=True, key="x_axis", label_visibility="collapsed", on_change=_axis_changed),
+    )
     f2.caption(
         "Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
         "select it; drag a box over steps to select a run; scroll to zoom."
@@ -860,7 +924,9 @@ def edit_view(
     with left:
         st.markdown("**Palette**")
         pal = palette_of(str(ds.root), state.revision(), str(tr["dance_type"]))
-        q = st.text_input("Search CAUs", key="cau_search", placeholder="e.g. W-3 or 6 beats").strip().lower()
+        restore("cau_search", "")
+        q = remember("cau_search", st.text_input("Search CAUs", key="cau_search", placeholder="e.g. W-3 or 6 beats"))
+        q = q.strip().lower()
         if q and not pal.empty:
             pal = pal[[q in f"{r.cau} {r.beats} beats".lower() for r in pal.itertuples()]]
         if pal.empty:
@@ -872,16 +938,24 @@ def edit_view(
                 + (f" - {r.clips} clip" + ("s" if r.clips != 1 else "") if r.kind == "motion" else f" - {r.kind}")
                 for r in pal.itertuples()
             }
+            dance_type = str(tr["dance_type"])
+            restore("palette_cau", pal["cau"].iloc[0], dance_type, valid=lambda c: c in info)
             cau = st.selectbox("CAU", list(pal["cau"]), key="palette_cau", format_func=lambda c: info.get(c, c))
+            remember("palette_cau", cau, dance_type)
             nominal = int(pal.set_index("cau").loc[cau, "beats"])
-            if st.session_state.get("_beats_for") != cau:
+            if st.session_state.get("_beats_for") != cau:  # another CAU: its own number of beats
                 st.session_state["step_beats"] = nominal
                 st.session_state["_beats_for"] = cau
-            n = st.number_input("Beats", 1, 64, key="step_beats", disabled=cau == "NIL")
+            restore("step_beats", nominal, cau)  # (not 1, the field's least, after a page change)
+            n = remember("step_beats", st.number_input("Beats", 1, 64, key="step_beats", disabled=cau == "NIL"), cau)
             if cau == "NIL":
                 n = 1
-            st.toggle(
-                "Click places it", key="click_places", help="A click on a beat of the figure places this CAU there"
+            restore("click_places", False)
+            remember(
+                "click_places",
+                st.toggle(
+                    "Click places it", key="click_places", help="A click on a beat of the figure places this CAU there"
+                ),
             )
             recent = [c for c in st.session_state.get("_recent_caus", []) if c in set(pal["cau"])][:5]
             if recent:
@@ -917,10 +991,7 @@ def edit_view(
         if st.session_state.get("_at_beat_for") != cid:  # a dance opens with the cursor at its end
             st.session_state["at_beat"] = budget_of(specs)
             st.session_state["_at_beat_for"] = cid
-        elif "at_beat" not in st.session_state:
-            # Back from another page: Streamlit forgot the widget (its value would read 0, and the next placement
-            # would go to the dance's start), not where this person left the cursor.
-            st.session_state["at_beat"] = st.session_state.get(CURSOR_KEPT, budget_of(specs))
+        restore("at_beat", budget_of(specs), cid)  # not beat 0: the next placement would go to the dance's start
         at = a1.number_input(
             "At dance beat",
             0,
@@ -928,7 +999,7 @@ def edit_view(
             key="at_beat",
             help="Where the CAU goes; snaps to the step there. Moves on after each placement.",
         )
-        st.session_state[CURSOR_KEPT] = int(at)
+        remember("at_beat", int(at), cid)
         a2.write("")
         a2.button(
             f"Place {cau or ''} at beat {at}",
@@ -941,9 +1012,13 @@ def edit_view(
         )
         n_steps = len(specs)
         b1, b2, b3 = st.columns(3)
-        lo = b1.number_input("Steps from", 0, max(n_steps - 1, 0), 0, key="run_from")
-        hi = b2.number_input("to (incl.)", 0, max(n_steps - 1, 0), 0, key="run_to")
-        to = b3.number_input("Move before step", 0, n_steps, n_steps, key="move_to")
+        last = max(n_steps - 1, 0)
+        restore("run_from", 0, cid, valid=lambda v: 0 <= v <= last)
+        restore("run_to", 0, cid, valid=lambda v: 0 <= v <= last)
+        restore("move_to", n_steps, cid, valid=lambda v: 0 <= v <= n_steps)
+        lo = remember("run_from", b1.number_input("Steps from", 0, last, key="run_from"), cid)
+        hi = remember("run_to", b2.number_input("to (incl.)", 0, last, key="run_to"), cid)
+        to = remember("move_to", b3.number_input("Move before step", 0, n_steps, key="move_to"), cid)
         lo, hi = int(min(lo, hi)), int(max(lo, hi)) + 1
         has_run = can and n_steps > 0
         r1 = st.columns(4)
@@ -1087,8 +1162,7 @@ def edit_view(
         with st.expander(f"⚠️ {len(warnings)} warning{'s' if len(warnings) != 1 else ''}: {line}", expanded=False):
             for w in warnings:
                 st.markdown(f"- {w.message}")
-    df = _steps_frame(specs, beat_times, warnings)
-    st.dataframe(df, hide_index=True, width="stretch", key="steps_table", height=min(400, 38 + 35 * max(1, len(df))))
+    st.html(steps_table_html(_steps_frame(specs, beat_times, warnings)))
     if beat_times is not None:
         opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat", "the beat cursor"]
         p1, p2, p3 = st.columns([2, 1, 1])

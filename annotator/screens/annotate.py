@@ -13,6 +13,7 @@ from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
 
 who, autosave = state.annotator(), state.autosave()
+views.restore("x_axis", "seconds", valid=lambda v: v in views.AXES)  # read by the figures before its radio is drawn
 ds = state.dataset()
 declared = ds.manifest().dance_types
 read_at = state.revision()  # before the tables: a change between the two reads is seen again, not missed

@@ -4,6 +4,7 @@ review."""
 from __future__ import annotations
 
 import sys
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -48,6 +49,37 @@ def ok(at: AppTest) -> AppTest:
     return at
 
 
+class _Cells(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.rows: list[list[str]] = []
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "tr":
+            self.rows.append([])
+        elif tag in ("td", "th"):
+            self._cell = []
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.rows[-1].append("".join(self._cell))
+            self._cell = None
+
+
+def steps_table(at: AppTest) -> list[dict[str, str]]:
+    """The Edit view's steps table as the person reads it: one dict per row, by column header."""
+    (block,) = [h for h in at.get("html") if "choreo-steps-table" in h.proto.body]
+    cells = _Cells()
+    cells.feed(block.proto.body)
+    head, *rows = cells.rows
+    return [dict(zip(head, r)) for r in rows]
+
+
 @pytest.mark.parametrize("page", PAGES)
 def test_pages_render_on_demo(demo, monkeypatch, page):
     ok(open_app(demo.root, monkeypatch, page))
@@ -85,6 +117,14 @@ def seen(ds, cid, who):
     return k if k is not None else [s.cau for s in cur(ds, cid)[1]]
 
 
+def seen_steps(ds, cid, who):
+    """:func:`seen` as (CAU, beats) pairs."""
+    from choreo.dataset.annotation import read_working_copy
+
+    wc = read_working_copy(ds, cid, who)
+    return [(s.cau, s.n_beats) for s in (wc.specs if wc is not None else cur(ds, cid)[1])]
+
+
 def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
     at.selectbox(key="track").select("demo-waltz").run()
@@ -95,9 +135,13 @@ def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     assert any("This sends demo's approved dance back to draft" in w.value for w in at.warning)
     ok(at.button(key="consent_yes").click().run())
     assert kept(demo, "DEMO_W_1", "Ana")[:2] == ["W-4-1", "W-0-1"]  # the three-beat CAU took over the three NIL waits
+    table = steps_table(at)  # the table under the figure shows the edit, beats counted from the dance's start
+    assert [r["cau"] for r in table] == kept(demo, "DEMO_W_1", "Ana")
+    assert table[0]["start_beat"] == "0" and table[0]["n_beats"] == "3" and table[1]["start_beat"] == "3"
     assert cur(demo, "DEMO_W_1")[0]["revision"] == 1  # kept in Ana's working copy, not yet a revision
     ok(at.button(key="btn_undo").click().run())
     assert kept(demo, "DEMO_W_1", "Ana") is None  # undone back to the revision: nothing to keep
+    assert [r["cau"] for r in steps_table(at)] == [s.cau for s in cur(demo, "DEMO_W_1")[1]]
     ok(at.button(key="btn_redo").click().run())
     at.number_input(key="run_from").set_value(0).run()
     ok(at.button(key="btn_nil").click().run())
@@ -275,8 +319,8 @@ def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     assert at.selectbox(key="dance").value == "DANCE_T_7"
     assert any("beyond the audio" in x.label for x in at.expander)  # the warnings, summed up in one line
     assert any("no beat grid yet" in w.value for w in at.warning)
-    steps = at.dataframe[0].value
-    assert len(steps) > 10 and steps["cau"].str.startswith("T-").any()
+    steps = steps_table(at)
+    assert len(steps) > 10 and any(r["cau"].startswith("T-") for r in steps)
     at.switch_page("screens/validate.py").run()
     ok(at)
     assert "annotate?track=T-7&dance=DANCE_T_7" in set(at.dataframe[0].value["open"])
@@ -339,6 +383,59 @@ def test_the_beat_cursor_stays_where_it_was_across_pages_and_views(demo, monkeyp
     at.selectbox(key="palette_cau").select("W-2-1").run()
     ok(at.button(key="btn_place").click().run())
     assert seen(demo, cid, "Ana Ruiz") == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
+
+
+def test_the_edit_fields_stay_as_the_person_left_them_across_pages_and_views(demo, monkeypatch):
+    """The palette's CAU and its beats, *click places*, the run of steps and the x axis come back as they were after
+    another page or the Grid view; the CAU's beats were 1 (the field's least), so the next placement of the first
+    CAU, 6 beats, would have been a 1-beat step."""
+    at = new_waltz(demo, monkeypatch, "Ana Ruiz")
+    cid = at.selectbox(key="dance").value
+    assert at.selectbox(key="palette_cau").value == "W-0-1" and at.number_input(key="step_beats").value == 6
+    for page in ("screens/library.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+    assert at.number_input(key="step_beats").value == 6  # the first CAU's own beats, not 1
+    ok(at.button(key="btn_place").click().run())
+    assert seen_steps(demo, cid, "Ana Ruiz")[-1] == ("W-0-1", 6)
+
+    at.radio(key="x_axis").set_value("bars").run()
+    at.selectbox(key="palette_cau").select("W-3-1").run()
+    at.number_input(key="step_beats").set_value(4).run()
+    at.toggle(key="click_places").set_value(True).run()
+    ok(at.button(key="btn_place").click().run())
+    ok(at.button(key="btn_place").click().run())
+    at.number_input(key="run_from").set_value(1).run()
+    at.number_input(key="run_to").set_value(2).run()
+    at.number_input(key="move_to").set_value(1).run()
+    fields = lambda: (  # noqa: E731
+        at.radio(key="x_axis").value,
+        at.selectbox(key="palette_cau").value,
+        at.number_input(key="step_beats").value,
+        at.toggle(key="click_places").value,
+        at.number_input(key="run_from").value,
+        at.number_input(key="run_to").value,
+        at.number_input(key="move_to").value,
+    )
+    left = fields()
+    assert left == ("bars", "W-3-1", 4, True, 1, 2, 1)
+    for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+    assert at.selectbox(key="dance").value == cid and fields() == left
+    ok(at.radio(key="view").set_value("Grid").run())
+    ok(at.radio(key="view").set_value("Edit").run())
+    assert fields() == left
+    ok(at.button(key="btn_duplicate").click().run())  # the run the person chose, steps 1-2
+    assert seen_steps(demo, cid, "Ana Ruiz") == [
+        ("NIL", 1),
+        ("W-0-1", 6),
+        ("W-3-1", 4),
+        ("W-0-1", 6),
+        ("W-3-1", 4),
+        ("W-3-1", 4),
+    ]
+    ok(at.button(key="btn_place").click().run())  # the chosen CAU with the chosen beats
+    assert seen_steps(demo, cid, "Ana Ruiz")[-1] == ("W-3-1", 4)
+    assert not at.warning or not any("default value" in w.value for w in at.warning)
 
 
 def test_a_reload_keeps_name_and_autosave_from_the_url(demo, monkeypatch):
@@ -507,3 +604,17 @@ def test_model_draft_without_a_run_says_how_to_train_one(demo, monkeypatch, tmp_
     monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "no-runs"))
     at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
     assert any("No trained run found" in i.value and "choreo train cau" in i.value for i in at.info)
+
+
+def test_the_steps_table_escapes_names_and_leaves_missing_times_empty():
+    import pandas as pd
+
+    from choreo.annotator.views import steps_table_html
+
+    df = pd.DataFrame({"step": [0, 1], "cau": ["<b>W-1</b>", "NIL"], "start_s": [None, None]})
+    body = steps_table_html(df)
+    assert "<b>W-1</b>" not in body and "&lt;b&gt;W-1&lt;/b&gt;" in body
+    assert "<td></td>" in body and "None" not in body  # no beat grid: no times, and no word "None"
+    assert body.count("<td class='num'>") == 2 and "<th class='num'>step</th>" in body  # numbers: right-aligned
+    times = steps_table_html(pd.DataFrame({"start_s": [0.5, 1.1666]}))
+    assert ">0.50<" in times and ">1.17<" in times  # seconds to the hundredth, as the caption gives them
