@@ -492,11 +492,18 @@ def test_the_persons_context_stays_across_pages_links_and_reloads(server, browse
     assert "demo-waltz" in selected(page, "Track")
     page.get_by_text("Autosave every edit").click()  # off
     settle(page)
+    choose(page, "CAU", "W-3-1")  # the Edit view's fields, left as Cleo set them
+    number(page, "Beats", 4)
+    page.get_by_text("bars", exact=True).click()
+    settle(page)
     for name in ("Library", "Annotate"):
         page.locator('[data-testid="stSidebar"]').get_by_role("link", name=name, exact=True).click()
         settle(page)
     assert page.get_by_label("Your name", exact=True).input_value() == "Cleo"
     assert page.get_by_label("Autosave every edit", exact=True).is_checked() is False
+    assert "W-3-1" in selected(page, "CAU") and page.get_by_label("Beats", exact=True).input_value() == "4"
+    assert page.get_by_role("radio", name="bars").is_checked()
+    page.get_by_role("button", name=re.compile("Place W-3-1 at beat")).wait_for()
     page.wait_for_url(re.compile("annotator=Cleo.*autosave=off|autosave=off.*annotator=Cleo"))
     page.reload()
     settle(page)
