@@ -855,6 +855,19 @@ def _axis_changed() -> None:
 
 
 KEPT = "_kept_widgets"  # {widget key: (scope, value)}: not a widget's key, so it outlives a page change
+EDIT_DRAWN = "_edit_drawn"  # the Edit view's widgets were drawn by the last run (page or fragment)
+EDIT_REDRAWN = "_edit_redrawn"  # this run draws them after a run that did not
+
+
+def page_run_starts() -> None:
+    """Before every page runs (the app calls it): note whether the run before this one drew the Edit view."""
+    ss = st.session_state
+    ss[EDIT_REDRAWN] = not ss.pop(EDIT_DRAWN, False)
+
+
+def edit_view_drawn() -> None:
+    """The Edit view's widgets are drawn: a fragment's rerun after this one sends none of their values again."""
+    st.session_state[EDIT_DRAWN], st.session_state[EDIT_REDRAWN] = True, False
 
 
 def restore(key: str, default, scope=None, valid=lambda v: True) -> None:
@@ -864,10 +877,16 @@ def restore(key: str, default, scope=None, valid=lambda v: True) -> None:
     Streamlit forgets a page's widgets while another page runs, and the Edit view
     is left out while another view is shown: back on it, each field would read its
     default (the CAU's beats 1, the palette its first CAU, the run steps 0), and the
-    next edit would go somewhere the person did not leave it.
+    next edit would go somewhere the person did not leave it. A run that ends in
+    ``st.stop`` or ``st.rerun`` (the new-dance form) forgets nothing, yet the browser
+    drew none of these widgets: it draws them again from their defaults while the
+    server keeps their values (the field reads 1 beat, the CAU placed has 8), so on
+    the first run that draws them again each value is sent to the browser anew.
     """
     ss = st.session_state
     if key in ss:
+        if ss.get(EDIT_REDRAWN):
+            ss[key] = ss[key]  # set through the Session State API: the widget's value goes to the browser
         return
     kept = ss.get(KEPT, {}).get(key)
     ss[key] = kept[1] if kept is not None and kept[0] == scope and valid(kept[1]) else default
@@ -968,7 +987,8 @@ def edit_view(
                         width="stretch",
                         on_click=lambda c=c: st.session_state.__setitem__("palette_cau", c),
                     )
-            if st.toggle("3D preview of its clip", key="clip_preview"):
+            restore("clip_preview", False)
+            if remember("clip_preview", st.toggle("3D preview of its clip", key="clip_preview")):
                 try:
                     fig, note = clip_figure(ds, t, cau)
                 except DatasetError as exc:
@@ -1166,7 +1186,8 @@ def edit_view(
     if beat_times is not None:
         opts = ["dance start"] + [f"step {i}: {s.cau}" for i, s in enumerate(specs)] + ["a beat", "the beat cursor"]
         p1, p2, p3 = st.columns([2, 1, 1])
-        pick = p1.selectbox("Play from", opts, key="play_from")
+        restore("play_from", opts[0], cid, valid=lambda v: v in opts)
+        pick = remember("play_from", p1.selectbox("Play from", opts, key="play_from"), cid)
         bt = extend_beat_times(beat_times, max(budget_of(specs), int(st.session_state.get("at_beat", 0))))
         if pick == "a beat":
             b = p2.number_input("dance beat", 0, budget_of(specs), 0, key="play_beat")
@@ -1178,14 +1199,21 @@ def edit_view(
         else:
             k = int(pick.split(":")[0].split()[1])
             start = float(beat_times[int(editing.step_start_beats([s.n_beats for s in specs])[k])])
-        click = p3.toggle(
-            "Click on the beats", key="metronome", help="A click on every grid beat while it plays, higher on downbeats"
+        restore("metronome", False)
+        click = remember(
+            "metronome",
+            p3.toggle(
+                "Click on the beats",
+                key="metronome",
+                help="A click on every grid beat while it plays, higher on downbeats",
+            ),
         )
         audio(tr, start, "play")
         if grid is not None:
             from choreo.annotator.player import player_html
 
             st.iframe(player_html(start, grid.times_s, grid.beat_in_bar == 1, click), height=22)
+    edit_view_drawn()
     if grid is not None and place is not None:
         model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:

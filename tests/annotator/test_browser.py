@@ -554,6 +554,9 @@ def test_the_figure_is_where_you_edit(server, browser):
     click(page, "Create the dance")
     cid = "DANCE_W_demo-waltz_Dora"
     page.get_by_text(f"{cid} - revision 1").wait_for()
+    # The Edit view is drawn again after the new-dance form: the palette's first CAU shows its own 6 beats, the
+    # number the server would place (the browser drew the field anew from its least, 1, while the server kept 6).
+    assert "W-0-1 - 6 beats" in selected(page, "CAU") and page.get_by_label("Beats", exact=True).input_value() == "6"
     page.get_by_text("Click places it").click()
     settle(page)
     for cau, beat in (("W-1-1", 1), ("W-2-1", 4), ("W-4-1", 7)):
