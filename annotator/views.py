@@ -1190,7 +1190,8 @@ def edit_view(
         pick = remember("play_from", p1.selectbox("Play from", opts, key="play_from"), cid)
         bt = extend_beat_times(beat_times, max(budget_of(specs), int(st.session_state.get("at_beat", 0))))
         if pick == "a beat":
-            b = p2.number_input("dance beat", 0, budget_of(specs), 0, key="play_beat")
+            restore("play_beat", 0, cid, valid=lambda v: 0 <= v <= budget_of(specs))
+            b = remember("play_beat", p2.number_input("dance beat", 0, budget_of(specs), key="play_beat"), cid)
             start = float(bt[int(b)])
         elif pick == "the beat cursor":
             start = float(bt[int(st.session_state.get("at_beat", 0))])

@@ -416,11 +416,14 @@ def test_the_edit_fields_stay_as_the_person_left_them_across_pages_and_views(dem
         at.number_input(key="run_to").value,
         at.number_input(key="move_to").value,
     )
+    at.selectbox(key="play_from").select("a beat").run()
+    at.number_input(key="play_beat").set_value(3).run()
     left = fields()
     assert left == ("bars", "W-3-1", 4, True, 1, 2, 1)
     for page in ("screens/library.py", "screens/tracks.py", "screens/annotate.py"):
         ok(at.switch_page(page).run())
     assert at.selectbox(key="dance").value == cid and fields() == left
+    assert at.selectbox(key="play_from").value == "a beat" and at.number_input(key="play_beat").value == 3
     ok(at.radio(key="view").set_value("Grid").run())
     ok(at.radio(key="view").set_value("Edit").run())
     assert fields() == left
