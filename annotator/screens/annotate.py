@@ -123,6 +123,7 @@ if dance == NEW:
             st.error(str(exc))
         else:
             st.session_state["_dance_next"] = row.choreography_id
+            st.session_state["view"] = "Edit"  # a new dance opens where it is edited
             st.rerun()
     st.stop()
 
@@ -173,6 +174,7 @@ ctx = session.SaveContext(
 if e.conflict is not None:
     views.conflict_box(ds, e, ctx)
 
+views.restore("view", "Edit")  # (sent again after the new-dance form, whose runs did not draw it)
 view = st.radio(
     "View",
     ["Edit", "Grid", "Preview", "Review & history", "Agreement"],
