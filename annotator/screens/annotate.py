@@ -81,14 +81,16 @@ tg = state.grid(track_id)
 grid = tg.grid if tg is not None else None
 grid_note = "" if tg is None else f"{tg.which} grid, {len(grid)} beats, {grid.tempo_bpm():.1f} bpm"
 
-if dance == NEW:
+
+def new_dance_form() -> None:
+    """The form that starts a dance: its first beat picked on the figure or typed."""
     st.query_params.pop("dance", None)
     st.subheader(f"New {known_dance_types(declared).get(dance_type, dance_type)} dance on {track_id}")
     if grid is None:
         st.warning(
             "This track has no beat grid yet: extract its features on the Tracks page first, so steps land on the beat."
         )
-        st.stop()
+        return
     st.session_state.setdefault("new_start", 0)
     fig = views.figure(
         tr,
@@ -125,75 +127,78 @@ if dance == NEW:
             st.session_state["_dance_next"] = row.choreography_id
             st.session_state["view"] = "Edit"  # a new dance opens where it is edited
             st.rerun()
-    st.stop()
 
-row = mine[mine["choreography_id"] == dance].iloc[0]
-cid, rev = str(row["choreography_id"]), int(row["revision"])
-st.query_params["dance"] = cid
-# A burst of autosaved edits ends, as one revision, when the person switches dance or rests (checked here, at each
-# rerun).
-ended = session.end_bursts(ds, idle_only=True)
-if st.session_state.get("_editing") not in (None, cid):
-    ended += [st.session_state["_editing"]] if session.end_burst(ds, st.session_state["_editing"]) else []
-st.session_state["_editing"] = cid
-if ended:  # the tables read above are one revision behind
-    t = state.tables()
-    ch_all = t["choreographies"]
-    row = current_row(ch_all, cid)
-    cid, rev = str(row["choreography_id"]), int(row["revision"])
-saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
-e = session.load(ds, cid, rev, saved_specs, who)
-specs = e.history.present
-budget = sum(s.n_beats for s in specs)
 
-if grid is None:
-    bpb = beats_per_bar_by_type(declared).get(dance_type, 4)
-    grid = state.implied_grid(
-        float(row["start_s"]),
-        None if pd.isna(row["end_s"]) else float(row["end_s"]),
-        sum(s.n_beats for s in saved_specs),
-        duration_s or float(row["end_s"] or 0) + 10,
-        bpb,
-    )
-    if grid is not None:
-        st.warning(
-            f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
-            f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid."
-        )
-        grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
-place = placement(row, grid.times_s) if grid is not None else None
-beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
-creator = creators.get(cid, str(row["annotator"]))
-ctx = session.SaveContext(
-    who,
-    None if tg is None else tg.grid.times_s,
-    None if tg is None or place is None else place.offset_beat,
-    ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None,
-)
-
-if e.conflict is not None:
-    views.conflict_box(ds, e, ctx)
-
-views.restore("view", "Edit")  # (sent again after the new-dance form, whose runs did not draw it)
-view = st.radio(
-    "View",
-    ["Edit", "Grid", "Preview", "Review & history", "Agreement"],
-    horizontal=True,
-    key="view",
-    label_visibility="collapsed",
-)
-st.session_state.pop(session.PAGE_STALE, None)  # this run reads the dataset as it is now
-
-if view == "Edit":  # a fragment: an edit reruns the figure and the steps, not the page (see views.edit_fragment)
-    views.edit_music(tr, row, specs, grid, place, duration_s)  # the music chart does not change with an edit
-    views.edit_fragment(ds, t, tr, row, cid, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+# Not st.stop() after the form: a run that stops early keeps the values of the widgets it did not draw, while the
+# browser drops them and draws them again from their defaults (the Grid view's fields, the Edit view's).
+if dance == NEW:
+    new_dance_form()
 else:
-    st.caption(views.dance_caption(row, e, place, grid, grid_note))
-if view == "Grid":
-    views.grid_view(ds, tr, row, e, tg, place)
-elif view == "Preview":
-    views.preview_view(ds, t, tr, row, e, beat_times)
-elif view == "Review & history":
-    views.review_view(ds, t, row, e, ctx)
-elif view == "Agreement":
-    views.agreement_view(t, track_id)
+    row = mine[mine["choreography_id"] == dance].iloc[0]
+    cid, rev = str(row["choreography_id"]), int(row["revision"])
+    st.query_params["dance"] = cid
+    # A burst of autosaved edits ends, as one revision, when the person switches dance or rests (checked here, at each
+    # rerun).
+    ended = session.end_bursts(ds, idle_only=True)
+    if st.session_state.get("_editing") not in (None, cid):
+        ended += [st.session_state["_editing"]] if session.end_burst(ds, st.session_state["_editing"]) else []
+    st.session_state["_editing"] = cid
+    if ended:  # the tables read above are one revision behind
+        t = state.tables()
+        ch_all = t["choreographies"]
+        row = current_row(ch_all, cid)
+        cid, rev = str(row["choreography_id"]), int(row["revision"])
+    saved_specs = editing.specs_from_steps(steps_of(t["steps"], cid, rev))
+    e = session.load(ds, cid, rev, saved_specs, who)
+    specs = e.history.present
+    budget = sum(s.n_beats for s in specs)
+
+    if grid is None:
+        bpb = beats_per_bar_by_type(declared).get(dance_type, 4)
+        grid = state.implied_grid(
+            float(row["start_s"]),
+            None if pd.isna(row["end_s"]) else float(row["end_s"]),
+            sum(s.n_beats for s in saved_specs),
+            duration_s or float(row["end_s"] or 0) + 10,
+            bpb,
+        )
+        if grid is not None:
+            st.warning(
+                f"{track_id} has no beat grid yet: beats shown are evenly spaced at the tempo this dance implies "
+                f"({grid.tempo_bpm():.1f} bpm). Extract features on the Tracks page for the tracker's grid."
+            )
+            grid_note = f"implied grid, {grid.tempo_bpm():.1f} bpm"
+    place = placement(row, grid.times_s) if grid is not None else None
+    beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
+    creator = creators.get(cid, str(row["annotator"]))
+    ctx = session.SaveContext(
+        who,
+        None if tg is None else tg.grid.times_s,
+        None if tg is None or place is None else place.offset_beat,
+        ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None,
+    )
+
+    if e.conflict is not None:
+        views.conflict_box(ds, e, ctx)
+
+    VIEWS = ["Edit", "Grid", "Preview", "Review & history", "Agreement"]
+    # Back from another page or the new-dance form: the view this dance was left on (a new dance or a link: Edit).
+    views.restore("view", "Edit", cid, valid=lambda v: v in VIEWS)
+    view = views.remember(
+        "view", st.radio("View", VIEWS, horizontal=True, key="view", label_visibility="collapsed"), cid
+    )
+    st.session_state.pop(session.PAGE_STALE, None)  # this run reads the dataset as it is now
+
+    if view == "Edit":  # a fragment: an edit reruns the figure and the steps, not the page (see views.edit_fragment)
+        views.edit_music(tr, row, specs, grid, place, duration_s)  # the music chart does not change with an edit
+        views.edit_fragment(ds, t, tr, row, cid, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+    else:
+        st.caption(views.dance_caption(row, e, place, grid, grid_note))
+    if view == "Grid":
+        views.grid_view(ds, tr, row, e, tg, place)
+    elif view == "Preview":
+        views.preview_view(ds, t, tr, row, e, beat_times)
+    elif view == "Review & history":
+        views.review_view(ds, t, row, e, ctx)
+    elif view == "Agreement":
+        views.agreement_view(t, track_id)

@@ -425,6 +425,9 @@ def test_the_edit_fields_stay_as_the_person_left_them_across_pages_and_views(dem
     assert at.selectbox(key="dance").value == cid and fields() == left
     assert at.selectbox(key="play_from").value == "a beat" and at.number_input(key="play_beat").value == 3
     ok(at.radio(key="view").set_value("Grid").run())
+    for page in ("screens/library.py", "screens/annotate.py"):
+        ok(at.switch_page(page).run())
+    assert at.radio(key="view").value == "Grid"  # the view the dance was left on
     ok(at.radio(key="view").set_value("Edit").run())
     assert fields() == left
     ok(at.button(key="btn_duplicate").click().run())  # the run the person chose, steps 1-2
