@@ -860,9 +860,19 @@ EDIT_REDRAWN = "_edit_redrawn"  # this run draws them after a run that did not
 
 
 def page_run_starts() -> None:
-    """Before every page runs (the app calls it): note whether the run before this one drew the Edit view."""
+    """Before every page runs (the app calls it): note whether the run before this one drew the Edit view, and keep
+    the kept widgets' values as the browser sent them.
+
+    A change whose own run was cut short (the x axis reruns the page; the person
+    clicks Library before that run reached the widget) is in the session state
+    now, and would be gone once this run, on another page, forgets the widget.
+    """
     ss = st.session_state
     ss[EDIT_REDRAWN] = not ss.pop(EDIT_DRAWN, False)
+    kept = ss.get(KEPT, {})
+    for key, (scope, _) in kept.items():
+        if key in ss:
+            kept[key] = (scope, ss[key])
 
 
 def edit_view_drawn() -> None:

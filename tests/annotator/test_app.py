@@ -624,3 +624,14 @@ def test_the_steps_table_escapes_names_and_leaves_missing_times_empty():
     assert body.count("<td class='num'>") == 2 and "<th class='num'>step</th>" in body  # numbers: right-aligned
     times = steps_table_html(pd.DataFrame({"start_s": [0.5, 1.1666]}))
     assert ">0.50<" in times and ">1.17<" in times  # seconds to the hundredth, as the caption gives them
+
+
+def test_a_change_sent_with_the_page_change_is_kept(demo, monkeypatch):
+    """The person changes the CAU's beats and the x axis and goes to Library before the app has run with them (a
+    quick click, a busy server): the page change carries them, and Annotate shows them on return."""
+    at = new_waltz(demo, monkeypatch, "Ana Ruiz")
+    at.radio(key="x_axis").set_value("bars")
+    at.number_input(key="step_beats").set_value(5)
+    ok(at.switch_page("screens/library.py").run())  # the only run with the new values is Library's
+    ok(at.switch_page("screens/annotate.py").run())
+    assert at.radio(key="x_axis").value == "bars" and at.number_input(key="step_beats").value == 5

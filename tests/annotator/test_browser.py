@@ -472,6 +472,11 @@ def test_screenshots_of_the_other_pages(server, browser, path, title):
     page.context.close()
 
 
+AXIS_TITLE_JS = """(title) => [...document.querySelectorAll('.js-plotly-plot')].some(g => g._fullLayout
+  && Object.keys(g._fullLayout).some(k => k.startsWith('xaxis') && g._fullLayout[k].title
+  && g._fullLayout[k].title.text === title))"""
+
+
 def test_the_persons_context_stays_across_pages_links_and_reloads(server, browser):
     url, ds = server
     page = page_of(browser, f"{url}/tracks?annotator=Cleo")
@@ -496,6 +501,7 @@ def test_the_persons_context_stays_across_pages_links_and_reloads(server, browse
     number(page, "Beats", 4)
     page.get_by_text("bars", exact=True).click()
     settle(page)
+    page.wait_for_function(AXIS_TITLE_JS, arg="bar")  # the figure redrawn with bars: the app has the change
     for name in ("Library", "Annotate"):
         page.locator('[data-testid="stSidebar"]').get_by_role("link", name=name, exact=True).click()
         settle(page)
