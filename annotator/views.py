@@ -887,11 +887,11 @@ def restore(key: str, default, scope=None, valid=lambda v: True) -> None:
     Streamlit forgets a page's widgets while another page runs, and the Edit view
     is left out while another view is shown: back on it, each field would read its
     default (the CAU's beats 1, the palette its first CAU, the run steps 0), and the
-    next edit would go somewhere the person did not leave it. A run that ends in
-    ``st.stop`` or ``st.rerun`` (the new-dance form) forgets nothing, yet the browser
-    drew none of these widgets: it draws them again from their defaults while the
-    server keeps their values (the field reads 1 beat, the CAU placed has 8), so on
-    the first run that draws them again each value is sent to the browser anew.
+    next edit would go somewhere the person did not leave it. A run that ends early
+    (``st.stop``, ``st.rerun``; the new-dance form used to stop) forgets nothing, yet
+    the browser drew none of these widgets: it draws them again from their defaults
+    while the server keeps their values (the field reads 1 beat, the CAU placed has 8),
+    so on the first run that draws them again each value is sent to the browser anew.
     """
     ss = st.session_state
     if key in ss:
