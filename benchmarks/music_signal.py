@@ -18,7 +18,15 @@
    a decoder's memory beyond it (ChoreoNet's GRU, against the non-recurrent model's view
    of the last few steps) has nothing more to learn from these dances.
 
-``python benchmarks/music_signal.py --dataset DS`` prints all three; ``results_cau.py`` adds them to RESULTS.md.
+4. **What the training dances leave reachable.** For each fold, the share of the held-out
+   dances' 1..4-grams of steps that occur in some training dance of their type, the
+   BLEU-4 ceiling that follows for a model recombining seen sequences
+   (:func:`~choreo.baselines.cau.metrics.seen_ngram_ceiling`), and an oracle that picks,
+   for each held-out dance, the one training dance of its type (cut to the expert's
+   number of steps) that scores best against it: the best that retrieving a whole
+   annotated dance could do.
+
+``python benchmarks/music_signal.py --dataset DS`` prints all four; ``results_cau.py`` adds them to RESULTS.md.
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ from choreo.baselines.cau.data import (  # noqa: E402
     load_corpus,
 )
 from choreo.baselines.cau.generate import Bounds, generate  # noqa: E402
-from choreo.baselines.cau.metrics import bleu_scores, without_waits  # noqa: E402
+from choreo.baselines.cau.metrics import bleu_scores, seen_ngram_ceiling, without_waits  # noqa: E402
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel  # noqa: E402
 from choreo.dataset.store import Dataset  # noqa: E402
 
@@ -212,6 +220,85 @@ def context_table(ds: Dataset, n_folds: int = 5, seed: int = 0) -> list[str]:
     return lines
 
 
+def ceiling_figures(ds: Dataset, n_folds: int = 5, seed: int = 0) -> dict:
+    """Per fold: the floor, the retrieval oracle, the seen-n-gram ceiling and the shares behind it; per dance type,
+    the shares over all folds. Training side as the floor's: every dance outside the fold's held-out tracks."""
+    from sacrebleu.metrics import BLEU
+
+    vocab = build_vocabulary(ds)
+    dances, music, _ = load_corpus(ds, vocab, include=())
+    folds = fold_assignment({d.track_id: d.dance_type for d in dances if d.has_music}, n_folds, seed)
+    sentence = BLEU(tokenize="none", smooth_method="exp", effective_order=True)
+    out: dict = {"folds": [], "types": {}}
+    counts: dict[str, dict[int, list[float]]] = {}  # type -> n -> [seen n-grams, n-grams]
+    for k in range(n_folds):
+        test = [d for d in dances if d.has_music and folds[d.track_id] == k]
+        train = [d for d in dances if not (d.has_music and folds[d.track_id] == k)]
+        refs = [without_waits(list(d.caus)) for d in test]
+        seen = [without_waits(list(e.caus)) for e in train]
+        picks = []
+        for d, r in zip(test, refs):
+            cut = [s[: len(r)] for e, s in zip(train, seen) if e.dance_type == d.dance_type]
+            picks.append(max(cut, key=lambda h: sentence.sentence_score(" ".join(h), [" ".join(r)]).score))
+        fold_counts = {n: [0.0, 0] for n in range(1, 5)}
+        for dt in sorted({d.dance_type for d in test}):
+            # a held-out Waltz can only reuse Waltz figures: each type against its own training dances
+            r_dt = [r for d, r in zip(test, refs) if d.dance_type == dt]
+            share, _ = seen_ngram_ceiling(r_dt, [s for e, s in zip(train, seen) if e.dance_type == dt])
+            for n in fold_counts:
+                m = sum(max(0, len(r) - n + 1) for r in r_dt)
+                for c in (fold_counts[n], counts.setdefault(dt, {j: [0.0, 0] for j in range(1, 5)})[n]):
+                    c[0] += share[n] * m
+                    c[1] += m
+        share = {n: a / b for n, (a, b) in fold_counts.items()}
+        lm = NgramModel(NgramConfig(), vocab.tokens).fit(train)
+        out["folds"].append(
+            {
+                "dances": len(test),
+                "floor": steps_bleu4(lm, vocab, music, test),
+                "oracle": bleu_scores(picks, refs)[0][4],
+                "ceiling": float(np.exp(np.mean(np.log(list(share.values()))))),
+                "shares": share,
+            }
+        )
+    for dt, c in sorted(counts.items()):
+        out["types"][dt] = {
+            "dances": sum(1 for d in dances if d.has_music and d.dance_type == dt),
+            "shares": {n: a / b for n, (a, b) in c.items() if b},
+        }
+    for key in ("floor", "oracle", "ceiling"):
+        xs = [f[key] for f in out["folds"]]
+        out[key] = (float(np.mean(xs)), float(np.std(xs)))
+    return out
+
+
+def ceiling_table(fig: dict) -> list[str]:
+    lines = [
+        "| fold | held-out dances | floor (n-gram, greedy) | oracle: best single training dance | ceiling: seen "
+        "n-grams only | 1- / 2- / 3- / 4-grams of the held-out dances seen in training |",
+        "|---|---|---|---|---|---|",
+    ]
+    for k, f in enumerate(fig["folds"]):
+        lines.append(
+            f"| {k} | {f['dances']} | {f['floor']:.3f} | {f['oracle']:.3f} | {f['ceiling']:.3f} | "
+            + " / ".join(f"{x:.2f}" for x in f["shares"].values())
+            + " |"
+        )
+    lines.append(
+        f"| mean ± std | {sum(f['dances'] for f in fig['folds'])} | "
+        + " | ".join(f"{fig[c][0]:.3f} ± {fig[c][1]:.3f}" for c in ("floor", "oracle", "ceiling"))
+        + " | |"
+    )
+    lines += [
+        "",
+        "| type | held-out dances (all folds) | 1- / 2- / 3- / 4-grams seen in the other folds' dances of the type |",
+        "|---|---|---|",
+    ]
+    for dt, t in fig["types"].items():
+        lines.append(f"| {dt} | {t['dances']} | " + " / ".join(f"{x:.2f}" for x in t["shares"].values()) + " |")
+    return lines
+
+
 def repetition_table(ds: Dataset) -> list[str]:
     vocab = build_vocabulary(ds)
     dances, music, _ = load_corpus(ds, vocab, include=())
@@ -255,6 +342,8 @@ def main() -> None:
     print("\n".join(repetition_table(ds)))
     print()
     print("\n".join(context_table(ds)))
+    print()
+    print("\n".join(ceiling_table(ceiling_figures(ds))))
 
 
 if __name__ == "__main__":

@@ -144,7 +144,8 @@ def write_results(
     gen,
     example: str,
     partial_folds: dict[str, list[int]] | None = None,
-    signal: list[str] | None = None,
+    signal: list[list[str]] | None = None,
+    ceiling: dict | None = None,
 ) -> None:
     names = [n for n in done]
     partial_folds = partial_folds or {}
@@ -327,6 +328,25 @@ def write_results(
                 + signal[2]
                 + [""]
             )
+        if len(signal) > 3:
+            lines += (
+                [
+                    "What do the training dances leave reachable? For each fold, the share of the held-out dances' "
+                    "n-grams of steps that occur in some training dance of their type (every dance outside the fold's "
+                    "held-out tracks, as for the floor). A dance of the expert's length whose correct n-grams all "
+                    "occur in training has a clipped n-gram precision of at most that share, so their geometric mean "
+                    "is a BLEU-4 ceiling for a model recombining figure sequences it has seen (`seen_ngram_ceiling` "
+                    "in `choreo.baselines.cau.metrics`); passing it takes 4-grams no training dance holds. The oracle "
+                    "picks, for each held-out dance, the one training dance of its type (cut to the expert's number "
+                    "of steps) with the best sentence BLEU-4 against it: the best retrieving a whole annotated dance "
+                    "could do. Both look at the held-out dances; no model can. How much the folds differ in what "
+                    "they leave reachable is also why the unpaired fold std is large beside any model's margin: the "
+                    "paired rows of the targets compare models on the same held-out dances.",
+                    "",
+                ]
+                + signal[3]
+                + [""]
+            )
     if split_rows:
         lines += [
             "## The single seeded split (for comparison)",
@@ -368,7 +388,7 @@ def write_results(
                     f"{g['best_ms']:.0f} ms best of 3; greedy {g['greedy_ms']:.0f} ms best of 3.",
                     "",
                 ]
-    lines += targets(res, names, timings, gen)
+    lines += targets(res, names, timings, gen, ceiling)
     if example:
         lines += ["## What a choreographer gets", "", example, ""]
     lines += [
@@ -379,7 +399,7 @@ def write_results(
     path.write_text("\n".join(lines) + "\n")
 
 
-def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
+def targets(res: Crossval, names: list[str], timings: dict, gen, ceiling: dict | None = None) -> list[str]:
     out = ["## Targets", "", "| target | measured | met |", "|---|---|---|"]
 
     def row(what: str, measured: str, ok: bool | None) -> None:
@@ -456,7 +476,14 @@ def targets(res: Crossval, names: list[str], timings: dict, gen) -> list[str]:
         best = max(res.summary(best_name, m, "bleu4_steps")[0] for m in MODES)
         row(
             "BLEU-4 steps only >= 0.5 (first bar; the paper's 0.704 the goal)",
-            f"best: {best:.3f} ({best_name})",
+            f"best: {best:.3f} ({best_name})"
+            + (
+                f"; on the same folds, picking the best whole training dance for each held-out dance (an oracle) "
+                f"scores {ceiling['oracle'][0]:.3f}, and recombining only seen n-grams at most "
+                f"{ceiling['ceiling'][0]:.3f}"
+                if ceiling
+                else ""
+            ),
             best >= 0.5,
         )
     for how, name in (
@@ -652,6 +679,8 @@ def main() -> None:
         music_signal.repetition_table(ds),
         music_signal.context_table(ds, a.folds, a.seed),
     ]
+    ceiling = music_signal.ceiling_figures(ds, a.folds, a.seed)
+    signal.append(music_signal.ceiling_table(ceiling))
     write_results(
         Path(a.out),
         a,
@@ -664,6 +693,7 @@ def main() -> None:
         example_dance(work / "crossval", res) if "choreonet" in done else "",
         partial_folds,
         signal,
+        ceiling,
     )
     (work / "timings.json").write_text(
         json.dumps({"timings": timings, "generation_ms": gen, "args": vars(a)}, indent=1, default=str)

@@ -84,6 +84,32 @@ class Metrics:
         }
 
 
+def seen_ngram_ceiling(
+    references: list[list[str]], seen: list[list[str]], max_order: int = 4
+) -> tuple[dict[int, float], float]:
+    """What the training dances leave reachable: ({n: share of the references' n-grams found in ``seen``}, the
+    BLEU-``max_order`` ceiling).
+
+    A generated dance of the expert's length has as many n-grams as the reference,
+    so where every n-gram it gets right also occurs in some training dance, its
+    clipped n-gram precision is at most the reference's share of such n-grams.
+    The ceiling is the geometric mean of those shares over 1..``max_order`` with
+    the brevity penalty at 1 (corpus-level: counts summed over the references):
+    BLEU no model reaches by recombining figure sequences it has seen. A model
+    can pass it only by guessing n-grams that no training dance holds.
+    """
+    known: dict[int, set[tuple[str, ...]]] = {n: set() for n in range(1, max_order + 1)}
+    for s in seen:
+        for n in known:
+            known[n].update(tuple(s[i : i + n]) for i in range(len(s) - n + 1))
+    share = {}
+    for n in known:
+        grams = [tuple(r[i : i + n]) for r in references for i in range(len(r) - n + 1)]
+        share[n] = sum(g in known[n] for g in grams) / len(grams) if grams else float("nan")
+    logs = [np.log(share[n]) if share[n] > 0 else -np.inf for n in known]
+    return share, float(np.exp(np.mean(logs)))
+
+
 def start_error_beats(hyp_start: list[int], ref_start: list[int]) -> float:
     """Median absolute start error [beats]."""
     return float(np.median(np.abs(np.asarray(hyp_start) - np.asarray(ref_start)))) if hyp_start else float("nan")

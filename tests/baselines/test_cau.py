@@ -32,6 +32,7 @@ from choreo.baselines.cau.metrics import (
     dance_metrics,
     length_ratio,
     nonempty_share,
+    seen_ngram_ceiling,
     start_error_beats,
     type_share,
 )
@@ -533,6 +534,23 @@ def test_choreographer_metrics_on_known_cases():
     ]
     met, _ = dance_metrics(outs)
     assert met.nonempty_share == 0.5 and met.type_share == 1.0 and met.start_error_beats == 1.5 and met.n_dances == 2
+
+
+def test_seen_ngram_ceiling_on_a_case_worked_by_hand():
+    """Training holds 'a b c' and 'c d'; the held-out dance is 'a b c d a'.
+
+    1-grams a b c d a: all seen (5/5). 2-grams ab bc cd da: ab, bc, cd seen (3/4).
+    3-grams abc bcd cda: abc seen (1/3). 4-grams abcd bcda: none (0/2) -> ceiling 0.
+    """
+    share, ceiling = seen_ngram_ceiling([["a", "b", "c", "d", "a"]], [["a", "b", "c"], ["c", "d"]])
+    assert share == {1: 1.0, 2: 0.75, 3: pytest.approx(1 / 3), 4: 0.0} and ceiling == 0.0
+    share, ceiling = seen_ngram_ceiling([["a", "b", "c", "d", "a"]], [["a", "b", "c"], ["c", "d"]], max_order=3)
+    assert ceiling == pytest.approx((1.0 * 0.75 * (1 / 3)) ** (1 / 3))  # 0.630
+    # corpus-level: counts add up over the references ('x y' adds an unseen 1-gram x and seen y, unseen 2-gram x y)
+    share, _ = seen_ngram_ceiling([["a", "b"], ["x", "b"]], [["a", "b"]], max_order=2)
+    assert share == {1: 0.75, 2: 0.5}
+    # a dance the model was trained on is reachable whole: the ceiling is 1
+    assert seen_ngram_ceiling([["a", "b", "c", "d"]], [["a", "b", "c", "d"]])[1] == pytest.approx(1.0)
 
 
 def test_bleu_rejects_unpaired_input():
