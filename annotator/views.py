@@ -1327,10 +1327,14 @@ def model_draft_panel(
             )
             return
         m1, m2, m3 = st.columns([2, 1, 1])
-        run = m1.selectbox("Run", [str(r) for r in runs], key="model_run")
+        names = [str(r) for r in runs]
+        restore("model_run", names[0], valid=lambda v: v in names)  # the run is the person's, whatever the dance
+        run = remember("model_run", m1.selectbox("Run", names, key="model_run"))
         n_beats = sum(s.n_beats for s in e.history.present)
-        lo = m2.number_input("from dance beat", 0, 100000, int(st.session_state.get("at_beat", 0)), key="model_from")
-        hi = m3.number_input("to dance beat", 1, 100000, int(max(lo + 16, n_beats)), key="model_to")
+        restore("model_from", int(st.session_state.get("at_beat", 0)), cid, valid=lambda v: 0 <= v <= 100000)
+        lo = remember("model_from", m2.number_input("from dance beat", 0, 100000, key="model_from"), cid)
+        restore("model_to", int(max(lo + 16, n_beats)), cid, valid=lambda v: 1 <= v <= 100000)
+        hi = remember("model_to", m3.number_input("to dance beat", 1, 100000, key="model_to"), cid)
         bt = extend_beat_times(beat_times, int(max(hi, lo) + 1))
         st.button(
             "Ask the model for a draft of this span",

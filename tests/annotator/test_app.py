@@ -591,6 +591,10 @@ def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, mo
     cid = "DANCE_W_demo-waltz_Bea"
     at.number_input(key="model_from").set_value(1).run()
     at.number_input(key="model_to").set_value(25).run()
+    for page in ("screens/library.py", "screens/annotate.py"):  # a look at the library between span and request
+        ok(at.switch_page(page).run())
+    assert (at.number_input(key="model_from").value, at.number_input(key="model_to").value) == (1, 25)
+    assert at.selectbox(key="model_run").value == str(run_dir)
     ok(at.button(key="model_ask").click().run())
     draft = at.session_state[f"model_draft:{cid}"]
     assert draft["steps"] and all(c.startswith("W-") and b >= 1 for c, b, _ in draft["steps"])
