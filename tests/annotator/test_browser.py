@@ -549,6 +549,12 @@ BEAT_XY_JS = """([name, beat]) => {
 }"""
 
 
+PLOT_AREAS_JS = """() => ['choreo-music', 'choreo-steps'].map(m => {
+  const g = [...document.querySelectorAll('.js-plotly-plot')].find(g => g._fullLayout && g._fullLayout.meta === m);
+  return [g.getBoundingClientRect().left + g._fullLayout._size.l, g._fullLayout._size.w];
+})"""
+
+
 def point_xy(page, trace: str, i: int) -> tuple[float, float]:
     return tuple(page.evaluate(BEAT_XY_JS, [trace, i]))
 
@@ -571,9 +577,7 @@ def test_the_figure_is_where_you_edit(server, browser):
     settle(page)
     for cau, beat in (("W-1-1", 1), ("W-2-1", 4), ("W-4-1", 7)):
         choose(page, "CAU", cau)
-        xy = point_xy(page, "dance beats", beat)
-        print("XY", xy)
-        page.mouse.click(*xy)
+        page.mouse.click(*point_xy(page, "dance beats", beat))
         settle(page)
         try:
             page.get_by_text(f"place {cau} (3 beats) at beat {beat}").first.wait_for(timeout=5000)
@@ -582,6 +586,10 @@ def test_the_figure_is_where_you_edit(server, browser):
             raise
     assert seen(ds, cid, "Dora") == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
     shot(page, "annotate-figure-placed")
+    # The music rows and the steps are two charts: their plot areas start and end at the same place on the page,
+    # so a beat of the music stands over the step on it.
+    left, width = zip(*page.evaluate(PLOT_AREAS_JS))
+    assert len(left) == 2 and max(left) - min(left) < 1 and max(width) - min(width) < 1
     # A box over steps 1 and 2 selects them; Duplicate repeats them.
     page.locator('.modebar-btn[data-title="Box Select"]').first.click()
     (x1, y), (x2, _) = point_xy(page, "CAU steps", 1), point_xy(page, "CAU steps", 2)

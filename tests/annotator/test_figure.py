@@ -96,8 +96,13 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     assert {"RMS", "beat activation", "chroma"} <= {d["name"] for d in music["data"]}
     assert {"CAU steps", "dance beats"} <= {d["name"] for d in after["data"]}
     assert not {"RMS", "chroma"} & {d["name"] for d in after["data"]}
-    # Both charts keep the figure's time range, so their axes line up.
+    # Both charts keep the figure's time range and its left and right margins, so their axes line up; no axis
+    # sizes its margin to its labels (Streamlit's theme would: plotly then draws each chart twice, and the two
+    # charts' plot areas could start at different places)
     assert music["layout"]["xaxis"]["range"] == after["layout"]["xaxis"]["range"]
+    assert [(c["layout"]["margin"]["l"], c["layout"]["margin"]["r"]) for c in (music, after)] == [(50, 20)] * 2
+    axes = [v for c in (music, after) for k, v in c["layout"].items() if k.startswith(("xaxis", "yaxis"))]
+    assert len(axes) >= 5 and all(a["automargin"] is False for a in axes)
     assert max(_points(d.get(k)) for spec in (music, after) for d in spec["data"] for k in ("x", "y")) <= 3000
 
 
