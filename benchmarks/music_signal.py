@@ -247,10 +247,12 @@ def ceiling_figures(ds: Dataset, n_folds: int = 5, seed: int = 0) -> dict:
             share, _ = seen_ngram_ceiling(r_dt, [s for e, s in zip(train, seen) if e.dance_type == dt])
             for n in fold_counts:
                 m = sum(max(0, len(r) - n + 1) for r in r_dt)
+                if not m:  # dances shorter than n steps have no n-grams (and their share is nan)
+                    continue
                 for c in (fold_counts[n], counts.setdefault(dt, {j: [0.0, 0] for j in range(1, 5)})[n]):
                     c[0] += share[n] * m
                     c[1] += m
-        share = {n: a / b for n, (a, b) in fold_counts.items()}
+        share = {n: a / b if b else float("nan") for n, (a, b) in fold_counts.items()}
         lm = NgramModel(NgramConfig(), vocab.tokens).fit(train)
         out["folds"].append(
             {
