@@ -55,6 +55,7 @@ _PANDAS_TYPES = {
 MAX_EXAMPLES = 5  # rows listed per schema finding; the rest are counted
 
 
+@cache  # get_type_hints evaluates every string annotation of the record anew: a save asked for it ~60 times
 def _field_type(record: type, name: str) -> tuple[type, bool]:
     """(column kind, nullable) of a record field from its annotation; ``list[str]`` is kind ``list``."""
     hint = typing.get_type_hints(record)[name]
