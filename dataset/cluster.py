@@ -11,6 +11,8 @@ this process; only this process writes to a dataset. A worker that dies while
 running a task loses only that task: the scheduler gives it to another worker
 (a lost worker is restarted by its nanny), up to ``ALLOWED_FAILURES`` deaths
 per task, after which the task is reported as failed and the others go on.
+That holds where each worker runs one task at a time (a local cluster is set so; a
+scheduler started elsewhere needs worker saturation 1.0, see README.md).
 
 Inputs of a task are pickled with cloudpickle and sent to the worker; functions
 are sent by reference, so the workers need the same choreo-toolkit installed.
@@ -117,6 +119,10 @@ class Cluster:
         if self.spec.address is None:
             # the scheduler's setting; a scheduler started elsewhere has its own (Dask's default is also 3)
             dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
+            # One task at a time on each single-threaded worker: Dask's default (1.1) sends a worker a second task
+            # to wait behind the running one, and when the running one kills the worker, the waiting task counts a
+            # death too; after ALLOWED_FAILURES + 1 such deaths an innocent task failed with the one that killed.
+            dask.config.set({"distributed.scheduler.worker-saturation": 1.0})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
             self._local = LocalCluster(

@@ -198,6 +198,22 @@ def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
         assert got == ["C"]
 
 
+def _dies_on_poison_slowly(item: str) -> str:
+    if item == "poison":
+        time.sleep(0.5)  # long enough for the scheduler to send the worker what it would queue behind this task
+        os._exit(1)
+    return item.upper()
+
+
+def test_a_task_queued_behind_one_that_kills_its_worker_is_not_failed_with_it():
+    """On one worker, a task the scheduler had sent to wait behind the killer counted each of its deaths too: with
+    Dask's default saturation it failed at the 4th beside the killer (seen in CI, at random, with two workers)."""
+    with Cluster("local:1") as cluster:
+        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison_slowly, ["poison", "a", "b"])}
+    assert outs[0].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
+    assert [(outs[i].value, outs[i].error) for i in (1, 2)] == [("A", ""), ("B", "")]
+
+
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
     """A web server (or proxy) on the port answers HTTP, which Dask would read as a frame length of exabytes."""
     import socket
