@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import tempfile
 import time
 from dataclasses import asdict
@@ -604,6 +605,7 @@ def main() -> None:
         except ClusterError as exc:
             ap.error(str(exc))
         atexit.register(cluster.close)
+        print(cluster.banner("train the folds"), file=sys.stderr)
         map_folds = fold_mapper(cluster)
     tmp = tempfile.TemporaryDirectory()
     a.work = a.work or tmp.name

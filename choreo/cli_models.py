@@ -184,7 +184,7 @@ def cmd_crossval(a: argparse.Namespace) -> int:
         from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:  # the folds train on the workers; generation, scores and files stay here
-            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers train the folds", file=sys.stderr)
+            print(cluster.banner("train the folds"), file=sys.stderr)
             res = crossval(ds, variants, map_folds=fold_mapper(cluster), **opts)
     else:
         res = crossval(ds, variants, **opts)
@@ -296,7 +296,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
         from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:
-            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers predict {len(files)} files", file=sys.stderr)
+            print(cluster.banner(f"predict {len(files)} files"), file=sys.stderr)
             outcomes = predict_many(Path(a.run), files, a.dance_type, cluster=cluster, **opts)
     else:
         outcomes = predict_many(Path(a.run), files, a.dance_type, **opts)

@@ -52,7 +52,7 @@ def cmd_features(a: argparse.Namespace) -> int:
         from choreo.dataset.cluster import Cluster
 
         with Cluster(a.cluster) as cluster:
-            print(f"cluster {cluster.spec}: {len(cluster.workers)} workers", file=sys.stderr)
+            print(cluster.banner(""), file=sys.stderr)
             summary = run_features(ds, tracks or None, cluster=cluster, data_url=a.data_url, **opts)
     else:
         summary = run_features(ds, tracks or None, **opts)

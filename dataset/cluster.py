@@ -36,6 +36,9 @@ LOCAL = "local:"
 CONNECT_TIMEOUT_S = 10.0
 # Deaths of workers a task may cause before it counts as failed (Dask's own default is 3).
 ALLOWED_FAILURES = 3
+# The scheduler's worker saturation that sends a worker no more tasks than it has threads (see connect).
+ONE_TASK_PER_THREAD = 1.0
+SATURATION_ENV = "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION"
 LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
 LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._as_completed)
 # How long a restarted local cluster is given for its first worker to come up before it may be restarted again: a
@@ -105,6 +108,7 @@ class Cluster:
         self.connect_timeout_s = CONNECT_TIMEOUT_S if connect_timeout_s is None else connect_timeout_s
         self.client = None
         self._local = None
+        self.warning: str | None = None  # what a user of this cluster should know, said once by the command
 
     def __enter__(self) -> Cluster:
         return self.connect()
@@ -122,7 +126,7 @@ class Cluster:
             # One task at a time on each single-threaded worker: Dask's default (1.1) sends a worker a second task
             # to wait behind the running one, and when the running one kills the worker, the waiting task counts a
             # death too; after ALLOWED_FAILURES + 1 such deaths an innocent task failed with the one that killed.
-            dask.config.set({"distributed.scheduler.worker-saturation": 1.0})
+            dask.config.set({"distributed.scheduler.worker-saturation": ONE_TASK_PER_THREAD})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
             self._local = LocalCluster(
@@ -157,7 +161,28 @@ class Cluster:
                 raise ClusterError(
                     f"--cluster {self.spec}: the scheduler has no workers; start some with 'dask worker {self.spec}'"
                 ) from None
+        saturation = self._scheduler_saturation()
+        if saturation is not None and saturation > ONE_TASK_PER_THREAD:
+            self.warning = (
+                f"warning: the scheduler at {self.spec} sends each worker more tasks than it has threads (worker "
+                f"saturation {saturation:g}): a task that kills its worker also counts a death against the tasks "
+                f"waiting there, which can fail with it; start the scheduler with {SATURATION_ENV}="
+                f"{ONE_TASK_PER_THREAD:g}"
+            )
         return self
+
+    def _scheduler_saturation(self) -> float | None:
+        """The running scheduler's worker saturation; None where it does not let a client ask (Dask's
+        ``distributed.scheduler.pickle`` off)."""
+        try:
+            return float(self.client.run_on_scheduler(_saturation))
+        except Exception:  # the check is advice, not a condition of running
+            return None
+
+    def banner(self, what: str) -> str:
+        """The line a command says before it runs on the cluster, with the warning, if any, on the next."""
+        line = f"cluster {self.spec}: {len(self.workers)} workers {what}".rstrip()
+        return line if self.warning is None else f"{line}\n{self.warning}"
 
     def __exit__(self, *exc) -> None:
         self.close()
@@ -299,6 +324,11 @@ class Cluster:
             for f in futures:
                 if not f.done():
                     f.cancel()
+
+
+def _saturation(dask_scheduler) -> float:
+    """Runs on the scheduler (Dask passes itself by this parameter's name)."""
+    return dask_scheduler.WORKER_SATURATION
 
 
 def _address(worker) -> str:

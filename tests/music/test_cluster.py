@@ -214,6 +214,30 @@ def test_a_task_queued_behind_one_that_kills_its_worker_is_not_failed_with_it():
     assert [(outs[i].value, outs[i].error) for i in (1, 2)] == [("A", ""), ("B", "")]
 
 
+def test_a_scheduler_that_queues_tasks_behind_others_is_warned_of():
+    """A scheduler started elsewhere keeps its own saturation: Dask's default (1.1) is named, with the fix."""
+    import dask
+    from distributed import LocalCluster
+
+    for saturation, warned in ((1.1, True), (cl.ONE_TASK_PER_THREAD, False)):
+        with dask.config.set({"distributed.scheduler.worker-saturation": saturation}):
+            scheduler = LocalCluster(
+                n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", dashboard_address=None
+            )
+        try:
+            with Cluster(scheduler.scheduler_address) as cluster:
+                banner = cluster.banner("predict 3 files")
+        finally:
+            scheduler.close()
+        first, *rest = banner.splitlines()
+        assert first == f"cluster {scheduler.scheduler_address}: 1 workers predict 3 files"
+        if warned:
+            assert rest == [cluster.warning] and "(worker saturation 1.1)" in rest[0]
+            assert rest[0].endswith(f"start the scheduler with {cl.SATURATION_ENV}=1")
+        else:
+            assert rest == [] and cluster.warning is None
+
+
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
     """A web server (or proxy) on the port answers HTTP, which Dask would read as a frame length of exabytes."""
     import socket
