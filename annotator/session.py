@@ -135,11 +135,10 @@ def end_burst(ds, cid: str) -> bool:
         return False
     wc, ctx = e.working, e.working_ctx
     try:
+        # What was kept, not what is shown: edits made since with autosave off, or by another name typed in this
+        # tab, or whose keeping failed, are not the burst's and stay unsaved here.
         rev = annotation.commit_working_copy(
-            ds,
-            replace(wc, specs=e.history.present) if e.history.present != wc.specs else wc,
-            None if ctx is None else ctx.grid_times_s,
-            None if ctx is None else ctx.offset_beat,
+            ds, wc, None if ctx is None else ctx.grid_times_s, None if ctx is None else ctx.offset_beat
         )
     except ConflictError as exc:
         record_conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
@@ -149,8 +148,10 @@ def end_burst(ds, cid: str) -> bool:
         return False
     e.working, e.base_revision = None, rev
     _page_stale()
-    e.history = e.history.mark_saved()
+    e.history = e.history.mark_saved_as(wc.specs)
     e.last_message = f"saved revision {rev}: {wc.comment()}"
+    if e.history.dirty:
+        e.last_message += "; the edits after it are not saved"
     return True
 
 
@@ -329,14 +330,26 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
         undo(ds, cid, ctx, autosave, redo=bool(p.arg))
 
 
+def draft_key(cid: str) -> str:
+    """Where a model's draft of the dance waits in this tab: {"settings": str, "steps": [(cau, beat, n_beats), ...]}."""
+    return f"model_draft:{cid}"
+
+
 def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
-    """Take a model's draft steps (``Place`` edits) into the dance as one edit, saved with the run named in
-    ``comment``."""
+    """Take a model's draft steps (``Place`` edits, the draft's first ``len(ops)``) into the dance as one edit, saved
+    with the run named in ``comment``; the draft then offers only the steps after them."""
     e: Edit = st.session_state[key(cid)]
     e.errors.clear()
     if ctx.ask is not None and not e.consent:
         e.pending = Pending("draft", (ops, comment), ctx.ask, True)
         return
+    # Taken (or refused below, each with its reason) whichever way the editor got here, at once or after agreeing:
+    # a step left on offer could be placed a second time.
+    d = st.session_state.get(draft_key(cid))
+    if d and d["steps"][len(ops) :]:
+        st.session_state[draft_key(cid)] = {**d, "steps": d["steps"][len(ops) :]}
+    else:
+        st.session_state.pop(draft_key(cid), None)
     h = e.history
     for op in ops:
         try:

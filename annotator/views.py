@@ -844,7 +844,7 @@ def dance_list_stale(track_id: str) -> bool:
 
 def edit_figure(tr, row, specs, grid, place, duration_s) -> PlainFigure:
     """The Edit view's figure as the session shows it: its x axis, the beat cursor, a model draft."""
-    draft = st.session_state.get(f"model_draft:{row['choreography_id']}")
+    draft = st.session_state.get(session.draft_key(row["choreography_id"]))
     return figure(
         tr,
         row,
@@ -1300,12 +1300,12 @@ def _ask_model(
     steps = [
         (str(tok), int(gb) - offset, int(n)) for tok, gb, n, _ in gen.steps(tm) if tok not in ("NIL", "SOD", "EOD")
     ]
-    ss[f"model_draft:{cid}"] = {"settings": settings, "steps": [x for x in steps if x[1] >= 0]}
+    ss[session.draft_key(cid)] = {"settings": settings, "steps": [x for x in steps if x[1] >= 0]}
 
 
 def _take_draft(ds, cid: str, ctx: session.SaveContext, autosave: bool, how: str) -> None:
     ss = st.session_state
-    d = ss.get(f"model_draft:{cid}")
+    d = ss.get(session.draft_key(cid))
     if not d or not d["steps"]:
         return
     take = d["steps"] if how == "all" else d["steps"][:1]
@@ -1316,13 +1316,6 @@ def _take_draft(ds, cid: str, ctx: session.SaveContext, autosave: bool, how: str
         else f"model draft step {take[0][0]} at beat {take[0][1]}"
     )
     session.accept_draft(ds, cid, ctx, autosave, ops, f"accepted {what} ({d['settings']})")
-    e: session.Edit = ss[session.key(cid)]
-    if e.pending is None:  # taken (not waiting for the editor's agreement)
-        rest = d["steps"][len(take) :]
-        if rest:
-            ss[f"model_draft:{cid}"] = {**d, "steps": rest}
-        else:
-            ss.pop(f"model_draft:{cid}")
 
 
 def model_draft_panel(
@@ -1330,7 +1323,7 @@ def model_draft_panel(
 ) -> None:
     """Ask a trained run for a draft of a span, see it in the figure, take it step by step or all at once."""
     cid = e.choreography_id
-    with st.expander("Model draft", expanded=bool(st.session_state.get(f"model_draft:{cid}"))):
+    with st.expander("Model draft", expanded=bool(st.session_state.get(session.draft_key(cid)))):
         runs = find_runs()
         if not runs:
             st.info(
@@ -1367,7 +1360,7 @@ def model_draft_panel(
         )
         if st.session_state.get(f"model_error:{cid}"):
             st.error(st.session_state[f"model_error:{cid}"])
-        d = st.session_state.get(f"model_draft:{cid}")
+        d = st.session_state.get(session.draft_key(cid))
         if d:
             st.caption(
                 f"Draft ({d['settings']}), shown in the figure's draft lane: "
@@ -1394,7 +1387,7 @@ def model_draft_panel(
             a3.button(
                 "Discard the draft",
                 key="model_discard",
-                on_click=lambda: st.session_state.pop(f"model_draft:{cid}", None),
+                on_click=lambda: st.session_state.pop(session.draft_key(cid), None),
             )
 
 

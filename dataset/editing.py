@@ -287,6 +287,13 @@ class History:
     def mark_saved(self) -> "History":
         return History(self.states, self.ops, self.cursor, self.present, self.cursor)
 
+    def mark_saved_as(self, specs: Sequence[StepSpec]) -> "History":
+        """``specs`` were written, which may be an earlier state than the one shown (a burst of kept edits, with
+        edits after it that were not kept): the latest state up to the shown one that equals them is the saved one."""
+        s = tuple(specs)
+        at = next((i for i in range(self.cursor, -1, -1) if self.states[i] == s), None)
+        return History(self.states, self.ops, self.cursor, s, at)
+
     @property
     def undo_label(self) -> str | None:
         return describe(self.ops[self.cursor - 1]) if self.can_undo else None

@@ -478,6 +478,53 @@ def test_a_burst_of_edits_is_one_revision(demo, monkeypatch):
     assert len(history(demo, cid)) == 4 and kept(demo, cid, "Bea") is None
 
 
+def _rest(at: AppTest, cid: str) -> None:
+    """An hour passes without an edit: the next rerun ends the burst."""
+    from dataclasses import replace
+
+    e = at.session_state[session_key(cid)]
+    e.working = replace(e.working, updated_at_s=e.working.updated_at_s - 3600)
+
+
+def test_a_burst_ends_with_the_edits_it_kept_not_those_made_after(demo, monkeypatch):
+    """Edits made with autosave turned off mid-burst, or under another name typed into the same tab, are not the
+    burst's: its revision holds what it kept, in its author's name, and the rest stays for its own save."""
+    at = new_waltz(demo, monkeypatch, "Bea")
+    cid = "DANCE_W_demo-waltz_Bea"
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    ok(at.button(key="btn_place").click().run())  # kept
+    at.sidebar.toggle(key="autosave").set_value(False).run()
+    at.selectbox(key="palette_cau").select("W-2-1").run()
+    ok(at.button(key="btn_place").click().run())  # tried with autosave off: not kept
+    assert kept(demo, cid, "Bea") == ["NIL", "W-1-1"]
+    _rest(at, cid)
+    ok(at.number_input(key="at_beat").set_value(1).run())  # any rerun after the rest
+    row, specs = cur(demo, cid)
+    assert (int(row["revision"]), row["comment"]) == (2, "autosave: place W-1-1 (3 beats) at beat 1")
+    assert [x.cau for x in specs] == ["NIL", "W-1-1"] and kept(demo, cid, "Bea") is None
+    e = at.session_state[session_key(cid)]
+    assert [x.cau for x in e.history.present] == ["NIL", "W-1-1", "W-2-1"] and e.history.dirty
+    assert at.button(key="btn_save").label == "Save draft (unsaved changes)"
+    ok(at.button(key="btn_undo").click().run())  # undo goes back to the revision just saved: nothing unsaved
+    assert not at.session_state[session_key(cid)].history.dirty
+    ok(at.button(key="btn_redo").click().run())
+    ok(at.button(key="btn_save").click().run())
+    assert [x.cau for x in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-2-1"] and len(history(demo, cid)) == 3
+    # autosave on again: Bea keeps one more edit, then Bo types his name into her tab and edits
+    at.sidebar.toggle(key="autosave").set_value(True).run()
+    at.selectbox(key="palette_cau").select("W-4-1").run()
+    ok(at.button(key="btn_place").click().run())
+    at.sidebar.text_input(key="annotator").input("Bo").run()
+    ok(at.button(key="btn_nil").click().run())
+    assert any("Go ahead" in w.value for w in at.warning)  # Bo is asked before he edits Bea's draft
+    ok(at.button(key="consent_yes").click().run())
+    h = history(demo, cid)
+    assert (int(h.iloc[-1]["revision"]), h.iloc[-1]["annotator"]) == (4, "Bea")
+    assert h.iloc[-1]["comment"] == "autosave: place W-4-1 (3 beats) at beat 7"
+    assert [x.cau for x in cur(demo, cid)[1]] == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
+    assert kept(demo, cid, "Bo") is not None and kept(demo, cid, "Bo").count("NIL") == 2
+
+
 def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monkeypatch):
     monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
     at = new_waltz(demo, monkeypatch, "Bea")
@@ -608,6 +655,29 @@ def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, mo
     assert "accepted" in row["comment"] and "ngram" in row["comment"]
     assert [s.cau for s in specs if s.cau != "NIL"] == [c for c, _, _ in draft["steps"]]
     assert f"model_draft:{cid}" not in at.session_state
+
+
+def test_a_model_draft_accepted_after_agreeing_is_taken_once(demo, monkeypatch, tmp_path):
+    """Accepting a draft on a dance that is not one's own asks first; after Yes, the steps are in the dance and no
+    longer offered, so a second Accept all cannot place them twice."""
+    (tmp_path / "runs" / "r").mkdir(parents=True)
+    (tmp_path / "runs" / "r" / "run.json").write_text("{}")  # the panel lists it; the draft below is not asked of it
+    monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "runs"))
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    at.selectbox(key="track").select("demo-waltz").run()
+    cid = at.session_state["_editing"]
+    before = [x.cau for x in cur(demo, cid)[1]]
+    # what a run's answer leaves in the tab (see test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment)
+    at.session_state[f"model_draft:{cid}"] = {"settings": "run R", "steps": [("W-1-1", 0, 3), ("W-2-1", 3, 3)]}
+    ok(at.run())
+    ok(at.button(key="model_next").click().run())
+    assert any("Go ahead" in w.value for w in at.warning) and len(history(demo, cid)) == 1  # asked, nothing taken
+    ok(at.button(key="consent_yes").click().run())
+    assert at.session_state[f"model_draft:{cid}"]["steps"] == [("W-2-1", 3, 3)]
+    ok(at.button(key="model_all").click().run())
+    assert f"model_draft:{cid}" not in at.session_state and "model_all" not in [b.key for b in at.button]
+    after = [x.cau for x in cur(demo, cid)[1]]
+    assert after.count("W-1-1") == before.count("W-1-1") + 1 and after.count("W-2-1") == before.count("W-2-1") + 1
 
 
 def test_model_draft_without_a_run_says_how_to_train_one(demo, monkeypatch, tmp_path):
