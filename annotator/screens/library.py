@@ -9,7 +9,7 @@ from choreo.annotator import state
 from choreo.annotator.uploads import MAX_UPLOAD_C3D_BYTES, DuplicateUpload, add_c3d_upload
 from choreo.annotator.views import fit_3d
 from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
-from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
+from choreo.dataset.mocap.clips import ClipValues, add_clip, delete_clip, edit_clip
 from choreo.dataset.mocap.gaps import gap_report
 from choreo.dataset.mocap.ingest import gaps_table, load_markers
 from choreo.dataset.mocap.plot import animation_figure
@@ -233,6 +233,35 @@ else:
     # The slider drags; the two fields take typed frames and their +/- (or arrow keys) move one frame at a time.
     sk = f"clip_range:{c3d_id}:{k}"
     ss = st.session_state
+    ck, bk = f"clip_cau:{c3d_id}:{k}", f"clip_beats:{c3d_id}:{k}:"  # the CAU field; the Beats field, per CAU
+    seed_key = f"clip_seed:{c3d_id}:{k}"  # the clip as the fields were filled from it
+
+    def _reseed() -> None:
+        for key_ in [sk, sk + ":a", sk + ":b", ck, seed_key] + [x for x in ss if str(x).startswith(bk)]:
+            ss.pop(key_, None)
+
+    if cl is not None:
+        now = ClipValues.of(cl)
+        seed = ss.get(seed_key)
+        if seed is not None and seed != now:  # another editor saved this clip since the fields were filled
+            r0 = (int(np.floor(seed.start_frame)), int(np.ceil(seed.end_frame)))
+            touched = (
+                tuple(ss.get(sk, r0)) != r0
+                or ss.get(ck, seed.cau) != seed.cau
+                or any(ss[x] != seed.n_beats for x in ss if str(x).startswith(bk))
+            )
+            if touched:  # the person's changes stay on screen; Save is refused until they take the clip's values
+                st.warning(
+                    f"Clip {clip_id} was changed by someone else since you opened it: it is now {now} "
+                    f"(you opened {seed}). Your changes are still in the fields; saving them would undo the other "
+                    "edit, so Save is refused until you load its values.",
+                    icon="✋",
+                )
+                st.button("Load its values", key="clip_reload", on_click=_reseed)
+            else:
+                _reseed()
+                st.info(f"Clip {clip_id} was changed by someone else: the fields show it as it is now ({now}).")
+        ss.setdefault(seed_key, now)
     ss.setdefault(sk, (a0, min(b0, n_frames)))
     ss.setdefault(sk + ":a", ss[sk][0])
     ss.setdefault(sk + ":b", ss[sk][1])
@@ -251,12 +280,12 @@ else:
     c1, c2, c3 = st.columns(3)
     cau_list = list(caus["cau"])
     cau_default = cau_list.index(str(cl["cau"])) if cl is not None and str(cl["cau"]) in cau_list else 0
-    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=f"clip_cau:{c3d_id}:{k}")
+    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=ck)
     nominal = caus.set_index("cau")["n_beats"].get(cau)
     beats0 = (
         int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
     )
-    n_beats = c2.number_input("Beats", 1, 64, beats0, key=f"clip_beats:{c3d_id}:{k}:{cau}")
+    n_beats = c2.number_input("Beats", 1, 64, beats0, key=bk + cau)
     new_id = c3.text_input(
         "Clip id",
         value=f"{cau}@{c3d_id}" if cl is None else clip_id,
@@ -296,10 +325,12 @@ else:
                     start_frame=None if same else float(a),
                     end_frame=None if same else float(b),
                     n_beats=int(n_beats),
+                    expected=ss[seed_key],
                 )
         except DatasetError as exc:
             st.error(str(exc))
         else:
+            ss[f"clip_seed:{c3d_id}:{got.clip_id}"] = ClipValues(got.cau, got.start_frame, got.end_frame, got.n_beats)
             st.session_state["_lib_msg"] = (
                 f"saved clip {got.clip_id}: {got.cau}, frames {got.start_frame:g}-{got.end_frame:g}, {got.n_beats} "
                 "beats"

@@ -16,7 +16,7 @@ from choreo.dataset.mocap.ingest import file_row
 from choreo.dataset.mocap.io import MocapError
 from choreo.dataset.records import Clip
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import Dataset
+from choreo.dataset.store import ConflictError, Dataset
 
 
 def _check_range(ds: Dataset, c3d_id: str, start: float, end: float, files: pd.DataFrame) -> float:
@@ -69,6 +69,26 @@ def _drop_kinematics(txn, clip_ids: set[str]) -> None:
             txn.write(table, df[~df["clip_id"].isin(clip_ids)])
 
 
+@dataclass(frozen=True)
+class ClipValues:
+    """What an editor sets of a clip: what a form shows, and what an edit checks is still there."""
+
+    cau: str
+    start_frame: float
+    end_frame: float
+    n_beats: int | None
+
+    @classmethod
+    def of(cls, row) -> ClipValues:
+        """From a clips table row."""
+        nb = None if pd.isna(row["n_beats"]) else int(row["n_beats"])
+        return cls(str(row["cau"]), float(row["start_frame"]), float(row["end_frame"]), nb)
+
+    def __str__(self) -> str:
+        beats = "no beats" if self.n_beats is None else f"{self.n_beats} beats"
+        return f"{self.cau}, frames {self.start_frame:g}-{self.end_frame:g}, {beats}"
+
+
 def edit_clip(
     ds: Dataset,
     clip_id: str,
@@ -77,8 +97,13 @@ def edit_clip(
     start_frame: float | None = None,
     end_frame: float | None = None,
     n_beats: int | None = None,
+    expected: ClipValues | None = None,
 ) -> Clip:
-    """Change a clip's CAU, range or beats; its kinematic beats are dropped when the range changes."""
+    """Change a clip's CAU, range or beats; its kinematic beats are dropped when the range or the beats change.
+
+    ``expected``: the clip as the editor last saw it; if it has changed since (another editor saved it), nothing is
+    written and ConflictError says what it is now.
+    """
     with ds.transaction(f"mocap clip edit {clip_id}") as txn:
         t = {k: txn.read(k) for k in ("clips", "caus", "c3d_files")}
         cl = t["clips"]
@@ -86,6 +111,12 @@ def edit_clip(
         if not hit.any():
             raise MocapError(f"{ds.root}: no clip {clip_id!r}")
         r = cl[hit].iloc[0]
+        now = ClipValues.of(r)
+        if expected is not None and now != expected:
+            raise ConflictError(
+                f"clip {clip_id} was changed by someone else since you opened it: it is now {now}, not {expected}; "
+                "nothing was written"
+            )
         new_cau = cau if cau is not None else str(r["cau"])
         if new_cau not in set(t["caus"]["cau"]):
             raise MocapError(f"{ds.root}: CAU {new_cau!r} is not in the library (caus table)")
@@ -110,7 +141,7 @@ def edit_clip(
             **kept,
         )
         txn.write("clips", pd.concat([cl[~hit], frame_from_records("clips", [clip])]))
-        if (s, e) != (float(r["start_frame"]), float(r["end_frame"])) or n_beats is not None:
+        if (s, e) != (now.start_frame, now.end_frame) or nb != now.n_beats:
             _drop_kinematics(txn, {clip_id})
     return clip
 

@@ -308,6 +308,49 @@ def test_library_defines_a_clip(demo, monkeypatch):
     )
 
 
+def test_two_editors_of_one_clip_neither_undoes_the_other(demo, monkeypatch):
+    """Ana and Bo have the same clip open. A form nobody touched follows the other's save; one with changes in it
+    keeps them, says what the clip is now, and refuses to save over the other's edit until its values are loaded."""
+    clip, sk = "W-0-1@demo-W", "clip_range:demo-W:W-0-1@demo-W"
+    bk = "clip_beats:demo-W:W-0-1@demo-W:W-0-1"
+
+    def opened(who: str) -> AppTest:
+        at = open_app(demo.root, monkeypatch, "screens/library.py", who=who)
+        at.selectbox(key="lib_c3d").select("demo-W").run()
+        return ok(at.selectbox(key="lib_clip").select(clip).run())
+
+    def now() -> tuple:
+        c = demo.read("clips").set_index("clip_id").loc[clip]
+        return float(c["start_frame"]), float(c["end_frame"]), int(c["n_beats"])
+
+    ana, bo = opened("Ana"), opened("Bo")
+    bo.slider(key=sk).set_value((20, 150)).run()
+    bo.number_input(key=bk).set_value(4).run()
+    ok(bo.button(key="clip_save").click().run())
+    assert now() == (20.0, 150.0, 4)
+    ok(ana.run())  # Ana's untouched form follows
+    assert any("was changed by someone else: the fields show it as it is now" in i.value for i in ana.info)
+    assert (ana.slider(key=sk).value, ana.number_input(key=bk).value) == ((20, 150), 4)
+    ana.number_input(key=bk).set_value(5).run()
+    ok(ana.button(key="clip_save").click().run())
+    assert now() == (20.0, 150.0, 5)  # her save kept Bo's range
+    ok(bo.run())
+    assert bo.number_input(key=bk).value == 5  # and Bo's form follows hers
+    bo.slider(key=sk).set_value((30, 150)).run()  # Bo starts a change ...
+    ana.number_input(key=bk).set_value(6).run()
+    ok(ana.button(key="clip_save").click().run())  # ... while Ana saves another
+    ok(bo.run())
+    assert bo.slider(key=sk).value == (30, 150) and any("Save is refused" in w.value for w in bo.warning)
+    ok(bo.button(key="clip_save").click().run())
+    assert any("was changed by someone else since you opened it" in e.value for e in bo.error)
+    assert now() == (20.0, 150.0, 6)
+    ok(bo.button(key="clip_reload").click().run())
+    assert (bo.slider(key=sk).value, bo.number_input(key=bk).value) == ((20, 150), 6) and not bo.warning
+    bo.slider(key=sk).set_value((30, 150)).run()
+    ok(bo.button(key="clip_save").click().run())
+    assert now() == (30.0, 150.0, 6)
+
+
 @pytest.mark.realdata
 def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     at = ok(open_app(release_ds.root, monkeypatch))

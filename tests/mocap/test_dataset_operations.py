@@ -11,12 +11,12 @@ import pytest
 from choreo.cli import main
 from choreo.dataset.mocap import skeleton as sk
 from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
-from choreo.dataset.mocap.clips import add_clip, delete_clip, edit_clip
+from choreo.dataset.mocap.clips import ClipValues, add_clip, delete_clip, edit_clip
 from choreo.dataset.mocap.export import export_bvh, export_c3d, plot
 from choreo.dataset.mocap.ingest import add_c3d_files
 from choreo.dataset.mocap.io import MocapError, read_bvh
 from choreo.dataset.mocap.skeleton_store import load_skeleton, solve_skeletons
-from choreo.dataset.store import Dataset
+from choreo.dataset.store import ConflictError, Dataset
 
 FILES = (
     "22",
@@ -103,8 +103,15 @@ def test_kinematic_beats_are_stored_per_clip(mocap_ds):
     assert ((kb["frame"] >= 80.0) & (kb["frame"] < 400.0)).all()
     ck = mocap_ds.read("clip_kinematics").set_index("clip_id").loc["T-1-1@mm"]
     assert ck["n_beats"] == 8 and ck["method"].startswith("speed-minima/1")
+    seen = ClipValues.of(mocap_ds.read("clips").set_index("clip_id").loc["T-1-1@mm"])
+    edit_clip(mocap_ds, "T-1-1@mm", cau="W-1-1", n_beats=8, expected=seen)  # a save that changes nothing of them
+    assert (mocap_ds.read("kinematic_beats")["clip_id"] == "T-1-1@mm").sum() == res[0].n_kinematic_beats
     edit_clip(mocap_ds, "T-1-1@mm", start_frame=90.0)  # new range: stale beats dropped
     assert "T-1-1@mm" not in set(mocap_ds.read("kinematic_beats")["clip_id"])
+    revision = mocap_ds.manifest().revision
+    with pytest.raises(ConflictError, match=r"it is now W-1-1, frames 90-400, 8 beats, not W-1-1, frames 80-400"):
+        edit_clip(mocap_ds, "T-1-1@mm", n_beats=4, expected=seen)  # what the editor saw is no longer there
+    assert mocap_ds.manifest().revision == revision
 
 
 def test_exports_bvh_c3d_and_plot(mocap_ds, tmp_path):
