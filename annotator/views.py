@@ -1740,7 +1740,8 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
             help="Appends a copy of it as a new draft revision; nothing is deleted",
         ):
             try:
-                new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator)
+                end_s = annotation.end_time_s(ctx.grid_times_s, ctx.offset_beat, old)
+                new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator, end_s)
             except DatasetError as exc:
                 st.error(str(exc))
             else:

@@ -134,7 +134,8 @@ def new_dance(
     return row
 
 
-def _end_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Specs) -> float | None:
+def end_time_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Specs) -> float | None:
+    """Where the steps end on the grid when the dance starts at grid beat ``offset_beat`` (None without a grid)."""
     if grid_times_s is None or offset_beat is None or not specs:
         return None
     return float(dance_beat_times(grid_times_s, offset_beat, sum(s.n_beats for s in specs))[-1])
@@ -163,7 +164,7 @@ def save_draft(
         check_annotator(annotator),
         status="draft",
         comment=comment,
-        end_s=_end_s(grid_times_s, offset_beat, specs),
+        end_s=end_time_s(grid_times_s, offset_beat, specs),
     )
 
 
@@ -292,7 +293,7 @@ def submit(
         check_annotator(annotator),
         status="submitted",
         comment=comment or "submitted for review",
-        end_s=_end_s(grid_times_s, offset_beat, specs),
+        end_s=end_time_s(grid_times_s, offset_beat, specs),
     )
 
 

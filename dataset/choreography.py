@@ -214,12 +214,24 @@ def create_choreography(
     return row
 
 
-def restore_revision(ds: Dataset, choreography_id: str, base_revision: int, old_revision: int, annotator: str) -> int:
-    """Append a copy of ``old_revision``'s steps as a new revision (restoring never deletes)."""
+def restore_revision(
+    ds: Dataset,
+    choreography_id: str,
+    base_revision: int,
+    old_revision: int,
+    annotator: str,
+    end_s: float | None = None,
+) -> int:
+    """Append a copy of ``old_revision``'s steps as a new revision (restoring never deletes). Its end time is
+    ``end_s`` (where the steps end on the track's grid now), else the old revision's own."""
     st = steps_of(ds.read("steps"), choreography_id, old_revision)
     if st.empty:
         raise DatasetError(f"{choreography_id}: revision {old_revision} has no steps or does not exist")
     specs = [StepSpec(str(r.cau), int(r.n_beats)) for r in st.itertuples()]
+    if end_s is None:
+        ch = ds.read("choreographies")
+        old = ch[(ch["choreography_id"] == choreography_id) & (ch["revision"] == old_revision)]
+        end_s = None if old.empty or pd.isna(old.iloc[0]["end_s"]) else float(old.iloc[0]["end_s"])
     return save_revision(
         ds,
         choreography_id,
@@ -228,4 +240,5 @@ def restore_revision(ds: Dataset, choreography_id: str, base_revision: int, old_
         annotator,
         status="draft",
         comment=f"restored revision {old_revision}",
+        end_s=end_s,
     )

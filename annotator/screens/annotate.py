@@ -171,12 +171,17 @@ else:
     place = placement(row, grid.times_s) if grid is not None else None
     beat_times = dance_beat_times(grid.times_s, place.offset_beat, budget) if grid is not None else None
     creator = creators.get(cid, str(row["annotator"]))
+    # The grid the page shows, the tracker's or the implied one: a save whose beats change moves the end time along
+    # it, so an implied grid keeps its tempo (a fixed end time made the next page imply another tempo, every beat
+    # moving).
     ctx = session.SaveContext(
         who,
-        None if tg is None else tg.grid.times_s,
-        None if tg is None or place is None else place.offset_beat,
+        None if grid is None else grid.times_s,
+        None if place is None else place.offset_beat,
         ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None,
     )
+    if e.working is not None and e.working_ctx is None:  # a burst restored from a closed tab ends on this page's grid
+        e.working_ctx = ctx
 
     if e.conflict is not None:
         views.conflict_box(ds, e, ctx)

@@ -276,6 +276,58 @@ def test_new_dance_submit_review_restore(demo, monkeypatch):
     ok(r.button(key="restore").click().run())
     row, specs = cur(demo, cid)
     assert row["comment"] == "restored revision 1" and [s.cau for s in specs] == ["NIL"]
+    assert row["end_s"] == grid_end_s(demo, row, specs)  # where the restored steps end, not where W-0-1 ended
+
+
+def grid_end_s(ds, row, specs) -> float:
+    """Where the steps of a dance end on its track's beat grid."""
+    from choreo.dataset.music.pipeline import load_grid
+
+    g = load_grid(ds, str(row["track_id"]))[1].times_s
+    return float(g[int(row["grid_offset_beat"]) + sum(s.n_beats for s in specs)])
+
+
+def test_a_restored_burst_saved_at_once_ends_on_the_grid(demo, monkeypatch):
+    monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
+    at = new_waltz(demo, monkeypatch, "Bea")
+    cid = "DANCE_W_demo-waltz_Bea"
+    at.selectbox(key="palette_cau").select("W-3-1").run()
+    for _ in range(3):
+        ok(at.button(key="btn_place").click().run())
+    del at  # the tab closes mid-burst
+    again = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
+    again.selectbox(key="track").select("demo-waltz").run()
+    again.selectbox(key="dance").select(cid).run()
+    ok(again.button(key="btn_save").click().run())  # Save now, with no edit since the restore
+    row, specs = cur(demo, cid)
+    assert [s.cau for s in specs] == ["NIL", "W-3-1", "W-3-1", "W-3-1"] and row["end_s"] == grid_end_s(demo, row, specs)
+
+
+def test_without_a_beat_grid_saves_keep_the_implied_tempo(demo, monkeypatch):
+    """A track with no grid shows one at the tempo its dance implies; adding beats moves the dance's end along it,
+    so the tempo, and every beat mark, stays where it was."""
+    with demo.transaction("the waltz's grid is gone") as txn:
+        beats = txn.read("beats")
+        txn.write("beats", beats[beats["track_id"] != "demo-waltz"])
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
+    at.selectbox(key="track").select("demo-waltz").run()
+    cid = at.session_state["_editing"]
+    (warning,) = [w.value for w in at.warning if "has no beat grid yet" in w.value]
+    at.sidebar.toggle(key="autosave").set_value(False).run()
+    for _ in range(4):
+        at.number_input(key="at_beat").set_value(0).run()
+        ok(at.button(key="btn_nil").click().run())
+        if "consent_yes" in [b.key for b in at.button]:
+            ok(at.button(key="consent_yes").click().run())
+    ok(at.button(key="btn_save").click().run())
+    h = history(demo, cid)
+    assert len(h) == 2
+    row, specs = cur(demo, cid)
+    assert [w.value for w in at.warning if "has no beat grid yet" in w.value] == [warning]  # the same bpm
+    first = h.iloc[0]
+    n0 = sum(s.n_beats for s in specs_from_steps(steps_of(demo.read("steps"), cid, 1)))
+    period0 = (first["end_s"] - first["start_s"]) / n0
+    assert (row["end_s"] - row["start_s"]) / sum(s.n_beats for s in specs) == pytest.approx(period0)
 
 
 def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):

@@ -55,7 +55,7 @@ def test_stale_dataset_revision_conflicts(demo):
 
 
 def test_revisions_append_and_history_is_kept(demo):
-    r2 = save_revision(demo, "DEMO_W_1", 1, SPECS, "alice", status="draft", comment="shorter")
+    r2 = save_revision(demo, "DEMO_W_1", 1, SPECS, "alice", status="draft", comment="shorter", end_s=12.5)
     assert r2 == 2
     r3 = restore_revision(demo, "DEMO_W_1", 2, 1, "bob")
     h = history(demo, "DEMO_W_1")
@@ -65,6 +65,8 @@ def test_revisions_append_and_history_is_kept(demo):
     assert steps_of(st, "DEMO_W_1", 2)["cau"].tolist() == ["NIL", "W-0-1", "W-1-1"]
     assert steps_of(st, "DEMO_W_1", r3)["cau"].tolist() == steps_of(st, "DEMO_W_1", 1)["cau"].tolist()
     assert latest(demo.read("choreographies")).set_index("choreography_id").loc["DEMO_W_1", "revision"] == 3
+    end = history(demo, "DEMO_W_1").set_index("revision")["end_s"]
+    assert end[3] == end[1]  # the restored steps end where they did, not where revision 2's ended
 
 
 def test_stale_choreography_save_conflicts_and_names_the_other_writer(demo):
