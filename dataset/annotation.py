@@ -28,10 +28,13 @@ from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
 
 
 def annotator_slug(name: str) -> str:
-    """A name as it may appear in a key: letters, digits, '_', '-'."""
+    """A name as it may appear in a key: ASCII letters, digits and '-'. A name written without any (李娜, Ольга) gets
+    a short hash of itself instead, the same for the same person (see person_key)."""
     slug = re.sub(r"[^A-Za-z0-9]+", "-", name.strip()).strip("-")
     if not slug:
-        raise DatasetError(f"annotator name {name!r} has no letters or digits")
+        if not any(ch.isalnum() for ch in name):
+            raise DatasetError(f"annotator name {name!r} has no letters or digits")
+        slug = "p" + hashlib.sha256(person_key(name).encode()).hexdigest()[:8]
     return slug[:40]
 
 

@@ -620,6 +620,20 @@ def test_a_burst_ends_with_the_edits_it_kept_not_those_made_after(demo, monkeypa
     assert kept(demo, cid, "Bo") is not None and kept(demo, cid, "Bo").count("NIL") == 2
 
 
+def test_a_name_in_another_script_annotates_like_any_other(demo, monkeypatch):
+    from choreo.dataset.annotation import annotator_slug
+
+    at = new_waltz(demo, monkeypatch, "李娜")
+    cid = f"DANCE_W_demo-waltz_{annotator_slug('李娜')}"
+    assert at.selectbox(key="dance").value == cid
+    at.selectbox(key="palette_cau").select("W-1-1").run()
+    ok(at.button(key="btn_place").click().run())
+    assert kept(demo, cid, "李娜") == ["NIL", "W-1-1"] and not at.error
+    ok(at.button(key="btn_save").click().run())  # Save now: the burst is one revision in her name
+    row, specs = cur(demo, cid)
+    assert (row["annotator"], [s.cau for s in specs]) == ("李娜", ["NIL", "W-1-1"])
+
+
 def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monkeypatch):
     monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
     at = new_waltz(demo, monkeypatch, "Bea")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from choreo.dataset.annotation import annotator_slug, new_dance, review, save_draft, submit
@@ -65,6 +67,22 @@ def test_names_are_required_and_slugged(demo):
     assert annotator_slug("Ana María / crew #2") == "Ana-Mar-a-crew-2"
     with pytest.raises(DatasetError, match="no letters or digits"):
         annotator_slug("///")
+    # names written in other scripts: a stable key of the person, one per person
+    assert annotator_slug("李娜") == annotator_slug("李娜 ") != annotator_slug("王芳")
+    assert annotator_slug("Ольга Иванова") == annotator_slug("ольга  иванова")
+    assert re.fullmatch(r"p[0-9a-f]{8}", annotator_slug("李娜"))
+
+
+def test_a_name_in_another_script_creates_dances_and_keeps_working_copies(demo):
+    from choreo.dataset.annotation import WorkingCopy, read_working_copy, write_working_copy
+
+    row = new_dance(demo, W.track_id, "李娜", beat_times_s(W), 0)
+    assert row.annotator == "李娜" and row.choreography_id.startswith(f"DANCE_W_{W.track_id}_p")
+    wc = WorkingCopy(row.choreography_id, "李娜", 1, tuple(SPECS), ("place W-1-1",), 1.0)
+    write_working_copy(demo, wc)
+    assert read_working_copy(demo, row.choreography_id, "李娜").specs == tuple(SPECS)
+    assert read_working_copy(demo, row.choreography_id, "王芳") is None
+    assert not [f for f in validate(demo, check_files=False).findings if f.severity == "error"]
 
 
 def test_placement_snaps_without_a_valid_offset():
