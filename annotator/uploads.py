@@ -33,6 +33,11 @@ def safe_stem(name: str) -> str:
     return track_id_from_name(base)
 
 
+def _given_stem(name: str) -> str:
+    """The file's name as the person gave it, without folders or suffix ("Op. 64 No. 2" of "Op. 64 No. 2.mp3")."""
+    return Path(re.split(r"[\\/]", name or "")[-1]).stem.strip() or "untitled"
+
+
 def _suffix(name: str, allowed: tuple[str, ...]) -> str:
     suffix = Path(re.split(r"[\\/]", name or "")[-1]).suffix.lower()
     if suffix not in allowed:
@@ -68,13 +73,6 @@ AUDIO_MAGIC = (
 )
 
 
-def next_track_id(tracks: pd.DataFrame, dance_type: str) -> str:
-    """The release's style of track id: the dance type and the next free number ("W-23" after W-22)."""
-    pat = re.compile(rf"^{re.escape(dance_type)}-(\d+)$")
-    taken = [int(m.group(1)) for t in tracks["track_id"].astype(str) if (m := pat.match(t))]
-    return f"{dance_type}-{max(taken, default=0) + 1}"
-
-
 def _same_content(table: pd.DataFrame, key: str, digest: str) -> str | None:
     hit = table[table["sha256"] == digest]
     return None if hit.empty else str(hit.iloc[0][key])
@@ -108,7 +106,6 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
     why = _not_audio(name, data)
     if why:
         raise DatasetError(why)
-    stem = safe_stem(name)
     with tempfile.TemporaryDirectory(prefix="choreo-upload-") as tmp:
         p = Path(tmp) / f"upload{suffix}"
         p.write_bytes(data)
@@ -120,7 +117,8 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
             raise DatasetError(
                 f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)"
             ) from None
-        return add_track(ds, p, dance_type, title=title or Path(stem).stem, track_id=next_track_id(tracks, dance_type))
+        # the title is the file's name as the person gave it ("Op. 64 No. 2"); the stored file's name is made safe
+        return add_track(ds, p, dance_type, title=title or _given_stem(name), numbered=True)
 
 
 def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):

@@ -21,8 +21,26 @@ def track_id_from_name(name: str) -> str:
     return stem if stem[0].isalnum() else f"t{stem}"
 
 
-def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None, track_id: str | None = None) -> Track:
-    """Add the audio file ``src`` as a track; refuses non-audio content whatever its extension."""
+def next_track_id(tracks: pd.DataFrame, dance_type: str) -> str:
+    """The release's style of track id: the dance type and the next free number ("W-23" after W-22)."""
+    pat = re.compile(rf"^{re.escape(dance_type)}-(\d+)$")
+    taken = [int(m.group(1)) for t in tracks["track_id"].astype(str) if (m := pat.match(t))]
+    return f"{dance_type}-{max(taken, default=0) + 1}"
+
+
+def add_track(
+    ds: Dataset,
+    src: Path,
+    dance_type: str,
+    title: str | None = None,
+    track_id: str | None = None,
+    numbered: bool = False,
+) -> Track:
+    """Add the audio file ``src`` as a track; refuses non-audio content whatever its extension.
+
+    Its id is ``track_id``, else with ``numbered`` the type's next free number (chosen in the transaction, so two
+    people adding a track of one type at once get two numbers), else one made from the file's name.
+    """
     src = Path(src)
     known = known_dance_types(ds.manifest().dance_types)
     if dance_type not in known:
@@ -40,9 +58,11 @@ def add_track(ds: Dataset, src: Path, dance_type: str, title: str | None = None,
         info = probe_audio(src, decode=True)
     except MediaError as exc:
         raise DatasetError(str(exc)) from None
-    tid = track_id or track_id_from_name(src.name)
+    tid = track_id or (f"next {dance_type}" if numbered else track_id_from_name(src.name))
     with ds.transaction(f"add track {tid}") as txn:
         tracks = txn.read("tracks")
+        if numbered and not track_id:
+            tid = next_track_id(tracks, dance_type)
         if (tracks["track_id"] == tid).any():
             raise DatasetError(f"{ds.root}: track '{tid}' exists already; pass another track id")
         rel, digest = ds.store_file(src, "audio", src.suffix)

@@ -33,7 +33,7 @@ def test_audio_upload_with_a_hostile_name_lands_content_addressed_inside(demo):
     tr = uploads.add_track_upload(demo, "../../etc/evil name;rm -rf.wav", wav_bytes(), "W")
     assert (
         tr.track_id == "W-1"
-        and tr.title == "evil-name-rm--rf"
+        and tr.title == "evil name;rm -rf"  # the name as given, without its folders: a title is only shown
         and tr.path.startswith("audio/")
         and tr.path.endswith(".wav")
     )
@@ -106,5 +106,29 @@ def test_uploaded_tracks_get_release_style_ids_and_duplicates_are_named(demo):
 def test_next_track_id_follows_the_highest_number():
     import pandas as pd
 
+    from choreo.dataset.tracks import next_track_id
+
     tracks = pd.DataFrame({"track_id": ["W-22", "W-3", "W-x", "T-9", "W-22b"]})
-    assert uploads.next_track_id(tracks, "W") == "W-23" and uploads.next_track_id(tracks, "R") == "R-1"
+    assert next_track_id(tracks, "W") == "W-23" and next_track_id(tracks, "R") == "R-1"
+
+
+def test_an_uploaded_track_is_titled_by_its_file_name_as_given(demo):
+    got = uploads.add_track_upload(demo, "C:\\music\\Op. 64 No. 2 (Moon River).wav", wav_bytes(12.0), "W")
+    assert got.title == "Op. 64 No. 2 (Moon River)"
+    assert demo.read("tracks").set_index("track_id").loc[got.track_id, "title"] == "Op. 64 No. 2 (Moon River)"
+
+
+def test_two_people_uploading_a_track_of_one_type_at_once_get_two_numbers(demo, monkeypatch):
+    """The number is chosen inside the write: an upload that read the tracks before another's committed still gets
+    the next free number, not a refusal."""
+    real, bo = uploads._not_audio, []
+
+    def meanwhile(name, data):  # Bo's upload commits while Ana's is being checked
+        if not bo:
+            bo.append(None)
+            bo[0] = uploads.add_track_upload(demo, "bo.wav", wav_bytes(13.0), "W")
+        return real(name, data)
+
+    monkeypatch.setattr(uploads, "_not_audio", meanwhile)
+    ana = uploads.add_track_upload(demo, "ana.wav", wav_bytes(12.0), "W")
+    assert (bo[0].track_id, ana.track_id) == ("W-1", "W-2")
