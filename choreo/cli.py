@@ -259,13 +259,36 @@ def main(argv: list[str] | None = None) -> int:
             f"'choreo-toolkit[{extra}]'"
         )
         return EXIT_INPUT
+    except OSError as exc:
+        if exc.filename is None or os.environ.get("CHOREO_DEBUG"):  # not about a path the user gave: a bug
+            return _internal(exc)
+        _err(f"error: {_path_problem(exc)}; nothing written there")
+        return EXIT_INPUT
     except Exception as exc:
-        if os.environ.get("CHOREO_DEBUG"):
-            raise
-        _err(f"internal error: {type(exc).__name__}: {exc} (set CHOREO_DEBUG=1 for the traceback)")
-        return EXIT_INTERNAL
+        return _internal(exc)
     finally:
         sys.stdout = stdout
+
+
+def _internal(exc: BaseException) -> int:
+    if os.environ.get("CHOREO_DEBUG"):
+        raise exc
+    _err(f"internal error: {type(exc).__name__}: {exc} (set CHOREO_DEBUG=1 for the traceback)")
+    return EXIT_INTERNAL
+
+
+def _path_problem(exc: OSError) -> str:
+    """A path that cannot be read or written, said as the user would fix it (an output under a file, say)."""
+    path = exc.filename2 or exc.filename  # a failed move of a finished temporary file names its destination second
+    if isinstance(exc, IsADirectoryError):
+        return f"{path}: is a folder; give a file name"
+    if isinstance(exc, (NotADirectoryError, FileExistsError)) and Path(path).is_file():
+        return f"{path}: is a file, where a folder is needed"
+    if isinstance(exc, PermissionError):
+        return f"{path}: permission denied"
+    if isinstance(exc, FileNotFoundError):
+        return f"{path}: no such file or folder"
+    return f"{path}: {exc.strerror or exc}"
 
 
 def run() -> None:

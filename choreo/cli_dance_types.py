@@ -71,7 +71,7 @@ def register(sub) -> None:
         "code", help="code used in the tables' dance_type columns: a letter, then up to 15 letters or digits (e.g. gBR)"
     )
     o.add_argument("--name", required=True, help="its name, e.g. 'Break'")
-    o.add_argument("--beats-per-bar", type=int, required=True, help="beats per bar for the downbeat tracker (1 to 16)")
+    o.add_argument("--beats-per-bar", type=int, required=True, help="beats per bar for the downbeat tracker (2 to 16)")
     o.add_argument(
         "--tempo", required=True, metavar="MIN:MAX", help="tempo range [bpm] the beat tracker searches, e.g. 80:130"
     )

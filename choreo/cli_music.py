@@ -22,15 +22,22 @@ def _pairs(values: list[str] | None, what: str, parse) -> dict:
         try:
             out[k] = parse(val)
         except ValueError:
-            raise DatasetError(f"--{what}: cannot read {val!r} for dance type {k}") from None
+            raise DatasetError(f"--{what}: cannot use {val!r} for dance type {k}") from None
     return out
 
 
 def _range(v: str) -> tuple[float, float]:
     lo, hi = (float(x) for x in v.split(":"))
-    if not 0 < lo < hi:
+    if not 0 < lo < hi < float("inf"):
         raise ValueError(v)
     return lo, hi
+
+
+def _bar(v: str) -> int:
+    n = int(v)
+    if n < 2:  # the downbeat tracker's bar has at least two beats
+        raise ValueError(v)
+    return n
 
 
 def cmd_features(a: argparse.Namespace) -> int:
@@ -42,7 +49,7 @@ def cmd_features(a: argparse.Namespace) -> int:
     opts = dict(
         workers=a.workers,
         tempo=_pairs(a.tempo, "tempo", _range),
-        beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", int),
+        beats_per_bar=_pairs(a.beats_per_bar, "beats-per-bar", _bar),
         show_progress=sys.stderr.isatty(),
         commit_batch=a.commit_batch,
     )

@@ -27,6 +27,7 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import stat
@@ -428,6 +429,8 @@ def _dance_type_problem(t: DanceType, before: list[DanceType] | tuple[DanceType,
     """Why ``t`` cannot be declared after ``before`` (None if it can); the rules the schema cannot state."""
     if t.code in DANCE_TYPES:
         return f"declares {t.code!r}, a dance type of the release ({DANCE_TYPES[t.code]}); declare only new codes"
+    if not (math.isfinite(t.min_bpm) and math.isfinite(t.max_bpm)):  # NaN passes the schema's "above 0"
+        return f"({t.code}): the tempo range {t.min_bpm:g}:{t.max_bpm:g} bpm is not two finite numbers"
     if t.min_bpm >= t.max_bpm:
         return f"({t.code}): min_bpm {t.min_bpm:g} is not below max_bpm {t.max_bpm:g}"
     if any(o.code == t.code for o in before):

@@ -11,7 +11,6 @@ The tiers' ANNOTATOR attribute carries who wrote them.
 from __future__ import annotations
 
 import os
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -59,6 +58,7 @@ def write_eaf(
         )
         eaf.add_annotation(BEATS_TIER, _ms(b.start_s), _ms(end), b.label)
     with atomic_output(Path(path), suffix=".tmp.eaf") as tmp:
+        tmp.unlink()  # pympi moves a file already there aside, to NAME.bak, before it writes: leave it none
         to_eaf(str(tmp), eaf, pretty=True)
 
 
@@ -70,7 +70,7 @@ def read_eaf(path: Path) -> EafContent:
         raise DatasetError(f"{path}: XML entity declarations are not accepted in an ELAN file")
     try:
         eaf = Eaf(str(path))
-    except (ET.ParseError, KeyError, ValueError, AttributeError) as exc:
+    except Exception as exc:  # pympi raises a bare Exception for a file that is not XML, ET's errors for bad XML
         raise DatasetError(f"{path}: not a readable ELAN file ({str(exc)[:200]})") from None
     tiers = eaf.get_tier_names()
     if STEPS_TIER not in tiers and BEATS_TIER not in tiers:

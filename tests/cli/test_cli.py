@@ -92,3 +92,39 @@ def test_export_refuses_non_empty_target(demo, tmp_path):
     p = run("export-choreonet", demo.root, tmp_path / "out")
     assert p.returncode == EXIT_INPUT and "not an empty directory" in p.stderr
     assert (tmp_path / "out" / "keep.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (
+            ["export-beats", "{ds}", "demo-waltz", "-o", "{tmp}/afile/x.txt"],
+            "afile: is a file, where a folder is needed",
+        ),
+        (["export-steps", "{ds}", "DEMO_W_1", "-o", "{tmp}/afile/d.eaf"], "afile: is a file, where a folder is needed"),
+        (["demo", "{tmp}/afile"], "afile: is a file, where a folder is needed"),
+        (["export-beats", "{ds}", "demo-waltz", "-o", "{tmp}/folder.txt"], "folder.txt: is a folder; give a file name"),
+        (["export-steps", "{ds}", "DEMO_W_1", "-o", "{tmp}/folder.eaf"], "folder.eaf: is a folder; give a file name"),
+        (["features", "{ds}", "--beats-per-bar", "W=1"], "--beats-per-bar: cannot use '1' for dance type W"),
+    ],
+)
+def test_an_output_that_cannot_be_written_exits_2_naming_it(demo, tmp_path, capsys, args, says):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "folder.txt").mkdir()
+    (tmp_path / "folder.eaf").mkdir()
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    assert main([a.format(ds=demo.root, tmp=tmp_path) for a in args]) == EXIT_INPUT
+    err = capsys.readouterr().err
+    assert says in err and "internal error" not in err and ".tmp" not in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing beside it, no temporary file left
+
+
+def test_elan_export_leaves_only_the_file_and_a_non_xml_one_is_refused_by_name(demo, tmp_path, capsys):
+    out = tmp_path / "eaf" / "d.eaf"
+    for _ in range(2):  # the second over the first
+        assert main(["export-steps", str(demo.root), "DEMO_W_1", "-o", str(out)]) == EXIT_OK
+    assert [p.name for p in out.parent.iterdir()] == ["d.eaf"]
+    bad = tmp_path / "notes.eaf"
+    bad.write_text("these are my notes, not ELAN")
+    assert main(["import-steps", str(demo.root), "DEMO_W_1", str(bad), "--annotator", "Bo"]) == EXIT_INPUT
+    assert f"{bad}: not a readable ELAN file" in capsys.readouterr().err

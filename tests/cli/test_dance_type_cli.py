@@ -68,6 +68,9 @@ def test_bad_declarations_exit_2_with_the_reason(tmp_path):
             "beats_per_bar is not usable: 40 is greater than the maximum of 16",
         ),
         (["hip-hop", "--name", "Hip-hop", "--beats-per-bar", "4", "--tempo", "80:130"], "code is not usable"),
+        (["gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "nan:inf"], "is not two finite numbers"),
+        (["gBR", "--name", "Break", "--beats-per-bar", "4", "--tempo", "80:inf"], "is not two finite numbers"),
+        (["gBR", "--name", "Break", "--beats-per-bar", "1", "--tempo", "80:130"], "1 is less than the minimum of 2"),
     ]:
         p = run("dance-type", "add", ds, *args)
         assert p.returncode == EXIT_INPUT and says in p.stderr, (args, p.stderr)
