@@ -51,9 +51,10 @@ def _best_epochs(history: list[dict]) -> str:
 
 def cmd_train(a: argparse.Namespace) -> int:
     from choreo.baselines.cau.choreonet import ModelConfig
-    from choreo.baselines.cau.train import TrainConfig, save_run, train
+    from choreo.baselines.cau.train import TrainConfig, check_run_destination, save_run, train
     from choreo.dataset.store import Dataset
 
+    check_run_destination(Path(a.output))  # before the training, not after it
     _warn_include(a.include)
     cfg = TrainConfig(
         model=a.model,
@@ -86,15 +87,16 @@ def cmd_train(a: argparse.Namespace) -> int:
         + (f", plus {', '.join(a.include)}" if a.include else "")
         + "); the list is in run.json"
     )
-    print(f"run written to {a.output} (run.json, weights.safetensors, history.json, loss.html)")
+    print(f"run written to {a.output} ({', '.join(sorted(p.name for p in Path(a.output).iterdir()))})")
     return 0
 
 
 def cmd_retrain(a: argparse.Namespace) -> int:
     from choreo.baselines.cau.retrain import compare, gate, retrain
-    from choreo.baselines.cau.train import load_run, save_run
+    from choreo.baselines.cau.train import check_run_destination, load_run, save_run
     from choreo.dataset.store import Dataset
 
+    check_run_destination(Path(a.output))
     if a.include is not None:
         _warn_include(a.include)
     ds = Dataset.open(a.ds)

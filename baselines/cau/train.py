@@ -26,6 +26,9 @@ What the paper leaves open, chosen on validation tracks only:
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -521,13 +524,56 @@ RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
 RUN_FORMAT = 2
 
 
+RUN_FILES = (RUN_FILE, WEIGHTS_FILE, "history.json", "loss.html")
+
+
+def check_run_destination(out: Path) -> None:
+    """Refuse, before any training, a destination a run cannot replace whole: a file, or a folder holding files of
+    something else (a run's folder is replaced whole, so no file of the old run stays beside the new one)."""
+    out = Path(out)
+    if out.is_file():
+        raise DatasetError(f"{out}: is a file; a run is written as a folder")
+    if out.is_dir():
+        other = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES)
+        if other:
+            raise DatasetError(
+                f"{out}: holds files that are not a run's ({', '.join(other[:5])}); choose a new or empty folder, "
+                "or the folder of a run to replace"
+            )
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise DatasetError(f"{parent}: is a file, where a folder is needed")
+            break
+
+
 def save_run(run: Run, out: Path) -> None:
     """Write the run as data only: ``run.json`` (config, vocabulary, split, the n-gram's sequences) and
     ``weights.safetensors``.
 
-    Runs are shared between people, so nothing in them may execute on loading: no pickle anywhere.
+    Runs are shared between people, so nothing in them may execute on loading: no pickle anywhere. The files are
+    written into a new folder beside ``out`` that then takes its place: a run replaced is replaced whole (an n-gram
+    run does not keep the weights of the network that was there), and a run cut short leaves the old one.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out)
+    check_run_destination(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        _write_run(run, tmp)
+        if out.exists():
+            old = tmp.with_name(tmp.name + ".old")
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _write_run(run: Run, out: Path) -> None:
     is_ngram = isinstance(run.model, NgramModel)
     meta = {
         "format": RUN_FORMAT,

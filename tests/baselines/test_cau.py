@@ -255,6 +255,27 @@ def test_a_run_saved_before_the_length_prior_loads_as_it_was_trained(featured, t
     assert (got.tokens, got.start_beat, got.n_beats) == (want.tokens, want.start_beat, want.n_beats)
 
 
+def test_a_run_replaces_the_run_in_its_folder_whole_and_refuses_other_folders(featured, tmp_path, capsys):
+    """An n-gram trained into a ChoreoNet run's folder leaves no network weights beside its run.json; a folder of
+    other files, or a file, is refused before training, with nothing written."""
+    out = tmp_path / "run"
+    net, _ = train(featured, TrainConfig(model="choreonet", epochs=1, n_test=0, seed=0))
+    save_run(net, out)
+    assert (out / "weights.safetensors").is_file()
+    assert main(["train", "cau", str(featured.root), "--model", "ngram", "-o", str(out), "--heldout", "0"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["history.json", "loss.html", "run.json"]
+    assert "(history.json, loss.html, run.json)" in capsys.readouterr().out
+    assert load_run(out).train_config.model == "ngram"
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "mine.txt").write_text("x")
+    (tmp_path / "afile").write_text("x")
+    for dest, says in [("notes", "holds files that are not a run's (mine.txt)"), ("afile", "is a file")]:
+        assert main(["train", "cau", str(featured.root), "--model", "ngram", "-o", str(tmp_path / dest)]) == 2
+        assert says in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "notes", "run"]  # no temporary folder left
+    assert [p.name for p in (tmp_path / "notes").iterdir()] == ["mine.txt"]
+
+
 def test_a_tiny_run_makes_a_dance_on_the_demo(featured):
     """Trained on the two demo dances, ChoreoNet writes a dance of CAUs, not a run of waits."""
     run, _ = train(featured, TrainConfig(model="choreonet", epochs=60, patience=100, n_test=0, seed=0))
