@@ -672,10 +672,28 @@ def correct_grid(
     Returns (which grid was corrected, the grid before, the grid after).
     """
     with ds.transaction(f"{what} on the grid of {track_id}") as txn:
-        which, cur = _grid_of(txn.read("tracks"), txn.read("beats"), track_id, "auto", ds.root, txn.base.dance_types)
+        tracks = txn.read("tracks")
+        which, cur = _grid_of(tracks, txn.read("beats"), track_id, "auto", ds.root, txn.base.dance_types)
         new = correction(cur)
+        _check_within_audio(tracks, track_id, new)
         txn.write("beats", _replace_grid(txn.read("beats"), track_id, "corrected", new))
     return which, cur, new
+
+
+def _check_within_audio(tracks: pd.DataFrame, track_id: str, grid: BeatGrid | None) -> None:
+    """A grid is the track's beats: one past the audio's end (the validator's error) is refused before it is stored."""
+    from choreo.dataset.validate import END_TOLERANCE_S
+
+    d = tracks.set_index("track_id")["duration_s"].get(track_id)
+    if grid is None or not len(grid) or d is None or pd.isna(d):
+        return
+    late = np.flatnonzero(np.asarray(grid.times_s) > float(d) + END_TOLERANCE_S)
+    if late.size:
+        i = int(late[0])
+        raise DatasetError(
+            f"{track_id}: beat {i} of the grid is at {float(grid.times_s[i]):.2f} s, after the audio ends "
+            f"({float(d):.2f} s); {late.size} beat{'s' if late.size != 1 else ''} past the end, nothing saved"
+        )
 
 
 def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None, expected: BeatGrid | None = None) -> None:
@@ -690,6 +708,7 @@ def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None, expec
         tracks, beats = txn.read("tracks"), txn.read("beats")
         if not (tracks["track_id"] == track_id).any():
             raise DatasetError(f"{ds.root}: no track '{track_id}'")
+        _check_within_audio(tracks, track_id, grid)
         if expected is not None:
             try:
                 which, now = _grid_of(tracks, beats, track_id, "auto", ds.root)

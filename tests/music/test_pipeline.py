@@ -115,6 +115,15 @@ def test_cli_grid_and_features(demo, tmp_path, capsys):
     assert main(["grid", str(demo.root), "demo-waltz", "delete", "500"]) == 2
     assert "outside the grid" in capsys.readouterr().err
     assert main(["grid", str(demo.root), "demo-waltz", "shift-bars"]) == 2
+    revision = demo.manifest().revision
+    assert main(["grid", str(demo.root), "demo-waltz", "insert", "99999"]) == 2  # the demo's audio is 40 s
+    assert "is at 99999.00 s, after the audio ends (40.00 s); 1 beat past the end, nothing saved" in (
+        capsys.readouterr().err
+    )
+    late = tmp_path / "late.txt"
+    late.write_text("1\t1\t1\n2\t2\t2\n1e9\t1e9\t3\n")  # an Audacity label file
+    assert main(["import-beats", str(demo.root), "demo-waltz", str(late)]) == 2
+    assert "after the audio ends" in capsys.readouterr().err and demo.manifest().revision == revision
     assert main(["features", str(demo.root), "--tempo", "W=100"]) == 2
     assert main(["plot", str(demo.root), "demo-waltz", "--dance", "DEMO_W_1", "-o", str(tmp_path / "f.html")]) == 0
     assert (tmp_path / "f.html").stat().st_size > 100_000
