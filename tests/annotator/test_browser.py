@@ -569,7 +569,8 @@ def test_the_figure_is_where_you_edit(server, browser):
     cid = "DANCE_W_demo-waltz_Dora"
     page.get_by_text(f"{cid} - revision 1").wait_for()
     # The new dance opens in the Edit view, and the view selector says so (it read Edit over the Grid view).
-    assert page.get_by_role("radio", name="Edit").is_checked() and page.get_by_role("button", name="Insert NIL").count()
+    page.get_by_role("button", name="Insert NIL").wait_for()  # the edit fragment draws after the caption, under load
+    assert page.get_by_role("radio", name="Edit").is_checked()
     # The Edit view is drawn again after the new-dance form: the palette's first CAU shows its own 6 beats, the
     # number the server would place (the browser drew the field anew from its least, 1, while the server kept 6).
     assert "W-0-1 - 6 beats" in selected(page, "CAU") and page.get_by_label("Beats", exact=True).input_value() == "6"

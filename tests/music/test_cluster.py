@@ -205,9 +205,10 @@ def _dies_on_poison_slowly(item: str) -> str:
     return item.upper()
 
 
-def test_a_task_queued_behind_one_that_kills_its_worker_is_not_failed_with_it():
+def test_a_task_queued_behind_one_that_kills_its_worker_is_not_failed_with_it(monkeypatch):
     """On one worker, a task the scheduler had sent to wait behind the killer counted each of its deaths too: with
     Dask's default saturation it failed at the 4th beside the killer (seen in CI, at random, with two workers)."""
+    monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)  # two deaths show it as well as four, at half the restarts
     with Cluster("local:1") as cluster:
         outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison_slowly, ["poison", "a", "b"])}
     assert outs[0].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
