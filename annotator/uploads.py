@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from choreo.dataset.media import MediaError, probe_audio
+from choreo.dataset.media import AUDIO_MAGIC, MediaError, not_audio_reason, probe_audio
 from choreo.dataset.records import Track
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
@@ -61,16 +61,6 @@ class DuplicateUpload(DatasetError):
 
 
 # How each accepted audio format begins; anything else is refused before decoding is tried.
-AUDIO_MAGIC = (
-    (b"ID3", "MP3"),
-    (b"\xff\xfb", "MP3"),
-    (b"\xff\xf3", "MP3"),
-    (b"\xff\xf2", "MP3"),
-    (b"\xff\xe3", "MP3"),
-    (b"RIFF", "WAV"),
-    (b"fLaC", "FLAC"),
-    (b"OggS", "OGG"),
-)
 
 
 def _same_content(table: pd.DataFrame, key: str, digest: str) -> str | None:
@@ -80,11 +70,8 @@ def _same_content(table: pd.DataFrame, key: str, digest: str) -> str | None:
 
 def _not_audio(name: str, data: bytes) -> str | None:
     """Why ``data`` cannot be audio, judged by how it begins; None when it might be."""
-    if any(data.startswith(magic) for magic, _ in AUDIO_MAGIC):
-        return None
-    head = data[:12]
-    looks = "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "binary data"
-    return f"{name!r}: not an audio file (it begins with {looks} {head!r}, not an MP3, WAV, FLAC or OGG header)"
+    why = not_audio_reason(data[:12])
+    return None if why is None else f"{name!r}: {why}"
 
 
 def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title: str | None = None) -> Track:

@@ -29,6 +29,14 @@ def _positive_or_zero(v: str) -> int:
     return n
 
 
+def _positive(v: str) -> int:
+    """An argparse type: a whole number >= 1."""
+    n = _positive_or_zero(v)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected 1 or more, got {n}")
+    return n
+
+
 def _warn_include(include: list[str]) -> None:
     for what, why in (("drafts", "unreviewed drafts"), ("model", "dances a model wrote")):
         if what in include:
@@ -346,7 +354,7 @@ def register(sub) -> None:
     s.add_argument("ds")
     s.add_argument("--model", required=True, choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
     s.add_argument("-o", "--output", required=True, help="run directory")
-    s.add_argument("--epochs", type=int, default=100)
+    s.add_argument("--epochs", type=_positive, default=100)
     s.add_argument(
         "--patience", type=int, default=12, help="stop after this many epochs without a better validation loss"
     )
@@ -473,7 +481,7 @@ def register(sub) -> None:
     )
     s.add_argument("--folds", type=int, default=5)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--epochs", type=int, default=100)
+    s.add_argument("--epochs", type=_positive, default=100)
     s.add_argument("--patience", type=int, default=12)
     s.add_argument("--method", choices=DECODING_METHODS, default="greedy")
     s.add_argument(

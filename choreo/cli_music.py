@@ -219,6 +219,7 @@ def cmd_plot(a: argparse.Namespace) -> int:
 def cmd_track_add(a: argparse.Namespace) -> int:
     from choreo.dataset.store import Dataset
     from choreo.dataset.tracks import add_track
+    from choreo.dataset.validate import TRUNCATION_TOLERANCE_S
 
     ds = Dataset.open(a.ds)
     for f in a.files:
@@ -226,6 +227,12 @@ def cmd_track_add(a: argparse.Namespace) -> int:
         print(
             f"added track {t.track_id}: {t.title}, {t.duration_s:.1f} s, {t.sample_rate_hz} Hz, {t.n_channels} channels"
         )
+        if abs(t.header_duration_s - t.duration_s) > TRUNCATION_TOLERANCE_S:  # validate's error, said at once
+            print(
+                f"warning: {f}: the header claims {t.header_duration_s:.2f} s but only {t.duration_s:.2f} s decode; "
+                "the file looks cut short (choreo validate reports it as file.audio_truncated)",
+                file=sys.stderr,
+            )
     return 0
 
 

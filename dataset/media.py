@@ -21,6 +21,73 @@ class AudioInfo:
     duration_s: float  # length of the decoded samples
 
 
+# How the audio formats the toolkit reads begin (MP3 with or without an ID3 tag, WAV, FLAC, OGG).
+AUDIO_MAGIC = (
+    (b"ID3", "MP3"),
+    (b"\xff\xfb", "MP3"),
+    (b"\xff\xf3", "MP3"),
+    (b"\xff\xf2", "MP3"),
+    (b"\xff\xe3", "MP3"),
+    (b"RIFF", "WAV"),
+    (b"fLaC", "FLAC"),
+    (b"OggS", "OGG"),
+)
+
+
+def not_audio_reason(head: bytes) -> str | None:
+    """Why a file that begins with ``head`` cannot be audio ("not an audio file (...)"); None when it might be."""
+    if any(head.startswith(magic) for magic, _ in AUDIO_MAGIC):
+        return None
+    head = head[:12]
+    looks = "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "binary data"
+    return f"not an audio file (it begins with {looks} {head!r}, not an MP3, WAV, FLAC or OGG header)"
+
+
+def _check_audio_path(path: Path) -> None:
+    """Before the decoder: a path that is not there, a folder, or text is said as such (libsndfile would say "System
+    error", and its MP3 decoder prints resync notes over a text file)."""
+    p = Path(path)
+    if not p.exists():
+        raise MediaError(f"{path}: no such file")
+    if p.is_dir():
+        raise MediaError(f"{path}: is a folder, not an audio file")
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(12)
+    except OSError as exc:
+        raise MediaError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    why = not_audio_reason(head)
+    if why and (not head or why.startswith("not an audio file (it begins with text")):
+        raise MediaError(f"{path}: {why}" if head else f"{path}: empty file, not audio")
+
+
+def _wav_declared_frames(path: Path) -> int | None:
+    """The frames a WAV file's ``data`` chunk declares (libsndfile reports those present, so a cut WAV looks whole);
+    None for other files, or a size left open by a streaming writer."""
+    import struct
+
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(12)[8:12] != b"WAVE":
+                return None
+            block_align = None
+            while len(hdr := fh.read(8)) == 8:
+                cid, size = hdr[:4], struct.unpack("<I", hdr[4:])[0]
+                if cid == b"fmt ":
+                    fmt = fh.read(size)
+                    block_align = struct.unpack("<H", fmt[12:14])[0] if len(fmt) >= 14 else None
+                    fh.seek(size % 2, 1)
+                elif cid == b"data":
+                    if not block_align or size in (0, 0xFFFFFFFF):
+                        return None
+                    return size // block_align
+                else:
+                    fh.seek(size + size % 2, 1)
+    except OSError:
+        return None
+    return None
+
+
 def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
     """Header facts of an audio file and, with ``decode``, the length it really decodes to.
 
@@ -28,13 +95,15 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
     """
     import soundfile as sf
 
+    _check_audio_path(path)
     try:
         info = sf.info(str(path))
     except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
         raise MediaError(f"{path}: not a readable audio file ({exc})") from None
     if info.samplerate <= 0 or info.channels <= 0:
         raise MediaError(f"{path}: audio header reports {info.samplerate} Hz and {info.channels} channels")
-    header_s = float(info.frames) / info.samplerate if info.frames > 0 else float("nan")
+    frames = max(info.frames, _wav_declared_frames(Path(path)) or 0)
+    header_s = float(frames) / info.samplerate if frames > 0 else float("nan")
     decoded_s = header_s
     if decode:
         n = 0
@@ -54,6 +123,7 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
 
 def decode_audio(path: Path) -> tuple[np.ndarray, int]:
     """All samples of an audio file, (n, channels) float32, and the sample rate [Hz]."""
+    _check_audio_path(path)
     return _decode(str(path), path)
 
 

@@ -52,6 +52,8 @@ def add_track(
         )
     if src.suffix.lower() not in AUDIO_SUFFIXES:
         raise DatasetError(f"{src}: unsupported file type {src.suffix!r}; use {', '.join(AUDIO_SUFFIXES)}")
+    if src.is_dir():
+        raise DatasetError(f"{src}: is a folder, not an audio file")
     if not src.is_file():
         raise DatasetError(f"{src}: no such file")
     try:

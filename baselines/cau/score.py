@@ -83,7 +83,10 @@ def evaluate_predictions(ds: Dataset, directory: Path) -> tuple[list[ScoreRow], 
     Both sides get the NIL waits of their start (grid beats before start_pos) when
     the track has a beat grid, as generated sequences do; dances are matched by name.
     """
-    files = sorted(Path(directory).rglob("*.json"))
+    d = Path(directory)
+    if not d.exists():
+        raise DatasetError(f"{directory}: no such file or folder of predictions")
+    files = [d] if d.is_file() else sorted(d.rglob("*.json"))
     if not files:
         raise DatasetError(f"{directory}: no JSON files with predictions")
     t = ds.read_tables(["choreographies", "steps"])

@@ -623,10 +623,23 @@ def _loss_curve(run: Run):
     return fig
 
 
+def _tempo_range(dance_type: str, v) -> tuple[float, float]:
+    """A run's stored tempo range of a type, [slowest, fastest] bpm; ValueError for anything else."""
+    try:
+        lo, hi = (float(x) for x in v)
+    except (TypeError, ValueError):
+        lo = hi = float("nan")
+    if not 0 < lo <= hi < float("inf"):
+        raise ValueError(f"the tempo range of {dance_type} is {v!r}, not [slowest, fastest] bpm")
+    return lo, hi
+
+
 def load_run(path: Path) -> Run:
     """Read a run written by :func:`save_run`; only JSON and safetensors are read, so a shared run cannot run code."""
     d = Path(path)
     if d.is_file():
+        if d.name != RUN_FILE:
+            raise DatasetError(f"{d}: is a file, not a run; give the run's folder (or its {RUN_FILE})")
         d = d.parent
     meta_p = d / RUN_FILE
     if not meta_p.is_file():
@@ -659,10 +672,13 @@ def load_run(path: Path) -> Run:
             model = build(cfg)
             model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
             model.eval()
-        tempo = {k: tuple(v) for k, v in ck["tempo"].items()}
+        tempo = {k: _tempo_range(k, v) for k, v in ck["tempo"].items()}
         lm = NgramModel.from_state(NgramConfig(), vocab.tokens, ck["lm_state"]) if ck.get("lm_state") else None
     except FileNotFoundError:
-        raise DatasetError(f"{d / WEIGHTS_FILE}: missing; the run is incomplete") from None
+        pickle = " (model.pt beside it is a pickle checkpoint, which is never loaded: a pickle can run code)"
+        raise DatasetError(
+            f"{d / WEIGHTS_FILE}: missing; the run is incomplete" + (pickle if (d / "model.pt").exists() else "")
+        ) from None
     except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
     return Run(

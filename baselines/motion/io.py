@@ -50,9 +50,15 @@ def read_run(
         )
 
     def weights() -> dict:
+        from safetensors import SafetensorError
         from safetensors.torch import load_file
 
-        return load_file(str(d / WEIGHTS_FILE))
+        try:
+            return load_file(str(d / WEIGHTS_FILE))
+        except FileNotFoundError:
+            raise MotionError(f"{d / WEIGHTS_FILE}: missing; the run is incomplete") from None
+        except (SafetensorError, OSError) as exc:
+            raise MotionError(f"{d / WEIGHTS_FILE}: not readable safetensors weights ({exc})") from None
 
     return meta, weights
 

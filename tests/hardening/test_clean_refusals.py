@@ -123,3 +123,60 @@ def test_control_characters_from_data_are_escaped_on_the_terminal(mini, tmp_path
     assert rc == 2
     assert "\x1b" not in err and "\x00" not in err and "\x07" not in err
     assert "EVIL\\x1b]0;owned\\x07\\x00" in err
+
+
+def _wav(path: Path, seconds: float = 2.0) -> Path:
+    import numpy as np
+    import soundfile as sf
+
+    sf.write(path, np.zeros(int(22050 * seconds), dtype="float32"), 22050, subtype="PCM_16")
+    return path
+
+
+def test_audio_that_is_missing_empty_or_text_is_named_as_such(demo, tmp_path, capsys):
+    (tmp_path / "empty.wav").write_bytes(b"")
+    (tmp_path / "notes.mp3").write_text("hello, these are my notes")
+    (tmp_path / "folder.wav").mkdir()
+    for name, says in [
+        ("gone.wav", "gone.wav: no such file"),
+        ("empty.wav", "empty.wav: empty file, not audio"),
+        ("notes.mp3", "notes.mp3: not an audio file (it begins with text b'hello, these'"),
+        ("folder.wav", "folder.wav: is a folder, not an audio file"),
+    ]:
+        assert main(["track-add", str(demo.root), str(tmp_path / name), "--type", "W"]) == 2
+        err = capsys.readouterr().err
+        assert says in err and "System error" not in err and "possibly a pipe" not in err, err
+
+
+def test_a_wav_cut_short_is_reported_at_once_and_by_the_validator(demo, tmp_path, capsys):
+    whole = _wav(tmp_path / "whole.wav", 4.0).read_bytes()
+    cut = tmp_path / "cut.wav"
+    cut.write_bytes(whole[: len(whole) // 2])  # its header still says 4 s
+    assert main(["track-add", str(demo.root), str(cut), "--type", "W"]) == 0
+    assert "the header claims 4.00 s but only 2.00 s decode" in capsys.readouterr().err
+    assert main(["validate", str(demo.root)]) == 1
+    assert "file.audio_truncated" in capsys.readouterr().out
+    assert main(["track-add", str(demo.root), str(_wav(tmp_path / "fine.wav")), "--type", "T"]) == 0
+    assert "warning" not in capsys.readouterr().err  # a whole WAV is whole
+
+
+def test_runs_that_cannot_be_used_are_named_with_exit_2(tmp_path, capsys):
+    import shutil
+
+    from choreo.baselines.cau.train import load_run
+
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(Exception, match="afile: is a file, not a run; give the run's folder"):
+        load_run(tmp_path / "afile")
+    motion = tmp_path / "motion"
+    motion.mkdir()
+    (motion / "weights.safetensors").write_text("not weights")
+    from choreo.baselines.motion.io import RUN_FILE, read_run
+
+    (motion / RUN_FILE).write_text(json.dumps({"format": "fmt"}))
+    _, weights = read_run(motion, "fmt", "a motion run", "train one")
+    with pytest.raises(Exception, match="weights.safetensors: not readable safetensors weights"):
+        weights()
+    shutil.rmtree(motion)
+    assert main(["train", "cau", str(tmp_path), "--model", "ngram", "-o", str(tmp_path / "r"), "--epochs", "0"]) == 2
+    assert "--epochs: expected 1 or more, got 0" in capsys.readouterr().err
