@@ -284,12 +284,15 @@ def _predict_batch(a: argparse.Namespace) -> int:
     import json
 
     from choreo.baselines.cau.batch import music_files, predict_many
+    from choreo.dataset.store import atomic_write_bytes, check_output_path
 
     if a.cluster and a.into:  # refused before a cluster starts
         raise DatasetError(
             "--into writes to a dataset, which only this process does, not the cluster's workers: add the music with "
             "'choreo track-add' and 'choreo features --cluster', or predict --into without --cluster"
         )
+    if a.output:  # before the predictions, not after them
+        check_output_path(Path(a.output))
     files = music_files(a.music)
     opts = dict(
         method=a.method,
@@ -342,7 +345,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
             )
             for o in outcomes
         ]
-        Path(a.output).write_text(json.dumps(rows, indent=1))
+        atomic_write_bytes(Path(a.output), json.dumps(rows, indent=1).encode())
         print(f"predictions written to {a.output}")
     return 1 if failed else 0
 

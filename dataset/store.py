@@ -298,6 +298,21 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def check_output_path(path: Path, folder: bool = False) -> None:
+    """Refuse, before any work, an output path that cannot be written: a folder where a file goes (or the reverse),
+    or a file where one of its folders would be."""
+    p = Path(path)
+    if p.is_dir() and not folder:
+        raise DatasetError(f"{p}: is a folder; give a file name")
+    if p.is_file() and folder:
+        raise DatasetError(f"{p}: is a file, where a folder is needed")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise DatasetError(f"{parent}: is a file, where a folder is needed")
+            return
+
+
 @contextlib.contextmanager
 def atomic_output(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary path beside ``path`` for a writer that needs a file name (ezc3d, copies);

@@ -55,7 +55,7 @@ from choreo.baselines.cau.data import (
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel
 from choreo.dataset.music.pipeline import tempo_ranges
 from choreo.dataset.records import DANCE_TYPES
-from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.store import Dataset, DatasetError, check_output_path
 
 NEURAL = ("choreonet", "nonrecurrent", "onetoone")
 MODEL_NAMES = NEURAL + ("ngram",)
@@ -533,6 +533,7 @@ def check_run_destination(out: Path) -> None:
     out = Path(out)
     if out.is_file():
         raise DatasetError(f"{out}: is a file; a run is written as a folder")
+    check_output_path(out, folder=True)
     if out.is_dir():
         other = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES)
         if other:
@@ -540,11 +541,6 @@ def check_run_destination(out: Path) -> None:
                 f"{out}: holds files that are not a run's ({', '.join(other[:5])}); choose a new or empty folder, "
                 "or the folder of a run to replace"
             )
-    for parent in out.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise DatasetError(f"{parent}: is a file, where a folder is needed")
-            break
 
 
 def save_run(run: Run, out: Path) -> None:

@@ -192,6 +192,11 @@ def test_predict_command_over_a_folder(waltz_run, music_folder, cluster, tmp_pat
     local = capsys.readouterr().out
     waltz = next(line for line in out.splitlines() if "demo-waltz.wav:" in line)
     assert waltz in local and "notes.mp3: FAILED " in local and "on worker" not in local
+    (tmp_path / "afile").write_text("x")  # an output that cannot be written is refused before anything is predicted
+    bad_out = ["predict", str(waltz_run), str(music_folder), "--dance-type", "W", "-o", str(tmp_path / "afile" / "p")]
+    assert main(bad_out) == 2
+    out, err = capsys.readouterr()
+    assert "afile: is a file, where a folder is needed" in err and "predicted" not in out
 
 
 def test_predict_into_is_not_for_a_cluster(waltz_run, music_folder, featured, capsys):
