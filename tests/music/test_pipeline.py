@@ -71,7 +71,7 @@ def test_bad_tracks_are_reported_and_others_go_on(demo, write_audio):
 @pytest.mark.parametrize(
     "name, data, match",
     [
-        ("empty.mp3", b"", "not a readable audio file"),
+        ("empty.mp3", b"", "empty.mp3: empty file, not audio"),
         ("text.mp3", b"ID3 this is not audio" * 50, "not a readable audio file"),
         ("noise.wav", b"RIFF\x00\x00\x00\x00WAVEjunk", "not a readable audio file"),
     ],
