@@ -1276,7 +1276,8 @@ def find_runs() -> list[Path]:
     root = Path(os.environ.get("CHOREO_RUNS", "runs"))
     found = [root] if (root / "run.json").is_file() else []
     if root.is_dir():
-        found += sorted(p.parent for p in root.glob("*/run.json"))
+        # not hidden folders: a run being written, or the old one of a run replaced, lives beside it as .NAME.*
+        found += sorted(p.parent for p in root.glob("*/run.json") if not p.parent.name.startswith("."))
     return [p for p in found if not is_motion_run(p)]
 
 

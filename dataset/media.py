@@ -78,7 +78,9 @@ def _wav_declared_frames(path: Path) -> int | None:
                     block_align = struct.unpack("<H", fmt[12:14])[0] if len(fmt) >= 14 else None
                     fh.seek(size % 2, 1)
                 elif cid == b"data":
-                    if not block_align or size in (0, 0xFFFFFFFF):
+                    # 0, and sizes near 2 or 4 GiB, are what streaming writers leave when they cannot seek back
+                    # (sox 0x7ffff000, arecord 0x80000000, others 0xffffffff): the length is not known
+                    if not block_align or size == 0 or size >= 0x7FFF0000:
                         return None
                     return size // block_align
                 else:
@@ -104,7 +106,8 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
         raise MediaError(f"{path}: audio header reports {info.samplerate} Hz and {info.channels} channels")
     frames = max(info.frames, _wav_declared_frames(Path(path)) or 0)
     header_s = float(frames) / info.samplerate if frames > 0 else float("nan")
-    decoded_s = header_s
+    # without decoding, the length is what the decoder reports present (a cut WAV's header would overstate it)
+    decoded_s = float(info.frames) / info.samplerate if info.frames > 0 else float("nan")
     if decode:
         n = 0
         try:

@@ -767,7 +767,7 @@ class Dataset:
             txn = Transaction(self, base)
             yield txn
             if txn.staged or txn.import_report is not None or txn.metadata:
-                self._commit(base, txn, message)
+                self._commit(base, txn, txn.message or message)
 
     def _commit(self, base: Manifest, txn: "Transaction", message: str) -> None:
         tables = dict(base.tables)
@@ -849,6 +849,11 @@ class Dataset:
                 f"{self.manifest_path}: dance type {printable(repr(t.code))}: {where} is not usable: "
                 f"{errors[0].message}"
             )
+        if t.beats_per_bar < 2:  # a manifest may hold one (older declarations), a new one may not: nothing extracts it
+            raise DatasetError(
+                f"{self.manifest_path}: dance type {printable(repr(t.code))}: beats_per_bar is not usable: "
+                f"{t.beats_per_bar} is less than the minimum of 2 (the downbeat tracker's bar has two beats or more)"
+            )
         with self.transaction(f"declare dance type {t.code} ({t.name})") as txn:
             problem = _dance_type_problem(t, txn.base.dance_types)
             if problem:
@@ -874,6 +879,7 @@ class Transaction:
     import_report: dict[str, Any] | None = None
     metadata: dict[str, Any] = field(default_factory=dict)  # manifest fields to change (title, license, dance_types)
     committed: Manifest | None = None
+    message: str | None = None  # the commit's message, where it is known only inside (an id chosen here)
     _cache: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     def read(self, table: str) -> pd.DataFrame:

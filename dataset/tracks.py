@@ -65,6 +65,7 @@ def add_track(
         tracks = txn.read("tracks")
         if numbered and not track_id:
             tid = next_track_id(tracks, dance_type)
+            txn.message = f"add track {tid}"
         if (tracks["track_id"] == tid).any():
             raise DatasetError(f"{ds.root}: track '{tid}' exists already; pass another track id")
         rel, digest = ds.store_file(src, "audio", src.suffix)

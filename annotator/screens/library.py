@@ -240,15 +240,24 @@ else:
         for key_ in [sk, sk + ":a", sk + ":b", ck, seed_key] + [x for x in ss if str(x).startswith(bk)]:
             ss.pop(key_, None)
 
+    nominal_beats = caus.set_index("cau")["n_beats"]
+
+    def _fields_of(v: ClipValues) -> tuple[tuple[int, int], str, int]:
+        """What the range, CAU and Beats fields show when filled from ``v`` (as the widgets below are seeded)."""
+        b = int(np.ceil(v.end_frame))
+        nom = nominal_beats.get(v.cau)
+        beats = v.n_beats if v.n_beats is not None else (int(nom) if pd.notna(nom) else 1)
+        return (int(np.floor(v.start_frame)), min(b, n_frames)), v.cau, beats
+
     if cl is not None:
         now = ClipValues.of(cl)
         seed = ss.get(seed_key)
         if seed is not None and seed != now:  # another editor saved this clip since the fields were filled
-            r0 = (int(np.floor(seed.start_frame)), int(np.ceil(seed.end_frame)))
+            r0, cau0, beats0_ = _fields_of(seed)
             touched = (
                 tuple(ss.get(sk, r0)) != r0
-                or ss.get(ck, seed.cau) != seed.cau
-                or any(ss[x] != seed.n_beats for x in ss if str(x).startswith(bk))
+                or ss.get(ck, cau0) != cau0
+                or ss.get(bk + str(ss.get(ck, cau0)), beats0_) != beats0_
             )
             if touched:  # the person's changes stay on screen; Save is refused until they take the clip's values
                 st.warning(

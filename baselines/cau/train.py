@@ -55,7 +55,7 @@ from choreo.baselines.cau.data import (
 from choreo.baselines.cau.ngram import NgramConfig, NgramModel
 from choreo.dataset.music.pipeline import tempo_ranges
 from choreo.dataset.records import DANCE_TYPES
-from choreo.dataset.store import Dataset, DatasetError, check_output_path
+from choreo.dataset.store import Dataset, DatasetError, check_output_path, share_like_open
 
 NEURAL = ("choreonet", "nonrecurrent", "onetoone")
 MODEL_NAMES = NEURAL + ("ngram",)
@@ -524,7 +524,8 @@ RUN_FILE, WEIGHTS_FILE = "run.json", "weights.safetensors"
 RUN_FORMAT = 2
 
 
-RUN_FILES = (RUN_FILE, WEIGHTS_FILE, "history.json", "loss.html")
+# What a run's folder holds: save_run's files, and the dances a cross-validation fold generated (protocol.crossval).
+RUN_FILES = (RUN_FILE, WEIGHTS_FILE, "history.json", "loss.html", "generated.json")
 
 
 def check_run_destination(out: Path) -> None:
@@ -553,9 +554,15 @@ def save_run(run: Run, out: Path) -> None:
     """
     out = Path(out)
     check_run_destination(out)
+    if out.is_symlink():  # the run goes where the link points; the link stays
+        out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
+    if out.is_dir() and os.path.ismount(out):  # a mount point cannot be moved aside: its run files are replaced
+        _replace_in_place(run, out)
+        return
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
+        share_like_open(tmp, directory=True)  # as mkdir would make it: a shared run stays readable to colleagues
         _write_run(run, tmp)
         if out.exists():
             old = tmp.with_name(tmp.name + ".old")
@@ -567,6 +574,21 @@ def save_run(run: Run, out: Path) -> None:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _replace_in_place(run: Run, out: Path) -> None:
+    """Each run file written beside, then moved over its old copy; an old run's file the new run lacks is removed."""
+    tmp = Path(tempfile.mkdtemp(prefix=".run.", suffix=".tmp", dir=out))
+    try:
+        _write_run(run, tmp)
+        for name in RUN_FILES:
+            if (tmp / name).exists():
+                share_like_open(tmp / name)
+                os.replace(tmp / name, out / name)
+            else:
+                (out / name).unlink(missing_ok=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _write_run(run: Run, out: Path) -> None:

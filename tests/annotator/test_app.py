@@ -403,6 +403,25 @@ def test_two_editors_of_one_clip_neither_undoes_the_other(demo, monkeypatch):
     assert now() == (30.0, 150.0, 6)
 
 
+def test_an_untouched_form_of_a_clip_without_beats_follows_another_save(demo, monkeypatch):
+    """A clip with no beats fills Beats with its CAU's nominal count: that is not a change of the person's."""
+    with demo.transaction("a clip without beats") as txn:
+        clips = txn.read("clips")
+        clips["n_beats"] = clips["n_beats"].astype(object)
+        clips.loc[clips["clip_id"] == "W-0-1@demo-W", "n_beats"] = None
+        txn.write("clips", clips)
+    sk = "clip_range:demo-W:W-0-1@demo-W"
+    ana, bo = (open_app(demo.root, monkeypatch, "screens/library.py", who=w) for w in ("Ana", "Bo"))
+    for at in (ana, bo):
+        at.selectbox(key="lib_c3d").select("demo-W").run()
+        ok(at.selectbox(key="lib_clip").select("W-0-1@demo-W").run())
+    bo.slider(key=sk).set_value((20, 150)).run()
+    ok(bo.button(key="clip_save").click().run())
+    ok(ana.run())
+    assert not ana.warning and any("the fields show it as it is now" in i.value for i in ana.info)
+    assert ana.slider(key=sk).value == (20, 150)
+
+
 @pytest.mark.realdata
 def test_real_release_tracks_and_annotate(release_ds, monkeypatch):
     at = ok(open_app(release_ds.root, monkeypatch))

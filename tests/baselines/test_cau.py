@@ -266,6 +266,20 @@ def test_a_run_replaces_the_run_in_its_folder_whole_and_refuses_other_folders(fe
     assert sorted(p.name for p in out.iterdir()) == ["history.json", "loss.html", "run.json"]
     assert "(history.json, loss.html, run.json)" in capsys.readouterr().out
     assert load_run(out).train_config.model == "ngram"
+    import os
+    import stat
+
+    from choreo.dataset.store import current_umask
+
+    assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~current_umask()  # as mkdir makes it: colleagues read it
+    elsewhere = tmp_path / "disk" / "run"
+    elsewhere.mkdir(parents=True)
+    os.symlink(elsewhere, tmp_path / "link")  # a run folder that is a link to another disk
+    save_run(net, tmp_path / "link")
+    assert (tmp_path / "link").is_symlink() and (elsewhere / "weights.safetensors").is_file()
+    assert [p.name for p in (tmp_path / "disk").iterdir()] == ["run"]  # nothing left beside it
+    (tmp_path / "link").unlink()
+    shutil.rmtree(tmp_path / "disk")
     (tmp_path / "notes").mkdir()
     (tmp_path / "notes" / "mine.txt").write_text("x")
     (tmp_path / "afile").write_text("x")

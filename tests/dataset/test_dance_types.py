@@ -59,6 +59,16 @@ def test_a_bad_declaration_is_refused_and_nothing_written(demo, t, match):
     assert demo.manifest_path.read_bytes() == before
 
 
+def test_a_one_beat_bar_is_not_declared_anew_but_a_manifest_holding_one_still_opens(demo):
+    one = DanceType(code="gBR", name="Break", beats_per_bar=1, min_bpm=80.0, max_bpm=130.0)
+    with pytest.raises(DatasetError, match="1 is less than the minimum of 2"):
+        demo.declare_dance_type(one)
+    m = json.loads(demo.manifest_path.read_text())
+    m["dance_types"] = [one.to_json()]  # as an earlier version could declare it
+    demo.manifest_path.write_text(json.dumps(m))
+    assert Dataset.open(demo.root).manifest().dance_types == (one,)
+
+
 def test_a_code_declared_twice_is_refused(demo):
     demo.declare_dance_type(BREAK)
     before = demo.manifest_path.read_bytes()

@@ -158,6 +158,21 @@ def test_a_wav_cut_short_is_reported_at_once_and_by_the_validator(demo, tmp_path
     assert "file.audio_truncated" in capsys.readouterr().out
     assert main(["track-add", str(demo.root), str(_wav(tmp_path / "fine.wav")), "--type", "T"]) == 0
     assert "warning" not in capsys.readouterr().err  # a whole WAV is whole
+    from choreo.dataset.media import probe_audio
+
+    assert probe_audio(cut, decode=False).duration_s == pytest.approx(2.0, abs=0.01)  # what is there, not declared
+    # a writer that could not seek back leaves a placeholder size (sox 0x7ffff000, arecord 0x80000000): not a claim
+    whole_wav = tmp_path / "whole.wav"
+    for placeholder in (0x7FFFF000, 0x80000000, 0xFFFFFFFF):
+        data = bytearray(whole_wav.read_bytes())
+        at = data.index(b"data") + 4
+        data[at : at + 4] = placeholder.to_bytes(4, "little")
+        streamed = tmp_path / f"streamed-{placeholder:x}.wav"
+        streamed.write_bytes(bytes(data))
+        info = probe_audio(streamed)
+        assert info.header_duration_s == pytest.approx(4.0, abs=0.01) and info.duration_s == pytest.approx(
+            4.0, abs=0.01
+        )
 
 
 def test_runs_that_cannot_be_used_are_named_with_exit_2(tmp_path, capsys):
