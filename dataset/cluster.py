@@ -11,8 +11,8 @@ this process; only this process writes to a dataset. A worker that dies while
 running a task loses only that task: the scheduler gives it to another worker
 (a lost worker is restarted by its nanny), up to ``ALLOWED_FAILURES`` deaths
 per task, after which the task is reported as failed and the others go on.
-That holds where each worker runs one task at a time (a local cluster is set so; a
-scheduler started elsewhere needs worker saturation 1.0, see README.md).
+A task is submitted only when a worker thread is free for it (see ``Cluster._stream``), so
+it never waits on a worker behind another task that might kill that worker.
 
 Inputs of a task are pickled with cloudpickle and sent to the worker; functions
 are sent by reference, so the workers need the same choreo-toolkit installed.
@@ -36,11 +36,8 @@ LOCAL = "local:"
 CONNECT_TIMEOUT_S = 10.0
 # Deaths of workers a task may cause before it counts as failed (Dask's own default is 3).
 ALLOWED_FAILURES = 3
-# The scheduler's worker saturation that sends a worker no more tasks than it has threads (see connect).
-ONE_TASK_PER_THREAD = 1.0
-SATURATION_ENV = "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION"
 LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
-LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._as_completed)
+LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._stream)
 # How long a restarted local cluster is given for its first worker to come up before it may be restarted again: a
 # second restart while its workers are still starting would kill them, and count as deaths of the tasks they took.
 LOCAL_START_S = 120.0
@@ -108,7 +105,6 @@ class Cluster:
         self.connect_timeout_s = CONNECT_TIMEOUT_S if connect_timeout_s is None else connect_timeout_s
         self.client = None
         self._local = None
-        self.warning: str | None = None  # what a user of this cluster should know, said once by the command
 
     def __enter__(self) -> Cluster:
         return self.connect()
@@ -118,15 +114,11 @@ class Cluster:
         import dask
         from distributed import Client, LocalCluster
 
-        # a k-fold's tasks each carry the corpus on purpose (see _submit): no warning about large graphs
+        # a k-fold's tasks each carry the corpus on purpose (see _stream): no warning about large graphs
         dask.config.set({"distributed.admin.large-graph-warning-threshold": "1GB"})
         if self.spec.address is None:
             # the scheduler's setting; a scheduler started elsewhere has its own (Dask's default is also 3)
             dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
-            # One task at a time on each single-threaded worker: Dask's default (1.1) sends a worker a second task
-            # to wait behind the running one, and when the running one kills the worker, the waiting task counts a
-            # death too; after ALLOWED_FAILURES + 1 such deaths an innocent task failed with the one that killed.
-            dask.config.set({"distributed.scheduler.worker-saturation": ONE_TASK_PER_THREAD})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
             self._local = LocalCluster(
@@ -161,28 +153,11 @@ class Cluster:
                 raise ClusterError(
                     f"--cluster {self.spec}: the scheduler has no workers; start some with 'dask worker {self.spec}'"
                 ) from None
-        saturation = self._scheduler_saturation()
-        if saturation is not None and saturation > ONE_TASK_PER_THREAD:
-            self.warning = (
-                f"warning: the scheduler at {self.spec} sends each worker more tasks than it has threads (worker "
-                f"saturation {saturation:g}): a task that kills its worker also counts a death against the tasks "
-                f"waiting there, which can fail with it; start the scheduler with {SATURATION_ENV}="
-                f"{ONE_TASK_PER_THREAD:g}"
-            )
         return self
 
-    def _scheduler_saturation(self) -> float | None:
-        """The running scheduler's worker saturation; None where it does not let a client ask (Dask's
-        ``distributed.scheduler.pickle`` off)."""
-        try:
-            return float(self.client.run_on_scheduler(_saturation))
-        except Exception:  # the check is advice, not a condition of running
-            return None
-
     def banner(self, what: str) -> str:
-        """The line a command says before it runs on the cluster, with the warning, if any, on the next."""
-        line = f"cluster {self.spec}: {len(self.workers)} workers {what}".rstrip()
-        return line if self.warning is None else f"{line}\n{self.warning}"
+        """The line a command says before it runs on the cluster."""
+        return f"cluster {self.spec}: {len(self.workers)} workers {what}".rstrip()
 
     def __exit__(self, *exc) -> None:
         self.close()
@@ -200,22 +175,64 @@ class Cluster:
         """Addresses of the workers the scheduler knows now."""
         return sorted(self.client.scheduler_info(n_workers=-1)["workers"]) if self.client is not None else []
 
-    def _submit(self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None):
+    def _threads(self) -> int:
+        """Threads of the workers the scheduler knows now (at least 1, so a map goes on while they come back)."""
+        info = self.client.scheduler_info(n_workers=-1)["workers"]
+        return max(1, sum(int(w.get("nthreads", 1)) for w in info.values()))
+
+    def _stream(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None
+    ) -> Iterator[tuple[int, Any]]:
+        """(index, future) of each item as its task finishes, with no more tasks in flight than the workers have
+        threads.
+
+        Why not all at once: the scheduler sends a task that waits behind a running one to the same worker (Dask's
+        worker saturation holds back only groups far larger than the cluster), and when the running task kills that
+        worker, the waiting one counts a death too: after ALLOWED_FAILURES + 1 such deaths an innocent task failed
+        with the one that killed. A task submitted only when a thread is free runs at once, alone on its thread.
+
+        On a local cluster left without workers for ``LOCAL_REVIVE_S`` (its nannies gone too, as seen under load
+        after a task killed every worker), the workers are started again instead of waiting for ever: nothing else
+        would bring them back. A remote cluster is waited for, since its workers may join later.
+        """
+        from distributed import wait
+
         if self.client is None:
             raise RuntimeError("the cluster is not connected; use it as a context manager")
         run = uuid.uuid4().hex[:8]
-        # Each task carries fn (a partial may hold a corpus of tens of MB) rather than sharing one scattered
-        # copy: scattered data dies with the workers holding it, a task's own spec can always be run again.
-        futures = []
-        for i, item in enumerate(items):
-            # never a bare number: with keys like "0-..." (the local workers are named 0, 1, ...) the local
-            # cluster was seen closing its nannies after a worker died, and the job waited for ever
-            label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[i]) if labels else "task"
-            # earlier items first: callers order their work (longest tracks first balances the load)
-            futures.append(
-                self.client.submit(_on_worker, fn, item, key=f"{label}-{run}-{i}", priority=len(items) - i, pure=False)
-            )
-        return futures
+        pending: dict[Any, int] = {}
+        nxt = 0
+
+        def top_up() -> None:
+            nonlocal nxt
+            room = self._threads() - len(pending)
+            while room > 0 and nxt < len(items):
+                # never a bare number: with keys like "0-..." (the local workers are named 0, 1, ...) the local
+                # cluster was seen closing its nannies after a worker died, and the job waited for ever
+                label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[nxt]) if labels else "task"
+                # Each task carries fn (a partial may hold a corpus of tens of MB) rather than sharing one scattered
+                # copy: scattered data dies with the workers holding it, a task's own spec can always be run again.
+                f = self.client.submit(
+                    _on_worker, fn, items[nxt], key=f"{label}-{run}-{nxt}", priority=len(items) - nxt, pure=False
+                )
+                pending[f] = nxt
+                nxt, room = nxt + 1, room - 1
+
+        try:
+            top_up()  # earlier items first: callers order their work (longest tracks first balances the load)
+            idle_since = None
+            while pending:
+                try:
+                    done, _ = wait(list(pending), timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = set()
+                for f in done:
+                    yield pending.pop(f), f
+                top_up()
+                idle_since = self._watch(idle_since, bool(done))
+        finally:
+            for f in pending:
+                f.cancel()
 
     def map_unordered(
         self, fn: Callable[[Any], Any], items: Sequence[Any], labels: Sequence[str] | None = None
@@ -224,47 +241,22 @@ class Cluster:
         failed outcome."""
         from distributed.scheduler import KilledWorker
 
-        futures = self._submit(fn, items, labels)
-        index = {f.key: i for i, f in enumerate(futures)}
-        try:
-            for f in self._as_completed(futures):
-                i = index[f.key]
-                try:
-                    worker, value, exc = self._result(f)
-                except KilledWorker as killed:
-                    yield TaskOutcome(
-                        i,
-                        None,
-                        f"{killed.allowed_failures + 1} workers died while running it",
-                        _address(killed.last_worker),
-                    )
-                else:  # an exception inside the task fails that item only; the others go on
-                    yield TaskOutcome(i, value, _message(exc), worker)
-                f.release()
-        finally:
-            for f in futures:
-                if not f.done():
-                    f.cancel()
-
-    def _as_completed(self, futures):
-        """The futures as they finish. On a local cluster that has had no worker for ``LOCAL_REVIVE_S`` (its
-        nannies gone too, as seen under load after a task killed every worker), start its workers again instead
-        of waiting for ever: nothing else would bring them back. A remote cluster is waited for, since its workers
-        may join later."""
-        from distributed import wait
-
-        pending, idle_since = list(futures), None
-        while pending:
+        for i, f in self._stream(fn, items, labels):
             try:
-                done, not_done = wait(pending, timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done, not_done = [], pending
-            yield from done
-            pending = list(not_done)
-            idle_since = self._watch(idle_since, bool(done))
+                worker, value, exc = self._result(f)
+            except KilledWorker as killed:
+                yield TaskOutcome(
+                    i,
+                    None,
+                    f"{killed.allowed_failures + 1} workers died while running it",
+                    _address(killed.last_worker),
+                )
+            else:  # an exception inside the task fails that item only; the others go on
+                yield TaskOutcome(i, value, _message(exc), worker)
+            f.release()
 
     def _result(self, future):
-        """``future.result()``, watched as :meth:`_as_completed` watches: a finished task's value lives on the
+        """``future.result()``, watched as :meth:`_stream` watches: a finished task's value lives on the
         worker that ran it, so if that worker dies the task runs again, which a local cluster left without
         workers would never do (seen under load: the map waited for ever on a finished task)."""
         idle_since = None
@@ -300,35 +292,32 @@ class Cluster:
     def map_ordered(
         self, fn: Callable[[Any], Any], items: Iterable[Any], labels: Sequence[str] | None = None
     ) -> Iterator[Any]:
-        """Run ``fn`` on every item; values in the items' order. An exception inside a task is raised here."""
+        """Run ``fn`` on every item; values in the items' order. An exception inside a task is raised here, in its
+        item's turn."""
         from distributed.scheduler import KilledWorker
 
         items = list(items)
-        futures = self._submit(fn, items, labels)
-        try:
-            for f in futures:
-                for _ in self._as_completed([f]):  # waits as map_unordered does (a dead local cluster is restarted)
-                    pass
-                try:
-                    _, value, exc = self._result(f)
-                except KilledWorker as killed:
-                    raise ClusterError(
+        ready: dict[int, tuple[Any, BaseException | None]] = {}
+        turn = 0
+        for i, f in self._stream(fn, items, labels):
+            try:
+                _, value, exc = self._result(f)
+            except KilledWorker as killed:
+                value, exc = (
+                    None,
+                    ClusterError(
                         f"{f.key}: {killed.allowed_failures + 1} workers died while running it, the last "
                         f"{_address(killed.last_worker)}; see the workers' logs"
-                    ) from None
+                    ),
+                )
+            f.release()
+            ready[i] = (value, exc)
+            while turn in ready:
+                value, exc = ready.pop(turn)
                 if exc is not None:
                     raise exc
-                f.release()
                 yield value
-        finally:
-            for f in futures:
-                if not f.done():
-                    f.cancel()
-
-
-def _saturation(dask_scheduler) -> float:
-    """Runs on the scheduler (Dask passes itself by this parameter's name)."""
-    return dask_scheduler.WORKER_SATURATION
+                turn += 1
 
 
 def _address(worker) -> str:

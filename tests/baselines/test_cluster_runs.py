@@ -170,8 +170,7 @@ def test_predict_command_over_a_folder(waltz_run, music_folder, cluster, tmp_pat
         == 1
     )
     out, err = capsys.readouterr()
-    # a scheduler this toolkit started sends each worker one task at a time: no warning about it
-    assert f"cluster {cluster.client.scheduler.address}: 2 workers predict 3 files\n" in err and "warning" not in err
+    assert f"cluster {cluster.client.scheduler.address}: 2 workers predict 3 files\n" in err
     assert "notes.mp3: FAILED on worker tcp://" in out and "2 files predicted, 1 failed" in out
     rows = json.loads(out_json.read_text())
     assert [bool(r["error"]) for r in rows] == [False, False, True] and all(r["steps"] for r in rows[:2])

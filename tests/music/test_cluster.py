@@ -205,38 +205,22 @@ def _dies_on_poison_slowly(item: str) -> str:
     return item.upper()
 
 
-def test_a_task_queued_behind_one_that_kills_its_worker_is_not_failed_with_it(monkeypatch):
-    """On one worker, a task the scheduler had sent to wait behind the killer counted each of its deaths too: with
-    Dask's default saturation it failed at the 4th beside the killer (seen in CI, at random, with two workers)."""
+@pytest.mark.parametrize("workers, items", [(1, ["poison", "a", "b"]), (1, ["poison", "a"]), (2, ["poison", "a"])])
+def test_a_task_never_waits_behind_one_that_kills_its_worker(monkeypatch, workers, items):
+    """A task the scheduler had sent to wait behind the killer counted each of its deaths too, and failed beside it
+    (seen in CI, at random, with two workers). Tasks are sent only to a free thread: the innocent ones finish, and
+    no task other than the killer is ever running where a worker dies."""
     monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)  # two deaths show it as well as four, at half the restarts
-    with Cluster("local:1") as cluster:
-        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison_slowly, ["poison", "a", "b"])}
+    with Cluster(f"local:{workers}") as cluster:
+        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison_slowly, items)}
+        deaths = [
+            e
+            for _, e in cluster.client.get_events("all")
+            if isinstance(e, dict) and e.get("action") == "remove-worker" and not e.get("expected")
+        ]
     assert outs[0].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
-    assert [(outs[i].value, outs[i].error) for i in (1, 2)] == [("A", ""), ("B", "")]
-
-
-def test_a_scheduler_that_queues_tasks_behind_others_is_warned_of():
-    """A scheduler started elsewhere keeps its own saturation: Dask's default (1.1) is named, with the fix."""
-    import dask
-    from distributed import LocalCluster
-
-    for saturation, warned in ((1.1, True), (cl.ONE_TASK_PER_THREAD, False)):
-        with dask.config.set({"distributed.scheduler.worker-saturation": saturation}):
-            scheduler = LocalCluster(
-                n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", dashboard_address=None
-            )
-        try:
-            with Cluster(scheduler.scheduler_address) as cluster:
-                banner = cluster.banner("predict 3 files")
-        finally:
-            scheduler.close()
-        first, *rest = banner.splitlines()
-        assert first == f"cluster {scheduler.scheduler_address}: 1 workers predict 3 files"
-        if warned:
-            assert rest == [cluster.warning] and "(worker saturation 1.1)" in rest[0]
-            assert rest[0].endswith(f"start the scheduler with {cl.SATURATION_ENV}=1")
-        else:
-            assert rest == [] and cluster.warning is None
+    assert [(outs[i].value, outs[i].error) for i in range(1, len(items))] == [(x.upper(), "") for x in items[1:]]
+    assert deaths and all(len(e["processing-tasks"]) == 1 for e in deaths), deaths
 
 
 def test_a_server_that_is_not_a_scheduler_is_a_clear_refusal(demo, capsys):
@@ -287,9 +271,7 @@ def test_a_finished_task_whose_worker_is_gone_is_run_again(monkeypatch):
     monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
     monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
     with Cluster("local:2") as cluster:
-        (f,) = cluster._submit(_dies_on_poison, ["a"], None)
-        for _ in cluster._as_completed([f]):
-            pass
+        ((_, f),) = list(cluster._stream(_dies_on_poison, ["a"], None))  # finished, its value not yet fetched
         for nanny in list(cluster._local.workers.values()):
             cluster._local.sync(nanny.close)  # the value of the finished task goes with its worker
         deadline = time.monotonic() + 60
