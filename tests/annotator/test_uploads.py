@@ -132,3 +132,4 @@ def test_two_people_uploading_a_track_of_one_type_at_once_get_two_numbers(demo, 
     monkeypatch.setattr(uploads, "_not_audio", meanwhile)
     ana = uploads.add_track_upload(demo, "ana.wav", wav_bytes(12.0), "W")
     assert (bo[0].track_id, ana.track_id) == ("W-1", "W-2")
+    assert demo.manifest().message == "add track W-2"  # the history names the number chosen
