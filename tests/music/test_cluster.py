@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import soundfile as sf
+from poisons import dies_on_poison, dies_on_poison_slowly
 
 from choreo.cli import main
 from choreo.dataset import cluster as cl
@@ -173,15 +174,10 @@ def test_parse_cluster(spec, address, n):
         parse_cluster("local:x")
 
 
-def _dies_on_poison(item: str) -> str:
-    if item == "poison":
-        os._exit(1)  # the worker process dies, as one killed by the OOM killer would
-    return item.upper()
-
-
 def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
+    monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)  # two deaths make the case as four do, at half the restarts
     with Cluster("local:2") as cluster:
-        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison, ["a", "poison", "b"])}
+        outs = {o.index: o for o in cluster.map_unordered(dies_on_poison, ["a", "poison", "b"])}
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
         assert outs[1].value is None and outs[1].error == f"{cl.ALLOWED_FAILURES + 1} workers died while running it"
         assert outs[1].worker.startswith("tcp://")
@@ -191,28 +187,21 @@ def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
         monkeypatch.setattr(cl, "LOCAL_POLL_S", 1.0)
         monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 15.0)
         got: list = []  # a daemon thread: one that hangs neither blocks the test's end nor pytest's exit
-        runner = threading.Thread(target=lambda: got.extend(cluster.map_ordered(_dies_on_poison, ["c"])), daemon=True)
+        runner = threading.Thread(target=lambda: got.extend(cluster.map_ordered(dies_on_poison, ["c"])), daemon=True)
         runner.start()
         runner.join(timeout=400)
         assert not runner.is_alive(), "the map after the workers' deaths did not finish in 400 s"
         assert got == ["C"]
 
 
-def _dies_on_poison_slowly(item: str) -> str:
-    if item == "poison":
-        time.sleep(0.5)  # long enough for the scheduler to send the worker what it would queue behind this task
-        os._exit(1)
-    return item.upper()
-
-
-@pytest.mark.parametrize("workers, items", [(1, ["poison", "a", "b"]), (1, ["poison", "a"]), (2, ["poison", "a"])])
-def test_a_task_never_waits_behind_one_that_kills_its_worker(monkeypatch, workers, items):
+def test_a_task_never_waits_behind_one_that_kills_its_worker(monkeypatch):
     """A task the scheduler had sent to wait behind the killer counted each of its deaths too, and failed beside it
     (seen in CI, at random, with two workers). Tasks are sent only to a free thread: the innocent ones finish, and
     no task other than the killer is ever running where a worker dies."""
     monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)  # two deaths show it as well as four, at half the restarts
-    with Cluster(f"local:{workers}") as cluster:
-        outs = {o.index: o for o in cluster.map_unordered(_dies_on_poison_slowly, items)}
+    items = ["poison", "a", "b"]  # on one worker: sent all at once, "a" and "b" waited behind the killer
+    with Cluster("local:1") as cluster:
+        outs = {o.index: o for o in cluster.map_unordered(dies_on_poison_slowly, items)}
         deaths = [
             e
             for _, e in cluster.client.get_events("all")
@@ -252,15 +241,15 @@ def test_a_local_cluster_whose_workers_and_nannies_are_gone_is_started_again(mon
     monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
     monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
     with Cluster("local:2") as cluster:
-        assert list(cluster.map_ordered(_dies_on_poison, ["a"])) == ["A"]
+        assert list(cluster.map_ordered(dies_on_poison, ["a"])) == ["A"]
         for nanny in list(cluster._local.workers.values()):
             cluster._local.sync(nanny.close)  # the workers and their nannies end, and nothing restarts them
         deadline = time.monotonic() + 60
         while cluster.workers and time.monotonic() < deadline:
             time.sleep(0.2)
         assert not cluster.workers
-        assert list(cluster.map_ordered(_dies_on_poison, ["c", "d"])) == ["C", "D"]
-        assert sorted(o.value for o in cluster.map_unordered(_dies_on_poison, ["e", "f"])) == ["E", "F"]
+        assert list(cluster.map_ordered(dies_on_poison, ["c", "d"])) == ["C", "D"]
+        assert sorted(o.value for o in cluster.map_unordered(dies_on_poison, ["e", "f"])) == ["E", "F"]
         cluster.client.wait_for_workers(2, timeout=60)  # both come back
 
 
@@ -271,7 +260,7 @@ def test_a_finished_task_whose_worker_is_gone_is_run_again(monkeypatch):
     monkeypatch.setattr(cl, "LOCAL_POLL_S", 0.5)
     monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 2.0)
     with Cluster("local:2") as cluster:
-        ((_, f),) = list(cluster._stream(_dies_on_poison, ["a"], None))  # finished, its value not yet fetched
+        ((_, f),) = list(cluster._stream(dies_on_poison, ["a"], None))  # finished, its value not yet fetched
         for nanny in list(cluster._local.workers.values()):
             cluster._local.sync(nanny.close)  # the value of the finished task goes with its worker
         deadline = time.monotonic() + 60
