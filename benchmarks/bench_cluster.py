@@ -123,6 +123,8 @@ def main() -> None:
         help="only the single writer: one local run for sample results, then the commit timings",
     )
     a = ap.parse_args()
+    if len({int(x) for x in a.commit_sizes.split(",")}) < 2:  # the projection fits commit time to dataset size
+        ap.error("--commit-sizes needs two sizes or more (e.g. 0,1000)")
     print(
         f"machine: {os.cpu_count()} cores, load average {', '.join(f'{x:.1f}' for x in os.getloadavg())} at the start"
     )
@@ -190,7 +192,7 @@ def writer(a, work: Path, template: Path, results: list[JobResult], per_track_s:
     """The single writer on datasets of growing size, and the projection for 10,000 tracks on 50 workers."""
     sample = max(results, key=lambda r: r.duration_s)
     job = _job_for(template, sample)
-    sizes = [int(x) for x in a.commit_sizes.split(",")]
+    sizes = sorted({int(x) for x in a.commit_sizes.split(",")})
     rates = {}
     print(
         f"\nsingle writer: commits of one track's results ({sample.duration_s:.0f} s of audio, "
