@@ -226,10 +226,10 @@ class Cluster:
                     done, _ = wait(list(pending), timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
-                for f in done:
-                    yield pending.pop(f), f
-                top_up()
+                finished = [(pending.pop(f), f) for f in done]
+                top_up()  # before the caller takes its results (it may commit each): no worker waits for that
                 idle_since = self._watch(idle_since, bool(done))
+                yield from finished
         finally:
             for f in pending:
                 f.cancel()
