@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from choreo.dataset.media import AUDIO_MAGIC, MediaError, not_audio_reason, probe_audio
+from choreo.dataset.media import MediaError, audio_format, not_audio_reason, probe_audio
 from choreo.dataset.records import Track
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
@@ -100,7 +100,7 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
             probe_audio(p, decode=True)
         except MediaError:
             # libsndfile's reason names the temporary file and, for a damaged MP3, claims it does not exist.
-            fmt = next(f for magic, f in AUDIO_MAGIC if data.startswith(magic))
+            fmt = audio_format(data[:12])
             raise DatasetError(
                 f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)"
             ) from None

@@ -21,22 +21,27 @@ class AudioInfo:
     duration_s: float  # length of the decoded samples
 
 
-# How the audio formats the toolkit reads begin (MP3 with or without an ID3 tag, WAV, FLAC, OGG).
+# How the audio formats the toolkit reads begin (MP3 with an ID3 tag, WAV, FLAC, OGG); an MP3 without a tag begins
+# with a frame's 11-bit sync (see audio_format).
 AUDIO_MAGIC = (
     (b"ID3", "MP3"),
-    (b"\xff\xfb", "MP3"),
-    (b"\xff\xf3", "MP3"),
-    (b"\xff\xf2", "MP3"),
-    (b"\xff\xe3", "MP3"),
     (b"RIFF", "WAV"),
     (b"fLaC", "FLAC"),
     (b"OggS", "OGG"),
 )
 
 
+def audio_format(head: bytes) -> str | None:
+    """The format a file beginning with ``head`` claims to be (MP3, WAV, FLAC, OGG), or None."""
+    fmt = next((f for magic, f in AUDIO_MAGIC if head.startswith(magic)), None)
+    if fmt is None and len(head) >= 2 and head[0] == 0xFF and head[1] & 0xE0 == 0xE0:
+        fmt = "MP3"  # an MPEG audio frame: 0xFFF.. for MPEG-1/2 (with or without CRC), 0xFFE.. for MPEG-2.5
+    return fmt
+
+
 def not_audio_reason(head: bytes) -> str | None:
     """Why a file that begins with ``head`` cannot be audio ("not an audio file (...)"); None when it might be."""
-    if any(head.startswith(magic) for magic, _ in AUDIO_MAGIC):
+    if audio_format(head) is not None:
         return None
     head = head[:12]
     looks = "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "binary data"

@@ -133,3 +133,22 @@ def test_two_people_uploading_a_track_of_one_type_at_once_get_two_numbers(demo, 
     ana = uploads.add_track_upload(demo, "ana.wav", wav_bytes(12.0), "W")
     assert (bo[0].track_id, ana.track_id) == ("W-1", "W-2")
     assert demo.manifest().message == "add track W-2"  # the history names the number chosen
+
+
+def test_mp3_frames_are_recognised_by_their_sync_with_or_without_a_tag(demo):
+    from choreo.dataset.media import audio_format
+
+    for head in (b"ID3\x04", b"\xff\xfb\x90", b"\xff\xfa\x90", b"\xff\xf3\x80", b"\xff\xf2\x80", b"\xff\xe3\x18"):
+        assert audio_format(head) == "MP3", head  # MPEG-1/2 with and without CRC, MPEG-2.5
+    assert [audio_format(h) for h in (b"RIFF", b"fLaC", b"OggS", b"\xff\x00", b"hello", b"")] == [
+        "WAV",
+        "FLAC",
+        "OGG",
+        None,
+        None,
+        None,
+    ]
+    buf = io.BytesIO()
+    sf.write(buf, np.zeros(22050 * 12, dtype=np.float32), 22050, format="MP3")  # no ID3 tag: a bare frame sync
+    assert buf.getvalue()[:1] == b"\xff"
+    assert uploads.add_track_upload(demo, "bare.mp3", buf.getvalue(), "W").track_id == "W-1"
