@@ -287,17 +287,27 @@ def grid_end_s(ds, row, specs) -> float:
     return float(g[int(row["grid_offset_beat"]) + sum(s.n_beats for s in specs)])
 
 
-def test_a_restored_burst_saved_at_once_ends_on_the_grid(demo, monkeypatch):
+def _placed_then_closed(demo, monkeypatch, cau: str) -> str:
+    """Bea places ``cau`` three times on a new Waltz dance (a burst of autosaved edits), then her tab closes."""
     monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
     at = new_waltz(demo, monkeypatch, "Bea")
-    cid = "DANCE_W_demo-waltz_Bea"
-    at.selectbox(key="palette_cau").select("W-3-1").run()
+    at.selectbox(key="palette_cau").select(cau).run()
     for _ in range(3):
         ok(at.button(key="btn_place").click().run())
-    del at  # the tab closes mid-burst
-    again = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bea")
-    again.selectbox(key="track").select("demo-waltz").run()
-    again.selectbox(key="dance").select(cid).run()
+    return "DANCE_W_demo-waltz_Bea"
+
+
+def _opened(demo, monkeypatch, who: str, cid: str) -> AppTest:
+    """A new tab of ``who`` on the dance ``cid`` of the demo Waltz."""
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who=who)
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select(cid).run()
+    return at
+
+
+def test_a_restored_burst_saved_at_once_ends_on_the_grid(demo, monkeypatch):
+    cid = _placed_then_closed(demo, monkeypatch, "W-3-1")
+    again = _opened(demo, monkeypatch, "Bea", cid)
     ok(again.button(key="btn_save").click().run())  # Save now, with no edit since the restore
     row, specs = cur(demo, cid)
     assert [s.cau for s in specs] == ["NIL", "W-3-1", "W-3-1", "W-3-1"] and row["end_s"] == grid_end_s(demo, row, specs)
@@ -654,22 +664,12 @@ def test_a_name_in_another_script_annotates_like_any_other(demo, monkeypatch):
 
 
 def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monkeypatch):
-    monkeypatch.setenv("CHOREO_BURST_IDLE_S", "3600")
-    at = new_waltz(demo, monkeypatch, "Bea")
-    cid = "DANCE_W_demo-waltz_Bea"
-    at.selectbox(key="palette_cau").select("W-1-1").run()
-    for _ in range(3):
-        ok(at.button(key="btn_place").click().run())
-    del at  # the tab closes mid-burst
-    other = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Bo")
-    other.selectbox(key="track").select("demo-waltz").run()
-    other.selectbox(key="dance").select(cid).run()
+    cid = _placed_then_closed(demo, monkeypatch, "W-1-1")
+    other = _opened(demo, monkeypatch, "Bo", cid)
     assert [x.cau for x in other.session_state[session_key(cid)].history.present] == [
         "NIL"
     ]  # Bo sees the dance, not Bea's copy
-    again = open_app(demo.root, monkeypatch, "screens/annotate.py", who="bea")  # Bea reopens it, in another tab
-    again.selectbox(key="track").select("demo-waltz").run()
-    again.selectbox(key="dance").select(cid).run()
+    again = _opened(demo, monkeypatch, "bea", cid)  # Bea reopens it, in another tab
     assert [x.cau for x in again.session_state[session_key(cid)].history.present] == ["NIL", "W-1-1", "W-1-1", "W-1-1"]
     assert any("restored your 3 unsaved edits" in c.value for c in again.caption)
     assert len(history(demo, cid)) == 1
