@@ -175,7 +175,6 @@ def test_parse_cluster(spec, address, n):
 
 
 def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
-    monkeypatch.setattr(cl, "ALLOWED_FAILURES", 1)  # two deaths make the case as four do, at half the restarts
     with Cluster("local:2") as cluster:
         outs = {o.index: o for o in cluster.map_unordered(dies_on_poison, ["a", "poison", "b"])}
         assert (outs[0].value, outs[2].value) == ("A", "B") and not outs[0].error
@@ -187,11 +186,19 @@ def test_a_task_that_kills_every_worker_fails_alone(monkeypatch):
         monkeypatch.setattr(cl, "LOCAL_POLL_S", 1.0)
         monkeypatch.setattr(cl, "LOCAL_REVIVE_S", 15.0)
         got: list = []  # a daemon thread: one that hangs neither blocks the test's end nor pytest's exit
-        runner = threading.Thread(target=lambda: got.extend(cluster.map_ordered(dies_on_poison, ["c"])), daemon=True)
+        raised: list = []
+
+        def next_map() -> None:
+            try:
+                got.extend(cluster.map_ordered(dies_on_poison, ["c"]))
+            except Exception as exc:  # said in the assertion below, not lost with the thread
+                raised.append(exc)
+
+        runner = threading.Thread(target=next_map, daemon=True)
         runner.start()
         runner.join(timeout=400)
         assert not runner.is_alive(), "the map after the workers' deaths did not finish in 400 s"
-        assert got == ["C"]
+        assert got == ["C"], raised
 
 
 def test_a_task_never_waits_behind_one_that_kills_its_worker(monkeypatch):
