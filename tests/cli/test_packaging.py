@@ -123,11 +123,16 @@ def test_grid_show_json_pins_the_demo_grid(demo):
 
 
 def test_the_wheel_installs_every_layer_under_the_choreo_namespace():
-    setup = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
-    packages, where = set(setup["packages"]), setup["package-dir"]
+    from setuptools import find_namespace_packages, find_packages
+
+    find = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]
+    packages = set(find_packages(str(REPO), include=find["include"]))
     assert {p.split(".")[0] for p in packages} == {"choreo"}  # no top-level name beside choreo is claimed
-    found = {"choreo"}
-    for name, folder in where.items():
-        for init in sorted((REPO / folder).rglob("__init__.py")):
-            found.add(".".join([name, *init.parent.relative_to(REPO / folder).parts]))
-    assert found == packages, f"packages in pyproject.toml differ from the folders: {sorted(found ^ packages)}"
+    # each layer's folder is linked into choreo/, so that editors and type checkers resolve choreo.dataset as pip does
+    for layer in ("annotator", "baselines", "dataset", "schemas"):
+        link = REPO / "choreo" / layer
+        assert link.is_symlink() and link.resolve() == REPO / layer, f"choreo/{layer} must link to ../{layer}"
+    # every folder of Python modules is a package (a folder without __init__.py would be left out of the wheel)
+    folders = {p for p in find_namespace_packages(str(REPO), include=find["include"]) if "__pycache__" not in p}
+    folders = {p for p in folders if any((REPO / p.replace(".", "/")).glob("*.py"))}
+    assert folders == packages, f"folders of modules without __init__.py: {sorted(folders - packages)}"
