@@ -8,6 +8,7 @@ Exit codes (the same for every subcommand):
     3  conflict: someone else wrote first, or holds the dataset lock; nothing written
     4  internal error (a bug): set CHOREO_DEBUG=1 to see the traceback
   130  interrupted
+  141  the reader of stdout went away (``choreo validate DS | head -1``): stopped quietly
 """
 
 from __future__ import annotations
@@ -19,6 +20,11 @@ import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_FINDINGS, EXIT_INPUT, EXIT_CONFLICT, EXIT_INTERNAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+# Output into a closed pipe: 128 + SIGPIPE, what a shell reports for `cat`, `grep` or `yes` in the same place, so
+# scripts under `set -o pipefail` see choreo as any other tool. Not the command's own code: its output was cut off,
+# so a 0 would claim a result nobody received. (Python ignores SIGPIPE and raises BrokenPipeError instead; dying by
+# the signal itself would also stop a command between its writes, so the runner catches the error.)
+EXIT_CLOSED_PIPE = 141
 
 
 def _err(msg: str) -> None:
@@ -224,6 +230,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``choreo ARGV``; the exit code."""
+    try:
+        rc = _main(argv)
+        sys.stdout.flush()  # a closed pipe shows here, where it is handled, not in the interpreter's flush at exit
+    except BrokenPipeError:  # anywhere: --help, a table, findings
+        return _output_closed()
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -235,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout = _Escaping(stdout)
     try:
         return args.func(args)
+    except BrokenPipeError:
+        raise  # not an error of the command: main handles it
     except ConflictError as exc:
         _err(f"conflict: {exc}")
         return EXIT_CONFLICT
@@ -268,6 +286,23 @@ def main(argv: list[str] | None = None) -> int:
         return _internal(exc)
     finally:
         sys.stdout = stdout
+
+
+def _output_closed() -> int:
+    """The reader of stdout went away: stop without a word (there is nobody to tell), exit 141.
+
+    The Python documentation's recipe (signal module, "Note on SIGPIPE"): stdout's descriptor is pointed at
+    /dev/null, so what is still buffered, flushed at exit, goes nowhere instead of raising BrokenPipeError again.
+    """
+    try:
+        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else None
+    except (OSError, ValueError):  # no descriptor (stdout replaced by a test's buffer)
+        fd = None
+    if fd is not None:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
+    return EXIT_CLOSED_PIPE
 
 
 def _internal(exc: BaseException) -> int:

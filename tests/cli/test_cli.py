@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from choreo.cli import EXIT_CONFLICT, EXIT_FINDINGS, EXIT_INPUT, EXIT_OK, main
+from choreo.cli import EXIT_CLOSED_PIPE, EXIT_CONFLICT, EXIT_FINDINGS, EXIT_INPUT, EXIT_OK, main
 
 
 def run(*args):
@@ -128,3 +128,23 @@ def test_elan_export_leaves_only_the_file_and_a_non_xml_one_is_refused_by_name(d
     bad.write_text("these are my notes, not ELAN")
     assert main(["import-steps", str(demo.root), "DEMO_W_1", str(bad), "--annotator", "Bo"]) == EXIT_INPUT
     assert f"{bad}: not a readable ELAN file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["validate", "{ds}"],
+        ["validate", "{ds}", "--format", "json"],
+        ["grid", "{ds}", "demo-waltz", "show"],
+        ["dance-type", "list", "{ds}"],
+    ],
+)
+def test_output_into_a_closed_pipe_ends_quietly_with_141(demo, args):
+    # The pipe's reading end is closed before the command writes, as `choreo ... | head -1` does once head has its
+    # line; closing it first makes the broken pipe certain rather than a race with how much fits in the pipe.
+    argv = [sys.executable, "-m", "choreo", *[a.format(ds=demo.root) for a in args]]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()
+    err = p.stderr.read()
+    assert p.wait() == EXIT_CLOSED_PIPE == 141
+    assert err == ""  # neither "internal error: BrokenPipeError" nor "Exception ignored ... BrokenPipeError"
