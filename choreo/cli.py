@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = _main(argv)
         sys.stdout.flush()  # a closed pipe shows here, where it is handled, not in the interpreter's flush at exit
-    except BrokenPipeError:  # anywhere: --help, a table, findings
+    except BrokenPipeError:  # from any command: a table, findings, a summary
         return _output_closed()
     return rc
 
@@ -295,8 +295,8 @@ def _output_closed() -> int:
     /dev/null, so what is still buffered, flushed at exit, goes nowhere instead of raising BrokenPipeError again.
     """
     try:
-        fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else None
-    except (OSError, ValueError):  # no descriptor (stdout replaced by a test's buffer)
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no descriptor (stdout replaced by a test's buffer)
         fd = None
     if fd is not None:
         devnull = os.open(os.devnull, os.O_WRONLY)
