@@ -32,7 +32,8 @@ import re
 import shutil
 import stat
 import tempfile
-from dataclasses import dataclass, field
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,12 +43,13 @@ from tqdm import tqdm
 
 from choreo import schemas
 from choreo.dataset.choreography import StepSpec, latest, make_steps
-from choreo.dataset.media import AudioInfo, MediaError, probe_audio
+from choreo.dataset.media import MediaError, probe_audio
 from choreo.dataset.records import (
     DANCE_TYPES,
     NO_MOTION_TOKENS,
     SPECIAL_TOKENS,
     C3dFile,
+    C3dMarker,
     Cau,
     Choreography,
     Clip,
@@ -59,6 +61,7 @@ from choreo.dataset.store import (
     ConflictError,
     Dataset,
     DatasetError,
+    Transaction,
     atomic_write_bytes,
     check_file_name,
     file_kind,
@@ -387,9 +390,11 @@ class _Probed:
     """What phase 1 learnt about a source file, before anything is stored."""
 
     rel: str  # in the release
-    path: Path
-    sha256: str
-    facts: Any = None  # AudioInfo, MarkerData facts (C3dFile, marker rows, notes), or the known row
+    path: Path | None  # None: absent from the source
+    row: Track | C3dFile  # its table row; the stored path is filled in when the file is stored
+    known: bool = False  # the dataset has measured this file already (by its SHA-256): nothing was decoded or read
+    markers: list[C3dMarker] = field(default_factory=list)  # a C3D file read now: its markers and their gaps
+    notes: list[str] = field(default_factory=list)  # a C3D file read now: what the reader noticed
 
 
 def import_release(
@@ -482,56 +487,86 @@ def _probe(
     known_c3d = {r.sha256: r for r in known["c3d_files"].itertuples() if isinstance(r.sha256, str)} if known else {}
     with_markers = set(known["c3d_markers"]["c3d_id"]) if known else set()
 
-    audio: dict[tuple[str, int], _Probed | None] = {}
+    audio: dict[tuple[str, int], _Probed] = {}
     for t, did in wanted:
         rel = f"music/{t}/{did}.mp3"
         bar.set_postfix_str(rel)
         bar.update()
         p = source.file(rel)
         if p is None:
-            audio[(t, did)] = None
+            audio[(t, did)] = _Probed(rel, None, _track_row(t, did, rel, None, None))
             continue
         digest = sha256_file(p)
         prev = known_audio.get(digest)
         if prev is not None and not pd.isna(prev.duration_s):
-            audio[(t, did)] = _Probed(rel, p, digest, prev)
+            audio[(t, did)] = _Probed(rel, p, _track_row(t, did, rel, digest, prev), known=True)
             continue
         try:
             info = probe_audio(p, decode=decode_audio)
         except MediaError as exc:
             raise DatasetError(printable(str(exc))) from None
-        audio[(t, did)] = _Probed(rel, p, digest, info)
+        audio[(t, did)] = _Probed(rel, p, _track_row(t, did, rel, digest, info))
 
-    c3d: dict[str, _Probed | None] = {}
+    c3d: dict[str, _Probed] = {}
     for stem in sorted(stems):
         rel = f"raw_c3d/{stem}.c3d"
         bar.set_postfix_str(rel)
         bar.update()
         p = source.file(rel)
         if p is None:
-            c3d[stem] = None
+            c3d[stem] = _Probed(rel, None, _c3d_row(stem, None, None))
             continue
         digest = sha256_file(p)
         prev = known_c3d.get(digest)
         if prev is not None and prev.c3d_id == stem and stem in with_markers:
-            c3d[stem] = _Probed(rel, p, digest, prev)
+            c3d[stem] = _Probed(rel, p, _c3d_row(stem, digest, prev), known=True)
             continue
         try:
             d = read_c3d(p)  # the toolkit's one C3D reader, as 'choreo mocap add' uses
         except MocapError as exc:
             raise DatasetError(printable(str(exc))) from None
-        row = C3dFile(
-            c3d_id=stem,
-            sha256=digest,
-            path=None,
-            frame_rate_hz=d.frame_rate_hz,
-            n_frames=d.n_frames,
-            first_frame=d.first_frame,
-            n_markers=d.n_markers,
-            units=d.units.lower(),
-        )
-        c3d[stem] = _Probed(rel, p, digest, {"row": row, "markers": marker_rows(stem, d), "notes": d.notes})
-    return {"audio": audio, "c3d": c3d, "wanted": wanted}
+        row = _c3d_row(stem, digest, replace(d, units=d.units.lower()))  # units stored in lower case, as mocap add
+        c3d[stem] = _Probed(rel, p, row, markers=marker_rows(stem, d), notes=list(d.notes))
+    return {"audio": audio, "c3d": c3d}
+
+
+def _track_row(dance_type: str, dance_id: int, rel: str, sha256: str | None, measured: Any) -> Track:
+    """The tracks row of a release dance's music, at its path in the release until the file is stored.
+
+    ``measured`` is the probe's :class:`~choreo.dataset.media.AudioInfo`, the dataset's row for the same
+    file, or None when the file is absent from the source (the row then keeps the release path and null
+    measurements).
+    """
+    return Track(
+        track_id=f"{dance_type}-{dance_id}",
+        dance_type=dance_type,
+        title=f"{DANCE_TYPES[dance_type]} {dance_id}",
+        path=rel,
+        sha256=sha256,
+        duration_s=None if measured is None else float(measured.duration_s),
+        header_duration_s=None if measured is None else float(measured.header_duration_s),
+        sample_rate_hz=None if measured is None else int(measured.sample_rate_hz),
+        n_channels=None if measured is None else int(measured.n_channels),
+        release_dance_id=dance_id,
+    )
+
+
+def _c3d_row(stem: str, sha256: str | None, read: Any) -> C3dFile:
+    """The c3d_files row of a release C3D file, without its stored path yet.
+
+    ``read`` is what the C3D reader returned, the dataset's row for the same file, or None when the
+    file is absent from the source (null facts).
+    """
+    return C3dFile(
+        c3d_id=stem,
+        sha256=sha256,
+        path=None,
+        frame_rate_hz=None if read is None else read.frame_rate_hz,
+        n_frames=None if read is None else read.n_frames,
+        first_frame=None if read is None else read.first_frame,
+        n_markers=None if read is None else read.n_markers,
+        units=None if read is None else read.units,
+    )
 
 
 def _store_and_commit(
@@ -544,268 +579,83 @@ def _store_and_commit(
     """
     created: list[Path] = []
     try:
-        _store_and_commit_inner(ds, source, release, probed, summary, created)
+        tracks = _store_files(ds, probed["audio"].values(), "audio", summary, created)
+        c3d_files = _store_files(ds, probed["c3d"].values(), "c3d", summary, created)
+        _commit(ds, source, release, tracks, c3d_files, list(probed["c3d"].values()), summary)
     except BaseException:
         if created:
-            with ds.lock():
-                m = ds.manifest()
-                t = ds.read_tables(["tracks", "c3d_files"], m)
-                used = {str(x) for x in pd.concat([t["tracks"]["path"], t["c3d_files"]["path"]]).dropna()}
-                for path in created:
-                    if path.relative_to(ds.root.resolve()).as_posix() not in used:
-                        with contextlib.suppress(FileNotFoundError):
-                            path.unlink()
+            _remove_unreferenced(ds, created)
         raise
 
 
-def _stored(ds: Dataset, pr: _Probed, folder: str, suffix: str, created: list[Path]) -> str:
-    rel, digest = ds.store_file(pr.path, folder, suffix, created)
-    if digest != pr.sha256:
+def _remove_unreferenced(ds: Dataset, created: list[Path]) -> None:
+    """Remove the stored files of ``created`` that no committed table references."""
+    with ds.lock():
+        t = ds.read_tables(["tracks", "c3d_files"], ds.manifest())
+        used = {str(x) for x in pd.concat([t["tracks"]["path"], t["c3d_files"]["path"]]).dropna()}
+        for path in created:
+            if path.relative_to(ds.root.resolve()).as_posix() not in used:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+
+
+def _store_files(
+    ds: Dataset, probed: Iterable[_Probed], folder: str, summary: ImportSummary, created: list[Path]
+) -> list[Any]:
+    """Phase 2: copy each file the source holds into ``folder``; the probed rows, with their stored paths.
+
+    A file absent from the source keeps its row as probed and is counted as missing.
+    """
+    rows = []
+    for pr in probed:
+        if pr.path is None:
+            summary.missing.append(pr.rel)
+            rows.append(pr.row)
+            continue
+        rows.append(replace(pr.row, path=_stored(ds, pr.path, pr.row.sha256, folder, created)))
+        if pr.known:
+            summary.files_known += 1
+        else:
+            summary.files_copied += 1
+    return rows
+
+
+def _stored(ds: Dataset, path: Path, probed_sha256: str | None, folder: str, created: list[Path]) -> str:
+    """Store ``path`` in the dataset's ``folder``; refused if it is no longer the file that was probed."""
+    rel, digest = ds.store_file(path, folder, path.suffix, created)
+    if digest != probed_sha256:
         raise DatasetError(
-            f"{pr.path}: changed while it was imported (SHA-256 {digest[:12]}... now, {pr.sha256[:12]}... when "
+            f"{path}: changed while it was imported (SHA-256 {digest[:12]}... now, {str(probed_sha256)[:12]}... when "
             "probed); run the import again"
         )
     return rel
 
 
-def _store_and_commit_inner(
-    ds: Dataset, source: Source, release: Release, probed: dict[str, Any], summary: ImportSummary, created: list[Path]
+def _commit(
+    ds: Dataset,
+    source: Source,
+    release: Release,
+    tracks: list[Track],
+    c3d_files: list[C3dFile],
+    c3d_probed: list[_Probed],
+    summary: ImportSummary,
 ) -> None:
-    tracks: list[Track] = []
-    for t, did in probed["wanted"]:
-        rel = f"music/{t}/{did}.mp3"
-        tid = f"{t}-{did}"
-        title = f"{DANCE_TYPES[t]} {did}"
-        pr = probed["audio"][(t, did)]
-        if pr is None:
-            summary.missing.append(rel)
-            tracks.append(
-                Track(
-                    track_id=tid,
-                    dance_type=t,
-                    title=title,
-                    path=rel,
-                    sha256=None,
-                    duration_s=None,
-                    header_duration_s=None,
-                    sample_rate_hz=None,
-                    n_channels=None,
-                    release_dance_id=did,
-                )
-            )
-            continue
-        stored = _stored(ds, pr, "audio", pr.path.suffix, created)
-        if not isinstance(pr.facts, AudioInfo):  # a known row: reuse what was measured
-            prev = pr.facts
-            summary.files_known += 1
-            tracks.append(
-                Track(
-                    track_id=tid,
-                    dance_type=t,
-                    title=title,
-                    path=stored,
-                    sha256=pr.sha256,
-                    duration_s=float(prev.duration_s),
-                    header_duration_s=float(prev.header_duration_s),
-                    sample_rate_hz=int(prev.sample_rate_hz),
-                    n_channels=int(prev.n_channels),
-                    release_dance_id=did,
-                )
-            )
-            continue
-        info = pr.facts
-        summary.files_copied += 1
-        tracks.append(
-            Track(
-                track_id=tid,
-                dance_type=t,
-                title=title,
-                path=stored,
-                sha256=pr.sha256,
-                duration_s=info.duration_s,
-                header_duration_s=info.header_duration_s,
-                sample_rate_hz=info.sample_rate_hz,
-                n_channels=info.n_channels,
-                release_dance_id=did,
-            )
-        )
-
-    c3d_rows: list[C3dFile] = []
-    marker_rows: list = []
-    fresh_markers: set[str] = set()
-    notes: list[str] = []
-    rates: dict[str, float] = {}
-    for stem, pr in sorted(probed["c3d"].items()):
-        if pr is None:
-            summary.missing.append(f"raw_c3d/{stem}.c3d")
-            c3d_rows.append(
-                C3dFile(
-                    c3d_id=stem,
-                    sha256=None,
-                    path=None,
-                    frame_rate_hz=None,
-                    n_frames=None,
-                    first_frame=None,
-                    n_markers=None,
-                    units=None,
-                )
-            )
-            continue
-        stored = _stored(ds, pr, "c3d", ".c3d", created)
-        if isinstance(pr.facts, dict):  # read now (a known file carries its stored row)
-            row, markers, file_notes = pr.facts["row"], pr.facts["markers"], pr.facts["notes"]
-            summary.files_copied += 1
-            c3d_rows.append(
-                C3dFile(
-                    c3d_id=stem,
-                    sha256=pr.sha256,
-                    path=stored,
-                    frame_rate_hz=row.frame_rate_hz,
-                    n_frames=row.n_frames,
-                    first_frame=row.first_frame,
-                    n_markers=row.n_markers,
-                    units=row.units,
-                )
-            )
-            marker_rows += markers
-            fresh_markers.add(stem)
-            notes += list(file_notes)
-        else:
-            prev = pr.facts
-            summary.files_known += 1
-            c3d_rows.append(
-                C3dFile(
-                    c3d_id=stem,
-                    sha256=pr.sha256,
-                    path=stored,
-                    frame_rate_hz=prev.frame_rate_hz,
-                    n_frames=prev.n_frames,
-                    first_frame=prev.first_frame,
-                    n_markers=prev.n_markers,
-                    units=prev.units,
-                )
-            )
-        rates[stem] = float(c3d_rows[-1].frame_rate_hz)
-
-    # Clips, keyed '<CAU>@<c3d>' ('#2', '#3' for repeats in one file).
-    clips: list[Clip] = []
-    seen: dict[str, int] = {}
-    for c in release.clips:
-        base = f"{c.movement_tag}@{c.c3d_file}"
-        seen[base] = seen.get(base, 0) + 1
-        cid = base if seen[base] == 1 else f"{base}#{seen[base]}"
-        clips.append(
-            Clip(
-                clip_id=cid,
-                cau=c.movement_tag,
-                c3d_id=c.c3d_file,
-                start_frame=c.start_frame,
-                end_frame=c.end_frame,
-                frame_rate_hz=rates.get(c.c3d_file, RELEASE_MOCAP_FPS),
-                n_beats=c.beats,
-                release_row=c.row,
-                release_half_start_frame=c.fake_start_frame,
-                release_half_end_frame=c.fake_end_frame,
-            )
-        )
-
-    # CAU library: every name the clips or dances use; beats from the first clip that states them.
-    clip_beats: dict[str, int] = {}
-    for c in release.clips:
-        if c.beats is not None:
-            clip_beats.setdefault(c.movement_tag, c.beats)
-    names = list(
-        dict.fromkeys(
-            [c.movement_tag for c in release.clips]
-            + [m for d in release.dances for m in d.movements]
-            + list(SPECIAL_TOKENS)
-        )
-    )
-    caus = [_cau_record(n, clip_beats.get(n)) for n in names]
-    # CAUs without a clip take the beats their dances give them, when those agree.
-    dance_beats: dict[str, set[int]] = {}
-    for d in release.dances:
-        for m, b in zip(d.movements, d.durations):
-            dance_beats.setdefault(m, set()).add(b)
-    caus = [
-        c
-        if c.n_beats is not None or c.kind != "motion" or len(dance_beats.get(c.cau, ())) != 1
-        else Cau(
-            cau=c.cau,
-            dance_type=c.dance_type,
-            kind=c.kind,
-            n_beats=next(iter(dance_beats[c.cau])),
-            figure=c.figure,
-            variant=c.variant,
-        )
-        for c in caus
-    ]
-
+    """Phase 3: every table the import touches, and the import report, in one transaction."""
+    rates = {f.c3d_id: float(f.frame_rate_hz) for f in c3d_files if f.frame_rate_hz is not None}
+    clips = _clip_rows(release.clips, rates)
+    caus = _cau_rows(release)
+    read_now = [pr for pr in c3d_probed if pr.path is not None and not pr.known]
+    notes = [n for pr in read_now for n in pr.notes]
     with ds.transaction(f"import-choreonet {source.root}") as txn:
         txn.write("tracks", _merge(txn.read("tracks"), frame_from_records("tracks", tracks), "track_id"))
-        txn.write("c3d_files", _merge(txn.read("c3d_files"), frame_from_records("c3d_files", c3d_rows), "c3d_id"))
-        if fresh_markers:  # per-marker gaps, as 'choreo mocap add' records them
-            mk = txn.read("c3d_markers")
-            txn.write(
-                "c3d_markers",
-                pd.concat(
-                    [mk[~mk["c3d_id"].isin(fresh_markers)], frame_from_records("c3d_markers", marker_rows)],
-                    ignore_index=True,
-                ),
-            )
+        txn.write("c3d_files", _merge(txn.read("c3d_files"), frame_from_records("c3d_files", c3d_files), "c3d_id"))
+        if read_now:  # per-marker gaps, as 'choreo mocap add' records them
+            markers = [m for pr in read_now for m in pr.markers]
+            _replace_rows(txn, "c3d_markers", "c3d_id", {pr.row.c3d_id for pr in read_now}, markers)
         txn.write("clips", _merge(txn.read("clips"), frame_from_records("clips", clips), "clip_id"))
         txn.write("caus", _merge(txn.read("caus"), frame_from_records("caus", caus), "cau"))
-
-        ch, st = txn.read("choreographies"), txn.read("steps")
-        cur = latest(ch).set_index("choreography_id") if len(ch) else None
-        new_ch: list[Choreography] = []
-        new_st = []
         now = utc_now()
-        for d in release.dances:
-            specs = [StepSpec(m, b) for m, b in zip(d.movements, d.durations)]
-            start_s, end_s = music_frame_to_s(d.start_pos), music_frame_to_s(d.end_pos)
-            rev = 1
-            if cur is not None and d.name in cur.index:
-                row = cur.loc[d.name]
-                rev = int(row["revision"])
-                old = st[(st["choreography_id"] == d.name) & (st["revision"] == rev)].sort_values("position")
-                same = (
-                    list(old["cau"]) == d.movements
-                    and list(old["n_beats"]) == d.durations
-                    and s_to_music_frame(float(row["start_s"])) == d.start_pos
-                    and not pd.isna(row["end_s"])
-                    and s_to_music_frame(float(row["end_s"])) == d.end_pos
-                )
-                if same:
-                    summary.dances_unchanged += 1
-                    continue
-                rev += 1
-                summary.dances_revised += 1
-            else:
-                summary.dances_added += 1
-            new_ch.append(
-                Choreography(
-                    choreography_id=d.name,
-                    revision=rev,
-                    name=d.name,
-                    track_id=f"{d.dance_type}-{d.dance_id}",
-                    dance_type=d.dance_type,
-                    annotator=RELEASE_ANNOTATOR,
-                    status="approved",
-                    start_s=start_s,
-                    end_s=end_s,
-                    grid_offset_beat=None,
-                    created_at=now,
-                    comment="imported from the ChoreoNet release" if rev == 1 else "re-imported: the release changed",
-                    release_order=d.order,
-                )
-            )
-            new_st.extend(make_steps(d.name, rev, specs))
-        if new_ch:
-            txn.write(
-                "choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True)
-            )
-            txn.write("steps", pd.concat([st, frame_from_records("steps", new_st)], ignore_index=True))
+        _add_revisions(txn, release.dances, now, summary)
         txn.import_report = {
             "source": str(source.root),
             "imported_at": now,
@@ -813,6 +663,125 @@ def _store_and_commit_inner(
             "notes": notes,
         }
     summary.notes = notes
+
+
+def _replace_rows(txn: Transaction, table: str, key: str, keys: set[str], rows: list[Any]) -> None:
+    """Stage ``table`` with the rows whose ``key`` is in ``keys`` replaced by ``rows``."""
+    old = txn.read(table)
+    txn.write(table, pd.concat([old[~old[key].isin(keys)], frame_from_records(table, rows)], ignore_index=True))
+
+
+def _clip_rows(clips: list[ReleaseClip], rates_hz: dict[str, float]) -> list[Clip]:
+    """One clip per CSV row, keyed '<CAU>@<c3d>' ('#2', '#3' for repeats in one file).
+
+    A clip's frame rate is its C3D file's; the release's mocap rate where the file is absent.
+    """
+    out: list[Clip] = []
+    seen: dict[str, int] = {}
+    for c in clips:
+        base = f"{c.movement_tag}@{c.c3d_file}"
+        seen[base] = seen.get(base, 0) + 1
+        out.append(
+            Clip(
+                clip_id=base if seen[base] == 1 else f"{base}#{seen[base]}",
+                cau=c.movement_tag,
+                c3d_id=c.c3d_file,
+                start_frame=c.start_frame,
+                end_frame=c.end_frame,
+                frame_rate_hz=rates_hz.get(c.c3d_file, RELEASE_MOCAP_FPS),
+                n_beats=c.beats,
+                release_row=c.row,
+                release_half_start_frame=c.fake_start_frame,
+                release_half_end_frame=c.fake_end_frame,
+            )
+        )
+    return out
+
+
+def _cau_rows(release: Release) -> list[Cau]:
+    """The CAU library: every name the clips or dances use, and the special tokens.
+
+    A CAU's beats are those of the first clip that states them; a CAU without them takes the
+    beats its dances give it, when those all agree.
+    """
+    clip_beats: dict[str, int] = {}
+    for c in release.clips:
+        if c.beats is not None:
+            clip_beats.setdefault(c.movement_tag, c.beats)
+    dance_beats: dict[str, set[int]] = {}
+    for d in release.dances:
+        for m, b in zip(d.movements, d.durations):
+            dance_beats.setdefault(m, set()).add(b)
+
+    def beats(name: str) -> int | None:
+        if name in clip_beats:
+            return clip_beats[name]
+        agreed = dance_beats.get(name, set())
+        return next(iter(agreed)) if len(agreed) == 1 else None
+
+    used = [c.movement_tag for c in release.clips] + [m for d in release.dances for m in d.movements]
+    return [_cau_record(n, beats(n)) for n in dict.fromkeys(used + list(SPECIAL_TOKENS))]
+
+
+def _add_revisions(txn: Transaction, dances: list[ReleaseDance], now: str, summary: ImportSummary) -> None:
+    """Stage a revision of each dance that is new in the release or changed there; count them in ``summary``."""
+    ch, st = txn.read("choreographies"), txn.read("steps")
+    current = latest(ch).set_index("choreography_id") if len(ch) else None
+    new_ch: list[Choreography] = []
+    new_st: list[Any] = []
+    for d in dances:
+        rev = _next_revision(d, current, st)
+        if rev is None:
+            summary.dances_unchanged += 1
+            continue
+        if rev == 1:
+            summary.dances_added += 1
+        else:
+            summary.dances_revised += 1
+        new_ch.append(_choreography_row(d, rev, now))
+        new_st.extend(make_steps(d.name, rev, [StepSpec(m, b) for m, b in zip(d.movements, d.durations)]))
+    if new_ch:
+        txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", new_ch)], ignore_index=True))
+        txn.write("steps", pd.concat([st, frame_from_records("steps", new_st)], ignore_index=True))
+
+
+def _next_revision(d: ReleaseDance, current: pd.DataFrame | None, steps: pd.DataFrame) -> int | None:
+    """The revision the release's dance ``d`` becomes: 1 if new, the next one if it changed, None if unchanged.
+
+    Unchanged means the same CAUs with the same beats and the same start and end (in the release's music frames).
+    """
+    if current is None or d.name not in current.index:
+        return 1
+    row = current.loc[d.name]
+    rev = int(row["revision"])
+    old = steps[(steps["choreography_id"] == d.name) & (steps["revision"] == rev)].sort_values("position")
+    same = (
+        list(old["cau"]) == d.movements
+        and list(old["n_beats"]) == d.durations
+        and s_to_music_frame(float(row["start_s"])) == d.start_pos
+        and not pd.isna(row["end_s"])
+        and s_to_music_frame(float(row["end_s"])) == d.end_pos
+    )
+    return None if same else rev + 1
+
+
+def _choreography_row(d: ReleaseDance, revision: int, now: str) -> Choreography:
+    """The choreographies row of revision ``revision`` of the release's dance ``d``, approved by the release."""
+    return Choreography(
+        choreography_id=d.name,
+        revision=revision,
+        name=d.name,
+        track_id=f"{d.dance_type}-{d.dance_id}",
+        dance_type=d.dance_type,
+        annotator=RELEASE_ANNOTATOR,
+        status="approved",
+        start_s=music_frame_to_s(d.start_pos),
+        end_s=music_frame_to_s(d.end_pos),
+        grid_offset_beat=None,
+        created_at=now,
+        comment="imported from the ChoreoNet release" if revision == 1 else "re-imported: the release changed",
+        release_order=d.order,
+    )
 
 
 # -- export ------------------------------------------------------------------------
