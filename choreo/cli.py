@@ -176,13 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("export-choreonet", help="write a dataset in the ChoreoNet release layout")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("out", help="new directory")
     s.add_argument("--no-media", action="store_true", help="write JSON and CSV only, no music or C3D copies")
     s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("validate", help="check a dataset: schema, references, time, agreement, coverage, files")
-    s.add_argument("ds", nargs="?")
+    s.add_argument("ds", nargs="?", help="the dataset directory (not needed with --list-codes)")
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.add_argument("--strict", action="store_true", help="exit 1 on warnings too")
     s.add_argument("--no-files", action="store_true", help="skip the file checks (presence, checksums, decoding)")
@@ -192,13 +192,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_validate)
 
     s = sub.add_parser("card", help="write the dataset card README.md (Hugging Face layout); set its title or licence")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("--title", help="the dataset's title")
     s.add_argument("--license", help="SPDX licence identifier of the data, e.g. CC-BY-4.0")
     s.set_defaults(func=cmd_card)
 
     s = sub.add_parser("annotate", help="start the annotator app (the demo dataset when DS is not given)")
-    s.add_argument("ds", nargs="?")
+    s.add_argument("ds", nargs="?", help="the dataset directory (default: the built-in demo dataset)")
     s.add_argument("--port", type=int, default=8501)
     s.add_argument("--address", default="127.0.0.1", help="bind address (default: localhost only)")
     s.add_argument("--headless", action="store_true", help="do not open a browser")

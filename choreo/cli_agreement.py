@@ -21,7 +21,7 @@ def register(sub) -> None:
     s = sub.add_parser(
         "agreement", help="agreement between annotators of the same track: BLEU and beats with the same CAU"
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("--tracks", nargs="*", help="only these tracks (comma or space separated)")
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.add_argument(

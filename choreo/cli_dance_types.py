@@ -66,7 +66,7 @@ def register(sub) -> None:
     s = sub.add_parser("dance-type", help="declare dance types beyond the release's C, R, T, W, or list them")
     ops = s.add_subparsers(dest="op", required=True)
     o = ops.add_parser("add", help="declare a dance type in the manifest (a commit)")
-    o.add_argument("ds")
+    o.add_argument("ds", help="the dataset directory")
     o.add_argument(
         "code", help="code used in the tables' dance_type columns: a letter, then up to 15 letters or digits (e.g. gBR)"
     )
@@ -77,6 +77,6 @@ def register(sub) -> None:
     )
     o.set_defaults(func=cmd_add)
     o = ops.add_parser("list", help="the dance types the dataset may use")
-    o.add_argument("ds")
+    o.add_argument("ds", help="the dataset directory")
     o.add_argument("--format", choices=("text", "json"), default="text")
     o.set_defaults(func=cmd_list)

@@ -211,8 +211,8 @@ def register(sub) -> None:
         help="write a track's beat grid as Audacity labels (.txt), a Sonic Visualiser layer (.csv, .svl) or JAMS "
         "(.jams)",
     )
-    s.add_argument("ds")
-    s.add_argument("track")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("track", help="track id, e.g. W-12")
     s.add_argument("-o", "--output", required=True, help="FILE.txt | FILE.csv | FILE.svl | FILE.jams")
     s.add_argument(
         "--grid",
@@ -225,9 +225,9 @@ def register(sub) -> None:
     s = sub.add_parser(
         "import-beats", help="store beats from a .txt, .csv, .svl, .jams or .eaf file as the track's corrected grid"
     )
-    s.add_argument("ds")
-    s.add_argument("track")
-    s.add_argument("file")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("track", help="track id, e.g. W-12")
+    s.add_argument("file", help="the beats: .txt (Audacity labels), .csv, .svl (Sonic Visualiser), .jams or .eaf")
     s.set_defaults(func=cmd_import_beats)
 
     s = sub.add_parser(
@@ -235,7 +235,7 @@ def register(sub) -> None:
         help="write a dance's steps as labels (.txt, .csv, .svl) or ELAN (.eaf, with a beats tier and the media "
         "linked)",
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("dance", help="choreography_id or name")
     s.add_argument("-o", "--output", required=True)
     s.set_defaults(func=cmd_export_steps)
@@ -243,9 +243,9 @@ def register(sub) -> None:
     s = sub.add_parser(
         "import-steps", help="append the steps of a .txt, .csv, .svl or .eaf file as a draft revision of a dance"
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("dance", help="choreography_id or name")
-    s.add_argument("file")
+    s.add_argument("file", help="the steps: .txt, .csv, .svl or .eaf (ELAN)")
     s.add_argument("--annotator", help="who edited them (an .eaf's tier annotator by default)")
     s.set_defaults(func=cmd_import_steps)
 
@@ -253,7 +253,7 @@ def register(sub) -> None:
         "export-labelstudio",
         help="write Label Studio tasks (tasks.json) with the dances as pre-annotations, and the labelling config",
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("-o", "--output", required=True, help="directory for tasks.json and config.xml")
     s.add_argument(
         "--dances",
@@ -272,8 +272,8 @@ def register(sub) -> None:
         "import-labelstudio",
         help="import the completed annotations of a Label Studio JSON export as revisions by their annotators",
     )
-    s.add_argument("ds")
-    s.add_argument("file")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("file", help="the JSON export of a Label Studio project")
     s.add_argument(
         "--user",
         action="append",

@@ -354,7 +354,7 @@ def register(sub) -> None:
     s = sub.add_parser("train", help="train a model on a dataset")
     tsub = s.add_subparsers(dest="what", required=True)
     s = tsub.add_parser("cau", help="train a CAU prediction model")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("--model", required=True, choices=("choreonet", "nonrecurrent", "onetoone", "ngram"))
     s.add_argument("-o", "--output", required=True, help="run directory")
     s.add_argument("--epochs", type=_positive, default=100)
@@ -384,7 +384,7 @@ def register(sub) -> None:
         "retrain", help="retrain a run on the dataset as it is now, compare with it, and gate regressions"
     )
     s.add_argument("run", help="the run to retrain: its model, configs and held-out tracks are reused")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("-o", "--output", required=True, help="the new run directory")
     s.add_argument(
         "--include", nargs="+", choices=("submitted", "drafts", "model"), help="default: what the old run included"
@@ -398,7 +398,7 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_retrain)
 
     s = sub.add_parser("runs", help="list the runs trained on a dataset, with their held-out scores")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument(
         "--search", nargs="+", default=["."], help="directories searched for runs (default: the current one)"
     )
@@ -425,7 +425,7 @@ def register(sub) -> None:
     )
 
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
-    s.add_argument("run")
+    s.add_argument("run", help="a CAU run directory ('choreo train cau')")
     s.add_argument(
         "music",
         nargs="+",
@@ -469,7 +469,7 @@ def register(sub) -> None:
     s = csub.add_parser(
         "cau", help="k-fold cross-validation of CAU prediction models (BLEU with waits and steps only, start, length)"
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument(
         "-o",
         "--output",

@@ -117,9 +117,14 @@ def register(sub) -> None:
         description="Runs the features and a CAU run's prediction, turns the steps into motion from the dataset's "
         "clips "
         "and writes OUT/sequence.json (release JSON), dance.bvh, joints.c3d and dance.html. CAUs without a clip hold "
-        "the pose (a warning names them). Exit 2 when nothing can be made (no clip at all, unreadable music or run).",
+        "the pose (a warning names them).",
+        epilog="Exit 0: the files are written, even where CAUs without a clip hold the pose. Exit 2, with a message "
+        "naming the cause and before anything is written, when there is nothing to make: the music or the CAU run "
+        "does not read, the run names no dataset that exists (give --ds), no CAU has a clip of a stored C3D file, "
+        "the model generates no step, or --fps is not positive. Exit 2 also when --video cannot be encoded (ffmpeg "
+        "missing or failing): the other files are written first and stay. Exit 4: an internal error.",
     )
-    s.add_argument("music")
+    s.add_argument("music", help="the music file (MP3, WAV, FLAC, OGG)")
     s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
     s.add_argument("--cau", required=True, metavar="RUN", help="a CAU run ('choreo train cau')")
     s.add_argument(
@@ -147,7 +152,7 @@ def register(sub) -> None:
     s = sub.add_parser("motion", help="transition models between clips: train the inpainting model, score transitions")
     msub = s.add_subparsers(dest="what", required=True)
     s = msub.add_parser("train", help="train the spatial-temporal inpainting model on the dataset's solved recordings")
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("-o", "--output", required=True, help="run directory")
     s.add_argument("--epochs", type=int, default=12)
     s.add_argument("--seed", type=int, default=0)
@@ -170,7 +175,7 @@ def register(sub) -> None:
     s = msub.add_parser(
         "evaluate", help="geodesic distance of filled transitions against held-out recordings: blending and runs"
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("--run", nargs="*", default=[], help="inpainting runs (their held-out recordings are scored)")
     s.add_argument("--heldout", type=int, default=3, help="without a run: recordings held out by the seed")
     s.add_argument("--seed", type=int, default=0)

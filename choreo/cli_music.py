@@ -238,8 +238,8 @@ def cmd_track_add(a: argparse.Namespace) -> int:
 
 def register(sub) -> None:
     s = sub.add_parser("track-add", help="add music files (MP3, WAV, FLAC, OGG) to a dataset")
-    s.add_argument("ds")
-    s.add_argument("files", nargs="+")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("files", nargs="+", help="music files (MP3, WAV, FLAC, OGG; checked by their content)")
     s.add_argument(
         "--type", required=True, help="dance type: C, R, T, W or one the dataset declares (choreo dance-type add)"
     )
@@ -249,7 +249,7 @@ def register(sub) -> None:
     s = sub.add_parser(
         "features", help="compute madmom features and beat grids of the dataset's tracks (cached, parallel)"
     )
-    s.add_argument("ds")
+    s.add_argument("ds", help="the dataset directory")
     s.add_argument("--tracks", action="append", help="track ids (comma-separated or repeated); default: all with audio")
     s.add_argument("--workers", type=int, default=2)
     s.add_argument(
@@ -292,18 +292,18 @@ def register(sub) -> None:
         "corrected one); halve [--keep 1]; double; shift-bars K; shift-phase FRACTION; insert TIME_S; "
         "delete INDEX; retrack START_S END_S MIN_BPM MAX_BPM; reset (drop the corrected grid).",
     )
-    s.add_argument("ds")
-    s.add_argument("track")
-    s.add_argument("op", choices=GRID_OPS)
-    s.add_argument("args", nargs="*")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("track", help="track id, e.g. W-12")
+    s.add_argument("op", choices=GRID_OPS, help="the operation (see above)")
+    s.add_argument("args", nargs="*", help="the operation's arguments (see above)")
     s.add_argument("--keep", type=int, default=0, help="halve: keep beats 0, 2, 4... (0) or 1, 3, 5... (1)")
     s.add_argument("--limit", type=int, default=20, help="show: beats to print")
     s.add_argument("--format", choices=("text", "json"), default="text", help="show, score: how to print")
     s.set_defaults(func=cmd_grid)
 
     s = sub.add_parser("plot", help="write a track's figure (waveform, activations, beats, chroma, CAU steps) as HTML")
-    s.add_argument("ds")
-    s.add_argument("track")
+    s.add_argument("ds", help="the dataset directory")
+    s.add_argument("track", help="track id, e.g. W-12")
     s.add_argument("--dance", help="draw this dance's steps over the beats")
     s.add_argument("-o", "--output", required=True)
     s.set_defaults(func=cmd_plot)
