@@ -1,10 +1,20 @@
-"""Probing audio and C3D files (I/O layer): what a file holds, or a clear error naming it."""
+"""Probing audio and C3D files (I/O layer): what a file holds, or a clear error naming it.
+
+Every audio file is opened for decoding by :func:`open_audio`, which also words what the C decoder prints
+while opening it as the toolkit's own note (see there).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
+import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,6 +29,7 @@ class AudioInfo:
     n_channels: int
     header_duration_s: float
     duration_s: float  # length of the decoded samples
+    notes: tuple[str, ...] = ()  # what the decoder noticed while opening the file, in the toolkit's words
 
 
 # How the audio formats the toolkit reads begin (MP3 with an ID3 tag, WAV, FLAC, OGG); an MP3 without a tag begins
@@ -95,6 +106,113 @@ def _wav_declared_frames(path: Path) -> int | None:
     return None
 
 
+# libsndfile's MP3 decoder (mpg123) prints this, unprefixed, on every open of an MP3 whose Xing/Info header
+# counts a stream size more than 1% off the file's: a file cut short (the release's music/T/7.mp3) or added to.
+_XING_SIZE_MESSAGE = b"Xing stream size off by more than 1%"
+_FD2_LOCK = threading.Lock()  # file descriptor 2 is the process's: one capture at a time
+
+
+def open_audio(source: Any, name: Any) -> tuple[Any, list[str]]:
+    """A soundfile handle on ``source`` (a path or a file object) and the notes the decoder gave on opening it.
+
+    The C decoder prints some findings straight to file descriptor 2, where they reach the terminal as text
+    that names no file (``Warning: Xing stream size off by more than 1%, fuzzy seeking ...``), once per open.
+    The open runs with that descriptor captured: a message the toolkit knows becomes a note in its own words,
+    naming ``name`` (the file, in messages); anything else captured (another thread's output) is passed on
+    unchanged. Raises the decoder's errors (soundfile.LibsndfileError, RuntimeError, TypeError).
+    """
+    import soundfile as sf
+
+    def attempt() -> tuple[Any, Exception | None]:
+        try:
+            return sf.SoundFile(source), None
+        except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
+            return None, exc
+
+    (fh, error), printed = _stderr_captured(attempt)
+    notes = [_xing_note(source, name)] if _XING_SIZE_MESSAGE in printed else []
+    rest = b"".join(line for line in printed.splitlines(keepends=True) if _XING_SIZE_MESSAGE not in line)
+    if rest:
+        with contextlib.suppress(OSError):
+            os.write(2, rest)
+    if error is not None:
+        raise error
+    return fh, notes
+
+
+def _stderr_captured(fn: Any) -> tuple[Any, bytes]:
+    """``fn()`` and what was written on file descriptor 2 while it ran (into a temporary file: a pipe could fill)."""
+    with _FD2_LOCK:
+        _flush_stderr()  # what Python wrote before stays before
+        try:
+            saved = os.dup(2)
+        except OSError:  # no descriptor 2 (a process started without one): nothing to capture
+            return fn(), b""
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                result = fn()
+            finally:
+                _flush_stderr()
+                os.dup2(saved, 2)
+                os.close(saved)
+            tmp.seek(0)
+            return result, tmp.read()
+
+
+def _flush_stderr() -> None:
+    with contextlib.suppress(AttributeError, OSError, ValueError):  # none, closed, or a closed pipe
+        sys.stderr.flush()
+
+
+def _xing_note(source: Any, name: Any) -> str:
+    """The decoder's "Xing stream size off by more than 1%", said with both sizes where they can be read."""
+    sizes = None
+    try:
+        if isinstance(source, (str, os.PathLike)):
+            with open(source, "rb") as fh:
+                sizes = _xing_sizes(fh)
+        else:  # a file object the decoder is reading: put it back where the decoder left it
+            pos = source.tell()
+            try:
+                sizes = _xing_sizes(source)
+            finally:
+                source.seek(pos)
+    except (OSError, AttributeError, ValueError):
+        pass
+    if sizes is None:
+        what = "its Xing header counts a stream size more than 1% off the file's size (cut short, or added to?)"
+    else:
+        stated, held = sizes
+        what = (
+            f"its Xing header counts {stated} bytes of MP3 stream but the file holds {held} ({held / stated:.0%}): "
+            f"probably {'cut short' if held < stated else 'added to'}"
+        )
+    return f"{name}: {what}; its length is measured by decoding it, not taken from the header"
+
+
+def _xing_sizes(fh: Any) -> tuple[int, int] | None:
+    """(bytes the MP3's Xing/Info header states, bytes of the file after its ID3v2 tag), or None if not stated."""
+    fh.seek(0)
+    head = fh.read(10)
+    start = 0
+    if len(head) == 10 and head[:3] == b"ID3":  # an ID3v2 tag: its size in 7-bit bytes, a footer flag
+        size = (head[6] & 0x7F) << 21 | (head[7] & 0x7F) << 14 | (head[8] & 0x7F) << 7 | (head[9] & 0x7F)
+        start = 10 + size + (10 if head[5] & 0x10 else 0)
+    held = fh.seek(0, os.SEEK_END) - start
+    fh.seek(start)
+    frame = fh.read(192)  # the Xing/Info header sits after the first frame's side information
+    at = max(frame.find(b"Xing"), frame.find(b"Info"))
+    if at < 0 or len(frame) < at + 16:
+        return None
+    flags = int.from_bytes(frame[at + 4 : at + 8], "big")
+    if not flags & 0x2:  # no byte count
+        return None
+    pos = at + 8 + (4 if flags & 0x1 else 0)  # after the frame count, when there is one
+    stated = int.from_bytes(frame[pos : pos + 4], "big")
+    return (stated, held) if stated > 0 else None
+
+
 def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
     """Header facts of an audio file and, with ``decode``, the length it really decodes to.
 
@@ -104,49 +222,56 @@ def probe_audio(path: Path, decode: bool = True) -> AudioInfo:
 
     _check_audio_path(path)
     try:
-        info = sf.info(str(path))
+        fh, notes = open_audio(str(path), path)
     except (sf.LibsndfileError, RuntimeError, TypeError) as exc:
         raise MediaError(f"{path}: not a readable audio file ({exc})") from None
-    if info.samplerate <= 0 or info.channels <= 0:
-        raise MediaError(f"{path}: audio header reports {info.samplerate} Hz and {info.channels} channels")
-    frames = max(info.frames, _wav_declared_frames(Path(path)) or 0)
-    header_s = float(frames) / info.samplerate if frames > 0 else float("nan")
-    # without decoding, the length is what the decoder reports present (a cut WAV's header would overstate it)
-    decoded_s = float(info.frames) / info.samplerate if info.frames > 0 else float("nan")
-    if decode:
-        n = 0
-        try:
-            # Read until the decoder returns nothing: sf.blocks() trusts the header's
-            # frame count and pads a truncated MP3 up to it, hiding the truncation.
-            with sf.SoundFile(str(path)) as fh:
+    with fh:
+        rate, channels, stated_frames = fh.samplerate, fh.channels, fh.frames
+        if rate <= 0 or channels <= 0:
+            raise MediaError(f"{path}: audio header reports {rate} Hz and {channels} channels")
+        frames = max(stated_frames, _wav_declared_frames(Path(path)) or 0)
+        header_s = float(frames) / rate if frames > 0 else float("nan")
+        # without decoding, the length is what the decoder reports present (a cut WAV's header would overstate it)
+        decoded_s = float(stated_frames) / rate if stated_frames > 0 else float("nan")
+        if decode:
+            n = 0
+            try:
+                # Read until the decoder returns nothing: sf.blocks() trusts the header's
+                # frame count and pads a truncated MP3 up to it, hiding the truncation.
                 while (got := fh.read(1 << 16, dtype="float32", always_2d=True).shape[0]) > 0:
                     n += got
-        except (sf.LibsndfileError, RuntimeError) as exc:
-            raise MediaError(f"{path}: audio stops decoding after {n / info.samplerate:.2f} s ({exc})") from None
-        decoded_s = n / info.samplerate
+            except (sf.LibsndfileError, RuntimeError) as exc:
+                raise MediaError(f"{path}: audio stops decoding after {n / rate:.2f} s ({exc})") from None
+            decoded_s = n / rate
     if decoded_s <= 0 or math.isnan(decoded_s):
         raise MediaError(f"{path}: audio holds no samples")
-    return AudioInfo(info.samplerate, info.channels, header_s if header_s > 0 else decoded_s, decoded_s)
+    return AudioInfo(rate, channels, header_s if header_s > 0 else decoded_s, decoded_s, tuple(notes))
 
 
-def decode_audio(path: Path) -> tuple[np.ndarray, int]:
-    """All samples of an audio file, (n, channels) float32, and the sample rate [Hz]."""
+def decode_audio(path: Path, notes: list[str] | None = None) -> tuple[np.ndarray, int]:
+    """All samples of an audio file, (n, channels) float32, and the sample rate [Hz].
+
+    What the decoder noticed (see :func:`open_audio`) is appended to ``notes`` when given.
+    """
     _check_audio_path(path)
-    return _decode(str(path), path)
+    return _decode(str(path), path, notes)
 
 
-def decode_audio_bytes(data: bytes, name: str) -> tuple[np.ndarray, int]:
+def decode_audio_bytes(data: bytes, name: str, notes: list[str] | None = None) -> tuple[np.ndarray, int]:
     """As :func:`decode_audio`, from the file's bytes (read from a URL, say); ``name`` names it in errors."""
     import io
 
-    return _decode(io.BytesIO(data), name)
+    return _decode(io.BytesIO(data), name, notes)
 
 
-def _decode(source, path) -> tuple[np.ndarray, int]:
+def _decode(source, path, notes: list[str] | None) -> tuple[np.ndarray, int]:
     import soundfile as sf
 
     try:
-        with sf.SoundFile(source) as fh:
+        fh, said = open_audio(source, path)
+        if notes is not None:
+            notes += said
+        with fh:
             rate = fh.samplerate
             blocks = []
             # Read until the decoder stops (see probe_audio): truncated files give what decodes.

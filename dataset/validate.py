@@ -119,6 +119,11 @@ CODES: dict[str, tuple[Severity, str]] = {
     "file.audio_unreadable": ("error", "an audio file does not decode"),
     "file.audio_length": ("error", "audio decodes to a length other than the track's duration_s"),
     "file.audio_truncated": ("error", "audio decodes to much less (or more) than its header claims"),
+    "file.audio_stream_size": (
+        "info",
+        "an MP3's Xing header counts a stream size more than 1% off the file's (cut short or added to); its length "
+        "is measured by decoding",
+    ),
     "file.audio_short": ("warning", "audio is shorter than the 10 s music window the CAU models encode"),
     "file.c3d_unreadable": ("error", "a stored C3D file no longer reads (truncated, damaged)"),
     "file.c3d_mismatch": ("error", "a stored C3D file's frames, markers or frame rate differ from its c3d_files row"),
@@ -1084,6 +1089,16 @@ def _check_files(
                     ("file.audio_unreadable", table, key, str(exc), "replace the file with audio that decodes")
                 )
                 return found
+            for note in info.notes:  # the decoder's: the one it gives is about the Xing header's stream size
+                found.append(
+                    (
+                        "file.audio_stream_size",
+                        table,
+                        key,
+                        f"{rel}: {note.removeprefix(f'{path}: ')}",
+                        "replace the file with a complete copy, or re-encode it so that its header is written anew",
+                    )
+                )
             if not pd.isna(r.duration_s) and abs(info.duration_s - r.duration_s) > AUDIO_LENGTH_TOLERANCE_S:
                 found.append(
                     (

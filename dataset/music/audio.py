@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from choreo.dataset.media import MediaError
+from choreo.dataset.media import MediaError, open_audio
 from choreo.dataset.music.figure import ENVELOPE_FPS
 
 
@@ -22,7 +22,8 @@ def file_envelope(path: Path) -> np.ndarray:
 
     out: list[np.ndarray] = []
     try:
-        with sf.SoundFile(str(path)) as fh:
+        fh, _ = open_audio(str(path), path)  # its notes are validate's and the importer's to give
+        with fh:
             hop = max(1, int(fh.samplerate // ENVELOPE_FPS))
             while (block := fh.read(hop * 4096, dtype="float32", always_2d=True)).shape[0] > 0:
                 x = block.mean(axis=1)

@@ -223,6 +223,7 @@ class JobResult:
     ok: bool
     error: str = ""
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what the audio decoder noticed, in the toolkit's words
     act: Activations | None = None
     tracked: Tracked | None = None
     computed_activations: bool = False
@@ -233,7 +234,7 @@ class JobResult:
     worker: str = ""  # the cluster worker that computed it (empty for local processes)
 
 
-def _fetch_audio(job: Job) -> tuple[np.ndarray, int]:
+def _fetch_audio(job: Job, notes: list[str]) -> tuple[np.ndarray, int]:
     """A cluster worker's read: the bytes at the path or URL, checked against the track's SHA-256, decoded."""
     import fsspec
 
@@ -250,7 +251,7 @@ def _fetch_audio(job: Job) -> tuple[np.ndarray, int]:
             f"{job.audio_sha256[:12]}... "
             "for this track; the copy the workers read is not the dataset's"
         )
-    return decode_audio_bytes(data, job.audio_path)
+    return decode_audio_bytes(data, job.audio_path, notes)
 
 
 def _read_activations(job: Job) -> pd.DataFrame:
@@ -268,7 +269,9 @@ def _run_job(job: Job) -> JobResult:
     res = JobResult(job.track_id, ok=False)
     try:
         if job.act_path is None:
-            samples, rate = _fetch_audio(job) if job.fetched else decode_audio(Path(job.audio_path))
+            samples, rate = (
+                _fetch_audio(job, res.notes) if job.fetched else decode_audio(Path(job.audio_path), res.notes)
+            )
             res.timings_s["decode"] = time.perf_counter() - t0
             act = extract(samples, rate)
             del samples
@@ -349,6 +352,7 @@ class FeaturesSummary:
                     "tempo_bpm": None if beats is None or len(beats) < 2 else beat_times_tempo_bpm(beats),
                     "error": None if r.ok else r.error,
                     "warnings": list(r.warnings),
+                    "notes": list(r.notes),
                     "worker": r.worker or None,
                 }
             )
@@ -382,6 +386,8 @@ class FeaturesSummary:
                 )
             for w in r.warnings:
                 lines.append(f"  {r.track_id:12} warning    {w}")
+            for n in r.notes:
+                lines.append(f"  {r.track_id:12} note       {n}")
         lines.append(
             f"{sum(r.ok for r in self.results)} tracks computed, {len(self.failed)} failed, {len(self.cached)} cached, "
             f"{len(self.skipped)} without audio; {self.wall_s:.1f} s"

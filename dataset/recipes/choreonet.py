@@ -394,7 +394,7 @@ class _Probed:
     row: Track | C3dFile  # its table row; the stored path is filled in when the file is stored
     known: bool = False  # the dataset has measured this file already (by its SHA-256): nothing was decoded or read
     markers: list[C3dMarker] = field(default_factory=list)  # a C3D file read now: its markers and their gaps
-    notes: list[str] = field(default_factory=list)  # a C3D file read now: what the reader noticed
+    notes: list[str] = field(default_factory=list)  # a file read now: what its reader or decoder noticed
 
 
 def import_release(
@@ -505,7 +505,7 @@ def _probe(
             info = probe_audio(p, decode=decode_audio)
         except MediaError as exc:
             raise DatasetError(printable(str(exc))) from None
-        audio[(t, did)] = _Probed(rel, p, _track_row(t, did, rel, digest, info))
+        audio[(t, did)] = _Probed(rel, p, _track_row(t, did, rel, digest, info), notes=list(info.notes))
 
     c3d: dict[str, _Probed] = {}
     for stem in sorted(stems):
@@ -581,7 +581,7 @@ def _store_and_commit(
     try:
         tracks = _store_files(ds, probed["audio"].values(), "audio", summary, created)
         c3d_files = _store_files(ds, probed["c3d"].values(), "c3d", summary, created)
-        _commit(ds, source, release, tracks, c3d_files, list(probed["c3d"].values()), summary)
+        _commit(ds, source, release, tracks, c3d_files, probed, summary)
     except BaseException:
         if created:
             _remove_unreferenced(ds, created)
@@ -637,15 +637,15 @@ def _commit(
     release: Release,
     tracks: list[Track],
     c3d_files: list[C3dFile],
-    c3d_probed: list[_Probed],
+    probed: dict[str, Any],
     summary: ImportSummary,
 ) -> None:
     """Phase 3: every table the import touches, and the import report, in one transaction."""
     rates = {f.c3d_id: float(f.frame_rate_hz) for f in c3d_files if f.frame_rate_hz is not None}
     clips = _clip_rows(release.clips, rates)
     caus = _cau_rows(release)
-    read_now = [pr for pr in c3d_probed if pr.path is not None and not pr.known]
-    notes = [n for pr in read_now for n in pr.notes]
+    read_now = [pr for pr in probed["c3d"].values() if pr.path is not None and not pr.known]
+    notes = [n for pr in [*probed["audio"].values(), *read_now] for n in pr.notes]
     with ds.transaction(f"import-choreonet {source.root}") as txn:
         txn.write("tracks", _merge(txn.read("tracks"), frame_from_records("tracks", tracks), "track_id"))
         txn.write("c3d_files", _merge(txn.read("c3d_files"), frame_from_records("c3d_files", c3d_files), "c3d_id"))

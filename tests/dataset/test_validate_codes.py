@@ -221,8 +221,9 @@ CASES = {
         ds, "beats", lambda df: df[~((df["track_id"] == "demo-waltz") & (df["beat_index"] >= 30))]
     ),
 }
-# Covered by the real release (a truncated MP3 is not easy to fake honestly): file.audio_truncated.
-REAL_ONLY = {"file.audio_truncated"}
+# Covered by the real release (a truncated MP3 is not easy to fake honestly): file.audio_truncated, and
+# file.audio_stream_size in tests/dataset/test_media.py.
+REAL_ONLY = {"file.audio_truncated", "file.audio_stream_size"}
 SCHEMA_ONLY = {c for c in CODES if c.startswith("schema.") and c not in CASES}
 
 
