@@ -28,6 +28,7 @@ import pyarrow.compute as pc
 
 from choreo.dataset.findings import Finding
 from choreo.dataset.records import PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
+from choreo.schemas import FORMAT_CHECKER
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"
@@ -242,6 +243,17 @@ def check_table(table: str, df: pd.DataFrame, source: str) -> list[Finding]:
             report("schema.type", name, ~ok, f"must be of type {what}", f"write {what} values")
             if not ok.all():
                 continue
+            if base is datetime:  # text of the right form, from a file of an earlier version: also a real time?
+                real = [
+                    not isinstance(v, str) or FORMAT_CHECKER.conforms(v, "date-time") for v in s.to_numpy(dtype=object)
+                ]
+                report(
+                    "schema.format",
+                    name,
+                    present & ~np.array(real, dtype=bool),
+                    "must be a real UTC time (RFC 3339 date-time, e.g. 2024-05-01T12:00:00Z)",
+                    "write the time in UTC, with a month of 1-12, a day that the month has and hours of 0-23",
+                )
         if "enum" in prop:
             allowed = [v for v in prop["enum"] if v is not None]
             report(

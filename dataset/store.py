@@ -38,7 +38,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterator
 
-import jsonschema
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -395,9 +394,7 @@ def parse_manifest(path: Path) -> Manifest:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from None
     except (RecursionError, ValueError) as exc:  # nesting too deep, an integer of thousands of digits
         raise DatasetError(f"{path}: not a usable manifest ({str(exc)[:200]})") from None
-    errors = sorted(
-        jsonschema.Draft202012Validator(schemas.load("manifest")).iter_errors(raw), key=lambda e: list(e.path)
-    )
+    errors = sorted(schemas.validator("manifest").iter_errors(raw), key=lambda e: list(e.path))
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.path) or "(top level)"
@@ -842,7 +839,7 @@ class Dataset:
         code, a reversed tempo range or a code declared already is refused), so nothing written
         can make the manifest unreadable."""
         item = schemas.load("manifest")["properties"]["dance_types"]["items"]
-        errors = sorted(jsonschema.Draft202012Validator(item).iter_errors(t.to_json()), key=lambda e: list(e.path))
+        errors = sorted(schemas.validator(item).iter_errors(t.to_json()), key=lambda e: list(e.path))
         if errors:
             where = "/".join(str(p) for p in errors[0].path) or "(the entry)"
             raise DatasetError(

@@ -48,6 +48,10 @@ CODES: dict[str, tuple[Severity, str]] = {
     "schema.minimum": ("error", "a number is below its minimum (e.g. a negative frame)"),
     "schema.min_length": ("error", "a text cell is empty"),
     "schema.pattern": ("error", "a text cell has the wrong form (e.g. a path escaping the dataset)"),
+    "schema.format": (
+        "error",
+        "a cell breaks its schema's format (a date-time that is no real time, e.g. 30 February)",
+    ),
     "key.duplicate": ("error", "two rows share a primary key"),
     "dup.cau_clips": ("warning", "a CAU has several clips that disagree or compete"),
     "dup.clip_range": ("warning", "two clips cover the same frames of the same file"),
@@ -221,7 +225,10 @@ def validate(ds: Dataset, *, check_files: bool = True, decode_audio: bool = True
         found = check_table(name, df, m.tables[name].path if name in m.tables else name)
         out.findings.extend(found)
         # meaning checks need every column with its type, and every required cell
-        structural |= any(f.code.startswith("schema.column") or f.code in ("schema.type", "schema.null") for f in found)
+        structural |= any(
+            f.code.startswith("schema.column") or f.code in ("schema.type", "schema.null", "schema.format")
+            for f in found
+        )
     stages["schema"] = time.perf_counter() - t
     rows = sum(len(df) for df in tables.values())
     if structural:  # meaning checks need every column with its type

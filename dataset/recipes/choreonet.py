@@ -37,7 +37,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import pandas as pd
 from tqdm import tqdm
 
@@ -176,7 +175,7 @@ def read_dances(path: Path, dance_type: str, data: bytes | None = None) -> list[
     raw = _loads(path, read_regular(path, MAX_JSON_BYTES, "JSON file") if data is None else data)
     if not isinstance(raw, list):
         raise DatasetError(f"{path}: expected a JSON array of dances, got {type(raw).__name__}")
-    validator = jsonschema.Draft202012Validator(schemas.load("choreonet_dance"))
+    validator = schemas.validator("choreonet_dance")
     out = []
     for i, rec in enumerate(raw):
         label = f"record {i}" + (

@@ -120,6 +120,14 @@ def _cut_c3d(ds):
     p.write_bytes(data[: len(data) // 2])
 
 
+def created_at_as_text(ds: Dataset, first: str) -> pd.DataFrame:
+    """choreographies as a file of an earlier version holds them (created_at as ISO text), the first row's ``first``."""
+    df = ds.read("choreographies")
+    df["created_at"] = df["created_at"].dt.strftime("%Y-%m-%dT%H:%M:%S.%fZ").astype(object)
+    df.loc[0, "created_at"] = first
+    return df
+
+
 def symlink_out(ds):
     (ds.root / "audio" / "link").symlink_to("/etc")
     set_cell("tracks", "path", "audio/link/hostname", track_id="demo-waltz")(ds)
@@ -136,6 +144,7 @@ CASES = {
     "schema.enum": lambda ds: force_table(ds, "choreographies", ds.read("choreographies").assign(status="finished")),
     "schema.column_missing": lambda ds: force_table(ds, "steps", ds.read("steps").drop(columns=["n_beats"])),
     "schema.type": lambda ds: force_table(ds, "steps", ds.read("steps").astype({"n_beats": "string"})),
+    "schema.format": lambda ds: force_table(ds, "choreographies", created_at_as_text(ds, "2024-02-30T10:00:00Z")),
     "key.duplicate": add_rows("caus"),
     "dup.cau_clips": add_rows("clips", clip_id="W-0-1@again", n_beats=12),
     "dup.clip_range": add_rows("clips", clip_id="copy", cau="W-1-1"),
