@@ -226,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     from choreo import cli_motion
 
     cli_motion.register(sub)
+    from choreo import cli_users
+
+    cli_users.register(sub)
     return p
 
 

@@ -123,17 +123,29 @@ def cmd_export_steps(a: argparse.Namespace) -> int:
     return 0
 
 
+IMPORT_ORIGINS = {".txt": "audacity", ".csv": "sonic-visualiser", ".svl": "sonic-visualiser", ".eaf": "elan"}
+"""The tool a steps file comes from, by suffix: its revision's origin is 'import:<tool>'."""
+
+
 def cmd_import_steps(a: argparse.Namespace) -> int:
+    from choreo.cli_users import acting_as
     from choreo.dataset.exchange.apply import import_steps
     from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
     got = _segments(a.file, (".txt", ".csv", ".svl", ".eaf"))
     segs = got.steps if hasattr(got, "steps") else got
-    who = a.annotator or getattr(got, "annotator", None)
-    if not who:
-        raise DatasetError(f"{a.file}: say who edited the steps: --annotator NAME")
-    rev, specs = import_steps(ds, a.dance, segs, who, a.file)
+    with acting_as(ds, a.as_account, "import steps") as session:
+        if session is not None:  # the account's own draft
+            if a.annotator and a.annotator.strip() != session.account.name:
+                raise DatasetError(f"--annotator {a.annotator!r} and --as {session.account.name!r}: give one")
+            who, actor = session.account.name, session
+        else:  # no accounts: the name given, recorded as an import from the file's tool
+            who = a.annotator or a.as_account or getattr(got, "annotator", None)
+            actor = "import:" + IMPORT_ORIGINS[Path(a.file).suffix.lower()]
+        if not who:
+            raise DatasetError(f"{a.file}: say who edited the steps: --annotator NAME")
+        rev, specs = import_steps(ds, a.dance, segs, who, a.file, actor=actor)
     print(
         f"{a.dance}: revision {rev} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) from {a.file}"
     )
@@ -247,6 +259,13 @@ def register(sub) -> None:
     s.add_argument("dance", help="choreography_id or name")
     s.add_argument("file", help="the steps: .txt, .csv, .svl or .eaf (ELAN)")
     s.add_argument("--annotator", help="who edited them (an .eaf's tier annotator by default)")
+    s.add_argument(
+        "--as",
+        dest="as_account",
+        metavar="ACCOUNT",
+        help="the account whose draft it is (needed where the dataset has accounts; password asked, or read from "
+        "stdin)",
+    )
     s.set_defaults(func=cmd_import_steps)
 
     s = sub.add_parser(

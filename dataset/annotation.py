@@ -19,6 +19,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from choreo.dataset.accounts import PermissionDenied, authorize
 from choreo.dataset.choreography import StepSpec, current_row, first_revisions, make_steps, save_revision, steps_of
 from choreo.dataset.editing import Specs, specs_from_steps
 from choreo.dataset.music.placement import dance_beat_times
@@ -92,9 +93,14 @@ def new_dance(
     start_beat: int,
     specs: Sequence[StepSpec] = (),
     comment: str | None = "new dance",
+    actor: object = None,
 ) -> Choreography:
-    """Revision 1 of a new draft dance of ``track_id`` starting on grid beat ``start_beat``."""
-    annotator = check_annotator(annotator)
+    """Revision 1 of a new draft dance of ``track_id`` starting on grid beat ``start_beat``.
+
+    ``actor``: who may (:func:`choreo.dataset.accounts.authorize`); with accounts, a signed-in session whose account's
+    name the dance is created under (``annotator`` may then be empty)."""
+    writer = authorize(ds, actor, "create", annotator)
+    annotator = writer.name
     t = np.asarray(grid_times_s, dtype=float)
     if not 0 <= start_beat < t.size:
         raise DatasetError(f"start beat {start_beat} is outside the grid's {t.size} beats")
@@ -128,6 +134,7 @@ def new_dance(
             created_at=utc_now(),
             comment=comment,
             release_order=None,
+            session_id=writer.session_id,
         )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
         txn.write(
@@ -153,8 +160,11 @@ def save_draft(
     comment: str,
     grid_times_s: np.ndarray | None = None,
     offset_beat: int | None = None,
+    actor: object = None,
 ) -> int:
-    """Append the edited steps as a draft revision; its end time follows from the grid when one is given."""
+    """Append the edited steps as a draft revision; its end time follows from the grid when one is given.
+
+    ``actor``: see :func:`new_dance`; a colleague's dance may be edited (the revision is the editor's)."""
     if not specs:
         raise DatasetError(
             f"{choreography_id}: a dance keeps at least one step; insert a NIL wait before deleting the last one"
@@ -164,10 +174,12 @@ def save_draft(
         choreography_id,
         base_revision,
         specs,
-        check_annotator(annotator),
+        annotator,  # checked by authorize
         status="draft",
         comment=comment,
         end_s=end_time_s(grid_times_s, offset_beat, specs),
+        actor=actor,
+        action="edit",
     )
 
 
@@ -261,7 +273,11 @@ def discard_working_copy(ds: Dataset, choreography_id: str, annotator: str) -> b
 
 
 def commit_working_copy(
-    ds: Dataset, wc: WorkingCopy, grid_times_s: np.ndarray | None = None, offset_beat: int | None = None
+    ds: Dataset,
+    wc: WorkingCopy,
+    grid_times_s: np.ndarray | None = None,
+    offset_beat: int | None = None,
+    actor: object = None,
 ) -> int:
     """End the burst: its steps become one draft revision, then the working copy goes. Returns the revision.
 
@@ -269,7 +285,15 @@ def commit_working_copy(
     working copy stays (nothing is lost; the app offers merge, mine or theirs).
     """
     rev = save_draft(
-        ds, wc.choreography_id, wc.base_revision, wc.specs, wc.annotator, wc.comment(), grid_times_s, offset_beat
+        ds,
+        wc.choreography_id,
+        wc.base_revision,
+        wc.specs,
+        wc.annotator,
+        wc.comment(),
+        grid_times_s,
+        offset_beat,
+        actor=actor,
     )
     discard_working_copy(ds, wc.choreography_id, wc.annotator)
     return rev
@@ -284,8 +308,10 @@ def submit(
     comment: str | None = None,
     grid_times_s: np.ndarray | None = None,
     offset_beat: int | None = None,
+    actor: object = None,
 ) -> int:
-    """Append the steps as a submitted revision, for a reviewer to approve or send back."""
+    """Append the steps as a submitted revision, for a reviewer to approve or send back (``actor``: see
+    :func:`new_dance`)."""
     if not specs:
         raise DatasetError(f"{choreography_id}: a dance with no steps cannot be submitted")
     return save_revision(
@@ -293,18 +319,29 @@ def submit(
         choreography_id,
         base_revision,
         specs,
-        check_annotator(annotator),
+        annotator,  # checked by authorize
         status="submitted",
         comment=comment or "submitted for review",
         end_s=end_time_s(grid_times_s, offset_beat, specs),
+        actor=actor,
+        action="submit",
     )
 
 
 def review(
-    ds: Dataset, choreography_id: str, base_revision: int, reviewer: str, approve: bool, comment: str | None = None
+    ds: Dataset,
+    choreography_id: str,
+    base_revision: int,
+    reviewer: str,
+    approve: bool,
+    comment: str | None = None,
+    actor: object = None,
 ) -> int:
-    """Approve the submitted revision, or send it back to draft with a comment saying what to change."""
-    reviewer = check_annotator(reviewer)
+    """Approve the submitted revision, or send it back to draft with a comment saying what to change.
+
+    With accounts, ``actor`` is a reviewer's or an admin's session, and nobody reviews a dance they authored or
+    edited (:func:`choreo.dataset.choreography.content_authors`): :class:`PermissionDenied`."""
+    reviewer = authorize(ds, actor, "review", reviewer).name
     t = ds.read_tables(["choreographies", "steps"])
     cur = current_row(t["choreographies"], choreography_id)
     if cur is None:
@@ -321,7 +358,7 @@ def review(
             "are reviewed"
         )
     if same_person(str(cur["annotator"]), reviewer):
-        raise DatasetError(f"{choreography_id}: {reviewer} submitted this revision; another person reviews it")
+        raise PermissionDenied(f"{choreography_id}: {reviewer} submitted this revision; another person reviews it")
     if not approve and not (comment or "").strip():
         raise DatasetError(f"{choreography_id}: say what to change when sending a dance back")
     specs = specs_from_steps(steps_of(t["steps"], choreography_id, base_revision))
@@ -334,4 +371,6 @@ def review(
         reviewer,
         status="approved" if approve else "draft",
         comment=("approved" + (f": {text}" if text else "")) if approve else f"sent back: {text}",
+        actor=actor,
+        action="review",
     )

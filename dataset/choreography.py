@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from choreo.dataset.accounts import PermissionDenied, authorize
 from choreo.dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
 from choreo.dataset.schema import frame_from_records
 from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
@@ -83,6 +84,18 @@ def current_revision(ds: Dataset, choreography_id: str) -> tuple[pd.Series, pd.D
     return row, steps_of(t["steps"], choreography_id, int(row["revision"]))
 
 
+def find_dance(choreographies: pd.DataFrame, dance: str, where: object = "the dataset") -> str:
+    """The choreography_id of the dance given by id or name; DatasetError when none is, or several are, so named."""
+    if (choreographies["choreography_id"] == dance).any():
+        return dance
+    named = sorted(set(choreographies.loc[choreographies["name"] == dance, "choreography_id"].astype(str)))
+    if not named:
+        raise DatasetError(f"{where}: no dance '{dance}' (give its choreography_id or name)")
+    if len(named) > 1:
+        raise DatasetError(f"{where}: several dances are named '{dance}': {named}; give the choreography_id")
+    return named[0]
+
+
 def history_of(choreographies: pd.DataFrame, choreography_id: str) -> pd.DataFrame:
     """Every revision row of one choreography, in revision order."""
     mine = choreographies[choreographies["choreography_id"] == choreography_id]
@@ -92,6 +105,45 @@ def history_of(choreographies: pd.DataFrame, choreography_id: str) -> pd.DataFra
 def history(ds: Dataset, choreography_id: str) -> pd.DataFrame:
     """Every revision row of one choreography in ``ds``, in revision order."""
     return history_of(ds.read("choreographies"), choreography_id)
+
+
+def person_key_of(name: str) -> str:
+    from choreo.dataset.annotation import person_key  # the one definition of "the same person" (imports this module)
+
+    return person_key(name)
+
+
+def content_authors(choreographies: pd.DataFrame, steps: pd.DataFrame, choreography_id: str) -> dict[str, list[int]]:
+    """Who authored or edited a dance: person key -> the revisions they wrote, review decisions left out.
+
+    A review decision is a revision that follows a submitted one with the same steps and either approves it or
+    sends it back (status draft, comment 'sent back: ...', as :func:`choreo.dataset.annotation.review` writes it):
+    a reviewer who sent a dance back may review its next submission. Any other revision is authorship, a
+    restore and an import included, whoever's dance it is. With accounts, nobody reviews a dance they authored.
+    """
+    h = history_of(choreographies, choreography_id)
+    out: dict[str, list[int]] = {}
+    prev = None
+    for r in h.itertuples():
+        decision = (
+            prev is not None
+            and str(prev.status) == "submitted"
+            and (
+                str(r.status) == "approved"
+                or (str(r.status) == "draft" and str(r.comment if pd.notna(r.comment) else "").startswith("sent back:"))
+            )
+            and _same_steps(steps, choreography_id, int(prev.revision), int(r.revision))
+        )
+        if not decision:
+            out.setdefault(person_key_of(str(r.annotator)), []).append(int(r.revision))
+        prev = r
+    return out
+
+
+def _same_steps(steps: pd.DataFrame, choreography_id: str, a: int, b: int) -> bool:
+    cols = ["cau", "n_beats"]
+    sa, sb = steps_of(steps, choreography_id, a)[cols], steps_of(steps, choreography_id, b)[cols]
+    return len(sa) == len(sb) and bool((sa.to_numpy() == sb.to_numpy()).all())
 
 
 def make_steps(choreography_id: str, revision: int, specs: Sequence[StepSpec]) -> list[Step]:
@@ -120,10 +172,19 @@ def save_revision(
     comment: str | None = None,
     start_s: float | None = None,
     end_s: float | None = None,
+    actor: object = None,
+    action: str | None = None,
 ) -> int:
-    """Append a revision edited from ``base_revision``; returns the new revision number."""
-    if not annotator.strip():
-        raise DatasetError("a revision needs the annotator's name")
+    """Append a revision edited from ``base_revision``; returns the new revision number.
+
+    ``actor`` must be allowed ``action`` (:func:`choreo.dataset.accounts.authorize`; by default the action the status
+    written is: ``submit``, ``review`` for approved, else ``edit``). In a dataset with accounts the revision is
+    recorded under the signed-in account's name and session, or the origin's.
+    """
+    # Writing a status is that action whatever the caller says: approving is reviewing, however it is called.
+    act = {"submitted": "submit", "approved": "review"}.get(status or "") or action or "edit"
+    writer = authorize(ds, actor, act, annotator)
+    annotator = writer.name
     with ds.transaction(f"{choreography_id}: revision by {annotator}") as txn:
         ch = txn.read("choreographies")
         current = current_row(ch, choreography_id)
@@ -135,6 +196,13 @@ def save_revision(
                 f"{current['created_at']} while you edited revision {base_revision}; your change was not saved. "
                 f"Open revision {int(current['revision'])}, merge your edits into it, and save again."
             )
+        if act == "review" and writer.account is not None:
+            wrote = content_authors(ch, txn.read("steps"), choreography_id).get(person_key_of(writer.name))
+            if wrote:
+                raise PermissionDenied(
+                    f"{choreography_id}: {writer.name} wrote revision{'s' if len(wrote) > 1 else ''} "
+                    f"{', '.join(map(str, wrote))} of this dance; a reviewer who did not author or edit it reviews it"
+                )
         new_status = status or str(current["status"])
         if new_status not in TRANSITIONS[str(current["status"])]:
             raise DatasetError(
@@ -156,6 +224,7 @@ def save_revision(
             created_at=utc_now(),
             comment=comment,
             release_order=None if pd.isna(current["release_order"]) else int(current["release_order"]),
+            session_id=writer.session_id,
         )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
         st = txn.read("steps")
@@ -178,10 +247,19 @@ def create_choreography(
     end_s: float | None = None,
     status: str = "draft",
     comment: str | None = None,
+    actor: object = None,
 ) -> Choreography:
-    """Write revision 1 of a new choreography of ``track_id``."""
+    """Write revision 1 of a new choreography of ``track_id``, by ``actor`` where the dataset has accounts (see
+    :func:`save_revision`); a status other than draft is a submission or a review of it."""
     if status not in CHOREOGRAPHY_STATUSES:
         raise DatasetError(f"unknown status '{status}'; use one of {CHOREOGRAPHY_STATUSES}")
+    writer = authorize(ds, actor, {"submitted": "submit", "approved": "review"}.get(status, "create"), annotator)
+    if writer.account is not None and status != "draft":
+        raise PermissionDenied(
+            f"{choreography_id}: a new dance starts as a draft where the dataset has accounts; submit it, and a "
+            "reviewer who did not write it reviews it"
+        )
+    annotator = writer.name
     with ds.transaction(f"{choreography_id}: created by {annotator}") as txn:
         tracks = txn.read("tracks")
         hit = tracks[tracks["track_id"] == track_id]
@@ -204,6 +282,7 @@ def create_choreography(
             created_at=utc_now(),
             comment=comment,
             release_order=None,
+            session_id=writer.session_id,
         )
         txn.write("choreographies", pd.concat([ch, frame_from_records("choreographies", [row])], ignore_index=True))
         st = txn.read("steps")
@@ -221,9 +300,11 @@ def restore_revision(
     old_revision: int,
     annotator: str,
     end_s: float | None = None,
+    actor: object = None,
 ) -> int:
     """Append a copy of ``old_revision``'s steps as a new revision (restoring never deletes). Its end time is
-    ``end_s`` (where the steps end on the track's grid now), else the old revision's own."""
+    ``end_s`` (where the steps end on the track's grid now), else the old revision's own. ``actor``: see
+    :func:`save_revision`."""
     st = steps_of(ds.read("steps"), choreography_id, old_revision)
     if st.empty:
         raise DatasetError(f"{choreography_id}: revision {old_revision} has no steps or does not exist")
@@ -241,4 +322,6 @@ def restore_revision(
         status="draft",
         comment=f"restored revision {old_revision}",
         end_s=end_s,
+        actor=actor,
+        action="restore",
     )

@@ -205,6 +205,14 @@ class Choreography:
     )
     comment: str | None = _f("What changed, or a reviewer's comment.")
     release_order: int | None = _f("Position in the release's choreography/<type>.json, from 0.", minimum=0)
+    session_id: str | None = field(  # added after format 1: see ADDED_COLUMNS
+        default=None,
+        metadata=col(
+            "Where the revision was written: the sign-in session of its account (e.g. 'app-3f9c0a1b2c4d'), or the "
+            "origin of a revision no person typed ('import:label-studio', 'model:<run>'); null in a dataset without "
+            "accounts and in revisions written before sessions were recorded."
+        ),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -229,6 +237,10 @@ TABLES: dict[str, type] = {
     "steps": Step,
 }
 """Table name -> record class, in dependency order."""
+
+ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"choreographies": ("session_id",)}
+"""Nullable columns a table gained after its first format: table files and frames written before lack them, and
+are read with the column null (the next commit writes it)."""
 
 PRIMARY_KEYS: dict[str, tuple[str, ...]] = {
     "tracks": ("track_id",),

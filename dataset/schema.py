@@ -27,7 +27,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from choreo.dataset.findings import Finding
-from choreo.dataset.records import PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
+from choreo.dataset.records import ADDED_COLUMNS, PRIMARY_KEYS, TABLES, TIMESTAMP_PATTERN
 from choreo.schemas import FORMAT_CHECKER
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
@@ -127,6 +127,9 @@ def coerce_frame(table: str, df: pd.DataFrame) -> pd.DataFrame:
     """Cast columns to the table's pandas dtypes (raises ValueError naming the column)."""
     out = {}
     for name, dtype in pandas_dtypes(table).items():
+        if name not in df.columns and name in ADDED_COLUMNS.get(table, ()):  # a frame made before the column was
+            out[name] = pd.Series([None] * len(df), dtype=dtype, index=df.index)
+            continue
         if name not in df.columns:
             raise ValueError(f"table '{table}' lacks column '{name}'")
         try:
@@ -351,10 +354,14 @@ def to_arrow(table: str, df: pd.DataFrame) -> pa.Table:
 def upgrade_arrow(table: str, tab: pa.Table) -> pa.Table:
     """A table file written before timestamps and lists were column types, in today's types.
 
-    Earlier files hold ``created_at`` as ISO 8601 text and ``unsolved`` as '; '-joined text.
+    Earlier files hold ``created_at`` as ISO 8601 text and ``unsolved`` as '; '-joined text, and lack the columns
+    of ``ADDED_COLUMNS`` (read as null).
     A column whose text does not convert is left as it is, for the validator to report.
     """
     want = arrow_schema(table)
+    for name in ADDED_COLUMNS.get(table, ()):  # a file written before the column was: null in every row
+        if name not in tab.column_names:
+            tab = tab.append_column(want.field(name), pa.nulls(tab.num_rows, want.field(name).type))
     cols, changed = [], False
     for name in tab.column_names:
         c = tab.column(name)

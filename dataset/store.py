@@ -7,6 +7,8 @@ Layout::
     DS/audio/<sha256>.<ext>          music, content-addressed
     DS/c3d/<sha256>.c3d              motion capture, content-addressed
     DS/.dataset.lock                 the writers' lock
+    DS/accounts.json                 accounts, password and session hashes (mode 0600; choreo.dataset.accounts),
+                                     absent in a dataset without accounts; never exported
     DS/working/<dance>/<person>.json one person's unsaved edits of a dance (outside the history; see
                                      choreo.dataset.annotation.WorkingCopy)
 
@@ -63,6 +65,8 @@ TABLE_DIR = "tables"
 LOCK_NAME = ".dataset.lock"
 WORKING_DIR = "working"
 MAX_WORKING_BYTES = 4 << 20  # one dance's steps as JSON: a few kB; anything larger is not a working copy
+ACCOUNTS_NAME = "accounts.json"  # accounts and sessions (choreo.dataset.accounts): never a table, card entry or export
+MAX_ACCOUNTS_BYTES = 16 << 20  # a team's accounts and open sessions: a few kB
 LOCK_TIMEOUT_S = 30.0
 MAX_MANIFEST_BYTES = 16 << 20  # a manifest lists a few dozen tables: anything larger is not one
 MAX_TABLE_ROWS = 5_000_000  # per table: about 1000 times the release (a few thousand rows per table)
@@ -279,12 +283,16 @@ def share_like_open(fd_or_path: int | str | Path, directory: bool = False) -> No
         os.chmod(fd_or_path, mode)
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file, fsync and rename (never half-written)."""
+def atomic_write_bytes(path: Path, data: bytes, mode: int | None = None) -> None:
+    """Write ``data`` to ``path`` via a temp file, fsync and rename (never half-written). ``mode`` (e.g. 0o600 for a
+    file only its owner may read) replaces the mode the umask gives."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
-        share_like_open(fd)
+        if mode is None:
+            share_like_open(fd)
+        else:
+            os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -656,6 +664,25 @@ class Dataset:
             raise DatasetError(f"{path}: file is missing; re-run the command that computes it") from None
         except (pa.ArrowInvalid, OSError) as exc:
             raise DatasetError(f"{path}: not a readable Parquet file ({exc})") from None
+
+    # -- accounts ------------------------------------------------------------------
+    # A file beside the tables, outside the manifest (so no card lists it and no export copies it), readable by its
+    # owner only: password hashes and session token hashes. choreo.dataset.accounts reads and changes it, its
+    # read-modify-write under the writers' lock.
+    @property
+    def accounts_path(self) -> Path:
+        return self.root / ACCOUNTS_NAME
+
+    def read_accounts_file(self) -> bytes | None:
+        """The accounts file's bytes, or None when the dataset has none (it has no accounts)."""
+        try:
+            return read_regular(self.accounts_path, MAX_ACCOUNTS_BYTES, "accounts file")
+        except FileNotFoundError:
+            return None
+
+    def write_accounts_file(self, data: bytes) -> None:
+        """Replace the accounts file atomically, mode 0600; the caller holds :meth:`lock` around its read and this."""
+        atomic_write_bytes(self.accounts_path, data, mode=0o600)
 
     # -- working copies ------------------------------------------------------------
     # Files beside the tables, not in the manifest: a person's edits between two revisions.

@@ -123,10 +123,12 @@ class Dance:
     start_beat: int | None  # grid beat of the first step; None when the track has no grid (no music)
     start_s: float
     status: str = "approved"
-    annotator: str = ""
+    annotator: str = ""  # who wrote the revision: for an approved one, the reviewer who approved it
+    session_id: str | None = None  # the session (or origin) that wrote it; None before accounts
 
     def lineage(self) -> dict:
-        """What a run records of a dance it trained on."""
+        """What a run records of a dance it trained on: with ``approved_by``, the account (or name, in a dataset
+        without accounts) that approved the revision, and the session it approved in."""
         return {
             "name": self.name,
             "choreography_id": self.choreography_id,
@@ -134,6 +136,8 @@ class Dance:
             "track_id": self.track_id,
             "status": self.status,
             "annotator": self.annotator,
+            "approved_by": self.annotator if self.status == "approved" else None,
+            "session_id": self.session_id,
         }
 
     @property
@@ -246,6 +250,7 @@ def current_dances(
                 start_s=float(r.start_s),
                 status=str(r.status),
                 annotator=str(r.annotator),
+                session_id=None if pd.isna(r.session_id) else str(r.session_id),
             )
         )
     return out

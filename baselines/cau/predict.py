@@ -193,5 +193,6 @@ def write_draft(ds, track_id: str, model: str, pred: Prediction) -> str:
         end_s=end_s,
         status="draft",
         comment=f"predicted ({pred.settings}); correct it",
+        actor=f"model:{model}",  # the origin: a model's draft, allowed where the dataset has accounts
     )
     return cid

@@ -609,6 +609,8 @@ def _write_run(run: Run, out: Path) -> None:
         "lm_weight": run.lm_weight,
         "selection": run.selection,
         "trained_on": run.trained_on,
+        # who approved what it learnt from (each dance's in trained_on): accounts, or names before accounts
+        "approved_by": sorted({str(d["approved_by"]) for d in run.trained_on if d.get("approved_by")}),
         "dataset_revision": run.dataset_revision,
         "dataset_path": run.dataset_path,
         "scores": run.scores,

@@ -97,11 +97,13 @@ def import_steps(
     source: str,
     comment: str | None = None,
     base_revision: int | None = None,
+    actor: object = None,
 ) -> tuple[int, list[StepSpec]]:
     """Append the segments as a draft revision of ``dance`` by ``annotator``; returns (revision, steps).
 
     ``base_revision`` is the revision the file was made from (a conflict if someone saved since);
-    by default the current one.
+    by default the current one. ``actor`` (:func:`choreo.dataset.accounts.authorize`): the annotator's signed-in
+    session, or the importer's origin (``import:elan``), which the revision records.
     """
     annotator = check_annotator(annotator)
     d = dance_on_grid(ds, dance)
@@ -115,8 +117,12 @@ def import_steps(
         comment or f"imported from {source}",
         d.grid.times_s,
         d.offset_beat,
+        actor=actor,
     )
     return rev, specs
+
+
+LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the Label Studio users, from this origin
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,7 @@ def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str
             source,
             comment=f"{c.tag} ({source})",
             base_revision=int(h["revision"].max()),
+            actor=LABEL_STUDIO_ORIGIN,
         )
         done.append((cid, rev, c.annotator))
     return LabelStudioImport(done, skipped)
