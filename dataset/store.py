@@ -195,6 +195,30 @@ def check_file_name(name: str, what: str) -> str:
     return name
 
 
+_TITLE_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")  # C0 (tab and line breaks too), DEL and C1
+
+
+def check_title(text: str, what: str) -> str:
+    """``text`` if it can be a title or name shown to people (one line, no control character), else DatasetError.
+
+    Titles reach terminals, the dataset card's YAML header and the app: a control character there moves the
+    cursor, changes colours, breaks the header or hides what follows it.
+    """
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as exc:  # bytes that were no UTF-8 (a command-line argument), as surrogates
+        raise DatasetError(
+            f"{what} {printable(repr(text))} is not UTF-8 text (at character {exc.start + 1}); nothing was written"
+        ) from None
+    found = _TITLE_CONTROL.search(text)
+    if found:
+        raise DatasetError(
+            f"{what} {printable(repr(text))} holds a control character (U+{ord(found.group()):04X} at character "
+            f"{found.start() + 1}); nothing was written: give it as one line of printable text"
+        )
+    return text
+
+
 def inside(root: Path, *parts: str, what: str = "name") -> Path:
     """``root/parts...``, refused unless every part is a plain name and the result stays inside ``root``."""
     for part in parts:
@@ -850,6 +874,8 @@ class Dataset:
 
     def set_card(self, title: str | None = None, license: str | None = None) -> Manifest:
         """Record the card's title and licence in the manifest (a commit); returns the new manifest."""
+        if title is not None:
+            check_title(title, "dataset title")
         with self.transaction(
             "dataset card: " + ", ".join(k for k, v in (("title", title), ("license", license)) if v is not None)
         ) as txn:
@@ -865,6 +891,7 @@ class Dataset:
         Checked as the manifest parser checks it (the manifest schema's item, then a release
         code, a reversed tempo range or a code declared already is refused), so nothing written
         can make the manifest unreadable."""
+        check_title(t.name, f"dance type {printable(repr(t.code))}: name")
         item = schemas.load("manifest")["properties"]["dance_types"]["items"]
         errors = sorted(schemas.validator(item).iter_errors(t.to_json()), key=lambda e: list(e.path))
         if errors:

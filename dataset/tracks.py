@@ -10,7 +10,7 @@ import pandas as pd
 from choreo.dataset.media import MediaError, probe_audio
 from choreo.dataset.records import Track, known_dance_types
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import Dataset, DatasetError
+from choreo.dataset.store import Dataset, DatasetError, check_title
 
 AUDIO_SUFFIXES = (".mp3", ".wav", ".flac", ".ogg")
 
@@ -56,6 +56,7 @@ def add_track(
         raise DatasetError(f"{src}: is a folder, not an audio file")
     if not src.is_file():
         raise DatasetError(f"{src}: no such file")
+    title = check_title(title or Path(src.name).stem, "track title" if title else "track title (the file's name)")
     try:
         info = probe_audio(src, decode=True)
     except MediaError as exc:
@@ -72,7 +73,7 @@ def add_track(
         row = Track(
             track_id=tid,
             dance_type=dance_type,
-            title=title or Path(src.name).stem,
+            title=title,
             path=rel,
             sha256=digest,
             duration_s=info.duration_s,
