@@ -85,6 +85,8 @@ def cmd_validate(a: argparse.Namespace) -> int:
     from choreo.dataset.validate import codes_table, summary_line, validate
 
     if a.list_codes:
+        if a.format == "junit":
+            raise _UsageError("--list-codes prints text or json, not junit")
         if a.format == "json":
             from choreo.dataset.validate import CODES
 
@@ -101,6 +103,14 @@ def cmd_validate(a: argparse.Namespace) -> int:
         _err(f"note: the dataset card was not updated: {why}")
     if a.format == "json":
         print(json.dumps([f.as_dict() for f in report.findings], indent=2))
+    elif a.format == "junit":
+        from choreo.dataset.junit import junit_xml
+        from choreo.dataset.records import TABLES
+
+        print(
+            junit_xml(report.findings, TABLES, strict=a.strict, elapsed_s=report.elapsed_s, name="choreo validate"),
+            end="",
+        )
     else:
         for f in report.findings:
             print(f.as_text())
@@ -183,7 +193,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("validate", help="check a dataset: schema, references, time, agreement, coverage, files")
     s.add_argument("ds", nargs="?", help="the dataset directory (not needed with --list-codes)")
-    s.add_argument("--format", choices=("text", "json"), default="text")
+    s.add_argument(
+        "--format",
+        choices=("text", "json", "junit"),
+        default="text",
+        help="junit: JUnit XML for CI, a test suite per table and a failed case per error (per warning too with "
+        "--strict)",
+    )
     s.add_argument("--strict", action="store_true", help="exit 1 on warnings too")
     s.add_argument("--no-files", action="store_true", help="skip the file checks (presence, checksums, decoding)")
     s.add_argument("--no-decode", action="store_true", help="check files but do not decode audio")
