@@ -4,7 +4,12 @@
 ``screens/``   one file per page (Tracks, Annotate, Library, Agreement, Validate, Export): views only.
 ``state``      what the pages share: the open dataset, cached per revision, and who is working.
 ``session``    one tab's edit of one dance: undo history, the revision it started from, saves, conflicts.
-``views``      the Annotate page's views (figure, steps, grid, preview, review).
+``views/``     the Annotate page's views, one module each (edit, palette, steps, model draft, new dance, conflict,
+               grid, preview, review, agreement).
+``figures``    the track figure as plotly JSON (built once per dance, the steps put in per rerun), 3D framing.
+``twin_charts`` that figure drawn as two charts on one time axis (music above, steps below).
+``widgets``    every key the app keeps in a tab's session state, declared once with its lifetime and default.
+``text``       dataset and address text escaped for Markdown and HTML, so it shows as written.
 ``player``     exact-start playback, playhead, beat clicks, keyboard shortcuts (JavaScript).
 ``synced``     music and motion on one clock (the preview player).
 ``preview``    which clip each step shows, as drawable joint centres.

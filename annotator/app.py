@@ -2,7 +2,7 @@
 
 import streamlit as st
 
-from choreo.annotator import session, state, views
+from choreo.annotator import session, state, widgets
 
 st.set_page_config(page_title="choreo annotator", layout="wide")
 PAGES = [
@@ -31,5 +31,5 @@ if (
 ):  # leaving Annotate ends the tab's bursts of autosaved edits: each becomes one revision
     session.end_bursts(state.dataset(), idle_only=False)
 state.unload_guard(session.unsaved())
-views.page_run_starts()
+widgets.page_run_starts()
 page.run()

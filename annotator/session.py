@@ -1,6 +1,7 @@
 """One browser tab's edit of one dance: its undo history, the revision it was edited from, saves and conflicts.
 
-The steps being edited live in ``st.session_state`` as an :class:`~choreo.dataset.editing.History`;
+The steps being edited live in the tab's session (:data:`choreo.annotator.widgets.EDIT`) as an
+:class:`~choreo.dataset.editing.History`;
 every change to the dataset goes through :mod:`choreo.dataset.annotation`. A save that
 finds someone else's newer revision is refused by the dataset layer; the edit is
 kept here, with the other revision (:func:`record_conflict`), until the user merges, keeps theirs or keeps mine.
@@ -19,8 +20,8 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime
 
 import numpy as np
-import streamlit as st
 
+from choreo.annotator import widgets
 from choreo.dataset import annotation, editing
 from choreo.dataset.choreography import current_revision
 from choreo.dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
@@ -62,15 +63,16 @@ class Edit:
     looked_for: str = ""  # the person (person_key) whose working copy this tab has looked for
 
 
-PAGE_STALE = "_page_stale"  # set when an edit wrote to the dataset or met a conflict: the whole page must run again
-
-
 def _page_stale() -> None:
-    st.session_state[PAGE_STALE] = True
+    widgets.PAGE_STALE.set(True)
 
 
-def key(cid: str) -> str:
-    return f"edit:{cid}"
+def edit_of(cid: str) -> Edit:
+    """This tab's edit of the dance (:func:`load` made it)."""
+    e = widgets.EDIT.of(cid).get()
+    if e is None:
+        raise KeyError(f"no edit of {cid} in this tab")
+    return e
 
 
 def load(ds, cid: str, revision: int, specs: Specs, who: str = "") -> Edit:
@@ -80,13 +82,13 @@ def load(ds, cid: str, revision: int, specs: Specs, who: str = "") -> Edit:
     burst of autosaved edits that never became a revision: the tab was closed) is
     restored, and the edit says so.
     """
-    e: Edit | None = st.session_state.get(key(cid))
+    e = widgets.EDIT.of(cid).get()
     if e is None or (e.base_revision != revision and not e.history.dirty and e.conflict is None and e.pending is None):
         # Nothing unsaved here: follow the dataset (another tab or annotator saved) and keep undo only when it is ours.
         # An edit waiting for the editor's answer was made on the revision shown: it stays on it (a conflict if it
         # moved).
         e = Edit(cid, revision, History.start(specs) if e is None or e.history.present != specs else e.history)
-        st.session_state[key(cid)] = e
+        widgets.EDIT.of(cid).set(e)
     person = annotation.person_key(who)
     if person and e.looked_for != person and e.working is None and not e.history.dirty:
         e.looked_for = person
@@ -130,7 +132,7 @@ def _restore(ds, e: Edit, wc: annotation.WorkingCopy, revision: int, specs: Spec
 def end_burst(ds, cid: str) -> bool:
     """End this tab's burst of autosaved edits of the dance: its working copy becomes one revision (False: nothing to
     do, or refused)."""
-    e: Edit | None = st.session_state.get(key(cid))
+    e = widgets.EDIT.of(cid).get()
     if e is None or e.working is None:
         return False
     wc, ctx = e.working, e.working_ctx
@@ -157,11 +159,7 @@ def end_burst(ds, cid: str) -> bool:
 
 def bursts() -> list[str]:
     """The dances this tab holds a burst of autosaved edits of (kept in working copies, not yet revisions)."""
-    return [
-        e.choreography_id
-        for k, e in st.session_state.items()
-        if str(k).startswith("edit:") and isinstance(e, Edit) and e.working is not None
-    ]
+    return [e.choreography_id for e in widgets.EDIT.values() if isinstance(e, Edit) and e.working is not None]
 
 
 def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
@@ -170,14 +168,14 @@ def end_bursts(ds, idle_only: bool, now_s: float | None = None) -> list[str]:
     now = time.time() if now_s is None else now_s
     idle = annotation.burst_idle_s()
     ended = []
-    for k, e in list(st.session_state.items()):
+    for e in widgets.EDIT.values():
         due = (
             isinstance(e, Edit)
             and e.working is not None
             and e.conflict is None
             and (not idle_only or now - e.working.updated_at_s >= idle)
         )
-        if str(k).startswith("edit:") and due and end_burst(ds, e.choreography_id):
+        if due and end_burst(ds, e.choreography_id):
             ended.append(e.choreography_id)
     return ended
 
@@ -186,11 +184,8 @@ def unsaved() -> list[str]:
     """The dances with edits in this tab that are neither in the dataset nor in a working copy."""
     return [
         v.choreography_id
-        for k, v in st.session_state.items()
-        if str(k).startswith("edit:")
-        and isinstance(v, Edit)
-        and v.history.dirty
-        and (v.working is None or v.working.specs != v.history.present)
+        for v in widgets.EDIT.values()
+        if isinstance(v, Edit) and v.history.dirty and (v.working is None or v.working.specs != v.history.present)
     ]
 
 
@@ -313,7 +308,7 @@ def _held(e: Edit, ctx: SaveContext, action: str, arg, before: Specs) -> bool:
 def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
     """The editor's answer to the held edit's question: apply it (and, for a dance question, the next edits too), or
     drop it."""
-    e: Edit = st.session_state[key(cid)]
+    e = edit_of(cid)
     p, e.pending = e.pending, None
     if p is None:
         return
@@ -330,26 +325,22 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
         undo(ds, cid, ctx, autosave, redo=bool(p.arg))
 
 
-def draft_key(cid: str) -> str:
-    """Where a model's draft of the dance waits in this tab: {"settings": str, "steps": [(cau, beat, n_beats), ...]}."""
-    return f"model_draft:{cid}"
-
-
 def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
     """Take a model's draft steps (``Place`` edits, the draft's first ``len(ops)``) into the dance as one edit, saved
     with the run named in ``comment``; the draft then offers only the steps after them."""
-    e: Edit = st.session_state[key(cid)]
+    e = edit_of(cid)
     e.errors.clear()
     if ctx.ask is not None and not e.consent:
         e.pending = Pending("draft", (ops, comment), ctx.ask, True)
         return
     # Taken (or refused below, each with its reason) whichever way the editor got here, at once or after agreeing:
     # a step left on offer could be placed a second time.
-    d = st.session_state.get(draft_key(cid))
+    draft = widgets.MODEL_DRAFT.of(cid)
+    d = draft.get()
     if d and d["steps"][len(ops) :]:
-        st.session_state[draft_key(cid)] = {**d, "steps": d["steps"][len(ops) :]}
+        draft.set({**d, "steps": d["steps"][len(ops) :]})
     else:
-        st.session_state.pop(draft_key(cid), None)
+        draft.pop()
     h = e.history
     for op in ops:
         try:
@@ -361,14 +352,14 @@ def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, com
     e.history = h
     e.last_message = comment
     if ops and isinstance(ops[-1], Place):
-        st.session_state["at_beat"] = editing.op_beat(h.states[h.cursor - 1], ops[-1], after=True)
+        widgets.AT_BEAT.set(editing.op_beat(h.states[h.cursor - 1], ops[-1], after=True))
     if autosave and e.conflict is None and ctx.annotator:
         save(ds, e, ctx, comment)
 
 
 def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = False) -> None:
     """Apply an edit (button callback); autosave writes it as a draft revision at once."""
-    e: Edit = st.session_state[key(cid)]
+    e = edit_of(cid)
     e.errors.clear()
     before = e.history.present
     if not asked and _held(e, ctx, "do", op, before):
@@ -381,16 +372,16 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = Fal
     e.last_message = describe(op)
     cau = getattr(op, "cau", None)
     if cau and cau != editing.NIL:  # the last CAUs used, for the palette's quick picks (keys 1-5)
-        st.session_state["_recent_caus"] = [cau] + [c for c in st.session_state.get("_recent_caus", []) if c != cau][:7]
+        widgets.RECENT_CAUS.set([cau] + [c for c in widgets.RECENT_CAUS.get() if c != cau][:7])
     if isinstance(op, Place):
         # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
-        st.session_state["at_beat"] = editing.placed_start(before, op) + op.n_beats
+        widgets.AT_BEAT.set(editing.placed_start(before, op) + op.n_beats)
     if autosave and e.conflict is None and ctx.annotator:
         autosave_edit(ds, e, ctx, describe(op))
 
 
 def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> None:
-    e: Edit = st.session_state[key(cid)]
+    e = edit_of(cid)
     e.errors.clear()
     if _held(e, ctx, "undo", redo, e.history.present):
         return
@@ -403,7 +394,7 @@ def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> 
     # The beat cursor goes back to where the undone (or redone) step was, as a text editor's caret does.
     h = e.history
     op = h.ops[h.cursor - 1] if redo else h.ops[h.cursor]
-    st.session_state["at_beat"] = editing.op_beat(h.states[h.cursor - 1] if redo else h.present, op, after=redo)
+    widgets.AT_BEAT.set(editing.op_beat(h.states[h.cursor - 1] if redo else h.present, op, after=redo))
     e.last_message = f"{'redo' if redo else 'undo'}: {label}"
     if autosave and e.conflict is None and ctx.annotator and (e.history.dirty or e.working is not None):
         autosave_edit(ds, e, ctx, f"{'redo' if redo else 'undo'}: {label}")
@@ -412,7 +403,7 @@ def undo(ds, cid: str, ctx: SaveContext, autosave: bool, redo: bool = False) -> 
 def resolve(ds, cid: str, how: str, ctx: SaveContext) -> None:
     """End a conflict: 'merge' replays my unsaved edits onto their revision, 'mine' saves my steps over theirs, 'theirs'
     takes theirs."""
-    e: Edit = st.session_state[key(cid)]
+    e = edit_of(cid)
     c = e.conflict
     if c is None:
         return

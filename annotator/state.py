@@ -15,6 +15,8 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
+from choreo.annotator import widgets
+from choreo.annotator.text import plain, plain_html
 from choreo.dataset.choreography import latest
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
@@ -87,33 +89,34 @@ def person_box() -> tuple[str, bool]:
     Both live in this tab's session (so Annotate -> Library -> Annotate keeps them) and
     in the URL (so a reload or a shared link keeps them): ``?annotator=Ana+Ruiz&autosave=off``.
     """
-    ss, qp = st.session_state, st.query_params
-    if "_who" not in ss:
-        ss["_who"] = qp.get("annotator", "").strip()
-        ss["_autosave"] = qp.get("autosave", "on") != "off"
+    qp = st.query_params
+    if not widgets.WHO.present:
+        widgets.WHO.set(qp.get("annotator", "").strip())
+        widgets.AUTOSAVE_ON.set(qp.get("autosave", "on") != "off")
     # A new widget starts from the tab's copy as its default value (sent with the widget itself, so the
     # field cannot show empty while the app saves under the name); an existing one keeps its own state.
-    name_default = {} if "annotator" in ss else {"value": ss["_who"]}
-    auto_default = {} if "autosave" in ss else {"value": ss["_autosave"]}
+    name_default = {} if widgets.NAME_FIELD.present else {"value": widgets.WHO.get()}
+    auto_default = {} if widgets.AUTOSAVE_FIELD.present else {"value": widgets.AUTOSAVE_ON.get()}
     name = st.sidebar.text_input(
         "Your name",
-        key="annotator",
+        key=widgets.NAME_FIELD.name,
         help="Recorded on every revision you save",
         placeholder="e.g. Ana Ruiz",
         **name_default,
     ).strip()
     auto = st.sidebar.toggle(
         "Autosave every edit",
-        key="autosave",
+        key=widgets.AUTOSAVE_FIELD.name,
         **auto_default,
         help="Each edit is kept at once in your working copy of the dance, so closing the tab loses nothing; "
         "the burst becomes one draft revision when you pause for a minute, switch dance or page, "
         "or press Save or Submit",
     )
-    ss["_who"], ss["_autosave"] = name, bool(auto)
+    widgets.WHO.set(name)
+    widgets.AUTOSAVE_ON.set(bool(auto))
     if name:
         qp["annotator"] = name
-        st.sidebar.caption(f"Saving as **{name}**")
+        st.sidebar.caption(f"Saving as **{plain(name)}**")
     else:
         qp.pop("annotator", None)
         st.sidebar.warning("Enter your name to edit: every revision records who wrote it.")
@@ -125,18 +128,17 @@ def person_box() -> tuple[str, bool]:
 
 
 def annotator() -> str:
-    return str(st.session_state.get("_who", st.session_state.get("annotator", ""))).strip()
+    return str(widgets.WHO.get_or(widgets.NAME_FIELD.get())).strip()
 
 
 def autosave() -> bool:
-    return bool(st.session_state.get("_autosave", True))
+    return bool(widgets.AUTOSAVE_ON.get())
 
 
 def person_params() -> dict[str, str]:
     """The URL parameters that carry the person's context to another page."""
-    ss = st.session_state
-    name = str(ss.get("annotator", ss.get("_who", st.query_params.get("annotator", "")))).strip()
-    auto = ss.get("autosave", ss.get("_autosave", st.query_params.get("autosave", "on") != "off"))
+    name = str(widgets.NAME_FIELD.get_or(widgets.WHO.get_or(st.query_params.get("annotator", "")))).strip()
+    auto = widgets.AUTOSAVE_FIELD.get_or(widgets.AUTOSAVE_ON.get_or(st.query_params.get("autosave", "on") != "off"))
     out = {"annotator": name} if name else {}
     if not auto:
         out["autosave"] = "off"
@@ -146,20 +148,20 @@ def person_params() -> dict[str, str]:
 PAGE_FILES = {"annotate": "screens/annotate.py", "library": "screens/library.py", "tracks": "screens/tracks.py"}
 
 
-def open_link(link: str, table_key: str) -> None:
+def open_link(link: str, table_n: widgets.Slot[int]) -> None:
     """Go to ``link`` ("annotate?track=W-3&dance=D") in this tab, keeping the name and autosave choice.
 
-    ``table_key`` is the session key of the counter naming the table the row was
-    chosen in; bumping it gives the table a fresh key, so its selection does not
-    send the user away again when they come back.
+    ``table_n`` is the counter naming the table the row was chosen in; bumping it
+    gives the table a fresh key, so its selection does not send the user away again
+    when they come back.
     """
     from urllib.parse import parse_qsl
 
     page, _, query = link.partition("?")
     params = dict(parse_qsl(query))
-    st.session_state[table_key] = st.session_state.get(table_key, 0) + 1
+    table_n.set(table_n.get() + 1)
     if page == "annotate":
-        st.session_state["_open"] = params
+        widgets.OPEN.set(params)
     st.switch_page(PAGE_FILES[page], query_params={**params, **person_params()})
 
 
@@ -183,7 +185,7 @@ def unload_guard(unsaved: list[str]) -> None:
     if unsaved:
         st.sidebar.html(
             '<div class="choreo-unsaved" style="font-size:0.8em;color:#b26b00">unsaved edits: '
-            f"{', '.join(unsaved)}</div>"
+            f"{plain_html(', '.join(unsaved))}</div>"
         )
 
 

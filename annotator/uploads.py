@@ -5,7 +5,8 @@ sanitised stem becomes a key and only a known suffix is kept, and nothing is
 written under that name (stored files are content-addressed by
 :meth:`choreo.dataset.store.Dataset.store_file`). The bytes are spooled to a private
 temporary file outside the dataset, checked by content (audio must decode, a
-C3D file must parse), and removed afterwards whatever happens.
+C3D file must parse), and removed afterwards whatever happens. Every refusal
+names the file as the person gave it, never the temporary file's path.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from __future__ import annotations
 import hashlib
 import re
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -60,9 +63,6 @@ class DuplicateUpload(DatasetError):
         self.existing = existing
 
 
-# How each accepted audio format begins; anything else is refused before decoding is tried.
-
-
 def _same_content(table: pd.DataFrame, key: str, digest: str) -> str | None:
     hit = table[table["sha256"] == digest]
     return None if hit.empty else str(hit.iloc[0][key])
@@ -105,7 +105,8 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
                 f"{name!r}: not an audio file (it begins like {fmt} but does not decode as {fmt} audio)"
             ) from None
         # the title is the file's name as the person gave it ("Op. 64 No. 2"); the stored file's name is made safe
-        return add_track(ds, p, dance_type, title=title or _given_stem(name), numbered=True)
+        with _named(name, p):
+            return add_track(ds, p, dance_type, title=title or _given_stem(name), numbered=True)
 
 
 def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):
@@ -120,8 +121,36 @@ def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = Non
         raise DuplicateUpload(
             f"{name!r}: the same C3D file (SHA-256 {digest[:12]}...) is already {existing}; nothing was added", existing
         )
+    why = _not_c3d(name, data)
+    if why:
+        raise DatasetError(why)
     key = c3d_id or safe_stem(name)
     with tempfile.TemporaryDirectory(prefix="choreo-upload-") as tmp:
         p = Path(tmp) / f"upload{suffix}"
         p.write_bytes(data)
-        return add_c3d_files(ds, [p], ids=[key])[0]
+        with _named(name, p):
+            return add_c3d_files(ds, [p], ids=[key])[0]
+
+
+def _not_c3d(name: str, data: bytes) -> str | None:
+    """Why ``data`` cannot be a C3D file, judged by how it begins (the second byte of every C3D file is 0x50); None
+    when it might be."""
+    if len(data) >= 2 and data[1] == 0x50:
+        return None
+    fmt = audio_format(data[:12])
+    if fmt is not None:
+        return f"{name!r}: not a C3D file (it begins like {fmt} audio; music is added on the Tracks page)"
+    head = data[:12]
+    looks = "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "binary data"
+    return f"{name!r}: not a C3D file (it begins with {looks} {head!r}, not a C3D header)"
+
+
+@contextmanager
+def _named(name: str, tmp_path: Path) -> Iterator[None]:
+    """Refusals from the dataset layer name the file as the person gave it, not the temporary file it was read from."""
+    try:
+        yield
+    except DatasetError as exc:
+        if isinstance(exc, DuplicateUpload) or str(tmp_path) not in str(exc):
+            raise
+        raise DatasetError(str(exc).replace(str(tmp_path), repr(name))) from None

@@ -4,6 +4,7 @@ import pandas as pd
 import streamlit as st
 
 from choreo.annotator import state
+from choreo.annotator.text import plain
 from choreo.dataset.agreement import agreement
 
 st.title("Agreement")
@@ -11,7 +12,7 @@ inc = st.toggle("Include model drafts (annotator 'model:...')", key="agree_model
 rep = agreement(state.tables(), include_models=inc)
 if not rep.pairs:
     st.info("No track has dances by two annotators yet; agreement appears here once one has.")
-    st.caption(rep.signature)
+    st.caption(plain(rep.signature))
     st.stop()
 c1, c2, c3 = st.columns(3)
 c1.metric("Tracks compared", rep.tracks_compared)
@@ -39,4 +40,4 @@ st.dataframe(
         "beat_share": st.column_config.NumberColumn("same CAU", format="percent"),
     },
 )
-st.caption(f"{rep.signature}; also: choreo agreement DS")
+st.caption(f"{plain(rep.signature)}; also: choreo agreement DS")

@@ -2,7 +2,8 @@
 
 import streamlit as st
 
-from choreo.annotator import downloads, state
+from choreo.annotator import downloads, state, widgets
+from choreo.annotator.text import plain
 from choreo.dataset.choreography import latest
 from choreo.dataset.records import TABLES
 from choreo.dataset.store import DatasetError
@@ -10,7 +11,7 @@ from choreo.dataset.store import DatasetError
 ds = state.dataset()
 m = ds.manifest()
 st.title("Export")
-st.caption(f"Dataset {ds.root} at revision {m.revision}: downloads are a snapshot of this revision.")
+st.caption(f"Dataset {plain(ds.root)} at revision {m.revision}: downloads are a snapshot of this revision.")
 
 st.subheader("Tables")
 c1, c2 = st.columns(2)
@@ -20,8 +21,8 @@ tables_media = c1.toggle(
     help="The zip unpacks to a dataset folder; with the files, 'choreo validate' checks them too",
 )
 if c1.button("Prepare all tables (Parquet, zip)", key="prep_tables"):
-    st.session_state["dl_tables"] = (m.revision, downloads.tables_zip(ds, with_media=tables_media))
-got = st.session_state.get("dl_tables")
+    widgets.DL_TABLES.set((m.revision, downloads.tables_zip(ds, with_media=tables_media)))
+got = widgets.DL_TABLES.get()
 if got:
     c1.download_button(
         f"Download tables (revision {got[0]})",
@@ -42,10 +43,10 @@ media = st.toggle(
 if st.button("Prepare the release", key="prep_release"):
     try:
         with st.spinner("Writing the release layout..."):
-            st.session_state["dl_release"] = (m.revision, downloads.release_zip(ds, copy_media=media))
+            widgets.DL_RELEASE.set((m.revision, downloads.release_zip(ds, copy_media=media)))
     except DatasetError as exc:
-        st.error(str(exc))
-rel = st.session_state.get("dl_release")
+        st.error(plain(exc))
+rel = widgets.DL_RELEASE.get()
 if rel:
     st.download_button(
         f"Download the release (revision {rel[0]}, {len(rel[1]) / 2**20:.1f} MiB)",
@@ -63,7 +64,7 @@ else:
     name = st.selectbox("Dance", list(ch["name"]), key="export_dance")
     cid = str(ch[ch["name"] == name].iloc[0]["choreography_id"])
     st.download_button(
-        f"Download {name}.json",
+        f"Download {plain(name)}.json",
         downloads.dance_json(ds, cid),
         file_name=f"{name}.json",
         mime="application/json",

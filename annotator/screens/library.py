@@ -5,9 +5,10 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from choreo.annotator import state
+from choreo.annotator import state, widgets
+from choreo.annotator.figures import fit_3d
+from choreo.annotator.text import plain, plain_html
 from choreo.annotator.uploads import MAX_UPLOAD_C3D_BYTES, DuplicateUpload, add_c3d_upload
-from choreo.annotator.views import fit_3d
 from choreo.dataset.mocap.clip_beats import detect_kinematic_beats
 from choreo.dataset.mocap.clips import ClipValues, add_clip, delete_clip, edit_clip
 from choreo.dataset.mocap.gaps import gap_report
@@ -37,17 +38,18 @@ with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
             try:
                 res = add_c3d_upload(ds, up.name, up.getvalue())
             except DuplicateUpload as exc:
-                st.warning(f"{exc}: it is shown below.")
-                st.session_state["lib_c3d"] = exc.existing
+                st.warning(f"{plain(exc)}: it is shown below.")
+                widgets.LIB_C3D.set(exc.existing)
             except DatasetError as exc:
-                st.error(f"{up.name}: not added: {exc}")
+                st.error(f"Not added: {plain(exc)}")
             else:
                 st.success(
-                    f"{up.name}: {res.status} as {res.c3d_id} ({res.n_frames} frames, {res.n_markers} markers at "
+                    f"{plain(up.name)}: {res.status} as {plain(res.c3d_id)} ({res.n_frames} frames, {res.n_markers} "
+                    "markers at "
                     f"{res.frame_rate_hz:g} Hz, "
                     f"{res.markers_with_gaps} markers with gaps)"
                 )
-                st.session_state["lib_c3d"] = res.c3d_id
+                widgets.LIB_C3D.set(res.c3d_id)
         t = state.tables()
 
 files = t["c3d_files"].sort_values("c3d_id")
@@ -59,19 +61,19 @@ clips = t["clips"]
 ids = list(stored["c3d_id"].astype(str))
 want_clip = st.query_params.get("clip")
 want_c3d = st.query_params.get("c3d")
-if want_clip in set(clips["clip_id"]) and st.session_state.get("_clip_from_url") != want_clip:
-    st.session_state["_clip_from_url"] = want_clip
-    st.session_state["lib_c3d"] = str(clips.set_index("clip_id").loc[want_clip, "c3d_id"])
-    st.session_state["lib_clip"] = want_clip
-elif want_c3d in ids and st.session_state.get("_c3d_from_url") != want_c3d:
-    st.session_state["_c3d_from_url"] = want_c3d
-    st.session_state["lib_c3d"] = want_c3d
-if st.session_state.get("lib_c3d") not in ids:
-    st.session_state.pop("lib_c3d", None)
+if want_clip in set(clips["clip_id"]) and widgets.CLIP_FROM_URL.get() != want_clip:
+    widgets.CLIP_FROM_URL.set(want_clip)
+    widgets.LIB_C3D.set(str(clips.set_index("clip_id").loc[want_clip, "c3d_id"]))
+    widgets.LIB_CLIP.set(want_clip)
+elif want_c3d in ids and widgets.C3D_FROM_URL.get() != want_c3d:
+    widgets.C3D_FROM_URL.set(want_c3d)
+    widgets.LIB_C3D.set(want_c3d)
+if widgets.LIB_C3D.get() not in ids:
+    widgets.LIB_C3D.pop()
 c3d_id = st.selectbox(
     "C3D file",
     ids,
-    key="lib_c3d",
+    key=widgets.LIB_C3D.name,
     format_func=lambda k: (
         f"{k} ({int(files.set_index('c3d_id').loc[k, 'n_frames'])} frames, {(clips['c3d_id'] == k).sum()} clips)"
     ),
@@ -103,7 +105,7 @@ def skeleton(root: str, c3d_id: str, sha: str):
 try:
     d = markers(str(ds.root), c3d_id, str(fr["sha256"]))
 except DatasetError as exc:
-    st.error(str(exc))
+    st.error(plain(exc))
     st.stop()
 
 tab = st.radio(
@@ -135,7 +137,7 @@ if tab == "Gap report":
         ]
     gappy = rec[rec["n_missing_frames"] > 0].sort_values("missing_share", ascending=False)
     if gappy.empty:
-        st.success(f"No marker of {c3d_id} has a gap.")
+        st.success(f"No marker of {plain(c3d_id)} has a gap.")
     else:
         st.warning(f"{len(gappy)} of {len(rec)} markers have gaps.")
     st.dataframe(
@@ -156,14 +158,25 @@ elif tab == "3D view":
             try:
                 pts, joints, bones, unsolved = skeleton(str(ds.root), c3d_id, str(fr["sha256"]))
                 fig = animation_figure(
-                    pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=120, title=f"{c3d_id}: skeleton"
+                    pts[a:b],
+                    joints,
+                    fps,
+                    bones=bones,
+                    first_frame=a,
+                    max_frames=120,
+                    title=plain_html(f"{c3d_id}: skeleton"),
                 )
             except DatasetError as exc:
-                st.error(str(exc))
+                st.error(plain(exc))
                 fig = None
         else:
             fig = animation_figure(
-                d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=120, title=f"{c3d_id}: markers"
+                d.positions_mm[a:b],
+                d.labels,
+                fps,
+                first_frame=a,
+                max_frames=120,
+                title=plain_html(f"{c3d_id}: markers"),
             )
         if fig is not None:
             fig.update_layout(height=600)
@@ -178,9 +191,9 @@ elif tab == "Kinematic beats":
             try:
                 done, skipped = detect_kinematic_beats(ds, list(mine["clip_id"]))
             except DatasetError as exc:
-                st.error(str(exc))
+                st.error(plain(exc))
             else:
-                st.success(f"{len(done)} clips done" + (f"; skipped: {'; '.join(skipped)}" if skipped else ""))
+                st.success(f"{len(done)} clips done" + (f"; skipped: {plain('; '.join(skipped))}" if skipped else ""))
                 t = state.tables()
         ck = t["clip_kinematics"][t["clip_kinematics"]["clip_id"].isin(mine["clip_id"])]
         if ck.empty:
@@ -216,11 +229,11 @@ else:
     )
     NEW = "+ new clip"
     options = [NEW] + list(mine["clip_id"])
-    if "_lib_clip_next" in st.session_state:
-        st.session_state["lib_clip"] = st.session_state.pop("_lib_clip_next")
-    if st.session_state.get("lib_clip") not in options:
-        st.session_state.pop("lib_clip", None)
-    clip_id = st.selectbox("Clip", options, key="lib_clip")
+    if widgets.LIB_CLIP_NEXT.present:
+        widgets.LIB_CLIP.set(widgets.LIB_CLIP_NEXT.pop())
+    if widgets.LIB_CLIP.get() not in options:
+        widgets.LIB_CLIP.pop()
+    clip_id = st.selectbox("Clip", options, key=widgets.LIB_CLIP.name)
     caus = t["caus"][t["caus"]["kind"] == "motion"].sort_values("cau")
     if clip_id == NEW:
         cl = None
@@ -231,14 +244,20 @@ else:
     # Widgets keyed per clip so switching clips shows that clip's values.
     k = clip_id
     # The slider drags; the two fields take typed frames and their +/- (or arrow keys) move one frame at a time.
-    sk = f"clip_range:{c3d_id}:{k}"
-    ss = st.session_state
-    ck, bk = f"clip_cau:{c3d_id}:{k}", f"clip_beats:{c3d_id}:{k}:"  # the CAU field; the Beats field, per CAU
-    seed_key = f"clip_seed:{c3d_id}:{k}"  # the clip as the fields were filled from it
+    frames, first, end = (
+        widgets.CLIP_RANGE.of(c3d_id, k),
+        widgets.CLIP_START.of(c3d_id, k),
+        widgets.CLIP_END.of(c3d_id, k),
+    )
+    cau_field, seed_slot = widgets.CLIP_CAU.of(c3d_id, k), widgets.CLIP_SEED.of(c3d_id, k)
+
+    def beats_field(cau: str) -> widgets.Slot[int]:  # the Beats field, one per CAU
+        return widgets.CLIP_BEATS.of(c3d_id, k, cau)
 
     def _reseed() -> None:
-        for key_ in [sk, sk + ":a", sk + ":b", ck, seed_key] + [x for x in ss if str(x).startswith(bk)]:
-            ss.pop(key_, None)
+        for slot in (frames, first, end, cau_field, seed_slot):
+            slot.pop()
+        widgets.CLIP_BEATS.drop(c3d_id, k)
 
     nominal_beats = caus.set_index("cau")["n_beats"]
 
@@ -251,50 +270,54 @@ else:
 
     if cl is not None:
         now = ClipValues.of(cl)
-        seed = ss.get(seed_key)
+        seed = seed_slot.get()
         if seed is not None and seed != now:  # another editor saved this clip since the fields were filled
             r0, cau0, beats0_ = _fields_of(seed)
             touched = (
-                tuple(ss.get(sk, r0)) != r0
-                or ss.get(ck, cau0) != cau0
-                or ss.get(bk + str(ss.get(ck, cau0)), beats0_) != beats0_
+                tuple(frames.get_or(r0)) != r0
+                or cau_field.get_or(cau0) != cau0
+                or beats_field(str(cau_field.get_or(cau0))).get_or(beats0_) != beats0_
             )
             if touched:  # the person's changes stay on screen; Save is refused until they take the clip's values
                 st.warning(
-                    f"Clip {clip_id} was changed by someone else since you opened it: it is now {now} "
-                    f"(you opened {seed}). Your changes are still in the fields; saving them would undo the other "
-                    "edit, so Save is refused until you load its values.",
+                    f"Clip {plain(clip_id)} was changed by someone else since you opened it: it is now {plain(now)} "
+                    f"(you opened {plain(seed)}). Your changes are still in the fields; saving them would undo the "
+                    "other edit, so Save is refused until you load its values.",
                     icon="✋",
                 )
                 st.button("Load its values", key="clip_reload", on_click=_reseed)
             else:
                 _reseed()
-                st.info(f"Clip {clip_id} was changed by someone else: the fields show it as it is now ({now}).")
-        ss.setdefault(seed_key, now)
-    ss.setdefault(sk, (a0, min(b0, n_frames)))
-    ss.setdefault(sk + ":a", ss[sk][0])
-    ss.setdefault(sk + ":b", ss[sk][1])
+                st.info(
+                    f"Clip {plain(clip_id)} was changed by someone else: the fields show it as it is now "
+                    f"({plain(now)})."
+                )
+        seed_slot.setdefault(now)
+    span = frames.setdefault((a0, min(b0, n_frames)))
+    first.setdefault(span[0])
+    end.setdefault(span[1])
 
     def _from_slider() -> None:
-        ss[sk + ":a"], ss[sk + ":b"] = ss[sk]
+        lo, hi = frames.get()
+        first.set(lo)
+        end.set(hi)
 
     def _from_fields() -> None:
-        lo, hi = sorted((int(ss[sk + ":a"]), int(ss[sk + ":b"])))
-        ss[sk] = (lo, hi)
+        frames.set(tuple(sorted((int(first.get()), int(end.get())))))
 
-    a, b = st.slider("Frame range [start, end)", 0, n_frames, key=sk, on_change=_from_slider)
+    a, b = st.slider("Frame range [start, end)", 0, n_frames, key=frames.name, on_change=_from_slider)
     f1, f2, _ = st.columns([1, 1, 2])
-    f1.number_input("start frame", 0, n_frames, step=1, key=sk + ":a", on_change=_from_fields)
-    f2.number_input("end frame (excluded)", 0, n_frames, step=1, key=sk + ":b", on_change=_from_fields)
+    f1.number_input("start frame", 0, n_frames, step=1, key=first.name, on_change=_from_fields)
+    f2.number_input("end frame (excluded)", 0, n_frames, step=1, key=end.name, on_change=_from_fields)
     c1, c2, c3 = st.columns(3)
     cau_list = list(caus["cau"])
     cau_default = cau_list.index(str(cl["cau"])) if cl is not None and str(cl["cau"]) in cau_list else 0
-    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=ck)
+    cau = c1.selectbox("CAU", cau_list, index=cau_default, key=cau_field.name)
     nominal = caus.set_index("cau")["n_beats"].get(cau)
     beats0 = (
         int(cl["n_beats"]) if cl is not None and pd.notna(cl["n_beats"]) else (int(nominal) if pd.notna(nominal) else 1)
     )
-    n_beats = c2.number_input("Beats", 1, 64, beats0, key=bk + cau)
+    n_beats = c2.number_input("Beats", 1, 64, beats0, key=beats_field(cau).name)
     new_id = c3.text_input(
         "Clip id",
         value=f"{cau}@{c3d_id}" if cl is None else clip_id,
@@ -309,11 +332,22 @@ else:
         try:
             pts, joints, bones, _ = skeleton(str(ds.root), c3d_id, str(fr["sha256"]))
             fig = animation_figure(
-                pts[a:b], joints, fps, bones=bones, first_frame=a, max_frames=60, title=f"{cau}: frames {a}-{b}"
+                pts[a:b],
+                joints,
+                fps,
+                bones=bones,
+                first_frame=a,
+                max_frames=60,
+                title=plain_html(f"{cau}: frames {a}-{b}"),
             )
         except DatasetError:
             fig = animation_figure(
-                d.positions_mm[a:b], d.labels, fps, first_frame=a, max_frames=60, title=f"{cau}: markers {a}-{b}"
+                d.positions_mm[a:b],
+                d.labels,
+                fps,
+                first_frame=a,
+                max_frames=60,
+                title=plain_html(f"{cau}: markers {a}-{b}"),
             )
         fig.update_layout(height=420, margin=dict(l=0, r=0, t=40, b=0))
         st.plotly_chart(fit_3d(fig), width="stretch", key="clip_live_fig")
@@ -334,26 +368,28 @@ else:
                     start_frame=None if same else float(a),
                     end_frame=None if same else float(b),
                     n_beats=int(n_beats),
-                    expected=ss[seed_key],
+                    expected=seed_slot.get(),
                 )
         except DatasetError as exc:
-            st.error(str(exc))
+            st.error(plain(exc))
         else:
-            ss[f"clip_seed:{c3d_id}:{got.clip_id}"] = ClipValues(got.cau, got.start_frame, got.end_frame, got.n_beats)
-            st.session_state["_lib_msg"] = (
+            widgets.CLIP_SEED.of(c3d_id, got.clip_id).set(
+                ClipValues(got.cau, got.start_frame, got.end_frame, got.n_beats)
+            )
+            widgets.LIB_MSG.set(
                 f"saved clip {got.clip_id}: {got.cau}, frames {got.start_frame:g}-{got.end_frame:g}, {got.n_beats} "
                 "beats"
             )
-            st.session_state["_lib_clip_next"] = got.clip_id
+            widgets.LIB_CLIP_NEXT.set(got.clip_id)
             st.rerun()
     if cl is not None and s2.button("Delete clip", key="clip_delete", disabled=not who):
         try:
             delete_clip(ds, clip_id)
         except DatasetError as exc:
-            st.error(str(exc))
+            st.error(plain(exc))
         else:
-            st.session_state["_lib_msg"] = f"deleted clip {clip_id}"
-            st.session_state["_lib_clip_next"] = NEW
+            widgets.LIB_MSG.set(f"deleted clip {clip_id}")
+            widgets.LIB_CLIP_NEXT.set(NEW)
             st.rerun()
-    if msg := st.session_state.pop("_lib_msg", None):
-        st.success(msg)
+    if msg := widgets.LIB_MSG.pop():
+        st.success(plain(msg))

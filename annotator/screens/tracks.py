@@ -3,7 +3,8 @@ features."""
 
 import streamlit as st
 
-from choreo.annotator import state
+from choreo.annotator import state, widgets
+from choreo.annotator.text import plain
 from choreo.annotator.uploads import MAX_UPLOAD_AUDIO_BYTES, DuplicateUpload, add_track_upload
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
@@ -12,7 +13,7 @@ ds = state.dataset()
 m = ds.manifest()
 dance_types = known_dance_types(m.dance_types)  # the release's and the dataset's declared ones
 st.title("Tracks")
-st.caption(f"Dataset {ds.root} - revision {m.revision} - {m.message}")
+st.caption(f"Dataset {plain(ds.root)} - revision {m.revision} - {plain(m.message)}")
 overview = state.track_overview()
 if overview.empty:
     st.info("This dataset has no tracks yet: add music below.")
@@ -36,7 +37,7 @@ else:
         ("⛔ " + str(e) + " errors" if e else "") + (" ⚠️ " + str(w) + " warnings" if w else "") or "✅ clean"
         for e, w in zip(shown["errors"], shown["warnings"])
     ]
-    n = st.session_state.get("_tracks_table_n", 0)
+    n = widgets.TRACKS_TABLE_N.get()
     ev = st.dataframe(
         shown[
             [
@@ -65,7 +66,7 @@ else:
     )
     st.caption("Choose a track's row to annotate it.")
     if ev.selection.rows:
-        state.open_link("annotate?track=" + str(shown.iloc[ev.selection.rows[0]]["track"]), "_tracks_table_n")
+        state.open_link("annotate?track=" + str(shown.iloc[ev.selection.rows[0]]["track"]), widgets.TRACKS_TABLE_N)
 
 st.subheader("Add music")
 with st.form("add_track", clear_on_submit=True):
@@ -85,21 +86,21 @@ if go:
         try:
             tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None)
         except DuplicateUpload as exc:
-            st.session_state["_duplicate_track"] = (str(exc), exc.existing)
+            widgets.DUPLICATE_TRACK.set((str(exc), exc.existing))
         except DatasetError as exc:
-            st.error(f"Not added: {exc}")
+            st.error(f"Not added: {plain(exc)}")
         else:
-            st.success(f"Added {tr.track_id} ({tr.duration_s:.1f} s); extracting features...")
-            st.session_state["extract"] = [tr.track_id]
+            st.success(f"Added {plain(tr.track_id)} ({tr.duration_s:.1f} s); extracting features...")
+            widgets.EXTRACT.set([tr.track_id])
 
-if "_duplicate_track" in st.session_state:
-    msg, existing = st.session_state["_duplicate_track"]
-    st.warning(f"Not added: {msg}")
-    if st.button(f"Open {existing} on Annotate", key="open_duplicate"):
-        st.session_state.pop("_duplicate_track")
-        state.open_link(f"annotate?track={existing}", "_tracks_table_n")
+if widgets.DUPLICATE_TRACK.present:
+    msg, existing = widgets.DUPLICATE_TRACK.get()
+    st.warning(f"Not added: {plain(msg)}")
+    if st.button(f"Open {plain(existing)} on Annotate", key="open_duplicate"):
+        widgets.DUPLICATE_TRACK.pop()
+        state.open_link(f"annotate?track={existing}", widgets.TRACKS_TABLE_N)
 
-todo = st.session_state.pop("extract", None)  # an upload or the button below asked for features
+todo = widgets.EXTRACT.pop()  # an upload or the button below asked for features
 if todo:
     from choreo.dataset.music.pipeline import run_features
 
@@ -110,13 +111,13 @@ if todo:
         done.append(res.track_id)
         bar.progress(
             len(done) / len(todo),
-            text=f"features: {len(done)} of {len(todo)} tracks ({res.track_id} {'ok' if res.ok else 'FAILED'})",
+            text=f"features: {len(done)} of {len(todo)} tracks ({plain(res.track_id)} {'ok' if res.ok else 'FAILED'})",
         )
 
     try:
         summary = run_features(ds, todo, workers=1, on_result=on_result)
     except DatasetError as exc:
-        st.error(str(exc))
+        st.error(plain(exc))
     else:
         bar.progress(1.0, text="features done")
         st.code(summary.as_text(), language=None)
@@ -131,12 +132,12 @@ if missing:
         "chroma"
         + (f", and for {len(no_grid & set(missing))} no beat grid" if no_grid & set(missing) else "")
         + "): "
-        + ", ".join(missing[:8])
+        + plain(", ".join(missing[:8]))
         + (" ..." if len(missing) > 8 else "")
         + ". A grid that is already corrected stays as it is."
     )
     st.button(  # a callback: the click's own run extracts, then this line counts what is still missing
         f"Extract features of {len(missing)} track{'s' if len(missing) != 1 else ''}",
         key="extract_missing",
-        on_click=lambda: st.session_state.__setitem__("extract", missing),
+        on_click=lambda: widgets.EXTRACT.set(missing),
     )

@@ -3,13 +3,14 @@
 import pandas as pd
 import streamlit as st
 
-from choreo.annotator import state
+from choreo.annotator import state, widgets
+from choreo.annotator.text import plain
 from choreo.dataset.choreography import latest
 from choreo.dataset.validate import summary_line
 
 st.title("Validate")
 rep = state.report()
-st.caption(summary_line(rep) + " - audio is not decoded here; run 'choreo validate' for the full file checks")
+st.caption(plain(summary_line(rep)) + " - audio is not decoded here; run 'choreo validate' for the full file checks")
 c1, c2, c3 = st.columns(3)
 c1.metric("Errors", rep.count("error"))
 c2.metric("Warnings", rep.count("warning"))
@@ -45,7 +46,7 @@ c1, c2 = st.columns([1, 2])
 sev = c1.multiselect("Severity", ["error", "warning", "info"], default=["error", "warning"], key="val_sev")
 codes = c2.multiselect("Codes", sorted(df["code"].unique()), key="val_codes")
 shown = df[df["severity"].isin(sev) & (df["code"].isin(codes) if codes else True)]
-n = st.session_state.get("_findings_n", 0)
+n = widgets.FINDINGS_N.get()
 ev = st.dataframe(
     shown[["severity", "code", "table", "key", "message", "fix", "open"]],
     hide_index=True,
@@ -57,4 +58,4 @@ ev = st.dataframe(
 )
 st.caption("Choose a finding's row to open the dance, track, clip or file it concerns.")
 if ev.selection.rows and isinstance(shown.iloc[ev.selection.rows[0]]["open"], str):
-    state.open_link(shown.iloc[ev.selection.rows[0]]["open"], "_findings_n")
+    state.open_link(shown.iloc[ev.selection.rows[0]]["open"], widgets.FINDINGS_N)

@@ -684,9 +684,9 @@ def test_a_closed_tab_loses_nothing_and_only_its_author_sees_the_copy(demo, monk
 
 
 def session_key(cid: str) -> str:
-    from choreo.annotator.session import key
+    from choreo.annotator.widgets import EDIT
 
-    return key(cid)
+    return EDIT.of(cid).name
 
 
 def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monkeypatch):
@@ -817,7 +817,7 @@ def test_model_draft_without_a_run_says_how_to_train_one(demo, monkeypatch, tmp_
 def test_the_steps_table_escapes_names_and_leaves_missing_times_empty():
     import pandas as pd
 
-    from choreo.annotator.views import steps_table_html
+    from choreo.annotator.views.steps import steps_table_html
 
     df = pd.DataFrame({"step": [0, 1], "cau": ["<b>W-1</b>", "NIL"], "start_s": [None, None]})
     body = steps_table_html(df)
@@ -837,3 +837,42 @@ def test_a_change_sent_with_the_page_change_is_kept(demo, monkeypatch):
     ok(at.switch_page("screens/library.py").run())  # the only run with the new values is Library's
     ok(at.switch_page("screens/annotate.py").run())
     assert at.radio(key="x_axis").value == "bars" and at.number_input(key="step_beats").value == 5
+
+
+def test_names_and_comments_show_as_written(demo, monkeypatch):
+    """A name in the address with Markdown in it, another person's name with HTML and a reviewer's comment are shown as
+    typed: the page sends them escaped (never bold, a link, a tag or a colour), and the history table as they are."""
+    from choreo.dataset import annotation
+    from choreo.dataset.choreography import StepSpec
+    from choreo.dataset.music.pipeline import load_grid
+
+    eve, ari, comment = "**Eve** [link](http://evil)", "<b>Ari</b> :red[x]", "**fix** <i>the end</i>"
+    row = annotation.new_dance(
+        demo, "demo-waltz", ari, load_grid(demo, "demo-waltz")[1].times_s, 0, (StepSpec("W-1-1", 3),)
+    )
+    cid = row.choreography_id
+    submitted = annotation.submit(demo, cid, 1, (StepSpec("W-1-1", 3),), ari)
+    annotation.review(demo, cid, submitted, "Rita", False, comment)  # sent back to draft, with what to change
+    monkeypatch.setattr(sys, "argv", ["app.py", str(demo.root)])
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params.update({"annotator": eve, "autosave": "off"})
+    ok(at.run())
+    ok(at.switch_page("screens/annotate.py").run())
+    at.selectbox(key="track").select("demo-waltz").run()
+    ok(at.selectbox(key="dance").select(cid).run())
+    assert r"Saving as **\*\*Eve\*\* \[link\](http\://evil)**" in [c.value for c in at.sidebar.caption]
+    asked = r"✋ This is \<b\>Ari\</b\> \:red\[x\]'s dance: your edits become revisions of it under your name."
+    assert any(c.value.startswith(asked) for c in at.caption)
+    ok(at.button(key="btn_nil").click().run())
+    assert any(w.value.startswith(asked[2:]) for w in at.warning)  # the question itself
+    ok(at.button(key="consent_yes").click().run())
+    ok(at.button(key="btn_save").click().run())
+    assert any(
+        c.value.startswith(f"{cid} - revision 4 by \\*\\*Eve\\*\\* \\[link\\](http\\://evil) (draft)")
+        for c in at.caption
+    ), [c.value for c in at.caption]
+    ok(at.radio(key="view").set_value("Review & history").run())
+    assert at.markdown[0].value.startswith(r"**Status: draft** (revision 4 by \*\*Eve\*\* \[link\](http\://evil) at ")
+    history_table = at.dataframe[0].value  # a table shows its cells as they are: nothing to escape
+    assert list(history_table["who"])[:2] == [eve, "Rita"]
+    assert history_table["comment"].iloc[1] == f"sent back: {comment}"

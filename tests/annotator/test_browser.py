@@ -785,3 +785,18 @@ def test_clip_frame_range_by_typed_frames_and_arrow_keys(server, browser):
     page.get_by_text(re.compile(rf"^frames 17-{end + 1} = ")).first.wait_for()
     shot(page, "library-frame-range")
     page.context.close()
+
+
+def test_a_name_in_the_address_reads_as_typed(server, browser):
+    """Markdown, a link, an emoji shortcode and LaTeX in ?annotator= are shown as the characters typed: no bold, no
+    link, no emoji, no formula, in the sidebar's line and in the Dance's caption."""
+    from urllib.parse import quote
+
+    url, _ = server
+    name = "**Eve** [link](http://evil) :smile: $x$ <b>b</b>"
+    page = page_of(browser, f"{url}/annotate?annotator={quote(name)}")
+    line = page.locator('[data-testid="stSidebar"] [data-testid="stCaptionContainer"]').filter(has_text="Saving as")
+    shot(page, "literal-name")
+    assert line.first.inner_text().replace("\u2060", "") == f"Saving as {name}"
+    assert page.locator('a[href="http://evil"]').count() == 0 and page.locator(".katex").count() == 0
+    assert line.first.locator("strong").inner_text().replace("\u2060", "") == name  # the app's own bold, nothing else

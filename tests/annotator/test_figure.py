@@ -13,7 +13,7 @@ import plotly.graph_objects as go
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from choreo.annotator.views import thin_lines
+from choreo.annotator.figures import thin_lines
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 

@@ -112,7 +112,7 @@ def test_a_motion_run_under_runs_fills_the_junctions_and_the_toggle_compares_wit
     run.symlink_to(demo_motion_run, target_is_directory=True)
     at = preview(demo.root, monkeypatch, runs)
     assert at.text_input(key="preview_motion_run").value == str(run)
-    from choreo.annotator.views import find_runs
+    from choreo.annotator.views.model_draft import find_runs
 
     assert find_runs() == [runs / "cau"]  # the Model draft lists the CAU run only, not the motion run
     assert not at.main.warning, [w.value for w in at.main.warning]

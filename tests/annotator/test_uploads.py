@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pytest
@@ -86,6 +87,36 @@ def test_c3d_upload(demo, tmp_path):
     ) as exc:
         uploads.add_c3d_upload(demo, "again.c3d", p.read_bytes())
     assert exc.value.existing == "take-7"
+
+
+@pytest.mark.parametrize(
+    "data, says",
+    [
+        (b"RIFF" * 100, r"not a C3D file \(it begins like WAV audio; music is added on the Tracks page\)"),
+        (b"hello, this is text", r"not a C3D file \(it begins with text b'hello, this ', not a C3D header\)"),
+        (
+            b"\x00\x50" + b"\x00" * 600,
+            r"not a readable C3D file \(its header points the parameter section at block 0\)",
+        ),
+    ],
+)
+def test_a_refused_c3d_upload_names_the_file_as_given_in_plain_words(demo, data, says):
+    """Not the server's temporary file ("/tmp/choreo-upload-.../upload.c3d"), nor "byte 2 is not 0x50"."""
+    with pytest.raises(DatasetError) as exc:
+        uploads.add_c3d_upload(demo, "C:\\captures\\take 7.c3d", data)
+    assert re.fullmatch(r"'C:\\\\captures\\\\take 7\.c3d': " + says, str(exc.value)), str(exc.value)
+    assert "upload" not in str(exc.value) and "0x50" not in str(exc.value)
+
+
+def test_a_refusal_from_the_dataset_layer_names_the_upload_not_the_temporary_file(demo, monkeypatch):
+    from choreo.dataset.mocap import ingest
+
+    def refuse(ds, paths, ids):
+        raise DatasetError(f"{paths[0]}: holds no frames (its header's frame range is empty)")
+
+    monkeypatch.setattr(ingest, "add_c3d_files", refuse)
+    with pytest.raises(DatasetError, match=r"^'take\.c3d': holds no frames \(its header's frame range is empty\)$"):
+        uploads.add_c3d_upload(demo, "take.c3d", b"\x02\x50" + b"\x00" * 600)
 
 
 def test_uploaded_tracks_get_release_style_ids_and_duplicates_are_named(demo):

@@ -40,7 +40,7 @@ def test_a_followed_dancer_stays_in_the_middle_of_a_fixed_window():
 
 
 def test_the_preview_follows_only_a_dance_that_crosses_the_room():
-    from choreo.annotator.views import FOLLOW_WINDOW_MM, _preview_figure
+    from choreo.annotator.views.preview import FOLLOW_WINDOW_MM, _preview_figure
 
     bones = [(0, 1), (1, 2)]
     moving = _preview_figure(_walker(), ("foot", "hip", "head"), bones, 80.0, "walk")
