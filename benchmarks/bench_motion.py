@@ -1,8 +1,8 @@
 """Motion stage on the real release: training the inpainting model, the transition study, inpainting and synthesis
 times.
 
-Targets (issue 13): training the documented (CPU-sized) config on 2 CPU cores < 30 min;
-one transition inpainted < 50 ms; synthesis of a 3-minute song < 20 s after features.
+Targets, so that the motion stage stays usable without a GPU: training the documented (CPU-sized) config on
+2 CPU cores < 30 min; one transition inpainted < 50 ms; synthesis of a 3-minute song < 20 s after features.
 Prints the geodesic-distance table (held-out recordings, 192-frame windows, the middle
 masked) with the paper's Table 2 figures beside ours, then the FID table: a motion
 autoencoder (:mod:`choreo.baselines.motion.fid`) trained on the training recordings, its

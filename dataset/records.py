@@ -253,7 +253,7 @@ PRIMARY_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
-# -- music features (issue 3) --
+# -- music features: what 'choreo features' computes, cached per audio file and settings --
 
 FEATURE_KINDS = ("activations", "chroma", "tracking")
 
@@ -287,7 +287,7 @@ def columns(table: str) -> list[str]:
     return [f.name for f in dataclasses.fields(TABLES[table])]
 
 
-# -- motion capture (issue 4) --
+# -- motion capture --
 # Derived motion-capture tables. Per-frame data (joint centres, rotations) lives in
 # content-addressed blobs under skeleton/ referenced from `skeletons` rows; the
 # tables hold what is queried: per-marker gaps, bone lengths, beats, summaries.
