@@ -136,6 +136,8 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
     got = _segments(a.file, (".txt", ".csv", ".svl", ".eaf"))
     segs = got.steps if hasattr(got, "steps") else got
     with acting_as(ds, a.as_account, "import steps") as session:
+        who: str | None
+        actor: object  # a signed-in session, or the origin written in its place (authorize takes either)
         if session is not None:  # the account's own draft
             if a.annotator and a.annotator.strip() != session.account.name:
                 raise DatasetError(f"--annotator {a.annotator!r} and --as {session.account.name!r}: give one")

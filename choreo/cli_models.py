@@ -8,14 +8,25 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from choreo.dataset.records import DANCE_TYPES
 from choreo.dataset.store import DatasetError
+
+if TYPE_CHECKING:  # the models import torch: only the commands that run one do
+    from choreo.baselines.cau.predict import Prediction
 
 # baselines.cau.generate.DECODING_METHODS, named here so that building the parser does not import torch
 # (tests/baselines/test_cau.py checks that the two agree)
 DECODING_METHODS = ("greedy", "sample", "beam", "mbr")
 DEFAULT_METHOD = "mbr"  # the generation commands' default (baselines.cau.generate.DEFAULT_METHOD)
+
+
+def _start_s(p: Prediction) -> float:
+    """When the prediction's first step starts [s]."""
+    if p.music is None:  # predict_file and predict_many return the music they read
+        raise RuntimeError("the prediction came back without its music")
+    return p.music.beat_time(p.start_beat)
 
 
 def _positive_or_zero(v: str) -> int:
@@ -262,7 +273,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
         end_s=a.end_s,
         no_repeat=a.no_repeat,
     )
-    print(f"starts on grid beat {res.start_beat} at {res.music.beat_time(res.start_beat):.2f} s")
+    print(f"starts on grid beat {res.start_beat} at {_start_s(res):.2f} s")
     for tok, b, n, ts in res.steps:
         print(f"{b:5d}  {ts:8.2f} s  {n:3d} beats  {tok}")
     print(
@@ -315,10 +326,10 @@ def _predict_batch(a: argparse.Namespace) -> int:
         outcomes = predict_many(Path(a.run), files, a.dance_type, **opts)
     for o in outcomes:
         p = o.prediction
-        if o.ok:
+        if p is not None:  # o.ok
             print(
                 f"{o.music}: {len(p.steps)} steps ({p.ended_by}) from grid beat {p.start_beat} at "
-                f"{p.music.beat_time(p.start_beat):.2f} s: "
+                f"{_start_s(p):.2f} s: "
                 + " ".join(tok for tok, _, _, _ in p.steps)
                 + (f"; draft {p.choreography_id} of track {p.track_id}" if p.choreography_id else "")
             )
@@ -326,7 +337,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
             print(f"{o.music}: FAILED " + (f"on worker {o.worker}: " if o.worker else "") + o.error)
     failed = [o for o in outcomes if not o.ok]
     if any(o.ok for o in outcomes):
-        print(f"settings: {next(o.prediction.settings for o in outcomes if o.ok)}")
+        print(f"settings: {next(o.prediction.settings for o in outcomes if o.prediction is not None)}")
     print(f"{len(outcomes) - len(failed)} files predicted, {len(failed)} failed; {time.perf_counter() - t:.1f} s")
     if a.output:
         rows = [
@@ -340,7 +351,7 @@ def _predict_batch(a: argparse.Namespace) -> int:
                         {"cau": tok, "beat": b, "n_beats": n, "time_s": ts} for tok, b, n, ts in o.prediction.steps
                     ],
                 }
-                if o.ok
+                if o.prediction is not None  # o.ok
                 else {}
             )
             for o in outcomes

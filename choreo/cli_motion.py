@@ -34,12 +34,14 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
         f"{len(res.steps)} steps from {d.start_s:.2f} s, {d.n_frames} frames at {d.fps:g} fps; {len(d.junctions)} "
         f"junctions by {res.transition}"
     )
-    ba, vj = res.beat_alignment, res.velocity_jumps
+    ba, vj, ends = res.beat_alignment, res.velocity_jumps, res.span_end_jumps
+    if ba is None or vj is None or ends is None:  # synthesize measures every dance it returns
+        raise RuntimeError("the synthesized dance came back without its measures")
     print(
         f"beat alignment {ba.share:.2f} ({ba.n_music_beats} music beats, {ba.n_kinematic_beats} kinematic; "
         f"{ba.signature}); "
         f"foot sliding {res.foot_sliding_mm_s:.0f} mm/s; velocity jumps at junctions {vj.at_junctions_mm_s:.0f} mm/s, "
-        f"at the transitions' ends {res.span_end_jumps.at_junctions_mm_s:.0f} mm/s, "
+        f"at the transitions' ends {ends.at_junctions_mm_s:.0f} mm/s, "
         f"against {vj.within_clips_mm_s:.0f} mm/s within clips"
     )
     print(f"features {res.features_s:.1f} s, motion and files {res.motion_s:.1f} s")

@@ -139,6 +139,12 @@ def cmd_grid(a: argparse.Namespace) -> int:
             print(f"  {i:4d} {cur.times_s[i]:9.3f} s  beat {cur.beat_in_bar[i]}")
         return 0
     act = load_activations(ds, a.track).beat if a.op == "retrack" else None
+
+    def retrack(cur):
+        if act is None:  # read above, for this op only
+            raise ValueError("re-tracking needs the track's activations")
+        return g.retrack_region(cur, act, ACT_FPS, *nums)
+
     op = {
         "halve": lambda cur: g.halve(cur, keep=a.keep),
         "double": lambda cur: g.double(cur),
@@ -146,7 +152,7 @@ def cmd_grid(a: argparse.Namespace) -> int:
         "shift-phase": lambda cur: g.shift_phase(cur, nums[0]),
         "insert": lambda cur: g.insert_beat(cur, nums[0]),
         "delete": lambda cur: g.delete_beat(cur, int(nums[0])),
-        "retrack": lambda cur: g.retrack_region(cur, act, ACT_FPS, *nums),
+        "retrack": retrack,
     }[a.op]
 
     def correction(cur):
@@ -227,7 +233,9 @@ def cmd_track_add(a: argparse.Namespace) -> int:
         print(
             f"added track {t.track_id}: {t.title}, {t.duration_s:.1f} s, {t.sample_rate_hz} Hz, {t.n_channels} channels"
         )
-        if abs(t.header_duration_s - t.duration_s) > TRUNCATION_TOLERANCE_S:  # validate's error, said at once
+        claimed, decoded = t.header_duration_s, t.duration_s  # both known for a track just added
+        if claimed is not None and decoded is not None and abs(claimed - decoded) > TRUNCATION_TOLERANCE_S:
+            # validate's error, said at once
             print(
                 f"warning: {f}: the header claims {t.header_duration_s:.2f} s but only {t.duration_s:.2f} s decode; "
                 "the file looks cut short (choreo validate reports it as file.audio_truncated)",

@@ -12,9 +12,12 @@ import contextlib
 import getpass
 import json
 import sys
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 from choreo.dataset.store import DatasetError
+
+if TYPE_CHECKING:
+    from choreo.dataset.accounts import SessionToken
 
 CLI_SESSION_S = 600.0  # a command's own session: signed out when it ends, expired soon after if it was killed
 
@@ -40,7 +43,7 @@ def read_password(prompt: str, confirm: bool = False) -> str:
 
 
 @contextlib.contextmanager
-def acting_as(ds, name: str | None, what: str) -> Iterator[object]:
+def acting_as(ds, name: str | None, what: str) -> Iterator[SessionToken | None]:
     """The signed-in session of ``name`` for one command (its password read by :func:`read_password`), signed out
     after; None in a dataset without accounts."""
     from choreo.dataset.accounts import PermissionDenied, has_accounts, sign_in, sign_out

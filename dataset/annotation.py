@@ -25,7 +25,7 @@ from choreo.dataset.editing import Specs, specs_from_steps
 from choreo.dataset.music.placement import dance_beat_times
 from choreo.dataset.records import Choreography
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_time
 
 
 def annotator_slug(name: str) -> str:
@@ -131,7 +131,7 @@ def new_dance(
             start_s=float(t[start_beat]),
             end_s=end_s,
             grid_offset_beat=int(start_beat),
-            created_at=utc_now(),
+            created_at=utc_time(),
             comment=comment,
             release_order=None,
             session_id=writer.session_id,
@@ -144,7 +144,7 @@ def new_dance(
     return row
 
 
-def end_time_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Specs) -> float | None:
+def end_time_s(grid_times_s: np.ndarray | None, offset_beat: int | None, specs: Sequence[StepSpec]) -> float | None:
     """Where the steps end on the grid when the dance starts at grid beat ``offset_beat`` (None without a grid)."""
     if grid_times_s is None or offset_beat is None or not specs:
         return None
@@ -155,7 +155,7 @@ def save_draft(
     ds: Dataset,
     choreography_id: str,
     base_revision: int,
-    specs: Specs,
+    specs: Sequence[StepSpec],
     annotator: str,
     comment: str,
     grid_times_s: np.ndarray | None = None,

@@ -21,7 +21,7 @@ import pandas as pd
 from choreo.dataset.accounts import PermissionDenied, authorize
 from choreo.dataset.records import CHOREOGRAPHY_STATUSES, Choreography, Step
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_time
 from choreo.dataset.timebase import step_start_beats
 
 # Review workflow: which status may follow which.
@@ -221,7 +221,7 @@ def save_revision(
             start_s=float(current["start_s"]) if start_s is None else start_s,
             end_s=(None if pd.isna(current["end_s"]) else float(current["end_s"])) if end_s is None else end_s,
             grid_offset_beat=None if pd.isna(current["grid_offset_beat"]) else int(current["grid_offset_beat"]),
-            created_at=utc_now(),
+            created_at=utc_time(),
             comment=comment,
             release_order=None if pd.isna(current["release_order"]) else int(current["release_order"]),
             session_id=writer.session_id,
@@ -279,7 +279,7 @@ def create_choreography(
             start_s=start_s,
             end_s=end_s,
             grid_offset_beat=None,
-            created_at=utc_now(),
+            created_at=utc_time(),
             comment=comment,
             release_order=None,
             session_id=writer.session_id,

@@ -26,9 +26,12 @@ import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from choreo.dataset.store import DatasetError
+
+if TYPE_CHECKING:  # distributed is an extra ([models]), imported when a cluster is used
+    from distributed import Client, LocalCluster
 
 log = logging.getLogger(__name__)
 
@@ -103,8 +106,8 @@ class Cluster:
     def __init__(self, spec: ClusterSpec | str, connect_timeout_s: float | None = None):
         self.spec = parse_cluster(spec) if isinstance(spec, str) else spec
         self.connect_timeout_s = CONNECT_TIMEOUT_S if connect_timeout_s is None else connect_timeout_s
-        self.client = None
-        self._local = None
+        self.client: Client | None = None
+        self._local: LocalCluster | None = None
 
     def __enter__(self) -> Cluster:
         return self.connect()
@@ -175,9 +178,15 @@ class Cluster:
         """Addresses of the workers the scheduler knows now."""
         return sorted(self.client.scheduler_info(n_workers=-1)["workers"]) if self.client is not None else []
 
+    def _connected(self) -> Client:
+        """The client, once connected."""
+        if self.client is None:
+            raise RuntimeError("the cluster is not connected; use it as a context manager")
+        return self.client
+
     def _threads(self) -> int:
         """Threads of the workers the scheduler knows now (at least 1, so a map goes on while they come back)."""
-        info = self.client.scheduler_info(n_workers=-1)["workers"]
+        info = self._connected().scheduler_info(n_workers=-1)["workers"]
         return max(1, sum(int(w.get("nthreads", 1)) for w in info.values()))
 
     def _stream(
@@ -212,7 +221,7 @@ class Cluster:
                 label = re.sub(r"[^A-Za-z0-9_.\-]", "_", labels[nxt]) if labels else "task"
                 # Each task carries fn (a partial may hold a corpus of tens of MB) rather than sharing one scattered
                 # copy: scattered data dies with the workers holding it, a task's own spec can always be run again.
-                f = self.client.submit(
+                f = self._connected().submit(
                     _on_worker, fn, items[nxt], key=f"{label}-{run}-{nxt}", priority=len(items) - nxt, pure=False
                 )
                 pending[f] = nxt
@@ -284,7 +293,7 @@ class Cluster:
             time.sleep(0.1)
         self._local.scale(self.spec.local_workers)
         try:
-            self.client.wait_for_workers(1, timeout=LOCAL_START_S)
+            self._connected().wait_for_workers(1, timeout=LOCAL_START_S)
         except TimeoutError:  # none came up: the next look may restart it again
             pass
         return None

@@ -20,7 +20,7 @@ from choreo.dataset.choreography import StepSpec, make_steps
 from choreo.dataset.media import probe_c3d
 from choreo.dataset.records import NO_MOTION_TOKENS, SPECIAL_TOKENS, Beat, C3dFile, Cau, Choreography, Clip, Track
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import Dataset, DatasetError, utc_now
+from choreo.dataset.store import Dataset, DatasetError, utc_time
 from choreo.dataset.timebase import RELEASE_MOCAP_FPS, beat_period_s
 
 SAMPLE_RATE_HZ = 22050
@@ -190,7 +190,7 @@ def build_demo(dst: Path) -> Dataset:
         raise DatasetError(f"{dst}: exists and is not empty; the demo is written to a new directory")
     ds = Dataset.create(dst, message="demo dataset")
     tracks, beats, caus, files, clips, chors, steps = [], [], [], [], [], [], []
-    now = utc_now()
+    now = utc_time()
     for k, t in enumerate(DEMO_TRACKS):
         buf = io.BytesIO()
         audio = synth_audio(t)

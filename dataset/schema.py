@@ -37,7 +37,7 @@ SCHEMA_ID_BASE = "https://choreo-toolkit.org/schemas/"
 _JSON_TYPES = {str: "string", int: "integer", float: "number", bool: "boolean", datetime: "string", list: "array"}
 _JSON_EXTRA: dict[type, dict[str, Any]] = {datetime: {"format": "date-time"}, list: {"items": {"type": "string"}}}
 TIMESTAMP_TYPE = pa.timestamp("us", tz="UTC")
-_ARROW_TYPES = {
+_ARROW_TYPES: dict[type, pa.DataType] = {
     str: pa.string(),
     int: pa.int64(),
     float: pa.float64(),
@@ -119,7 +119,9 @@ def frame_from_records(table: str, rows: list[Any]) -> pd.DataFrame:
     """A typed DataFrame from record instances or dicts."""
     if not rows:
         return empty_frame(table)
-    dicts = [dataclasses.asdict(r) if dataclasses.is_dataclass(r) else dict(r) for r in rows]
+    dicts = [
+        dataclasses.asdict(r) if dataclasses.is_dataclass(r) and not isinstance(r, type) else dict(r) for r in rows
+    ]
     return coerce_frame(table, pd.DataFrame(dicts))
 
 
@@ -371,7 +373,8 @@ def upgrade_arrow(table: str, tab: pa.Table) -> pa.Table:
                 if target == TIMESTAMP_TYPE:
                     c = pc.cast(c, TIMESTAMP_TYPE)
                 elif pa.types.is_list(target):
-                    c = pc.split_pattern(c, "; ").cast(target)
+                    # pyarrow-stubs 20 type the compute functions for Array alone; a ChunkedArray is as good
+                    c = pc.split_pattern(c, "; ").cast(target)  # type: ignore[call-overload]
                 changed = True
             except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
                 pass
@@ -382,7 +385,9 @@ def upgrade_arrow(table: str, tab: pa.Table) -> pa.Table:
         want.field(n) if n in want.names and want.field(n).type == c.type else pa.field(n, c.type)
         for n, c in zip(tab.column_names, cols)
     ]
-    return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=want.metadata if tab.schema.metadata else None))
+    # pyarrow-stubs 20 want dict[bytes | str, bytes | str] (invariant), and type a schema's metadata dict[bytes, bytes]
+    metadata = want.metadata if tab.schema.metadata else None
+    return pa.Table.from_arrays(cols, schema=pa.schema(fields, metadata=metadata))  # type: ignore[arg-type]
 
 
 def from_arrow(table: str, tab: pa.Table) -> pd.DataFrame:

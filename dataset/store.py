@@ -98,7 +98,18 @@ class InvalidTableError(DatasetError):
 
 
 def utc_now() -> str:
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    """Now as ISO 8601 text in UTC, to the microsecond: for the manifest and other JSON."""
+    return iso_utc(utc_time())
+
+
+def utc_time() -> datetime:
+    """Now in UTC, to the microsecond: the ``created_at`` of a record (a timestamp column)."""
+    return datetime.now(timezone.utc)
+
+
+def iso_utc(t: datetime) -> str:
+    """A UTC time as the ISO 8601 text JSON holds: '2026-01-31T12:00:00.000000Z'."""
+    return t.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")

@@ -142,7 +142,7 @@ def beat_budget(n_beats: Iterable[int]) -> int:
     return int(sum(int(b) for b in n_beats))
 
 
-def step_at_beat(start_beats: Sequence[int], n_beats: Sequence[int], beat: int) -> int | None:
+def step_at_beat(start_beats: Sequence[int] | np.ndarray, n_beats: Sequence[int], beat: int) -> int | None:
     """Index of the step occupying dance beat ``beat``, or ``None`` outside the dance."""
     starts = np.asarray(start_beats, dtype=np.int64)
     if starts.size == 0 or beat < 0:

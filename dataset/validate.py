@@ -18,7 +18,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -1005,14 +1005,14 @@ def _check_files(
     ds: Dataset, tables: dict[str, pd.DataFrame], out: _Collector, decode_audio: bool, workers: int
 ) -> None:
     ch = latest(tables["choreographies"])
-    jobs: list[tuple[str, str, object]] = []
+    jobs: list[tuple[str, str, Any]] = []  # (table, key, its row from itertuples)
     for r in tables["tracks"].itertuples():
         jobs.append(("tracks", r.track_id, r))
     for r in tables["c3d_files"].itertuples():
         jobs.append(("c3d_files", r.c3d_id, r))
     used_by = ch.groupby("track_id")["name"].agg(lambda s: ", ".join(sorted(s.astype(str))))
 
-    def check(job: tuple[str, str, object]) -> list[tuple]:
+    def check(job: tuple[str, str, Any]) -> list[tuple]:
         table, key, r = job
         found: list[tuple] = []
         rel = r.path

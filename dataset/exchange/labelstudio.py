@@ -102,7 +102,12 @@ def read_export(text: str, source: str, users: dict[str, str] | None = None) -> 
                 v = r.get("value") or {}
                 labels = v.get("labels") or []
                 start, end = v.get("start"), v.get("end")
-                if len(labels) != 1 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (start, end)):
+                if (
+                    len(labels) != 1
+                    or not isinstance(start, (int, float))
+                    or not isinstance(end, (int, float))
+                    or not (math.isfinite(start) and math.isfinite(end))
+                ):
                     raise DatasetError(
                         f"{where}: region {ri + 1} needs one label and numeric start and end, got {v!r}"[:300]
                     )

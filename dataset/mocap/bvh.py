@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from choreo.dataset.mocap.gaps import hold_nearest
+from choreo.dataset.mocap.io import BvhData
 from choreo.dataset.mocap.skeleton import SkeletonMotion
 
 # The C3D lab frame is z up; BVH (and Blender's BVH importer defaults) are y up, -z forward
@@ -19,15 +20,13 @@ LAB_TO_BVH = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 BVH_ROTATION_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")  # R = Rz @ Rx @ Ry, scipy intrinsic 'ZXY'
 
 
-def to_bvh(motion: SkeletonMotion, unit_per_mm: float = 0.1) -> "object":
+def to_bvh(motion: SkeletonMotion, unit_per_mm: float = 0.1) -> BvhData:
     """:class:`choreo.dataset.mocap.io.BvhData` of a skeleton motion, y up, lengths in mm x ``unit_per_mm``.
 
     The default writes centimetres. Frames where a rotation (or the root) was not
     solved hold the nearest solved frame's value; a joint never solved keeps its
     rest pose (identity) and, when its offset is unknown, a zero offset.
     """
-    from choreo.dataset.mocap.io import BvhData
-
     n, J = motion.local_quat.shape[:2]
     C = Rotation.from_matrix(LAB_TO_BVH)
     end = motion.is_end_site
@@ -57,7 +56,7 @@ def to_bvh(motion: SkeletonMotion, unit_per_mm: float = 0.1) -> "object":
     return BvhData(names, tuple(motion.parents), offsets, tuple(channels), 1.0 / motion.frame_rate_hz, data)
 
 
-def bvh_positions(b: "object") -> np.ndarray:
+def bvh_positions(b: BvhData) -> np.ndarray:
     """(n_frames, n_joints, 3) joint positions of parsed BVH data, in its own axes and units.
 
     Reads each joint's channels in the order the file lists them (any order of

@@ -206,7 +206,7 @@ def read_c3d(path: Path | str) -> MarkerData:
         pts = pts[:, :, :declared]
     if pts.shape[2] == 0:
         raise MocapError(f"{path}: holds no frames")
-    if declared and header_n is not None and header_n != declared:
+    if declared and header is not None and header_n != declared:
         notes.append(
             f"{path.name}: the header's frame range {header[0]}-{header[1]} ({header_n} frames) disagrees with "
             f"POINT:FRAMES ({declared}); the parameter section is used"
@@ -276,7 +276,7 @@ def write_c3d(
     c["parameters"]["POINT"]["RATE"]["value"] = [float(frame_rate_hz)]
     c["parameters"]["POINT"]["LABELS"]["value"] = list(labels)
     c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
-    missing = ~np.isfinite(pos).all(axis=2)  # (n_frames, n_points)
+    missing = ~np.all(np.isfinite(pos), axis=2)  # (n_frames, n_points)
     data = np.ones((4, pos.shape[1], pos.shape[0]))
     data[:3] = np.where(missing[:, :, None], 0.0, pos).transpose(2, 1, 0)
     c["data"]["points"] = data

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:  # plotly is imported when a figure is drawn: it takes a second
+    import plotly.graph_objects as go
 
 
 def animation_figure(
@@ -15,7 +20,7 @@ def animation_figure(
     max_frames: int = 200,
     title: str = "",
     follow_mm: float | None = None,
-) -> "object":
+) -> go.Figure:
     """A plotly ``Figure`` animating ``points_mm`` (n_frames, n_points, 3) [mm] over a frame slider.
 
     ``bones`` are (i, j) point pairs drawn as lines (a skeleton). Long takes are

@@ -157,6 +157,14 @@ JOINT_NAMES = tuple(j.name for j in JOINTS)
 PARENTS: tuple[int, ...] = tuple(-1 if j.parent is None else JOINT_NAMES.index(j.parent) for j in JOINTS)
 
 
+def _parent_segment(j: Joint) -> str:
+    """The segment of ``j``'s parent joint: a parent is never an end site, so it has one."""
+    seg = JOINTS[JOINT_NAMES.index(j.parent)].segment if j.parent is not None else None
+    if seg is None:
+        raise ValueError(f"joint {j.name}: its parent {j.parent} has no segment (a root or an end site)")
+    return seg
+
+
 @dataclass(frozen=True)
 class SolveSettings:
     """Subject measurements and limits of the solve. Defaults are adult Plug-in Gait values."""
@@ -305,19 +313,16 @@ def elbow_centre(sjc: np.ndarray, elb: np.ndarray, wjc: np.ndarray, distance_mm:
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = np.clip(distance_mm / rho, -1.0, 1.0)
     sin = np.sqrt(1.0 - cos**2)
-    best, best_score = None, None
+    ejcs, scores = [], []
     for s in (1.0, -1.0):
         n = cos * eh + s * sin * b
         ejc = elb - distance_mm * n
         z = _unit(sjc - ejc)
         x = np.cross(sign * n, z)  # the upper arm's forward axis for this candidate
-        score = np.sum(_unit(wjc - ejc) * x, axis=-1)
-        if best is None:
-            best, best_score = ejc, score
-        else:
-            take = score > best_score
-            best = np.where(take[:, None], ejc, best)
-    return best
+        ejcs.append(ejc)
+        scores.append(np.sum(_unit(wjc - ejc) * x, axis=-1))
+    take = scores[1] > scores[0]
+    return np.where(take[:, None], ejcs[1], ejcs[0])
 
 
 def harrington_hip_mm(pelvis_width_mm: float, pelvis_depth_mm: float) -> np.ndarray:
@@ -469,7 +474,7 @@ def solve(
         if j.parent is None:
             q, good = rots[j.segment].as_quat(), ok[j.segment]
         else:
-            pseg = JOINTS[JOINT_NAMES.index(j.parent)].segment
+            pseg = _parent_segment(j)
             q = (rots[pseg].inv() * rots[j.segment]).as_quat()
             good = ok[pseg] & ok[j.segment]
         local[good, k] = q[good]
@@ -480,7 +485,7 @@ def solve(
         if j.parent is None:
             continue
         p = JOINT_NAMES.index(j.parent)
-        pseg = JOINTS[p].segment
+        pseg = _parent_segment(j)
         rel = np.einsum("nji,nj->ni", seg[pseg], centres[:, k] - centres[:, p])  # R^T (c_j - c_p)
         good = np.isfinite(rel).all(axis=1)
         offsets[k] = np.median(rel[good], axis=0) if good.any() else np.nan

@@ -25,7 +25,7 @@ from choreo.dataset.mocap.io import MarkerData, MocapError
 from choreo.dataset.mocap.roles import fill_file
 from choreo.dataset.records import Skeleton, SkeletonBone
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import Dataset, utc_now
+from choreo.dataset.store import Dataset, utc_time
 
 SKELETON_DIR = "skeleton"
 
@@ -167,7 +167,7 @@ def solve_skeletons(
                 fk_mean_error_mm=mean,
                 fk_p95_error_mm=p95,
                 unsolved=list(motion.unsolved) or None,
-                created_at=utc_now(),
+                created_at=utc_time(),
             )
         )
         for k, name in enumerate(motion.joints):

@@ -171,7 +171,7 @@ def _no_memory_arenas() -> None:
         so.enable_mem_pattern = False
         return so
 
-    options._no_arena = True
+    setattr(options, "_no_arena", True)  # the mark read above, so a second call keeps this wrapper
     rt._create_session_options = options
 
 

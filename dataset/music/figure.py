@@ -91,7 +91,7 @@ def track_figure(
         subplot_titles=[titles.get(r, r.capitalize()) for r in rows],
     )
     row = {name: i + 1 for i, name in enumerate(rows)}
-    if has_env:
+    if has_env and env is not None:
         tt = np.arange(env.size) / ENVELOPE_FPS
         fig.add_trace(
             go.Scatter(x=tt, y=env, mode="lines", name="RMS", line=dict(width=1, color="#555"), fill="tozeroy"),
@@ -141,7 +141,7 @@ def track_figure(
                 row=row["activations"],
                 col=1,
             )
-    if "steps" in row:
+    if "steps" in row and grid is not None and steps is not None:  # the row is there only with both
         placed = step_times(grid, grid_offset_beat, steps)
         colors = ["#c7c7c7" if c == "NIL" else "#9edae5" if i % 2 else "#17becf" for i, c in enumerate(placed["cau"])]
         fig.add_trace(

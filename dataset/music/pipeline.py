@@ -54,7 +54,7 @@ from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
 from choreo.dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
 from choreo.dataset.schema import frame_from_records
-from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_now
+from choreo.dataset.store import ConflictError, Dataset, DatasetError, utc_time
 from choreo.dataset.timebase import MIN_AUDIO_S, beat_times_tempo_bpm
 
 if TYPE_CHECKING:
@@ -254,12 +254,12 @@ def _fetch_audio(job: Job, notes: list[str]) -> tuple[np.ndarray, int]:
     return decode_audio_bytes(data, job.audio_path, notes)
 
 
-def _read_activations(job: Job) -> pd.DataFrame:
-    if not job.fetched:
-        return pq.read_table(job.act_path).to_pandas()
+def _read_activations(act_path: str, fetched: bool) -> pd.DataFrame:
+    if not fetched:
+        return pq.read_table(act_path).to_pandas()
     import fsspec
 
-    with fsspec.open(job.act_path, "rb") as fh:
+    with fsspec.open(act_path, "rb") as fh:
         return pq.read_table(fh).to_pandas()
 
 
@@ -278,7 +278,7 @@ def _run_job(job: Job) -> JobResult:
             res.act, res.computed_activations = act, True
             res.timings_s.update(act.timings_s)
         else:
-            a = _read_activations(job)
+            a = _read_activations(job.act_path, job.fetched)
             act = Activations(
                 a["beat"].to_numpy(np.float32),
                 a["onset"].to_numpy(np.float32),
@@ -372,8 +372,8 @@ class FeaturesSummary:
             + "; ".join(f"{k} {v.min_bpm:g}-{v.max_bpm:g} bpm ({v.source})" for k, v in self.ranges.items())
         ]
         for r in self.results:
-            if r.ok:
-                bpm = beat_times_tempo_bpm(r.tracked.beat_times_s) if r.tracked is not None else float("nan")
+            if r.ok and r.tracked is not None:  # a result that is ok has its beats
+                bpm = beat_times_tempo_bpm(r.tracked.beat_times_s)
                 what = "computed" if r.computed_activations else "re-tracked"
                 lines.append(
                     f"  {r.track_id:12} {what:10} {r.duration_s:7.1f} s audio in {r.wall_s:5.1f} s "
@@ -518,13 +518,18 @@ def _execute_on_cluster(ds: Dataset, jobs: list[Job], cluster: "Cluster", data_u
     one."""
     root = ds.root.resolve()
 
-    def where(path: str | None) -> str | None:
-        if path is None or data_url is None:
+    def where(path: str) -> str:
+        if data_url is None:
             return path
         return data_url.rstrip("/") + "/" + Path(path).relative_to(root).as_posix()
 
     order = sorted(jobs, key=lambda j: -Path(j.audio_path).stat().st_size)  # longest tracks first, as locally
-    remote = [replace(j, audio_path=where(j.audio_path), act_path=where(j.act_path), fetched=True) for j in order]
+    remote = [
+        replace(
+            j, audio_path=where(j.audio_path), act_path=None if j.act_path is None else where(j.act_path), fetched=True
+        )
+        for j in order
+    ]
     for out in cluster.map_unordered(_run_job, remote, labels=[f"features-{j.track_id}" for j in order]):
         res = (
             out.value
@@ -558,7 +563,10 @@ def commit_results(ds: Dataset, done: list[tuple[Job, JobResult]]) -> None:
 
 def _stage(ds: Dataset, job: Job, res: JobResult) -> tuple[list[FeatureFile], BeatGrid]:
     """One track's feature files written (invisible until a commit lists them), its rows and detected grid."""
-    now = utc_now()
+    tracked = res.tracked
+    if tracked is None:
+        raise ValueError(f"{job.track_id}: a failed result has no beats to store ({res.error})")
+    now = utc_time()
     rows: list[FeatureFile] = []
     if res.computed_activations and res.act is not None:
         settings = json.dumps(activation_settings(), sort_keys=True)
@@ -586,7 +594,7 @@ def _stage(ds: Dataset, job: Job, res: JobResult) -> tuple[list[FeatureFile], Be
     trk_settings = {"activations": job.act_key, "tracking": asdict(job.settings)}
     trk_key = settings_key(trk_settings)
     rel = _rel(job.audio_sha256, "tracking", trk_key)
-    ds.write_blob(rel, _parquet(_tracking_frame(res.tracked)))
+    ds.write_blob(rel, _parquet(_tracking_frame(tracked)))
     rows.append(
         FeatureFile(
             audio_sha256=job.audio_sha256,
@@ -595,13 +603,13 @@ def _stage(ds: Dataset, job: Job, res: JobResult) -> tuple[list[FeatureFile], Be
             settings_json=json.dumps(trk_settings, sort_keys=True),
             path=rel,
             fps=None,
-            n_rows=len(res.tracked.beat_times_s),
+            n_rows=len(tracked.beat_times_s),
             duration_s=res.duration_s,
             compute_s=sum(v for k, v in res.timings_s.items() if "dbn" in k),
             created_at=now,
         )
     )
-    return rows, BeatGrid(res.tracked.beat_times_s, res.tracked.beat_in_bar, job.settings.beats_per_bar)
+    return rows, BeatGrid(tracked.beat_times_s, tracked.beat_in_bar, job.settings.beats_per_bar)
 
 
 def _replace_grid(beats: pd.DataFrame, track_id: str, which: str, grid: BeatGrid | None) -> pd.DataFrame:

@@ -58,8 +58,9 @@ def grid_from_rows(rows: pd.DataFrame, default_beats_per_bar: int) -> BeatGrid:
     return BeatGrid(rows["time_s"].to_numpy(float), pos, bpb)
 
 
-def nearest_beats(grid_times_s: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-    """Index of the grid beat nearest each of ``times_s`` (the earlier one on a tie), of the shape of ``times_s``.
+def nearest_beats(grid_times_s: np.ndarray, times_s: np.ndarray | float) -> np.ndarray:
+    """Index of the grid beat nearest each of ``times_s`` (the earlier one on a tie), of the shape of ``times_s`` (0-d
+    for one time).
 
     ``grid_times_s`` (n,) increasing [s]; only the two beats either side of a
     time are compared, so this is O(log n) per time.

@@ -34,8 +34,9 @@ import stat
 import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import pandas as pd
 from tqdm import tqdm
@@ -65,12 +66,14 @@ from choreo.dataset.store import (
     check_file_name,
     file_kind,
     inside,
+    iso_utc,
     open_regular,
     printable,
     read_regular,
     sha256_file,
     share_like_open,
     utc_now,
+    utc_time,
 )
 from choreo.dataset.timebase import RELEASE_MOCAP_FPS, music_frame_to_s, s_to_music_frame
 
@@ -179,9 +182,7 @@ def read_dances(path: Path, dance_type: str, data: bytes | None = None) -> list[
     out = []
     for i, rec in enumerate(raw):
         label = f"record {i}" + (
-            f" ({printable(rec.get('name'))[:80]})"
-            if isinstance(rec, dict) and isinstance(rec.get("name"), str)
-            else ""
+            f" ({printable(rec['name'])[:80]})" if isinstance(rec, dict) and isinstance(rec.get("name"), str) else ""
         )
         errors = sorted(validator.iter_errors(rec), key=lambda e: list(e.absolute_path))
         if errors:
@@ -223,6 +224,10 @@ def read_dances(path: Path, dance_type: str, data: bytes | None = None) -> list[
     return out
 
 
+@overload
+def _number(path: Path, row: int, column: str, text: str, allow_empty: Literal[False] = False) -> float: ...
+@overload
+def _number(path: Path, row: int, column: str, text: str, allow_empty: bool) -> float | None: ...
 def _number(path: Path, row: int, column: str, text: str, allow_empty: bool = False) -> float | None:
     if text.strip() == "":
         if allow_empty:
@@ -653,11 +658,11 @@ def _commit(
             _replace_rows(txn, "c3d_markers", "c3d_id", {pr.row.c3d_id for pr in read_now}, markers)
         txn.write("clips", _merge(txn.read("clips"), frame_from_records("clips", clips), "clip_id"))
         txn.write("caus", _merge(txn.read("caus"), frame_from_records("caus", caus), "cau"))
-        now = utc_now()
+        now = utc_time()
         _add_revisions(txn, release.dances, now, summary)
         txn.import_report = {
             "source": str(source.root),
-            "imported_at": now,
+            "imported_at": iso_utc(now),
             "missing_files": sorted(summary.missing),
             "notes": notes,
         }
@@ -722,7 +727,7 @@ def _cau_rows(release: Release) -> list[Cau]:
     return [_cau_record(n, beats(n)) for n in dict.fromkeys(used + list(SPECIAL_TOKENS))]
 
 
-def _add_revisions(txn: Transaction, dances: list[ReleaseDance], now: str, summary: ImportSummary) -> None:
+def _add_revisions(txn: Transaction, dances: list[ReleaseDance], now: datetime, summary: ImportSummary) -> None:
     """Stage a revision of each dance that is new in the release or changed there; count them in ``summary``."""
     ch, st = txn.read("choreographies"), txn.read("steps")
     current = latest(ch).set_index("choreography_id") if len(ch) else None
@@ -764,7 +769,7 @@ def _next_revision(d: ReleaseDance, current: pd.DataFrame | None, steps: pd.Data
     return None if same else rev + 1
 
 
-def _choreography_row(d: ReleaseDance, revision: int, now: str) -> Choreography:
+def _choreography_row(d: ReleaseDance, revision: int, now: datetime) -> Choreography:
     """The choreographies row of revision ``revision`` of the release's dance ``d``, approved by the release."""
     return Choreography(
         choreography_id=d.name,
