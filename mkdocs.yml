@@ -80,6 +80,7 @@ nav:
   - Guides:
       - Annotating dances: guides/annotators.md
       - Keeping a dataset: guides/maintainers.md
+      - Accounts and roles: accounts.md
   - For researchers:
       - researchers/index.md
       - Music features and beat grids: researchers/features.md
@@ -104,6 +105,7 @@ nav:
       - Validation: api/validate.md
       - Editing and revisions: api/editing.md
       - Annotation and agreement: api/annotation.md
+      - Accounts and roles: api/accounts.md
       - Beat grids: api/music.md
       - Exchange and the release: api/exchange.md
       - CAU models: api/cau.md
