@@ -134,8 +134,24 @@ def pytest_sessionstart(session) -> None:
         return
     cache = getattr(config, "cache", None)
     release_ds = _import_release_once(_release_ds_path(config._tmp_path_factory))
-    if cache is not None:
+    # the fast lane (-m "not slow ...") runs no test that uses the grids: building them would cost it minutes
+    if cache is not None and "not slow" not in (config.getoption("markexpr") or ""):
         _build_grids_once(_grids_path(cache), release_ds)
+
+
+# Markers that follow from what a test uses, so that no test file has to repeat them: the release makes a test
+# realdata; the release's feature grids (minutes to build on a first run) or a Chromium page make it slow or browser.
+_MARK_BY_FIXTURE = {"release": "realdata", "release_grids": "slow", "browser": "browser"}
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        used = set(getattr(item, "fixturenames", ()))
+        for fixture, mark in _MARK_BY_FIXTURE.items():
+            if fixture in used:
+                item.add_marker(mark)
+        if item.get_closest_marker("browser"):
+            item.add_marker("slow")  # a browser test is also slow: "not slow" alone leaves them out
 
 
 def pytest_runtest_logreport(report) -> None:

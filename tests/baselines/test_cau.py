@@ -42,6 +42,8 @@ from choreo.cli import main
 from choreo.dataset.music.pipeline import run_features
 from choreo.dataset.store import DatasetError
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 
 @pytest.fixture(scope="module")
 def featured(tmp_path_factory):

@@ -16,6 +16,8 @@ from choreo.dataset import cluster as cl
 from choreo.dataset.cluster import Cluster
 from choreo.dataset.music.pipeline import run_features
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 VARIANTS = [
     Variant("ngram", TrainConfig(model="ngram")),
     Variant("choreonet", TrainConfig(model="choreonet", epochs=3, patience=3)),

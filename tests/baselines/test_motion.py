@@ -18,6 +18,8 @@ from choreo.baselines.motion.rotations import geodesic_rad, slerp, yaw_rad
 from choreo.baselines.motion.sequence import StepTiming, assemble, continue_root, resample, step_timings, warp_frames
 from choreo.cli import main
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 JOINTS = ("Hips", "Spine", "Head")
 PARENTS = (-1, 0, 1)
 OFFSETS = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 300.0], [0.0, 0.0, 400.0]])
@@ -599,6 +601,7 @@ def test_the_cubic_fill_carries_the_motion_into_the_gap():
     assert err[1.0] < err[0.4] < err[0.0], err  # on a smooth swing the measured velocity is right, and helps
 
 
+@pytest.mark.browser
 def test_the_page_plays_in_chromium_and_the_skeleton_follows_the_audio_clock(synthesized):
     """Play, seek, and read which frame the canvas drew: it is the frame at the audio's current time; nothing is
     fetched."""

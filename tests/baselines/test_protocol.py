@@ -5,12 +5,15 @@ from __future__ import annotations
 import json
 from collections import Counter
 
+import pytest
+
 from choreo.baselines.cau.protocol import Variant, crossval
 from choreo.baselines.cau.report import crossval_table, per_type_table
 from choreo.baselines.cau.train import TrainConfig
 from choreo.cli import main
 
 
+@pytest.mark.slow
 def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, capsys):
     """Five stratified folds over the tracks with features (12 of the release's 47 here); every track is held out
     exactly once and never trains then."""

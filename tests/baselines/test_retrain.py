@@ -16,6 +16,8 @@ from choreo.dataset.annotation import review, submit
 from choreo.dataset.choreography import StepSpec, create_choreography, save_revision
 from choreo.dataset.store import Dataset, DatasetError
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 
 @pytest.fixture(scope="module")
 def featured(tmp_path_factory):

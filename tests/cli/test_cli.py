@@ -17,6 +17,7 @@ def run(*args):
     return p
 
 
+@pytest.mark.slow
 def test_demo_then_validate_clean(tmp_path):
     assert run("demo", tmp_path / "d").returncode == EXIT_OK
     p = run("validate", tmp_path / "d", "--strict")
@@ -86,6 +87,7 @@ def test_locked_dataset_is_a_conflict(demo, monkeypatch):
     assert EXIT_CONFLICT == 3
 
 
+@pytest.mark.slow
 def test_export_refuses_non_empty_target(demo, tmp_path):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "keep.txt").write_text("mine")

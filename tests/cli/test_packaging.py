@@ -51,6 +51,7 @@ def test_version_is_the_installed_one():
     assert r.returncode == 0 and r.stdout == f"choreo {version('choreo-toolkit')}\n"
 
 
+@pytest.mark.slow
 def test_the_data_part_runs_without_torch_streamlit_or_madmom(demo, tmp_path):
     commands = [
         ("validate", demo.root),

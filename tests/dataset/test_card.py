@@ -23,6 +23,7 @@ def _modes(root):
 @pytest.mark.parametrize(
     "umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o002, 0o664, 0o775), (0o077, 0o600, 0o700)]
 )
+@pytest.mark.slow
 def test_files_follow_the_umask(tmp_path, umask, file_mode, dir_mode):
     # In a child process: the umask is process-wide and the test must not change pytest's.
     code = (

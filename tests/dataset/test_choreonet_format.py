@@ -120,6 +120,7 @@ clip = st.tuples(
 @settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
 )
+@pytest.mark.slow
 @given(st.lists(dance, min_size=1, max_size=8, unique_by=lambda d: d["name"]), st.lists(clip, min_size=0, max_size=12))
 def test_export_import_round_trip(tmp_path_factory, dances, clips):
     root = tmp_path_factory.mktemp("rt")

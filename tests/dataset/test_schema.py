@@ -45,6 +45,7 @@ STEP_VALUES = st.fixed_dictionaries(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=200, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(STEP_VALUES, min_size=1, max_size=6))
 def test_columnwise_check_agrees_with_jsonschema(rows):

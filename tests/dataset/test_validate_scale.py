@@ -9,6 +9,7 @@ defect of each kind, placed by hand, must give exactly those findings.
 from __future__ import annotations
 
 import pandas as pd
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -101,6 +102,7 @@ def test_steps_without_any_choreography_have_no_current_steps():
     ]
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(tables())
 def test_shared_sequences_are_those_of_the_joined_names(t):

@@ -5,10 +5,12 @@ from __future__ import annotations
 import os
 
 import crashlib
+import pytest
 
 N_KILLS = int(os.environ.get("CHOREO_CRASH_KILLS", "20"))
 
 
+@pytest.mark.slow
 def test_kill_writers_at_random_points(release, tmp_path, capsys):
     f = crashlib.run(N_KILLS, seed=20261214, work=tmp_path)
     with capsys.disabled():

@@ -5,10 +5,12 @@ from __future__ import annotations
 import os
 
 import fuzzlib
+import pytest
 
 N_CASES = int(os.environ.get("CHOREO_FUZZ_CASES", "40"))  # about a minute; the script runs more
 
 
+@pytest.mark.slow
 def test_fuzz_run(release, tmp_path, capsys):
     figures = fuzzlib.run(N_CASES, seed=20261214, work=tmp_path)
     with capsys.disabled():

@@ -39,6 +39,7 @@ def test_a_followed_dancer_stays_in_the_middle_of_a_fixed_window():
     assert fig.frames[-1].layout.scene.xaxis.range[0] > 5000  # the window went along
 
 
+@pytest.mark.slow
 def test_the_preview_follows_only_a_dance_that_crosses_the_room():
     from choreo.annotator.views.preview import FOLLOW_WINDOW_MM, _preview_figure
 

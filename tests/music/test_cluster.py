@@ -21,6 +21,8 @@ from choreo.dataset.music.pipeline import run_features
 from choreo.dataset.store import Dataset
 from choreo.dataset.tracks import add_track
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 # Two real tracks of the release beside the demo's two: 40 s of each (from 20 s in), so that a job lasts long enough
 # to be cut by a killed worker while four runs of it stay short.
 REAL = (("W", "W/30.mp3"), ("T", "T/7.mp3"))

@@ -16,6 +16,7 @@ def waltz_audio(ds):
     return ds.resolve(t.loc["demo-waltz", "path"])
 
 
+@pytest.mark.slow
 def test_declared_bar_and_tempo_range_are_used(demo):
     # The demo waltz is 90 bpm in 3/4. Declared as a type searched at 100-200 bpm, the tracker
     # can only land on the double tempo; its bars keep the declared 3 beats.

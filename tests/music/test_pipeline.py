@@ -13,6 +13,8 @@ from choreo.dataset.store import DatasetError
 from choreo.dataset.tracks import add_track
 from choreo.dataset.validate import validate
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 
 def test_features_on_demo_then_cached(demo):
     s = run_features(demo, workers=1)
