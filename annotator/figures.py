@@ -23,7 +23,7 @@ from choreo.dataset.music.placement import grid_beat_times
 BEATS_TRACE = "dance beats"  # the clickable beat marks on the steps row
 STEPS_TRACE = "CAU steps"
 DRAFT_TRACE = "model draft"
-AXES = ("seconds", "dance beats", "bars")
+AXES = ("seconds", "dance beats", "bars")  # what the x axis of the steps row can count
 
 
 class PlainFigure(go.Figure):
@@ -51,7 +51,7 @@ class PlainFigure(go.Figure):
 
     @property
     def note(self) -> str:
-        """A line shown above the music rows: what the figure lacks, and how to get it ("" when nothing)."""
+        """A line (Markdown) shown above the music rows: what the figure lacks, and how to get it ("" when nothing)."""
         return self._note
 
     @property
