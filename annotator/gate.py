@@ -12,10 +12,11 @@ import runpy
 
 import streamlit as st
 
+from choreo.annotator import widgets
 from choreo.annotator.launch import APP, TOKEN_ENV
 
 token = os.environ.get(TOKEN_ENV, "")
-if not st.session_state.get("_choreo_access"):
+if not widgets.ACCESS.get():
     given = st.query_params.get("token", "")
     # compare_digest: the time taken does not tell how much of a guess was right
     if not token or not hmac.compare_digest(given.encode(), token.encode()):
@@ -25,5 +26,5 @@ if not st.session_state.get("_choreo_access"):
             "(it ends in `?token=...`), or ask the person who started it."
         )
         st.stop()
-    st.session_state["_choreo_access"] = True
+    widgets.ACCESS.set(True)
 runpy.run_path(str(APP), run_name="__main__")

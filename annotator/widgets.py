@@ -142,6 +142,10 @@ def edit_view_drawn() -> None:
     EDIT_REDRAWN.set(False)
 
 
+# -- access (gate.py) -------------------------------------------------------------------------------------------
+
+ACCESS = Slot("_choreo_access", False)  # the tab opened the app's address with its access token (gate.py)
+
 # -- the person (sidebar) ----------------------------------------------------------------------------------------
 
 WHO = Slot("_who", "")  # the tab's copy of the name: the field's own state goes when a page runs without it

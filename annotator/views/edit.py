@@ -62,7 +62,7 @@ def edit_figure(tr, row, specs, grid, place, duration_s) -> PlainFigure:
         place,
         duration_s,
         axis=widgets.X_AXIS.get(),
-        cursor_beat=st.session_state.get(widgets.AT_BEAT.name),  # None before the cursor's field is first drawn
+        cursor_beat=widgets.AT_BEAT.get_or(None),  # None before the cursor's field is first drawn
         draft=draft["steps"] if draft else None,
     )
 
