@@ -352,6 +352,7 @@ def test_grid_correction_is_previewed_then_saved(demo, monkeypatch):
     assert len(load_grid(demo, "demo-chacha")[1]) == 119
 
 
+@pytest.mark.slow
 def test_library_defines_a_clip(demo, monkeypatch):
     at = open_app(demo.root, monkeypatch, "screens/library.py", who="Ana")
     at.selectbox(key="lib_c3d").select("demo-W").run()
@@ -370,6 +371,7 @@ def test_library_defines_a_clip(demo, monkeypatch):
     )
 
 
+@pytest.mark.slow
 def test_two_editors_of_one_clip_neither_undoes_the_other(demo, monkeypatch):
     """Ana and Bo have the same clip open. A form nobody touched follows the other's save; one with changes in it
     keeps them, says what the clip is now, and refuses to save over the other's edit until its values are loaded."""
@@ -413,6 +415,7 @@ def test_two_editors_of_one_clip_neither_undoes_the_other(demo, monkeypatch):
     assert now() == (30.0, 150.0, 6)
 
 
+@pytest.mark.slow
 def test_an_untouched_form_of_a_clip_without_beats_follows_another_save(demo, monkeypatch):
     """A clip with no beats fills Beats with its CAU's nominal count: that is not a change of the person's."""
     with demo.transaction("a clip without beats") as txn:
@@ -509,6 +512,7 @@ def test_the_beat_cursor_stays_where_it_was_across_pages_and_views(demo, monkeyp
     assert seen(demo, cid, "Ana Ruiz") == ["NIL", "W-1-1", "W-2-1", "W-1-1"]
 
 
+@pytest.mark.slow
 def test_the_edit_fields_stay_as_the_person_left_them_across_pages_and_views(demo, monkeypatch):
     """The palette's CAU and its beats, *click places*, the run of steps and the x axis come back as they were after
     another page or the Grid view; the CAU's beats were 1 (the field's least), so the next placement of the first
@@ -710,6 +714,7 @@ def test_undo_puts_the_beat_cursor_back_and_placing_past_the_end_asks(demo, monk
     assert seen(demo, cid, "Bea") == ["NIL", "W-1-1"] + ["NIL"] * 5 + ["W-1-1"]
 
 
+@pytest.mark.slow
 def test_clip_frame_range_takes_typed_frames_one_at_a_time(demo, monkeypatch):
     at = open_app(demo.root, monkeypatch, "screens/library.py", who="Ana")
     at.selectbox(key="lib_c3d").select("demo-W").run()
@@ -736,6 +741,7 @@ def test_duplicate_audio_upload_names_the_existing_track(demo, monkeypatch):
         add_track_upload(demo, "waltz again.wav", data, "W")
 
 
+@pytest.mark.slow
 def test_model_draft_is_shown_then_accepted_with_the_run_in_the_comment(demo, monkeypatch, tmp_path):
     import subprocess
 

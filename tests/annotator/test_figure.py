@@ -61,6 +61,7 @@ def _spec(at: AppTest) -> dict:
     return _chart(at, "CAU steps")[1]
 
 
+@pytest.mark.slow
 def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     from choreo.dataset.music.pipeline import load_grid, run_features
 
@@ -110,6 +111,7 @@ def _titles(spec: dict) -> list[str]:
     return [a["text"] for a in spec["layout"].get("annotations", [])]
 
 
+@pytest.mark.slow
 def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(demo, monkeypatch):
     """The demo ships beat grids but no madmom features: its figure has the waveform and the beat marks, no blank
     chroma band, a shorter music chart, and a line saying how to get them; after Extract features on the Tracks

@@ -19,6 +19,8 @@ import urllib.request
 import pytest
 from servers import ServerGroup, free_port, port_is_free
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 PORT_FREE_WITHIN_S = 5.0
 
 
