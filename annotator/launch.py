@@ -96,11 +96,13 @@ def streamlit_command(
     app: Path | str, app_args: list[str], port: int, address: str = "127.0.0.1", headless: bool = True, **options: str
 ) -> list[str]:
     """``python -m streamlit run APP -- APP_ARGS`` with the settings every server of this app uses (no usage
-    statistics, no e-mail prompt); ``options`` adds Streamlit settings, ``server_fileWatcherType="none"`` for
-    ``--server.fileWatcherType none``."""
+    statistics, no e-mail prompt, no welcome message); ``options`` adds Streamlit settings,
+    ``server_fileWatcherType="none"`` for ``--server.fileWatcherType none``."""
     cmd = [sys.executable, "-m", "streamlit", "run", str(app), "--server.address", address, "--server.port", str(port)]
     cmd += ["--server.headless", "true" if headless else "false", "--browser.gatherUsageStats", "false"]
-    cmd += ["--server.showEmailPrompt", "false"]
+    # Streamlit's own welcome lines ("You can now view your Streamlit app...", its URLs, an advert) on stdout would
+    # mix with this command's output; the command says its address itself, on stderr
+    cmd += ["--server.showEmailPrompt", "false", "--logger.hideWelcomeMessage", "true"]
     for key, value in options.items():
         cmd += ["--" + key.replace("_", ".", 1), value]
     return cmd + ["--", *app_args]

@@ -76,6 +76,7 @@ def test_a_signal_stops_the_server_and_frees_the_port(servers, demo, sig):
     out, _ = p.communicate(timeout=PORT_FREE_WITHIN_S)
     assert p.returncode == 130, out
     assert f"stopped on {sig.name}" in out
+    assert "annotator on http://127.0.0.1:" in out and "You can now view" not in out  # its own words, not Streamlit's
     wait_port_free(port)
     assert not any(q.is_running() and q.status() != "zombie" for q in server)
 
