@@ -3,6 +3,7 @@
 import streamlit as st
 
 from choreo.annotator import session, state, widgets
+from choreo.annotator.views import signin
 
 st.set_page_config(page_title="choreo annotator", layout="wide")
 PAGES = [
@@ -22,6 +23,12 @@ def _start() -> None:
 
 
 page = st.navigation([st.Page(_start, title="Start", url_path="start", default=True)] + PAGES, position="hidden")
+ds = state.dataset()
+if state.has_accounts() and signin.live_session(ds) is None:
+    # A dataset with accounts: no page before a sign-in (each write is the account's). The address stays that of
+    # the page asked for, which the run after the sign-in shows.
+    signin.sign_in_page(ds)
+    st.stop()
 for p in PAGES:  # the page list, with the person's name and autosave choice carried in every link
     st.sidebar.page_link(p, query_params=state.person_params())
 st.sidebar.divider()
@@ -29,7 +36,7 @@ state.person_box()  # drawn here, outside the pages, so the name and the autosav
 if (
     session.bursts() and page.url_path != "annotate"
 ):  # leaving Annotate ends the tab's bursts of autosaved edits: each becomes one revision
-    session.end_bursts(state.dataset(), idle_only=False)
+    session.end_bursts(ds, idle_only=False)
 state.unload_guard(session.unsaved())
 widgets.page_run_starts()
 page.run()

@@ -19,6 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from choreo.dataset.accounts import has_accounts
 from choreo.dataset.demo import ensure_demo
 from choreo.dataset.store import Dataset, DatasetError
 
@@ -135,7 +136,14 @@ def launch(ds_path: Path | None, port: int = 8501, address: str = "127.0.0.1", h
     if not _port_free(address, port):
         raise DatasetError(f"port {port} on {address} is in use (another annotator or server?); stop it or pass --port")
     app, url = APP, f"http://{address}:{port}"
-    if not _loopback(address):  # reachable from the network: a token guards the app
+    if not _loopback(address) and has_accounts(ds):  # every page asks for a sign-in first (annotator/views/signin.py)
+        app = APP.parent / "gate.py"  # which lets a dataset with accounts through to its sign-in
+        print(
+            f"annotator: {address} is reachable from the network; {ds.root} has accounts, so each person signs in "
+            "with their own ('choreo users list' shows them).",
+            file=sys.stderr,
+        )
+    elif not _loopback(address):  # reachable from the network: a token guards the app
         import secrets
 
         chosen = os.environ.get(TOKEN_ENV, "")

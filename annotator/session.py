@@ -23,6 +23,7 @@ import numpy as np
 
 from choreo.annotator import widgets
 from choreo.dataset import annotation, editing
+from choreo.dataset.accounts import SessionToken
 from choreo.dataset.choreography import current_revision
 from choreo.dataset.editing import EditError, History, Op, Place, Specs, describe, rebase
 from choreo.dataset.store import ConflictError, DatasetError
@@ -140,7 +141,11 @@ def end_burst(ds, cid: str) -> bool:
         # What was kept, not what is shown: edits made since with autosave off, or by another name typed in this
         # tab, or whose keeping failed, are not the burst's and stay unsaved here.
         rev = annotation.commit_working_copy(
-            ds, wc, None if ctx is None else ctx.grid_times_s, None if ctx is None else ctx.offset_beat
+            ds,
+            wc,
+            None if ctx is None else ctx.grid_times_s,
+            None if ctx is None else ctx.offset_beat,
+            actor=widgets.SIGNED_IN.get(),  # the tab's session (signing out ends the bursts first)
         )
     except ConflictError as exc:
         record_conflict(ds, e, exc)  # the working copy stays: merge, mine or theirs
@@ -215,6 +220,7 @@ class SaveContext:
     grid_times_s: np.ndarray | None
     offset_beat: int | None
     ask: str | None = None  # what editing this dance does that the editor agrees to first (see annotation.edit_warning)
+    actor: SessionToken | None = None  # the signed-in session every write passes (None: a dataset without accounts)
 
 
 def record_conflict(ds, e: Edit, exc: ConflictError) -> None:
@@ -240,6 +246,7 @@ def _write(ds, e: Edit, ctx: SaveContext, comment: str) -> bool:
             comment,
             ctx.grid_times_s,
             ctx.offset_beat,
+            actor=ctx.actor,
         )
     except ConflictError as exc:
         record_conflict(ds, e, exc)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -17,12 +18,16 @@ import streamlit as st
 
 from choreo.annotator import widgets
 from choreo.annotator.text import plain, plain_html
+from choreo.dataset.annotation import creators
 from choreo.dataset.choreography import latest
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR
 from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.validate import Report, validate
+
+if TYPE_CHECKING:
+    from choreo.dataset.accounts import SessionToken
 
 
 def dataset_path() -> Path:
@@ -83,20 +88,50 @@ def report() -> Report:
 # -- who is working ------------------------------------------------------------------------
 
 
-def person_box() -> tuple[str, bool]:
-    """The sidebar's name and autosave choice, drawn by the app on every page.
+def has_accounts() -> bool:
+    """Whether the open dataset has accounts: then who works is the signed-in account, never a typed name."""
+    from choreo.dataset.accounts import has_accounts as dataset_has_accounts
 
-    Both live in this tab's session (so Annotate -> Library -> Annotate keeps them) and
-    in the URL (so a reload or a shared link keeps them): ``?annotator=Ana+Ruiz&autosave=off``.
+    return dataset_has_accounts(dataset())
+
+
+def actor() -> SessionToken | None:
+    """The tab's signed-in session, passed as ``actor=`` to every write (None in a dataset without accounts)."""
+    return widgets.SIGNED_IN.get()
+
+
+def may(action: str) -> bool:
+    """Whether the person may do ``action`` (see :data:`choreo.dataset.accounts.ACTIONS`): anyone without accounts,
+    else the signed-in account's role. Only hides controls: the dataset layer refuses on its own."""
+    s = actor()
+    if s is not None:
+        return s.account.may(action)
+    return not has_accounts()
+
+
+def person_box() -> tuple[str, bool]:
+    """The sidebar's account (a dataset with accounts) or typed name, and the autosave choice, drawn by the app on
+    every page.
+
+    The name and the choice live in this tab's session (so Annotate -> Library -> Annotate keeps them) and
+    in the URL (so a reload or a shared link keeps them): ``?annotator=Ana+Ruiz&autosave=off``. With accounts the
+    address names nobody: the account signed in is who works.
     """
     qp = st.query_params
+    if not widgets.AUTOSAVE_ON.present:
+        widgets.AUTOSAVE_ON.set(qp.get("autosave", "on") != "off")
+    s = actor()
+    if s is not None:
+        from choreo.annotator.views.signin import account_box
+
+        qp.pop("annotator", None)
+        account_box(dataset(), s)
+        return s.account.name, _autosave_box()
     if not widgets.WHO.present:
         widgets.WHO.set(qp.get("annotator", "").strip())
-        widgets.AUTOSAVE_ON.set(qp.get("autosave", "on") != "off")
     # A new widget starts from the tab's copy as its default value (sent with the widget itself, so the
     # field cannot show empty while the app saves under the name); an existing one keeps its own state.
     name_default = {} if widgets.NAME_FIELD.present else {"value": widgets.WHO.get()}
-    auto_default = {} if widgets.AUTOSAVE_FIELD.present else {"value": widgets.AUTOSAVE_ON.get()}
     name = st.sidebar.text_input(
         "Your name",
         key=widgets.NAME_FIELD.name,
@@ -104,6 +139,23 @@ def person_box() -> tuple[str, bool]:
         placeholder="e.g. Ana Ruiz",
         **name_default,
     ).strip()
+    widgets.WHO.set(name)
+    if name:
+        qp["annotator"] = name
+        st.sidebar.caption(f"Saving as **{plain(name)}**")
+    else:
+        qp.pop("annotator", None)
+        st.sidebar.warning("Enter your name to edit: every revision records who wrote it.")
+    st.sidebar.caption(
+        "No accounts: anyone at this computer can act under any name. "
+        "`choreo users add DS NAME --role admin` creates the first."
+    )
+    return name, _autosave_box()
+
+
+def _autosave_box() -> bool:
+    qp = st.query_params
+    auto_default = {} if widgets.AUTOSAVE_FIELD.present else {"value": widgets.AUTOSAVE_ON.get()}
     auto = st.sidebar.toggle(
         "Autosave every edit",
         key=widgets.AUTOSAVE_FIELD.name,
@@ -112,22 +164,21 @@ def person_box() -> tuple[str, bool]:
         "the burst becomes one draft revision when you pause for a minute, switch dance or page, "
         "or press Save or Submit",
     )
-    widgets.WHO.set(name)
     widgets.AUTOSAVE_ON.set(bool(auto))
-    if name:
-        qp["annotator"] = name
-        st.sidebar.caption(f"Saving as **{plain(name)}**")
-    else:
-        qp.pop("annotator", None)
-        st.sidebar.warning("Enter your name to edit: every revision records who wrote it.")
     if auto:
         qp.pop("autosave", None)
     else:
         qp["autosave"] = "off"
-    return name, bool(auto)
+    return bool(auto)
 
 
 def annotator() -> str:
+    """Who works: the signed-in account's name; without accounts, the name typed in the sidebar (or the address)."""
+    s = actor()
+    if s is not None:
+        return s.account.name
+    if has_accounts():
+        return ""
     return str(widgets.WHO.get_or(widgets.NAME_FIELD.get())).strip()
 
 
@@ -138,6 +189,8 @@ def autosave() -> bool:
 def person_params() -> dict[str, str]:
     """The URL parameters that carry the person's context to another page."""
     name = str(widgets.NAME_FIELD.get_or(widgets.WHO.get_or(st.query_params.get("annotator", "")))).strip()
+    if actor() is not None:
+        name = ""  # the account signed in is who works; the address names nobody
     auto = widgets.AUTOSAVE_FIELD.get_or(widgets.AUTOSAVE_ON.get_or(st.query_params.get("autosave", "on") != "off"))
     out = {"annotator": name} if name else {}
     if not auto:
@@ -289,6 +342,7 @@ def track_overview() -> pd.DataFrame:
     """One row per track: type, length, tempo, dances, annotation status, findings."""
     t = tables()
     tr, ch = t["tracks"], latest(t["choreographies"])
+    authors = creators(t["choreographies"])  # who created each dance, not who saved it last
     rep = report()
     errors: dict[str, int] = {}
     warnings: dict[str, int] = {}
@@ -317,7 +371,7 @@ def track_overview() -> pd.DataFrame:
                 "grid": "none" if g is None else g.which,
                 "dances": len(mine),
                 "status": status,
-                "annotators": ", ".join(sorted(set(mine["annotator"].astype(str)))),
+                "annotators": ", ".join(sorted({authors.get(str(c), "") for c in mine["choreography_id"]})),
                 "audio": "present" if isinstance(r.sha256, str) else "absent",
                 "errors": errors.get(r.track_id, 0),
                 "warnings": warnings.get(r.track_id, 0),

@@ -74,7 +74,9 @@ def _not_audio(name: str, data: bytes) -> str | None:
     return None if why is None else f"{name!r}: {why}"
 
 
-def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title: str | None = None) -> Track:
+def add_track_upload(
+    ds: Dataset, name: str, data: bytes, dance_type: str, title: str | None = None, *, actor: object = None
+) -> Track:
     """Add uploaded music as a track with the next id of its dance type (refused unless it decodes as audio).
 
     The same audio already in the dataset (same SHA-256) is refused with
@@ -106,10 +108,10 @@ def add_track_upload(ds: Dataset, name: str, data: bytes, dance_type: str, title
             ) from None
         # the title is the file's name as the person gave it ("Op. 64 No. 2"); the stored file's name is made safe
         with _named(name, p):
-            return add_track(ds, p, dance_type, title=title or _given_stem(name), numbered=True)
+            return add_track(ds, p, dance_type, title=title or _given_stem(name), numbered=True, actor=actor)
 
 
-def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None):
+def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = None, *, actor: object = None):
     """Add an uploaded C3D file (refused unless it parses as C3D); returns the mocap module's ingest result."""
     from choreo.dataset.mocap.ingest import add_c3d_files
 
@@ -129,7 +131,7 @@ def add_c3d_upload(ds: Dataset, name: str, data: bytes, c3d_id: str | None = Non
         p = Path(tmp) / f"upload{suffix}"
         p.write_bytes(data)
         with _named(name, p):
-            return add_c3d_files(ds, [p], ids=[key])[0]
+            return add_c3d_files(ds, [p], ids=[key], actor=actor)[0]
 
 
 def _not_c3d(name: str, data: bytes) -> str | None:

@@ -22,6 +22,7 @@ import streamlit as st
 
 if TYPE_CHECKING:
     from choreo.annotator.session import Edit
+    from choreo.dataset.accounts import SessionToken
     from choreo.dataset.mocap.clips import ClipValues
     from choreo.dataset.music.grid import BeatGrid
 
@@ -145,6 +146,15 @@ def edit_view_drawn() -> None:
 # -- access (gate.py) -------------------------------------------------------------------------------------------
 
 ACCESS = Slot("_choreo_access", False)  # the tab opened the app's address with its access token (gate.py)
+
+# -- signing in (views/signin.py; a dataset with accounts) ------------------------------------------------------
+
+# The tab's signed-in session, checked again (accounts.session_of) at every run of the app: None while signed out.
+SIGNED_IN: Slot[SessionToken | None] = Slot("_signed_in", None)
+EDITS_OF = Slot("_edits_of", "")  # the account whose edits the tab holds (another one signing in drops them)
+SIGN_IN_NOTE = Slot("_sign_in_note", "")  # why the tab is on the sign-in page again (session ended, signed out)
+SIGN_IN_NAME = Slot("sign_in_name", "", WIDGET)
+SIGN_IN_PASSWORD = Slot("sign_in_password", "", WIDGET)
 
 # -- the person (sidebar) ----------------------------------------------------------------------------------------
 

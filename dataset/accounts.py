@@ -382,6 +382,17 @@ def authorize(ds: Dataset, actor: object, action: str, annotator: str | None = N
     return Writer(check_annotator(annotator or ""), None)
 
 
+def require(ds: Dataset, actor: object, action: str) -> None:
+    """Refuse ``actor`` (:class:`PermissionDenied`) unless it may ``action``: the check of the writers that record no
+    revision (tracks, beat grids, features, the CAU library), which take ``actor`` keyword-only.
+
+    ``actor`` None is not checked there: the command line and scripts, run by whoever owns the dataset's folder
+    (who can change any file anyway: see the threat model). The app always passes its signed-in session.
+    """
+    if actor is not None:
+        authorize(ds, actor, action)
+
+
 # -- sign-in -----------------------------------------------------------------------
 
 

@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from choreo.dataset.annotation import creators
 from choreo.dataset.choreography import latest
 
 MODEL_PREFIX = "model:"  # annotators of machine-made drafts (e.g. 'model:choreonet')
@@ -144,8 +145,15 @@ def beat_match(a: list[str], b: list[str], shift: int = 0) -> tuple[int, int]:
 def agreement(
     tables: dict[str, pd.DataFrame], track_ids: list[str] | None = None, include_models: bool = False
 ) -> AgreementReport:
-    """Agreement over ``tables`` (``choreographies`` and ``steps``), optionally for some tracks only."""
-    ch = latest(tables["choreographies"])
+    """Agreement over ``tables`` (``choreographies`` and ``steps``), optionally for some tracks only.
+
+    Each dance is its newest revision, credited to its author (who wrote its first revision), not to whoever saved
+    last: a reviewer's approval or a colleague's fix leaves the dance its author's.
+    """
+    ch = latest(tables["choreographies"]).copy()
+    if len(ch):
+        by = creators(tables["choreographies"])
+        ch["annotator"] = [by.get(str(c), str(a)) for c, a in zip(ch["choreography_id"], ch["annotator"])]
     if not include_models and len(ch):
         ch = ch[~ch["annotator"].astype(str).str.startswith(MODEL_PREFIX)]
     if track_ids is not None:

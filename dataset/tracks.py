@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from choreo.dataset.accounts import require
 from choreo.dataset.media import MediaError, probe_audio
 from choreo.dataset.records import Track, known_dance_types
 from choreo.dataset.schema import frame_from_records
@@ -35,12 +36,16 @@ def add_track(
     title: str | None = None,
     track_id: str | None = None,
     numbered: bool = False,
+    *,
+    actor: object = None,
 ) -> Track:
     """Add the audio file ``src`` as a track; refuses non-audio content whatever its extension.
 
     Its id is ``track_id``, else with ``numbered`` the type's next free number (chosen in the transaction, so two
     people adding a track of one type at once get two numbers), else one made from the file's name.
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not checked).
     """
+    require(ds, actor, "manage_tracks")
     src = Path(src)
     known = known_dance_types(ds.manifest().dance_types)
     if dance_type not in known:

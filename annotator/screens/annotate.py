@@ -95,7 +95,7 @@ grid_note = "" if tg is None else f"{tg.which} grid, {len(grid)} beats, {grid.te
 # Not st.stop() after the form: a run that stops early keeps the values of the widgets it did not draw, while the
 # browser drops them and draws them again from their defaults (the Grid view's fields, the Edit view's).
 if dance == NEW:
-    new_dance_form(ds, tr, grid, grid_note, who, duration_s, declared)
+    new_dance_form(ds, tr, grid, grid_note, who, duration_s, declared, state.actor())
 else:
     row = mine[mine["choreography_id"] == dance].iloc[0]
     cid, rev = str(row["choreography_id"]), int(row["revision"])
@@ -143,6 +143,7 @@ else:
         None if grid is None else grid.times_s,
         None if place is None else place.offset_beat,
         ask=annotation.edit_warning(str(row["status"]), creator, who) if who else None,
+        actor=state.actor(),
     )
     if e.working is not None and e.working_ctx is None:  # a burst restored from a closed tab ends on this page's grid
         e.working_ctx = ctx

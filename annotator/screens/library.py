@@ -23,34 +23,40 @@ ds = state.dataset()
 t = state.tables()
 st.title("Library")
 
-with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
-    with st.form("c3d_upload", clear_on_submit=True):
-        ups = st.file_uploader(
-            "C3D files",
-            type=["c3d"],
-            accept_multiple_files=True,
-            max_upload_size=MAX_UPLOAD_C3D_BYTES // 2**20,
-            key="c3d_files_up",
-        )
-        go = st.form_submit_button("Add to the library", type="primary")
-    if go:
-        for up in ups or []:
-            try:
-                res = add_c3d_upload(ds, up.name, up.getvalue())
-            except DuplicateUpload as exc:
-                st.warning(f"{plain(exc)}: it is shown below.")
-                widgets.LIB_C3D.set(exc.existing)
-            except DatasetError as exc:
-                st.error(f"Not added: {plain(exc)}")
-            else:
-                st.success(
-                    f"{plain(up.name)}: {res.status} as {plain(res.c3d_id)} ({res.n_frames} frames, {res.n_markers} "
-                    "markers at "
-                    f"{res.frame_rate_hz:g} Hz, "
-                    f"{res.markers_with_gaps} markers with gaps)"
-                )
-                widgets.LIB_C3D.set(res.c3d_id)
-        t = state.tables()
+# The dataset layer refuses an account that may not change the library; the page only hides what it cannot do.
+admin = state.may("manage_library")
+can_edit = bool(who) and admin
+if not admin:
+    st.caption("Uploading C3D files and defining clips need an admin account: this page shows the library.")
+else:
+    with st.expander("Upload C3D files", expanded=t["c3d_files"].empty):
+        with st.form("c3d_upload", clear_on_submit=True):
+            ups = st.file_uploader(
+                "C3D files",
+                type=["c3d"],
+                accept_multiple_files=True,
+                max_upload_size=MAX_UPLOAD_C3D_BYTES // 2**20,
+                key="c3d_files_up",
+            )
+            go = st.form_submit_button("Add to the library", type="primary")
+        if go:
+            for up in ups or []:
+                try:
+                    res = add_c3d_upload(ds, up.name, up.getvalue(), actor=state.actor())
+                except DuplicateUpload as exc:
+                    st.warning(f"{plain(exc)}: it is shown below.")
+                    widgets.LIB_C3D.set(exc.existing)
+                except DatasetError as exc:
+                    st.error(f"Not added: {plain(exc)}")
+                else:
+                    st.success(
+                        f"{plain(up.name)}: {res.status} as {plain(res.c3d_id)} ({res.n_frames} frames, "
+                        f"{res.n_markers} markers at "
+                        f"{res.frame_rate_hz:g} Hz, "
+                        f"{res.markers_with_gaps} markers with gaps)"
+                    )
+                    widgets.LIB_C3D.set(res.c3d_id)
+            t = state.tables()
 
 files = t["c3d_files"].sort_values("c3d_id")
 stored = files[files["sha256"].notna()]
@@ -187,9 +193,9 @@ elif tab == "Kinematic beats":
     if mine.empty:
         st.info("Define a clip of this file first; kinematic beats are found per clip.")
     else:
-        if st.button(f"Detect kinematic beats of {len(mine)} clips", key="kin_detect", disabled=not who):
+        if st.button(f"Detect kinematic beats of {len(mine)} clips", key="kin_detect", disabled=not can_edit):
             try:
-                done, skipped = detect_kinematic_beats(ds, list(mine["clip_id"]))
+                done, skipped = detect_kinematic_beats(ds, list(mine["clip_id"]), actor=state.actor())
             except DatasetError as exc:
                 st.error(plain(exc))
             else:
@@ -353,11 +359,14 @@ else:
         st.plotly_chart(fit_3d(fig), width="stretch", key="clip_live_fig")
     s1, s2 = st.columns(2)
     if s1.button(
-        "Save clip" if cl is not None else "Define clip", type="primary", key="clip_save", disabled=not who or b <= a
+        "Save clip" if cl is not None else "Define clip",
+        type="primary",
+        key="clip_save",
+        disabled=not can_edit or b <= a,
     ):
         try:
             if cl is None:
-                got = add_clip(ds, new_id.strip(), cau, c3d_id, float(a), float(b), int(n_beats))
+                got = add_clip(ds, new_id.strip(), cau, c3d_id, float(a), float(b), int(n_beats), actor=state.actor())
             else:
                 # Keep fractional frames of an imported clip unless its range was moved.
                 same = (a, b) == (a0, b0)
@@ -369,6 +378,7 @@ else:
                     end_frame=None if same else float(b),
                     n_beats=int(n_beats),
                     expected=seed_slot.get(),
+                    actor=state.actor(),
                 )
         except DatasetError as exc:
             st.error(plain(exc))
@@ -382,9 +392,9 @@ else:
             )
             widgets.LIB_CLIP_NEXT.set(got.clip_id)
             st.rerun()
-    if cl is not None and s2.button("Delete clip", key="clip_delete", disabled=not who):
+    if cl is not None and s2.button("Delete clip", key="clip_delete", disabled=not can_edit):
         try:
-            delete_clip(ds, clip_id)
+            delete_clip(ds, clip_id, actor=state.actor())
         except DatasetError as exc:
             st.error(plain(exc))
         else:

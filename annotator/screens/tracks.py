@@ -69,29 +69,36 @@ else:
         state.open_link("annotate?track=" + str(shown.iloc[ev.selection.rows[0]]["track"]), widgets.TRACKS_TABLE_N)
 
 st.subheader("Add music")
-with st.form("add_track", clear_on_submit=True):
-    up = st.file_uploader(
-        "Audio file (MP3, WAV, FLAC, OGG)",
-        type=["mp3", "wav", "flac", "ogg"],
-        max_upload_size=MAX_UPLOAD_AUDIO_BYTES // 2**20,
+admin = state.may("manage_tracks")  # the dataset layer refuses others too; this only hides what they cannot do
+if not admin:
+    st.caption(
+        "Adding tracks, extracting features and correcting beat grids need an admin account (`choreo users list` "
+        "shows who has one)."
     )
-    c1, c2 = st.columns(2)
-    dtype = c1.selectbox("Dance type", list(dance_types), format_func=lambda k: f"{k} ({dance_types[k]})")
-    title = c2.text_input("Title (optional)")
-    go = st.form_submit_button("Add and extract features", type="primary")
-if go:
-    if up is None:
-        st.error("Choose an audio file first.")
-    else:
-        try:
-            tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None)
-        except DuplicateUpload as exc:
-            widgets.DUPLICATE_TRACK.set((str(exc), exc.existing))
-        except DatasetError as exc:
-            st.error(f"Not added: {plain(exc)}")
+else:
+    with st.form("add_track", clear_on_submit=True):
+        up = st.file_uploader(
+            "Audio file (MP3, WAV, FLAC, OGG)",
+            type=["mp3", "wav", "flac", "ogg"],
+            max_upload_size=MAX_UPLOAD_AUDIO_BYTES // 2**20,
+        )
+        c1, c2 = st.columns(2)
+        dtype = c1.selectbox("Dance type", list(dance_types), format_func=lambda k: f"{k} ({dance_types[k]})")
+        title = c2.text_input("Title (optional)")
+        go = st.form_submit_button("Add and extract features", type="primary")
+    if go:
+        if up is None:
+            st.error("Choose an audio file first.")
         else:
-            st.success(f"Added {plain(tr.track_id)} ({tr.duration_s:.1f} s); extracting features...")
-            widgets.EXTRACT.set([tr.track_id])
+            try:
+                tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None, actor=state.actor())
+            except DuplicateUpload as exc:
+                widgets.DUPLICATE_TRACK.set((str(exc), exc.existing))
+            except DatasetError as exc:
+                st.error(f"Not added: {plain(exc)}")
+            else:
+                st.success(f"Added {plain(tr.track_id)} ({tr.duration_s:.1f} s); extracting features...")
+                widgets.EXTRACT.set([tr.track_id])
 
 if widgets.DUPLICATE_TRACK.present:
     msg, existing = widgets.DUPLICATE_TRACK.get()
@@ -115,7 +122,7 @@ if todo:
         )
 
     try:
-        summary = run_features(ds, todo, workers=1, on_result=on_result)
+        summary = run_features(ds, todo, workers=1, on_result=on_result, actor=state.actor())
     except DatasetError as exc:
         st.error(plain(exc))
     else:
@@ -124,7 +131,7 @@ if todo:
         if summary.failed:
             st.error("Some tracks failed; see above.")
 
-missing = [] if overview.empty else state.tracks_without_features()
+missing = [] if overview.empty or not admin else state.tracks_without_features()
 if missing:
     no_grid = set(overview.loc[overview["grid"] == "none", "track"])
     st.caption(

@@ -11,5 +11,6 @@
 ``preview``     the dance as a skeleton animation on the music's clock.
 ``review``      review (approve, send back), the revision history, restore.
 ``agreement``   agreement between this track's annotators.
+``signin``      the sign-in page and the sidebar's account (a dataset with accounts).
 ``dance``       what the views share: the dance's caption and length, the track's audio, the list of dances.
 """

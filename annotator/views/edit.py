@@ -387,6 +387,7 @@ def _submit(ds, row, e: session.Edit, ctx: session.SaveContext) -> None:
                 ctx.annotator,
                 grid_times_s=ctx.grid_times_s,
                 offset_beat=ctx.offset_beat,
+                actor=ctx.actor,
             )
         except ConflictError as exc:
             session.record_conflict(ds, e, exc)

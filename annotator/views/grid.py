@@ -90,14 +90,15 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
             st.rerun()
         except ValueError as exc:
             st.error(plain(exc))
+    admin = state.may("manage_tracks")  # the dataset layer refuses others too: this only disables the buttons
     if b[1].button(
         "Save as corrected grid",
         key="grid_save",
         type="primary",
-        disabled=cand.equals(tg.grid) or not state.annotator(),
+        disabled=cand.equals(tg.grid) or not state.annotator() or not admin,
     ):
         try:
-            save_corrected_grid(ds, track_id, cand, expected=base.get_or(tg.grid))
+            save_corrected_grid(ds, track_id, cand, expected=base.get_or(tg.grid), actor=state.actor())
         except DatasetError as exc:
             st.error(plain(exc))
         else:
@@ -109,9 +110,15 @@ def grid_view(ds, tr, row, e: session.Edit, tg, place) -> None:
         candidate.pop()
         base.pop()
         st.rerun()
-    if tg.which == "corrected" and b[3].button("Reset to detected grid", key="grid_reset"):
-        save_corrected_grid(ds, track_id, None)
-        st.rerun()
+    if tg.which == "corrected" and b[3].button("Reset to detected grid", key="grid_reset", disabled=not admin):
+        try:
+            save_corrected_grid(ds, track_id, None, actor=state.actor())
+        except DatasetError as exc:
+            st.error(plain(exc))
+        else:
+            st.rerun()
+    if not admin:
+        st.caption("Saving a corrected grid needs an admin account: try corrections here, an admin saves them.")
     cplace = placement(row, cand.times_s)
     show_figure(
         figure(

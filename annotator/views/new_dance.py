@@ -21,9 +21,11 @@ def on_new_start() -> None:
         widgets.NEW_START.set(beats[0])
 
 
-def new_dance_form(ds, tr, grid, grid_note: str, who: str, duration_s: float | None, declared: tuple) -> None:
+def new_dance_form(
+    ds, tr, grid, grid_note: str, who: str, duration_s: float | None, declared: tuple, actor: object = None
+) -> None:
     """The form for a new dance on track ``tr`` (``grid``: the track's beat grid, or None; ``declared``: the dataset's
-    declared dance types)."""
+    declared dance types; ``actor``: the signed-in session, with accounts)."""
     track_id, dance_type = str(tr["track_id"]), str(tr["dance_type"])
     st.query_params.pop("dance", None)
     kind = known_dance_types(declared).get(dance_type, dance_type)
@@ -62,7 +64,7 @@ def new_dance_form(ds, tr, grid, grid_note: str, who: str, duration_s: float | N
     audio(tr, float(grid.times_s[start]))
     if st.button("Create the dance", type="primary", disabled=not who, key="create_dance"):
         try:
-            row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start))
+            row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start), actor=actor)
         except DatasetError as exc:
             st.error(plain(exc))
         else:

@@ -9,8 +9,35 @@ import streamlit as st
 from choreo.annotator import session, widgets
 from choreo.annotator.text import plain
 from choreo.dataset import annotation, editing
-from choreo.dataset.choreography import current_row, history_of, restore_revision, steps_of
+from choreo.dataset.choreography import content_authors, current_row, history_of, restore_revision, steps_of
 from choreo.dataset.store import DatasetError
+
+
+def _may_not_review(t, cid: str, ctx: session.SaveContext) -> str | None:
+    """Why the signed-in account gets no review buttons on this dance (its role; it wrote some of the dance), or None.
+
+    Only what the page offers: :func:`decide` is refused by the dataset layer on the same grounds."""
+    s = ctx.actor
+    if s is None:
+        return None
+    if not s.account.may("review"):
+        return (
+            f"A reviewer approves this submission or sends it back; {s.account.name} is signed in as "
+            f"{'an' if s.account.role[0] in 'aeiou' else 'a'} {s.account.role}."
+        )
+    wrote = content_authors(t["choreographies"], t["steps"], cid).get(annotation.person_key(s.account.name))
+    if wrote:
+        return (
+            f"{s.account.name} wrote revision{'s' if len(wrote) > 1 else ''} {', '.join(map(str, wrote))} of this "
+            "dance: a reviewer who did not author or edit it approves it or sends it back."
+        )
+    return None
+
+
+def decide(ds, cid: str, base_revision: int, ctx: session.SaveContext, approve: bool, comment: str) -> int:
+    """Approve or send back revision ``base_revision`` as the person of ``ctx`` (their session, with accounts); the
+    dataset layer refuses who may not (:class:`~choreo.dataset.accounts.PermissionDenied`)."""
+    return annotation.review(ds, cid, base_revision, ctx.annotator, approve, comment, actor=ctx.actor)
 
 
 def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
@@ -22,7 +49,10 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
         f"{plain(cur['created_at'])})"
     )
     if cur["status"] == "submitted":
-        if not ctx.annotator:
+        why_not = _may_not_review(t, cid, ctx)
+        if why_not:
+            st.info(plain(why_not))
+        elif not ctx.annotator:
             st.info("Enter your name in the sidebar to review.")
         elif annotation.same_person(ctx.annotator, str(cur["annotator"])):
             st.info(
@@ -37,7 +67,7 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
             for label, approve, col in (("Approve", True, r1), ("Send back to draft", False, r2)):
                 if col.button(label, key=f"review_{approve}", type="primary" if approve else "secondary"):
                     try:
-                        new = annotation.review(ds, cid, int(cur["revision"]), ctx.annotator, approve, comment)
+                        new = decide(ds, cid, int(cur["revision"]), ctx, approve, comment)
                     except DatasetError as exc:
                         st.error(plain(exc))
                     else:
@@ -81,7 +111,7 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
         ):
             try:
                 end_s = annotation.end_time_s(ctx.grid_times_s, ctx.offset_beat, old)
-                new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator, end_s)
+                new = restore_revision(ds, cid, revs[-1], int(pick), ctx.annotator, end_s, actor=ctx.actor)
             except DatasetError as exc:
                 st.error(plain(exc))
             else:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from choreo.dataset.accounts import require
 from choreo.dataset.mocap import beats as kbeats
 from choreo.dataset.mocap import skeleton as sk
 from choreo.dataset.mocap.clips import clip_frame_indices
@@ -35,11 +36,16 @@ def detect_kinematic_beats(
     clip_ids: list[str] | None = None,
     settings: kbeats.BeatSettings = kbeats.BeatSettings(),
     mapping: dict[str, str] | None = None,
+    *,
+    actor: object = None,
 ) -> tuple[list[ClipBeats], list[str]]:
     """Detect and store kinematic beats of clips (default: every clip whose file is stored).
 
     Returns the per-clip summaries and the clips skipped, with why (absent file).
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
     """
+    require(ds, actor, "manage_library")
     t = ds.read_tables(["clips", "c3d_files"])
     clips = t["clips"]
     if clip_ids is not None:

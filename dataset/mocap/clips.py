@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from choreo.dataset.accounts import require
 from choreo.dataset.mocap.ingest import file_row
 from choreo.dataset.mocap.io import MocapError
 from choreo.dataset.records import Clip
@@ -34,9 +35,21 @@ def _check_range(ds: Dataset, c3d_id: str, start: float, end: float, files: pd.D
 
 
 def add_clip(
-    ds: Dataset, clip_id: str, cau: str, c3d_id: str, start_frame: float, end_frame: float, n_beats: int | None
+    ds: Dataset,
+    clip_id: str,
+    cau: str,
+    c3d_id: str,
+    start_frame: float,
+    end_frame: float,
+    n_beats: int | None,
+    *,
+    actor: object = None,
 ) -> Clip:
-    """Define a clip; frames are kept exactly as given (fractional allowed)."""
+    """Define a clip; frames are kept exactly as given (fractional allowed).
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
+    """
+    require(ds, actor, "manage_library")
     with ds.transaction(f"mocap clip add {clip_id}") as txn:
         t = {k: txn.read(k) for k in ("clips", "caus", "c3d_files")}
         if clip_id in set(t["clips"]["clip_id"]):
@@ -98,12 +111,16 @@ def edit_clip(
     end_frame: float | None = None,
     n_beats: int | None = None,
     expected: ClipValues | None = None,
+    actor: object = None,
 ) -> Clip:
     """Change a clip's CAU, range or beats; its kinematic beats are dropped when the range or the beats change.
 
     ``expected``: the clip as the editor last saw it; if it has changed since (another editor saved it), nothing is
     written and ConflictError says what it is now.
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
     """
+    require(ds, actor, "manage_library")
     with ds.transaction(f"mocap clip edit {clip_id}") as txn:
         t = {k: txn.read(k) for k in ("clips", "caus", "c3d_files")}
         cl = t["clips"]
@@ -146,7 +163,12 @@ def edit_clip(
     return clip
 
 
-def delete_clip(ds: Dataset, clip_id: str) -> None:
+def delete_clip(ds: Dataset, clip_id: str, *, actor: object = None) -> None:
+    """Remove a clip and its kinematic beats.
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
+    """
+    require(ds, actor, "manage_library")
     with ds.transaction(f"mocap clip delete {clip_id}") as txn:
         cl = txn.read("clips")
         if not (cl["clip_id"] == clip_id).any():

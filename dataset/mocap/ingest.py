@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from choreo.dataset.accounts import require
 from choreo.dataset.mocap.gaps import gap_report
 from choreo.dataset.mocap.io import MarkerData, MocapError, read_c3d
 from choreo.dataset.records import ID_PATTERN, C3dFile, C3dMarker
@@ -55,13 +56,17 @@ def marker_rows(c3d_id: str, d: MarkerData) -> list[C3dMarker]:
     return rows
 
 
-def add_c3d_files(ds: Dataset, paths: list[Path], ids: list[str] | None = None) -> list[Ingested]:
+def add_c3d_files(
+    ds: Dataset, paths: list[Path], ids: list[str] | None = None, *, actor: object = None
+) -> list[Ingested]:
     """Store C3D files content-addressed and record their facts and per-marker gaps.
 
     ``ids`` default to the file stems. Every file is read and checked before
     anything is written; a bad file raises :class:`MocapError` naming it. A file
     already stored under its id with the same content is left as it is.
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not checked).
     """
+    require(ds, actor, "manage_library")
     paths = [Path(p) for p in paths]
     ids = ids or [p.stem for p in paths]
     if len(ids) != len(paths):

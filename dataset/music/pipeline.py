@@ -37,6 +37,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
+from choreo.dataset.accounts import require
 from choreo.dataset.choreography import latest
 from choreo.dataset.media import MediaError, decode_audio, decode_audio_bytes
 from choreo.dataset.music.extract import (
@@ -406,6 +407,8 @@ def run_features(
     cluster: "Cluster | None" = None,
     data_url: str | None = None,
     commit_batch: int = 1,
+    *,
+    actor: object = None,
 ) -> FeaturesSummary:
     """Compute the features of ``track_ids`` (default: every track with audio) that are not cached.
 
@@ -416,7 +419,11 @@ def run_features(
     grows with the dataset; at thousands of tracks one commit per track, not the workers, bounds the
     job. Results wait in this process until their batch commits (a killed writer loses only those;
     a re-run computes them again), and whatever is waiting is committed when the run stops.
+
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
     """
+    require(ds, actor, "manage_tracks")
     if commit_batch < 1:
         raise DatasetError(f"commit batch {commit_batch}: give at least 1 track per commit")
     t0 = time.perf_counter()
@@ -710,14 +717,19 @@ def _check_within_audio(tracks: pd.DataFrame, track_id: str, grid: BeatGrid | No
         )
 
 
-def save_corrected_grid(ds: Dataset, track_id: str, grid: BeatGrid | None, expected: BeatGrid | None = None) -> None:
+def save_corrected_grid(
+    ds: Dataset, track_id: str, grid: BeatGrid | None, expected: BeatGrid | None = None, *, actor: object = None
+) -> None:
     """Store ``grid`` as the track's corrected grid (``None`` removes it, back to the detected one).
 
     ``expected`` is the grid the caller's edit started from (the app's candidate
     was built on it). If the track's grid is no longer that one, someone saved a
     correction in between, and :class:`ConflictError` (exit 3) is raised instead
     of overwriting it.
+    ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
+    checked).
     """
+    require(ds, actor, "manage_tracks")
     with ds.transaction(f"corrected grid of {track_id}" if grid is not None else f"reset grid of {track_id}") as txn:
         tracks, beats = txn.read("tracks"), txn.read("beats")
         if not (tracks["track_id"] == track_id).any():

@@ -800,3 +800,93 @@ def test_a_name_in_the_address_reads_as_typed(server, browser):
     assert line.first.inner_text().replace("\u2060", "") == f"Saving as {name}"
     assert page.locator('a[href="http://evil"]').count() == 0 and page.locator(".katex").count() == 0
     assert line.first.locator("strong").inner_text().replace("\u2060", "") == name  # the app's own bold, nothing else
+
+
+ACCOUNTS = {
+    "Ada Lind": ("admin", "ada-admin-pw"),
+    "Ana Ruiz": ("annotator", "ana-annot-pw"),
+    "Rita Sol": ("reviewer", "rita-review-pw"),
+}
+
+
+@pytest.fixture(scope="module")
+def accounts_server(demo_template, tmp_path_factory, module_servers):
+    """The app on a copy of the demo with accounts (an admin, an annotator, a reviewer), made before any page loads."""
+    from choreo.dataset.accounts import add_account, sign_in, sign_out
+
+    _need_browser()
+    root = tmp_path_factory.mktemp("e2e-accounts") / "demo"
+    shutil.copytree(demo_template, root)
+    ds = Dataset.open(root)
+    add_account(ds, "Ada Lind", "admin", ACCOUNTS["Ada Lind"][1])
+    admin = sign_in(ds, "Ada Lind", ACCOUNTS["Ada Lind"][1], client="cli")
+    for name, (role, pw) in ACCOUNTS.items():
+        if role != "admin":
+            add_account(ds, name, role, pw, by=admin)
+    sign_out(ds, admin)
+    port = free_port()
+    p = module_servers.start(
+        streamlit_command(REPO / "annotator" / "app.py", [str(root)], port, server_fileWatcherType="none"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"},
+    )
+    module_servers.wait_healthy(p, port, timeout_s=60)
+    yield f"http://127.0.0.1:{port}", ds
+
+
+def sign_in_as(page, name: str) -> None:
+    page.get_by_label("Account name", exact=True).fill(name)
+    page.get_by_label("Password", exact=True).fill(ACCOUNTS[name][1])
+    click(page, "Sign in")
+    page.locator('[data-testid="stSidebar"]').get_by_text(f"Signed in as {name} ({ACCOUNTS[name][0]})").wait_for()
+
+
+def test_sign_in_then_an_annotator_submits_and_a_reviewer_approves(accounts_server, browser):
+    url, ds = accounts_server
+    ana = page_of(browser, f"{url}/annotate?annotator=Mallory&track=demo-waltz")
+    ana.get_by_role("button", name="Sign in").wait_for()
+    assert ana.get_by_label("Your name", exact=True).count() == 0  # no typed name before or after a sign-in
+    ana.get_by_label("Account name", exact=True).fill("Ana Ruiz")
+    ana.get_by_label("Password", exact=True).fill("not her password")
+    click(ana, "Sign in")
+    ana.get_by_text("Wrong account name or password.").wait_for()
+    shot(ana, "signin-refused")
+    sign_in_as(ana, "Ana Ruiz")
+    sidebar = ana.locator('[data-testid="stSidebar"]')
+    assert "Mallory" not in sidebar.inner_text() and ana.get_by_label("Your name", exact=True).count() == 0
+    choose(ana, "Track", "demo-waltz")
+    choose(ana, "Dance", "+ new dance")
+    click(ana, "Create the dance")
+    ch = latest(ds.read("choreographies"))
+    (cid,) = ch.loc[(ch["annotator"] == "Ana Ruiz") & (ch["track_id"] == "demo-waltz"), "choreography_id"]
+    ana.get_by_text(f"{cid} - revision 1").wait_for()
+    choose(ana, "CAU", "W-0-1")
+    click(ana, re.compile("^Place W-0-1 at beat"))
+    click(ana, "Submit for review")
+    row, _ = current(ds, cid)
+    assert (row["status"], row["annotator"]) == ("submitted", "Ana Ruiz")
+    assert all(str(s).startswith("app-") for s in history(ds, cid)["session_id"])
+    ana.get_by_text("Review & history", exact=True).click()
+    settle(ana)
+    ana.get_by_text("Ana Ruiz is signed in as an annotator").wait_for()
+    assert ana.get_by_role("button", name="Approve").count() == 0
+    shot(ana, "signin-annotator-review")
+
+    rita = page_of(browser, f"{url}/annotate?annotator=Ana+Ruiz&track=demo-waltz&dance={cid}")
+    shot(rita, "signin-page")
+    sign_in_as(rita, "Rita Sol")
+    assert "Ana Ruiz" not in rita.locator('[data-testid="stSidebar"]').inner_text()  # the address named Ana: no matter
+    rita.get_by_text(f"{cid} - revision 2").first.wait_for()
+    rita.get_by_text("Review & history", exact=True).click()
+    settle(rita)
+    shot(rita, "signin-reviewer-review")
+    click(rita, "Approve")
+    rita.get_by_text("approved").first.wait_for()
+    row, _ = current(ds, cid)
+    assert (row["status"], row["annotator"]) == ("approved", "Rita Sol")
+    shot(rita, "signin-reviewer-approved")
+
+    click(rita, "Sign out")
+    rita.get_by_text("Signed out.").wait_for()
+    assert rita.get_by_label("Account name", exact=True).count() == 1

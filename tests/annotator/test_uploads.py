@@ -111,7 +111,7 @@ def test_a_refused_c3d_upload_names_the_file_as_given_in_plain_words(demo, data,
 def test_a_refusal_from_the_dataset_layer_names_the_upload_not_the_temporary_file(demo, monkeypatch):
     from choreo.dataset.mocap import ingest
 
-    def refuse(ds, paths, ids):
+    def refuse(ds, paths, ids, actor=None):
         raise DatasetError(f"{paths[0]}: holds no frames (its header's frame range is empty)")
 
     monkeypatch.setattr(ingest, "add_c3d_files", refuse)
