@@ -283,3 +283,22 @@ def test_a_dataset_without_accounts_works_as_before(demo, monkeypatch):
     cid = waltz_dance(at)
     row = current(demo, cid)
     assert row["annotator"] == "Ana" and pd.isna(row["session_id"])
+
+
+def test_off_loopback_accounts_replace_the_access_token(ds, demo_template, tmp_path, monkeypatch):
+    """gate.py (what ``choreo annotate --address 0.0.0.0`` serves): a dataset with accounts shows its sign-in to a
+    tab without the token; one without accounts still asks for the token."""
+    import shutil
+
+    from choreo.annotator.launch import TOKEN_ENV
+
+    gate = str(Path(APP).parent / "gate.py")
+    monkeypatch.setenv(TOKEN_ENV, "the-token")
+    monkeypatch.setattr(sys, "argv", ["gate.py", str(ds.root)])
+    at = ok(AppTest.from_file(gate, default_timeout=60).run())
+    assert on_sign_in(at) and not at.error
+    bare = tmp_path / "bare"
+    shutil.copytree(demo_template, bare)
+    monkeypatch.setattr(sys, "argv", ["gate.py", str(bare)])
+    at = AppTest.from_file(gate, default_timeout=60).run()
+    assert not on_sign_in(at) and "needs an access token" in at.error[0].value

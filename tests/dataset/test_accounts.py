@@ -422,3 +422,31 @@ def test_training_records_who_approved_each_dance(team):
     lineage = {d.choreography_id: d.lineage() for d in current_dances(team, include=())}
     assert lineage[cid]["approved_by"] == "Rita" and lineage[cid]["session_id"] == rita.session_id
     assert lineage["DEMO_W_1"]["approved_by"] == "demo" and lineage["DEMO_W_1"]["session_id"] is None
+
+
+def test_tracks_grids_and_the_library_need_an_admin_session_when_one_is_given(team, tmp_path):
+    """The writers that record no revision check ``actor`` with accounts.require: an admin may, others are refused;
+    None (the command line, the folder's owner) is not checked."""
+    from choreo.dataset.mocap.clips import add_clip, delete_clip
+    from choreo.dataset.music.pipeline import load_grid, save_corrected_grid
+
+    track = str(team.read("tracks")["track_id"].iloc[0])
+    grid = load_grid(team, track)[1]
+    ana, rita, ada = session(team, "Ana"), session(team, "Rita"), session(team, "Ada")
+    for who, role in ((ana, "annotator"), (rita, "reviewer")):
+        with pytest.raises(
+            PermissionDenied, match=f"{who.account.name} is an? {role} and may not add or change tracks"
+        ):
+            save_corrected_grid(team, track, grid, actor=who)
+        with pytest.raises(PermissionDenied, match="may not change the CAU library"):
+            delete_clip(team, "any", actor=who)
+    with pytest.raises(PermissionDenied, match="import:label-studio cannot add or change tracks"):
+        accounts.require(team, "import:label-studio", "manage_tracks")
+    save_corrected_grid(team, track, grid, actor=ada)
+    save_corrected_grid(team, track, None)  # the command line: not checked
+    clips = team.read("clips")
+    if len(clips):
+        c = clips.iloc[0]
+        add_clip(
+            team, "copy", str(c["cau"]), str(c["c3d_id"]), float(c["start_frame"]), float(c["end_frame"]), 1, actor=ada
+        )
