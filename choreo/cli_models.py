@@ -255,6 +255,30 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate_suggest(a: argparse.Namespace) -> int:
+    from choreo.baselines.cau.simulate import evaluate, format_text, jobs_for_ngram_folds, jobs_for_run
+    from choreo.baselines.cau.train import load_run
+    from choreo.dataset.store import Dataset
+
+    if a.ngram == bool(a.run):
+        raise DatasetError("give a RUN directory, or --ngram with --on DS")
+    if a.ngram:
+        if not a.on:
+            raise DatasetError("--ngram builds the grammar from a dataset's dances: give it with --on DS")
+        jobs, music = jobs_for_ngram_folds(Dataset.open(a.on), a.folds, a.seed)
+    else:
+        run = load_run(Path(a.run))
+        jobs, music = jobs_for_run(run, Dataset.open(a.on or run.dataset_path), on_other=bool(a.on))
+    res = evaluate(jobs, music, seed=a.seed)
+    if a.ngram:
+        res["settings"]["folds"] = {"n_folds": a.folds, "seed": a.seed, "over": "every track with a dance"}
+    if a.format == "json":
+        print(json.dumps({k: v for k, v in res.items() if k != "traces" or a.traces}, indent=1))
+        return 0
+    print(format_text(res))
+    return 0
+
+
 def cmd_predict(a: argparse.Namespace) -> int:
     from choreo.baselines.cau.predict import predict_file
 
@@ -434,6 +458,18 @@ def register(sub) -> None:
     s.set_defaults(
         func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]}))
     )
+
+    s = esub.add_parser(
+        "suggest", help="next-CAU suggestions: a simulated choreographer rebuilds held-out dances, actions counted"
+    )
+    s.add_argument("run", nargs="?", help="a trained run: its held-out tracks' dances (or every dance of --on DS)")
+    s.add_argument("--ngram", action="store_true", help="the n-gram alone, k-fold over the tracks of --on DS")
+    s.add_argument("--on", metavar="DS", help="the dataset (default: the run's)")
+    s.add_argument("--folds", type=_positive, default=5, help="--ngram: folds over the tracks")
+    s.add_argument("--seed", type=int, default=0, help="folds, the other track's music, the bootstrap")
+    s.add_argument("--format", choices=("text", "json"), default="text")
+    s.add_argument("--traces", action="store_true", help="json: also every dance's ranks and actions")
+    s.set_defaults(func=cmd_evaluate_suggest)
 
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")
     s.add_argument("run", help="a CAU run directory ('choreo train cau')")
