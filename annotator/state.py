@@ -139,6 +139,7 @@ def person_box() -> tuple[str, bool]:
         placeholder="e.g. Ana Ruiz",
         **name_default,
     ).strip()
+    auto = _autosave_box()  # right below the name, as with accounts below the account
     widgets.WHO.set(name)
     if name:
         qp["annotator"] = name
@@ -150,7 +151,7 @@ def person_box() -> tuple[str, bool]:
         "No accounts: anyone at this computer can act under any name. "
         "`choreo users add DS NAME --role admin` creates the first."
     )
-    return name, _autosave_box()
+    return name, auto
 
 
 def _autosave_box() -> bool:
