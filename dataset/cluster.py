@@ -39,6 +39,7 @@ LOCAL = "local:"
 CONNECT_TIMEOUT_S = 10.0
 # Deaths of workers a task may cause before it counts as failed (Dask's own default is 3).
 ALLOWED_FAILURES = 3
+LOCAL_START_TRIES = 3  # starts of a local cluster whose event loop missed Dask's 10 s (see Cluster._start_local)
 LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
 LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._stream)
 # How long a restarted local cluster is given for its first worker to come up before it may be restarted again: a
@@ -112,6 +113,36 @@ class Cluster:
     def __enter__(self) -> Cluster:
         return self.connect()
 
+    def _start_local(self, local_cluster: type[LocalCluster]) -> LocalCluster:
+        """A local cluster, tried again when its event loop did not start in time.
+
+        Dask gives the thread of a new cluster's event loop 10 s to start and otherwise fails with a bare
+        AssertionError (``distributed.utils.LoopRunner``): on a machine busy with other work that happens now and
+        then, and a second try starts.
+        """
+
+        def start() -> LocalCluster:
+            return local_cluster(
+                n_workers=self.spec.local_workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+
+        for _ in range(LOCAL_START_TRIES - 1):
+            try:
+                return start()
+            except AssertionError:
+                continue
+        try:
+            return start()
+        except AssertionError:
+            raise ClusterError(
+                f"--cluster {self.spec}: Dask's event loop did not start ({LOCAL_START_TRIES} tries of 10 s); "
+                "the machine may be overloaded, try again or use fewer workers"
+            ) from None
+
     def connect(self) -> Cluster:
         """Start the local cluster or connect to the scheduler (raises ClusterError when none answers)."""
         import dask
@@ -124,13 +155,7 @@ class Cluster:
             dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES})
             # One thread per worker: the feature extractors and trainers set their own thread counts,
             # and N workers on N cores is the comparison with N local processes.
-            self._local = LocalCluster(
-                n_workers=self.spec.local_workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
+            self._local = self._start_local(LocalCluster)
             self.client = Client(self._local)
             return self
         try:

@@ -278,3 +278,25 @@ def test_a_finished_task_whose_worker_is_gone_is_run_again(monkeypatch):
         assert not cluster.workers
         worker, value, exc = cluster._result(f)
         assert (value, exc) == ("A", None) and worker.startswith("tcp://")
+
+
+@pytest.mark.parametrize("misses,starts", [(0, True), (2, True), (3, False)])
+def test_a_local_cluster_whose_event_loop_starts_late_is_started_again(misses, starts):
+    """Dask gives a new cluster's event loop 10 s to start and otherwise raises a bare AssertionError (seen under
+    load): the start is tried again, and after the last try the message says what happened."""
+    tries = []
+
+    def fake_local_cluster(**kwargs):
+        tries.append(kwargs)
+        if len(tries) <= misses:
+            raise AssertionError
+        return "started"
+
+    cluster = Cluster("local:2")
+    if starts:
+        assert cluster._start_local(fake_local_cluster) == "started"
+        assert len(tries) == misses + 1 and tries[0]["n_workers"] == 2
+    else:
+        with pytest.raises(ClusterError, match="event loop did not start \\(3 tries"):
+            cluster._start_local(fake_local_cluster)
+        assert len(tries) == cl.LOCAL_START_TRIES
