@@ -17,6 +17,8 @@ from choreo.dataset.choreography import latest, steps_of
 from choreo.dataset.demo import DEMO_TRACKS
 from choreo.dataset.store import Dataset
 
+pytestmark = pytest.mark.slow  # training, clusters, servers or pipelines: minutes in all
+
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 TINY = dict(
     window_frames=48, mask_frames=16, embed_dim=16, coder_layers=2, coder_width=16, coder_kernel=5, unet_depth=2
