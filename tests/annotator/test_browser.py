@@ -60,6 +60,11 @@ def server(demo_template, tmp_path_factory, module_servers):
     _need_browser()
     root = tmp_path_factory.mktemp("e2e") / "demo"
     shutil.copytree(demo_template, root)
+    yield _serve(module_servers, root), Dataset.open(root)
+
+
+def _serve(module_servers, root: Path) -> str:
+    """The app on ``root``, on localhost (stopped with the module's servers); its address."""
     port = free_port()
     p = module_servers.start(
         streamlit_command(REPO / "annotator" / "app.py", [str(root)], port, server_fileWatcherType="none"),
@@ -69,7 +74,7 @@ def server(demo_template, tmp_path_factory, module_servers):
         env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"},
     )
     module_servers.wait_healthy(p, port, timeout_s=60)
-    yield f"http://127.0.0.1:{port}", Dataset.open(root)
+    return f"http://127.0.0.1:{port}"
 
 
 @pytest.fixture(scope="module")
@@ -824,15 +829,7 @@ def accounts_server(demo_template, tmp_path_factory, module_servers):
         if role != "admin":
             add_account(ds, name, role, pw, by=admin)
     sign_out(ds, admin)
-    port = free_port()
-    p = module_servers.start(
-        streamlit_command(REPO / "annotator" / "app.py", [str(root)], port, server_fileWatcherType="none"),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env={**os.environ, "CHOREO_BURST_IDLE_S": "3600"},
-    )
-    module_servers.wait_healthy(p, port, timeout_s=60)
-    yield f"http://127.0.0.1:{port}", ds
+    yield _serve(module_servers, root), ds
 
 
 def sign_in_as(page, name: str) -> None:
