@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -82,10 +83,13 @@ def main() -> int:
     out = {"app": app_modules(), "types": type_check(), "docs": docs_build()}
     if not a.skip_lane:
         out["fast_lane"] = fast_lane()
+    out["load_average"] = list(os.getloadavg())
     if a.format == "json":
         print(json.dumps(out, indent=2))
         return 0
     app, ty, docs = out["app"], out["types"], out["docs"]
+    # timings on a shared machine mean little without the load they were taken under
+    print(f"load average (1, 5, 15 min) at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"largest app module: {app['largest']} {app['lines']} lines (target <= ~{app['target']})")
     print(f"type checker (mypy): exit {ty['exit']}, {ty['summary']} ({ty['wall_s']} s)")
     print(f"mkdocs build --strict: exit {docs['exit']}, {docs['pages']} pages ({docs['wall_s']} s)")
