@@ -126,7 +126,10 @@ if (!window.__choreoKeys) {
     else if (k === 'p' || k === 'Enter') done = press('btn_place');
     else if (k === 'n' || k === '0') done = press('btn_nil');
     else if (k === 'Delete' || k === 'Backspace') done = press('btn_delete');
-    else if (k >= '1' && k <= '5') done = press('recent_' + (Number(k) - 1));
+    // The suggestion strip: 1-9 place the k-th suggestion, Shift+1-9 accept the continuation's first k steps (by the
+    // key's code: with Shift, ev.key is the layout's symbol).
+    else if (ev.shiftKey && /^(Digit|Numpad)[1-9]$/.test(ev.code)) done = press('cont_' + ev.code.slice(-1));
+    else if (k >= '1' && k <= '9') done = press('sugg_' + (Number(k) - 1));
     if (done) ev.preventDefault();
   });
 }
@@ -140,7 +143,8 @@ SHORTCUTS = (
     ("N or 0", "wait one beat (insert NIL)"),
     ("Delete", "delete the selected steps"),
     ("Ctrl+Z / Ctrl+Shift+Z or Ctrl+Y", "undo / redo"),
-    ("1 ... 5", "choose one of the last CAUs used"),
+    ("1 ... 9", "place the k-th suggestion at the beat cursor"),
+    ("Shift+1 ... Shift+9", "accept the continuation's first k steps"),
 )
 
 

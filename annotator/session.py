@@ -312,6 +312,15 @@ def _held(e: Edit, ctx: SaveContext, action: str, arg, before: Specs) -> bool:
     return False
 
 
+def pending_text(p: Pending) -> str:
+    """What the held edit would do, in words."""
+    if p.action == "do":
+        return describe(p.arg)
+    if p.action in ("draft", "steps"):
+        return str(p.arg[1])
+    return "redo" if p.arg else "undo"
+
+
 def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
     """The editor's answer to the held edit's question: apply it (and, for a dance question, the next edits too), or
     drop it."""
@@ -320,12 +329,14 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
     if p is None:
         return
     if not yes:
-        e.last_message = f"not done: {describe(p.arg) if p.action == 'do' else ('redo' if p.arg else 'undo')}"
+        e.last_message = f"not done: {pending_text(p)}"
         return
     if p.for_dance:
         e.consent = True
     if p.action == "draft":
         accept_draft(ds, cid, ctx, autosave, *p.arg)
+    elif p.action == "steps":
+        take_steps(ds, cid, ctx, autosave, *p.arg)
     elif p.action == "do":
         do(ds, cid, p.arg, ctx, autosave, asked=not p.for_dance)
     else:
@@ -333,8 +344,8 @@ def answer(ds, cid: str, ctx: SaveContext, autosave: bool, yes: bool) -> None:
 
 
 def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
-    """Take a model's draft steps (``Place`` edits, the draft's first ``len(ops)``) into the dance as one edit, saved
-    with the run named in ``comment``; the draft then offers only the steps after them."""
+    """Take a model's draft steps (``Place`` edits, the draft's first ``len(ops)``) into the dance, saved at once with
+    the run named in ``comment``; the draft then offers only the steps after them."""
     e = edit_of(cid)
     e.errors.clear()
     if ctx.ask is not None and not e.consent:
@@ -348,20 +359,37 @@ def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, com
         draft.set({**d, "steps": d["steps"][len(ops) :]})
     else:
         draft.pop()
+    if _apply_steps(e, ops, comment, "draft step") and autosave and e.conflict is None and ctx.annotator:
+        save(ds, e, ctx, comment)
+
+
+def take_steps(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
+    """Place several steps by one action (the suggestion strip's continuation): each is its own undo step, and with
+    autosave they join the burst like any edit."""
+    e = edit_of(cid)
+    e.errors.clear()
+    if ctx.ask is not None and not e.consent:
+        e.pending = Pending("steps", (ops, comment), ctx.ask, True)
+        return
+    if _apply_steps(e, ops, comment, "suggested step") and autosave and e.conflict is None and ctx.annotator:
+        autosave_edit(ds, e, ctx, comment)
+
+
+def _apply_steps(e: Edit, ops: tuple, comment: str, what: str) -> bool:
+    """Apply ``ops`` in order (a refused one is named in the errors, the others still go in); whether any went in."""
     h = e.history
     for op in ops:
         try:
             h = h.do(op)
         except EditError as exc:
-            e.errors.append(f"draft step not taken: {describe(op)} ({exc})")
+            e.errors.append(f"{what} not taken: {describe(op)} ({exc})")
     if h is e.history:
-        return
+        return False
     e.history = h
     e.last_message = comment
     if ops and isinstance(ops[-1], Place):
         widgets.AT_BEAT.set(editing.op_beat(h.states[h.cursor - 1], ops[-1], after=True))
-    if autosave and e.conflict is None and ctx.annotator:
-        save(ds, e, ctx, comment)
+    return True
 
 
 def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = False) -> None:
@@ -377,9 +405,6 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = Fal
         e.errors.append(str(exc))
         return
     e.last_message = describe(op)
-    cau = getattr(op, "cau", None)
-    if cau and cau != editing.NIL:  # the last CAUs used, for the palette's quick picks (keys 1-5)
-        widgets.RECENT_CAUS.set([cau] + [c for c in widgets.RECENT_CAUS.get() if c != cau][:7])
     if isinstance(op, Place):
         # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
         widgets.AT_BEAT.set(editing.placed_start(before, op) + op.n_beats)

@@ -205,7 +205,9 @@ STEP_BEATS = Slot("step_beats", 1, WIDGET, per="cau")
 BEATS_FOR: Slot[str | None] = Slot("_beats_for", None)  # the CAU whose own beats the Beats field was set to
 CLICK_PLACES = Slot("click_places", False, WIDGET)
 CLIP_PREVIEW = Slot("clip_preview", False, WIDGET)
-RECENT_CAUS: Slot[list[str]] = Slot("_recent_caus", [])  # the last CAUs placed, newest first (keys 1-5)
+# the suggestion strip
+STRIP_RUN = Slot("strip_run", "", WIDGET)  # the run the strip asks, or the grammar
+STRIP_END = Slot("strip_end", 0, WIDGET, per="dance")  # the span's end [dance beats]; 0: where the music ends
 # the model draft
 MODEL_RUN = Slot("model_run", "", WIDGET)
 MODEL_FROM = Slot("model_from", 0, WIDGET, per="dance")

@@ -14,6 +14,7 @@ from choreo.annotator.views.dance import audio, budget_of, dance_caption, dance_
 from choreo.annotator.views.model_draft import model_draft_panel
 from choreo.annotator.views.palette import palette_panel
 from choreo.annotator.views.steps import steps_section
+from choreo.annotator.views.strip import strip_panel
 from choreo.dataset import annotation, editing
 from choreo.dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
 from choreo.dataset.music.placement import dance_beat_times, extend_beat_times
@@ -134,6 +135,8 @@ def edit_view(
         specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s
     )
     _figure(ds, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+    _cursor(e)
+    strip_panel(ds, tr, e, ctx, grid, place, autosave)
     left, right = st.columns([2, 3])
     with left:
         cau, n = palette_panel(ds, t, str(tr["dance_type"]))
@@ -180,6 +183,15 @@ def _figure(ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration
     )
 
 
+def _cursor(e: session.Edit) -> None:
+    """The beat cursor's value before anything reads it: at the dance's end when a dance opens, else where it was."""
+    cid, specs = e.choreography_id, e.history.present
+    if widgets.AT_BEAT_FOR.get() != cid:  # a dance opens with the cursor at its end
+        widgets.AT_BEAT.set(budget_of(specs))
+        widgets.AT_BEAT_FOR.set(cid)
+    widgets.AT_BEAT.restore(budget_of(specs), cid)  # not beat 0: the next placement would go to the dance's start
+
+
 def _edit_panel(ds, e: session.Edit, ctx: session.SaveContext, cau: str | None, n: int, autosave: bool) -> None:
     """The beat cursor and Place, the run of steps and the buttons acting on it, save, questions and messages."""
     from choreo.annotator.player import KEYS_JS, SHORTCUTS
@@ -197,10 +209,6 @@ def _edit_panel(ds, e: session.Edit, ctx: session.SaveContext, cau: str | None, 
         return (ds, cid, op, ctx, autosave)
 
     a1, a2 = st.columns(2)
-    if widgets.AT_BEAT_FOR.get() != cid:  # a dance opens with the cursor at its end
-        widgets.AT_BEAT.set(budget_of(specs))
-        widgets.AT_BEAT_FOR.set(cid)
-    widgets.AT_BEAT.restore(budget_of(specs), cid)  # not beat 0: the next placement would go to the dance's start
     at = a1.number_input(
         "At dance beat",
         0,
@@ -302,7 +310,7 @@ def _question_and_messages(ds, e: session.Edit, ctx: session.SaveContext, autosa
     cid = e.choreography_id
     if e.pending is not None:
         p = e.pending
-        what = editing.describe(p.arg) if p.action == "do" else ("redo" if p.arg else "undo")
+        what = session.pending_text(p)
         st.warning(f'{plain(p.question)} Go ahead with "{plain(what)}"?', icon="✋")
         y, n_ = st.columns(2)
         y.button(

@@ -1,5 +1,5 @@
-"""The Edit view's palette: the CAUs a dance of this type can use (searchable), their beats, the last ones used, and
-a 3D preview of a CAU's clip."""
+"""The Edit view's palette: the CAUs a dance of this type can use (searchable), their beats, and a 3D preview of a
+CAU's clip. The CAUs used last are one of the suggestion strip's sources (:mod:`choreo.annotator.views.strip`)."""
 
 from __future__ import annotations
 
@@ -125,7 +125,6 @@ def palette_panel(ds, t: dict, dance_type: str) -> tuple[str | None, int]:
             help="A click on a beat of the figure places this CAU there",
         )
     )
-    _recent(set(pal["cau"]))
     widgets.CLIP_PREVIEW.restore(False)
     if widgets.CLIP_PREVIEW.remember(st.toggle("3D preview of its clip", key=widgets.CLIP_PREVIEW.name)):
         try:
@@ -137,18 +136,3 @@ def palette_panel(ds, t: dict, dance_type: str) -> tuple[str | None, int]:
         st.caption(plain(note))
     return cau, int(n)
 
-
-def _recent(offered: set[str]) -> None:
-    """A button for each of the last five CAUs used (keys 1-5) that the palette offers: a click chooses it."""
-    recent = [c for c in widgets.RECENT_CAUS.get() if c in offered][:5]
-    if not recent:
-        return
-    rc = st.columns(len(recent))
-    for i, c in enumerate(recent):
-        rc[i].button(
-            plain(c),
-            key=f"recent_{i}",
-            help=f"key {i + 1}",
-            width="stretch",
-            on_click=lambda c=c: widgets.PALETTE_CAU.set(c),
-        )
