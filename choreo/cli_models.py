@@ -265,11 +265,13 @@ def cmd_evaluate_suggest(a: argparse.Namespace) -> int:
     if a.ngram:
         if not a.on:
             raise DatasetError("--ngram builds the grammar from a dataset's dances: give it with --on DS")
-        jobs, music = jobs_for_ngram_folds(Dataset.open(a.on), a.folds, a.seed)
+        jobs, music, chosen = jobs_for_ngram_folds(Dataset.open(a.on), a.folds, a.seed, select=not a.default_weights)
     else:
         run = load_run(Path(a.run))
-        jobs, music = jobs_for_run(run, Dataset.open(a.on or run.dataset_path), on_other=bool(a.on))
+        ds = Dataset.open(a.on or run.dataset_path)
+        jobs, music, chosen = jobs_for_run(run, ds, on_other=bool(a.on), select=not a.default_weights)
     res = evaluate(jobs, music, seed=a.seed)
+    res["settings"]["weight_choice"] = chosen or "the frozen defaults (suggest.FusionWeights)"
     if a.ngram:
         res["settings"]["folds"] = {"n_folds": a.folds, "seed": a.seed, "over": "every track with a dance"}
     if a.format == "json":
@@ -469,6 +471,11 @@ def register(sub) -> None:
     s.add_argument("--seed", type=int, default=0, help="folds, the other track's music, the bootstrap")
     s.add_argument("--format", choices=("text", "json"), default="text")
     s.add_argument("--traces", action="store_true", help="json: also every dance's ranks and actions")
+    s.add_argument(
+        "--default-weights",
+        action="store_true",
+        help="use the frozen fusion weights instead of choosing them per fold (on the training dances alone)",
+    )
     s.set_defaults(func=cmd_evaluate_suggest)
 
     s = sub.add_parser("predict", help="generate a CAU sequence for a music file")

@@ -4,10 +4,15 @@ Each evaluated dance is built from empty in the expert's order, on the expert's 
 last step ends; the dance's own beats when it has no music). Before step ``i`` the accepted steps are the expert's
 first ``i``. The choreographer takes the cheapest path (dynamic programming over the steps):
 
-* a **strip key** (:data:`STRIP_ACTIONS`) when the expert's CAU is among the first :data:`STRIP_SIZE` suggestions;
-* **accepting a continuation prefix** (:data:`ACCEPT_ACTIONS` for the whole prefix) when the continuation re-predicted
-  from the first ``i`` steps begins with the expert's next steps (CAU and beats);
-* else **today's palette** (:func:`palette_actions`).
+* a **strip key** (:data:`STRIP_ACTIONS`) when the expert's CAU is among the first :data:`STRIP_SIZE` suggestions
+  (keys 1-9);
+* **accepting a continuation prefix**: the strip shows the continuation re-predicted from the first ``i`` steps, at
+  most :data:`CONTINUATION_KEYS` = 9 of its steps, and Shift+1..Shift+9 accept its first ``L`` of them
+  (:data:`ACCEPT_ACTIONS` = 1 for the whole prefix, ``1 <= L <= 9``) when they are the expert's next ``L`` steps (CAU
+  and beats). A longer match is taken as several accepts: after one the continuation is re-predicted from the
+  accepted steps (the simulation checks :data:`LOOKAHEAD` = 9 steps from each position), so a match of 20 steps
+  costs 3. A prefix of one step is the first strip key again (the same cost);
+* else **the palette** (:func:`palette_actions`).
 
 A step whose beats differ from its CAU's usual count (``Vocabulary.beats``, what the strip and the palette place)
 costs :data:`BEATS_EDIT_ACTIONS` more by a key or the palette, and a continuation never matches it.
@@ -31,17 +36,19 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from choreo.baselines.cau.data import NIL, Dance, TrackMusic
-from choreo.baselines.cau.suggest import AcceptedStep, SuggestContext, Suggester
+from choreo.baselines.cau.ngram import NgramModel
+from choreo.baselines.cau.suggest import AcceptedStep, FusionWeights, SuggestContext, Suggester
 
 STRIP_SIZE = 9  # the strip's keys 1-9
 STRIP_ACTIONS = 1  # a strip key places the suggestion at the cursor
-ACCEPT_ACTIONS = 1  # one key accepts the continuation up to the chosen step
+CONTINUATION_KEYS = 9  # the continuation's steps on the strip: Shift+1..Shift+9
+ACCEPT_ACTIONS = 1  # Shift+L accepts the continuation's first L steps
 PALETTE_ACTIONS = 4  # click the CAU selectbox, type part of the name, pick it, click Place
 RECENT_ACTIONS = 2  # a recent-CAU button (key 1-5), click Place
 RECENT_IN_PALETTE = 5  # the palette's recent buttons
 BEATS_EDIT_ACTIONS = 1  # set the Beats field when the step's beats are not its CAU's usual count
 HIT_KS = (1, 3, 5, 9)
-LOOKAHEAD = 32  # longest continuation prefix the simulation checks
+LOOKAHEAD = CONTINUATION_KEYS  # longest continuation prefix one accept takes (a longer match: accept again)
 
 
 @dataclass(kw_only=True)
@@ -53,7 +60,7 @@ class DanceTrace:
     n_steps: int
     ranks: list[int]  # (n_steps,) 1-based rank of the expert's CAU among the suggestions (0: not among them)
     is_step: list[bool]  # (n_steps,) not a NIL wait
-    run_length: list[int]  # (n_steps,) how many expert steps the continuation from there matches
+    run_length: list[int]  # (n_steps,) how many expert steps the continuation from there matches (<= LOOKAHEAD)
     actions_suggest: int
     actions_palette: int
     how: list[str] = field(default_factory=list)  # per action: "strip", "accept:N", "palette", "recent"
@@ -103,7 +110,8 @@ def simulate_dance(
         runs.append(length)
     usual = [int(sg.beats[sg.vocab.index[c]]) if c in sg.vocab.index else -1 for c in dance.caus]
     palette = [palette_actions(dance, i, usual[i]) for i in range(n)]
-    # cheapest path from step i to the end: best[i] = min(single step, accept a matching prefix of l >= 2 steps)
+    # cheapest path from step i to the end: best[i] = min(single step, accept a matching prefix of 1 <= l <= 9 steps);
+    # a prefix of one step costs what the first strip key does, which the strict comparison keeps
     best = [0] * (n + 1)
     choice: list[tuple[int, str]] = [(1, "")] * n
     for i in range(n - 1, -1, -1):
@@ -113,7 +121,7 @@ def simulate_dance(
             if key < single:
                 single, how = key, "strip"
         best[i], choice[i] = single + best[i + 1], (1, how)
-        for length in range(2, runs[i] + 1):
+        for length in range(1, min(runs[i], CONTINUATION_KEYS) + 1):
             if ACCEPT_ACTIONS + best[i + length] < best[i]:
                 best[i], choice[i] = ACCEPT_ACTIONS + best[i + length], (length, f"accept:{length}")
     how_list, i = [], 0
@@ -248,13 +256,15 @@ def evaluate(
         "actions": {
             "strip": STRIP_ACTIONS,
             "accept_continuation": ACCEPT_ACTIONS,
+            "continuation_keys": CONTINUATION_KEYS,
             "palette": PALETTE_ACTIONS,
             "recent_button": RECENT_ACTIONS,
             "recent_buttons": RECENT_IN_PALETTE,
             "beats_edit": BEATS_EDIT_ACTIONS,
         },
-        "continuation": f"greedy from the fused scorer, prefixes up to {LOOKAHEAD} steps checked",
-        "fusion_weights": asdict(jobs[0][0].weights) if jobs else None,
+        "continuation": f"greedy from the fused scorer; Shift+L accepts its first L <= {CONTINUATION_KEYS} steps, a "
+        "longer match takes several accepts (re-predicted after each)",
+        "fusion_weights": [asdict(sg.weights) for sg, _ in jobs],  # per job (fold)
         "music_read": reads_music,
         "shuffled_music": "another track of the same dance type among the evaluated ones, drawn by "
         f"numpy default_rng({seed})"
@@ -267,40 +277,132 @@ def evaluate(
     return res
 
 
-def jobs_for_run(run, ds, on_other: bool = False) -> tuple[list[tuple[Suggester, list[Dance]]], dict[str, TrackMusic]]:
+# the fusion weights the evaluation chooses among (model or grammar / passage / recent), by an inner k-fold over a
+# fold's training dances: the lowest actions ratio, ties by the higher hit rate @5, then the order here
+WEIGHT_GRID = (
+    FusionWeights(model=1.0, passage=0.0, recent=0.0),
+    FusionWeights(model=0.9, passage=0.1, recent=0.0),
+    FusionWeights(model=0.8, passage=0.2, recent=0.0),
+    FusionWeights(model=0.8, passage=0.1, recent=0.1),
+    FusionWeights(model=0.7, passage=0.2, recent=0.1),
+)
+INNER_FOLDS = 4
+SELECT_BY = "the lowest actions ratio (ties: the higher hit rate @5, then the grid's order)"
+
+
+def _pick(sgs: list[tuple[Suggester, list[Dance], dict[str, TrackMusic]]], grid, k: int) -> tuple[FusionWeights, list]:
+    """The grid's best weights over the inner jobs (a suggester, its dances, their music), and every weight's score."""
+    scored = []
+    for w in grid:
+        traces = []
+        for sg, dances, music in sgs:
+            sg.weights = w  # the caches (decoder states, encodings) do not depend on the weights
+            traces += [simulate_dance(sg, d, music.get(d.track_id) if d.has_music else None, k) for d in dances]
+        f = _figures(traces)
+        scored.append({"weights": asdict(w), "actions_ratio": f["actions_ratio"], "hit_rate_5": f["hit_rate"]["5"]})
+    best = min(range(len(grid)), key=lambda i: (scored[i]["actions_ratio"], -scored[i]["hit_rate_5"], i))
+    return grid[best], scored
+
+
+def choose_weights_ngram(
+    vocab, dances: list[Dance], n_folds: int = INNER_FOLDS, seed: int = 0, grid=WEIGHT_GRID, k: int = STRIP_SIZE
+) -> tuple[FusionWeights, dict]:
+    """The grammar's fusion weights from ``grid`` by an inner ``n_folds``-fold over ``dances`` alone (tracks
+    stratified by type, :func:`~choreo.baselines.cau.data.fold_assignment` with ``seed``): each inner fold's grammar
+    and passages are the other inner folds' dances. Returns the choice and how (every weight's inner score); dances
+    of a single track leave nothing to hold out: the defaults."""
+    from choreo.baselines.cau.data import fold_assignment
+
+    folds = fold_assignment({d.track_id: d.dance_type for d in dances}, n_folds, seed)
+    inner = []
+    for f in range(n_folds):
+        test = [d for d in dances if folds[d.track_id] == f]
+        rest = [d for d in dances if folds[d.track_id] != f]
+        if test and rest:
+            inner.append((Suggester.from_dances(vocab, rest), test, {}))
+    if not inner:  # a single training track: nothing to hold out
+        return FusionWeights(), {
+            "chosen": asdict(FusionWeights()),
+            "on": f"{len(dances)} training dances on one track: too few to hold any out, the frozen defaults",
+            "by": SELECT_BY,
+            "scores": [],
+        }
+    best, scored = _pick(inner, grid, k)
+    return best, {
+        "chosen": asdict(best),
+        "on": f"inner {n_folds}-fold over {len(dances)} training dances",
+        "by": SELECT_BY,
+        "scores": scored,
+    }
+
+
+def choose_weights_run(
+    run, train: list[Dance], valid: list[Dance], music: dict[str, TrackMusic], grid=WEIGHT_GRID, k: int = STRIP_SIZE
+) -> tuple[FusionWeights, dict]:
+    """A run's fusion weights from ``grid``: an n-gram run by the inner k-fold over its training dances (``train +
+    valid``, what it fitted on); a neural run on its validation tracks' dances (``valid``: early stopping read them,
+    the network and its n-gram did not learn from them), with ``train`` as the passages."""
+    if isinstance(run.model, NgramModel):
+        return choose_weights_ngram(run.vocab, train + valid, grid=grid, k=k)
+    if not valid:
+        raise ValueError("the run has no validation dances to choose the fusion weights on")
+    best, scored = _pick([(Suggester.from_run(run, train), valid, music)], grid, k)
+    return best, {
+        "chosen": asdict(best),
+        "on": f"the run's {len(valid)} validation dances",
+        "by": SELECT_BY,
+        "scores": scored,
+    }
+
+
+def jobs_for_run(
+    run, ds, on_other: bool = False, select: bool = True
+) -> tuple[list[tuple[Suggester, list[Dance]]], dict[str, TrackMusic], list[dict]]:
     """A run's suggester (its passages: the dances it trained on) and the dances it is evaluated on: its held-out
-    tracks' dances; ``on_other`` (``ds`` is not the run's dataset): every dance of ``ds`` it did not train on."""
+    tracks' dances; ``on_other`` (``ds`` is not the run's dataset): every dance of ``ds`` it did not train on.
+    ``select``: the fusion weights chosen by :func:`choose_weights_run` (not with ``on_other``: the defaults);
+    the third item says how (one entry, empty without a choice)."""
     from choreo.baselines.cau.data import load_corpus
     from choreo.baselines.cau.train import split_corpus
 
     dances, music, _ = load_corpus(ds, run.vocab, include=None)
     trained = {(x["choreography_id"], x["revision"]) for x in run.trained_on}
+    weights, how = FusionWeights(), []
     if on_other:
         test = [d for d in dances if (d.choreography_id, d.revision) not in trained]
         passages = [d for d in dances if (d.choreography_id, d.revision) in trained]
     else:
         part = split_corpus(dances, run.split)
         test, passages = part["test"], part["train"] + part["valid"]
-    return [(Suggester.from_run(run, passages), test)], music
+        if select:
+            weights, chosen = choose_weights_run(run, part["train"], part["valid"], music)
+            how = [chosen]
+    return [(Suggester.from_run(run, passages, weights), test)], music, how
 
 
 def jobs_for_ngram_folds(
-    ds, n_folds: int = 5, seed: int = 0
-) -> tuple[list[tuple[Suggester, list[Dance]]], dict[str, TrackMusic]]:
+    ds, n_folds: int = 5, seed: int = 0, select: bool = True
+) -> tuple[list[tuple[Suggester, list[Dance]]], dict[str, TrackMusic], list[dict]]:
     """The n-gram alone, k-fold over the dataset's tracks (stratified by type, as the protocol's folds, but over
-    every track with a dance, music or not): each fold's grammar and passages are the other folds' dances."""
+    every track with a dance, music or not): each fold's grammar and passages are the other folds' dances.
+    ``select``: each fold's fusion weights chosen by :func:`choose_weights_ngram` on its training dances alone
+    (else the defaults); the third item says how, per fold."""
     from choreo.baselines.cau.data import build_vocabulary, fold_assignment, load_corpus
 
     vocab = build_vocabulary(ds)
     dances, music, _ = load_corpus(ds, vocab, include=None)
     folds = fold_assignment({d.track_id: d.dance_type for d in dances}, n_folds, seed)
-    jobs = []
+    jobs, how = [], []
     for f in range(n_folds):
         test = [d for d in dances if folds[d.track_id] == f]
         rest = [d for d in dances if folds[d.track_id] != f]
         if test and rest:
-            jobs.append((Suggester.from_dances(vocab, rest), test))
-    return jobs, music
+            weights = FusionWeights()
+            if select:
+                weights, chosen = choose_weights_ngram(vocab, rest, seed=seed)
+                how.append({"fold": f, **chosen})
+            jobs.append((Suggester.from_dances(vocab, rest, weights), test))
+    return jobs, music, how
 
 
 def format_text(res: dict) -> str:
@@ -333,7 +435,23 @@ def format_text(res: dict) -> str:
     a = res["settings"]["actions"]
     rows.append(
         f"hit rates: expert's CAU among the first k suggestions (NIL waits left out); actions: strip key {a['strip']}, "
-        f"accept a continuation {a['accept_continuation']}, palette {a['palette']} (a recent button "
-        f"{a['recent_button']}), +{a['beats_edit']} for unusual beats; {res['settings']['shuffled_music']}"
+        f"accept up to {a['continuation_keys']} steps of the continuation {a['accept_continuation']}, palette "
+        f"{a['palette']} (a recent button {a['recent_button']}), +{a['beats_edit']} for unusual beats; "
+        f"{res['settings']['shuffled_music']}"
+    )
+    choice = res["settings"].get("weight_choice")
+    rows.append(
+        "fusion weights (model or grammar / passage / recent) per fold: "
+        + ", ".join(weights_text(w) for w in res["settings"]["fusion_weights"])
+        + (
+            f"; chosen by {choice[0]['by']} on each fold's training dances"
+            if isinstance(choice, list) and choice
+            else "; the frozen defaults"
+        )
     )
     return "\n".join(rows)
+
+
+def weights_text(w: dict) -> str:
+    """Fusion weights as model/passage/recent, e.g. 0.9/0.1/0."""
+    return "/".join(f"{w[s]:g}" for s in ("model", "passage", "recent"))

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
 
 from choreo.baselines.cau.data import EOD, NIL, PAD, SOD, Dance, Vocabulary, sod
 from choreo.baselines.cau.simulate import (
+    CONTINUATION_KEYS,
     PALETTE_ACTIONS,
     RECENT_ACTIONS,
     bootstrap,
+    choose_weights_ngram,
     evaluate,
     palette_actions,
     simulate_dance,
@@ -158,6 +161,64 @@ def test_the_simulated_choreographer_by_hand(sg):
     json.dumps(res)  # what --format json prints
 
 
+def test_a_long_match_takes_one_accept_per_nine_steps():
+    """A B C D five times over (20 steps), the grammar fitted on it: the continuation matches every step, but
+    Shift+L accepts at most 9: 9 + 9 + 2 steps, 3 actions; the palette: 4 new CAUs (4 each), then 16 recent (2)."""
+    d = dance("long", "ABCD" * 5)
+    t = simulate_dance(Suggester.from_dances(VOCAB, [d]), d, None)
+    assert CONTINUATION_KEYS == 9 and max(t.run_length) == 9 and t.run_length[-3:] == [3, 2, 1]
+    assert t.actions_suggest == 3 and sorted(t.how) == ["accept:2", "accept:9", "accept:9"]
+    assert t.actions_palette == 4 * PALETTE_ACTIONS + 16 * RECENT_ACTIONS
+
+
+# a vocabulary for the choice of fusion weights: Waltz CAUs A B C P Q R S (2 beats each)
+PQ_TOKENS = [PAD, SOD, EOD, NIL] + [sod(t) for t in DANCE_TYPES] + list("ABCPQRS")
+PQ_VOCAB = Vocabulary(
+    PQ_TOKENS,
+    {t: None for t in (PAD, SOD, EOD, NIL)} | {sod(t): t for t in DANCE_TYPES} | dict.fromkeys("ABCPQRS", "W"),
+    {t: 0 for t in PQ_TOKENS} | {NIL: 1} | dict.fromkeys("ABCPQRS", 2),
+)
+
+
+def _pq(name: str, caus: str) -> Dance:
+    return Dance(
+        name=name,
+        choreography_id=name,
+        revision=1,
+        track_id=f"t-{name}",
+        dance_type="W",
+        caus=list(caus),
+        n_beats=[2] * len(caus),
+        start_beat=None,
+        start_s=0.0,
+    )
+
+
+def test_the_fusion_weights_are_chosen_on_the_training_dances_alone():
+    """P A B C Q three times, R A B C S three times; leave-one-out inner folds (6 tracks, 6 folds).
+
+    Held out P A B C Q: the grammar (order 4: it sees A B C, not P) learnt 2 Q and 3 S after A B C, so it ranks S
+    first (Q ~0.4); the passages matching P A B C all go on with Q. Q comes first with passage weight 0.2 (0.8 * 0.4
+    + 0.2 > 0.8 * 0.6), not with 0.1 (0.9 * 0.4 + 0.1 < 0.9 * 0.6), and the recent CAUs never come next. Each dance:
+    its first CAU by a strip key (1: the other opening is more frequent, or the same), then with passage weight 0.2
+    one accept of A B C and the end (1): 2 actions; with 0.1 or less the end needs its own key: 3. The palette:
+    5 new CAUs, 20 actions. So 1/0/0, 0.9/0.1/0 and 0.8/0.1/0.1 score 3/20, 0.8/0.2/0 and 0.7/0.2/0.1 score 2/20,
+    and the tie goes to the grid's earlier 0.8/0.2/0.
+    """
+    corpus = [_pq(f"p{i}", "PABCQ") for i in range(3)] + [_pq(f"r{i}", "RABCS") for i in range(3)]
+    w, how = choose_weights_ngram(PQ_VOCAB, corpus, n_folds=6)
+    assert w == FusionWeights(model=0.8, passage=0.2, recent=0.0)
+    assert [x["actions_ratio"] for x in how["scores"]] == pytest.approx([0.15, 0.15, 0.1, 0.15, 0.1])
+    assert how["chosen"] == {"model": 0.8, "passage": 0.2, "recent": 0.0} and "actions ratio" in how["by"]
+    # four copies of one dance: every setting rebuilds it alike (1 accept of 5 steps: 1/20); the tie: the first
+    same = [_pq(f"p{i}", "PABCQ") for i in range(4)]
+    w, how = choose_weights_ngram(PQ_VOCAB, same, n_folds=4)
+    assert w == FusionWeights(model=1.0, passage=0.0, recent=0.0)
+    assert [x["actions_ratio"] for x in how["scores"]] == pytest.approx([0.05] * 5)
+    w, how = choose_weights_ngram(PQ_VOCAB, same[:1], n_folds=4)  # one track: nothing to hold out
+    assert w == FusionWeights() and how["scores"] == [] and "too few" in how["on"]
+
+
 def test_the_bootstrap_is_seeded_and_paired(sg):
     traces = [simulate_dance(sg, d, None) for d in CORPUS]
     a, b = bootstrap(traces, traces, 100, seed=3), bootstrap(traces, traces, 100, seed=3)
@@ -172,6 +233,10 @@ def test_the_command_on_the_demo_with_the_grammar(demo, capsys):
     assert set(res) >= {"hit_rate", "actions_ratio", "shuffled_music", "by_type", "ci95", "settings"}
     assert set(res["hit_rate"]) == {"1", "3", "5", "9"} and 0 < res["actions_ratio"] <= 1.5
     assert res["settings"]["folds"]["n_folds"] == 2
+    # one choice per outer fold on its training dances; the demo's two dances leave one per fold: the defaults
+    chosen = res["settings"]["weight_choice"]
+    assert [c["fold"] for c in chosen] == [0, 1] and all("too few" in c["on"] for c in chosen)
+    assert [c["chosen"] for c in chosen] == res["settings"]["fusion_weights"] == [asdict(FusionWeights())] * 2
     assert main(["evaluate", "suggest", "--ngram", "--on", str(demo.root), "--folds", "2"]) == 0
     assert "all" in capsys.readouterr().out
     assert main(["evaluate", "suggest", "--ngram"]) == 2  # a usage error
