@@ -255,6 +255,20 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate_on(a: argparse.Namespace) -> int:
+    """``choreo evaluate cau RUN --on DS``: every protocol, the music controls and the floor, with intervals."""
+    from choreo.baselines.cau.evaluation import evaluate_on, format_text
+    from choreo.dataset.store import Dataset
+
+    if a.predictions or len(a.items) != 1:
+        raise DatasetError("--on DS scores one run: give one RUN directory (and no --predictions)")
+    if not Path(a.items[0], "run.json").is_file():
+        raise DatasetError(f"{a.items[0]}: not a run directory (no run.json)")
+    res = evaluate_on(Path(a.items[0]), Dataset.open(a.on), method=a.method, seed=a.seed, n_resamples=a.resamples)
+    print(json.dumps(res, indent=1) if a.format == "json" else format_text(res))
+    return 0
+
+
 def cmd_evaluate_suggest(a: argparse.Namespace) -> int:
     from choreo.baselines.cau.simulate import evaluate, format_text, jobs_for_ngram_folds, jobs_for_run
     from choreo.baselines.cau.train import load_run
@@ -457,8 +471,19 @@ def register(sub) -> None:
         "steps",
     )
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--on",
+        metavar="DS",
+        help="score one RUN on every dance of DS held out for it: every protocol (free, span, steps, "
+        "teacher_forced), the music controls and the run's n-gram, with paired bootstrap intervals",
+    )
+    s.add_argument("--resamples", type=_positive, default=1000, help="--on: bootstrap resamples (seeded by --seed)")
     s.set_defaults(
-        func=lambda a: cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]}))
+        func=lambda a: (
+            cmd_evaluate_on(a)
+            if a.on
+            else cmd_evaluate(argparse.Namespace(**{**vars(a), "runs": a.items[:-1], "ds": a.items[-1]}))
+        )
     )
 
     s = esub.add_parser(

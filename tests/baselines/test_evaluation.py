@@ -5,6 +5,7 @@ Figures are worked by hand on tiny cases: a four-step dance, two or three dances
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 
@@ -216,3 +217,79 @@ def test_timing_of_a_late_short_dance():
     t = summarise({"free": {"own": [s], "other": [], "none": []}}, n_resamples=10)["timing"]["free"]["all"]
     assert (t["start_error_beats"], t["end_error_beats"], t["length_ratio"]) == (3, 1, 0.5)
     assert t["downbeat_share"] == [0.5, 0.5] and t["edit_rate"] == 0.5  # expert 0 2 1 0: two on the downbeat
+
+
+@pytest.fixture(scope="module")
+def demo_runs(tmp_path_factory):
+    """The demo with features, a tiny ChoreoNet run and an n-gram run on it (one held-out track each)."""
+    from choreo.baselines.cau.train import save_run, train
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.music.pipeline import run_features
+    from choreo.dataset.store import Dataset
+
+    root = tmp_path_factory.mktemp("evaluation")
+    run_features(build_demo(root / "ds"), workers=1)
+    ds = Dataset.open(root / "ds")
+    for model in ("choreonet", "ngram"):
+        run, _ = train(ds, TrainConfig(model=model, epochs=2, patience=100, n_test=1, seed=0))
+        save_run(run, root / model)
+    return root
+
+
+@pytest.mark.slow
+def test_evaluate_a_run_on_a_dataset_from_the_command_line(demo_runs, capsys):
+    from choreo.cli import main
+
+    ds = str(demo_runs / "ds")
+    args = ["evaluate", "cau", str(demo_runs / "choreonet"), "--on", ds, "--resamples", "50", "--format", "json"]
+    assert main(args) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["bleu4"]) == set(res["ci95"]) == {"free", "span", "steps", "teacher_forced"}
+    assert all(lo <= res["bleu4"][p] <= hi for p, (lo, hi) in res["ci95"].items())
+    # a ChoreoNet run reads the music: both controls, and its own n-gram as the floor, in every protocol
+    assert all(set(c) == {"other_music", "no_music", "ngram"} for c in res["controls"].values())
+    assert 0 <= res["accuracy"]["teacher_forced"] <= 1 and 0 <= res["accuracy"]["ngram"] <= 1
+    assert res["settings"]["bootstrap"]["resamples"] == 50 and "tok:none" in res["settings"]["bleu"]
+    # the run's own dataset: only the dances of its held-out track are held out for it
+    assert res["n_dances"] == 1 and any("trained on them" in n for n in res["notes"])
+    assert {"start_error_beats", "end_error_beats", "bar_phase_distance", "edit_rate"} <= set(
+        res["timing"]["free"]["all"]
+    )
+    assert main(["evaluate", "cau", str(demo_runs / "ngram"), "--on", ds, "--resamples", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "| teacher_forced |" in out and "other_music" not in out  # the n-gram is music-blind: no controls
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["{run}", "{run}", "--on", "{ds}"], "scores one run"),
+        (["{root}/missing", "--on", "{ds}"], "not a run directory"),
+        (["{run}", "--on", "{root}/missing"], "no such dataset"),
+        (["{run}", "--on", "{ds}", "--predictions", "{root}"], "scores one run"),
+    ],
+)
+def test_bad_input_exits_2_with_a_message(demo_runs, capsys, args, message):
+    from choreo.cli import main
+
+    fill = {"run": str(demo_runs / "choreonet"), "ds": str(demo_runs / "ds"), "root": str(demo_runs)}
+    assert main(["evaluate", "cau", *[a.format(**fill) for a in args]]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_a_dataset_with_no_dance_held_out_for_the_run_exits_2(demo_runs, tmp_path, capsys):
+    """Scored on its own dataset with every track trained on, nothing is left to score."""
+    import shutil
+
+    from choreo.baselines.cau.train import load_run, save_run
+    from choreo.cli import main
+
+    run = load_run(demo_runs / "ngram")
+    run.split.train = run.split.train + run.split.test
+    save_run(run, tmp_path / "run")
+    assert main(["evaluate", "cau", str(tmp_path / "run"), "--on", str(demo_runs / "ds")]) == 2
+    assert "no dance to score the run on" in capsys.readouterr().err
+    shutil.rmtree(tmp_path / "run")
