@@ -14,6 +14,7 @@ music.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -43,17 +44,27 @@ class Strip:
     note: str  # where the grammar and the passages come from, what the run is
 
 
-def training_key(choreographies: pd.DataFrame, caus: pd.DataFrame) -> tuple:
-    """What the suggester depends on in the dataset: the revisions that train, the library's CAUs and their beats."""
+def training_key(choreographies: pd.DataFrame, caus: pd.DataFrame) -> str:
+    """What the suggester depends on in the dataset, as a digest: the revisions that train, the library's CAUs and
+    their beats."""
     tr = training_revisions(choreographies)
-    return (
+    key = (
         tuple(sorted(zip(tr["choreography_id"].astype(str), tr["revision"].astype(int)))),
         tuple(sorted(zip(caus["cau"].astype(str), caus["n_beats"].fillna(0).astype(int)))),
     )
+    return hashlib.sha256(repr(key).encode()).hexdigest()
+
+
+@st.cache_resource(show_spinner=False, max_entries=16)
+def training_key_at(root: str, revision: int) -> str:
+    """:func:`training_key` of the dataset at ``revision``, worked out once per revision (a strip key must not
+    read the tables)."""
+    t = state.tables_at(root, revision)
+    return training_key(t["choreographies"], t["caus"])
 
 
 @st.cache_resource(show_spinner="Preparing the suggestions...", max_entries=4)
-def suggester(root: str, key: tuple, run_dir: str | None, dance_type: str) -> tuple[Suggester, str]:
+def suggester(root: str, key: str, run_dir: str | None, dance_type: str) -> tuple[Suggester, str]:
     """The suggester for ``dance_type`` (the grammar, or the run at ``run_dir``), and a line on its sources. ``key``
     (:func:`training_key`) names the dataset state it was built from."""
     from choreo.baselines.cau.train import load_run

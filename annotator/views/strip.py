@@ -60,9 +60,8 @@ def _take(ds, cid: str, ctx: session.SaveContext, autosave: bool, ops: tuple, co
 
 def compute_strip(ds, tr, e: session.Edit, grid, place, run: str | None, run_time: float, span_end: int | None):
     """The strip of this dance at the cursor, or (None, why there is none)."""
-    t = state.tables_at(str(ds.root), state.revision())
     dance_type = str(tr["dance_type"])
-    key = suggestions.training_key(t["choreographies"], t["caus"]) + (run_time,)
+    key = f"{suggestions.training_key_at(str(ds.root), state.revision())}:{run_time}"
     try:
         sg, note = suggestions.suggester(str(ds.root), key, run, dance_type)
         music = None

@@ -6,7 +6,9 @@ dataset's dances as they are now (the training set chosen by
 same held-out dances: the dataset's approved dances by people on those tracks.
 The spread of a difference is the standard deviation of the BLEU-4 difference
 over 200 paired bootstrap resamples of those dances (one run has no folds to
-spread over); a change is called larger than the spread when it exceeds it.
+spread over); a change is called larger than the spread when it exceeds it. The
+regression gate (:func:`gate`) decides on the paired bootstrap 95 % interval of the
+difference instead, not on the bare difference.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from choreo.dataset.store import Dataset, DatasetError
 
 GATE_KEY = "bleu4_steps"  # what the regression gate compares (span mode: the annotator's case)
 BOOTSTRAP = 200
+GATE_RESAMPLES = 1000  # the regression gate's paired bootstrap
 
 
 @dataclass
@@ -76,6 +79,8 @@ class Comparison:
     new: dict[str, dict[str, float]]
     spread: float  # bootstrap std of the new - old BLEU-4 steps only difference (span mode)
     signature: str = ""
+    # "old"/"new": each run's span-mode outcomes on ``dances``, in order: the gate's paired bootstrap resamples them
+    outcomes: dict[str, list[DanceOutcome]] = field(default_factory=dict)
 
     def diff(self, mode: str, key: str) -> float:
         return self.new[mode][key] - self.old[mode][key]
@@ -152,9 +157,11 @@ def compare(ds: Dataset, old: Run, new: Run, tracks: list[str]) -> Comparison:
             res[name][mode] = met.row()
             if mode == "span":
                 kept[name] = outs
-    return Comparison(
+    comparison = Comparison(
         [d.name for d in test], res["old"], res["new"], paired_bootstrap_spread(kept["old"], kept["new"]), sig
     )
+    comparison.outcomes = kept
+    return comparison
 
 
 def retrain(
@@ -174,14 +181,35 @@ def retrain(
     return old, new, data_change(old.trained_on, new.trained_on)
 
 
-def gate(comparison: Comparison, margin: float) -> tuple[bool, str]:
-    """(passes, why): the new run may score at most ``margin`` below the reference run (BLEU-4 steps only, span)."""
-    d = comparison.diff("span", GATE_KEY)
-    ok = d >= -margin
+def gate(comparison: Comparison, margin: float, n_resamples: int = GATE_RESAMPLES, seed: int = 0) -> tuple[bool, str]:
+    """(passes, why): fails only on a significant regression, when the whole paired bootstrap 95 % interval of the
+    new - reference difference of corpus BLEU-4 steps only (span mode, over the held-out dances) lies more than
+    ``margin`` below 0. A drop beyond the margin whose interval still reaches above ``-margin`` is not called a
+    regression: on these dances it cannot be told from chance (:func:`choreo.baselines.cau.metrics.paired_bootstrap`,
+    ``n_resamples`` draws of the dances, numpy ``default_rng(seed)``)."""
+    from choreo.baselines.cau.metrics import bleu_statistics, paired_bootstrap
+
+    old, new = comparison.outcomes.get("old"), comparison.outcomes.get("new")
+    if not old or not new or len(old) != len(new):
+        raise ValueError("the gate needs both runs' outcomes on the same held-out dances (compare() keeps them)")
+
+    def stats(outs: list[DanceOutcome]):
+        return bleu_statistics(
+            [without_waits(o.hyp_with_waits) for o in outs], [without_waits(o.ref_with_waits) for o in outs]
+        )
+
+    p = paired_bootstrap(stats(new), stats(old), n_resamples=n_resamples, seed=seed)
+    lo, hi = p.diff_ci95
+    ok = hi >= -margin
     return ok, (
-        f"BLEU-4 steps only (span) {comparison.new['span'][GATE_KEY]:.3f} against the reference's "
-        f"{comparison.old['span'][GATE_KEY]:.3f}: "
-        f"{d:+.3f}, " + ("within" if ok else "beyond") + f" the allowed margin of {margin:.3f}"
+        f"BLEU-4 steps only (span) {p.a:.3f} against the reference's {p.b:.3f}: {p.diff:+.3f}, 95 % interval "
+        f"[{lo:+.3f}, {hi:+.3f}] (paired bootstrap over the {p.n_dances} held-out dances, {n_resamples} resamples, "
+        f"seed {seed}): "
+        + (
+            f"a regression: the whole interval lies below -{margin:.3f}, the allowed margin"
+            if not ok
+            else f"no significant regression beyond the allowed margin of {margin:.3f}"
+        )
     )
 
 
