@@ -187,7 +187,7 @@ def cmd_runs(a: argparse.Namespace) -> int:
 
 
 def cmd_crossval(a: argparse.Namespace) -> int:
-    from choreo.baselines.cau.protocol import crossval, default_variants
+    from choreo.baselines.cau.protocol import crossval, default_variants, suggestion_line
     from choreo.baselines.cau.report import crossval_table
     from choreo.dataset.store import Dataset
 
@@ -199,6 +199,7 @@ def cmd_crossval(a: argparse.Namespace) -> int:
         out=Path(a.output),
         method=a.method,
         log=lambda m: print(m, file=sys.stderr, flush=True),
+        suggest=a.suggest,
     )
     if a.cluster:
         from choreo.baselines.cau.remote import fold_mapper
@@ -213,11 +214,20 @@ def cmd_crossval(a: argparse.Namespace) -> int:
         rows = [{"model": r.variant, "fold": r.fold, "bounds": r.mode, **r.metrics} for r in res.results]
         print(
             json.dumps(
-                {"signature": res.signature, "folds": res.folds, "results": rows, "per_type": res.per_type}, indent=1
+                {
+                    "signature": res.signature,
+                    "folds": res.folds,
+                    "results": rows,
+                    "per_type": res.per_type,
+                    **({"suggest": res.suggest} if a.suggest else {}),
+                },
+                indent=1,
             )
         )
         return 0
     print(crossval_table(res, [v.name for v in variants]))
+    for name, sug in res.suggest.items():
+        print(f"{name} suggestions (held-out dances of every fold): {suggestion_line(sug)}")
     print(f"folds, runs, generated dances and results.json written to {a.output}")
     return 0
 
@@ -289,7 +299,8 @@ def cmd_evaluate_suggest(a: argparse.Namespace) -> int:
     if a.ngram:
         res["settings"]["folds"] = {"n_folds": a.folds, "seed": a.seed, "over": "every track with a dance"}
     if a.format == "json":
-        print(json.dumps({k: v for k, v in res.items() if k != "traces" or a.traces}, indent=1))
+        traces = ("traces", "shuffled_traces")
+        print(json.dumps({k: v for k, v in res.items() if k not in traces or a.traces}, indent=1))
         return 0
     print(format_text(res))
     return 0
@@ -574,5 +585,11 @@ def register(sub) -> None:
         metavar="ADDRESS",
         help="train the folds on a Dask cluster: a scheduler address (tcp://HOST:8786) or local:N; "
         "the workers read the dataset at its path (a shared filesystem)",
+    )
+    s.add_argument(
+        "--suggest",
+        action="store_true",
+        help="also the next-CAU suggestions of every fold's run on its held-out dances (hit rates, simulated actions, "
+        "another track's music), into results.json",
     )
     s.set_defaults(func=cmd_crossval)

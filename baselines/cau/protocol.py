@@ -16,6 +16,12 @@ gives their mean and standard deviation over folds. Per dance type, the
 held-out dances of all folds are pooled into one corpus (a type has too few
 tracks for a score per fold). Nothing held out is used for training, early
 stopping or any choice.
+
+With ``suggest``, each fold's run also gives the strip's next-CAU suggestions on the fold's held-out dances
+(:mod:`choreo.baselines.cau.simulate`: hit rates, a simulated choreographer's actions with suggestions and with the
+palette alone, the music of another track of the type as a control), its fusion weights chosen on the fold's
+training side alone (:func:`~choreo.baselines.cau.simulate.choose_weights_run`); figures per fold and pooled, with
+paired bootstrap intervals over dances.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from choreo.baselines.cau.choreonet import ModelConfig
 from choreo.baselines.cau.data import Dance, TrackMusic, build_vocabulary, fold_assignment, load_corpus
 from choreo.baselines.cau.generate import Bounds, Generated, generate
 from choreo.baselines.cau.metrics import DanceOutcome, Metrics, dance_metrics
-from choreo.baselines.cau.train import MODEL_NAMES, Run, TrainConfig, load_run, save_run, train
+from choreo.baselines.cau.train import MODEL_NAMES, Run, TrainConfig, load_run, save_run, split_corpus, train
 from choreo.dataset.store import Dataset
 
 MODES = ("free", "span", "steps")
@@ -112,12 +118,14 @@ class Crossval:
     generate_s: dict[str, float] = field(
         default_factory=dict
     )  # variant -> mean generation time per dance (free mode) [s]
+    suggest: dict[str, dict] = field(default_factory=dict)  # variant -> suggestion figures (suggestion_figures)
 
     def merge(self, other: "Crossval") -> "Crossval":
         self.results += other.results
         self.per_type.update(other.per_type)
         self.outcomes.update(other.outcomes)
         self.generate_s.update(other.generate_s)
+        self.suggest.update(other.suggest)
         self.signature = other.signature or self.signature
         return self
 
@@ -168,6 +176,7 @@ def crossval(
     reuse: bool = False,
     map_folds: MapFolds = map,
     train_missing: bool = True,
+    suggest: bool = False,
 ) -> Crossval:
     """Run the protocol; with ``out``, write the fold assignment, every run and every generated dance there.
 
@@ -175,6 +184,7 @@ def crossval(
     trained again, and only generated and scored (e.g. after a change to decoding or scoring).
     ``map_folds``: how the folds' training runs (see MapFolds); generation, scoring and writing stay here.
     ``train_missing`` False (with ``reuse``): folds without a saved run are left out, not trained.
+    ``suggest``: also the suggestion figures of every variant's runs (:func:`suggestion_figures`, seed ``seed``).
     """
     vocab = build_vocabulary(ds)
     corpus = load_corpus(ds, vocab, include=())
@@ -200,6 +210,7 @@ def crossval(
         ]
         missing = [tc for tc, r in zip(configs, reused) if r is None] if train_missing else []
         trained = iter(map_folds(partial(_train_fold, ds, corpus, v.model), missing))
+        fold_runs: list[tuple[Run, list[Dance]]] = []
         for k in range(n_folds):
             run = reused[k]
             if run is None and not train_missing:
@@ -209,6 +220,7 @@ def crossval(
             else:
                 run, test = next(trained)
             assert not set(run.split.train + run.split.valid) & set(run.split.test)
+            fold_runs.append((run, test))
             generated = []
             for name in names:
                 overrides = dict(v.alternatives.get(name, {}))
@@ -253,6 +265,11 @@ def crossval(
                 )
                 + f"; {run.train_s:.0f} s, best epoch {run.best_epoch}/{run.epochs}"
             )
+        if suggest and fold_runs:
+            res.suggest[v.name] = suggestion_figures(fold_runs, dances, music, seed=seed)
+            res.suggest[v.name].pop("traces")
+            res.suggest[v.name].pop("shuffled_traces")
+            log(f"{v.name} suggestions: " + suggestion_line(res.suggest[v.name]))
         for name in names:
             res.per_type[name] = {}
             for mode in modes:
@@ -270,6 +287,7 @@ def crossval(
                     "per_type": res.per_type,
                     "signature": res.signature,
                     "generate_s": res.generate_s,
+                    **({"suggest": res.suggest} if suggest else {}),
                 },
                 indent=1,
             )
@@ -279,3 +297,46 @@ def crossval(
 
 def pooled(outcomes: list[DanceOutcome]) -> Metrics:
     return dance_metrics(outcomes)[0]
+
+
+def suggestion_figures(
+    folds: list[tuple[Run, list[Dance]]],
+    dances: list[Dance],
+    music: dict[str, TrackMusic],
+    seed: int = 0,
+    n_boot: int = 1000,
+    select: bool = True,
+    log=None,
+) -> dict:
+    """The suggestions of each fold's run on its held-out dances (``folds``: run and test dances, as the protocol
+    makes them; ``dances``: the corpus, whose split by each run's tracks gives the passages and the dances the
+    fusion weights are chosen on). :func:`choreo.baselines.cau.simulate.evaluate` over all folds: pooled and per
+    type, with ``by_fold`` (one entry per fold) and ``settings.weight_choice``; the traces are kept for paired
+    comparisons (:func:`choreo.baselines.cau.simulate.paired_difference`)."""
+    from choreo.baselines.cau.simulate import choose_weights_run, evaluate
+    from choreo.baselines.cau.suggest import FusionWeights, Suggester
+
+    jobs, how = [], []
+    for run, test in folds:
+        part = split_corpus(dances, run.split)
+        weights, chosen = FusionWeights(), {"chosen": asdict(FusionWeights()), "on": "the frozen defaults"}
+        if select:
+            weights, chosen = choose_weights_run(run, part["train"], part["valid"], music)
+        jobs.append((Suggester.from_run(run, part["train"] + part["valid"], weights), test))
+        how.append({"fold": run.split.fold, **chosen})
+    res = evaluate(jobs, music, seed=seed, n_boot=n_boot, log=log)
+    res["by_fold"] = [
+        {"fold": how[f["job"]]["fold"], **{k: v for k, v in f.items() if k != "job"}} for f in res.pop("by_job")
+    ]
+    res["settings"]["weight_choice"] = how
+    return res
+
+
+def suggestion_line(res: dict) -> str:
+    """One line of suggestion figures: hit rates, actions per step both ways, the ratio, another track's ratio."""
+    hr = res["hit_rate"]
+    return (
+        f"hit @1 {hr['1']:.3f} @3 {hr['3']:.3f} @5 {hr['5']:.3f} @9 {hr['9']:.3f}; actions per step "
+        f"{res['actions_per_step']['suggest']:.2f} (palette alone {res['actions_per_step']['palette']:.2f}), "
+        f"ratio {res['actions_ratio']:.3f} (another track's music {res['shuffled_music']['actions_ratio']:.3f})"
+    )

@@ -9,6 +9,12 @@ over 200 paired bootstrap resamples of those dances (one run has no folds to
 spread over); a change is called larger than the spread when it exceeds it. The
 regression gate (:func:`gate`) decides on the paired bootstrap 95 % interval of the
 difference instead, not on the bare difference.
+
+Beside BLEU the comparison gives each run's next-CAU suggestions on the same held-out dances
+(:mod:`choreo.baselines.cau.simulate`): hit rates @1 and @5 and the simulated choreographer's actions ratio (with
+suggestions / the palette alone), both runs with the frozen fusion weights and the dataset's dances off the held-out
+tracks as passages (what the annotator's strip would use with either run today), and the new - old differences with
+paired percentile 95 % intervals over the dances (:data:`SUGGEST_BOOTSTRAP` resamples, seed 0).
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from choreo.dataset.store import Dataset, DatasetError
 GATE_KEY = "bleu4_steps"  # what the regression gate compares (span mode: the annotator's case)
 BOOTSTRAP = 200
 GATE_RESAMPLES = 1000  # the regression gate's paired bootstrap
+SUGGEST_KEYS = ("hit_rate_1", "hit_rate_5", "actions_ratio")  # the suggestion figures compared
+SUGGEST_BOOTSTRAP = 1000
 
 
 @dataclass
@@ -81,6 +89,8 @@ class Comparison:
     signature: str = ""
     # "old"/"new": each run's span-mode outcomes on ``dances``, in order: the gate's paired bootstrap resamples them
     outcomes: dict[str, list[DanceOutcome]] = field(default_factory=dict)
+    # "old"/"new": SUGGEST_KEYS -> value; "ci95": SUGGEST_KEYS -> [low, high] of new - old (empty: not computed)
+    suggest: dict[str, dict] = field(default_factory=dict)
 
     def diff(self, mode: str, key: str) -> float:
         return self.new[mode][key] - self.old[mode][key]
@@ -105,6 +115,10 @@ class Comparison:
                 out.append(
                     f"| {mode} | {k} | {self.old[mode][k]:.3f} | {self.new[mode][k]:.3f} | {self.diff(mode, k):+.3f} |"
                 )
+        if self.suggest:
+            for k in SUGGEST_KEYS:
+                o, n, ci = self.suggest["old"][k], self.suggest["new"][k], self.suggest["ci95"][k]
+                out.append(f"| suggest | {k} | {o:.3f} | {n:.3f} | {n - o:+.3f} [{ci[0]:+.3f}, {ci[1]:+.3f}] |")
         d = self.diff("span", GATE_KEY)
         out.append(
             f"BLEU-4 steps only (span) changed by {d:+.3f}; the bootstrap spread is {self.spread:.3f}: "
@@ -112,6 +126,13 @@ class Comparison:
         )
         if self.signature:
             out.append(f"BLEU: sacrebleu {self.signature}")
+        if self.suggest:
+            out.append(
+                "suggest: the strip's next-CAU suggestions on the same dances (hit rate @k: the expert's CAU among the "
+                "first k; actions ratio: a simulated choreographer's actions with suggestions / the palette alone, "
+                "lower is better), the frozen fusion weights, the dances off the held-out tracks as passages; "
+                f"difference with a paired bootstrap 95 % interval over the dances ({SUGGEST_BOOTSTRAP} resamples)"
+            )
         return out
 
 
@@ -158,10 +179,41 @@ def compare(ds: Dataset, old: Run, new: Run, tracks: list[str]) -> Comparison:
             if mode == "span":
                 kept[name] = outs
     comparison = Comparison(
-        [d.name for d in test], res["old"], res["new"], paired_bootstrap_spread(kept["old"], kept["new"]), sig
+        [d.name for d in test],
+        res["old"],
+        res["new"],
+        paired_bootstrap_spread(kept["old"], kept["new"]),
+        sig,
+        suggest_comparison(old, new, [d for d in dances if d.track_id not in set(tracks)], test, music),
     )
     comparison.outcomes = kept
     return comparison
+
+
+def suggest_comparison(old: Run, new: Run, passages: list[Dance], test: list[Dance], music) -> dict[str, dict]:
+    """Both runs' suggestion figures (:data:`SUGGEST_KEYS`) on ``test`` with ``passages``, and the new - old
+    intervals (see the module docstring)."""
+    from choreo.baselines.cau.simulate import evaluate, paired_difference, traces_of
+    from choreo.baselines.cau.suggest import Suggester
+
+    res = {
+        name: evaluate([(Suggester.from_run(run, passages), test)], music, n_boot=1, control=False)
+        for name, run in (("old", old), ("new", new))
+    }
+    d = paired_difference(traces_of(res["new"]), traces_of(res["old"]), SUGGEST_BOOTSTRAP, seed=0)["ci95"]
+
+    def row(r: dict) -> dict[str, float]:
+        return {"hit_rate_1": r["hit_rate"]["1"], "hit_rate_5": r["hit_rate"]["5"], "actions_ratio": r["actions_ratio"]}
+
+    return {
+        "old": row(res["old"]),
+        "new": row(res["new"]),
+        "ci95": {
+            "hit_rate_1": d["hit_rate"]["1"],
+            "hit_rate_5": d["hit_rate"]["5"],
+            "actions_ratio": d["actions_ratio"],
+        },
+    }
 
 
 def retrain(

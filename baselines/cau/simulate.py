@@ -215,21 +215,25 @@ def evaluate(
     n_boot: int = 1000,
     k: int = STRIP_SIZE,
     log=None,
+    control: bool = True,
 ) -> dict:
     """Simulate every dance of every job (a suggester and the dances it is evaluated on, e.g. one per fold), with
-    the dance's own music and with another track's of its type; the figures overall and per type, with paired
-    bootstrap intervals. ``music``: the tracks' music (dances whose track is absent are simulated without)."""
+    the dance's own music and with another track's of its type; the figures overall, per job (``by_job``) and per
+    type, with paired bootstrap intervals. ``music``: the tracks' music (dances whose track is absent are simulated
+    without). ``control`` False: no other track's music (its figures are the own-music ones)."""
     rng = np.random.default_rng(seed)
     pool = {d.track_id: (d.dance_type, music[d.track_id]) for _, ds in jobs for d in ds if d.track_id in music}
     own: list[DanceTrace] = []
     shuffled: list[DanceTrace] = []
     reads_music = any(sg.reads_music for sg, _ in jobs)
-    for sg, dances in jobs:
+    job_of: list[int] = []  # (n_dances,) the job each trace belongs to
+    for j, (sg, dances) in enumerate(jobs):
         for d in dances:
+            job_of.append(j)
             m = music.get(d.track_id) if d.has_music else None
             t = simulate_dance(sg, d, m, k)
             own.append(t)
-            if sg.reads_music and m is not None:
+            if control and sg.reads_music and m is not None:
                 other = other_track(d, pool, rng)
                 shuffled.append(simulate_dance(sg, d, other, k) if other is not None else t)
             else:
@@ -241,6 +245,14 @@ def evaluate(
     res = _figures(own)
     sh = _figures(shuffled)
     res["shuffled_music"] = {key: sh[key] for key in ("hit_rate", "actions_per_step", "actions_ratio")}
+    res["by_job"] = []  # per job (e.g. per fold), its own dances pooled
+    for j in range(len(jobs)):
+        o = [t for t, i in zip(own, job_of) if i == j]
+        if o:
+            f = _figures(o)
+            sh_j = _figures([t for t, i in zip(shuffled, job_of) if i == j])
+            f["shuffled_music"] = {key: sh_j[key] for key in ("hit_rate", "actions_ratio")}
+            res["by_job"].append({"job": j, **f})
     res["by_type"] = {}
     for dt in sorted({t.dance_type for t in own}):
         o = [t for t in own if t.dance_type == dt]
@@ -268,13 +280,37 @@ def evaluate(
         "music_read": reads_music,
         "shuffled_music": "another track of the same dance type among the evaluated ones, drawn by "
         f"numpy default_rng({seed})"
+        if reads_music and control
+        else "not computed (figures equal the own-music ones)"
         if reads_music
         else "not applicable: the suggestions do not read the music (figures equal the own-music ones)",
         "bootstrap": {"resamples": n_boot, "seed": seed, "unit": "dance", "paired": True, "interval": "percentile"},
         "hit_rate_counts": "steps without NIL waits",
     }
     res["traces"] = [asdict(t) for t in own]
+    res["shuffled_traces"] = [asdict(t) for t in shuffled]
     return res
+
+
+def traces_of(res: dict, key: str = "traces") -> list[DanceTrace]:
+    """The traces an :func:`evaluate` result carries (``key``: "traces", or "shuffled_traces" for another track's
+    music), as records again."""
+    return [DanceTrace(**t) for t in res[key]]
+
+
+def paired_difference(a: list[DanceTrace], b: list[DanceTrace], n_boot: int = 1000, seed: int = 0) -> dict:
+    """``a`` minus ``b`` on the same dances (e.g. two models' suggestions): the pooled differences of the hit rates
+    and of the actions ratio, with paired percentile 95 % intervals over dances (as :func:`bootstrap`)."""
+    if [t.name for t in a] != [t.name for t in b]:
+        raise ValueError("a paired difference needs the same dances in the same order on both sides")
+    fa, fb = _figures(a), _figures(b)
+    ci = bootstrap(a, b, n_boot, seed)["music_gain"]
+    return {
+        "hit_rate": {k: fa["hit_rate"][k] - fb["hit_rate"][k] for k in fa["hit_rate"]},
+        "actions_ratio": fa["actions_ratio"] - fb["actions_ratio"],
+        "ci95": ci,
+        "n_dances": len(a),
+    }
 
 
 # the fusion weights the evaluation chooses among (model or grammar / passage / recent), by an inner k-fold over a

@@ -127,6 +127,8 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
         and "1 revised" in out
         and "| span | bleu4_steps |" in out
         and "bootstrap spread" in out
+        and all(f"| suggest | {k} |" in out for k in ("hit_rate_1", "hit_rate_5", "actions_ratio"))
+        and "the palette alone" in out
     )
     ch = data_change(run.trained_on, new.trained_on)
     assert ch.revised and not ch.added and not ch.removed
@@ -138,6 +140,30 @@ def test_retrain_keeps_the_heldout_tracks_and_reports_the_change(featured, tmp_p
     assert {r["run"] for r in listed} == {str(tmp_path / "old"), str(tmp_path / "new")} and all(
         r["heldout_tracks"] == held for r in listed
     )
+
+
+def test_the_comparison_reports_the_suggestions_beside_bleu():
+    """Comparison.lines with figures set by hand: a row per suggestion figure, old, new, difference and interval."""
+    from choreo.baselines.cau.retrain import Comparison
+
+    met = {"bleu4_steps": 0.2, "bleu4_waits": 0.3, "bleu1_steps": 0.5, "start_error_beats": 0.0}
+    met |= {"length_ratio": 1.0, "nonempty_share": 1.0, "type_share": 1.0}
+    cmp = Comparison(
+        ["D1", "D2"],
+        {"span": met},
+        {"span": met},
+        0.01,
+        suggest={
+            "old": {"hit_rate_1": 0.5, "hit_rate_5": 0.75, "actions_ratio": 0.4},
+            "new": {"hit_rate_1": 0.625, "hit_rate_5": 0.75, "actions_ratio": 0.25},
+            "ci95": {"hit_rate_1": [0.0, 0.25], "hit_rate_5": [0.0, 0.0], "actions_ratio": [-0.3, -0.05]},
+        },
+    )
+    text = "\n".join(cmp.lines("old", "new"))
+    assert "| suggest | hit_rate_1 | 0.500 | 0.625 | +0.125 [+0.000, +0.250] |" in text
+    assert "| suggest | hit_rate_5 | 0.750 | 0.750 | +0.000 [+0.000, +0.000] |" in text
+    assert "| suggest | actions_ratio | 0.400 | 0.250 | -0.150 [-0.300, -0.050] |" in text
+    assert "suggest" not in "\n".join(Comparison(["D1"], {"span": met}, {"span": met}, 0.0).lines("a", "b"))
 
 
 def _shuffle_labels(ds: Dataset, keep_tracks: set[str], seed: int = 0) -> None:
@@ -182,6 +208,9 @@ def test_regression_gate_on_the_release(release_grids, tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert "regression gate: passed" in out and "+0.000" in out and "0 added, 0 revised, 0 removed" in out
+    # the same annotations, the same grammar: the same suggestions, a difference of 0 with a point interval
+    sug = [line for line in out.splitlines() if line.startswith("| suggest |")]
+    assert len(sug) == 3 and all(line.endswith("| +0.000 [+0.000, +0.000] |") for line in sug)
     _shuffle_labels(ds, set(run.split.test))
     assert (
         main(
