@@ -293,3 +293,48 @@ def test_a_dataset_with_no_dance_held_out_for_the_run_exits_2(demo_runs, tmp_pat
     assert main(["evaluate", "cau", str(tmp_path / "run"), "--on", str(demo_runs / "ds")]) == 2
     assert "no dance to score the run on" in capsys.readouterr().err
     shutil.rmtree(tmp_path / "run")
+
+
+def _outcome(hyp: list[str], ref: list[str]):
+    from choreo.baselines.cau.metrics import DanceOutcome
+
+    return DanceOutcome("W", hyp, ref, 0, 0, 2 * len(hyp), 2 * len(ref), ["W"] * len(hyp))
+
+
+def _comparison(old: list, new: list):
+    from choreo.baselines.cau.retrain import Comparison
+
+    met = {"span": {"bleu4_steps": 0.0}}
+    return Comparison([f"D{i}" for i in range(len(old))], met, met, 0.0, outcomes={"old": old, "new": new})
+
+
+RIGHT = [A, B, C, A, B]
+WRONG = [C, C, C, C, C]
+
+
+@pytest.mark.parametrize(
+    "old, new, passes, why",
+    [
+        # the same dances danced the same: +0.000 with a point interval
+        ([RIGHT, RIGHT], [RIGHT, RIGHT], True, "+0.000, 95 % interval [+0.000, +0.000]"),
+        # every dance lost: every resample is worse, far beyond the margin
+        ([RIGHT] * 3, [WRONG] * 3, False, "a regression"),
+        # one of two dances lost (its one C still matches): a bare drop of 0.477, far beyond the margin, but a
+        # resample of the kept dance alone is no worse, so the interval reaches 0: not called a regression. Its low
+        # end is the lost dance drawn twice: 2/10 unigrams, then smoothed 1/(2*8), 1/(4*6), 1/(8*4): 0.064 - 1
+        ([RIGHT, RIGHT], [RIGHT, WRONG], True, "-0.477, 95 % interval [-0.936, +0.000]"),
+    ],
+)
+def test_the_retrain_gate_decides_on_the_paired_interval(old, new, passes, why):
+    from choreo.baselines.cau.retrain import gate
+
+    cmp = _comparison([_outcome(o, RIGHT) for o in old], [_outcome(n, RIGHT) for n in new])
+    ok, text = gate(cmp, 0.02, n_resamples=400)
+    assert ok is passes and why in text and "400 resamples" in text
+
+
+def test_the_gate_refuses_a_comparison_without_outcomes():
+    from choreo.baselines.cau.retrain import gate
+
+    with pytest.raises(ValueError, match="outcomes"):
+        gate(_comparison([], []), 0.02)
