@@ -50,6 +50,7 @@ from choreo.baselines.cau.metrics import (
     bar_phase_distance,
     bar_phase_histogram,
     bleu4_signature,
+    bleu_from_statistics,
     bleu_statistics,
     distinct_ngram_share,
     edit_rate,
@@ -289,13 +290,29 @@ def timing(scored: list[Scored]) -> dict:
     }
 
 
+def _types(scored: list[Scored]) -> list[str]:
+    return sorted({s.dance_type for s in scored})
+
+
+def _corpus(scored: list[Scored], accuracy: bool) -> dict:
+    """Corpus BLEU-4 (both forms) of a set of dances, its size, and (teacher-forced) top-1 accuracy."""
+    out = {
+        "dances": len(scored),
+        "bleu4": bleu_from_statistics(_stats(scored, False).sum(0)),
+        "bleu4_waits": bleu_from_statistics(_stats(scored, True).sum(0)),
+    }
+    if accuracy:
+        out["accuracy"] = accuracy_from_statistics(_counts(scored).sum(0))
+    return out
+
+
 def summarise(
     scores: Scores, floor: Scores | None = None, n_resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0
 ) -> dict:
     """The figures of :func:`score_jobs`' scores: per protocol BLEU-4 (steps only and with waits) with bootstrap
     intervals, teacher-forced top-1 accuracy, the controls as paired differences "model minus control" (and
-    "model minus the floor" where ``floor``, scored on the same dances, is given), timing per dance type."""
-    res: dict = {"bleu4": {}, "bleu4_waits": {}, "ci95": {}, "ci95_waits": {}, "controls": {}, "timing": {}}
+    "model minus the floor" where ``floor``, scored on the same dances, is given), BLEU-4 and timing per dance type."""
+    res: dict = {k: {} for k in ("bleu4", "bleu4_waits", "ci95", "ci95_waits", "controls", "by_type", "timing")}
     for p, by in scores.items():
         own = by["own"]
         if not own:
@@ -318,8 +335,9 @@ def summarise(
             vs = res["controls"][p]["ngram"] = _paired(own, [fl[s.dance] for s in own], n_resamples, seed, tf)
             if tf:
                 res["accuracy"]["ngram"], res["accuracy"]["ngram_ci95"] = vs["accuracy"]["b"], vs["accuracy"]["b_ci95"]
+        res["by_type"][p] = {dt: _corpus([s for s in own if s.dance_type == dt], tf) for dt in _types(own)}
         res["timing"][p] = {"all": timing(own)}
-        for dt in sorted({s.dance_type for s in own}):
+        for dt in _types(own):
             res["timing"][p][dt] = timing([s for s in own if s.dance_type == dt])
     res["n_dances"] = len(next(iter(scores.values()))["own"]) if scores else 0
     res["settings"] = settings(n_resamples, seed)
@@ -415,19 +433,16 @@ def evaluate_on(
     return res
 
 
-def fold_jobs(ds: Dataset, cv_dir: Path, model: str) -> list[tuple[Run, list[Dance]]]:
+def fold_jobs(ds: Dataset, cv_dir: Path, model: str) -> tuple[list[tuple[Run, list[Dance]]], dict[str, TrackMusic]]:
     """The folds of a ``choreo crossval`` folder for one model: each fold's run and the dances of its held-out
-    tracks (approved by people, with music), in fold order."""
+    tracks (approved by people, with music), in fold order; and the tracks' music."""
     runs = sorted(Path(cv_dir, model).glob("fold*/run.json"), key=lambda p: int(p.parent.name[4:]))
     if not runs:
         raise DatasetError(f"{cv_dir}: no {model} folds (expected {model}/fold0/run.json, ...)")
-    jobs = []
-    for p in runs:
-        run = load_run(p.parent)
-        dances, _, _ = load_corpus(ds, run.vocab, include=())
-        held = set(run.split.test)
-        jobs.append((run, [d for d in dances if d.has_music and d.track_id in held]))
-    return jobs
+    loaded = [load_run(p.parent) for p in runs]
+    dances, music, _ = load_corpus(ds, loaded[0].vocab, include=())  # the folds share the dataset's vocabulary
+    jobs = [(run, [d for d in dances if d.has_music and d.track_id in set(run.split.test)]) for run in loaded]
+    return jobs, music
 
 
 def format_text(res: dict) -> str:
