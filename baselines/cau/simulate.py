@@ -377,11 +377,17 @@ def choose_weights_run(
 ) -> tuple[FusionWeights, dict]:
     """A run's fusion weights from ``grid``: an n-gram run by the inner k-fold over its training dances (``train +
     valid``, what it fitted on); a neural run on its validation tracks' dances (``valid``: early stopping read them,
-    the network and its n-gram did not learn from them), with ``train`` as the passages."""
+    the network and its n-gram did not learn from them), with ``train`` as the passages; without validation
+    dances, the defaults."""
     if isinstance(run.model, NgramModel):
         return choose_weights_ngram(run.vocab, train + valid, grid=grid, k=k)
     if not valid:
-        raise ValueError("the run has no validation dances to choose the fusion weights on")
+        return FusionWeights(), {
+            "chosen": asdict(FusionWeights()),
+            "on": "no validation dances: the frozen defaults",
+            "by": SELECT_BY,
+            "scores": [],
+        }
     best, scored = _pick([(Suggester.from_run(run, train), valid, music)], grid, k)
     return best, {
         "chosen": asdict(best),

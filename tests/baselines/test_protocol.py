@@ -97,3 +97,29 @@ def test_kfold_protocol_with_the_music_blind_floor(release_grids, tmp_path, caps
         and {r["bounds"] for r in data["results"]} == {"free", "span", "steps"}
         and "W" in data["per_type"]["ngram"]["steps"]
     )
+
+
+@pytest.mark.slow
+def test_crossval_adds_the_suggestions_of_every_fold(demo, tmp_path, capsys):
+    """The demo (two tracks with music, one Waltz and one Cha-cha: one per fold), the n-gram and a one-epoch
+    ChoreoNet: every fold's suggestion figures on its held-out dance, in results.json and on stdout."""
+    from choreo.dataset.music.pipeline import run_features
+
+    run_features(demo, workers=1)
+    args = ["crossval", "cau", str(demo.root), "-o", str(tmp_path / "cv"), "--folds", "2", "--epochs", "1"]
+    assert main([*args, "--models", "ngram", "choreonet", "--suggest"]) == 0
+    out = capsys.readouterr().out
+    assert "ngram suggestions (held-out dances of every fold): hit @1" in out and "choreonet suggestions" in out
+    saved = json.loads((tmp_path / "cv" / "results.json").read_text())["suggest"]
+    for model in ("ngram", "choreonet"):
+        sug = saved[model]
+        assert [f["fold"] for f in sug["by_fold"]] == [0, 1] and [f["n_dances"] for f in sug["by_fold"]] == [1, 1]
+        assert set(sug["hit_rate"]) == {"1", "3", "5", "9"} and 0 < sug["actions_ratio"] <= 1.5
+        assert set(sug["by_type"]) == {"C", "W"} and "traces" not in sug
+        # one training track per fold: nothing to choose the weights on, the defaults
+        assert [c["fold"] for c in sug["settings"]["weight_choice"]] == [0, 1]
+        assert all(c["scores"] == [] for c in sug["settings"]["weight_choice"])
+    assert saved["choreonet"]["settings"]["music_read"] is True
+    assert saved["ngram"]["shuffled_music"]["actions_ratio"] == saved["ngram"]["actions_ratio"]
+    assert main([*args, "--models", "ngram"]) == 0  # without --suggest: no suggestion figures
+    assert "suggest" not in json.loads((tmp_path / "cv" / "results.json").read_text())
