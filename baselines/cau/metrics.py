@@ -14,6 +14,12 @@ Beside BLEU (:func:`dance_metrics`): the start error in beats (first step
 against the expert's), the length ratio (generated beats / expert beats), the
 share of dances with at least one CAU, and the share of generated steps whose CAU
 belongs to the dance type.
+
+Significance: :func:`paired_bootstrap` resamples dances (sacrebleu's paired bootstrap draws) over per-dance
+statistics (:func:`bleu_statistics`, or correct/total counts), giving percentile 95 % intervals of two systems'
+scores and of their difference. Timing and repetition: end error, :func:`edit_distance` (Levenshtein over tokens)
+and :func:`edit_rate`, :func:`distinct_ngram_share`, :func:`longest_loop`, and :func:`bar_phase_distance` between
+the bar positions of generated and expert onsets.
 """
 
 from __future__ import annotations
