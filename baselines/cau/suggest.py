@@ -15,10 +15,13 @@ the dance type's tokens that fit the beats left before the span's end (when it i
 
 **Fusion**: a mixture, ``p = sum_s w_s p_s / sum_s w_s`` over the sources that have an answer (a source with no
 allowed candidate drops out and its weight is shared by the others). :class:`FusionWeights` holds the weights. The
-defaults (0.9 model or grammar, 0.1 passage, 0 recent) are the best of three settings tried with the n-gram on the
-release's 5 held-out folds (``choreo evaluate suggest --ngram``; not fitted on training folds, so slightly
-optimistic): 1/0/0 and 0.9/0.1/0 reach the same hit rates (@1 0.59, @9 0.88), while 0.7/0.2/0.1 drops @9 to 0.81,
-as the recent CAUs crowd out the grammar's lower ranks. The recent source stays for callers that want it.
+defaults (0.9 model or grammar, 0.1 passage, 0 recent) are the choice the nested procedure makes most often on the
+release: ``choreo evaluate suggest --ngram`` chooses each outer fold's weights from
+:data:`~choreo.baselines.cau.simulate.WEIGHT_GRID` (1/0/0, 0.9/0.1/0, 0.8/0.2/0, 0.8/0.1/0.1, 0.7/0.2/0.1) by an
+inner 4-fold over that fold's training dances alone, the lowest actions ratio winning; of the 5 folds, 3 chose
+0.9/0.1/0 and 2 chose 1/0/0 (inner ratios within 0.001 of each other), while both settings with a recent weight
+lost by 0.04-0.06 in the ratio and 0.05-0.07 in @5, as the recent CAUs crowd out the grammar's lower ranks. The
+recent source stays for callers that want it.
 A suggestion's ``source`` is the source that gave its CAU the most mass (``w_s p_s``); a retrieved CAU (whatever its
 source) names the first passage it came from, dance and grid beat. Each CAU appears once.
 
