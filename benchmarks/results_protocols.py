@@ -115,6 +115,11 @@ def section(res: dict, cmd: str, machine: str, seconds: float, seed: int, n_resa
         f"| {tf} (top-1 accuracy) | {mr['accuracy']['teacher_forced']:.3f} | {_diff(ca['other_music']['accuracy'])} | "
         f"{_diff(ca['no_music']['accuracy'])} | {_diff(ca['ngram']['accuracy'])} |"
     )
+    kept = mr["controls"][tf]["other_music"].get("own_music_kept", 0)
+    lines += [
+        "",
+        f"Dances whose type had no other track to lend its music: {kept} (they kept their own, a difference of 0).",
+    ]
     types = sorted(mr["by_type"][tf])
     lines += [
         "",

@@ -79,6 +79,7 @@ class Scored:
     dance: str
     dance_type: str
     track_id: str
+    read_track: str | None  # the track whose music the run read (None: no music)
     hyp: list[str]  # the generated (or teacher-forced) steps, no waits before the start
     ref: list[str]  # the expert's steps
     hyp_start_beat: int  # where the generated dance starts (its first step's beat; also when it has none)
@@ -187,6 +188,7 @@ def score_dance(
         dance=dance.name,
         dance_type=dance.dance_type,
         track_id=dance.track_id,
+        read_track=None if blind else music.track_id,
         hyp=list(g.tokens),
         ref=list(dance.caus),
         hyp_start_beat=int(g.start_beat),
@@ -327,6 +329,9 @@ def summarise(
         res["controls"][p] = {
             CONTROLS[c]: _paired(own, by[c], n_resamples, seed, tf) for c in ("other", "none") if by.get(c)
         }
+        if by.get("other"):
+            # a type with one evaluated track has no other music: those dances keep their own (a difference of 0)
+            res["controls"][p]["other_music"]["own_music_kept"] = sum(s.read_track == s.track_id for s in by["other"])
         if floor is not None and floor.get(p, {}).get("own"):
             fl = {s.dance: s for s in floor[p]["own"]}
             missing = [s.dance for s in own if s.dance not in fl]

@@ -181,6 +181,7 @@ def _scored(name: str, hyp: list[str], ref: list[str], start: int = 0) -> Scored
         dance=name,
         dance_type="W",
         track_id=name,
+        read_track=name,
         hyp=hyp,
         ref=ref,
         hyp_start_beat=start,
@@ -200,6 +201,7 @@ def test_controls_are_paired_differences_on_the_same_dances():
     res = summarise({"span": {"own": own, "other": own, "none": blind}}, n_resamples=200)
     ctl = res["controls"]["span"]
     assert ctl["other_music"]["steps"]["diff"] == 0.0 and ctl["other_music"]["steps"]["diff_ci95"] == [0.0, 0.0]
+    assert ctl["other_music"]["own_music_kept"] == 2  # the "other" side read each dance's own track
     assert ctl["no_music"]["steps"]["a"] == pytest.approx(1.0) and ctl["no_music"]["steps"]["diff"] > 0
     assert res["settings"]["bootstrap"]["resamples"] == 200 and res["settings"]["bootstrap"]["seed"] == 0
     t = res["timing"]["span"]["W"]
