@@ -22,9 +22,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
-from choreo.baselines.cau.evaluation import PROTOCOLS, fold_jobs, score_jobs, summarise
+from choreo.baselines.cau.evaluation import PROTOCOLS, corpus_scores, fold_jobs, score_jobs, summarise
 from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,13 +43,28 @@ def figures(ds: Dataset, runs: Path, model: str, floor: str, seed: int, n_resamp
     ms = score_jobs(jobs, music, seed=seed, log=log)
     log(f"{model}: scored in {time.perf_counter() - t0:.0f} s")
     fs = score_jobs(fjobs, music, controls=False, seed=seed)
-    return {
-        "model": model,
-        "floor": floor,
-        "folds": len(jobs),
-        model: summarise(ms, fs, n_resamples, seed),
-        floor: summarise(fs, None, n_resamples, seed),
-    }
+    sizes = [len(x) for _, x in jobs]
+    res = {"model": model, "floor": floor, "folds": len(jobs)}
+    for name, sc in ((model, ms), (floor, fs)):
+        res[name] = summarise(sc, fs if name == model else None, n_resamples, seed)
+        res[name]["per_fold"] = per_fold(sc, sizes)
+    return res
+
+
+def per_fold(scores: dict, sizes: list[int]) -> dict:
+    """Protocol -> {"steps"|"waits": [corpus BLEU-4 of each fold's held-out dances]} (the own-music dances are in
+    fold order)."""
+    out: dict = {}
+    for p, by in scores.items():
+        own, at = by["own"], np.cumsum([0, *sizes])
+        folds = [own[a:b] for a, b in zip(at[:-1], at[1:])]
+        each = [corpus_scores(f) for f in folds]
+        out[p] = {"steps": [c["bleu4"] for c in each], "waits": [c["bleu4_waits"] for c in each]}
+    return out
+
+
+def _mean_std(v: list[float]) -> str:
+    return f"{np.mean(v):.3f} ± {np.std(v):.3f}"
 
 
 def _ci(v: list[float], sign: bool = False) -> str:
@@ -84,15 +100,17 @@ def section(res: dict, cmd: str, machine: str, seconds: float, seed: int, n_resa
         f"track of the dance's type, beat-aligned, drawn by `default_rng({seed})`; no music: m_t = 0 and the "
         "has-music input off, as training's music dropout. The n-gram is music-blind, so it has no music controls.",
         "",
-        "| model | protocol | BLEU-4 steps only [95 % CI] | BLEU-4 with waits [95 % CI] | top-1 accuracy [95 % CI] |",
-        "|---|---|---|---|---|",
+        "| model | protocol | BLEU-4 steps only [95 % CI] | BLEU-4 with waits [95 % CI] | top-1 accuracy [95 % CI] | "
+        "BLEU-4 steps only / with waits, mean ± std over folds |",
+        "|---|---|---|---|---|---|",
     ]
     for name, r in ((m, mr), (f, fr)):
         for p in PROTOCOLS:
             acc = f"{r['accuracy']['teacher_forced']:.3f} {_ci(r['accuracy']['ci95'])}" if p == tf else "-"
             lines.append(
                 f"| {name} | {p} | {r['bleu4'][p]:.3f} {_ci(r['ci95'][p])} | {r['bleu4_waits'][p]:.3f} "
-                f"{_ci(r['ci95_waits'][p])} | {acc} |"
+                f"{_ci(r['ci95_waits'][p])} | {acc} | {_mean_std(r['per_fold'][p]['steps'])} / "
+                f"{_mean_std(r['per_fold'][p]['waits'])} |"
             )
     lines += [
         "",

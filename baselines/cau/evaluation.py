@@ -296,7 +296,7 @@ def _types(scored: list[Scored]) -> list[str]:
     return sorted({s.dance_type for s in scored})
 
 
-def _corpus(scored: list[Scored], accuracy: bool) -> dict:
+def corpus_scores(scored: list[Scored], accuracy: bool = False) -> dict:
     """Corpus BLEU-4 (both forms) of a set of dances, its size, and (teacher-forced) top-1 accuracy."""
     out = {
         "dances": len(scored),
@@ -340,7 +340,7 @@ def summarise(
             vs = res["controls"][p]["ngram"] = _paired(own, [fl[s.dance] for s in own], n_resamples, seed, tf)
             if tf:
                 res["accuracy"]["ngram"], res["accuracy"]["ngram_ci95"] = vs["accuracy"]["b"], vs["accuracy"]["b_ci95"]
-        res["by_type"][p] = {dt: _corpus([s for s in own if s.dance_type == dt], tf) for dt in _types(own)}
+        res["by_type"][p] = {dt: corpus_scores([s for s in own if s.dance_type == dt], tf) for dt in _types(own)}
         res["timing"][p] = {"all": timing(own)}
         for dt in _types(own):
             res["timing"][p][dt] = timing([s for s in own if s.dance_type == dt])
