@@ -43,11 +43,11 @@ def _span_end(cid: str) -> int | None:
     widgets.STRIP_END.restore(0, cid, valid=lambda v: 0 <= v <= 100000)
     v = widgets.STRIP_END.remember(
         st.number_input(
-            "Span ends at dance beat",
+            "Span ends at beat",
             0,
             100000,
             key=widgets.STRIP_END.name,
-            help="Only steps that end by this beat are suggested. 0: where the music ends.",
+            help="The dance beat the span ends at: only steps that end by it are suggested. 0: where the music ends.",
         ),
         cid,
     )
@@ -120,7 +120,7 @@ def strip_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, place, 
         for k, (col, c) in enumerate(zip(cols, s.continuation), start=1):
             ops = tuple(Place(x.cau, x.n_beats, x.start_beat - s.offset_beat) for x in s.continuation[:k])
             col.button(
-                f"⇧{k} · {plain(c.cau)}",
+                f"⇧{k} {plain(c.cau)}",
                 key=f"cont_{k}",
                 width="stretch",
                 disabled=not can,

@@ -38,7 +38,7 @@ def strip(page) -> list[tuple[str, int]]:
 def continuation(page) -> list[str]:
     # the continuation's buttons are cont_1 ... cont_9
     got = page.evaluate(STRIP_JS.replace("i = 0; i < 9", "i = 1; i < 10"), "cont_")
-    return [label.split("·", 1)[1].strip() for label, _ in got]
+    return [label.split(maxsplit=1)[1].strip() for label, _ in got]
 
 
 class Person:
@@ -59,7 +59,7 @@ class Person:
         self.span()
 
     def span(self) -> None:
-        field = self.page.get_by_label("Span ends at dance beat", exact=True)
+        field = self.page.get_by_label("Span ends at beat", exact=True)
         field.fill(str(SPAN))
         field.press("Enter")
         settle(self.page)

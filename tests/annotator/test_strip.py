@@ -54,7 +54,7 @@ def strip_of(at: AppTest) -> list[tuple[str, int, int]]:
 
 
 def continuation_of(at: AppTest) -> list[str]:
-    return [b.label.split(" · ", 1)[1] for k in range(1, 10) for b in at.button if b.key == f"cont_{k}"]
+    return [b.label.split(maxsplit=1)[1] for k in range(1, 10) for b in at.button if b.key == f"cont_{k}"]
 
 
 def span_end(at: AppTest) -> int:
