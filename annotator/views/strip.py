@@ -78,6 +78,8 @@ def compute_strip(ds, tr, e: session.Edit, grid, place, run: str | None, run_tim
             music,
             str(tr["track_id"]),
         )
+        if sg.run is not None and music is None:
+            note += " - this track has no music features, so the run's grammar answers without the music"
         return suggestions.strip(sg, c, offset, cursor, note), ""
     except (OSError, ValueError, KeyError) as exc:
         return None, str(exc)

@@ -7,6 +7,7 @@ import re
 import sys
 
 import numpy as np
+import pytest
 from streamlit.testing.v1 import AppTest
 from test_app import APP, cur, new_waltz, ok, open_app
 
@@ -193,3 +194,35 @@ def test_a_chacha_dance_gets_chacha_suggestions(demo, monkeypatch):
     ok(at.button(key="create_dance").click().run())
     s = strip_of(at)
     assert s and all(c.startswith("C-") or c in ("NIL", "HOLD") for c, _, _ in s)
+
+
+@pytest.mark.slow
+def test_a_trained_run_suggests_from_the_steps_and_the_music(demo, monkeypatch, tmp_path):
+    """With a ChoreoNet run chosen, the strip's source is the model (it reads the music at the cursor), and its
+    keys place as the grammar's do."""
+    import subprocess
+
+    from choreo.dataset.music.pipeline import run_features
+
+    run_features(demo, ["demo-waltz"], workers=1)
+    run_dir = tmp_path / "runs" / "cn"
+    subprocess.run(
+        [sys.executable, "-m", "choreo", "train", "cau", str(demo.root), "--model", "choreonet", "--epochs", "1"]
+        + ["-o", str(run_dir), "--heldout", "0"],
+        check=True,
+        capture_output=True,
+    )
+    monkeypatch.setenv("CHOREO_RUNS", str(tmp_path / "runs"))
+    at = new_waltz(demo, monkeypatch, "Bea")
+    cid = at.selectbox(key="dance").value
+    grammar = strip_of(at)
+    at.selectbox(key="strip_run").select(str(run_dir)).run()
+    s = strip_of(at)
+    sources = [b.help for b in at.button if b.key and b.key.startswith("sugg_")]
+    assert s and all(c.startswith("W-") or c in ("NIL", "HOLD") for c, _, _ in s)
+    assert any(", model" in h for h in sources), sources
+    assert any("cn (choreonet)" in c.value for c in at.caption)
+    ok(at.button(key="sugg_0").click().run())
+    assert [(x.cau, x.n_beats) for x in cur_or_kept(at, cid, "Bea")][-1] == (s[0][0], s[0][1])
+    at.selectbox(key="strip_run").select("the dance type's grammar (n-gram)").run()
+    assert strip_of(at)[0][2] == grammar[0][2] + s[0][1]  # back to the grammar, at the cursor after the step
