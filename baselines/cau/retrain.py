@@ -184,7 +184,7 @@ def compare(ds: Dataset, old: Run, new: Run, tracks: list[str]) -> Comparison:
         res["new"],
         paired_bootstrap_spread(kept["old"], kept["new"]),
         sig,
-        suggest_comparison(old, new, [d for d in dances if d.track_id not in set(tracks)], test, music),
+        suggest=suggest_comparison(old, new, [d for d in dances if d.track_id not in set(tracks)], test, music),
     )
     comparison.outcomes = kept
     return comparison

@@ -210,7 +210,7 @@ def test_regression_gate_on_the_release(release_grids, tmp_path, capsys):
     assert "regression gate: passed" in out and "+0.000" in out and "0 added, 0 revised, 0 removed" in out
     # the same annotations, the same grammar: the same suggestions, a difference of 0 with a point interval
     sug = [line for line in out.splitlines() if line.startswith("| suggest |")]
-    assert len(sug) == 3 and all(line.endswith("| +0.000 [+0.000, +0.000] |") for line in sug)
+    assert len(sug) == 3 and all(line.endswith("| +0.000 [+0.000, +0.000] |") for line in sug), out
     _shuffle_labels(ds, set(run.split.test))
     assert (
         main(
