@@ -33,7 +33,6 @@ from choreo.baselines.cau.simulate import (
     BEATS_EDIT_ACTIONS,
     CONTINUATION_KEYS,
     PALETTE_ACTIONS,
-    RECENT_ACTIONS,
     STRIP_ACTIONS,
     WEIGHT_GRID,
     paired_difference,
@@ -106,8 +105,8 @@ def section(res: dict, models: list[str], cmd: str, machine: str, seed: int, n_b
         "suggestions (NIL waits left out). Actions: a strip key (keys 1-9) "
         f"{STRIP_ACTIONS}; Shift+L accepts the continuation's first L <= {CONTINUATION_KEYS} steps for "
         f"{ACCEPT_ACTIONS} when they are the expert's next steps (a longer match takes several accepts, re-predicted "
-        f"after each); else the palette: {PALETTE_ACTIONS} (the CAU selectbox: click, type, pick; Place), "
-        f"{RECENT_ACTIONS} when the CAU is one of the palette's last five recent buttons; +{BEATS_EDIT_ACTIONS} for "
+        f"after each); else the palette: {PALETTE_ACTIONS} (the CAU selectbox: click, type, pick; Place; the "
+        f"palette has no recent-CAU buttons, the strip carries the recent CAUs); +{BEATS_EDIT_ACTIONS} for "
         "a step whose beats are not its CAU's usual count. *Palette alone*: the same dances with the palette only. "
         "Ratio: actions with suggestions / palette alone, pooled over the dances. *Another track's music*: the same "
         "runs reading the music of another held-out track of the dance's type (drawn by numpy "

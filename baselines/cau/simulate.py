@@ -20,9 +20,9 @@ costs :data:`BEATS_EDIT_ACTIONS` more by a key or the palette, and a continuatio
 The palette (``annotator/views/palette.py`` and ``annotator/views/edit.py`` as of this module): the Edit view's
 "Place" button places the palette's chosen CAU at the beat cursor, which then moves on to the step's end, and the
 "Beats" field follows the chosen CAU. Choosing a CAU in the selectbox: click it, type part of its name to filter,
-pick it; then click Place: :data:`PALETTE_ACTIONS` = 4. One of the last five CAUs placed is a button (key 1-5), then
-Place: :data:`RECENT_ACTIONS` = 2. The palette alone is that: 2 when the CAU is among the last five distinct CAUs
-used, else 4.
+pick it; then click Place: :data:`PALETTE_ACTIONS` = 4. The palette has no recent-CAU buttons any more (the recent
+CAUs are one of the strip's sources, see :mod:`choreo.baselines.cau.suggest`), so the palette alone is 4 for every
+step (plus the beats edit).
 
 Hit rates count the steps that are not ``NIL`` waits (steps only, as BLEU's steps-only score); actions count every
 step. Bootstrap intervals resample dances (paired: the same draws for both music conditions and both ways of
@@ -44,8 +44,6 @@ STRIP_ACTIONS = 1  # a strip key places the suggestion at the cursor
 CONTINUATION_KEYS = 9  # the continuation's steps on the strip: Shift+1..Shift+9
 ACCEPT_ACTIONS = 1  # Shift+L accepts the continuation's first L steps
 PALETTE_ACTIONS = 4  # click the CAU selectbox, type part of the name, pick it, click Place
-RECENT_ACTIONS = 2  # a recent-CAU button (key 1-5), click Place
-RECENT_IN_PALETTE = 5  # the palette's recent buttons
 BEATS_EDIT_ACTIONS = 1  # set the Beats field when the step's beats are not its CAU's usual count
 HIT_KS = (1, 3, 5, 9)
 LOOKAHEAD = CONTINUATION_KEYS  # longest continuation prefix one accept takes (a longer match: accept again)
@@ -63,18 +61,13 @@ class DanceTrace:
     run_length: list[int]  # (n_steps,) how many expert steps the continuation from there matches (<= LOOKAHEAD)
     actions_suggest: int
     actions_palette: int
-    how: list[str] = field(default_factory=list)  # per action: "strip", "accept:N", "palette", "recent"
+    how: list[str] = field(default_factory=list)  # per action: "strip", "accept:N", "palette"
 
 
 def palette_actions(dance: Dance, i: int, usual_beats: int) -> tuple[int, str]:
-    """Actions the palette alone takes for step ``i`` (with its recent buttons), and which way."""
-    recent: list[str] = []
-    for c in reversed(dance.caus[:i]):
-        if c not in recent:
-            recent.append(c)
+    """Actions the palette alone takes for step ``i``, and which way (the selectbox and Place, whatever came
+    before)."""
     extra = BEATS_EDIT_ACTIONS if dance.n_beats[i] != usual_beats else 0
-    if dance.caus[i] in recent[:RECENT_IN_PALETTE]:
-        return RECENT_ACTIONS + extra, "recent"
     return PALETTE_ACTIONS + extra, "palette"
 
 
@@ -270,8 +263,6 @@ def evaluate(
             "accept_continuation": ACCEPT_ACTIONS,
             "continuation_keys": CONTINUATION_KEYS,
             "palette": PALETTE_ACTIONS,
-            "recent_button": RECENT_ACTIONS,
-            "recent_buttons": RECENT_IN_PALETTE,
             "beats_edit": BEATS_EDIT_ACTIONS,
         },
         "continuation": f"greedy from the fused scorer; Shift+L accepts its first L <= {CONTINUATION_KEYS} steps, a "
@@ -478,7 +469,7 @@ def format_text(res: dict) -> str:
     rows.append(
         f"hit rates: expert's CAU among the first k suggestions (NIL waits left out); actions: strip key {a['strip']}, "
         f"accept up to {a['continuation_keys']} steps of the continuation {a['accept_continuation']}, palette "
-        f"{a['palette']} (a recent button {a['recent_button']}), +{a['beats_edit']} for unusual beats; "
+        f"{a['palette']}, +{a['beats_edit']} for unusual beats; "
         f"{res['settings']['shuffled_music']}"
     )
     choice = res["settings"].get("weight_choice")

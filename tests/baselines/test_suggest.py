@@ -12,7 +12,6 @@ from choreo.baselines.cau.data import EOD, NIL, PAD, SOD, Dance, Vocabulary, sod
 from choreo.baselines.cau.simulate import (
     CONTINUATION_KEYS,
     PALETTE_ACTIONS,
-    RECENT_ACTIONS,
     bootstrap,
     choose_weights_ngram,
     evaluate,
@@ -122,11 +121,11 @@ def test_the_continuation_completes_the_span_and_stops_at_its_end(sg):
     assert len(sg.continuation(ctx("", end_beat=None), max_steps=5)) == 5
 
 
-def test_the_palette_count_follows_the_recent_buttons():
+def test_the_palette_alone_takes_the_selectbox_for_every_step():
     d = dance("p", "ABA")
-    assert palette_actions(d, 0, 2) == (PALETTE_ACTIONS, "palette")
-    assert palette_actions(d, 2, 2) == (RECENT_ACTIONS, "recent")  # A is among the last five placed
-    assert palette_actions(d, 2, 4) == (RECENT_ACTIONS + 1, "recent")  # beats other than its usual: one edit more
+    assert PALETTE_ACTIONS == 4 and palette_actions(d, 0, 2) == (4, "palette")
+    assert palette_actions(d, 2, 2) == (4, "palette")  # A again: no recent buttons in the palette
+    assert palette_actions(d, 2, 4) == (5, "palette")  # beats other than its usual: one edit more
 
 
 def test_the_simulated_choreographer_by_hand(sg):
@@ -134,7 +133,7 @@ def test_the_simulated_choreographer_by_hand(sg):
 
     A B C: ranks 1, 1, 1; the continuation from the empty dance is A B C (matches all 3): one accept, 1 action.
     A B D: ranks 1, 1, 2; the continuation A B C matches 2 steps: accept them (1), then D by its strip key (1): 2.
-    Palette alone: every step is a CAU the dance has not used yet, 4 actions each: 12 per dance.
+    Palette alone: 4 actions a step, 12 per dance.
     Hit rates over the 9 steps: @1 = 8/9 (D is second), @3 = @5 = @9 = 1.
     Actions: 1 + 2 + 1 = 4 with suggestions, 36 with the palette: ratio 1/9; per step 4/9 and 4.
     """
@@ -163,12 +162,12 @@ def test_the_simulated_choreographer_by_hand(sg):
 
 def test_a_long_match_takes_one_accept_per_nine_steps():
     """A B C D five times over (20 steps), the grammar fitted on it: the continuation matches every step, but
-    Shift+L accepts at most 9: 9 + 9 + 2 steps, 3 actions; the palette: 4 new CAUs (4 each), then 16 recent (2)."""
+    Shift+L accepts at most 9: 9 + 9 + 2 steps, 3 actions; the palette alone: 4 for each of the 20 steps."""
     d = dance("long", "ABCD" * 5)
     t = simulate_dance(Suggester.from_dances(VOCAB, [d]), d, None)
     assert CONTINUATION_KEYS == 9 and max(t.run_length) == 9 and t.run_length[-3:] == [3, 2, 1]
     assert t.actions_suggest == 3 and sorted(t.how) == ["accept:2", "accept:9", "accept:9"]
-    assert t.actions_palette == 4 * PALETTE_ACTIONS + 16 * RECENT_ACTIONS
+    assert t.actions_palette == 80
 
 
 # a vocabulary for the choice of fusion weights: Waltz CAUs A B C P Q R S (2 beats each)
