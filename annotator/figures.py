@@ -15,7 +15,7 @@ import streamlit as st
 
 from choreo.annotator import state
 from choreo.annotator.text import plain, plain_code, plain_html
-from choreo.annotator.twin_charts import split_figure
+from choreo.annotator.twin_charts import CURSOR_SHAPE, split_figure
 from choreo.dataset import editing
 from choreo.dataset.music.figure import step_times, track_figure
 from choreo.dataset.music.placement import grid_beat_times
@@ -291,6 +291,7 @@ def figure(
         layout["shapes"] = list(layout.get("shapes", ())) + [
             {
                 "type": "line",
+                "name": CURSOR_SHAPE,  # the zoom script follows it (twin_charts.ZOOM_JS)
                 "xref": "x",
                 "yref": "paper",
                 "x0": x,

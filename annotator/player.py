@@ -140,7 +140,7 @@ SHORTCUTS = (
     ("Space", "play / pause"),
     ("← / →", "previous / next beat (the beat cursor)"),
     ("P or Enter", "place the chosen CAU at the beat cursor"),
-    ("N or 0", "wait one beat (insert NIL)"),
+    ("N or 0", "wait one beat at the beat cursor (insert NIL)"),
     ("Delete", "delete the selected steps"),
     ("Ctrl+Z / Ctrl+Shift+Z or Ctrl+Y", "undo / redo"),
     ("1 ... 9", "place the k-th suggestion at the beat cursor"),

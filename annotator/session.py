@@ -366,7 +366,7 @@ def accept_draft(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, com
 def take_steps(ds, cid: str, ctx: SaveContext, autosave: bool, ops: tuple, comment: str) -> None:
     """Place several steps by one action (the suggestion strip's continuation): each is its own undo step, and with
     autosave they join the burst like any edit."""
-    e = edit_of(cid)
+    e = follow_newer(ds, cid)
     e.errors.clear()
     if ctx.ask is not None and not e.consent:
         e.pending = Pending("steps", (ops, comment), ctx.ask, True)
@@ -392,9 +392,38 @@ def _apply_steps(e: Edit, ops: tuple, comment: str, what: str) -> bool:
     return True
 
 
+def follow_newer(ds, cid: str) -> Edit:
+    """This tab's edit of the dance, on the dance's newest revision when the tab holds nothing of its own.
+
+    A click in the Edit view reruns only its fragment, not the page whose :func:`load` follows newer revisions: a tab
+    with no unsaved edits would apply its next edit to the revision it showed before another person saved, and meet
+    a conflict where none is due. So an edit first takes the newest revision (the page then runs again, to show it).
+    The dataset's revision is compared first: the dance is read only when the dataset changed since the last look.
+    """
+    e = edit_of(cid)
+    if e.history.dirty or e.working is not None or e.conflict is not None or e.pending is not None:
+        return e
+    now = ds.manifest().revision
+    if widgets.FOLLOWED_AT.of(cid).get() == now:
+        return e
+    widgets.FOLLOWED_AT.of(cid).set(now)
+    try:
+        row, steps = current_revision(ds, cid)
+    except DatasetError:
+        return e  # the dance is gone: the page says so when it runs
+    rev = int(row["revision"])
+    if rev == e.base_revision:
+        return e
+    e = replace(e, base_revision=rev, history=History.start(editing.specs_from_steps(steps)), errors=[])
+    e.last_message = f"took revision {rev} by {row['annotator']}, saved since this page showed the dance"
+    widgets.EDIT.of(cid).set(e)
+    widgets.PAGE_STALE.set(True)
+    return e
+
+
 def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = False) -> None:
     """Apply an edit (button callback); autosave writes it as a draft revision at once."""
-    e = edit_of(cid)
+    e = follow_newer(ds, cid)
     e.errors.clear()
     before = e.history.present
     if not asked and _held(e, ctx, "do", op, before):
@@ -408,6 +437,8 @@ def do(ds, cid: str, op: Op, ctx: SaveContext, autosave: bool, asked: bool = Fal
     if isinstance(op, Place):
         # The next CAU usually follows this one: move the beat cursor to the end of the step just placed.
         widgets.AT_BEAT.set(editing.placed_start(before, op) + op.n_beats)
+    elif isinstance(op, editing.InsertNil):  # the wait went in at the cursor: stay on the step it moved, after the wait
+        widgets.AT_BEAT.set(editing.op_beat(before, op) + op.count)
     if autosave and e.conflict is None and ctx.annotator:
         autosave_edit(ds, e, ctx, describe(op))
 

@@ -12,6 +12,7 @@ if TYPE_CHECKING:
     from choreo.annotator.figures import PlainFigure
 
 MUSIC_META, STEPS_META = "choreo-music", "choreo-steps"  # layout.meta: the page's scripts find the two charts by it
+CURSOR_SHAPE = "beat cursor"  # the name of the steps chart's cursor line, which the zoom script follows
 # A button plotly draws but nobody sees (transparent, in the corner's margin): the zoom script below sets its
 # arguments and clicks it, which is how a page script without plotly's module can set a chart's x range.
 ZOOM_BUTTON = {
@@ -62,6 +63,20 @@ if (!window.__choreoZoom) {
     + MUSIC_META
     + """').pop()]; if (b) setSpan(b, span(a)); });
       if (g === s && m) setSpan(s, span(m));
+    }
+    // The view follows the beat cursor: when it moves (a placement, a key, a click) to outside the span shown, the
+    // span moves to show it a quarter in, its width kept; a scroll of the person's own is left alone meanwhile.
+    const c = s && (s.layout.shapes || []).find(x => x.name === '"""
+    + CURSOR_SHAPE
+    + """');
+    if (c && s.__choreoCursor !== c.x0) {
+      s.__choreoCursor = c.x0;
+      const r = span(s), x = Number(c.x0);
+      if (r && (x < r[0] || x > r[1])) {
+        const w = r[1] - r[0], to = [x - w / 4, x + 3 * w / 4];
+        setSpan(s, to);
+        if (m) setSpan(m, to);
+      }
     }
   };
   setInterval(pair, 200);

@@ -178,6 +178,7 @@ VIEW = Slot("view", "Edit", WIDGET, per="dance")
 PAGE_STALE = Slot("_page_stale", False)  # an edit wrote to the dataset or met a conflict: the whole page runs again
 DANCES_LISTED: Slot[dict | None] = Slot("_dances_listed", None)  # {"track", "ids", "revision"} the Dance list offers
 EDIT: Family[Edit | None] = Family("edit", None)  # this tab's session.Edit of each dance
+FOLLOWED_AT: Family[int | None] = Family("followed_at", None)  # per dance: the dataset revision an edit last checked
 
 # the new-dance form
 NEW_START = Slot("new_start", 0, WIDGET)  # the grid beat the new dance starts on

@@ -248,8 +248,8 @@ def _edit_panel(ds, e: session.Edit, ctx: session.SaveContext, cau: str | None, 
         "Insert NIL",
         key="btn_nil",
         disabled=not can,
-        help="Wait one beat before the first selected step",
-        args=args(InsertNil(lo if n_steps else 0)),
+        help="Wait one beat at the beat cursor (before the step there; select a step to put the cursor on it)",
+        args=args(InsertNil(_step_at(specs, int(at)))),
         **edit,
     )
     h = e.history
@@ -268,6 +268,15 @@ def _edit_panel(ds, e: session.Edit, ctx: session.SaveContext, cau: str | None, 
         )
     _save_button(ds, e, ctx, can, autosave)
     _question_and_messages(ds, e, ctx, autosave)
+
+
+def _step_at(specs, beat: int) -> int:
+    """The index of the step at dance beat ``beat`` (the number of steps at or past the dance's end)."""
+    counts = [x.n_beats for x in specs]
+    if beat >= sum(counts):
+        return len(specs)
+    k = editing.step_at_beat(editing.step_start_beats(counts), counts, beat)
+    return len(specs) if k is None else int(k)
 
 
 def _run_fields(cid: str, n_steps: int) -> tuple[int, int, int]:

@@ -144,8 +144,10 @@ def test_edit_autosaves_each_step_and_undo_redo(demo, monkeypatch):
     assert [r["cau"] for r in steps_table(at)] == [s.cau for s in cur(demo, "DEMO_W_1")[1]]
     ok(at.button(key="btn_redo").click().run())
     at.number_input(key="run_from").set_value(0).run()
+    at.number_input(key="at_beat").set_value(0).run()  # N waits at the beat cursor
     ok(at.button(key="btn_nil").click().run())
     assert kept(demo, "DEMO_W_1", "Ana")[:2] == ["NIL", "W-4-1"]
+    assert at.number_input(key="at_beat").value == 1  # on the step the wait moved, after the wait
     ok(at.button(key="btn_delete").click().run())
     assert not any("beyond_audio" in w.value for w in at.warning)
     assert len(history(demo, "DEMO_W_1")) == 1

@@ -642,16 +642,19 @@ def test_new_dance_start_by_click_keys_and_exact_playback(server, browser):
     # the run has ended: a person presses a key once the page is there, so wait for it as they would.
     page.wait_for_function("() => window.__choreoKeys === true")
     page.wait_for_selector(".st-key-btn_nil button:not([disabled])")
-    page.keyboard.press("n")
+    page.keyboard.press("n")  # a wait at the beat cursor: the dance's end, after its opening wait
     settle(page)
-    page.get_by_text("insert 1 NIL at step 0").first.wait_for()
+    page.get_by_text("insert 1 NIL at step 1").first.wait_for()
     assert seen(ds, cid, "Eli") == ["NIL", "NIL"]
     page.keyboard.press("Control+z")
     settle(page)
     assert seen(ds, cid, "Eli") == ["NIL"]
     choose(page, "CAU", "W-1-1")
     page.get_by_role("heading", name="Annotate").first.click()
-    page.keyboard.press("ArrowRight")  # the undo put the cursor back on beat 0, where the NIL went in
+    page.keyboard.press("ArrowLeft")  # the undo put the cursor back where the NIL went in (beat 1): one beat back
+    settle(page)
+    page.get_by_role("button", name=re.compile(r"^Place W-1-1 at beat 0$")).wait_for()
+    page.keyboard.press("ArrowRight")
     settle(page)
     page.get_by_role("button", name=re.compile(r"^Place W-1-1 at beat 1$")).wait_for()
     page.keyboard.press("p")

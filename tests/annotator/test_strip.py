@@ -226,3 +226,41 @@ def test_a_trained_run_suggests_from_the_steps_and_the_music(demo, monkeypatch, 
     assert [(x.cau, x.n_beats) for x in cur_or_kept(at, cid, "Bea")][-1] == (s[0][0], s[0][1])
     at.selectbox(key="strip_run").select("the dance type's grammar (n-gram)").run()
     assert strip_of(at)[0][2] == grammar[0][2] + s[0][1]  # back to the grammar, at the cursor after the step
+
+
+def test_a_tab_with_nothing_unsaved_edits_the_newest_revision(demo, monkeypatch):
+    """Ana saved and holds nothing unsaved; Ben saves her dance after her; Ana's next key goes onto Ben's revision,
+    with no conflict (a click reruns only the Edit fragment, which used to keep the revision it showed)."""
+    ana = new_waltz(demo, monkeypatch, "Ana")
+    cid = ana.selectbox(key="dance").value
+    ok(ana.button(key="sugg_0").click().run())
+    ok(ana.button(key="btn_save").click().run())  # Save now: revision 2, nothing unsaved
+    ben = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ben")
+    ben.selectbox(key="track").select("demo-waltz").run()
+    ok(ben.selectbox(key="dance").select(cid).run())
+    ok(ben.button(key="sugg_1").click().run())  # someone else's dance: asked first
+    ok(ben.button(key="consent_yes").click().run())
+    ok(ben.button(key="btn_save").click().run())
+    ben_row, ben_specs = cur(demo, cid)
+    assert ben_row["annotator"] == "Ben" and int(ben_row["revision"]) == 3
+    ok(ana.button(key="btn_place").click().run())
+    assert not [b for b in ana.button if b.key and b.key.startswith("conflict")], "a conflict where none was due"
+    ok(ana.button(key="btn_save").click().run())
+    row, specs = cur(demo, cid)
+    assert int(row["revision"]) == 4 and row["annotator"] == "Ana"
+    # Ana's step went in at her cursor (where her revision ended), before Ben's step: both kept
+    assert [s.cau for s in specs] == [s.cau for s in ben_specs[:-1]] + [specs[-2].cau, ben_specs[-1].cau]
+
+
+def test_n_waits_one_beat_at_the_cursor(demo, monkeypatch):
+    at = new_waltz(demo, monkeypatch, "Ana")
+    cid = at.selectbox(key="dance").value
+    for i in range(3):
+        ok(at.button(key="sugg_0").click().run())
+    steps = [(x.cau, x.n_beats) for x in cur_or_kept(at, cid, "Ana")]
+    b2 = sum(n for _, n in steps[:2])  # the start of step 2
+    at.number_input(key="at_beat").set_value(b2 + 1).run()  # inside step 2
+    ok(at.button(key="btn_nil").click().run())
+    got = [(x.cau, x.n_beats) for x in cur_or_kept(at, cid, "Ana")]
+    assert got == steps[:2] + [("NIL", 1)] + steps[2:]  # before the step at the cursor, not at the dance's start
+    assert at.number_input(key="at_beat").value == b2 + 1  # on that step again, after the wait
