@@ -9,22 +9,31 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
+from choreo.dataset.exchange.checks import MAX_EXCHANGE_BYTES
 from choreo.dataset.store import DatasetError
 
-MAX_EXCHANGE_BYTES = 64 << 20
 
-
-def _read_text(path: str, what: str) -> str:
+def _read_bytes(path: str, what: str) -> bytes:
     from choreo.dataset.store import read_regular
 
     try:
-        return read_regular(Path(path), MAX_EXCHANGE_BYTES, what).decode("utf-8-sig")
+        return read_regular(Path(path), MAX_EXCHANGE_BYTES, what)
     except FileNotFoundError:
         raise DatasetError(f"{path}: no such file") from None
+
+
+def _read_text(path: str, what: str) -> str:
+    try:
+        return _read_bytes(path, what).decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DatasetError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def _warn(msg: str) -> None:
+    print(f"choreo: warning: {msg}", file=sys.stderr)
 
 
 def _suffix(path: str, allowed: tuple[str, ...]) -> str:
@@ -41,6 +50,8 @@ def _segments(path: str, allowed: tuple[str, ...]):
     s = _suffix(path, allowed)
     if s == ".eaf":
         return elan.read_eaf(Path(path))
+    if s == ".svl":  # XML: the parser reads the encoding from the document
+        return labels.read_svl(_read_bytes(path, "label file"), path)
     text = _read_text(path, "label file")
     if s == ".jams":
         return read_jams(text, path)
@@ -130,6 +141,7 @@ IMPORT_ORIGINS = {".txt": "audacity", ".csv": "sonic-visualiser", ".svl": "sonic
 def cmd_import_steps(a: argparse.Namespace) -> int:
     from choreo.cli_users import acting_as
     from choreo.dataset.exchange.apply import import_steps
+    from choreo.dataset.exchange.checks import clean_name
     from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
@@ -147,11 +159,23 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
             actor = "import:" + IMPORT_ORIGINS[Path(a.file).suffix.lower()]
         if not who:
             raise DatasetError(f"{a.file}: say who edited the steps: --annotator NAME")
-        rev, specs = import_steps(ds, a.dance, segs, who, a.file, actor=actor)
+        who = clean_name(who, a.file)
+        done = import_steps(ds, a.dance, segs, who, a.file, actor=actor, allow_unknown=a.allow_unknown)
+    specs = done.specs
     print(
-        f"{a.dance}: revision {rev} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) from {a.file}"
+        f"{a.dance}: revision {done.revision} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) "
+        f"from {a.file}"
     )
+    _warn_unknown(done.unknown)
     return 0
+
+
+def _warn_unknown(unknown: list[str]) -> None:
+    if unknown:
+        _warn(
+            f"kept {len(unknown)} label(s) the CAU library does not have ({', '.join(unknown[:10])}) in the draft; "
+            "'choreo validate' reports them as ref.cau until they are fixed or added to the library"
+        )
 
 
 def cmd_export_labelstudio(a: argparse.Namespace) -> int:
@@ -196,12 +220,13 @@ def cmd_export_labelstudio(a: argparse.Namespace) -> int:
         f"{out / 'config.xml'}"
     )
     for s in skipped:
-        print(f"choreo: warning: skipped {s}", file=__import__("sys").stderr)
+        _warn(f"skipped {s}")
     return 0
 
 
 def cmd_import_labelstudio(a: argparse.Namespace) -> int:
     from choreo.dataset.exchange.apply import import_label_studio
+    from choreo.dataset.exchange.checks import clean_name
     from choreo.dataset.exchange.labelstudio import read_export
     from choreo.dataset.store import Dataset
 
@@ -210,13 +235,21 @@ def cmd_import_labelstudio(a: argparse.Namespace) -> int:
         if "=" not in u:
             raise DatasetError(f"--user expects ID=NAME, got {u!r}")
         k, v = u.split("=", 1)
-        users[k.strip()] = v.strip()
+        users[k.strip()] = clean_name(v, f"--user {k.strip()}")
     ds = Dataset.open(a.ds)
-    rep = import_label_studio(ds, read_export(_read_text(a.file, "Label Studio export"), a.file, users), a.file)
+    completed = read_export(_read_text(a.file, "Label Studio export"), a.file, users)
+    rep = import_label_studio(ds, completed, a.file, allow_unknown=a.allow_unknown)
     for cid, rev, who in rep.imported:
         print(f"{cid}: revision {rev} by {who}")
     print(f"{len(rep.imported)} annotations imported, {len(rep.skipped)} already imported")
+    _warn_unknown(rep.unknown)
     return 0
+
+
+ALLOW_UNKNOWN_HELP = (
+    "keep labels the dance type's CAU library does not have in the draft (validate reports them as ref.cau); "
+    "without it such a file is refused, the labels named"
+)
 
 
 def register(sub) -> None:
@@ -268,6 +301,7 @@ def register(sub) -> None:
         help="the account whose draft it is (needed where the dataset has accounts; password asked, or read from "
         "stdin)",
     )
+    s.add_argument("--allow-unknown", action="store_true", help=ALLOW_UNKNOWN_HELP)
     s.set_defaults(func=cmd_import_steps)
 
     s = sub.add_parser(
@@ -301,4 +335,5 @@ def register(sub) -> None:
         metavar="ID=NAME",
         help="name of a Label Studio user id the export gives without a name",
     )
+    s.add_argument("--allow-unknown", action="store_true", help=ALLOW_UNKNOWN_HELP)
     s.set_defaults(func=cmd_import_labelstudio)

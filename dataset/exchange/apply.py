@@ -8,12 +8,15 @@ imported.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
+
+import pandas as pd
 
 from choreo.dataset.annotation import check_annotator, save_draft
 from choreo.dataset.choreography import StepSpec, history, latest, steps_of
 from choreo.dataset.editing import specs_from_steps
+from choreo.dataset.exchange.checks import SEQUENCE_TOKENS, Limits, check_segments, short
 from choreo.dataset.exchange.labelstudio import Completed
 from choreo.dataset.exchange.segments import Segment, dance_segments, grid_from_instants, specs_from_segments
 from choreo.dataset.music.grid import BeatGrid
@@ -73,12 +76,30 @@ def dance_on_grid(ds: Dataset, dance: str) -> DanceOnGrid:
     )
 
 
-def import_beats(ds: Dataset, track_id: str, beats: Sequence[Segment], source: str) -> tuple[BeatGrid, BeatGrid | None]:
-    """Store beats as the track's corrected grid; returns (the new grid, the grid it replaces or None)."""
-    tracks = ds.read("tracks")
+def limits_of(ds: Dataset, track_id: str, dance_type: str | None = None) -> Limits:
+    """What a file's segments must fit on ``track_id``: its duration and, given a dance type, the type's CAUs (its
+    own and the special tokens, the sequence markers SOD and EOD left out)."""
+    tables = ds.read_tables(["tracks", "caus"])
+    tracks = tables["tracks"]
     hit = tracks[tracks["track_id"] == track_id]
     if hit.empty:
-        raise DatasetError(f"{ds.root}: no track '{track_id}'")
+        raise DatasetError(f"{ds.root}: no track {short(track_id)}")
+    d = hit.iloc[0]["duration_s"]
+    duration = float(d) if d is not None and not pd.isna(d) and float(d) > 0 else None
+    vocab = None
+    if dance_type is not None:
+        c = tables["caus"]
+        own = c[(c["dance_type"] == dance_type).fillna(False) | c["dance_type"].isna()]["cau"].astype(str)
+        vocab = frozenset(own) - set(SEQUENCE_TOKENS)
+    return Limits(track_id=track_id, duration_s=duration, dance_type=dance_type, vocabulary=vocab)
+
+
+def import_beats(ds: Dataset, track_id: str, beats: Sequence[Segment], source: str) -> tuple[BeatGrid, BeatGrid | None]:
+    """Store beats as the track's corrected grid; returns (the new grid, the grid it replaces or None)."""
+    limits = limits_of(ds, track_id)
+    check_segments(beats, limits, source, what="beat")
+    tracks = ds.read("tracks")
+    hit = tracks[tracks["track_id"] == track_id]
     try:
         _, before = load_grid(ds, track_id)
     except DatasetError:  # no grid yet: the imported one is the first
@@ -87,6 +108,15 @@ def import_beats(ds: Dataset, track_id: str, beats: Sequence[Segment], source: s
     grid = grid_from_instants(beats, bpb, source)
     save_corrected_grid(ds, track_id, grid)
     return grid, before
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepsImport:
+    """What an import of steps appended: the revision, its steps, and the labels kept outside the vocabulary."""
+
+    revision: int
+    specs: list[StepSpec]
+    unknown: list[str]
 
 
 def import_steps(
@@ -98,16 +128,22 @@ def import_steps(
     comment: str | None = None,
     base_revision: int | None = None,
     actor: object = None,
-) -> tuple[int, list[StepSpec]]:
-    """Append the segments as a draft revision of ``dance`` by ``annotator``; returns (revision, steps).
+    allow_unknown: bool = False,
+) -> StepsImport:
+    """Append the segments as a draft revision of ``dance`` by ``annotator``.
 
     ``base_revision`` is the revision the file was made from (a conflict if someone saved since);
     by default the current one. ``actor`` (:func:`choreo.dataset.accounts.authorize`): the annotator's signed-in
-    session, or the importer's origin (``import:elan``), which the revision records.
+    session, or the importer's origin (``import:elan``), which the revision records. The segments pass
+    :func:`~choreo.dataset.exchange.checks.check_segments` first; ``allow_unknown`` keeps labels outside the dance
+    type's CAUs (the result lists them).
     """
     annotator = check_annotator(annotator)
     d = dance_on_grid(ds, dance)
-    specs = specs_from_segments(segments, d.grid.times_s, d.offset_beat, source)
+    checked = check_segments(
+        segments, limits_of(ds, d.track_id, d.dance_type), source, what="segment", allow_unknown=allow_unknown
+    )
+    specs = specs_from_segments(checked.segments, d.grid.times_s, d.offset_beat, source)
     rev = save_draft(
         ds,
         d.choreography_id,
@@ -119,7 +155,7 @@ def import_steps(
         d.offset_beat,
         actor=actor,
     )
-    return rev, specs
+    return StepsImport(revision=rev, specs=specs, unknown=checked.unknown)
 
 
 LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the Label Studio users, from this origin
@@ -129,30 +165,59 @@ LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the L
 class LabelStudioImport:
     imported: list[tuple[str, int, str]]  # (choreography_id, revision, annotator)
     skipped: list[str]  # tags already imported
+    unknown: list[str] = field(default_factory=list)  # labels kept outside the vocabulary (allow_unknown)
 
 
-def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str) -> LabelStudioImport:
+def _task_dance(ds: Dataset, c: Completed, source: str) -> str:
+    """The dance a task names (its data.choreography_id), which the dataset must have."""
+    cid = c.data.get("choreography_id")
+    if not isinstance(cid, str):
+        raise DatasetError(
+            f"{source}: task {short(c.task_id)} has no data.choreography_id; was it exported by 'choreo "
+            "export-labelstudio'?"
+        )
+    if history(ds, cid).empty:
+        raise DatasetError(
+            f"{source}: task {short(c.task_id)} names dance {short(cid)}, which the dataset does not have"
+        )
+    return cid
+
+
+def import_label_studio(
+    ds: Dataset, completed: Sequence[Completed], source: str, allow_unknown: bool = False
+) -> LabelStudioImport:
     """One draft revision per completed annotation, by its annotator, in the export's order.
 
     A task names the revision its pre-annotation showed; if someone other than an earlier
     Label Studio import saved the dance since, the import stops with a conflict before that
-    annotation (the ones before it stay imported; running again skips them).
+    annotation (the ones before it stay imported; running again skips them). Every annotation's
+    steps are checked before the first is stored: a file with one unusable annotation stores none.
     """
-    done, skipped = [], []
+    for c in completed:  # the whole file checked first
+        cid = _task_dance(ds, c, source)
+        d = dance_on_grid(ds, cid)
+        checked = check_segments(
+            c.segments,
+            limits_of(ds, d.track_id, d.dance_type),
+            f"{source}: task {short(c.task_id)} annotation {short(c.annotation_id)}",
+            what="region",
+            allow_unknown=allow_unknown,
+        )
+        specs_from_segments(checked.segments, d.grid.times_s, d.offset_beat, source)
+    done, skipped, unknown = [], [], []
     for c in completed:
-        cid = c.data.get("choreography_id")
-        if not isinstance(cid, str):
-            raise DatasetError(
-                f"{source}: task {c.task_id} has no data.choreography_id; was it exported by 'choreo "
-                "export-labelstudio'?"
-            )
+        cid = _task_dance(ds, c, source)
         h = history(ds, cid)
-        if h.empty:
-            raise DatasetError(f"{source}: task {c.task_id} names dance '{cid}', which the dataset does not have")
         if h["comment"].fillna("").str.contains(c.tag, regex=False).any():
             skipped.append(c.tag)
             continue
-        shown = int(c.data.get("revision", 0))
+        shown = int(c.data.get("revision", 0))  # an integer of at most 2**31 - 1 (the export's schema)
+        current = int(h["revision"].max())
+        if shown > current:
+            raise DatasetError(
+                f"{source}: task {short(c.task_id)} shows revision {shown} of {cid}, which has {current} revision(s); "
+                "export the task again from this dataset"
+            )
         later = h[h["revision"] > shown]
         foreign = later[~later["comment"].fillna("").str.contains("label-studio task ", regex=False)]
         if not foreign.empty:
@@ -162,7 +227,7 @@ def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str
                 f"{int(r['revision'])} at {r['created_at']} since; export the task again to annotate the current "
                 "revision"
             )
-        rev, _ = import_steps(
+        got = import_steps(
             ds,
             cid,
             c.segments,
@@ -171,6 +236,8 @@ def import_label_studio(ds: Dataset, completed: Sequence[Completed], source: str
             comment=f"{c.tag} ({source})",
             base_revision=int(h["revision"].max()),
             actor=LABEL_STUDIO_ORIGIN,
+            allow_unknown=allow_unknown,
         )
-        done.append((cid, rev, c.annotator))
-    return LabelStudioImport(done, skipped)
+        done.append((cid, got.revision, c.annotator))
+        unknown += [u for u in got.unknown if u not in unknown]
+    return LabelStudioImport(done, skipped, unknown)

@@ -8,10 +8,11 @@ says which grid it is ('detected' or 'corrected'); ``file_metadata.duration`` is
 from __future__ import annotations
 
 import io
-import json
+import math
 
 import jams
 
+from choreo.dataset.exchange.checks import check_schema, strict_json
 from choreo.dataset.exchange.segments import Segment
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.store import DatasetError
@@ -40,9 +41,12 @@ def read_jams(text: str, source: str, which: str | None = None) -> list[Segment]
     ``which`` picks the annotation whose data_source it is; by default the file must hold one
     beat annotation, or one marked 'corrected'.
     """
+    doc = strict_json(text, source)
+    check_schema(doc, "jams_beats", source)
     try:
-        j = jams.load(io.StringIO(text), validate=True, fmt="jams")
-    except (json.JSONDecodeError, jams.JamsError, jams.SchemaError, ValueError, KeyError, TypeError) as exc:
+        j = jams.JAMS(**doc)
+        j.validate(strict=True)
+    except (jams.JamsError, jams.SchemaError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise DatasetError(f"{source}: not a readable JAMS file ({str(exc)[:200]})") from None
     beats = list(j.search(namespace="beat"))
     if which is not None:
@@ -55,4 +59,12 @@ def read_jams(text: str, source: str, which: str | None = None) -> list[Segment]
             f"{source}: expected one beat annotation{f' from {which!r}' if which else ''}, found {len(beats)} (data "
             f"sources {found})"
         )
-    return [Segment(float(o.time), float(o.time), "" if o.value is None else str(int(o.value))) for o in beats[0].data]
+    return [Segment(float(o.time), float(o.time), _bar_position(o.value)) for o in beats[0].data]
+
+
+def _bar_position(value: object) -> str:
+    """A beat's position in the bar as a label ('1' = downbeat), or '' for none or a value that is no position."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        if value == int(value) and 0 < value < 1000:
+            return str(int(value))
+    return ""

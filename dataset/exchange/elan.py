@@ -1,4 +1,4 @@
-"""ELAN annotation files (.eaf), read and written with pympi-ling.
+"""ELAN annotation files (.eaf), written with pympi-ling and read with defusedxml.
 
 A dance becomes two tiers beside its linked media: ``CAU steps`` (one annotation per step,
 its CAU as the value, from its first beat to the beat after its last) and ``beats`` (one
@@ -11,18 +11,22 @@ The tiers' ANNOTATOR attribute carries who wrote them.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from pympi.Elan import Eaf, to_eaf
+from pympi.Elan import Eaf, to_eaf  # writing only: reading goes through defusedxml
 
+from choreo.dataset.exchange.checks import MAX_EXCHANGE_BYTES, count, short
+from choreo.dataset.exchange.labels import parse_xml
 from choreo.dataset.exchange.segments import Segment
 from choreo.dataset.store import DatasetError, atomic_output, open_regular
 
 STEPS_TIER = "CAU steps"
 BEATS_TIER = "beats"
-MAX_EAF_BYTES = 64 << 20
+MAX_EAF_BYTES = MAX_EXCHANGE_BYTES
+_MS = re.compile(r"[0-9]{1,12}")
 MIME = {".mp3": "audio/mpeg", ".wav": "audio/x-wav", ".flac": "audio/flac", ".ogg": "audio/ogg"}
 
 
@@ -63,27 +67,47 @@ def write_eaf(
 
 
 def read_eaf(path: Path) -> EafContent:
-    """The steps and beats tiers of an .eaf (either may be absent: an empty list)."""
+    """The steps and beats tiers of an .eaf (either may be absent: an empty list).
+
+    Parsed with defusedxml from the file's bytes, whatever their encoding: entity declarations and external
+    references are refused. Only time-aligned annotations are read; a time slot without a time is refused."""
     with open_regular(Path(path), MAX_EAF_BYTES, "ELAN file") as fh:
-        head = fh.read(MAX_EAF_BYTES)
-    if b"<!ENTITY" in head:
-        raise DatasetError(f"{path}: XML entity declarations are not accepted in an ELAN file")
-    try:
-        eaf = Eaf(str(path))
-    except Exception as exc:  # pympi raises a bare Exception for a file that is not XML, ET's errors for bad XML
-        raise DatasetError(f"{path}: not a readable ELAN file ({str(exc)[:200]})") from None
-    tiers = eaf.get_tier_names()
+        data = fh.read(MAX_EAF_BYTES + 1)
+    if len(data) > MAX_EAF_BYTES:
+        raise DatasetError(f"{path}: over the limit of {MAX_EAF_BYTES} bytes for an ELAN file")
+    root = parse_xml(data, str(path), "an ELAN file")
+    if root.tag != "ANNOTATION_DOCUMENT":
+        raise DatasetError(f"{path}: not an ELAN file (its root element is {short(root.tag)})")
+    slots: dict[str, str] = {}
+    for ts in root.iterfind("./TIME_ORDER/TIME_SLOT"):
+        slots[ts.get("TIME_SLOT_ID") or ""] = (ts.get("TIME_VALUE") or "").strip()
+        count(len(slots), str(path), "time slots")
+    tiers = {t.get("TIER_ID") or "": t for t in root.iterfind("./TIER")}
     if STEPS_TIER not in tiers and BEATS_TIER not in tiers:
-        raise DatasetError(f"{path}: no tier named {STEPS_TIER!r} or {BEATS_TIER!r} (tiers: {sorted(tiers)})")
+        names = sorted(short(n, 30) for n in tiers)
+        raise DatasetError(f"{path}: no tier named {STEPS_TIER!r} or {BEATS_TIER!r} (tiers: {', '.join(names[:10])})")
+
+    def ms(slot: str | None, where: str) -> int:
+        v = slots.get(slot or "")
+        if v is None or not _MS.fullmatch(v):
+            raise DatasetError(f"{where}: time slot {short(slot)} has no time in whole milliseconds ({short(v)})")
+        return int(v)
 
     def tier(name: str) -> list[Segment]:
         if name not in tiers:
             return []
-        data = sorted(eaf.get_annotation_data_for_tier(name))
-        return [Segment(a[0] / 1000.0, a[1] / 1000.0, str(a[2]).strip()) for a in data]
+        if tiers[name].find("./ANNOTATION/REF_ANNOTATION") is not None:
+            raise DatasetError(f"{path}: tier {name!r} refers to another tier; export it as a time-aligned tier")
+        out = []
+        for n, a in enumerate(tiers[name].iterfind("./ANNOTATION/ALIGNABLE_ANNOTATION"), 1):
+            count(n, str(path), "annotations")
+            where = f"{path}: tier {name!r} annotation {n}"
+            start, end = ms(a.get("TIME_SLOT_REF1"), where), ms(a.get("TIME_SLOT_REF2"), where)
+            out.append((start, end, (a.findtext("ANNOTATION_VALUE") or "").strip()))
+        return [Segment(a / 1000.0, b / 1000.0, v) for a, b, v in sorted(out)]
 
-    ann = eaf.tiers[STEPS_TIER][2].get("ANNOTATOR") if STEPS_TIER in tiers else None
-    media = [m.get("MEDIA_URL", "") for m in eaf.media_descriptors]
+    ann = tiers[STEPS_TIER].get("ANNOTATOR") if STEPS_TIER in tiers else None
+    media = [m.get("MEDIA_URL", "") for m in root.iterfind("./HEADER/MEDIA_DESCRIPTOR")]
     return EafContent(
         tier(STEPS_TIER), [Segment(b.start_s, b.start_s, b.label) for b in tier(BEATS_TIER)], ann or None, media
     )

@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import csv
 import io
-import math
+import re
 import xml.etree.ElementTree as ET
 from typing import Sequence
 from xml.sax.saxutils import quoteattr
 
+import defusedxml.ElementTree as SafeET
+from defusedxml import DefusedXmlException
+
+from choreo.dataset.exchange.checks import count, seconds, short
 from choreo.dataset.exchange.segments import Segment
 from choreo.dataset.store import DatasetError
 
@@ -29,13 +33,7 @@ SVL_RATE_HZ = 44100  # the frame rate of written .svl files; any rate is read
 
 
 def _num(text: str, source: str, line: int, what: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise DatasetError(f"{source}: line {line}: {what} {text!r} is not a number of seconds") from None
-    if not math.isfinite(x) or x < 0:
-        raise DatasetError(f"{source}: line {line}: {what} {text!r} must be a finite, non-negative time")
-    return x
+    return seconds(text, f"{source}: line {line}", what)
 
 
 def write_audacity(segments: Sequence[Segment]) -> str:
@@ -43,16 +41,18 @@ def write_audacity(segments: Sequence[Segment]) -> str:
 
 
 def read_audacity(text: str, source: str) -> list[Segment]:
-    out = []
-    for n, line in enumerate(text.splitlines(), 1):
+    out: list[Segment] = []
+    for n, raw in enumerate(io.StringIO(text, newline=None), 1):  # line by line: a file of line breaks stays small
+        line = raw.rstrip("\n")
         if not line.strip() or line.startswith("\\"):
             continue
+        count(len(out) + 1, source, "labels")
         parts = line.split("\t")
         if len(parts) < 2:
             raise DatasetError(f"{source}: line {n}: expected 'start<TAB>end<TAB>label', got {line[:60]!r}")
         start, end = _num(parts[0], source, n, "start"), _num(parts[1], source, n, "end")
         if end < start:
-            raise DatasetError(f"{source}: line {n}: ends at {end} s before it starts at {start} s")
+            raise DatasetError(f"{source}: line {n}: ends at {short(end)} s before it starts at {short(start)} s")
         out.append(Segment(start, end, parts[2].strip() if len(parts) > 2 else ""))
     return out
 
@@ -69,12 +69,21 @@ def write_sv_csv(segments: Sequence[Segment]) -> str:
 
 
 def read_sv_csv(text: str, source: str) -> list[Segment]:
-    out = []
-    for n, row in enumerate(csv.reader(io.StringIO(text)), 1):
+    out: list[Segment] = []
+    rows = csv.reader(io.StringIO(text, newline=""))  # csv's own limit: a field of at most 128 KiB
+    while True:
+        try:
+            row = next(rows)
+        except StopIteration:
+            break
+        except csv.Error as exc:  # a field over csv's 128 KiB limit, a NUL byte, a quote left open
+            raise DatasetError(f"{source}: line {rows.line_num}: not a CSV row a label layer has ({exc})") from None
+        n = rows.line_num
         if not row or not "".join(row).strip():
             continue
         if n == 1 and row[0].strip().lower() in ("time", "start", "frame"):
             continue  # a header line
+        count(len(out) + 1, source, "rows")
         start = _num(row[0], source, n, "time")
         if len(row) >= 4:  # region: time, value, duration, label
             out.append(Segment(start, start + _num(row[2], source, n, "duration"), row[3].strip()))
@@ -132,35 +141,45 @@ def write_svl(segments: Sequence[Segment], name: str) -> str:
     )
 
 
-def read_svl(text: str, source: str) -> list[Segment]:
-    if "<!ENTITY" in text:  # a layer file has no entities; refusing them keeps entity expansion out
-        raise DatasetError(f"{source}: XML entity declarations are not accepted in a Sonic Visualiser layer")
+_WHOLE = re.compile(r"[0-9]{1,15}")
+_RATE = re.compile(r"[0-9]{1,9}(?:\.[0-9]{0,9})?")
+
+
+def parse_xml(data: str | bytes, source: str, what: str) -> ET.Element:
+    """The root of an XML document read with defusedxml: no entity declarations, no external references.
+
+    Given bytes, the parser takes the encoding from the document (UTF-16 as well as UTF-8), so no check
+    of the text can be bypassed by the encoding."""
     try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise DatasetError(f"{source}: not a readable XML file ({exc})") from None
+        return SafeET.fromstring(data, forbid_dtd=False, forbid_entities=True, forbid_external=True)
+    except DefusedXmlException:
+        raise DatasetError(
+            f"{source}: XML entity declarations and external references are not accepted in {what}"
+        ) from None
+    except (ET.ParseError, ValueError, LookupError) as exc:  # LookupError: an encoding Python does not know
+        raise DatasetError(f"{source}: not a readable {what.split(' ', 1)[1]} ({str(exc)[:200]})") from None
+
+
+def read_svl(text: str | bytes, source: str) -> list[Segment]:
+    root = parse_xml(text, source, "a Sonic Visualiser layer")
     model = root.find("./data/model")
     ds_el = root.find("./data/dataset")
-    if model is None or ds_el is None:
+    if root.tag != "sv" or model is None or ds_el is None:
         raise DatasetError(f"{source}: no <model> and <dataset> under <sv><data>: not a Sonic Visualiser layer (.svl)")
-    try:
-        rate = float(model.get("sampleRate", ""))
-    except ValueError:
-        rate = float("nan")
-    if not math.isfinite(rate) or rate <= 0:
-        raise DatasetError(f"{source}: the model's sampleRate {model.get('sampleRate')!r} is not a positive number")
-    out = []
+    raw_rate = (model.get("sampleRate") or "").strip()
+    rate = float(raw_rate) if _RATE.fullmatch(raw_rate) else 0.0
+    if not rate > 0:
+        raise DatasetError(f"{source}: the model's sampleRate {short(raw_rate)} is not a positive number")
+    out: list[Segment] = []
     for n, p in enumerate(ds_el.iter("point"), 1):
-        try:
-            frame = int(p.get("frame", ""))
-            dur = int(p.get("duration", "0"))
-        except ValueError:
+        count(n, source, "points")
+        frame, dur = (p.get("frame") or "").strip(), (p.get("duration") or "0").strip()
+        if not (_WHOLE.fullmatch(frame) and _WHOLE.fullmatch(dur)):
             raise DatasetError(
-                f"{source}: point {n}: frame {p.get('frame')!r} or duration {p.get('duration')!r} is not a whole number"
-            ) from None
-        if frame < 0 or dur < 0:
-            raise DatasetError(f"{source}: point {n}: negative frame or duration")
-        out.append(Segment(frame / rate, (frame + dur) / rate, (p.get("label") or "").strip()))
+                f"{source}: point {n}: frame {short(frame)} or duration {short(dur)} is not a whole, non-negative "
+                "number of frames"
+            )
+        out.append(Segment(int(frame) / rate, (int(frame) + int(dur)) / rate, (p.get("label") or "").strip()))
     return out
 
 

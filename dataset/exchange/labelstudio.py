@@ -13,12 +13,11 @@ that the caller maps to a name.
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 from xml.sax.saxutils import quoteattr
 
+from choreo.dataset.exchange.checks import check_schema, clean_name, count, short, strict_json
 from choreo.dataset.exchange.segments import Segment
 from choreo.dataset.store import DatasetError
 
@@ -66,52 +65,40 @@ class Completed:
 
 def _who(completed_by: Any, users: dict[str, str], where: str) -> str:
     if isinstance(completed_by, dict):
-        name = " ".join(x for x in (completed_by.get("first_name"), completed_by.get("last_name")) if x)
-        who = name or completed_by.get("email") or completed_by.get("username")
+        name = " ".join(str(x) for x in (completed_by.get("first_name"), completed_by.get("last_name")) if x)
+        who = name.strip() or completed_by.get("email") or completed_by.get("username")
         if who:
-            return str(who)
+            return clean_name(who, where)
         completed_by = completed_by.get("id")
     if completed_by is not None and str(completed_by) in users:
-        return users[str(completed_by)]
+        return clean_name(users[str(completed_by)], where)
     raise DatasetError(
-        f"{where} was completed by Label Studio user {completed_by!r}, whose name the export does not give; "
-        f"pass --user {completed_by}=NAME"
+        f"{where} was completed by Label Studio user {short(completed_by)}, whose name the export does not give; "
+        f"pass --user {short(completed_by).strip(chr(39))}=NAME"
     )
 
 
 def read_export(text: str, source: str, users: dict[str, str] | None = None) -> list[Completed]:
-    """The completed annotations of a Label Studio JSON export, in task and annotation order."""
-    try:
-        tasks = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
-        raise DatasetError(f"{source}: not valid JSON ({str(exc)[:200]})") from None
-    if not isinstance(tasks, list):
-        raise DatasetError(f"{source}: a Label Studio JSON export is a list of tasks, got {type(tasks).__name__}")
+    """The completed annotations of a Label Studio JSON export, in task and annotation order.
+
+    The export is parsed strictly and checked against ``schemas/labelstudio_export.schema.json`` first: a field of
+    the wrong type, a number that is not one, a task with a revision past any dance's is refused with its place.
+    """
+    tasks = strict_json(text, source)
+    check_schema(tasks, "labelstudio_export", source)
     out = []
     for ti, t in enumerate(tasks):
-        if not isinstance(t, dict) or not isinstance(t.get("data"), dict):
-            raise DatasetError(f"{source}: task {ti + 1} has no 'data' object")
         for ai, a in enumerate(t.get("annotations") or []):
-            where = f"{source}: task {t.get('id', ti + 1)} annotation {a.get('id', ai + 1)}"
+            where = f"{source}: task {short(t.get('id', ti + 1))} annotation {short(a.get('id', ai + 1))}"
             if a.get("was_cancelled") or not a.get("result"):
                 continue
             segs = []
-            for ri, r in enumerate(a["result"]):
+            for r in a["result"]:
                 if r.get("from_name") != FROM_NAME or r.get("type") != "labels":
                     continue
-                v = r.get("value") or {}
-                labels = v.get("labels") or []
-                start, end = v.get("start"), v.get("end")
-                if (
-                    len(labels) != 1
-                    or not isinstance(start, (int, float))
-                    or not isinstance(end, (int, float))
-                    or not (math.isfinite(start) and math.isfinite(end))
-                ):
-                    raise DatasetError(
-                        f"{where}: region {ri + 1} needs one label and numeric start and end, got {v!r}"[:300]
-                    )
-                segs.append(Segment(float(start), float(end), str(labels[0])))
+                v = r["value"]  # its types checked by the schema
+                segs.append(Segment(float(v["start"]), float(v["end"]), v["labels"][0]))
+                count(len(segs), source, "regions")
             if segs:
                 out.append(
                     Completed(

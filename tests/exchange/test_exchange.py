@@ -112,14 +112,14 @@ def test_steps_edited_in_audacity_snap_to_beats_and_waits_fill_gaps(demo, tmp_pa
     run("export-steps", demo.root, "DEMO_W_1", "-o", out)
     rows = [line.split("\t") for line in out.read_text().splitlines()]
     # Drop the three NIL waits (the first figure stays where it was) and replace W-4-1 (3 beats) by
-    # W-5-1 with its end dragged 0.2 s early (under half a beat: still 3 beats).
+    # W-2-1 (a figure of the library) with its end dragged 0.2 s early (under half a beat: still 3 beats).
     rows = rows[3:]
     k = next(i for i, r in enumerate(rows) if r[2] == "W-4-1")
-    rows[k] = [rows[k][0], f"{float(rows[k][1]) - 0.2:.6f}", "W-5-1"]
+    rows[k] = [rows[k][0], f"{float(rows[k][1]) - 0.2:.6f}", "W-2-1"]
     out.write_text("".join("\t".join(r) + "\n" for r in rows))
     run("import-steps", demo.root, "DEMO_W_1", out, "--annotator", "Ana")
     want = [(c, n) for c, n in WALTZ_STEPS]
-    want[7] = ("W-5-1", 3)
+    want[7] = ("W-2-1", 3)
     assert specs(demo, "DEMO_W_1") == want  # the removed waits come back: the first figure still starts at dance beat 3
 
 
@@ -242,7 +242,7 @@ def test_label_studio_round_trip_revisions_by_their_annotators(demo, tmp_path):
     # Ana accepts the pre-annotation as it is; user 3 (no name in the export) relabels W-4-1.
     edited = json.loads(json.dumps(pre))
     k = next(i for i, r in enumerate(edited) if r["value"]["labels"] == ["W-4-1"])
-    edited[k]["value"]["labels"] = ["W-5-1"]
+    edited[k]["value"]["labels"] = ["W-2-1"]
     export = [
         _complete(
             waltz,
@@ -262,7 +262,7 @@ def test_label_studio_round_trip_revisions_by_their_annotators(demo, tmp_path):
     assert h["annotator"].tolist() == ["demo", "Ana Ruiz", "Bo Chen"]
     assert h["comment"].iloc[1].startswith("label-studio task 11 annotation 21")
     want = list(WALTZ_STEPS)
-    want[7] = ("W-5-1", 3)
+    want[7] = ("W-2-1", 3)
     assert specs(demo, "DEMO_W_1") == want
     r = run("import-labelstudio", demo.root, tmp_path / "export.json", "--user", "3=Bo Chen")  # safe to re-run
     assert "0 annotations imported, 2 already imported" in r.stdout and len(history(demo, "DEMO_W_1")) == 3
