@@ -166,6 +166,8 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
         f"{a.dance}: revision {done.revision} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) "
         f"from {a.file}"
     )
+    for note in done.notes(a.dance):
+        _warn(note)
     _warn_unknown(done.unknown)
     return 0
 
@@ -242,6 +244,8 @@ def cmd_import_labelstudio(a: argparse.Namespace) -> int:
     for cid, rev, who in rep.imported:
         print(f"{cid}: revision {rev} by {who}")
     print(f"{len(rep.imported)} annotations imported, {len(rep.skipped)} already imported")
+    for note in rep.notes:
+        _warn(note)
     _warn_unknown(rep.unknown)
     return 0
 

@@ -35,6 +35,7 @@ class DanceOnGrid:
     dance_type: str
     revision: int
     annotator: str
+    status: str  # of the current revision: draft, submitted or approved
     which_grid: str
     grid: BeatGrid
     offset_beat: int
@@ -69,6 +70,7 @@ def dance_on_grid(ds: Dataset, dance: str) -> DanceOnGrid:
         dance_type=str(row["dance_type"]),
         revision=int(row["revision"]),
         annotator=str(row["annotator"]),
+        status=str(row["status"]),
         which_grid=which,
         grid=grid,
         offset_beat=placement(row, grid.times_s).offset_beat,
@@ -117,6 +119,10 @@ class StepsImport:
     revision: int
     specs: list[StepSpec]
     unknown: list[str]
+    demoted: str | None = None  # what the import sent back to draft, as the app says it, or None
+
+    def notes(self, dance: str) -> list[str]:
+        return [f"{dance}: {self.demoted}"] if self.demoted else []
 
 
 def import_steps(
@@ -155,7 +161,14 @@ def import_steps(
         d.offset_beat,
         actor=actor,
     )
-    return StepsImport(revision=rev, specs=specs, unknown=checked.unknown)
+    demoted = None
+    if d.status in ("submitted", "approved"):  # the app asks before this; an import says it
+        demoted = (
+            f"revision {d.revision} was {d.status}; the import appends draft revision {rev}, so the dance is a draft "
+            + ("again and its review starts again" if d.status == "approved" else "again")
+            + f" (revision {d.revision} stays in the history)"
+        )
+    return StepsImport(revision=rev, specs=specs, unknown=checked.unknown, demoted=demoted)
 
 
 LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the Label Studio users, from this origin
@@ -166,6 +179,7 @@ class LabelStudioImport:
     imported: list[tuple[str, int, str]]  # (choreography_id, revision, annotator)
     skipped: list[str]  # tags already imported
     unknown: list[str] = field(default_factory=list)  # labels kept outside the vocabulary (allow_unknown)
+    notes: list[str] = field(default_factory=list)  # dances the import sent back to draft
 
 
 def _task_dance(ds: Dataset, c: Completed, source: str) -> str:
@@ -204,7 +218,7 @@ def import_label_studio(
             allow_unknown=allow_unknown,
         )
         specs_from_segments(checked.segments, d.grid.times_s, d.offset_beat, source)
-    done, skipped, unknown = [], [], []
+    done, skipped, unknown, notes = [], [], [], []
     for c in completed:
         cid = _task_dance(ds, c, source)
         h = history(ds, cid)
@@ -240,4 +254,5 @@ def import_label_studio(
         )
         done.append((cid, got.revision, c.annotator))
         unknown += [u for u in got.unknown if u not in unknown]
-    return LabelStudioImport(done, skipped, unknown)
+        notes += got.notes(cid)
+    return LabelStudioImport(done, skipped, unknown, notes)

@@ -202,3 +202,26 @@ def test_short_keeps_messages_short():
     assert short(10**5000) == "a number of more than 15 digits"
     assert short(1e300) == "1e+300" and short(None) == "None" and short(12) == "12"
     assert short("x" * 100) == repr("x" * 40) + "... (100 characters)"
+
+
+def test_an_import_over_an_approved_dance_appends_a_draft_and_says_so(demo, tmp_path):
+    out = tmp_path / "steps.txt"
+    run_cli("export-steps", demo.root, "DEMO_W_1", "-o", out)
+    r = run_cli("import-steps", demo.root, "DEMO_W_1", out, "--annotator", "Ana")
+    assert r.returncode == 0, r.stderr
+    assert (
+        "warning: DEMO_W_1: revision 1 was approved; the import appends draft revision 2, so the dance is a draft "
+        "again and its review starts again (revision 1 stays in the history)" in r.stderr
+    )
+    h = history(demo, "DEMO_W_1")
+    assert h["status"].tolist() == ["approved", "draft"]
+    r = run_cli("import-steps", demo.root, "DEMO_W_1", out, "--annotator", "Ana")  # a draft over a draft: no note
+    assert r.returncode == 0 and "warning" not in r.stderr
+
+
+def test_a_label_studio_import_over_an_approved_dance_says_so(demo, tmp_path):
+    f = tmp_path / "export.json"
+    f.write_text(json.dumps(_ls_export(demo, tmp_path)))
+    r = run_cli("import-labelstudio", demo.root, f)
+    assert r.returncode == 0, r.stderr
+    assert "warning: DEMO_W_1: revision 1 was approved; the import appends draft revision 2" in r.stderr
