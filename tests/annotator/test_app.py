@@ -164,14 +164,16 @@ def test_conflicting_save_keeps_my_edit_and_merges(demo, monkeypatch):
     for at in (a, b):
         at.selectbox(key="track").select("demo-waltz").run()
     b.selectbox(key="palette_cau").select("W-4-1").run()
-    b.number_input(key="run_from").set_value(0).run()  # Bo's page shows revision 1 ...
+    b.number_input(key="run_from").set_value(0).run()
+    ok(b.button(key="btn_insert").click().run())  # Bo's insert, kept unsaved on revision 1 ...
+    ok(b.button(key="consent_yes").click().run())
     a.number_input(key="run_from").set_value(11).run()
     a.number_input(key="run_to").set_value(11).run()
     ok(a.button(key="btn_delete").click().run())  # ... when Ana deletes the last step and saves: revision 2
     ok(a.button(key="consent_yes").click().run())
     ok(a.button(key="btn_save").click().run())
-    ok(b.button(key="btn_insert").click().run())  # Bo's insert was made on revision 1: refused when his burst ends
-    ok(b.button(key="consent_yes").click().run())
+    # Bo's insert was made on revision 1: refused when his burst ends (a tab with nothing unsaved would have taken
+    # revision 2 before its edit instead)
     assert kept(demo, "DEMO_W_1", "Bo")[0] == "W-4-1" and kept(demo, "DEMO_W_1", "Ana") is None
     ok(b.button(key="btn_save").click().run())
     assert any("revision 2 was saved by Ana" in e.value for e in b.error)

@@ -368,10 +368,10 @@ def test_two_annotators_conflict_in_two_browsers(server, browser):
     base = int(current(ds, "DEMO_C_1")[0]["revision"])
     click(a, "Insert NIL")
     click(a, "Yes, edit this dance")  # demo's approved dance: asked first
+    click(b, "Duplicate")  # Bo's edit, unsaved, on the revision Ana is editing too
+    click(b, "Yes, edit this dance")
     click(a, re.compile("^Save now"))
     a.get_by_text(f"saved revision {base + 1}").first.wait_for()
-    click(b, "Duplicate")  # Bo's page still shows the revision Ana edited
-    click(b, "Yes, edit this dance")
     click(b, re.compile("^Save now"))
     b.get_by_text(f"revision {base + 1} was saved by Ana").first.wait_for()
     assert current(ds, "DEMO_C_1")[0]["revision"] == base + 1  # Bo's save was refused, Ana's is intact
