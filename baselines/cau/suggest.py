@@ -19,9 +19,10 @@ defaults (0.9 model or grammar, 0.1 passage, 0 recent) are the choice the nested
 release: ``choreo evaluate suggest --ngram`` chooses each outer fold's weights from
 :data:`~choreo.baselines.cau.simulate.WEIGHT_GRID` (1/0/0, 0.9/0.1/0, 0.8/0.2/0, 0.8/0.1/0.1, 0.7/0.2/0.1) by an
 inner 4-fold over that fold's training dances alone, the lowest actions ratio winning; of the 5 folds, 3 chose
-0.9/0.1/0 and 2 chose 1/0/0 (inner ratios within 0.002 of each other), while both settings with a recent weight
-lost by 0.04-0.06 in the ratio and 0.05-0.07 in @5, as the recent CAUs crowd out the grammar's lower ranks. The
-recent source stays for callers that want it.
+0.9/0.1/0 and 2 chose 1/0/0 (inner ratios within 0.002 of each other; on the k-fold protocol's n-gram runs, 3
+chose 0.9/0.1/0 and 2 chose 0.8/0.2/0), while both settings with a recent weight lost by 0.03-0.05 in the ratio and
+0.05-0.08 in @5, as the recent CAUs crowd out the grammar's lower ranks. The recent source stays for callers that
+want it.
 A suggestion's ``source`` is the source that gave its CAU the most mass (``w_s p_s``); a retrieved CAU (whatever its
 source) names the first passage it came from, dance and grid beat. Each CAU appears once.
 
