@@ -71,13 +71,22 @@ if (!window.__choreoZoom) {
     + """');
     if (c && s.__choreoCursor !== c.x0) {
       s.__choreoCursor = c.x0;
-      const r = span(s), x = Number(c.x0);
-      if (r && (x < r[0] || x > r[1])) {
-        const w = r[1] - r[0], to = [x - w / 4, x + 3 * w / 4];
-        setSpan(s, to);
-        if (m) setSpan(m, to);
-      }
+      window.__choreoShow(Number(c.x0), 0.25);
     }
+  };
+  // Show time x [s] in both charts when it is outside the span shown: the span moves, its width kept, so that x is
+  // ``lead`` of the way in. The player calls it with the playhead (a new page of music as it plays on, as in ELAN).
+  window.__choreoShow = (x, lead) => {
+    const m = charts('"""
+    + MUSIC_META
+    + """').pop(), s = charts('"""
+    + STEPS_META
+    + """').pop();
+    const r = span(s || m);
+    if (!r || (x >= r[0] && x <= r[1])) return;
+    const w = r[1] - r[0], to = [x - lead * w, x + (1 - lead) * w];
+    if (s) setSpan(s, to);
+    if (m) setSpan(m, to);
   };
   setInterval(pair, 200);
 }

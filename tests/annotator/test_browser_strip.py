@@ -41,6 +41,17 @@ def continuation(page) -> list[str]:
     return [label.split(maxsplit=1)[1].strip() for label, _ in got]
 
 
+# The steps chart's x range holds x [s] (the beat cursor's line when x is None).
+IN_VIEW_JS = """(x) => {
+  const g = [...document.querySelectorAll('.js-plotly-plot')]
+    .filter(g => g.layout && g.layout.meta === 'choreo-steps' && g.isConnected).pop();
+  if (!g || !g._fullLayout) return false;
+  const c = (g.layout.shapes || []).find(s => s.name === 'beat cursor');
+  const at = x === null ? (c ? Number(c.x0) : NaN) : x, r = g._fullLayout.xaxis.range.map(Number);
+  return at >= r[0] && at <= r[1];
+}"""
+
+
 class Person:
     def __init__(self, browser, url: str, ds, who: str, rng):  # noqa: F811
         self.ds, self.who, self.rng = ds, who, rng
@@ -97,6 +108,7 @@ class Person:
                 self.steps.append(cau)
                 done += 1
             assert seen(self.ds, self.cid, self.who) == self.steps
+            self.page.wait_for_function(IN_VIEW_JS, arg=None)  # the view follows the cursor past the first screen
             total = int(self.page.get_by_label("At dance beat", exact=True).input_value())
             self.beats = total  # the cursor moved after the placed steps
 
@@ -131,6 +143,17 @@ def test_two_choreographers_place_by_the_strips_keys(server, browser):  # noqa: 
     ben.span()
     ben.place(7)
     ana.place(6)
+    # Playing from the dance's start while the view shows its end: the view turns to the playhead
+    box = ana.page.locator('[data-testid="stSelectbox"]').filter(has=ana.page.get_by_text("Play from", exact=True))
+    box.first.locator("input").click()
+    ana.page.get_by_role("option").filter(has_text="dance start").first.click()
+    settle(ana.page)
+    assert not ana.page.evaluate(IN_VIEW_JS, 1.0)
+    ana.page.evaluate("(() => { const a = document.querySelector('audio'); a.muted = true; return a.play(); })()")
+    ana.page.wait_for_timeout(1500)
+    t = ana.page.evaluate("document.querySelector('audio').currentTime")
+    assert t > 0.5 and ana.page.evaluate(IN_VIEW_JS, t)
+    ana.page.evaluate("document.querySelector('audio').pause()")
     for p in (ana, ben):
         p.save()
         row, steps = current(ds, p.cid)
