@@ -96,7 +96,9 @@ def section(res: dict, models: list[str], cmd: str, machine: str, seed: int, n_b
         "## Suggestions (k-fold)",
         "",
         f"Produced by `{cmd}` from the runs of `choreo crossval cau` (5 folds over the tracks with music, stratified "
-        f"by dance type, seed {seed}); do not edit by hand. {machine}. Time taken: {took}.",
+        f"by dance type, seed {seed}); do not edit by hand. {machine}. Time taken (a model kept by `--reuse`: "
+        f"its time and load when it was computed): {took}. The folds hold the {res[first]['n_dances']} dances "
+        "with music; the dances without music only train.",
         "",
         "Each held-out dance is rebuilt from empty in the expert's order on the expert's span by a simulated "
         "choreographer (`choreo.baselines.cau.simulate`) with the strip of the annotator: the next-CAU suggestions "
@@ -264,6 +266,8 @@ def main() -> int:
     cmd = "python benchmarks/results_suggest.py " + " ".join(
         [f"--dataset {a.dataset}", f"--runs {a.runs}", "--models " + " ".join(a.models), f"--folds {a.folds}"]
         + [f"--seed {a.seed}", f"--n-boot {a.n_boot}"]
+        + ([f"--json {a.json}"] if a.json else [])
+        + (["--reuse"] if a.reuse else [])
     )
     out = Path(a.out)
     text = out.read_text() if out.exists() else ""
