@@ -289,7 +289,7 @@ else:
                     f"Clip {plain(clip_id)} was changed by someone else since you opened it: it is now {plain(now)} "
                     f"(you opened {plain(seed)}). Your changes are still in the fields; saving them would undo the "
                     "other edit, so Save is refused until you load its values.",
-                    icon="✋",
+                    icon=":material/front_hand:",
                 )
                 st.button("Load its values", key="clip_reload", on_click=_reseed)
             else:

@@ -320,7 +320,7 @@ def _question_and_messages(ds, e: session.Edit, ctx: session.SaveContext, autosa
     if e.pending is not None:
         p = e.pending
         what = session.pending_text(p)
-        st.warning(f'{plain(p.question)} Go ahead with "{plain(what)}"?', icon="✋")
+        st.warning(f'{plain(p.question)} Go ahead with "{plain(what)}"?', icon=":material/front_hand:")
         y, n_ = st.columns(2)
         y.button(
             "Yes, edit this dance" if p.for_dance else "Yes, add the waits",
@@ -338,13 +338,14 @@ def _question_and_messages(ds, e: session.Edit, ctx: session.SaveContext, autosa
             args=(ds, cid, ctx, autosave, False),
         )
     elif ctx.ask and not e.consent:
-        st.caption(f"✋ {plain(ctx.ask)} You will be asked before the first edit.")
+        st.caption(f":material/front_hand: {plain(ctx.ask)} You will be asked before the first edit.")
     for msg in e.errors:
         st.error(plain(msg))
     if e.last_message:
         kept = e.working is not None and e.working.specs == e.history.present
         st.caption(
-            ("✅ " if not e.history.dirty else "" if kept else "✏️ ")
+            # Material icons, drawn by Streamlit's own font: an emoji needs a colour-emoji font the browser may lack
+            (":material/check_circle: " if not e.history.dirty else "" if kept else ":material/edit: ")
             + plain(e.last_message)
             + ("" if not e.history.dirty or kept else " - not saved yet")
         )

@@ -871,10 +871,10 @@ def test_names_and_comments_show_as_written(demo, monkeypatch):
     at.selectbox(key="track").select("demo-waltz").run()
     ok(at.selectbox(key="dance").select(cid).run())
     assert r"Saving as **\*\*Eve\*\* \[link\](http\://evil)**" in [c.value for c in at.sidebar.caption]
-    asked = r"✋ This is \<b\>Ari\</b\> \:red\[x\]'s dance: your edits become revisions of it under your name."
-    assert any(c.value.startswith(asked) for c in at.caption)
+    asked = r"This is \<b\>Ari\</b\> \:red\[x\]'s dance: your edits become revisions of it under your name."
+    assert any(c.value.startswith(":material/front_hand: " + asked) for c in at.caption)
     ok(at.button(key="btn_nil").click().run())
-    assert any(w.value.startswith(asked[2:]) for w in at.warning)  # the question itself
+    assert any(w.value.startswith(asked) for w in at.warning)  # the question itself
     ok(at.button(key="consent_yes").click().run())
     ok(at.button(key="btn_save").click().run())
     assert any(
