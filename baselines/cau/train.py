@@ -662,17 +662,16 @@ def load_run(path: Path) -> Run:
             raise DatasetError(f"{d}: is a file, not a run; give the run's folder (or its {RUN_FILE})")
         d = d.parent
     meta_p = d / RUN_FILE
-    if not meta_p.is_file():
+    if not meta_p.exists():  # a FIFO, device or folder named run.json is refused by read_meta, by what it is
         if (d / "model.pt").exists():
             raise DatasetError(
                 f"{d / 'model.pt'}: pickle checkpoints are not loaded (a pickle can run code); "
                 f"retrain with 'choreo train cau' to get {RUN_FILE} and {WEIGHTS_FILE}"
             )
         raise DatasetError(f"{d}: no {RUN_FILE}; train a run with 'choreo train cau'")
-    try:
-        ck = json.loads(meta_p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{meta_p}: not a readable run file ({exc})") from None
+    from choreo.baselines.cau.runfolder import check_weights, read_meta
+
+    ck = read_meta(meta_p)  # bounded, strict JSON, every field's type and size checked (run files are shared)
     if not isinstance(ck, dict) or ck.get("format") != RUN_FORMAT:
         raise DatasetError(
             f"{meta_p}: not a run of this toolkit (format {ck.get('format') if isinstance(ck, dict) else None!r}, "
@@ -689,6 +688,7 @@ def load_run(path: Path) -> Run:
             # runs saved before the end head read the music's end and the length prior
             saved = {"end_sees_track_end": False, "end_length_prior": False, **ck["model_config"]}
             cfg = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+            check_weights(d / WEIGHTS_FILE, lambda: build(cfg))  # before anything is allocated
             model = build(cfg)
             model.load_state_dict(load_file(str(d / WEIGHTS_FILE)))
             model.eval()
@@ -699,7 +699,7 @@ def load_run(path: Path) -> Run:
         raise DatasetError(
             f"{d / WEIGHTS_FILE}: missing; the run is incomplete" + (pickle if (d / "model.pt").exists() else "")
         ) from None
-    except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
+    except (KeyError, TypeError, ValueError, RuntimeError, SafetensorError, AttributeError, IndexError) as exc:
         raise DatasetError(f"{d}: run files do not match this toolkit's models ({type(exc).__name__}: {exc})") from None
     return Run(
         model=model,

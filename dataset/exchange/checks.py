@@ -85,7 +85,8 @@ def strict_json(text: str, source: str) -> Any:
     except RecursionError:
         raise DatasetError(f"{source}: not valid JSON (nested too deeply)") from None
     except ValueError as exc:  # JSONDecodeError, NaN or Infinity, an integer past Python's digit limit
-        raise DatasetError(f"{source}: not valid JSON ({str(exc)[:200]})") from None
+        why = "an integer of over 4300 digits" if "int_max_str_digits" in str(exc) else str(exc)[:200]
+        raise DatasetError(f"{source}: not valid JSON ({why})") from None
 
 
 def json_path(path: Iterable[Any]) -> str:
@@ -96,7 +97,7 @@ def json_path(path: Iterable[Any]) -> str:
     return out or "(the top level)"
 
 
-def _problem(e: Any) -> str:
+def schema_problem(e: Any) -> str:
     v, got = e.validator, e.instance
     if v == "type":
         want = e.validator_value if isinstance(e.validator_value, str) else " or ".join(e.validator_value)
@@ -120,7 +121,9 @@ def check_schema(doc: Any, schema: str, source: str) -> None:
     errors = sorted(schemas.validator(schema).iter_errors(doc), key=lambda e: [str(p) for p in e.absolute_path])
     if errors:
         e = errors[0]
-        raise DatasetError(f"{source}: {json_path(e.absolute_path)}: {_problem(e)} (schemas/{schema}.schema.json)")
+        raise DatasetError(
+            f"{source}: {json_path(e.absolute_path)}: {schema_problem(e)} (schemas/{schema}.schema.json)"
+        )
 
 
 def count(n: int, source: str, what: str = "records") -> None:
