@@ -112,13 +112,17 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 def cmd_retrain(a: argparse.Namespace) -> int:
     from choreo.baselines.cau.retrain import compare, gate, retrain
+    from choreo.baselines.cau.runfolder import check_retrain_input
     from choreo.baselines.cau.train import check_run_destination, load_run, save_run
     from choreo.dataset.store import Dataset
 
     check_run_destination(Path(a.output))
+    if a.fail_below:  # the reference run checked before anything is trained or written
+        load_run(Path(a.fail_below))
     if a.include is not None:
         _warn_include(a.include)
     ds = Dataset.open(a.ds)
+    check_retrain_input(ds, Path(a.run))  # the input run whole, before anything is trained or written
     old, new, change = retrain(
         Path(a.run), ds, tuple(a.include) if a.include is not None else None, show_progress=sys.stderr.isatty()
     )
@@ -143,11 +147,13 @@ def cmd_retrain(a: argparse.Namespace) -> int:
 
 
 def cmd_runs(a: argparse.Namespace) -> int:
-    from choreo.baselines.cau.retrain import find_runs
+    from choreo.baselines.cau.runfolder import survey
     from choreo.dataset.store import Dataset
 
     ds = Dataset.open(a.ds)
-    runs = find_runs(ds, [Path(p) for p in a.search])
+    found = survey(ds, [Path(p) for p in a.search])  # the runs of ds, then every run folder that cannot be read
+    runs = [(f.path, f.run) for f in found if f.problem is None]
+    broken = [f"{f.path}: {f.problem}" for f in found if f.problem is not None]
     man = ds.manifest()
     if a.format == "json":
         print(
@@ -163,13 +169,15 @@ def cmd_runs(a: argparse.Namespace) -> int:
                         "scores": run.scores,
                     }
                     for path, run in runs
-                ],
+                ]
+                + [{"run": str(f.path), "broken": f.problem} for f in found if f.problem is not None],
                 indent=1,
             )
         )
         return 0
     if not runs:
         print(f"no run under {', '.join(a.search)} was trained on {ds.root}")
+        print("".join(f"broken: {b}\n" for b in broken), end="")
         return 0
     print("| run | model | dataset revision | dances | held-out tracks | BLEU-4 steps (span) | BLEU-4 waits (span) |")
     print("|---|---|---|---|---|---|---|")
@@ -182,6 +190,7 @@ def cmd_runs(a: argparse.Namespace) -> int:
             + " | ".join(cells)
             + " |"
         )
+    print("".join(f"broken: {b}\n" for b in broken), end="")
     print(f"dataset {ds.root} is at revision {man.revision}")
     return 0
 

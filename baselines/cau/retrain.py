@@ -27,6 +27,7 @@ import numpy as np
 from choreo.baselines.cau.data import Dance, build_vocabulary, load_corpus
 from choreo.baselines.cau.metrics import DanceOutcome, bleu_scores, dance_metrics, without_waits
 from choreo.baselines.cau.protocol import outcome
+from choreo.baselines.cau.runfolder import run_files
 from choreo.baselines.cau.train import Run, TrainConfig, load_run, train
 from choreo.dataset.store import Dataset, DatasetError
 
@@ -270,7 +271,7 @@ def find_runs(ds: Dataset, roots: list[Path]) -> list[tuple[Path, Run]]:
     here = str(Path(ds.root).resolve())
     out = []
     for root in roots:
-        for p in sorted(Path(root).rglob("run.json")):
+        for p in run_files(Path(root)):  # links followed, as every command follows them
             try:
                 run = load_run(p.parent)
             except DatasetError:
