@@ -20,7 +20,10 @@ are sent by reference, so the workers need the same choreo-toolkit installed.
 
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import logging
+import os
 import re
 import time
 import uuid
@@ -49,7 +52,13 @@ _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss)://)?([A-Za-z0-9.\-_]+|\[[0-9A-Fa-f:
 
 
 class ClusterError(DatasetError):
-    """The cluster cannot be used: a malformed address, or no scheduler answers there (exit code 2)."""
+    """The cluster cannot be used: a malformed address, no scheduler answers there, or the scheduler was lost while
+    the command ran (exit code 2)."""
+
+
+# What Dask raises here when the scheduler goes away mid-run: the futures cancelled ("scheduler-connection-lost",
+# concurrent.futures.CancelledError and distributed's subclasses of it) or a closed comm (CommClosedError, an OSError).
+LOST_SCHEDULER = (concurrent.futures.CancelledError, OSError)
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,26 @@ class Cluster:
     def __enter__(self) -> Cluster:
         return self.connect()
 
+    @contextlib.contextmanager
+    def _scheduler_kept(self) -> Iterator[None]:
+        """Dask's errors of a lost scheduler as a ClusterError that says what to do: the command ends with exit 2,
+        what it committed before stays, and running it again goes on from there."""
+        try:
+            yield
+        except LOST_SCHEDULER as exc:
+            if os.environ.get("CHOREO_DEBUG"):
+                raise
+            reason = re.search(r"reason: ([\w-]+)", str(exc))
+            why = (
+                f"its tasks were cancelled: {reason.group(1) if reason else 'cancelled'}"
+                if isinstance(exc, concurrent.futures.CancelledError)
+                else f"{type(exc).__name__}: {str(exc)[:160]}"
+            )
+            raise ClusterError(
+                f"--cluster {self.spec}: lost the connection to the Dask scheduler ({why}); what was committed "
+                "before stays, and running the command again goes on from there"
+            ) from None
+
     def _start_local(self, local_cluster: type[LocalCluster]) -> LocalCluster:
         """A local cluster, tried again when its event loop did not start in time.
 
@@ -147,6 +176,9 @@ class Cluster:
         """Start the local cluster or connect to the scheduler (raises ClusterError when none answers)."""
         import dask
         from distributed import Client, LocalCluster
+
+        if not os.environ.get("CHOREO_DEBUG"):  # a lost scheduler is told by ClusterError, not by Dask's traceback
+            logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
 
         # a k-fold's tasks each carry the corpus on purpose (see _stream): no warning about large graphs
         dask.config.set({"distributed.admin.large-graph-warning-threshold": "1GB"})
@@ -191,11 +223,14 @@ class Cluster:
         self.close()
 
     def close(self) -> None:
+        # closing after the scheduler was lost must not hide the ClusterError that says so
         if self.client is not None:
-            self.client.close()
+            with contextlib.suppress(*LOST_SCHEDULER, TimeoutError):
+                self.client.close()
             self.client = None
         if self._local is not None:
-            self._local.close()
+            with contextlib.suppress(*LOST_SCHEDULER, TimeoutError):
+                self._local.close()
             self._local = None
 
     @property
@@ -253,16 +288,18 @@ class Cluster:
                 nxt, room = nxt + 1, room - 1
 
         try:
-            top_up()  # earlier items first: callers order their work (longest tracks first balances the load)
+            with self._scheduler_kept():
+                top_up()  # earlier items first: callers order their work (longest tracks first balances the load)
             idle_since = None
             while pending:
-                try:
-                    done, _ = wait(list(pending), timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    done = set()
-                finished = [(pending.pop(f), f) for f in done]
-                top_up()  # before the caller takes its results (it may commit each): no worker waits for that
-                idle_since = self._watch(idle_since, bool(done))
+                with self._scheduler_kept():
+                    try:
+                        done, _ = wait(list(pending), timeout=LOCAL_POLL_S, return_when="FIRST_COMPLETED")
+                    except TimeoutError:
+                        done = set()
+                    finished = [(pending.pop(f), f) for f in done]
+                    top_up()  # before the caller takes its results (it may commit each): no worker waits for that
+                    idle_since = self._watch(idle_since, bool(done))
                 yield from finished
         finally:
             for f in pending:
@@ -294,11 +331,12 @@ class Cluster:
         worker that ran it, so if that worker dies the task runs again, which a local cluster left without
         workers would never do (seen under load: the map waited for ever on a finished task)."""
         idle_since = None
-        while True:
-            try:
-                return future.result(timeout=LOCAL_POLL_S)
-            except TimeoutError:
-                idle_since = self._watch(idle_since, False)
+        with self._scheduler_kept():
+            while True:
+                try:
+                    return future.result(timeout=LOCAL_POLL_S)
+                except TimeoutError:
+                    idle_since = self._watch(idle_since, False)
 
     def _watch(self, idle_since: float | None, progressed: bool) -> float | None:
         """One look at a local cluster while waiting: since when it has had no worker (None: it has some, or the
