@@ -183,6 +183,7 @@ FOLLOWED_AT: Family[int | None] = Family("followed_at", None)  # per dance: the 
 # the new-dance form
 NEW_START = Slot("new_start", 0, WIDGET)  # the grid beat the new dance starts on
 NEW_FIGURE = Slot("new_figure", None, WIDGET)  # the form's chart (its selection event)
+NEW_NAME = Slot("new_name", "", WIDGET)  # the new dance's name
 NEW_TRACES: Slot[list[str | None]] = Slot("_new_traces", [])  # that chart's trace names, for its click callback
 
 # -- the Edit view -----------------------------------------------------------------------------------------------

@@ -85,6 +85,23 @@ def edit_warning(status: str, creator: str, editor: str) -> str | None:
     return None
 
 
+NAME_MAX = 120  # characters of a dance's name
+
+
+def check_dance_name(name: str | None, taken: set[str]) -> str | None:
+    """``name`` stripped (None when blank), or DatasetError saying what is wrong with it."""
+    name = (name or "").strip()
+    if not name:
+        return None
+    if any(ord(c) < 32 or 127 <= ord(c) < 160 for c in name):
+        raise DatasetError(f"the dance's name {name!r} holds control characters")
+    if len(name) > NAME_MAX:
+        raise DatasetError(f"the dance's name is {len(name)} characters long; at most {NAME_MAX}")
+    if name in taken:
+        raise DatasetError(f"another dance is already called {name!r}: choose another name")
+    return name
+
+
 def new_dance(
     ds: Dataset,
     track_id: str,
@@ -94,8 +111,13 @@ def new_dance(
     specs: Sequence[StepSpec] = (),
     comment: str | None = "new dance",
     actor: object = None,
+    name: str | None = None,
 ) -> Choreography:
     """Revision 1 of a new draft dance of ``track_id`` starting on grid beat ``start_beat``.
+
+    ``name``: what the dance is called (its id is made from the track and the person either way); None or blank: the
+    id. A name holds no control characters, at most :data:`NAME_MAX` characters, and no other dance has it as name or
+    id.
 
     ``actor``: who may (:func:`choreo.dataset.accounts.authorize`); with accounts, a signed-in session whose account's
     name the dance is created under (``annotator`` may then be empty)."""
@@ -120,10 +142,11 @@ def new_dance(
         while cid in taken:
             n += 1
             cid = f"{base}_{n}"
+        name = check_dance_name(name, taken) or cid
         row = Choreography(
             choreography_id=cid,
             revision=1,
-            name=cid,
+            name=name,
             track_id=track_id,
             dance_type=dt,
             annotator=annotator,

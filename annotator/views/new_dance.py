@@ -62,12 +62,20 @@ def new_dance_form(
         f"{plain(grid_note)}"
     )
     audio(tr, float(grid.times_s[start]))
+    name = st.text_input(
+        "Name (optional)",
+        key=widgets.NEW_NAME.name,
+        max_chars=annotation.NAME_MAX,
+        placeholder="e.g. Waltz, second verse",
+        help="What the dance is called in the Dance list; its id is made from the track and your name either way.",
+    )
     if st.button("Create the dance", type="primary", disabled=not who, key="create_dance"):
         try:
-            row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start), actor=actor)
+            row = annotation.new_dance(ds, track_id, who, grid.times_s, int(start), actor=actor, name=name)
         except DatasetError as exc:
             st.error(plain(exc))
         else:
             widgets.DANCE_NEXT.set(row.choreography_id)
+            widgets.NEW_NAME.pop()
             widgets.VIEW.set("Edit")  # a new dance opens where it is edited
             st.rerun()

@@ -886,3 +886,23 @@ def test_names_and_comments_show_as_written(demo, monkeypatch):
     history_table = at.dataframe[0].value  # a table shows its cells as they are: nothing to escape
     assert list(history_table["who"])[:2] == [eve, "Rita"]
     assert history_table["comment"].iloc[1] == f"sent back: {comment}"
+
+
+def test_a_new_dance_takes_the_name_given(demo, monkeypatch):
+    at = open_app(demo.root, monkeypatch, "screens/annotate.py", who="Ana")
+    at.selectbox(key="track").select("demo-waltz").run()
+    at.selectbox(key="dance").select("+ new dance").run()
+    at.text_input(key="new_name").input("Waltz\x1b[31m").run()
+    ok(at.button(key="create_dance").click().run())
+    assert any("holds control characters" in e.value for e in at.error)  # refused, nothing written
+    assert "Waltz\x1b[31m" not in set(latest(demo.read("choreographies"))["name"])
+    at.text_input(key="new_name").input("Waltz, second verse").run()
+    ok(at.button(key="create_dance").click().run())
+    cid = at.selectbox(key="dance").value
+    row = cur(demo, cid)[0]
+    assert row["name"] == "Waltz, second verse" and cid.startswith("DANCE_W_demo-waltz_Ana")
+    assert at.selectbox(key="dance").format_func(cid).startswith(f"Waltz, second verse ({cid}) - by Ana")
+    at.selectbox(key="dance").select("+ new dance").run()
+    at.text_input(key="new_name").input("Waltz, second verse").run()
+    ok(at.button(key="create_dance").click().run())
+    assert any("already called" in e.value for e in at.error)
