@@ -341,7 +341,7 @@ def choose_weights_ngram(
     from choreo.baselines.cau.data import fold_assignment
 
     folds = fold_assignment({d.track_id: d.dance_type for d in dances}, n_folds, seed)
-    inner = []
+    inner: list[tuple[Suggester, list[Dance], dict[str, TrackMusic]]] = []
     for f in range(n_folds):
         test = [d for d in dances if folds[d.track_id] == f]
         rest = [d for d in dances if folds[d.track_id] != f]
