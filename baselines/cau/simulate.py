@@ -24,6 +24,9 @@ pick it; then click Place: :data:`PALETTE_ACTIONS` = 4. The palette has no recen
 CAUs are one of the strip's sources, see :mod:`choreo.baselines.cau.suggest`), so the palette alone is 4 for every
 step (plus the beats edit).
 
+The fusion weights of a fold's suggester are chosen from :data:`WEIGHT_GRID` on that fold's training side alone
+(:func:`choose_weights_ngram`, :func:`choose_weights_run`), never on the dances it is scored on.
+
 Hit rates count the steps that are not ``NIL`` waits (steps only, as BLEU's steps-only score); actions count every
 step. Bootstrap intervals resample dances (paired: the same draws for both music conditions and both ways of
 working), percentile intervals.
