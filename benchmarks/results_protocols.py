@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from choreo.baselines.cau.data import load_corpus
 from choreo.baselines.cau.evaluation import PROTOCOLS, corpus_scores, fold_jobs, score_jobs, summarise
 from choreo.dataset.store import Dataset
 
@@ -48,7 +49,20 @@ def figures(ds: Dataset, runs: Path, model: str, floor: str, seed: int, n_resamp
     for name, sc in ((model, ms), (floor, fs)):
         res[name] = summarise(sc, fs if name == model else None, n_resamples, seed)
         res[name]["per_fold"] = per_fold(sc, sizes)
+    res["seen"] = seen_tracks(ds, jobs, music, seed)
     return res
+
+
+SEEN_PROTOCOLS = ("free", "teacher_forced")
+
+
+def seen_tracks(ds: Dataset, jobs: list, music: dict, seed: int) -> dict:
+    """The same runs on the dances of the tracks they trained on (what a split that lets dances leak would score):
+    protocol -> {"steps"|"waits": [corpus BLEU-4 per fold]}."""
+    dances, _, _ = load_corpus(ds, jobs[0][0].vocab, include=())
+    seen = [(run, [d for d in dances if d.has_music and d.track_id in set(run.split.train)]) for run, _ in jobs]
+    sc = score_jobs(seen, music, protocols=SEEN_PROTOCOLS, controls=False, seed=seed)
+    return {"dances": [len(x) for _, x in seen], **per_fold(sc, [len(x) for _, x in seen])}
 
 
 def per_fold(scores: dict, sizes: list[int]) -> dict:
@@ -133,6 +147,23 @@ def section(res: dict, cmd: str, machine: str, seconds: float, seed: int, n_resa
         f"| {tf} (top-1 accuracy) | {mr['accuracy']['teacher_forced']:.3f} | {_diff(ca['other_music']['accuracy'])} | "
         f"{_diff(ca['no_music']['accuracy'])} | {_diff(ca['ngram']['accuracy'])} |"
     )
+    lines += ["", music_sentence(res)]
+    seen = res["seen"]
+    lines += [
+        "",
+        f"The same {m} runs scored on the dances of the tracks they trained on ({min(seen['dances'])}-"
+        f"{max(seen['dances'])} a fold; what a split that lets dances leak into training would report), BLEU-4 "
+        "steps only / with waits, mean ± std over folds:",
+        "",
+        "| protocol | held-out tracks (above) | the runs' own training tracks |",
+        "|---|---|---|",
+    ]
+    for p in SEEN_PROTOCOLS:
+        pf = mr["per_fold"][p]
+        lines.append(
+            f"| {p} | {_mean_std(pf['steps'])} / {_mean_std(pf['waits'])} | {_mean_std(seen[p]['steps'])} / "
+            f"{_mean_std(seen[p]['waits'])} |"
+        )
     kept = mr["controls"][tf]["other_music"].get("own_music_kept", 0)
     lines += [
         "",
@@ -181,10 +212,44 @@ def section(res: dict, cmd: str, machine: str, seconds: float, seed: int, n_resa
     return "\n".join([BEGIN, *lines, END])
 
 
+def music_sentence(res: dict) -> str:
+    """What the controls say, protocol by protocol: where an interval of "model minus control" excludes 0."""
+    m, f = res["model"], res["floor"]
+    ctl = res[m]["controls"]
+
+    def where(name: str, form: str, sign: int) -> list[str]:
+        return [p for p in PROTOCOLS if sign * ctl[p][name][form]["diff_ci95"][0 if sign > 0 else 1] > 0]
+
+    parts = []
+    for name, what in (("other_music", "another track's music"), ("no_music", "no music"), ("ngram", f"the {f}")):
+        up = sorted(set(where(name, "steps", 1) + where(name, "waits", 1)))
+        down = sorted(set(where(name, "steps", -1) + where(name, "waits", -1)))
+        parts.append(
+            f"against {what}, {m} is ahead beyond its interval in "
+            + (", ".join(up) if up else "no protocol")
+            + (f" and behind in {', '.join(down)}" if down else "")
+        )
+    big = max(
+        (
+            (ctl[p][c][form]["diff"], p, c, form)
+            for p in PROTOCOLS
+            for c in ("other_music", "no_music")
+            for form in ("steps", "waits")
+        ),
+        key=lambda x: abs(x[0]),
+    )
+    return (
+        "In short: " + "; ".join(parts) + " (BLEU-4 in either form). Where an interval holds 0 the held-out dances "
+        f"cannot tell the two apart. The largest difference the music makes is {big[0]:+.3f} ({big[1]}, minus "
+        f"{big[2].replace('_', ' ')}, {'steps only' if big[3] == 'steps' else 'with waits'})."
+    )
+
+
 def paper_sentence(res: dict) -> str:
-    """Which row the paper's Table 1 most likely corresponds to, from the figures measured."""
+    """Which row the paper's Table 1 most likely corresponds to, from the figures measured (its wording follows
+    them: which rows come near the paper's figure, held out and on seen tracks)."""
     m = res["model"]
-    r = res[m]
+    r, seen = res[m], res["seen"]
     tf = "teacher_forced"
     rows = {
         f"{p}, {form}": r[key][p]
@@ -193,17 +258,34 @@ def paper_sentence(res: dict) -> str:
     }
     best = min(rows, key=lambda k: abs(rows[k] - PAPER_BLEU4))
     t = r["by_type"][tf].get("T")
-    tango = f"; on the Tango dances alone it is {t['bleu4_waits']:.3f} with waits ({t['dances']} dances)" if t else ""
+    free_best = max([r["bleu4_waits"]["free"], r["bleu4"]["free"], *r["per_fold"]["free"]["waits"]])
+    free_best = max([free_best, *r["per_fold"]["free"]["steps"]])
+    tango = f"; the held-out Tangos alone {t['bleu4_waits']:.3f} ({t['dances']} dances)" if t else ""
+    leak = {p: (float(np.mean(seen[p]["waits"])), float(np.mean(seen[p]["steps"]))) for p in SEEN_PROTOCOLS}
+    near = 0.1  # within this of the paper's figure counts as its range
+    reach = {p: max(leak[p]) >= PAPER_BLEU4 - near for p in SEEN_PROTOCOLS}
+    verdict = (
+        "so the paper's figure most likely comes from teacher-forced scoring on dances whose tracks (or whose "
+        "dances) were also in training, or on a test set rich in Tangos; free generation does not reach it even on "
+        "seen tracks"
+        if reach[tf] and not reach["free"]
+        else "so a leak between training and test alone would explain the paper's figure"
+        if reach["free"]
+        else "so neither teacher forcing nor a leak alone explains the paper's figure on this release"
+    )
     return (
-        f"**The paper's Table 1** (ChoreoNet BLEU-4 {PAPER_BLEU4}, 5 held-out pieces of its own 62-piece set) most "
-        f"likely corresponds to the **teacher-forced row with waits**: the closest of these rows to it is *{best}* "
-        f"({rows[best]:.3f}), while free generation, the setting the paper describes, scores "
-        f"{r['bleu4_waits']['free']:.3f} with waits and {r['bleu4']['free']:.3f} steps only here. Teacher-forced with "
-        f"waits on this release gives {r['bleu4_waits'][tf]:.3f} {_ci(r['ci95_waits'][tf])}{tango}. A next-step "
-        "objective scored with the expert's history, NIL waits matched NIL for NIL and a test set rich in Tango "
-        "(whose dances repeat their chains) reaches the paper's range; free generation from the music alone does not "
-        "come near it on any fold, so the paper's figure was most likely measured teacher-forced, or on dances whose "
-        "tracks also trained."
+        f"**The paper's Table 1** (ChoreoNet BLEU-4 {PAPER_BLEU4}, with waits, 5 held-out pieces of its own 62-piece "
+        f"set, the model generating from the music) is nearest the *{best}* row here ({rows[best]:.3f}"
+        + ("" if best == "teacher_forced, with waits" else f"; teacher-forced with waits {r['bleu4_waits'][tf]:.3f}")
+        + f" {_ci(r['ci95_waits'][tf])}{tango}). Free "
+        f"generation, the setting the paper describes, scores {r['bleu4_waits']['free']:.3f} with waits and at best "
+        f"{free_best:.3f} on any fold in either form. Scored on the tracks they trained on, the same runs reach "
+        f"{leak['free'][0]:.3f} free and {leak[tf][0]:.3f} teacher-forced (with waits; {leak[tf][1]:.3f} steps "
+        f"only), {verdict}. Teacher forcing gives each step the expert's history and a seen dance's next step is "
+        "known to the grammar; NIL waits before the start match NIL for NIL; Tangos repeat their chains. The row "
+        "comparable with the paper's is therefore teacher-forced, and on held-out tracks it is "
+        + ("well below" if r["bleu4_waits"][tf] < PAPER_BLEU4 - near else "near")
+        + f" {PAPER_BLEU4}."
     )
 
 
