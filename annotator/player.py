@@ -5,7 +5,8 @@ keyboard shortcuts.
 87 bpm that starts up to 1.4 beats early). A small script beside it (in a
 same-origin component frame, so it can reach the page) seeks the page's audio
 element to the exact start [s], draws a playhead line over the figure's plot
-area while it plays (the view turns a page when the playhead leaves it), and, when asked, plays a short click at every grid beat
+area while it plays (the view turns a page when the playhead leaves it), and,
+when asked, plays a short click at every grid beat
 (higher on downbeats) so the grid can be checked by ear.
 
 The keyboard shortcuts press the page's own buttons (each keyed button carries

@@ -66,3 +66,38 @@ def dance_list_stale(track_id: str) -> bool:
 def budget_of(specs) -> int:
     """The dance's length [beats]: its steps' beats summed."""
     return int(sum(s.n_beats for s in specs))
+
+
+def submit_button(ds, row, e: session.Edit, ctx: session.SaveContext, key: str, comment: str = "") -> None:
+    """*Submit for review*: the dance as this tab shows it (unsaved edits included) becomes a submitted revision,
+    with ``comment`` (blank: "submitted for review"); a conflict goes to the conflict box."""
+    from choreo.dataset import annotation
+    from choreo.dataset.store import ConflictError, DatasetError
+
+    if st.button(
+        "Submit for review",
+        key=key,
+        disabled=not (ctx.annotator and e.conflict is None and e.history.present)
+        or row["status"] == "submitted"
+        and not e.history.dirty,
+    ):
+        try:
+            new = annotation.submit(
+                ds,
+                e.choreography_id,
+                e.base_revision,
+                e.history.present,
+                ctx.annotator,
+                comment=comment.strip() or None,
+                grid_times_s=ctx.grid_times_s,
+                offset_beat=ctx.offset_beat,
+                actor=ctx.actor,
+            )
+        except ConflictError as exc:
+            session.record_conflict(ds, e, exc)
+            st.rerun()
+        except DatasetError as exc:
+            st.error(plain(exc))
+        else:
+            session.submitted(ds, e, new)
+            st.rerun()

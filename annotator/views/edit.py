@@ -10,15 +10,14 @@ from choreo.annotator import session, widgets
 from choreo.annotator.figures import AXES, PlainFigure, figure, figure_pick
 from choreo.annotator.text import plain
 from choreo.annotator.twin_charts import show_figure, show_music
-from choreo.annotator.views.dance import audio, budget_of, dance_caption, dance_list_stale
+from choreo.annotator.views.dance import audio, budget_of, dance_caption, dance_list_stale, submit_button
 from choreo.annotator.views.model_draft import model_draft_panel
 from choreo.annotator.views.palette import palette_panel
 from choreo.annotator.views.steps import steps_section
 from choreo.annotator.views.strip import strip_panel
-from choreo.dataset import annotation, editing
+from choreo.dataset import editing
 from choreo.dataset.editing import Delete, Duplicate, Insert, InsertNil, Move, Place, Replace
 from choreo.dataset.music.placement import dance_beat_times, extend_beat_times
-from choreo.dataset.store import ConflictError, DatasetError
 
 
 @st.fragment
@@ -391,27 +390,5 @@ def _playback(tr, e: session.Edit, grid, beat_times) -> None:
 
 def _submit(ds, row, e: session.Edit, ctx: session.SaveContext) -> None:
     c1, _ = st.columns([1, 3])
-    if c1.button(
-        "Submit for review",
-        key="btn_submit",
-        disabled=not (ctx.annotator and e.conflict is None) or row["status"] == "submitted" and not e.history.dirty,
-    ):
-        try:
-            new = annotation.submit(
-                ds,
-                e.choreography_id,
-                e.base_revision,
-                e.history.present,
-                ctx.annotator,
-                grid_times_s=ctx.grid_times_s,
-                offset_beat=ctx.offset_beat,
-                actor=ctx.actor,
-            )
-        except ConflictError as exc:
-            session.record_conflict(ds, e, exc)
-            st.rerun()
-        except DatasetError as exc:
-            st.error(plain(exc))
-        else:
-            session.submitted(ds, e, new)
-            st.rerun()
+    with c1:
+        submit_button(ds, row, e, ctx, key="btn_submit")

@@ -135,4 +135,3 @@ def palette_panel(ds, t: dict, dance_type: str) -> tuple[str | None, int]:
             st.plotly_chart(fig, width="stretch", key="clip_fig")
         st.caption(plain(note))
     return cau, int(n)
-

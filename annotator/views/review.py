@@ -8,6 +8,7 @@ import streamlit as st
 
 from choreo.annotator import session, widgets
 from choreo.annotator.text import plain
+from choreo.annotator.views.dance import submit_button
 from choreo.dataset import annotation, editing
 from choreo.dataset.choreography import content_authors, current_row, history_of, restore_revision, steps_of
 from choreo.dataset.store import DatasetError
@@ -40,6 +41,17 @@ def decide(ds, cid: str, base_revision: int, ctx: session.SaveContext, approve: 
     return annotation.review(ds, cid, base_revision, ctx.annotator, approve, comment, actor=ctx.actor)
 
 
+def _submit_here(ds, cur, e: session.Edit, ctx: session.SaveContext) -> None:
+    """Submit from here too, with a comment for the reviewer."""
+    c1, c2 = st.columns([3, 1])
+    comment = c1.text_input("Comment for the reviewer", key="submit_comment", placeholder="what to look at (optional)")
+    with c2:
+        st.write("")
+        submit_button(ds, cur, e, ctx, key="review_submit", comment=comment)
+    if e.history.dirty:
+        st.caption("Your unsaved edits go in with the submission.")
+
+
 def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
     cid = e.choreography_id
     hist = history_of(t["choreographies"], cid)
@@ -48,6 +60,8 @@ def review_view(ds, t, row, e: session.Edit, ctx: session.SaveContext) -> None:
         f"**Status: {plain(cur['status'])}** (revision {int(cur['revision'])} by {plain(cur['annotator'])} at "
         f"{plain(cur['created_at'])})"
     )
+    if cur["status"] == "draft" or e.history.dirty:
+        _submit_here(ds, cur, e, ctx)
     if cur["status"] == "submitted":
         why_not = _may_not_review(t, cid, ctx)
         if why_not:

@@ -93,9 +93,8 @@ def steps_section(specs, beat_times, warnings) -> None:
             f"{n} step{'s' if n != 1 else ''} {WARNING_WORDS.get(c, c)}" if c != "beyond_audio" else WARNING_WORDS[c]
             for c, n in counts.items()
         )
-        with st.expander(
-            f"{len(warnings)} warning{'s' if len(warnings) != 1 else ''}: {line}", expanded=False, icon=":material/warning:"
-        ):
+        what = f"{len(warnings)} warning{'s' if len(warnings) != 1 else ''}: {line}"
+        with st.expander(what, expanded=False, icon=":material/warning:"):
             for w in warnings:
                 st.markdown(f"- {plain(w.message)}")
     st.html(steps_table_html(steps_frame(specs, beat_times, warnings)))

@@ -110,8 +110,7 @@ def strip_panel(ds, tr, e: session.Edit, ctx: session.SaveContext, grid, place, 
             width="stretch",
             disabled=not can,
             help=f"key {i + 1}: place {x.cau} ({x.n_beats} beats) at dance beat {s.cursor_beat}; "
-            f"{x.score:.0%}, {suggestions.source_text(x)}"
-            + (f" (beat {x.passage_beat})" if x.passage_dance else ""),
+            f"{x.score:.0%}, {suggestions.source_text(x)}" + (f" (beat {x.passage_beat})" if x.passage_dance else ""),
             on_click=session.do,
             args=(ds, cid, Place(x.cau, x.n_beats, s.cursor_beat), ctx, autosave),
         )

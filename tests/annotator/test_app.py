@@ -906,3 +906,17 @@ def test_a_new_dance_takes_the_name_given(demo, monkeypatch):
     at.text_input(key="new_name").input("Waltz, second verse").run()
     ok(at.button(key="create_dance").click().run())
     assert any("already called" in e.value for e in at.error)
+
+
+def test_submit_from_review_and_history_with_a_comment(demo, monkeypatch):
+    at = new_waltz(demo, monkeypatch, "Ana")
+    cid = at.selectbox(key="dance").value
+    at.sidebar.toggle(key="autosave").set_value(False).run()
+    ok(at.button(key="btn_nil").click().run())  # an unsaved edit: it goes in with the submission
+    ok(at.radio(key="view").set_value("Review & history").run())
+    assert any("unsaved edits go in" in c.value for c in at.caption)
+    at.text_input(key="submit_comment").input("the chorus is new").run()
+    ok(at.button(key="review_submit").click().run())
+    row, specs = cur(demo, cid)
+    assert row["status"] == "submitted" and row["comment"] == "the chorus is new" and len(specs) == 2
+    assert not [b for b in at.button if b.key == "review_submit"]  # submitted: nothing to submit again

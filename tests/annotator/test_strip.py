@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
-from test_app import APP, cur, new_waltz, ok, open_app
+from test_app import cur, new_waltz, ok, open_app
 
 from choreo.annotator.suggestions import context
 from choreo.dataset.editing import StepSpec
@@ -83,7 +83,7 @@ class Choreographer:
 
     def check_strip(self) -> list[tuple[str, int, int]]:
         s = strip_of(self.at)
-        assert s, ("the strip offers nothing", "\n".join(c.value for c in self.at.caption), [w.value for w in self.at.warning], [e.value for e in self.at.error], len(self.placed))
+        assert s, ("the strip offers nothing", [c.value for c in self.at.caption], [e.value for e in self.at.error])
         end = span_end(self.at)
         for cau, n, b in s:
             assert cau.startswith(self.prefix) or cau in ("NIL", "HOLD"), f"{cau} is not of this dance type"
