@@ -140,10 +140,22 @@ IMPORT_ORIGINS = {".txt": "audacity", ".csv": "sonic-visualiser", ".svl": "sonic
 
 def cmd_import_steps(a: argparse.Namespace) -> int:
     from choreo.cli_users import acting_as
-    from choreo.dataset.exchange.apply import import_steps
+    from choreo.dataset.exchange.apply import import_new_dance, import_steps
     from choreo.dataset.exchange.checks import clean_name
     from choreo.dataset.store import Dataset
 
+    if a.new:  # DS --new --track TRACK --dance-type T FILE: the one positional after DS is the file
+        if len(a.dance_file) != 1:
+            raise DatasetError("with --new give the dataset and the file only: import-steps DS --new --track T FILE")
+        if not (a.track and a.dance_type):
+            raise DatasetError("--new needs --track TRACK and --dance-type T (add the track first with track-add)")
+        a.dance, a.file = None, a.dance_file[0]
+    else:
+        if a.track or a.dance_type or a.name:
+            raise DatasetError("--track, --dance-type and --name describe a new dance: give them with --new")
+        if len(a.dance_file) != 2:
+            raise DatasetError("import-steps DS DANCE FILE (or DS --new --track TRACK --dance-type T FILE)")
+        a.dance, a.file = a.dance_file
     ds = Dataset.open(a.ds)
     got = _segments(a.file, (".txt", ".csv", ".svl", ".eaf"))
     segs = got.steps if hasattr(got, "steps") else got
@@ -160,7 +172,20 @@ def cmd_import_steps(a: argparse.Namespace) -> int:
         if not who:
             raise DatasetError(f"{a.file}: say who edited the steps: --annotator NAME")
         who = clean_name(who, a.file)
-        done = import_steps(ds, a.dance, segs, who, a.file, actor=actor, allow_unknown=a.allow_unknown)
+        if a.new:
+            made = import_new_dance(
+                ds, a.track, a.dance_type, segs, who, a.file, name=a.name, actor=actor, allow_unknown=a.allow_unknown
+            )
+        else:
+            done = import_steps(ds, a.dance, segs, who, a.file, actor=actor, allow_unknown=a.allow_unknown)
+    if a.new:
+        n_beats = sum(s.n_beats for s in made.specs)
+        print(
+            f"{made.choreography_id}: a new draft dance '{made.name}' of {a.track} by {who}, {len(made.specs)} steps "
+            f"({n_beats} beats) from grid beat {made.start_beat} of the {made.which_grid} grid, from {a.file}"
+        )
+        _warn_unknown(made.unknown)
+        return 0
     specs = done.specs
     print(
         f"{a.dance}: revision {done.revision} by {who}, {len(specs)} steps ({sum(s.n_beats for s in specs)} beats) "
@@ -292,11 +317,25 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_export_steps)
 
     s = sub.add_parser(
-        "import-steps", help="append the steps of a .txt, .csv, .svl or .eaf file as a draft revision of a dance"
+        "import-steps",
+        help="append the steps of a .txt, .csv, .svl or .eaf file as a draft revision of a dance, or (--new) create "
+        "a new draft dance from them",
     )
     s.add_argument("ds", help="the dataset directory")
-    s.add_argument("dance", help="choreography_id or name")
-    s.add_argument("file", help="the steps: .txt, .csv, .svl or .eaf (ELAN)")
+    s.add_argument(
+        "dance_file",
+        nargs="+",
+        metavar="[DANCE] FILE",
+        help="the dance (choreography_id or name; none with --new) and the steps: .txt, .csv, .svl or .eaf (ELAN)",
+    )
+    s.add_argument(
+        "--new",
+        action="store_true",
+        help="create a new draft dance of --track from the file (DS --new --track TRACK --dance-type T FILE)",
+    )
+    s.add_argument("--track", help="with --new: the track the dance is for (added first with track-add)")
+    s.add_argument("--dance-type", help="with --new: the dance type, the track's (its CAUs are the labels allowed)")
+    s.add_argument("--name", help="with --new: the dance's name (default: its choreography_id)")
     s.add_argument("--annotator", help="who edited them (an .eaf's tier annotator by default)")
     s.add_argument(
         "--as",

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from choreo.dataset.annotation import check_annotator, save_draft
+from choreo.dataset.annotation import check_annotator, new_dance, save_draft
 from choreo.dataset.choreography import StepSpec, history, latest, steps_of
 from choreo.dataset.editing import specs_from_steps
 from choreo.dataset.exchange.checks import SEQUENCE_TOKENS, Limits, check_segments, short
@@ -21,7 +21,7 @@ from choreo.dataset.exchange.labelstudio import Completed
 from choreo.dataset.exchange.segments import Segment, dance_segments, grid_from_instants, specs_from_segments
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.music.pipeline import DEFAULT_BEATS_PER_BAR, load_grid, save_corrected_grid
-from choreo.dataset.music.placement import placement
+from choreo.dataset.music.placement import nearest_beat, placement
 from choreo.dataset.store import ConflictError, Dataset, DatasetError
 
 
@@ -169,6 +169,78 @@ def import_steps(
             + f" (revision {d.revision} stays in the history)"
         )
     return StepsImport(revision=rev, specs=specs, unknown=checked.unknown, demoted=demoted)
+
+
+@dataclass(frozen=True, kw_only=True)
+class NewDanceImport:
+    """A dance created from an exchange file: its id, its steps and the labels kept outside the vocabulary."""
+
+    choreography_id: str
+    name: str
+    start_beat: int  # the grid beat it starts on
+    which_grid: str
+    specs: list[StepSpec]
+    unknown: list[str]
+
+
+def import_new_dance(
+    ds: Dataset,
+    track_id: str,
+    dance_type: str,
+    segments: Sequence[Segment],
+    annotator: str,
+    source: str,
+    *,
+    name: str | None = None,
+    actor: object = None,
+    allow_unknown: bool = False,
+) -> NewDanceImport:
+    """A new draft dance of ``track_id`` by ``annotator`` from a file's segments, through the same checks as an
+    import into a dance that exists; it starts on the grid beat nearest the first labelled segment's start (the
+    track's corrected grid, else its detected one). ``actor`` and ``name``: see
+    :func:`choreo.dataset.annotation.new_dance`."""
+    limits = limits_of(ds, track_id, dance_type)
+    tracks = ds.read("tracks")
+    track_type = str(tracks[tracks["track_id"] == track_id].iloc[0]["dance_type"])
+    if track_type != dance_type:
+        raise DatasetError(
+            f"{ds.root}: track {track_id} is of dance type {track_type}, not {short(dance_type)}; give "
+            f"--dance-type {track_type}, or a track of type {short(dance_type)}"
+        )
+    try:
+        which, grid = load_grid(ds, track_id)
+    except DatasetError as exc:
+        raise DatasetError(
+            f"{exc}; a new dance needs the track's beats: 'choreo features {ds.root} --tracks {track_id}' or "
+            f"'choreo import-beats {ds.root} {track_id} FILE'"
+        ) from None
+    if len(grid) < 2:
+        raise DatasetError(f"{ds.root}: the {which} grid of {track_id} has {len(grid)} beat(s); a dance needs more")
+    checked = check_segments(segments, limits, source, what="segment", allow_unknown=allow_unknown)
+    labelled = [s for s in checked.segments if s.label.strip()]
+    if not labelled:
+        raise DatasetError(f"{source}: no labelled segments; a dance needs at least one step")
+    start = nearest_beat(grid.times_s, min(s.start_s for s in labelled))
+    specs = specs_from_segments(checked.segments, grid.times_s, start, source)
+    row = new_dance(
+        ds,
+        track_id,
+        check_annotator(annotator),
+        grid.times_s,
+        start,
+        specs,
+        comment=f"imported from {source}",
+        actor=actor,
+        name=name,
+    )
+    return NewDanceImport(
+        choreography_id=row.choreography_id,
+        name=row.name,
+        start_beat=start,
+        which_grid=which,
+        specs=specs,
+        unknown=checked.unknown,
+    )
 
 
 LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the Label Studio users, from this origin
