@@ -245,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     from choreo import cli_users
 
     cli_users.register(sub)
+    from choreo import cli_study
+
+    cli_study.register(sub)
     return p
 
 
