@@ -265,7 +265,18 @@ def cmd_import_labelstudio(a: argparse.Namespace) -> int:
         users[k.strip()] = clean_name(v, f"--user {k.strip()}")
     ds = Dataset.open(a.ds)
     completed = read_export(_read_text(a.file, "Label Studio export"), a.file, users)
-    rep = import_label_studio(ds, completed, a.file, allow_unknown=a.allow_unknown)
+    if a.new and not (a.track and a.dance_type):
+        raise DatasetError("--new needs --track TRACK and --dance-type T: the track the outside tasks annotate")
+    if (a.track or a.dance_type) and not a.new:
+        raise DatasetError("--track and --dance-type are for tasks made outside: give them with --new")
+    rep = import_label_studio(
+        ds,
+        completed,
+        a.file,
+        allow_unknown=a.allow_unknown,
+        new_track=a.track if a.new else None,
+        new_type=a.dance_type if a.new else None,
+    )
     for cid, rev, who in rep.imported:
         print(f"{cid}: revision {rev} by {who}")
     print(f"{len(rep.imported)} annotations imported, {len(rep.skipped)} already imported")
@@ -379,4 +390,12 @@ def register(sub) -> None:
         help="name of a Label Studio user id the export gives without a name",
     )
     s.add_argument("--allow-unknown", action="store_true", help=ALLOW_UNKNOWN_HELP)
+    s.add_argument(
+        "--new",
+        action="store_true",
+        help="tasks made outside (audio only, no data.choreography_id) become new draft dances of --track, one per "
+        "completed annotation",
+    )
+    s.add_argument("--track", help="with --new: the track the outside tasks annotate (added first with track-add)")
+    s.add_argument("--dance-type", help="with --new: the track's dance type (its CAUs are the labels allowed)")
     s.set_defaults(func=cmd_import_labelstudio)

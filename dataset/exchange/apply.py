@@ -199,6 +199,32 @@ def import_new_dance(
     import into a dance that exists; it starts on the grid beat nearest the first labelled segment's start (the
     track's corrected grid, else its detected one). ``actor`` and ``name``: see
     :func:`choreo.dataset.annotation.new_dance`."""
+    which, grid, start, specs, unknown = _plan_new_dance(ds, track_id, dance_type, segments, source, allow_unknown)
+    row = new_dance(
+        ds,
+        track_id,
+        check_annotator(annotator),
+        grid.times_s,
+        start,
+        specs,
+        comment=f"imported from {source}",
+        actor=actor,
+        name=name,
+    )
+    return NewDanceImport(
+        choreography_id=row.choreography_id,
+        name=row.name,
+        start_beat=start,
+        which_grid=which,
+        specs=specs,
+        unknown=unknown,
+    )
+
+
+def _plan_new_dance(
+    ds: Dataset, track_id: str, dance_type: str, segments: Sequence[Segment], source: str, allow_unknown: bool
+) -> tuple[str, BeatGrid, int, list[StepSpec], list[str]]:
+    """(which grid, the grid, its start beat, the steps, the unknown labels) of a new dance; nothing written."""
     limits = limits_of(ds, track_id, dance_type)
     tracks = ds.read("tracks")
     track_type = str(tracks[tracks["track_id"] == track_id].iloc[0]["dance_type"])
@@ -222,25 +248,7 @@ def import_new_dance(
         raise DatasetError(f"{source}: no labelled segments; a dance needs at least one step")
     start = nearest_beat(grid.times_s, min(s.start_s for s in labelled))
     specs = specs_from_segments(checked.segments, grid.times_s, start, source)
-    row = new_dance(
-        ds,
-        track_id,
-        check_annotator(annotator),
-        grid.times_s,
-        start,
-        specs,
-        comment=f"imported from {source}",
-        actor=actor,
-        name=name,
-    )
-    return NewDanceImport(
-        choreography_id=row.choreography_id,
-        name=row.name,
-        start_beat=start,
-        which_grid=which,
-        specs=specs,
-        unknown=checked.unknown,
-    )
+    return which, grid, start, specs, checked.unknown
 
 
 LABEL_STUDIO_ORIGIN = "import:label-studio"  # its revisions are drafts by the Label Studio users, from this origin
@@ -260,7 +268,8 @@ def _task_dance(ds: Dataset, c: Completed, source: str) -> str:
     if not isinstance(cid, str):
         raise DatasetError(
             f"{source}: task {short(c.task_id)} has no data.choreography_id; was it exported by 'choreo "
-            "export-labelstudio'?"
+            "export-labelstudio'? (a task made outside, audio only, becomes a new dance with --new --track TRACK "
+            "--dance-type T)"
         )
     if history(ds, cid).empty:
         raise DatasetError(
@@ -270,7 +279,12 @@ def _task_dance(ds: Dataset, c: Completed, source: str) -> str:
 
 
 def import_label_studio(
-    ds: Dataset, completed: Sequence[Completed], source: str, allow_unknown: bool = False
+    ds: Dataset,
+    completed: Sequence[Completed],
+    source: str,
+    allow_unknown: bool = False,
+    new_track: str | None = None,
+    new_type: str | None = None,
 ) -> LabelStudioImport:
     """One draft revision per completed annotation, by its annotator, in the export's order.
 
@@ -278,20 +292,42 @@ def import_label_studio(
     Label Studio import saved the dance since, the import stops with a conflict before that
     annotation (the ones before it stay imported; running again skips them). Every annotation's
     steps are checked before the first is stored: a file with one unusable annotation stores none.
+    A task made outside (no ``data.choreography_id``: audio only) needs ``new_track`` and ``new_type``:
+    each of its completed annotations becomes a new draft dance of that track by its annotator.
     """
+    outside = [c for c in completed if not isinstance(c.data.get("choreography_id"), str)]
+    is_outside = {id(c) for c in outside}
+    if outside and (new_track is None or new_type is None):
+        _task_dance(ds, outside[0], source)  # the refusal that names the task
     for c in completed:  # the whole file checked first
+        where = f"{source}: task {short(c.task_id)} annotation {short(c.annotation_id)}"
+        if id(c) in is_outside:
+            _plan_new_dance(ds, str(new_track), str(new_type), c.segments, where, allow_unknown)
+            continue
         cid = _task_dance(ds, c, source)
         d = dance_on_grid(ds, cid)
         checked = check_segments(
-            c.segments,
-            limits_of(ds, d.track_id, d.dance_type),
-            f"{source}: task {short(c.task_id)} annotation {short(c.annotation_id)}",
-            what="region",
-            allow_unknown=allow_unknown,
+            c.segments, limits_of(ds, d.track_id, d.dance_type), where, what="region", allow_unknown=allow_unknown
         )
         specs_from_segments(checked.segments, d.grid.times_s, d.offset_beat, source)
     done, skipped, unknown, notes = [], [], [], []
     for c in completed:
+        if id(c) in is_outside:
+            ch = ds.read("choreographies")
+            mine = ch[(ch["track_id"] == new_track) & ch["comment"].fillna("").str.contains(c.tag, regex=False)]
+            if not mine.empty:
+                skipped.append(c.tag)
+                continue
+            which, grid, start, specs, new_unknown = _plan_new_dance(
+                ds, str(new_track), str(new_type), c.segments, source, allow_unknown
+            )
+            row = new_dance(
+                ds, str(new_track), c.annotator, grid.times_s, start, specs, comment=f"{c.tag} ({source})",
+                actor=LABEL_STUDIO_ORIGIN,
+            )  # fmt: skip
+            done.append((row.choreography_id, 1, c.annotator))
+            unknown += [u for u in new_unknown if u not in unknown]
+            continue
         cid = _task_dance(ds, c, source)
         h = history(ds, cid)
         if h["comment"].fillna("").str.contains(c.tag, regex=False).any():

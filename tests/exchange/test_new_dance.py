@@ -3,6 +3,8 @@ importing person, through the same checks as an import into a dance that exists.
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from inprocess import run_cli
 from test_exchange import WALTZ_STEPS
@@ -69,3 +71,21 @@ def test_new_dance_flags_without_new_and_a_second_file_are_refused(demo, tmp_pat
     assert r.returncode == 2 and "give them with --new" in r.stderr
     r = run_cli("import-steps", demo.root, "--new", "DEMO_W_1", f, "--track", "demo-waltz", "--dance-type", "W")
     assert r.returncode == 2 and "with --new give the dataset and the file only" in r.stderr
+
+
+def test_label_studio_tasks_made_outside_become_new_dances(demo, tmp_path):
+    run_cli("export-labelstudio", demo.root, "-o", tmp_path / "ls", "--dances", "DEMO_W_1")
+    result = json.loads((tmp_path / "ls" / "tasks.json").read_text())[0]["predictions"][0]["result"]
+    task = {"id": 40, "data": {"audio": "/data/upload/1/song.wav"}}  # a project of their own: audio only
+    task["annotations"] = [{"id": 41, "completed_by": {"first_name": "Bo", "last_name": "Chen"}, "result": result}]
+    f = tmp_path / "outside.json"
+    f.write_text(json.dumps([task]))
+    r = run_cli("import-labelstudio", demo.root, f)
+    assert r.returncode == 2 and "task 40 has no data.choreography_id" in r.stderr and "--new --track" in r.stderr
+    args = ("import-labelstudio", demo.root, f, "--new", "--track", "demo-waltz", "--dance-type", "W")
+    r = run_cli(*args)
+    assert r.returncode == 0, r.stderr
+    assert "DANCE_W_demo-waltz_Bo-Chen: revision 1 by Bo Chen" in r.stdout
+    assert [(s.cau, s.n_beats) for s in dance_on_grid(demo, "DANCE_W_demo-waltz_Bo-Chen").specs] == WALTZ_STEPS
+    r = run_cli(*args)  # safe to re-run
+    assert r.returncode == 0 and "0 annotations imported, 1 already imported" in r.stdout

@@ -1,9 +1,9 @@
 """Hostile exchange files and run folders (tests/fuzz/exchange_fuzz.py): every importer and every command that reads
 a run folder ends each case in exit 0 or 2, the file named, nothing written on exit 2, under a memory limit of 1 GiB.
 
-The fast lane runs a few cases of each exchange importer; the slow lane (``-m slow``) runs
-``CHOREO_EXCHANGE_FUZZ_CASES`` (40) of each importer and of each run-folder command: 520 cases, about two minutes
-on two cores. The figures are printed at the end of the module."""
+The fast lane runs four cases of each exchange importer; the slow lane (``-m slow``) runs
+``CHOREO_EXCHANGE_FUZZ_CASES`` (40) of each importer and half as many of each run-folder command with each model:
+560 cases, about a minute and a half on two cores. The figures are printed at the end of the module."""
 
 from __future__ import annotations
 
@@ -39,6 +39,8 @@ def bases(demo_template, tmp_path_factory):
     result = task["predictions"][0]["result"]
     task.update(id=3, annotations=[{"id": 7, "completed_by": {"email": "ana@example.org"}, "result": result}])
     out["labelstudio"] = [task]
+    outside = {"id": 40, "data": {"audio": "/data/upload/1/song.wav"}, "annotations": task["annotations"]}
+    out["labelstudio_outside"] = [outside]  # a project of its own: audio only, no dance of ours
     out["root"] = root
     return out
 
@@ -54,7 +56,7 @@ def _case(bases, demo_template, what: str, name: str, data: bytes, argv) -> None
     res = ef.run_case([str(a) for a in argv(ds, f)])
     wrote = [] if res["rc"] == 0 else [k for k, v in ef.snapshot(ds).items() if before.get(k) != v]
     wrote += [k for k in before if not (ds / k).exists()] if res["rc"] != 0 else []
-    FIGURES.add(what, res, [str(f), str(ds)], wrote, conflict_ok=what == "import-labelstudio")
+    FIGURES.add(what, res, [str(f), str(ds)], wrote, conflict_ok=what.startswith("import-labelstudio"))
 
 
 def _steps(ds, f):
@@ -73,6 +75,10 @@ def _ls(ds, f):
     return ["import-labelstudio", ds, f]
 
 
+def _ls_new(ds, f):
+    return ["import-labelstudio", ds, f, "--new", "--track", "demo-waltz", "--dance-type", "W"]
+
+
 SVL_ATTRS = ["frame", "duration", "sampleRate", "value", "label"]
 EAF_ATTRS = ["TIME_VALUE", "TIME_SLOT_REF1", "TIME_SLOT_REF2", "ANNOTATOR", "TIER_ID"]
 
@@ -87,6 +93,7 @@ IMPORTERS = [
     ("import-steps .eaf", "steps.eaf", "f.eaf", lambda b: ef.xml_file(b, EAF_ATTRS), _steps),
     ("import-beats .jams", "beats.jams", "f.jams", lambda b: ef.json_file(json.loads(b)), _beats),
     ("import-labelstudio", "labelstudio", "f.json", ef.json_file, _ls),
+    ("import-labelstudio --new", "labelstudio_outside", "f.json", ef.json_file, _ls_new),
     ("import-steps --new .eaf", "steps.eaf", "f.eaf", lambda b: ef.xml_file(b, EAF_ATTRS), _new),
 ]
 
