@@ -12,7 +12,7 @@ import math
 
 import jams
 
-from choreo.dataset.exchange.checks import check_schema, strict_json
+from choreo.dataset.exchange.checks import check_schema, json_path, strict_json
 from choreo.dataset.exchange.segments import Segment
 from choreo.dataset.music.grid import BeatGrid
 from choreo.dataset.store import DatasetError
@@ -47,7 +47,9 @@ def read_jams(text: str, source: str, which: str | None = None) -> list[Segment]
         j = jams.JAMS(**doc)
         j.validate(strict=True)
     except (jams.JamsError, jams.SchemaError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        raise DatasetError(f"{source}: not a readable JAMS file ({str(exc)[:200]})") from None
+        where = json_path(getattr(exc, "absolute_path", ()) or ())
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]  # jsonschema's first line
+        raise DatasetError(f"{source}: not a readable JAMS file ({where}: {why})") from None
     beats = list(j.search(namespace="beat"))
     if which is not None:
         beats = [a for a in beats if a.annotation_metadata.data_source == which]

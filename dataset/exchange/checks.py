@@ -97,11 +97,16 @@ def json_path(path: Iterable[Any]) -> str:
     return out or "(the top level)"
 
 
+_JSON_TYPES = {dict: "object", list: "array", str: "string", type(None): "null", bool: "boolean", int: "integer"}
+_JSON_TYPES[float] = "number"
+
+
 def schema_problem(e: Any) -> str:
     v, got = e.validator, e.instance
     if v == "type":
         want = e.validator_value if isinstance(e.validator_value, str) else " or ".join(e.validator_value)
-        return f"expected {want}, got {type(got).__name__} {short(got)}"
+        shown = "" if got is None else " " + short(got)
+        return f"expected {want}, got {_JSON_TYPES.get(type(got), type(got).__name__)}{shown}"
     if v == "required":
         missing = [k for k in e.validator_value if isinstance(got, dict) and k not in got]
         return f"missing {', '.join(map(repr, missing))}"

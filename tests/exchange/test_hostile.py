@@ -56,7 +56,7 @@ ENTITY_EAF = (
 HUGE_FRAME_SVL = '<sv><data><model sampleRate="44100"/><dataset><point frame="%s"/></dataset></data></sv>' % (
     "9" * 4000
 )
-ONE_BEAT_JAMS = '{"annotations": [{"namespace": "beat", "data": [{"time": %s}]}]}'
+ONE_BEAT_JAMS = '{"file_metadata": {"duration": 40}, "annotations": [{"namespace": "beat", "data": [{"time": %s}]}]}'
 
 # (command, file name, content, what the message says)
 CASES = [
@@ -81,9 +81,15 @@ CASES = [
     ("steps", "nul.csv", "0.5,0,2,W-0-1\x00\n", "label .* is not a label|not a CSV row"),
     ("beats", "nan.jams", ONE_BEAT_JAMS % "NaN", "not valid JSON .*NaN"),
     ("beats", "inf.jams", '{"annotations": [], "file_metadata": {"duration": Infinity}}', "not valid JSON .*Infinity"),
+    (
+        "beats",
+        "no_duration.jams",
+        '{"annotations": [], "file_metadata": {"duration": null}}',
+        "duration: expected number, got null \\(schemas",
+    ),
     ("beats", "deep.jams", "[" * 100_000, r"not valid JSON \(nested too deeply\)|not valid JSON"),
     ("beats", "big_int.jams", ONE_BEAT_JAMS % ("9" * 5000), "not valid JSON"),
-    ("beats", "types.jams", ONE_BEAT_JAMS % '"0.5"', r"annotations\[0\].data\[0\].time: expected number, got str"),
+    ("beats", "types.jams", ONE_BEAT_JAMS % '"0.5"', r"annotations\[0\].data\[0\].time: expected number, got string"),
     ("beats", "late.jams", LATE_JAMS, r"beat 2: its start at 1e\+300 s is after the audio ends"),
     (
         "beats",
@@ -131,12 +137,12 @@ def test_hostile_exchange_file_is_refused_and_nothing_is_stored(demo, tmp_path, 
 
 LS_CASES = [
     ({"value__end": 1e300}, "region 4: its end at 1e\\+300 s is after the audio ends \\(track demo-waltz"),
-    ({"value__labels": "W-0-1"}, r"\[0\].annotations\[0\].result\[3\].value.labels: expected array, got str"),
+    ({"value__labels": "W-0-1"}, r"\[0\].annotations\[0\].result\[3\].value.labels: expected array, got string"),
     ({"value__labels": ["X-1-1"]}, r"label\(s\) not in the CAU library of dance type W: 'X-1-1'"),
-    ({"value__start": "0"}, r"result\[3\].value.start: expected number, got str"),
-    ({"ann__result": {"a": 1}}, r"annotations\[0\].result: expected array or null, got dict"),
-    ({"task__annotations": "all"}, r"\[0\].annotations: expected array or null, got str"),
-    ({"data__revision": "1"}, r"\[0\].data.revision: expected integer, got str"),
+    ({"value__start": "0"}, r"result\[3\].value.start: expected number, got string"),
+    ({"ann__result": {"a": 1}}, r"annotations\[0\].result: expected array or null, got object"),
+    ({"task__annotations": "all"}, r"\[0\].annotations: expected array or null, got string"),
+    ({"data__revision": "1"}, r"\[0\].data.revision: expected integer, got string"),
     ({"data__revision": 10**30}, r"data.revision: a number of more than 15 digits is above the maximum"),
     ({"data__revision": 9}, "task 3 shows revision 9 of DEMO_W_1, which has 1 revision"),
 ]
