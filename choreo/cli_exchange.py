@@ -12,11 +12,11 @@ import json
 import sys
 from pathlib import Path
 
-from choreo.dataset.exchange.checks import MAX_EXCHANGE_BYTES
 from choreo.dataset.store import DatasetError
 
 
 def _read_bytes(path: str, what: str) -> bytes:
+    from choreo.dataset.exchange.checks import MAX_EXCHANGE_BYTES
     from choreo.dataset.store import read_regular
 
     try:
