@@ -316,7 +316,7 @@ def read_ratings_csv(path: Path, study: Study) -> list[Rating]:
             try:
                 as_float = float(text)
             except ValueError:
-                raise StudyError(f"{path}: line {n}: score {text!r} is not a number") from None
+                raise StudyError(f"{path}: line {n}: score {text!r} is not a number; nothing was written") from None
             score = int(as_float) if as_float.is_integer() else as_float  # type: ignore[assignment]
         r = Rating(
             rater=(row["rater"] or "").strip(),

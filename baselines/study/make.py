@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from choreo.baselines.study.design import ANCHOR, REFERENCE, Song, Study, System, Trial, blinded_trials
-from choreo.baselines.study.io import VIDEO_DIR, StudyError, write_study
+from choreo.baselines.study.io import VIDEO_DIR, StudyError, study_problem, write_study
 from choreo.dataset.store import Dataset, utc_now
 
 MIN_MOTION_SHARE = 0.5
@@ -244,6 +244,7 @@ def create_study(
             f"--strict: {len(low)} trials have too little motion to be judged: " + " | ".join(low) + "; nothing written"
         )
     cfg = VideoConfig(width_px=size_px[0], height_px=size_px[1], show_steps=False)
+    anchors = [s.system for s in systems if s.kind == "anchor"]
     study = Study(
         name=name or out.name,
         created_at=utc_now(),
@@ -260,7 +261,11 @@ def create_study(
             "transitions": {s.system: dances[(songs[0], s.system)][2] for s in systems},
             "camera": "one per song, fitted to every system's dance; follows the dancer",
         },
+        anchor=anchors[0] if anchors else None,
     )
+    problem = study_problem(study)
+    if problem:
+        raise StudyError(f"{out}: {problem}")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     t1 = time.perf_counter()
