@@ -5,7 +5,8 @@ common start), then from the dance type's ``SOD``: read m_t at the current beat,
 decode the next step among the dance type's tokens, advance by its beats, until
 ``EOD`` or the end of the music. Three ways to bound the dance:
 
-* free (the paper's): the model decides start and end;
+* free (the paper's): the model decides start and end; with ``timing``, weighed with the type's start and length
+  priors from the run's training dances (:mod:`choreo.baselines.cau.priors`);
 * a span (``start_beat``, ``end_beat``): the user's "dance from here to here";
   steps that would overrun the span are not allowed and the dance ends when it is full;
 * ``n_steps``: exactly that many steps (``EOD`` not allowed before), e.g. the
@@ -32,6 +33,7 @@ from sacrebleu.metrics.helpers import extract_all_word_ngrams
 from choreo.baselines.cau.choreonet import MAX_BAR, position_features
 from choreo.baselines.cau.data import EOD, NIL, TrackMusic, Vocabulary, sod
 from choreo.baselines.cau.ngram import NgramModel
+from choreo.baselines.cau.priors import NO_TIMING, TimingPrior, TimingSettings, repeat_blocked
 from choreo.dataset.records import DANCE_TYPES
 
 
@@ -84,9 +86,16 @@ class _Context:
         lm_weight: float = 0.0,
         enc: torch.Tensor | None = None,
         memo: dict | None = None,
+        timing: TimingSettings = NO_TIMING,
+        prior: TimingPrior | None = None,
     ):
         self.model, self.vocab, self.music, self.dance_type, self.bounds = model, vocab, music, dance_type, bounds
         self.no_repeat, self.lm, self.lm_weight = no_repeat, lm, lm_weight
+        self.timing, self.prior = timing, prior
+        # the priors' weights; 0 where the run has no grammar to learn them from
+        self.start_weight = timing.start_weight if prior is not None else 0.0
+        self.end_weight = timing.end_weight if prior is not None else 0.0
+        self.repeat_cap = prior.repeat_limit(dance_type) if prior is not None and timing.limit_repeats else 0
         self.allowed = vocab.allowed(dance_type)
         self.beats = np.array([max(1, vocab.beats[t]) for t in vocab.tokens])
         self.eod = vocab.index[EOD]
@@ -105,7 +114,7 @@ class _Context:
         S = self.model.cfg.start_beats
         s_n = min(S, len(self.music.grid_s))
         if self.enc is None:
-            return 0
+            return int(np.argmax(self.prior.start_logp(self.dance_type, s_n))) if self.start_weight else 0
         if "start" not in self.memo:
             times = torch.zeros(1, S)
             times[0, :s_n] = torch.from_numpy(self.music.grid_s[:s_n].astype(np.float32))
@@ -116,22 +125,38 @@ class _Context:
             self.memo["start"] = self.model.start_logits(
                 self.enc, times, bar, torch.tensor([list(DANCE_TYPES).index(self.dance_type)]), valid
             )[0].numpy()
-        logits = self.memo["start"]
+        logits = self.memo["start"][:s_n]
+        if self.start_weight:
+            logits = logits + self.start_weight * self.prior.start_logp(self.dance_type, s_n)
         if method == "sample":
             p = np.exp(logits[:s_n] - logits[:s_n].max())
             return int(rng.choice(s_n, p=p / p.sum()))
         return int(np.argmax(logits[:s_n]))
 
     def end(self, start: int, method: str, rng: np.random.Generator) -> int | None:
-        """The end beat the model's end head chooses after ``start`` (None for the n-gram, which ends by EOD)."""
-        if not self.neural or self.enc is None:
-            return None
-        E = self.model.cfg.end_beats
-        e_n = max(0, min(E, self.music.beats_in_music() - start))  # past the detected grid too, as in training
-        if e_n < 2:
-            return None
+        """The end beat the model's end head chooses after ``start``, weighed with the length prior (None: the dance
+        ends by EOD, as the n-gram's without the prior)."""
+        heads = self.neural and self.enc is not None
+        e_n = 0
+        if heads:
+            e_n = max(0, min(self.model.cfg.end_beats, self.music.beats_in_music() - start))  # past the grid too
+        if not self.end_weight:
+            return self._pick_end(start, e_n, self._end_head(start, e_n), method, rng) if e_n >= 2 else None
+        n = max(e_n, self.prior.longest_beats(self.dance_type))
+        z = np.zeros(n)  # the n-gram has no head: the prior alone
+        if e_n >= 2:
+            head = self._end_head(start, e_n)
+            z[:e_n] = head[:e_n]
+            z[e_n:] = head[e_n - 1]  # past the music the head has nothing to read: its score at the music's end
+        if ("length", n) not in self.memo:
+            self.memo["length", n] = self.prior.length_logp(self.dance_type, n)
+        return self._pick_end(start, n, z + self.end_weight * self.memo["length", n], method, rng)
+
+    def _end_head(self, start: int, e_n: int) -> np.ndarray:
+        """(end_beats,) the end head's logits of ending 0..end_beats-1 beats after ``start`` (-inf past ``e_n``)."""
         if ("end", start) in self.memo:
-            return self._pick_end(start, e_n, self.memo["end", start], method, rng)
+            return self.memo["end", start]
+        E = self.model.cfg.end_beats
         beats = start + np.arange(e_n)
         times = torch.zeros(1, E)
         times[0, :e_n] = torch.from_numpy(self.music.beat_times(beats).astype(np.float32))
@@ -149,7 +174,7 @@ class _Context:
             torch.tensor([self.music.duration_s], dtype=torch.float32),
         )[0].numpy()
         self.memo["end", start] = logits
-        return self._pick_end(start, e_n, logits, method, rng)
+        return logits
 
     @staticmethod
     def _pick_end(start: int, e_n: int, logits: np.ndarray, method: str, rng: np.random.Generator) -> int:
@@ -195,6 +220,11 @@ class _Context:
             seen = {tuple(history[i : i + k]) for i in range(len(history) - k + 1)}
             tail = tuple(history[len(history) - k + 1 :]) if k > 1 else ()
             block = np.array([tail + (t,) in seen for t in self.vocab.tokens])
+            if (mask & ~block).any():
+                mask &= ~block
+        if self.repeat_cap:
+            # no 4-gram more often than the type's training dances ever repeat one (a Tango repeats its chains)
+            block = repeat_blocked(history, self.vocab.tokens, self.repeat_cap)
             if (mask & ~block).any():
                 mask &= ~block
         return mask, self._closing(b, history, mask)
@@ -306,6 +336,7 @@ def generate(
     lm: NgramModel | None = None,
     lm_weight: float = 0.0,
     mbr_samples: int = MBR_SAMPLES,
+    timing: TimingSettings = NO_TIMING,
 ) -> Generated:
     """Generate with a neural model (ChoreoNet, NonRecurrent, OneToOne) or an :class:`NgramModel`.
 
@@ -315,6 +346,8 @@ def generate(
     In free mode a neural model's end head sets the end, and the dance fills that span.
     ``mbr``: ``mbr_samples`` dances sampled at ``temperature`` (seeds ``seed``, ``seed + 1``, ...) and the
     greedy one; the one with the highest mean sentence BLEU-4 of its steps against the others.
+    ``timing``: how much the start, length and repeat priors of the run's n-gram (:mod:`choreo.baselines.cau.priors`)
+    weigh in a free dance's start and end and in every step (the default, ``NO_TIMING``: not at all, the paper's).
     """
     trained = sorted({t for t in vocab.dance_type.values() if t})
     if dance_type not in trained:
@@ -335,9 +368,11 @@ def generate(
             enc = model.encoder(torch.from_numpy(music.features)[None])  # (1, D, L), shared by every candidate
 
         memo: dict = {}
+        grammar = model if isinstance(model, NgramModel) else lm
+        prior = TimingPrior.from_ngram(grammar, vocab) if grammar is not None and timing != NO_TIMING else None
 
         def ctx() -> _Context:
-            return _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight, enc, memo)
+            return _Context(model, vocab, music, dance_type, bounds, no_repeat, lm, lm_weight, enc, memo, timing, prior)
 
         if method == "beam":
             c = ctx()
@@ -357,6 +392,25 @@ def generate(
         return mbr_choice(greedy + sampled)
     finally:
         torch.set_num_threads(threads)
+
+
+@torch.no_grad()
+def free_span(
+    model,
+    vocab: Vocabulary,
+    music: TrackMusic,
+    dance_type: str,
+    lm: NgramModel | None = None,
+    timing: TimingSettings = NO_TIMING,
+) -> tuple[int, int | None]:
+    """Where a free greedy dance starts and ends (exclusive; None: it ends by EOD), without decoding its steps."""
+    grammar = model if isinstance(model, NgramModel) else lm
+    prior = TimingPrior.from_ngram(grammar, vocab) if grammar is not None and timing != NO_TIMING else None
+    if hasattr(model, "eval"):
+        model.eval()
+    c = _Context(model, vocab, music, dance_type, Bounds(), lm=lm, timing=timing, prior=prior)
+    start = _open(c, "greedy", np.random.default_rng(0))
+    return start, c.bounds.end_beat
 
 
 def mbr_choice(candidates: list[Generated]) -> Generated:

@@ -15,6 +15,7 @@ import numpy as np
 
 from choreo.baselines.cau.data import TrackMusic, frame_features
 from choreo.baselines.cau.generate import DEFAULT_METHOD, MBR_SAMPLES, Bounds, Generated, generate
+from choreo.baselines.cau.priors import DEFAULT_TIMING, NO_TIMING, TimingSettings
 from choreo.baselines.cau.train import Run, load_run
 from choreo.dataset.media import MediaError, decode_audio
 from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
@@ -66,8 +67,11 @@ def predict_music(
     end_s: float | None = None,
     run_name: str = "",
     no_repeat: int = 0,
+    timing: TimingSettings = DEFAULT_TIMING,
 ) -> tuple[Generated, str]:
-    """Generate for a track's music; returns the dance and the settings line recorded with it."""
+    """Generate for a track's music; returns the dance and the settings line recorded with it. ``timing``: the start,
+    length and repeat priors (:mod:`choreo.baselines.cau.priors`; by default ``DEFAULT_TIMING``, as every caller
+    that passes nothing: ``choreo predict``, ``choreo synthesize``, the annotator's model draft)."""
     if run.split.dance_types and dance_type not in run.split.dance_types:
         raise DatasetError(
             f"{run_name or 'the run'}: the model was trained on dance types {run.split.dance_types}, not {dance_type!r}"
@@ -84,6 +88,7 @@ def predict_music(
             seed=seed,
             temperature=temperature,
             no_repeat=no_repeat,
+            timing=timing,
             **run.decoding(),
         )
     except ValueError as exc:
@@ -100,6 +105,7 @@ def predict_music(
         + (f" seed {seed} temperature {temperature}" if method in ("sample", "mbr") else "")
         + (f" of {MBR_SAMPLES} samples" if method == "mbr" else "")
         + (f", no {no_repeat}-gram repeated" if no_repeat else "")
+        + (f", {timing.describe()}" if timing != NO_TIMING else "")
         + f", {span}"
     )
     return gen, settings
@@ -116,6 +122,7 @@ def predict_file(
     start_s: float | None = None,
     end_s: float | None = None,
     no_repeat: int = 0,
+    timing: TimingSettings = DEFAULT_TIMING,
 ) -> Prediction:
     run = load_run(run_dir)
     if run.split.dance_types and dance_type not in run.split.dance_types:
@@ -160,7 +167,17 @@ def predict_file(
     features_s = time.perf_counter() - t0
     t = time.perf_counter()
     gen, settings = predict_music(
-        run, tm, dance_type, method, seed, temperature, start_s, end_s, run_name=str(run_dir), no_repeat=no_repeat
+        run,
+        tm,
+        dance_type,
+        method,
+        seed,
+        temperature,
+        start_s,
+        end_s,
+        run_name=str(run_dir),
+        no_repeat=no_repeat,
+        timing=timing,
     )
     gen_s = time.perf_counter() - t
     pred = Prediction(gen.steps(tm), gen.start_beat, gen.ended_by, features_s, gen_s, settings, music=tm)
