@@ -69,19 +69,25 @@ def rate(s, session) -> None:
     replays = st.session_state.setdefault("replays", 0)
     if beside:
         others = s.trials_of(trial.song)
-        cols = st.columns(len(others))
-        for col, t in zip(cols, others):
+        for col, t in zip(st.columns(len(others)), others):
             col.markdown(f"**dance {t.blind}**" + (" (rate this one)" if t.trial == trial.trial else ""))
             col.video(str(video_path(FOLDER, t)))
+        form_box = st.container()
     else:
-        left, _ = st.columns([3, 1])
+        left, form_box = st.columns([3, 2], gap="large")
         with left:  # a replay mounts a new player (its description counts the plays), which starts at once
             st.video(
                 str(video_path(FOLDER, trial)), autoplay=replays > 0, alt=f"dance {trial.blind}, play {replays + 1}"
             )
-    if st.button("Replay from the start"):
-        st.session_state["replays"] = replays + 1
-        st.rerun()
+            if st.button("Replay from the start"):
+                st.session_state["replays"] = replays + 1
+                st.rerun()
+    with form_box:
+        questions(s, session, trial, done)
+
+
+def questions(s, session, trial, done) -> None:
+    """The three scales of the trial not yet rated; on submit their ratings are stored, then the next trial."""
     st.write(f"Rate dance {trial.blind} from {SCORE_MIN} (not at all) to {SCORE_MAX} (fully):")
     with st.form(f"rate-{trial.trial}", clear_on_submit=True):
         scores = {}
