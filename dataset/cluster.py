@@ -12,7 +12,9 @@ running a task loses only that task: the scheduler gives it to another worker
 (a lost worker is restarted by its nanny), up to ``ALLOWED_FAILURES`` deaths
 per task, after which the task is reported as failed and the others go on.
 A task is submitted only when a worker thread is free for it (see ``Cluster._stream``), so
-it never waits on a worker behind another task that might kill that worker.
+it never waits on a worker behind another task that might kill that worker. A remote cluster
+left without any worker is waited for ``REMOTE_WAIT_S``; a scheduler lost mid-run ends the
+command at once. Either is a :class:`ClusterError` (exit 2) that says the committed work stays.
 
 Inputs of a task are pickled with cloudpickle and sent to the worker; functions
 are sent by reference, so the workers need the same choreo-toolkit installed.
@@ -44,6 +46,7 @@ CONNECT_TIMEOUT_S = 10.0
 ALLOWED_FAILURES = 3
 LOCAL_START_TRIES = 3  # starts of a local cluster whose event loop missed Dask's 10 s (see Cluster._start_local)
 LOCAL_POLL_S = 5.0  # how often a map looks whether a local cluster still has workers
+REMOTE_WAIT_S = 600.0  # how long a remote cluster that lost every worker is waited for before the command ends
 LOCAL_REVIVE_S = 30.0  # a local cluster without any worker this long is started again (see Cluster._stream)
 # How long a restarted local cluster is given for its first worker to come up before it may be restarted again: a
 # second restart while its workers are still starting would kill them, and count as deaths of the tasks they took.
@@ -339,12 +342,20 @@ class Cluster:
                     idle_since = self._watch(idle_since, False)
 
     def _watch(self, idle_since: float | None, progressed: bool) -> float | None:
-        """One look at a local cluster while waiting: since when it has had no worker (None: it has some, or the
-        wait made progress), and started again once that lasts ``LOCAL_REVIVE_S``."""
-        if progressed or self._local is None or self.workers:
+        """One look at the cluster while waiting: since when it has had no worker (None: it has some, or the wait
+        made progress). A local cluster is started again once that lasts ``LOCAL_REVIVE_S``; a remote one is waited
+        for up to ``REMOTE_WAIT_S`` (its workers may join later), then the command ends with ClusterError."""
+        if progressed or self.workers:
             return None
         if idle_since is None:
             return time.monotonic()
+        if self._local is None:
+            if time.monotonic() - idle_since < REMOTE_WAIT_S:
+                return idle_since
+            raise ClusterError(
+                f"--cluster {self.spec}: the scheduler has had no worker for {REMOTE_WAIT_S:g} s; what was committed "
+                f"before stays: start workers with 'dask worker {self.spec}' and run the command again"
+            )
         if time.monotonic() - idle_since < LOCAL_REVIVE_S:
             return idle_since
         log.warning(

@@ -97,7 +97,8 @@ def _slow(x):
 @pytest.mark.slow
 def test_a_local_cluster_whose_scheduler_closes_mid_run(capfd):
     """A real local cluster: the scheduler closed after the first result; the map ends with ClusterError at once,
-    and no traceback of Dask's reaches stderr."""
+    and the client in this process logs no traceback (the local workers, processes of their own, may log theirs
+    while they try to reach the scheduler that is gone: a remote cluster's workers log on their own machines)."""
     import dask
 
     got = []
@@ -109,4 +110,24 @@ def test_a_local_cluster_whose_scheduler_closes_mid_run(capfd):
                     if len(got) == 1:
                         c.client.sync(c._local.scheduler.close)
     assert got == [0]
-    assert "Traceback" not in capfd.readouterr().err
+    assert "distributed.client - ERROR" not in capfd.readouterr().err
+
+
+def test_a_remote_cluster_that_lost_every_worker_ends_the_command_after_a_while(monkeypatch):
+    import distributed
+
+    import choreo.dataset.cluster as cl
+
+    class NoWorkers(_FakeClient):
+        def scheduler_info(self, n_workers=-1):
+            return {"workers": {}}
+
+    def wait(*a, **kw):
+        raise TimeoutError  # nothing finishes: no worker runs the tasks
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    monkeypatch.setattr(cl, "REMOTE_WAIT_S", 0.0)
+    c = Cluster("tcp://10.0.0.5:8786")
+    c.client = NoWorkers()
+    with pytest.raises(ClusterError, match="the scheduler has had no worker for 0 s; what was committed before stays"):
+        list(c.map_unordered(abs, [1, 2]))
