@@ -153,7 +153,11 @@ def cmd_runs(a: argparse.Namespace) -> int:
     ds = Dataset.open(a.ds)
     found = survey(ds, [Path(p) for p in a.search])  # the runs of ds, then every run folder that cannot be read
     runs = [(f.path, f.run) for f in found if f.problem is None]
-    broken = [f"{f.path}: {f.problem}" for f in found if f.problem is not None]
+    broken = [  # each problem names its file; the folder is added where it does not
+        f.problem if f.problem.startswith(str(f.path)) else f"{f.path}: {f.problem}"
+        for f in found
+        if f.problem is not None
+    ]
     man = ds.manifest()
     if a.format == "json":
         print(
