@@ -80,6 +80,7 @@ nav:
   - Guides:
       - Annotating dances: guides/annotators.md
       - Keeping a dataset: guides/maintainers.md
+      - Running a study: guides/studies.md
       - Accounts and roles: accounts.md
   - For researchers:
       - researchers/index.md
