@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import sys
 import tempfile
 import time
@@ -201,7 +202,10 @@ def write_results(
             "- expert's|; "
             "length ratio: median generated beats / expert beats.",
             "",
-            "## Models, k-fold",
+            "## Models, k-fold (the ablation)",
+            "",
+            "Every variant on the same held-out folds. Not a headline: picking the best row here would be a choice "
+            "made on the test folds; the headline above chose its decoding on each fold's training side.",
             "",
             crossval_table(res, names),
             "",
@@ -397,7 +401,22 @@ def write_results(
         "waits; "
         "this copy of the release lacks those pieces, so the numbers here are on k-fold held-out tracks instead."
     ]
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(keep_sections(path, "\n".join(lines) + "\n"))
+
+
+SECTION = re.compile(r"<!-- (\w+): begin -->.*?<!-- \1: end -->", re.S)
+
+
+def keep_sections(path: Path, text: str) -> str:
+    """``text`` with the marked sections of the file at ``path`` kept: the other benchmarks/results_*.py scripts write
+    them (the headline after the title, the others at the end), and this script must not drop them."""
+    old = path.read_text() if path.exists() else ""
+    found = {m.group(1): m.group(0) for m in SECTION.finditer(old)}
+    head = found.pop("results_headline", None)
+    if head:
+        title, _, rest = text.partition("\n## ")
+        text = f"{title}{head}\n\n## {rest}"
+    return text.rstrip("\n") + "".join(f"\n\n{v}" for v in found.values()) + "\n"
 
 
 def targets(res: Crossval, names: list[str], timings: dict, gen, ceiling: dict | None = None) -> list[str]:
