@@ -162,6 +162,10 @@ def write_results(
             f"{torch.__version__}, CPU only; load average (1 min) {a.load_start:.1f} when this run started and "
             f"{os.getloadavg()[0]:.1f} when this file was written.",
             "",
+            "The whole file, with the marked sections below and after the k-fold, comes from one command: "
+            "`python benchmarks/results_all.py --work DIR` (a few hours on 2 cores); each section names the command "
+            "and time of its own part.",
+            "",
             "## Protocol",
             "",
             f"{a.folds}-fold cross-validation over the {len(res.folds)} tracks with music, stratified by dance type, "
