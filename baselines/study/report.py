@@ -166,7 +166,8 @@ def report_figure(rep: StudyReport):
             )
         )
     fig.update_layout(
-        title=f"Study {rep.study}: mean ratings, 95% intervals ({rep.n_raters} raters, {rep.settings.signature()})",
+        title=f"Study {rep.study}: mean ratings with 95% intervals<br><sup>{rep.n_raters} raters, "
+        f"{rep.n_ratings} ratings; {rep.settings.signature()}</sup>",
         yaxis={"title": "rating (0-5)", "range": [0, 5.2]},
         scattermode="group",
         template="plotly_white",
