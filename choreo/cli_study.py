@@ -33,6 +33,7 @@ def cmd_create(a: argparse.Namespace) -> int:
         seed=a.seed,
         fps=a.fps,
         size_px=(int(width), int(height)),
+        span=a.span,
         strict=a.strict,
         log=(lambda m: print(m, file=sys.stderr, flush=True)) if a.verbose else None,
     )
@@ -105,6 +106,12 @@ def register(sub) -> None:
     c.add_argument("--seed", type=int, default=0, help="blinding, the raters' orders, the anchor and the models")
     c.add_argument("--fps", type=float, default=30.0, help="video frame rate [frames/s]")
     c.add_argument("--size", default="640x480", help="video size WIDTHxHEIGHT [px]")
+    c.add_argument(
+        "--span",
+        choices=("expert", "free"),
+        default="expert",
+        help="where the models dance: over the expert dance's span of the song (default), or where they choose",
+    )
     c.add_argument("--strict", action="store_true", help="refuse trials whose motion covers under half the song")
     c.add_argument("-v", "--verbose", action="store_true", help="say each dance and video as it is made")
     c.set_defaults(func=cmd_create)

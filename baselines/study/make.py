@@ -7,7 +7,9 @@ Systems:
 - ``anchor``: the low anchor, CAUs of the song's dance type drawn at random (seeded) from those
   with a clip, laid from the expert's first beat until they fill as many beats;
 - a CAU run folder (``NAME=RUN`` to name it, ``RUN:MOTION`` for an inpainting run at the
-  junctions): the run's free prediction for the song's music and dance type.
+  junctions): the run's prediction for the song's music and dance type, over the span of the
+  song the expert's dance covers (``span="expert"``, so every system dances the same stretch of
+  music) or where the model chooses to start and end (``span="free"``).
 
 Every dance becomes motion as ``choreo synthesize`` makes it (:mod:`choreo.baselines.motion.sequence`;
 linear blending over ``blend_frames`` at the junctions unless a motion run is given) and is
@@ -36,6 +38,7 @@ from choreo.baselines.study.io import VIDEO_DIR, StudyError, study_problem, writ
 from choreo.dataset.store import Dataset, utc_now
 
 MIN_MOTION_SHARE = 0.5
+SPANS = ("expert", "free")  # where a model dances: over the expert dance's span of the song, or where it chooses
 DEFAULT_FPS = 30.0
 
 
@@ -114,13 +117,18 @@ def _anchor(ds: Dataset, dance_type: str, expert: _Dance, have_clip: set[str], s
     return _Dance(steps, expert.start_beat)
 
 
-def _predicted(ds: Dataset, system: System, song: str, dance_type: str, seed: int) -> _Dance:
+def _predicted(
+    ds: Dataset, system: System, song: str, dance_type: str, seed: int, span_s: tuple[float, float] | None
+) -> _Dance:
     from choreo.baselines.cau.data import track_music
     from choreo.baselines.cau.predict import predict_music
     from choreo.baselines.cau.train import load_run
 
     run = load_run(Path(system.run or ""))
-    gen, _ = predict_music(run, track_music(ds, song), dance_type, seed=seed, run_name=str(system.run))
+    start_s, end_s = span_s if span_s is not None else (None, None)
+    gen, _ = predict_music(
+        run, track_music(ds, song), dance_type, seed=seed, start_s=start_s, end_s=end_s, run_name=str(system.run)
+    )
     steps = [(str(t), int(n)) for t, n in zip(gen.tokens, gen.n_beats)]
     if not steps:
         raise StudyError(f"{system.run}: the model generated no step for song {song} ({gen.ended_by})")
@@ -147,6 +155,7 @@ def create_study(
     fps: float = DEFAULT_FPS,
     size_px: tuple[int, int] = (640, 480),
     blend_frames: int = 32,
+    span: str = "expert",
     strict: bool = False,
     name: str | None = None,
     log=None,
@@ -166,6 +175,8 @@ def create_study(
         raise StudyError(f"{out}: exists and is not an empty folder; give a new folder for the study")
     if not songs:
         raise StudyError("--songs: give at least one track")
+    if span not in SPANS:
+        raise StudyError(f"--span must be one of {', '.join(SPANS)}, got {span!r}")
     if not fps > 0:
         raise StudyError(f"--fps must be positive, got {fps}")
     ds = Dataset.open(ds_path)
@@ -188,13 +199,15 @@ def create_study(
         song_recs.append(Song(song=song, title=str(row["title"]), dance_type=dance_type, duration_s=song_s))
         grid = load_grid(ds, song)[1].times_s
         expert = _expert(ds, song, grids)
+        expert_timings = step_timings(expert.steps, grid, expert.start_beat)
+        expert_span = (expert_timings[0].start_s, expert_timings[-1].end_s)
         for system in systems:
             if system.kind == "expert":
                 made = expert
             elif system.kind == "anchor":
                 made = _anchor(ds, dance_type, expert, have_clip, seed + i)
             else:
-                made = _predicted(ds, system, song, dance_type, seed)
+                made = _predicted(ds, system, song, dance_type, seed, expert_span if span == "expert" else None)
             timings = step_timings(made.steps, grid, made.start_beat)
             motion = assemble(timings, library)
             transition, how = _transition(
@@ -260,6 +273,7 @@ def create_study(
             "height_px": size_px[1],
             "transitions": {s.system: dances[(songs[0], s.system)][2] for s in systems},
             "camera": "one per song, fitted to every system's dance; follows the dancer",
+            "span": span,
         },
         anchor=anchors[0] if anchors else None,
     )
