@@ -18,7 +18,6 @@ import argparse
 import json
 import os
 import platform
-import re
 import sys
 import tempfile
 import time
@@ -408,12 +407,12 @@ def write_results(
     path.write_text(keep_sections(path, "\n".join(lines) + "\n"))
 
 
-SECTION = re.compile(r"<!-- (\w+): begin -->.*?<!-- \1: end -->", re.S)
-
-
 def keep_sections(path: Path, text: str) -> str:
     """``text`` with the marked sections of the file at ``path`` kept: the other benchmarks/results_*.py scripts write
     them (the headline after the title, the others at the end), and this script must not drop them."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from sections import SECTION
+
     old = path.read_text() if path.exists() else ""
     found = {m.group(1): m.group(0) for m in SECTION.finditer(old)}
     head = found.pop("results_headline", None)

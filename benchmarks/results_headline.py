@@ -25,8 +25,10 @@ from collections import Counter
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-BEGIN = "<!-- results_headline: begin -->"
-END = "<!-- results_headline: end -->"
+sys.path.insert(0, str(REPO / "benchmarks"))
+from sections import markers, replace_section  # noqa: E402
+
+BEGIN, END = markers("results_headline")
 CANDIDATES = ("greedy", "mbr")
 CHOOSE_ON = ("free", "span")
 REPORT = ("free", "span", "steps")
@@ -117,14 +119,6 @@ def section(res: dict, cmd: str, seconds: float, default: str) -> str:
     return "\n".join(lines)
 
 
-def replace_section(text: str, new: str) -> str:
-    """``text`` with its marked section replaced by ``new`` (appended when it has none)."""
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        return text[:a] + new + text[b:]
-    return text.rstrip("\n") + "\n\n" + new + "\n"
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dataset", required=True)
@@ -145,7 +139,7 @@ def main() -> int:
     print(text)
     if a.write:
         path = REPO / "RESULTS.md"
-        path.write_text(replace_section(path.read_text(), text))
+        path.write_text(replace_section(path.read_text(), text, "results_headline"))
     return 0
 
 

@@ -30,8 +30,10 @@ from choreo.baselines.cau.evaluation import PROTOCOLS, corpus_scores, fold_jobs,
 from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
-BEGIN = "<!-- results_protocols: begin -->"
-END = "<!-- results_protocols: end -->"
+sys.path.insert(0, str(REPO / "benchmarks"))
+from sections import markers, replace_section  # noqa: E402
+
+BEGIN, END = markers("results_protocols")
 PAPER_BLEU4 = 0.704  # the paper's Table 1, ChoreoNet
 
 
@@ -289,14 +291,6 @@ def paper_sentence(res: dict) -> str:
     )
 
 
-def replace_section(text: str, new: str) -> str:
-    """``text`` with its marked section replaced by ``new`` (appended when it has none)."""
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        return text[:a] + new + text[b:]
-    return text.rstrip("\n") + "\n\n" + new + "\n"
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dataset", required=True, help="the dataset the k-fold ran on")
@@ -324,7 +318,7 @@ def main() -> int:
     )
     out = Path(a.out)
     text = out.read_text() if out.exists() else ""
-    out.write_text(replace_section(text, section(res, cmd, machine, seconds, a.seed, a.resamples)))
+    out.write_text(replace_section(text, section(res, cmd, machine, seconds, a.seed, a.resamples), "results_protocols"))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
     print(f"{out}: the protocols section written ({seconds:.0f} s)")

@@ -43,8 +43,10 @@ from choreo.baselines.cau.train import load_run
 from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
-BEGIN = "<!-- results_suggest: begin -->"
-END = "<!-- results_suggest: end -->"
+sys.path.insert(0, str(REPO / "benchmarks"))
+from sections import markers, replace_section  # noqa: E402
+
+BEGIN, END = markers("results_suggest")
 KS = ("1", "3", "5", "9")
 TARGETS = (("hit rate @5", ">=", 0.90), ("hit rate @1", ">=", 0.70), ("actions ratio", "<=", 0.35))
 
@@ -225,14 +227,6 @@ def section(res: dict, models: list[str], cmd: str, machine: str, seed: int, n_b
     return "\n".join([BEGIN, *lines, END])
 
 
-def replace_section(text: str, new: str) -> str:
-    """``text`` with its marked section replaced by ``new`` (appended when it has none)."""
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        return text[:a] + new + text[b:]
-    return text.rstrip("\n") + "\n\n" + new + "\n"
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dataset", required=True, help="the dataset the k-fold ran on")
@@ -271,7 +265,7 @@ def main() -> int:
     )
     out = Path(a.out)
     text = out.read_text() if out.exists() else ""
-    out.write_text(replace_section(text, section(res, a.models, cmd, machine, a.seed, a.n_boot)))
+    out.write_text(replace_section(text, section(res, a.models, cmd, machine, a.seed, a.n_boot), "results_suggest"))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
     print(f"{out}: the suggestions section written ({seconds:.0f} s)")

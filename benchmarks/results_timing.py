@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from choreo.baselines.cau.data import load_corpus
-from choreo.baselines.cau.evaluation import Scored, fold_jobs, timing
+from choreo.baselines.cau.evaluation import Scored, fold_jobs, scored_of, timing
 from choreo.baselines.cau.generate import free_span, generate
 from choreo.baselines.cau.metrics import (
     bleu_from_statistics,
@@ -41,30 +41,16 @@ from choreo.baselines.cau.priors import DEFAULT_TIMING, NO_TIMING, REPEAT_ORDER,
 from choreo.dataset.store import Dataset
 
 REPO = Path(__file__).resolve().parents[1]
-BEGIN = "<!-- results_timing: begin -->"
-END = "<!-- results_timing: end -->"
+sys.path.insert(0, str(REPO / "benchmarks"))
+from sections import markers, replace_section  # noqa: E402
+
+BEGIN, END = markers("results_timing")
 WEIGHTS = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # the grid of start and end weights tried on validation tracks
 
 
 def scored(d, g, own) -> Scored:
     """A generated dance as the timing figures read it (as :func:`choreo.baselines.cau.evaluation.score_dance`)."""
-    ref_on = [int(x) for x in d.step_beats()]
-    return Scored(
-        dance=d.name,
-        dance_type=d.dance_type,
-        track_id=d.track_id,
-        read_track=own.track_id,
-        hyp=list(g.tokens),
-        ref=list(d.caus),
-        hyp_start_beat=int(g.start_beat),
-        hyp_onsets=list(g.start_beats),
-        ref_onsets=ref_on[:-1],
-        hyp_end_beat=int(g.start_beat) + g.total_beats,
-        ref_end_beat=ref_on[-1],
-        hyp_phases=[own.bar_position(b) for b in g.start_beats],
-        ref_phases=[own.bar_position(b) for b in ref_on[:-1]],
-        beats_per_bar=int(own.beats_per_bar),
-    )
+    return scored_of(d, g, own, own.track_id)
 
 
 def free(run, d, music, settings: TimingSettings) -> Scored:
@@ -276,13 +262,6 @@ def targets_sentence(res: dict) -> str:
     )
 
 
-def replace_section(text: str, new: str) -> str:
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        return text[:a] + new + text[b:]
-    return text.rstrip("\n") + "\n\n" + new + "\n"
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dataset", required=True)
@@ -317,7 +296,7 @@ def main() -> int:
     )
     out = Path(a.out)
     text = out.read_text() if out.exists() else ""
-    out.write_text(replace_section(text, section(res, cmd, machine, seconds, a.resamples, a.seed)))
+    out.write_text(replace_section(text, section(res, cmd, machine, seconds, a.resamples, a.seed), "results_timing"))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1, default=str))
     print(f"{out}: the timing section written ({seconds:.0f} s)")

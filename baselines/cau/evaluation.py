@@ -183,12 +183,19 @@ def score_dance(
             _, g = outcome(r, dance, music, protocol, method, seed)
         except ValueError as exc:
             raise DatasetError(f"{dance.name}: {exc}") from None
+    correct = sum(a == b for a, b in zip(g.tokens, dance.caus)) if protocol == "teacher_forced" else 0
+    return scored_of(dance, g, own, None if blind else music.track_id, correct)
+
+
+def scored_of(dance: Dance, g: Generated, own: TrackMusic, read_track: str | None, correct: int = 0) -> Scored:
+    """The generated dance ``g`` against the expert's ``dance`` (bar positions read on ``own``, the dance's track;
+    ``read_track``: the music the run read, None for none)."""
     ref_on = [int(x) for x in dance.step_beats()]
     return Scored(
         dance=dance.name,
         dance_type=dance.dance_type,
         track_id=dance.track_id,
-        read_track=None if blind else music.track_id,
+        read_track=read_track,
         hyp=list(g.tokens),
         ref=list(dance.caus),
         hyp_start_beat=int(g.start_beat),
@@ -199,7 +206,7 @@ def score_dance(
         hyp_phases=[own.bar_position(b) for b in g.start_beats],
         ref_phases=[own.bar_position(b) for b in ref_on[:-1]],
         beats_per_bar=int(own.beats_per_bar),
-        correct=sum(a == b for a, b in zip(g.tokens, dance.caus)) if protocol == "teacher_forced" else 0,
+        correct=correct,
     )
 
 
