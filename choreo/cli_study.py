@@ -100,7 +100,8 @@ def register(sub) -> None:
         "--systems",
         nargs="+",
         default=["expert"],
-        help="expert, anchor, a CAU run folder, NAME=RUN to name it, RUN:MOTION_RUN for inpainting at the junctions",
+        help="expert, anchor, a CAU or Music2Quater run folder, NAME=RUN to name it, RUN:MOTION_RUN for inpainting "
+        "at the junctions",
     )
     c.add_argument("--no-anchor", action="store_true", help="leave out the low anchor (random CAUs of the type)")
     c.add_argument("--seed", type=int, default=0, help="blinding, the raters' orders, the anchor and the models")

@@ -50,7 +50,7 @@ PAPER_RATERS = 17
 @dataclass(frozen=True, kw_only=True)
 class System:
     system: str  # the name in the report (never shown to raters)
-    kind: str  # expert, anchor, cau_run
+    kind: str  # expert, anchor, cau_run, music2quater
     run: str | None = None  # the CAU run folder (kind cau_run)
     motion_run: str | None = None  # the inpainting run filling the junctions; None: linear blending
 

@@ -6,6 +6,8 @@ Systems:
 - ``expert``: the song's annotated dance (its current revision), the hidden reference;
 - ``anchor``: the low anchor, CAUs of the song's dance type drawn at random (seeded) from those
   with a clip, laid from the expert's first beat until they fill as many beats;
+- a Music2Quater run folder (``NAME=RUN``): the direct baseline's motion for the song's music over
+  the expert's span (:mod:`choreo.baselines.motion.music2quater`);
 - a CAU run folder (``NAME=RUN`` to name it, ``RUN:MOTION`` for an inpainting run at the
   junctions): the run's prediction for the song's music and dance type, over the span of the
   song the expert's dance covers (``span="expert"``, so every system dances the same stretch of
@@ -74,7 +76,10 @@ def parse_systems(specs: list[str], anchor: bool = True) -> list[System]:
             )
         if motion and not Path(motion).is_dir():
             raise StudyError(f"--systems: {spec!r}: the motion run {motion} is not a folder")
-        out.append(System(system=name or Path(run).name, kind="cau_run", run=run, motion_run=motion or None))
+        kind = "music2quater" if _run_kind(Path(run)) == "music2quater" else "cau_run"
+        if kind == "music2quater" and motion:
+            raise StudyError(f"--systems: {spec!r}: a Music2Quater run makes its own motion; it takes no motion run")
+        out.append(System(system=name or Path(run).name, kind=kind, run=run, motion_run=motion or None))
     names = [s.system for s in out]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -84,6 +89,44 @@ def parse_systems(specs: list[str], anchor: bool = True) -> list[System]:
     if anchor and ANCHOR not in names:
         out.append(System(system=ANCHOR, kind="anchor"))
     return out
+
+
+def _run_kind(run: Path) -> str:
+    import json
+
+    try:
+        return str(json.loads((run / "run.json").read_text(encoding="utf-8")).get("kind", ""))
+    except (OSError, ValueError, AttributeError):
+        return ""
+
+
+def _music2quater(ds: Dataset, system: System, song: str, span_s: tuple[float, float], library):
+    """The Music2Quater run's motion for the song's music over ``span_s`` (one step, moved throughout)."""
+    from choreo.baselines.cau.data import track_music
+    from choreo.baselines.motion.music2quater import load_music2quater, music_at_frames
+    from choreo.baselines.motion.sequence import DanceMotion
+
+    run = load_music2quater(Path(system.run or ""))
+    if tuple(run.joints) != tuple(library.joints):
+        raise StudyError(
+            f"{system.run}: the Music2Quater run was trained on another skeleton ({len(run.joints)} joints) than the "
+            f"dataset's clips ({len(library.joints)} joints)"
+        )
+    fps = run.config.fps
+    n = max(int(round((span_s[1] - span_s[0]) * fps)), 1)
+    quat, root = run.generate(music_at_frames(track_music(ds, song).features, span_s[0], n, fps))
+    return DanceMotion(
+        joints=tuple(run.joints),
+        parents=tuple(run.parents),
+        offsets_mm=library.offsets_mm,
+        local_quat=quat,
+        root_position_mm=root,
+        fps=fps,
+        start_s=span_s[0],
+        step_of_frame=np.zeros(n, dtype=np.int64),
+        junctions=(),
+        clip_steps=(True,),
+    )
 
 
 @dataclass
@@ -202,6 +245,11 @@ def create_study(
         expert_timings = step_timings(expert.steps, grid, expert.start_beat)
         expert_span = (expert_timings[0].start_s, expert_timings[-1].end_s)
         for system in systems:
+            if system.kind == "music2quater":
+                motion = resample(_music2quater(ds, system, song, expert_span, library), fps)
+                dances[(song, system.system)] = (motion, _Dance([], expert.start_beat), "Music2Quater (its own motion)")
+                say(f"{song} {system.system}: Music2Quater, {motion.n_frames} frames")
+                continue
             if system.kind == "expert":
                 made = expert
             elif system.kind == "anchor":

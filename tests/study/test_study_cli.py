@@ -190,3 +190,45 @@ def test_motion_share_counts_the_moved_steps():
         clip_steps = (True, False)
 
     assert motion_share(D(), 4.0) == 0.25 and motion_share(D(), 0.5) == 1.0 and math.isfinite(motion_share(D(), 1))
+
+
+def test_a_music2quater_run_is_a_system(study_template, tmp_path, capsys):
+    """A tiny Music2Quater run on the demo's skeleton (trained on made-up examples: only its shape matters here)."""
+    import torch
+
+    from choreo.baselines.cau.data import N_CHANNELS
+    from choreo.baselines.motion.clips import load_clip_library
+    from choreo.baselines.motion.music2quater import (
+        DanceExample,
+        Music2QuaterConfig,
+        Music2QuaterTrainConfig,
+        save_music2quater,
+        train_music2quater,
+    )
+    from choreo.baselines.motion.train import frame_params, rotating_joints
+    from choreo.dataset.store import Dataset
+
+    torch.set_num_threads(1)
+    lib = load_clip_library(Dataset.open(study_template / "ds"))
+    rng = np.random.default_rng(0)
+    examples = []
+    for k in range(4):
+        q = np.tile([0.0, 0.0, 0.0, 1.0], (80, len(lib.joints), 1))
+        root = np.zeros((80, 3))
+        root[:, 2] = 900.0
+        j, r = frame_params(q, root, rotating_joints(lib.parents))
+        music = rng.normal(size=(N_CHANNELS, 80)).astype(np.float32)
+        examples.append(DanceExample(name=f"D{k}", track_id=f"T-{k % 2}", music=music, joints=j, root=r))
+    tcfg = Music2QuaterTrainConfig(epochs=2, batch_size=2, crop_frames=40, n_test_tracks=1, max_train_s=30)
+    run = train_music2quater(
+        examples, lib.joints, lib.parents, Music2QuaterConfig(hidden=8, code_dim=4, layers=1), tcfg
+    )
+    save_music2quater(run, tmp_path / "m2q")
+    argv = ["study", "create", str(study_template / "ds"), "-o", str(tmp_path / "s"), "--songs", "demo-chacha"]
+    argv += ["--systems", f"expert,m2q={tmp_path / 'm2q'}", "--no-anchor", "--fps", "5", "--size", "160x120"]
+    assert main(argv) == 0, capsys.readouterr().err
+    s = read_study(tmp_path / "s")
+    m2q = next(t for t in s.trials if t.system == "m2q")
+    assert [x.kind for x in s.systems] == ["expert", "music2quater"] and m2q.n_steps == 0
+    expert = next(t for t in s.trials if t.system == "expert")
+    assert m2q.motion_share == pytest.approx(expert.motion_share, abs=0.1)  # the expert's span, moved throughout
