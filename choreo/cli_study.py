@@ -67,7 +67,9 @@ def cmd_report(a: argparse.Namespace) -> int:
         from choreo.baselines.study.io import StudyError
 
         raise StudyError(f"{a.study}: no ratings yet; rate with 'choreo study serve' or add them with import-ratings")
-    rep = study_report(study, ratings, BootstrapSettings(n_resamples=a.resamples, seed=a.seed))
+    rep = study_report(
+        study, ratings, BootstrapSettings(n_resamples=a.resamples, seed=a.seed), exclude_flagged=a.exclude_flagged
+    )
     print(json.dumps(rep.as_dict(), indent=2) if a.format == "json" else rep.as_text())
     if a.plot:
         print(f"plot: {write_report_html(rep, Path(a.plot))}", file=sys.stderr)
@@ -129,6 +131,11 @@ def register(sub) -> None:
     r.add_argument("--format", choices=("text", "json"), default="text")
     r.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples")
     r.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    r.add_argument(
+        "--exclude-flagged",
+        action="store_true",
+        help="leave out raters who scored the hidden reference below the low anchor (MUSHRA's post-screening)",
+    )
     r.add_argument("--plot", help="also write the means with their intervals as a plotly HTML page here")
     r.set_defaults(func=cmd_report)
 

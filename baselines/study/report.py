@@ -37,6 +37,7 @@ class StudyReport:
     raters: list[RaterFlag] = field(default_factory=list)
     reference: str = ""
     anchor: str | None = None
+    excluded: list[str] = field(default_factory=list)  # flagged raters left out of the figures (exclude_flagged)
 
     def as_dict(self) -> dict:
         def clean(x):
@@ -53,6 +54,7 @@ class StudyReport:
             "differences": [{k: clean(v) for k, v in asdict(d).items()} for d in self.differences],
             "krippendorff_alpha_ordinal": {k: clean(v) for k, v in self.alpha.items()},
             "raters": [asdict(r) for r in self.raters],
+            "excluded_raters": self.excluded,
             "screening": f"reference {self.reference!r} below anchor {self.anchor!r} in over {SCREEN_SHARE:.0%} of "
             "the song-and-scale pairs",
             "paper_table1": {"n_raters": PAPER_RATERS, "means": PAPER_TABLE1},
@@ -94,12 +96,25 @@ class StudyReport:
         ]
         for r in self.raters:
             lines.append(f"  {r.rater:<20} {r.n_reversed} of {r.n_pairs} reversed{'  FLAGGED' if r.flagged else ''}")
+        if self.excluded:
+            lines.append(f"left out of every figure above: {', '.join(self.excluded)} (flagged)")
         return "\n".join(lines)
 
 
-def study_report(study: Study, ratings: list[Rating], settings: BootstrapSettings = BootstrapSettings()) -> StudyReport:
-    """The report of ``ratings`` (see the module docstring); systems in the study's order."""
+def study_report(
+    study: Study,
+    ratings: list[Rating],
+    settings: BootstrapSettings = BootstrapSettings(),
+    exclude_flagged: bool = False,
+) -> StudyReport:
+    """The report of ``ratings`` (see the module docstring); systems in the study's order.
+
+    ``exclude_flagged``: leave the raters the screening flags out of the means, differences and agreement (MUSHRA's
+    post-screening); the screening itself still lists every rater."""
     table = rating_table(study, ratings)
+    flags = screen_raters(table, study.reference, study.anchor) if len(table) else []
+    excluded = sorted(f.rater for f in flags if f.flagged) if exclude_flagged else []
+    table = table[~table["rater"].isin(excluded)]
     systems = [s.system for s in study.systems]
     means, diffs = means_and_differences(table, settings, systems)
     counts = table.groupby("trial").size()
@@ -126,9 +141,10 @@ def study_report(study: Study, ratings: list[Rating], settings: BootstrapSetting
         means=means,
         differences=diffs,
         alpha=krippendorff_alpha(table) if len(table) else {},
-        raters=screen_raters(table, study.reference, study.anchor) if len(table) else [],
+        raters=flags,
         reference=study.reference,
         anchor=study.anchor,
+        excluded=excluded,
     )
 
 

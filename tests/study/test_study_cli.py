@@ -232,3 +232,28 @@ def test_a_music2quater_run_is_a_system(study_template, tmp_path, capsys):
     assert [x.kind for x in s.systems] == ["expert", "music2quater"] and m2q.n_steps == 0
     expert = next(t for t in s.trials if t.system == "expert")
     assert m2q.motion_share == pytest.approx(expert.motion_share, abs=0.1)  # the expert's span, moved throughout
+
+
+def test_exclude_flagged_leaves_out_a_rater_who_reverses_reference_and_anchor(tiny_study, capsys):
+    s = read_study(tiny_study)
+    csv = ratings_csv(tiny_study.parent / "r.csv", s, raters=("ann", "bo"))
+    reversed_scores = {"expert": 0, "ngram": 3, "anchor": 5}
+    rows = [f"dd,{t.trial},{sc},{reversed_scores[t.system]}\n" for t in s.trials for sc in ("matchness", "naturalness")]
+    csv.write_text(csv.read_text() + "".join(rows))
+    assert main(["study", "import-ratings", str(tiny_study), str(csv)]) == 0
+    capsys.readouterr()
+    assert main(["study", "report", str(tiny_study), "--format", "json", "--resamples", "50"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert {r["rater"]: (r["n_pairs"], r["n_reversed"], r["flagged"]) for r in rep["raters"]}["dd"] == (4, 4, True)
+    assert rep["excluded_raters"] == [] and rep["n_raters"] == 3
+    argv = ["study", "report", str(tiny_study), "--format", "json", "--resamples", "50", "--exclude-flagged"]
+    assert main(argv) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["excluded_raters"] == ["dd"] and rep["n_raters"] == 2
+    stored = pd.read_json(tiny_study / RATINGS_FILE, lines=True)
+    stored = stored[stored["rater"] != "dd"]
+    stored["system"] = stored["trial"].map({t.trial: t.system for t in s.trials})
+    want = stored.groupby(["system", "scale"])["score"].mean()
+    assert {(m["system"], m["scale"]): m["mean"] for m in rep["means"]} == {
+        k: pytest.approx(v) for k, v in want.items()
+    }
