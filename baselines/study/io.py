@@ -40,7 +40,7 @@ from choreo.baselines.study.design import (
     rater_seed,
     rating_problem,
 )
-from choreo.dataset.store import DatasetError, atomic_write_bytes, utc_now
+from choreo.dataset.store import ConflictError, DatasetError, atomic_write_bytes, utc_now
 from choreo.schemas import validator
 
 STUDY_FILE = "study.json"
@@ -176,8 +176,6 @@ def _locked(folder: Path) -> Iterator[None]:
     try:
         lock.acquire(timeout=LOCK_TIMEOUT_S)
     except Timeout:
-        from choreo.dataset.store import ConflictError
-
         raise ConflictError(f"{folder}: another writer has held the study's lock for {LOCK_TIMEOUT_S:.0f} s") from None
     try:
         yield
