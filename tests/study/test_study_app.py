@@ -72,3 +72,21 @@ def test_a_missing_answer_stores_nothing(tiny_study, monkeypatch):
     at.run()
     assert "naturalness, multimodality is missing" in at.error[0].value
     assert read_ratings(tiny_study, read_study(tiny_study)) == []
+
+
+def test_a_page_served_to_the_network_asks_for_its_token(tiny_study, monkeypatch):
+    """``study serve --address`` other than loopback sets a token: without it the page shows nothing of the study."""
+    app = PAGE.parents[1] / "study_app.py"
+    monkeypatch.setenv("CHOREO_STUDY_TOKEN", "s3cret-token")
+    monkeypatch.setattr(sys, "argv", ["study_app.py", str(tiny_study)])
+    at = AppTest.from_file(str(app), default_timeout=60)
+    at.run()
+    assert any("needs its access token" in e.value for e in at.error) and not at.text_input
+    at = AppTest.from_file(str(app), default_timeout=60)
+    at.query_params["token"] = "wrong"
+    at.run()
+    assert any("needs its access token" in e.value for e in at.error)
+    at = AppTest.from_file(str(app), default_timeout=60)
+    at.query_params["token"] = "s3cret-token"
+    at.run()
+    assert not at.exception and not at.error and at.text_input  # the rater's name field: the page itself
