@@ -15,14 +15,13 @@ import streamlit as st
 
 from choreo.annotator import state
 from choreo.annotator.text import plain, plain_code, plain_html
-from choreo.annotator.twin_charts import CURSOR_SHAPE, split_figure
+from choreo.annotator.twin_charts import CURSOR_SHAPE, DRAFT_TRACE, split_figure
 from choreo.dataset import editing
 from choreo.dataset.music.figure import step_times, track_figure
 from choreo.dataset.music.placement import grid_beat_times
 
 BEATS_TRACE = "dance beats"  # the clickable beat marks on the steps row
 STEPS_TRACE = "CAU steps"
-DRAFT_TRACE = "model draft"
 AXES = ("seconds", "dance beats", "bars")  # what the x axis of the steps row can count
 
 

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
 
 MUSIC_META, STEPS_META = "choreo-music", "choreo-steps"  # layout.meta: the page's scripts find the two charts by it
 CURSOR_SHAPE = "beat cursor"  # the name of the steps chart's cursor line, which the zoom script follows
+DRAFT_TRACE = "model draft"  # the steps chart's lane of a model's draft, which the zoom script brings into view
 # A button plotly draws but nobody sees (transparent, in the corner's margin): the zoom script below sets its
 # arguments and clicks it, which is how a page script without plotly's module can set a chart's x range.
 ZOOM_BUTTON = {
@@ -72,6 +73,15 @@ if (!window.__choreoZoom) {
     if (c && s.__choreoCursor !== c.x0) {
       s.__choreoCursor = c.x0;
       window.__choreoShow(Number(c.x0), 0.25);
+    }
+    // ... and a model draft when one appears (or changes): its first step comes into view
+    const d = s && (s.data || []).find(t => t.name === '"""
+    + DRAFT_TRACE
+    + """');
+    const first = d && d.base && d.base.length ? Number(d.base[0]) : null;
+    if (s && s.__choreoDraft !== first) {
+      s.__choreoDraft = first;
+      if (first !== null) window.__choreoShow(first, 0.1);
     }
   };
   // Show time x [s] in both charts when it is outside the span shown: the span moves, its width kept, so that x is
