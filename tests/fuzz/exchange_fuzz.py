@@ -26,6 +26,7 @@ import resource
 import select
 import shutil
 import signal
+import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -222,6 +223,10 @@ def _status_kb(key: str) -> int:
 
 
 def _child(argv: list[str], w: int) -> None:
+    if "torch" in sys.modules:
+        # The parent (a test worker) may have run torch with its thread pool; a pool does not survive fork, and the
+        # child's first parallel region would wait forever on threads it does not have. One thread runs inline.
+        sys.modules["torch"].set_num_threads(1)
     from choreo.cli import main
 
     rss0 = _status_kb("VmRSS") * 1024
