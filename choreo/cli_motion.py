@@ -51,64 +51,101 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
 
 
 def cmd_motion_train(a: argparse.Namespace) -> int:
+    import torch
+
     from choreo.baselines.motion.inpainting import InpaintConfig
-    from choreo.baselines.motion.train import InpaintTrainConfig, save_motion_run, train_inpainting
+    from choreo.baselines.motion.train import (
+        InpaintTrainConfig,
+        checkpoint_writer,
+        read_train_state,
+        save_motion_run,
+        train_inpainting,
+    )
     from choreo.dataset.store import Dataset
 
+    torch.set_num_threads(a.threads)
     make = InpaintConfig.paper if a.paper_size else InpaintConfig
     cfg = make(frame_encoder=not a.no_frame_encoder, sub_models=not a.one_model, masked_input=a.masked_input)
-    tcfg = InpaintTrainConfig(epochs=a.epochs, seed=a.seed, n_test_files=a.heldout)
-    run = train_inpainting(Dataset.open(a.ds), cfg, tcfg, log=lambda m: print(m, file=sys.stderr, flush=True))
-    save_motion_run(run, Path(a.output))
+    tcfg = InpaintTrainConfig(
+        epochs=a.epochs,
+        seed=a.seed,
+        n_test_files=a.heldout,
+        lr=a.lr,
+        batch_size=a.batch_size,
+        stride_frames=a.stride,
+        mask_choices=tuple(a.span_frames),
+        time_reversed=a.time_reversed,
+        heldout_rule=a.heldout_rule,
+        max_train_s=a.max_minutes * 60 if a.max_minutes else None,
+    )
+    out = Path(a.output)
+    resume = read_train_state(out, cfg, tcfg) if a.resume else None
+    run = train_inpainting(
+        Dataset.open(a.ds),
+        cfg,
+        tcfg,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+        device=a.device,
+        checkpoint=checkpoint_writer(out, cfg, tcfg),
+        resume=resume,
+    )
+    save_motion_run(run, out)
     best = min(run.history, key=lambda h: h["valid_loss"])
     untrained = run.history[0]["valid_loss"] if run.history[0]["epoch"] == 0 else None
     print(
         f"inpainting: best validation loss {best['valid_loss']:.4f} at epoch {best['epoch']} of "
-        f"{run.train_config.epochs}"
-        + (f" (untrained {untrained:.4f})" if untrained is not None else "")
+        f"{run.history[-1]['epoch']} run ({run.train_config.epochs} asked)"
+        + (f" (untrained, the fill: {untrained:.4f})" if untrained is not None else "")
         + f", {run.train_s / 60:.1f} min; "
         f"{run.n_windows['train']} training windows from {len(run.train_files)} recordings; "
         + (f"validated on {', '.join(run.valid_files)}; " if run.valid_files else "")
         + f"held out {', '.join(run.test_files)}"
     )
-    print(f"run written to {a.output} (run.json, weights.safetensors)")
+    print(f"run written to {a.output} (run.json, weights.safetensors; checkpoint.* to resume with --resume)")
     return 0
 
 
 def cmd_motion_evaluate(a: argparse.Namespace) -> int:
-    from choreo.baselines.motion.blending import BLEND_WINDOWS, BlendConfig, LinearBlend
-    from choreo.baselines.motion.train import load_motion_run, recordings, split_files, transition_scores
+    import json
+
+    import torch
+
+    from choreo.baselines.motion.evaluate import junction_table
+    from choreo.baselines.motion.io import write_json
+    from choreo.baselines.motion.train import load_motion_run
     from choreo.dataset.store import Dataset
 
-    ds = Dataset.open(a.ds)
-    runs = {r: load_motion_run(Path(r)) for r in a.run}
-    if runs:
-        test = sorted({f for r in runs.values() for f in r.test_files})
-    else:
-        recs, _, _, _, _ = recordings(ds)
-        test = split_files([r.c3d_id for r in recs], a.heldout, a.seed)[1]
-    recs, _, parents, fps, _ = recordings(ds, test)
-    print(
-        f"held-out recordings {', '.join(test)}: {sum(r.local_quat.shape[0] for r in recs)} frames at {fps:g} fps; "
-        f"{a.window}-frame windows every {a.stride} frames"
+    torch.set_num_threads(a.threads)
+    run = load_motion_run(Path(a.run)) if a.run else None
+    table = junction_table(
+        Dataset.open(a.ds),
+        run,
+        n_test=a.heldout,
+        seed=a.seed,
+        lengths=tuple(a.frames),
+        cut_margin_frames=a.cut_margin,
     )
-    print("| transition | masked frames | geodesic distance per frame [rad] | windows | ms per window |")
-    print("|---|---|---|---|---|")
-    for w in BLEND_WINDOWS:
-        s = transition_scores(recs, parents, {"b": LinearBlend(BlendConfig(w))}, a.window, w, a.stride)["b"]
-        print(f"| linear blending | {w} | {s['geodesic_rad']:.3e} | {s['n_windows']} | {s['ms_per_window']:.2f} |")
-    for name, run in runs.items():
-        s = transition_scores(
-            recs, parents, {"i": run.transition()}, run.config.window_frames, run.config.mask_frames, a.stride
-        )["i"]
+    if a.write and run is not None:
+        write_json(Path(a.run) / "junctions.json", table.to_json())
+    if a.format == "json":
+        print(json.dumps(table.to_json(), indent=1))
+        return 0
+    print(
+        f"real junctions of the held-out recordings {', '.join(table.test_files)}: {table.n_junctions} "
+        f"({len(table.skipped)} spans skipped)"
+    )
+    print(
+        "| method | frames | cut | L2Q | L2P [m] | NPSS | geodesic [rad] | foot skating [mm/s] | end jump [mm/s] "
+        "| recorded end jump [mm/s] | junctions |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in table.rows:
         print(
-            f"| inpainting {name} | {run.config.mask_frames} | {s['geodesic_rad']:.3e} | {s['n_windows']} | "
-            f"{s['ms_per_window']:.2f} |"
+            f"| {r['method']} | {r['frames']} | {r['cut']} | {r['l2q']:.3f} | {r['l2p']:.3f} | {r['npss']:.4f} | "
+            f"{r['geodesic']:.3e} | {r['foot_skating_mm_s']:.0f} | {r['end_jump_mm_s']:.0f} | "
+            f"{r.get('true_end_jump_mm_s', float('nan')):.0f} | {r['n_junctions']} |"
         )
-    print(
-        "geodesic distance: angle of R_pred R_true^T [rad], mean over the masked frames and the rotating joints (end "
-        "sites and root excluded)"
-    )
+    print(f"best by mean L2Q: {table.best()}; {table.signature}")
     return 0
 
 
@@ -156,9 +193,38 @@ def register(sub) -> None:
     s = msub.add_parser("train", help="train the spatial-temporal inpainting model on the dataset's solved recordings")
     s.add_argument("ds", help="the dataset directory")
     s.add_argument("-o", "--output", required=True, help="run directory")
-    s.add_argument("--epochs", type=int, default=12)
+    s.add_argument("--epochs", type=int, default=12, help="epochs in all (a resumed run counts the earlier ones)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--heldout", type=int, default=3, help="recordings held out for evaluation (chosen by the seed)")
+    s.add_argument(
+        "--heldout-rule",
+        choices=("any", "junctions"),
+        default="any",
+        help="draw the held-out recordings among all, or among those holding real junctions (one per dance type), "
+        "so 'choreo motion evaluate' has junctions to score",
+    )
+    s.add_argument(
+        "--span-frames",
+        type=int,
+        nargs="+",
+        default=[],
+        metavar="N",
+        help="span lengths to train on, one drawn per batch (default: the model's 64); e.g. 16 32 64",
+    )
+    s.add_argument("--time-reversed", action="store_true", help="also train on every window played backwards")
+    s.add_argument("--stride", type=int, default=48, help="between training windows [frames]")
+    s.add_argument("--lr", type=float, default=1e-3)
+    s.add_argument("--batch-size", type=int, default=48)
+    s.add_argument(
+        "--max-minutes", type=float, help="stop after the epoch that passes this wall time; --resume goes on"
+    )
+    s.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUTPUT/checkpoint.* (written after every epoch) with the same options",
+    )
+    s.add_argument("--device", default="cpu", help="torch device: cpu (default), cuda, cuda:1, mps")
+    s.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 leaves a shared machine usable)")
     s.add_argument(
         "--paper-size",
         action="store_true",
@@ -175,12 +241,23 @@ def register(sub) -> None:
     )
     s.set_defaults(func=cmd_motion_train)
     s = msub.add_parser(
-        "evaluate", help="geodesic distance of filled transitions against held-out recordings: blending and runs"
+        "evaluate",
+        help="score transitions on real junctions of held-out recordings: L2Q, L2P, NPSS, geodesic, foot skating, "
+        "velocity jumps; zero-velocity, slerp, blend, cubic and a run",
     )
     s.add_argument("ds", help="the dataset directory")
-    s.add_argument("--run", nargs="*", default=[], help="inpainting runs (their held-out recordings are scored)")
+    s.add_argument("--run", help="an inpainting run (its held-out recordings are scored)")
     s.add_argument("--heldout", type=int, default=3, help="without a run: recordings held out by the seed")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--window", type=int, default=192, help="window length for blending [frames]")
-    s.add_argument("--stride", type=int, default=96, help="between scored windows [frames]")
+    s.add_argument("--frames", type=int, nargs="+", default=[16, 32, 64], help="transition lengths [frames]")
+    s.add_argument(
+        "--cut-margin",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also score spans moved by up to N frames to where the poses either side are closest",
+    )
+    s.add_argument("--format", choices=("markdown", "json"), default="markdown")
+    s.add_argument("--write", action="store_true", help="store the table in RUN/junctions.json (synthesize reads it)")
+    s.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     s.set_defaults(func=cmd_motion_evaluate)

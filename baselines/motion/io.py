@@ -63,6 +63,53 @@ def read_run(
     return meta, weights
 
 
+CHECKPOINT_FILE, CHECKPOINT_TENSORS = "checkpoint.json", "checkpoint.safetensors"
+
+
+def write_checkpoint(out: Path, meta: dict, tensors: dict) -> None:
+    """A training's state after an epoch, beside its run: tensors first, then the JSON (each atomically), so a
+    ``checkpoint.json`` always describes the tensors next to it. Data only, as a run."""
+    from safetensors.torch import save
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / CHECKPOINT_TENSORS, save({k: v.contiguous() for k, v in tensors.items()}))
+    atomic_write_bytes(out / CHECKPOINT_FILE, json.dumps(meta, indent=1).encode("utf-8"))
+
+
+def read_checkpoint(path: Path) -> tuple[dict, dict] | None:
+    """(meta, tensors) of the checkpoint in run folder ``path``, or None when it has none; MotionError naming the
+    file when it does not read."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    d = Path(path)
+    if not (d / CHECKPOINT_FILE).is_file():
+        return None
+    try:
+        meta = json.loads((d / CHECKPOINT_FILE).read_text(encoding="utf-8"))
+        tensors = load_file(str(d / CHECKPOINT_TENSORS))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, SafetensorError) as exc:
+        raise MotionError(
+            f"{d / CHECKPOINT_FILE}: the checkpoint does not read ({exc}); delete it to start over"
+        ) from None
+    return meta, tensors
+
+
+def write_json(path: Path, data: dict) -> None:
+    """A JSON file (atomically), e.g. a run's ``junctions.json`` evaluation table."""
+    atomic_write_bytes(Path(path), (json.dumps(data, indent=1) + "\n").encode("utf-8"))
+
+
+def read_json(path: Path) -> dict | None:
+    """A JSON file written by :func:`write_json`, or None when it is absent or unreadable."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def is_motion_run(path: Path) -> bool:
     """Whether ``path`` holds the run.json of a motion run; reads only that file (no model, no torch)."""
     try:

@@ -145,3 +145,119 @@ def velocity_jumps(joint_centres_mm: np.ndarray, fps: float, junctions: tuple[in
                 at[k] = True
     within = float(dv[~at].mean()) if (~at).any() else 0.0
     return VelocityJumps(float(dv[at].mean()) if at.any() else 0.0, within, int(n))
+
+
+# -- in-betweening metrics (LaFAN1: Harvey et al. 2020, "Robust motion in-betweening") -------------------------
+#
+# Scored on the frames of a filled span against the recording's own. Global rotations and positions come from
+# forward kinematics of the local rotations (:func:`global_quat`,
+# :func:`choreo.dataset.mocap.skeleton.forward_kinematics`).
+
+
+def global_quat(parents: tuple[int, ...], local_quat: np.ndarray) -> np.ndarray:
+    """(n, J, 4) rotations of each joint in the lab frame: its parents' local rotations composed with its own
+    (parents listed before their children, as every skeleton here is)."""
+    from scipy.spatial.transform import Rotation
+
+    q = _check(local_quat, "local_quat", 3, 4)
+    n, J = q.shape[:2]
+    if len(parents) != J:
+        raise ValueError(f"{len(parents)} parents for {J} joints")
+    out = np.empty_like(q)
+    for j, p in enumerate(parents):
+        if p >= j:
+            raise ValueError(f"joint {j}'s parent {p} comes after it; order the joints parents first")
+        r = Rotation.from_quat(q[:, j])
+        out[:, j] = (Rotation.from_quat(out[:, p]) * r).as_quat() if p >= 0 else r.as_quat()
+    return out
+
+
+def l2q(pred_global_quat: np.ndarray, true_global_quat: np.ndarray) -> float:
+    """LaFAN1's L2Q: the mean over frames of the L2 norm, over all joints and components, of the difference of
+    global quaternions ``(n, J, 4)``; each predicted quaternion takes the sign nearer the true one (q and -q are one
+    rotation, and the benchmark removes such flips before it scores)."""
+    p, t = _check(pred_global_quat, "pred_global_quat", 3, 4), _check(true_global_quat, "true_global_quat", 3, 4)
+    if p.shape != t.shape or p.shape[0] == 0:
+        raise ValueError(f"quaternion tracks must agree in shape and hold frames: {p.shape} vs {t.shape}")
+    p = np.where((np.sum(p * t, axis=-1) < 0)[..., None], -p, p)
+    return float(np.sqrt(((p - t) ** 2).sum(axis=(1, 2))).mean())
+
+
+def l2p(pred_centres_mm: np.ndarray, true_centres_mm: np.ndarray, root: int = 0) -> float:
+    """L2P [m]: the mean over frames of the L2 norm, over all joints and axes, of the difference of root-relative
+    joint centres ``(n, J, 3)`` [mm] (each frame's joint ``root`` subtracted). LaFAN1 standardises positions by
+    its training set's statistics; metres keep the figure readable without one."""
+    p, t = _check(pred_centres_mm, "pred_centres_mm", 3, 3), _check(true_centres_mm, "true_centres_mm", 3, 3)
+    if p.shape != t.shape or p.shape[0] == 0:
+        raise ValueError(f"joint centre tracks must agree in shape and hold frames: {p.shape} vs {t.shape}")
+    d = (p - p[:, root : root + 1]) - (t - t[:, root : root + 1])
+    return float(np.sqrt((d**2).sum(axis=(1, 2))).mean() / 1000.0)
+
+
+def npss(pred: np.ndarray, true: np.ndarray) -> float:
+    """Normalized power spectrum similarity (Gopalakrishnan et al. 2019) of ``(B, T, F)`` sequences, as LaFAN1's
+    benchmark computes it (its ``fast_npss``): per sequence and feature, the power of the real part of the FFT over
+    time, normalised to sum 1; the earth mover's distance between the cumulative spectra (L1 over frequency);
+    averaged over sequences and features weighted by each true feature's share of its sequence's power. 0: the
+    same spectra. A feature without power in the truth gets no weight."""
+    p, t = np.asarray(pred, dtype=np.float64), np.asarray(true, dtype=np.float64)
+    if p.shape != t.shape or p.ndim != 3 or p.shape[1] < 2:
+        raise ValueError(f"NPSS compares (B, T, F) sequences of at least 2 frames, got {p.shape} and {t.shape}")
+    if not (np.isfinite(p).all() and np.isfinite(t).all()):
+        raise ValueError("NPSS input holds NaN or infinite values")
+    gp = np.real(np.fft.fft(t, axis=1)) ** 2  # (B, T, F)
+    pp = np.real(np.fft.fft(p, axis=1)) ** 2
+    gt_tot, pr_tot = gp.sum(axis=1), pp.sum(axis=1)  # (B, F)
+    weights = gt_tot / np.maximum(gt_tot.sum(axis=1, keepdims=True), 1e-300)
+    gn = gp / np.maximum(gt_tot[:, None, :], 1e-300)
+    pn = pp / np.maximum(pr_tot[:, None, :], 1e-300)
+    emd = np.abs(np.cumsum(pn, axis=1) - np.cumsum(gn, axis=1)).sum(axis=1)  # (B, F)
+    if weights.sum() <= 0:
+        return 0.0
+    return float(np.average(emd, weights=weights))
+
+
+def foot_skating_mm_s(
+    centres_mm: np.ndarray,
+    joints: tuple[str, ...],
+    fps: float,
+    frames: np.ndarray,
+    contact_mm: float = 50.0,
+    vertical_mm_s: float = 100.0,
+) -> float:
+    """Foot skating of a span: :func:`foot_sliding_mm_s`'s contact rule on the window ``centres_mm`` (n, J, 3),
+    the floor its own 2nd percentile of toe heights, averaged over the frames ``frames`` (n,) bool only; 0 when no
+    toe is in contact there."""
+    c = _check(centres_mm, "centres_mm", 3, 3)
+    m = np.asarray(frames, dtype=bool)
+    if m.shape != (c.shape[0],):
+        raise ValueError(f"frames must be ({c.shape[0]},) bool, got {m.shape}")
+    feet = [joints.index(t) for t in ("LToe", "RToe") if t in joints]
+    if not feet or c.shape[0] < 2 or not fps > 0:
+        return 0.0
+    toes = c[:, feet]
+    floor = float(np.percentile(toes[..., 2], 2))
+    v = np.gradient(toes, axis=0) * fps
+    contact = (toes[..., 2] < floor + contact_mm) & (np.abs(v[..., 2]) < vertical_mm_s) & m[:, None]
+    return float(np.linalg.norm(v[..., :2], axis=-1)[contact].mean()) if contact.any() else 0.0
+
+
+def accelerations_mm_s(centres_mm: np.ndarray, fps: float) -> np.ndarray:
+    """(n,) ``|v_k - v_(k-1)|`` [mm/s] at each frame k, averaged over joints, with ``v_k`` the velocity from
+    frame k to k+1; 0 at the first and last frames, where one of the two is missing."""
+    c = _check(centres_mm, "centres_mm", 3, 3)
+    out = np.zeros(c.shape[0])
+    if c.shape[0] >= 3:
+        v = np.diff(c, axis=0) * fps
+        out[1:-1] = np.linalg.norm(np.diff(v, axis=0), axis=-1).mean(axis=1)
+    return out
+
+
+def end_jumps_mm_s(centres_mm: np.ndarray, fps: float, start: int, end: int) -> float:
+    """The joint-velocity jump where a filled span ``[start, end)`` meets the known frames, mean of both ends [mm/s]:
+    at frame ``start - 1`` (the velocity into the first filled frame against the one before) and at frame ``end``
+    (the velocity out of the last filled frame against the one after)."""
+    acc = accelerations_mm_s(centres_mm, fps)
+    if not (2 <= start < end <= len(acc) - 2):
+        raise ValueError(f"a span [{start}, {end}) needs two known frames either side in {len(acc)} frames")
+    return float((acc[start - 1] + acc[end]) / 2)
