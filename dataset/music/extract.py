@@ -1,17 +1,21 @@
 """Music features with madmom: deep chroma, beat, onset and downbeat activations, beats and bars.
 
 Pure computation on in-memory samples; :mod:`choreo.dataset.music.pipeline` reads files
-and stores results. Two implementations give the same numbers:
+and stores results. Three implementations give the same activations within float32 rounding:
 
 * :func:`extract_naive` runs each madmom processor on its own, as madmom's
   examples do (each builds its own signal, STFT and filterbank);
-* :func:`extract` decodes and resamples once and shares the front end: the three
-  RNN processors (beats [1], onsets [2], downbeats [3]) frame the signal at
-  100 fps with the same frame sizes (1024, 2048, 4096) and window, so the STFT
-  magnitude of each frame size is computed once, and the 6-band filterbank is
-  shared by beats, onsets and the 2048-frame part of downbeats. Only the log
-  compression and differences, which differ between processors, are applied
-  per processor. A test checks both give the same activations.
+* :func:`extract_reference` decodes and resamples once and shares madmom's own
+  front end between the three RNN processors (beats [1], onsets [2], downbeats
+  [3]): they frame the signal at 100 fps with the same frame sizes (1024, 2048,
+  4096) and window, so each frame size's STFT is computed once; its activations
+  equal :func:`extract_naive`'s to the bit (a test checks it);
+* :func:`extract` (what the pipeline runs) computes the same network inputs in
+  one float32 STFT pass per frame size (:mod:`choreo.dataset.music.frontend`),
+  and runs the ensembles' members on ``threads`` cores
+  (:mod:`choreo.dataset.music.networks`). Its inputs differ from madmom's by
+  float32 rounding, its activations by less than 1e-4 (tests pin both on a
+  synthesised signal and the golden click track).
 
 Settings that change results (tempo range, beats per bar) are part of
 :class:`TrackingSettings`; the activations do not depend on them, so changing
@@ -29,22 +33,26 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from math import gcd
 
 import numpy as np
 
+from choreo.dataset.music.frontend import FRAME_SIZES, network_inputs, network_inputs_madmom
+from choreo.dataset.music.networks import ensembles
 from choreo.dataset.music.placement import nearest_beats
 from choreo.dataset.timebase import beat_times_tempo_bpm
 
-EXTRACTOR_VERSION = "1"
+# 2: the float32 front end (activations within 1e-4 of version 1's, not the same bytes, so not its cache)
+EXTRACTOR_VERSION = "2"
 SAMPLE_RATE_HZ = 44100  # what madmom's networks were trained on
 ACT_FPS = 100  # beat, onset and downbeat activations [fps]
 CHROMA_FPS = 10  # deep chroma [fps]
-FRAME_SIZES = (1024, 2048, 4096)
-DOWNBEAT_BANDS = {1024: 3, 2048: 6, 4096: 12}
 DOWNBEAT_TEMPO_SLACK = 1.1  # the downbeat tracker searches the beat tracker's tempo / 1.1 .. x 1.1
 
 
@@ -134,8 +142,7 @@ def to_mono_44k(samples: np.ndarray, sample_rate_hz: int) -> np.ndarray:
 
 @cache
 def _networks(threads: int = 1):
-    """The four madmom network ensembles, loaded once per process."""
-    from madmom.audio.chroma import DeepChromaProcessor
+    """madmom's own four network ensembles (the reference path), loaded once per process."""
     from madmom.ml.nn import NeuralNetworkEnsemble, average_predictions
     from madmom.models import BEATS_BLSTM, DOWNBEATS_BLSTM, ONSETS_BRNN
 
@@ -144,8 +151,22 @@ def _networks(threads: int = 1):
     beat = NeuralNetworkEnsemble.load(BEATS_BLSTM, ensemble_fn=average_predictions, intra_op_num_threads=threads)
     onset = NeuralNetworkEnsemble.load(ONSETS_BRNN, intra_op_num_threads=threads)
     down = NeuralNetworkEnsemble.load(DOWNBEATS_BLSTM, intra_op_num_threads=threads)
-    chroma = DeepChromaProcessor(intra_op_num_threads=threads)
-    return beat, onset, down, chroma
+    return beat, onset, down, _chroma(threads)
+
+
+@cache
+def _chroma(threads: int = 1):
+    """madmom's deep chroma processor, loaded once per process (its sessions keep state: one caller at a time)."""
+    from madmom.audio.chroma import DeepChromaProcessor
+
+    quiet_onnxruntime()
+    _no_memory_arenas()
+    return DeepChromaProcessor(intra_op_num_threads=threads)
+
+
+# madmom's processors keep state between calls (the chroma network's, the reference ensembles'), so two
+# extractions in one process (two uploads in the app) take turns over them; the fast ensembles are stateless.
+_MADMOM_LOCK = threading.Lock()
 
 
 def _no_memory_arenas() -> None:
@@ -187,28 +208,75 @@ def quiet_onnxruntime() -> None:
 
 
 def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
-    """All activations of one track, sharing the STFT front end between processors.
+    """All activations of one track: the float32 front end, the ensembles' members on ``threads`` cores.
 
-    The front end's filterbank products run on one BLAS thread, whatever the process allows: with
-    two threads OpenBLAS sums in another order on some CPUs (seen on a 2-core AMD EPYC: activations
-    differing by up to 4e-6), and a track computed on a cluster worker (which Dask starts with one
-    BLAS thread) must give the same bytes as one computed locally, so that either is the other's cache.
+    ``threads`` (see :func:`choreo.dataset.music.networks.threads_for`) sets the FFT's threads and how many
+    network members run at once; the activations are the same for any value. The front end's filterbank
+    products run on one BLAS thread, whatever the process allows: with two threads OpenBLAS sums in another
+    order on some CPUs (seen on a 2-core AMD EPYC: activations differing by up to 4e-6), and a track computed
+    on a cluster worker (which Dask starts with one BLAS thread) must give the same bytes as one computed
+    locally, so that either is the other's cache.
     """
     from threadpoolctl import threadpool_limits
 
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
     with threadpool_limits(limits=1, user_api="blas"):
         return _extract(samples, sample_rate_hz, threads)
 
 
 def _extract(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activations:
-    from madmom.audio.signal import FramedSignal, Signal
-    from madmom.audio.spectrogram import (
-        FilteredSpectrogram,
-        LogarithmicSpectrogram,
-        Spectrogram,
-        SpectrogramDifferenceProcessor,
-    )
-    from madmom.audio.stft import ShortTimeFourierTransform
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    x = to_mono_44k(samples, sample_rate_hz)
+    timings["resample"] = time.perf_counter() - t
+    nets = ensembles()
+    t = time.perf_counter()
+    inputs = network_inputs(x, workers=threads)
+    timings["front_end"] = time.perf_counter() - t
+    with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+        # the chroma's own front end and network run beside the members (it takes the GIL more than they do)
+        chroma_job = pool.submit(_deep_chroma, x, timings) if pool else None
+        for name, net, inp in (
+            ("beat_rnn", nets.beat, inputs.beat),
+            ("onset_rnn", nets.onset, inputs.onset),
+            ("downbeat_rnn", nets.downbeat, inputs.downbeat),
+        ):
+            t = time.perf_counter()
+            out = np.asarray(net(inp, pool), dtype=np.float32)
+            timings[name] = time.perf_counter() - t
+            if name == "beat_rnn":
+                beat = out
+            elif name == "onset_rnn":
+                onset = out
+            else:
+                down = np.delete(out, 0, axis=1)  # drop 'no beat'
+        chroma = chroma_job.result() if chroma_job else _deep_chroma(x, timings)
+    return Activations(beat, onset, down, chroma, len(x) / SAMPLE_RATE_HZ, timings)
+
+
+def _deep_chroma(x: np.ndarray, timings: dict[str, float]) -> np.ndarray:
+    from madmom.audio.signal import Signal
+
+    with _MADMOM_LOCK:
+        t = time.perf_counter()
+        out = np.asarray(_chroma()(Signal(x, sample_rate=SAMPLE_RATE_HZ, num_channels=1)), dtype=np.float32)
+        timings["chroma"] = time.perf_counter() - t
+    return out
+
+
+def extract_reference(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
+    """The activations as before :func:`extract` had its own front end: madmom's STFT and spectrogram classes
+    shared between the three RNNs, madmom's ensembles (what the benchmark compares with; equal to
+    :func:`extract_naive` to the bit). One BLAS thread, as :func:`extract`."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"), _MADMOM_LOCK:
+        return _extract_reference(samples, sample_rate_hz, threads)
+
+
+def _extract_reference(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activations:
+    from madmom.audio.signal import Signal
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
@@ -216,44 +284,17 @@ def _extract(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activati
     sig = Signal(x, sample_rate=SAMPLE_RATE_HZ, num_channels=1)
     timings["resample"] = time.perf_counter() - t
     beat_nn, onset_nn, down_nn, chroma_proc = _networks(threads)
-
     t = time.perf_counter()
-    beat_parts, onset_parts, down_parts = [], [], []
-    for fs in FRAME_SIZES:
-        # The processor (not the bare class) stacks the spectrogram beside its difference, as the
-        # networks expect. New ones per frame size: a processor caches diff_frames from its first input.
-        diff_beat = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
-        diff_onset = SpectrogramDifferenceProcessor(diff_ratio=0.25, positive_diffs=True, stack_diffs=np.hstack)
-        diff_down = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
-        stft = ShortTimeFourierTransform(FramedSignal(sig, frame_size=fs, fps=ACT_FPS))
-        spec = Spectrogram(stft)
-        six = FilteredSpectrogram(spec, num_bands=6, fmin=30, fmax=17000, norm_filters=True)
-        log1 = LogarithmicSpectrogram(six, mul=1, add=1)
-        log5 = LogarithmicSpectrogram(six, mul=5, add=1)
-        if DOWNBEAT_BANDS[fs] == 6:
-            dlog = log1
-        else:
-            dlog = LogarithmicSpectrogram(
-                FilteredSpectrogram(spec, num_bands=DOWNBEAT_BANDS[fs], fmin=30, fmax=17000, norm_filters=True),
-                mul=1,
-                add=1,
-            )
-        # np.array(...) keeps only the numbers: madmom's spectrogram objects hold references back to
-        # their STFT, which would keep every frame size's complex STFT (the largest arrays) alive.
-        beat_parts.append(np.array(diff_beat(log1)))
-        onset_parts.append(np.array(diff_onset(log5)))
-        down_parts.append(np.array(diff_down(dlog)))
-        del stft, spec, six, log1, log5, dlog
+    inputs = network_inputs_madmom(x)
     timings["front_end"] = time.perf_counter() - t
-
     t = time.perf_counter()
-    beat = np.asarray(beat_nn(np.hstack(beat_parts)), dtype=np.float32)
+    beat = np.asarray(beat_nn(inputs.beat), dtype=np.float32)
     timings["beat_rnn"] = time.perf_counter() - t
     t = time.perf_counter()
-    onset = np.asarray(onset_nn(np.hstack(onset_parts)), dtype=np.float32)
+    onset = np.asarray(onset_nn(inputs.onset), dtype=np.float32)
     timings["onset_rnn"] = time.perf_counter() - t
     t = time.perf_counter()
-    down = np.delete(np.asarray(down_nn(np.hstack(down_parts)), dtype=np.float32), 0, axis=1)  # drop 'no beat'
+    down = np.delete(np.asarray(down_nn(inputs.downbeat), dtype=np.float32), 0, axis=1)  # drop 'no beat'
     timings["downbeat_rnn"] = time.perf_counter() - t
     t = time.perf_counter()
     chroma = np.asarray(chroma_proc(sig), dtype=np.float32)

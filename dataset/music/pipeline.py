@@ -52,6 +52,7 @@ from choreo.dataset.music.extract import (
     track_beats,
 )
 from choreo.dataset.music.grid import BeatGrid
+from choreo.dataset.music.networks import threads_for
 from choreo.dataset.music.placement import applicable_grid_rows, grid_from_rows
 from choreo.dataset.records import DANCE_TYPES, Beat, DanceType, FeatureFile, known_dance_types
 from choreo.dataset.schema import frame_from_records
@@ -216,6 +217,7 @@ class Job:
     act_path: str | None  # absolute path of cached activations, when they exist
     # On a cluster: audio_path and act_path may be fsspec URLs, and the audio read is checked against audio_sha256.
     fetched: bool = False
+    threads: int = 1  # cores the worker's extraction may use (networks.threads_for); the numbers do not depend on it
 
 
 @dataclass
@@ -274,7 +276,7 @@ def _run_job(job: Job) -> JobResult:
                 _fetch_audio(job, res.notes) if job.fetched else decode_audio(Path(job.audio_path), res.notes)
             )
             res.timings_s["decode"] = time.perf_counter() - t0
-            act = extract(samples, rate)
+            act = extract(samples, rate, threads=job.threads)
             del samples
             res.act, res.computed_activations = act, True
             res.timings_s.update(act.timings_s)
@@ -470,6 +472,9 @@ def run_features(
         act_path = str(ds.resolve(have[(r.sha256, "activations", act_key)])) if act_ok else None
         jobs.append(Job(r.track_id, r.dance_type, str(ds.resolve(r.path)), r.sha256, act_key, st, act_path))
 
+    if cluster is None:  # a cluster's workers are one thread each, as Dask starts them
+        threads = threads_for(max(1, min(workers, len(jobs))))
+        jobs = [replace(j, threads=threads) for j in jobs]
     results: list[JobResult] = []
     waiting: list[tuple[Job, JobResult]] = []
     bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)

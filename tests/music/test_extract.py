@@ -1,4 +1,5 @@
-"""Extraction on synthesised click tracks: beats within 20 ms, shared front end == naive, any rate and channels."""
+"""Extraction on synthesised click tracks: beats within 20 ms, the pipeline's activations against madmom's, any rate
+and channels."""
 
 from __future__ import annotations
 
@@ -8,7 +9,14 @@ import numpy as np
 import pytest
 
 from choreo.dataset.demo import click_track
-from choreo.dataset.music.extract import TrackingSettings, extract, extract_naive, to_mono_44k, track_beats
+from choreo.dataset.music.extract import (
+    TrackingSettings,
+    extract,
+    extract_naive,
+    extract_reference,
+    to_mono_44k,
+    track_beats,
+)
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_click_120bpm.npz"
 SETTINGS = TrackingSettings(90.0, 160.0, 4)
@@ -42,11 +50,37 @@ def test_golden_activations(click):
         np.testing.assert_allclose(getattr(act, name), gold[name], atol=1e-4, err_msg=name)
 
 
-def test_shared_front_end_equals_madmom_processors(click):
-    samples, _, act = click
-    naive = extract_naive(samples, 22050)
+@pytest.fixture(scope="module")
+def naive(click):
+    samples, _, _ = click
+    return extract_naive(samples, 22050)
+
+
+def test_reference_equals_madmom_processors(click, naive):
+    """madmom's front end shared between the networks changes nothing: the same bytes as each processor alone."""
+    samples, _, _ = click
+    ref = extract_reference(samples, 22050)
     for name in ("beat", "onset", "downbeat", "chroma"):
-        np.testing.assert_array_equal(getattr(act, name), getattr(naive, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(ref, name), getattr(naive, name), err_msg=name)
+
+
+def test_fast_pipeline_within_1e4_of_madmom_processors(click, naive):
+    """The float32 front end moves the activations by float32 rounding: well under 1e-4, the chroma not at all."""
+    _, _, act = click
+    for name in ("beat", "onset", "downbeat"):
+        got, want = getattr(act, name), getattr(naive, name)
+        assert got.shape == want.shape, name
+        np.testing.assert_allclose(got, want, atol=1e-4, rtol=0, err_msg=name)
+    np.testing.assert_array_equal(act.chroma, naive.chroma)
+
+
+def test_threads_do_not_change_activations(click):
+    samples, _, act = click
+    two = extract(samples, 22050, threads=2)
+    for name in ("beat", "onset", "downbeat", "chroma"):
+        np.testing.assert_array_equal(getattr(two, name), getattr(act, name), err_msg=name)
+    with pytest.raises(ValueError, match="threads must be at least 1"):
+        extract(samples, 22050, threads=0)
 
 
 @pytest.mark.parametrize("sr, channels", [(8000, 1), (22050, 2), (44100, 1), (48000, 2), (96000, 1), (44100, 6)])

@@ -1,0 +1,201 @@
+"""The spectrogram front end of madmom's beat, onset and downbeat networks, one STFT pass per frame size.
+
+The three RNNs [1-3] read the same kind of input: the signal at 44.1 kHz framed at
+100 fps (hop 441 samples) with frame sizes 1024, 2048 and 4096 and a Hann window,
+the STFT magnitude (without the Nyquist bin) filtered by logarithmic filterbanks
+(fmin 30 Hz, fmax 17 kHz, filters normalised to area 1), ``log10(mul * x + 1)``,
+and beside it the positive difference to the frame ``diff_frames`` earlier:
+
+=========  ==============================  ===  ==========  =========
+network    bands per octave (1024/2048/4096)  mul  diff ratio  features
+=========  ==============================  ===  ==========  =========
+beats      6 / 6 / 6                       1    0.5         266
+onsets     6 / 6 / 6                       5    0.25        266
+downbeats  3 / 6 / 12                      1    0.5         314
+=========  ==============================  ===  ==========  =========
+
+madmom computes each frame's FFT on its own in a Python loop (scipy.fftpack,
+float64, complex output) and every processor repeats the framing and the STFT.
+Here each frame size is transformed once, in blocks of frames, with a real FFT in
+float32 (scipy's pocketfft, ``workers`` threads), and only the bins some filter
+covers are kept. The filterbanks are madmom's own. The inputs differ from
+madmom's by float32 rounding only: at most 2e-4 on the log magnitudes for music
+at full scale (a test pins the bound on a synthesised signal), which moves the
+activations by less than 1e-4.
+
+The result does not depend on ``workers``: pocketfft splits its work by frames,
+and each frame's transform is the same on any thread; the filterbank products run
+on one BLAS thread (see :func:`choreo.dataset.music.extract.extract`).
+
+[1] S. Böck, M. Schedl, "Enhanced Beat Tracking with Context-Aware Neural Networks", DAFx 2011.
+[2] S. Böck, A. Arzt, F. Krebs, M. Schedl, "Online Real-time Onset Detection with Recurrent Neural Networks",
+    DAFx 2012.
+[3] S. Böck, F. Krebs, G. Widmer, "Joint Beat and Downbeat Tracking with Recurrent Neural Networks", ISMIR 2016.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+SAMPLE_RATE_HZ = 44100
+HOP_SAMPLES = 441  # 100 fps at 44.1 kHz, exactly
+FRAME_SIZES = (1024, 2048, 4096)
+FMIN_HZ, FMAX_HZ = 30.0, 17000.0
+BEAT_BANDS = {1024: 6, 2048: 6, 4096: 6}  # bands per octave
+DOWNBEAT_BANDS = {1024: 3, 2048: 6, 4096: 12}
+BLOCK_FRAMES = 128  # frames transformed at once: 2 MB at 4096 samples, in cache from the window to the filterbank
+
+
+@dataclass(frozen=True)
+class NetworkInputs:
+    """What each network reads, at 100 fps."""
+
+    beat: np.ndarray  # (n_frames, 266) float32: per frame size, 6-band log spectrum (mul 1), its positive difference
+    onset: np.ndarray  # (n_frames, 266) float32: the same with mul 5 and diff ratio 0.25
+    downbeat: np.ndarray  # (n_frames, 314) float32: 3/6/12 bands per octave for 1024/2048/4096, mul 1
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.beat.shape[0])
+
+
+def diff_frames(diff_ratio: float, frame_size: int, hop_samples: int = HOP_SAMPLES) -> int:
+    """Frames back to the one a difference is taken to: where the Hann window falls to ``diff_ratio`` of its
+    maximum, in hops (madmom's rule; at 441 samples per hop 1/1/2 for ratio 0.5 and 1/2/3 for 0.25)."""
+    window = np.hanning(frame_size)
+    sample = int(np.argmax(window > float(diff_ratio) * window.max()))
+    return int(max(1, round((frame_size / 2 - sample) / hop_samples)))
+
+
+@dataclass(frozen=True)
+class _Bank:
+    """The filterbanks of one frame size side by side, restricted to the bins they cover."""
+
+    lo_bin: int
+    hi_bin: int  # half-open
+    matrix: np.ndarray  # (hi_bin - lo_bin, sum of bands) float32
+    columns: dict[int, slice]  # bands per octave -> columns of ``matrix``
+
+
+@cache
+def _bank(frame_size: int) -> _Bank:
+    from madmom.audio.filters import LogarithmicFilterbank
+    from madmom.audio.stft import fft_frequencies
+
+    freqs = fft_frequencies(frame_size // 2, SAMPLE_RATE_HZ)
+    parts, columns, at = [], {}, 0
+    for bands in sorted({BEAT_BANDS[frame_size], DOWNBEAT_BANDS[frame_size]}):
+        fb = np.asarray(
+            LogarithmicFilterbank(freqs, num_bands=bands, fmin=FMIN_HZ, fmax=FMAX_HZ, norm_filters=True),
+            dtype=np.float32,
+        )
+        parts.append(fb)
+        columns[bands] = slice(at, at + fb.shape[1])
+        at += fb.shape[1]
+    full = np.hstack(parts)
+    used = np.flatnonzero(full.any(axis=1))
+    lo, hi = int(used[0]), int(used[-1]) + 1
+    return _Bank(lo, hi, np.ascontiguousarray(full[lo:hi]), columns)
+
+
+def n_frames_of(n_samples: int) -> int:
+    """Frames at 100 fps of a signal of ``n_samples`` at 44.1 kHz: as long as a frame's centre is in the signal."""
+    return int(np.ceil(n_samples / HOP_SAMPLES))
+
+
+def filtered_spectrogram(x: np.ndarray, frame_size: int, workers: int = 1) -> dict[int, np.ndarray]:
+    """Bands per octave -> (n_frames, n_bands) float32 filtered STFT magnitude of the signal ``x`` (44.1 kHz mono).
+
+    Frame ``i`` is centred on sample ``441 * i``; the parts of a frame outside the signal are zeros.
+    """
+    from scipy.fft import rfft
+
+    bank = _bank(frame_size)
+    half = frame_size // 2
+    n = n_frames_of(len(x))
+    padded = np.zeros(half + len(x) + frame_size, dtype=np.float32)
+    padded[half : half + len(x)] = x
+    frames = np.lib.stride_tricks.sliding_window_view(padded, frame_size)[::HOP_SAMPLES][:n]  # (n, frame_size), a view
+    window = np.hanning(frame_size).astype(np.float32)
+    out = np.empty((n, bank.matrix.shape[1]), dtype=np.float32)
+    block = np.empty((BLOCK_FRAMES, frame_size), dtype=np.float32)
+    for start in range(0, n, BLOCK_FRAMES):
+        stop = min(start + BLOCK_FRAMES, n)
+        b = block[: stop - start]
+        np.multiply(frames[start:stop], window, out=b)
+        # overwrite_x: the block is scratch, and pocketfft is a third faster when it may work in place
+        spec = rfft(b, axis=1, workers=workers, overwrite_x=True)[:, bank.lo_bin : bank.hi_bin]  # complex64
+        np.dot(np.abs(spec), bank.matrix, out=out[start:stop])
+    return {bands: out[:, cols] for bands, cols in bank.columns.items()}
+
+
+def _log_and_diff(filtered: np.ndarray, mul: float, diff_ratio: float, frame_size: int) -> np.ndarray:
+    """(n_frames, 2 * n_bands): ``log10(mul * x + 1)`` beside its positive difference (zeros for the first frames)."""
+    spec = filtered * np.float32(mul) if mul != 1 else filtered.copy()
+    spec += np.float32(1)
+    np.log10(spec, out=spec)
+    k = diff_frames(diff_ratio, frame_size)
+    diff = np.zeros_like(spec)
+    np.subtract(spec[k:], spec[:-k], out=diff[k:])
+    np.maximum(diff, 0, out=diff)
+    return np.hstack([spec, diff])
+
+
+def network_inputs(x: np.ndarray, workers: int = 1) -> NetworkInputs:
+    """The inputs of the beat, onset and downbeat networks from ``x``, (n,) float32 mono at 44.1 kHz."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    beat, onset, down = [], [], []
+    for fs in FRAME_SIZES:
+        bands = filtered_spectrogram(x, fs, workers)
+        six = bands[BEAT_BANDS[fs]]
+        beat.append(_log_and_diff(six, 1, 0.5, fs))
+        onset.append(_log_and_diff(six, 5, 0.25, fs))
+        down.append(
+            beat[-1] if DOWNBEAT_BANDS[fs] == BEAT_BANDS[fs] else _log_and_diff(bands[DOWNBEAT_BANDS[fs]], 1, 0.5, fs)
+        )
+    return NetworkInputs(np.hstack(beat), np.hstack(onset), np.hstack(down))
+
+
+def network_inputs_madmom(x: np.ndarray) -> NetworkInputs:
+    """The same inputs through madmom's own processors, one STFT per frame size shared between them (the reference
+    :func:`network_inputs` is compared with; equal to what madmom's RNN processors compute themselves)."""
+    from madmom.audio.signal import FramedSignal, Signal
+    from madmom.audio.spectrogram import (
+        FilteredSpectrogram,
+        LogarithmicSpectrogram,
+        Spectrogram,
+        SpectrogramDifferenceProcessor,
+    )
+    from madmom.audio.stft import ShortTimeFourierTransform
+
+    sig = Signal(np.asarray(x, dtype=np.float32), sample_rate=SAMPLE_RATE_HZ, num_channels=1)
+    beat, onset, down = [], [], []
+    for fs in FRAME_SIZES:
+        # The processor (not the bare class) stacks the spectrogram beside its difference, as the
+        # networks expect. New ones per frame size: a processor caches diff_frames from its first input.
+        diff_beat = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
+        diff_onset = SpectrogramDifferenceProcessor(diff_ratio=0.25, positive_diffs=True, stack_diffs=np.hstack)
+        diff_down = SpectrogramDifferenceProcessor(diff_ratio=0.5, positive_diffs=True, stack_diffs=np.hstack)
+        stft = ShortTimeFourierTransform(FramedSignal(sig, frame_size=fs, fps=100))
+        spec = Spectrogram(stft)
+        six = FilteredSpectrogram(spec, num_bands=6, fmin=FMIN_HZ, fmax=FMAX_HZ, norm_filters=True)
+        log1 = LogarithmicSpectrogram(six, mul=1, add=1)
+        log5 = LogarithmicSpectrogram(six, mul=5, add=1)
+        if DOWNBEAT_BANDS[fs] == 6:
+            dlog = log1
+        else:
+            dlog = LogarithmicSpectrogram(
+                FilteredSpectrogram(spec, num_bands=DOWNBEAT_BANDS[fs], fmin=FMIN_HZ, fmax=FMAX_HZ, norm_filters=True),
+                mul=1,
+                add=1,
+            )
+        # np.array(...) keeps only the numbers: madmom's spectrogram objects hold references back to
+        # their STFT, which would keep every frame size's complex STFT (the largest arrays) alive.
+        beat.append(np.array(diff_beat(log1)))
+        onset.append(np.array(diff_onset(log5)))
+        down.append(np.array(diff_down(dlog)))
+        del stft, spec, six, log1, log5, dlog
+    return NetworkInputs(np.hstack(beat), np.hstack(onset), np.hstack(down))
