@@ -1,30 +1,205 @@
-"""Features of the whole real release: shared pipeline vs the naive one, then a cached re-run.
+"""Features of the real release, before and after the float32 front end, in one run: the time per step and the ratio.
 
-Targets: the release (47 tracks) in < 4 minutes on 2 cores; >= 1.3x faster than the
-naive pipeline (each madmom processor on its own, decoding the file itself, as in
-madmom's examples) with the same number of processes; a cached re-run in < 5 s;
-< 2 GB peak memory per worker.
-Run: python benchmarks/bench_features.py [--workers 2] [--tracks N] [--skip-naive]
+*before* is the pipeline as it was: madmom's STFT and spectrogram classes shared between the
+three RNNs, madmom's ensembles on one thread (``extract_reference``), per track decode, extract
+and the two DBN trackers, on ``--workers`` processes. *after* is ``run_features`` itself (the
+float32 front end, the ensembles' members on the worker's share of the cores, each track
+committed), on the same tracks and processes. Then a cached re-run, and with ``--naive`` each
+madmom processor on its own (the pipeline's first baseline).
+
+Targets (issue 37): the release (47 tracks) in <= 90 s on 2 cores (>= 100x realtime), the front
+end >= 200x realtime per process; the cached re-run < 5 s; < 2 GB peak memory per worker.
+Run: python benchmarks/bench_features.py [--workers 2] [--tracks N] [--naive]
+Timings depend on what else the machine runs: the load average is printed before and after.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import resource
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from choreo.dataset.music.extract import TrackingSettings
 from choreo.dataset.recipes.choreonet import import_release
 from choreo.dataset.store import Dataset
 
 SRC = Path(__file__).resolve().parents[1].parent / "shared" / "choreonet"
+STEPS = (
+    "decode",
+    "resample",
+    "front_end",
+    "beat_rnn",
+    "onset_rnn",
+    "downbeat_rnn",
+    "chroma",
+    "beat_dbn",
+    "downbeat_dbn",
+)
 
 
-def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
-    """One track the naive way; returns (audio s, wall s, per-step s, peak RSS MB)."""
+def load_average() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3]) if Path("/proc/loadavg").exists() else "n/a"
+
+
+@dataclass(frozen=True)
+class TrackRun:
+    track_id: str
+    duration_s: float
+    wall_s: float
+    cpu_s: float  # CPU seconds of the process, all its threads: less swayed by other work on the machine than wall_s
+    steps_s: dict[str, float]
+    beat_times_s: np.ndarray
+    beat_in_bar: np.ndarray
+    max_rss_mb: float
+    activations: dict[str, np.ndarray]  # beat, onset, downbeat (n_frames[, 2]) at 100 fps
+
+
+def track_settings(ds: Dataset, track_ids: list[str]) -> list[tuple[str, str, TrackingSettings]]:
+    """(track id, audio path, tracker settings) as ``run_features`` chooses them."""
+    from choreo.dataset.music.pipeline import beats_per_bar_by_type, tempo_ranges
+
+    ranges = tempo_ranges(ds)
+    bpb = beats_per_bar_by_type(ds.manifest().dance_types)
+    tracks = ds.read("tracks").set_index("track_id")
+    out = []
+    for t in track_ids:
+        r = tracks.loc[t]
+        rng = ranges[r["dance_type"]]
+        out.append((t, str(ds.resolve(r["path"])), TrackingSettings(rng.min_bpm, rng.max_bpm, bpb[r["dance_type"]])))
+    return out
+
+
+def run_track(job: tuple[str, str, TrackingSettings, str, int]) -> TrackRun:
+    """One track, decode to bar positions, by the ``before`` (madmom's front end) or ``after`` path."""
+    from choreo.dataset.media import decode_audio
+    from choreo.dataset.music.extract import extract, extract_reference, track_beats
+
+    track_id, path, settings, which, threads = job
+    t0, c0 = time.perf_counter(), time.process_time()
+    samples, rate = decode_audio(Path(path), [])
+    steps = {"decode": time.perf_counter() - t0}
+    act = (extract if which == "after" else extract_reference)(samples, rate, threads=threads)
+    del samples
+    tr = track_beats(act, settings)
+    steps |= act.timings_s | tr.timings_s
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    acts = {"beat": act.beat, "onset": act.onset, "downbeat": act.downbeat}
+    return TrackRun(
+        track_id,
+        act.duration_s,
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        steps,
+        tr.beat_times_s,
+        tr.beat_in_bar,
+        rss,
+        acts,
+    )
+
+
+def run_tracks(jobs: list[tuple[str, str, TrackingSettings]], which: str, workers: int) -> tuple[list[TrackRun], float]:
+    """Every track by one path on ``workers`` spawned processes, longest first (as the pipeline orders them)."""
+    from choreo.dataset.music.networks import threads_for
+
+    threads = threads_for(workers) if which == "after" else 1  # before: the old pipeline's one thread
+    order = sorted(jobs, key=lambda j: -Path(j[1]).stat().st_size)
+    t = time.perf_counter()
+    if workers <= 1:
+        runs = [run_track((*j, which, threads)) for j in order]
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            runs = list(pool.map(run_track, [(*j, which, threads) for j in order]))
+    return runs, time.perf_counter() - t
+
+
+def step_table(audio_s: float, before: dict[str, float], after: dict[str, float]) -> str:
+    """Realtime factor per step (audio seconds per compute second, one process) before and after, and the ratio."""
+    lines = [f"  {'step':14} {'before':>9} {'after':>9} {'speed-up':>9}"]
+    for k in (*STEPS, "total"):
+        b = sum(before.values()) if k == "total" else before.get(k, 0.0)
+        a = sum(after.values()) if k == "total" else after.get(k, 0.0)
+        if not b and not a:
+            continue
+        lines.append(
+            f"  {k:14} {audio_s / b if b else float('nan'):8.0f}x {audio_s / a if a else float('nan'):8.0f}x "
+            f"{b / a if a else float('nan'):8.2f}x"
+        )
+    return "\n".join(lines)
+
+
+def summed(step_dicts) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for d in step_dicts:
+        for k, v in d.items():
+            out[k] = out.get(k, 0.0) + v
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--tracks", type=int, default=0, help="only the first N tracks (0: all)")
+    ap.add_argument("--naive", action="store_true", help="also each madmom processor on its own (slow)")
+    a = ap.parse_args()
+    from choreo.dataset.music.pipeline import run_features
+
+    print(f"load average before: {load_average()}; {os.cpu_count()} CPUs; {a.workers} processes")
+    with tempfile.TemporaryDirectory() as tmp:
+        ds = Dataset.open(import_release(SRC, Path(tmp) / "ds").dataset)
+        tracks = ds.read("tracks")
+        present = tracks[tracks["sha256"].notna()]
+        ids = list(present["track_id"])[: a.tracks or None]
+        jobs = track_settings(ds, ids)
+
+        before, before_s = run_tracks(jobs, "before", a.workers)
+        audio = sum(r.duration_s for r in before)
+
+        t = time.perf_counter()
+        s = run_features(ds, ids, workers=a.workers)
+        after_s = time.perf_counter() - t
+        if s.failed:
+            print(f"FAILED: {[(r.track_id, r.error) for r in s.failed]}")
+        after_steps = summed(r.timings_s for r in s.results)
+        print(
+            f"{len(s.results)} tracks, {audio / 60:.1f} min of audio, on {a.workers} processes:\n"
+            f"  before: {before_s:6.1f} s ({audio / before_s:5.1f}x realtime), peak "
+            f"{max(r.max_rss_mb for r in before):.0f} MB per worker\n"
+            f"  after:  {after_s:6.1f} s ({audio / after_s:5.1f}x realtime), peak "
+            f"{max(r.max_rss_mb for r in s.results):.0f} MB per worker (target < 2048 MB), each track committed\n"
+            f"  speed-up {before_s / after_s:.2f}x; target <= 90 s for the release's 47 tracks (>= 100x realtime): "
+            f"{'met' if audio / after_s >= 100 else 'MISSED'}"
+        )
+        print("realtime factor per step (audio s / compute s, one process):")
+        print(step_table(audio, summed(r.steps_s for r in before), after_steps))
+        fe = audio / after_steps["front_end"]
+        print(f"  front end after: {fe:.0f}x realtime per process (target >= 200x: {'met' if fe >= 200 else 'MISSED'})")
+
+        t = time.perf_counter()
+        again = run_features(ds, ids, workers=a.workers)
+        cached = time.perf_counter() - t
+        print(
+            f"cached re-run: {cached:.2f} s, {len(again.results)} computed, {len(again.cached)} cached (target < 5 s: "
+            f"{'met' if cached < 5 else 'MISSED'})"
+        )
+        if a.naive:
+            naive, naive_s = run_naive([j[1] for j in jobs], a.workers)
+            print(
+                f"naive pipeline (each madmom processor on its own): {naive_s:.1f} s ({audio / naive_s:.1f}x "
+                f"realtime); after is {naive_s / after_s:.2f}x faster"
+            )
+    print(f"load average after: {load_average()}")
+
+
+def naive_track(path: str) -> float:
+    """One track the naive way (each processor decodes the file itself); returns its audio seconds."""
     import soundfile as sf
     from madmom.audio.chroma import DeepChromaProcessor
     from madmom.audio.signal import Signal
@@ -35,8 +210,6 @@ def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
     from choreo.dataset.music.extract import quiet_onnxruntime, to_mono_44k
 
     quiet_onnxruntime()
-    t0 = time.perf_counter()
-    steps: dict[str, float] = {}
     out = {}
     for name, make in (
         ("beat", RNNBeatProcessor),
@@ -44,84 +217,18 @@ def naive_track(path: str) -> tuple[float, float, dict[str, float], float]:
         ("downbeat", RNNDownBeatProcessor),
         ("chroma", DeepChromaProcessor),
     ):
-        t = time.perf_counter()
-        x, sr = sf.read(path, dtype="float32", always_2d=True)  # each processor loads the file itself
+        x, sr = sf.read(path, dtype="float32", always_2d=True)
         out[name] = make()(Signal(to_mono_44k(x, sr), sample_rate=44100, num_channels=1))
-        steps[name] = time.perf_counter() - t
-    t = time.perf_counter()
     DBNBeatTrackingProcessor(fps=100)(out["beat"])
     DBNDownBeatTrackingProcessor(beats_per_bar=[3, 4], fps=100)(out["downbeat"])
-    steps["dbn"] = time.perf_counter() - t
-    return len(x) / sr, time.perf_counter() - t0, steps, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return len(x) / sr
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--tracks", type=int, default=0, help="only the first N tracks (0: all)")
-    ap.add_argument("--skip-naive", action="store_true")
-    a = ap.parse_args()
-    from choreo.dataset.music.pipeline import run_features
-
-    with tempfile.TemporaryDirectory() as tmp:
-        ds = Dataset.open(import_release(SRC, Path(tmp) / "ds").dataset)
-        tracks = ds.read("tracks")
-        present = tracks[tracks["sha256"].notna()]
-        ids = list(present["track_id"])[: a.tracks or None]
-        paths = [str(ds.resolve(p)) for p in present[present["track_id"].isin(ids)]["path"]]
-
-        t = time.perf_counter()
-        s = run_features(ds, ids, workers=a.workers)
-        shared = time.perf_counter() - t
-        audio = sum(r.duration_s for r in s.results)
-        print(
-            f"shared pipeline: {len(s.results)} tracks, {audio / 60:.1f} min of audio in {shared:.1f} s on "
-            f"{a.workers} processes "
-            f"({audio / shared:.1f}x realtime; target < 240 s: {'met' if shared < 240 else 'MISSED'}); failed: "
-            f"{[r.track_id for r in s.failed]}"
-        )
-        steps: dict[str, float] = {}
-        for r in s.results:
-            for k, v in r.timings_s.items():
-                steps[k] = steps.get(k, 0.0) + v
-        print(
-            "  realtime factor per step (audio s / compute s, one process): "
-            + ", ".join(f"{k} {audio / v:.0f}x" for k, v in steps.items())
-        )
-        print(
-            f"  peak memory per worker: {max(r.max_rss_mb for r in s.results):.0f} MB (target < 2048 MB); longest "
-            f"track {max(r.duration_s for r in s.results):.0f} s"
-        )
-
-        t = time.perf_counter()
-        again = run_features(ds, ids, workers=a.workers)
-        cached = time.perf_counter() - t
-        print(
-            f"cached re-run: {cached:.2f} s, {len(again.results)} computed, {len(again.cached)} cached (target < 5 s: "
-            f"{'met' if cached < 5 else 'MISSED'})"
-        )
-
-        if not a.skip_naive:
-            t = time.perf_counter()
-            with ProcessPoolExecutor(max_workers=a.workers, mp_context=mp.get_context("spawn")) as pool:
-                res = list(pool.map(naive_track, sorted(paths, key=lambda p: -Path(p).stat().st_size)))
-            naive = time.perf_counter() - t
-            nsteps: dict[str, float] = {}
-            for _, _, st, _ in res:
-                for k, v in st.items():
-                    nsteps[k] = nsteps.get(k, 0.0) + v
-            print(
-                f"naive pipeline: {naive:.1f} s on {a.workers} processes ({audio / naive:.1f}x realtime), peak "
-                f"{max(r[3] for r in res):.0f} MB per worker"
-            )
-            print(
-                "  per processor (audio s / compute s): "
-                + ", ".join(f"{k} {audio / v:.0f}x" for k, v in nsteps.items())
-            )
-            print(
-                f"speed-up of the shared pipeline: {naive / shared:.2f}x (target >= 1.3x: "
-                f"{'met' if naive / shared >= 1.3 else 'MISSED'})"
-            )
+def run_naive(paths: list[str], workers: int) -> tuple[float, float]:
+    t = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        audio = sum(pool.map(naive_track, sorted(paths, key=lambda p: -Path(p).stat().st_size)))
+    return audio, time.perf_counter() - t
 
 
 if __name__ == "__main__":
