@@ -15,11 +15,14 @@ bit (a test compares them). What differs is how they are scheduled:
   so two tracks may be computed at once in one process without sharing state.
 
 Why not one session per ensemble: the members differ in their weights, so ONNX
-has no batch to put them in. A graph holding all 8 side by side, with each
-forward/backward pair of layers fused into one bidirectional op (a rewrite that
-needs the ``onnx`` package), gave the same activations to the bit and was only
-1.05x (beats), 1.2x (onsets) and 1.05x (downbeats) faster on one thread: the
-recurrence itself, not the calls around it, is the time.
+has no batch to put them in. Rewriting each member's forward/backward pairs of
+layers into bidirectional ops (which needs the ``onnx`` package) gives the same
+activations to the bit, but measured on 4 minutes of input, one thread, it was
+1.0x (beats), 1.15x (onsets) and 1.0x (downbeats) as fast: the recurrence itself
+(onnxruntime's LSTM, about 1 us a step at 25 units), not the calls around it, is
+the time. Two members in one op with block-diagonal weights was 1.35x (beats) and
+2.1x (onsets), but sums in another order (activations moved by 1e-7), so the
+cache would depend on whether ``onnx`` is installed; left out.
 
 :func:`threads_for` chooses the threads of a process from the cores it may use
 and the processes that share them, so two workers on two cores never ask for
