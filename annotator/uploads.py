@@ -7,6 +7,9 @@ written under that name (stored files are content-addressed by
 temporary file outside the dataset, checked by content (audio must decode, a
 C3D file must parse), and removed afterwards whatever happens. Every refusal
 names the file as the person gave it, never the temporary file's path.
+
+An uploaded track's features are computed in the background of the server
+(:func:`feature_queue`), so the page stays usable while they are.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import re
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,6 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from choreo.dataset.media import MediaError, audio_format, not_audio_reason, probe_audio
+from choreo.dataset.music.background import FeatureQueue
 from choreo.dataset.records import Track
 from choreo.dataset.store import Dataset, DatasetError
 from choreo.dataset.tracks import AUDIO_SUFFIXES, add_track, track_id_from_name
@@ -156,3 +161,20 @@ def _named(name: str, tmp_path: Path) -> Iterator[None]:
         if isinstance(exc, DuplicateUpload) or str(tmp_path) not in str(exc):
             raise
         raise DatasetError(str(exc).replace(str(tmp_path), repr(name))) from None
+
+
+_QUEUES: dict[str, FeatureQueue] = {}
+_QUEUES_LOCK = threading.Lock()
+
+
+def feature_queue(ds: Dataset) -> FeatureQueue:
+    """The server's one background feature queue of the dataset, shared by every tab (an upload's features run
+    there, one request after another, while pages go on). The first call also loads the networks in the
+    background, so the first upload does not wait for them."""
+    key = str(Path(ds.root).resolve())
+    with _QUEUES_LOCK:
+        q = _QUEUES.get(key)
+        if q is None:
+            q = _QUEUES[key] = FeatureQueue(ds)
+            FeatureQueue.warm_up()
+    return q

@@ -1,11 +1,13 @@
 """Tracks: every track with its type, length, tempo, annotation status and findings; add music and extract its
 features."""
 
+import time
+
 import streamlit as st
 
 from choreo.annotator import state, widgets
 from choreo.annotator.text import plain
-from choreo.annotator.uploads import MAX_UPLOAD_AUDIO_BYTES, DuplicateUpload, add_track_upload
+from choreo.annotator.uploads import MAX_UPLOAD_AUDIO_BYTES, DuplicateUpload, add_track_upload, feature_queue
 from choreo.dataset.records import known_dance_types
 from choreo.dataset.store import DatasetError
 
@@ -97,7 +99,7 @@ else:
             except DatasetError as exc:
                 st.error(f"Not added: {plain(exc)}")
             else:
-                st.success(f"Added {plain(tr.track_id)} ({tr.duration_s:.1f} s); extracting features...")
+                st.success(f"Added {plain(tr.track_id)} ({tr.duration_s:.1f} s); its features are being extracted.")
                 widgets.EXTRACT.set([tr.track_id])
 
 if widgets.DUPLICATE_TRACK.present:
@@ -108,30 +110,39 @@ if widgets.DUPLICATE_TRACK.present:
         state.open_link(f"annotate?track={existing}", widgets.TRACKS_TABLE_N)
 
 todo = widgets.EXTRACT.pop()  # an upload or the button below asked for features
-if todo:
-    from choreo.dataset.music.pipeline import run_features
+queue = feature_queue(ds) if admin else None
+if todo and queue is not None:
+    queue.submit(todo, actor=state.actor())  # returns at once: the server computes them while the page goes on
 
-    bar = st.progress(0.0, text=f"features: 0 of {len(todo)} tracks")
-    done: list[str] = []
 
-    def on_result(res) -> None:
-        done.append(res.track_id)
-        bar.progress(
-            len(done) / len(todo),
-            text=f"features: {len(done)} of {len(todo)} tracks ({plain(res.track_id)} {'ok' if res.ok else 'FAILED'})",
-        )
+def _features_progress() -> None:
+    """The background request's progress, polled every second while it runs; when it ends, the page reruns once
+    so that the table shows the new grid."""
+    if queue is None:
+        return
+    p = queue.current()
+    if p is None:
+        return
+    if not p.finished:
+        st.progress(min(p.fraction, 1.0), text=plain(p.words()))
+        st.caption("The page stays usable meanwhile; the features are saved as each track finishes.")
+        return
+    if running_when_drawn:  # it ended since the page was drawn: draw the page again, with the results
+        st.rerun(scope="app")
+    (st.error if p.state == "failed" else st.success)(plain(p.words()) + (f": {plain(p.error)}" if p.error else ""))
+    if p.summary:
+        with st.expander("Report of the run"):
+            st.code(p.summary, language=None)
+    if p.state == "done" and len(p.track_ids) == 1 and time.monotonic() - p.started_at_s < 600:
+        if st.button(f"Annotate {plain(p.track_ids[0])}", key="annotate_extracted"):
+            state.open_link(f"annotate?track={p.track_ids[0]}", widgets.TRACKS_TABLE_N)
 
-    try:
-        summary = run_features(ds, todo, workers=1, on_result=on_result, actor=state.actor())
-    except DatasetError as exc:
-        st.error(plain(exc))
-    else:
-        bar.progress(1.0, text="features done")
-        st.code(summary.as_text(), language=None)
-        if summary.failed:
-            st.error("Some tracks failed; see above.")
 
-missing = [] if overview.empty or not admin else state.tracks_without_features()
+running_when_drawn = queue is not None and queue.busy
+st.fragment(_features_progress, run_every=1.0 if running_when_drawn else None)()
+
+# while a request runs, the tracks it computes are still missing: no second button for them
+missing = [] if overview.empty or not admin or running_when_drawn else state.tracks_without_features()
 if missing:
     no_grid = set(overview.loc[overview["grid"] == "none", "track"])
     st.caption(
@@ -143,7 +154,7 @@ if missing:
         + (" ..." if len(missing) > 8 else "")
         + ". A grid that is already corrected stays as it is."
     )
-    st.button(  # a callback: the click's own run extracts, then this line counts what is still missing
+    st.button(  # a callback: the click's own run submits them, and the page then shows their progress
         f"Extract features of {len(missing)} track{'s' if len(missing) != 1 else ''}",
         key="extract_missing",
         on_click=lambda: widgets.EXTRACT.set(missing),

@@ -40,6 +40,7 @@ from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from math import gcd
+from typing import Callable
 
 import numpy as np
 
@@ -48,7 +49,7 @@ from choreo.dataset.music.networks import ensembles
 from choreo.dataset.music.placement import nearest_beats
 from choreo.dataset.timebase import beat_times_tempo_bpm
 
-# 2: the float32 front end (activations within 1e-4 of version 1's, not the same bytes, so not its cache)
+# 2: the float32 front end: activations within float32 rounding of version 1's (not the same bytes, so not its cache)
 EXTRACTOR_VERSION = "2"
 SAMPLE_RATE_HZ = 44100  # what madmom's networks were trained on
 ACT_FPS = 100  # beat, onset and downbeat activations [fps]
@@ -207,8 +208,12 @@ def quiet_onnxruntime() -> None:
         pass
 
 
-def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:
+def extract(
+    samples: np.ndarray, sample_rate_hz: int, threads: int = 1, on_step: Callable[[str], None] | None = None
+) -> Activations:
     """All activations of one track: the float32 front end, the ensembles' members on ``threads`` cores.
+
+    ``on_step`` is called with each step's name (``resample``, ``front_end``, ``beat_rnn``, ...) as it starts.
 
     ``threads`` (see :func:`choreo.dataset.music.networks.threads_for`) sets the FFT's threads and how many
     network members run at once; the activations are the same for any value. The front end's filterbank
@@ -222,37 +227,40 @@ def extract(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activ
     if threads < 1:
         raise ValueError(f"threads must be at least 1, got {threads}")
     with threadpool_limits(limits=1, user_api="blas"):
-        return _extract(samples, sample_rate_hz, threads)
+        return _extract(samples, sample_rate_hz, threads, on_step)
 
 
-def _extract(samples: np.ndarray, sample_rate_hz: int, threads: int) -> Activations:
+def _extract(
+    samples: np.ndarray, sample_rate_hz: int, threads: int, on_step: Callable[[str], None] | None
+) -> Activations:
+    step = on_step or (lambda _name: None)
     timings: dict[str, float] = {}
+    step("resample")
     t = time.perf_counter()
     x = to_mono_44k(samples, sample_rate_hz)
     timings["resample"] = time.perf_counter() - t
     nets = ensembles()
+    step("front_end")
     t = time.perf_counter()
     inputs = network_inputs(x, workers=threads)
     timings["front_end"] = time.perf_counter() - t
+    outs: dict[str, np.ndarray] = {}
     with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
-        # the chroma's own front end and network run beside the members (it takes the GIL more than they do)
+        # with a second thread the chroma (madmom's own front end and network) overlaps the members
         chroma_job = pool.submit(_deep_chroma, x, timings) if pool else None
         for name, net, inp in (
             ("beat_rnn", nets.beat, inputs.beat),
             ("onset_rnn", nets.onset, inputs.onset),
             ("downbeat_rnn", nets.downbeat, inputs.downbeat),
         ):
+            step(name)
             t = time.perf_counter()
-            out = np.asarray(net(inp, pool), dtype=np.float32)
+            outs[name] = np.asarray(net(inp, pool), dtype=np.float32)
             timings[name] = time.perf_counter() - t
-            if name == "beat_rnn":
-                beat = out
-            elif name == "onset_rnn":
-                onset = out
-            else:
-                down = np.delete(out, 0, axis=1)  # drop 'no beat'
+        step("chroma")
         chroma = chroma_job.result() if chroma_job else _deep_chroma(x, timings)
-    return Activations(beat, onset, down, chroma, len(x) / SAMPLE_RATE_HZ, timings)
+    down = np.delete(outs["downbeat_rnn"], 0, axis=1)  # drop 'no beat'
+    return Activations(outs["beat_rnn"], outs["onset_rnn"], down, chroma, len(x) / SAMPLE_RATE_HZ, timings)
 
 
 def _deep_chroma(x: np.ndarray, timings: dict[str, float]) -> np.ndarray:

@@ -266,17 +266,23 @@ def _read_activations(act_path: str, fetched: bool) -> pd.DataFrame:
         return pq.read_table(fh).to_pandas()
 
 
-def _run_job(job: Job) -> JobResult:
-    """Worker: compute what is missing for one track. Never raises; errors come back in the result."""
+def _run_job(job: Job, on_step: Callable[[str, str], None] | None = None) -> JobResult:
+    """Worker: compute what is missing for one track. Never raises; errors come back in the result.
+
+    ``on_step(track_id, step)`` as each step starts (in this process only: a callback does not travel to another).
+    """
     t0 = time.perf_counter()
     res = JobResult(job.track_id, ok=False)
+    step = (lambda name: on_step(job.track_id, name)) if on_step else None
     try:
         if job.act_path is None:
+            if step:
+                step("decode")
             samples, rate = (
                 _fetch_audio(job, res.notes) if job.fetched else decode_audio(Path(job.audio_path), res.notes)
             )
             res.timings_s["decode"] = time.perf_counter() - t0
-            act = extract(samples, rate, threads=job.threads)
+            act = extract(samples, rate, threads=job.threads, on_step=step)
             del samples
             res.act, res.computed_activations = act, True
             res.timings_s.update(act.timings_s)
@@ -295,6 +301,8 @@ def _run_job(job: Job) -> JobResult:
                 f"audio lasts {act.duration_s:.1f} s, shorter than the {MIN_AUDIO_S:.0f} s music window ChoreoNet "
                 "encodes"
             )
+        if step:
+            step("tracking")
         tracked = track_beats(act, job.settings)
         res.timings_s.update(tracked.timings_s)
         if tracked.beat_times_s.size < 2:
@@ -411,6 +419,7 @@ def run_features(
     commit_batch: int = 1,
     *,
     actor: object = None,
+    on_step: Callable[[str, str], None] | None = None,
 ) -> FeaturesSummary:
     """Compute the features of ``track_ids`` (default: every track with audio) that are not cached.
 
@@ -424,6 +433,10 @@ def run_features(
 
     ``actor``: with accounts, an admin's session (:func:`choreo.dataset.accounts.require`; None is not
     checked).
+    ``on_result(result)`` is called once a track's result is in (committed, when it is one's turn to be); and
+    ``on_step(track_id, step)`` as each step of a track starts (``decode``, ``front_end``, ``beat_rnn``, ...,
+    ``tracking``, ``commit``), step by step where the tracks run in this process (one worker or one track),
+    else ``commit`` only.
     """
     require(ds, actor, "manage_tracks")
     if commit_batch < 1:
@@ -479,11 +492,14 @@ def run_features(
     waiting: list[tuple[Job, JobResult]] = []
     bar = tqdm(total=len(jobs), desc="features", unit="track", disable=not show_progress)
     try:
-        for res in _execute(jobs, workers) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url):
+        runs = _execute(jobs, workers, on_step) if cluster is None else _execute_on_cluster(ds, jobs, cluster, data_url)
+        for res in runs:
             job = next(j for j in jobs if j.track_id == res.track_id)
             if res.ok:
                 waiting.append((job, res))
                 if len(waiting) >= commit_batch:
+                    if on_step:
+                        on_step(res.track_id, "commit")
                     commit_results(ds, waiting)
                     waiting = []
             results.append(res)
@@ -504,11 +520,11 @@ def run_features(
     return summary
 
 
-def _execute(jobs: list[Job], workers: int):
+def _execute(jobs: list[Job], workers: int, on_step: Callable[[str, str], None] | None = None):
     """Results as they finish; in-process for one worker (simpler to debug), else a process pool."""
     if workers <= 1 or len(jobs) <= 1:
         for j in jobs:
-            yield _run_job(j)
+            yield _run_job(j, on_step)
         return
     # spawn: workers start clean (no inherited ONNX sessions or locks); longest tracks first balances the load
     order = sorted(jobs, key=lambda j: -Path(j.audio_path).stat().st_size)
