@@ -181,9 +181,9 @@ class FeatureQueue:
             self._serve(todo)
 
     def _serve(self, r: _Request) -> None:
-        run = self._run
-        if run is None:
-            from choreo.dataset.music.pipeline import run_features as run
+        from choreo.dataset.music.pipeline import run_features
+
+        run: Callable = self._run or run_features
         n = len(r.progress.track_ids)
         done: list[str] = []
         failed: list[str] = []

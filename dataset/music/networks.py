@@ -35,6 +35,7 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
 
@@ -70,7 +71,7 @@ def _session_options(ort):
 
 @dataclass(frozen=True)
 class _Member:
-    session: object  # onnxruntime.InferenceSession
+    session: Any  # onnxruntime.InferenceSession (onnxruntime ships no types)
     input_name: str
     output_name: str
     zero_state: dict[str, np.ndarray]
