@@ -9,7 +9,11 @@ madmom processor on its own (the pipeline's first baseline).
 
 Targets (issue 37): the release (47 tracks) in <= 90 s on 2 cores (>= 100x realtime), the front
 end >= 200x realtime per process; the cached re-run < 5 s; < 2 GB peak memory per worker.
-Run: python benchmarks/bench_features.py [--workers 2] [--tracks N] [--naive]
+With ``--upload``: instead, the upload of a 4-minute song (the release's C-6, 238 s of MP3) to a
+fresh demo dataset until its features and grid are committed, as the annotator does it, before
+(the old pipeline on one thread, in the page's run) and after (the background queue, networks
+loaded at the server's start), each ``--repeat`` times (target < 4 s on a quiet machine).
+Run: python benchmarks/bench_features.py [--workers 2] [--tracks N] [--naive] [--upload [--repeat 3]]
 Timings depend on what else the machine runs: the load average is printed before and after.
 """
 
@@ -148,7 +152,12 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tracks", type=int, default=0, help="only the first N tracks (0: all)")
     ap.add_argument("--naive", action="store_true", help="also each madmom processor on its own (slow)")
+    ap.add_argument("--upload", action="store_true", help="only the upload of one 4-minute song")
+    ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
+    if a.upload:
+        upload(a.repeat)
+        return
     from choreo.dataset.music.pipeline import run_features
 
     print(f"load average before: {load_average()}; {os.cpu_count()} CPUs; {a.workers} processes")
@@ -195,6 +204,55 @@ def main() -> None:
                 f"naive pipeline (each madmom processor on its own): {naive_s:.1f} s ({audio / naive_s:.1f}x "
                 f"realtime); after is {naive_s / after_s:.2f}x faster"
             )
+    print(f"load average after: {load_average()}")
+
+
+UPLOAD_SONG = SRC / "music" / "C" / "6.mp3"
+
+
+def upload(repeat: int) -> None:
+    """Seconds from the upload's bytes to its committed features and grid, before and after (see the docstring)."""
+    import choreo.dataset.music.pipeline as pipeline
+    from choreo.annotator.uploads import add_track_upload
+    from choreo.dataset.demo import build_demo
+    from choreo.dataset.music.background import FeatureQueue
+    from choreo.dataset.music.extract import extract, extract_reference
+
+    def old_extract(samples, rate, threads=1, on_step=None):  # what the page's run computed before: one thread
+        return extract_reference(samples, rate)
+
+    data = UPLOAD_SONG.read_bytes()
+    print(f"load average before: {load_average()}; {os.cpu_count()} CPUs; upload of {UPLOAD_SONG.name}")
+    extract_reference(np.zeros(44100, np.float32), 44100)  # madmom's networks loaded, as a server had them
+    FeatureQueue.warm_up().join()
+    times: dict[str, list[float]] = {"before": [], "after": []}
+    for i in range(repeat):
+        for which in ("before", "after"):
+            with tempfile.TemporaryDirectory() as tmp:
+                ds = build_demo(Path(tmp) / "ds")
+                t = time.perf_counter()
+                tr = add_track_upload(ds, UPLOAD_SONG.name, data, "C")
+                if which == "after":
+                    q = FeatureQueue(ds)
+                    q.submit([tr.track_id])
+                    q.wait()
+                    p = q.current()
+                    ok = p is not None and p.state == "done"
+                else:  # the page's own run, with the old extraction in the pipeline's place
+                    pipeline.extract = old_extract
+                    try:
+                        ok = not pipeline.run_features(ds, [tr.track_id], workers=1).failed
+                    finally:
+                        pipeline.extract = extract
+                if not ok:
+                    raise SystemExit(f"{which}: the upload's features failed")
+                times[which].append(time.perf_counter() - t)
+                print(f"  {which} #{i + 1}: {times[which][-1]:.2f} s (load average {load_average()})")
+    b, a = min(times["before"]), min(times["after"])
+    print(
+        f"upload of a {tr.duration_s:.0f} s song to its features and grid committed: before {b:.2f} s, after "
+        f"{a:.2f} s (best of {repeat}), {b / a:.2f}x; target < 4 s on a quiet machine: {'met' if a < 4 else 'MISSED'}"
+    )
     print(f"load average after: {load_average()}")
 
 

@@ -145,14 +145,17 @@ class FeatureQueue:
 
     @staticmethod
     def warm_up() -> threading.Thread:
-        """Load the networks in a background thread, so that the first request does not wait for them."""
+        """Load the networks and run them once on a second of silence, in a background thread, so that the first
+        request waits for neither (measured: the first track of a process otherwise takes 1-2 s longer, loading 25
+        sessions, scipy's resampler and the trackers)."""
 
         def load() -> None:
-            from choreo.dataset.music.extract import _chroma
-            from choreo.dataset.music.networks import ensembles
+            import numpy as np
 
-            ensembles()
-            _chroma()
+            from choreo.dataset.music.extract import TrackingSettings, extract, track_beats
+
+            act = extract(np.zeros((48000, 2), np.float32), 48000)  # 48 kHz stereo: the resampler's path too
+            track_beats(act, TrackingSettings(60.0, 180.0, 4))
 
         t = threading.Thread(target=load, name="features warm-up", daemon=True)
         t.start()
