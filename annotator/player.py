@@ -24,12 +24,16 @@ const P = %(params)s;
 const doc = window.parent.document;
 const note = document.getElementById('note');
 function audio() { return doc.querySelector('audio'); }
+// The chart with the dance's beat marks (a steps chart), else the music chart above the steps lane (which draws
+// its own playhead).
 function plot() {
-  return [...doc.querySelectorAll('.js-plotly-plot')].find(g => g.data && g.data.some(d => d.name === 'dance beats'));
+  const all = [...doc.querySelectorAll('.js-plotly-plot')].filter(g => g.isConnected && g._fullLayout);
+  return all.find(g => g.data && g.data.some(d => d.name === 'dance beats'))
+    || all.find(g => g.layout && g.layout.meta === 'choreo-music');
 }
 function xPixel(gd, t) {
   const tr = gd._fullData.find(d => d.name === 'dance beats');
-  const xa = gd._fullLayout[tr.xaxis.replace('x', 'xaxis')];
+  const xa = gd._fullLayout[tr ? tr.xaxis.replace('x', 'xaxis') : 'xaxis'];
   return xa._offset + xa.l2p(t);
 }
 function head(gd) {
@@ -99,7 +103,8 @@ bind();
 
 KEYS_JS = """
 <script>
-// Installed once per tab: keys press the Edit view's buttons (ignored while typing in a field).
+// Installed once per tab: keys press the Edit view's buttons (ignored while typing in a field). The steps lane
+// (annotator/assets/lane.js), where the view has one, takes its own keys before this map sees them.
 if (!window.__choreoKeys) {
   window.__choreoKeys = true;
   // While a run redraws the page an old copy of a button can linger beside the new one: press the live one.

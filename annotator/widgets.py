@@ -189,6 +189,8 @@ NEW_TRACES: Slot[list[str | None]] = Slot("_new_traces", [])  # that chart's tra
 # -- the Edit view -----------------------------------------------------------------------------------------------
 
 TRACK_FIGURE = Slot("track_figure", None, WIDGET)  # the steps chart (its selection event)
+LANE_ACK: Family[dict | None] = Family("lane_ack", None)  # per dance: the steps lane's edits applied so far
+LANE_SEL: Family[list | None] = Family("lane_sel", None)  # per dance: the steps the lane has selected [first, last]
 FIGURE_TRACES: Slot[list[str | None]] = Slot("_figure_traces", [])
 FIGURE_NOTE = Slot("_figure_note", "")  # what the last click on the figure did
 X_AXIS = Slot("x_axis", "seconds", WIDGET)

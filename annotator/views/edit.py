@@ -8,6 +8,7 @@ import streamlit as st
 
 from choreo.annotator import session, widgets
 from choreo.annotator.figures import AXES, PlainFigure, figure, figure_pick
+from choreo.annotator.lane import steps_lane
 from choreo.annotator.text import plain
 from choreo.annotator.twin_charts import show_figure, show_music
 from choreo.annotator.views.dance import audio, budget_of, dance_caption, dance_list_stale, submit_button
@@ -133,8 +134,8 @@ def edit_view(
     warnings = editing.check_sequence(
         specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s
     )
-    _figure(ds, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
     _cursor(e)
+    lane = _figure(ds, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
     strip_panel(ds, tr, e, ctx, grid, place, autosave)
     left, right = st.columns([2, 3])
     with left:
@@ -149,20 +150,34 @@ def edit_view(
         model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:
         _submit(ds, row, e, ctx)
+    if lane is not None:  # drawn last, in its place under the music chart: it shows the palette's CAU as chosen now
+        with lane:
+            steps_lane(ds, e, ctx, grid, place, warnings, autosave, str(widgets.X_AXIS.get()))
 
 
 def _figure(ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration_s, autosave: bool, grid_note: str):
-    """The steps chart (the page drew the music chart above it), the dance's caption and the x axis."""
+    """The place of the steps lane under the music chart the page drew (returned; a steps chart where the dance has
+    no grid), the dance's caption and the x axis."""
     cid = e.choreography_id
-    fig = edit_figure(tr, row, e.history.present, grid, place, duration_s)
-    widgets.FIGURE_TRACES.set(fig.names)
-    show_figure(
-        fig,
-        widgets.TRACK_FIGURE.name,
-        with_music=False,
-        on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times),
-        selection_mode=("points", "box"),
-    )
+    lane = None
+    if grid is not None and place is not None and e.history.present:
+        lane = st.empty()
+        how = ""
+    else:
+        fig = edit_figure(tr, row, e.history.present, grid, place, duration_s)
+        widgets.FIGURE_TRACES.set(fig.names)
+        show_figure(
+            fig,
+            widgets.TRACK_FIGURE.name,
+            with_music=False,
+            on_select=lambda: on_figure(ds, cid, ctx, autosave, beat_times),
+            selection_mode=("points", "box"),
+        )
+        note = widgets.FIGURE_NOTE.get()
+        how = (
+            "Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
+            "select it; drag a box over steps to select a run; scroll to zoom." + (f" Last: {note}." if note else "")
+        )
     st.caption(dance_caption(row, e, place, grid, grid_note))
     f1, f2 = st.columns([2, 3])
     widgets.X_AXIS.remember(
@@ -175,11 +190,9 @@ def _figure(ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration
             on_change=_axis_changed,
         ),
     )
-    note = widgets.FIGURE_NOTE.get()
-    f2.caption(
-        "Click a beat mark to move the beat cursor (or place the CAU, with *click places* on); click a step to "
-        "select it; drag a box over steps to select a run; scroll to zoom." + (f" Last: {note}." if note else "")
-    )
+    if how:
+        f2.caption(how)
+    return lane
 
 
 def _cursor(e: session.Edit) -> None:
