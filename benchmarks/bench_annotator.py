@@ -1,14 +1,16 @@
 """Annotator: click to updated figure in Chromium, server time per interaction, first load of a 5-minute track, memory.
 
-Targets: in Chromium, from a click to the figure showing its result (place a CAU,
-undo, select a step on the figure) p95 < 500 ms, and the first load of the
-Annotate page for a 5-minute track whose features are cached < 2 s; server time of
-place, undo and save < 300 ms each; app memory with the real release < 1 GB.
+Targets: in Chromium, in the steps lane, from a key or a click to the change on screen
+(place a CAU by P, undo by Ctrl+Z, select a step by a click) p95 < 50 ms and the
+edit acknowledged by the server p95 < 300 ms; the first load of the Annotate page for a
+5-minute track whose features are cached < 2 s and <= 1.3x Streamlit's floor; server
+time of place, undo and save < 300 ms each; app memory with the real release < 1 GB.
+The browser figures are measured again with two busy processes beside (``--load``).
 
 Browser figures: the app runs as a server (``streamlit run``) and Debian's
-Chromium, driven by Playwright, clicks the page's own buttons and figure; the
-clock stops when the figure in the page holds the new state (the steps' bars,
-or the beat cursor's line), so the figure's drawing is included. The first
+Chromium, driven by Playwright, presses keys and clicks in the steps lane; the
+lane's own clocks give the time from the input event to the animation frame that
+shows its result, and from an edit's send to the lane holding the server's answer. The first
 load is timed in a tab opened after one earlier visit in the same browser
 profile (its cache warm), and beside it the same for a page of one heading and
 one three-point chart (``floor_app.py``): Streamlit's own cost with its plotly
@@ -22,7 +24,7 @@ Memory is the peak RSS of a fresh process that opens the release's Tracks and
 Annotate pages.
 
 Run: python benchmarks/bench_annotator.py [--release ../shared/choreonet] [--repeat 5] [--clicks 20] [--no-browser]
-[--no-memory]
+[--no-memory] [--load 2]
 """
 
 from __future__ import annotations
@@ -107,29 +109,24 @@ def interactions(ds_root: Path, repeat: int) -> dict[str, float]:
     return out
 
 
-FIGURE_JS = """() => [...document.querySelectorAll('.js-plotly-plot')]
-  .find(g => g.data && g.data.some(d => d.name === 'CAU steps'))"""
-BARS_JS = (
-    "(n) => { const g = ("
-    + FIGURE_JS
-    + ")(); return !!g && !!g._fullData && g._fullData.find(d => d.name === 'CAU steps').x.length === n; }"
+# The Edit view's steps lane (annotator/assets/lane.js) keeps its own clocks: ``paints``, from a key or a press to
+# the frame that shows what it did, and ``timings``, each edit's send and acknowledgement by the server.
+LANE_READY_JS = (
+    "(n) => { const L = window.__choreoLane; return !!L && !!L.d && L.box.isConnected && L.d.can"
+    " && L.steps().length === n && !L.queue.length; }"
 )
-CURSOR_JS = (
-    "(x) => { const g = ("
-    + FIGURE_JS
-    + ")(); return !!g && (g.layout.shapes || []).some(s => Math.abs(s.x0 - x) < 1e-6); }"
+LANE_IDLE_JS = (
+    "(n) => { const L = window.__choreoLane; return !!L && L.steps().length === n && !L.queue.length"
+    " && L.d.steps.length === n; }"
 )
-STEP_XY_JS = (
-    """(i) => {
-  const g = ("""
-    + FIGURE_JS
-    + """)(), k = g.data.findIndex(d => d.name === 'CAU steps'), tr = g._fullData[k];
-  const xa = g._fullLayout[tr.xaxis.replace('x', 'xaxis')], ya = g._fullLayout[tr.yaxis.replace('y', 'yaxis')];
-  const r = g.getBoundingClientRect();
-  // a quarter into the block: its middle can be a beat mark, which a click would pick instead
-  return [r.left + xa._offset + xa.l2p(tr.base[i] + tr.x[i] / 4), r.top + ya._offset + ya.d2p('steps'), tr.base[i]];
+LANE_CLOCKS_JS = (
+    "() => ({paints: window.__choreoLane.paints.slice(), acks: window.__choreoLane.timings.map(t => t[2] - t[1])})"
+)
+STEP_XY_JS = """(i) => {
+  const L = window.__choreoLane; L.box.scrollIntoView({block: 'center'});
+  const e = L.layer.querySelector('[data-i="' + i + '"]'), r = e.getBoundingClientRect();
+  return [r.left + Math.min(12, r.width / 3), r.top + r.height / 2];
 }"""
-)
 
 
 def percentile(xs: list[float], q: float) -> float:
@@ -137,8 +134,10 @@ def percentile(xs: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
 
 
-def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[str, float]:
-    """Click to updated figure in Chromium [ms]: first load, place, undo, select a step on the figure."""
+def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int, tag: str = "") -> dict[str, float]:
+    """In Chromium [ms]: first load of Annotate against Streamlit's floor; for place (P), undo (Ctrl+Z) and select
+    (a click on a step) in the steps lane, input to the frame that shows the change, and the edit's acknowledgement
+    by the server (send to the lane holding the server's answer)."""
     import shutil
 
     from playwright.sync_api import sync_playwright
@@ -150,51 +149,60 @@ def browser_figures(ds_root: Path, cid: str, n_steps: int, clicks: int) -> dict[
     try:
         with sync_playwright() as pw:
             b = pw.chromium.launch(executable_path=chromium, headless=True, args=["--no-sandbox", "--disable-gpu"])
-            out["browser: first load of a page with one small chart, Streamlit's floor [ms]"] = first_load(
+            out[f"browser{tag}: first load of a page with one small chart, Streamlit's floor [ms]"] = first_load(
                 b, floor_url, PLOT_JS, None
             )
             annotate = f"{url}/annotate?annotator=bench&track=long-waltz&dance={cid}"
-            out["browser: first load of a 5-minute track [ms]"] = first_load(b, annotate, BARS_JS, n_steps)
+            out[f"browser{tag}: first load of a 5-minute track [ms]"] = first_load(b, annotate, LANE_READY_JS, n_steps)
             page = b.new_page(viewport={"width": 1500, "height": 1600})
             page.set_default_timeout(60_000)
             page.goto(annotate)
-            page.wait_for_function(BARS_JS, arg=n_steps)
-            page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
-            place, undo, select = [], [], []
+            page.wait_for_function(LANE_READY_JS, arg=n_steps)
+            page.mouse.click(5, 5)
+            paints: dict[str, list[float]] = {"place": [], "undo": [], "select": []}
+            acks: list[float] = []
             n = n_steps
             for i in range(clicks):
-                t0 = time.perf_counter()
-                page.locator(".st-key-btn_place button").first.click()
-                page.wait_for_function(BARS_JS, arg=n + 1)
-                place.append(1000.0 * (time.perf_counter() - t0))
-                page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
-                t0 = time.perf_counter()
-                page.locator(".st-key-btn_undo button").first.click()
-                page.wait_for_function(BARS_JS, arg=n)
-                undo.append(1000.0 * (time.perf_counter() - t0))
-                page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
-                x, y, start_s = page.evaluate(STEP_XY_JS, 1 + (i % 3))
-                t0 = time.perf_counter()
-                page.mouse.click(x, y)
-                page.wait_for_function(CURSOR_JS, arg=start_s)
-                select.append(1000.0 * (time.perf_counter() - t0))
+                for what, act, want in (
+                    ("place", lambda: page.keyboard.press("p"), n + 1),
+                    ("undo", lambda: page.keyboard.press("Control+z"), n),
+                ):
+                    k = len(page.evaluate(LANE_CLOCKS_JS)["paints"])
+                    act()
+                    page.wait_for_function(LANE_IDLE_JS, arg=want)
+                    clocks = page.evaluate(LANE_CLOCKS_JS)
+                    paints[what] += clocks["paints"][k : k + 1]
+                    acks.append(clocks["acks"][-1])
+                k = len(page.evaluate(LANE_CLOCKS_JS)["paints"])
+                page.mouse.click(*page.evaluate(STEP_XY_JS, 1 + (i % 3)))
+                page.wait_for_function(f"() => window.__choreoLane.paints.length > {k}")
+                paints["select"] += page.evaluate(LANE_CLOCKS_JS)["paints"][k : k + 1]
                 page.wait_for_selector('[data-testid="stApp"][data-test-script-state="notRunning"]')
             b.close()
-        for name, xs in (("place", place), ("undo", undo), ("select", select)):  # the spread, not only two quantiles
-            print(f"browser {name}, every click [ms]: " + " ".join(f"{x:.0f}" for x in xs))
-        for name, xs in (("place a CAU", place), ("undo", undo), ("select a step on the figure", select)):
-            out[f"browser: {name}, click to updated figure, p50 [ms]"] = statistics.median(xs)
-            out[f"browser: {name}, click to updated figure, p95 [ms]"] = percentile(xs, 95)
+        for name, xs in (*paints.items(), ("acknowledged", acks)):  # the spread, not only two quantiles
+            print(f"browser{tag} {name}, every edit [ms]: " + " ".join(f"{x:.0f}" for x in xs))
+        for name, xs in paints.items():
+            out[f"browser{tag}: {name} in the lane, input to change on screen, p50 [ms]"] = statistics.median(xs)
+            out[f"browser{tag}: {name} in the lane, input to change on screen, p95 [ms]"] = percentile(xs, 95)
+        out[f"browser{tag}: edit acknowledged by the server, p50 [ms]"] = statistics.median(acks)
+        out[f"browser{tag}: edit acknowledged by the server, p95 [ms]"] = percentile(acks, 95)
     finally:
         for p in (server, floor_server):
             p.terminate()
             p.wait(10)
-    if "browser: first load of a 5-minute track [ms]" in out:
-        out["browser: first load, 5-minute track / Streamlit's floor [ratio]"] = (
-            out["browser: first load of a 5-minute track [ms]"]
-            / out["browser: first load of a page with one small chart, Streamlit's floor [ms]"]
-        )
+    first, floor = (
+        f"browser{tag}: first load of a 5-minute track [ms]",
+        f"browser{tag}: first load of a page with one small chart, Streamlit's floor [ms]",
+    )
+    if first in out:
+        out[f"browser{tag}: first load, 5-minute track / Streamlit's floor [ratio]"] = out[first] / out[floor]
     return out
+
+
+def busy_load(n: int) -> list[subprocess.Popen]:
+    """``n`` processes that keep a CPU busy each: the app measured again as on a machine that also extracts
+    features or trains a model."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
 # The baseline for the first load: what Streamlit and its plotly chart cost before any of the app's own work. A
@@ -269,6 +277,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--clicks", type=int, default=20, help="browser clicks per interaction")
     ap.add_argument("--no-browser", action="store_true", help="skip the Chromium figures")
+    ap.add_argument("--load", type=int, default=2, help="busy processes for the figures under load (0: none)")
     ap.add_argument("--no-memory", action="store_true", help="skip the peak memory with the real release")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -286,6 +295,14 @@ def main() -> int:
             n_steps = len(steps_of(ds.read("steps"), cid, 1))
             figures.update(browser_figures(ds.root, cid, n_steps, a.clicks))
             print(json.dumps(figures), flush=True)  # shown at once: the steps below take minutes
+            if a.load:
+                busy = busy_load(a.load)
+                try:
+                    figures.update(browser_figures(ds.root, cid, n_steps, a.clicks, f" (+{a.load} busy processes)"))
+                finally:
+                    for p in busy:
+                        p.kill()
+                print(json.dumps(figures), flush=True)
         figures.update(interactions(ds.root, a.repeat))
         if a.no_memory:
             pass
@@ -308,10 +325,11 @@ def main() -> int:
         + ("  (not a quiet machine: figures are inflated)" if load > 1.0 else "")
     )
     targets = {
+        "first load, 5-minute track / Streamlit": 1.3,
         "floor": None,
-        "ratio": None,
         "first load": 2000.0,
-        "p95": 500.0,
+        "change on screen, p95": 50.0,
+        "acknowledged by the server, p95": 300.0,
         "p50": None,
         "place": 300.0,
         "undo": 300.0,
@@ -320,7 +338,7 @@ def main() -> int:
     }
     for k, v in figures.items():
         target = next((t for name, t in targets.items() if name in k), None)
-        verdict = "" if target is None else ("  ok" if v < target else f"  OVER the target of {target:g}")
+        verdict = "" if target is None else ("  ok" if v <= target else f"  OVER the target of {target:g}")
         print(f"{k:72} {v:8.2f}{verdict}" if k.endswith("[ratio]") else f"{k:72} {v:8.0f}{verdict}")
     return 0
 

@@ -145,6 +145,7 @@ class Lane {
     this.flashText = '';
     this.flashUntil = 0;
     this.timings = [];  // [seq, sent at, acknowledged at] of the last edits, read by benchmarks/bench_annotator.py
+    this.paints = [];  // from a key or a press to the frame that shows what it did [ms] (the same)
     this.plot.addEventListener('pointerdown', ev => this.down(ev));
     this.plot.addEventListener('pointermove', ev => this.move(ev));
     this.plot.addEventListener('pointerup', ev => this.up(ev));
@@ -332,6 +333,11 @@ class Lane {
 
   draw() {
     if (!this.d) return;
+    if (this.inputAt !== undefined) {  // input to the frame that shows its result [ms], read by bench_annotator.py
+      const at = this.inputAt;
+      this.inputAt = undefined;
+      requestAnimationFrame(() => { this.paints.push(performance.now() - at); this.paints = this.paints.slice(-200); });
+    }
     this.g = this.geometry();
     const rows = this.rows(), steps = this.steps(), st = starts(steps), [a, b] = this.view;
     this.plot.style.height = rows.height + 'px';
@@ -456,6 +462,7 @@ class Lane {
   }
 
   key(ev) {  // true: the lane did it (and the page's key map does not see the key)
+    this.inputAt = ev.timeStamp;
     const k = ev.key, mod = ev.ctrlKey || ev.metaKey;
     if (mod && (k === 'z' || k === 'Z')) return this.edit({kind: ev.shiftKey ? 'redo' : 'undo'}) || true;
     if (mod && (k === 'y' || k === 'Y')) return this.edit({kind: 'redo'}) || true;
@@ -540,6 +547,7 @@ class Lane {
   }
 
   up(ev) {
+    this.inputAt = ev.timeStamp;
     const d = this.drag;
     this.drag = null;
     this.ghost.style.display = 'none';
