@@ -44,7 +44,7 @@ from typing import Callable
 
 import numpy as np
 
-from choreo.dataset.music.frontend import FRAME_SIZES, network_inputs, network_inputs_madmom
+from choreo.dataset.music.frontend import FRAME_SIZES, chroma_input, network_inputs, network_inputs_madmom
 from choreo.dataset.music.networks import ensembles
 from choreo.dataset.music.placement import nearest_beats
 from choreo.dataset.timebase import beat_times_tempo_bpm
@@ -144,6 +144,7 @@ def to_mono_44k(samples: np.ndarray, sample_rate_hz: int) -> np.ndarray:
 @cache
 def _networks(threads: int = 1):
     """madmom's own four network ensembles (the reference path), loaded once per process."""
+    from madmom.audio.chroma import DeepChromaProcessor
     from madmom.ml.nn import NeuralNetworkEnsemble, average_predictions
     from madmom.models import BEATS_BLSTM, DOWNBEATS_BLSTM, ONSETS_BRNN
 
@@ -152,21 +153,12 @@ def _networks(threads: int = 1):
     beat = NeuralNetworkEnsemble.load(BEATS_BLSTM, ensemble_fn=average_predictions, intra_op_num_threads=threads)
     onset = NeuralNetworkEnsemble.load(ONSETS_BRNN, intra_op_num_threads=threads)
     down = NeuralNetworkEnsemble.load(DOWNBEATS_BLSTM, intra_op_num_threads=threads)
-    return beat, onset, down, _chroma(threads)
+    chroma = DeepChromaProcessor(intra_op_num_threads=threads)
+    return beat, onset, down, chroma
 
 
-@cache
-def _chroma(threads: int = 1):
-    """madmom's deep chroma processor, loaded once per process (its sessions keep state: one caller at a time)."""
-    from madmom.audio.chroma import DeepChromaProcessor
-
-    quiet_onnxruntime()
-    _no_memory_arenas()
-    return DeepChromaProcessor(intra_op_num_threads=threads)
-
-
-# madmom's processors keep state between calls (the chroma network's, the reference ensembles'), so two
-# extractions in one process (two uploads in the app) take turns over them; the fast ensembles are stateless.
+# madmom's processors keep state between calls, so two reference extractions in one process take turns over
+# them; extract's own sessions are stateless.
 _MADMOM_LOCK = threading.Lock()
 
 
@@ -246,8 +238,6 @@ def _extract(
     timings["front_end"] = time.perf_counter() - t
     outs: dict[str, np.ndarray] = {}
     with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
-        # with a second thread the chroma (madmom's own front end and network) overlaps the members
-        chroma_job = pool.submit(_deep_chroma, x, timings) if pool else None
         for name, net, inp in (
             ("beat_rnn", nets.beat, inputs.beat),
             ("onset_rnn", nets.onset, inputs.onset),
@@ -257,20 +247,12 @@ def _extract(
             t = time.perf_counter()
             outs[name] = np.asarray(net(inp, pool), dtype=np.float32)
             timings[name] = time.perf_counter() - t
-        step("chroma")
-        chroma = chroma_job.result() if chroma_job else _deep_chroma(x, timings)
+    step("chroma")
+    t = time.perf_counter()
+    chroma = np.asarray(nets.chroma(chroma_input(x, workers=threads)), dtype=np.float32)
+    timings["chroma"] = time.perf_counter() - t
     down = np.delete(outs["downbeat_rnn"], 0, axis=1)  # drop 'no beat'
     return Activations(outs["beat_rnn"], outs["onset_rnn"], down, chroma, len(x) / SAMPLE_RATE_HZ, timings)
-
-
-def _deep_chroma(x: np.ndarray, timings: dict[str, float]) -> np.ndarray:
-    from madmom.audio.signal import Signal
-
-    with _MADMOM_LOCK:
-        t = time.perf_counter()
-        out = np.asarray(_chroma()(Signal(x, sample_rate=SAMPLE_RATE_HZ, num_channels=1)), dtype=np.float32)
-        timings["chroma"] = time.perf_counter() - t
-    return out
 
 
 def extract_reference(samples: np.ndarray, sample_rate_hz: int, threads: int = 1) -> Activations:

@@ -31,6 +31,7 @@ on one BLAS thread (see :func:`choreo.dataset.music.extract.extract`).
 [2] S. Böck, A. Arzt, F. Krebs, M. Schedl, "Online Real-time Onset Detection with Recurrent Neural Networks",
     DAFx 2012.
 [3] S. Böck, F. Krebs, G. Widmer, "Joint Beat and Downbeat Tracking with Recurrent Neural Networks", ISMIR 2016.
+[4] F. Korzeniowski, G. Widmer, "Feature Learning for Chord Recognition: The Deep Chroma Extractor", ISMIR 2016.
 """
 
 from __future__ import annotations
@@ -80,16 +81,18 @@ class _Bank:
     columns: dict[int, slice]  # bands per octave -> columns of ``matrix``
 
 
-@cache
-def _bank(frame_size: int) -> _Bank:
+def _make_bank(frame_size: int, banks: list[tuple[int, float, float, bool]]) -> _Bank:
+    """madmom's logarithmic filterbanks (bands per octave, fmin, fmax, unique filters) side by side."""
     from madmom.audio.filters import LogarithmicFilterbank
     from madmom.audio.stft import fft_frequencies
 
     freqs = fft_frequencies(frame_size // 2, SAMPLE_RATE_HZ)
     parts, columns, at = [], {}, 0
-    for bands in sorted({BEAT_BANDS[frame_size], DOWNBEAT_BANDS[frame_size]}):
+    for bands, fmin, fmax, unique in banks:
         fb = np.asarray(
-            LogarithmicFilterbank(freqs, num_bands=bands, fmin=FMIN_HZ, fmax=FMAX_HZ, norm_filters=True),
+            LogarithmicFilterbank(
+                freqs, num_bands=bands, fmin=fmin, fmax=fmax, norm_filters=True, unique_filters=unique
+            ),
             dtype=np.float32,
         )
         parts.append(fb)
@@ -101,24 +104,32 @@ def _bank(frame_size: int) -> _Bank:
     return _Bank(lo, hi, np.ascontiguousarray(full[lo:hi]), columns)
 
 
-def n_frames_of(n_samples: int) -> int:
-    """Frames at 100 fps of a signal of ``n_samples`` at 44.1 kHz: as long as a frame's centre is in the signal."""
-    return int(np.ceil(n_samples / HOP_SAMPLES))
+@cache
+def _bank(frame_size: int) -> _Bank:
+    bands = sorted({BEAT_BANDS[frame_size], DOWNBEAT_BANDS[frame_size]})
+    return _make_bank(frame_size, [(b, FMIN_HZ, FMAX_HZ, True) for b in bands])
+
+
+def n_frames_of(n_samples: int, hop_samples: int = HOP_SAMPLES) -> int:
+    """Frames of a signal of ``n_samples`` (as long as a frame's centre is in the signal)."""
+    return int(np.ceil(n_samples / hop_samples))
 
 
 def filtered_spectrogram(x: np.ndarray, frame_size: int, workers: int = 1) -> dict[int, np.ndarray]:
-    """Bands per octave -> (n_frames, n_bands) float32 filtered STFT magnitude of the signal ``x`` (44.1 kHz mono).
+    """Bands per octave -> (n_frames, n_bands) float32 filtered STFT magnitude of the signal ``x`` (44.1 kHz mono)
+    at 100 fps, the filterbanks of the beat, onset and downbeat networks."""
+    return _filtered(x, frame_size, HOP_SAMPLES, _bank(frame_size), workers)
 
-    Frame ``i`` is centred on sample ``441 * i``; the parts of a frame outside the signal are zeros.
-    """
+
+def _filtered(x: np.ndarray, frame_size: int, hop: int, bank: _Bank, workers: int) -> dict[int, np.ndarray]:
+    """Frame ``i`` is centred on sample ``hop * i``; the parts of a frame outside the signal are zeros."""
     from scipy.fft import rfft
 
-    bank = _bank(frame_size)
     half = frame_size // 2
-    n = n_frames_of(len(x))
+    n = n_frames_of(len(x), hop)
     padded = np.zeros(half + len(x) + frame_size, dtype=np.float32)
     padded[half : half + len(x)] = x
-    frames = np.lib.stride_tricks.sliding_window_view(padded, frame_size)[::HOP_SAMPLES][:n]  # (n, frame_size), a view
+    frames = np.lib.stride_tricks.sliding_window_view(padded, frame_size)[::hop][:n]  # (n, frame_size), a view
     window = np.hanning(frame_size).astype(np.float32)
     out = np.empty((n, bank.matrix.shape[1]), dtype=np.float32)
     block = np.empty((BLOCK_FRAMES, frame_size), dtype=np.float32)
@@ -130,6 +141,30 @@ def filtered_spectrogram(x: np.ndarray, frame_size: int, workers: int = 1) -> di
         spec = rfft(b, axis=1, workers=workers, overwrite_x=True)[:, bank.lo_bin : bank.hi_bin]  # complex64
         np.dot(np.abs(spec), bank.matrix, out=out[start:stop])
     return {bands: out[:, cols] for bands, cols in bank.columns.items()}
+
+
+# Deep chroma [4] reads 15 frames (the frame and 7 on each side) of a 24-band log spectrogram of 8192-sample frames
+# at 10 fps, 65 Hz to 2.1 kHz, filters that fall on the same bins merged.
+CHROMA_FRAME_SIZE, CHROMA_HOP_SAMPLES, CHROMA_CONTEXT = 8192, 4410, 7
+CHROMA_BANDS, CHROMA_FMIN_HZ, CHROMA_FMAX_HZ = 24, 65.0, 2100.0
+
+
+@cache
+def _chroma_bank() -> _Bank:
+    return _make_bank(CHROMA_FRAME_SIZE, [(CHROMA_BANDS, CHROMA_FMIN_HZ, CHROMA_FMAX_HZ, True)])
+
+
+def chroma_input(x: np.ndarray, workers: int = 1) -> np.ndarray:
+    """(n_frames, 15 * 105) float32 input of the deep chroma network at 10 fps from ``x`` (44.1 kHz mono): each
+    frame's log spectrum with its 7 neighbours on each side (zeros beyond the signal), flattened."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    spec = _filtered(x, CHROMA_FRAME_SIZE, CHROMA_HOP_SAMPLES, _chroma_bank(), workers)[CHROMA_BANDS]
+    spec = np.log10(spec + np.float32(1))
+    c = CHROMA_CONTEXT
+    padded = np.zeros((len(spec) + 2 * c, spec.shape[1]), dtype=np.float32)
+    padded[c : c + len(spec)] = spec
+    windows = np.lib.stride_tricks.sliding_window_view(padded, (2 * c + 1, spec.shape[1]))[:, 0]  # (n, 15, bands)
+    return np.ascontiguousarray(windows.reshape(len(spec), -1))
 
 
 def _log_and_diff(filtered: np.ndarray, mul: float, diff_ratio: float, frame_size: int) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 Each of the beat, onset and downbeat models is an ensemble of 8 bidirectional
 RNNs whose predictions are averaged (madmom's ``average_predictions``: summed in
-member order, divided by 8). The members are the ONNX files madmom ships; each
+member order, divided by 8); deep chroma is one feed-forward network. The members are the ONNX files madmom ships; each
 runs in an onnxruntime session of one thread from zero state, exactly as
 madmom's ``NeuralNetworkEnsemble`` runs it, so the activations are madmom's to the
 bit (a test compares them). What differs is how they are scheduled:
@@ -113,11 +113,17 @@ class Ensembles:
     beat: Ensemble
     onset: Ensemble
     downbeat: Ensemble
+    chroma: Ensemble  # deep chroma: one feed-forward network
 
 
 @cache
 def ensembles() -> Ensembles:
-    """The beat, onset and downbeat ensembles, loaded once per process (24 sessions, about a second)."""
-    from madmom.models import BEATS_BLSTM, DOWNBEATS_BLSTM, ONSETS_BRNN
+    """The beat, onset, downbeat and chroma networks, loaded once per process (25 sessions, about a second)."""
+    from madmom.models import BEATS_BLSTM, CHROMA_DNN, DOWNBEATS_BLSTM, ONSETS_BRNN
 
-    return Ensembles(Ensemble(BEATS_BLSTM), Ensemble(ONSETS_BRNN), Ensemble(DOWNBEATS_BLSTM))
+    return Ensembles(
+        Ensemble(list(BEATS_BLSTM)),
+        Ensemble(list(ONSETS_BRNN)),
+        Ensemble(list(DOWNBEATS_BLSTM)),
+        Ensemble(list(CHROMA_DNN)),
+    )

@@ -65,13 +65,12 @@ def test_reference_equals_madmom_processors(click, naive):
 
 
 def test_fast_pipeline_within_1e4_of_madmom_processors(click, naive):
-    """The float32 front end moves the activations by float32 rounding: well under 1e-4, the chroma not at all."""
+    """The float32 front ends move the activations and the chroma by float32 rounding: well under 1e-4."""
     _, _, act = click
-    for name in ("beat", "onset", "downbeat"):
+    for name in ("beat", "onset", "downbeat", "chroma"):
         got, want = getattr(act, name), getattr(naive, name)
         assert got.shape == want.shape, name
         np.testing.assert_allclose(got, want, atol=1e-4, rtol=0, err_msg=name)
-    np.testing.assert_array_equal(act.chroma, naive.chroma)
 
 
 def test_threads_do_not_change_activations(click):

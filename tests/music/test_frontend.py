@@ -9,6 +9,7 @@ from choreo.dataset.demo import click_track
 from choreo.dataset.music.extract import to_mono_44k
 from choreo.dataset.music.frontend import (
     BLOCK_FRAMES,
+    chroma_input,
     diff_frames,
     n_frames_of,
     network_inputs,
@@ -87,3 +88,25 @@ def test_fft_threads_give_the_same_bytes(both):
     two = network_inputs(x, workers=2)
     for name in ("beat", "onset", "downbeat"):
         np.testing.assert_array_equal(getattr(two, name), getattr(fast, name), err_msg=name)
+
+
+def madmom_chroma_input(x: np.ndarray) -> np.ndarray:
+    """What madmom's deep chroma processor hands its network: its chain up to the network."""
+    from madmom.audio.chroma import DeepChromaProcessor
+    from madmom.audio.signal import Signal
+
+    chain = DeepChromaProcessor().processors[:-1]  # the last processor is the network
+    data = Signal(x, sample_rate=44100, num_channels=1)
+    for p in chain:
+        data = p(data)
+    return np.asarray(data)
+
+
+@pytest.mark.parametrize("n_samples", [44100 * 12, 4410 * 3 + 1, 100])
+def test_chroma_input_equals_madmom(n_samples):
+    """15 frames of 105 bands at 10 fps, zeros beyond the signal's ends, as madmom's chain builds them."""
+    x = np.resize(music_like(), n_samples)
+    got, want = chroma_input(x), madmom_chroma_input(x)
+    assert got.shape == want.shape == (-(-n_samples // 4410), 15 * 105)
+    np.testing.assert_allclose(got, want, atol=TOLERANCE, rtol=0)
+    assert want.any()
