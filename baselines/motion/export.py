@@ -1,13 +1,24 @@
 """What ``choreo synthesize`` writes, built in memory: BVH with continuous angles, the release JSON, the HTML player.
 
 BVH angles. Each rotation has many Euler triples: adding 360 degrees to an
-angle, and for the Tait-Bryan order ZXY the pair ``(z, x, y)`` and
-``(z + 180, 180 - x, y + 180)``. A per-frame conversion picks the principal
-triple, which wraps at +-180 and flips near x = +-90: an importer that
-interpolates channels (Blender does) then spins the joint the long way round.
-:func:`continuous_euler` picks, frame by frame, the triple nearest the previous
-frame's, so consecutive frames never differ by more than 180 degrees in any
-channel while the rotation each frame encodes is unchanged.
+angle, and for any Tait-Bryan order (three different axes, e.g. ZXY) the pair
+``(a, b, c)`` and ``(a + 180, 180 - b, c + 180)``. A per-frame conversion picks
+the principal triple, which wraps at +-180 and flips near b = +-90: an
+importer that interpolates channels (Blender does) then spins the joint the
+long way round. :func:`continuous_euler` picks, frame by frame, the triple
+nearest the previous frame's, so consecutive frames never differ by more than
+180 degrees in any channel while the rotation each frame encodes is unchanged.
+
+That is not enough near b = +-90 (gimbal lock), where the first and third
+angles swing by up to 180 degrees for a small turn of the joint: with ZXY for
+every joint a synthesized Tango had LWrist's X at 67 then 229 degrees from one
+frame to the next, and 1,724 middle angles within 5 degrees of +-90. So each
+joint gets its own order (:func:`choose_euler_order`): of the six Tait-Bryan
+orders, the one whose middle angle stays furthest from +-90 over the dance's
+frames, so the lock lies outside the poses the joint takes. BVH lists the
+channels in that order and applies them in it (``Zrotation Xrotation
+Yrotation`` is R = Rz Rx Ry, scipy's intrinsic ``'ZXY'``); every reader that
+follows the CHANNELS line (Blender, bvhio, MotionBuilder) reads it so.
 
 The player page is one HTML file: the music as a base64 ``data:`` URI in an
 ``<audio>`` element (play, pause, seek), the joint centres as JSON, and a
@@ -20,8 +31,10 @@ from __future__ import annotations
 import base64
 import html
 import json
+import warnings
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from choreo.baselines.motion.sequence import DanceMotion
 from choreo.dataset.mocap import bvh
@@ -30,12 +43,13 @@ from choreo.dataset.timebase import s_to_music_frame
 
 
 def continuous_euler(euler_deg: np.ndarray) -> np.ndarray:
-    """ZXY Euler angles ``(n, k, 3)`` [deg] made continuous frame to frame (see the module docstring)."""
+    """Tait-Bryan Euler angles ``(n, k, 3)`` [deg] (any order of three different axes) made continuous frame to
+    frame (see the module docstring)."""
     e = np.asarray(euler_deg, dtype=np.float64)
     if e.ndim != 3 or e.shape[2] != 3:
         raise ValueError(f"Euler angles must be (n_frames, n_joints, 3), got {e.shape}")
     out = e.copy()
-    alt = np.stack([e[..., 0] + 180.0, 180.0 - e[..., 1], e[..., 2] + 180.0], axis=-1)  # the same rotation in ZXY
+    alt = np.stack([e[..., 0] + 180.0, 180.0 - e[..., 1], e[..., 2] + 180.0], axis=-1)  # the same rotation
     for k in range(1, e.shape[0]):
         prev = out[k - 1]
         best, best_cost = None, None
@@ -52,22 +66,72 @@ def continuous_euler(euler_deg: np.ndarray) -> np.ndarray:
     return out
 
 
-def dance_bvh(d: DanceMotion, unit_per_mm: float = 0.1) -> BvhData:
-    """The dance as BVH data (y up, centimetres by default) with continuous rotation channels."""
-    b = bvh.to_bvh(d.skeleton_motion(), unit_per_mm)
-    cols = []  # start column of each joint's Z, X, Y rotation triple
-    c = 0
+EULER_ORDERS = ("ZXY", "ZYX", "XYZ", "XZY", "YXZ", "YZX")  # the six Tait-Bryan orders, scipy intrinsic
+
+
+def choose_euler_order(quat: np.ndarray, orders: tuple[str, ...] = EULER_ORDERS) -> str:
+    """The Tait-Bryan order of ``orders`` whose middle angle keeps furthest from +-90 degrees over the rotations
+    ``quat`` (n, 4): the largest ``|middle|`` over the frames is smallest (the first order on ties)."""
+    r = Rotation.from_quat(np.asarray(quat, dtype=np.float64))
+    worst = {}
+    for o in orders:
+        with warnings.catch_warnings():  # at the lock scipy warns and still returns a valid triple
+            warnings.simplefilter("ignore", UserWarning)
+            worst[o] = float(np.abs(r.as_euler(o, degrees=True)[:, 1]).max())
+    return min(orders, key=lambda o: (worst[o], orders.index(o)))
+
+
+def euler_report(b: BvhData, near_deg: float = 5.0) -> dict:
+    """How a BVH's rotation channels move: the largest one-frame change of any rotation channel [deg], the largest
+    one-frame turn of any joint that it encodes [deg], the most any channel moved beyond its joint's turn in one
+    frame [deg] (a flip: the angles swing where the joint hardly turns), and how many middle angles lie within
+    ``near_deg`` of +-90 (where the order locks)."""
+    col, jumps, turns, excess, near = 0, [0.0], [0.0], [0.0], 0
     for ch in b.channels:
-        if ch:
-            k = ch.index(bvh.BVH_ROTATION_CHANNELS[0])
-            if tuple(ch[k : k + 3]) != bvh.BVH_ROTATION_CHANNELS:
-                raise ValueError(f"BVH rotation channels {ch} are not {bvh.BVH_ROTATION_CHANNELS}")
-            cols.append(c + k)
-        c += len(ch)
-    motion = b.motion.copy()
-    idx = np.array(cols)[:, None] + np.arange(3)[None, :]  # (k, 3)
-    motion[:, idx] = continuous_euler(motion[:, idx])
-    return BvhData(b.names, b.parents, b.offsets, b.channels, b.frame_time_s, motion)
+        rot = [k for k, c in enumerate(ch) if c.endswith("rotation")]
+        if len(rot) == 3:
+            e = b.motion[:, col + rot[0] : col + rot[0] + 3]
+            order = "".join(ch[k][0] for k in rot)
+            if len(e) > 1:
+                jumps.append(float(np.abs(np.diff(e, axis=0)).max()))
+                r = Rotation.from_euler(order, e, degrees=True)
+                turn = np.degrees((r[:-1].inv() * r[1:]).magnitude())
+                turns.append(float(turn.max()))
+                excess.append(float((np.abs(np.diff(e, axis=0)).max(axis=1) - turn).max()))
+            near += int((np.abs(np.abs(e[:, 1]) - 90.0) < near_deg).sum())
+        col += len(ch)
+    return {
+        "max_channel_jump_deg": max(jumps),
+        "max_joint_turn_deg": max(turns),
+        "max_excess_deg": max(excess),
+        "near_lock": near,
+    }
+
+
+def dance_bvh(d: DanceMotion, unit_per_mm: float = 0.1) -> BvhData:
+    """The dance as BVH data (y up, centimetres by default): each joint's rotation channels in its own order
+    (:func:`choose_euler_order`), continuous frame to frame (:func:`continuous_euler`)."""
+    b = bvh.to_bvh(d.skeleton_motion(), unit_per_mm)
+    C = Rotation.from_matrix(bvh.LAB_TO_BVH)
+    channels, columns = [], []
+    col = 0
+    for j, ch in enumerate(b.channels):
+        if not ch:
+            channels.append(ch)
+            continue
+        pos = [c for c in ch if c.endswith("position")]
+        if pos:
+            columns.append(b.motion[:, col : col + len(pos)])
+        q = (C * Rotation.from_quat(d.local_quat[:, j]) * C.inv()).as_quat()  # the rotation in BVH axes
+        order = choose_euler_order(q)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            e = Rotation.from_quat(q).as_euler(order, degrees=True)
+        columns.append(continuous_euler(e[:, None, :])[:, 0])
+        channels.append((*pos, *(f"{a}rotation" for a in order)))
+        col += len(ch)
+    motion = np.concatenate(columns, axis=1) if columns else b.motion
+    return BvhData(b.names, b.parents, b.offsets, tuple(channels), b.frame_time_s, motion)
 
 
 def release_dance(
