@@ -136,10 +136,13 @@ def _static_figure(
             vals, text = t[beats][keep], [str(b) for b in dance_beats[keep]]
             title_x = "grid beat" if start_beat is not None else "dance beat"
         fig.update_xaxes(tickmode="array", tickvals=vals, ticktext=text, title_text=title_x, row=n_rows, col=1)
-    # One range per dance (not per revision): a later edit leaves the user's zoom and scroll alone.
+    # One range per dance (not per revision): a later edit leaves the user's zoom and scroll alone. A dance opens
+    # with the whole of the music in view from a little before its start (the new-dance form: all of it), so the
+    # first look shows where the music goes; the wheel then zooms in.
     pad = 2 * grid.period_s()
     x0 = float(t[min(offset if start_beat is None else 0, len(t) - 1)])
-    fig.update_xaxes(range=[max(0.0, x0 - pad), x0 + max(24 * grid.period_s(), 12.0)])
+    end = max(float(duration_s), float(t[-1]), x0 + 12.0)
+    fig.update_xaxes(range=[0.0 if start_beat is not None else max(0.0, x0 - pad), end])
     fig.update_layout(selectdirection="h")  # a box selects along time: a run of steps
     return fig.to_dict()
 

@@ -408,3 +408,16 @@ def motion_run(path: str):
     """The motion run in folder ``path`` (:func:`choreo.baselines.motion.train.load_motion_run`), loaded once per
     version of its files; raises MotionError naming the folder when it does not load."""
     return _motion_run(str(Path(path).resolve()), run_mtime_ns(path))
+
+
+def lock_note(ds) -> None:
+    """Before a write from a page: say so when another writer holds the dataset lock (an import, a save, features
+    being stored), since the write then waits for it, up to the store's lock timeout."""
+    from choreo.dataset import store
+
+    if ds.lock_busy():
+        st.info(
+            f"Another writer holds the dataset lock (a save, an import or features being stored): this waits for it, "
+            f"up to {store.LOCK_TIMEOUT_S:.0f} s.",
+            icon=":material/hourglass_top:",
+        )

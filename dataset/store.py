@@ -780,6 +780,23 @@ class Dataset:
 
         return held()
 
+    def lock_busy(self) -> bool:
+        """Whether another writer holds the lock now (another process, or another thread of this one): a writer about
+        to wait for it can say so first. A look, not a reservation: the lock may be free or taken a moment later."""
+        path = self.root / LOCK_NAME
+        if not path.is_file() or path.is_symlink():
+            return False
+        # Its own open file, not the process's shared lock object: flock then conflicts with any other holder.
+        probe = FileLock(str(path), is_singleton=False, thread_local=False)
+        try:
+            probe.acquire(timeout=0)
+        except Timeout:
+            return True
+        except OSError:
+            return False
+        probe.release()
+        return False
+
     def clean_leftovers(self) -> int:
         """Remove temporary files of killed writers (under the lock, by the next writer)."""
         n = clean_stale_tmp(self.root)

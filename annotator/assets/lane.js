@@ -2,7 +2,7 @@
 // browser at once; every edit goes to the server in the background, in order, and a refused one is undone here.
 
 const NIL = 'NIL';
-const LANE_PX = {draft: 30, steps: 46, ruler: 24};
+const LANE_PX = {draft: 40, steps: 46, ruler: 24};
 const EDGE_PX = 6;  // a press this close to a step's right end drags its length
 const DRAG_PX = 4;  // a press that moves less than this is a click
 

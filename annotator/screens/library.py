@@ -40,6 +40,8 @@ else:
             )
             go = st.form_submit_button("Add to the library", type="primary")
         if go:
+            if ups:
+                state.lock_note(ds)
             for up in ups or []:
                 try:
                     res = add_c3d_upload(ds, up.name, up.getvalue(), actor=state.actor())

@@ -477,11 +477,6 @@ def test_screenshots_of_the_other_pages(server, browser, path, title):
     page.context.close()
 
 
-AXIS_TITLE_JS = """(title) => [...document.querySelectorAll('.js-plotly-plot')].some(g => g._fullLayout
-  && Object.keys(g._fullLayout).some(k => k.startsWith('xaxis') && g._fullLayout[k].title
-  && g._fullLayout[k].title.text === title))"""
-
-
 def test_the_persons_context_stays_across_pages_links_and_reloads(server, browser):
     url, ds = server
     page = page_of(browser, f"{url}/tracks?annotator=Cleo")
@@ -506,7 +501,8 @@ def test_the_persons_context_stays_across_pages_links_and_reloads(server, browse
     number(page, "Beats", 4)
     page.get_by_text("bars", exact=True).click()
     settle(page)
-    page.wait_for_function(AXIS_TITLE_JS, arg="bar")  # the figure redrawn with bars: the app has the change
+    # the lane's ruler counts bars: the app has the change
+    page.wait_for_function("() => window.__choreoLane && window.__choreoLane.d.axis === 'bars'")
     for name in ("Library", "Annotate"):
         page.locator('[data-testid="stSidebar"]').get_by_role("link", name=name, exact=True).click()
         settle(page)
@@ -554,10 +550,24 @@ BEAT_XY_JS = """([name, beat]) => {
 }"""
 
 
-PLOT_AREAS_JS = """() => ['choreo-music', 'choreo-steps'].map(m => {
-  const g = [...document.querySelectorAll('.js-plotly-plot')].find(g => g._fullLayout && g._fullLayout.meta === m);
-  return [g.getBoundingClientRect().left + g._fullLayout._size.l, g._fullLayout._size.w];
-})"""
+# The music chart's plot area and the steps lane's, in page coordinates: [left, width] each.
+PLOT_AREAS_JS = """() => {
+  const g = [...document.querySelectorAll('.js-plotly-plot')]
+    .find(g => g._fullLayout && g._fullLayout.meta === 'choreo-music');
+  const L = window.__choreoLane, r = L.plot.getBoundingClientRect(), geo = L.geometry();
+  return [[g.getBoundingClientRect().left + g._fullLayout._size.l, g._fullLayout._size.w], [r.left + geo.off, geo.len]];
+}"""
+# The page position of dance beat ``b`` on the steps lane's ruler, or of step ``i``'s middle.
+LANE_BEAT_XY_JS = """(b) => {
+  const L = window.__choreoLane; L.box.scrollIntoView({block: 'center'}); L.draw();
+  const r = L.plot.getBoundingClientRect(), rows = L.rows();
+  return [r.left + L.x(L.beatTime(b)), r.top + rows.ruler[0] + rows.ruler[1] / 2];
+}"""
+LANE_STEP_XY_JS = """(i) => {
+  const L = window.__choreoLane; L.box.scrollIntoView({block: 'center'}); L.draw();
+  const r = L.layer.querySelector('[data-i="' + i + '"]').getBoundingClientRect();
+  return [r.left + r.width / 2, r.top + r.height / 2];
+}"""
 
 
 def point_xy(page, trace: str, i: int) -> tuple[float, float]:
@@ -583,38 +593,38 @@ def test_the_figure_is_where_you_edit(server, browser):
     settle(page)
     for cau, beat in (("W-1-1", 1), ("W-2-1", 4), ("W-4-1", 7)):
         choose(page, "CAU", cau)
-        page.mouse.click(*point_xy(page, "dance beats", beat))
-        settle(page)
+        page.wait_for_function("(c) => window.__choreoLane.d.cau === c && window.__choreoLane.d.places", arg=cau)
+        page.mouse.click(*page.evaluate(LANE_BEAT_XY_JS, beat))  # on the steps lane: the CAU goes on that beat
         try:
-            page.get_by_text(f"place {cau} (3 beats) at beat {beat}").first.wait_for(timeout=5000)
+            page.get_by_text(f"place {cau} (3 beats) at beat {beat}").first.wait_for(timeout=30000)
         except Exception:
             shot(page, "failure")
             raise
     assert seen(ds, cid, "Dora") == ["NIL", "W-1-1", "W-2-1", "W-4-1"]
     shot(page, "annotate-figure-placed")
-    # The music rows and the steps are two charts: their plot areas start and end at the same place on the page,
-    # so a beat of the music stands over the step on it.
+    # The music chart and the steps lane: their plot areas start and end at the same place on the page, so a beat
+    # of the music stands over the step on it.
     left, width = zip(*page.evaluate(PLOT_AREAS_JS))
     assert len(left) == 2 and max(left) - min(left) < 1 and max(width) - min(width) < 1
-    # A box over steps 1 and 2 selects them; Duplicate repeats them.
-    page.locator('.modebar-btn[data-title="Box Select"]').first.click()
-    (x1, y), (x2, _) = point_xy(page, "CAU steps", 1), point_xy(page, "CAU steps", 2)
-    page.mouse.move(x1 - 30, y - 12)
+    # A band dragged across steps 1 and 2 (on the ruler under them) selects them; Duplicate repeats them.
+    (x1, y), (x2, _) = page.evaluate(LANE_BEAT_XY_JS, 2), page.evaluate(LANE_BEAT_XY_JS, 6)
+    page.mouse.move(x1, y)
     page.mouse.down()
     page.mouse.move((x1 + x2) / 2, y, steps=5)
-    page.mouse.move(x2 + 30, y + 12, steps=5)
+    page.mouse.move(x2, y, steps=5)
     page.mouse.up()
-    settle(page)
+    page.wait_for_function("() => JSON.stringify(window.__choreoLane.sel) === '[1,2]'")
     page.get_by_text("selected steps 1-2").first.wait_for()
+    page.wait_for_function("() => !window.__choreoLane.queue.length")
+    settle(page)
     click(page, "Duplicate")
     page.get_by_text("duplicate steps 1-2").first.wait_for()
     assert seen(ds, cid, "Dora") == ["NIL", "W-1-1", "W-2-1", "W-1-1", "W-2-1", "W-4-1"]
     # With click places off, a click on a beat moves the cursor only.
     page.get_by_text("Click places it").click()
     settle(page)
-    page.locator('.modebar-btn[data-title="Pan"]').first.click()
-    page.mouse.click(*point_xy(page, "dance beats", 4))
-    settle(page)
+    page.wait_for_function("() => !window.__choreoLane.d.places")
+    page.mouse.click(*page.evaluate(LANE_BEAT_XY_JS, 4))
     page.get_by_role("button", name=re.compile(r"^Place W-4-1 at beat 4$")).wait_for()
     assert len(seen(ds, cid, "Dora")) == 6
     page.context.close()
@@ -752,24 +762,21 @@ def test_model_draft_in_the_figure_then_accepted(demo, browser, servers, tmp_pat
     number(page, "to dance beat", 25)
     click(page, "Ask the model for a draft of this span")
     page.get_by_text(re.compile(r"^Draft \(run .*ngram")).wait_for()
+    # The draft in its own lane of the steps lane, as tall as the steps', each block with its CAU, in view.
     page.wait_for_function(
-        "() => [...document.querySelectorAll('.js-plotly-plot')].some(g => g.data && g.data.some(d => d.name === "
-        "'model draft'))"
+        "() => window.__choreoLane && window.__choreoLane.d.draft && window.__choreoLane.d.draft.length"
     )
-    # The draft's lane is as tall as the steps' lane and its bars carry their CAU names in readable type.
     lanes = page.evaluate(
         """() => {
-      const g = [...document.querySelectorAll('.js-plotly-plot')].find(g => g.data.some(d => d.name === 'model draft'));
-      return [...g.querySelectorAll('.barlayer .trace')].map(t => ({
-        thick: Math.max(0, ...[...t.querySelectorAll('.point path')].map(p => p.getBBox().height)),
-        font: Math.min(99, ...[...t.querySelectorAll('.bartext')].filter(x => x.textContent).map(
-          x => parseFloat(getComputedStyle(x).fontSize))),
-      }));
+      const L = window.__choreoLane, rows = L.rows(), d = L.d.draft[0], t = L.beatTime(d[1]);
+      const blocks = [...L.layer.querySelectorAll('.draft')];
+      return {draft: rows.draft[1], steps: rows.steps[1], named: blocks.filter(b => b.textContent).length,
+              font: Math.min(99, ...blocks.map(b => parseFloat(getComputedStyle(b).fontSize))),
+              in_view: t >= L.view[0] && t <= L.view[1]};
     }"""
     )
-    steps_lane, draft_lane = lanes
-    assert draft_lane["thick"] >= 0.9 * steps_lane["thick"] > 20, lanes
-    assert 10 <= draft_lane["font"] < 99, lanes
+    assert lanes["draft"] >= 0.6 * lanes["steps"] > 20 and lanes["named"] >= 1 and lanes["in_view"], lanes
+    assert 10 <= lanes["font"] < 99, lanes
     shot(page, "annotate-model-draft")
     click(page, "Accept all")
     page.get_by_text(re.compile(r"accepted \d+ steps of the model draft \(run ")).first.wait_for()

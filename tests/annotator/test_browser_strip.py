@@ -41,14 +41,12 @@ def continuation(page) -> list[str]:
     return [label.split(maxsplit=1)[1].strip() for label, _ in got]
 
 
-# The steps chart's x range holds x [s] (the beat cursor's line when x is None).
+# The steps lane's view holds x [s] (the beat cursor when x is None).
 IN_VIEW_JS = """(x) => {
-  const g = [...document.querySelectorAll('.js-plotly-plot')]
-    .filter(g => g.layout && g.layout.meta === 'choreo-steps' && g.isConnected).pop();
-  if (!g || !g._fullLayout) return false;
-  const c = (g.layout.shapes || []).find(s => s.name === 'beat cursor');
-  const at = x === null ? (c ? Number(c.x0) : NaN) : x, r = g._fullLayout.xaxis.range.map(Number);
-  return at >= r[0] && at <= r[1];
+  const L = window.__choreoLane;
+  if (!L || !L.d || !L.view || !L.box.isConnected) return false;
+  const at = x === null ? L.beatTime(L.cursor) : x;
+  return at >= L.view[0] && at <= L.view[1];
 }"""
 
 
