@@ -49,6 +49,12 @@ STEPS = (
 )
 
 
+def cpu_s() -> float:
+    """CPU seconds of this process and its finished children (a pool's workers, once it is shut down)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def load_average() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3]) if Path("/proc/loadavg").exists() else "n/a"
 
@@ -168,12 +174,14 @@ def main() -> None:
         ids = list(present["track_id"])[: a.tracks or None]
         jobs = track_settings(ds, ids)
 
+        c = cpu_s()
         before, before_s = run_tracks(jobs, "before", a.workers)
+        before_cpu = cpu_s() - c
         audio = sum(r.duration_s for r in before)
 
-        t = time.perf_counter()
+        t, c = time.perf_counter(), cpu_s()
         s = run_features(ds, ids, workers=a.workers)
-        after_s = time.perf_counter() - t
+        after_s, after_cpu = time.perf_counter() - t, cpu_s() - c
         if s.failed:
             print(f"FAILED: {[(r.track_id, r.error) for r in s.failed]}")
         after_steps = summed(r.timings_s for r in s.results)
@@ -186,7 +194,13 @@ def main() -> None:
             f"  speed-up {before_s / after_s:.2f}x; target <= 90 s for the release's 47 tracks (>= 100x realtime): "
             f"{'met' if audio / after_s >= 100 else 'MISSED'}"
         )
-        print("realtime factor per step (audio s / compute s, one process):")
+        print(
+            f"  CPU time, all processes (less swayed by other work than wall time): before {before_cpu:.1f} s, after "
+            f"{after_cpu:.1f} s, {before_cpu / after_cpu:.2f}x; audio s per CPU s: before {audio / before_cpu:.1f}x, "
+            f"after {audio / after_cpu:.1f}x (on {a.workers} idle cores at best {a.workers * audio / after_cpu:.0f}x "
+            "realtime)"
+        )
+        print("realtime factor per step (audio s / wall s, one process):")
         print(step_table(audio, summed(r.steps_s for r in before), after_steps))
         fe = audio / after_steps["front_end"]
         print(f"  front end after: {fe:.0f}x realtime per process (target >= 200x: {'met' if fe >= 200 else 'MISSED'})")
