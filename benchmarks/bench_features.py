@@ -13,7 +13,10 @@ With ``--upload``: instead, the upload of a 4-minute song (the release's C-6, 23
 fresh demo dataset until its features and grid are committed, as the annotator does it, before
 (the old pipeline on one thread, in the page's run) and after (the background queue, networks
 loaded at the server's start), each ``--repeat`` times (target < 4 s on a quiet machine).
+With ``--front-end``: only the networks' front end, madmom's against the float32 one, in this one
+process on the first ``--tracks`` tracks (default 6), in CPU and wall seconds.
 Run: python benchmarks/bench_features.py [--workers 2] [--tracks N] [--naive] [--upload [--repeat 3]]
+[--front-end]
 Timings depend on what else the machine runs: the load average is printed before and after.
 """
 
@@ -160,9 +163,13 @@ def main() -> None:
     ap.add_argument("--naive", action="store_true", help="also each madmom processor on its own (slow)")
     ap.add_argument("--upload", action="store_true", help="only the upload of one 4-minute song")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--front-end", action="store_true", help="only the front end, one process")
     a = ap.parse_args()
     if a.upload:
         upload(a.repeat)
+        return
+    if a.front_end:
+        front_end(a.tracks or 6)
         return
     from choreo.dataset.music.pipeline import run_features
 
@@ -219,6 +226,43 @@ def main() -> None:
                 f"realtime); after is {naive_s / after_s:.2f}x faster"
             )
     print(f"load average after: {load_average()}")
+
+
+def front_end(n_tracks: int) -> None:
+    """The networks' inputs of the first ``n_tracks`` tracks, madmom's classes against the float32 pass."""
+    from threadpoolctl import threadpool_limits
+
+    from choreo.dataset.media import decode_audio
+    from choreo.dataset.music.extract import to_mono_44k
+    from choreo.dataset.music.frontend import chroma_input, network_inputs, network_inputs_madmom
+
+    print(f"load average before: {load_average()}")
+    paths = sorted((SRC / "music").rglob("*.mp3"))[:n_tracks]
+    spent = {k: [0.0, 0.0] for k in ("madmom", "float32", "float32, chroma's too")}
+    audio = 0.0
+    with threadpool_limits(limits=1, user_api="blas"):
+        for p in paths:
+            x = to_mono_44k(*decode_audio(p, []))
+            audio += len(x) / 44100
+            for k, f in (
+                ("madmom", network_inputs_madmom),
+                ("float32", network_inputs),
+                ("float32, chroma's too", lambda x: (network_inputs(x), chroma_input(x))),
+            ):
+                t, c = time.perf_counter(), time.process_time()
+                f(x)
+                spent[k][0] += time.perf_counter() - t
+                spent[k][1] += time.process_time() - c
+    for k, (wall, cpu) in spent.items():
+        print(
+            f"  {k:22} {audio / wall:6.0f}x realtime by wall time, {audio / cpu:6.0f}x by CPU time "
+            f"({len(paths)} tracks, {audio / 60:.1f} min)"
+        )
+    fe = audio / spent["float32"][1]
+    print(
+        f"  speed-up {spent['madmom'][1] / spent['float32'][1]:.2f}x (CPU); target >= 200x per process: "
+        f"{'met' if fe >= 200 else 'MISSED'} by CPU time; load average after: {load_average()}"
+    )
 
 
 UPLOAD_SONG = SRC / "music" / "C" / "6.mp3"
