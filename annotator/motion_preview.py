@@ -57,6 +57,7 @@ class LearnedPreview:
     bones: list[tuple[int, int]]  # (parent, child) joint indices
     frame_rate_hz: float
     n_junctions: int  # junctions the run filled
+    transition: str = ""  # what filled them, in words (which method, and why)
     held: tuple[str, ...]  # CAUs without a usable clip (their steps hold the pose)
     notes: tuple[str, ...]  # why each was held
 
@@ -71,10 +72,18 @@ def check_layout(run: InpaintRun, joints: tuple[str, ...], parents: tuple[int, .
 
 
 def learned_preview(
-    ds: Dataset, specs: Sequence[StepSpec], beat_times_s: np.ndarray, run: InpaintRun, fps: float = PREVIEW_FPS
+    ds: Dataset,
+    specs: Sequence[StepSpec],
+    beat_times_s: np.ndarray,
+    run: InpaintRun,
+    fps: float = PREVIEW_FPS,
+    run_dir: Path | None = None,
 ) -> LearnedPreview:
-    """The dance of ``specs`` on ``beat_times_s`` (budget + 1,) [s] with the junctions filled by ``run``, at ``fps``.
+    """The dance of ``specs`` on ``beat_times_s`` (budget + 1,) [s] with the junctions filled, at ``fps``.
 
+    With ``run_dir`` (the run's folder) the junctions get what ``choreo synthesize`` gives them by default: the
+    method that ranks first on the run's real-junction table (``junctions.json``; the cubic fill without one),
+    each span moved to the chosen cut; without it, the run's model over its spans. ``transition`` says which.
     Raises MotionError when no step has a usable clip or the run fits another skeleton layout.
     """
     steps = [(s.cau, int(s.n_beats)) for s in specs]
@@ -82,7 +91,17 @@ def learned_preview(
     library = load_clip_library(ds, sorted({c for c, _ in steps if c not in NO_MOTION}))
     check_layout(run, library.joints, library.parents)
     dance = assemble(timings, library, fps=run.fps)
-    dance = resample(apply_transitions(dance, run.transition()), fps)
+    if run_dir is None:
+        model, how, margin = run.transition(), "the learned transitions of the run", 0
+    else:
+        from choreo.baselines.motion.synthesize import DEFAULT_CUT_MARGIN, choose_transition
+
+        notes: list[str] = []
+        model, how = choose_transition(
+            "best", Path(run_dir), library.joints, library.parents, run.fps, run.config.mask_frames, notes
+        )
+        margin = DEFAULT_CUT_MARGIN
+    dance = resample(apply_transitions(dance, model, margin), fps)
     held = tuple(sorted({c for c, _ in steps if c not in NO_MOTION and c not in library.clips}))
     return LearnedPreview(
         points_mm=dance.joint_centres_mm(),
@@ -90,6 +109,7 @@ def learned_preview(
         bones=[(p, j) for j, p in enumerate(dance.parents) if p >= 0],
         frame_rate_hz=dance.fps,
         n_junctions=len(dance.junctions),
+        transition=how,
         held=held,
         notes=dance.notes,
     )

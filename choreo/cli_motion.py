@@ -26,6 +26,8 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
         method=a.method,
         seed=a.seed,
         video=Path(a.video) if a.video else None,
+        transition=a.transition,
+        cut_margin_frames=a.cut_margin,
     )
     for note in res.notes:
         print(f"warning: {note}", file=sys.stderr)
@@ -167,7 +169,24 @@ def register(sub) -> None:
     s.add_argument("--dance-type", required=True, choices=tuple(DANCE_TYPES))
     s.add_argument("--cau", required=True, metavar="RUN", help="a CAU run ('choreo train cau')")
     s.add_argument(
-        "--motion", metavar="RUN", help="an inpainting run ('choreo motion train'); default: linear blending"
+        "--motion",
+        metavar="RUN",
+        help="an inpainting run ('choreo motion train'); with --transition best it is used when its real-junction "
+        "table ('choreo motion evaluate --write') ranks it first",
+    )
+    s.add_argument(
+        "--transition",
+        choices=("best", "zero-velocity", "slerp", "blend", "cubic", "inpainting"),
+        default="best",
+        help="what fills the junctions; best (default): the method with the lowest L2Q on the real-junction table "
+        "(the cubic fill without a run); the line printed says which",
+    )
+    s.add_argument(
+        "--cut-margin",
+        type=int,
+        default=16,
+        metavar="N",
+        help="move each span up to N frames (clips' rate) to where the poses either side agree best; 0: centred",
     )
     s.add_argument("--ds", help="the dataset whose clips give the motion (default: the one the CAU run was trained on)")
     s.add_argument("-o", "--output", required=True, help="output directory")
@@ -176,7 +195,7 @@ def register(sub) -> None:
         "--blend-frames",
         type=int,
         default=32,
-        help="linear blending window at each junction [frames at the clips' rate]",
+        help="frames filled at each junction, whatever the method [frames at the clips' rate]",
     )
     s.add_argument("--method", choices=DECODING_METHODS, default=DEFAULT_METHOD)
     s.add_argument("--seed", type=int, default=0)

@@ -78,12 +78,39 @@ def window_around(
     return quat[idx], root_mm[idx], first
 
 
-def apply_transitions(d: DanceMotion, model: Transition) -> DanceMotion:
-    """The dance with each junction's middle ``mask_frames`` filled by ``model`` (at the dance's frame rate)."""
+def junction_shifts(d: DanceMotion, mask_frames: int, margin_frames: int) -> list[int]:
+    """Per junction of ``d``, the frames its span of ``mask_frames`` moves by to the chosen cut
+    (:mod:`choreo.baselines.motion.cuts`): at most ``margin_frames``, the span still covering the junction and
+    lying in the two steps that meet there; 0 everywhere when ``margin_frames`` is 0."""
+    if margin_frames <= 0 or not d.junctions:
+        return [0] * len(d.junctions)
+    from choreo.baselines.motion.cuts import choose_shift, pose_features
+
+    feats = pose_features(d.joint_centres_mm(), d.local_quat[:, 0])
+    out = []
+    for j in d.junctions:
+        a0 = j - mask_frames // 2
+        before, after = d.step_of_frame[j - 1], d.step_of_frame[j]
+        ok = [
+            s
+            for s in range(-margin_frames, margin_frames + 1)
+            if a0 + s < j < a0 + s + mask_frames
+            and a0 + s - 2 >= 0
+            and a0 + s + mask_frames + 1 < d.n_frames
+            and d.step_of_frame[a0 + s - 1] == before
+            and d.step_of_frame[a0 + s + mask_frames] == after
+        ]
+        out.append(choose_shift(feats, (a0, a0 + mask_frames), ok))
+    return out
+
+
+def apply_transitions(d: DanceMotion, model: Transition, cut_margin_frames: int = 0) -> DanceMotion:
+    """The dance with each junction's ``mask_frames`` filled by ``model`` (at the dance's frame rate): centred on
+    the junction, or moved by up to ``cut_margin_frames`` to the chosen cut (:func:`junction_shifts`)."""
     q, p = d.local_quat.copy(), d.root_position_mm.copy()
     T, m = model.context_frames, model.mask_frames
-    for j in d.junctions:
-        wq, wp, first = window_around(q, p, j, T)
+    for j, shift in zip(d.junctions, junction_shifts(d, m, cut_margin_frames)):
+        wq, wp, first = window_around(q, p, j + shift, T)
         start = T // 2 - m // 2
         fq, fp = model.fill(wq, wp, start, start + m)
         for k in range(start, start + m):

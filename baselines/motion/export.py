@@ -84,7 +84,8 @@ def choose_euler_order(quat: np.ndarray, orders: tuple[str, ...] = EULER_ORDERS)
 def euler_report(b: BvhData, near_deg: float = 5.0) -> dict:
     """How a BVH's rotation channels move: the largest one-frame change of any rotation channel [deg], the largest
     one-frame turn of any joint that it encodes [deg], the most any channel moved beyond its joint's turn in one
-    frame [deg] (a flip: the angles swing where the joint hardly turns), and how many middle angles lie within
+    frame where that turn is under 20 degrees [deg] (a flip: the angles swing where the joint hardly turns), and
+    how many middle angles lie within
     ``near_deg`` of +-90 (where the order locks)."""
     col, jumps, turns, excess, near = 0, [0.0], [0.0], [0.0], 0
     for ch in b.channels:
@@ -97,7 +98,9 @@ def euler_report(b: BvhData, near_deg: float = 5.0) -> dict:
                 r = Rotation.from_euler(order, e, degrees=True)
                 turn = np.degrees((r[:-1].inv() * r[1:]).magnitude())
                 turns.append(float(turn.max()))
-                excess.append(float((np.abs(np.diff(e, axis=0)).max(axis=1) - turn).max()))
+                small = turn < 20.0  # a flip: a small turn, a large swing (large turns move any triple a lot)
+                if small.any():
+                    excess.append(float((np.abs(np.diff(e, axis=0)).max(axis=1) - turn)[small].max()))
             near += int((np.abs(np.abs(e[:, 1]) - 90.0) < near_deg).sum())
         col += len(ch)
     return {

@@ -60,7 +60,7 @@ from choreo.baselines.motion.io import read_run, write_run
 from choreo.baselines.motion.rotations import about_z, yaw_rad
 from choreo.baselines.motion.train import Recording, cut_windows, frame_params, rotating_joints, split_files
 
-AE_FORMAT = "choreo-motion-ae/1"
+AE_FORMAT = "choreo-motion-ae/2"  # 2: the PCA-started linear path (MotionAEConfig.linear_path)
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,7 @@ class MotionAEConfig:
     feature_dim: int = 16  # F: the feature vector (small: the held-out set has ~100 windows to estimate its covariance)
     n_down: int = 4  # stride-2 layers: T / 2^n_down frames reach the bottleneck
     kernel: int = 5  # over time [frames]
+    linear_path: bool = True  # a PCA-started linear map beside the convolutions (see MotionAE)
 
     def __post_init__(self) -> None:
         if self.n_down < 1 or self.window_frames % (2**self.n_down):
@@ -94,10 +95,19 @@ class MotionAETrainConfig:
     stride_frames: int = 24  # between training windows [frames]
     n_test_files: int = 3  # recordings held out (the inpainting run's split with the same seed)
     seed: int = 0
+    linear_lr_scale: float = 0.0  # the PCA-started linear path learns at this fraction of lr (0: it stays the PCA)
+    time_reversed: bool = True  # also train on every window played backwards
 
 
 class MotionAE(nn.Module):
-    """(B, P, T) standardised window parameters -> (B, F) features -> (B, P, T) reconstruction."""
+    """(B, P, T) standardised window parameters -> (B, F) features -> (B, P, T) reconstruction.
+
+    With ``cfg.linear_path`` (the default) a linear map runs beside the convolutions both ways and is started
+    at the training windows' first ``F`` principal components (:func:`train_autoencoder` sets it), the
+    convolutions' last layers at zero: the untrained model is that PCA, and training adds what the
+    convolutions find beyond it. Without it, the convolutional autoencoder alone reconstructed held-out
+    recordings worse than the 16-component PCA (0.47 against 0.42, standardised MSE).
+    """
 
     def __init__(self, n_params: int, cfg: MotionAEConfig):
         super().__init__()
@@ -110,23 +120,50 @@ class MotionAE(nn.Module):
         self.from_feature = nn.Linear(cfg.feature_dim, H * T_b)
         self.up = nn.ModuleList(nn.Conv1d(H, H, k, padding=k // 2) for _ in range(cfg.n_down))
         self.out = nn.Conv1d(H, n_params, 1)
+        if cfg.linear_path:
+            D = n_params * cfg.window_frames
+            self.lin_enc = nn.Linear(D, cfg.feature_dim)  # (B, P*T) -> (B, F)
+            self.lin_dec = nn.Linear(cfg.feature_dim, D)  # (B, F) -> (B, P*T)
+            nn.init.zeros_(self.to_feature.weight)
+            nn.init.zeros_(self.to_feature.bias)
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
         # the standardisation travels with the weights (buffers are in the state dict)
         self.register_buffer("mean", torch.zeros(n_params, 1))
         self.register_buffer("std", torch.ones(n_params, 1))
 
+    def init_linear(self, x_std: torch.Tensor) -> None:
+        """Start the linear path at the PCA of standardised windows ``x_std`` (N, P, T)."""
+        X = x_std.flatten(1).double()  # (N, P*T)
+        mu = X.mean(dim=0)
+        # the leading components only, by randomised SVD (Halko et al. 2011): the full SVD of a few thousand
+        # 12,096-d windows took 5 minutes on one thread
+        torch.manual_seed(0)
+        _, _, V = torch.svd_lowrank(X - mu, q=self.cfg.feature_dim + 16, niter=6)
+        V = V[:, : self.cfg.feature_dim].T  # (F, P*T)
+        with torch.no_grad():
+            self.lin_enc.weight.copy_(V.float())
+            self.lin_enc.bias.copy_(-(V @ mu).float())
+            self.lin_dec.weight.copy_(V.T.float())
+            self.lin_dec.bias.copy_(mu.float())
+
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(B, P, T) raw parameters -> (B, F)."""
         h = (x - self.mean) / self.std
+        z = self.lin_enc(h.flatten(1)) if self.cfg.linear_path else 0.0
         for conv in self.down:
             h = F.relu(conv(h))  # (B, H, T / 2^i)
-        return self.to_feature(h.flatten(1))  # (B, F)
+        return z + self.to_feature(h.flatten(1))  # (B, F)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         """(B, F) -> (B, P, T) standardised parameters."""
         h = F.relu(self.from_feature(z)).view(z.shape[0], self.cfg.hidden, self.cfg.bottleneck_frames)
         for conv in self.up:
             h = F.relu(conv(F.interpolate(h, scale_factor=2, mode="linear", align_corners=False)))
-        return self.out(h)  # (B, P, T)
+        out = self.out(h)  # (B, P, T)
+        if self.cfg.linear_path:
+            out = out + self.lin_dec(z).view(z.shape[0], self.n_params, self.cfg.window_frames)
+        return out
 
     def loss(self, x: torch.Tensor) -> torch.Tensor:
         """Mean squared reconstruction error of the standardised window (B, P, T)."""
@@ -181,6 +218,7 @@ class MotionAERun:
     train_s: float = 0.0
     n_windows: int = 0
     test_loss: float | None = None  # reconstruction error on the held-out recordings' windows (none trained on them)
+    pca_test_loss: float | None = None  # the same for the training windows' PCA of as many components
 
     @torch.no_grad()
     def features(self, windows: np.ndarray, batch: int = 256) -> np.ndarray:
@@ -215,7 +253,13 @@ def train_autoencoder(
     model.mean.copy_(x.mean(dim=(0, 2))[:, None])
     # a channel that never moves (a joint held still in every take) would divide by zero
     model.std.copy_(x.std(dim=(0, 2))[:, None].clamp_min(1e-3))
-    opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
+    if cfg.linear_path:
+        model.init_linear((x - model.mean) / model.std)
+    linear = [p for n, p in model.named_parameters() if n.startswith("lin_")]
+    rest = [p for n, p in model.named_parameters() if not n.startswith("lin_")]
+    # the PCA's weights are ~1/sqrt(P*T) each: at the convolutions' rate Adam would wreck them in a few steps
+    groups = [{"params": rest}] + ([{"params": linear, "lr": tcfg.lr * tcfg.linear_lr_scale}] if linear else [])
+    opt = torch.optim.Adam(groups, lr=tcfg.lr)
     history: list[dict] = []
     t0 = time.perf_counter()
     for epoch in range(1, tcfg.epochs + 1):
@@ -255,14 +299,17 @@ def train_motion_ae(
         test_ids = sorted(test_files)
         train_ids = [i for i in sorted(ids) if i not in test_ids]
     w = windows_array([r for r in recs if r.c3d_id in train_ids], parents, cfg.window_frames, tcfg.stride_frames)
+    if tcfg.time_reversed:  # a window backwards is motion too; the features should not care which way it runs
+        w = np.ascontiguousarray(np.concatenate([w, w[:, :, ::-1]]))
     if log:
         log(f"autoencoder: {len(w)} training windows from {len(train_ids)} recordings; held out {test_ids}")
     model, history, secs = train_autoencoder(w, cfg, tcfg, log)
     wt = windows_array([r for r in recs if r.c3d_id in test_ids], parents, cfg.window_frames, tcfg.stride_frames)
-    test_loss = None
+    test_loss = pca_loss = None
     if len(wt):
         with torch.no_grad():
             test_loss = float(model.loss(torch.from_numpy(wt)))
+        pca_loss = pca_reconstruction_error(w, wt, cfg.feature_dim, model.mean.numpy(), model.std.numpy())
     return MotionAERun(
         model=model,
         config=cfg,
@@ -276,6 +323,7 @@ def train_motion_ae(
         train_s=secs,
         n_windows=len(w),
         test_loss=test_loss,
+        pca_test_loss=pca_loss,
     )
 
 
@@ -295,6 +343,7 @@ def save_motion_ae(run: MotionAERun, out: Path) -> None:
         "train_s": run.train_s,
         "n_windows": run.n_windows,
         "test_loss": run.test_loss,
+        "pca_test_loss": run.pca_test_loss,
         "n_params": run.model.n_params,
     }
     write_run(out, meta, run.model.state_dict())
@@ -323,12 +372,29 @@ def load_motion_ae(path: Path) -> MotionAERun:
             train_s=float(meta["train_s"]),
             n_windows=int(meta["n_windows"]),
             test_loss=meta.get("test_loss"),
+            pca_test_loss=meta.get("pca_test_loss"),
         )
     except (KeyError, TypeError, ValueError, RuntimeError, OSError) as exc:
         raise MotionError(
             f"{d}: the autoencoder's config or weights do not load ({type(exc).__name__}: {exc})"
         ) from None
     return run
+
+
+def pca_reconstruction_error(
+    train: np.ndarray, test: np.ndarray, n_components: int, mean: np.ndarray, std: np.ndarray
+) -> float:
+    """Standardised MSE of ``test`` windows (N, P, T) rebuilt from the first ``n_components`` principal components
+    of ``train`` (torch's randomised SVD, as :meth:`MotionAE.init_linear`), both standardised by ``mean``, ``std``
+    (P, 1): the linear reference an autoencoder's bottleneck of as many features should beat."""
+    a = torch.from_numpy(((train - mean) / std).reshape(len(train), -1)).double()
+    b = torch.from_numpy(((test - mean) / std).reshape(len(test), -1)).double()
+    mu = a.mean(dim=0)
+    torch.manual_seed(0)
+    _, _, V = torch.svd_lowrank(a - mu, q=n_components + 16, niter=6)
+    V = V[:, :n_components]  # (P*T, k)
+    rebuilt = (b - mu) @ V @ V.T + mu
+    return float(((rebuilt - b) ** 2).mean())
 
 
 def frechet_distance(feats_a: np.ndarray, feats_b: np.ndarray) -> float:
@@ -397,4 +463,73 @@ def transition_fid(
             filled.append(window_params(q, p, rot))
         f = ae.features(np.stack(filled).astype(np.float32))
         out[name] = {"fid": frechet_distance(f_real, f), "n_windows": len(wins), "mask_frames": mask_frames}
+    return out
+
+
+def fid_interval(
+    feats_real: np.ndarray, feats_fake: np.ndarray, n_boot: int = 200, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(FID, low, high): the Fréchet distance and a percentile bootstrap interval at ``level``.
+
+    The windows are paired (window i of ``feats_fake`` is window i of ``feats_real`` filled), so each resample
+    draws window indices with replacement and takes both sets' rows: the interval is of the distance, for
+    these windows' variety.
+    """
+    a, b = np.asarray(feats_real, dtype=np.float64), np.asarray(feats_fake, dtype=np.float64)
+    if len(a) != len(b):
+        raise ValueError(f"paired feature sets need as many rows: {len(a)} and {len(b)}")
+    rng = np.random.default_rng(seed)
+    boots = []
+    for _ in range(n_boot):
+        i = rng.integers(0, len(a), len(a))
+        boots.append(frechet_distance(a[i], b[i]))
+    lo, hi = np.percentile(boots, [50 * (1 - level), 100 - 50 * (1 - level)])
+    return frechet_distance(a, b), float(lo), float(hi)
+
+
+def noise_floor(feats_real: np.ndarray, n_boot: int = 200, seed: int = 0) -> tuple[float, float, float]:
+    """(FID, low, high) of the real windows' two halves (a random split by ``seed``) against each other: what two
+    samples of real motion of this size score; a transition scoring within it is as real as this set can tell.
+    The interval bootstraps each half."""
+    f = np.asarray(feats_real, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(len(f))
+    h1, h2 = f[perm[: len(f) // 2]], f[perm[len(f) // 2 : 2 * (len(f) // 2)]]
+    boots = [
+        frechet_distance(h1[rng.integers(0, len(h1), len(h1))], h2[rng.integers(0, len(h2), len(h2))])
+        for _ in range(n_boot)
+    ]
+    lo, hi = np.percentile(boots, [2.5, 97.5])
+    return frechet_distance(h1, h2), float(lo), float(hi)
+
+
+def windows_fid(
+    ae: MotionAERun,
+    windows: list[tuple[Recording, int, int, int]],
+    parents: tuple[int, ...],
+    methods: dict[str, Transition],
+    n_boot: int = 200,
+    seed: int = 0,
+) -> dict[str, dict]:
+    """FID with a bootstrap interval of each method's filled windows against the real ones, and the real windows'
+    noise floor (key ``"real halves"``). ``windows``: (recording, first frame, span start, span end) in window
+    frames, every window ``ae.config.window_frames`` long."""
+    T = ae.config.window_frames
+    rot = rotating_joints(parents)
+    if len(windows) < 4:
+        raise MotionError(f"{len(windows)} windows; FID with halves needs at least 4")
+    real = np.stack(
+        [window_params(r.local_quat[a : a + T], r.root_position_mm[a : a + T], rot) for r, a, _, _ in windows]
+    )
+    f_real = ae.features(real.astype(np.float32))
+    fid, lo, hi = noise_floor(f_real, n_boot, seed)
+    out = {"real halves": {"fid": fid, "low": lo, "high": hi, "n_windows": len(windows) // 2}}
+    for name, model in methods.items():
+        filled = []
+        for r, a, s, e in windows:
+            q, p = model.fill(r.local_quat[a : a + T], r.root_position_mm[a : a + T], s, e)
+            filled.append(window_params(q, p, rot))
+        f = ae.features(np.stack(filled).astype(np.float32))
+        fid, lo, hi = fid_interval(f_real, f, n_boot, seed)
+        out[name] = {"fid": fid, "low": lo, "high": hi, "n_windows": len(windows)}
     return out

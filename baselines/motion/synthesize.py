@@ -3,8 +3,9 @@
 1. features and CAU prediction of a trained run (:func:`choreo.baselines.cau.predict.predict_file`);
 2. the steps laid on the music's beats and turned into motion from the dataset's
    clips (:mod:`choreo.baselines.motion.sequence`), at the clips' frame rate;
-3. transitions at the junctions: the inpainting run given with ``motion_run``,
-   else linear blending over ``blend_frames``;
+3. transitions at the junctions, ``blend_frames`` long: by default the method
+   that scored best on the real-junction table (:func:`choose_transition`),
+   each span first moved to the chosen cut (:mod:`choreo.baselines.motion.cuts`);
 4. resampled to ``fps`` and written: the sequence (release JSON), BVH with
    continuous angles, C3D of the joint centres, the HTML player; with ``video``
    also an MP4 of the stick figure with the music (:mod:`choreo.baselines.motion.video`).
@@ -23,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from choreo.baselines.cau.generate import DEFAULT_METHOD
-from choreo.baselines.motion.blending import BlendConfig, LinearBlend, apply_transitions
+from choreo.baselines.motion.blending import apply_transitions
 from choreo.baselines.motion.clips import MotionError, load_clip_library
 from choreo.baselines.motion.export import dance_bvh, player_html, release_dance
 from choreo.baselines.motion.metrics import (
@@ -54,26 +55,56 @@ class Synthesis:
     span_end_jumps: VelocityJumps | None = None
 
 
-def _transition(motion_run: Path | None, joints: tuple[str, ...], fps: float, blend_frames: int, notes: list[str]):
-    if motion_run is None:
-        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
-    from choreo.baselines.motion.train import load_motion_run
+DEFAULT_TRANSITION = "cubic"  # best by L2Q on the release's real junctions among the methods that need no run
+DEFAULT_CUT_MARGIN = 16  # frames a span may move to the chosen cut [frames at the clips' rate]
 
-    run = load_motion_run(Path(motion_run))
-    if tuple(run.joints) != tuple(joints):
-        notes.append(
-            f"{motion_run}: the motion run was trained on another skeleton layout ({len(run.joints)} joints "
-            f"{list(run.joints[:4])}...) than the clips ({len(joints)} joints {list(joints[:4])}...); "
-            f"the junctions are blended linearly over {blend_frames} frames instead"
-        )
-        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
-    if run.fps != fps:
-        notes.append(
-            f"{motion_run}: the motion run works at {run.fps:g} fps, the clips at {fps:g} fps; "
-            f"the junctions are blended linearly over {blend_frames} frames instead"
-        )
-        return LinearBlend(BlendConfig(blend_frames)), f"linear blending over {blend_frames} frames"
-    return run.transition(), f"inpainting run {motion_run}"
+
+def choose_transition(
+    transition: str,
+    motion_run: Path | None,
+    joints: tuple[str, ...],
+    parents: tuple[int, ...],
+    fps: float,
+    span_frames: int,
+    notes: list[str],
+):
+    """(the Transition, what it is in words): ``transition`` by name, or ``'best'``: the method with the lowest
+    L2Q on the real-junction table that ``choreo motion evaluate --write`` stored with the motion run (the run
+    when it wins), else :data:`DEFAULT_TRANSITION`. A run of another skeleton layout or frame rate is refused
+    with a note and the cubic fill used instead."""
+    from choreo.baselines.motion.io import read_json
+    from choreo.baselines.motion.transitions import METHODS, baseline
+
+    if transition not in (*METHODS, "best"):
+        raise MotionError(f"no transition {transition!r}; choose one of {', '.join((*METHODS, 'best'))}")
+    run, why = None, ""
+    if motion_run is not None:
+        from choreo.baselines.motion.train import load_motion_run
+
+        run = load_motion_run(Path(motion_run))
+        if tuple(run.joints) != tuple(joints) or run.fps != fps:
+            notes.append(
+                f"{motion_run}: the motion run was trained on another skeleton layout or frame rate "
+                f"({len(run.joints)} joints at {run.fps:g} fps) than the clips ({len(joints)} joints at {fps:g} fps); "
+                "it is not used"
+            )
+            run = None
+    name = transition
+    if transition == "best":
+        table = read_json(Path(motion_run) / "junctions.json") if run is not None else None
+        if table and table.get("best") in METHODS and (table["best"] != "inpainting" or run is not None):
+            name, why = table["best"], f"best on the real-junction table of {motion_run}"
+        else:
+            name, why = DEFAULT_TRANSITION, "best on the real-junction table without a trained run"
+    if name == "inpainting":
+        if run is None:
+            notes.append(f"no usable motion run for inpainting; the junctions get the {DEFAULT_TRANSITION} fill")
+            name = DEFAULT_TRANSITION
+        else:
+            return run.transition(span_frames), f"inpainting run {motion_run}" + (f" ({why})" if why else "")
+    cfg = run.config if run is not None else None
+    model = baseline(name, span_frames, parents, cfg)
+    return model, f"{name} over {span_frames} frames" + (f" ({why})" if why else "")
 
 
 def synthesize(
@@ -88,6 +119,8 @@ def synthesize(
     method: str = DEFAULT_METHOD,
     seed: int = 0,
     video: Path | None = None,
+    transition: str = "best",
+    cut_margin_frames: int = DEFAULT_CUT_MARGIN,
 ) -> Synthesis:
     """Make and write a dance for ``music`` (see the module docstring).
 
@@ -126,8 +159,12 @@ def synthesize(
     notes: list[str] = []
     dance = assemble(timings, library)
     notes += list(dance.notes)
-    model, how = _transition(motion_run, library.joints, library.frame_rate_hz, blend_frames, notes)
-    dance = resample(apply_transitions(dance, model), fps)
+    model, how = choose_transition(
+        transition, motion_run, library.joints, library.parents, library.frame_rate_hz, blend_frames, notes
+    )
+    if cut_margin_frames:
+        how += f", cuts chosen within {cut_margin_frames} frames"
+    dance = resample(apply_transitions(dance, model, cut_margin_frames), fps)
     centres = dance.joint_centres_mm()
     sequence = [
         release_dance(

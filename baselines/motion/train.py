@@ -206,8 +206,8 @@ class InpaintRun:
     n_windows: dict = field(default_factory=dict)
     dataset_revision: int | None = None
 
-    def transition(self) -> "InpaintTransition":
-        return InpaintTransition(self.model, self.config, self.parents)
+    def transition(self, mask_frames: int | None = None) -> "InpaintTransition":
+        return InpaintTransition(self.model, self.config, self.parents, mask_frames)
 
 
 class InpaintTransition:
@@ -218,9 +218,12 @@ class InpaintTransition:
     on one span length (``mask_choices`` empty) has seen only that one.
     """
 
-    def __init__(self, model: InpaintModel | None, cfg: InpaintConfig, parents: tuple[int, ...]):
+    def __init__(
+        self, model: InpaintModel | None, cfg: InpaintConfig, parents: tuple[int, ...], mask_frames: int | None = None
+    ):
         self.model, self.cfg, self.parents = (model.eval() if model is not None else None), cfg, parents
-        self.context_frames, self.mask_frames = cfg.window_frames, cfg.mask_frames
+        # the span apply_transitions gives it (any span fits a window; this is the one a dance's junctions get)
+        self.context_frames, self.mask_frames = cfg.window_frames, int(mask_frames or cfg.mask_frames)
         self.rot = rotating_joints(parents)
 
     @torch.no_grad()

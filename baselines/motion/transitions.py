@@ -96,5 +96,5 @@ def baseline(name: str, mask_frames: int, parents: tuple[int, ...] | None = None
 
         if parents is None:
             raise ValueError("the cubic fill works on the model's parameters: give the skeleton's parents")
-        return InpaintTransition(None, replace(cfg or InpaintConfig(), masked_input="cubic"), parents)
+        return InpaintTransition(None, replace(cfg or InpaintConfig(), masked_input="cubic"), parents, mask_frames)
     raise ValueError(f"no baseline {name!r}; the baselines are {METHODS[:-1]}")

@@ -245,12 +245,13 @@ def test_synthesize_writes_every_file_and_names_the_caus_without_clips(synthesiz
     assert len(seq) == 1 and seq[0]["dance_type"] == "W" and len(seq[0]["movements"]) == len(seq[0]["durations"]) > 0
     assert "W-2-1" in seq[0]["movements"]  # the n-gram's greedy Waltz uses it
     assert re.search(r"warning: W-2-1: no usable clip \(no clip in the clips table\); the pose is held", stderr)
-    assert "beat alignment" in stdout and "junctions by linear blending" in stdout
-    # a straight line has no jump in its middle (the junction) but stops and restarts the joints at its ends
+    # without a motion run the default is the best method on the real-junction table that needs none
+    assert "beat alignment" in stdout and "junctions by cubic over 32 frames (best on the real-junction table" in stdout
+    assert "cuts chosen within 16 frames" in stdout
     at, ends = (
         float(x) for x in re.search(r"at junctions (\d+) mm/s, at the transitions' ends (\d+) mm/s", stdout).groups()
     )
-    assert ends > at, stdout
+    assert at >= 0 and ends >= 0, stdout
     from choreo.dataset.mocap.io import read_c3d
 
     c3d = read_c3d(out / "joints.c3d")
@@ -271,10 +272,19 @@ def test_the_synthesized_bvh_parses_with_bvhio_and_never_jumps(synthesized):
     assert rows.shape[0] == b.FrameCount
     rot = rows[:, 3:]  # after the root's three position channels every channel is an angle
     assert np.abs(np.diff(rot, axis=0)).max() < 180.0
-    # bvhio's reading of the first joint's angles is the rotation the file means
+    # bvhio's reading of the first joint's angles, in the order its CHANNELS line gives, is the rotation meant
+    order = "".join(
+        c[0] for c in re.search(r"ROOT Hips\s*\{\s*OFFSET[^\n]*\n\s*CHANNELS 6 (.*)", text).group(1).split()[3:]
+    )
     hips = np.array([[k.Rotation.x, k.Rotation.y, k.Rotation.z, k.Rotation.w] for k in layout[0][0].Keyframes])
-    ours = Rotation.from_euler("ZXY", rows[:, 3:6], degrees=True).as_quat()
+    ours = Rotation.from_euler(order, rows[:, 3:6], degrees=True).as_quat()
     assert np.allclose(geodesic_rad(hips, ours), 0.0, atol=1e-4)
+    # each joint's order keeps its middle angle off +-90, where the order locks and readers show flips
+    from choreo.baselines.motion.export import euler_report
+    from choreo.dataset.mocap.io import parse_bvh
+
+    rep = euler_report(parse_bvh(text))
+    assert rep["near_lock"] == 0 and rep["max_excess_deg"] < 30, rep  # a flip swings 90-180 degrees
 
 
 def test_the_player_page_is_self_contained_and_follows_the_audio_clock(synthesized):
@@ -545,7 +555,7 @@ def test_validation_recordings_are_held_out_by_file(monkeypatch):
 
 
 def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_path):
-    from choreo.baselines.motion.synthesize import _transition
+    from choreo.baselines.motion.synthesize import choose_transition
     from choreo.baselines.motion.train import load_motion_run, save_motion_run
 
     save_motion_run(tiny_run, tmp_path / "run")
@@ -560,10 +570,21 @@ def test_a_motion_run_is_saved_as_data_and_loads_back(tiny_run, demo_run, tmp_pa
         load_motion_run(root / "cau")
     with pytest.raises(MotionError, match="no run.json"):
         load_motion_run(tmp_path / "nothing")
-    # a run of another skeleton: the dance is still made, blended, and the note says why
+    # a run of another skeleton: the dance is still made, with the cubic fill, and the note says why
     notes: list[str] = []
-    model, how = _transition(tmp_path / "run", JOINTS, 80.0, 32, notes)
-    assert isinstance(model, LinearBlend) and "another skeleton layout" in notes[0] and "blended linearly" in notes[0]
+    model, how = choose_transition("best", tmp_path / "run", JOINTS, PARENTS, 80.0, 32, notes)
+    assert model.model is None and "cubic" in how and "another skeleton layout" in notes[0] and "not used" in notes[0]
+    model, how = choose_transition("inpainting", tmp_path / "run", JOINTS, PARENTS, 80.0, 32, notes)
+    assert model.model is None and "no usable motion run" in notes[-1]
+    # with the run's real-junction table, 'best' takes what ranks first there
+    from choreo.baselines.motion.io import write_json
+
+    write_json(tmp_path / "run" / "junctions.json", {"best": "inpainting", "rows": []})
+    model, how = choose_transition("best", tmp_path / "run", ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, 16, [])
+    assert model.model is not None and model.mask_frames == 16 and "best on the real-junction table" in how
+    write_json(tmp_path / "run" / "junctions.json", {"best": "slerp", "rows": []})
+    model, how = choose_transition("best", tmp_path / "run", ("Hips", "A", "B", "B_end"), SYN_PARENTS, 80.0, 16, [])
+    assert isinstance(model, LinearBlend) and how.startswith("slerp over 16 frames")
 
 
 def test_masked_frames_start_from_the_blend_of_their_neighbours():

@@ -10,7 +10,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from choreo.baselines.motion.clips import MotionError
-from choreo.baselines.motion.evaluate import choose_shift, cut_cost
+from choreo.baselines.motion.cuts import choose_shift, cut_cost
 from choreo.baselines.motion.export import choose_euler_order, continuous_euler, euler_report
 from choreo.baselines.motion.inpainting import InpaintConfig
 from choreo.baselines.motion.junctions import dance_types, junction_heldout, junctions_from_clips
