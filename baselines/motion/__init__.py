@@ -7,13 +7,17 @@ spatial-temporal inpainting model. Modules, by layer:
 ``rotations``   slerp and geodesic distance on unit quaternions (scipy ``Rotation``).
 ``clips``       each CAU's clip as joint rotations and root, with its beats (reads a dataset).
 ``sequence``    steps on the music's beats -> one motion: time-warp, root continuation, holds.
-``blending``    the linear-blending transition model and its config.
+``blending``    the transition interface, slerp between the frames either side (``LinearBlend``), spans at junctions.
+``junctions``   real junctions: consecutive clips of one recording in the clip table, held out by recording.
+``transitions`` the methods compared by name: zero-velocity, slerp, blend (cross-fade), cubic, inpainting.
+``cuts``        where to cut: a junction's span moved to where the poses either side agree (motion graphs).
+``evaluate``    the real-junction table: L2Q, L2P, NPSS, geodesic, foot skating, end jumps per method and length.
 ``inpainting``  the spatial-temporal inpainting model (config dataclass, modules).
 ``train``       training windows from solved recordings, training, saved runs.
-``metrics``     geodesic distance, beat alignment, foot sliding, velocity jumps (pure).
+``metrics``     geodesic distance, L2Q, L2P, NPSS, beat alignment, foot sliding, velocity jumps (pure).
 ``fid``         the motion autoencoder whose features give FID, and the Frechet distance.
 ``music2quater`` the direct baseline: music features -> joint quaternions (a recurrent encoder-decoder).
-``export``      continuous BVH angles and the HTML player page (pure: return data).
+``export``      BVH angles in each joint's own Euler order, continuous; the HTML player page (pure: return data).
 ``video``       the stick figure drawn frame by frame for ``--video`` (pure: yields frames).
 ``io``          the only module here that writes files.
 ``synthesize``  music -> CAU sequence -> motion -> files (``choreo synthesize``).
