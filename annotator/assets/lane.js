@@ -213,6 +213,10 @@ class Lane {
     if (!this.queue.length) this.sel = data.sel && data.sel[1] < this.steps().length ? data.sel : this.sel;
     if (this.sel && this.sel[1] >= this.steps().length) this.sel = null;
     if (!this.view) this.view = this.musicSpan() || this.whole();
+    if (this.cursor !== this.lastCursor) {  // the cursor moved (here, or on the server: a suggestion, a button)
+      this.lastCursor = this.cursor;
+      this.show(this.beatTime(this.cursor), 0.25);
+    }
     const first = data.draft && data.draft.length ? data.draft[0][1] : null;
     if (first !== this.draftFirst) {  // a model draft appeared (or changed): its first step comes into view
       this.draftFirst = first;

@@ -13,7 +13,7 @@ from choreo.annotator.text import plain
 from choreo.annotator.twin_charts import show_figure, show_music
 from choreo.annotator.views.dance import audio, budget_of, dance_caption, dance_list_stale, submit_button
 from choreo.annotator.views.model_draft import model_draft_panel
-from choreo.annotator.views.palette import palette_panel
+from choreo.annotator.views.palette import palette_panel, palette_prepare
 from choreo.annotator.views.steps import steps_section
 from choreo.annotator.views.strip import strip_panel
 from choreo.dataset import editing
@@ -135,7 +135,8 @@ def edit_view(
         specs, str(tr["dance_type"]), lib, beat_times_s=beat_times, audio_duration_s=duration_s
     )
     _cursor(e)
-    lane = _figure(ds, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note)
+    palette_prepare(ds, str(tr["dance_type"]))
+    _figure(ds, tr, row, e, ctx, grid, place, beat_times, duration_s, autosave, grid_note, warnings)
     strip_panel(ds, tr, e, ctx, grid, place, autosave)
     left, right = st.columns([2, 3])
     with left:
@@ -150,18 +151,17 @@ def edit_view(
         model_draft_panel(ds, tr, e, ctx, grid, place, beat_times, autosave)
     if specs:
         _submit(ds, row, e, ctx)
-    if lane is not None:  # drawn last, in its place under the music chart: it shows the palette's CAU as chosen now
-        with lane:
-            steps_lane(ds, e, ctx, grid, place, warnings, autosave, str(widgets.X_AXIS.get()))
 
 
-def _figure(ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration_s, autosave: bool, grid_note: str):
-    """The place of the steps lane under the music chart the page drew (returned; a steps chart where the dance has
-    no grid), the dance's caption and the x axis."""
+def _figure(
+    ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration_s, autosave: bool, grid_note: str, warnings
+) -> None:
+    """The steps lane under the music chart the page drew (a steps chart where the dance has no grid), the dance's
+    caption and the x axis. The lane is the fragment's first element: its answer to an edit reaches the browser
+    before the rest of the view is drawn again."""
     cid = e.choreography_id
-    lane = None
     if grid is not None and place is not None and e.history.present:
-        lane = st.empty()
+        steps_lane(ds, e, ctx, grid, place, warnings, autosave, str(widgets.X_AXIS.get()))
         how = ""
     else:
         fig = edit_figure(tr, row, e.history.present, grid, place, duration_s)
@@ -192,7 +192,6 @@ def _figure(ds, tr, row, e: session.Edit, ctx, grid, place, beat_times, duration
     )
     if how:
         f2.caption(how)
-    return lane
 
 
 def _cursor(e: session.Edit) -> None:

@@ -85,6 +85,36 @@ def clip_figure(ds, t: dict, cau: str):
     )
 
 
+def _matching(pal: pd.DataFrame, query: str) -> pd.DataFrame:
+    q = query.strip().lower()
+    if q and not pal.empty:
+        pal = pal[[q in f"{r.cau} {r.beats} beats".lower() for r in pal.itertuples()]]
+    return pal
+
+
+def palette_prepare(ds, dance_type: str) -> None:
+    """Give the palette's fields their values for this run before anything above the palette reads them (the steps
+    lane, drawn first so that its answer to an edit reaches the browser early in the run): the CAU as the palette
+    will show it, that CAU's own beats when it has just been chosen, click places. :func:`palette_panel` then draws
+    the fields with these values."""
+    pal = palette_of(str(ds.root), state.revision(), dance_type)
+    widgets.CAU_SEARCH.restore("")
+    pal = _matching(pal, str(widgets.CAU_SEARCH.get()))
+    widgets.CLICK_PLACES.restore(False)
+    if pal.empty:
+        return
+    caus = set(pal["cau"])
+    widgets.PALETTE_CAU.restore(pal["cau"].iloc[0], dance_type, valid=lambda c: c in caus)
+    cau = widgets.PALETTE_CAU.get()
+    if cau not in caus:
+        return
+    nominal = int(pal.set_index("cau").loc[cau, "beats"])
+    if widgets.BEATS_FOR.get() != cau:  # another CAU: its own number of beats
+        widgets.STEP_BEATS.set(nominal)
+        widgets.BEATS_FOR.set(cau)
+    widgets.STEP_BEATS.restore(nominal, cau)
+
+
 def palette_panel(ds, t: dict, dance_type: str) -> tuple[str | None, int]:
     """The palette's fields; returns (the chosen CAU or None when none matches, its beats)."""
     st.markdown("**Palette**")
@@ -93,9 +123,7 @@ def palette_panel(ds, t: dict, dance_type: str) -> tuple[str | None, int]:
     q = widgets.CAU_SEARCH.remember(
         st.text_input("Search CAUs", key=widgets.CAU_SEARCH.name, placeholder="e.g. W-3 or 6 beats")
     )
-    q = q.strip().lower()
-    if q and not pal.empty:
-        pal = pal[[q in f"{r.cau} {r.beats} beats".lower() for r in pal.itertuples()]]
+    pal = _matching(pal, q)
     if pal.empty:
         st.info("No CAU of this dance type matches.")
         return None, 1

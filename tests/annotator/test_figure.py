@@ -14,6 +14,7 @@ import pytest
 from streamlit.testing.v1 import AppTest
 
 from choreo.annotator.figures import thin_lines
+from choreo.dataset.choreography import latest
 
 APP = str(Path(__file__).resolve().parents[2] / "annotator" / "app.py")
 
@@ -57,12 +58,14 @@ def _chart(at: AppTest, trace: str):
     raise AssertionError(f"no chart with the trace {trace!r} on the page")
 
 
-def _spec(at: AppTest) -> dict:
-    return _chart(at, "CAU steps")[1]
+def _lane(at: AppTest) -> dict:
+    """The data the Edit view gave its steps lane (annotator/lane.py) in the last run."""
+    (el,) = [e for e in at.get("bidi_component") if e.proto.component_name == "choreo.steps_lane"]
+    return json.loads(el.proto.json)
 
 
 @pytest.mark.slow
-def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
+def test_each_rerun_sends_the_edit_to_the_lane_and_leaves_the_music_chart(demo, monkeypatch):
     from choreo.dataset.music.pipeline import load_grid, run_features
 
     run_features(demo, ["demo-waltz"], workers=1)
@@ -74,37 +77,31 @@ def test_each_rerun_sends_the_edit_on_the_same_static_figure(demo, monkeypatch):
     at.selectbox(key="track").select("demo-waltz").run()
     at.selectbox(key="dance").select("+ new dance").run()
     at.button(key="create_dance").click().run()
-    before = _spec(at)
+    before = _lane(at)
     music_id, music = _chart(at, "RMS")
     at.selectbox(key="palette_cau").select("W-1-1").run()
+    assert _lane(at)["cau"] == "W-1-1" and _lane(at)["n"] == 3  # the palette's choice, in the run that made it
     at.button(key="btn_place").click().run()
     assert not at.exception, [e.message for e in at.exception]
-    after = _spec(at)
-    steps = next(d for d in after["data"] if d["name"] == "CAU steps")
-    assert steps["text"] == ["NIL", "W-1-1"]
+    after = _lane(at)
+    assert before["steps"] == [["NIL", 1]] and after["steps"] == [["NIL", 1], ["W-1-1", 3]]
+    assert after["cursor"] == 4  # the beat cursor moved on to the end of the step
+    assert after["hist"]["states"][after["hist"]["cursor"]] == after["steps"] and after["hist"]["cursor"] >= 1
     grid = load_grid(demo, "demo-waltz")[1]
-    cursor = [s["x0"] for s in after["layout"].get("shapes", []) if s.get("line", {}).get("dash") == "dot"]
-    assert cursor == [pytest.approx(float(grid.times_s[4]))]  # the beat cursor moved on to the end of the step
-
-    def static(spec: dict) -> list[dict]:
-        return [d for d in spec["data"] if d["name"] != "CAU steps"]
-
-    assert static(after) == static(before)  # only the steps changed
-    # The music rows are a chart of their own that the edit leaves as it was: the same element id, so
-    # the browser keeps it as drawn and draws only the small steps chart again.
+    offset = int(latest(demo.read("choreographies")).set_index("choreography_id").loc[after["cid"], "grid_offset_beat"])
+    assert after["beats"][:5] == pytest.approx([float(t) for t in grid.times_s[offset : offset + 5]], abs=1e-4)
+    assert after["beats"] == before["beats"] and after["down"] == before["down"]
+    # The music is a chart of its own that the edit leaves as it was: the same element id, so the browser keeps it
+    # as drawn, and only the lane's data goes again.
     assert _chart(at, "RMS") == (music_id, music)
-    assert _chart(at, "CAU steps")[0] != _chart(at, "RMS")[0]
     assert {"RMS", "beat activation", "chroma"} <= {d["name"] for d in music["data"]}
-    assert {"CAU steps", "dance beats"} <= {d["name"] for d in after["data"]}
-    assert not {"RMS", "chroma"} & {d["name"] for d in after["data"]}
-    # Both charts keep the figure's time range and its left and right margins, so their axes line up; no axis
-    # sizes its margin to its labels (Streamlit's theme would: plotly then draws each chart twice, and the two
-    # charts' plot areas could start at different places)
-    assert music["layout"]["xaxis"]["range"] == after["layout"]["xaxis"]["range"]
-    assert [(c["layout"]["margin"]["l"], c["layout"]["margin"]["r"]) for c in (music, after)] == [(50, 20)] * 2
-    axes = [v for c in (music, after) for k, v in c["layout"].items() if k.startswith(("xaxis", "yaxis"))]
-    assert len(axes) >= 5 and all(a["automargin"] is False for a in axes)
-    assert max(_points(d.get(k)) for spec in (music, after) for d in spec["data"] for k in ("x", "y")) <= 3000
+    assert not [d for d in music["data"] if d["name"] in ("CAU steps", "dance beats")]
+    # no axis sizes its margin to its labels (Streamlit's theme would: plotly then draws the chart twice, and the
+    # lane, which takes the music chart's plot area, would follow it late)
+    assert (music["layout"]["margin"]["l"], music["layout"]["margin"]["r"]) == (50, 20)
+    axes = [v for k, v in music["layout"].items() if k.startswith(("xaxis", "yaxis"))]
+    assert len(axes) >= 4 and all(a["automargin"] is False for a in axes)
+    assert max(_points(d.get(k)) for d in music["data"] for k in ("x", "y")) <= 3000
 
 
 def _titles(spec: dict) -> list[str]:
@@ -154,8 +151,7 @@ def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(d
     assert {"beat activation", "onset activation", "chroma"} <= {d["name"] for d in music["data"]}
     assert not [c.value for c in at.caption if "No music features" in c.value]
     assert music["layout"]["height"] > short + 150  # the chroma and activation rows take room only when drawn
-    steps = _spec(at)
-    assert music["layout"]["xaxis"]["range"] == steps["layout"]["xaxis"]["range"]
+    assert _lane(at)["steps"]  # the dance's steps in the lane under it
 
 
 def test_the_player_gets_the_wav_as_vorbis_of_the_same_length(demo):
