@@ -1,7 +1,7 @@
 """Music features with madmom: deep chroma, beat, onset and downbeat activations, beats and bars.
 
 Pure computation on in-memory samples; :mod:`choreo.dataset.music.pipeline` reads files
-and stores results. Three implementations give the same activations within float32 rounding:
+and stores results. Three implementations compute the same activations:
 
 * :func:`extract_naive` runs each madmom processor on its own, as madmom's
   examples do (each builds its own signal, STFT and filterbank);
@@ -10,12 +10,14 @@ and stores results. Three implementations give the same activations within float
   [3]): they frame the signal at 100 fps with the same frame sizes (1024, 2048,
   4096) and window, so each frame size's STFT is computed once; its activations
   equal :func:`extract_naive`'s to the bit (a test checks it);
-* :func:`extract` (what the pipeline runs) computes the same network inputs in
-  one float32 STFT pass per frame size (:mod:`choreo.dataset.music.frontend`),
-  and runs the ensembles' members on ``threads`` cores
+* :func:`extract` (what the pipeline runs) computes the same network inputs,
+  and the chroma's, in one float32 STFT pass per frame size
+  (:mod:`choreo.dataset.music.frontend`), and runs the networks on sessions of
+  their own, the ensembles' members on ``threads`` cores
   (:mod:`choreo.dataset.music.networks`). Its inputs differ from madmom's by
-  float32 rounding, its activations by less than 1e-4 (tests pin both on a
-  synthesised signal and the golden click track).
+  float32 rounding, its activations on the click track by less than 1e-4 (tests
+  pin both); on music the beat network can amplify such differences (see the
+  front end's docstring), and the release's detected grids stay within a frame.
 
 Settings that change results (tempo range, beats per bar) are part of
 :class:`TrackingSettings`; the activations do not depend on them, so changing
@@ -49,7 +51,7 @@ from choreo.dataset.music.networks import ensembles
 from choreo.dataset.music.placement import nearest_beats
 from choreo.dataset.timebase import beat_times_tempo_bpm
 
-# 2: the float32 front end: activations within float32 rounding of version 1's (not the same bytes, so not its cache)
+# 2: the float32 front end (not version 1's bytes, so not its cache)
 EXTRACTOR_VERSION = "2"
 SAMPLE_RATE_HZ = 44100  # what madmom's networks were trained on
 ACT_FPS = 100  # beat, onset and downbeat activations [fps]

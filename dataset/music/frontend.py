@@ -17,15 +17,19 @@ downbeats  3 / 6 / 12                      1    0.5         314
 madmom computes each frame's FFT on its own in a Python loop (scipy.fftpack,
 float64, complex output) and every processor repeats the framing and the STFT.
 Here each frame size is transformed once, in blocks of frames, with a real FFT in
-float32 (scipy's pocketfft, ``workers`` threads), and only the bins some filter
-covers are kept. The filterbanks are madmom's own. The inputs differ from
-madmom's by float32 rounding only: at most 2e-4 on the log magnitudes for music
-at full scale (a test pins the bound on a synthesised signal), which moves the
-activations by less than 1e-4.
+float32 (scipy's pocketfft), and only the bins some filter covers are kept. The
+filterbanks are madmom's own. The inputs differ from madmom's by float32 rounding:
+at most 2e-5 on a synthesised full-scale signal (the tests' bound), 6e-6 measured
+on the release's music. Most activations move by less than 1e-4, but the beat
+network amplifies differences of this size at some frames (on 2 of the release's
+47 tracks by up to 0.04, moving a beat by one frame; a 1e-7 perturbation of
+madmom's own inputs does the same), so the detected grids are compared, not the
+bytes (``benchmarks/compare_grids.py``).
 
-The result does not depend on ``workers``: pocketfft splits its work by frames,
-and each frame's transform is the same on any thread; the filterbank products run
-on one BLAS thread (see :func:`choreo.dataset.music.extract.extract`).
+The result does not depend on ``workers`` (threads): they split the work by frame
+size and pocketfft's by frame, and each frame's transform is the same on any
+thread; the filterbank products run on one BLAS thread (see
+:func:`choreo.dataset.music.extract.extract`).
 
 [1] S. Böck, M. Schedl, "Enhanced Beat Tracking with Context-Aware Neural Networks", DAFx 2011.
 [2] S. Böck, A. Arzt, F. Krebs, M. Schedl, "Online Real-time Onset Detection with Recurrent Neural Networks",
@@ -180,18 +184,31 @@ def _log_and_diff(filtered: np.ndarray, mul: float, diff_ratio: float, frame_siz
 
 
 def network_inputs(x: np.ndarray, workers: int = 1) -> NetworkInputs:
-    """The inputs of the beat, onset and downbeat networks from ``x``, (n,) float32 mono at 44.1 kHz."""
+    """The inputs of the beat, onset and downbeat networks from ``x``, (n,) float32 mono at 44.1 kHz.
+
+    With ``workers`` > 1 the frame sizes are computed at once on that many threads (numpy, pocketfft and the
+    BLAS release the GIL): the window, magnitude and filterbank steps are then parallel too, not only the FFTs.
+    """
     x = np.ascontiguousarray(x, dtype=np.float32)
-    beat, onset, down = [], [], []
-    for fs in FRAME_SIZES:
-        bands = filtered_spectrogram(x, fs, workers)
-        six = bands[BEAT_BANDS[fs]]
-        beat.append(_log_and_diff(six, 1, 0.5, fs))
-        onset.append(_log_and_diff(six, 5, 0.25, fs))
-        down.append(
-            beat[-1] if DOWNBEAT_BANDS[fs] == BEAT_BANDS[fs] else _log_and_diff(bands[DOWNBEAT_BANDS[fs]], 1, 0.5, fs)
-        )
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(lambda fs: _frame_size_inputs(x, fs), sorted(FRAME_SIZES, reverse=True)))[::-1]
+    else:
+        parts = [_frame_size_inputs(x, fs) for fs in FRAME_SIZES]
+    beat, onset, down = zip(*parts)
     return NetworkInputs(np.hstack(beat), np.hstack(onset), np.hstack(down))
+
+
+def _frame_size_inputs(x: np.ndarray, fs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame size's part of the beat, onset and downbeat inputs."""
+    bands = filtered_spectrogram(x, fs, workers=1)
+    six = bands[BEAT_BANDS[fs]]
+    beat = _log_and_diff(six, 1, 0.5, fs)
+    onset = _log_and_diff(six, 5, 0.25, fs)
+    same = DOWNBEAT_BANDS[fs] == BEAT_BANDS[fs]
+    return beat, onset, beat if same else _log_and_diff(bands[DOWNBEAT_BANDS[fs]], 1, 0.5, fs)
 
 
 def network_inputs_madmom(x: np.ndarray) -> NetworkInputs:
