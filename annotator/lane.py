@@ -5,7 +5,8 @@ applied as the Edit buttons apply theirs.
 The browser holds every edit the server has not acknowledged and sends them all, with a sequence number each, as one
 state value (``lane``) after every change::
 
-    {"sid": "<cid>:<random>", "edits": [{"seq": 7, "rev": 3, "op": {...}}, ...], "cursor": 12, "sel": [2, 4] | None}
+    {"sid": "<cid>:<random>", "edits": [{"seq": 7, "rev": 3, "op": {...}}, ...], "cursor": 12, "moved": true,
+     "sel": [2, 4] | None}
 
 Streamlit keeps only a widget's newest value, so a burst of edits sent while the server was busy arrives whole in
 the next run. The server applies the edits it has not seen (``seq`` past its acknowledgement), stops at the first
@@ -167,7 +168,7 @@ def on_lane(ds, cid: str, ctx: session.SaveContext, autosave: bool) -> None:
         return  # the browser's cursor and selection were those after the refused edit
     specs = session.edit_of(cid).history.present
     cursor = value.get("cursor")
-    if isinstance(cursor, int) and 0 <= cursor <= 100000:
+    if value.get("moved") and isinstance(cursor, int) and 0 <= cursor <= 100000:  # put there by the person
         widgets.AT_BEAT.set(cursor)
     sel = value.get("sel")
     if isinstance(sel, list) and len(sel) == 2 and all(isinstance(v, int) for v in sel):

@@ -422,8 +422,10 @@ class Lane {
 
   send() {
     if (!this.setStateValue) return;
+    // ``moved``: the person put the cursor where it is (a click, a key, a selection) since the last edit; after an
+    // edit the server's cursor rule decides (the browser cannot know where an undo puts it).
     this.setStateValue('lane', {sid: this.sid, edits: this.queue.map(q => ({seq: q.seq, rev: q.rev, op: q.op})),
-      cursor: this.cursor, sel: this.sel});
+      cursor: this.cursor, moved: !!this.cursorMoved, sel: this.sel});
   }
 
   edit(op) {
@@ -435,6 +437,7 @@ class Lane {
       this.flash('Not done: ' + err.message, true); this.drawNote(); return false;
     }
     this.cursor = cursorAfter(before, op, this.cursor);
+    this.cursorMoved = false;
     if (op.kind !== 'move' && op.kind !== 'resize') this.sel = null;
     this.queue.push({seq: ++this.seq, rev: this.d.rev, op, sent: performance.now()});
     this.send();
@@ -445,6 +448,7 @@ class Lane {
 
   setCursor(b) {
     this.cursor = Math.max(0, b);
+    this.cursorMoved = true;
     this.sel = null;
     this.send();
     this.draw();
@@ -455,6 +459,7 @@ class Lane {
     const st = starts(this.steps());
     this.sel = [Math.min(lo, hi), Math.max(lo, hi)];
     this.cursor = st[this.sel[0]];
+    this.cursorMoved = true;
     this.send();
     this.draw();
   }
