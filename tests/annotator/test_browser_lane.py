@@ -120,7 +120,7 @@ def edits_by_ana(page, cid: str, model: Dance) -> None:
     choose(page, "CAU", "W-1-1")
     page.wait_for_function("() => window.__choreoLane.d.cau === 'W-1-1'")
     page.mouse.click(5, 5)  # the keys go to the page, not a field
-    for _ in range(3):
+    for _ in range(6):
         key_place(page, cid, model, "W-1-1", 3)
     click_beat(page, 4)  # the cursor on the second W-1-1
     page.keyboard.press("n")  # N waits one beat at the cursor: before the step there
@@ -175,7 +175,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     assert current(ds, a_id)[1] == [s.cau for s in a.specs]
     shot(ana, "lane-ana")
 
-    # Ben builds his own dance on the same track, then merges four edits into Ana's and saves them
+    # Ben builds his own dance on the same track, then merges five edits into Ana's and saves them
     ben = page_of(browser, f"{url}/annotate?annotator=Ben&track=demo-waltz")
     choose(ben, "Dance", "+ new dance")
     click(ben, "Create the dance")
@@ -186,7 +186,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     choose(ben, "CAU", "W-0-1")
     ben.wait_for_function("() => window.__choreoLane.d.cau === 'W-0-1'")
     ben.mouse.click(5, 5)
-    for _ in range(4):
+    for _ in range(7):
         key_place(ben, b_id, b, "W-0-1", 6)
     click_beat(ben, 7)
     ben.keyboard.press("0")  # 0 is N too
@@ -214,7 +214,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
         ben.keyboard.press("p")
     merged.do(editing.Place("W-4-1", 3, end))
     check(ben, a_id, merged, placed=True)
-    for _ in range(2):
+    for _ in range(4):
         key_place(ben, a_id, merged, "W-4-1", 3)
     click(ben, re.compile("^Save now"))
     assert current(ds, a_id)[1] == [s.cau for s in merged.specs]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -142,8 +143,15 @@ def test_a_track_without_features_shows_no_empty_rows_and_says_how_to_get_them(d
     assert "demo-chacha, demo-waltz" in line and "no beat grid" not in line  # the demo's grids are exact
     at.button(key="extract_missing").click().run()
     assert not at.exception, [e.message for e in at.exception]
-    assert not any("no music features yet" in c.value for c in at.caption)
+    # The features are computed in the server's background while the page goes on: wait for them, as a person
+    # watching the progress bar would, then look at the page again.
+    deadline = time.monotonic() + 240
+    while tracks_without_features(demo) and time.monotonic() < deadline:
+        time.sleep(0.5)
     assert tracks_without_features(demo) == []
+    at.run()
+    assert not at.exception, [e.message for e in at.exception]
+    assert not any("no music features yet" in c.value for c in at.caption)
     assert load_grid(demo, "demo-waltz")[0] == "corrected"  # the features leave the corrected grid as it was
     at = open_waltz()
     music = _chart(at, "RMS")[1]
