@@ -92,6 +92,7 @@ else:
         if up is None:
             st.error("Choose an audio file first.")
         else:
+            state.lock_note(ds)
             try:
                 tr = add_track_upload(ds, up.name, up.getvalue(), dtype, title or None, actor=state.actor())
             except DuplicateUpload as exc:
