@@ -100,8 +100,8 @@ def targets(table) -> list[str]:
         out.append(
             f"- {n} frames: the model's L2Q {model['l2q']:.3f} is {below:.0%} below slerp's {slerp['l2q']:.3f} "
             f"(target >= 30 %: {'met' if below >= 0.30 else 'MISSED'}) and "
-            f"{'below' if model['l2q'] < cubic['l2q'] else 'not below'} the cubic fill's {cubic['l2q']:.3f} "
-            f"({'met' if model['l2q'] < cubic['l2q'] else 'MISSED'})"
+            f"{'below' if round(model['l2q'], 3) < round(cubic['l2q'], 3) else 'not below'} the cubic fill's "
+            f"{cubic['l2q']:.3f} ({'met' if round(model['l2q'], 3) < round(cubic['l2q'], 3) else 'MISSED'})"
         )
     for m in ("inpainting", "cubic"):
         r = [row(m, n) for n in (16, 32, 64)]
@@ -155,12 +155,14 @@ def fid_section(ds, run, ae_path, out_path) -> list[str]:
         f"{', '.join(ae.test_files)}): held-out standardised MSE {ae.test_loss:.3f}, the training windows' "
         f"{ae.config.feature_dim}-component PCA {ae.pca_test_loss:.3f}.",
         "",
-        "| windows | method | frames | FID | 95 % interval | windows |",
-        "|---|---|---|---|---|---|",
+        "| windows | method | frames | FID, paired | 95 % interval | FID, half filled vs half real | 95 % interval "
+        "| windows |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     test = {r.c3d_id: r for r in recs if r.c3d_id in run.test_files}
     js = [j for j in junctions_from_clips(ds.read("clips")) if j.c3d_id in test]
     T = ae.config.window_frames
+    verdicts: list[str] = []
     for n in (16, 32, 64):
         cases, _ = junction_cases(js, test, tuple(parents), n, T)
         wins = [(test[c.junction.c3d_id], c.window_first, c.start, c.end) for c in cases]
@@ -169,6 +171,14 @@ def fid_section(ds, run, ae_path, out_path) -> list[str]:
         ]
         for label, w in (("junctions", wins), ("all held-out, every 24 frames", allw)):
             s = windows_fid(ae, w, tuple(parents), methods(run, parents, n))
+            m = s["inpainting"]
+            apart = all(m["high"] < s[b]["low"] for b in BASELINES)
+            verdicts.append(
+                f"- FID, {label}, {n} frames: the model {m['fid']:.3f} ({m['low']:.3f} - {m['high']:.3f}); best "
+                f"baseline {min(BASELINES, key=lambda b: s[b]['fid'])} "
+                f"{min(s[b]['fid'] for b in BASELINES):.3f}; below every baseline with intervals apart: "
+                f"{'met' if apart else 'MISSED'}"
+            )
             for name, v in s.items():
                 lines.append(
                     f"| {label} | {name} | {n} | {v['fid']:.3f} | {v['low']:.3f} - {v['high']:.3f} | {v['n_windows']} |"

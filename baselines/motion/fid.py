@@ -466,10 +466,18 @@ def transition_fid(
     return out
 
 
+def _interval(point: float, boots: list[float], level: float) -> tuple[float, float]:
+    """A percentile bootstrap interval moved by the bootstrap's own bias (its mean minus ``point``): FID of a
+    resample with repeated rows is biased up, so the plain percentiles can miss the estimate itself."""
+    lo, hi = np.percentile(boots, [50 * (1 - level), 100 - 50 * (1 - level)])
+    bias = float(np.mean(boots)) - point
+    return max(0.0, float(lo) - bias), max(0.0, float(hi) - bias)
+
+
 def fid_interval(
     feats_real: np.ndarray, feats_fake: np.ndarray, n_boot: int = 200, seed: int = 0, level: float = 0.95
 ) -> tuple[float, float, float]:
-    """(FID, low, high): the Fréchet distance and a percentile bootstrap interval at ``level``.
+    """(FID, low, high): the Fréchet distance and a bias-corrected percentile bootstrap interval at ``level``.
 
     The windows are paired (window i of ``feats_fake`` is window i of ``feats_real`` filled), so each resample
     draws window indices with replacement and takes both sets' rows: the interval is of the distance, for
@@ -483,24 +491,36 @@ def fid_interval(
     for _ in range(n_boot):
         i = rng.integers(0, len(a), len(a))
         boots.append(frechet_distance(a[i], b[i]))
-    lo, hi = np.percentile(boots, [50 * (1 - level), 100 - 50 * (1 - level)])
-    return frechet_distance(a, b), float(lo), float(hi)
+    point = frechet_distance(a, b)
+    return (point, *_interval(point, boots, level))
+
+
+def halves(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Two disjoint random halves of ``n`` indices (one left out when ``n`` is odd)."""
+    perm = np.random.default_rng(seed).permutation(n)
+    return perm[: n // 2], perm[n // 2 : 2 * (n // 2)]
+
+
+def unpaired_interval(
+    feats_a: np.ndarray, feats_b: np.ndarray, n_boot: int = 200, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(FID, low, high) of two independent sets, each resampled on its own (bias-corrected percentiles)."""
+    a, b = np.asarray(feats_a, dtype=np.float64), np.asarray(feats_b, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    boots = [
+        frechet_distance(a[rng.integers(0, len(a), len(a))], b[rng.integers(0, len(b), len(b))]) for _ in range(n_boot)
+    ]
+    point = frechet_distance(a, b)
+    return (point, *_interval(point, boots, level))
 
 
 def noise_floor(feats_real: np.ndarray, n_boot: int = 200, seed: int = 0) -> tuple[float, float, float]:
-    """(FID, low, high) of the real windows' two halves (a random split by ``seed``) against each other: what two
-    samples of real motion of this size score; a transition scoring within it is as real as this set can tell.
-    The interval bootstraps each half."""
+    """(FID, low, high) of the real windows' two halves (:func:`halves` by ``seed``) against each other: what two
+    samples of real motion of this size score. A method's windows of one half against the real windows of the
+    other (``unpaired`` in :func:`windows_fid`) score at least this; by how much more is what the fill adds."""
     f = np.asarray(feats_real, dtype=np.float64)
-    rng = np.random.default_rng(seed)
-    perm = rng.permutation(len(f))
-    h1, h2 = f[perm[: len(f) // 2]], f[perm[len(f) // 2 : 2 * (len(f) // 2)]]
-    boots = [
-        frechet_distance(h1[rng.integers(0, len(h1), len(h1))], h2[rng.integers(0, len(h2), len(h2))])
-        for _ in range(n_boot)
-    ]
-    lo, hi = np.percentile(boots, [2.5, 97.5])
-    return frechet_distance(h1, h2), float(lo), float(hi)
+    h1, h2 = halves(len(f), seed)
+    return unpaired_interval(f[h1], f[h2], n_boot, seed)
 
 
 def windows_fid(
@@ -511,9 +531,10 @@ def windows_fid(
     n_boot: int = 200,
     seed: int = 0,
 ) -> dict[str, dict]:
-    """FID with a bootstrap interval of each method's filled windows against the real ones, and the real windows'
-    noise floor (key ``"real halves"``). ``windows``: (recording, first frame, span start, span end) in window
-    frames, every window ``ae.config.window_frames`` long."""
+    """FID with a bootstrap interval of each method's filled windows against the real ones (paired: the same
+    windows), and, against the noise floor of the real windows' two halves (key ``"real halves"``), the FID of
+    one half filled against the other half real (``unpaired``). ``windows``: (recording, first frame, span
+    start, span end) in window frames, every window ``ae.config.window_frames`` long."""
     T = ae.config.window_frames
     rot = rotating_joints(parents)
     if len(windows) < 4:
@@ -523,7 +544,17 @@ def windows_fid(
     )
     f_real = ae.features(real.astype(np.float32))
     fid, lo, hi = noise_floor(f_real, n_boot, seed)
-    out = {"real halves": {"fid": fid, "low": lo, "high": hi, "n_windows": len(windows) // 2}}
+    out = {
+        "real halves": {
+            "fid": float("nan"),
+            "low": float("nan"),
+            "high": float("nan"),
+            "n_windows": len(windows) // 2,
+            "unpaired": fid,
+            "unpaired_low": lo,
+            "unpaired_high": hi,
+        }
+    }
     for name, model in methods.items():
         filled = []
         for r, a, s, e in windows:
@@ -531,5 +562,15 @@ def windows_fid(
             filled.append(window_params(q, p, rot))
         f = ae.features(np.stack(filled).astype(np.float32))
         fid, lo, hi = fid_interval(f_real, f, n_boot, seed)
-        out[name] = {"fid": fid, "low": lo, "high": hi, "n_windows": len(windows)}
+        h1, h2 = halves(len(f_real), seed)
+        u, ulo, uhi = unpaired_interval(f_real[h1], f[h2], n_boot, seed)
+        out[name] = {
+            "fid": fid,
+            "low": lo,
+            "high": hi,
+            "n_windows": len(windows),
+            "unpaired": u,
+            "unpaired_low": ulo,
+            "unpaired_high": uhi,
+        }
     return out

@@ -156,10 +156,26 @@ def test_a_tiny_training_lowers_the_reconstruction_loss(trained):
     run, _ = trained
     losses = [h["train_loss"] for h in run.history]
     assert len(losses) == 25
-    assert losses[-1] < 0.75 * losses[0]
+    assert losses[-1] < losses[0]  # it starts at the PCA (the linear path), so it has less to gain than from noise
     assert run.test_files == sorted(run.test_files) and len(run.test_files) == 2
     assert not set(run.test_files) & set(run.train_files)
     assert run.test_loss is not None and np.isfinite(run.test_loss)
+    # the untrained model is the training windows' PCA of as many components: training keeps it at least as good
+    assert run.pca_test_loss is not None and run.test_loss < run.pca_test_loss * 1.05
+
+
+def test_fid_intervals_hold_the_estimate_and_the_noise_floor_is_of_two_real_halves():
+    from choreo.baselines.motion.fid import fid_interval, noise_floor
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(200, 3))
+    fid, lo, hi = fid_interval(a, a.copy())
+    assert fid == pytest.approx(0.0, abs=1e-9) and lo == pytest.approx(0.0, abs=1e-6) and hi < 1e-6
+    shifted = a + [2.0, 0.0, 0.0]  # |mu_a - mu_b|^2 = 4, the covariances equal
+    fid, lo, hi = fid_interval(a, shifted)
+    assert fid == pytest.approx(4.0) and lo <= fid <= hi
+    floor, flo, fhi = noise_floor(a)
+    assert 0 < floor < 0.5 and flo <= floor <= fhi  # two halves of one distribution: near 0, not 0
 
 
 def test_fid_of_real_windows_is_below_fid_of_corrupted_ones(trained):
@@ -182,7 +198,7 @@ def test_a_saved_autoencoder_loads_with_the_same_features(trained, tmp_path):
     run, recs = trained
     save_motion_ae(run, tmp_path / "ae")
     meta = json.loads((tmp_path / "ae" / "run.json").read_text())
-    assert meta["format"] == "choreo-motion-ae/1" and meta["test_files"] == run.test_files
+    assert meta["format"] == "choreo-motion-ae/2" and meta["test_files"] == run.test_files
     back = load_motion_ae(tmp_path / "ae")
     w = windows_array(recs[:1], PARENTS, 32, 8)
     assert np.allclose(back.features(w), run.features(w), atol=1e-6)
