@@ -130,6 +130,7 @@ class Lane {
     root.appendChild(this.box);
     this.head = el('div', 'lane-head', this.box);
     this.plot = el('div', 'lane-plot', this.box);
+    this.ticks = el('div', 'lane-layer', this.plot);  // the ruler and row labels: drawn again only when the view moves
     this.layer = el('div', 'lane-layer', this.plot);
     this.cursorLine = el('div', 'lane-cursor', this.plot);
     this.playhead = el('div', 'lane-playhead', this.plot);
@@ -369,6 +370,22 @@ class Lane {
           `model draft: ${cau} at dance beat ${b0} (${n} beats)`);
       }
     }
+    // The blocks are written again only when they changed (a cursor move, a render with the same dance, leave them).
+    const html = parts.join('');
+    if (html !== this.layerHtml) { this.layerHtml = html; this.layer.innerHTML = html; }
+    this.drawTicks(rows, a, b);
+    const cx = this.x(this.beatTime(this.cursor));
+    this.cursorLine.style.display = cx >= this.g.off - 1 && cx <= this.g.off + this.g.len + 1 ? 'block' : 'none';
+    this.cursorLine.style.left = cx + 'px';
+    this.cursorLine.title = `beat cursor: dance beat ${this.cursor}`;
+    this.drawNote();
+  }
+
+  drawTicks(rows, a, b) {
+    const key = [a, b, this.g.off, this.g.len, this.d.axis, rows.height, this.d.beats.length, this.d.beats[0]].join();
+    if (key === this.ticksKey) return;
+    this.ticksKey = key;
+    const parts = [];
     // The beat marks: every beat while they are at least 4 px apart, else the downbeats only.
     const t = this.d.beats, down = this.d.down;
     const i0 = Math.max(0, this.nearestBeat(a) - 1), i1 = Math.min(t.length - 1, this.nearestBeat(b) + 1);
@@ -392,12 +409,7 @@ class Lane {
       parts.push(`<div class="row-label" style="top:${y + hgt / 2 - 8}px;width:${Math.max(0, this.g.off - 6)}px">`
         + `${k === 'ruler' ? (this.d.axis === 'seconds' ? 's' : this.d.axis === 'bars' ? 'bar' : 'beat') : k}</div>`);
     }
-    this.layer.innerHTML = parts.join('');
-    const cx = this.x(this.beatTime(this.cursor));
-    this.cursorLine.style.display = cx >= this.g.off - 1 && cx <= this.g.off + this.g.len + 1 ? 'block' : 'none';
-    this.cursorLine.style.left = cx + 'px';
-    this.cursorLine.title = `beat cursor: dance beat ${this.cursor}`;
-    this.drawNote();
+    this.ticks.innerHTML = parts.join('');
   }
 
   drawNote() {
