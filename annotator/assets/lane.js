@@ -522,7 +522,10 @@ class Lane {
     const h = this.hit(ev);
     this.drag = {...h, x0: ev.clientX, moved: false, mode: h.i === null ? 'box' : h.edge ? 'resize' : 'move'};
     this.plot.setPointerCapture(ev.pointerId);
-    ev.preventDefault();
+    ev.preventDefault();  // no text selection while dragging; and so no focus change: let go of a field's focus here,
+    // so that the keys pressed next go to the lane, not to the field typed in last
+    const f = document.activeElement;
+    if (f && f !== document.body && typeof f.blur === 'function') f.blur();
   }
 
   move(ev) {
