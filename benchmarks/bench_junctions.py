@@ -181,12 +181,19 @@ def fid_section(ds, run, ae_path, out_path) -> list[str]:
             )
             for name, v in s.items():
                 lines.append(
-                    f"| {label} | {name} | {n} | {v['fid']:.3f} | {v['low']:.3f} - {v['high']:.3f} | {v['n_windows']} |"
+                    f"| {label} | {name} | {n} | {v['fid']:.3f} | {v['low']:.3f} - {v['high']:.3f} | "
+                    f"{v['unpaired']:.2f} | {v['unpaired_low']:.2f} - {v['unpaired_high']:.2f} | {v['n_windows']} |"
                 )
     lines += [
         "",
-        f"(FID section: {time.perf_counter() - t0:.0f} s; 'real halves': two halves of the real windows "
-        "against each other, the noise floor.)",
+        f"(FID section: {time.perf_counter() - t0:.0f} s. Paired: each method's filled windows against the same "
+        "windows real. Half filled vs half real: a random half of the windows filled against the other half real; "
+        "'real halves' is the two halves both real, the noise floor. Intervals: 200 bootstrap resamples, "
+        "percentiles moved by the bootstrap's bias.)",
+        "",
+        "FID targets:",
+        "",
+        *verdicts,
         "",
     ]
     return lines

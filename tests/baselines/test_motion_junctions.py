@@ -218,6 +218,7 @@ def tiny_windows(n, seed):
     return Windows(j.reshape(n, 8, 16), r, [("t", i) for i in range(n)])
 
 
+@pytest.mark.slow  # three tiny trainings: seconds
 def test_training_resumes_from_a_checkpoint_exactly():
     torch.set_num_threads(1)
     cfg = InpaintConfig(
