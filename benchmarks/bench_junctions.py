@@ -180,8 +180,9 @@ def fid_section(ds, run, ae_path, out_path) -> list[str]:
                 f"{'met' if apart else 'MISSED'}"
             )
             for name, v in s.items():
+                paired = f"{v['fid']:.3f} | {v['low']:.3f} - {v['high']:.3f}" if np.isfinite(v["fid"]) else "- | -"
                 lines.append(
-                    f"| {label} | {name} | {n} | {v['fid']:.3f} | {v['low']:.3f} - {v['high']:.3f} | "
+                    f"| {label} | {name} | {n} | {paired} | "
                     f"{v['unpaired']:.2f} | {v['unpaired_low']:.2f} - {v['unpaired_high']:.2f} | {v['n_windows']} |"
                 )
     lines += [
