@@ -24,7 +24,9 @@ def _learned_preview(root: str, revision: int, steps: tuple, beat_times: tuple, 
 
     run = state.motion_run(run_path)
     specs = [StepSpec(c, n) for c, n in steps]
-    return learned_preview(Dataset.open(root), specs, np.asarray(beat_times, dtype=np.float64), run)
+    return learned_preview(
+        Dataset.open(root), specs, np.asarray(beat_times, dtype=np.float64), run, run_dir=Path(run_path)
+    )
 
 
 def preview_transitions() -> tuple[str, bool]:
@@ -126,7 +128,7 @@ def preview_view(ds, t, tr, row, e: session.Edit, beat_times) -> None:
         points, joints, bones, fps, held = lp.points_mm, lp.joints, lp.bones, lp.frame_rate_hz, list(lp.held)
         how = (
             "Clips time-warped to their beats on the grid, the root continued from clip to clip, and the "
-            f"{lp.n_junctions} junctions filled by the learned transitions of {plain(run_path)}; "
+            f"{lp.n_junctions} junctions filled by {plain(lp.transition)}; "
         )
     else:
         try:
