@@ -209,7 +209,7 @@ def create_study(
     from choreo.baselines.motion.clips import load_clip_library
     from choreo.baselines.motion.io import write_video
     from choreo.baselines.motion.sequence import assemble, resample, step_timings
-    from choreo.baselines.motion.synthesize import _transition
+    from choreo.baselines.motion.synthesize import DEFAULT_CUT_MARGIN, choose_transition
     from choreo.baselines.motion.video import VideoConfig, camera_for, render_frames
     from choreo.dataset.music.pipeline import load_grid
 
@@ -258,14 +258,18 @@ def create_study(
                 made = _predicted(ds, system, song, dance_type, seed, expert_span if span == "expert" else None)
             timings = step_timings(made.steps, grid, made.start_beat)
             motion = assemble(timings, library)
-            transition, how = _transition(
+            # The junctions as `choreo synthesize` fills them by default: the best method on the run's real-junction
+            # table (the cubic fill without a run), at cuts chosen by pose distance.
+            transition, how = choose_transition(
+                "best",
                 Path(system.motion_run) if system.motion_run else None,
                 library.joints,
+                library.parents,
                 library.frame_rate_hz,
                 blend_frames,
                 notes,
             )
-            motion = resample(apply_transitions(motion, transition), fps)
+            motion = resample(apply_transitions(motion, transition, DEFAULT_CUT_MARGIN), fps)
             dances[(song, system.system)] = (motion, made, how)
             say(f"{song} {system.system}: {len(made.steps)} steps, {motion.n_frames} frames")
     motion_s = time.perf_counter() - t0
