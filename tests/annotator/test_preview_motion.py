@@ -119,7 +119,9 @@ def test_a_motion_run_under_runs_fills_the_junctions_and_the_toggle_compares_wit
     assert find_runs() == [runs / "cau"]  # the Model draft lists the CAU run only, not the motion run
     assert not at.main.warning, [w.value for w in at.main.warning]
     captions = [c.value for c in at.caption]
-    assert any(f"junctions filled by the learned transitions of {run}" in c for c in captions), captions
+    # the run has no real-junction table yet (``choreo motion evaluate --write``): the best known method, the cubic
+    # fill, as `choreo synthesize` gives it, and the caption says which
+    assert any("junctions filled by cubic over" in c for c in captions), captions
     learned = shown_figure(at)
     name, duration_s = dance_s(demo, "demo-chacha")
     assert learned["layout"]["title"]["text"].startswith(name)
