@@ -5,7 +5,7 @@ cursor after each placement, and in the end the dataset holds each dance as its 
 
 from __future__ import annotations
 
-import re
+import time
 
 from test_browser import browser, choose, click, current, page_of, server, settle, shot  # noqa: F401 (fixtures)
 
@@ -98,6 +98,24 @@ def drag(page, frm, to) -> None:
     page.mouse.up()
 
 
+def save_now(page, ds, cid: str) -> None:
+    """Save now, until the dataset has the new revision (a click on an old copy of the button that lingers while a
+    run redraws the page does nothing: press the live one, as the keys do)."""
+    before = int(current(ds, cid)[0]["revision"])
+    for _ in range(3):
+        page.evaluate(
+            "() => { const b = [...document.querySelectorAll('.st-key-btn_save button')]"
+            ".filter(x => !x.disabled && x.isConnected && x.offsetParent !== null).pop(); if (b) b.click(); }"
+        )
+        settle(page)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            if int(current(ds, cid)[0]["revision"]) > before:
+                return
+            time.sleep(0.25)
+    raise AssertionError(f"Save now wrote no revision of {cid}")
+
+
 def open_dance(page, cid: str) -> None:
     choose(page, "Dance", cid)
     lane(page)
@@ -171,7 +189,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     a = Dance(lane(ana)["steps"])
     assert a.rows() == [["NIL", 1]] and lane(ana)["cursor"] == 1  # a new dance: one wait, the cursor after it
     edits_by_ana(ana, a_id, a)
-    click(ana, re.compile("^Save now"))
+    save_now(ana, ds, a_id)
     assert current(ds, a_id)[1] == [s.cau for s in a.specs]
     shot(ana, "lane-ana")
 
@@ -196,7 +214,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     ben.keyboard.press("ArrowRight")
     ben.wait_for_function("() => window.__choreoLane.cursor === 10")
     key_place(ben, b_id, b, "W-0-1", 6)
-    click(ben, re.compile("^Save now"))
+    save_now(ben, ds, b_id)
     assert current(ds, b_id)[1] == [s.cau for s in b.specs]
 
     open_dance(ben, a_id)
@@ -216,7 +234,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     check(ben, a_id, merged, placed=True)
     for _ in range(4):
         key_place(ben, a_id, merged, "W-4-1", 3)
-    click(ben, re.compile("^Save now"))
+    save_now(ben, ds, a_id)
     assert current(ds, a_id)[1] == [s.cau for s in merged.specs]
 
     # Ana has nothing unsaved: her next edit goes onto Ben's revision, not the one her tab showed
@@ -248,7 +266,7 @@ def test_two_people_edit_in_the_lane_with_a_merge_reload_and_page_change(server,
     ana.keyboard.press("n")
     merged.do(editing.InsertNil(1))
     check(ana, a_id, merged)
-    click(ana, re.compile("^Save now"))
+    save_now(ana, ds, a_id)
     row, cau = current(ds, a_id)
     assert cau == [s.cau for s in merged.specs] and row["annotator"] == "Ana"
     assert current(ds, b_id)[1] == [s.cau for s in b.specs]  # Ben's own dance as he left it

@@ -4,6 +4,7 @@ continuation (Shift+1-9), with a save, a page change and a reload in between."""
 from __future__ import annotations
 
 import re
+import time
 
 import numpy as np
 from test_browser import browser, current, page_of, seen, server, settle, shot  # noqa: F401 (fixtures)
@@ -111,8 +112,21 @@ class Person:
             self.beats = total  # the cursor moved after the placed steps
 
     def save(self) -> None:
-        self.page.get_by_role("button", name=re.compile("^Save now")).first.click()
-        settle(self.page)
+        """Save now, until the dataset has the new revision: while a run redraws the page an old copy of the button
+        can linger beside the new one, and a click on it does nothing (press the live one, as the keys do)."""
+        before = int(current(self.ds, self.cid)[0]["revision"])
+        for _ in range(3):
+            self.page.evaluate(
+                "() => { const b = [...document.querySelectorAll('.st-key-btn_save button')]"
+                ".filter(x => !x.disabled && x.isConnected && x.offsetParent !== null).pop(); if (b) b.click(); }"
+            )
+            settle(self.page)
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                if int(current(self.ds, self.cid)[0]["revision"]) > before:
+                    return
+                time.sleep(0.25)
+        raise AssertionError(f"{self.who}: Save now wrote no revision of {self.cid}")
 
 
 def test_two_choreographers_place_by_the_strips_keys(server, browser):  # noqa: F811
