@@ -37,6 +37,7 @@ from choreo.dataset.music.placement import extend_beat_times
 
 LANE_KEY = "steps_lane"  # the component's key: its state is st.session_state[LANE_KEY]["lane"]
 HISTORY_WINDOW = 12  # undo states sent each side of the present: the browser's undo shows at once this far
+MAX_BEAT = 100000  # the largest dance beat an edit may name, as the Edit view's beat field allows
 PAST_END_BEATS = 32  # dance beats drawn past the dance's end (or the cursor), where a click can place or pad
 
 
@@ -80,6 +81,12 @@ def lane_op(specs: Specs, op: dict) -> Op:
     """The edit a lane message describes, resolved on the dance as it is now (``specs``); raises
     :class:`EditError` with the reason when it does not apply. Kinds: place, nil, delete, move, resize."""
     kind = op.get("kind")
+    for key in ("beat", "to_beat", "n", "to_n"):  # a crafted message: a beat of 1e9 would pad the dance with 1e9 waits
+        v = op.get(key)
+        if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_BEAT):
+            raise EditError(
+                f"a malformed edit from the browser ({kind}: {key} {v!r} is not a whole number 0-{MAX_BEAT})"
+            )
     try:
         if kind == "place":
             return Place(str(op["cau"]), int(op["n"]), int(op["beat"]))

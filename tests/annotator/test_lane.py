@@ -121,5 +121,8 @@ def test_an_edit_on_a_changed_dance_applies_only_where_its_steps_still_are():
     assert lane_op(theirs, {"kind": "place", "cau": "W-1", "n": 3, "beat": 13}) == editing.Place("W-1", 3, 13)
     with pytest.raises(EditError, match="malformed"):
         lane_op(mine, {"kind": "delete", "beat": "x", "steps": [["W-1", 3]]})
+    for bad in (10**9, -1, 1.5, float("nan"), True, "3"):  # a crafted message is refused before anything is built
+        with pytest.raises(EditError, match="malformed"):
+            lane_op(mine, {"kind": "place", "cau": "W-1", "n": 3, "beat": bad})
     with pytest.raises(EditError, match="unknown kind"):
         lane_op(mine, {"kind": "explode"})
